@@ -45,7 +45,10 @@ def loop_perceive(front, back, focus_dpt, fov_rad, pupil_m=4e-3):
     base = torch.stack(torch.meshgrid(gx, gy, indexing="xy"), -1)[None]
     out = torch.zeros_like(back)
     for u in views:
-        shift = lambda d: base + 2 * u * (d - focus_dpt) / torch.tensor([fov_rad, fov_rad * h / w], device=u.device)  # noqa: E731
+
+        def shift(d, u=u):
+            return base + 2 * u * (d - focus_dpt) / torch.tensor([fov_rad, fov_rad * h / w], device=u.device)
+
         s1 = F.grid_sample(front[None], shift(FRONT_DPT), align_corners=False, padding_mode="border")
         s2 = F.grid_sample(back[None], shift(BACK_DPT), align_corners=False, padding_mode="border")
         out += (s1 * s2)[0]
@@ -60,27 +63,54 @@ def bench(size: int, device, repeats: int) -> None:
     back = torch.rand(3, size, size, generator=g).to(device)
     centre = (FRONT_DPT + BACK_DPT) / 2
     stack_dpt = render.stack_depths(FRONT_DPT, BACK_DPT, 0.1)
-    model = layers.StackModel.create(layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov), front.shape[1:],
-                                     back.shape[1:], stack_dpt, device=device)
-    centre_views = layers.StackModel.create(model.geometry, front.shape[1:], back.shape[1:], [centre]).n_views[0]
+    model = layers.StackModel.create(
+        layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov),
+        front.shape[1:],
+        back.shape[1:],
+        stack_dpt,
+        device=device,
+    )
+    centre_views = layers.StackModel.create(
+        model.geometry, front.shape[1:], back.shape[1:], [centre]
+    ).n_views[0]
 
     ours = median_ms(lambda: layers.perceive(front, back, FRONT_DPT, BACK_DPT, centre, fov), repeats, device)
     base = median_ms(lambda: loop_perceive(front, back, centre, fov), repeats, device)
-    diff = float((layers.perceive(front, back, FRONT_DPT, BACK_DPT, centre, fov)
-                  - loop_perceive(front, back, centre, fov)).abs().max())
-    print(f"{size:>5}/{display.front.n_px:<5} perceive      {ours:10.1f} ms   per-view loop {base:10.1f} ms   "
-          f"x{base / ours:5.2f}   ({centre_views} views, max |diff| {diff:.1e})")
+    diff = float(
+        (
+            layers.perceive(front, back, FRONT_DPT, BACK_DPT, centre, fov)
+            - loop_perceive(front, back, centre, fov)
+        )
+        .abs()
+        .max()
+    )
+    print(
+        f"{size:>5}/{display.front.n_px:<5} perceive      {ours:10.1f} ms   per-view loop {base:10.1f} ms   "
+        f"x{base / ours:5.2f}   ({centre_views} views, max |diff| {diff:.1e})"
+    )
 
     target = layers.perceive_stack(front, back, FRONT_DPT, BACK_DPT, stack_dpt, fov).clamp(0, 1)
     weights = torch.full((len(stack_dpt),), 1.0 / len(stack_dpt))
     stack_ms = median_ms(lambda: model.perceive(front, back), repeats, device)
-    it_ms = median_ms(lambda: decompose.ntf(target, stack_dpt, weights, FRONT_DPT, BACK_DPT, display.front.n_px,
-                                            fov, max_iterations=1, tol=0), repeats, device)
-    zero_ms = median_ms(lambda: decompose.ntf(target, stack_dpt, weights, FRONT_DPT, BACK_DPT, display.front.n_px,
-                                              fov, max_iterations=0), repeats, device)
+    it_ms = median_ms(
+        lambda: decompose.ntf(
+            target, stack_dpt, weights, FRONT_DPT, BACK_DPT, display.front.n_px, fov, max_iterations=1, tol=0
+        ),
+        repeats,
+        device,
+    )
+    zero_ms = median_ms(
+        lambda: decompose.ntf(
+            target, stack_dpt, weights, FRONT_DPT, BACK_DPT, display.front.n_px, fov, max_iterations=0
+        ),
+        repeats,
+        device,
+    )
     per_it = it_ms - zero_ms  # without the set-up and the initial objective
-    print(f"{'':>11} NTF iteration {per_it:10.1f} ms   perceive_stack {stack_ms:9.1f} ms   "
-          f"x{per_it / stack_ms:5.2f}   ({len(stack_dpt)} slices, views {list(model.n_views)})")
+    print(
+        f"{'':>11} NTF iteration {per_it:10.1f} ms   perceive_stack {stack_ms:9.1f} ms   "
+        f"x{per_it / stack_ms:5.2f}   ({len(stack_dpt)} slices, views {list(model.n_views)})"
+    )
 
 
 def main() -> None:

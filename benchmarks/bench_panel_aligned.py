@@ -39,19 +39,23 @@ def main() -> None:
     dev = torch.device(args.device)
     boundary = Boundary(args.boundary)
     front_dpt, back_dpt = 0.3, 0.1
-    print(f"device {dev} ({torch.get_num_threads()} CPU threads), order m = {args.order}, boundary {boundary.value}")
+    print(
+        f"device {dev} ({torch.get_num_threads()} CPU threads), order m = {args.order}, boundary {boundary.value}"
+    )
     print("| back / front px | iterate ms | closed form ms | ratio | max abs diff |\n|---|---|---|---|---|")
     for spec in args.sizes:
         back_px, front_px = (int(v) for v in spec.split("/"))
         fov = prototype().window(back_px).fov_rad
         g = torch.Generator().manual_seed(0)
-        smooth = lambda: F.avg_pool2d(torch.rand(1, 3, back_px + 4, back_px + 4, generator=g), 5, 1)[0]  # noqa: E731
+        smooth = lambda: F.avg_pool2d(torch.rand(1, 3, back_px + 4, back_px + 4, generator=g), 5, 1)[0]
         r_front, r_back = smooth().to(dev), smooth().to(dev)
         common = (r_front, r_back, front_dpt, back_dpt, fov, front_px)
-        it, ms_it = _median_ms(lambda: panel_aligned_iterate(*common, steps=args.order, boundary=boundary),
-                               args.repeats, dev)
-        cf, ms_cf = _median_ms(lambda: panel_aligned_closed_form(*common, order=args.order, boundary=boundary),
-                               args.repeats, dev)
+        it, ms_it = _median_ms(
+            lambda: panel_aligned_iterate(*common, steps=args.order, boundary=boundary), args.repeats, dev
+        )
+        cf, ms_cf = _median_ms(
+            lambda: panel_aligned_closed_form(*common, order=args.order, boundary=boundary), args.repeats, dev
+        )
         diff = max(float((a - b).abs().max()) for a, b in zip(it, cf))
         print(f"| {back_px} / {front_px} | {ms_it:.1f} | {ms_cf:.1f} | {ms_it / ms_cf:.2f}x | {diff:.2e} |")
 

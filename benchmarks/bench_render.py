@@ -50,22 +50,36 @@ def main() -> None:
         focus = stack_depths(mid + 0.05 * (args.slices - 1), mid - 0.05 * (args.slices - 1) + 1e-9, 0.1)
         focus = focus[: args.slices]
         stack_s = _median_s(lambda: focal_stack(sc, focus, eye), args.repeats)
-        mean_d = float((eye.pupil_m * (sc.depth_dpt.mean() - focus.mean()).abs() / sc.pitch_rad))
+        mean_d = float(eye.pupil_m * (sc.depth_dpt.mean() - focus.mean()).abs() / sc.pitch_rad)
         blur_s = _median_s(lambda: disc_blur(sc.color, mean_d), args.repeats)
         per_slice_ms = 1e3 * stack_s / len(focus)
-        rows.append({"n_px": n, "scene": args.scene, "device": args.device, "slices": len(focus),
-                     "threads": torch.get_num_threads(), "raycast_ms": 1e3 * raycast_s,
-                     "focal_stack_ms_per_slice": per_slice_ms, "baseline_disc_blur_ms": 1e3 * blur_s,
-                     "baseline_diameter_px": mean_d, "ratio_to_baseline": per_slice_ms / (1e3 * blur_s)})
+        rows.append(
+            {
+                "n_px": n,
+                "scene": args.scene,
+                "device": args.device,
+                "slices": len(focus),
+                "threads": torch.get_num_threads(),
+                "raycast_ms": 1e3 * raycast_s,
+                "focal_stack_ms_per_slice": per_slice_ms,
+                "baseline_disc_blur_ms": 1e3 * blur_s,
+                "baseline_diameter_px": mean_d,
+                "ratio_to_baseline": per_slice_ms / (1e3 * blur_s),
+            }
+        )
     if args.json:
         print(json.dumps(rows, indent=2))
         return
     print(f"{'size':>6} {'raycast ms':>11} {'stack ms/slice':>15} {'disc_blur ms':>13} {'ratio':>6}")
     for r in rows:
-        print(f"{r['n_px']:>5}² {r['raycast_ms']:>11.0f} {r['focal_stack_ms_per_slice']:>15.1f} "
-              f"{r['baseline_disc_blur_ms']:>13.1f} {r['ratio_to_baseline']:>6.1f}")
-    print(f"scene {args.scene}, {rows[0]['slices']} slices 0.1 dpt apart, device {args.device}, "
-          f"{rows[0]['threads']} threads, median of {args.repeats}")
+        print(
+            f"{r['n_px']:>5}² {r['raycast_ms']:>11.0f} {r['focal_stack_ms_per_slice']:>15.1f} "
+            f"{r['baseline_disc_blur_ms']:>13.1f} {r['ratio_to_baseline']:>6.1f}"
+        )
+    print(
+        f"scene {args.scene}, {rows[0]['slices']} slices 0.1 dpt apart, device {args.device}, "
+        f"{rows[0]['threads']} threads, median of {args.repeats}"
+    )
 
 
 if __name__ == "__main__":

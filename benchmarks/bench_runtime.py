@@ -37,7 +37,9 @@ def timed(fn, repeat: int, device: str) -> float:
     return time_ms(fn, device, repeats=repeat)
 
 
-def budget(size: int, device: str, repeat: int, scene_name: str, focus_dpt: float, accuracy_deg: float) -> dict:
+def budget(
+    size: int, device: str, repeat: int, scene_name: str, focus_dpt: float, accuracy_deg: float
+) -> dict:
     display = prototype().window(size) if size != 1440 else prototype()
     scene = builtin(scene_name, n_px=size).to(device)
     fov = display.fov_rad
@@ -46,16 +48,44 @@ def budget(size: int, device: str, repeat: int, scene_name: str, focus_dpt: floa
     depths, weights = slice_weights(est, volume)
     stack = focal_stack(scene, depths.cpu(), display.eye)
     f_px = display.front.n_px
-    res = ntf(stack, depths.cpu(), weights.cpu(), volume.near_dpt, volume.far_dpt, f_px, fov, max_iterations=1, tol=0.0)
+    res = ntf(
+        stack,
+        depths.cpu(),
+        weights.cpu(),
+        volume.near_dpt,
+        volume.far_dpt,
+        f_px,
+        fov,
+        max_iterations=1,
+        tol=0.0,
+    )
     front, back = res.front, res.back
     lc = LayerCalibration(scale_poly=((1.0, -0.03), (1.0, -0.03)), shift_poly=((0.0, 0.001), (0.0, 0.0)))
     calib = Calibration(lc, lc)
     t = {
-        "focus": timed(lambda: estimate_focus(scene.depth_dpt, (0.0, 0.0), focus_dpt, accuracy_deg, fov), repeat, device),
+        "focus": timed(
+            lambda: estimate_focus(scene.depth_dpt, (0.0, 0.0), focus_dpt, accuracy_deg, fov), repeat, device
+        ),
         "stack": timed(lambda: focal_stack(scene, depths.cpu(), display.eye), max(1, repeat // 3), device),
-        "iteration": timed(lambda: ntf(stack, depths.cpu(), weights.cpu(), volume.near_dpt, volume.far_dpt, f_px, fov,
-                                       max_iterations=1, tol=0.0, init=(front, back)), max(1, repeat // 3), device),
-        "alignment (identity)": timed(lambda: align_patterns(front, back, 1.0, 0.5, Calibration.identity()), repeat, device),
+        "iteration": timed(
+            lambda: ntf(
+                stack,
+                depths.cpu(),
+                weights.cpu(),
+                volume.near_dpt,
+                volume.far_dpt,
+                f_px,
+                fov,
+                max_iterations=1,
+                tol=0.0,
+                init=(front, back),
+            ),
+            max(1, repeat // 3),
+            device,
+        ),
+        "alignment (identity)": timed(
+            lambda: align_patterns(front, back, 1.0, 0.5, Calibration.identity()), repeat, device
+        ),
         "alignment (calibrated)": timed(lambda: align_patterns(front, back, 1.0, 0.5, calib), repeat, device),
     }
     fp, bp = align_patterns(front, back, 1.0, 0.5, calib)
@@ -65,8 +95,13 @@ def budget(size: int, device: str, repeat: int, scene_name: str, focus_dpt: floa
         return ok, fp.clamp(0, 1), bp.clamp(0, 1)
 
     t["presentation"] = timed(present, repeat, device)
-    return {"times": t, "mode": choose_mode(volume).value, "volume": (volume.far_dpt, volume.near_dpt),
-            "slices": len(depths), "front_px": f_px}
+    return {
+        "times": t,
+        "mode": choose_mode(volume).value,
+        "volume": (volume.far_dpt, volume.near_dpt),
+        "slices": len(depths),
+        "front_px": f_px,
+    }
 
 
 def main() -> None:
@@ -83,17 +118,23 @@ def main() -> None:
     for dev in devices:
         r = budget(args.size, dev, args.repeat, args.scene, args.focus_dpt, args.accuracy_deg)
         name = torch.cuda.get_device_name() if dev == "cuda" else "cpu"
-        print(f"\n{name}: back {args.size}^2, front {r['front_px']}^2, {r['mode']} volume "
-              f"{r['volume'][0]:.2f}-{r['volume'][1]:.2f} dpt, {r['slices']} slices")
+        print(
+            f"\n{name}: back {args.size}^2, front {r['front_px']}^2, {r['mode']} volume "
+            f"{r['volume'][0]:.2f}-{r['volume'][1]:.2f} dpt, {r['slices']} slices"
+        )
         per_frame = 0.0
         for stage, ms in r["times"].items():
             ratio = f"  x{base[stage] / ms:6.1f} vs cpu" if base else ""
-            every = "per job" if stage == "stack" else ("per iteration" if stage == "iteration" else "per frame")
+            every = (
+                "per job" if stage == "stack" else ("per iteration" if stage == "iteration" else "per frame")
+            )
             share = f"{ms / frame_ms * 100:6.1f}% of a 60 Hz frame" if every == "per frame" else ""
             print(f"  {stage:24s} {ms:10.2f} ms  {every:14s}{share}{ratio}")
             if stage in ("focus", "alignment (calibrated)", "presentation"):
                 per_frame += ms
-        print(f"  {'presenter total':24s} {per_frame:10.2f} ms  per frame      {per_frame / frame_ms * 100:6.1f}% of a 60 Hz frame")
+        print(
+            f"  {'presenter total':24s} {per_frame:10.2f} ms  per frame      {per_frame / frame_ms * 100:6.1f}% of a 60 Hz frame"
+        )
         base = base or r["times"]
 
 

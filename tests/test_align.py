@@ -12,24 +12,49 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from gazelayer.align import (N_CHANNELS, SCHEMA_VERSION, Calibration, Layer, LayerCalibration,
-                             reference_from_panel_affine, align_patterns, distort, panel_from_seen, pixel_grid,
-                             reference_from_panel, seen_from_panel, undistort, unalign_patterns,
-                             valid_mask)
+from gazelayer.align import (
+    N_CHANNELS,
+    SCHEMA_VERSION,
+    Calibration,
+    Layer,
+    LayerCalibration,
+    align_patterns,
+    distort,
+    panel_from_seen,
+    pixel_grid,
+    reference_from_panel,
+    reference_from_panel_affine,
+    seen_from_panel,
+    unalign_patterns,
+    undistort,
+    valid_mask,
+)
 
 
 def headset() -> Calibration:
     """A plausible calibration: 1.8 % magnification change, rotations, shifts, shear, distortion
     and lateral chromatic aberration (coefficients in reference-frame units)."""
     dist = tuple((k1, 0.004, 8e-4, -6e-4, 0.0) for k1 in (0.042, 0.036, 0.030))
-    front = LayerCalibration(reference_dpt=5.0, scale_poly=((1.0, -0.0045, 1e-5), (1.0, -0.0044)),
-                             shift_poly=((0.0, 0.0021), (0.0, -0.0012, 2e-5)), rotation_rad=0.004,
-                             shear=0.001, distortion=dist, range_dpt=(1.0, 5.0))
+    front = LayerCalibration(
+        reference_dpt=5.0,
+        scale_poly=((1.0, -0.0045, 1e-5), (1.0, -0.0044)),
+        shift_poly=((0.0, 0.0021), (0.0, -0.0012, 2e-5)),
+        rotation_rad=0.004,
+        shear=0.001,
+        distortion=dist,
+        range_dpt=(1.0, 5.0),
+    )
     th = math.radians(-3.0)
     s = 1.011
     a2 = ((s * math.cos(th), -s * math.sin(th), 0.006), (s * math.sin(th), s * math.cos(th), -0.004))
-    back = dataclasses.replace(front, reference_dpt=4.0, alignment=a2, range_dpt=(0.0, 4.0),
-                               rotation_rad=-0.002, shift_poly=((0.0, -0.0015), (0.0, 0.0018)))
+    back = dataclasses.replace(
+        front,
+        reference_dpt=4.0,
+        alignment=a2,
+        range_dpt=(0.0, 4.0),
+        rotation_rad=-0.002,
+        shift_poly=((0.0, -0.0015), (0.0, 0.0018)),
+    )
     return Calibration(front, back)
 
 
@@ -37,8 +62,12 @@ def smooth(c: int, n: int, device="cpu") -> torch.Tensor:
     """A smooth pattern (periods of 16 pixels and more) in [0.1, 0.9]."""
     g = pixel_grid(n, n, device=device)
     x, y = g[..., 0], g[..., 1]
-    chans = [0.5 + 0.2 * torch.sin(math.pi * (k + 1) * x * n / 64) * torch.cos(math.pi * y * n / 48 + k)
-             + 0.15 * x * y for k in range(c)]
+    chans = [
+        0.5
+        + 0.2 * torch.sin(math.pi * (k + 1) * x * n / 64) * torch.cos(math.pi * y * n / 48 + k)
+        + 0.15 * x * y
+        for k in range(c)
+    ]
     return torch.stack(chans)
 
 
@@ -73,7 +102,9 @@ class TestCalibration:
         d = headset().to_dict()
         d["version"] = SCHEMA_VERSION + 1
         path.write_text(json.dumps(d))
-        with pytest.raises(ValueError, match=f"schema version {SCHEMA_VERSION + 1}.*reads version {SCHEMA_VERSION}"):
+        with pytest.raises(
+            ValueError, match=f"schema version {SCHEMA_VERSION + 1}.*reads version {SCHEMA_VERSION}"
+        ):
             Calibration.from_json(path)
 
     def test_not_a_calibration(self, tmp_path):
@@ -145,8 +176,9 @@ class TestDistort:
 
         k = (0.21, -0.05, 1.3e-3, -0.9e-3, 0.01)
         pts = np.random.default_rng(1).uniform(-0.5, 0.5, (50, 2))
-        ref, _ = cv2.projectPoints(np.hstack([pts, np.ones((50, 1))]), np.zeros(3), np.zeros(3), np.eye(3),
-                                   np.asarray(k))
+        ref, _ = cv2.projectPoints(
+            np.hstack([pts, np.ones((50, 1))]), np.zeros(3), np.zeros(3), np.eye(3), np.asarray(k)
+        )
         ours = distort(torch.from_numpy(pts), k).numpy()
         np.testing.assert_allclose(ours, ref.reshape(-1, 2), atol=1e-12)
 
@@ -208,7 +240,7 @@ class TestAlignPatterns:
         f = torch.rand(3, n, n)
         fp, _ = align_patterns(f, f, 1.0, 1.0, Calibration(w, w), fill=0.25)
         assert torch.allclose(fp[:, k:, : n - k], f[:, : n - k, k:], atol=1e-5)
-        assert torch.all(fp[:, :, n - k:] == 0.25) and torch.all(fp[:, :k, :] == 0.25)
+        assert torch.all(fp[:, :, n - k :] == 0.25) and torch.all(fp[:, :k, :] == 0.25)
 
     def test_quarter_turn(self):
         # seen = R(90 deg) p, i.e. (x, y) -> (-y, x): the panel shows the pattern turned a quarter
@@ -258,12 +290,15 @@ class TestAlignPatterns:
         fp, bp = align_patterns(f, b, 2.0, 1.0, c)
         assert torch.allclose(fc.cpu(), fp, atol=1e-5) and torch.allclose(bc.cpu(), bp, atol=1e-5)
 
-    @pytest.mark.parametrize("front, match", [
-        (torch.rand(20, 20), "front must have shape"),
-        (torch.rand(2, 20, 20), "front must have 1 or 3 channels"),
-        (torch.full((3, 20, 20), float("nan")), "front contains NaN"),
-        (torch.zeros(3, 20, 20, dtype=torch.int64), "floating-point"),
-    ])
+    @pytest.mark.parametrize(
+        "front, match",
+        [
+            (torch.rand(20, 20), "front must have shape"),
+            (torch.rand(2, 20, 20), "front must have 1 or 3 channels"),
+            (torch.full((3, 20, 20), float("nan")), "front contains NaN"),
+            (torch.zeros(3, 20, 20, dtype=torch.int64), "floating-point"),
+        ],
+    )
     def test_invalid_patterns(self, front, match):
         with pytest.raises(ValueError, match=match):
             align_patterns(front, torch.rand(3, 40, 40), 2.0, 1.0, headset())
@@ -301,12 +336,17 @@ class TestUnalignPatterns:
         # functions, so only float rounding remains
         h = headset()
         none = ((0.0,) * 5,) * N_CHANNELS
-        c = Calibration(dataclasses.replace(h.front, distortion=none), dataclasses.replace(h.back, distortion=none))
+        c = Calibration(
+            dataclasses.replace(h.front, distortion=none), dataclasses.replace(h.back, distortion=none)
+        )
         ramps = []
         for n in (48, 96):
             g = pixel_grid(n, n)
-            ramps.append(torch.stack([0.5 + 0.2 * g[..., 0] - 0.1 * g[..., 1], 0.4 + 0.3 * g[..., 1],
-                                      0.5 - 0.25 * g[..., 0]]))
+            ramps.append(
+                torch.stack(
+                    [0.5 + 0.2 * g[..., 0] - 0.1 * g[..., 1], 0.4 + 0.3 * g[..., 1], 0.5 - 0.25 * g[..., 0]]
+                )
+            )
         fu, bu = unalign_patterns(*align_patterns(*ramps, *positions, c), *positions, c)
         for orig, rt in zip(ramps, (fu, bu)):
             n = orig.shape[-1]

@@ -33,8 +33,9 @@ class TestSparseSamplingMatrix:
         gx = (2 * torch.arange(13, dtype=torch.float64) + 1) / 13 - 1 + 0.3
         gy = (2 * torch.arange(11, dtype=torch.float64) + 1) / 11 - 1 - 0.55
         grid = torch.stack(torch.meshgrid(gx, gy, indexing="xy"), -1)[None]
-        ref = torch.nn.functional.grid_sample(x[None], grid, mode="bilinear", padding_mode="border",
-                                              align_corners=False)[0]
+        ref = torch.nn.functional.grid_sample(
+            x[None], grid, mode="bilinear", padding_mode="border", align_corners=False
+        )[0]
         got = (m @ x.reshape(2, -1).T.numpy()).T.reshape(2, 11, 13)
         np.testing.assert_allclose(got, ref.numpy(), atol=1e-6)
 
@@ -56,7 +57,9 @@ class TestSparseTwoLayer:
         np.testing.assert_allclose(model.perceive(front.numpy(), back.numpy()), ours.numpy(), atol=1e-4)
         assert model.nnz > 0
 
-    @pytest.mark.parametrize("front_hw, back_hw", [((16, 16), (32, 32)), ((10, 10), (24, 24)), ((12, 9), (24, 27))])
+    @pytest.mark.parametrize(
+        "front_hw, back_hw", [((16, 16), (32, 32)), ((10, 10), (24, 24)), ((12, 9), (24, 27))]
+    )
     def test_stack_model_equals_sparse(self, front_hw, back_hw):
         """Both code paths of layers.StackModel (translations for integer ratios, grid_sample
         otherwise), forward and per-slice adjoints, against the independent sparse matrices."""
@@ -65,8 +68,9 @@ class TestSparseTwoLayer:
         geo = layers.LayerGeometry(1.5, 1.0, FOV_32)
         model = layers.StackModel.create(geo, front_hw, back_hw, torch.tensor(focus))
         sparse = bench.SparseTwoLayer.create(front_hw, back_hw, 1.5, 1.0, focus, FOV_32)
-        np.testing.assert_allclose(model.perceive(front, back).numpy(), sparse.perceive(front.numpy(), back.numpy()),
-                                   atol=1e-5)
+        np.testing.assert_allclose(
+            model.perceive(front, back).numpy(), sparse.perceive(front.numpy(), back.numpy()), atol=1e-5
+        )
         y = torch.rand(2, 4, 3, *back_hw, generator=torch.Generator().manual_seed(6))
         for layer, fixed in ((layers.Layer.FRONT, back), (layers.Layer.BACK, front)):
             ours = model.adjoint(layer, fixed, y, per_slice=True)
@@ -93,8 +97,13 @@ class TestSparseNTFIteration:
         w = torch.full((4,), 0.25, dtype=torch.float64)
         res = decompose.ntf(stack, depths, w, 1.3, 1.0, (16, 16), scene.fov_rad, max_iterations=1, tol=0.0)
         model = bench.SparseTwoLayer.create((16, 16), (32, 32), 1.3, 1.0, depths.tolist(), scene.fov_rad)
-        f, b, obj = bench.sparse_ntf_iteration(model, stack.numpy(), w.numpy(), np.ones((3, 16, 16), np.float32),
-                                               np.ones((3, 32, 32), np.float32))
+        f, b, obj = bench.sparse_ntf_iteration(
+            model,
+            stack.numpy(),
+            w.numpy(),
+            np.ones((3, 16, 16), np.float32),
+            np.ones((3, 32, 32), np.float32),
+        )
         np.testing.assert_allclose(f, res.front.numpy(), atol=1e-4)
         np.testing.assert_allclose(b, res.back.numpy(), atol=1e-4)
         assert obj == pytest.approx(float(res.objective[-1]), rel=1e-3)
@@ -156,8 +165,19 @@ class TestRunBench:
 class TestCLI:
     def test_json_file(self, tmp_path, capsys):
         out = tmp_path / "b.json"
-        rc = cli_main(["bench", "--size", "16", "--repeats", "1", "--cases", "perceive,frame_varifocal",
-                       "--json", str(out)])
+        rc = cli_main(
+            [
+                "bench",
+                "--size",
+                "16",
+                "--repeats",
+                "1",
+                "--cases",
+                "perceive,frame_varifocal",
+                "--json",
+                str(out),
+            ]
+        )
         assert rc == 0
         data = json.loads(out.read_text())
         assert [c["name"] for c in data["cases"]] == ["perceive", "frame_varifocal"]

@@ -10,15 +10,20 @@ import torch
 
 from gazelayer.align import Calibration, Layer, align_patterns
 from gazelayer.calibrate import Board, BoardNotFoundError, calibrate, detect_corners, fit_layer_model
-from gazelayer.calibrate.check import (holdout_corner_errors, holdout_positions, layer_alignment_errors,
-                                       recovered_summary)
+from gazelayer.calibrate.check import (
+    holdout_corner_errors,
+    holdout_positions,
+    layer_alignment_errors,
+    recovered_summary,
+)
 from gazelayer.calibrate.sim import Rig
 from gazelayer.optics import virtual_image_fov_rad
 
 
 def run(rig: Rig, **kw):
-    return calibrate(rig, rig.camera.K, rig.front.n_px, rig.back.n_px, rig.front.range_dpt,
-                     rig.back.range_dpt, **kw)
+    return calibrate(
+        rig, rig.camera.K, rig.front.n_px, rig.back.n_px, rig.front.range_dpt, rig.back.range_dpt, **kw
+    )
 
 
 @pytest.fixture(scope="module")
@@ -34,13 +39,19 @@ class TestRig:
         for layer in Layer:
             for pos in (0.0, 1.5, 4.0) if layer is Layer.BACK else (1.0, 3.0, 5.0):
                 edge = rig.tan_angle(layer, pos, [[1.0, 0.0], [0.0, -1.0]])
-                half = math.tan(virtual_image_fov_rad(rig.panel(layer).width_m, pos, rig.lens.magnifier_f_m,
-                                                      rig.lens.eye_relief_m) / 2)
+                half = math.tan(
+                    virtual_image_fov_rad(
+                        rig.panel(layer).width_m, pos, rig.lens.magnifier_f_m, rig.lens.eye_relief_m
+                    )
+                    / 2
+                )
                 np.testing.assert_allclose(np.abs(edge).max(axis=1), [half, half], rtol=1e-12)
 
     def test_worst_case_bounds(self):
         s = Rig.worst_case(seed=4, k1=-0.2).summary()
-        assert max(s["front"]["magnification_change_pct"], s["back"]["magnification_change_pct"]) == pytest.approx(2.0)
+        assert max(
+            s["front"]["magnification_change_pct"], s["back"]["magnification_change_pct"]
+        ) == pytest.approx(2.0)
         assert abs(s["front"]["rotation_deg"]) == 2.0 and abs(s["back"]["rotation_deg"]) == 2.0
         assert s["k1_tan"][1] == -0.2
         # lateral chromatic shift between R and G at the field's horizontal edge: 1 camera pixel
@@ -90,7 +101,7 @@ class TestBoard:
             i, j = round((x + 1) * n / 2), round((y + 1) * n / 2)
             assert abs((x + 1) * n / 2 - i) < 1e-12
             # the four pixels around a corner alternate in colour
-            q = img[j - 1:j + 1, i - 1:i + 1]
+            q = img[j - 1 : j + 1, i - 1 : i + 1]
             assert q[0, 0] == q[1, 1] and q[0, 1] == q[1, 0] and q[0, 0] != q[0, 1]
 
     def test_invalid(self):
@@ -100,7 +111,9 @@ class TestBoard:
             Board().square_px(32)
 
     def test_not_found(self):
-        with pytest.raises(BoardNotFoundError, match="not found in channel 0 of the camera image of the front panel at 3 dpt"):
+        with pytest.raises(
+            BoardNotFoundError, match="not found in channel 0 of the camera image of the front panel at 3 dpt"
+        ):
             detect_corners(np.zeros((120, 160, 3), np.uint8), Board(), "front panel at 3 dpt")
 
 
@@ -112,7 +125,9 @@ class TestFitLayerModel:
         tx, ty = 0.002 * d, -0.001 * d + 3e-5 * d**2
         r = np.array([[math.cos(rot), -math.sin(rot)], [math.sin(rot), math.cos(rot)]])
         sh = np.array([[1.0, shear], [0.0, 1.0]])
-        m = np.stack([np.hstack([r @ np.diag([a, b]) @ sh, [[u], [v]]]) for a, b, u, v in zip(sx, sy, tx, ty)])
+        m = np.stack(
+            [np.hstack([r @ np.diag([a, b]) @ sh, [[u], [v]]]) for a, b, u, v in zip(sx, sy, tx, ty)]
+        )
         scale, shift, rot_fit, shear_fit = fit_layer_model(d + 1.0, m, 1.0, degree=2)
         assert rot_fit == pytest.approx(rot, abs=1e-12) and shear_fit == pytest.approx(shear, abs=1e-12)
         np.testing.assert_allclose(scale[0], [1, -0.004, 1e-4], atol=1e-12)
@@ -139,7 +154,9 @@ class TestCalibrate:
         t, r = rig.summary(), recovered_summary(res, rig)
         for layer in ("front", "back"):
             assert r[layer]["reference_dpt"] == t[layer]["reference_dpt"]
-            assert r[layer]["magnification_change_pct"] == pytest.approx(t[layer]["magnification_change_pct"], abs=0.02)
+            assert r[layer]["magnification_change_pct"] == pytest.approx(
+                t[layer]["magnification_change_pct"], abs=0.02
+            )
         assert r["back_to_front_rotation_deg"] == pytest.approx(t["back_to_front_rotation_deg"], abs=0.02)
         assert r["back_to_front_scale"] == pytest.approx(t["back_to_front_scale"], abs=1e-4)
         np.testing.assert_allclose(r["k1_tan"], t["k1_tan"], atol=0.01)
@@ -181,20 +198,37 @@ class TestCalibrate:
             return rig(layer, position_dpt, pattern)
 
         with pytest.raises(BoardNotFoundError, match="front panel at 3.000 dpt"):
-            calibrate(camera, rig.camera.K, rig.front.n_px, rig.back.n_px, (1.0, 5.0), (0.0, 4.0),
-                      n_positions=2, front_reference_dpt=3.0)
+            calibrate(
+                camera,
+                rig.camera.K,
+                rig.front.n_px,
+                rig.back.n_px,
+                (1.0, 5.0),
+                (0.0, 4.0),
+                n_positions=2,
+                front_reference_dpt=3.0,
+            )
 
-    @pytest.mark.parametrize("kw, match", [
-        (dict(K=np.eye(2)), "K must be"),
-        (dict(n_positions=1), "n_positions"),
-        (dict(front_range_dpt=(3.0, 1.0)), "front_range_dpt"),
-        (dict(back_px=0), "back_px"),
-        (dict(degree=-1), "degree"),
-        (dict(back_reference_dpt=7.0), "back_reference_dpt"),
-    ])
+    @pytest.mark.parametrize(
+        "kw, match",
+        [
+            (dict(K=np.eye(2)), "K must be"),
+            (dict(n_positions=1), "n_positions"),
+            (dict(front_range_dpt=(3.0, 1.0)), "front_range_dpt"),
+            (dict(back_px=0), "back_px"),
+            (dict(degree=-1), "degree"),
+            (dict(back_reference_dpt=7.0), "back_reference_dpt"),
+        ],
+    )
     def test_invalid(self, kw, match):
-        args = dict(camera=lambda *a: None, K=np.eye(3), front_px=64, back_px=128, front_range_dpt=(1.0, 5.0),
-                    back_range_dpt=(0.0, 4.0))
+        args = dict(
+            camera=lambda *a: None,
+            K=np.eye(3),
+            front_px=64,
+            back_px=128,
+            front_range_dpt=(1.0, 5.0),
+            back_range_dpt=(0.0, 4.0),
+        )
         args.update(kw)
         with pytest.raises(ValueError, match=match):
             calibrate(**args)

@@ -13,10 +13,19 @@ from gazelayer.checks import image_tensor, positive_int, real_number
 
 
 class TestRealNumber:
-    @pytest.mark.parametrize("value, expected", [
-        (2, 2.0), (-1.5, -1.5), (0, 0.0), (np.float32(0.25), 0.25), (np.int64(3), 3.0),
-        (Fraction(1, 4), 0.25), (torch.tensor(1.5), 1.5), (torch.tensor(2, dtype=torch.int64), 2.0),
-    ])
+    @pytest.mark.parametrize(
+        "value, expected",
+        [
+            (2, 2.0),
+            (-1.5, -1.5),
+            (0, 0.0),
+            (np.float32(0.25), 0.25),
+            (np.int64(3), 3.0),
+            (Fraction(1, 4), 0.25),
+            (torch.tensor(1.5), 1.5),
+            (torch.tensor(2, dtype=torch.int64), 2.0),
+        ],
+    )
     def test_valid(self, value, expected):
         out = real_number("x_dpt", value)
         assert type(out) is float and out == expected
@@ -26,14 +35,17 @@ class TestRealNumber:
         with pytest.raises(ValueError, match="x_dpt must be a finite number"):
             real_number("x_dpt", value)
 
-    @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, np.float64("nan"), torch.tensor(math.inf),
-                                       10**400])
+    @pytest.mark.parametrize(
+        "value", [math.nan, math.inf, -math.inf, np.float64("nan"), torch.tensor(math.inf), 10**400]
+    )
     def test_non_finite_refused(self, value):
         with pytest.raises(ValueError, match="x_dpt"):
             real_number("x_dpt", value)
 
-    @pytest.mark.parametrize("value", ["1.5", None, [1.0], (1.0,), 1 + 0j, torch.tensor([1.0]),
-                                       np.array([1.0]), torch.tensor(1 + 1j)])
+    @pytest.mark.parametrize(
+        "value",
+        ["1.5", None, [1.0], (1.0,), 1 + 0j, torch.tensor([1.0]), np.array([1.0]), torch.tensor(1 + 1j)],
+    )
     def test_wrong_type_refused(self, value):
         with pytest.raises(ValueError, match="x_dpt must be a finite number, got"):
             real_number("x_dpt", value)
@@ -84,7 +96,9 @@ class TestImageTensor:
         assert image_tensor("p", torch.rand(1, 2, 2), ndim=(3, 4)).shape == (1, 2, 2)
         assert image_tensor("p", torch.full((1, 2, 2), -3.0)) is not None  # no range asked for
 
-    @pytest.mark.parametrize("x", [torch.ones(3, 2, 2, dtype=torch.bool), torch.ones(3, 2, 2, dtype=torch.int64)])
+    @pytest.mark.parametrize(
+        "x", [torch.ones(3, 2, 2, dtype=torch.bool), torch.ones(3, 2, 2, dtype=torch.int64)]
+    )
     def test_bool_and_integer_refused(self, x):
         with pytest.raises(ValueError, match="front must be a floating-point tensor"):
             image_tensor("front", x)
@@ -101,8 +115,16 @@ class TestImageTensor:
         with pytest.raises(ValueError, match=r"front must be a torch.Tensor of shape \(C, H, W\)"):
             image_tensor("front", x)
 
-    @pytest.mark.parametrize("x, ndim", [(torch.rand(4, 4), 3), (torch.rand(1, 3, 4, 4), 3), (torch.rand(3, 4, 4), 4),
-                                         (torch.rand(3, 0, 4), 3), (torch.rand(4, 4), (3, 4))])
+    @pytest.mark.parametrize(
+        "x, ndim",
+        [
+            (torch.rand(4, 4), 3),
+            (torch.rand(1, 3, 4, 4), 3),
+            (torch.rand(3, 4, 4), 4),
+            (torch.rand(3, 0, 4), 3),
+            (torch.rand(4, 4), (3, 4)),
+        ],
+    )
     def test_wrong_shape_refused(self, x, ndim):
         with pytest.raises(ValueError, match="image must have shape"):
             image_tensor("image", x, ndim=ndim)
@@ -114,6 +136,9 @@ class TestImageTensor:
             with pytest.raises(ValueError, match=r"back must hold values in \[0, 1\]"):
                 image_tensor("back", torch.tensor([[[0.5, bad]]]), unit_range=True)
         # the slack admits rounding of a computed image, and no more
-        assert image_tensor("r", torch.tensor([[[-5e-5, 1 + 5e-5]]]), unit_range=True, range_tol=1e-4) is not None
+        assert (
+            image_tensor("r", torch.tensor([[[-5e-5, 1 + 5e-5]]]), unit_range=True, range_tol=1e-4)
+            is not None
+        )
         with pytest.raises(ValueError, match="r must hold"):
             image_tensor("r", torch.tensor([[[0.0, 1 + 2e-4]]]), unit_range=True, range_tol=1e-4)

@@ -16,8 +16,21 @@ SIZE = "48"
 @pytest.mark.parametrize("name", scenes.builtin_names())
 def test_demo_beats_conventional_on_every_builtin_scene(name, tmp_path, capsys):
     out = tmp_path / name
-    rc = main(["demo", "--scene", name, "--size", SIZE, "--max-iterations", "4", "--accuracy-deg", "1",
-               "--out", str(out)])
+    rc = main(
+        [
+            "demo",
+            "--scene",
+            name,
+            "--size",
+            SIZE,
+            "--max-iterations",
+            "4",
+            "--accuracy-deg",
+            "1",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     ours = summary["architectures"]["ours"]["perceived"]["true_focus"]
@@ -29,16 +42,40 @@ def test_demo_beats_conventional_on_every_builtin_scene(name, tmp_path, capsys):
     assert summary["mode"] in ("varifocal", "panel_aligned", "layered")
     for f in summary["files"]:
         assert (out / f).is_file()
-    for f in ("summary.png", "ground_truth_true_focus.png", "ours_front_pattern.png", "ours_back_pattern.png",
-              "ours_perceived_true_focus.png", "ours_perceived_near_bound.png", "ours_perceived_far_bound.png",
-              "conventional_perceived_true_focus.png"):
+    for f in (
+        "summary.png",
+        "ground_truth_true_focus.png",
+        "ours_front_pattern.png",
+        "ours_back_pattern.png",
+        "ours_perceived_true_focus.png",
+        "ours_perceived_near_bound.png",
+        "ours_perceived_far_bound.png",
+        "conventional_perceived_true_focus.png",
+    ):
         assert f in summary["files"]
     assert "PSNR" in capsys.readouterr().out
 
 
 def test_demo_json_and_explicit_gaze(tmp_path, capsys):
-    rc = main(["demo", "--scene", "shelf", "--size", SIZE, "--gaze-deg", "0.2", "-0.1", "--focus-dpt", "0.9",
-               "--max-iterations", "2", "--out", str(tmp_path), "--json"])
+    rc = main(
+        [
+            "demo",
+            "--scene",
+            "shelf",
+            "--size",
+            SIZE,
+            "--gaze-deg",
+            "0.2",
+            "-0.1",
+            "--focus-dpt",
+            "0.9",
+            "--max-iterations",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--json",
+        ]
+    )
     assert rc == 0
     result = json.loads(capsys.readouterr().out)
     assert result["true_focus_dpt"] == 0.9
@@ -51,13 +88,32 @@ def test_default_gaze_is_where_depth_varies(tmp_path):
     gx, gy = demo.default_gaze_rad(scene, 1.0)
     y, x = demo.pixel_at(scene, (gx, gy))
     r = round(math.radians(1.0) / scene.pitch_rad)
-    patch = scene.depth_dpt[max(0, y - r):y + r + 1, max(0, x - r):x + r + 1]
+    patch = scene.depth_dpt[max(0, y - r) : y + r + 1, max(0, x - r) : x + r + 1]
     assert float(patch.max() - patch.min()) > 0.01
 
 
 def test_simulate_json(capsys):
-    rc = main(["simulate", "--scene", "candle", "--size", SIZE, "--gaze-deg", "0.3", "0.2", "--vergence-dpt", "2.5",
-               "--compare", "ours", "conventional", "varifocal", "--max-iterations", "2", "--json"])
+    rc = main(
+        [
+            "simulate",
+            "--scene",
+            "candle",
+            "--size",
+            SIZE,
+            "--gaze-deg",
+            "0.3",
+            "0.2",
+            "--vergence-dpt",
+            "2.5",
+            "--compare",
+            "ours",
+            "conventional",
+            "varifocal",
+            "--max-iterations",
+            "2",
+            "--json",
+        ]
+    )
     assert rc == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result["architectures"]) == {"ours", "conventional", "varifocal"}
@@ -68,14 +124,27 @@ def test_simulate_json(capsys):
 
 
 def test_simulate_own_files(tmp_path, capsys):
-    import numpy as np
     import matplotlib.image
+    import numpy as np
 
     rng = np.random.default_rng(0)
     matplotlib.image.imsave(tmp_path / "rgb.png", rng.random((40, 40, 3)))
     np.save(tmp_path / "depth.npy", np.full((40, 40), 1.5, dtype=np.float32))
-    rc = main(["simulate", "--color", str(tmp_path / "rgb.png"), "--depth", str(tmp_path / "depth.npy"),
-               "--gaze-deg", "0", "0", "--out", str(tmp_path / "out"), "--json"])
+    rc = main(
+        [
+            "simulate",
+            "--color",
+            str(tmp_path / "rgb.png"),
+            "--depth",
+            str(tmp_path / "depth.npy"),
+            "--gaze-deg",
+            "0",
+            "0",
+            "--out",
+            str(tmp_path / "out"),
+            "--json",
+        ]
+    )
     assert rc == 0
     result = json.loads(capsys.readouterr().out)
     assert result["true_focus_dpt"] == pytest.approx(1.5)

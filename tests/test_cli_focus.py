@@ -35,13 +35,28 @@ class TestExamples:
     def test_default_is_the_wall(self, capsys):
         out = run_json(capsys, "--vergence-dpt", "2")
         assert out["input"]["depth"] == "example 'wall'"
-        assert (out["far_dpt"], out["near_dpt"], out["mode"], out["source"]) == (2.0, 2.0, "varifocal", "both")
+        assert (out["far_dpt"], out["near_dpt"], out["mode"], out["source"]) == (
+            2.0,
+            2.0,
+            "varifocal",
+            "both",
+        )
 
     def test_two_planes(self, capsys):
         out = run_json(capsys, "--example", "two-planes")
-        assert (out["far_dpt"], out["near_dpt"], out["source"], out["mode"]) == (1.0, 3.0, "gaze_only", "layered")
+        assert (out["far_dpt"], out["near_dpt"], out["source"], out["mode"]) == (
+            1.0,
+            3.0,
+            "gaze_only",
+            "layered",
+        )
         out = run_json(capsys, "--example", "two-planes", "--vergence-dpt", "3")
-        assert (out["far_dpt"], out["near_dpt"], out["source"], out["mode"]) == (3.0, 3.0, "both", "varifocal")
+        assert (out["far_dpt"], out["near_dpt"], out["source"], out["mode"]) == (
+            3.0,
+            3.0,
+            "both",
+            "varifocal",
+        )
 
     def test_ramp_gaze_moves_the_focus(self, capsys):
         up = run_json(capsys, "--example", "ramp", "--gaze-deg=0,-3", "--accuracy-deg", "0.2")
@@ -59,8 +74,20 @@ class TestExamples:
 
     def test_json_fields(self, capsys):
         out = run_json(capsys, "--example", "two-planes", "--vergence-dpt", "2", "--accuracy-deg", "4")
-        assert set(out) >= {"near_dpt", "far_dpt", "focus_dpt", "half_width_dpt", "source", "mode",
-                            "view_volume", "uncertainty_dpt", "u", "v", "w", "input"}
+        assert set(out) >= {
+            "near_dpt",
+            "far_dpt",
+            "focus_dpt",
+            "half_width_dpt",
+            "source",
+            "mode",
+            "view_volume",
+            "uncertainty_dpt",
+            "u",
+            "v",
+            "w",
+            "input",
+        }
         assert out["uncertainty_dpt"] == pytest.approx(1.108, abs=1e-3)
         assert sum(out["u"]["weights"]) == pytest.approx(1.0, abs=1e-5)
 
@@ -109,12 +136,15 @@ class TestDepthFiles:
         cv2.imwrite(str(path), np.full((8, 8, 3), 100, dtype=np.uint16))
         assert "single-channel" in run_error(capsys, "--depth", str(path))
 
-    @pytest.mark.parametrize("content,match", [
-        (np.ones((2, 4, 4)), "2-D"),
-        (np.array([[1.0, -1.0]]), "depth_dpt"),
-        (np.array([[1.0, np.nan]]), "depth_dpt"),
-        (np.array([["a", "b"]]), "real numbers"),
-    ])
+    @pytest.mark.parametrize(
+        "content,match",
+        [
+            (np.ones((2, 4, 4)), "2-D"),
+            (np.array([[1.0, -1.0]]), "depth_dpt"),
+            (np.array([[1.0, np.nan]]), "depth_dpt"),
+            (np.array([["a", "b"]]), "real numbers"),
+        ],
+    )
     def test_bad_npy(self, tmp_path, capsys, content, match):
         path = tmp_path / "bad.npy"
         np.save(path, content)
@@ -134,12 +164,19 @@ class TestBadArguments:
     def test_gaze_outside_the_field(self, capsys):
         assert "outside the field" in run_error(capsys, "--gaze-deg", "20,0")
 
-    @pytest.mark.parametrize("args,match", [
-        (["--accuracy-deg", "0"], "accuracy-deg"), (["--accuracy-deg", "-1"], "accuracy-deg"),
-        (["--ipd-mm", "0"], "ipd-mm"), (["--fov-deg", "0"], "fov-deg"), (["--fov-deg", "200"], "fov-deg"),
-        (["--vergence-dpt", "-1"], "vergence_dpt"), (["--vergence-dpt", "nan"], "vergence_dpt"),
-        (["--varifocal-below-dpt", "0.2"], "varifocal_below_dpt"),
-    ])
+    @pytest.mark.parametrize(
+        "args,match",
+        [
+            (["--accuracy-deg", "0"], "accuracy-deg"),
+            (["--accuracy-deg", "-1"], "accuracy-deg"),
+            (["--ipd-mm", "0"], "ipd-mm"),
+            (["--fov-deg", "0"], "fov-deg"),
+            (["--fov-deg", "200"], "fov-deg"),
+            (["--vergence-dpt", "-1"], "vergence_dpt"),
+            (["--vergence-dpt", "nan"], "vergence_dpt"),
+            (["--varifocal-below-dpt", "0.2"], "varifocal_below_dpt"),
+        ],
+    )
     def test_clear_errors(self, capsys, args, match):
         assert match in run_error(capsys, *args)
 
@@ -156,12 +193,14 @@ class TestBadArguments:
 
 def test_help_is_light():
     """``--help`` must not import torch (the CLI imports numerics inside the handler)."""
-    code = ("import sys, contextlib, io\n"
-            "import gazelayer.cli.focus as f, argparse\n"
-            "p = argparse.ArgumentParser(); f.register(p.add_subparsers())\n"
-            "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()) as out:\n"
-            "    p.parse_args(['focus', '--help'])\n"
-            "assert 'vergence' in out.getvalue()\n"
-            "print('torch' in sys.modules)\n")
+    code = (
+        "import sys, contextlib, io\n"
+        "import gazelayer.cli.focus as f, argparse\n"
+        "p = argparse.ArgumentParser(); f.register(p.add_subparsers())\n"
+        "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()) as out:\n"
+        "    p.parse_args(['focus', '--help'])\n"
+        "assert 'vergence' in out.getvalue()\n"
+        "print('torch' in sys.modules)\n"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "False"

@@ -20,8 +20,20 @@ def _read_rgb(path):
 
 class TestRenderCommand:
     def test_builtin_scene_slices_sheet_and_json(self, tmp_path, capsys):
-        rc = main(["render", "--scene", "candle", "--n-px", "24", "--focus-dpt", "0.5,3",
-                   "--out", str(tmp_path), "--json"])
+        rc = main(
+            [
+                "render",
+                "--scene",
+                "candle",
+                "--n-px",
+                "24",
+                "--focus-dpt",
+                "0.5,3",
+                "--out",
+                str(tmp_path),
+                "--json",
+            ]
+        )
         assert rc == 0
         captured = capsys.readouterr()
         summary = json.loads(captured.out)
@@ -42,8 +54,21 @@ class TestRenderCommand:
         rgb[:, 15:] = 255
         assert cv2.imwrite(str(tmp_path / "c.png"), rgb)
         np.save(tmp_path / "d.npy", np.full((10, 30), 0.5, np.float32))  # 0.5 m = 2 dpt
-        rc = main(["render", "--color", str(tmp_path / "c.png"), "--depth", str(tmp_path / "d.npy"),
-                   "--depth-unit", "m", "--focus-dpt", "2,1", "--out", str(tmp_path / "o")])
+        rc = main(
+            [
+                "render",
+                "--color",
+                str(tmp_path / "c.png"),
+                "--depth",
+                str(tmp_path / "d.npy"),
+                "--depth-unit",
+                "m",
+                "--focus-dpt",
+                "2,1",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
         assert rc == 0
         sharp = _read_rgb(tmp_path / "o" / "c_focus_2.00dpt.png")
         assert np.array_equal(sharp, rgb)  # in focus: the image itself
@@ -52,20 +77,35 @@ class TestRenderCommand:
         assert 0 < png[5, 14, 0] < png[5, 15, 0] < 255
 
     def test_middlebury(self, tmp_path, capsys):
-        rc = main(["render", "--scene", "middlebury", "--n-px", "16", "--focus-dpt", "1",
-                   "--out", str(tmp_path), "--json"])
+        rc = main(
+            [
+                "render",
+                "--scene",
+                "middlebury",
+                "--n-px",
+                "16",
+                "--focus-dpt",
+                "1",
+                "--out",
+                str(tmp_path),
+                "--json",
+            ]
+        )
         assert rc == 0
         summary = json.loads(capsys.readouterr().out)
         assert summary["scene"] == "middlebury-x0.25"
         assert 0.7 < summary["depth_range_dpt"][0] < summary["depth_range_dpt"][1] < 2.0
 
-    @pytest.mark.parametrize("argv, needle", [
-        (["--color", "c.png", "--focus-dpt", "1"], "--depth"),
-        (["--scene", "hall", "--depth", "d.npy", "--focus-dpt", "1"], "--depth"),
-        (["--scene", "hall", "--n-px", "0", "--focus-dpt", "1"], "--n-px"),
-        (["--scene", "hall", "--focus-dpt", "1", "--pupil-mm", "-1"], "--pupil-mm"),
-        (["--color", "missing.png", "--depth", "missing.npy", "--focus-dpt", "1"], "missing.png"),
-    ])
+    @pytest.mark.parametrize(
+        "argv, needle",
+        [
+            (["--color", "c.png", "--focus-dpt", "1"], "--depth"),
+            (["--scene", "hall", "--depth", "d.npy", "--focus-dpt", "1"], "--depth"),
+            (["--scene", "hall", "--n-px", "0", "--focus-dpt", "1"], "--n-px"),
+            (["--scene", "hall", "--focus-dpt", "1", "--pupil-mm", "-1"], "--pupil-mm"),
+            (["--color", "missing.png", "--depth", "missing.npy", "--focus-dpt", "1"], "missing.png"),
+        ],
+    )
     def test_errors_exit_2(self, tmp_path, capsys, argv, needle):
         rc = main(["render", *argv, "--out", str(tmp_path)])
         assert rc == 2

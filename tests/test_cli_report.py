@@ -28,8 +28,11 @@ def test_failed_study_is_reported(tmp_path, monkeypatch):
     def boom(doc, out, cfg, run):
         raise RuntimeError("broken on purpose")
 
-    monkeypatch.setattr(report, "_STUDIES", [("diffraction", "Diffraction", report._diffraction),
-                                             ("contrast", "Contrast", boom)])
+    monkeypatch.setattr(
+        report,
+        "_STUDIES",
+        [("diffraction", "Diffraction", report._diffraction), ("contrast", "Contrast", boom)],
+    )
     summary = report.build_report(tmp_path, "tiny", progress=False)
     assert summary["failed"] == {"contrast": "RuntimeError: broken on purpose"}
     assert "FAILED: RuntimeError: broken on purpose" in (tmp_path / "report.md").read_text()

@@ -37,12 +37,14 @@ class TestNTF:
         fit = layers.perceive_stack(res.front, res.back, D1, D2, FOCUS, FOV)
         assert _psnr(fit, realisable) > 40
         # the reported objective is Eq. 3 of the returned patterns
-        assert math.isclose(float(res.objective[-1]), float(decompose.weighted_objective(realisable, fit, W)),
-                            rel_tol=1e-4)
+        assert math.isclose(
+            float(res.objective[-1]), float(decompose.weighted_objective(realisable, fit, W)), rel_tol=1e-4
+        )
 
     def test_objective_never_increases(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, torch.tensor([0.5, 0.2, 0.3]), D1, D2, 16, FOV,
-                            max_iterations=15, tol=0)
+        res = decompose.ntf(
+            realisable, FOCUS, torch.tensor([0.5, 0.2, 0.3]), D1, D2, 16, FOV, max_iterations=15, tol=0
+        )
         obj = res.objective
         assert obj.shape == (16,) and res.iterations == 15
         assert bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
@@ -72,13 +74,17 @@ class TestNTF:
         assert torch.isfinite(all_black.front).all() and float(all_black.objective[-1]) < 1e-6
 
     def test_printed_update_also_fits(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=10, tol=0, update=Update.PRINTED)
+        res = decompose.ntf(
+            realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=10, tol=0, update=Update.PRINTED
+        )
         assert float(res.objective[-1]) < 0.1 * float(res.objective[0])
 
     def test_printed_equals_ratio_for_a_single_slice(self, realisable):
         kw = dict(max_iterations=3, tol=0)
         a = decompose.ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), D1, D2, 16, FOV, **kw)
-        b = decompose.ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), D1, D2, 16, FOV, update=Update.PRINTED, **kw)
+        b = decompose.ntf(
+            realisable[1:2], FOCUS[1:2], torch.ones(1), D1, D2, 16, FOV, update=Update.PRINTED, **kw
+        )
         assert torch.allclose(a.front, b.front, atol=1e-6) and torch.allclose(a.back, b.back, atol=1e-6)
 
     def test_zero_weight_slices_are_ignored(self, realisable):
@@ -98,8 +104,18 @@ class TestNTF:
 
     def test_callback_sees_every_iteration(self, realisable):
         seen = []
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=4, tol=0,
-                            callback=lambda i, f, b: seen.append((i, f.clone(), b.clone())))
+        res = decompose.ntf(
+            realisable,
+            FOCUS,
+            W,
+            D1,
+            D2,
+            16,
+            FOV,
+            max_iterations=4,
+            tol=0,
+            callback=lambda i, f, b: seen.append((i, f.clone(), b.clone())),
+        )
         assert [s[0] for s in seen] == [1, 2, 3, 4]
         assert torch.equal(seen[-1][1], res.front) and torch.equal(seen[-1][2], res.back)
 
@@ -130,8 +146,15 @@ class TestNTF:
         ],
     )
     def test_invalid_input(self, kwargs, match):
-        args = dict(stack=torch.full((3, 3, 32, 32), 0.5), focus_dpt=FOCUS, weights=W, front_dpt=D1, back_dpt=D2,
-                    front_px=16, fov_rad=FOV)
+        args = dict(
+            stack=torch.full((3, 3, 32, 32), 0.5),
+            focus_dpt=FOCUS,
+            weights=W,
+            front_dpt=D1,
+            back_dpt=D2,
+            front_px=16,
+            fov_rad=FOV,
+        )
         args.update(kwargs)
         with pytest.raises(ValueError, match=match):
             decompose.ntf(**args)
@@ -141,10 +164,14 @@ class TestNTFSteps:
     def test_same_iterates_as_ntf_with_callback(self, realisable):
         kw = dict(max_iterations=4, tol=0, update=Update.RATIO_OF_SUMS)
         seen = []
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, callback=lambda i, f, b: seen.append((i, f, b)), **kw)
+        res = decompose.ntf(
+            realisable, FOCUS, W, D1, D2, 16, FOV, callback=lambda i, f, b: seen.append((i, f, b)), **kw
+        )
         steps = list(decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, **kw))
         assert [s.iteration for s in steps] == [0, 1, 2, 3, 4]
-        assert torch.equal(steps[0].front, torch.ones(3, 16, 16)) and torch.equal(steps[0].back, torch.ones(3, 32, 32))
+        assert torch.equal(steps[0].front, torch.ones(3, 16, 16)) and torch.equal(
+            steps[0].back, torch.ones(3, 32, 32)
+        )
         for (i, f, b), s in zip(seen, steps[1:]):
             assert i == s.iteration and torch.equal(f, s.front) and torch.equal(b, s.back)
         assert torch.equal(torch.tensor([s.objective for s in steps], dtype=torch.float64), res.objective)
@@ -166,8 +193,9 @@ class TestNTFSteps:
             r = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=1, tol=0, init=init)
             init = (r.front, r.back)
             chained.append((r.front, r.back, float(r.objective[-1])))
-        steps = list(decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=3, tol=0,
-                                         init=(f0, b0)))[1:]
+        steps = list(
+            decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=3, tol=0, init=(f0, b0))
+        )[1:]
         for (f, b, o), s in zip(chained, steps, strict=True):
             assert torch.equal(f, s.front) and torch.equal(b, s.back) and o == s.objective
 

@@ -29,7 +29,7 @@ def two_planes():
     low = torch.rand(1, 3, N_PX // 2, N_PX // 2, generator=g)
     color = F.interpolate(low, size=(N_PX, N_PX), mode="bilinear", align_corners=False)[0].clamp(0, 1)
     depth = torch.full((N_PX, N_PX), 0.8)
-    depth[:, N_PX // 2:] = 1.2
+    depth[:, N_PX // 2 :] = 1.2
     return scenes.Scene(color, depth, DISPLAY.fov_rad, "two-planes")
 
 
@@ -46,8 +46,9 @@ class TestTarget:
     def test_from_estimate_clamps_to_display(self, two_planes):
         est = estimate_focus(two_planes.depth_dpt, (0.0, 0.0), 1.0, 1.0, two_planes.fov_rad)
         assert est.near_dpt - est.far_dpt > 0.2
-        narrow = optics.DisplaySpec(DISPLAY.front, DISPLAY.back, near_limit_dpt=est.near_dpt - 0.05,
-                                    far_limit_dpt=est.far_dpt + 0.05)
+        narrow = optics.DisplaySpec(
+            DISPLAY.front, DISPLAY.back, near_limit_dpt=est.near_dpt - 0.05, far_limit_dpt=est.far_dpt + 0.05
+        )
         t = displays.Target.from_estimate(est, narrow)
         assert t.volume.near_dpt == pytest.approx(est.near_dpt - 0.05)
         assert t.volume.far_dpt == pytest.approx(est.far_dpt + 0.05)
@@ -69,13 +70,16 @@ class TestTarget:
 
 class TestInterpolateWeights:
     def test_linear_between_adjacent_depths(self):
-        w = displays.interpolate_weights(torch.tensor([1.0, 1.05, 1.1, 1.2]), torch.tensor([1.0, 1.1, 1.2]),
-                                         torch.tensor([0.2, 0.6, 0.2]))
+        w = displays.interpolate_weights(
+            torch.tensor([1.0, 1.05, 1.1, 1.2]), torch.tensor([1.0, 1.1, 1.2]), torch.tensor([0.2, 0.6, 0.2])
+        )
         expected = torch.tensor([0.2, 0.4, 0.6, 0.2], dtype=torch.float64)
         assert torch.allclose(w, expected / expected.sum())
 
     def test_constant_beyond_ends_and_uniform(self):
-        w = displays.interpolate_weights(torch.tensor([0.5, 2.0]), torch.tensor([1.0, 1.5]), torch.tensor([0.3, 0.7]))
+        w = displays.interpolate_weights(
+            torch.tensor([0.5, 2.0]), torch.tensor([1.0, 1.5]), torch.tensor([0.3, 0.7])
+        )
         assert torch.allclose(w, torch.tensor([0.3, 0.7], dtype=torch.float64))
         u = displays.interpolate_weights(torch.tensor([0.5, 1.0, 2.0]), None, None)
         assert torch.allclose(u, torch.full((3,), 1 / 3, dtype=torch.float64))
@@ -95,7 +99,9 @@ class TestConventional:
 
     def test_pitch_mismatch(self, shelf):
         with pytest.raises(ValueError, match="pitch"):
-            displays.Conventional(optics.prototype().window(2 * N_PX)).show(scenes.builtin("shelf", N_PX, 0.05))
+            displays.Conventional(optics.prototype().window(2 * N_PX)).show(
+                scenes.builtin("shelf", N_PX, 0.05)
+            )
 
 
 class TestVarifocal:
@@ -156,15 +162,21 @@ class TestOurs:
     def test_callback_and_timing(self, shelf):
         seen = []
         shown = displays.Ours(DISPLAY, ntf=displays.NTFSettings(3, 0)).show(
-            shelf, _target(1.0, 0.2), callback=lambda i, f, b: seen.append(i))
+            shelf, _target(1.0, 0.2), callback=lambda i, f, b: seen.append(i)
+        )
         assert seen == [1, 2, 3] and shown.seconds > 0
         assert isinstance(displays.Ours(DISPLAY), displays.Architecture)
 
 
 class TestStaticLightField:
     def test_fixed_layers(self, shelf):
-        arch = displays.StaticLightField(DISPLAY, front_dpt=2.0, back_dpt=0.8, spacing_dpt=0.4,
-                                         ntf=displays.NTFSettings(3, 0, max_views_side=7))
+        arch = displays.StaticLightField(
+            DISPLAY,
+            front_dpt=2.0,
+            back_dpt=0.8,
+            spacing_dpt=0.4,
+            ntf=displays.NTFSettings(3, 0, max_views_side=7),
+        )
         shown = arch.show(shelf)
         assert shown.mode is Mode.LAYERED and (shown.front_dpt, shown.back_dpt) == (2.0, 0.8)
         assert shown.iterations == 3

@@ -67,16 +67,28 @@ class TestDeriveThresholds:
         with pytest.raises(ValueError, match="not the best even"):
             c.derive_thresholds(self.S, [0.5] * 6, ones, ones)
         with pytest.raises(ValueError, match="no panel-aligned range"):
-            c.derive_thresholds(self.S, [1, 0.9, 0.5, 0.4, 0.3, 0.2], [1, 0.8, 0.6, 0.5, 0.4, 0.3],
-                                [1, 0.8, 0.7, 0.6, 0.5, 0.4])
+            c.derive_thresholds(
+                self.S,
+                [1, 0.9, 0.5, 0.4, 0.3, 0.2],
+                [1, 0.8, 0.6, 0.5, 0.4, 0.3],
+                [1, 0.8, 0.7, 0.6, 0.5, 0.4],
+            )
         with pytest.raises(ValueError, match="same length"):
             c.derive_thresholds(self.S[:3], ones, ones, ones)
 
 
 class TestContrastCase:
     def _case(self, kind, sigma, offset, cpd=(8.0,)):
-        return {"kind": kind, "sigma_dpt": sigma, "offset_dpt": offset, "true_dpt": 1.5, "cpd": list(cpd),
-                "width_px": 32, "size": SIZE.to_dict(), "spec": spec_to_dict(prototype())}
+        return {
+            "kind": kind,
+            "sigma_dpt": sigma,
+            "offset_dpt": offset,
+            "true_dpt": 1.5,
+            "cpd": list(cpd),
+            "width_px": 32,
+            "size": SIZE.to_dict(),
+            "spec": spec_to_dict(prototype()),
+        }
 
     def test_varifocal_at_the_true_focus_is_exact(self):
         r = c.contrast_case(self._case("varifocal", 0.1, 0.0))
@@ -96,8 +108,14 @@ def test_study_must_hold():
     config = c.ContrastConfig(sigmas_dpt=(0.01, 0.1, 0.3), cpd=(8.0,), n_offsets=3, width_px=32, size=SIZE)
     res = c.contrast_study(None, config, workers=1, progress=False)
     curves = {k["display"]: k["relative_contrast"] for k in res["curves"]}
-    assert set(curves) >= {"varifocal", "static_lf", "conventional", "ours_varifocal", "ours_panel_aligned",
-                           "ours_layered"}
+    assert set(curves) >= {
+        "varifocal",
+        "static_lf",
+        "conventional",
+        "ours_varifocal",
+        "ours_panel_aligned",
+        "ours_layered",
+    }
     best_at_zero = max(v[0] for v in curves.values())
     assert curves["varifocal"][0] == pytest.approx(best_at_zero, abs=1e-6)
     layered = curves["ours_layered"]
@@ -111,7 +129,6 @@ def test_derived_thresholds_is_cached(monkeypatch):
 
     def fake_study(display, config, **kw):
         calls.append(1)
-        s = list(config.sigmas_dpt)
         return {"thresholds_dpt": {"varifocal": 0.07, "panel_aligned": 0.12}, "curves": []}
 
     monkeypatch.setattr(c, "contrast_study", fake_study)

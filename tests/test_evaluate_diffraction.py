@@ -77,7 +77,10 @@ class TestPrototype:
         import dataclasses
 
         denser = dataclasses.replace(proto, front=dataclasses.replace(proto.front, ppi=600.0))
-        assert d.prototype_summary(denser)["front_4dpt_volume_dpt"] < d.prototype_summary(proto)["front_4dpt_volume_dpt"]
+        assert (
+            d.prototype_summary(denser)["front_4dpt_volume_dpt"]
+            < d.prototype_summary(proto)["front_4dpt_volume_dpt"]
+        )
 
 
 def test_curves_and_cli(tmp_path):

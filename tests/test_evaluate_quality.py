@@ -18,8 +18,10 @@ class TestPaperTable:
         assert q.PAPER_TABLE1[(0.6, "candle", "center", "static_lf")]["mse"] == 1193.05
 
     def test_paper_ordering_mostly_holds_in_the_paper(self):
-        rows = [{"scene": sc, "focus": f, "uncertainty_dpt": s, "display": d, "mse": v["mse"]}
-                for (s, sc, f, d), v in q.PAPER_TABLE1.items()]
+        rows = [
+            {"scene": sc, "focus": f, "uncertainty_dpt": s, "display": d, "mse": v["mse"]}
+            for (s, sc, f, d), v in q.PAPER_TABLE1.items()
+        ]
         o = q.ordering(rows)
         assert o["cells"] == 27
         assert o["ours_below_static_lf"] == o["ours_below_conventional"] == o["ours_at_most_varifocal"] == 1.0
@@ -41,16 +43,28 @@ class TestSceneWindows:
 class TestQualityCase:
     def _case(self, kind, inferred, true, half=0.3):
         win = q.scene_windows("shelf", prototype(), TINY.n_px)["front"]
-        return {"scene": "shelf", "window": [win.row_px, win.col_px], "kind": kind, "spec": spec_to_dict(prototype()),
-                "size": TINY.to_dict(), "thresholds": [0.08, 0.125], "true_dpt": [true], "inferred_dpt": inferred,
-                "half_width_dpt": half}
+        return {
+            "scene": "shelf",
+            "window": [win.row_px, win.col_px],
+            "kind": kind,
+            "spec": spec_to_dict(prototype()),
+            "size": TINY.to_dict(),
+            "thresholds": [0.08, 0.125],
+            "true_dpt": [true],
+            "inferred_dpt": inferred,
+            "half_width_dpt": half,
+        }
 
     def test_varifocal_in_focus_is_perfect(self):
         d = q.scene_windows("shelf", prototype(), TINY.n_px)["front"].focus_dpt
         r = q.quality_case(self._case("varifocal", d, d))
         m = r["metrics"][0]
         assert m["mse"] == pytest.approx(0.0, abs=1e-6)
-        assert m["psnr"] > 90 and m["ssim"] == pytest.approx(1.0, abs=1e-6) and m["flip"] == pytest.approx(0.0, abs=1e-6)
+        assert (
+            m["psnr"] > 90
+            and m["ssim"] == pytest.approx(1.0, abs=1e-6)
+            and m["flip"] == pytest.approx(0.0, abs=1e-6)
+        )
 
     def test_defocus_degrades(self):
         d = q.scene_windows("shelf", prototype(), TINY.n_px)["front"].focus_dpt
@@ -77,9 +91,22 @@ def test_invalid_config():
 
 
 def test_markdown_layout():
-    rows = [{"scene": "hall", "focus": f, "uncertainty_dpt": 0.3, "display": d, "mse": 1.0, "ssim": 0.9,
-             "psnr": 30.0, "flip": 0.1, "paper_mse": 2.0, "paper_ssim": 0.8} for f in q.FOCI
-            for d in ("ours", "varifocal", "static_lf", "conventional")]
+    rows = [
+        {
+            "scene": "hall",
+            "focus": f,
+            "uncertainty_dpt": 0.3,
+            "display": d,
+            "mse": 1.0,
+            "ssim": 0.9,
+            "psnr": 30.0,
+            "flip": 0.1,
+            "paper_mse": 2.0,
+            "paper_ssim": 0.8,
+        }
+        for f in q.FOCI
+        for d in ("ours", "varifocal", "static_lf", "conventional")
+    ]
     md = q.markdown_table(rows).splitlines()
     assert len(md) == 2 + 4
     assert md[2].startswith("| 0.3 dpt | (a) hall | Ours | 1.00 (2.00)")
@@ -96,12 +123,26 @@ def test_small_sweep_ordering(tmp_path):
     conventional display is nearly exact and beats ours in our simulation (see
     ``test_conventional_wins_at_its_own_plane`` and the README), so those cells are not covered here.
     """
-    config = q.QualityConfig(scenes=("candle", "shelf"), uncertainties_dpt=(0.3, 0.6), foci=("front", "center"),
-                             size=TINY)
+    config = q.QualityConfig(
+        scenes=("candle", "shelf"), uncertainties_dpt=(0.3, 0.6), foci=("front", "center"), size=TINY
+    )
     res = q.table1(None, config, workers=1, cache_dir=tmp_path, progress=False)
     assert {r["display"] for r in res["rows"]} == {"ours", "varifocal", "static_lf", "conventional"}
-    keys = {"scene", "focus", "focus_dpt", "uncertainty_dpt", "display", "mse", "ssim", "psnr", "flip", "gaze_deg"}
-    assert all(keys <= set(r) and all(math.isfinite(r[k]) for k in ("mse", "ssim", "flip")) for r in res["rows"])
+    keys = {
+        "scene",
+        "focus",
+        "focus_dpt",
+        "uncertainty_dpt",
+        "display",
+        "mse",
+        "ssim",
+        "psnr",
+        "flip",
+        "gaze_deg",
+    }
+    assert all(
+        keys <= set(r) and all(math.isfinite(r[k]) for k in ("mse", "ssim", "flip")) for r in res["rows"]
+    )
     covered = [r for r in res["rows"] if abs(r["focus_dpt"] - 0.5) > 1.3]
     o = q.ordering(covered)
     assert o["cells"] == 6
@@ -117,11 +158,19 @@ def test_conventional_wins_at_its_own_plane():
     the layered decomposition's loss (0.6 dpt volume, offsets -0.3 / 0 / +0.3 dpt)."""
     win = q.scene_windows("hall", prototype(), TINY.n_px)["center"]
     assert abs(win.focus_dpt - 0.5) < 0.1
-    base = {"scene": "hall", "window": [win.row_px, win.col_px], "spec": spec_to_dict(prototype()),
-            "size": TINY.to_dict(), "thresholds": [0.08, 0.125], "true_dpt": [win.focus_dpt]}
+    base = {
+        "scene": "hall",
+        "window": [win.row_px, win.col_px],
+        "spec": spec_to_dict(prototype()),
+        "size": TINY.to_dict(),
+        "thresholds": [0.08, 0.125],
+        "true_dpt": [win.focus_dpt],
+    }
     conv = q.quality_case(dict(base, kind="conventional", inferred_dpt=win.focus_dpt, half_width_dpt=0.0))
-    ours = [q.quality_case(dict(base, kind="ours", inferred_dpt=win.focus_dpt + e, half_width_dpt=0.3))
-            for e in (-0.3, 0.0, 0.3)]
+    ours = [
+        q.quality_case(dict(base, kind="ours", inferred_dpt=win.focus_dpt + e, half_width_dpt=0.3))
+        for e in (-0.3, 0.0, 0.3)
+    ]
     assert conv["metrics"][0]["mse"] < sum(r["metrics"][0]["mse"] for r in ours) / 3
 
 

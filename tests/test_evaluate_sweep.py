@@ -46,7 +46,9 @@ class TestRunCases:
         log.mkdir()
         cases = [dict(c, log=str(log)) for c in CASES]
         with pytest.raises(RuntimeError, match="interrupted"):
-            run_cases(noisy_psnr, [dict(c, fail_on=4) for c in cases], cache_dir=cache, workers=1, progress=False)
+            run_cases(
+                noisy_psnr, [dict(c, fail_on=4) for c in cases], cache_dir=cache, workers=1, progress=False
+            )
         assert len(list(cache.glob("*.json"))) == 4  # cases 0..3 were finished and kept
         for p in log.iterdir():
             p.unlink()
@@ -75,10 +77,17 @@ def test_dask_matches_local(tmp_path):
     from dask.distributed import LocalCluster
 
     local = run_cases(noisy_psnr, CASES, workers=1, progress=False)
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp://", host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp://",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        remote = run_cases(noisy_psnr, CASES, scheduler=cluster.scheduler_address,
-                           cache_dir=tmp_path / "c", progress=False)
+        remote = run_cases(
+            noisy_psnr, CASES, scheduler=cluster.scheduler_address, cache_dir=tmp_path / "c", progress=False
+        )
     assert remote == local
     assert len(list((tmp_path / "c").glob("*.json"))) == len(CASES)

@@ -17,7 +17,7 @@ def _two_surfaces(n=64):
     color[:, :, : n // 2] = torch.rand(1, n, n // 2, generator=g).expand(3, -1, -1)
     depth = torch.full((n, n), 2.0)
     depth[:, : n // 2] = 1.0
-    depth[3 * n // 4:, : n // 4] = 3.0
+    depth[3 * n // 4 :, : n // 4] = 3.0
     pitch = prototype().back.pitch_rad
     return Scene(color.contiguous(), depth, n * pitch, "two")
 
@@ -27,7 +27,9 @@ class TestFocusDistances:
         disp = prototype()
         f = w.focus_distances(torch.tensor([[0.5, 1.0], [2.0, 9.0]]), disp)
         assert f["front"] >= f["center"] >= f["back"]
-        assert f["front"] <= disp.near_limit_dpt and f["center"] == pytest.approx((f["front"] + f["back"]) / 2)
+        assert f["front"] <= disp.near_limit_dpt and f["center"] == pytest.approx(
+            (f["front"] + f["back"]) / 2
+        )
 
     def test_percentiles(self):
         depth = torch.linspace(0, 4, 101).reshape(1, -1).expand(101, -1)
@@ -63,7 +65,9 @@ class TestPickWindow:
         sc = _two_surfaces()
         win = w.pick_window(sc, 16, 2.0)
         x = (win.col_px + 8 - 32) * sc.pitch_rad
-        assert win.gaze_rad[0] == pytest.approx(x) and win.to_dict()["gaze_deg"][0] == pytest.approx(math.degrees(x))
+        assert win.gaze_rad[0] == pytest.approx(x) and win.to_dict()["gaze_deg"][0] == pytest.approx(
+            math.degrees(x)
+        )
 
     def test_deterministic(self):
         assert w.pick_window(_two_surfaces(), 16, 1.0) == w.pick_window(_two_surfaces(), 16, 1.0)
@@ -91,7 +95,9 @@ class TestCrop:
         c = w.crop(full, r, r, n)
         ref = scene_mod.builtin("candle", n)
         assert c.pitch_rad == pytest.approx(disp.back.pitch_rad)
-        assert torch.allclose(c.color, ref.color, atol=1e-5) and torch.allclose(c.depth_dpt, ref.depth_dpt, atol=1e-5)
+        assert torch.allclose(c.color, ref.color, atol=1e-5) and torch.allclose(
+            c.depth_dpt, ref.depth_dpt, atol=1e-5
+        )
 
     def test_invalid(self):
         with pytest.raises(ValueError, match="does not fit"):
@@ -104,7 +110,9 @@ class TestFocusWindows:
         full = w.full_field_scene("candle", disp.back.n_px, disp.back.pitch_rad)
         wins = w.focus_windows(full, 32, disp)
         f = {k: v.focus_dpt for k, v in wins.items()}
-        assert f["front"] > f["center"] + 0.5 > f["back"] + 1.0  # the whole scene's depth range, not one patch
+        assert (
+            f["front"] > f["center"] + 0.5 > f["back"] + 1.0
+        )  # the whole scene's depth range, not one patch
         targets = w.focus_distances(full.depth_dpt, disp)
         for k, win in wins.items():
             assert abs(win.focus_dpt - targets[k]) <= 0.05

@@ -84,8 +84,15 @@ class TestVergenceSet:
         d, w = vergence_set(1.234, 0.001)
         assert d.tolist() == [1.23] and w.tolist() == [1.0]
 
-    @pytest.mark.parametrize("args,name", [((-0.1, 0.3), "vergence_dpt"), ((float("nan"), 0.3), "vergence_dpt"),
-                                           ((1.0, 0.0), "eps_dpt"), ((1.0, -1.0), "eps_dpt")])
+    @pytest.mark.parametrize(
+        "args,name",
+        [
+            ((-0.1, 0.3), "vergence_dpt"),
+            ((float("nan"), 0.3), "vergence_dpt"),
+            ((1.0, 0.0), "eps_dpt"),
+            ((1.0, -1.0), "eps_dpt"),
+        ],
+    )
     def test_invalid(self, args, name):
         with pytest.raises(ValueError, match=name):
             vergence_set(*args)
@@ -96,8 +103,10 @@ class TestGazeSet:
         d, w = gaze_set(torch.full((N, N), 2.0), (0.0, 0.0), 0.5, FOV)
         assert d.tolist() == [2.0] and w.tolist() == [1.0]
 
-    @pytest.mark.parametrize("gaze,acc", [((0.0, 0.0), 0.3), ((0.004, -0.006), 0.5), ((-0.0125, 0.0125), 0.4),
-                                          ((0.001, 0.002), 1e-4)])
+    @pytest.mark.parametrize(
+        "gaze,acc",
+        [((0.0, 0.0), 0.3), ((0.004, -0.006), 0.5), ((-0.0125, 0.0125), 0.4), ((0.001, 0.002), 1e-4)],
+    )
     def test_matches_brute_force(self, gaze, acc):
         g = torch.Generator().manual_seed(0)
         depth = torch.randint(0, 40, (N, N), generator=g).float() / 10  # many equal depths
@@ -240,37 +249,56 @@ class TestEstimateFocus:
         assert out["source"] == "both" and set(out) >= {"near_dpt", "far_dpt", "focus_dpt", "u", "v", "w"}
         assert sum(out["u"]["weights"]) == pytest.approx(1.0, abs=1e-5)
 
-    @pytest.mark.parametrize("depth,match", [
-        (torch.full((4, 4), float("nan")), "depth_dpt"),
-        (torch.tensor([[1.0, float("inf")], [1.0, 1.0]]), "depth_dpt"),
-        (torch.tensor([[1.0, -0.5], [1.0, 1.0]]), "depth_dpt"),
-        (torch.ones(4), "depth_dpt"),
-        (torch.ones(2, 4, 4), "depth_dpt"),
-        (torch.ones(0, 4), "depth_dpt"),
-        ("not a map", "depth_dpt"),
-        (torch.full((2, 2), 2e6), "depth_dpt"),
-    ])
+    @pytest.mark.parametrize(
+        "depth,match",
+        [
+            (torch.full((4, 4), float("nan")), "depth_dpt"),
+            (torch.tensor([[1.0, float("inf")], [1.0, 1.0]]), "depth_dpt"),
+            (torch.tensor([[1.0, -0.5], [1.0, 1.0]]), "depth_dpt"),
+            (torch.ones(4), "depth_dpt"),
+            (torch.ones(2, 4, 4), "depth_dpt"),
+            (torch.ones(0, 4), "depth_dpt"),
+            ("not a map", "depth_dpt"),
+            (torch.full((2, 2), 2e6), "depth_dpt"),
+        ],
+    )
     def test_invalid_depth(self, depth, match):
         with pytest.raises(ValueError, match=match):
             estimate_focus(depth, (0.0, 0.0), 1.0, 1.0, FOV)
 
-    @pytest.mark.parametrize("kw,match", [
-        ({"accuracy_deg": 0.0}, "accuracy_deg"), ({"accuracy_deg": -1.0}, "accuracy_deg"),
-        ({"accuracy_deg": float("nan")}, "accuracy_deg"), ({"accuracy_deg": 91.0}, "accuracy_deg"),
-        ({"ipd_m": 0.0}, "ipd_m"), ({"ipd_m": -0.06}, "ipd_m"),
-        ({"gaze_rad": (FOV, 0.0)}, "gaze_rad"), ({"gaze_rad": (0.0, -FOV)}, "gaze_rad"),
-        ({"gaze_rad": (0.0,)}, "gaze_rad"), ({"gaze_rad": (0.0, float("nan"))}, "gaze_rad"),
-        ({"gaze_rad": "centre"}, "gaze_rad"),
-        ({"vergence_dpt": -1.0}, "vergence_dpt"), ({"vergence_dpt": float("inf")}, "vergence_dpt"),
-        ({"vergence_dpt": 1e7}, "vergence_dpt"), ({"vergence_dpt": "near"}, "vergence_dpt"),
-        ({"fov_rad": 0.0}, "fov_rad"), ({"fov_rad": 4.0}, "fov_rad"),
-        ({"real_depth_dpt": torch.ones(3, 3)}, "real_depth_dpt"),
-        ({"real_depth_dpt": torch.full((N, N), -1.0)}, "real_depth_dpt"),
-        ({"quantum_dpt": 0.0}, "quantum_dpt"),
-    ])
+    @pytest.mark.parametrize(
+        "kw,match",
+        [
+            ({"accuracy_deg": 0.0}, "accuracy_deg"),
+            ({"accuracy_deg": -1.0}, "accuracy_deg"),
+            ({"accuracy_deg": float("nan")}, "accuracy_deg"),
+            ({"accuracy_deg": 91.0}, "accuracy_deg"),
+            ({"ipd_m": 0.0}, "ipd_m"),
+            ({"ipd_m": -0.06}, "ipd_m"),
+            ({"gaze_rad": (FOV, 0.0)}, "gaze_rad"),
+            ({"gaze_rad": (0.0, -FOV)}, "gaze_rad"),
+            ({"gaze_rad": (0.0,)}, "gaze_rad"),
+            ({"gaze_rad": (0.0, float("nan"))}, "gaze_rad"),
+            ({"gaze_rad": "centre"}, "gaze_rad"),
+            ({"vergence_dpt": -1.0}, "vergence_dpt"),
+            ({"vergence_dpt": float("inf")}, "vergence_dpt"),
+            ({"vergence_dpt": 1e7}, "vergence_dpt"),
+            ({"vergence_dpt": "near"}, "vergence_dpt"),
+            ({"fov_rad": 0.0}, "fov_rad"),
+            ({"fov_rad": 4.0}, "fov_rad"),
+            ({"real_depth_dpt": torch.ones(3, 3)}, "real_depth_dpt"),
+            ({"real_depth_dpt": torch.full((N, N), -1.0)}, "real_depth_dpt"),
+            ({"quantum_dpt": 0.0}, "quantum_dpt"),
+        ],
+    )
     def test_invalid_arguments(self, kw, match):
-        args = {"depth_dpt": torch.ones(N, N), "gaze_rad": (0.0, 0.0), "vergence_dpt": 1.0,
-                "accuracy_deg": 1.0, "fov_rad": FOV} | kw
+        args = {
+            "depth_dpt": torch.ones(N, N),
+            "gaze_rad": (0.0, 0.0),
+            "vergence_dpt": 1.0,
+            "accuracy_deg": 1.0,
+            "fov_rad": FOV,
+        } | kw
         with pytest.raises(ValueError, match=match):
             estimate_focus(**args)
 
@@ -279,7 +307,11 @@ class TestEstimateFocus:
         depth = 1.0 + 2.0 * torch.rand(N, N, generator=torch.Generator().manual_seed(2))
         a = estimate_focus(depth, (0.001, 0.002), 2.0, 0.8, FOV)
         b = estimate_focus(depth.cuda(), (0.001, 0.002), 2.0, 0.8, FOV)
-        assert b.weights.is_cuda and (a.near_dpt, a.far_dpt, a.focus_dpt) == (b.near_dpt, b.far_dpt, b.focus_dpt)
+        assert b.weights.is_cuda and (a.near_dpt, a.far_dpt, a.focus_dpt) == (
+            b.near_dpt,
+            b.far_dpt,
+            b.focus_dpt,
+        )
         torch.testing.assert_close(a.weights, b.weights.cpu())
 
 
@@ -312,8 +344,10 @@ class TestEstimateFocusProperties:
         assert torch.isfinite(w).all() and (w >= 0).all() and float(w.sum()) == pytest.approx(1.0, abs=1e-5)
         assert torch.isfinite(est.depths_dpt).all() and (torch.diff(est.depths_dpt) > 0).all()
         assert mass_in(est, est.far_dpt, est.near_dpt) >= 0.95 - 1e-9
-        for d, wt in ((est.v_depths_dpt, est.v_weights), (est.w_depths_dpt, est.w_weights)):
-            assert (wt >= 0).all() and (wt.numel() == 0 or float(wt.double().sum()) == pytest.approx(1.0, abs=1e-5))
+        for wt in (est.v_weights, est.w_weights):
+            assert (wt >= 0).all() and (
+                wt.numel() == 0 or float(wt.double().sum()) == pytest.approx(1.0, abs=1e-5)
+            )
         if vergence is None:
             assert est.source is FocusSource.GAZE_ONLY and est.v_weights.numel() == 0
         else:
@@ -377,8 +411,15 @@ class TestViewVolume:
         win = optics.DisplaySpec(d.front, d.back, near_limit_dpt=4.0, far_limit_dpt=0.5)
         assert ViewVolume(4.5, 0.2).clamp(win) == ViewVolume(4.0, 0.5)
 
-    @pytest.mark.parametrize("near,far,match", [(1.0, 2.0, "near_dpt"), (1.0, -0.1, "far_dpt"),
-                                                (float("inf"), 1.0, "near_dpt"), (1.0, float("nan"), "far_dpt")])
+    @pytest.mark.parametrize(
+        "near,far,match",
+        [
+            (1.0, 2.0, "near_dpt"),
+            (1.0, -0.1, "far_dpt"),
+            (float("inf"), 1.0, "near_dpt"),
+            (1.0, float("nan"), "far_dpt"),
+        ],
+    )
     def test_invalid(self, near, far, match):
         with pytest.raises(ValueError, match=match):
             ViewVolume(near, far)
@@ -395,16 +436,26 @@ class TestModeThresholds:
         t = ModeThresholds()
         assert (t.varifocal_below_dpt, t.panel_aligned_below_dpt) == (0.08, 0.125)
 
-    @pytest.mark.parametrize("v,p", [(0.0, 0.1), (0.2, 0.1), (0.1, 0.1), (float("nan"), 0.1), (0.05, float("inf"))])
+    @pytest.mark.parametrize(
+        "v,p", [(0.0, 0.1), (0.2, 0.1), (0.1, 0.1), (float("nan"), 0.1), (0.05, float("inf"))]
+    )
     def test_invalid(self, v, p):
         with pytest.raises(ValueError, match="varifocal_below_dpt|panel_aligned_below_dpt"):
             ModeThresholds(v, p)
 
 
 class TestChooseMode:
-    @pytest.mark.parametrize("hw,mode", [(0.0, Mode.VARIFOCAL), (0.079, Mode.VARIFOCAL),
-                                         (0.08, Mode.PANEL_ALIGNED), (0.12, Mode.PANEL_ALIGNED),
-                                         (0.125, Mode.LAYERED), (1.0, Mode.LAYERED)])
+    @pytest.mark.parametrize(
+        "hw,mode",
+        [
+            (0.0, Mode.VARIFOCAL),
+            (0.079, Mode.VARIFOCAL),
+            (0.08, Mode.PANEL_ALIGNED),
+            (0.12, Mode.PANEL_ALIGNED),
+            (0.125, Mode.LAYERED),
+            (1.0, Mode.LAYERED),
+        ],
+    )
     def test_by_half_width(self, hw, mode):
         assert choose_mode(ViewVolume.around(2.0, hw)) is mode
 

@@ -35,7 +35,9 @@ class TestDriveSpec:
         for d in (0.0, 0.7, 2.5, 5.0):
             x = spec.rail_m(d)
             assert x == pytest.approx(spec.home_panel_m - panel_m_from_image_dpt(d, 0.07), abs=1e-15)
-            assert spec.image_dpt(x) == pytest.approx(float(image_dpt_from_panel_m(spec.home_panel_m - x)), abs=1e-9)
+            assert spec.image_dpt(x) == pytest.approx(
+                float(image_dpt_from_panel_m(spec.home_panel_m - x)), abs=1e-9
+            )
         assert spec.range_m == pytest.approx(0.07 - 1 / (5 + 1 / 0.07))
 
     def test_profile_matches_travel_time(self):
@@ -58,8 +60,16 @@ class TestDriveSpec:
         # accelerations never exceed the limit, speed never exceeds the cap
         assert all(abs(s.a) <= 1.0 and abs(s.at(s.t1)[1]) <= 0.1 + 1e-12 for s in segs[:-1])
 
-    @pytest.mark.parametrize("kw", [dict(near_limit_dpt=-1.0), dict(far_limit_dpt=6.0), dict(travel_time_s=0.0),
-                                    dict(accel_fraction=0.7), dict(magnifier_f_m=float("nan"))])
+    @pytest.mark.parametrize(
+        "kw",
+        [
+            dict(near_limit_dpt=-1.0),
+            dict(far_limit_dpt=6.0),
+            dict(travel_time_s=0.0),
+            dict(accel_fraction=0.7),
+            dict(magnifier_f_m=float("nan")),
+        ],
+    )
     def test_invalid(self, kw):
         with pytest.raises(ValueError):
             DriveSpec(**kw)
@@ -109,7 +119,9 @@ class TestSimulatedDrive:
 
     def test_stall_freezes_then_resumes(self):
         clock = VirtualClock()
-        d = SimulatedDrive(DriveSpec(), clock, start_dpt=0.0, faults=(SimFault(SimFaultKind.STALL, 1.0, 0.5),))
+        d = SimulatedDrive(
+            DriveSpec(), clock, start_dpt=0.0, faults=(SimFault(SimFaultKind.STALL, 1.0, 0.5),)
+        )
         d.home()
         settle(d, clock)
         clock.sleep_until(0.9)
@@ -124,8 +136,13 @@ class TestSimulatedDrive:
 
     def test_lost_steps_found_at_homing(self):
         clock = VirtualClock()
-        d = SimulatedDrive(DriveSpec(), clock, start_dpt=0.0, microsteps_per_m=1e5,
-                           faults=(SimFault(SimFaultKind.LOST_STEPS, 0.5, steps=40),))
+        d = SimulatedDrive(
+            DriveSpec(),
+            clock,
+            start_dpt=0.0,
+            microsteps_per_m=1e5,
+            faults=(SimFault(SimFaultKind.LOST_STEPS, 0.5, steps=40),),
+        )
         d.home()
         settle(d, clock)
         d.move_to(3.0)
@@ -237,8 +254,11 @@ class FakeTicPort:
         assert cmd[0] == 0xA1, f"not a get-variable command: {cmd.hex()}"
         offset, length = cmd[1], cmd[2]
         assert length == n
-        table = {0x01: self.flags.to_bytes(1, "little"), 0x0A: self.target.to_bytes(4, "little", signed=True),
-                 0x22: self.current.to_bytes(4, "little", signed=True)}
+        table = {
+            0x01: self.flags.to_bytes(1, "little"),
+            0x0A: self.target.to_bytes(4, "little", signed=True),
+            0x22: self.current.to_bytes(4, "little", signed=True),
+        }
         return table[offset]
 
     def take(self) -> bytes:
@@ -280,7 +300,9 @@ class TestTicDrive:
         port.current, port.target = drive.steps_from_dpt(1.0), drive.steps_from_dpt(3.0)
         st = drive.state()
         assert port.take() == bytes([0x8C, 0xA1, 0x01, 0x01, 0xA1, 0x22, 0x04, 0xA1, 0x0A, 0x04])
-        assert st.position_dpt == pytest.approx(1.0, abs=1e-3) and st.target_dpt == pytest.approx(3.0, abs=1e-3)
+        assert st.position_dpt == pytest.approx(1.0, abs=1e-3) and st.target_dpt == pytest.approx(
+            3.0, abs=1e-3
+        )
         assert st.moving and st.homed
         port.flags = 1 << 4  # homing active
         st = drive.state()

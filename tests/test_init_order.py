@@ -12,7 +12,9 @@ from gazelayer.evaluate.init_order import PAPER_PSNR_DB_AT_10, plot_fig13, run_i
 
 @pytest.fixture(scope="module")
 def result():
-    return run_init_order(n_px=24, orders=(1, 2, 10), refine_iterations=2, ntf_iterations=4, n_eval=3, repeats=1)
+    return run_init_order(
+        n_px=24, orders=(1, 2, 10), refine_iterations=2, ntf_iterations=4, n_eval=3, repeats=1
+    )
 
 
 class TestRunInitOrder:
@@ -20,7 +22,9 @@ class TestRunInitOrder:
         assert result["orders"] == [1, 2, 10]
         assert result["front_px"] == 12 and result["n_px"] == 24
         assert math.isclose(result["front_dpt"], 0.3) and math.isclose(result["back_dpt"], 0.1)
-        assert result["eval_focus_dpt"][0] == pytest.approx(0.1) and result["eval_focus_dpt"][-1] == pytest.approx(0.3)
+        assert result["eval_focus_dpt"][0] == pytest.approx(0.1) and result["eval_focus_dpt"][
+            -1
+        ] == pytest.approx(0.3)
         for key in ("closed_form", "refined"):
             assert len(result[key]["psnr_db"]) == len(result[key]["ms"]) == 3
             assert all(math.isfinite(v) and v > 10 for v in result[key]["psnr_db"])
@@ -42,8 +46,17 @@ class TestRunInitOrder:
         plot_fig13(result, path)
         assert path.stat().st_size > 1000 and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
-    @pytest.mark.parametrize("kwargs", [dict(orders=()), dict(orders=(0,)), dict(n_px=2), dict(half_width_dpt=0.0),
-                                        dict(center_dpt=0.05), dict(repeats=0)])
+    @pytest.mark.parametrize(
+        "kwargs",
+        [
+            dict(orders=()),
+            dict(orders=(0,)),
+            dict(n_px=2),
+            dict(half_width_dpt=0.0),
+            dict(center_dpt=0.05),
+            dict(repeats=0),
+        ],
+    )
     def test_invalid(self, kwargs):
         with pytest.raises(ValueError):
             run_init_order(**kwargs)
@@ -53,8 +66,26 @@ def test_cli(tmp_path, capsys):
     from gazelayer.cli import main
 
     out = tmp_path / "r.json"
-    code = main(["evaluate", "init-order", "--n-px", "16", "--max-order", "2", "--refine-iterations", "1",
-                 "--ntf-iterations", "2", "--n-eval", "2", "--repeats", "1", "--json", str(out)])
+    code = main(
+        [
+            "evaluate",
+            "init-order",
+            "--n-px",
+            "16",
+            "--max-order",
+            "2",
+            "--refine-iterations",
+            "1",
+            "--ntf-iterations",
+            "2",
+            "--n-eval",
+            "2",
+            "--repeats",
+            "1",
+            "--json",
+            str(out),
+        ]
+    )
     assert code == 0
     assert json.loads(out.read_text())["orders"] == [1, 2]
     assert "38.65" in capsys.readouterr().out

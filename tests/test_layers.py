@@ -71,8 +71,11 @@ class TestPerceive:
         assert torch.allclose(r, render.disc_blur(back, coc_b, n_side=n_side), atol=1e-4)
         # with its own Eq. 1 views when the back's blur is the larger one
         assert n_side == optics.pupil_side(coc_b)
-        assert torch.allclose(layers.perceive(torch.ones(3, 16, 16), back, d1, d2, df, FOV),
-                              render.disc_blur(back, coc_b), atol=1e-4)
+        assert torch.allclose(
+            layers.perceive(torch.ones(3, 16, 16), back, d1, d2, df, FOV),
+            render.disc_blur(back, coc_b),
+            atol=1e-4,
+        )
 
     def test_symmetric_under_swapping_layers(self):
         a, b = _rand(3, 24, 24), _rand(3, 24, 24, seed=1)
@@ -112,8 +115,14 @@ class TestPerceive:
         ],
     )
     def test_invalid_input(self, kwargs, match):
-        args = dict(front=torch.ones(3, 16, 16), back=torch.ones(3, 32, 32), front_dpt=1.5, back_dpt=0.8,
-                    focus_dpt=1.0, fov_rad=FOV)
+        args = dict(
+            front=torch.ones(3, 16, 16),
+            back=torch.ones(3, 32, 32),
+            front_dpt=1.5,
+            back_dpt=0.8,
+            focus_dpt=1.0,
+            fov_rad=FOV,
+        )
         args.update(kwargs)
         with pytest.raises(ValueError, match=match):
             layers.perceive(**args)
@@ -129,8 +138,9 @@ class TestPerceiveStack:
             assert torch.allclose(st[n], layers.perceive(front, back, 1.5, 0.8, f, FOV), atol=1e-6)
 
     def test_views_per_slice(self):
-        model = layers.StackModel.create(layers.LayerGeometry(1.5, 0.8, FOV), (16, 16), (32, 32),
-                                         torch.tensor([0.8, 1.15, 1.5]))
+        model = layers.StackModel.create(
+            layers.LayerGeometry(1.5, 0.8, FOV), (16, 16), (32, 32), torch.tensor([0.8, 1.15, 1.5])
+        )
         m = model.n_views
         assert m[1] <= m[0] and m[1] < m[2]  # the middle slice sees the smallest blur
 
@@ -138,7 +148,9 @@ class TestPerceiveStack:
         with pytest.raises(ValueError, match="focus_dpt"):
             layers.perceive_stack(torch.ones(3, 8, 8), torch.ones(3, 16, 16), 1.0, 0.5, torch.ones(2, 2), FOV)
         with pytest.raises(ValueError, match="focus_dpt"):
-            layers.perceive_stack(torch.ones(3, 8, 8), torch.ones(3, 16, 16), 1.0, 0.5, torch.tensor([-0.5]), FOV)
+            layers.perceive_stack(
+                torch.ones(3, 8, 8), torch.ones(3, 16, 16), 1.0, 0.5, torch.tensor([-0.5]), FOV
+            )
 
 
 class TestOperators:
@@ -159,8 +171,12 @@ class TestOperators:
         front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
         focus = torch.tensor([0.9, 1.2])
         ref = layers.perceive_stack(front, back, 1.5, 0.8, focus, FOV)
-        assert torch.allclose(layers.front_operator(back, front.shape, 1.5, 0.8, focus, FOV).forward(front), ref)
-        assert torch.allclose(layers.back_operator(front, back.shape, 1.5, 0.8, focus, FOV).forward(back), ref)
+        assert torch.allclose(
+            layers.front_operator(back, front.shape, 1.5, 0.8, focus, FOV).forward(front), ref
+        )
+        assert torch.allclose(
+            layers.back_operator(front, back.shape, 1.5, 0.8, focus, FOV).forward(back), ref
+        )
 
     def test_adjoint_of_ones_is_nonnegative_and_mass_preserving(self):
         # A^T 1 with an all-ones fixed layer: each retinal pixel's unit weight lands on the pattern
@@ -193,8 +209,9 @@ class TestLayerGeometry:
 
 class TestStackModel:
     def _model(self, **kw):
-        return layers.StackModel.create(layers.LayerGeometry(1.5, 0.8, FOV), (16, 16), (32, 32),
-                                        torch.tensor([0.8, 1.1, 1.5]), **kw)
+        return layers.StackModel.create(
+            layers.LayerGeometry(1.5, 0.8, FOV), (16, 16), (32, 32), torch.tensor([0.8, 1.1, 1.5]), **kw
+        )
 
     def test_per_slice_adjoint_sums_to_stacked_and_batches(self):
         model = self._model()

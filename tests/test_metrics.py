@@ -129,6 +129,6 @@ class TestOptionalExtras:
 def test_registry_is_consistent():
     assert set(metrics.METRICS) == set(metrics.HIGHER_IS_BETTER) == {"mse", "ssim", "psnr", "flip"}
     a = _img()
-    for name, fn in metrics.METRICS.items():
+    for fn in metrics.METRICS.values():
         v = fn(a, a)
         assert np.isfinite(v) or v == math.inf

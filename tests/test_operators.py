@@ -23,7 +23,7 @@ def _collect():
     for path in sorted(_HERE.glob("operator_cases_*.py")):
         mod = importlib.import_module(path.stem)
         for name, factory in mod.CASES.items():
-            cases[f"{path.stem[len('operator_cases_'):]}:{name}"] = factory
+            cases[f"{path.stem[len('operator_cases_') :]}:{name}"] = factory
     return cases
 
 

@@ -21,8 +21,16 @@ class TestEyeModel:
         eye = EyeModel()
         assert eye.pupil_m == 4e-3 and eye.lens_retina_m == 17e-3
 
-    @pytest.mark.parametrize("kw", [{"pupil_m": 0.0}, {"pupil_m": -1e-3}, {"lens_retina_m": float("nan")},
-                                    {"pupil_m": True}, {"pupil_m": "4mm"}])
+    @pytest.mark.parametrize(
+        "kw",
+        [
+            {"pupil_m": 0.0},
+            {"pupil_m": -1e-3},
+            {"lens_retina_m": float("nan")},
+            {"pupil_m": True},
+            {"pupil_m": "4mm"},
+        ],
+    )
     def test_invalid(self, kw):
         name = next(iter(kw))
         with pytest.raises(ValueError, match=name):
@@ -44,10 +52,17 @@ class TestPanelSpec:
     def test_numpy_integers_accepted(self):
         assert PanelSpec(np.int64(8), 0.1, 60.0, 300.0).n_px == 8
 
-    @pytest.mark.parametrize("kw,name", [
-        ({"n_px": 0}, "n_px"), ({"n_px": 2.5}, "n_px"), ({"n_px": True}, "n_px"),
-        ({"fov_rad": -0.1}, "fov_rad"), ({"refresh_hz": float("inf")}, "refresh_hz"), ({"ppi": 0}, "ppi"),
-    ])
+    @pytest.mark.parametrize(
+        "kw,name",
+        [
+            ({"n_px": 0}, "n_px"),
+            ({"n_px": 2.5}, "n_px"),
+            ({"n_px": True}, "n_px"),
+            ({"fov_rad": -0.1}, "fov_rad"),
+            ({"refresh_hz": float("inf")}, "refresh_hz"),
+            ({"ppi": 0}, "ppi"),
+        ],
+    )
     def test_invalid(self, kw, name):
         args = {"n_px": 8, "fov_rad": 0.1, "refresh_hz": 60.0, "ppi": 300.0} | kw
         with pytest.raises(ValueError, match=name):
@@ -74,13 +89,16 @@ class TestDisplaySpec:
         assert w.front.pitch_rad == pytest.approx(d.front.pitch_rad)
         assert (w.near_limit_dpt, w.far_limit_dpt) == (d.near_limit_dpt, d.far_limit_dpt)
 
-    @pytest.mark.parametrize("kw,match", [
-        ({"near_limit_dpt": 1.0, "far_limit_dpt": 2.0}, "far_limit_dpt"),
-        ({"far_limit_dpt": -0.5}, "far_limit_dpt"),
-        ({"near_limit_dpt": float("inf")}, "near_limit_dpt"),
-        ({"magnifier_f_m": 0.0}, "magnifier_f_m"),
-        ({"travel_time_s": -1.0}, "travel_time_s"),
-    ])
+    @pytest.mark.parametrize(
+        "kw,match",
+        [
+            ({"near_limit_dpt": 1.0, "far_limit_dpt": 2.0}, "far_limit_dpt"),
+            ({"far_limit_dpt": -0.5}, "far_limit_dpt"),
+            ({"near_limit_dpt": float("inf")}, "near_limit_dpt"),
+            ({"magnifier_f_m": 0.0}, "magnifier_f_m"),
+            ({"travel_time_s": -1.0}, "travel_time_s"),
+        ],
+    )
     def test_invalid(self, kw, match):
         p = optics.prototype()
         with pytest.raises(ValueError, match=match):
@@ -180,7 +198,9 @@ class TestMagnifier:
     def test_round_trip_from_distance(self, frac):
         f = 0.07
         s = frac * f
-        assert optics.panel_m_from_image_dpt(optics.image_dpt_from_panel_m(s, f), f) == pytest.approx(s, rel=1e-9)
+        assert optics.panel_m_from_image_dpt(optics.image_dpt_from_panel_m(s, f), f) == pytest.approx(
+            s, rel=1e-9
+        )
 
     def test_closed_form(self):
         assert optics.image_dpt_from_panel_m(0.07, 0.07) == pytest.approx(0.0, abs=1e-12)

@@ -118,7 +118,10 @@ class TestClosedFormEqualsIterate:
 
     def test_order_one_is_square_root(self):
         g = torch.Generator().manual_seed(4)
-        rf, rb = torch.rand(1, 16, 16, generator=g) * 0.9 + 0.1, torch.rand(1, 16, 16, generator=g) * 0.9 + 0.1
+        rf, rb = (
+            torch.rand(1, 16, 16, generator=g) * 0.9 + 0.1,
+            torch.rand(1, 16, 16, generator=g) * 0.9 + 0.1,
+        )
         f, b = panel_aligned_closed_form(rf, rb, D1, D2, _fov(16), 16, order=1)
         torch.testing.assert_close(f, rf.sqrt(), atol=1e-6, rtol=0)
         torch.testing.assert_close(b, rb.sqrt(), atol=1e-6, rtol=0)
@@ -231,8 +234,14 @@ class TestPublicFunctions:
         ],
     )
     def test_invalid_input(self, kwargs, match):
-        args = dict(r_front=torch.rand(3, 16, 16), r_back=torch.rand(3, 16, 16), front_dpt=D1, back_dpt=D2,
-                    fov_rad=_fov(16), front_px=8)
+        args = dict(
+            r_front=torch.rand(3, 16, 16),
+            r_back=torch.rand(3, 16, 16),
+            front_dpt=D1,
+            back_dpt=D2,
+            fov_rad=_fov(16),
+            front_px=8,
+        )
         args.update(kwargs)
         with pytest.raises(ValueError, match=match):
             panel_aligned_closed_form(**args)

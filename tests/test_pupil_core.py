@@ -151,7 +151,9 @@ class TestPupilCoreSource:
             first_port = src.sub_port
             fake_pupil.restart()  # the old publisher is gone before the new vergence is sent
             fake_pupil.state["gaze"] = ((0.0, 0.0), 3.0)
-            got = poll_for(src, 5.0, until=lambda o: any(r.sample.vergence_dpt == pytest.approx(3.0) for r in o))
+            got = poll_for(
+                src, 5.0, until=lambda o: any(r.sample.vergence_dpt == pytest.approx(3.0) for r in o)
+            )
         finally:
             src.close()
         assert src.sub_port == fake_pupil.pub_port != first_port and src.connections == 2
@@ -199,9 +201,28 @@ def test_gazelayer_run_follows_vergence(fake_pupil, tmp_path, capsys):
     timer.start()
     out = tmp_path / "run.json"
     try:
-        rc = main(["run", "--tracker", f"pupil://127.0.0.1:{fake_pupil.remote_port}", "--drives", "simulated",
-                   "--scene", "candle", "--size", str(n), "--frames", "240", "--accuracy-deg", "0.3",
-                   "--iterations", "2", "--json", str(out), "--quiet"])
+        rc = main(
+            [
+                "run",
+                "--tracker",
+                f"pupil://127.0.0.1:{fake_pupil.remote_port}",
+                "--drives",
+                "simulated",
+                "--scene",
+                "candle",
+                "--size",
+                str(n),
+                "--frames",
+                "240",
+                "--accuracy-deg",
+                "0.3",
+                "--iterations",
+                "2",
+                "--json",
+                str(out),
+                "--quiet",
+            ]
+        )
     finally:
         timer.cancel()
     assert rc == 0
@@ -214,8 +235,13 @@ def test_gazelayer_run_follows_vergence(fake_pupil, tmp_path, capsys):
     late = [i for i in range(180, 240) if verg[i] is not None]
     assert early and late
     for i in early:
-        assert verg[i] == pytest.approx(near[1], abs=1e-4) and vols[i][1] - 0.006 <= near[1] <= vols[i][0] + 0.006
+        assert (
+            verg[i] == pytest.approx(near[1], abs=1e-4)
+            and vols[i][1] - 0.006 <= near[1] <= vols[i][0] + 0.006
+        )
     for i in late:
-        assert verg[i] == pytest.approx(far[1], abs=1e-4) and vols[i][1] - 0.006 <= far[1] <= vols[i][0] + 0.006
+        assert (
+            verg[i] == pytest.approx(far[1], abs=1e-4) and vols[i][1] - 0.006 <= far[1] <= vols[i][0] + 0.006
+        )
     assert r["decompositions"] >= 2 and r["latency_ms"]["median"] > 0
     assert "frames presented: 240" in capsys.readouterr().out

@@ -37,7 +37,9 @@ def _moment_diameter(img: torch.Tensor) -> float:
     """Diameter of a uniform disc with the same second moment about the centroid: sqrt(8 E[r^2])."""
     m = img.double() / img.double().sum()
     h, w = m.shape
-    y, x = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
+    y, x = torch.meshgrid(
+        torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij"
+    )
     cy, cx = (m * y).sum(), (m * x).sum()
     return math.sqrt(8 * float((m * ((y - cy) ** 2 + (x - cx) ** 2)).sum()))
 
@@ -82,7 +84,7 @@ class TestDiscBlur:
         out = disc_blur(img, 6.0, n_side=3)[0]
         k = disc_kernel(6.0, 3)
         c = k.shape[0] // 2
-        torch.testing.assert_close(out[15 - c:16 + c, 15 - c:16 + c], k)
+        torch.testing.assert_close(out[15 - c : 16 + c, 15 - c : 16 + c], k)
 
     @pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, "3", True])
     def test_bad_diameter(self, bad):
@@ -213,8 +215,13 @@ class TestFocalStack:
             focal_stack(_occlusion_scene(), [1.0], layer_px=0)
 
     @settings(max_examples=25, deadline=None)
-    @given(h=st.integers(1, 12), w=st.integers(1, 12), seed=st.integers(0, 2**31 - 1),
-           focus=st.lists(st.floats(0, 8), min_size=1, max_size=3), fov_scale=st.floats(0.2, 30))
+    @given(
+        h=st.integers(1, 12),
+        w=st.integers(1, 12),
+        seed=st.integers(0, 2**31 - 1),
+        focus=st.lists(st.floats(0, 8), min_size=1, max_size=3),
+        fov_scale=st.floats(0.2, 30),
+    )
     def test_property_any_valid_scene_gives_finite_output_in_unit_range(self, h, w, seed, focus, fov_scale):
         g = torch.Generator().manual_seed(seed)
         color = torch.rand(3, h, w, generator=g)
@@ -237,8 +244,15 @@ class TestStackDepths:
     def test_single(self):
         assert stack_depths(1.5, 1.5).tolist() == [1.5]
 
-    @pytest.mark.parametrize("args, name", [((0.5, 1.0), "near_dpt"), ((1.0, -0.1), "far_dpt"),
-                                            ((1.0, 0.5, 0.0), "spacing_dpt"), ((math.nan, 0.5), "near_dpt")])
+    @pytest.mark.parametrize(
+        "args, name",
+        [
+            ((0.5, 1.0), "near_dpt"),
+            ((1.0, -0.1), "far_dpt"),
+            ((1.0, 0.5, 0.0), "spacing_dpt"),
+            ((math.nan, 0.5), "near_dpt"),
+        ],
+    )
     def test_bad(self, args, name):
         with pytest.raises(ValueError, match=name):
             stack_depths(*args)

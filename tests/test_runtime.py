@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 import tracemalloc
 
@@ -12,7 +11,7 @@ import pytest
 import torch
 
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
-from gazelayer.focus import FocusEstimate, FocusSource, Mode, ViewVolume, scene_range_estimate
+from gazelayer.focus import FocusSource, Mode, ViewVolume, scene_range_estimate
 from gazelayer.hardware import DriveSpec, SimFault, SimFaultKind, SimulatedDrive, VirtualClock
 from gazelayer.optics import prototype
 from gazelayer.runtime import (
@@ -35,7 +34,7 @@ DISPLAY = prototype().window(16)
 
 def two_depth_map(n=16, near=2.5, far=0.5):
     d = torch.full((n, n), far)
-    d[:, n // 2:] = near
+    d[:, n // 2 :] = near
     return d
 
 
@@ -52,13 +51,29 @@ def constant_decomposer(n_iter=3, bad_every=0):
         for i in range(n_iter):
             v = 0.2 + 0.6 * (i + 1) / n_iter
             if bad_every and job.job_id % bad_every == 0 and i == 1:
-                yield Patterns(job.job_id, i + 1, torch.full((3, f, f), float("nan")), torch.ones(3, b, b),
-                               job.front_dpt, job.back_dpt, job.mode)
+                yield Patterns(
+                    job.job_id,
+                    i + 1,
+                    torch.full((3, f, f), float("nan")),
+                    torch.ones(3, b, b),
+                    job.front_dpt,
+                    job.back_dpt,
+                    job.mode,
+                )
                 continue
             if bad_every and job.job_id % (bad_every + 1) == 0 and i == 2:
                 raise RuntimeError("decomposer blew up")
-            yield Patterns(job.job_id, i + 1, torch.full((3, f, f), v), torch.full((3, b, b), v),
-                           job.front_dpt, job.back_dpt, job.mode, i == n_iter - 1)
+            yield Patterns(
+                job.job_id,
+                i + 1,
+                torch.full((3, f, f), v),
+                torch.full((3, b, b), v),
+                job.front_dpt,
+                job.back_dpt,
+                job.mode,
+                i == n_iter - 1,
+            )
+
     return dec
 
 
@@ -135,7 +150,9 @@ class TestSliceWeights:
 
 class TestSinks:
     def _frame(self, i=0):
-        return PresentedFrame(i, 0.0, torch.rand(3, 8, 8), torch.rand(3, 16, 16), 1.0, 0.5, Mode.LAYERED, 1, 1)
+        return PresentedFrame(
+            i, 0.0, torch.rand(3, 8, 8), torch.rand(3, 16, 16), 1.0, 0.5, Mode.LAYERED, 1, 1
+        )
 
     def test_memory_bounded(self):
         s = MemorySink(3)
@@ -198,17 +215,32 @@ class TestPresenter:
 
         def slow(job):
             for i in range(200):
-                yield Patterns(job.job_id, i + 1, pattern[0], pattern[1], job.front_dpt, job.back_dpt, job.mode)
+                yield Patterns(
+                    job.job_id, i + 1, pattern[0], pattern[1], job.front_dpt, job.back_dpt, job.mode
+                )
 
         sink = MemorySink(400)
-        rt = Runtime(DISPLAY, depth, src, front, back, slow, clock, [sink], calib=calib, align_fn=spy,
-                     config=RuntimeConfig(accuracy_deg=0.05))
+        rt = Runtime(
+            DISPLAY,
+            depth,
+            src,
+            front,
+            back,
+            slow,
+            clock,
+            [sink],
+            calib=calib,
+            align_fn=spy,
+            config=RuntimeConfig(accuracy_deg=0.05),
+        )
         rt.run(180)
         rt.close()
         assert len(used) >= 170
         for fd, bd, f_now, b_now in used:
             assert (fd, bd) == (f_now, b_now)
-        moving = [f for f in sink.frames if f.job_id > 0 and abs(f.front_dpt - rt.worker.latest().front_dpt) > 0.05]
+        moving = [
+            f for f in sink.frames if f.job_id > 0 and abs(f.front_dpt - rt.worker.latest().front_dpt) > 0.05
+        ]
         assert moving, "the drives never lagged their targets"
         for f in moving[:5]:
             p = rt.worker.latest()
@@ -223,12 +255,31 @@ class TestRuntime:
         spec = DriveSpec.from_display(DISPLAY)
         front, back = homed_drives(clock, spec)
         src = SyntheticSource(alternating_path(DISPLAY.fov_rad, fixation_s=1.0), 0.05, seed=2)
-        rt = Runtime(DISPLAY, two_depth_map(), src, front, back, constant_decomposer(), clock,
-                     config=RuntimeConfig(accuracy_deg=0.05))
+        rt = Runtime(
+            DISPLAY,
+            two_depth_map(),
+            src,
+            front,
+            back,
+            constant_decomposer(),
+            clock,
+            config=RuntimeConfig(accuracy_deg=0.05),
+        )
         r = rt.run(240)
         rt.close()
-        assert set(r) == {"frames", "decompositions", "samples", "latency_ms", "drive_faults", "volumes_dpt", "vergence_dpt"}
-        assert set(r["samples"]) == {"received", "dropped", "garbage"} and set(r["latency_ms"]) == {"median", "p99"}
+        assert set(r) == {
+            "frames",
+            "decompositions",
+            "samples",
+            "latency_ms",
+            "drive_faults",
+            "volumes_dpt",
+            "vergence_dpt",
+        }
+        assert set(r["samples"]) == {"received", "dropped", "garbage"} and set(r["latency_ms"]) == {
+            "median",
+            "p99",
+        }
         assert len(r["volumes_dpt"]) == len(r["vergence_dpt"]) == 240
         # mid-fixation frames: far fixation on 0.5 dpt, near one on 2.5 dpt
         for frame, truth in ((40, 0.5), (100, 2.5), (160, 0.5), (220, 2.5)):
@@ -269,8 +320,17 @@ class TestRuntime:
 
         src = SyntheticSource(scene_path(scene.depth_dpt, scene.fov_rad, seed=1), 0.5, seed=3)
         sink = MemorySink(200)
-        rt = Runtime(display, scene.depth_dpt, src, front, back, make_decomposer(scene, display, max_iterations=5),
-                     clock, [sink], config=RuntimeConfig(accuracy_deg=0.5, iterations_per_frame=2))
+        rt = Runtime(
+            display,
+            scene.depth_dpt,
+            src,
+            front,
+            back,
+            make_decomposer(scene, display, max_iterations=5),
+            clock,
+            [sink],
+            config=RuntimeConfig(accuracy_deg=0.5, iterations_per_frame=2),
+        )
         r = rt.run(60)
         rt.close()
         assert rt.worker.failed == 0, list(rt.worker.errors)
@@ -297,12 +357,27 @@ class TestMakeDecomposer:
 
         display, scene, job = self._setup()
         published = list(make_decomposer(scene, display, max_iterations=3, tol=0.0)(job))
-        assert [p.iteration for p in published] == [1, 2, 3] and [p.final for p in published] == [False, False, True]
+        assert [p.iteration for p in published] == [1, 2, 3] and [p.final for p in published] == [
+            False,
+            False,
+            True,
+        ]
         depths, weights = slice_weights(job.estimate, job.volume)
         stack = focal_stack(scene, depths, display.eye)
         seen = []
-        ntf(stack, depths, weights, job.front_dpt, job.back_dpt, display.front.n_px, display.fov_rad,
-            display.eye.pupil_m, max_iterations=3, tol=0.0, callback=lambda i, f, b: seen.append((f, b)))
+        ntf(
+            stack,
+            depths,
+            weights,
+            job.front_dpt,
+            job.back_dpt,
+            display.front.n_px,
+            display.fov_rad,
+            display.eye.pupil_m,
+            max_iterations=3,
+            tol=0.0,
+            callback=lambda i, f, b: seen.append((f, b)),
+        )
         for p, (f, b) in zip(published, seen, strict=True):
             assert torch.equal(p.front, f) and torch.equal(p.back, b)
 
@@ -340,11 +415,26 @@ def test_soak_10000_frames():
     clock = VirtualClock()
     spec = DriveSpec.from_display(DISPLAY)
     front, back = homed_drives(clock, spec, faults_back=(SimFault(SimFaultKind.STALL, 100.0, 1.5),))
-    src = SyntheticSource(alternating_path(DISPLAY.fov_rad, fixation_s=0.5), 0.05, 120.0, drop_rate=0.1,
-                          garbage_rate=0.01, seed=5)
+    src = SyntheticSource(
+        alternating_path(DISPLAY.fov_rad, fixation_s=0.5),
+        0.05,
+        120.0,
+        drop_rate=0.1,
+        garbage_rate=0.01,
+        seed=5,
+    )
     checker = _Checker()
-    rt = Runtime(DISPLAY, two_depth_map(), src, front, back, constant_decomposer(3, bad_every=7), clock, [checker],
-                 config=RuntimeConfig(accuracy_deg=0.05))
+    rt = Runtime(
+        DISPLAY,
+        two_depth_map(),
+        src,
+        front,
+        back,
+        constant_decomposer(3, bad_every=7),
+        clock,
+        [checker],
+        config=RuntimeConfig(accuracy_deg=0.05),
+    )
     rt.run(5000)  # untraced (tracing triples the cost of every allocation)
     tracemalloc.start()
     try:
@@ -362,5 +452,7 @@ def test_soak_10000_frames():
     assert abs(src.stats.lost / ticks - 0.1) < 0.01 and abs(r["samples"]["garbage"] / ticks - 0.01) < 0.003
     stalls = [f for f in r["drive_faults"] if f["kind"] == "stall"]
     assert len(stalls) == 1 and stalls[0]["drive"] == "back" and 100.0 <= stalls[0]["time_s"] <= 100.5
-    assert rt.worker.rejected > 0 and rt.worker.failed > 0  # the bad decompositions happened, and were survived
+    assert (
+        rt.worker.rejected > 0 and rt.worker.failed > 0
+    )  # the bad decompositions happened, and were survived
     assert len(r["volumes_dpt"]) == len(r["vergence_dpt"]) == math.floor(10_000 / 60) + 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -10,11 +11,11 @@ import pytest
 import torch
 
 os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
-import cv2  # noqa: E402
+import cv2
 
-from gazelayer import scene  # noqa: E402
-from gazelayer.optics import prototype  # noqa: E402
-from gazelayer.scene import DepthUnit, Scene, builtin, builtin_names, load_rgbd, middlebury  # noqa: E402
+from gazelayer import scene
+from gazelayer.optics import prototype
+from gazelayer.scene import DepthUnit, Scene, builtin, builtin_names, load_rgbd, middlebury
 
 PITCH = prototype().back.pitch_rad
 FULL_FOV = prototype().back.fov_rad
@@ -30,20 +31,23 @@ class TestScene:
         s = Scene(c, d, 0.01, "x")
         assert (s.height, s.width) == (4, 5) and s.pitch_rad == pytest.approx(0.002)
         assert s.depth_range_dpt == (1.0, 1.0)
-        with pytest.raises(Exception):
+        with pytest.raises(dataclasses.FrozenInstanceError):
             s.name = "y"  # frozen
 
-    @pytest.mark.parametrize("color, depth, fov, match", [
-        (torch.full((4, 5), 0.5), torch.ones(4, 5), 0.01, "color"),
-        (torch.full((3, 4, 5), 0.5, dtype=torch.float64), torch.ones(4, 5), 0.01, "color"),
-        (torch.full((3, 4, 5), 1.5), torch.ones(4, 5), 0.01, "color"),
-        (torch.full((3, 4, 5), math.nan), torch.ones(4, 5), 0.01, "color"),
-        (torch.full((3, 4, 5), 0.5), torch.ones(5, 4), 0.01, "depth_dpt"),
-        (torch.full((3, 4, 5), 0.5), torch.full((4, 5), -0.1), 0.01, "depth_dpt"),
-        (torch.full((3, 4, 5), 0.5), torch.full((4, 5), math.inf), 0.01, "depth_dpt"),
-        (torch.full((3, 4, 5), 0.5), torch.ones(4, 5), 0.0, "fov_rad"),
-        (torch.full((3, 4, 5), 0.5), torch.ones(4, 5), math.nan, "fov_rad"),
-    ])
+    @pytest.mark.parametrize(
+        "color, depth, fov, match",
+        [
+            (torch.full((4, 5), 0.5), torch.ones(4, 5), 0.01, "color"),
+            (torch.full((3, 4, 5), 0.5, dtype=torch.float64), torch.ones(4, 5), 0.01, "color"),
+            (torch.full((3, 4, 5), 1.5), torch.ones(4, 5), 0.01, "color"),
+            (torch.full((3, 4, 5), math.nan), torch.ones(4, 5), 0.01, "color"),
+            (torch.full((3, 4, 5), 0.5), torch.ones(5, 4), 0.01, "depth_dpt"),
+            (torch.full((3, 4, 5), 0.5), torch.full((4, 5), -0.1), 0.01, "depth_dpt"),
+            (torch.full((3, 4, 5), 0.5), torch.full((4, 5), math.inf), 0.01, "depth_dpt"),
+            (torch.full((3, 4, 5), 0.5), torch.ones(4, 5), 0.0, "fov_rad"),
+            (torch.full((3, 4, 5), 0.5), torch.ones(4, 5), math.nan, "fov_rad"),
+        ],
+    )
     def test_invalid(self, color, depth, fov, match):
         with pytest.raises(ValueError, match=match):
             Scene(color, depth, fov)
@@ -101,9 +105,16 @@ class TestBuiltin:
         s = builtin("hall", 64, FULL_FOV)
         assert s.fov_rad == pytest.approx(math.radians(46))
 
-    @pytest.mark.parametrize("kwargs, match", [({"name": "moon"}, "name"), ({"n_px": 0}, "n_px"),
-                                               ({"n_px": 2.5}, "n_px"), ({"fov_rad": -1.0}, "fov_rad"),
-                                               ({"fov_rad": math.inf}, "fov_rad")])
+    @pytest.mark.parametrize(
+        "kwargs, match",
+        [
+            ({"name": "moon"}, "name"),
+            ({"n_px": 0}, "n_px"),
+            ({"n_px": 2.5}, "n_px"),
+            ({"fov_rad": -1.0}, "fov_rad"),
+            ({"fov_rad": math.inf}, "fov_rad"),
+        ],
+    )
     def test_invalid(self, kwargs, match):
         args = {"name": "hall", "n_px": 8} | kwargs
         with pytest.raises(ValueError, match=match):
@@ -131,8 +142,9 @@ class TestMiddlebury:
         assert s.color.shape == (3, 64, 64) and s.fov_rad == pytest.approx(500 / scene.MIDDLEBURY_FOCAL_PX)
         assert 0.18 < s.depth_range_dpt[0] < s.depth_range_dpt[1] < 0.5
 
-    @pytest.mark.parametrize("kwargs, match", [({"scale": 0}, "scale"), ({"scale": math.nan}, "scale"),
-                                               ({"n_px": 0}, "n_px")])
+    @pytest.mark.parametrize(
+        "kwargs, match", [({"scale": 0}, "scale"), ({"scale": math.nan}, "scale"), ({"n_px": 0}, "n_px")]
+    )
     def test_invalid(self, kwargs, match):
         with pytest.raises(ValueError, match=match):
             middlebury(**kwargs)
@@ -197,8 +209,15 @@ class TestLoadRgbd:
         with pytest.raises(ValueError, match="d.npy"):
             load_rgbd(c, tmp_path / "d.npy")
 
-    @pytest.mark.parametrize("values, unit", [(math.nan, DepthUnit.DIOPTERS), (-1.0, DepthUnit.DIOPTERS),
-                                              (0.0, DepthUnit.METRES), (-2.0, DepthUnit.METRES)])
+    @pytest.mark.parametrize(
+        "values, unit",
+        [
+            (math.nan, DepthUnit.DIOPTERS),
+            (-1.0, DepthUnit.DIOPTERS),
+            (0.0, DepthUnit.METRES),
+            (-2.0, DepthUnit.METRES),
+        ],
+    )
     def test_bad_depth_values_name_the_file(self, tmp_path, values, unit):
         c = self._color(tmp_path)
         d = np.ones((6, 7), np.float32)

@@ -74,15 +74,24 @@ class TestGazeSample:
     def test_confidence_bounds_inclusive(self, c):
         assert _sample(confidence=c).confidence == c
 
-    @pytest.mark.parametrize("kw,name", [
-        ({"confidence": -0.01}, "confidence"), ({"confidence": 1.01}, "confidence"),
-        ({"confidence": float("nan")}, "confidence"), ({"confidence": "high"}, "confidence"),
-        ({"timestamp_s": float("inf")}, "timestamp_s"), ({"timestamp_s": None}, "timestamp_s"),
-        ({"vergence_dpt": -1.0}, "vergence_dpt"), ({"vergence_dpt": float("nan")}, "vergence_dpt"),
-        ({"gaze_rad": (0.1,)}, "gaze_rad"), ({"gaze_rad": (0.1, 0.2, 0.3)}, "gaze_rad"),
-        ({"gaze_rad": (0.1, float("nan"))}, "gaze_rad"), ({"gaze_rad": 0.1}, "gaze_rad"),
-        ({"gaze_rad": ("a", "b")}, "gaze_rad"),
-    ])
+    @pytest.mark.parametrize(
+        "kw,name",
+        [
+            ({"confidence": -0.01}, "confidence"),
+            ({"confidence": 1.01}, "confidence"),
+            ({"confidence": float("nan")}, "confidence"),
+            ({"confidence": "high"}, "confidence"),
+            ({"timestamp_s": float("inf")}, "timestamp_s"),
+            ({"timestamp_s": None}, "timestamp_s"),
+            ({"vergence_dpt": -1.0}, "vergence_dpt"),
+            ({"vergence_dpt": float("nan")}, "vergence_dpt"),
+            ({"gaze_rad": (0.1,)}, "gaze_rad"),
+            ({"gaze_rad": (0.1, 0.2, 0.3)}, "gaze_rad"),
+            ({"gaze_rad": (0.1, float("nan"))}, "gaze_rad"),
+            ({"gaze_rad": 0.1}, "gaze_rad"),
+            ({"gaze_rad": ("a", "b")}, "gaze_rad"),
+        ],
+    )
     def test_invalid(self, kw, name):
         with pytest.raises(ValueError, match=name):
             _sample(**kw)

@@ -47,9 +47,17 @@ class TestSyntheticSample:
         s = [synthetic_sample((0.0, 0.0), 0.0, 3.0, seed=i) for i in range(50)]
         assert all(x.vergence_dpt >= 0 for x in s) and any(x.vergence_dpt == 0 for x in s)
 
-    @pytest.mark.parametrize("kw", [dict(accuracy_deg=0.0), dict(accuracy_deg=float("nan")),
-                                    dict(true_focus_dpt=-1.0), dict(true_gaze_rad=(0.0,)),
-                                    dict(true_gaze_rad=(float("inf"), 0.0)), dict(confidence=1.5)])
+    @pytest.mark.parametrize(
+        "kw",
+        [
+            dict(accuracy_deg=0.0),
+            dict(accuracy_deg=float("nan")),
+            dict(true_focus_dpt=-1.0),
+            dict(true_gaze_rad=(0.0,)),
+            dict(true_gaze_rad=(float("inf"), 0.0)),
+            dict(confidence=1.5),
+        ],
+    )
     def test_invalid(self, kw):
         args = dict(true_gaze_rad=(0.0, 0.0), true_focus_dpt=1.0, accuracy_deg=1.0)
         args.update(kw)
@@ -68,10 +76,14 @@ class TestDecode:
         assert d.sample.timestamp_s == 12.5 and d.sample.confidence == 0.95
 
     def test_vergence_is_distance_from_mean_eye_centre(self):
-        datum = {"timestamp": 1.0, "confidence": 1.0, "norm_pos": [0.5, 0.5],
-                 "gaze_point_3d": [30.0, 40.0, 480.0],
-                 "eye_centers_3d": {"0": [20.0, 0.0, -20.0], "1": [-40.0, 0.0, -20.0]},
-                 "gaze_normals_3d": {"0": [0, 0, 1], "1": [0, 0, 1]}}
+        datum = {
+            "timestamp": 1.0,
+            "confidence": 1.0,
+            "norm_pos": [0.5, 0.5],
+            "gaze_point_3d": [30.0, 40.0, 480.0],
+            "eye_centers_3d": {"0": [20.0, 0.0, -20.0], "1": [-40.0, 0.0, -20.0]},
+            "gaze_normals_3d": {"0": [0, 0, 1], "1": [0, 0, 1]},
+        }
         d = decode_gaze_datum(datum)
         ray = np.array([40.0, 40.0, 500.0])
         assert d.sample.vergence_dpt == pytest.approx(1000 / np.linalg.norm(ray))
@@ -79,8 +91,9 @@ class TestDecode:
 
     def test_monocular_uses_norm_pos(self):
         fov = math.radians(40)
-        d = decode_gaze_datum({"timestamp": 0.0, "confidence": 0.9, "norm_pos": [0.75, 0.25]},
-                              DecodeConfig(fov_rad=fov))
+        d = decode_gaze_datum(
+            {"timestamp": 0.0, "confidence": 0.9, "norm_pos": [0.75, 0.25]}, DecodeConfig(fov_rad=fov)
+        )
         assert d.status is SampleStatus.MONOCULAR and d.sample.vergence_dpt is None
         assert d.sample.gaze_rad == pytest.approx((0.25 * fov, 0.25 * fov))  # y down
 
@@ -95,15 +108,23 @@ class TestDecode:
         datum = encode_gaze_datum(GazeSample(0.0, 2.0, (0.0, 0.0), 0.3))
         assert decode_gaze_datum(datum).status is SampleStatus.LOW_CONFIDENCE
 
-    @pytest.mark.parametrize("datum", [
-        None, [1, 2], b"\x00", {}, {"timestamp": 1.0}, {"timestamp": "x", "confidence": 1.0, "norm_pos": [0.5, 0.5]},
-        {"timestamp": float("nan"), "confidence": 1.0, "norm_pos": [0.5, 0.5]},
-        {"timestamp": 1.0, "confidence": 2.0, "norm_pos": [0.5, 0.5]},
-        {"timestamp": 1.0, "confidence": 1.0, "norm_pos": [0.5]},
-        {"timestamp": 1.0, "confidence": 1.0, "norm_pos": [9.0, 0.5]},
-        {"timestamp": 1.0, "confidence": 1.0, "norm_pos": "middle"},
-        {"timestamp": True, "confidence": 1.0, "norm_pos": [0.5, 0.5]},
-    ])
+    @pytest.mark.parametrize(
+        "datum",
+        [
+            None,
+            [1, 2],
+            b"\x00",
+            {},
+            {"timestamp": 1.0},
+            {"timestamp": "x", "confidence": 1.0, "norm_pos": [0.5, 0.5]},
+            {"timestamp": float("nan"), "confidence": 1.0, "norm_pos": [0.5, 0.5]},
+            {"timestamp": 1.0, "confidence": 2.0, "norm_pos": [0.5, 0.5]},
+            {"timestamp": 1.0, "confidence": 1.0, "norm_pos": [0.5]},
+            {"timestamp": 1.0, "confidence": 1.0, "norm_pos": [9.0, 0.5]},
+            {"timestamp": 1.0, "confidence": 1.0, "norm_pos": "middle"},
+            {"timestamp": True, "confidence": 1.0, "norm_pos": [0.5, 0.5]},
+        ],
+    )
     def test_garbage(self, datum):
         d = decode_gaze_datum(datum)
         assert d.status is SampleStatus.GARBAGE and d.sample is None and d.reason
@@ -136,8 +157,9 @@ class TestIntake:
 
 class TestScriptedPath:
     def test_fixations_and_saccades(self):
-        p = ScriptedPath((Fixation((0.0, 0.0), 1.0, 0.5), Fixation((0.2, 0.1), 3.0, 0.5)),
-                         saccade_s=0.04, vergence_s=0.3)
+        p = ScriptedPath(
+            (Fixation((0.0, 0.0), 1.0, 0.5), Fixation((0.2, 0.1), 3.0, 0.5)), saccade_s=0.04, vergence_s=0.3
+        )
         assert p.at(0.3) == ((0.0, 0.0), 1.0)
         g, f = p.at(0.52)  # halfway through the saccade
         assert g == pytest.approx((0.1, 0.05)) and 1.0 < f < 2.0
@@ -173,11 +195,14 @@ class TestSyntheticSource:
 
     def test_rates_and_determinism(self):
         def run():
-            s = SyntheticSource(self._path(), 0.5, 200.0, drop_rate=0.1, garbage_rate=0.02, reorder_rate=0.02, seed=4)
+            s = SyntheticSource(
+                self._path(), 0.5, 200.0, drop_rate=0.1, garbage_rate=0.02, reorder_rate=0.02, seed=4
+            )
             out = []
             for i in range(600):
                 out.extend(s.poll(i / 60))
             return s, out
+
         s, out = run()
         ticks = int(599 / 60 * 200) + 1
         st = s.stats
@@ -210,12 +235,29 @@ class TestSyntheticSource:
             SyntheticSource("path", 1.0)
 
 
-HEADER = ["gaze_timestamp", "world_index", "confidence", "norm_pos_x", "norm_pos_y", "base_data",
-          "gaze_point_3d_x", "gaze_point_3d_y", "gaze_point_3d_z",
-          "eye_center0_3d_x", "eye_center0_3d_y", "eye_center0_3d_z",
-          "gaze_normal0_x", "gaze_normal0_y", "gaze_normal0_z",
-          "eye_center1_3d_x", "eye_center1_3d_y", "eye_center1_3d_z",
-          "gaze_normal1_x", "gaze_normal1_y", "gaze_normal1_z"]
+HEADER = [
+    "gaze_timestamp",
+    "world_index",
+    "confidence",
+    "norm_pos_x",
+    "norm_pos_y",
+    "base_data",
+    "gaze_point_3d_x",
+    "gaze_point_3d_y",
+    "gaze_point_3d_z",
+    "eye_center0_3d_x",
+    "eye_center0_3d_y",
+    "eye_center0_3d_z",
+    "gaze_normal0_x",
+    "gaze_normal0_y",
+    "gaze_normal0_z",
+    "eye_center1_3d_x",
+    "eye_center1_3d_y",
+    "eye_center1_3d_z",
+    "gaze_normal1_x",
+    "gaze_normal1_y",
+    "gaze_normal1_z",
+]
 
 
 def write_csv(path, rows):
@@ -240,22 +282,28 @@ def monocular_row(ts, nx, ny):
 @pytest.fixture
 def player_csv(tmp_path):
     p = tmp_path / "gaze_positions.csv"
-    write_csv(p, [
-        binocular_row(100.00, (0.0, 0.0, 500.0)),
-        binocular_row(100.01, (0.0, 0.0, 250.0)),
-        binocular_row(100.02, (120.0, -50.0, 1000.0)),
-        monocular_row(100.03, 0.6, 0.4),
-        binocular_row(100.04, (0.0, 0.0, 400.0), conf=0.2),
-        binocular_row(100.025, (0.0, 0.0, 400.0)),
-    ])
+    write_csv(
+        p,
+        [
+            binocular_row(100.00, (0.0, 0.0, 500.0)),
+            binocular_row(100.01, (0.0, 0.0, 250.0)),
+            binocular_row(100.02, (120.0, -50.0, 1000.0)),
+            monocular_row(100.03, 0.6, 0.4),
+            binocular_row(100.04, (0.0, 0.0, 400.0), conf=0.2),
+            binocular_row(100.025, (0.0, 0.0, 400.0)),
+        ],
+    )
     return p
 
 
 class TestReplay:
     def test_expected_vergence(self, player_csv):
         d = read_gaze_positions(player_csv)
-        assert [x.status for x in d] == [SampleStatus.OK] * 3 + [SampleStatus.MONOCULAR, SampleStatus.LOW_CONFIDENCE,
-                                                                  SampleStatus.OK]
+        assert [x.status for x in d] == [SampleStatus.OK] * 3 + [
+            SampleStatus.MONOCULAR,
+            SampleStatus.LOW_CONFIDENCE,
+            SampleStatus.OK,
+        ]
         assert d[0].sample.vergence_dpt == pytest.approx(2.0)
         assert d[1].sample.vergence_dpt == pytest.approx(4.0)
         assert d[2].sample.vergence_dpt == pytest.approx(1000 / math.sqrt(120**2 + 50**2 + 1000**2))

@@ -18,13 +18,12 @@ from PIL import Image
 
 from gazelayer import displays, render, scene
 from gazelayer.cli import main as cli_main
+from gazelayer.displays import NTFSettings
 from gazelayer.focus import Mode, estimate_focus
 from gazelayer.tracking.sources import synthetic_sample
-from gazelayer.web import SceneStore, ViewerConfig, create_app
+from gazelayer.web import SceneStore, ViewerConfig, create_app, pipeline
 from gazelayer.web.encode import png_bytes, to_srgb8, weight_histogram
-from gazelayer.web import pipeline
 from gazelayer.web.jobs import LatestRequests
-from gazelayer.displays import NTFSettings
 from gazelayer.web.pipeline import HISTOGRAM_BINS, Effort, depth_at, display_for
 
 FULL_PX, PREVIEW_PX, FOV_DEG = 32, 16, 2.0  # twice the prototype's pitch
@@ -37,15 +36,26 @@ def ramp_scene(n_px: int = FULL_PX, fov_deg: float = FOV_DEG) -> scene.Scene:
     x = torch.linspace(0, 1, n_px)
     depth = (0.5 + 3.0 * x)[None, :].expand(n_px, n_px).contiguous()
     yy, xx = torch.meshgrid(torch.arange(n_px), torch.arange(n_px), indexing="ij")
-    color = torch.stack([0.5 + 0.4 * torch.sin(xx * 0.9), 0.5 + 0.4 * torch.cos(yy * 0.7),
-                         ((xx // 4 + yy // 4) % 2) * 0.8 + 0.1]).float()
+    color = torch.stack(
+        [
+            0.5 + 0.4 * torch.sin(xx * 0.9),
+            0.5 + 0.4 * torch.cos(yy * 0.7),
+            ((xx // 4 + yy // 4) % 2) * 0.8 + 0.1,
+        ]
+    ).float()
     return scene.Scene(color, depth, math.radians(fov_deg), "ramp")
 
 
 @pytest.fixture(scope="module")
 def client():
-    config = ViewerConfig(full_px=FULL_PX, preview_px=PREVIEW_PX, fov_deg=FOV_DEG, max_upload_bytes=64_000,
-                          effort=SMALL_EFFORT, preview_effort=SMALL_EFFORT)
+    config = ViewerConfig(
+        full_px=FULL_PX,
+        preview_px=PREVIEW_PX,
+        fov_deg=FOV_DEG,
+        max_upload_bytes=64_000,
+        effort=SMALL_EFFORT,
+        preview_effort=SMALL_EFFORT,
+    )
     store = SceneStore(config.full_px, config.fov_rad, max_uploads=config.max_uploads)
     store.add(ramp_scene(), "ramp")
     with TestClient(create_app(config, store=store)) as c:
@@ -60,7 +70,7 @@ def _png_size(data: bytes) -> tuple[int, int]:
 def _data_url_size(url: str) -> tuple[int, int]:
     prefix = "data:image/png;base64,"
     assert url.startswith(prefix)
-    return _png_size(base64.b64decode(url[len(prefix):]))
+    return _png_size(base64.b64decode(url[len(prefix) :]))
 
 
 _CLIENTS = itertools.count()
@@ -76,8 +86,19 @@ class TestPage:
     def test_index_has_the_controls(self, client):
         r = client.get("/")
         assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
-        for element in ("scene-image", "accuracy", "vergence-error", "true-focus", "architecture",
-                        "perceived", "front-pattern", "back-pattern", "depth-strip", "mode", "volume"):
+        for element in (
+            "scene-image",
+            "accuracy",
+            "vergence-error",
+            "true-focus",
+            "architecture",
+            "perceived",
+            "front-pattern",
+            "back-pattern",
+            "depth-strip",
+            "mode",
+            "volume",
+        ):
             assert f'id="{element}"' in r.text
 
     @pytest.mark.parametrize("path, kind", [("/viewer.js", "javascript"), ("/viewer.css", "text/css")])
@@ -145,8 +166,13 @@ class TestCompute:
 
     def test_agrees_with_the_modules(self, client):
         """The glue passes the tracker reading, the scene and the display on unchanged."""
-        req = {"gaze_x_deg": -0.3, "gaze_y_deg": 0.25, "accuracy_deg": 0.3, "vergence_error_dpt": 0.2,
-               "seed": 3}
+        req = {
+            "gaze_x_deg": -0.3,
+            "gaze_y_deg": 0.25,
+            "accuracy_deg": 0.3,
+            "vergence_error_dpt": 0.2,
+            "seed": 3,
+        }
         d = _compute(client, **req).json()
         s = ramp_scene()
         gaze = (math.radians(req["gaze_x_deg"]), math.radians(req["gaze_y_deg"]))
@@ -179,11 +205,21 @@ class TestCompute:
         assert d["true_focus_dpt"] == 1.5
         assert _data_url_size(d["images"]["perceived"]) == (PREVIEW_PX, PREVIEW_PX)
 
-    @pytest.mark.parametrize("field, value", [
-        ("accuracy_deg", 0.0), ("accuracy_deg", 99.0), ("vergence_error_dpt", 5.0),
-        ("true_focus_dpt", -1.0), ("size_px", 4), ("size_px", 100_000), ("gaze_x_deg", 180.0),
-        ("architecture", "hologram"), ("accuracy_deg", "fast"), ("client_id", "../etc"),
-    ])
+    @pytest.mark.parametrize(
+        "field, value",
+        [
+            ("accuracy_deg", 0.0),
+            ("accuracy_deg", 99.0),
+            ("vergence_error_dpt", 5.0),
+            ("true_focus_dpt", -1.0),
+            ("size_px", 4),
+            ("size_px", 100_000),
+            ("gaze_x_deg", 180.0),
+            ("architecture", "hologram"),
+            ("accuracy_deg", "fast"),
+            ("client_id", "../etc"),
+        ],
+    )
     def test_out_of_range_is_422(self, client, field, value):
         r = _compute(client, **{field: value})
         assert r.status_code == 422
@@ -212,7 +248,7 @@ def _rgbd_files(n: int = 24) -> tuple[bytes, bytes]:
     buf = io.BytesIO()
     Image.fromarray(rgb).save(buf, format="PNG")
     depth = np.full((n, n), 0.5, np.float32)
-    depth[:, n // 2:] = 2.0
+    depth[:, n // 2 :] = 2.0
     dbuf = io.BytesIO()
     np.save(dbuf, depth)
     return buf.getvalue(), dbuf.getvalue()
@@ -221,8 +257,13 @@ def _rgbd_files(n: int = 24) -> tuple[bytes, bytes]:
 class TestUpload:
     def test_happy_path(self, client):
         color, depth = _rgbd_files()
-        r = client.post("/api/scenes/upload", files={"color": ("my photo.png", color, "image/png"),
-                                                     "depth": ("d.npy", depth, "application/octet-stream")})
+        r = client.post(
+            "/api/scenes/upload",
+            files={
+                "color": ("my photo.png", color, "image/png"),
+                "depth": ("d.npy", depth, "application/octet-stream"),
+            },
+        )
         assert r.status_code == 200, r.text
         info = r.json()
         assert info["source"] == "upload" and info["name"].startswith("my-photo")
@@ -233,9 +274,14 @@ class TestUpload:
 
     def test_field_of_view(self, client):
         color, depth = _rgbd_files()
-        files = {"color": ("c.png", color, "image/png"), "depth": ("d.npy", depth, "application/octet-stream")}
+        files = {
+            "color": ("c.png", color, "image/png"),
+            "depth": ("d.npy", depth, "application/octet-stream"),
+        }
         r = client.post("/api/scenes/upload", files=files, data={"fov_deg": "1.5", "name": "wide"})
-        assert r.status_code == 200 and r.json()["fov_deg"] == pytest.approx(1.5) and r.json()["name"] == "wide"
+        assert (
+            r.status_code == 200 and r.json()["fov_deg"] == pytest.approx(1.5) and r.json()["name"] == "wide"
+        )
         r = client.post("/api/scenes/upload", files=files, data={"fov_deg": ""})  # the page's empty field
         assert r.status_code == 200
         assert r.json()["pitch_vs_prototype"] == pytest.approx(1.0)  # load_rgbd's default field
@@ -243,27 +289,44 @@ class TestUpload:
 
     def test_too_large_is_413(self, client):
         color, depth = _rgbd_files()
-        r = client.post("/api/scenes/upload", files={"color": ("c.png", b"\0" * 70_000, "image/png"),
-                                                     "depth": ("d.npy", depth, "application/octet-stream")})
+        r = client.post(
+            "/api/scenes/upload",
+            files={
+                "color": ("c.png", b"\0" * 70_000, "image/png"),
+                "depth": ("d.npy", depth, "application/octet-stream"),
+            },
+        )
         assert r.status_code == 413 and "limit" in r.json()["detail"]
 
-    @pytest.mark.parametrize("cname, cbytes", [("c.exe", None), ("c.png", b"not an image"), ("c.png", "huge")])
+    @pytest.mark.parametrize(
+        "cname, cbytes", [("c.exe", None), ("c.png", b"not an image"), ("c.png", "huge")]
+    )
     def test_bad_files_are_422(self, client, cname, cbytes):
         color, depth = _rgbd_files()
         if cbytes == "huge":  # a few kB of PNG that would decode to 5000 x 5000 px
             buf = io.BytesIO()
             Image.new("L", (5000, 5000)).save(buf, format="PNG")
             cbytes = buf.getvalue()
-        r = client.post("/api/scenes/upload", files={"color": (cname, cbytes or color, "image/png"),
-                                                     "depth": ("d.npy", depth, "application/octet-stream")})
+        r = client.post(
+            "/api/scenes/upload",
+            files={
+                "color": (cname, cbytes or color, "image/png"),
+                "depth": ("d.npy", depth, "application/octet-stream"),
+            },
+        )
         assert r.status_code == 422 and r.json()["detail"]
         assert "gazelayer-web-" not in r.json()["detail"]  # no server paths in messages
 
     def test_mismatched_sizes_are_422(self, client):
         color, _ = _rgbd_files(24)
         _, depth = _rgbd_files(20)
-        r = client.post("/api/scenes/upload", files={"color": ("c.png", color, "image/png"),
-                                                     "depth": ("d.npy", depth, "application/octet-stream")})
+        r = client.post(
+            "/api/scenes/upload",
+            files={
+                "color": ("c.png", color, "image/png"),
+                "depth": ("d.npy", depth, "application/octet-stream"),
+            },
+        )
         assert r.status_code == 422 and "px" in r.json()["detail"]
 
     def test_files_stay_in_the_temporary_folder_and_go(self):
@@ -299,8 +362,9 @@ class TestConcurrency:
         app = create_app(ViewerConfig(full_px=16, preview_px=16))
         with TestClient(app) as c:
             results = {}
-            worker = threading.Thread(target=lambda: results.update(old=_compute(
-                c, scene="hall", client_id="x", request_id=1)))
+            worker = threading.Thread(
+                target=lambda: results.update(old=_compute(c, scene="hall", client_id="x", request_id=1))
+            )
             worker.start()
             assert started.wait(10)
             t0 = time.monotonic()
@@ -313,14 +377,16 @@ class TestConcurrency:
         assert results["old"].json() == {"stale": True, "request_id": 1}
         assert new.json() == {"stale": False, "request_id": 2}
 
-
     def test_superseded_stops_the_decomposition(self):
         from gazelayer.web.schemas import ComputeRequest
 
         req = ComputeRequest(scene="ramp", accuracy_deg=4.0)  # a wide volume: layered, NTF runs
         with pytest.raises(pipeline.Superseded):
             pipeline.simulate(ramp_scene(16), req, effort=SMALL_EFFORT, is_stale=lambda: True)
-        assert pipeline.simulate(ramp_scene(16), req, effort=SMALL_EFFORT, is_stale=lambda: False)["mode"] == "layered"
+        assert (
+            pipeline.simulate(ramp_scene(16), req, effort=SMALL_EFFORT, is_stale=lambda: False)["mode"]
+            == "layered"
+        )
 
 
 class TestLatestRequests:
@@ -355,7 +421,9 @@ class TestEncode:
 
     def test_weight_histogram(self):
         edges = torch.tensor([0.0, 1.0, 2.0, 3.0])
-        h = weight_histogram(torch.tensor([0.5, 1.0, 2.5, 3.0, 9.0]), torch.tensor([1.0, 2.0, 3.0, 4.0, 5.0]), edges)
+        h = weight_histogram(
+            torch.tensor([0.5, 1.0, 2.5, 3.0, 9.0]), torch.tensor([1.0, 2.0, 3.0, 4.0, 5.0]), edges
+        )
         assert h == [1.0, 2.0, 7.0]
 
     def test_weight_histogram_invalid(self):
@@ -366,8 +434,9 @@ class TestEncode:
 
 
 class TestViewerConfig:
-    @pytest.mark.parametrize("kw", [{"full_px": 8}, {"preview_px": 64, "full_px": 32},
-                                    {"max_upload_bytes": 0}, {"max_uploads": 0}])
+    @pytest.mark.parametrize(
+        "kw", [{"full_px": 8}, {"preview_px": 64, "full_px": 32}, {"max_upload_bytes": 0}, {"max_uploads": 0}]
+    )
     def test_invalid(self, kw):
         with pytest.raises(ValueError):
             ViewerConfig(**kw)
@@ -385,11 +454,14 @@ class TestServeCommand:
         out = capsys.readouterr().out
         assert "--host" in out and "127.0.0.1" in out and "--scene" in out
 
-    @pytest.mark.parametrize("argv, message", [
-        (["serve", "--color", "c.png"], "--color and --depth"),
-        (["serve", "--port", "0"], "--port"),
-        (["serve", "--scene", "atlantis"], "--scene"),
-    ])
+    @pytest.mark.parametrize(
+        "argv, message",
+        [
+            (["serve", "--color", "c.png"], "--color and --depth"),
+            (["serve", "--port", "0"], "--port"),
+            (["serve", "--scene", "atlantis"], "--scene"),
+        ],
+    )
     def test_invalid(self, capsys, argv, message):
         assert cli_main(argv) == 2
         assert message in capsys.readouterr().err

@@ -22,16 +22,26 @@ import pytest
 pytestmark = pytest.mark.browser
 
 CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
 ]
 TIMEOUT_MS = 60_000
 SCREENSHOT_SCENE, SCREENSHOT_GAZE, SCREENSHOT_ACCURACY = "shelf", (0.3, 0.12), 0.4  # slider fraction
 
 
 def _chromium() -> str | None:
-    for candidate in (os.environ.get("GAZELAYER_CHROMIUM"), "/usr/bin/chromium",
-                      shutil.which("chromium"), shutil.which("chromium-browser")):
+    for candidate in (
+        os.environ.get("GAZELAYER_CHROMIUM"),
+        "/usr/bin/chromium",
+        shutil.which("chromium"),
+        shutil.which("chromium-browser"),
+    ):
         if candidate and os.access(candidate, os.X_OK):
             return candidate
     return None
@@ -51,9 +61,13 @@ def server_url():
     from gazelayer.web import SceneStore, ViewerConfig, create_app
     from test_web_api import SMALL_EFFORT, ramp_scene
 
-    config = (ViewerConfig() if os.environ.get("GAZELAYER_SCREENSHOT")
-              else ViewerConfig(full_px=32, preview_px=16, fov_deg=3.0, effort=SMALL_EFFORT,
-                                preview_effort=SMALL_EFFORT))
+    config = (
+        ViewerConfig()
+        if os.environ.get("GAZELAYER_SCREENSHOT")
+        else ViewerConfig(
+            full_px=32, preview_px=16, fov_deg=3.0, effort=SMALL_EFFORT, preview_effort=SMALL_EFFORT
+        )
+    )
     store = SceneStore(config.full_px, config.fov_rad)
     store.add(ramp_scene(config.full_px, config.fov_deg), "ramp")
     app = create_app(config, store=store, default_scene="ramp")
@@ -80,8 +94,10 @@ def server_url():
 def page(server_url):
     binary = _chromium()
     if binary is None:
-        pytest.skip("no Chromium binary found (install Debian's package: apt-get install chromium, "
-                    "or set GAZELAYER_CHROMIUM); the browser test needs it")
+        pytest.skip(
+            "no Chromium binary found (install Debian's package: apt-get install chromium, "
+            "or set GAZELAYER_CHROMIUM); the browser test needs it"
+        )
     sync_api = pytest.importorskip("playwright.sync_api", reason="the browser test needs Playwright")
     with sync_api.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=binary, args=CHROMIUM_ARGS)
@@ -102,7 +118,9 @@ def _wait_refined(pg, after_id: int) -> int:
     pg.wait_for_function(
         "(n) => { const s = document.getElementById('status');"
         " return s.dataset.state === 'refined' && Number(s.dataset.requestId) > n; }",
-        arg=after_id, timeout=TIMEOUT_MS)
+        arg=after_id,
+        timeout=TIMEOUT_MS,
+    )
     return int(pg.get_attribute("#status", "data-request-id"))
 
 
@@ -126,7 +144,9 @@ def _drag_slider(pg, selector: str, fraction: float) -> None:
         f = current + (fraction - current) * k / 8
         pg.mouse.move(box["x"] + f * box["width"], y)
         time.sleep(0.02)
-    pg.mouse.move(box["x"] + fraction * box["width"] + (10 if fraction >= 1 else -10 if fraction <= 0 else 0), y)
+    pg.mouse.move(
+        box["x"] + fraction * box["width"] + (10 if fraction >= 1 else -10 if fraction <= 0 else 0), y
+    )
     pg.mouse.up()
 
 
@@ -170,13 +190,16 @@ def test_click_and_accuracy_slider_change_mode_and_volume(page, screenshot_path)
     painted = pg.evaluate(
         "() => { const c = document.getElementById('depth-strip');"
         " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
-        " let n = 0; for (let i = 3; i < d.length; i += 4) n += d[i] > 0; return n; }")
+        " let n = 0; for (let i = 3; i < d.length; i += 4) n += d[i] > 0; return n; }"
+    )
     assert painted > 1000
 
     # the README's screenshot: a built-in scene, a moderate tracker
     pg.select_option("#scene-select", SCREENSHOT_SCENE)
     last = _wait_refined(pg, last)
-    pg.mouse.click(img["x"] + SCREENSHOT_GAZE[0] * img["width"], img["y"] + SCREENSHOT_GAZE[1] * img["height"])
+    pg.mouse.click(
+        img["x"] + SCREENSHOT_GAZE[0] * img["width"], img["y"] + SCREENSHOT_GAZE[1] * img["height"]
+    )
     last = _wait_refined(pg, last)
     _drag_slider(pg, "#accuracy", SCREENSHOT_ACCURACY)
     _wait_refined(pg, last)

@@ -138,7 +138,9 @@ class LayerCalibration:
     rotation_rad: float = 0.0
     shear: float = 0.0
     alignment: tuple[tuple[float, float, float], tuple[float, float, float]] = (
-        (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+        (1.0, 0.0, 0.0),
+        (0.0, 1.0, 0.0),
+    )
     distortion: tuple[tuple[float, ...], ...] = (_NO_DISTORTION,) * N_CHANNELS
     range_dpt: tuple[float, float] | None = None
 
@@ -154,10 +156,20 @@ class LayerCalibration:
         object.__setattr__(self, "shear", real_number("shear", self.shear))
         if len(self.alignment) != 2:
             raise ValueError(f"alignment must be a 2x3 matrix, got {self.alignment!r}")
-        object.__setattr__(self, "alignment", tuple(_floats(f"alignment[{k}]", row, 3) for k, row in enumerate(self.alignment)))
+        object.__setattr__(
+            self,
+            "alignment",
+            tuple(_floats(f"alignment[{k}]", row, 3) for k, row in enumerate(self.alignment)),
+        )
         if len(self.distortion) != N_CHANNELS:
-            raise ValueError(f"distortion must hold {N_CHANNELS} coefficient sets (R, G, B), got {len(self.distortion)}")
-        object.__setattr__(self, "distortion", tuple(_floats(f"distortion[{c}]", d, 5) for c, d in enumerate(self.distortion)))
+            raise ValueError(
+                f"distortion must hold {N_CHANNELS} coefficient sets (R, G, B), got {len(self.distortion)}"
+            )
+        object.__setattr__(
+            self,
+            "distortion",
+            tuple(_floats(f"distortion[{c}]", d, 5) for c, d in enumerate(self.distortion)),
+        )
         if self.range_dpt is not None:
             lo, hi = _floats("range_dpt", self.range_dpt, 2)
             if not (0 <= lo <= hi):
@@ -200,11 +212,19 @@ class LayerCalibration:
         }
 
     @classmethod
-    def _from_dict(cls, d: dict, where: str) -> "LayerCalibration":
+    def _from_dict(cls, d: dict, where: str) -> LayerCalibration:
         if not isinstance(d, dict):
             raise ValueError(f"{where} must be an object, got {type(d).__name__}")
-        keys = ("reference_dpt", "scale_poly", "shift_poly", "rotation_rad", "shear", "alignment",
-                "distortion", "range_dpt")
+        keys = (
+            "reference_dpt",
+            "scale_poly",
+            "shift_poly",
+            "rotation_rad",
+            "shear",
+            "alignment",
+            "distortion",
+            "range_dpt",
+        )
         missing = [k for k in keys if k not in d]
         if missing:
             raise ValueError(f"{where} is missing {', '.join(missing)}")
@@ -237,13 +257,15 @@ class Calibration:
     def __post_init__(self) -> None:
         for name in ("front", "back"):
             if not isinstance(getattr(self, name), LayerCalibration):
-                raise ValueError(f"{name} must be a LayerCalibration, got {type(getattr(self, name)).__name__}")
+                raise ValueError(
+                    f"{name} must be a LayerCalibration, got {type(getattr(self, name)).__name__}"
+                )
         a = self.front.alignment
         if any(abs(a[i][j] - (1.0 if i == j else 0.0)) > 0 for i in range(2) for j in range(3)):
             raise ValueError(f"front.alignment must be the identity (A_1 = I), got {a!r}")
 
     @classmethod
-    def identity(cls) -> "Calibration":
+    def identity(cls) -> Calibration:
         """The ideal headset: no magnification change, misalignment or distortion."""
         return cls(LayerCalibration(), LayerCalibration())
 
@@ -255,17 +277,23 @@ class Calibration:
 
     def to_dict(self) -> dict:
         """The JSON-ready dictionary written by :meth:`to_json`."""
-        return {"schema": _SCHEMA_NAME, "version": SCHEMA_VERSION,
-                "front": self.front._to_dict(), "back": self.back._to_dict()}
+        return {
+            "schema": _SCHEMA_NAME,
+            "version": SCHEMA_VERSION,
+            "front": self.front._to_dict(),
+            "back": self.back._to_dict(),
+        }
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = "calibration") -> "Calibration":
+    def from_dict(cls, d: dict, source: str = "calibration") -> Calibration:
         """Inverse of :meth:`to_dict`; a clear ``ValueError`` on a wrong schema or version."""
         if not isinstance(d, dict) or d.get("schema") != _SCHEMA_NAME:
-            raise ValueError(f"{source} is not a gazelayer calibration (no \"schema\": \"{_SCHEMA_NAME}\")")
+            raise ValueError(f'{source} is not a gazelayer calibration (no "schema": "{_SCHEMA_NAME}")')
         if d.get("version") != SCHEMA_VERSION:
-            raise ValueError(f"{source} has schema version {d.get('version')!r}; this gazelayer reads "
-                             f"version {SCHEMA_VERSION}")
+            raise ValueError(
+                f"{source} has schema version {d.get('version')!r}; this gazelayer reads "
+                f"version {SCHEMA_VERSION}"
+            )
         for k in ("front", "back"):
             if k not in d:
                 raise ValueError(f"{source} is missing the {k!r} layer")
@@ -281,7 +309,7 @@ class Calibration:
         pathlib.Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
-    def from_json(cls, path) -> "Calibration":
+    def from_json(cls, path) -> Calibration:
         """Read a calibration written by :meth:`to_json`. A truncated or malformed file, or one of
         another schema version, raises ``ValueError`` naming the file."""
         path = pathlib.Path(path)
@@ -302,8 +330,10 @@ def reference_from_panel_affine(warp: LayerCalibration, position_dpt: float) -> 
     frame), as nested tuples of floats (computed in double precision)."""
     t = warp.T(position_dpt)
     a = warp.alignment
-    m = [[sum(a[i][k] * t[k][j] for k in range(2)) + (a[i][2] if j == 2 else 0.0) for j in range(3)]
-         for i in range(2)]
+    m = [
+        [sum(a[i][k] * t[k][j] for k in range(2)) + (a[i][2] if j == 2 else 0.0) for j in range(3)]
+        for i in range(2)
+    ]
     return tuple(tuple(r) for r in m)
 
 
@@ -342,7 +372,9 @@ def distort(xy: torch.Tensor, coeffs) -> torch.Tensor:
     return torch.stack(_distort_xy(*_xy(xy), _floats("coeffs", coeffs, 5)), dim=-1)
 
 
-def _distort_xy(x: torch.Tensor, y: torch.Tensor, coeffs: tuple[float, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+def _distort_xy(
+    x: torch.Tensor, y: torch.Tensor, coeffs: tuple[float, ...]
+) -> tuple[torch.Tensor, torch.Tensor]:
     """:func:`distort` on separate coordinate tensors. Terms whose coefficients are zero are left
     out: they add exact zeros (the result is the same, up to the sign of a zero)."""
     k1, k2, p1, p2, k3 = coeffs
@@ -383,15 +415,18 @@ def reference_from_panel(xy: torch.Tensor, warp: LayerCalibration, position_dpt:
     return _apply_affine(reference_from_panel_affine(warp, position_dpt), xy)
 
 
-def seen_from_panel(xy: torch.Tensor, warp: LayerCalibration, position_dpt: float, channel: int) -> torch.Tensor:
+def seen_from_panel(
+    xy: torch.Tensor, warp: LayerCalibration, position_dpt: float, channel: int
+) -> torch.Tensor:
     """Eq. 10 without the camera: where the eye sees panel points ``xy`` ``(..., 2)`` of a layer at
     ``position_dpt`` (dpt) in colour ``channel`` (0 = R, 1 = G, 2 = B), in the reference frame:
     ``D_{i,c}(A_i T_i(delta) xy)``."""
     return distort(reference_from_panel(xy, warp, position_dpt), warp.distortion[_channel(channel)])
 
 
-def panel_from_seen(xy: torch.Tensor, warp: LayerCalibration, position_dpt: float, channel: int,
-                    iterations: int = 20) -> torch.Tensor:
+def panel_from_seen(
+    xy: torch.Tensor, warp: LayerCalibration, position_dpt: float, channel: int, iterations: int = 20
+) -> torch.Tensor:
     """Inverse of :func:`seen_from_panel`: the panel points seen at reference-frame points ``xy``."""
     _check_points(xy)
     m = _invert_affine(reference_from_panel_affine(warp, position_dpt))
@@ -442,8 +477,9 @@ def _resample(image: torch.Tensor, grids: torch.Tensor, fill: float) -> torch.Te
     return out.reshape(b, N_CHANNELS, *grids.shape[1:3])
 
 
-def _grids(warp: LayerCalibration, position_dpt: float, height: int, width: int, inverse: bool,
-           device) -> torch.Tensor:
+def _grids(
+    warp: LayerCalibration, position_dpt: float, height: int, width: int, inverse: bool, device
+) -> torch.Tensor:
     """Sampling grids, one per channel, ``(3, height, width, 2)``: ``seen_from_panel`` of the
     panel's pixel centres (``inverse=False``) or ``panel_from_seen`` of the pattern's."""
     pts = pixel_grid(height, width, device=device)
@@ -471,7 +507,9 @@ def _warp_pair(front, back, front_dpt, back_dpt, calib, fill, inverse):
     f4, fb = _check_pattern("front", front)
     b4, bb = _check_pattern("back", back)
     if fb != bb or (fb and f4.shape[0] != b4.shape[0]):
-        raise ValueError(f"front and back must have the same batch layout, got {tuple(front.shape)} and {tuple(back.shape)}")
+        raise ValueError(
+            f"front and back must have the same batch layout, got {tuple(front.shape)} and {tuple(back.shape)}"
+        )
     calib.front.check_position(front_dpt, "front_dpt")
     calib.back.check_position(back_dpt, "back_dpt")
     out = []
@@ -493,8 +531,14 @@ def _is_identity(warp: LayerCalibration, position_dpt: float) -> bool:
     return m == eye and all(d == _NO_DISTORTION for d in warp.distortion)
 
 
-def align_patterns(front: torch.Tensor, back: torch.Tensor, front_dpt: float, back_dpt: float,
-                   calib: Calibration, fill: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+def align_patterns(
+    front: torch.Tensor,
+    back: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    calib: Calibration,
+    fill: float = 0.0,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Warp decomposed patterns into panel images for the layers' current positions (Sec. 3.6).
 
     Args:
@@ -514,8 +558,14 @@ def align_patterns(front: torch.Tensor, back: torch.Tensor, front_dpt: float, ba
     return _warp_pair(front, back, front_dpt, back_dpt, calib, fill, inverse=False)
 
 
-def unalign_patterns(front_panel: torch.Tensor, back_panel: torch.Tensor, front_dpt: float,
-                     back_dpt: float, calib: Calibration, fill: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+def unalign_patterns(
+    front_panel: torch.Tensor,
+    back_panel: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    calib: Calibration,
+    fill: float = 0.0,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Inverse of :func:`align_patterns`: the patterns in the reference frame that the eye sees
     when the panels show ``front_panel`` and ``back_panel`` at ``front_dpt``, ``back_dpt`` (dpt).
 
@@ -526,8 +576,16 @@ def unalign_patterns(front_panel: torch.Tensor, back_panel: torch.Tensor, front_
     return _warp_pair(front_panel, back_panel, front_dpt, back_dpt, calib, fill, inverse=True)
 
 
-def valid_mask(calib: Calibration, front_dpt: float, back_dpt: float, height: int, width: int,
-               margin_px: float = 2.0, *, device=None) -> torch.Tensor:
+def valid_mask(
+    calib: Calibration,
+    front_dpt: float,
+    back_dpt: float,
+    height: int,
+    width: int,
+    margin_px: float = 2.0,
+    *,
+    device=None,
+) -> torch.Tensor:
     """Pixels of a ``height x width`` pattern (reference frame) that both panels show in every
     colour: ``(height, width)`` bool. A pixel is valid when it lies at least ``margin_px`` pixels
     inside the pattern's edge and the panel points that show it lie at least ``margin_px`` (in

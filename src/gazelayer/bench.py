@@ -29,8 +29,8 @@ Geometry: a layered volume 1.0-1.3 dpt (four slices 0.1 dpt apart), a panel-alig
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -59,8 +59,16 @@ __all__ = [
 ]
 
 #: The cases, in the order they run.
-CASES = ("focal_stack", "perceive", "ntf_iteration", "panel_aligned", "align",
-         "frame_varifocal", "frame_panel_aligned", "frame_layered")
+CASES = (
+    "focal_stack",
+    "perceive",
+    "ntf_iteration",
+    "panel_aligned",
+    "align",
+    "frame_varifocal",
+    "frame_panel_aligned",
+    "frame_layered",
+)
 #: The sparse-matrix baseline runs up to this many back pixels across: its matrices take about
 #: ``12 * 4 * views * H * W`` bytes per layer (gigabytes at 720^2).
 SPARSE_MAX_PX = 256
@@ -111,10 +119,18 @@ def bench_calibration() -> align.Calibration:
     """A non-trivial calibration: magnification changing with position, a small rotation, a back
     layer slightly shifted, and lateral chromatic aberration (per-channel radial distortion)."""
     dist = tuple((0.02 + 0.002 * c, -0.005, 0.0, 0.0, 0.0) for c in range(align.N_CHANNELS))
-    front = align.LayerCalibration(1.0, ((1.0, 0.01), (1.0, 0.01)), ((0.0,), (0.0,)), 0.002, 0.0,
-                                   distortion=dist)
-    back = align.LayerCalibration(1.0, ((1.0, -0.02), (1.0, -0.02)), ((0.003,), (-0.002,)), -0.001, 0.0,
-                                  ((1.0, 0.0, 0.004), (0.0, 1.0, -0.003)), dist)
+    front = align.LayerCalibration(
+        1.0, ((1.0, 0.01), (1.0, 0.01)), ((0.0,), (0.0,)), 0.002, 0.0, distortion=dist
+    )
+    back = align.LayerCalibration(
+        1.0,
+        ((1.0, -0.02), (1.0, -0.02)),
+        ((0.003,), (-0.002,)),
+        -0.001,
+        0.0,
+        ((1.0, 0.0, 0.004), (0.0, 1.0, -0.003)),
+        dist,
+    )
     return align.Calibration(front, back)
 
 
@@ -122,16 +138,18 @@ def bench_calibration() -> align.Calibration:
 # baseline: Eq. 2 as explicit sparse matrices
 
 
-def sparse_sampling_matrix(out_hw: tuple[int, int], in_hw: tuple[int, int], shift_x: float,
-                           shift_y: float) -> sp.csr_matrix:
+def sparse_sampling_matrix(
+    out_hw: tuple[int, int], in_hw: tuple[int, int], shift_x: float, shift_y: float
+) -> sp.csr_matrix:
     """The ``(H W, h w)`` float32 matrix that samples an ``in_hw`` layer bilinearly, edges clamped,
     at the retina's ``out_hw`` pixel centres shifted by ``(shift_x, shift_y)`` in normalised
     field units (``2 angle / fov`` per axis): ``grid_sample(align_corners=False,
     padding_mode="border")`` written out row by row, four weights per retinal pixel."""
     hh, ww = out_hw
     h, w = in_hw
-    gy, gx = np.meshgrid((2 * np.arange(hh) + 1) / hh - 1 + shift_y, (2 * np.arange(ww) + 1) / ww - 1 + shift_x,
-                         indexing="ij")
+    gy, gx = np.meshgrid(
+        (2 * np.arange(hh) + 1) / hh - 1 + shift_y, (2 * np.arange(ww) + 1) / ww - 1 + shift_x, indexing="ij"
+    )
     # normalised -> pixel coordinates of the input layer, clamped to its outermost pixel centres
     px = np.clip(((gx + 1) * w - 1) / 2, 0, w - 1).ravel()
     py = np.clip(((gy + 1) * h - 1) / 2, 0, h - 1).ravel()
@@ -158,8 +176,15 @@ class SparseTwoLayer:
     back_mats: tuple[tuple[sp.csr_matrix, ...], ...]
 
     @staticmethod
-    def create(front_hw, back_hw, front_dpt: float, back_dpt: float, focus_dpt: Sequence[float], fov_rad: float,
-               pupil_m: float = 4e-3) -> "SparseTwoLayer":
+    def create(
+        front_hw,
+        back_hw,
+        front_dpt: float,
+        back_dpt: float,
+        focus_dpt: Sequence[float],
+        fov_rad: float,
+        pupil_m: float = 4e-3,
+    ) -> SparseTwoLayer:
         """Matrices for layers at ``front_dpt``/``back_dpt`` (dpt), each focus of ``focus_dpt``
         (dpt), a field ``fov_rad`` (rad) across the back grid's width, pupil ``pupil_m`` (m)."""
         front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
@@ -170,8 +195,14 @@ class SparseTwoLayer:
             u = optics.pupil_offsets_m(side, pupil_m, dtype=torch.float64).numpy()
             mats = []
             for hw, delta in ((front_hw, front_dpt - f), (back_hw, back_dpt - f)):
-                mats.append(tuple(sparse_sampling_matrix(back_hw, hw, 2 * delta * ux / fov_xy[0],
-                                                         2 * delta * uy / fov_xy[1]) for ux, uy in u))
+                mats.append(
+                    tuple(
+                        sparse_sampling_matrix(
+                            back_hw, hw, 2 * delta * ux / fov_xy[0], 2 * delta * uy / fov_xy[1]
+                        )
+                        for ux, uy in u
+                    )
+                )
             fronts.append(mats[0])
             backs.append(mats[1])
         return SparseTwoLayer(front_hw, back_hw, tuple(fronts), tuple(backs))
@@ -211,8 +242,14 @@ class SparseTwoLayer:
         return np.stack(out)
 
 
-def sparse_ntf_iteration(model: SparseTwoLayer, target: np.ndarray, weights: np.ndarray, front: np.ndarray,
-                         back: np.ndarray, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray, float]:
+def sparse_ntf_iteration(
+    model: SparseTwoLayer,
+    target: np.ndarray,
+    weights: np.ndarray,
+    front: np.ndarray,
+    back: np.ndarray,
+    eps: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray, float]:
     """One iteration of Eq. 4 (ratio of weighted sums, :attr:`gazelayer.decompose.Update.RATIO_OF_SUMS`)
     with the sparse model, the steps of :func:`gazelayer.decompose.ntf` with ``max_iterations=1``:
     perceive, update the front, perceive, update the back, perceive, objective. Returns
@@ -237,8 +274,9 @@ def sparse_ntf_iteration(model: SparseTwoLayer, target: np.ndarray, weights: np.
 # baseline: focal stack as a per-layer loop
 
 
-def loop_focal_stack(scene: Scene, focus_dpt: Sequence[float], eye: optics.EyeModel = optics.EyeModel(),
-                     layer_px: float = 0.5) -> torch.Tensor:
+def loop_focal_stack(
+    scene: Scene, focus_dpt: Sequence[float], eye: optics.EyeModel = optics.EyeModel(), layer_px: float = 0.5
+) -> torch.Tensor:
     """The occlusion-aware focal stack of :func:`gazelayer.render.focal_stack` computed the
     straightforward way: for every focus distance and every depth layer (nearest first), a
     full-frame direct convolution of the layer's premultiplied colour and coverage with its disc
@@ -293,8 +331,13 @@ class CaseResult:
         return self.ms / self.floor_ms
 
     def to_json(self) -> dict:
-        return {"name": self.name, "size": self.size, "ms": self.ms, "baseline_ms": self.baseline_ms,
-                "floor_ms": self.floor_ms}
+        return {
+            "name": self.name,
+            "size": self.size,
+            "ms": self.ms,
+            "baseline_ms": self.baseline_ms,
+            "floor_ms": self.floor_ms,
+        }
 
 
 @dataclass(frozen=True)
@@ -315,17 +358,32 @@ class BenchReport:
 
     def table(self) -> str:
         """A plain-text table of the cases."""
-        head = (f"device {self.device}, threads {self.threads}, dtype {self.dtype}, back {self.size}x{self.size} px, "
-                f"front {self.front_px}x{self.front_px} px, torch {torch.__version__}")
-        rows = [("case", "size", "ms", "baseline", "baseline ms", "ratio", "floor ms", "x floor", "max |diff|")]
+        head = (
+            f"device {self.device}, threads {self.threads}, dtype {self.dtype}, back {self.size}x{self.size} px, "
+            f"front {self.front_px}x{self.front_px} px, torch {torch.__version__}"
+        )
+        rows = [
+            ("case", "size", "ms", "baseline", "baseline ms", "ratio", "floor ms", "x floor", "max |diff|")
+        ]
         for c in self.cases:
-            rows.append((c.name, f"{c.size}^2", f"{c.ms:.2f}", c.baseline or "-",
-                         "-" if c.baseline_ms is None else f"{c.baseline_ms:.2f}",
-                         "-" if c.ratio is None else f"{c.ratio:.1f}x", f"{c.floor_ms:.3f}", f"{c.x_floor:.0f}",
-                         "-" if c.max_abs_diff is None else f"{c.max_abs_diff:.1e}"))
+            rows.append(
+                (
+                    c.name,
+                    f"{c.size}^2",
+                    f"{c.ms:.2f}",
+                    c.baseline or "-",
+                    "-" if c.baseline_ms is None else f"{c.baseline_ms:.2f}",
+                    "-" if c.ratio is None else f"{c.ratio:.1f}x",
+                    f"{c.floor_ms:.3f}",
+                    f"{c.x_floor:.0f}",
+                    "-" if c.max_abs_diff is None else f"{c.max_abs_diff:.1e}",
+                )
+            )
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-        lines = [head] + ["  ".join(v.ljust(wd) if i in (0, 3) else v.rjust(wd) for i, (v, wd) in
-                                    enumerate(zip(r, widths))) for r in rows]
+        lines = [head] + [
+            "  ".join(v.ljust(wd) if i in (0, 3) else v.rjust(wd) for i, (v, wd) in enumerate(zip(r, widths)))
+            for r in rows
+        ]
         notes = [f"  {c.name}: {c.note}" for c in self.cases if c.note]
         return "\n".join(lines + (["notes:"] + notes if notes else []))
 
@@ -378,8 +436,16 @@ class _Bench:
         base = loop_focal_stack(self.scene, depths, self.display.eye)
         base_ms = self.time(lambda: loop_focal_stack(self.scene, depths, self.display.eye))
         floor = self.floor(_nbytes(self.scene.color, self.scene.depth_dpt, ours))
-        return CaseResult("focal_stack", self.size, ms, base_ms, floor, "per-layer loop",
-                          f"{len(depths)} slices {depths[0]:.1f}-{depths[-1]:.1f} dpt", _diff(ours, base))
+        return CaseResult(
+            "focal_stack",
+            self.size,
+            ms,
+            base_ms,
+            floor,
+            "per-layer loop",
+            f"{len(depths)} slices {depths[0]:.1f}-{depths[-1]:.1f} dpt",
+            _diff(ours, base),
+        )
 
     def _sparse_note(self) -> str:
         return f"sparse baseline skipped above {SPARSE_MAX_PX}^2 (its matrices outgrow memory)"
@@ -394,14 +460,23 @@ class _Bench:
         floor = self.floor(_nbytes(front, back, ours))
         if self.size > SPARSE_MAX_PX:
             return CaseResult("perceive", self.size, ms, None, floor, "", self._sparse_note())
-        model = SparseTwoLayer.create(self.front_hw, (self.size,) * 2, near, far, [focus], self.fov, self.pupil)
+        model = SparseTwoLayer.create(
+            self.front_hw, (self.size,) * 2, near, far, [focus], self.fov, self.pupil
+        )
         f_np, b_np = front.cpu().numpy(), back.cpu().numpy()
         base = model.perceive(f_np, b_np)[0]
         base_ms = self.time(lambda: model.perceive(f_np, b_np))
         views = len(model.front_mats[0])
-        return CaseResult("perceive", self.size, ms, base_ms, floor, "scipy.sparse Eq. 2",
-                          f"focus {focus:.2f} dpt between the layers, {views} views; sparse matrices: {model.nnz / 1e6:.1f} M weights",
-                          _diff(ours, base))
+        return CaseResult(
+            "perceive",
+            self.size,
+            ms,
+            base_ms,
+            floor,
+            "scipy.sparse Eq. 2",
+            f"focus {focus:.2f} dpt between the layers, {views} views; sparse matrices: {model.nnz / 1e6:.1f} M weights",
+            _diff(ours, base),
+        )
 
     def ntf_iteration(self) -> CaseResult:
         stack = self.stack
@@ -410,27 +485,51 @@ class _Bench:
         near, far = _LAYERED
 
         def ours_fn():
-            return decompose.ntf(stack, self.stack_dpt, weights, near, far, self.front_hw, self.fov, self.pupil,
-                                 max_iterations=1, tol=0.0)
+            return decompose.ntf(
+                stack,
+                self.stack_dpt,
+                weights,
+                near,
+                far,
+                self.front_hw,
+                self.fov,
+                self.pupil,
+                max_iterations=1,
+                tol=0.0,
+            )
 
         res = ours_fn()
         ms = self.time(ours_fn)
         c = stack.shape[1]
-        floor = self.floor(_nbytes(stack, 2 * c * self.front_hw[0] * self.front_hw[1] * _BYTES,
-                                   2 * c * self.size * self.size * _BYTES))
+        floor = self.floor(
+            _nbytes(
+                stack,
+                2 * c * self.front_hw[0] * self.front_hw[1] * _BYTES,
+                2 * c * self.size * self.size * _BYTES,
+            )
+        )
         if self.size > SPARSE_MAX_PX:
             return CaseResult("ntf_iteration", self.size, ms, None, floor, "", self._sparse_note())
-        model = SparseTwoLayer.create(self.front_hw, (self.size,) * 2, near, far, self.stack_dpt.tolist(), self.fov,
-                                      self.pupil)
+        model = SparseTwoLayer.create(
+            self.front_hw, (self.size,) * 2, near, far, self.stack_dpt.tolist(), self.fov, self.pupil
+        )
         target, w_np = stack.cpu().numpy(), weights.numpy()
         ones_f = np.ones((c, *self.front_hw), np.float32)
         ones_b = np.ones((c, self.size, self.size), np.float32)
         bf, bb, _ = sparse_ntf_iteration(model, target, w_np, ones_f, ones_b)
         base_ms = self.time(lambda: sparse_ntf_iteration(model, target, w_np, ones_f, ones_b))
         diff = max(_diff(res.front, bf), _diff(res.back, bb))
-        return CaseResult("ntf_iteration", self.size, ms, base_ms, floor, "scipy.sparse Eq. 2",
-                          f"ntf(max_iterations=1): {n} slices, {sum(len(v) for v in model.front_mats)} views in all; "
-                          f"3 perceives, 2 adjoint pairs", diff)
+        return CaseResult(
+            "ntf_iteration",
+            self.size,
+            ms,
+            base_ms,
+            floor,
+            "scipy.sparse Eq. 2",
+            f"ntf(max_iterations=1): {n} slices, {sum(len(v) for v in model.front_mats)} views in all; "
+            f"3 perceives, 2 adjoint pairs",
+            diff,
+        )
 
     def panel_aligned(self) -> CaseResult:
         near, far = _PANEL_ALIGNED
@@ -442,8 +541,16 @@ class _Bench:
         base_ms = self.time(lambda: panel_aligned.panel_aligned_iterate(*args, pupil_m=self.pupil, steps=10))
         floor = self.floor(_nbytes(stack, *ours))
         diff = max(_diff(ours[0], base[0]), _diff(ours[1], base[1]))
-        return CaseResult("panel_aligned", self.size, ms, base_ms, floor, "m=10 spatial Eq. 5",
-                          "closed form (Eq. 6, order 10) vs 10 Jacobi steps, symmetric edges", diff)
+        return CaseResult(
+            "panel_aligned",
+            self.size,
+            ms,
+            base_ms,
+            floor,
+            "m=10 spatial Eq. 5",
+            "closed form (Eq. 6, order 10) vs 10 Jacobi steps, symmetric edges",
+            diff,
+        )
 
     def align(self) -> CaseResult:
         front, back = self.patterns()
@@ -452,7 +559,9 @@ class _Bench:
         out = align.align_patterns(front, back, near, far, calib)
         ms = self.time(lambda: align.align_patterns(front, back, near, far, calib))
         floor = self.floor(_nbytes(front, back, *out))
-        return CaseResult("align", self.size, ms, None, floor, note="non-identity calibration with per-channel distortion")
+        return CaseResult(
+            "align", self.size, ms, None, floor, note="non-identity calibration with per-channel distortion"
+        )
 
     def _frame(self, name: str, target: displays.Target) -> CaseResult:
         ours = displays.Ours(self.display)
@@ -460,13 +569,21 @@ class _Bench:
 
         def fn():
             shown = ours.show(self.scene, target)
-            return shown, align.align_patterns(shown.front, shown.back, shown.front_dpt, shown.back_dpt, calib)
+            return shown, align.align_patterns(
+                shown.front, shown.back, shown.front_dpt, shown.back_dpt, calib
+            )
 
         shown, panels = fn()
         ms = self.time(fn)
         floor = self.floor(_nbytes(self.scene.color, self.scene.depth_dpt, *panels))
-        return CaseResult(name, self.size, ms, None, floor,
-                          note=f"Ours.show ({shown.mode.name.lower()}, {shown.iterations} NTF iterations) + align")
+        return CaseResult(
+            name,
+            self.size,
+            ms,
+            None,
+            floor,
+            note=f"Ours.show ({shown.mode.name.lower()}, {shown.iterations} NTF iterations) + align",
+        )
 
     def frame_varifocal(self) -> CaseResult:
         f = _VARIFOCAL_DPT
@@ -481,8 +598,13 @@ class _Bench:
         return self._frame("frame_layered", displays.Target((near + far) / 2, ViewVolume(near, far)))
 
 
-def run_bench(device="cpu", size: int = 256, repeats: int = 5, cases: Sequence[str] | None = None,
-              progress: bool = False) -> BenchReport:
+def run_bench(
+    device="cpu",
+    size: int = 256,
+    repeats: int = 5,
+    cases: Sequence[str] | None = None,
+    progress: bool = False,
+) -> BenchReport:
     """Run the benchmark ``cases`` (default all of :data:`CASES`) at ``size`` x ``size`` back pixels
     (>= 8; the reported sizes are 256, 720 and 1440) on ``device``, ``repeats`` timed runs each
     (after one warm-up). ``progress`` shows a tqdm bar (stderr) over the cases."""
@@ -502,4 +624,6 @@ def run_bench(device="cpu", size: int = 256, repeats: int = 5, cases: Sequence[s
     for name in tqdm(names, desc=f"bench {size}^2", unit="case", disable=not progress, leave=False):
         with torch.no_grad():
             results.append(getattr(bench, name)())
-    return BenchReport(str(device), torch.get_num_threads(), "float32", size, bench.front_hw[1], tuple(results))
+    return BenchReport(
+        str(device), torch.get_num_threads(), "float32", size, bench.front_hw[1], tuple(results)
+    )

@@ -60,8 +60,9 @@ def positive_int(name: str, value: Any) -> int:
     return int(value)
 
 
-def image_tensor(name: str, x: Any, *, ndim: int | Sequence[int] = 3, unit_range: bool = False,
-                 range_tol: float = 0.0) -> torch.Tensor:
+def image_tensor(
+    name: str, x: Any, *, ndim: int | Sequence[int] = 3, unit_range: bool = False, range_tol: float = 0.0
+) -> torch.Tensor:
     """Check an image, pattern or focal stack: a non-empty, finite, floating-point tensor.
 
     Args:

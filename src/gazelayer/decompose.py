@@ -104,7 +104,9 @@ def _check_weights(weights, n: int, device) -> torch.Tensor:
         raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
     total = float(w.sum())
     if abs(total - 1.0) > 1e-4:
-        raise ValueError(f"weights must sum to 1 (got {total:.6g}); normalise them first (weights / weights.sum())")
+        raise ValueError(
+            f"weights must sum to 1 (got {total:.6g}); normalise them first (weights / weights.sum())"
+        )
     return w.to(device)
 
 
@@ -134,11 +136,23 @@ def _check_init(init, c: int, front_hw, back_hw, like: torch.Tensor):
     return out
 
 
-def ntf_steps(stack: torch.Tensor, focus_dpt: torch.Tensor, weights: torch.Tensor, front_dpt: float,
-              back_dpt: float, front_px: int | tuple[int, int], fov_rad: float, pupil_m: float = 4e-3, *,
-              max_iterations: int = 30, tol: float = 1e-4, init: tuple[torch.Tensor, torch.Tensor] | None = None,
-              update: Update = Update.RATIO_OF_SUMS, eps: float = 1e-6,
-              max_views_side: int | None = None) -> Iterator[NTFStep]:
+def ntf_steps(
+    stack: torch.Tensor,
+    focus_dpt: torch.Tensor,
+    weights: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    front_px: int | tuple[int, int],
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    max_iterations: int = 30,
+    tol: float = 1e-4,
+    init: tuple[torch.Tensor, torch.Tensor] | None = None,
+    update: Update = Update.RATIO_OF_SUMS,
+    eps: float = 1e-6,
+    max_views_side: int | None = None,
+) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
     It first yields the starting point (``iteration == 0``: ``init`` or transparent layers), then
@@ -153,7 +167,9 @@ def ntf_steps(stack: torch.Tensor, focus_dpt: torch.Tensor, weights: torch.Tenso
     wts = _check_weights(weights, n, stack.device)
     focus = torch.as_tensor(focus_dpt, dtype=torch.float64)
     if focus.shape != (n,):
-        raise ValueError(f"focus_dpt must have shape ({n},) like the stack's slices, got {tuple(focus.shape)}")
+        raise ValueError(
+            f"focus_dpt must have shape ({n},) like the stack's slices, got {tuple(focus.shape)}"
+        )
     geometry = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
     front_hw = _front_hw(front_px, (h, w))
     if isinstance(max_iterations, bool) or not (isinstance(max_iterations, int) and max_iterations >= 0):
@@ -168,8 +184,15 @@ def ntf_steps(stack: torch.Tensor, focus_dpt: torch.Tensor, weights: torch.Tenso
     w_active = wts[active]
     w4 = w_active.to(stack.dtype)[:, None, None, None]
     weighted_target = w4 * target
-    model = StackModel.create(geometry, front_hw, (h, w), focus[active.cpu()], max_views_side=max_views_side,
-                              device=stack.device, dtype=stack.dtype)
+    model = StackModel.create(
+        geometry,
+        front_hw,
+        (h, w),
+        focus[active.cpu()],
+        max_views_side=max_views_side,
+        device=stack.device,
+        dtype=stack.dtype,
+    )
 
     if init is None:
         front = torch.ones((c, *front_hw), device=stack.device, dtype=stack.dtype)
@@ -177,7 +200,9 @@ def ntf_steps(stack: torch.Tensor, focus_dpt: torch.Tensor, weights: torch.Tenso
     else:
         front, back = _check_init(init, c, front_hw, (h, w), stack)
 
-    def step(layer: Layer, pattern: torch.Tensor, fixed: torch.Tensor, perceived: torch.Tensor) -> torch.Tensor:
+    def step(
+        layer: Layer, pattern: torch.Tensor, fixed: torch.Tensor, perceived: torch.Tensor
+    ) -> torch.Tensor:
         if update is Update.RATIO_OF_SUMS:
             num, den = model.adjoint(layer, fixed, torch.stack([weighted_target, w4 * perceived]))
             ratio = (num + eps) / (den + eps)
@@ -205,11 +230,24 @@ def ntf_steps(stack: torch.Tensor, focus_dpt: torch.Tensor, weights: torch.Tenso
     return iterate(front, back)
 
 
-def ntf(stack: torch.Tensor, focus_dpt: torch.Tensor, weights: torch.Tensor, front_dpt: float, back_dpt: float,
-        front_px: int | tuple[int, int], fov_rad: float, pupil_m: float = 4e-3, *, max_iterations: int = 30,
-        tol: float = 1e-4, init: tuple[torch.Tensor, torch.Tensor] | None = None,
-        update: Update = Update.RATIO_OF_SUMS, eps: float = 1e-6, max_views_side: int | None = None,
-        callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None) -> NTFResult:
+def ntf(
+    stack: torch.Tensor,
+    focus_dpt: torch.Tensor,
+    weights: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    front_px: int | tuple[int, int],
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    max_iterations: int = 30,
+    tol: float = 1e-4,
+    init: tuple[torch.Tensor, torch.Tensor] | None = None,
+    update: Update = Update.RATIO_OF_SUMS,
+    eps: float = 1e-6,
+    max_views_side: int | None = None,
+    callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
+) -> NTFResult:
     """Two attenuation patterns whose perceived images fit a weighted focal stack (Eq. 3-4).
 
     Args:
@@ -240,9 +278,22 @@ def ntf(stack: torch.Tensor, focus_dpt: torch.Tensor, weights: torch.Tensor, fro
         :class:`NTFResult` with the patterns, the objective per iteration and the count.
     """
     objective = []
-    for s in ntf_steps(stack, focus_dpt, weights, front_dpt, back_dpt, front_px, fov_rad, pupil_m,
-                       max_iterations=max_iterations, tol=tol, init=init, update=update, eps=eps,
-                       max_views_side=max_views_side):
+    for s in ntf_steps(
+        stack,
+        focus_dpt,
+        weights,
+        front_dpt,
+        back_dpt,
+        front_px,
+        fov_rad,
+        pupil_m,
+        max_iterations=max_iterations,
+        tol=tol,
+        init=init,
+        update=update,
+        eps=eps,
+        max_views_side=max_views_side,
+    ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:
             callback(s.iteration, s.front, s.back)

@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import torch
 
@@ -83,13 +84,15 @@ class Target:
         if self.depths_dpt is not None:
             d, w = torch.as_tensor(self.depths_dpt), torch.as_tensor(self.weights)
             if d.ndim != 1 or d.shape != w.shape or d.numel() == 0:
-                raise ValueError(f"depths_dpt and weights must be 1-D of equal, non-zero length, got "
-                                 f"{tuple(d.shape)} and {tuple(w.shape)}")
+                raise ValueError(
+                    f"depths_dpt and weights must be 1-D of equal, non-zero length, got "
+                    f"{tuple(d.shape)} and {tuple(w.shape)}"
+                )
             if not (torch.isfinite(d).all() and torch.isfinite(w).all()) or (w < 0).any() or not w.sum() > 0:
                 raise ValueError("depths_dpt and weights must be finite, weights >= 0 with a positive sum")
 
     @staticmethod
-    def from_estimate(estimate: FocusEstimate, display: DisplaySpec) -> "Target":
+    def from_estimate(estimate: FocusEstimate, display: DisplaySpec) -> Target:
         """The target for ``display`` from a :class:`gazelayer.focus.FocusEstimate`: its interval
         clamped to the display's reachable range, the focus clamped into that volume, U's set."""
         if not isinstance(estimate, FocusEstimate):
@@ -130,13 +133,15 @@ class Shown:
 
     def perceive(self, focus_dpt: float) -> torch.Tensor:
         """What an eye focused at ``focus_dpt`` (dpt) sees: ``(C, H, W)`` (Eq. 2)."""
-        return layers.perceive(self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt,
-                               self.fov_rad, self.pupil_m)
+        return layers.perceive(
+            self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt, self.fov_rad, self.pupil_m
+        )
 
     def perceive_stack(self, focus_dpt: torch.Tensor) -> torch.Tensor:
         """:meth:`perceive` for each of ``focus_dpt`` ``(N,)`` (dpt): ``(N, C, H, W)``."""
-        return layers.perceive_stack(self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt,
-                                     self.fov_rad, self.pupil_m)
+        return layers.perceive_stack(
+            self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt, self.fov_rad, self.pupil_m
+        )
 
 
 @runtime_checkable
@@ -165,7 +170,9 @@ class NTFSettings:
     max_views_side: int | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_iterations, bool) or not (isinstance(self.max_iterations, int) and self.max_iterations >= 0):
+        if isinstance(self.max_iterations, bool) or not (
+            isinstance(self.max_iterations, int) and self.max_iterations >= 0
+        ):
             raise ValueError(f"max_iterations must be an int >= 0, got {self.max_iterations!r}")
         real_number("tol", self.tol, nonnegative=True)
 
@@ -180,8 +187,9 @@ def front_hw(display: DisplaySpec, back_hw: tuple[int, int]) -> tuple[int, int]:
     return max(1, round(back_hw[0] * ratio)), max(1, round(back_hw[1] * ratio))
 
 
-def interpolate_weights(stack_dpt: torch.Tensor, depths_dpt: torch.Tensor | None,
-                        weights: torch.Tensor | None) -> torch.Tensor:
+def interpolate_weights(
+    stack_dpt: torch.Tensor, depths_dpt: torch.Tensor | None, weights: torch.Tensor | None
+) -> torch.Tensor:
     """Slice weights ``w_n`` (Sec. 3.4): U's weights interpolated linearly between its two depth
     values adjacent to each slice's focus distance (held constant beyond U's ends), normalised to
     sum to 1. ``None`` gives uniform weights. All depths in dpt; returns ``(N,)`` float64."""
@@ -220,21 +228,64 @@ def _check_target(target: Target) -> None:
         raise ValueError(f"target must be a displays.Target, got {type(target).__name__}")
 
 
-def _single_plane(scene: Scene, display: DisplaySpec, plane_dpt: float, image: torch.Tensor, start: float) -> Shown:
+def _single_plane(
+    scene: Scene, display: DisplaySpec, plane_dpt: float, image: torch.Tensor, start: float
+) -> Shown:
     front = torch.ones((image.shape[0], *front_hw(display, tuple(image.shape[1:]))), device=image.device)
-    return Shown(front, image, plane_dpt, plane_dpt, Mode.VARIFOCAL, scene.fov_rad, display.eye.pupil_m,
-                 seconds=time.perf_counter() - start)
+    return Shown(
+        front,
+        image,
+        plane_dpt,
+        plane_dpt,
+        Mode.VARIFOCAL,
+        scene.fov_rad,
+        display.eye.pupil_m,
+        seconds=time.perf_counter() - start,
+    )
 
 
-def _layered(scene: Scene, display: DisplaySpec, near_dpt: float, far_dpt: float, stack_dpt: torch.Tensor,
-             stack: torch.Tensor, weights: torch.Tensor, settings: NTFSettings, mode: Mode, start: float,
-             callback: Callback | None, init=None) -> Shown:
-    res = decompose.ntf(stack, stack_dpt, weights, near_dpt, far_dpt, front_hw(display, tuple(stack.shape[-2:])),
-                        scene.fov_rad, display.eye.pupil_m, max_iterations=settings.max_iterations, tol=settings.tol,
-                        init=init, update=settings.update, max_views_side=settings.max_views_side,
-                        callback=callback)
-    return Shown(res.front, res.back, near_dpt, far_dpt, mode, scene.fov_rad, display.eye.pupil_m,
-                 res.iterations, time.perf_counter() - start, res.objective)
+def _layered(
+    scene: Scene,
+    display: DisplaySpec,
+    near_dpt: float,
+    far_dpt: float,
+    stack_dpt: torch.Tensor,
+    stack: torch.Tensor,
+    weights: torch.Tensor,
+    settings: NTFSettings,
+    mode: Mode,
+    start: float,
+    callback: Callback | None,
+    init=None,
+) -> Shown:
+    res = decompose.ntf(
+        stack,
+        stack_dpt,
+        weights,
+        near_dpt,
+        far_dpt,
+        front_hw(display, tuple(stack.shape[-2:])),
+        scene.fov_rad,
+        display.eye.pupil_m,
+        max_iterations=settings.max_iterations,
+        tol=settings.tol,
+        init=init,
+        update=settings.update,
+        max_views_side=settings.max_views_side,
+        callback=callback,
+    )
+    return Shown(
+        res.front,
+        res.back,
+        near_dpt,
+        far_dpt,
+        mode,
+        scene.fov_rad,
+        display.eye.pupil_m,
+        res.iterations,
+        time.perf_counter() - start,
+        res.objective,
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -278,7 +329,9 @@ class Varifocal:
         _check_scene(scene, self.display)
         _check_target(target)
         focus = min(max(target.focus_dpt, self.display.far_limit_dpt), self.display.near_limit_dpt)
-        return _single_plane(scene, self.display, focus, render.dof_image(scene, focus, self.display.eye), start)
+        return _single_plane(
+            scene, self.display, focus, render.dof_image(scene, focus, self.display.eye), start
+        )
 
 
 @dataclass(frozen=True)
@@ -302,8 +355,14 @@ class StaticLightField:
     ntf: NTFSettings = field(default_factory=NTFSettings)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.back_dpt) and 0 <= self.back_dpt < self.front_dpt and math.isfinite(self.front_dpt)):
-            raise ValueError(f"need 0 <= back_dpt < front_dpt, got back {self.back_dpt!r}, front {self.front_dpt!r}")
+        if not (
+            math.isfinite(self.back_dpt)
+            and 0 <= self.back_dpt < self.front_dpt
+            and math.isfinite(self.front_dpt)
+        ):
+            raise ValueError(
+                f"need 0 <= back_dpt < front_dpt, got back {self.back_dpt!r}, front {self.front_dpt!r}"
+            )
 
     def show(self, scene: Scene, target: Target | None = None, *, callback: Callback | None = None) -> Shown:
         """The patterns for ``scene`` (``target`` is not used)."""
@@ -312,8 +371,19 @@ class StaticLightField:
         depths = render.stack_depths(self.front_dpt, self.back_dpt, self.spacing_dpt)
         stack = render.focal_stack(scene, depths, self.display.eye)
         weights = interpolate_weights(depths, None, None)
-        return _layered(scene, self.display, self.front_dpt, self.back_dpt, depths, stack, weights, self.ntf,
-                        Mode.LAYERED, start, callback)
+        return _layered(
+            scene,
+            self.display,
+            self.front_dpt,
+            self.back_dpt,
+            depths,
+            stack,
+            weights,
+            self.ntf,
+            Mode.LAYERED,
+            start,
+            callback,
+        )
 
 
 @dataclass(frozen=True)
@@ -352,17 +422,30 @@ class Ours:
         near, far = volume.near_dpt, volume.far_dpt
         if mode is Mode.VARIFOCAL:
             focus = min(max(target.focus_dpt, far), near)
-            return _single_plane(scene, self.display, focus, render.dof_image(scene, focus, self.display.eye), start)
+            return _single_plane(
+                scene, self.display, focus, render.dof_image(scene, focus, self.display.eye), start
+            )
         if mode is Mode.PANEL_ALIGNED:
             depths = torch.tensor([far, near], dtype=torch.float64)
             stack = render.focal_stack(scene, depths, self.display.eye)
-            init = panel_aligned_closed_form(stack[1], stack[0], near, far, scene.fov_rad,
-                                             front_hw(self.display, (scene.height, scene.width)),
-                                             pupil_m=self.display.eye.pupil_m, order=self.panel_aligned_order)
-            settings = NTFSettings(self.panel_aligned_refine, self.ntf.tol, self.ntf.update, self.ntf.max_views_side)
+            init = panel_aligned_closed_form(
+                stack[1],
+                stack[0],
+                near,
+                far,
+                scene.fov_rad,
+                front_hw(self.display, (scene.height, scene.width)),
+                pupil_m=self.display.eye.pupil_m,
+                order=self.panel_aligned_order,
+            )
+            settings = NTFSettings(
+                self.panel_aligned_refine, self.ntf.tol, self.ntf.update, self.ntf.max_views_side
+            )
         else:
             depths = render.stack_depths(near, far, self.spacing_dpt)
             stack = render.focal_stack(scene, depths, self.display.eye)
             init, settings = None, self.ntf
         weights = interpolate_weights(depths, target.depths_dpt, target.weights)
-        return _layered(scene, self.display, near, far, depths, stack, weights, settings, mode, start, callback, init)
+        return _layered(
+            scene, self.display, near, far, depths, stack, weights, settings, mode, start, callback, init
+        )

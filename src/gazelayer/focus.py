@@ -89,7 +89,9 @@ def _check_depth_map(name: str, depth: Any) -> torch.Tensor:
         try:
             depth = torch.as_tensor(depth)
         except (TypeError, ValueError, RuntimeError):
-            raise ValueError(f"{name} must be a 2-D tensor of depths in dpt, got {type(depth).__name__}") from None
+            raise ValueError(
+                f"{name} must be a 2-D tensor of depths in dpt, got {type(depth).__name__}"
+            ) from None
     if depth.ndim != 2:
         raise ValueError(f"{name} must be a 2-D (H, W) depth map in dpt, got shape {tuple(depth.shape)}")
     if depth.numel() == 0:
@@ -261,7 +263,9 @@ def _check_accuracy(accuracy_deg: float) -> float:
 def _check_vergence(vergence_dpt: float) -> float:
     u = real_number("vergence_dpt", vergence_dpt)
     if not 0 <= u <= _MAX_DPT:
-        raise ValueError(f"vergence_dpt must lie in [0, {_MAX_DPT:g}] dpt (or be None when unknown), got {vergence_dpt!r}")
+        raise ValueError(
+            f"vergence_dpt must lie in [0, {_MAX_DPT:g}] dpt (or be None when unknown), got {vergence_dpt!r}"
+        )
     return u
 
 
@@ -334,7 +338,9 @@ class FocusEstimate:
             (self.w_depths_dpt, self.w_weights, "w_depths_dpt/w_weights"),
         ):
             if d.ndim != 1 or d.shape != w.shape:
-                raise ValueError(f"{name} must be 1-D tensors of equal length, got {tuple(d.shape)}, {tuple(w.shape)}")
+                raise ValueError(
+                    f"{name} must be 1-D tensors of equal length, got {tuple(d.shape)}, {tuple(w.shape)}"
+                )
 
     @property
     def half_width_dpt(self) -> float:
@@ -342,7 +348,7 @@ class FocusEstimate:
         return (self.near_dpt - self.far_dpt) / 2
 
     @property
-    def volume(self) -> "ViewVolume":
+    def volume(self) -> ViewVolume:
         """The interval as a :class:`ViewVolume` (not yet clamped to a display)."""
         return ViewVolume(self.near_dpt, self.far_dpt)
 
@@ -389,9 +395,16 @@ def _summarise(
     far, focus, near = depths.to(torch.float64)[idx].tolist()
     f32 = lambda t: t.to(torch.float32)  # noqa: E731
     return FocusEstimate(
-        near_dpt=near, far_dpt=far, focus_dpt=focus,
-        depths_dpt=f32(depths), weights=w32, source=source,
-        v_depths_dpt=f32(v[0]), v_weights=f32(v[1]), w_depths_dpt=f32(w[0]), w_weights=f32(w[1]),
+        near_dpt=near,
+        far_dpt=far,
+        focus_dpt=focus,
+        depths_dpt=f32(depths),
+        weights=w32,
+        source=source,
+        v_depths_dpt=f32(v[0]),
+        v_weights=f32(v[1]),
+        w_depths_dpt=f32(w[0]),
+        w_weights=f32(w[1]),
     )
 
 
@@ -519,7 +532,7 @@ class ViewVolume:
         return (self.near_dpt + self.far_dpt) / 2
 
     @classmethod
-    def around(cls, center_dpt: float, half_width_dpt: float) -> "ViewVolume":
+    def around(cls, center_dpt: float, half_width_dpt: float) -> ViewVolume:
         """``[center - half_width, center + half_width]`` in dpt; the far end stops at 0 dpt
         (nothing lies beyond optical infinity), so near the far end the volume is shorter.
 
@@ -531,7 +544,7 @@ class ViewVolume:
         h = real_number("half_width_dpt", half_width_dpt, nonnegative=True)
         return cls(c + h, max(0.0, c - h))
 
-    def clamp(self, display: DisplaySpec) -> "ViewVolume":
+    def clamp(self, display: DisplaySpec) -> ViewVolume:
         """This volume with both ends clipped to the display's reachable range
         ``[display.far_limit_dpt, display.near_limit_dpt]`` (a volume wholly outside collapses onto
         the nearest limit)."""

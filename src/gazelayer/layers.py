@@ -111,8 +111,15 @@ def _pitch_rad(shape_hw: tuple[int, int], retina_hw: tuple[int, int], fov_rad: f
     return min(fov_rad / shape_hw[1], fov_y / shape_hw[0])
 
 
-def max_coc_px(front_hw: tuple[int, int], back_hw: tuple[int, int], front_dpt: float,
-               back_dpt: float, focus_dpt: float, fov_rad: float, pupil_m: float = 4e-3) -> float:
+def max_coc_px(
+    front_hw: tuple[int, int],
+    back_hw: tuple[int, int],
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt: float,
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+) -> float:
     """The largest circle of confusion over both layers, in pixels of its own layer (Eq. 1).
 
     ``front_hw``/``back_hw`` are the layers' ``(H, W)`` in pixels, distances in dpt, ``fov_rad``
@@ -126,8 +133,15 @@ def max_coc_px(front_hw: tuple[int, int], back_hw: tuple[int, int], front_dpt: f
     )
 
 
-def view_side(front_hw: tuple[int, int], back_hw: tuple[int, int], front_dpt: float,
-              back_dpt: float, focus_dpt: float, fov_rad: float, pupil_m: float = 4e-3) -> int:
+def view_side(
+    front_hw: tuple[int, int],
+    back_hw: tuple[int, int],
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt: float,
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+) -> int:
     """Pupil-grid points per side used for ``focus_dpt``: :func:`gazelayer.optics.pupil_side` of
     :func:`max_coc_px` (Eq. 1). The views are ``optics.pupil_offsets_m(view_side(...), pupil_m)``."""
     return optics.pupil_side(max_coc_px(front_hw, back_hw, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m))
@@ -160,7 +174,9 @@ def _view_grid(base: torch.Tensor, offsets_m: torch.Tensor, delta_dpt: float, fo
 
 def _sample(pattern: torch.Tensor, grid: torch.Tensor, m: int) -> torch.Tensor:
     """Bilinear, edge-clamped samples of ``pattern`` ``(C, h, w)`` on ``grid``: ``(C, m, H, W)``."""
-    out = F.grid_sample(pattern.unsqueeze(0), grid, mode="bilinear", padding_mode="border", align_corners=False)
+    out = F.grid_sample(
+        pattern.unsqueeze(0), grid, mode="bilinear", padding_mode="border", align_corners=False
+    )
     c, _, w = out.shape[1:]
     return out.reshape(c, m, -1, w)
 
@@ -172,16 +188,37 @@ def _sample_adjoint(values: torch.Tensor, grid: torch.Tensor, pattern_hw: tuple[
     shape_in = torch.empty((1, c, *pattern_hw), device=values.device, dtype=values.dtype)
     grad_out = values.reshape(1, c, m * h, w)
     grad_in, _ = torch.ops.aten.grid_sampler_2d_backward(
-        grad_out, shape_in, grid, 0, 1, False, [True, False]  # bilinear, border, align_corners=False
+        grad_out,
+        shape_in,
+        grid,
+        0,
+        1,
+        False,
+        [True, False],  # bilinear, border, align_corners=False
     )
     return grad_in[0]
 
 
-def _views(front_hw, back_hw, geometry: LayerGeometry, focus_dpt: float, n_side: int | None, device, dtype,
-           max_side: int | None = None):
+def _views(
+    front_hw,
+    back_hw,
+    geometry: LayerGeometry,
+    focus_dpt: float,
+    n_side: int | None,
+    device,
+    dtype,
+    max_side: int | None = None,
+):
     if n_side is None:
-        n_side = view_side(front_hw, back_hw, geometry.front_dpt, geometry.back_dpt, focus_dpt,
-                           geometry.fov_rad, geometry.pupil_m)
+        n_side = view_side(
+            front_hw,
+            back_hw,
+            geometry.front_dpt,
+            geometry.back_dpt,
+            focus_dpt,
+            geometry.fov_rad,
+            geometry.pupil_m,
+        )
         if max_side is not None:
             n_side = min(n_side, max_side)
     return optics.pupil_offsets_m(n_side, geometry.pupil_m, device=device, dtype=dtype)
@@ -195,10 +232,14 @@ def _check_pair(front: torch.Tensor, back: torch.Tensor) -> None:
     image_tensor("front", front, unit_range=True)
     image_tensor("back", back, unit_range=True)
     if front.shape[0] != back.shape[0]:
-        raise ValueError(f"front and back must have the same channels, got {front.shape[0]} and {back.shape[0]}")
+        raise ValueError(
+            f"front and back must have the same channels, got {front.shape[0]} and {back.shape[0]}"
+        )
     if front.device != back.device or front.dtype != back.dtype:
-        raise ValueError(f"front and back must share device and dtype, got {front.device}/{front.dtype} "
-                         f"and {back.device}/{back.dtype}")
+        raise ValueError(
+            f"front and back must share device and dtype, got {front.device}/{front.dtype} "
+            f"and {back.device}/{back.dtype}"
+        )
 
 
 def _check_n_side(n_side, name: str = "n_side") -> None:
@@ -267,8 +308,15 @@ def _lerp_phases(src: torch.Tensor, phases, n_in: int, pad: int, dim: int, out: 
         torch.lerp(a, b, f, out=dst)
 
 
-def _scatter_phases(dst: torch.Tensor, values: torch.Tensor, weight: torch.Tensor | None, phases, n_in: int,
-                    pad: int, dim: int) -> None:
+def _scatter_phases(
+    dst: torch.Tensor,
+    values: torch.Tensor,
+    weight: torch.Tensor | None,
+    phases,
+    n_in: int,
+    pad: int,
+    dim: int,
+) -> None:
     """Adjoint of :func:`_lerp_phases`: add ``values`` (times ``weight``, if given) back onto the
     padded ``dst`` with the phases' slices and bilinear weights."""
     ratio = len(phases)
@@ -325,7 +373,7 @@ class _TranslationPlan:
     zero: tuple[tuple, tuple]
 
     @staticmethod
-    def create(model: "StackModel") -> "_TranslationPlan | None":
+    def create(model: StackModel) -> _TranslationPlan | None:
         (h, w), (hh, ww) = model.front_hw, model.back_hw
         if hh % h or ww % w:
             return None  # no translation structure: grid_sample
@@ -338,17 +386,26 @@ class _TranslationPlan:
         for n, (focus, u) in enumerate(zip(model.focus_dpt, model.offsets_m)):
             views = u.detach().to("cpu", torch.float64).tolist()
             largest = max(max(abs(ux), abs(uy)) for ux, uy in views)
-            still = [largest * abs(d - focus) / min(fov_x / lw, fov_y / lh) < _IN_FOCUS_PX
-                     for (lh, lw), d in zip(layers_hw, depths)]
+            still = [
+                largest * abs(d - focus) / min(fov_x / lw, fov_y / lh) < _IN_FOCUS_PX
+                for (lh, lw), d in zip(layers_hw, depths)
+            ]
             focused.append(0 if still[0] else 1 if still[1] else None)
             by_column: dict[float, list[float]] = {}
             for ux, uy in views:
                 by_column.setdefault(ux, []).append(uy)
             for ux, uys in by_column.items():
-                xs = tuple(zero[i][0] if still[i] else _axis_phases(lw, ww, ux * (d - focus) / fov_x * lw)
-                           for i, ((_, lw), d) in enumerate(zip(layers_hw, depths)))
-                ys = tuple(tuple(zero[i][1] if still[i] else _axis_phases(lh, hh, uy * (d - focus) / fov_y * lh)
-                                 for i, ((lh, _), d) in enumerate(zip(layers_hw, depths))) for uy in uys)
+                xs = tuple(
+                    zero[i][0] if still[i] else _axis_phases(lw, ww, ux * (d - focus) / fov_x * lw)
+                    for i, ((_, lw), d) in enumerate(zip(layers_hw, depths))
+                )
+                ys = tuple(
+                    tuple(
+                        zero[i][1] if still[i] else _axis_phases(lh, hh, uy * (d - focus) / fov_y * lh)
+                        for i, ((lh, _), d) in enumerate(zip(layers_hw, depths))
+                    )
+                    for uy in uys
+                )
                 for i in range(2):
                     qs = [q for q, _ in xs[i]] + [q for view in ys for q, _ in view[i]]
                     qmax[i] = max(qmax[i], max(abs(q) for q in qs))
@@ -366,13 +423,15 @@ class _TranslationPlan:
             yield n, self.focused[n], self.columns[start:stop]
             start = stop
 
-    def _still(self, i: int, padded: torch.Tensor, rows: torch.Tensor, out: torch.Tensor, n_in_hw) -> torch.Tensor:
+    def _still(
+        self, i: int, padded: torch.Tensor, rows: torch.Tensor, out: torch.Tensor, n_in_hw
+    ) -> torch.Tensor:
         """Layer ``i`` sampled without shift (the same for every view of an in-focus slice)."""
         _lerp_phases(padded, self.zero[i][0], n_in_hw[1], self.pads[i], -1, rows)
         _lerp_phases(rows, self.zero[i][1], n_in_hw[0], self.pads[i], -2, out)
         return out
 
-    def perceive(self, model: "StackModel", front: torch.Tensor, back: torch.Tensor) -> torch.Tensor:
+    def perceive(self, model: StackModel, front: torch.Tensor, back: torch.Tensor) -> torch.Tensor:
         """Eq. 2 for every slice: ``(N, C, H, W)`` (not yet divided by the view counts)."""
         sizes = (model.front_hw, model.back_hw)
         hh, ww = model.back_hw
@@ -400,8 +459,9 @@ class _TranslationPlan:
                 out[n] *= self._still(still, padded[still], rows[still], s[still], sizes[still])
         return out
 
-    def adjoint(self, model: "StackModel", layer: "Layer", fixed: torch.Tensor, y: torch.Tensor,
-                per_slice: bool) -> torch.Tensor:
+    def adjoint(
+        self, model: StackModel, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, per_slice: bool
+    ) -> torch.Tensor:
         """``F_n^T y_n`` summed over ``n`` ``(G, C, h, w)`` or per slice ``(N, G, C, h, w)``;
         ``y`` ``(G, N, C, H, W)`` already divided by the view counts."""
         g, n_slices, c, hh, ww = y.shape
@@ -468,9 +528,17 @@ class StackModel:
     offsets_m: tuple[torch.Tensor, ...]
 
     @staticmethod
-    def create(geometry: LayerGeometry, front_hw: tuple[int, int], back_hw: tuple[int, int], focus_dpt,
-               n_side: int | None = None, *, max_views_side: int | None = None, device=None,
-               dtype=torch.float32) -> "StackModel":
+    def create(
+        geometry: LayerGeometry,
+        front_hw: tuple[int, int],
+        back_hw: tuple[int, int],
+        focus_dpt,
+        n_side: int | None = None,
+        *,
+        max_views_side: int | None = None,
+        device=None,
+        dtype=torch.float32,
+    ) -> StackModel:
         """Views per focus distance ``focus_dpt`` (``(N,)``, dpt) from Eq. 1, or ``n_side`` per side.
 
         ``max_views_side`` caps Eq. 1's grid side (an approximation for very large blurs: views
@@ -480,7 +548,9 @@ class StackModel:
         _check_n_side(max_views_side, "max_views_side")
         focus = tuple(_focus_list(focus_dpt))
         front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
-        offsets = tuple(_views(front_hw, back_hw, geometry, f, n_side, device, dtype, max_views_side) for f in focus)
+        offsets = tuple(
+            _views(front_hw, back_hw, geometry, f, n_side, device, dtype, max_views_side) for f in focus
+        )
         return StackModel(geometry, front_hw, back_hw, focus, offsets)
 
     @property
@@ -502,8 +572,12 @@ class StackModel:
         for n, (f, u) in enumerate(zip(self.focus_dpt, self.offsets_m)):
             for a in range(0, u.shape[0], step):
                 uu = u[a : a + step]
-                yield (n, int(uu.shape[0]), _view_grid(base, uu, g.front_dpt - f, g.fov_rad),
-                       _view_grid(base, uu, g.back_dpt - f, g.fov_rad))
+                yield (
+                    n,
+                    int(uu.shape[0]),
+                    _view_grid(base, uu, g.front_dpt - f, g.fov_rad),
+                    _view_grid(base, uu, g.back_dpt - f, g.fov_rad),
+                )
 
     def perceive(self, front: torch.Tensor, back: torch.Tensor) -> torch.Tensor:
         """Retinal images ``(N, C, H, W)`` of ``front`` ``(C, h, w)`` and ``back`` ``(C, H, W)``."""
@@ -519,7 +593,9 @@ class StackModel:
                 out[n] += (s1 * s2).sum(dim=1)
         return out / counts[:, None, None, None]
 
-    def adjoint(self, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, *, per_slice: bool = False) -> torch.Tensor:
+    def adjoint(
+        self, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, *, per_slice: bool = False
+    ) -> torch.Tensor:
         """Adjoint of ``pattern of layer -> retinal images`` with the other layer ``fixed``.
 
         ``y`` is ``(G, N, C, H, W)``: ``G`` stacks mapped back at once, sharing the fixed layer's
@@ -542,8 +618,17 @@ class StackModel:
         return out.transpose(0, 1) if per_slice else out[0]
 
 
-def perceive(front: torch.Tensor, back: torch.Tensor, front_dpt: float, back_dpt: float, focus_dpt: float,
-             fov_rad: float, pupil_m: float = 4e-3, *, n_side: int | None = None) -> torch.Tensor:
+def perceive(
+    front: torch.Tensor,
+    back: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt: float,
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    n_side: int | None = None,
+) -> torch.Tensor:
     """Retinal image of an eye focused at ``focus_dpt`` looking through two layers (Eq. 1-2).
 
     Args:
@@ -563,21 +648,38 @@ def perceive(front: torch.Tensor, back: torch.Tensor, front_dpt: float, back_dpt
         ``front (resampled) * disc_blur(back)`` exactly.
     """
     focus = real_number("focus_dpt", focus_dpt, nonnegative=True)
-    return perceive_stack(front, back, front_dpt, back_dpt, torch.tensor([focus], dtype=torch.float64),
-                          fov_rad, pupil_m, n_side=n_side)[0]
+    return perceive_stack(
+        front,
+        back,
+        front_dpt,
+        back_dpt,
+        torch.tensor([focus], dtype=torch.float64),
+        fov_rad,
+        pupil_m,
+        n_side=n_side,
+    )[0]
 
 
-def perceive_stack(front: torch.Tensor, back: torch.Tensor, front_dpt: float, back_dpt: float,
-                   focus_dpt: torch.Tensor, fov_rad: float, pupil_m: float = 4e-3, *,
-                   n_side: int | None = None) -> torch.Tensor:
+def perceive_stack(
+    front: torch.Tensor,
+    back: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt: torch.Tensor,
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    n_side: int | None = None,
+) -> torch.Tensor:
     """:func:`perceive` for every focus distance of ``focus_dpt`` ``(N,)`` (dpt): ``(N, C, H, W)``.
 
     Each focus distance uses its own number of views (Eq. 1) unless ``n_side`` fixes it.
     """
     _check_pair(front, back)
     g = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
-    model = StackModel.create(g, front.shape[1:], back.shape[1:], focus_dpt, n_side,
-                              device=back.device, dtype=back.dtype)
+    model = StackModel.create(
+        g, front.shape[1:], back.shape[1:], focus_dpt, n_side, device=back.device, dtype=back.dtype
+    )
     return model.perceive(front, back)
 
 
@@ -629,14 +731,17 @@ class LayerOperator:
         return self.model.adjoint(self.layer, self.fixed, y.unsqueeze(0))[0]
 
 
-def _operator(layer: Layer, fixed: torch.Tensor, pattern_shape, front_dpt, back_dpt, focus_dpt, fov_rad,
-              pupil_m, n_side) -> LayerOperator:
+def _operator(
+    layer: Layer, fixed: torch.Tensor, pattern_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side
+) -> LayerOperator:
     image_tensor("fixed", fixed)
     shape = tuple(int(s) for s in pattern_shape)
     if len(shape) != 3 or min(shape) < 1:
         raise ValueError(f"pattern shape must be (C, h, w), got {tuple(pattern_shape)}")
     if shape[0] != fixed.shape[0]:
-        raise ValueError(f"pattern and fixed layer must have the same channels, got {shape[0]} and {fixed.shape[0]}")
+        raise ValueError(
+            f"pattern and fixed layer must have the same channels, got {shape[0]} and {fixed.shape[0]}"
+        )
     g = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
     focus = torch.as_tensor(focus_dpt, dtype=torch.float64).reshape(-1)
     front_hw, back_hw = (shape[1:], fixed.shape[1:]) if layer is Layer.FRONT else (fixed.shape[1:], shape[1:])
@@ -644,8 +749,17 @@ def _operator(layer: Layer, fixed: torch.Tensor, pattern_shape, front_dpt, back_
     return LayerOperator(layer, fixed, model)
 
 
-def front_operator(back: torch.Tensor, front_shape: tuple[int, int, int], front_dpt: float, back_dpt: float,
-                   focus_dpt, fov_rad: float, pupil_m: float = 4e-3, *, n_side: int | None = None) -> LayerOperator:
+def front_operator(
+    back: torch.Tensor,
+    front_shape: tuple[int, int, int],
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt,
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    n_side: int | None = None,
+) -> LayerOperator:
     """The map ``front (C, h, w) -> perceived stack (N, C, H, W)`` with ``back`` ``(C, H, W)`` fixed.
 
     ``focus_dpt`` is one distance or a tensor ``(N,)`` in dpt; other arguments as :func:`perceive`.
@@ -653,8 +767,17 @@ def front_operator(back: torch.Tensor, front_shape: tuple[int, int, int], front_
     return _operator(Layer.FRONT, back, front_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side)
 
 
-def back_operator(front: torch.Tensor, back_shape: tuple[int, int, int], front_dpt: float, back_dpt: float,
-                  focus_dpt, fov_rad: float, pupil_m: float = 4e-3, *, n_side: int | None = None) -> LayerOperator:
+def back_operator(
+    front: torch.Tensor,
+    back_shape: tuple[int, int, int],
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt,
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    n_side: int | None = None,
+) -> LayerOperator:
     """The map ``back (C, H, W) -> perceived stack (N, C, H, W)`` with ``front`` ``(C, h, w)`` fixed.
 
     ``focus_dpt`` is one distance or a tensor ``(N,)`` in dpt; other arguments as :func:`perceive`.

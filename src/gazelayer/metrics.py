@@ -67,8 +67,7 @@ def _pair(test: torch.Tensor, reference: torch.Tensor) -> tuple[torch.Tensor, to
             f"test and reference must have the same shape, got {tuple(test.shape)} and "
             f"{tuple(reference.shape)}"
         )
-    return (test.detach().to(torch.float32).clamp(0, 1),
-            reference.detach().to(torch.float32).clamp(0, 1))
+    return (test.detach().to(torch.float32).clamp(0, 1), reference.detach().to(torch.float32).clamp(0, 1))
 
 
 def mse255(test: torch.Tensor, reference: torch.Tensor) -> float:
@@ -99,8 +98,14 @@ def _ssim_np(a: torch.Tensor, b: torch.Tensor, full: bool):
     if min(a.shape[-2:]) < 11:
         raise ValueError(f"SSIM needs images of at least 11 x 11 pixels, got {tuple(a.shape[-2:])}")
     return structural_similarity(
-        a.cpu().numpy(), b.cpu().numpy(), data_range=1.0, channel_axis=0,
-        gaussian_weights=True, sigma=1.5, use_sample_covariance=False, full=full,
+        a.cpu().numpy(),
+        b.cpu().numpy(),
+        data_range=1.0,
+        channel_axis=0,
+        gaussian_weights=True,
+        sigma=1.5,
+        use_sample_covariance=False,
+        full=full,
     )
 
 
@@ -133,7 +138,12 @@ def _flip(test: torch.Tensor, reference: torch.Tensor, ppd: float):
     ref = np.ascontiguousarray(b.permute(1, 2, 0).cpu().numpy())
     tst = np.ascontiguousarray(a.permute(1, 2, 0).cpu().numpy())
     err_map, mean, _ = flip_evaluator.evaluate(
-        ref, tst, "LDR", inputsRGB=False, applyMagma=False, computeMeanError=True,
+        ref,
+        tst,
+        "LDR",
+        inputsRGB=False,
+        applyMagma=False,
+        computeMeanError=True,
         parameters={"ppd": float(ppd)},
     )
     return err_map, float(mean)
@@ -157,8 +167,13 @@ def flip_map(test: torch.Tensor, reference: torch.Tensor, *, ppd: float = 67.0) 
     return torch.from_numpy(np.ascontiguousarray(err_map[..., 0], dtype=np.float32)).to(test.device)
 
 
-def lpips(test: torch.Tensor, reference: torch.Tensor, *, backbone_weights_path: str | None = None,
-          net: str = "alex") -> float:
+def lpips(
+    test: torch.Tensor,
+    reference: torch.Tensor,
+    *,
+    backbone_weights_path: str | None = None,
+    net: str = "alex",
+) -> float:
     """LPIPS distance (Zhang et al. 2018; Fig. 10 of the paper) -- an optional extra.
 
     LPIPS needs the ``lpips`` package *and* the ImageNet weights of its torchvision backbone

@@ -101,7 +101,7 @@ class PanelSpec:
         """Physical width of the active area in metres."""
         return self.n_px * self.pixel_pitch_m
 
-    def window(self, n_px: int) -> "PanelSpec":
+    def window(self, n_px: int) -> PanelSpec:
         """A centred window of ``n_px`` pixels that keeps this panel's angular pitch (DESIGN.md)."""
         positive_int("n_px", n_px)
         return PanelSpec(n_px, self.pitch_rad * n_px, self.refresh_hz, self.ppi)
@@ -145,7 +145,7 @@ class DisplaySpec:
         """The common field of both (aligned) panels, in radians."""
         return self.back.fov_rad
 
-    def window(self, back_px: int) -> "DisplaySpec":
+    def window(self, back_px: int) -> DisplaySpec:
         """A reduced-size display: a centred window of the field with the same angular pitches.
 
         ``back_px`` back pixels; the front keeps the front/back resolution ratio (rounded, at
@@ -156,8 +156,13 @@ class DisplaySpec:
         back = self.back.window(back_px)
         front = PanelSpec(front_px, back.fov_rad, self.front.refresh_hz, self.front.ppi)
         return DisplaySpec(
-            front, back, self.magnifier_f_m, self.near_limit_dpt, self.far_limit_dpt,
-            self.travel_time_s, self.eye,
+            front,
+            back,
+            self.magnifier_f_m,
+            self.near_limit_dpt,
+            self.far_limit_dpt,
+            self.travel_time_s,
+            self.eye,
         )
 
 
@@ -239,7 +244,9 @@ def pupil_offsets_m(n_side: int, pupil_m: float = 4e-3, *, device=None, dtype=to
     return pts.to(device=device, dtype=dtype)
 
 
-def disc_kernel(diameter_px: float, n_side: int | None = None, *, device=None, dtype=torch.float32) -> torch.Tensor:
+def disc_kernel(
+    diameter_px: float, n_side: int | None = None, *, device=None, dtype=torch.float32
+) -> torch.Tensor:
     """The discrete uniform-disc PSF of angular diameter ``diameter_px`` pixels, shape ``(K, K)``,
     ``K`` odd, summing to 1.
 
@@ -266,7 +273,13 @@ def disc_kernel(diameter_px: float, n_side: int | None = None, *, device=None, d
             k.index_put_((y0 + dy, x0 + dx), wy * wx, accumulate=True)
     k /= k.sum()
     # trim all-zero border rows/columns symmetrically
-    while k.shape[0] > 1 and k[0].abs().sum() == 0 and k[-1].abs().sum() == 0 and k[:, 0].abs().sum() == 0 and k[:, -1].abs().sum() == 0:
+    while (
+        k.shape[0] > 1
+        and k[0].abs().sum() == 0
+        and k[-1].abs().sum() == 0
+        and k[:, 0].abs().sum() == 0
+        and k[:, -1].abs().sum() == 0
+    ):
         k = k[1:-1, 1:-1]
     return k.to(device=device, dtype=dtype)
 
@@ -293,8 +306,9 @@ def panel_m_from_image_dpt(image_dpt, magnifier_f_m: float = 0.07):
     return float(out) if out.ndim == 0 else out
 
 
-def virtual_image_fov_rad(panel_width_m: float, image_dpt: float, magnifier_f_m: float = 0.07,
-                          eye_relief_m: float = 0.0) -> float:
+def virtual_image_fov_rad(
+    panel_width_m: float, image_dpt: float, magnifier_f_m: float = 0.07, eye_relief_m: float = 0.0
+) -> float:
     """Angular size (rad) of the virtual image of a panel ``panel_width_m`` wide whose virtual
     image sits at ``image_dpt``, seen from an eye ``eye_relief_m`` in front of the magnifier.
 

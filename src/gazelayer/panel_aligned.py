@@ -179,7 +179,9 @@ def _pad_adjoint(z: torch.Tensor, hw: tuple[int, int], r: int, boundary: Boundar
     for dim, n in ((-2, hw[0]), (-1, hw[1])):
         shape = list(z.shape)
         shape[dim] = n
-        z = torch.zeros(shape, device=z.device, dtype=z.dtype).index_add_(dim, _pad_index(n, r, boundary, z.device), z)
+        z = torch.zeros(shape, device=z.device, dtype=z.dtype).index_add_(
+            dim, _pad_index(n, r, boundary, z.device), z
+        )
     return z
 
 
@@ -245,8 +247,11 @@ def _area_weights(n_lo: int, n_hi: int) -> tuple[tuple[int, ...], tuple[int, ...
 @functools.lru_cache(maxsize=64)
 def _axis_tensors(n_lo: int, n_hi: int, device: torch.device, dtype: torch.dtype):
     i0, i1, w1 = _area_weights(n_lo, n_hi)
-    return (torch.tensor(i0, device=device), torch.tensor(i1, device=device),
-            torch.tensor(w1, device=device, dtype=dtype))
+    return (
+        torch.tensor(i0, device=device),
+        torch.tensor(i1, device=device),
+        torch.tensor(w1, device=device, dtype=dtype),
+    )
 
 
 def _axis(n_lo: int, n_hi: int, dim: int, like: torch.Tensor):
@@ -282,7 +287,9 @@ def _up_axis_adjoint(y: torch.Tensor, dim: int, n_lo: int) -> torch.Tensor:
 
 def _check_grids(lo: tuple[int, int, int], hi: tuple[int, int, int]) -> None:
     if lo[0] != hi[0] or lo[1] > hi[1] or lo[2] > hi[2] or min(lo) < 1:
-        raise ValueError(f"the front grid {lo} must have the back grid's channels and at most its pixels {hi}")
+        raise ValueError(
+            f"the front grid {lo} must have the back grid's channels and at most its pixels {hi}"
+        )
 
 
 @dataclass(frozen=True)
@@ -351,7 +358,9 @@ class Composition:
 
     def __post_init__(self) -> None:
         if tuple(self.outer.in_shape) != tuple(self.inner.out_shape):
-            raise ValueError(f"cannot compose: inner gives {self.inner.out_shape}, outer takes {self.outer.in_shape}")
+            raise ValueError(
+                f"cannot compose: inner gives {self.inner.out_shape}, outer takes {self.outer.in_shape}"
+            )
 
     @property
     def in_shape(self) -> tuple[int, ...]:
@@ -420,8 +429,10 @@ def _hw(front_px, back_hw: tuple[int, int]) -> tuple[int, int]:
         raise ValueError(f"front_px must be an int or (h, w), got {front_px!r}")
     if isinstance(front_px, int):
         hw = (max(1, round(front_px * back_hw[0] / back_hw[1])), front_px)
-    elif isinstance(front_px, (tuple, list)) and len(front_px) == 2 and all(
-        isinstance(v, int) and not isinstance(v, bool) for v in front_px
+    elif (
+        isinstance(front_px, (tuple, list))
+        and len(front_px) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in front_px)
     ):
         hw = (front_px[0], front_px[1])
     else:
@@ -431,9 +442,15 @@ def _hw(front_px, back_hw: tuple[int, int]) -> tuple[int, int]:
     return hw
 
 
-def panel_aligned_system(back_shape: tuple[int, int, int], front_dpt: float, back_dpt: float, fov_rad: float,
-                         front_px, pupil_m: float = 4e-3,
-                         boundary: Boundary = Boundary.SYMMETRIC) -> PanelAlignedSystem:
+def panel_aligned_system(
+    back_shape: tuple[int, int, int],
+    front_dpt: float,
+    back_dpt: float,
+    fov_rad: float,
+    front_px,
+    pupil_m: float = 4e-3,
+    boundary: Boundary = Boundary.SYMMETRIC,
+) -> PanelAlignedSystem:
     """The log-domain system of Eq. 5 for layers at ``front_dpt`` and ``back_dpt`` (dpt, front
     nearer: ``front_dpt >= back_dpt >= 0``), a field ``fov_rad`` (rad) across the width of the back
     grid ``back_shape = (C, H, W)``, a front grid of ``front_px`` pixels across (int, or ``(h, w)``)
@@ -441,7 +458,9 @@ def panel_aligned_system(back_shape: tuple[int, int, int], front_dpt: float, bac
     front_dpt = real_number("front_dpt", front_dpt, nonnegative=True)
     back_dpt = real_number("back_dpt", back_dpt, nonnegative=True)
     if front_dpt < back_dpt:
-        raise ValueError(f"front_dpt ({front_dpt}) must be >= back_dpt ({back_dpt}): the front layer is nearer")
+        raise ValueError(
+            f"front_dpt ({front_dpt}) must be >= back_dpt ({back_dpt}): the front layer is nearer"
+        )
     fov_rad = real_number("fov_rad", fov_rad, positive=True)
     pupil_m = real_number("pupil_m", pupil_m, positive=True)
     if not isinstance(boundary, Boundary):
@@ -456,8 +475,14 @@ def panel_aligned_system(back_shape: tuple[int, int, int], front_dpt: float, bac
 # solvers in the log domain
 
 
-def log_iterate(system: PanelAlignedSystem, log_front: torch.Tensor, log_back: torch.Tensor, steps: int,
-                *, clamp_below: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def log_iterate(
+    system: PanelAlignedSystem,
+    log_front: torch.Tensor,
+    log_back: torch.Tensor,
+    steps: int,
+    *,
+    clamp_below: float | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``steps`` Jacobi steps of Eq. 5 from zero with spatial convolutions.
 
     ``log_front``/``log_back`` are the log targets ``(C, H, W)`` on the back grid. With
@@ -471,7 +496,10 @@ def log_iterate(system: PanelAlignedSystem, log_front: torch.Tensor, log_back: t
     xf = torch.zeros_like(rho)
     xb = torch.zeros_like(log_back)
     for _ in range(steps):
-        xf, xb = xf + 0.5 * (rho - xf - system.a.forward(xb)), xb + 0.5 * (log_back - xb - system.b.forward(xf))
+        xf, xb = (
+            xf + 0.5 * (rho - xf - system.a.forward(xb)),
+            xb + 0.5 * (log_back - xb - system.b.forward(xf)),
+        )
         if clamp_below is not None:
             xf, xb = xf.clamp(clamp_below, 0.0), xb.clamp(clamp_below, 0.0)
     return xf, xb
@@ -504,8 +532,14 @@ def _horner(coefs: list[float], t: torch.Tensor) -> torch.Tensor:
 
 
 @functools.lru_cache(maxsize=8)
-def _spectra(back_hw: tuple[int, int], front_hw: tuple[int, int], diameter_px: float, order: int,
-             device: torch.device, dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
+def _spectra(
+    back_hw: tuple[int, int],
+    front_hw: tuple[int, int],
+    diameter_px: float,
+    order: int,
+    device: torch.device,
+    dtype: torch.dtype,
+) -> tuple[torch.Tensor, ...]:
     """``C`` on the back grid and ``P_eta(AB), P_zeta(AB), Q(AB)`` on the front grid, evaluated in
     float64 and cached per geometry and order: a call then costs only its FFTs."""
     c_hat, t_hat = _transfer64(back_hw, front_hw, diameter_px)
@@ -515,8 +549,14 @@ def _spectra(back_hw: tuple[int, int], front_hw: tuple[int, int], diameter_px: f
 
 
 @functools.lru_cache(maxsize=8)
-def _spectra_dct(back_hw: tuple[int, int], front_hw: tuple[int, int], diameter_px: float, order: int,
-                 device: torch.device, dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
+def _spectra_dct(
+    back_hw: tuple[int, int],
+    front_hw: tuple[int, int],
+    diameter_px: float,
+    order: int,
+    device: torch.device,
+    dtype: torch.dtype,
+) -> tuple[torch.Tensor, ...]:
     """:func:`_spectra` of the mirror-extended grids (twice the size per axis) at the frequencies
     of the DCT-II of the original grids (the first half of each axis): the symmetric problem's
     transfer functions, ``C`` ``(H, W)`` and the three polynomials ``(h, w)``."""
@@ -526,10 +566,14 @@ def _spectra_dct(back_hw: tuple[int, int], front_hw: tuple[int, int], diameter_p
 
 
 @functools.lru_cache(maxsize=32)
-def _dct_twiddle(n: int, scale: float, device: torch.device, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+def _dct_twiddle(
+    n: int, scale: float, device: torch.device, dtype: torch.dtype
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``scale cos`` and ``scale sin`` of ``pi k / 2N`` for ``k = 0 .. N // 2``."""
     theta = math.pi * torch.arange(n // 2 + 1, dtype=torch.float64) / (2 * n)
-    return (scale * theta.cos()).to(device=device, dtype=dtype), (scale * theta.sin()).to(device=device, dtype=dtype)
+    return (scale * theta.cos()).to(device=device, dtype=dtype), (scale * theta.sin()).to(
+        device=device, dtype=dtype
+    )
 
 
 def _every(x: torch.Tensor, dim: int, start: int) -> torch.Tensor:
@@ -562,10 +606,13 @@ def _idct(big_x: torch.Tensor, dim: int) -> torch.Tensor:
     n = big_x.shape[dim]
     m = n // 2 + 1
     head = big_x.narrow(dim, 0, m)
-    tail = torch.cat([torch.zeros_like(big_x.narrow(dim, 0, 1)), big_x.narrow(dim, n - m + 1, m - 1).flip(dim)],
-                     dim=dim)  # X_{N-k}
+    tail = torch.cat(
+        [torch.zeros_like(big_x.narrow(dim, 0, 1)), big_x.narrow(dim, n - m + 1, m - 1).flip(dim)], dim=dim
+    )  # X_{N-k}
     cos, sin = (_along(t, dim, big_x.ndim) for t in _dct_twiddle(n, 0.5, big_x.device, big_x.dtype))
-    spec = torch.complex(torch.addcmul(head * cos, tail, sin), torch.addcmul(head * sin, tail, cos, value=-1.0))
+    spec = torch.complex(
+        torch.addcmul(head * cos, tail, sin), torch.addcmul(head * sin, tail, cos, value=-1.0)
+    )
     v = torch.fft.irfft(spec, n=n, dim=dim)
     half = (n + 1) // 2
     x = torch.empty_like(v)
@@ -611,7 +658,9 @@ def _continue(y: torch.Tensor, dim: int, n_hi: int) -> torch.Tensor:
     symmetries (see :func:`_replication_dct`): blocks ``[Y_0..Y_{n-1}, 0, -Y_{n-1}..-Y_1]``, every
     other block of ``2n`` negated."""
     n = y.shape[dim]
-    period = torch.cat([y, torch.zeros_like(y.narrow(dim, 0, 1)), -y.narrow(dim, 1, n - 1).flip(dim)], dim=dim)
+    period = torch.cat(
+        [y, torch.zeros_like(y.narrow(dim, 0, 1)), -y.narrow(dim, 1, n - 1).flip(dim)], dim=dim
+    )
     reps = -(-n_hi // (2 * n))
     if reps > 1:
         period = torch.cat([period if b % 2 == 0 else -period for b in range(reps)], dim=dim)
@@ -654,8 +703,9 @@ def _area_mean_dct(x: torch.Tensor, dim: int, n_lo: int) -> torch.Tensor:
     return _fold(x * _along(weight, dim, x.ndim), dim, n_lo) * _along(scale, dim, x.ndim)
 
 
-def _log_closed_form_symmetric(system: PanelAlignedSystem, log_front: torch.Tensor, log_back: torch.Tensor,
-                               order: int) -> tuple[torch.Tensor, torch.Tensor]:
+def _log_closed_form_symmetric(
+    system: PanelAlignedSystem, log_front: torch.Tensor, log_back: torch.Tensor, order: int
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The symmetric-edge closed form for an integer resolution ratio, without building the mirror
     extension: every "FFT, multiply, inverse FFT" of the extended (periodic, even) problem is a
     DCT-II, the same multiplication on the first half of the frequencies and an inverse DCT on the
@@ -663,8 +713,9 @@ def _log_closed_form_symmetric(system: PanelAlignedSystem, log_front: torch.Tens
     applied in that domain too, so the whole solve costs two DCTs and one inverse DCT on the back
     grid and one inverse DCT on the front grid."""
     (_, h, w), (_, hh, ww) = system.front_shape, system.back_shape
-    c_hat, p_eta, p_zeta, q = _spectra_dct((hh, ww), (h, w), system.diameter_px, order, log_back.device,
-                                           log_back.dtype)
+    c_hat, p_eta, p_zeta, q = _spectra_dct(
+        (hh, ww), (h, w), system.diameter_px, order, log_back.device, log_back.dtype
+    )
     eta_1 = 1.0 - 0.5**order
 
     def down(x: torch.Tensor) -> torch.Tensor:
@@ -686,8 +737,9 @@ def _mirror(x: torch.Tensor) -> torch.Tensor:
     return torch.cat([x, x.flip(-2)], dim=-2)
 
 
-def log_closed_form(system: PanelAlignedSystem, log_front: torch.Tensor, log_back: torch.Tensor,
-                    order: int) -> tuple[torch.Tensor, torch.Tensor]:
+def log_closed_form(
+    system: PanelAlignedSystem, log_front: torch.Tensor, log_back: torch.Tensor, order: int
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Eq. 6 with the weights of Eq. 7, evaluated in the Fourier domain (see the module docstring).
 
     Equals :func:`log_iterate` with ``steps=order`` and the same boundary (to float rounding when
@@ -705,8 +757,9 @@ def log_closed_form(system: PanelAlignedSystem, log_front: torch.Tensor, log_bac
     c, bh, bw = log_back.shape
     fh, fw = h * (bh // hh), w * (bw // ww)
     circ = PanelAlignedSystem((c, fh, fw), (c, bh, bw), system.diameter_px, Boundary.CIRCULAR)
-    c_hat, p_eta, p_zeta, q = _spectra((bh, bw), (fh, fw), system.diameter_px, order, log_back.device,
-                                       log_back.dtype)
+    c_hat, p_eta, p_zeta, q = _spectra(
+        (bh, bw), (fh, fw), system.diameter_px, order, log_back.device, log_back.dtype
+    )
     eta_1 = 1.0 - 0.5**order
 
     def blur(x: torch.Tensor) -> torch.Tensor:
@@ -728,15 +781,19 @@ def _check_targets(r_front, r_back) -> None:
     image_tensor("r_front", r_front, unit_range=True, range_tol=1e-4)
     image_tensor("r_back", r_back, unit_range=True, range_tol=1e-4)
     if r_front.shape != r_back.shape or r_front.device != r_back.device or r_front.dtype != r_back.dtype:
-        raise ValueError(f"r_front and r_back must share shape, device and dtype, got {tuple(r_front.shape)} "
-                         f"{r_front.device} {r_front.dtype} and {tuple(r_back.shape)} {r_back.device} {r_back.dtype}")
+        raise ValueError(
+            f"r_front and r_back must share shape, device and dtype, got {tuple(r_front.shape)} "
+            f"{r_front.device} {r_front.dtype} and {tuple(r_back.shape)} {r_back.device} {r_back.dtype}"
+        )
 
 
 def _prepare(r_front, r_back, front_dpt, back_dpt, fov_rad, front_px, pupil_m, boundary, floor):
     _check_targets(r_front, r_back)
     if not (isinstance(floor, (int, float)) and 0 < floor < 1):
         raise ValueError(f"floor must lie in (0, 1), got {floor!r}")
-    system = panel_aligned_system(tuple(r_back.shape), front_dpt, back_dpt, fov_rad, front_px, pupil_m, boundary)
+    system = panel_aligned_system(
+        tuple(r_back.shape), front_dpt, back_dpt, fov_rad, front_px, pupil_m, boundary
+    )
     return system, r_front.clamp(floor, 1.0).log_(), r_back.clamp(floor, 1.0).log_()
 
 
@@ -744,10 +801,20 @@ def _intensities(x_front: torch.Tensor, x_back: torch.Tensor) -> tuple[torch.Ten
     return x_front.exp().clamp_(0.0, 1.0), x_back.exp().clamp_(0.0, 1.0)
 
 
-def panel_aligned_iterate(r_front: torch.Tensor, r_back: torch.Tensor, front_dpt: float, back_dpt: float,
-                          fov_rad: float, front_px, *, pupil_m: float = 4e-3, steps: int = 10,
-                          boundary: Boundary = Boundary.SYMMETRIC, floor: float = LOG_FLOOR,
-                          clamp_steps: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+def panel_aligned_iterate(
+    r_front: torch.Tensor,
+    r_back: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    fov_rad: float,
+    front_px,
+    *,
+    pupil_m: float = 4e-3,
+    steps: int = 10,
+    boundary: Boundary = Boundary.SYMMETRIC,
+    floor: float = LOG_FLOOR,
+    clamp_steps: bool = False,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Panel-aligned decomposition by ``steps`` iterations of Eq. 5 from zero (Sec. 3.5).
 
     Args:
@@ -767,15 +834,26 @@ def panel_aligned_iterate(r_front: torch.Tensor, r_back: torch.Tensor, front_dpt
     Returns:
         ``(front (C, h, w), back (C, H, W))``: transmittances in [0, 1].
     """
-    system, lf, lb = _prepare(r_front, r_back, front_dpt, back_dpt, fov_rad, front_px, pupil_m, boundary, floor)
+    system, lf, lb = _prepare(
+        r_front, r_back, front_dpt, back_dpt, fov_rad, front_px, pupil_m, boundary, floor
+    )
     clamp = math.log(floor) if clamp_steps else None
     return _intensities(*log_iterate(system, lf, lb, steps, clamp_below=clamp))
 
 
-def panel_aligned_closed_form(r_front: torch.Tensor, r_back: torch.Tensor, front_dpt: float, back_dpt: float,
-                              fov_rad: float, front_px, *, pupil_m: float = 4e-3, order: int = 10,
-                              boundary: Boundary = Boundary.SYMMETRIC,
-                              floor: float = LOG_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
+def panel_aligned_closed_form(
+    r_front: torch.Tensor,
+    r_back: torch.Tensor,
+    front_dpt: float,
+    back_dpt: float,
+    fov_rad: float,
+    front_px,
+    *,
+    pupil_m: float = 4e-3,
+    order: int = 10,
+    boundary: Boundary = Boundary.SYMMETRIC,
+    floor: float = LOG_FLOOR,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Panel-aligned decomposition in closed form: Eq. 6 with Eq. 7's weights, in the Fourier
     domain, so that every ``order`` costs the same eight FFTs (Sec. 3.5).
 
@@ -787,7 +865,9 @@ def panel_aligned_closed_form(r_front: torch.Tensor, r_back: torch.Tensor, front
     Returns:
         ``(front (C, h, w), back (C, H, W))``: transmittances in [0, 1].
     """
-    system, lf, lb = _prepare(r_front, r_back, front_dpt, back_dpt, fov_rad, front_px, pupil_m, boundary, floor)
+    system, lf, lb = _prepare(
+        r_front, r_back, front_dpt, back_dpt, fov_rad, front_px, pupil_m, boundary, floor
+    )
     if isinstance(order, bool) or not isinstance(order, int) or order < 1:
         raise ValueError(f"order must be a positive int, got {order!r}")
     return _intensities(*log_closed_form(system, lf, lb, order))

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
@@ -71,12 +71,12 @@ def _conv_valid(x: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
     out = torch.empty(n, c, h, w, dtype=x.dtype, device=x.device)
     step = max(1, _FFT_BUDGET // (c * fh * (fw // 2 + 1)))
     for j in range(0, n, step):
-        full = torch.fft.irfft2(spec[None] * kspec[j:j + step, None], s=(fh, fw))
-        out[j:j + step] = full[..., r:r + h, r:r + w]
+        full = torch.fft.irfft2(spec[None] * kspec[j : j + step, None], s=(fh, fw))
+        out[j : j + step] = full[..., r : r + h, r : r + w]
     # in-focus slices (identity kernel) exactly, without the FFT's rounding
     identity = (kernels[:, r, r] == 1).nonzero().reshape(-1)
     if identity.numel():
-        out[identity] = x[:, r:r + h, r:r + w]
+        out[identity] = x[:, r : r + h, r : r + w]
     return out
 
 
@@ -87,7 +87,7 @@ def _stack_kernels(diameters_px: Sequence[float], n_side: int | None, device) ->
     out = torch.zeros(len(ks), size, size, device=device)
     for i, k in enumerate(ks):
         o = (size - k.shape[0]) // 2
-        out[i, o:o + k.shape[0], o:o + k.shape[0]] = k
+        out[i, o : o + k.shape[0], o : o + k.shape[0]] = k
     return out
 
 
@@ -153,7 +153,9 @@ def _layers(depth_dpt: torch.Tensor, bin_dpt: float):
     bins = idx - lo
     flat = bins.reshape(-1)
     counts = torch.bincount(flat, minlength=nb)
-    sums = torch.zeros(nb, dtype=torch.float64, device=dev).index_add_(0, flat, depth_dpt.reshape(-1).double())
+    sums = torch.zeros(nb, dtype=torch.float64, device=dev).index_add_(
+        0, flat, depth_dpt.reshape(-1).double()
+    )
     one = torch.ones((), dtype=torch.uint8, device=dev)
     rows = torch.zeros((h, nb), dtype=torch.uint8, device=dev).scatter_(1, bins, one.expand(h, w))
     cols = torch.zeros((w, nb), dtype=torch.uint8, device=dev).scatter_(1, bins.t(), one.expand(w, h))
@@ -166,8 +168,9 @@ def _layers(depth_dpt: torch.Tensor, bin_dpt: float):
     return bins, out[::-1]  # largest dpt (nearest) first
 
 
-def _layer_window(color: torch.Tensor, bins: torch.Tensor, b: int, y0: int, y1: int, x0: int, x1: int,
-                  r: int) -> torch.Tensor:
+def _layer_window(
+    color: torch.Tensor, bins: torch.Tensor, b: int, y0: int, y1: int, x0: int, x1: int, r: int
+) -> torch.Tensor:
     """The premultiplied colour and coverage of layer ``b`` (``(4, ...)``) on rows ``y0 - r .. y1 + r``
     and columns ``x0 - r .. x1 + r``, indices clamped to the image (replicate padding), computed
     on the in-image part of that window only."""
@@ -181,8 +184,9 @@ def _layer_window(color: torch.Tensor, bins: torch.Tensor, b: int, y0: int, y1: 
     return src
 
 
-def focal_stack(scene: Scene, focus_dpt, eye: EyeModel = EyeModel(), progress: bool = False, *,
-                layer_px: float = 0.5) -> torch.Tensor:
+def focal_stack(
+    scene: Scene, focus_dpt, eye: EyeModel = EyeModel(), progress: bool = False, *, layer_px: float = 0.5
+) -> torch.Tensor:
     """The dense focal stack of ``scene``: its depth-of-field image for each focus distance
     (Sec. 3.3), occlusion-aware (see the module docstring).
 
@@ -213,8 +217,9 @@ def focal_stack(scene: Scene, focus_dpt, eye: EyeModel = EyeModel(), progress: b
     trans = torch.ones(n, 1, h, w, device=dev)
     focus_t = torch.tensor(focus, dtype=torch.float64)
     bins, layers = _layers(scene.depth_dpt, layer_px * pitch / eye.pupil_m)
-    for depth, b, (y0, y1, x0, x1) in tqdm(layers, desc=f"focal stack {scene.name}", unit="layer",
-                                              disable=not progress, leave=False):
+    for depth, b, (y0, y1, x0, x1) in tqdm(
+        layers, desc=f"focal stack {scene.name}", unit="layer", disable=not progress, leave=False
+    ):
         diam = (eye.pupil_m * (depth - focus_t).abs() / pitch).tolist()
         kernels = _stack_kernels(diam, None, dev)
         r = kernels.shape[-1] // 2

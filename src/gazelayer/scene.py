@@ -95,12 +95,16 @@ class Scene:
     def __post_init__(self) -> None:
         c, d = self.color, self.depth_dpt
         if not isinstance(c, torch.Tensor) or c.dtype != torch.float32 or c.ndim != 3 or c.shape[0] != 3:
-            raise ValueError(f"color must be a float32 tensor of shape (3, H, W), got "
-                             f"{getattr(c, 'dtype', type(c))} {tuple(getattr(c, 'shape', ()))}")
+            raise ValueError(
+                f"color must be a float32 tensor of shape (3, H, W), got "
+                f"{getattr(c, 'dtype', type(c))} {tuple(getattr(c, 'shape', ()))}"
+            )
         if not isinstance(d, torch.Tensor) or d.dtype != torch.float32 or d.shape != c.shape[1:]:
-            raise ValueError(f"depth_dpt must be a float32 tensor of shape {tuple(c.shape[1:])} "
-                             f"(the colour's H, W), got {getattr(d, 'dtype', type(d))} "
-                             f"{tuple(getattr(d, 'shape', ()))}")
+            raise ValueError(
+                f"depth_dpt must be a float32 tensor of shape {tuple(c.shape[1:])} "
+                f"(the colour's H, W), got {getattr(d, 'dtype', type(d))} "
+                f"{tuple(getattr(d, 'shape', ()))}"
+            )
         if d.device != c.device:
             raise ValueError(f"depth_dpt is on {d.device} but color on {c.device}")
         if c.shape[1] < 1 or c.shape[2] < 1:
@@ -135,7 +139,7 @@ class Scene:
         """``(far, near)``: the smallest and largest depth in dpt."""
         return float(self.depth_dpt.min()), float(self.depth_dpt.max())
 
-    def to(self, device) -> "Scene":
+    def to(self, device) -> Scene:
         """The same scene with its tensors on ``device``."""
         return Scene(self.color.to(device), self.depth_dpt.to(device), self.fov_rad, self.name)
 
@@ -148,7 +152,7 @@ def _prototype_fov(n_px: int) -> float:
 # textures (scikit-image's bundled sample images, offline)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _texture(name: str, device: str = "cpu") -> torch.Tensor:
     """Sample image ``name`` of ``skimage.data`` as a linear float32 ``(3, h, w)`` tensor on
     ``device`` (cached; callers never modify it)."""
@@ -401,19 +405,22 @@ def _raycast(prims, n_px: int, fov_rad: float, device) -> tuple[torch.Tensor, to
     color = torch.empty(3, n_px, n_px, device=device)
     depth = torch.empty(n_px, n_px, device=device)
     for r0 in range(0, n_px, _TILE_PX):
-        ty = tan[r0:r0 + _TILE_PX]
+        ty = tan[r0 : r0 + _TILE_PX]
         y_lo, y_hi = float(tan64[r0]), float(tan64[min(n_px, r0 + _TILE_PX) - 1])
         for c0 in range(0, n_px, _TILE_PX):
-            tx = tan[c0:c0 + _TILE_PX]
+            tx = tan[c0 : c0 + _TILE_PX]
             x_lo, x_hi = float(tan64[c0]), float(tan64[min(n_px, c0 + _TILE_PX) - 1])
-            sub = [p for p, r in zip(prims, rects)
-                   if r is None or not (r[1] < x_lo or r[0] > x_hi or r[3] < y_lo or r[2] > y_hi)]
+            sub = [
+                p
+                for p, r in zip(prims, rects)
+                if r is None or not (r[1] < x_lo or r[0] > x_hi or r[3] < y_lo or r[2] > y_hi)
+            ]
             dy, dx = torch.meshgrid(ty, tx, indexing="ij")
             d = torch.stack([dx.reshape(-1), dy.reshape(-1), torch.ones_like(dx).reshape(-1)])
             c, t = _shade(sub, d)
             h, w = dy.shape
-            color[:, r0:r0 + h, c0:c0 + w] = c.clamp(0, 1).reshape(3, h, w)
-            depth[r0:r0 + h, c0:c0 + w] = (1.0 / t).reshape(h, w)
+            color[:, r0 : r0 + h, c0 : c0 + w] = c.clamp(0, 1).reshape(3, h, w)
+            depth[r0 : r0 + h, c0 : c0 + w] = (1.0 / t).reshape(h, w)
     return color, depth
 
 
@@ -444,8 +451,9 @@ def _hall():
         _Plane((2.5, 0, 5.0), (0, 0, 1), (0, 1, 0), math.inf, math.inf, wall),
         _Box((-1.0, 0.9, 3.2), (0.5, 0.6, 0.35), _Material("coffee", (1.0, 0.9, 0.8), 0.9), 0.5),
         _Sphere((0.7, 0.25, 1.8), 0.35, _Material("chelsea", (1.0, 1.0, 1.0), 0.8)),
-        _Plane((0.03, -0.02, 1.0), *_yawed_axes(0.7), 0.12, 0.09,
-               _Material("astronaut", (1.0, 1.0, 1.0), 0.24)),
+        _Plane(
+            (0.03, -0.02, 1.0), *_yawed_axes(0.7), 0.12, 0.09, _Material("astronaut", (1.0, 1.0, 1.0), 0.24)
+        ),
         _Box((-0.035, 0.03, 0.42), (0.03, 0.02, 0.03), _Material("text", (0.9, 0.85, 0.6), 0.06), 0.35),
         _Sphere((0.0071, 0.0063, 0.155), 0.004, _Material("immunohistochemistry", (1.0, 1.0, 1.0), 0.01)),
     ]
@@ -461,19 +469,35 @@ def _shelf():
     wood = _Material("gravel", (0.75, 0.5, 0.3), 0.5)
 
     def at(along_m, y_m, out_m):  # a point on the shelf frame
-        return tuple(origin[i] + along_m * along_axis[i] - out_m * front[i] if i != 1 else y_m
-                     for i in range(3))
+        return tuple(
+            origin[i] + along_m * along_axis[i] - out_m * front[i] if i != 1 else y_m for i in range(3)
+        )
 
     prims = [
-        _Plane((0, 0, 5.0), (1, 0, 0), (0, 1, 0), math.inf, math.inf,
-               _Material("brick", (0.7, 0.75, 0.8), 1.4)),
-        _Plane((0, 0.95, 5.0), (1, 0, 0), (0, 0, 1), math.inf, math.inf,
-               _Material("gravel", (0.5, 0.45, 0.4), 1.0)),
+        _Plane(
+            (0, 0, 5.0), (1, 0, 0), (0, 1, 0), math.inf, math.inf, _Material("brick", (0.7, 0.75, 0.8), 1.4)
+        ),
+        _Plane(
+            (0, 0.95, 5.0),
+            (1, 0, 0),
+            (0, 0, 1),
+            math.inf,
+            math.inf,
+            _Material("gravel", (0.5, 0.45, 0.4), 1.0),
+        ),
         _Plane(at(0, 0.3, 0), along_axis, (0, 1, 0), 1.7, 0.34, _Material("grass", (0.5, 0.4, 0.3), 0.6)),
     ]
     books = ["rocket", "page", "coins", "chelsea", "text", "camera", "coffee", "clock"]
-    tints = [(1, 1, 1), (0.9, 0.8, 0.6), (0.6, 0.7, 0.9), (1, 1, 1), (0.9, 0.6, 0.5),
-             (0.7, 0.9, 0.7), (1, 1, 1), (0.9, 0.9, 0.6)]
+    tints = [
+        (1, 1, 1),
+        (0.9, 0.8, 0.6),
+        (0.6, 0.7, 0.9),
+        (1, 1, 1),
+        (0.9, 0.6, 0.5),
+        (0.7, 0.9, 0.7),
+        (1, 1, 1),
+        (0.9, 0.9, 0.6),
+    ]
     for row, y_board in enumerate((-0.03, 0.3, 0.63)):
         prims.append(_Box(at(0, y_board, 0.1), (1.7, 0.01, 0.1), wood, yaw))
         if row == 0:
@@ -483,9 +507,14 @@ def _shelf():
             height = 0.16 + 0.14 * ((i * 7 + row * 3) % 5) / 4
             half_depth = 0.05 + 0.025 * ((i * 5 + row) % 3)
             k = (i + 3 * row) % len(books)
-            prims.append(_Box(at(along, y_board - 0.01 - height / 2, half_depth),
-                              (0.04 + 0.02 * (i % 2), height / 2, half_depth),
-                              _Material(books[k], tints[k], 0.3), yaw))
+            prims.append(
+                _Box(
+                    at(along, y_board - 0.01 - height / 2, half_depth),
+                    (0.04 + 0.02 * (i % 2), height / 2, half_depth),
+                    _Material(books[k], tints[k], 0.3),
+                    yaw,
+                )
+            )
     prims.append(_Sphere((0.01, 0.011, 0.2), 0.008, _Material("astronaut", (1, 1, 1), 0.03)))
     return prims
 
@@ -495,11 +524,13 @@ def _candle():
     wall (0.4 dpt), a vase (1 dpt) and a near cup (5-6.6 dpt)."""
     table = _Material("gravel", (0.8, 0.55, 0.35), 0.4)
     return [
-        _Plane((0, 0, 2.5), (1, 0, 0), (0, 1, 0), math.inf, math.inf,
-               _Material("brick", (0.85, 0.5, 0.4), 0.9)),
+        _Plane(
+            (0, 0, 2.5), (1, 0, 0), (0, 1, 0), math.inf, math.inf, _Material("brick", (0.85, 0.5, 0.4), 0.9)
+        ),
         _Plane((0, 0.12, 1.25), (1, 0, 0), (0, 0, 1), 0.9, 1.25, table),
-        _Plane((0, 0.6, 2.5), (1, 0, 0), (0, 0, 1), math.inf, math.inf,
-               _Material("grass", (0.3, 0.3, 0.35), 1.0)),
+        _Plane(
+            (0, 0.6, 2.5), (1, 0, 0), (0, 0, 1), math.inf, math.inf, _Material("grass", (0.3, 0.3, 0.35), 1.0)
+        ),
         _Cylinder((0.0, 0.333), 0.009, -0.004, 0.12, _Material("moon", (1.9, 1.75, 1.45), 0.15)),
         _Sphere((0.0, -0.0125, 0.333), 0.0055, _Material(None, (1.0, 0.8, 0.35), emissive=True)),
         _Sphere((-0.07, 0.07, 1.0), 0.05, _Material("immunohistochemistry", (0.9, 0.9, 1.0), 0.1)),
@@ -542,8 +573,9 @@ def builtin(name: str, n_px: int = 256, fov_rad: float | None = None, *, device=
 # the real scene
 
 
-def middlebury(scale: float = 1.0, n_px: int | None = None, fov_rad: float | None = None, *,
-               device=None) -> Scene:
+def middlebury(
+    scale: float = 1.0, n_px: int | None = None, fov_rad: float | None = None, *, device=None
+) -> Scene:
     """The Middlebury 2014 *Motorcycle* scene bundled with scikit-image (offline), as RGB-D.
 
     ``skimage.data.stereo_motorcycle()`` returns the left and right images (500 x 741, 4x
@@ -582,7 +614,7 @@ def middlebury(scale: float = 1.0, n_px: int | None = None, fov_rad: float | Non
 
         side = min(color.shape[:2])
         y0, x0 = (color.shape[0] - side) // 2, (color.shape[1] - side) // 2
-        color, depth = color[y0:y0 + side, x0:x0 + side], depth[y0:y0 + side, x0:x0 + side]
+        color, depth = color[y0 : y0 + side, x0 : x0 + side], depth[y0 : y0 + side, x0 : x0 + side]
         width_px = side
         if n_px != side:
             interp = cv2.INTER_AREA if n_px < side else cv2.INTER_LINEAR
@@ -591,8 +623,12 @@ def middlebury(scale: float = 1.0, n_px: int | None = None, fov_rad: float | Non
     fov = width_px / MIDDLEBURY_FOCAL_PX if fov_rad is None else fov_rad
     name = "middlebury" if scale == 1 else f"middlebury-x{scale:g}"
     color_t = torch.from_numpy(np.ascontiguousarray(np.clip(color, 0, 1).transpose(2, 0, 1)))
-    return Scene(color_t.to(device or "cpu"), torch.from_numpy(np.ascontiguousarray(depth)).to(device or "cpu"),
-                 float(fov), name)
+    return Scene(
+        color_t.to(device or "cpu"),
+        torch.from_numpy(np.ascontiguousarray(depth)).to(device or "cpu"),
+        float(fov),
+        name,
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -614,10 +650,15 @@ def _imread(path: pathlib.Path, role: str) -> np.ndarray:
     if not path.is_file():
         raise FileNotFoundError(f"{role} file {str(path)!r} does not exist")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None and path.suffix.lower() == ".exr" and \
-            "OpenEXR: NO" in " ".join(cv2.getBuildInformation().split()):
-        raise ValueError(f"{role} file {str(path)!r}: this OpenCV build has no OpenEXR support; "
-                         "convert the file to 16-bit PNG/TIFF or .npy")
+    if (
+        img is None
+        and path.suffix.lower() == ".exr"
+        and "OpenEXR: NO" in " ".join(cv2.getBuildInformation().split())
+    ):
+        raise ValueError(
+            f"{role} file {str(path)!r}: this OpenCV build has no OpenEXR support; "
+            "convert the file to 16-bit PNG/TIFF or .npy"
+        )
     if img is None:
         raise ValueError(f"{role} file {str(path)!r} could not be read as an image")
     return img
@@ -639,8 +680,10 @@ def _load_color(path: pathlib.Path) -> np.ndarray:
     elif img.dtype in (np.float32, np.float64):  # EXR/PFM: linear already
         rgb = img.astype(np.float32)
         if not np.isfinite(rgb).all() or rgb.min() < 0 or rgb.max() > 1:
-            raise ValueError(f"colour file {str(path)!r}: floating-point colour must be finite and "
-                             f"in [0, 1] (linear), got [{np.nanmin(rgb)}, {np.nanmax(rgb)}]")
+            raise ValueError(
+                f"colour file {str(path)!r}: floating-point colour must be finite and "
+                f"in [0, 1] (linear), got [{np.nanmin(rgb)}, {np.nanmax(rgb)}]"
+            )
     else:
         raise ValueError(f"colour file {str(path)!r} has unsupported sample type {img.dtype}")
     return np.ascontiguousarray(rgb.transpose(2, 0, 1))
@@ -664,25 +707,37 @@ def _load_depth(path: pathlib.Path, unit: DepthUnit | None) -> np.ndarray:
             raw = raw[..., 0]
     unit = default if unit is None else unit
     if raw.ndim != 2 or raw.dtype.kind not in "fiu":
-        raise ValueError(f"depth file {str(path)!r} must hold a 2-D numeric array, got "
-                         f"{raw.dtype} {raw.shape}")
+        raise ValueError(
+            f"depth file {str(path)!r} must hold a 2-D numeric array, got {raw.dtype} {raw.shape}"
+        )
     z = raw.astype(np.float64)
     if np.isnan(z).any():
         raise ValueError(f"depth file {str(path)!r} contains NaN")
     if unit is DepthUnit.DIOPTERS:
         if np.isinf(z).any() or (z < 0).any():
-            raise ValueError(f"depth file {str(path)!r}: diopters must be finite and >= 0 "
-                             f"(0 = infinity), got minimum {z.min()}")
+            raise ValueError(
+                f"depth file {str(path)!r}: diopters must be finite and >= 0 "
+                f"(0 = infinity), got minimum {z.min()}"
+            )
         return z.astype(np.float32)
     if (z <= 0).any():
-        raise ValueError(f"depth file {str(path)!r}: metric depth must be > 0, got minimum {z.min()} "
-                         f"{unit.value} (zero often marks missing depth; fill it first)")
+        raise ValueError(
+            f"depth file {str(path)!r}: metric depth must be > 0, got minimum {z.min()} "
+            f"{unit.value} (zero often marks missing depth; fill it first)"
+        )
     metres = z / 1000.0 if unit is DepthUnit.MILLIMETRES else z
     return (1.0 / metres).astype(np.float32)  # +inf metres -> 0 dpt
 
 
-def load_rgbd(color_path, depth_path, depth_unit: DepthUnit | None = None, fov_rad: float | None = None,
-              name: str | None = None, *, device=None) -> Scene:
+def load_rgbd(
+    color_path,
+    depth_path,
+    depth_unit: DepthUnit | None = None,
+    fov_rad: float | None = None,
+    name: str | None = None,
+    *,
+    device=None,
+) -> Scene:
     """A :class:`Scene` from the user's colour and depth files (Sec. 3.3 input).
 
     Args:
@@ -708,9 +763,15 @@ def load_rgbd(color_path, depth_path, depth_unit: DepthUnit | None = None, fov_r
     color = _load_color(cpath)
     depth = _load_depth(dpath, depth_unit)
     if depth.shape != color.shape[1:]:
-        raise ValueError(f"depth file {str(dpath)!r} is {depth.shape[1]}x{depth.shape[0]} px but colour "
-                         f"file {str(cpath)!r} is {color.shape[2]}x{color.shape[1]} px")
+        raise ValueError(
+            f"depth file {str(dpath)!r} is {depth.shape[1]}x{depth.shape[0]} px but colour "
+            f"file {str(cpath)!r} is {color.shape[2]}x{color.shape[1]} px"
+        )
     fov = _prototype_fov(color.shape[2]) if fov_rad is None else fov_rad
     dev = device or "cpu"
-    return Scene(torch.from_numpy(color).to(dev), torch.from_numpy(depth).to(dev), fov,
-                 cpath.stem if name is None else name)
+    return Scene(
+        torch.from_numpy(color).to(dev),
+        torch.from_numpy(depth).to(dev),
+        fov,
+        cpath.stem if name is None else name,
+    )

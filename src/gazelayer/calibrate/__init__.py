@@ -7,8 +7,25 @@ the simulated rig :class:`gazelayer.calibrate.sim.Rig` — and returns the
 """
 
 from gazelayer.calibrate.board import Board, BoardNotFoundError, detect_corners
-from gazelayer.calibrate.routine import (Camera, CalibrationResult, Observation, Pose, calibrate,
-                                         camera_from_panel, fit_layer_model)
+from gazelayer.calibrate.routine import (
+    CalibrationResult,
+    Camera,
+    Observation,
+    Pose,
+    calibrate,
+    camera_from_panel,
+    fit_layer_model,
+)
 
-__all__ = ["Board", "BoardNotFoundError", "detect_corners", "Camera", "CalibrationResult",
-           "Observation", "Pose", "calibrate", "camera_from_panel", "fit_layer_model"]
+__all__ = [
+    "Board",
+    "BoardNotFoundError",
+    "detect_corners",
+    "Camera",
+    "CalibrationResult",
+    "Observation",
+    "Pose",
+    "calibrate",
+    "camera_from_panel",
+    "fit_layer_model",
+]

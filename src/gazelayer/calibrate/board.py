@@ -33,7 +33,9 @@ class Board:
     fill: float = 0.94
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.cols, int) and isinstance(self.rows, int) and self.cols >= 3 and self.rows >= 3):
+        if not (
+            isinstance(self.cols, int) and isinstance(self.rows, int) and self.cols >= 3 and self.rows >= 3
+        ):
             raise ValueError(f"cols and rows must be ints >= 3, got {self.cols!r}, {self.rows!r}")
         if self.cols == self.rows:
             raise ValueError("cols and rows must differ (a square board's orientation is ambiguous)")
@@ -61,8 +63,10 @@ class Board:
         sq = self.square_px(n_px)
         x0, y0 = self._origin_px(n_px)
         img = np.ones((n_px, n_px), dtype=np.float32)
-        yy, xx = np.mgrid[0:sq * self.rows, 0:sq * self.cols]
-        img[y0:y0 + sq * self.rows, x0:x0 + sq * self.cols] = ((yy // sq + xx // sq) % 2).astype(np.float32)
+        yy, xx = np.mgrid[0 : sq * self.rows, 0 : sq * self.cols]
+        img[y0 : y0 + sq * self.rows, x0 : x0 + sq * self.cols] = ((yy // sq + xx // sq) % 2).astype(
+            np.float32
+        )
         return img
 
     def corners(self, n_px: int) -> np.ndarray:
@@ -100,8 +104,10 @@ def detect_corners(image: np.ndarray, board: Board, where: str) -> np.ndarray:
         chan = np.ascontiguousarray(img[..., c])
         found, pts = cv2.findChessboardCornersSB(chan, (cols, rows), flags=cv2.CALIB_CB_ACCURACY)
         if not found or pts is None:
-            raise BoardNotFoundError(f"checkerboard ({cols}x{rows} inner corners) not found in channel {c} "
-                                     f"of the camera image of the {where}")
+            raise BoardNotFoundError(
+                f"checkerboard ({cols}x{rows} inner corners) not found in channel {c} "
+                f"of the camera image of the {where}"
+            )
         # OpenCV 4.x returns (N, 1, 2), 5.x may return (N, 2): normalise
         pts = np.asarray(pts, dtype=np.float64).reshape(rows, cols, 2)
         if pts[0, -1, 0] < pts[0, 0, 0]:
@@ -110,7 +116,9 @@ def detect_corners(image: np.ndarray, board: Board, where: str) -> np.ndarray:
             pts = pts[::-1]
         row_dir = pts[0, -1] - pts[0, 0]
         if abs(row_dir[1]) > abs(row_dir[0]):
-            raise BoardNotFoundError(f"checkerboard in channel {c} of the {where} is rotated by about 90 deg; "
-                                     "the camera must see the panel upright")
+            raise BoardNotFoundError(
+                f"checkerboard in channel {c} of the {where} is rotated by about 90 deg; "
+                "the camera must see the panel upright"
+            )
         out.append(pts.reshape(-1, 2))
     return np.stack(out)

@@ -23,7 +23,7 @@ __all__ = ["holdout_positions", "holdout_corner_errors", "layer_alignment_errors
 
 
 def _stats(err: np.ndarray) -> dict:
-    return {"max": float(err.max()), "rms": float(np.sqrt((err ** 2).mean()))}
+    return {"max": float(err.max()), "rms": float(np.sqrt((err**2).mean()))}
 
 
 def holdout_positions(range_dpt, n: int = 10) -> list[float]:
@@ -52,8 +52,9 @@ def holdout_corner_errors(result: CalibrationResult, rig: Rig, board: Board = Bo
     return out
 
 
-def layer_alignment_errors(result: CalibrationResult, rig: Rig, n: int = 10, grid: int = 11,
-                           extent: float = 0.8) -> dict:
+def layer_alignment_errors(
+    result: CalibrationResult, rig: Rig, n: int = 10, grid: int = 11, extent: float = 0.8
+) -> dict:
     """``{"max", "rms"}`` (camera pixels) of the distance between where the true rig shows a
     pattern point through the back and through the front layer, both warped by the recovered
     calibration, for a ``grid x grid`` set of reference-frame points in ``[-extent, extent]^2``, all
@@ -92,5 +93,5 @@ def recovered_summary(result: CalibrationResult, rig: Rig) -> dict:
     out["back_to_front_rotation_deg"] = math.degrees(math.atan2(a[1, 0] - a[0, 1], a[0, 0] + a[1, 1]))
     out["back_to_front_scale"] = math.sqrt(abs(np.linalg.det(a[:, :2])))
     half = math.tan(rig.field_rad(Layer.FRONT, rig.reference_dpt(Layer.FRONT)) / 2)
-    out["k1_tan"] = [d[0] / half ** 2 for d in calib.front.distortion]
+    out["k1_tan"] = [d[0] / half**2 for d in calib.front.distortion]
     return out

@@ -39,17 +39,31 @@ adapter for a real headset and camera must:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import torch
 
-from gazelayer.align import N_CHANNELS, Calibration, Layer, LayerCalibration, reference_from_panel_affine, distort
+from gazelayer.align import (
+    N_CHANNELS,
+    Calibration,
+    Layer,
+    LayerCalibration,
+    distort,
+    reference_from_panel_affine,
+)
 from gazelayer.calibrate.board import Board, detect_corners
 
-__all__ = ["Camera", "Pose", "Observation", "CalibrationResult", "calibrate", "camera_from_panel",
-           "fit_layer_model"]
+__all__ = [
+    "Camera",
+    "Pose",
+    "Observation",
+    "CalibrationResult",
+    "calibrate",
+    "camera_from_panel",
+    "fit_layer_model",
+]
 
 Camera = Callable[[Layer, float, np.ndarray], np.ndarray]
 """``camera(layer, position_dpt, pattern) -> image``; see the module docstring."""
@@ -97,7 +111,9 @@ class CalibrationResult:
     def camera_px(self, layer: Layer, position_dpt: float, panel_xy, channel: int) -> np.ndarray:
         """Where the fitted model (Eq. 10) puts panel points ``panel_xy`` ``(N, 2)`` of ``layer`` at
         ``position_dpt`` in channel ``channel``, camera pixels ``(N, 2)``."""
-        return camera_from_panel(self.calibration.layer(layer), self.pose, self.K, position_dpt, panel_xy, channel)
+        return camera_from_panel(
+            self.calibration.layer(layer), self.pose, self.K, position_dpt, panel_xy, channel
+        )
 
 
 # -------------------------------------------------------------------------------------------
@@ -120,12 +136,16 @@ def _affine(m, xy):
 
 
 def _camera_from_seen(seen: np.ndarray, rvec, tvec, K: np.ndarray) -> np.ndarray:
-    X = np.concatenate([seen, np.zeros_like(seen[:, :1])], axis=1) @ _rot(rvec).T + np.asarray(tvec, dtype=np.float64)
+    X = np.concatenate([seen, np.zeros_like(seen[:, :1])], axis=1) @ _rot(rvec).T + np.asarray(
+        tvec, dtype=np.float64
+    )
     uvw = X @ np.asarray(K, dtype=np.float64).T
     return uvw[:, :2] / uvw[:, 2:]
 
 
-def camera_from_panel(warp: LayerCalibration, pose: Pose, K, position_dpt: float, panel_xy, channel: int) -> np.ndarray:
+def camera_from_panel(
+    warp: LayerCalibration, pose: Pose, K, position_dpt: float, panel_xy, channel: int
+) -> np.ndarray:
     """Eq. 10: camera pixels ``(N, 2)`` of panel points ``panel_xy`` ``(N, 2)`` (normalised panel
     frame) of a layer calibrated by ``warp`` at ``position_dpt`` (dpt), channel ``channel``, seen
     by a camera with intrinsics ``K`` (pixels) looking at the reference plane posed by ``pose``."""
@@ -152,7 +172,7 @@ def _solve_pose_and_distortion(obs: Observation, K: np.ndarray):
     def resid(x):
         out = []
         for c in range(N_CHANNELS):
-            k1, k2, p1, p2 = x[6 + 4 * c: 10 + 4 * c]
+            k1, k2, p1, p2 = x[6 + 4 * c : 10 + 4 * c]
             seen = _distort(obs.panel_xy, (k1, k2, p1, p2, 0.0))
             out.append((_camera_from_seen(seen, x[:3], x[3:6], K) - obs.camera_px[c]).ravel())
         return np.concatenate(out)
@@ -160,7 +180,7 @@ def _solve_pose_and_distortion(obs: Observation, K: np.ndarray):
     sol = least_squares(resid, x0, method="lm", xtol=1e-12, ftol=1e-12)
     x = sol.x
     pose = Pose(tuple(float(v) for v in x[:3]), tuple(float(v) for v in x[3:6]))
-    dist = tuple(tuple(float(v) for v in x[6 + 4 * c: 10 + 4 * c]) + (0.0,) for c in range(N_CHANNELS))
+    dist = tuple(tuple(float(v) for v in x[6 + 4 * c : 10 + 4 * c]) + (0.0,) for c in range(N_CHANNELS))
     return pose, dist
 
 
@@ -171,8 +191,14 @@ def _solve_affine(obs: Observation, pose: Pose, dist, K: np.ndarray) -> np.ndarr
     def resid(x):
         m = x.reshape(2, 3)
         ref = _affine(m, obs.panel_xy)
-        return np.concatenate([(_camera_from_seen(_distort(ref, dist[c]), pose.rvec, pose.tvec, K)
-                                - obs.camera_px[c]).ravel() for c in range(N_CHANNELS)])
+        return np.concatenate(
+            [
+                (
+                    _camera_from_seen(_distort(ref, dist[c]), pose.rvec, pose.tvec, K) - obs.camera_px[c]
+                ).ravel()
+                for c in range(N_CHANNELS)
+            ]
+        )
 
     x0 = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
     sol = least_squares(resid, x0, method="lm", xtol=1e-12, ftol=1e-12)
@@ -233,10 +259,20 @@ def _check_range(name: str, rng) -> tuple[float, float]:
     return lo, hi
 
 
-def calibrate(camera: Camera, K, front_px: int, back_px: int, front_range_dpt, back_range_dpt,
-              n_positions: int = 6, degree: int = 2, board: Board = Board(),
-              front_reference_dpt: float | None = None, back_reference_dpt: float | None = None,
-              progress: bool = False) -> CalibrationResult:
+def calibrate(
+    camera: Camera,
+    K,
+    front_px: int,
+    back_px: int,
+    front_range_dpt,
+    back_range_dpt,
+    n_positions: int = 6,
+    degree: int = 2,
+    board: Board = Board(),
+    front_reference_dpt: float | None = None,
+    back_reference_dpt: float | None = None,
+    progress: bool = False,
+) -> CalibrationResult:
     """Sec. 3.7: calibrate ``T_i(delta)``, ``A_2`` and ``D_i`` with a camera at the eye.
 
     Args:
@@ -265,8 +301,10 @@ def calibrate(camera: Camera, K, front_px: int, back_px: int, front_range_dpt, b
         raise ValueError(f"n_positions must be an int >= 2, got {n_positions!r}")
     if not (isinstance(degree, int) and degree >= 0):
         raise ValueError(f"degree must be an int >= 0, got {degree!r}")
-    ranges = {Layer.FRONT: _check_range("front_range_dpt", front_range_dpt),
-              Layer.BACK: _check_range("back_range_dpt", back_range_dpt)}
+    ranges = {
+        Layer.FRONT: _check_range("front_range_dpt", front_range_dpt),
+        Layer.BACK: _check_range("back_range_dpt", back_range_dpt),
+    }
     n_px = {Layer.FRONT: front_px, Layer.BACK: back_px}
     refs = {Layer.FRONT: front_reference_dpt, Layer.BACK: back_reference_dpt}
     positions = {}
@@ -276,7 +314,9 @@ def calibrate(camera: Camera, K, front_px: int, back_px: int, front_range_dpt, b
         if refs[layer] is not None:
             r = float(refs[layer])
             if not (math.isfinite(r) and lo <= r <= hi):
-                raise ValueError(f"{layer.value}_reference_dpt must lie in {ranges[layer]}, got {refs[layer]!r}")
+                raise ValueError(
+                    f"{layer.value}_reference_dpt must lie in {ranges[layer]}, got {refs[layer]!r}"
+                )
             if min(abs(r - p) for p in pos) > 1e-9:
                 pos.append(r)
         positions[layer] = sorted(float(p) for p in pos)
@@ -304,8 +344,10 @@ def calibrate(camera: Camera, K, front_px: int, back_px: int, front_range_dpt, b
     a2 = g[(Layer.BACK, refs[Layer.BACK])]
     a2_3 = np.vstack([a2, [0.0, 0.0, 1.0]])
     a2_inv = np.linalg.inv(a2_3)
-    alignment = {Layer.FRONT: ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
-                 Layer.BACK: tuple(tuple(float(v) for v in row) for row in a2)}
+    alignment = {
+        Layer.FRONT: ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+        Layer.BACK: tuple(tuple(float(v) for v in row) for row in a2),
+    }
 
     # (c) polynomial model of T_i(delta)
     warps = {}
@@ -317,13 +359,22 @@ def calibrate(camera: Camera, K, front_px: int, back_px: int, front_range_dpt, b
                 m = (a2_inv @ np.vstack([m, [0.0, 0.0, 1.0]]))[:2]
             ts.append(m)
         scale, shift, rot, shear = fit_layer_model(positions[layer], ts, refs[layer], degree)
-        warps[layer] = LayerCalibration(reference_dpt=refs[layer], scale_poly=scale, shift_poly=shift,
-                                        rotation_rad=rot, shear=shear, alignment=alignment[layer],
-                                        distortion=dist, range_dpt=ranges[layer])
+        warps[layer] = LayerCalibration(
+            reference_dpt=refs[layer],
+            scale_poly=scale,
+            shift_poly=shift,
+            rotation_rad=rot,
+            shear=shear,
+            alignment=alignment[layer],
+            distortion=dist,
+            range_dpt=ranges[layer],
+        )
     calib = Calibration(warps[Layer.FRONT], warps[Layer.BACK])
 
     residual = {}
     for (layer, p), o in obs.items():
-        pred = np.stack([camera_from_panel(calib.layer(layer), pose, K, p, o.panel_xy, c) for c in range(N_CHANNELS)])
+        pred = np.stack(
+            [camera_from_panel(calib.layer(layer), pose, K, p, o.panel_xy, c) for c in range(N_CHANNELS)]
+        )
         residual[(layer, p)] = float(np.sqrt(((pred - o.camera_px) ** 2).sum(-1).mean()))
     return CalibrationResult(calib, pose, K, tuple(obs.values()), residual)

@@ -157,17 +157,25 @@ class Rig:
     # ---------------------------------------------------------------- construction
 
     @classmethod
-    def ideal(cls, n_front_px: int = 720, n_back_px: int = 1440, seed: int = 0) -> "Rig":
+    def ideal(cls, n_front_px: int = 720, n_back_px: int = 1440, seed: int = 0) -> Rig:
         """A rig without imperfections: both panels fill the prototype's field at their
         reference positions, no rotation, tilt, offset or distortion."""
         lens = LensTruth()
-        rig = cls(PanelTruth(n_front_px, 1.0, (1.0, 5.0)), PanelTruth(n_back_px, 1.0, (0.0, 4.0)),
-                  lens, CameraTruth(), seed)
-        return replace(rig, front=replace(rig.front, width_m=_width(rig, Layer.FRONT, 1.0)),
-                       back=replace(rig.back, width_m=_width(rig, Layer.BACK, 1.01)))
+        rig = cls(
+            PanelTruth(n_front_px, 1.0, (1.0, 5.0)),
+            PanelTruth(n_back_px, 1.0, (0.0, 4.0)),
+            lens,
+            CameraTruth(),
+            seed,
+        )
+        return replace(
+            rig,
+            front=replace(rig.front, width_m=_width(rig, Layer.FRONT, 1.0)),
+            back=replace(rig.back, width_m=_width(rig, Layer.BACK, 1.01)),
+        )
 
     @classmethod
-    def realistic(cls, seed: int = 0, n_front_px: int = 720, n_back_px: int = 1440) -> "Rig":
+    def realistic(cls, seed: int = 0, n_front_px: int = 720, n_back_px: int = 1440) -> Rig:
         """Random imperfections within issue 7's bounds, drawn from ``seed``: in-plane rotations
         up to 2 deg, tilts up to 0.2 deg, offsets up to 0.5 mm, rail drift up to 1 %, green
         ``k1`` in [-0.2, 0.2] with a small ``k2`` and tangential terms, a lateral chromatic shift
@@ -178,23 +186,28 @@ class Rig:
         g = np.random.default_rng(seed)
 
         def panel(p: PanelTruth) -> PanelTruth:
-            return replace(p, rotation_deg=float(g.uniform(-2, 2)),
-                           tilt_deg=tuple(float(v) for v in g.uniform(-0.2, 0.2, 2)),
-                           offset_m=tuple(float(v) for v in g.uniform(-5e-4, 5e-4, 2)),
-                           drift=tuple(float(v) for v in g.uniform(-0.01, 0.01, 2)))
+            return replace(
+                p,
+                rotation_deg=float(g.uniform(-2, 2)),
+                tilt_deg=tuple(float(v) for v in g.uniform(-0.2, 0.2, 2)),
+                offset_m=tuple(float(v) for v in g.uniform(-5e-4, 5e-4, 2)),
+                drift=tuple(float(v) for v in g.uniform(-0.01, 0.01, 2)),
+            )
 
         front, back = panel(base.front), panel(base.back)
         k1 = float(g.uniform(-0.2, 0.2))
         k2 = float(g.uniform(-0.05, 0.05))
         p1, p2 = (float(v) for v in g.uniform(-1e-3, 1e-3, 2))
-        cam = replace(base.camera, rotation_rad=tuple(float(v) for v in g.uniform(-1, 1, 3) * math.radians(1.0)))
+        cam = replace(
+            base.camera, rotation_rad=tuple(float(v) for v in g.uniform(-1, 1, 3) * math.radians(1.0))
+        )
         edge = math.tan(prototype().fov_rad / 2)  # tan-angle of the field's horizontal edge
         dk1 = 1.0 / (cam.fx * edge**3)  # 1 camera pixel of radial shift at the edge
         dist = tuple((k1 + s * dk1, k2, p1, p2, 0.0) for s in (1.0, 0.0, -1.0))
         return cls(front, back, replace(base.lens, distortion=dist), cam, seed)
 
     @classmethod
-    def worst_case(cls, seed: int = 0, k1: float = 0.2, n_front_px: int = 720, n_back_px: int = 1440) -> "Rig":
+    def worst_case(cls, seed: int = 0, k1: float = 0.2, n_front_px: int = 720, n_back_px: int = 1440) -> Rig:
         """:meth:`realistic` with issue 7's bounds at their extremes: in-plane rotations of +2 and
         -2 deg (front, back), tilts and offsets at their bounds, 2 % magnification change across
         the back layer's range (the larger one), green ``k1 = k1`` and a 1-pixel lateral
@@ -213,9 +226,13 @@ class Rig:
         lens = replace(base.lens, eye_relief_m=f + x, distortion=dist)
 
         def extreme(p: PanelTruth, rot: float) -> PanelTruth:
-            return replace(p, rotation_deg=rot, tilt_deg=tuple(0.2 * math.copysign(1, v) for v in p.tilt_deg),
-                           offset_m=tuple(5e-4 * math.copysign(1, v) for v in p.offset_m),
-                           drift=tuple(0.01 * math.copysign(1, v) for v in p.drift))
+            return replace(
+                p,
+                rotation_deg=rot,
+                tilt_deg=tuple(0.2 * math.copysign(1, v) for v in p.tilt_deg),
+                offset_m=tuple(5e-4 * math.copysign(1, v) for v in p.offset_m),
+                drift=tuple(0.01 * math.copysign(1, v) for v in p.drift),
+            )
 
         # the widths keep each field at the prototype's (the eye relief changed the magnifier)
         ideal = replace(cls.ideal(n_front_px, n_back_px, seed), lens=lens)
@@ -245,7 +262,9 @@ class Rig:
         lo, hi = self.panel(layer).range_dpt
         p = float(position_dpt)
         if not (math.isfinite(p) and lo - 1e-9 <= p <= hi + 1e-9):
-            raise ValueError(f"position_dpt = {position_dpt} lies outside the {layer.value} panel's range [{lo}, {hi}] dpt")
+            raise ValueError(
+                f"position_dpt = {position_dpt} lies outside the {layer.value} panel's range [{lo}, {hi}] dpt"
+            )
         return p
 
     def _panel_geometry(self, layer: Layer, position_dpt: float):
@@ -279,13 +298,17 @@ class Rig:
 
     # ---------------------------------------------------------------- rendering
 
-    def _panel_from_pixels(self, layer: Layer, position_dpt: float, uv: torch.Tensor, channel: int) -> torch.Tensor:
+    def _panel_from_pixels(
+        self, layer: Layer, position_dpt: float, uv: torch.Tensor, channel: int
+    ) -> torch.Tensor:
         """Panel points (normalised) seen at camera pixels ``uv`` ``(..., 2)`` (float64)."""
         p, s, offset, rot, grad = self._panel_geometry(layer, position_dpt)
         kinv = torch.as_tensor(np.linalg.inv(self.camera.K), dtype=torch.float64)
         r_t = torch.as_tensor(_rotation(self.camera.rotation_rad).T, dtype=torch.float64)
         ray = torch.cat([uv, torch.ones_like(uv[..., :1])], dim=-1) @ kinv.T @ r_t.T  # camera -> headset
-        ax, ay = undistort(ray[..., :2] / ray[..., 2:], self.lens.distortion[channel], iterations=30).unbind(-1)
+        ax, ay = undistort(ray[..., :2] / ray[..., 2:], self.lens.distortion[channel], iterations=30).unbind(
+            -1
+        )
         # solve a = q f / ((s + g.q)(f - e) + e f) for q: (f I - (f - e) a g^T) q = a (s (f - e) + e f)
         f, e = self.lens.magnifier_f_m, self.lens.eye_relief_m
         c0 = s * (f - e) + e * f
@@ -310,8 +333,10 @@ class Rig:
         if img.ndim == 2:
             img = np.repeat(img[..., None], N_CHANNELS, axis=2)
         if img.shape != (pnl.n_px, pnl.n_px, N_CHANNELS):
-            raise ValueError(f"pattern must have shape ({pnl.n_px}, {pnl.n_px}) or ({pnl.n_px}, {pnl.n_px}, 3) "
-                             f"for the {layer.value} panel, got {np.shape(pattern)}")
+            raise ValueError(
+                f"pattern must have shape ({pnl.n_px}, {pnl.n_px}) or ({pnl.n_px}, {pnl.n_px}, 3) "
+                f"for the {layer.value} panel, got {np.shape(pattern)}"
+            )
         if not np.isfinite(img).all():
             raise ValueError("pattern contains NaN or inf")
         cam = self.camera
@@ -334,8 +359,9 @@ class Rig:
             node_map = self._panel_from_pixels(layer, position_dpt, nodes, c).permute(2, 0, 1)[None]
             grid = F.grid_sample(node_map.to(torch.float32), at, mode="bilinear", align_corners=True)
             grid = grid[0].permute(1, 2, 0)
-            v = F.grid_sample(src[c][None, None], grid[None], mode="bilinear", padding_mode="zeros",
-                              align_corners=False)
+            v = F.grid_sample(
+                src[c][None, None], grid[None], mode="bilinear", padding_mode="zeros", align_corners=False
+            )
             out.append(F.avg_pool2d(v, n)[0, 0])
         lum = torch.stack(out, dim=-1).numpy().astype(np.float64)
         key = zlib.crc32(f"{self.seed}:{layer.value}:{float(position_dpt):.9f}".encode())
@@ -365,8 +391,9 @@ class Rig:
                 "drift": list(p.drift),
             }
         out["back_to_front_rotation_deg"] = self.back.rotation_deg - self.front.rotation_deg
-        out["back_to_front_scale"] = (math.tan(self.field_rad(Layer.BACK, self.reference_dpt(Layer.BACK)) / 2)
-                                      / math.tan(self.field_rad(Layer.FRONT, self.reference_dpt(Layer.FRONT)) / 2))
+        out["back_to_front_scale"] = math.tan(
+            self.field_rad(Layer.BACK, self.reference_dpt(Layer.BACK)) / 2
+        ) / math.tan(self.field_rad(Layer.FRONT, self.reference_dpt(Layer.FRONT)) / 2)
         out["k1_tan"] = [d[0] for d in self.lens.distortion]
         out["camera_rotation_deg"] = [math.degrees(v) for v in self.camera.rotation_rad]
         return out
@@ -385,4 +412,8 @@ def _width(rig: Rig, layer: Layer, grow: float) -> float:
     """Panel width (m) whose field at its reference position is the prototype's times ``grow``."""
     lens = rig.lens
     ref = rig.reference_dpt(layer)
-    return 2 * math.tan(prototype().fov_rad * grow / 2) / lens.tan_per_m(panel_m_from_image_dpt(ref, lens.magnifier_f_m))
+    return (
+        2
+        * math.tan(prototype().fov_rad * grow / 2)
+        / lens.tan_per_m(panel_m_from_image_dpt(ref, lens.magnifier_f_m))
+    )

@@ -28,10 +28,14 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument(
-        "--threads", dest="torch_threads", type=int, default=None, metavar="N",
+        "--threads",
+        dest="torch_threads",
+        type=int,
+        default=None,
+        metavar="N",
         help="CPU threads for torch's numerics (default: $OMP_NUM_THREADS if set, else 1). The "
-             "numerics are many small kernels: on a CPU shared with other work, torch's default "
-             "thread pool can run them 10-100x slower than one thread does.",
+        "numerics are many small kernels: on a CPU shared with other work, torch's default "
+        "thread pool can run them 10-100x slower than one thread does.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):

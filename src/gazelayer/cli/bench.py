@@ -11,8 +11,16 @@ import sys
 __all__ = ["register", "CASE_NAMES"]
 
 # gazelayer.bench.CASES, repeated here so that --help does not import torch
-CASE_NAMES = ("focal_stack", "perceive", "ntf_iteration", "panel_aligned", "align",
-              "frame_varifocal", "frame_panel_aligned", "frame_layered")
+CASE_NAMES = (
+    "focal_stack",
+    "perceive",
+    "ntf_iteration",
+    "panel_aligned",
+    "align",
+    "frame_varifocal",
+    "frame_panel_aligned",
+    "frame_layered",
+)
 
 
 def _size(text: str) -> int:
@@ -29,7 +37,9 @@ def _cases(text: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in text.split(",") if v.strip())
     bad = [v for v in names if v not in CASE_NAMES]
     if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown case(s) {bad or text!r}; choose from {', '.join(CASE_NAMES)}")
+        raise argparse.ArgumentTypeError(
+            f"unknown case(s) {bad or text!r}; choose from {', '.join(CASE_NAMES)}"
+        )
     return names
 
 
@@ -52,20 +62,44 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="where to run (default cpu)")
-    p.add_argument("--size", type=_size, default=256, metavar="PX",
-                   help="back-panel pixels across: 256, 720 or 1440 (the reported sizes; any size >= 8 "
-                        "works); the front has half as many (default 256)")
-    p.add_argument("--repeats", type=int, default=5, metavar="N",
-                   help="timed runs per figure, the median is reported (default 5)")
-    p.add_argument("--threads", type=int, default=None, metavar="N",
-                   help="CPU threads for torch (torch.set_num_threads; default: gazelayer's global "
-                        "--threads, i.e. $OMP_NUM_THREADS or 1); 1 gives steadier figures on a "
-                        "loaded machine")
-    p.add_argument("--cases", type=_cases, default=CASE_NAMES, metavar="A,B,...",
-                   help="comma-separated subset of the cases (default all)")
-    p.add_argument("--json", metavar="FILE", default=None,
-                   help='also write {"device", "threads", "cases": [{"name", "size", "ms", "baseline_ms", '
-                        '"floor_ms"}]} to FILE ("-" for stdout instead of the table)')
+    p.add_argument(
+        "--size",
+        type=_size,
+        default=256,
+        metavar="PX",
+        help="back-panel pixels across: 256, 720 or 1440 (the reported sizes; any size >= 8 "
+        "works); the front has half as many (default 256)",
+    )
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        metavar="N",
+        help="timed runs per figure, the median is reported (default 5)",
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="CPU threads for torch (torch.set_num_threads; default: gazelayer's global "
+        "--threads, i.e. $OMP_NUM_THREADS or 1); 1 gives steadier figures on a "
+        "loaded machine",
+    )
+    p.add_argument(
+        "--cases",
+        type=_cases,
+        default=CASE_NAMES,
+        metavar="A,B,...",
+        help="comma-separated subset of the cases (default all)",
+    )
+    p.add_argument(
+        "--json",
+        metavar="FILE",
+        default=None,
+        help='also write {"device", "threads", "cases": [{"name", "size", "ms", "baseline_ms", '
+        '"floor_ms"}]} to FILE ("-" for stdout instead of the table)',
+    )
     p.set_defaults(func=_run)
 
 

@@ -24,15 +24,29 @@ def register(subparsers) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--simulate", action="store_true",
-                   help="use the simulated rig (required: the command line has no real-camera adapter)")
+    p.add_argument(
+        "--simulate",
+        action="store_true",
+        help="use the simulated rig (required: the command line has no real-camera adapter)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the rig's random imperfections and noise")
-    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("calib.json"),
-                   help="where to write the calibration (JSON, loadable with Calibration.from_json)")
-    p.add_argument("--json", dest="json_out", metavar="F", default=None,
-                   help="also write the errors, truth and recovered parameters as JSON to F ('-' = stdout)")
+    p.add_argument(
+        "--out",
+        type=pathlib.Path,
+        default=pathlib.Path("calib.json"),
+        help="where to write the calibration (JSON, loadable with Calibration.from_json)",
+    )
+    p.add_argument(
+        "--json",
+        dest="json_out",
+        metavar="F",
+        default=None,
+        help="also write the errors, truth and recovered parameters as JSON to F ('-' = stdout)",
+    )
     p.add_argument("--positions", type=int, default=6, help="captured positions per layer (ends included)")
-    p.add_argument("--degree", type=int, default=2, help="polynomial degree of T_i(delta)'s scale and translation")
+    p.add_argument(
+        "--degree", type=int, default=2, help="polynomial degree of T_i(delta)'s scale and translation"
+    )
     p.set_defaults(func=_run)
 
 
@@ -59,8 +73,10 @@ def _table(truth: dict, recovered: dict) -> list[str]:
 
 def _run(args: argparse.Namespace) -> int:
     if not args.simulate:
-        raise ValueError("only --simulate is available from the command line; calibrate a real headset "
-                         "with gazelayer.calibrate.calibrate and a camera adapter (see the README)")
+        raise ValueError(
+            "only --simulate is available from the command line; calibrate a real headset "
+            "with gazelayer.calibrate.calibrate and a camera adapter (see the README)"
+        )
     if args.positions < 2:
         raise ValueError(f"--positions must be >= 2, got {args.positions}")
     if args.degree < 0:
@@ -71,8 +87,17 @@ def _run(args: argparse.Namespace) -> int:
     from gazelayer.calibrate.sim import Rig
 
     rig = Rig.realistic(args.seed)
-    result = calibrate(rig, rig.camera.K, rig.front.n_px, rig.back.n_px, rig.front.range_dpt,
-                       rig.back.range_dpt, n_positions=args.positions, degree=args.degree, progress=True)
+    result = calibrate(
+        rig,
+        rig.camera.K,
+        rig.front.n_px,
+        rig.back.n_px,
+        rig.front.range_dpt,
+        rig.back.range_dpt,
+        n_positions=args.positions,
+        degree=args.degree,
+        progress=True,
+    )
     result.calibration.to_json(args.out)
     report = {
         "holdout_corner_error_px": holdout_corner_errors(result, rig),
@@ -80,13 +105,17 @@ def _run(args: argparse.Namespace) -> int:
         "truth": rig.summary(),
         "recovered": recovered_summary(result, rig),
     }
-    lines = [f"calibration of the simulated rig (seed {args.seed}) written to {args.out}",
-             f"  {'parameter':<38} {'truth':>28} {'recovered':>28}"]
+    lines = [
+        f"calibration of the simulated rig (seed {args.seed}) written to {args.out}",
+        f"  {'parameter':<38} {'truth':>28} {'recovered':>28}",
+    ]
     lines += _table(report["truth"], report["recovered"])
     h, a = report["holdout_corner_error_px"], report["layer_alignment_error_px"]
-    lines.append("hold-out corner error (camera px, 10 unseen positions per layer): "
-                 f"front max {h['front']['max']:.3f} rms {h['front']['rms']:.3f}, "
-                 f"back max {h['back']['max']:.3f} rms {h['back']['rms']:.3f}")
+    lines.append(
+        "hold-out corner error (camera px, 10 unseen positions per layer): "
+        f"front max {h['front']['max']:.3f} rms {h['front']['rms']:.3f}, "
+        f"back max {h['back']['max']:.3f} rms {h['back']['rms']:.3f}"
+    )
     lines.append(f"back-on-front alignment error (camera px): max {a['max']:.3f} rms {a['rms']:.3f}")
     text = json.dumps(report, indent=2)
     if args.json_out == "-":

@@ -19,8 +19,17 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["register", "Case", "run_case", "write_outputs", "print_report", "default_gaze_rad", "display_for", "pixel_at",
-           "ARCHITECTURES"]
+__all__ = [
+    "register",
+    "Case",
+    "run_case",
+    "write_outputs",
+    "print_report",
+    "default_gaze_rad",
+    "display_for",
+    "pixel_at",
+    "ARCHITECTURES",
+]
 
 DEFAULT_SCENE = "shelf"
 
@@ -38,6 +47,7 @@ class Case:
     summary: dict
     images: dict
     estimate: Any
+
 
 DEFAULT_SIZE_PX = 128
 #: architecture names accepted by ``--compare`` (``gazelayer simulate``)
@@ -58,19 +68,38 @@ def register(subparsers) -> None:
         ),
         epilog="example: gazelayer demo --scene candle --accuracy-deg 2 --out demo-out",
     )
-    p.add_argument("--scene", default=DEFAULT_SCENE,
-                   help=f"built-in scene: hall, shelf or candle (default {DEFAULT_SCENE})")
-    p.add_argument("--size", type=int, default=DEFAULT_SIZE_PX, metavar="PX",
-                   help=f"back-panel pixels across, a window of the prototype's field at its pitch "
-                        f"(default {DEFAULT_SIZE_PX}; 1440 is the full 46 deg field)")
-    p.add_argument("--accuracy-deg", type=float, default=1.0,
-                   help="eye-tracker accuracy in degrees (default 1)")
-    p.add_argument("--gaze-deg", type=float, nargs=2, metavar=("X", "Y"), default=None,
-                   help="true gaze direction in degrees from the field centre, x right, y down "
-                        "(default: the point nearest the centre where the depth within the tracker's "
-                        "cone varies most, up to the vergence uncertainty: where focus is ambiguous)")
-    p.add_argument("--focus-dpt", type=float, default=None,
-                   help="true focus distance in dpt (default: the scene depth at the gaze point)")
+    p.add_argument(
+        "--scene",
+        default=DEFAULT_SCENE,
+        help=f"built-in scene: hall, shelf or candle (default {DEFAULT_SCENE})",
+    )
+    p.add_argument(
+        "--size",
+        type=int,
+        default=DEFAULT_SIZE_PX,
+        metavar="PX",
+        help=f"back-panel pixels across, a window of the prototype's field at its pitch "
+        f"(default {DEFAULT_SIZE_PX}; 1440 is the full 46 deg field)",
+    )
+    p.add_argument(
+        "--accuracy-deg", type=float, default=1.0, help="eye-tracker accuracy in degrees (default 1)"
+    )
+    p.add_argument(
+        "--gaze-deg",
+        type=float,
+        nargs=2,
+        metavar=("X", "Y"),
+        default=None,
+        help="true gaze direction in degrees from the field centre, x right, y down "
+        "(default: the point nearest the centre where the depth within the tracker's "
+        "cone varies most, up to the vergence uncertainty: where focus is ambiguous)",
+    )
+    p.add_argument(
+        "--focus-dpt",
+        type=float,
+        default=None,
+        help="true focus distance in dpt (default: the scene depth at the gaze point)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the tracker noise (default 0)")
     p.add_argument("--max-iterations", type=int, default=20, help="NTF iteration cap (default 20)")
     p.add_argument("--out", default="demo-out", help="output folder (default ./demo-out)")
@@ -92,8 +121,12 @@ def display_for(scene):
     base = prototype()
     w = scene.width
     back = PanelSpec(w, scene.fov_rad, base.back.refresh_hz, base.back.ppi)
-    front = PanelSpec(max(1, round(w * base.front.n_px / base.back.n_px)), scene.fov_rad,
-                      base.front.refresh_hz, base.front.ppi)
+    front = PanelSpec(
+        max(1, round(w * base.front.n_px / base.back.n_px)),
+        scene.fov_rad,
+        base.front.refresh_hz,
+        base.front.ppi,
+    )
     return dataclasses.replace(base, front=front, back=back)
 
 
@@ -107,8 +140,10 @@ def pixel_at(scene, gaze_rad) -> tuple[int, int]:
     x = math.floor(gaze_rad[0] / pitch + scene.width / 2)
     y = math.floor(gaze_rad[1] / pitch + scene.height / 2)
     if not (0 <= x < scene.width and 0 <= y < scene.height):
-        raise ValueError(f"gaze ({math.degrees(gaze_rad[0]):.3g}, {math.degrees(gaze_rad[1]):.3g}) deg lies outside "
-                         f"the scene's field of {math.degrees(scene.fov_rad):.3g} deg")
+        raise ValueError(
+            f"gaze ({math.degrees(gaze_rad[0]):.3g}, {math.degrees(gaze_rad[1]):.3g}) deg lies outside "
+            f"the scene's field of {math.degrees(scene.fov_rad):.3g} deg"
+        )
     return y, x
 
 
@@ -127,8 +162,9 @@ def default_gaze_rad(scene, accuracy_deg: float, ipd_m: float = 0.063) -> tuple[
     lo = -F.max_pool2d(-d, 2 * r + 1, 1, r)[0, 0]
     spread = hi - lo
     spread = torch.where(spread <= 2 * uncertainty_dpt(accuracy_deg, ipd_m), spread, torch.zeros_like(spread))
-    yy, xx = torch.meshgrid(torch.arange(scene.height, device=d.device), torch.arange(scene.width, device=d.device),
-                            indexing="ij")
+    yy, xx = torch.meshgrid(
+        torch.arange(scene.height, device=d.device), torch.arange(scene.width, device=d.device), indexing="ij"
+    )
     dist = ((yy + 0.5 - scene.height / 2) ** 2 + (xx + 0.5 - scene.width / 2) ** 2).sqrt()
     score = spread - 1e-6 * dist  # largest spread; nearest the centre among equals
     y, x = divmod(int(score.argmax()), scene.width)
@@ -156,9 +192,18 @@ def _architecture(name: str, display, max_iterations: int):
     raise ValueError(f"architecture must be one of {', '.join(ARCHITECTURES)}, got {name!r}")
 
 
-def run_case(scene, *, measured_gaze_rad, measured_vergence_dpt, accuracy_deg: float, true_focus_dpt: float,
-             true_gaze_rad=None, architectures=("ours", "conventional"), max_iterations: int = 30,
-             progress: bool = True):
+def run_case(
+    scene,
+    *,
+    measured_gaze_rad,
+    measured_vergence_dpt,
+    accuracy_deg: float,
+    true_focus_dpt: float,
+    true_gaze_rad=None,
+    architectures=("ours", "conventional"),
+    max_iterations: int = 30,
+    progress: bool = True,
+):
     """Estimate, decompose and perceive one case.
 
     Args:
@@ -198,13 +243,24 @@ def run_case(scene, *, measured_gaze_rad, measured_vergence_dpt, accuracy_deg: f
     arch_summary = {}
     for name in names:
         arch = _architecture(name, display, max_iterations)
-        bar = tqdm(total=max_iterations, desc=f"NTF {name}", unit="it", file=sys.stderr, leave=False,
-                   disable=not progress)
+        bar = tqdm(
+            total=max_iterations,
+            desc=f"NTF {name}",
+            unit="it",
+            file=sys.stderr,
+            leave=False,
+            disable=not progress,
+        )
         shown = arch.show(scene, target, callback=lambda i, f, b: bar.update(1))
         bar.close()
-        entry = {"planes": 1 if shown.mode is focus.Mode.VARIFOCAL else 2, "front_dpt": shown.front_dpt,
-                 "back_dpt": shown.back_dpt, "iterations": shown.iterations, "seconds": round(shown.seconds, 4),
-                 "perceived": {}}
+        entry = {
+            "planes": 1 if shown.mode is focus.Mode.VARIFOCAL else 2,
+            "front_dpt": shown.front_dpt,
+            "back_dpt": shown.back_dpt,
+            "iterations": shown.iterations,
+            "seconds": round(shown.seconds, 4),
+            "perceived": {},
+        }
         if name == "ours":
             entry["mode"] = shown.mode.value
         images[f"{name}_front_pattern"] = shown.front
@@ -212,9 +268,12 @@ def run_case(scene, *, measured_gaze_rad, measured_vergence_dpt, accuracy_deg: f
         for k, f in bounds.items():
             seen = shown.perceive(f)
             images[f"{name}_perceived_{k}"] = seen
-            entry["perceived"][k] = {"focus_dpt": f, "psnr_db": round(metrics.psnr(seen, truth[k]), 4),
-                                     "ssim": round(metrics.ssim(seen, truth[k]), 5),
-                                     "mse255": round(metrics.mse255(seen, truth[k]), 4)}
+            entry["perceived"][k] = {
+                "focus_dpt": f,
+                "psnr_db": round(metrics.psnr(seen, truth[k]), 4),
+                "ssim": round(metrics.ssim(seen, truth[k]), 5),
+                "mse255": round(metrics.mse255(seen, truth[k]), 4),
+            }
         arch_summary[name] = entry
     summary = {
         "scene": scene.name,
@@ -224,9 +283,17 @@ def run_case(scene, *, measured_gaze_rad, measured_vergence_dpt, accuracy_deg: f
         "true_gaze_deg": None if true_gaze_rad is None else [math.degrees(v) for v in true_gaze_rad],
         "true_focus_dpt": true_focus_dpt,
         "measured": {"gaze_deg": [math.degrees(v) for v in gaze], "vergence_dpt": measured_vergence_dpt},
-        "estimate": {"focus_dpt": est.focus_dpt, "near_dpt": est.near_dpt, "far_dpt": est.far_dpt,
-                     "source": est.source.value},
-        "volume": {"near_dpt": volume.near_dpt, "far_dpt": volume.far_dpt, "half_width_dpt": volume.half_width_dpt},
+        "estimate": {
+            "focus_dpt": est.focus_dpt,
+            "near_dpt": est.near_dpt,
+            "far_dpt": est.far_dpt,
+            "source": est.source.value,
+        },
+        "volume": {
+            "near_dpt": volume.near_dpt,
+            "far_dpt": volume.far_dpt,
+            "half_width_dpt": volume.half_width_dpt,
+        },
         "mode": mode.value,
         "architectures": arch_summary,
         "seconds_total": round(time.perf_counter() - start, 3),
@@ -276,18 +343,33 @@ def write_outputs(out_dir, case: Case) -> dict:
 
     for j, k in enumerate(keys):
         f = summary["architectures"]["ours"]["perceived"][k]["focus_dpt"]
-        show(axes[0, j], images[f"ground_truth_{k}"], f"ground truth, focus {f:.2f} dpt ({k.replace('_', ' ')})")
+        show(
+            axes[0, j],
+            images[f"ground_truth_{k}"],
+            f"ground truth, focus {f:.2f} dpt ({k.replace('_', ' ')})",
+        )
         for i, name in enumerate(names, start=1):
             m = summary["architectures"][name]["perceived"][k]
-            show(axes[i, j], images[f"{name}_perceived_{k}"],
-                 f"{name}: {m['psnr_db']:.1f} dB, SSIM {m['ssim']:.3f}")
+            show(
+                axes[i, j],
+                images[f"{name}_perceived_{k}"],
+                f"{name}: {m['psnr_db']:.1f} dB, SSIM {m['ssim']:.3f}",
+            )
     row = axes[-1]
     ours = summary["architectures"]["ours"]
-    show(row[0], images["ours_front_pattern"], f"ours front pattern @ {ours['front_dpt']:.2f} dpt", srgb=False)
+    show(
+        row[0], images["ours_front_pattern"], f"ours front pattern @ {ours['front_dpt']:.2f} dpt", srgb=False
+    )
     show(row[1], images["ours_back_pattern"], f"ours back pattern @ {ours['back_dpt']:.2f} dpt", srgb=False)
     ax = row[2]
     if est.w_depths_dpt.numel():
-        ax.bar(est.w_depths_dpt.tolist(), est.w_weights.tolist(), width=0.01, color="tab:orange", label="W (gaze)")
+        ax.bar(
+            est.w_depths_dpt.tolist(),
+            est.w_weights.tolist(),
+            width=0.01,
+            color="tab:orange",
+            label="W (gaze)",
+        )
     if est.v_depths_dpt.numel():
         ax.plot(est.v_depths_dpt.tolist(), est.v_weights.tolist(), color="tab:blue", label="V (vergence)")
     ax.bar(est.depths_dpt.tolist(), est.weights.tolist(), width=0.01, color="k", alpha=0.6, label="U")
@@ -298,8 +380,11 @@ def write_outputs(out_dir, case: Case) -> dict:
     ax.set_title(f"focus set, mode {summary['mode']}", fontsize=8)
     ax.legend(fontsize=6)
     ax.tick_params(labelsize=7)
-    fig.suptitle(f"gazelayer demo: {summary['scene']}, tracker {summary['accuracy_deg']:g} deg, "
-                 f"true focus {summary['true_focus_dpt']:.2f} dpt", fontsize=10)
+    fig.suptitle(
+        f"gazelayer demo: {summary['scene']}, tracker {summary['accuracy_deg']:g} deg, "
+        f"true focus {summary['true_focus_dpt']:.2f} dpt",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(out / "summary.png", dpi=110)
     plt.close(fig)
@@ -314,15 +399,21 @@ def write_outputs(out_dir, case: Case) -> dict:
 def print_report(result: dict, out_dir=None) -> None:
     """A short human-readable report on stdout."""
     vol = result["volume"]
-    print(f"scene {result['scene']} {result['size_px'][1]}x{result['size_px'][0]} px, tracker "
-          f"{result['accuracy_deg']:g} deg, true focus {result['true_focus_dpt']:.3f} dpt")
-    print(f"estimate {result['estimate']['focus_dpt']:.3f} dpt ({result['estimate']['source']}), volume "
-          f"[{vol['far_dpt']:.3f}, {vol['near_dpt']:.3f}] dpt, mode {result['mode']}")
+    print(
+        f"scene {result['scene']} {result['size_px'][1]}x{result['size_px'][0]} px, tracker "
+        f"{result['accuracy_deg']:g} deg, true focus {result['true_focus_dpt']:.3f} dpt"
+    )
+    print(
+        f"estimate {result['estimate']['focus_dpt']:.3f} dpt ({result['estimate']['source']}), volume "
+        f"[{vol['far_dpt']:.3f}, {vol['near_dpt']:.3f}] dpt, mode {result['mode']}"
+    )
     for name, a in result["architectures"].items():
         t = a["perceived"]["true_focus"]
         layout = a.get("mode", "one plane" if a["planes"] == 1 else "two layers")
-        print(f"  {name:<12} PSNR {t['psnr_db']:6.2f} dB  SSIM {t['ssim']:.4f}  MSE {t['mse255']:8.2f}  "
-              f"({layout}, {a['iterations']} it, {a['seconds']:.2f} s)")
+        print(
+            f"  {name:<12} PSNR {t['psnr_db']:6.2f} dB  SSIM {t['ssim']:.4f}  MSE {t['mse255']:8.2f}  "
+            f"({layout}, {a['iterations']} it, {a['seconds']:.2f} s)"
+        )
     if out_dir is not None:
         print(f"wrote {len(result['files'])} files to {out_dir}")
 
@@ -348,9 +439,15 @@ def _handler(args: argparse.Namespace) -> int:
     y, x = pixel_at(scene, gaze)
     true_focus = float(scene.depth_dpt[y, x]) if args.focus_dpt is None else args.focus_dpt
     sample = synthetic_sample(gaze, true_focus, args.accuracy_deg, seed=args.seed)
-    case = run_case(scene, measured_gaze_rad=sample.gaze_rad, measured_vergence_dpt=sample.vergence_dpt,
-                    accuracy_deg=args.accuracy_deg, true_focus_dpt=true_focus, true_gaze_rad=gaze,
-                    max_iterations=args.max_iterations)
+    case = run_case(
+        scene,
+        measured_gaze_rad=sample.gaze_rad,
+        measured_vergence_dpt=sample.vergence_dpt,
+        accuracy_deg=args.accuracy_deg,
+        true_focus_dpt=true_focus,
+        true_gaze_rad=gaze,
+        max_iterations=args.max_iterations,
+    )
     result = write_outputs(args.out, case)
     if args.json:
         print(json.dumps(result, indent=2))

@@ -53,12 +53,13 @@ def _run(args: argparse.Namespace) -> int:
 def register(subparsers) -> None:
     names = ", ".join(_HELP)
     p = subparsers.add_parser(
-        "evaluate", help="run one of the paper's studies (Sec. 5): " + names,
+        "evaluate",
+        help="run one of the paper's studies (Sec. 5): " + names,
         description=(
             "Run one of the paper's studies with the project's own simulation. Studies: "
             + "; ".join(f"{k}: {v}" for k, v in _HELP.items())
             + ". `gazelayer evaluate STUDY --help` shows a study's options; most take --json FILE "
-              "and --plot PNG."
+            "and --plot PNG."
         ),
         add_help=True,
     )

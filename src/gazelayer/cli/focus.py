@@ -108,26 +108,55 @@ def register(subparsers) -> None:
         ),
     )
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--example", choices=sorted(EXAMPLES), default=None,
-                     help="use a built-in depth map (default: wall)")
-    src.add_argument("--depth", metavar="FILE",
-                     help="depth map: .npy in dpt, or a 16-bit PNG in millimetres (0 = infinity)")
-    p.add_argument("--real-depth", metavar="FILE",
-                   help="optional depth map of the real world (same format and size); the nearer surface wins")
-    p.add_argument("--gaze-deg", type=_pair_deg, default=(0.0, 0.0), metavar="X,Y",
-                   help="gaze direction in degrees, x right, y down, 0,0 at the field centre (default 0,0)")
-    p.add_argument("--vergence-dpt", type=float, default=None,
-                   help="vergence distance in dpt (default: unknown, use the gaze cone alone)")
-    p.add_argument("--accuracy-deg", type=float, default=1.0,
-                   help="eye-tracker accuracy in degrees (default 1)")
+    src.add_argument(
+        "--example", choices=sorted(EXAMPLES), default=None, help="use a built-in depth map (default: wall)"
+    )
+    src.add_argument(
+        "--depth",
+        metavar="FILE",
+        help="depth map: .npy in dpt, or a 16-bit PNG in millimetres (0 = infinity)",
+    )
+    p.add_argument(
+        "--real-depth",
+        metavar="FILE",
+        help="optional depth map of the real world (same format and size); the nearer surface wins",
+    )
+    p.add_argument(
+        "--gaze-deg",
+        type=_pair_deg,
+        default=(0.0, 0.0),
+        metavar="X,Y",
+        help="gaze direction in degrees, x right, y down, 0,0 at the field centre (default 0,0)",
+    )
+    p.add_argument(
+        "--vergence-dpt",
+        type=float,
+        default=None,
+        help="vergence distance in dpt (default: unknown, use the gaze cone alone)",
+    )
+    p.add_argument(
+        "--accuracy-deg", type=float, default=1.0, help="eye-tracker accuracy in degrees (default 1)"
+    )
     p.add_argument("--ipd-mm", type=float, default=63.0, help="inter-pupillary distance in mm (default 63)")
-    p.add_argument("--fov-deg", type=float, default=None,
-                   help=f"angular width of the depth map in degrees (default: {EXAMPLE_FOV_DEG:.2f} for the "
-                        f"examples, {PROTOTYPE_FOV_DEG:g} (the prototype's field) for files)")
-    p.add_argument("--varifocal-below-dpt", type=float, default=0.08,
-                   help="half-width below which the mode is varifocal (default 0.08, Sec. 5.2)")
-    p.add_argument("--panel-aligned-below-dpt", type=float, default=0.125,
-                   help="half-width below which the mode is panel-aligned (default 0.125, Sec. 5.2)")
+    p.add_argument(
+        "--fov-deg",
+        type=float,
+        default=None,
+        help=f"angular width of the depth map in degrees (default: {EXAMPLE_FOV_DEG:.2f} for the "
+        f"examples, {PROTOTYPE_FOV_DEG:g} (the prototype's field) for files)",
+    )
+    p.add_argument(
+        "--varifocal-below-dpt",
+        type=float,
+        default=0.08,
+        help="half-width below which the mode is varifocal (default 0.08, Sec. 5.2)",
+    )
+    p.add_argument(
+        "--panel-aligned-below-dpt",
+        type=float,
+        default=0.125,
+        help="half-width below which the mode is panel-aligned (default 0.125, Sec. 5.2)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=_run)
 
@@ -156,8 +185,15 @@ def _run(args: argparse.Namespace) -> int:
     thresholds = ModeThresholds(args.varifocal_below_dpt, args.panel_aligned_below_dpt)
     gaze_rad = (math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1]))
     ipd_m = args.ipd_mm / 1000
-    est = estimate_focus(depth, gaze_rad, args.vergence_dpt, args.accuracy_deg, math.radians(fov_deg),
-                         ipd_m=ipd_m, real_depth_dpt=real)
+    est = estimate_focus(
+        depth,
+        gaze_rad,
+        args.vergence_dpt,
+        args.accuracy_deg,
+        math.radians(fov_deg),
+        ipd_m=ipd_m,
+        real_depth_dpt=real,
+    )
     display = prototype()
     volume = est.volume.clamp(display)
     mode = choose_mode(volume, thresholds)
@@ -167,12 +203,21 @@ def _run(args: argparse.Namespace) -> int:
         out = est.to_dict()
         out.update(
             mode=mode.value,
-            view_volume={"near_dpt": volume.near_dpt, "far_dpt": volume.far_dpt,
-                         "half_width_dpt": volume.half_width_dpt},
+            view_volume={
+                "near_dpt": volume.near_dpt,
+                "far_dpt": volume.far_dpt,
+                "half_width_dpt": volume.half_width_dpt,
+            },
             uncertainty_dpt=eps,
-            input={"depth": label, "shape": list(depth.shape), "fov_deg": fov_deg,
-                   "gaze_deg": list(args.gaze_deg), "vergence_dpt": args.vergence_dpt,
-                   "accuracy_deg": args.accuracy_deg, "ipd_mm": args.ipd_mm},
+            input={
+                "depth": label,
+                "shape": list(depth.shape),
+                "fov_deg": fov_deg,
+                "gaze_deg": list(args.gaze_deg),
+                "vergence_dpt": args.vergence_dpt,
+                "accuracy_deg": args.accuracy_deg,
+                "ipd_mm": args.ipd_mm,
+            },
         )
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
@@ -180,13 +225,19 @@ def _run(args: argparse.Namespace) -> int:
     h, w = depth.shape
     vergence = "unknown" if args.vergence_dpt is None else f"{args.vergence_dpt:g} dpt"
     print(f"depth map    {label}, {w}x{h} px, {fov_deg:.2f} deg wide")
-    print(f"tracker      gaze {args.gaze_deg[0]:g},{args.gaze_deg[1]:g} deg, vergence {vergence}, "
-          f"accuracy {args.accuracy_deg:g} deg -> uncertainty {eps:.3f} dpt")
-    print(f"interval     {est.far_dpt:.3f} .. {est.near_dpt:.3f} dpt (95 % of the weight), "
-          f"half-width {est.half_width_dpt:.3f} dpt")
+    print(
+        f"tracker      gaze {args.gaze_deg[0]:g},{args.gaze_deg[1]:g} deg, vergence {vergence}, "
+        f"accuracy {args.accuracy_deg:g} deg -> uncertainty {eps:.3f} dpt"
+    )
+    print(
+        f"interval     {est.far_dpt:.3f} .. {est.near_dpt:.3f} dpt (95 % of the weight), "
+        f"half-width {est.half_width_dpt:.3f} dpt"
+    )
     print(f"focus        {est.focus_dpt:.3f} dpt")
     print(f"source       {est.source.value}")
-    print(f"view volume  {volume.far_dpt:.3f} .. {volume.near_dpt:.3f} dpt "
-          f"(display reaches {display.far_limit_dpt:g} .. {display.near_limit_dpt:g} dpt)")
+    print(
+        f"view volume  {volume.far_dpt:.3f} .. {volume.near_dpt:.3f} dpt "
+        f"(display reaches {display.far_limit_dpt:g} .. {display.near_limit_dpt:g} dpt)"
+    )
     print(f"mode         {mode.value}")
     return 0

@@ -17,7 +17,9 @@ def _focus_list(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated diopters (e.g. 0.5,1,2), got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated diopters (e.g. 0.5,1,2), got {text!r}"
+        ) from None
     if not values or any(not math.isfinite(v) or v < 0 for v in values):
         raise argparse.ArgumentTypeError(f"focus distances must be finite and >= 0 dpt, got {text!r}")
     return values
@@ -41,20 +43,44 @@ def register(subparsers) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scene", choices=BUILTIN_NAMES + (MIDDLEBURY,), help="a built-in scene")
     src.add_argument("--color", metavar="FILE", help="colour image (PNG/JPEG/EXR); needs --depth")
-    p.add_argument("--depth", metavar="FILE",
-                   help="depth map for --color: .npy (dpt unless --depth-unit), 16-bit PNG (mm) or EXR")
-    p.add_argument("--depth-unit", choices=("dpt", "m", "mm"), default=None,
-                   help="unit of the depth file's values (default: mm for 16-bit PNG, dpt otherwise)")
-    p.add_argument("--focus-dpt", type=_focus_list, required=True, metavar="D1,D2,...",
-                   help="focus distances in diopters, comma-separated")
+    p.add_argument(
+        "--depth",
+        metavar="FILE",
+        help="depth map for --color: .npy (dpt unless --depth-unit), 16-bit PNG (mm) or EXR",
+    )
+    p.add_argument(
+        "--depth-unit",
+        choices=("dpt", "m", "mm"),
+        default=None,
+        help="unit of the depth file's values (default: mm for 16-bit PNG, dpt otherwise)",
+    )
+    p.add_argument(
+        "--focus-dpt",
+        type=_focus_list,
+        required=True,
+        metavar="D1,D2,...",
+        help="focus distances in diopters, comma-separated",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    p.add_argument("--n-px", type=int, default=256,
-                   help="pixels across for built-in scenes (default 256; 1440 is the prototype's full field)")
-    p.add_argument("--fov-deg", type=float, default=None,
-                   help="field across in degrees (default: the prototype's pitch, 46 deg per 1440 px; "
-                        "for middlebury the camera's own)")
-    p.add_argument("--scale", type=float, default=0.25,
-                   help="middlebury: geometric scale, every dpt x 1/scale (default 0.25: 0.8-1.9 dpt)")
+    p.add_argument(
+        "--n-px",
+        type=int,
+        default=256,
+        help="pixels across for built-in scenes (default 256; 1440 is the prototype's full field)",
+    )
+    p.add_argument(
+        "--fov-deg",
+        type=float,
+        default=None,
+        help="field across in degrees (default: the prototype's pitch, 46 deg per 1440 px; "
+        "for middlebury the camera's own)",
+    )
+    p.add_argument(
+        "--scale",
+        type=float,
+        default=0.25,
+        help="middlebury: geometric scale, every dpt x 1/scale (default 0.25: 0.8-1.9 dpt)",
+    )
     p.add_argument("--pupil-mm", type=float, default=4.0, help="pupil diameter in mm (default 4)")
     p.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
     p.set_defaults(func=_run)
@@ -67,7 +93,6 @@ def _run(args) -> int:
     import cv2
     import matplotlib.pyplot as plt
     import numpy as np
-    import torch
 
     from gazelayer import render, scene
     from gazelayer.optics import EyeModel
@@ -115,17 +140,27 @@ def _run(args) -> int:
     for ax, f, img in zip(axes.flat[1:], args.focus_dpt, slices):
         ax.imshow(scene.linear_to_srgb(img).permute(1, 2, 0).cpu().numpy())
         ax.set_title(f"focus {f:g} dpt")
-    fig.suptitle(f"{sc.name}: {sc.width}x{sc.height} px, {math.degrees(sc.fov_rad):.2f} deg, "
-                 f"pupil {args.pupil_mm:g} mm")
+    fig.suptitle(
+        f"{sc.name}: {sc.width}x{sc.height} px, {math.degrees(sc.fov_rad):.2f} deg, "
+        f"pupil {args.pupil_mm:g} mm"
+    )
     fig.tight_layout()
     sheet = out / f"{sc.name}_contact_sheet.png"
     fig.savefig(sheet, dpi=100)
     plt.close(fig)
 
     far, near = sc.depth_range_dpt
-    summary = {"scene": sc.name, "width_px": sc.width, "height_px": sc.height, "fov_rad": sc.fov_rad,
-               "depth_range_dpt": [far, near], "focus_dpt": args.focus_dpt, "pupil_m": eye.pupil_m,
-               "slices": files, "contact_sheet": str(sheet)}
+    summary = {
+        "scene": sc.name,
+        "width_px": sc.width,
+        "height_px": sc.height,
+        "fov_rad": sc.fov_rad,
+        "depth_range_dpt": [far, near],
+        "focus_dpt": args.focus_dpt,
+        "pupil_m": eye.pupil_m,
+        "slices": files,
+        "contact_sheet": str(sheet),
+    }
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

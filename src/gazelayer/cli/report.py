@@ -8,8 +8,9 @@ import argparse
 def _run(args: argparse.Namespace) -> int:
     from gazelayer.evaluate.report import build_report
 
-    summary = build_report(args.out, args.size, scheduler=args.scheduler, workers=args.workers,
-                           studies=args.studies)
+    summary = build_report(
+        args.out, args.size, scheduler=args.scheduler, workers=args.workers, studies=args.studies
+    )
     print(f"wrote {args.out}/report.md and report.html ({len(summary['results'])} studies)")
     for name, err in summary["failed"].items():
         print(f"FAILED {name}: {err}")
@@ -18,7 +19,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "report", help="run every study of the paper's evaluation into report.md / report.html",
+        "report",
+        help="run every study of the paper's evaluation into report.md / report.html",
         description=(
             "Run the paper's studies (diffraction Fig. 7, contrast Fig. 8, image quality Table 1 and "
             "Figs. 9-10, front resolution Fig. 11, initialisation Fig. 13, runtime Fig. 14) and write "
@@ -28,13 +30,36 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--quick", dest="size", action="store_const", const="quick", default="quick",
-                   help="quick size: minutes on a 2-core CPU (default)")
-    p.add_argument("--full", dest="size", action="store_const", const="full",
-                   help="full size: hours on a CPU (use a GPU or --scheduler)")
-    p.add_argument("--tiny", dest="size", action="store_const", const="tiny", help="smoke-test size (about a minute)")
+    p.add_argument(
+        "--quick",
+        dest="size",
+        action="store_const",
+        const="quick",
+        default="quick",
+        help="quick size: minutes on a 2-core CPU (default)",
+    )
+    p.add_argument(
+        "--full",
+        dest="size",
+        action="store_const",
+        const="full",
+        help="full size: hours on a CPU (use a GPU or --scheduler)",
+    )
+    p.add_argument(
+        "--tiny", dest="size", action="store_const", const="tiny", help="smoke-test size (about a minute)"
+    )
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the sweeps on this Dask scheduler")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default 1: in this process; with N > 1 set OMP_NUM_THREADS=cores/N)")
-    p.add_argument("--studies", nargs="+", metavar="NAME", default=None,
-                   help="only these studies: diffraction contrast quality fig9 fig10 resolution init_order runtime")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default 1: in this process; with N > 1 set OMP_NUM_THREADS=cores/N)",
+    )
+    p.add_argument(
+        "--studies",
+        nargs="+",
+        metavar="NAME",
+        default=None,
+        help="only these studies: diffraction contrast quality fig9 fig10 resolution init_order runtime",
+    )
     p.set_defaults(func=_run)

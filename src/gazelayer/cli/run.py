@@ -35,29 +35,57 @@ def register(subparsers) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--tracker", default="synthetic", help="synthetic | replay:FILE | pupil://HOST:PORT (default synthetic)")
+    p.add_argument(
+        "--tracker",
+        default="synthetic",
+        help="synthetic | replay:FILE | pupil://HOST:PORT (default synthetic)",
+    )
     p.add_argument("--drives", default="simulated", help="simulated | tic:PORT (default simulated)")
     p.add_argument("--scene", default="candle", help="built-in scene name (default candle)")
     p.add_argument("--frames", type=int, default=600, help="frames to present (default 600, 10 s at 60 Hz)")
-    p.add_argument("--size", type=int, default=96,
-                   help="back-panel pixels across: a centred window of the prototype at its pitch (default 96; 1440 = full)")
-    p.add_argument("--clock", choices=("real", "virtual"), default=None,
-                   help="real time, or a virtual clock as fast as the computer allows (default: virtual "
-                        "for synthetic/replay with simulated drives, else real)")
-    p.add_argument("--accuracy-deg", type=float, default=1.0, help="tracker accuracy in degrees (default 1.0)")
+    p.add_argument(
+        "--size",
+        type=int,
+        default=96,
+        help="back-panel pixels across: a centred window of the prototype at its pitch (default 96; 1440 = full)",
+    )
+    p.add_argument(
+        "--clock",
+        choices=("real", "virtual"),
+        default=None,
+        help="real time, or a virtual clock as fast as the computer allows (default: virtual "
+        "for synthetic/replay with simulated drives, else real)",
+    )
+    p.add_argument(
+        "--accuracy-deg", type=float, default=1.0, help="tracker accuracy in degrees (default 1.0)"
+    )
     p.add_argument("--iterations", type=int, default=30, help="NTF iterations per decomposition (default 30)")
-    p.add_argument("--iterations-per-frame", type=int, default=1,
-                   help="decomposition iterations per frame with the virtual clock (default 1)")
+    p.add_argument(
+        "--iterations-per-frame",
+        type=int,
+        default=1,
+        help="decomposition iterations per frame with the virtual clock (default 1)",
+    )
     p.add_argument("--drop-rate", type=float, default=0.0, help="synthetic tracker: fraction of lost samples")
-    p.add_argument("--garbage-rate", type=float, default=0.0, help="synthetic tracker: fraction of garbage packets")
+    p.add_argument(
+        "--garbage-rate", type=float, default=0.0, help="synthetic tracker: fraction of garbage packets"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic tracker")
     p.add_argument("--calibration", default=None, help="alignment calibration JSON (default: identity)")
     p.add_argument("--tic-devices", default="14,15", help="Tic device numbers FRONT,BACK (default 14,15)")
-    p.add_argument("--tic-microsteps-per-mm", type=float, default=200.0,
-                   help="Tic position units per mm of panel travel (default 200)")
+    p.add_argument(
+        "--tic-microsteps-per-mm",
+        type=float,
+        default=200.0,
+        help="Tic position units per mm of panel travel (default 200)",
+    )
     p.add_argument("--tic-baud", type=int, default=115200, help="Tic serial baud rate (default 115200)")
-    p.add_argument("--record", metavar="DIR", default=None, help="write every presented frame as PNGs into DIR")
-    p.add_argument("--video", metavar="FILE", default=None, help="write the panels side by side to a video file")
+    p.add_argument(
+        "--record", metavar="DIR", default=None, help="write every presented frame as PNGs into DIR"
+    )
+    p.add_argument(
+        "--video", metavar="FILE", default=None, help="write the panels side by side to a video file"
+    )
     p.add_argument("--json", metavar="F", default=None, help="write the machine-readable summary to F")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.set_defaults(func=_run)
@@ -85,13 +113,19 @@ def _make_source(args, scene, display):
     cfg = DecodeConfig(fov_rad=display.fov_rad)
     if args.tracker == "synthetic":
         path = scene_path(scene.depth_dpt, scene.fov_rad, seed=args.seed)
-        return SyntheticSource(path, args.accuracy_deg, drop_rate=args.drop_rate, garbage_rate=args.garbage_rate,
-                               seed=args.seed, config=cfg)
+        return SyntheticSource(
+            path,
+            args.accuracy_deg,
+            drop_rate=args.drop_rate,
+            garbage_rate=args.garbage_rate,
+            seed=args.seed,
+            config=cfg,
+        )
     if args.tracker.startswith("replay:"):
-        return ReplaySource(args.tracker[len("replay:"):], cfg)
+        return ReplaySource(args.tracker[len("replay:") :], cfg)
     from gazelayer.tracking.pupil_core import PupilCoreSource
 
-    return PupilCoreSource("tcp://" + args.tracker[len("pupil://"):], config=cfg)
+    return PupilCoreSource("tcp://" + args.tracker[len("pupil://") :], config=cfg)
 
 
 def _make_drives(args, display, clock):
@@ -106,10 +140,12 @@ def _make_drives(args, display, clock):
         dev_front, dev_back = (int(v) for v in args.tic_devices.split(","))
     except ValueError:
         raise ValueError(f"--tic-devices must be two ints FRONT,BACK, got {args.tic_devices!r}") from None
-    port = open_tic_port(args.drives[len("tic:"):], baud=args.tic_baud)
+    port = open_tic_port(args.drives[len("tic:") :], baud=args.tic_baud)
     steps = args.tic_microsteps_per_mm * 1000.0
-    return (TicDrive(TicSerial(port, device_number=dev_front), spec, steps, name="front"),
-            TicDrive(TicSerial(port, device_number=dev_back), spec, steps, name="back"))
+    return (
+        TicDrive(TicSerial(port, device_number=dev_front), spec, steps, name="front"),
+        TicDrive(TicSerial(port, device_number=dev_back), spec, steps, name="back"),
+    )
 
 
 def _run(args) -> int:
@@ -128,7 +164,8 @@ def _run(args) -> int:
     display = prototype().window(args.size)
     scene = builtin(args.scene, n_px=args.size)
     virtual = args.clock == "virtual" or (
-        args.clock is None and not args.tracker.startswith("pupil://") and args.drives == "simulated")
+        args.clock is None and not args.tracker.startswith("pupil://") and args.drives == "simulated"
+    )
     if virtual and (args.tracker.startswith("pupil://") or args.drives != "simulated"):
         raise ValueError("--clock virtual needs a synthetic or replay tracker and simulated drives")
     clock = VirtualClock() if virtual else RealClock()
@@ -142,7 +179,9 @@ def _run(args) -> int:
         sinks.append(VideoSink(args.video, fps=display.front.refresh_hz))
     config = RuntimeConfig(accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame)
     decomposer = make_decomposer(scene, display, max_iterations=args.iterations)
-    rt = Runtime(display, scene.depth_dpt, source, front, back, decomposer, clock, sinks, config=config, calib=calib)
+    rt = Runtime(
+        display, scene.depth_dpt, source, front, back, decomposer, clock, sinks, config=config, calib=calib
+    )
     bar = tqdm(total=args.frames, file=sys.stderr, unit="frame", disable=args.quiet, dynamic_ncols=True)
     try:
         for i in range(args.frames):
@@ -156,8 +195,10 @@ def _run(args) -> int:
         bar.close()
         rt.close()
     report = rt.report()
-    print(f"gazelayer run: {args.scene} at {args.size}px, tracker {args.tracker}, drives {args.drives}, "
-          f"{'virtual' if virtual else 'real'} clock")
+    print(
+        f"gazelayer run: {args.scene} at {args.size}px, tracker {args.tracker}, drives {args.drives}, "
+        f"{'virtual' if virtual else 'real'} clock"
+    )
     for line in rt.summary_lines():
         print("  " + line)
     if args.json:

@@ -20,24 +20,45 @@ def register(subparsers) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--host", default="127.0.0.1",
-                   help="interface to bind; anything but loopback exposes the viewer to the network")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to bind; anything but loopback exposes the viewer to the network",
+    )
     p.add_argument("--port", type=int, default=8765, help="TCP port")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--scene", metavar="NAME", help="built-in scene to open with")
     src.add_argument("--color", metavar="F", help="your own colour image (with --depth)")
     p.add_argument("--depth", metavar="F", help="depth map in dpt of --color (.npy or image)")
-    p.add_argument("--size", type=int, default=64, metavar="PX",
-                   help="simulation size in pixels across once the sliders rest")
-    p.add_argument("--preview-size", type=int, default=32, metavar="PX",
-                   help="reduced size while a slider moves (same field, coarser pitch)")
-    p.add_argument("--fov-deg", type=float, default=6.0, metavar="DEG",
-                   help="field across of the built-in scenes, a centred window of the headset's "
-                        "46 deg (the default on 64 px is 2.9 times the prototype's pitch; 0 means "
-                        "SIZE pixels at the prototype's pitch)")
-    p.add_argument("--full-effort", action="store_true",
-                   help="run the NTF to its defaults (30 iterations, Eq. 1's pupil views) instead "
-                        "of the interactive caps (8 iterations, 5x5 views); slow on a CPU")
+    p.add_argument(
+        "--size",
+        type=int,
+        default=64,
+        metavar="PX",
+        help="simulation size in pixels across once the sliders rest",
+    )
+    p.add_argument(
+        "--preview-size",
+        type=int,
+        default=32,
+        metavar="PX",
+        help="reduced size while a slider moves (same field, coarser pitch)",
+    )
+    p.add_argument(
+        "--fov-deg",
+        type=float,
+        default=6.0,
+        metavar="DEG",
+        help="field across of the built-in scenes, a centred window of the headset's "
+        "46 deg (the default on 64 px is 2.9 times the prototype's pitch; 0 means "
+        "SIZE pixels at the prototype's pitch)",
+    )
+    p.add_argument(
+        "--full-effort",
+        action="store_true",
+        help="run the NTF to its defaults (30 iterations, Eq. 1's pupil views) instead "
+        "of the interactive caps (8 iterations, 5x5 views); slow on a CPU",
+    )
     p.set_defaults(func=_run)
 
 
@@ -53,8 +74,9 @@ def _run(args: argparse.Namespace) -> int:
     from gazelayer.web.pipeline import Effort
 
     extra = {"effort": Effort()} if args.full_effort else {}
-    config = ViewerConfig(full_px=args.size, preview_px=min(args.preview_size, args.size),
-                          fov_deg=args.fov_deg or None, **extra)
+    config = ViewerConfig(
+        full_px=args.size, preview_px=min(args.preview_size, args.size), fov_deg=args.fov_deg or None, **extra
+    )
     store = SceneStore(config.full_px, config.fov_rad, max_uploads=config.max_uploads)
     default = args.scene
     if args.color is not None:

@@ -23,29 +23,64 @@ def register(subparsers) -> None:
             "the perceived images at the true focus and at both volume bounds against the ground "
             "truth. The scene is a built-in one (--scene) or your own colour + depth files."
         ),
-        epilog=("examples: gazelayer simulate --scene candle --size 96 --gaze-deg 0.5 0 --vergence-dpt 2.9 "
-                "--true-focus-dpt 3.1 --json;  gazelayer simulate --color rgb.png --depth depth.npy "
-                "--gaze-deg 0 0 --compare ours conventional varifocal --out sim-out"),
+        epilog=(
+            "examples: gazelayer simulate --scene candle --size 96 --gaze-deg 0.5 0 --vergence-dpt 2.9 "
+            "--true-focus-dpt 3.1 --json;  gazelayer simulate --color rgb.png --depth depth.npy "
+            "--gaze-deg 0 0 --compare ours conventional varifocal --out sim-out"
+        ),
     )
     src = p.add_mutually_exclusive_group()
     src.add_argument("--scene", default=None, help="built-in scene: hall, shelf or candle (default shelf)")
-    src.add_argument("--color", default=None, metavar="PATH",
-                     help="your colour image (PNG/JPEG/TIFF sRGB, or EXR/PFM linear); needs --depth")
-    p.add_argument("--depth", default=None, metavar="PATH",
-                   help="your depth map: .npy or float EXR/TIFF/PFM in dpt, or 16-bit PNG in mm")
-    p.add_argument("--fov-deg", type=float, default=None,
-                   help="field across the scene's width in degrees (default: the prototype's pitch)")
-    p.add_argument("--size", type=int, default=128, metavar="PX", help="built-in scene size in px (default 128)")
-    p.add_argument("--gaze-deg", type=float, nargs=2, metavar=("X", "Y"), default=(0.0, 0.0),
-                   help="measured gaze in degrees from the field centre, x right, y down (default 0 0)")
-    p.add_argument("--vergence-dpt", type=float, default=None,
-                   help="measured vergence distance in dpt (default: unknown, the gaze set W alone)")
+    src.add_argument(
+        "--color",
+        default=None,
+        metavar="PATH",
+        help="your colour image (PNG/JPEG/TIFF sRGB, or EXR/PFM linear); needs --depth",
+    )
+    p.add_argument(
+        "--depth",
+        default=None,
+        metavar="PATH",
+        help="your depth map: .npy or float EXR/TIFF/PFM in dpt, or 16-bit PNG in mm",
+    )
+    p.add_argument(
+        "--fov-deg",
+        type=float,
+        default=None,
+        help="field across the scene's width in degrees (default: the prototype's pitch)",
+    )
+    p.add_argument(
+        "--size", type=int, default=128, metavar="PX", help="built-in scene size in px (default 128)"
+    )
+    p.add_argument(
+        "--gaze-deg",
+        type=float,
+        nargs=2,
+        metavar=("X", "Y"),
+        default=(0.0, 0.0),
+        help="measured gaze in degrees from the field centre, x right, y down (default 0 0)",
+    )
+    p.add_argument(
+        "--vergence-dpt",
+        type=float,
+        default=None,
+        help="measured vergence distance in dpt (default: unknown, the gaze set W alone)",
+    )
     p.add_argument("--accuracy-deg", type=float, default=1.0, help="tracker accuracy in degrees (default 1)")
-    p.add_argument("--true-focus-dpt", type=float, default=None,
-                   help="true focus of the eye in dpt (default: the scene depth at the measured gaze)")
-    p.add_argument("--compare", nargs="+", choices=ARCHITECTURES, default=["ours", "conventional"],
-                   help="architectures to simulate (default: ours conventional); 'static' is the "
-                        "light-field stereoscope with layers at 5 and 0.8 dpt (slow: large blurs)")
+    p.add_argument(
+        "--true-focus-dpt",
+        type=float,
+        default=None,
+        help="true focus of the eye in dpt (default: the scene depth at the measured gaze)",
+    )
+    p.add_argument(
+        "--compare",
+        nargs="+",
+        choices=ARCHITECTURES,
+        default=["ours", "conventional"],
+        help="architectures to simulate (default: ours conventional); 'static' is the "
+        "light-field stereoscope with layers at 5 and 0.8 dpt (slow: large blurs)",
+    )
     p.add_argument("--max-iterations", type=int, default=20, help="NTF iteration cap (default 20)")
     p.add_argument("--out", default=None, help="also write PNGs, summary.png and summary.json here")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
@@ -74,9 +109,15 @@ def _handler(args: argparse.Namespace) -> int:
     gaze = (math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1]))
     y, x = demo.pixel_at(scene, gaze)
     true_focus = float(scene.depth_dpt[y, x]) if args.true_focus_dpt is None else args.true_focus_dpt
-    case = demo.run_case(scene, measured_gaze_rad=gaze, measured_vergence_dpt=args.vergence_dpt,
-                         accuracy_deg=args.accuracy_deg, true_focus_dpt=true_focus,
-                         architectures=tuple(args.compare), max_iterations=args.max_iterations)
+    case = demo.run_case(
+        scene,
+        measured_gaze_rad=gaze,
+        measured_vergence_dpt=args.vergence_dpt,
+        accuracy_deg=args.accuracy_deg,
+        true_focus_dpt=true_focus,
+        architectures=tuple(args.compare),
+        max_iterations=args.max_iterations,
+    )
     result = case.summary if args.out is None else demo.write_outputs(args.out, case)
     if args.json:
         print(json.dumps(result, indent=2))

@@ -40,8 +40,16 @@ import torch
 
 from gazelayer import render
 from gazelayer.displays import Target
-from gazelayer.evaluate.setup import (ARCHITECTURES, DisplayKind, StudySize, add_sweep_arguments, make_architecture,
-                                      offsets_dpt, spec_from_dict, spec_to_dict)
+from gazelayer.evaluate.setup import (
+    ARCHITECTURES,
+    DisplayKind,
+    StudySize,
+    add_sweep_arguments,
+    make_architecture,
+    offsets_dpt,
+    spec_from_dict,
+    spec_to_dict,
+)
 from gazelayer.evaluate.sweep import run_cases
 from gazelayer.focus import ModeThresholds, ViewVolume
 from gazelayer.optics import DisplaySpec, prototype
@@ -66,8 +74,15 @@ PAPER_THRESHOLDS_DPT = {"varifocal": 0.08, "panel_aligned": 0.125}
 _FORCED = (DisplayKind.OURS_VARIFOCAL, DisplayKind.OURS_PANEL_ALIGNED, DisplayKind.OURS_LAYERED)
 
 
-def grating_scene(cpd: float, depth_dpt: float, width_px: int, pitch_rad: float, rows: int = 8,
-                  mean: float = 0.5, amplitude: float = 0.4) -> Scene:
+def grating_scene(
+    cpd: float,
+    depth_dpt: float,
+    width_px: int,
+    pitch_rad: float,
+    rows: int = 8,
+    mean: float = 0.5,
+    amplitude: float = 0.4,
+) -> Scene:
     """A grey vertical sine grating ``mean + amplitude sin(2 pi cpd x_deg)`` on a plane at
     ``depth_dpt``, ``rows x width_px`` pixels of ``pitch_rad`` rad.
 
@@ -83,9 +98,13 @@ def grating_scene(cpd: float, depth_dpt: float, width_px: int, pitch_rad: float,
     pitch_deg = math.degrees(pitch_rad)
     nyquist = 0.5 / pitch_deg
     if not (math.isfinite(cpd) and 0 < cpd < nyquist):
-        raise ValueError(f"cpd must lie in (0, {nyquist:.3g}) (the Nyquist limit of {pitch_deg:.4g} deg pixels), got {cpd!r}")
+        raise ValueError(
+            f"cpd must lie in (0, {nyquist:.3g}) (the Nyquist limit of {pitch_deg:.4g} deg pixels), got {cpd!r}"
+        )
     if not (0 <= mean - amplitude and mean + amplitude <= 1 and amplitude > 0):
-        raise ValueError(f"need 0 <= mean - amplitude < mean + amplitude <= 1, got mean={mean}, amplitude={amplitude}")
+        raise ValueError(
+            f"need 0 <= mean - amplitude < mean + amplitude <= 1, got mean={mean}, amplitude={amplitude}"
+        )
     x_deg = ((torch.arange(width_px, dtype=torch.float64) + 0.5) - width_px / 2) * pitch_deg
     profile = (mean + amplitude * torch.sin(2 * math.pi * cpd * x_deg)).to(torch.float32)
     color = profile.expand(3, rows, width_px).contiguous()
@@ -97,10 +116,12 @@ def michelson(image: torch.Tensor) -> float:
     """Michelson contrast ``(max - min) / (max + min)`` of the channel- and row-averaged profile of
     ``image`` ``(C, H, W)`` over its central half ``[W/4, 3W/4)``."""
     if not (isinstance(image, torch.Tensor) and image.ndim == 3 and image.shape[-1] >= 4):
-        raise ValueError(f"image must be a (C, H, W) tensor with W >= 4, got {getattr(image, 'shape', image)}")
+        raise ValueError(
+            f"image must be a (C, H, W) tensor with W >= 4, got {getattr(image, 'shape', image)}"
+        )
     profile = image.double().mean(dim=(0, 1))
     w = profile.numel()
-    centre = profile[w // 4: w - w // 4]
+    centre = profile[w // 4 : w - w // 4]
     hi, lo = float(centre.max()), float(centre.min())
     return (hi - lo) / (hi + lo) if hi + lo > 0 else 0.0
 
@@ -148,19 +169,28 @@ class ContrastConfig:
         object.__setattr__(self, "true_dpt", float(self.true_dpt))
 
     @staticmethod
-    def quick() -> "ContrastConfig":
+    def quick() -> ContrastConfig:
         return ContrastConfig()
 
     @staticmethod
-    def full() -> "ContrastConfig":
-        return ContrastConfig(sigmas_dpt=(0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.125, 0.15, 0.2, 0.3, 0.45, 0.6),
-                              cpd=(1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0), n_offsets=7, width_px=128,
-                              size=StudySize(n_px=128, ntf_iterations=30, max_views_side=None))
+    def full() -> ContrastConfig:
+        return ContrastConfig(
+            sigmas_dpt=(0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.125, 0.15, 0.2, 0.3, 0.45, 0.6),
+            cpd=(1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0),
+            n_offsets=7,
+            width_px=128,
+            size=StudySize(n_px=128, ntf_iterations=30, max_views_side=None),
+        )
 
     @staticmethod
-    def tiny() -> "ContrastConfig":
-        return ContrastConfig(sigmas_dpt=(0.02, 0.1, 0.3), cpd=(4.0, 12.0), n_offsets=3, width_px=48,
-                              size=StudySize(n_px=48, ntf_iterations=6, max_views_side=5))
+    def tiny() -> ContrastConfig:
+        return ContrastConfig(
+            sigmas_dpt=(0.02, 0.1, 0.3),
+            cpd=(4.0, 12.0),
+            n_offsets=3,
+            width_px=48,
+            size=StudySize(n_px=48, ntf_iterations=6, max_views_side=5),
+        )
 
 
 def contrast_case(case: dict) -> dict:
@@ -190,8 +220,13 @@ def contrast_case(case: dict) -> dict:
 
 
 def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
-    base = {"true_dpt": config.true_dpt, "cpd": list(config.cpd), "width_px": config.width_px,
-            "size": config.size.to_dict(), "spec": spec_to_dict(display)}
+    base = {
+        "true_dpt": config.true_dpt,
+        "cpd": list(config.cpd),
+        "width_px": config.width_px,
+        "size": config.size.to_dict(),
+        "spec": spec_to_dict(display),
+    }
     cases = []
     for kind in kinds:
         if kind in (DisplayKind.CONVENTIONAL, DisplayKind.STATIC_LF):  # the target is ignored
@@ -211,10 +246,14 @@ def _cross(s: list[float], diff: list[float], i: int) -> float:
 def _varifocal_crossing(s, v, p, l) -> tuple[float, int]:
     d1 = [vi - max(pi, li) for vi, pi, li in zip(v, p, l)]
     if d1[-1] >= 0:
-        raise ValueError(f"the varifocal mode is still the best at sigma = {s[-1]} dpt: sample larger uncertainties")
+        raise ValueError(
+            f"the varifocal mode is still the best at sigma = {s[-1]} dpt: sample larger uncertainties"
+        )
     last = max((i for i in range(1, len(s)) if d1[i] < 0 <= d1[i - 1]), default=None)
     if last is None:
-        raise ValueError(f"the varifocal mode is not the best even at sigma = {s[0]} dpt: sample smaller uncertainties")
+        raise ValueError(
+            f"the varifocal mode is not the best even at sigma = {s[0]} dpt: sample smaller uncertainties"
+        )
     return _cross(s, d1, last), last
 
 
@@ -245,16 +284,26 @@ def derive_thresholds(sigmas_dpt, varifocal, panel_aligned, layered) -> ModeThre
         raise ValueError(
             f"no panel-aligned range: where the varifocal mode stops winning (sigma = {t1:.3g} dpt) the "
             f"panel-aligned mode is already below the layered one ({p[last]:.3f} < {l[last]:.3f} at "
-            f"sigma = {s[last]} dpt)")
+            f"sigma = {s[last]} dpt)"
+        )
     t2 = next((_cross(s, d2, i) for i in range(last + 1, len(s)) if d2[i] < 0 <= d2[i - 1]), None)
     if t2 is None:
-        raise ValueError(f"panel-aligned beats layered up to sigma = {s[-1]} dpt: sample larger uncertainties")
+        raise ValueError(
+            f"panel-aligned beats layered up to sigma = {s[-1]} dpt: sample larger uncertainties"
+        )
     return ModeThresholds(t1, t2)
 
 
-def contrast_study(display: DisplaySpec | None = None, config: ContrastConfig | None = None, *,
-                   kinds=None, scheduler: str | None = None, cache_dir=None, workers: int | None = None,
-                   progress: bool = True) -> dict:
+def contrast_study(
+    display: DisplaySpec | None = None,
+    config: ContrastConfig | None = None,
+    *,
+    kinds=None,
+    scheduler: str | None = None,
+    cache_dir=None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
     """Fig. 8: average relative contrast versus uncertainty for every display, and the thresholds.
 
     Args:
@@ -271,11 +320,22 @@ def contrast_study(display: DisplaySpec | None = None, config: ContrastConfig | 
     """
     display = display or prototype()
     config = config or ContrastConfig.quick()
-    kinds = list(kinds) if kinds is not None else [DisplayKind.VARIFOCAL, DisplayKind.STATIC_LF,
-                                                   DisplayKind.CONVENTIONAL, *_FORCED]
+    kinds = (
+        list(kinds)
+        if kinds is not None
+        else [DisplayKind.VARIFOCAL, DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL, *_FORCED]
+    )
     cases = _cases(config, display, kinds)
-    results = run_cases(contrast_case, cases, cache_dir=cache_dir, scheduler=scheduler, workers=workers,
-                        version="contrast-2", desc="contrast", progress=progress)
+    results = run_cases(
+        contrast_case,
+        cases,
+        cache_dir=cache_dir,
+        scheduler=scheduler,
+        workers=workers,
+        version="contrast-2",
+        desc="contrast",
+        progress=progress,
+    )
     sig = list(config.sigmas_dpt)
     by: dict[str, list[float]] = {}
     for kind in kinds:
@@ -285,12 +345,25 @@ def contrast_study(display: DisplaySpec | None = None, config: ContrastConfig | 
             continue
         means = []
         for s in sig:
-            vals = [r["relative_contrast"] for c, r in zip(cases, results) if c["kind"] == kind.value and c["sigma_dpt"] == s]
+            vals = [
+                r["relative_contrast"]
+                for c, r in zip(cases, results)
+                if c["kind"] == kind.value and c["sigma_dpt"] == s
+            ]
             means.append(sum(vals) / len(vals))
         by[kind.value] = means
-    out = {"paper_thresholds_dpt": dict(PAPER_THRESHOLDS_DPT), "thresholds_dpt": {"varifocal": None, "panel_aligned": None},
-           "config": {"sigmas_dpt": sig, "cpd": list(config.cpd), "true_dpt": config.true_dpt,
-                      "n_offsets": config.n_offsets, "width_px": config.width_px, "size": config.size.to_dict()}}
+    out = {
+        "paper_thresholds_dpt": dict(PAPER_THRESHOLDS_DPT),
+        "thresholds_dpt": {"varifocal": None, "panel_aligned": None},
+        "config": {
+            "sigmas_dpt": sig,
+            "cpd": list(config.cpd),
+            "true_dpt": config.true_dpt,
+            "n_offsets": config.n_offsets,
+            "width_px": config.width_px,
+            "size": config.size.to_dict(),
+        },
+    }
     if all(k.value in by for k in _FORCED):
         forced = [by[k.value] for k in _FORCED]
         try:
@@ -300,11 +373,14 @@ def contrast_study(display: DisplaySpec | None = None, config: ContrastConfig | 
         except ValueError as exc:
             out["threshold_error"] = str(exc)
         th = out["thresholds_dpt"]
-        if th["varifocal"] is not None:  # ours: the mode the thresholds pick (layered when no panel-aligned range)
+        if (
+            th["varifocal"] is not None
+        ):  # ours: the mode the thresholds pick (layered when no panel-aligned range)
             v, p, l = forced
             pa = th["panel_aligned"] if th["panel_aligned"] is not None else th["varifocal"]
-            by[DisplayKind.OURS.value] = [v[i] if x < th["varifocal"] else p[i] if x < pa else l[i]
-                                          for i, x in enumerate(sig)]
+            by[DisplayKind.OURS.value] = [
+                v[i] if x < th["varifocal"] else p[i] if x < pa else l[i] for i, x in enumerate(sig)
+            ]
     order = [k.value for k in (*ARCHITECTURES, *_FORCED)]
     out["curves"] = [{"display": k, "sigma_dpt": sig, "relative_contrast": by[k]} for k in order if k in by]
     return out
@@ -318,8 +394,9 @@ def _derived(display: DisplaySpec, config: ContrastConfig, cache_dir: str | None
     return ModeThresholds(res["thresholds_dpt"]["varifocal"], res["thresholds_dpt"]["panel_aligned"])
 
 
-def derived_thresholds(display: DisplaySpec | None = None, config: ContrastConfig | None = None,
-                       cache_dir: str | None = None) -> ModeThresholds:
+def derived_thresholds(
+    display: DisplaySpec | None = None, config: ContrastConfig | None = None, cache_dir: str | None = None
+) -> ModeThresholds:
     """The mode thresholds of ``display`` derived from its own contrast analysis (Sec. 5.2),
     cached in memory per (display, config) and, with ``cache_dir``, per case on disk.
 
@@ -332,11 +409,15 @@ def derived_thresholds(display: DisplaySpec | None = None, config: ContrastConfi
     return _derived(display, config, None if cache_dir is None else str(cache_dir))
 
 
-_STYLE = {"ours": ("k", "-", "ours"), "varifocal": ("tab:blue", "-", "varifocal"),
-          "static_lf": ("tab:green", "-", "LF stereoscope (static)"), "conventional": ("tab:red", "-", "conventional"),
-          "ours_varifocal": ("tab:blue", ":", "ours: varifocal mode"),
-          "ours_panel_aligned": ("tab:purple", "--", "ours: panel-aligned mode"),
-          "ours_layered": ("tab:orange", "--", "ours: layered mode")}
+_STYLE = {
+    "ours": ("k", "-", "ours"),
+    "varifocal": ("tab:blue", "-", "varifocal"),
+    "static_lf": ("tab:green", "-", "LF stereoscope (static)"),
+    "conventional": ("tab:red", "-", "conventional"),
+    "ours_varifocal": ("tab:blue", ":", "ours: varifocal mode"),
+    "ours_panel_aligned": ("tab:purple", "--", "ours: panel-aligned mode"),
+    "ours_layered": ("tab:orange", "--", "ours: layered mode"),
+}
 
 
 def plot_fig8(result: dict, path) -> None:
@@ -349,10 +430,18 @@ def plot_fig8(result: dict, path) -> None:
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
     for c in result["curves"]:
         color, ls, label = _STYLE[c["display"]]
-        ax.plot(c["sigma_dpt"], c["relative_contrast"], ls, color=color, marker="o", ms=3, label=label,
-                lw=2.2 if c["display"] == "ours" else 1.3)
+        ax.plot(
+            c["sigma_dpt"],
+            c["relative_contrast"],
+            ls,
+            color=color,
+            marker="o",
+            ms=3,
+            label=label,
+            lw=2.2 if c["display"] == "ours" else 1.3,
+        )
     th = result.get("thresholds_dpt") or {}
-    for name, val in (result["paper_thresholds_dpt"]).items():
+    for val in result["paper_thresholds_dpt"].values():
         ax.axvline(val, color="grey", ls=":", lw=0.8)
     txt = []
     for name in ("varifocal", "panel_aligned"):
@@ -371,7 +460,9 @@ def plot_fig8(result: dict, path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    config = {"quick": ContrastConfig.quick, "full": ContrastConfig.full, "tiny": ContrastConfig.tiny}[args.size]()
+    config = {"quick": ContrastConfig.quick, "full": ContrastConfig.full, "tiny": ContrastConfig.tiny}[
+        args.size
+    ]()
     res = contrast_study(None, config, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
     th = res["thresholds_dpt"] or {}
     if th.get("varifocal") is not None:
@@ -393,9 +484,10 @@ def _run(args: argparse.Namespace) -> int:
 def register_cli(subparsers) -> None:
     """Add ``contrast`` to ``gazelayer evaluate``."""
     p = subparsers.add_parser(
-        "contrast", help="relative contrast and derived mode thresholds (Fig. 8)",
+        "contrast",
+        help="relative contrast and derived mode thresholds (Fig. 8)",
         description="Relative Michelson contrast of sine gratings at the true focus versus focus "
-                    "uncertainty for each display, and the mode thresholds derived from it (Sec. 5.2).",
+        "uncertainty for each display, and the mode thresholds derived from it (Sec. 5.2).",
     )
     add_sweep_arguments(p)
     p.set_defaults(func=_run)

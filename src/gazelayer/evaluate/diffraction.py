@@ -111,8 +111,14 @@ def max_gap_m(front_ppi, back_ppi, model: DiffractionModel = DiffractionModel())
     return _out(p2 * p1 / (model.lobe_factor * model.wavelength_m))
 
 
-def volume_dpt(front_ppi, back_ppi, front_dpt, magnifier_f_m: float = 0.07,
-               model: DiffractionModel = DiffractionModel(), far_limit_dpt: float = 0.0):
+def volume_dpt(
+    front_ppi,
+    back_ppi,
+    front_dpt,
+    magnifier_f_m: float = 0.07,
+    model: DiffractionModel = DiffractionModel(),
+    far_limit_dpt: float = 0.0,
+):
     """Diffraction-limited view volume (dpt) with the front layer's virtual image at
     ``front_dpt``: the back layer may lie at most ``g_max`` (Eq. 1) behind the front panel, which
     spans ``1/s1 - 1/(s1 + g_max)`` dpt (Eq. 2). Capped at ``front_dpt - far_limit_dpt`` when the
@@ -136,8 +142,13 @@ def volume_dpt(front_ppi, back_ppi, front_dpt, magnifier_f_m: float = 0.07,
     return _out(d1 - d2)
 
 
-def far_volume_dpt(front_ppi, back_ppi, back_dpt: float = 0.0, magnifier_f_m: float = 0.07,
-                   model: DiffractionModel = DiffractionModel()):
+def far_volume_dpt(
+    front_ppi,
+    back_ppi,
+    back_dpt: float = 0.0,
+    magnifier_f_m: float = 0.07,
+    model: DiffractionModel = DiffractionModel(),
+):
     """View volume (dpt) for layers far from the user: the back layer at ``back_dpt`` (default
     infinity, the farthest position) and the front layer ``g_max`` nearer in panel space.
 
@@ -153,8 +164,9 @@ def far_volume_dpt(front_ppi, back_ppi, back_dpt: float = 0.0, magnifier_f_m: fl
     return _out(d1 - back_dpt), _out(d1)
 
 
-def prototype_summary(display: DisplaySpec | None = None, front_dpt: float = 4.0,
-                      model: DiffractionModel = DiffractionModel()) -> dict:
+def prototype_summary(
+    display: DisplaySpec | None = None, front_dpt: float = 4.0, model: DiffractionModel = DiffractionModel()
+) -> dict:
     """The Sec. 5.1 numbers for ``display`` (default: the prototype, 329 / 706 ppi, f = 7 cm).
 
     Returns:
@@ -173,8 +185,13 @@ def prototype_summary(display: DisplaySpec | None = None, front_dpt: float = 4.0
     }
 
 
-def curves(front_ppi=None, back_ppi=(400.0, 706.0, 1000.0, 1400.0), front_dpt: float = 4.0,
-           magnifier_f_m: float = 0.07, model: DiffractionModel = DiffractionModel()) -> dict:
+def curves(
+    front_ppi=None,
+    back_ppi=(400.0, 706.0, 1000.0, 1400.0),
+    front_dpt: float = 4.0,
+    magnifier_f_m: float = 0.07,
+    model: DiffractionModel = DiffractionModel(),
+) -> dict:
     """Fig. 7's data: view volume versus front pixel density for several back densities, (a) with
     the front layer at ``front_dpt`` and (b) with the back layer at infinity.
 
@@ -182,7 +199,11 @@ def curves(front_ppi=None, back_ppi=(400.0, 706.0, 1000.0, 1400.0), front_dpt: f
         ``{"front_ppi": [...], "near": [{"back_ppi", "volume_dpt": [...]}], "far": [...],
         "front_dpt": front_dpt}``.
     """
-    fp = torch.linspace(100.0, 800.0, 71, dtype=torch.float64) if front_ppi is None else torch.as_tensor(front_ppi, dtype=torch.float64)
+    fp = (
+        torch.linspace(100.0, 800.0, 71, dtype=torch.float64)
+        if front_ppi is None
+        else torch.as_tensor(front_ppi, dtype=torch.float64)
+    )
     out = {"front_ppi": fp.tolist(), "front_dpt": front_dpt, "near": [], "far": []}
     for bp in back_ppi:
         near = volume_dpt(fp, bp, front_dpt, magnifier_f_m, model)
@@ -192,8 +213,12 @@ def curves(front_ppi=None, back_ppi=(400.0, 706.0, 1000.0, 1400.0), front_dpt: f
     return out
 
 
-def plot_fig7(path, display: DisplaySpec | None = None, front_dpt: float = 4.0,
-              model: DiffractionModel = DiffractionModel()) -> None:
+def plot_fig7(
+    path,
+    display: DisplaySpec | None = None,
+    front_dpt: float = 4.0,
+    model: DiffractionModel = DiffractionModel(),
+) -> None:
     """Fig. 7 as a PNG: the diffraction-limited volume (dpt) over front x back pixel density,
     (a) front layer at ``front_dpt``, (b) layers far away (back at infinity); the display's
     panels are marked."""
@@ -219,8 +244,14 @@ def plot_fig7(path, display: DisplaySpec | None = None, front_dpt: float = 4.0,
         cs = ax.contour(F.numpy(), B.numpy(), data.numpy(), levels=levels, colors="white", linewidths=0.6)
         ax.clabel(cs, fmt="%.2f", fontsize=7)
         ax.plot(display.front.ppi, display.back.ppi, "r*", ms=12)
-        ax.annotate(f"{summ[key]:.2f} dpt (paper {PAPER[key]:.2f})", (display.front.ppi, display.back.ppi),
-                    xytext=(8, 8), textcoords="offset points", color="red", fontsize=9)
+        ax.annotate(
+            f"{summ[key]:.2f} dpt (paper {PAPER[key]:.2f})",
+            (display.front.ppi, display.back.ppi),
+            xytext=(8, 8),
+            textcoords="offset points",
+            color="red",
+            fontsize=9,
+        )
         ax.set_xlabel("front pixel density (ppi)")
         ax.set_ylabel("back pixel density (ppi)")
         ax.set_title(title)
@@ -231,13 +262,17 @@ def plot_fig7(path, display: DisplaySpec | None = None, front_dpt: float = 4.0,
 
 def _run(args: argparse.Namespace) -> int:
     model = DiffractionModel(wavelength_m=args.wavelength_nm * 1e-9)
-    result = {"prototype": prototype_summary(None, args.front_dpt, model),
-              "curves": curves(front_dpt=args.front_dpt, model=model),
-              "model": {"wavelength_m": model.wavelength_m, "lobe_factor": model.lobe_factor}}
+    result = {
+        "prototype": prototype_summary(None, args.front_dpt, model),
+        "curves": curves(front_dpt=args.front_dpt, model=model),
+        "model": {"wavelength_m": model.wavelength_m, "lobe_factor": model.lobe_factor},
+    }
     p = result["prototype"]
     print(f"max panel gap: {p['max_gap_mm']:.3f} mm")
     print(f"front layer at {args.front_dpt:g} dpt: {p['front_4dpt_volume_dpt']:.3f} dpt (paper 0.66)")
-    print(f"layers far (back at 0 dpt): {p['far_volume_dpt']:.3f} dpt, front at {p['far_front_dpt']:.3f} dpt (paper 0.44)")
+    print(
+        f"layers far (back at 0 dpt): {p['far_volume_dpt']:.3f} dpt, front at {p['far_front_dpt']:.3f} dpt (paper 0.44)"
+    )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(result, fh, indent=1)
@@ -249,9 +284,10 @@ def _run(args: argparse.Namespace) -> int:
 def register_cli(subparsers) -> None:
     """Add ``diffraction`` to ``gazelayer evaluate``."""
     p = subparsers.add_parser(
-        "diffraction", help="diffraction-limited view volume (Fig. 7, Sec. 5.1)",
+        "diffraction",
+        help="diffraction-limited view volume (Fig. 7, Sec. 5.1)",
         description="Largest layer separation (dpt) at which diffraction through the front panel's "
-                    "pixel grid keeps the back layer's resolution, for the prototype and as Fig. 7.",
+        "pixel grid keeps the back layer's resolution, for the prototype and as Fig. 7.",
     )
     p.add_argument("--front-dpt", type=float, default=4.0, help="front layer position in dpt (default 4)")
     p.add_argument("--wavelength-nm", type=float, default=550.0, help="wavelength in nm (default 550)")

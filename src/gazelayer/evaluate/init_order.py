@@ -23,7 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 
@@ -49,10 +49,19 @@ def _timed(fn: Callable[[], tuple], repeats: int, device: torch.device) -> tuple
     return out, time_ms(fn, device, repeats=repeats, warmup=0)
 
 
-def run_init_order(scene_name: str = "shelf", n_px: int = 128, center_dpt: float = 0.2,
-                   half_width_dpt: float = 0.1, orders: Sequence[int] = tuple(range(1, 17)),
-                   refine_iterations: int = 5, ntf_iterations: int = 50, n_eval: int = 5,
-                   repeats: int = 3, device: torch.device | str = "cpu", progress: bool = False) -> dict:
+def run_init_order(
+    scene_name: str = "shelf",
+    n_px: int = 128,
+    center_dpt: float = 0.2,
+    half_width_dpt: float = 0.1,
+    orders: Sequence[int] = tuple(range(1, 17)),
+    refine_iterations: int = 5,
+    ntf_iterations: int = 50,
+    n_eval: int = 5,
+    repeats: int = 3,
+    device: torch.device | str = "cpu",
+    progress: bool = False,
+) -> dict:
     """The Fig. 13 study: PSNR and runtime versus decomposition order.
 
     Args:
@@ -76,13 +85,20 @@ def run_init_order(scene_name: str = "shelf", n_px: int = 128, center_dpt: float
     orders = list(orders)
     if not orders or any(isinstance(m, bool) or not isinstance(m, int) or m < 1 for m in orders):
         raise ValueError(f"orders must be positive ints, got {orders!r}")
-    for name, v, low in (("n_px", n_px, 4), ("refine_iterations", refine_iterations, 1),
-                         ("ntf_iterations", ntf_iterations, 1), ("n_eval", n_eval, 2), ("repeats", repeats, 1)):
+    for name, v, low in (
+        ("n_px", n_px, 4),
+        ("refine_iterations", refine_iterations, 1),
+        ("ntf_iterations", ntf_iterations, 1),
+        ("n_eval", n_eval, 2),
+        ("repeats", repeats, 1),
+    ):
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
     if not (half_width_dpt > 0 and center_dpt - half_width_dpt >= 0):
-        raise ValueError(f"need half_width_dpt > 0 and center_dpt - half_width_dpt >= 0, got "
-                         f"center_dpt={center_dpt!r}, half_width_dpt={half_width_dpt!r}")
+        raise ValueError(
+            f"need half_width_dpt > 0 and center_dpt - half_width_dpt >= 0, got "
+            f"center_dpt={center_dpt!r}, half_width_dpt={half_width_dpt!r}"
+        )
     dev = torch.device(device)
     display = prototype().window(n_px)
     fov, front_px, pupil = display.fov_rad, display.front.n_px, display.eye.pupil_m
@@ -91,7 +107,9 @@ def run_init_order(scene_name: str = "shelf", n_px: int = 128, center_dpt: float
     eval_dpt = torch.linspace(back_dpt, front_dpt, n_eval, dtype=torch.float64)
     truth = focal_stack(scene, eval_dpt, display.eye)
     layer_dpt = torch.tensor([back_dpt, front_dpt], dtype=torch.float64)
-    stack = focal_stack(scene, layer_dpt, display.eye)  # (2, 3, H, W): focused on the back, then the front layer
+    stack = focal_stack(
+        scene, layer_dpt, display.eye
+    )  # (2, 3, H, W): focused on the back, then the front layer
     weights = torch.full((2,), 0.5, device=dev)
 
     def quality(front: torch.Tensor, back: torch.Tensor) -> float:
@@ -99,12 +117,24 @@ def run_init_order(scene_name: str = "shelf", n_px: int = 128, center_dpt: float
         return statistics.fmean(psnr(s.clamp(0, 1), t) for s, t in zip(seen, truth))
 
     def closed(m: int):
-        return panel_aligned_closed_form(stack[1], stack[0], front_dpt, back_dpt, fov, front_px,
-                                         pupil_m=pupil, order=m)
+        return panel_aligned_closed_form(
+            stack[1], stack[0], front_dpt, back_dpt, fov, front_px, pupil_m=pupil, order=m
+        )
 
     def run_ntf(iterations: int, init=None):
-        res = ntf(stack, layer_dpt, weights, front_dpt, back_dpt, front_px, fov, pupil,
-                  max_iterations=iterations, tol=0.0 if init is not None else 1e-4, init=init)
+        res = ntf(
+            stack,
+            layer_dpt,
+            weights,
+            front_dpt,
+            back_dpt,
+            front_px,
+            fov,
+            pupil,
+            max_iterations=iterations,
+            tol=0.0 if init is not None else 1e-4,
+            init=init,
+        )
         return res.front, res.back, res.iterations
 
     closed_rows, refined_rows = [], []
@@ -121,13 +151,23 @@ def run_init_order(scene_name: str = "shelf", n_px: int = 128, center_dpt: float
     from gazelayer.evaluate.runtime import device_name
 
     return {
-        "scene": scene_name, "n_px": n_px, "front_px": front_px, "fov_rad": fov, "pupil_m": pupil,
-        "front_dpt": front_dpt, "back_dpt": back_dpt, "eval_focus_dpt": eval_dpt.tolist(),
-        "device": device_name(dev), "repeats": repeats,
+        "scene": scene_name,
+        "n_px": n_px,
+        "front_px": front_px,
+        "fov_rad": fov,
+        "pupil_m": pupil,
+        "front_dpt": front_dpt,
+        "back_dpt": back_dpt,
+        "eval_focus_dpt": eval_dpt.tolist(),
+        "device": device_name(dev),
+        "repeats": repeats,
         "orders": orders,
         "closed_form": {"psnr_db": [q for q, _ in closed_rows], "ms": [t for _, t in closed_rows]},
-        "refined": {"ntf_iterations": refine_iterations, "psnr_db": [q for q, _ in refined_rows],
-                    "ms": [t for _, t in refined_rows]},
+        "refined": {
+            "ntf_iterations": refine_iterations,
+            "psnr_db": [q for q, _ in refined_rows],
+            "ms": [t for _, t in refined_rows],
+        },
         "ntf_k": {"iterations": refine_iterations, "psnr_db": quality(kf, kb), "ms": ms_k},
         "ntf": {"iterations": n_it, "psnr_db": quality(nf, nb), "ms": ms_n},
         "paper": {"order": 10, "psnr_db": PAPER_PSNR_DB_AT_10},
@@ -154,25 +194,44 @@ def plot_fig13(result: dict, path) -> None:
     ax_q.plot([result["paper"]["order"]], [result["paper"]["psnr_db"]], "r*", ms=10, label="paper, m = 10")
     ax_q.legend(fontsize=7)
     ax_t.set_yscale("log")
-    fig.suptitle(f"scene {result['scene']}, {result['n_px']} px, layers {result['back_dpt']:.2f}-"
-                 f"{result['front_dpt']:.2f} dpt ({result['device']})", fontsize=9)
+    fig.suptitle(
+        f"scene {result['scene']}, {result['n_px']} px, layers {result['back_dpt']:.2f}-"
+        f"{result['front_dpt']:.2f} dpt ({result['device']})",
+        fontsize=9,
+    )
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def _run(args: argparse.Namespace) -> int:
-    res = run_init_order(args.scene, args.n_px, args.center_dpt, args.half_width_dpt,
-                         tuple(range(1, args.max_order + 1)), args.refine_iterations, args.ntf_iterations,
-                         args.n_eval, args.repeats, args.device, progress=True)
+    res = run_init_order(
+        args.scene,
+        args.n_px,
+        args.center_dpt,
+        args.half_width_dpt,
+        tuple(range(1, args.max_order + 1)),
+        args.refine_iterations,
+        args.ntf_iterations,
+        args.n_eval,
+        args.repeats,
+        args.device,
+        progress=True,
+    )
     k = res["refined"]["ntf_iterations"]
-    print(f"scene {res['scene']}, {res['n_px']} px (front {res['front_px']}), layers at {res['back_dpt']:.2f} and "
-          f"{res['front_dpt']:.2f} dpt, device: {res['device']}")
+    print(
+        f"scene {res['scene']}, {res['n_px']} px (front {res['front_px']}), layers at {res['back_dpt']:.2f} and "
+        f"{res['front_dpt']:.2f} dpt, device: {res['device']}"
+    )
     print(f"| m | closed form dB | ms | + {k} NTF dB | ms |\n|---|---|---|---|---|")
     for i, m in enumerate(res["orders"]):
         c, r = res["closed_form"], res["refined"]
-        print(f"| {m} | {c['psnr_db'][i]:.2f} | {c['ms'][i]:.1f} | {r['psnr_db'][i]:.2f} | {r['ms'][i]:.1f} |")
+        print(
+            f"| {m} | {c['psnr_db'][i]:.2f} | {c['ms'][i]:.1f} | {r['psnr_db'][i]:.2f} | {r['ms'][i]:.1f} |"
+        )
     for key in ("ntf_k", "ntf"):
-        print(f"plain NTF, {res[key]['iterations']} it.: {res[key]['psnr_db']:.2f} dB, {res[key]['ms']:.1f} ms")
+        print(
+            f"plain NTF, {res[key]['iterations']} it.: {res[key]['psnr_db']:.2f} dB, {res[key]['ms']:.1f} ms"
+        )
     print(f"paper (its own scene (b)), m = 10: {res['paper']['psnr_db']:.2f} dB")
     if args.json:
         with open(args.json, "w") as fh:
@@ -185,21 +244,32 @@ def _run(args: argparse.Namespace) -> int:
 def register_cli(subparsers) -> None:
     """Add ``init-order`` to ``gazelayer evaluate``."""
     p = subparsers.add_parser(
-        "init-order", help="decomposition order of the initialisation (Fig. 13, Sec. 5.6)",
+        "init-order",
+        help="decomposition order of the initialisation (Fig. 13, Sec. 5.6)",
         description="PSNR (averaged over focus distances across the view volume) and runtime of the "
-                    "panel-aligned closed form (Eq. 6) versus its order m, alone and followed by a few "
-                    "NTF iterations, against plain NTF (Sec. 5.6, Fig. 13). Example: gazelayer evaluate "
-                    "init-order --n-px 128 --json fig13.json --plot fig13.png",
+        "panel-aligned closed form (Eq. 6) versus its order m, alone and followed by a few "
+        "NTF iterations, against plain NTF (Sec. 5.6, Fig. 13). Example: gazelayer evaluate "
+        "init-order --n-px 128 --json fig13.json --plot fig13.png",
     )
     p.add_argument("--scene", default="shelf", help="built-in scene (default shelf, the paper's scene (b))")
     p.add_argument("--n-px", type=int, default=128, help="back-panel pixels across (default 128; front half)")
     p.add_argument("--center-dpt", type=float, default=0.2, help="view-volume centre in dpt (default 0.2)")
-    p.add_argument("--half-width-dpt", type=float, default=0.1, help="view-volume half-width in dpt (default 0.1)")
+    p.add_argument(
+        "--half-width-dpt", type=float, default=0.1, help="view-volume half-width in dpt (default 0.1)"
+    )
     p.add_argument("--max-order", type=int, default=16, help="orders m = 1..MAX (default 16)")
-    p.add_argument("--refine-iterations", type=int, default=5, help="NTF iterations after the closed form (default 5)")
-    p.add_argument("--ntf-iterations", type=int, default=50, help="cap on plain NTF's iterations (default 50)")
-    p.add_argument("--n-eval", type=int, default=5, help="focus distances across the volume for the PSNR (default 5)")
-    p.add_argument("--repeats", type=int, default=3, help="timed repeats per case, median reported (default 3)")
+    p.add_argument(
+        "--refine-iterations", type=int, default=5, help="NTF iterations after the closed form (default 5)"
+    )
+    p.add_argument(
+        "--ntf-iterations", type=int, default=50, help="cap on plain NTF's iterations (default 50)"
+    )
+    p.add_argument(
+        "--n-eval", type=int, default=5, help="focus distances across the volume for the PSNR (default 5)"
+    )
+    p.add_argument(
+        "--repeats", type=int, default=3, help="timed repeats per case, median reported (default 3)"
+    )
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="torch device")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--plot", metavar="PNG", help="write Fig. 13 (PSNR and ms versus m) as a PNG")

@@ -43,10 +43,18 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer import metrics, render, scene as scene_mod
+from gazelayer import metrics, render
+from gazelayer import scene as scene_mod
 from gazelayer.displays import Target
-from gazelayer.evaluate.setup import (ARCHITECTURES, DisplayKind, StudySize, make_architecture, offsets_dpt,
-                                      spec_from_dict, spec_to_dict)
+from gazelayer.evaluate.setup import (
+    ARCHITECTURES,
+    DisplayKind,
+    StudySize,
+    make_architecture,
+    offsets_dpt,
+    spec_from_dict,
+    spec_to_dict,
+)
 from gazelayer.evaluate.sweep import run_cases
 from gazelayer.evaluate.windows import FocusWindow, crop, focus_windows, full_field_scene, pick_window
 from gazelayer.focus import ModeThresholds, ViewVolume
@@ -74,49 +82,76 @@ SCENE_LABELS = {"hall": "(a) hall", "shelf": "(b) shelf", "candle": "(c) candle"
 FOCI = ("front", "center", "back")
 
 _P = {  # Table 1 transcribed: sigma -> scene -> display -> (MSE front/center/back, SSIM front/center/back)
-    0.3: {"hall": {"ours": ((17.50, 6.56, 264.67), (0.989, 0.997, 0.985)),
-                   "varifocal": ((23.83, 14.59, 288.69), (0.989, 0.995, 0.942)),
-                   "static_lf": ((64.27, 25.99, 506.33), (0.949, 0.964, 0.897)),
-                   "conventional": ((323.66, 113.03, 489.36), (0.870, 0.947, 0.903))},
-          "shelf": {"ours": ((11.40, 49.91, 116.58), (0.988, 0.981, 0.992)),
-                    "varifocal": ((11.49, 62.39, 269.00), (0.988, 0.978, 0.985)),
-                    "static_lf": ((89.42, 359.53, 396.32), (0.921, 0.886, 0.888)),
-                    "conventional": ((78.57, 94.36, 193.30), (0.928, 0.964, 0.985))},
-          "candle": {"ours": ((20.25, 118.18, 32.32), (0.981, 0.964, 0.980)),
-                     "varifocal": ((22.80, 140.84, 171.52), (0.978, 0.957, 0.882)),
-                     "static_lf": ((127.81, 982.28, 362.75), (0.891, 0.759, 0.792)),
-                     "conventional": ((177.01, 235.49, 262.94), (0.867, 0.932, 0.816))}},
-    0.6: {"hall": {"ours": ((23.94, 12.35, 267.04), (0.986, 0.994, 0.962)),
-                   "varifocal": ((37.25, 17.55, 500.89), (0.981, 0.992, 0.897)),
-                   "static_lf": ((76.47, 35.63, 581.41), (0.942, 0.960, 0.882)),
-                   "conventional": ((325.47, 115.17, 597.42), (0.871, 0.947, 0.879))},
-          "shelf": {"ours": ((11.65, 48.57, 56.72), (0.988, 0.980, 0.985)),
-                    "varifocal": ((19.35, 92.48, 114.82), (0.980, 0.965, 0.980)),
-                    "static_lf": ((90.49, 426.37, 478.87), (0.920, 0.868, 0.910)),
-                    "conventional": ((80.26, 112.38, 112.10), (0.927, 0.957, 0.983))},
-          "candle": {"ours": ((20.94, 113.78, 91.60), (0.979, 0.963, 0.938)),
-                     "varifocal": ((33.43, 220.79, 271.49), (0.968, 0.934, 0.805)),
-                     "static_lf": ((132.23, 1193.05, 349.55), (0.888, 0.722, 0.792)),
-                     "conventional": ((177.63, 279.53, 316.82), (0.867, 0.919, 0.773))}},
-    0.9: {"hall": {"ours": ((32.03, 16.14, 383.53), (0.982, 0.992, 0.962)),
-                   "varifocal": ((51.34, 25.66, 687.87), (0.974, 0.988, 0.897)),
-                   "static_lf": ((85.64, 43.71, 657.11), (0.937, 0.957, 0.897)),
-                   # printed "/14.58": an OCR slip for 714.58
-                   "conventional": ((327.50, 118.21, 714.58), (0.871, 0.946, 0.879))},
-          "shelf": {"ours": ((14.10, 55.08, 87.23), (0.985, 0.977, 0.977)),
-                    "varifocal": ((26.04, 121.69, 179.03), (0.974, 0.953, 0.963)),
-                    "static_lf": ((92.84, 458.69, 402.08), (0.919, 0.856, 0.918)),
-                    "conventional": ((82.43, 130.62, 143.91), (0.927, 0.949, 0.975))},
-          "candle": {"ours": ((24.87, 130.29, 158.27), (0.975, 0.957, 0.891)),
-                     "varifocal": ((40.81, 292.49, 349.69), (0.961, 0.912, 0.747)),
-                     "static_lf": ((130.73, 1291.82, 381.59), (0.889, 0.702, 0.780)),
-                     "conventional": ((178.39, 323.95, 366.50), (0.867, 0.904, 0.734))}},
+    0.3: {
+        "hall": {
+            "ours": ((17.50, 6.56, 264.67), (0.989, 0.997, 0.985)),
+            "varifocal": ((23.83, 14.59, 288.69), (0.989, 0.995, 0.942)),
+            "static_lf": ((64.27, 25.99, 506.33), (0.949, 0.964, 0.897)),
+            "conventional": ((323.66, 113.03, 489.36), (0.870, 0.947, 0.903)),
+        },
+        "shelf": {
+            "ours": ((11.40, 49.91, 116.58), (0.988, 0.981, 0.992)),
+            "varifocal": ((11.49, 62.39, 269.00), (0.988, 0.978, 0.985)),
+            "static_lf": ((89.42, 359.53, 396.32), (0.921, 0.886, 0.888)),
+            "conventional": ((78.57, 94.36, 193.30), (0.928, 0.964, 0.985)),
+        },
+        "candle": {
+            "ours": ((20.25, 118.18, 32.32), (0.981, 0.964, 0.980)),
+            "varifocal": ((22.80, 140.84, 171.52), (0.978, 0.957, 0.882)),
+            "static_lf": ((127.81, 982.28, 362.75), (0.891, 0.759, 0.792)),
+            "conventional": ((177.01, 235.49, 262.94), (0.867, 0.932, 0.816)),
+        },
+    },
+    0.6: {
+        "hall": {
+            "ours": ((23.94, 12.35, 267.04), (0.986, 0.994, 0.962)),
+            "varifocal": ((37.25, 17.55, 500.89), (0.981, 0.992, 0.897)),
+            "static_lf": ((76.47, 35.63, 581.41), (0.942, 0.960, 0.882)),
+            "conventional": ((325.47, 115.17, 597.42), (0.871, 0.947, 0.879)),
+        },
+        "shelf": {
+            "ours": ((11.65, 48.57, 56.72), (0.988, 0.980, 0.985)),
+            "varifocal": ((19.35, 92.48, 114.82), (0.980, 0.965, 0.980)),
+            "static_lf": ((90.49, 426.37, 478.87), (0.920, 0.868, 0.910)),
+            "conventional": ((80.26, 112.38, 112.10), (0.927, 0.957, 0.983)),
+        },
+        "candle": {
+            "ours": ((20.94, 113.78, 91.60), (0.979, 0.963, 0.938)),
+            "varifocal": ((33.43, 220.79, 271.49), (0.968, 0.934, 0.805)),
+            "static_lf": ((132.23, 1193.05, 349.55), (0.888, 0.722, 0.792)),
+            "conventional": ((177.63, 279.53, 316.82), (0.867, 0.919, 0.773)),
+        },
+    },
+    0.9: {
+        "hall": {
+            "ours": ((32.03, 16.14, 383.53), (0.982, 0.992, 0.962)),
+            "varifocal": ((51.34, 25.66, 687.87), (0.974, 0.988, 0.897)),
+            "static_lf": ((85.64, 43.71, 657.11), (0.937, 0.957, 0.897)),
+            # printed "/14.58": an OCR slip for 714.58
+            "conventional": ((327.50, 118.21, 714.58), (0.871, 0.946, 0.879)),
+        },
+        "shelf": {
+            "ours": ((14.10, 55.08, 87.23), (0.985, 0.977, 0.977)),
+            "varifocal": ((26.04, 121.69, 179.03), (0.974, 0.953, 0.963)),
+            "static_lf": ((92.84, 458.69, 402.08), (0.919, 0.856, 0.918)),
+            "conventional": ((82.43, 130.62, 143.91), (0.927, 0.949, 0.975)),
+        },
+        "candle": {
+            "ours": ((24.87, 130.29, 158.27), (0.975, 0.957, 0.891)),
+            "varifocal": ((40.81, 292.49, 349.69), (0.961, 0.912, 0.747)),
+            "static_lf": ((130.73, 1291.82, 381.59), (0.889, 0.702, 0.780)),
+            "conventional": ((178.39, 323.95, 366.50), (0.867, 0.904, 0.734)),
+        },
+    },
 }
 
 #: The paper's Table 1: ``PAPER_TABLE1[(sigma, scene, focus, display)] = {"mse": ..., "ssim": ...}``.
 PAPER_TABLE1 = {
     (s, sc, FOCI[i], d): {"mse": v[0][i], "ssim": v[1][i]}
-    for s, scenes in _P.items() for sc, ds in scenes.items() for d, v in ds.items() for i in range(3)
+    for s, scenes in _P.items()
+    for sc, ds in scenes.items()
+    for d, v in ds.items()
+    for i in range(3)
 }
 
 
@@ -143,7 +178,9 @@ class QualityConfig:
         bad = [s for s in self.scenes if s not in known]
         if bad or not self.scenes:
             raise ValueError(f"scenes must be among {sorted(known)}, got {list(self.scenes)}")
-        if not self.uncertainties_dpt or any(not (math.isfinite(u) and u > 0) for u in self.uncertainties_dpt):
+        if not self.uncertainties_dpt or any(
+            not (math.isfinite(u) and u > 0) for u in self.uncertainties_dpt
+        ):
             raise ValueError(f"uncertainties_dpt must be positive dpt values, got {self.uncertainties_dpt!r}")
         if not self.foci or any(f not in FOCI for f in self.foci):
             raise ValueError(f"foci must be among {FOCI}, got {self.foci!r}")
@@ -152,17 +189,21 @@ class QualityConfig:
         object.__setattr__(self, "foci", tuple(f for f in FOCI if f in self.foci))
 
     @staticmethod
-    def quick() -> "QualityConfig":
+    def quick() -> QualityConfig:
         return QualityConfig(size=StudySize(n_px=48, ntf_iterations=60, max_views_side=7, n_offsets=3))
 
     @staticmethod
-    def full() -> "QualityConfig":
+    def full() -> QualityConfig:
         return QualityConfig(size=StudySize(n_px=256, ntf_iterations=100, max_views_side=None, n_offsets=5))
 
     @staticmethod
-    def tiny() -> "QualityConfig":
-        return QualityConfig(scenes=("shelf", "candle"), uncertainties_dpt=(0.3,), foci=("front", "back"),
-                             size=StudySize(n_px=24, ntf_iterations=6, max_views_side=5, n_offsets=3))
+    def tiny() -> QualityConfig:
+        return QualityConfig(
+            scenes=("shelf", "candle"),
+            uncertainties_dpt=(0.3,),
+            foci=("front", "back"),
+            size=StudySize(n_px=24, ntf_iterations=6, max_views_side=5, n_offsets=3),
+        )
 
 
 @functools.lru_cache(maxsize=32)
@@ -177,7 +218,9 @@ def scene_windows(name: str, display: DisplaySpec, n_px: int) -> dict[str, Focus
 def window_at(name: str, display: DisplaySpec, n_px: int, target_dpt: float) -> FocusWindow:
     """The gaze window of scene ``name`` on a surface at ``target_dpt`` (dpt), for Figs. 9-11
     (:func:`gazelayer.evaluate.windows.pick_window`, cached)."""
-    return pick_window(full_field_scene(name, display.back.n_px, display.back.pitch_rad), n_px, float(target_dpt))
+    return pick_window(
+        full_field_scene(name, display.back.n_px, display.back.pitch_rad), n_px, float(target_dpt)
+    )
 
 
 def _window_scene(name: str, display: DisplaySpec, window: tuple[int, int], n_px: int):
@@ -185,14 +228,20 @@ def _window_scene(name: str, display: DisplaySpec, window: tuple[int, int], n_px
 
 
 @functools.lru_cache(maxsize=64)
-def _ground_truth(name: str, display: DisplaySpec, window: tuple[int, int], n_px: int, focus_dpt: float) -> torch.Tensor:
+def _ground_truth(
+    name: str, display: DisplaySpec, window: tuple[int, int], n_px: int, focus_dpt: float
+) -> torch.Tensor:
     return render.dof_image(_window_scene(name, display, window, n_px), focus_dpt, display.eye).clamp(0, 1)
 
 
 def _measure(perceived: torch.Tensor, gt: torch.Tensor, ppd: float) -> dict:
     p = perceived.clamp(0, 1)
-    return {"mse": metrics.mse255(p, gt), "ssim": metrics.ssim(p, gt), "psnr": metrics.psnr(p, gt),
-            "flip": metrics.flip(p, gt, ppd=ppd)}
+    return {
+        "mse": metrics.mse255(p, gt),
+        "ssim": metrics.ssim(p, gt),
+        "psnr": metrics.psnr(p, gt),
+        "flip": metrics.flip(p, gt, ppd=ppd),
+    }
 
 
 def quality_case(case: dict) -> dict:
@@ -217,8 +266,10 @@ def quality_case(case: dict) -> dict:
     target = Target(d_i, ViewVolume.around(d_i, case["half_width_dpt"]))
     shown = arch.show(sc, target)
     ppd = 1.0 / math.degrees(pitch)
-    out = [_measure(shown.perceive(d_t), _ground_truth(case["scene"], full, window, size.n_px, float(d_t)), ppd)
-           for d_t in case["true_dpt"]]
+    out = [
+        _measure(shown.perceive(d_t), _ground_truth(case["scene"], full, window, size.n_px, float(d_t)), ppd)
+        for d_t in case["true_dpt"]
+    ]
     return {"metrics": out, "mode": shown.mode.value, "iterations": shown.iterations}
 
 
@@ -228,12 +279,22 @@ CASE_VERSION = "quality-2"
 
 def case_base(config: QualityConfig, display: DisplaySpec) -> dict:
     th = config.thresholds
-    return {"spec": spec_to_dict(display), "size": config.size.to_dict(),
-            "thresholds": [th.varifocal_below_dpt, th.panel_aligned_below_dpt]}
+    return {
+        "spec": spec_to_dict(display),
+        "size": config.size.to_dict(),
+        "thresholds": [th.varifocal_below_dpt, th.panel_aligned_below_dpt],
+    }
 
 
-def table1(display: DisplaySpec | None = None, config: QualityConfig | None = None, *, scheduler: str | None = None,
-           cache_dir=None, workers: int | None = None, progress: bool = True) -> dict:
+def table1(
+    display: DisplaySpec | None = None,
+    config: QualityConfig | None = None,
+    *,
+    scheduler: str | None = None,
+    cache_dir=None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
     """Table 1: metrics per scene x focus x uncertainty x display, averaged over the offsets.
 
     Returns:
@@ -259,10 +320,20 @@ def table1(display: DisplaySpec | None = None, config: QualityConfig | None = No
             for s in config.uncertainties_dpt:
                 for e in offsets_dpt(s, size.n_offsets, 1.0):
                     for kind in (DisplayKind.OURS, DisplayKind.VARIFOCAL):
-                        cases.append(dict(at, kind=kind.value, inferred_dpt=w.focus_dpt + e, half_width_dpt=s))
+                        cases.append(
+                            dict(at, kind=kind.value, inferred_dpt=w.focus_dpt + e, half_width_dpt=s)
+                        )
                         meta.append((name, kind.value, s, f))
-    results = run_cases(quality_case, cases, cache_dir=cache_dir, scheduler=scheduler, workers=workers,
-                        version=CASE_VERSION, desc="table 1", progress=progress)
+    results = run_cases(
+        quality_case,
+        cases,
+        cache_dir=cache_dir,
+        scheduler=scheduler,
+        workers=workers,
+        version=CASE_VERSION,
+        desc="table 1",
+        progress=progress,
+    )
     rows = []
     for name in config.scenes:
         for s in config.uncertainties_dpt:
@@ -270,10 +341,21 @@ def table1(display: DisplaySpec | None = None, config: QualityConfig | None = No
                 w = windows[name][f]
                 for kind in ARCHITECTURES:
                     fixed = kind in (DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL)
-                    ms = [r["metrics"][0] for m, r in zip(meta, results) if m == (name, kind.value, None if fixed else s, f)]
-                    row = {"scene": name, "focus": f, "focus_dpt": w.focus_dpt, "target_dpt": w.target_dpt,
-                           "gaze_deg": [math.degrees(a) for a in w.gaze_rad], "window_px": [w.row_px, w.col_px],
-                           "uncertainty_dpt": s, "display": kind.value}
+                    ms = [
+                        r["metrics"][0]
+                        for m, r in zip(meta, results)
+                        if m == (name, kind.value, None if fixed else s, f)
+                    ]
+                    row = {
+                        "scene": name,
+                        "focus": f,
+                        "focus_dpt": w.focus_dpt,
+                        "target_dpt": w.target_dpt,
+                        "gaze_deg": [math.degrees(a) for a in w.gaze_rad],
+                        "window_px": [w.row_px, w.col_px],
+                        "uncertainty_dpt": s,
+                        "display": kind.value,
+                    }
                     for key in ("mse", "ssim", "flip"):
                         row[key] = sum(m[key] for m in ms) / len(ms)
                     # PSNR of the cell from its mean MSE (a mean in dB is undefined once one offset is exact)
@@ -282,11 +364,18 @@ def table1(display: DisplaySpec | None = None, config: QualityConfig | None = No
                     row["paper_mse"] = paper["mse"] if paper else None
                     row["paper_ssim"] = paper["ssim"] if paper else None
                     rows.append(row)
-    return {"rows": rows, "ordering": ordering(rows),
-            "windows": {name: {f: windows[name][f].to_dict() for f in config.foci} for name in config.scenes},
-            "config": {"scenes": list(config.scenes), "foci": list(config.foci),
-                       "uncertainties_dpt": list(config.uncertainties_dpt),
-                       "size": size.to_dict(), "thresholds": base["thresholds"]}}
+    return {
+        "rows": rows,
+        "ordering": ordering(rows),
+        "windows": {name: {f: windows[name][f].to_dict() for f in config.foci} for name in config.scenes},
+        "config": {
+            "scenes": list(config.scenes),
+            "foci": list(config.foci),
+            "uncertainties_dpt": list(config.uncertainties_dpt),
+            "size": size.to_dict(),
+            "thresholds": base["thresholds"],
+        },
+    }
 
 
 def ordering(rows: list[dict]) -> dict:
@@ -302,21 +391,36 @@ def ordering(rows: list[dict]) -> dict:
         cells.setdefault((r["scene"], r["focus"], r["uncertainty_dpt"]), {})[r["display"]] = r["mse"]
     n = len(cells)
     out = {"cells": n, "exceptions": []}
-    for other, name, strict in (("static_lf", "ours_below_static_lf", True),
-                                ("conventional", "ours_below_conventional", True),
-                                ("varifocal", "ours_at_most_varifocal", False)):
+    for other, name, strict in (
+        ("static_lf", "ours_below_static_lf", True),
+        ("conventional", "ours_below_conventional", True),
+        ("varifocal", "ours_at_most_varifocal", False),
+    ):
         good = 0
         for key, c in cells.items():
             ok = c["ours"] < c[other] if strict else c["ours"] <= c[other]
             good += ok
             if not ok:
-                out["exceptions"].append({"scene": key[0], "focus": key[1], "uncertainty_dpt": key[2],
-                                          "versus": other, "ours_mse": c["ours"], "other_mse": c[other]})
+                out["exceptions"].append(
+                    {
+                        "scene": key[0],
+                        "focus": key[1],
+                        "uncertainty_dpt": key[2],
+                        "versus": other,
+                        "ours_mse": c["ours"],
+                        "other_mse": c[other],
+                    }
+                )
         out[name] = good / n if n else float("nan")
     return out
 
 
-_DISPLAY_NAMES = {"ours": "Ours", "varifocal": "Varifocal", "static_lf": "Static LF", "conventional": "Conventional"}
+_DISPLAY_NAMES = {
+    "ours": "Ours",
+    "varifocal": "Varifocal",
+    "static_lf": "Static LF",
+    "conventional": "Conventional",
+}
 
 
 def markdown_table(rows: list[dict], metrics_pair=("mse", "ssim"), with_paper: bool = True) -> str:
@@ -325,8 +429,13 @@ def markdown_table(rows: list[dict], metrics_pair=("mse", "ssim"), with_paper: b
     fmt = {"mse": "{:.2f}", "ssim": "{:.3f}", "psnr": "{:.2f}", "flip": "{:.4f}"}
     arrow = {"mse": "MSE ↓", "ssim": "SSIM ↑", "psnr": "PSNR ↑", "flip": "FLIP ↓"}
     a, b = metrics_pair
-    head = ("| σ | scene | display | " + " | ".join(f"{arrow[a]} {f}" for f in FOCI) + " | "
-            + " | ".join(f"{arrow[b]} {f}" for f in FOCI) + " |")
+    head = (
+        "| σ | scene | display | "
+        + " | ".join(f"{arrow[a]} {f}" for f in FOCI)
+        + " | "
+        + " | ".join(f"{arrow[b]} {f}" for f in FOCI)
+        + " |"
+    )
     lines = [head, "|" + "---|" * (3 + 2 * len(FOCI))]
     index = {(r["uncertainty_dpt"], r["scene"], r["focus"], r["display"]): r for r in rows}
     sigmas = sorted({r["uncertainty_dpt"] for r in rows})
@@ -345,7 +454,11 @@ def markdown_table(rows: list[dict], metrics_pair=("mse", "ssim"), with_paper: b
                         txt = fmt[m].format(r[m])
                         paper = r.get(f"paper_{m}") if with_paper else None
                         cells.append(f"{txt} ({fmt[m].format(paper)})" if paper is not None else txt)
-                lines.append(f"| {s:g} dpt | {SCENE_LABELS.get(sc, sc)} | {_DISPLAY_NAMES.get(d, d)} | " + " | ".join(cells) + " |")
+                lines.append(
+                    f"| {s:g} dpt | {SCENE_LABELS.get(sc, sc)} | {_DISPLAY_NAMES.get(d, d)} | "
+                    + " | ".join(cells)
+                    + " |"
+                )
     return "\n".join(lines)
 
 
@@ -353,9 +466,15 @@ def markdown_table(rows: list[dict], metrics_pair=("mse", "ssim"), with_paper: b
 # Fig. 9 and Fig. 10
 
 
-def picture_sheet(path, scene_name: str = "candle", true_dpt: float | None = None, offsets=(0.1, 0.3, 0.6),
-                  display: DisplaySpec | None = None, size: StudySize | None = None,
-                  thresholds: ModeThresholds = ModeThresholds()) -> dict:
+def picture_sheet(
+    path,
+    scene_name: str = "candle",
+    true_dpt: float | None = None,
+    offsets=(0.1, 0.3, 0.6),
+    display: DisplaySpec | None = None,
+    size: StudySize | None = None,
+    thresholds: ModeThresholds = ModeThresholds(),
+) -> dict:
     """Fig. 9 as a PNG: ground truth and, for each offset (dpt), the perceived image of every
     display and its per-pixel SSIM map; *ours best* has the half-width equal to the offset, *ours
     worst* half of it (the true focus outside the volume). The eye looks at the scene's Table 1
@@ -373,14 +492,21 @@ def picture_sheet(path, scene_name: str = "candle", true_dpt: float | None = Non
     display = display or prototype()
     size = size or QualityConfig.quick().size
     win = display.window(size.n_px)
-    w = (scene_windows(scene_name, display, size.n_px)["front"] if true_dpt is None
-         else window_at(scene_name, display, size.n_px, float(true_dpt)))
+    w = (
+        scene_windows(scene_name, display, size.n_px)["front"]
+        if true_dpt is None
+        else window_at(scene_name, display, size.n_px, float(true_dpt))
+    )
     sc = _window_scene(scene_name, display, (w.row_px, w.col_px), size.n_px)
     d_t = w.focus_dpt
     gt = _ground_truth(scene_name, display, (w.row_px, w.col_px), size.n_px, d_t)
-    columns = [("conventional", DisplayKind.CONVENTIONAL, None), ("varifocal", DisplayKind.VARIFOCAL, None),
-               ("static_lf", DisplayKind.STATIC_LF, None), ("ours best", DisplayKind.OURS, 1.0),
-               ("ours worst", DisplayKind.OURS, 0.5)]
+    columns = [
+        ("conventional", DisplayKind.CONVENTIONAL, None),
+        ("varifocal", DisplayKind.VARIFOCAL, None),
+        ("static_lf", DisplayKind.STATIC_LF, None),
+        ("ours best", DisplayKind.OURS, 1.0),
+        ("ours worst", DisplayKind.OURS, 0.5),
+    ]
     images, maps, scores = {}, {}, {c[0]: [] for c in columns}
     static_cache = {}
     for e in offsets:
@@ -390,7 +516,9 @@ def picture_sheet(path, scene_name: str = "candle", true_dpt: float | None = Non
             if kind in (DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL) and kind in static_cache:
                 shown = static_cache[kind]
             else:
-                shown = make_architecture(kind, win, size, thresholds).show(sc, Target(d_i, ViewVolume.around(d_i, half)))
+                shown = make_architecture(kind, win, size, thresholds).show(
+                    sc, Target(d_i, ViewVolume.around(d_i, half))
+                )
                 static_cache[kind] = shown
             p = shown.perceive(d_t).clamp(0, 1)
             images[(label, e)] = p
@@ -415,14 +543,29 @@ def picture_sheet(path, scene_name: str = "candle", true_dpt: float | None = Non
     fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.5, label="SSIM")
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return {"scene": scene_name, "true_dpt": d_t, "window": w.to_dict(), "offsets_dpt": list(offsets), "ssim": scores}
+    return {
+        "scene": scene_name,
+        "true_dpt": d_t,
+        "window": w.to_dict(),
+        "offsets_dpt": list(offsets),
+        "ssim": scores,
+    }
 
 
-def offset_curves(display: DisplaySpec | None = None, scene_name: str = "candle", true_dpt: float = 1.0,
-                  half_widths_dpt=(0.1, 0.3, 0.5), offsets=(-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6),
-                  size: StudySize | None = None, thresholds: ModeThresholds = ModeThresholds(), *,
-                  scheduler: str | None = None, cache_dir=None, workers: int | None = None,
-                  progress: bool = True) -> dict:
+def offset_curves(
+    display: DisplaySpec | None = None,
+    scene_name: str = "candle",
+    true_dpt: float = 1.0,
+    half_widths_dpt=(0.1, 0.3, 0.5),
+    offsets=(-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6),
+    size: StudySize | None = None,
+    thresholds: ModeThresholds = ModeThresholds(),
+    *,
+    scheduler: str | None = None,
+    cache_dir=None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
     """Fig. 10: PSNR / SSIM / FLIP of *ours* versus the offset of the volume's centre from the true
     focus, for several volume half-widths (dpt), scene (c) at 1 dpt: the eye looks at a surface
     at ``true_dpt`` (:func:`window_at`), whose depth is the true focus.
@@ -437,15 +580,39 @@ def offset_curves(display: DisplaySpec | None = None, scene_name: str = "candle"
     base = case_base(config, display)
     w = window_at(scene_name, display, size.n_px, float(true_dpt))
     d_t = w.focus_dpt
-    cases = [dict(base, scene=scene_name, window=[w.row_px, w.col_px], kind="ours", true_dpt=[d_t],
-                  inferred_dpt=d_t + e, half_width_dpt=h) for h in half_widths_dpt for e in offsets]
-    res = run_cases(quality_case, cases, cache_dir=cache_dir, scheduler=scheduler, workers=workers,
-                    version=CASE_VERSION, desc="fig 10", progress=progress)
+    cases = [
+        dict(
+            base,
+            scene=scene_name,
+            window=[w.row_px, w.col_px],
+            kind="ours",
+            true_dpt=[d_t],
+            inferred_dpt=d_t + e,
+            half_width_dpt=h,
+        )
+        for h in half_widths_dpt
+        for e in offsets
+    ]
+    res = run_cases(
+        quality_case,
+        cases,
+        cache_dir=cache_dir,
+        scheduler=scheduler,
+        workers=workers,
+        version=CASE_VERSION,
+        desc="fig 10",
+        progress=progress,
+    )
     curves = []
     for i, h in enumerate(half_widths_dpt):
-        chunk = [r["metrics"][0] for r in res[i * len(offsets):(i + 1) * len(offsets)]]
-        curves.append({"half_width_dpt": h, "offset_dpt": list(offsets),
-                       **{k: [m[k] for m in chunk] for k in ("psnr", "ssim", "flip", "mse")}})
+        chunk = [r["metrics"][0] for r in res[i * len(offsets) : (i + 1) * len(offsets)]]
+        curves.append(
+            {
+                "half_width_dpt": h,
+                "offset_dpt": list(offsets),
+                **{k: [m[k] for m in chunk] for k in ("psnr", "ssim", "flip", "mse")},
+            }
+        )
     return {"scene": scene_name, "true_dpt": d_t, "window": w.to_dict(), "curves": curves}
 
 
@@ -472,16 +639,22 @@ def plot_fig10(result: dict, path) -> None:
 def _run(args: argparse.Namespace) -> int:
     from gazelayer.evaluate.contrast import ContrastConfig, derived_thresholds
 
-    config = {"quick": QualityConfig.quick, "full": QualityConfig.full, "tiny": QualityConfig.tiny}[args.size]()
+    config = {"quick": QualityConfig.quick, "full": QualityConfig.full, "tiny": QualityConfig.tiny}[
+        args.size
+    ]()
     if args.derived_thresholds:
-        config = dataclasses.replace(config, thresholds=derived_thresholds(prototype(), ContrastConfig.quick(), args.cache))
+        config = dataclasses.replace(
+            config, thresholds=derived_thresholds(prototype(), ContrastConfig.quick(), args.cache)
+        )
     res = table1(None, config, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
     print(markdown_table(res["rows"]))
     print()
     print(markdown_table(res["rows"], ("psnr", "flip"), with_paper=False))
     o = res["ordering"]
-    print(f"\nours < static LF in {o['ours_below_static_lf']:.0%} of {o['cells']} cells, < conventional in "
-          f"{o['ours_below_conventional']:.0%}, <= varifocal in {o['ours_at_most_varifocal']:.0%}")
+    print(
+        f"\nours < static LF in {o['ours_below_static_lf']:.0%} of {o['cells']} cells, < conventional in "
+        f"{o['ours_below_conventional']:.0%}, <= varifocal in {o['ours_at_most_varifocal']:.0%}"
+    )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)
@@ -495,12 +668,16 @@ def register_cli(subparsers) -> None:
     from gazelayer.evaluate.setup import add_sweep_arguments
 
     p = subparsers.add_parser(
-        "quality", help="image quality per architecture (Table 1, Figs. 9, 10)",
+        "quality",
+        help="image quality per architecture (Table 1, Figs. 9, 10)",
         description="MSE (0-255), SSIM, PSNR and FLIP of every display on the built-in and Middlebury "
-                    "scenes, three focus distances and three uncertainties (Table 1), beside the paper's "
-                    "numbers; --plot writes the Fig. 9 picture sheet.",
+        "scenes, three focus distances and three uncertainties (Table 1), beside the paper's "
+        "numbers; --plot writes the Fig. 9 picture sheet.",
     )
     add_sweep_arguments(p)
-    p.add_argument("--derived-thresholds", action="store_true",
-                   help="use the mode thresholds derived by the contrast study instead of the paper's")
+    p.add_argument(
+        "--derived-thresholds",
+        action="store_true",
+        help="use the mode thresholds derived by the contrast study instead of the paper's",
+    )
     p.set_defaults(func=_run)

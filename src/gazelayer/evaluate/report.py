@@ -25,35 +25,60 @@ __all__ = ["SIZES", "build_report"]
 #: Study sizes by report size.
 SIZES = {
     "tiny": {
-        "contrast": contrast.ContrastConfig(sigmas_dpt=(0.01, 0.1, 0.3), cpd=(8.0,), n_offsets=3, width_px=32,
-                                            size=StudySize(n_px=32, ntf_iterations=6, max_views_side=5)),
-        "quality": quality.QualityConfig(scenes=("shelf",), uncertainties_dpt=(0.3,), foci=("front",),
-                                         size=StudySize(n_px=16, ntf_iterations=6, max_views_side=5, n_offsets=3)),
-        "sheet": StudySize(n_px=16, ntf_iterations=4, max_views_side=5), "sheet_offsets": (0.2,),
+        "contrast": contrast.ContrastConfig(
+            sigmas_dpt=(0.01, 0.1, 0.3),
+            cpd=(8.0,),
+            n_offsets=3,
+            width_px=32,
+            size=StudySize(n_px=32, ntf_iterations=6, max_views_side=5),
+        ),
+        "quality": quality.QualityConfig(
+            scenes=("shelf",),
+            uncertainties_dpt=(0.3,),
+            foci=("front",),
+            size=StudySize(n_px=16, ntf_iterations=6, max_views_side=5, n_offsets=3),
+        ),
+        "sheet": StudySize(n_px=16, ntf_iterations=4, max_views_side=5),
+        "sheet_offsets": (0.2,),
         "curves": StudySize(n_px=16, ntf_iterations=4, max_views_side=5),
-        "fig10_offsets": (-0.3, 0.0, 0.3), "fig10_half_widths": (0.15,),
-        "fig11_ratios": (0.5, 1.0), "fig11_half_widths": (0.15,), "fig11_offsets": (0.0,),
+        "fig10_offsets": (-0.3, 0.0, 0.3),
+        "fig10_half_widths": (0.15,),
+        "fig11_ratios": (0.5, 1.0),
+        "fig11_half_widths": (0.15,),
+        "fig11_offsets": (0.0,),
         "runtime": {"resolutions": (16, 24), "volumes_dpt": (0.2, 0.4), "iterations": 2},
         "init_order": {"n_px": 16, "orders": (1, 2, 4), "ntf_iterations": 5, "repeats": 1, "n_eval": 2},
     },
     "quick": {
         "contrast": contrast.ContrastConfig.quick(),
         "quality": quality.QualityConfig.quick(),
-        "sheet": quality.QualityConfig.quick().size, "sheet_offsets": (0.1, 0.3, 0.6),
+        "sheet": quality.QualityConfig.quick().size,
+        "sheet_offsets": (0.1, 0.3, 0.6),
         "curves": quality.QualityConfig.quick().size,
-        "fig10_offsets": (-0.6, -0.3, 0.0, 0.3, 0.6), "fig10_half_widths": (0.1, 0.3, 0.5),
-        "fig11_ratios": (0.25, 0.5, 1.0), "fig11_half_widths": (0.15, 0.3), "fig11_offsets": (0.0, 0.3),
+        "fig10_offsets": (-0.6, -0.3, 0.0, 0.3, 0.6),
+        "fig10_half_widths": (0.1, 0.3, 0.5),
+        "fig11_ratios": (0.25, 0.5, 1.0),
+        "fig11_half_widths": (0.15, 0.3),
+        "fig11_offsets": (0.0, 0.3),
         "runtime": {"resolutions": (32, 64, 96), "volumes_dpt": (0.2, 0.6, 1.0), "iterations": 2},
         "init_order": {"n_px": 64, "orders": (1, 2, 4, 6, 8, 10, 12), "ntf_iterations": 30, "repeats": 1},
     },
     "full": {
         "contrast": contrast.ContrastConfig.full(),
         "quality": quality.QualityConfig.full(),
-        "sheet": quality.QualityConfig.full().size, "sheet_offsets": (0.1, 0.3, 0.6),
+        "sheet": quality.QualityConfig.full().size,
+        "sheet_offsets": (0.1, 0.3, 0.6),
         "curves": quality.QualityConfig.full().size,
-        "fig10_offsets": tuple(round(-0.8 + 0.1 * i, 2) for i in range(17)), "fig10_half_widths": (0.1, 0.2, 0.3, 0.5),
-        "fig11_ratios": (0.25, 0.5, 0.75, 1.0), "fig11_half_widths": (0.15, 0.3), "fig11_offsets": (0.0, 0.15, 0.3),
-        "runtime": {"resolutions": (360, 720, 1440), "volumes_dpt": (0.2, 0.4, 0.6, 0.8, 1.0), "iterations": 3},
+        "fig10_offsets": tuple(round(-0.8 + 0.1 * i, 2) for i in range(17)),
+        "fig10_half_widths": (0.1, 0.2, 0.3, 0.5),
+        "fig11_ratios": (0.25, 0.5, 0.75, 1.0),
+        "fig11_half_widths": (0.15, 0.3),
+        "fig11_offsets": (0.0, 0.15, 0.3),
+        "runtime": {
+            "resolutions": (360, 720, 1440),
+            "volumes_dpt": (0.2, 0.4, 0.6, 0.8, 1.0),
+            "iterations": 3,
+        },
         "init_order": {"n_px": 256, "orders": tuple(range(1, 17))},
     },
 }
@@ -91,10 +116,12 @@ class _Doc:
         return "\n\n".join(out) + "\n"
 
     def html(self, title: str) -> str:
-        out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
-               "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
-               "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
-               "img{max-width:100%}figcaption{font-style:italic;font-size:13px}</style></head><body>"]
+        out = [
+            f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+            "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
+            "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
+            "img{max-width:100%}figcaption{font-style:italic;font-size:13px}</style></head><body>",
+        ]
         for b in self.blocks:
             if b[0] == "h":
                 out.append(f"<h{b[1]}>{html.escape(b[2])}</h{b[1]}>")
@@ -103,11 +130,17 @@ class _Doc:
             elif b[0] == "table":
                 rows = [r for r in b[1].strip().splitlines() if not set(r) <= set("|-: ")]
                 cells = [[html.escape(c.strip()) for c in r.strip().strip("|").split("|")] for r in rows]
-                body = "".join("<tr>" + "".join(f"<{'th' if i == 0 else 'td'}>{c}</{'th' if i == 0 else 'td'}>"
-                                                for c in row) + "</tr>" for i, row in enumerate(cells))
+                body = "".join(
+                    "<tr>"
+                    + "".join(f"<{'th' if i == 0 else 'td'}>{c}</{'th' if i == 0 else 'td'}>" for c in row)
+                    + "</tr>"
+                    for i, row in enumerate(cells)
+                )
                 out.append(f"<table>{body}</table>")
             else:
-                out.append(f"<figure><img src='{html.escape(b[1])}'><figcaption>{html.escape(b[2])}</figcaption></figure>")
+                out.append(
+                    f"<figure><img src='{html.escape(b[1])}'><figcaption>{html.escape(b[2])}</figcaption></figure>"
+                )
         out.append("</body></html>")
         return "\n".join(out)
 
@@ -115,15 +148,22 @@ class _Doc:
 def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
     s = diffraction.prototype_summary()
     diffraction.plot_fig7(out / "fig7.png")
-    doc.table("| quantity | ours | paper |\n|---|---|---|\n"
-              f"| view volume, front layer at 4 dpt | {s['front_4dpt_volume_dpt']:.3f} dpt | 0.66 dpt |\n"
-              f"| view volume, layers far (back at 0 dpt) | {s['far_volume_dpt']:.3f} dpt (front at {s['far_front_dpt']:.3f} dpt) | 0.44 dpt |\n"
-              f"| largest panel gap | {s['max_gap_mm']:.3f} mm | – |")
-    doc.p("Model: the diffraction spot of the front panel's pixel apertures (Airy first-zero diameter "
-          "2.44 λ/p_front, λ = 550 nm) over the panel gap must stay within one back pixel; the gap is "
-          "mapped to diopters through the 7 cm magnifier. The paper does not state its model; the "
-          "constant 2.44 is our choice (2 would give 0.81 / 0.53 dpt).")
-    doc.img("fig7.png", "Fig. 7: diffraction-limited view volume over the two pixel densities, (a) front at 4 dpt, (b) far layers")
+    doc.table(
+        "| quantity | ours | paper |\n|---|---|---|\n"
+        f"| view volume, front layer at 4 dpt | {s['front_4dpt_volume_dpt']:.3f} dpt | 0.66 dpt |\n"
+        f"| view volume, layers far (back at 0 dpt) | {s['far_volume_dpt']:.3f} dpt (front at {s['far_front_dpt']:.3f} dpt) | 0.44 dpt |\n"
+        f"| largest panel gap | {s['max_gap_mm']:.3f} mm | – |"
+    )
+    doc.p(
+        "Model: the diffraction spot of the front panel's pixel apertures (Airy first-zero diameter "
+        "2.44 λ/p_front, λ = 550 nm) over the panel gap must stay within one back pixel; the gap is "
+        "mapped to diopters through the 7 cm magnifier. The paper does not state its model; the "
+        "constant 2.44 is our choice (2 would give 0.81 / 0.53 dpt)."
+    )
+    doc.img(
+        "fig7.png",
+        "Fig. 7: diffraction-limited view volume over the two pixel densities, (a) front at 4 dpt, (b) far layers",
+    )
     return s
 
 
@@ -132,9 +172,11 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
     contrast.plot_fig8(res, out / "fig8.png")
     th = res["thresholds_dpt"] or {}
     fmt = lambda v: "–" if v is None else f"{v:.3f} dpt"  # noqa: E731
-    doc.table("| threshold (half-width) | ours | paper |\n|---|---|---|\n"
-              f"| varifocal below | {fmt(th.get('varifocal'))} | 0.08 dpt |\n"
-              f"| panel-aligned below | {fmt(th.get('panel_aligned'))} | 0.125 dpt |")
+    doc.table(
+        "| threshold (half-width) | ours | paper |\n|---|---|---|\n"
+        f"| varifocal below | {fmt(th.get('varifocal'))} | 0.08 dpt |\n"
+        f"| panel-aligned below | {fmt(th.get('panel_aligned'))} | 0.125 dpt |"
+    )
     if "threshold_error" in res:
         doc.p(f"Where our simulation disagrees with the paper: {res['threshold_error']}.")
     head = "| display | " + " | ".join(f"σ={s:g}" for s in res["curves"][0]["sigma_dpt"]) + " |"
@@ -150,56 +192,78 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
     res = quality.table1(None, cfg["quality"], **run)
     o = res["ordering"]
     size = cfg["quality"].size
-    doc.p(f"Windows of {size.n_px} px of the full field at the prototype's pitch, one per focus: the front / "
-          "centre / back true focus distances come from the whole scene's depth (95th and 5th percentiles in "
-          "dpt and their midpoint), and each window is centred on the gaze at a textured surface at that "
-          "depth, beside a depth edge where there is one; the true focus is that surface's depth. NTF at most "
-          f"{size.ntf_iterations} iterations, at most {size.max_views_side} pupil views per side in the "
-          f"decompositions, {size.n_offsets} offsets in ±σ. Each cell is ours (paper). The static light field and "
-          "the conventional display ignore the inferred focus, so their rows do not change with σ.")
+    doc.p(
+        f"Windows of {size.n_px} px of the full field at the prototype's pitch, one per focus: the front / "
+        "centre / back true focus distances come from the whole scene's depth (95th and 5th percentiles in "
+        "dpt and their midpoint), and each window is centred on the gaze at a textured surface at that "
+        "depth, beside a depth edge where there is one; the true focus is that surface's depth. NTF at most "
+        f"{size.ntf_iterations} iterations, at most {size.max_views_side} pupil views per side in the "
+        f"decompositions, {size.n_offsets} offsets in ±σ. Each cell is ours (paper). The static light field and "
+        "the conventional display ignore the inferred focus, so their rows do not change with σ."
+    )
     lines = ["| scene | focus | looked for (dpt) | true focus (dpt) | gaze (deg) |", "|---|---|---|---|---|"]
     for name, wins in res["windows"].items():
         for f, w in wins.items():
-            lines.append(f"| {quality.SCENE_LABELS.get(name, name)} | {f} | {w['target_dpt']:.2f} | {w['focus_dpt']:.2f} "
-                         f"| ({w['gaze_deg'][0]:+.1f}, {w['gaze_deg'][1]:+.1f}) |")
+            lines.append(
+                f"| {quality.SCENE_LABELS.get(name, name)} | {f} | {w['target_dpt']:.2f} | {w['focus_dpt']:.2f} "
+                f"| ({w['gaze_deg'][0]:+.1f}, {w['gaze_deg'][1]:+.1f}) |"
+            )
     doc.table("\n".join(lines))
     doc.table(quality.markdown_table(res["rows"]))
     doc.table(quality.markdown_table(res["rows"], ("psnr", "flip"), with_paper=False))
-    doc.p(f"Table 1's finding on our simulation ({o['cells']} cells): ours has lower MSE than the static light "
-          f"field in {o['ours_below_static_lf']:.0%} of the cells, than the conventional display in "
-          f"{o['ours_below_conventional']:.0%}, and at most the varifocal display's in {o['ours_at_most_varifocal']:.0%}.")
+    doc.p(
+        f"Table 1's finding on our simulation ({o['cells']} cells): ours has lower MSE than the static light "
+        f"field in {o['ours_below_static_lf']:.0%} of the cells, than the conventional display in "
+        f"{o['ours_below_conventional']:.0%}, and at most the varifocal display's in {o['ours_at_most_varifocal']:.0%}."
+    )
     if o["exceptions"]:
         focus = {(r["scene"], r["focus"]): r["focus_dpt"] for r in res["rows"]}
-        doc.p("Where our simulation disagrees with the paper's ordering: " + "; ".join(
-            f"{e['scene']} {e['focus']} ({focus[(e['scene'], e['focus'])]:.2f} dpt) σ={e['uncertainty_dpt']:g}: ours "
-            f"{e['ours_mse']:.2f} vs {e['versus']} {e['other_mse']:.2f}" for e in o["exceptions"]) + ".")
+        doc.p(
+            "Where our simulation disagrees with the paper's ordering: "
+            + "; ".join(
+                f"{e['scene']} {e['focus']} ({focus[(e['scene'], e['focus'])]:.2f} dpt) σ={e['uncertainty_dpt']:g}: ours "
+                f"{e['ours_mse']:.2f} vs {e['versus']} {e['other_mse']:.2f}"
+                for e in o["exceptions"]
+            )
+            + "."
+        )
         if any(e["versus"] == "conventional" for e in o["exceptions"]):
-            doc.p("Why (checked with uncapped decompositions: up to 200 NTF iterations and Eq. 1's full pupil "
-                  "sampling narrow the gaps but do not close them): these true foci lie close to the conventional "
-                  "plane (0.5 dpt), so the conventional display's all-in-focus image is seen nearly in focus, while "
-                  "ours spreads the image over a 2σ-wide volume whose two layers -- the front one at half the back "
-                  "panel's resolution -- cannot reproduce the in-focus detail exactly; the wider the volume, the "
-                  "larger the loss. The paper does not state its focus distances, and it measures whole "
-                  "1440-pixel images rather than a window around the gaze.")
+            doc.p(
+                "Why (checked with uncapped decompositions: up to 200 NTF iterations and Eq. 1's full pupil "
+                "sampling narrow the gaps but do not close them): these true foci lie close to the conventional "
+                "plane (0.5 dpt), so the conventional display's all-in-focus image is seen nearly in focus, while "
+                "ours spreads the image over a 2σ-wide volume whose two layers -- the front one at half the back "
+                "panel's resolution -- cannot reproduce the in-focus detail exactly; the wider the volume, the "
+                "larger the loss. The paper does not state its focus distances, and it measures whole "
+                "1440-pixel images rather than a window around the gaze."
+            )
     return res
 
 
 def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
     res = quality.picture_sheet(out / "fig9.png", "candle", offsets=cfg["sheet_offsets"], size=cfg["sheet"])
-    doc.img("fig9.png", f"Fig. 9: perceived images and SSIM maps, scene (c), true focus {res['true_dpt']:.2f} dpt")
+    doc.img(
+        "fig9.png", f"Fig. 9: perceived images and SSIM maps, scene (c), true focus {res['true_dpt']:.2f} dpt"
+    )
     return res
 
 
 def _fig10(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
-    res = quality.offset_curves(None, "candle", 1.0, cfg["fig10_half_widths"], cfg["fig10_offsets"], cfg["curves"], **run)
+    res = quality.offset_curves(
+        None, "candle", 1.0, cfg["fig10_half_widths"], cfg["fig10_offsets"], cfg["curves"], **run
+    )
     quality.plot_fig10(res, out / "fig10.png")
-    doc.img("fig10.png", "Fig. 10: PSNR / SSIM / FLIP versus focus offset for several volume sizes, scene (c), 1 dpt")
+    doc.img(
+        "fig10.png",
+        "Fig. 10: PSNR / SSIM / FLIP versus focus offset for several volume sizes, scene (c), 1 dpt",
+    )
     return res
 
 
 def _fig11(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
-    res = resolution.resolution_study(None, cfg["fig11_ratios"], cfg["fig11_half_widths"], cfg["fig11_offsets"],
-                                      size=cfg["curves"], **run)
+    res = resolution.resolution_study(
+        None, cfg["fig11_ratios"], cfg["fig11_half_widths"], cfg["fig11_offsets"], size=cfg["curves"], **run
+    )
     resolution.plot_fig11(res, out / "fig11.png")
     doc.img("fig11.png", "Fig. 11: PSNR versus front-layer resolution")
     return res
@@ -221,8 +285,13 @@ def _fig14(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
     res = runtime.runtime_study(progress=False, **cfg["runtime"])
     runtime.plot_fig14(res, out / "fig14.png")
     doc.p(f"Device: {res['device']}. The paper's numbers are for an NVIDIA RTX 6000 Ada at 1440 px.")
-    doc.table("| back px | volume (dpt) | slices | ms / iteration |\n|---|---|---|---|\n" + "\n".join(
-        f"| {r['back_px']} | {r['volume_dpt']:.2f} | {r['n_slices']} | {r['ms_per_iteration']:.1f} |" for r in res["rows"]))
+    doc.table(
+        "| back px | volume (dpt) | slices | ms / iteration |\n|---|---|---|---|\n"
+        + "\n".join(
+            f"| {r['back_px']} | {r['volume_dpt']:.2f} | {r['n_slices']} | {r['ms_per_iteration']:.1f} |"
+            for r in res["rows"]
+        )
+    )
     doc.img("fig14.png", "Fig. 14: ms per NTF iteration versus view volume")
     return res
 
@@ -239,8 +308,15 @@ _STUDIES = [
 ]
 
 
-def build_report(out_dir, size: str = "quick", *, scheduler: str | None = None, workers: int | None = None,
-                 studies=None, progress: bool = True) -> dict:
+def build_report(
+    out_dir,
+    size: str = "quick",
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    studies=None,
+    progress: bool = True,
+) -> dict:
     """Run the studies and write ``out_dir/report.md``, ``report.html``, ``results.json`` and the
     PNG figures.
 
@@ -269,8 +345,10 @@ def build_report(out_dir, size: str = "quick", *, scheduler: str | None = None, 
     run = {"scheduler": scheduler, "workers": workers, "cache_dir": out / "cache", "progress": progress}
     doc = _Doc()
     doc.h(1, f"gazelayer evaluation report ({size})")
-    doc.p(f"Every number below comes from this package's own simulation of the prototype ({prototype().back.n_px} px "
-          "back, 46 deg), on windows of its field at its angular pitch; the paper's values are shown beside ours.")
+    doc.p(
+        f"Every number below comes from this package's own simulation of the prototype ({prototype().back.n_px} px "
+        "back, 46 deg), on windows of its field at its angular pitch; the paper's values are shown beside ours."
+    )
     results, failed, seconds = {}, {}, {}
     for name, title, fn in _STUDIES:
         if name not in chosen:
@@ -285,7 +363,9 @@ def build_report(out_dir, size: str = "quick", *, scheduler: str | None = None, 
             traceback.print_exc()
         seconds[name] = time.perf_counter() - t0
     doc.h(2, "Run")
-    doc.table("| study | seconds |\n|---|---|\n" + "\n".join(f"| {k} | {v:.1f} |" for k, v in seconds.items()))
+    doc.table(
+        "| study | seconds |\n|---|---|\n" + "\n".join(f"| {k} | {v:.1f} |" for k, v in seconds.items())
+    )
     (out / "report.md").write_text(doc.markdown())
     (out / "report.html").write_text(doc.html(f"gazelayer report ({size})"))
     summary = {"size": size, "results": results, "failed": failed, "seconds": seconds}

@@ -35,10 +35,20 @@ def with_front_ratio(display: DisplaySpec, ratio: float) -> DisplaySpec:
     return dataclasses.replace(display, front=front)
 
 
-def resolution_study(display: DisplaySpec | None = None, ratios=(0.25, 0.5, 0.75, 1.0), half_widths_dpt=(0.15, 0.3),
-                     offsets=(0.0, 0.15, 0.3), scene_name: str = "candle", true_dpt: float = 1.0,
-                     size: StudySize | None = None, *, scheduler: str | None = None, cache_dir=None,
-                     workers: int | None = None, progress: bool = True) -> dict:
+def resolution_study(
+    display: DisplaySpec | None = None,
+    ratios=(0.25, 0.5, 0.75, 1.0),
+    half_widths_dpt=(0.15, 0.3),
+    offsets=(0.0, 0.15, 0.3),
+    scene_name: str = "candle",
+    true_dpt: float = 1.0,
+    size: StudySize | None = None,
+    *,
+    scheduler: str | None = None,
+    cache_dir=None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
     """Fig. 11: PSNR of *ours* versus front resolution (fraction of the back panel's) for each
     volume half-width (dpt) and offset (dpt).
 
@@ -55,16 +65,43 @@ def resolution_study(display: DisplaySpec | None = None, ratios=(0.25, 0.5, 0.75
         base = case_base(config, with_front_ratio(display, ratio))
         for h in half_widths_dpt:
             for e in offsets:
-                cases.append(dict(base, scene=scene_name, window=[w.row_px, w.col_px], kind="ours", true_dpt=[d_t],
-                                  inferred_dpt=d_t + e, half_width_dpt=h))
+                cases.append(
+                    dict(
+                        base,
+                        scene=scene_name,
+                        window=[w.row_px, w.col_px],
+                        kind="ours",
+                        true_dpt=[d_t],
+                        inferred_dpt=d_t + e,
+                        half_width_dpt=h,
+                    )
+                )
                 keys.append((ratio, h, e))
-    res = run_cases(quality_case, cases, cache_dir=cache_dir, scheduler=scheduler, workers=workers,
-                    version=CASE_VERSION, desc="fig 11", progress=progress)
+    res = run_cases(
+        quality_case,
+        cases,
+        cache_dir=cache_dir,
+        scheduler=scheduler,
+        workers=workers,
+        version=CASE_VERSION,
+        desc="fig 11",
+        progress=progress,
+    )
     got = {k: r["metrics"][0]["psnr"] for k, r in zip(keys, res)}
-    curves = [{"half_width_dpt": h, "offset_dpt": e, "psnr": [got[(r, h, e)] for r in ratios]}
-              for h in half_widths_dpt for e in offsets]
-    return {"scene": scene_name, "true_dpt": d_t, "window": w.to_dict(), "ratios": list(ratios),
-            "front_px": [max(1, round(size.n_px * r)) for r in ratios], "back_px": size.n_px, "curves": curves}
+    curves = [
+        {"half_width_dpt": h, "offset_dpt": e, "psnr": [got[(r, h, e)] for r in ratios]}
+        for h in half_widths_dpt
+        for e in offsets
+    ]
+    return {
+        "scene": scene_name,
+        "true_dpt": d_t,
+        "window": w.to_dict(),
+        "ratios": list(ratios),
+        "front_px": [max(1, round(size.n_px * r)) for r in ratios],
+        "back_px": size.n_px,
+        "curves": curves,
+    }
 
 
 def plot_fig11(result: dict, path) -> None:
@@ -77,8 +114,14 @@ def plot_fig11(result: dict, path) -> None:
     fig, ax = plt.subplots(figsize=(5.5, 3.8), constrained_layout=True)
     for c in result["curves"]:
         ls = "-" if c["half_width_dpt"] == result["curves"][0]["half_width_dpt"] else "--"
-        ax.plot(result["ratios"], c["psnr"], ls, marker="o", ms=3,
-                label=f"volume {2 * c['half_width_dpt']:.1f} dpt, offset {c['offset_dpt']:g} dpt")
+        ax.plot(
+            result["ratios"],
+            c["psnr"],
+            ls,
+            marker="o",
+            ms=3,
+            label=f"volume {2 * c['half_width_dpt']:.1f} dpt, offset {c['offset_dpt']:g} dpt",
+        )
     ax.set_xlabel("front resolution / back resolution (prototype: 0.5)")
     ax.set_ylabel("PSNR (dB)")
     ax.set_title(f"scene {result['scene']}, true focus {result['true_dpt']:.2f} dpt", fontsize=9)
@@ -88,13 +131,19 @@ def plot_fig11(result: dict, path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    size = {"quick": QualityConfig.quick().size, "full": QualityConfig.full().size,
-            "tiny": StudySize(n_px=24, ntf_iterations=5, max_views_side=5)}[args.size]
+    size = {
+        "quick": QualityConfig.quick().size,
+        "full": QualityConfig.full().size,
+        "tiny": StudySize(n_px=24, ntf_iterations=5, max_views_side=5),
+    }[args.size]
     res = resolution_study(size=size, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
     print("front/back ratio: " + " ".join(f"{r:g}" for r in res["ratios"]))
     for c in res["curves"]:
-        print(f"volume {2 * c['half_width_dpt']:.2f} dpt, offset {c['offset_dpt']:+.2f} dpt: "
-              + " ".join(f"{v:.2f}" for v in c["psnr"]) + " dB")
+        print(
+            f"volume {2 * c['half_width_dpt']:.2f} dpt, offset {c['offset_dpt']:+.2f} dpt: "
+            + " ".join(f"{v:.2f}" for v in c["psnr"])
+            + " dB"
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)
@@ -108,9 +157,10 @@ def register_cli(subparsers) -> None:
     from gazelayer.evaluate.setup import add_sweep_arguments
 
     p = subparsers.add_parser(
-        "resolution", help="PSNR versus front-layer resolution (Fig. 11)",
+        "resolution",
+        help="PSNR versus front-layer resolution (Fig. 11)",
         description="PSNR of the confidence-driven display versus the front panel's resolution for two "
-                    "volume sizes and several focus offsets (Sec. 5.4, Fig. 11).",
+        "volume sizes and several focus offsets (Sec. 5.4, Fig. 11).",
     )
     add_sweep_arguments(p)
     p.set_defaults(func=_run)

@@ -42,9 +42,15 @@ def device_name(device: torch.device | str) -> str:
     return f"CPU {cpu} ({torch.get_num_threads()} torch threads)"
 
 
-def iteration_ms(back_px: int, volume_dpt: float, center_dpt: float = 1.5, iterations: int = 3,
-                 scene_name: str = "candle", device: torch.device | str = "cpu",
-                 spacing_dpt: float = 0.1) -> dict:
+def iteration_ms(
+    back_px: int,
+    volume_dpt: float,
+    center_dpt: float = 1.5,
+    iterations: int = 3,
+    scene_name: str = "candle",
+    device: torch.device | str = "cpu",
+    spacing_dpt: float = 0.1,
+) -> dict:
     """Median ms of one NTF iteration for a ``back_px`` x ``back_px`` back panel.
 
     Args:
@@ -83,15 +89,35 @@ def iteration_ms(back_px: int, volume_dpt: float, center_dpt: float = 1.5, itera
     if dev.type == "cuda":
         torch.cuda.synchronize(dev)
     stamps.append(time.perf_counter())
-    ntf(stack, depths, weights, near, far, max(1, back_px // 2), scene.fov_rad,
-        max_iterations=iterations, tol=0.0, callback=tick)
+    ntf(
+        stack,
+        depths,
+        weights,
+        near,
+        far,
+        max(1, back_px // 2),
+        scene.fov_rad,
+        max_iterations=iterations,
+        tol=0.0,
+        callback=tick,
+    )
     per = [1e3 * (b - a) for a, b in zip(stamps[1:-1], stamps[2:])] or [1e3 * (stamps[1] - stamps[0])]
-    return {"back_px": back_px, "volume_dpt": float(volume_dpt), "n_slices": int(len(depths)),
-            "ms_per_iteration": statistics.median(per), "device": device_name(device)}
+    return {
+        "back_px": back_px,
+        "volume_dpt": float(volume_dpt),
+        "n_slices": int(len(depths)),
+        "ms_per_iteration": statistics.median(per),
+        "device": device_name(device),
+    }
 
 
-def runtime_study(resolutions=(64, 96, 128), volumes_dpt=(0.2, 0.4, 0.6, 0.8, 1.0), iterations: int = 3,
-                  device: torch.device | str = "cpu", progress: bool = True) -> dict:
+def runtime_study(
+    resolutions=(64, 96, 128),
+    volumes_dpt=(0.2, 0.4, 0.6, 0.8, 1.0),
+    iterations: int = 3,
+    device: torch.device | str = "cpu",
+    progress: bool = True,
+) -> dict:
     """Fig. 14's data: ms per iteration for every resolution x volume size.
 
     Returns:
@@ -116,7 +142,9 @@ def plot_fig14(result: dict, path) -> None:
     fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
     for r in sorted({row["back_px"] for row in result["rows"]}):
         rows = [row for row in result["rows"] if row["back_px"] == r]
-        ax.plot([x["volume_dpt"] for x in rows], [x["ms_per_iteration"] for x in rows], "o-", label=f"{r}x{r} px")
+        ax.plot(
+            [x["volume_dpt"] for x in rows], [x["ms_per_iteration"] for x in rows], "o-", label=f"{r}x{r} px"
+        )
     ax.set_xlabel("view volume (dpt)")
     ax.set_ylabel("ms per iteration")
     ax.set_title(f"NTF iteration runtime ({result['device']})", fontsize=9)
@@ -142,12 +170,17 @@ def _run(args: argparse.Namespace) -> int:
 def register_cli(subparsers) -> None:
     """Add ``runtime`` to ``gazelayer evaluate``."""
     p = subparsers.add_parser(
-        "runtime", help="ms per decomposition iteration (Fig. 14)",
+        "runtime",
+        help="ms per decomposition iteration (Fig. 14)",
         description="Median ms of one NTF iteration versus view-volume size at several resolutions "
-                    "(Sec. 5.7, Fig. 14), on the chosen device.",
+        "(Sec. 5.7, Fig. 14), on the chosen device.",
     )
-    p.add_argument("--resolutions", type=int, nargs="+", default=[64, 96, 128], help="back-panel pixels across")
-    p.add_argument("--volumes", type=float, nargs="+", default=[0.2, 0.4, 0.6, 0.8, 1.0], help="volume sizes in dpt")
+    p.add_argument(
+        "--resolutions", type=int, nargs="+", default=[64, 96, 128], help="back-panel pixels across"
+    )
+    p.add_argument(
+        "--volumes", type=float, nargs="+", default=[0.2, 0.4, 0.6, 0.8, 1.0], help="volume sizes in dpt"
+    )
     p.add_argument("--iterations", type=int, default=3, help="timed iterations per case")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="torch device")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")

@@ -45,8 +45,11 @@ class DisplayKind(enum.Enum):
     @property
     def forced_mode(self) -> Mode | None:
         """The mode an ``OURS_*`` kind is forced into (``None`` otherwise)."""
-        return {DisplayKind.OURS_VARIFOCAL: Mode.VARIFOCAL, DisplayKind.OURS_PANEL_ALIGNED: Mode.PANEL_ALIGNED,
-                DisplayKind.OURS_LAYERED: Mode.LAYERED}.get(self)
+        return {
+            DisplayKind.OURS_VARIFOCAL: Mode.VARIFOCAL,
+            DisplayKind.OURS_PANEL_ALIGNED: Mode.PANEL_ALIGNED,
+            DisplayKind.OURS_LAYERED: Mode.LAYERED,
+        }.get(self)
 
 
 #: The four architectures of Table 1 and Fig. 8, in the paper's order.
@@ -77,7 +80,9 @@ class StudySize:
             raise ValueError(f"n_px must be an int >= 11, got {self.n_px!r}")
         if not (isinstance(self.ntf_iterations, int) and self.ntf_iterations >= 1):
             raise ValueError(f"ntf_iterations must be an int >= 1, got {self.ntf_iterations!r}")
-        if self.max_views_side is not None and not (isinstance(self.max_views_side, int) and self.max_views_side >= 1):
+        if self.max_views_side is not None and not (
+            isinstance(self.max_views_side, int) and self.max_views_side >= 1
+        ):
             raise ValueError(f"max_views_side must be None or an int >= 1, got {self.max_views_side!r}")
         if not (isinstance(self.n_offsets, int) and self.n_offsets >= 1):
             raise ValueError(f"n_offsets must be an int >= 1, got {self.n_offsets!r}")
@@ -88,7 +93,7 @@ class StudySize:
         return dataclasses.asdict(self)
 
     @staticmethod
-    def from_dict(d: dict) -> "StudySize":
+    def from_dict(d: dict) -> StudySize:
         return StudySize(**d)
 
 
@@ -112,9 +117,13 @@ def forced_thresholds(mode: Mode) -> ModeThresholds:
     raise ValueError(f"mode must be a focus.Mode, got {mode!r}")
 
 
-def make_architecture(kind: DisplayKind, display: DisplaySpec, size: StudySize,
-                      thresholds: ModeThresholds = ModeThresholds(),
-                      static_dpt: tuple[float, float] = (5.0, 0.8)) -> displays.Architecture:
+def make_architecture(
+    kind: DisplayKind,
+    display: DisplaySpec,
+    size: StudySize,
+    thresholds: ModeThresholds = ModeThresholds(),
+    static_dpt: tuple[float, float] = (5.0, 0.8),
+) -> displays.Architecture:
     """The :mod:`gazelayer.displays` architecture for ``kind``.
 
     Args:
@@ -136,10 +145,17 @@ def make_architecture(kind: DisplayKind, display: DisplaySpec, size: StudySize,
     if kind is DisplayKind.STATIC_LF:
         return displays.StaticLightField(display, static_dpt[0], static_dpt[1], size.spacing_dpt, ntf)
     if kind is DisplayKind.OURS:
-        return displays.Ours(display, thresholds, size.spacing_dpt, ntf, panel_aligned_refine=size.ntf_iterations)
+        return displays.Ours(
+            display, thresholds, size.spacing_dpt, ntf, panel_aligned_refine=size.ntf_iterations
+        )
     if kind.forced_mode is not None:
-        return displays.Ours(display, forced_thresholds(kind.forced_mode), size.spacing_dpt, ntf,
-                             panel_aligned_refine=size.ntf_iterations)
+        return displays.Ours(
+            display,
+            forced_thresholds(kind.forced_mode),
+            size.spacing_dpt,
+            ntf,
+            panel_aligned_refine=size.ntf_iterations,
+        )
     raise ValueError(f"kind must be a DisplayKind, got {kind!r}")
 
 
@@ -153,17 +169,32 @@ def spec_from_dict(d: dict | None) -> DisplaySpec:
     if d is None:
         return prototype()
     d = dict(d)
-    return DisplaySpec(PanelSpec(**d.pop("front")), PanelSpec(**d.pop("back")), eye=EyeModel(**d.pop("eye")), **d)
+    return DisplaySpec(
+        PanelSpec(**d.pop("front")), PanelSpec(**d.pop("back")), eye=EyeModel(**d.pop("eye")), **d
+    )
 
 
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     """The options every sweep study shares: size, scheduler, cache, workers, json, plot."""
-    p.add_argument("--quick", dest="size", action="store_const", const="quick", default="quick",
-                   help="quick size (default)")
-    p.add_argument("--full", dest="size", action="store_const", const="full", help="the full size (hours on a CPU)")
+    p.add_argument(
+        "--quick",
+        dest="size",
+        action="store_const",
+        const="quick",
+        default="quick",
+        help="quick size (default)",
+    )
+    p.add_argument(
+        "--full", dest="size", action="store_const", const="full", help="the full size (hours on a CPU)"
+    )
     p.add_argument("--tiny", dest="size", action="store_const", const="tiny", help="a tiny smoke size")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the cases on this Dask scheduler")
     p.add_argument("--cache", metavar="DIR", help="per-case result cache (an interrupted sweep resumes)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default 1: in this process; with N > 1 set OMP_NUM_THREADS=cores/N)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default 1: in this process; with N > 1 set OMP_NUM_THREADS=cores/N)",
+    )
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--plot", metavar="PNG", help="write the figure as a PNG")

@@ -59,9 +59,17 @@ def _write_atomic(path: pathlib.Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def run_cases(fn: Callable[[Case], dict], cases: Sequence[Case], *, cache_dir: str | os.PathLike | None = None,
-              scheduler: str | None = None, workers: int | None = None, version: str = "1",
-              desc: str = "cases", progress: bool = True) -> list[dict]:
+def run_cases(
+    fn: Callable[[Case], dict],
+    cases: Sequence[Case],
+    *,
+    cache_dir: str | os.PathLike | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    version: str = "1",
+    desc: str = "cases",
+    progress: bool = True,
+) -> list[dict]:
     """Evaluate ``fn(case)`` for every case, reusing cached results.
 
     Args:
@@ -105,8 +113,14 @@ def run_cases(fn: Callable[[Case], dict], cases: Sequence[Case], *, cache_dir: s
         else:
             todo.append(i)
 
-    bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc=desc, disable=not progress,
-               leave=False, dynamic_ncols=True)
+    bar = tqdm(
+        total=len(cases),
+        initial=len(cases) - len(todo),
+        desc=desc,
+        disable=not progress,
+        leave=False,
+        dynamic_ncols=True,
+    )
 
     def done(i: int, value: Any) -> None:
         results[i] = _roundtrip(value)
@@ -145,8 +159,10 @@ def _run_dask(fn, cases, todo, scheduler, done) -> None:
     from dask.distributed import Client, as_completed
 
     with Client(scheduler, set_as_default=False) as client:
-        futures = [client.submit(fn, cases[i], pure=False, key=f"gazelayer-case-{i}-{os.getpid()}-{id(cases)}")
-                   for i in todo]
+        futures = [
+            client.submit(fn, cases[i], pure=False, key=f"gazelayer-case-{i}-{os.getpid()}-{id(cases)}")
+            for i in todo
+        ]
         index = {f.key: i for f, i in zip(futures, todo)}
         for fut in as_completed(futures, loop=client.loop):
             done(index[fut.key], fut.result())

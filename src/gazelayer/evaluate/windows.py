@@ -30,8 +30,15 @@ from gazelayer import scene as scene_mod
 from gazelayer.optics import DisplaySpec
 from gazelayer.scene import Scene
 
-__all__ = ["MIDDLEBURY_SCALE", "FocusWindow", "full_field_scene", "focus_distances", "pick_window",
-           "focus_windows", "crop"]
+__all__ = [
+    "MIDDLEBURY_SCALE",
+    "FocusWindow",
+    "full_field_scene",
+    "focus_distances",
+    "pick_window",
+    "focus_windows",
+    "crop",
+]
 
 #: Geometric scale of the Middlebury miniature (0.8-1.9 dpt instead of 0.20-0.47 dpt as captured).
 MIDDLEBURY_SCALE = 0.25
@@ -58,8 +65,14 @@ class FocusWindow:
     gaze_rad: tuple[float, float]
 
     def to_dict(self) -> dict:
-        return {"row_px": self.row_px, "col_px": self.col_px, "n_px": self.n_px, "target_dpt": self.target_dpt,
-                "focus_dpt": self.focus_dpt, "gaze_deg": [math.degrees(a) for a in self.gaze_rad]}
+        return {
+            "row_px": self.row_px,
+            "col_px": self.col_px,
+            "n_px": self.n_px,
+            "target_dpt": self.target_dpt,
+            "focus_dpt": self.focus_dpt,
+            "gaze_deg": [math.degrees(a) for a in self.gaze_rad],
+        }
 
 
 @functools.lru_cache(maxsize=8)
@@ -86,7 +99,9 @@ def focus_distances(depth_dpt: torch.Tensor, display: DisplaySpec) -> dict[str, 
     in dpt), back (5th percentile) and centre (their midpoint), clamped to the display's reachable
     range. Pass the **whole** scene's depth ``(H, W)`` (dpt)."""
     if not (isinstance(depth_dpt, torch.Tensor) and depth_dpt.ndim == 2 and depth_dpt.numel() > 0):
-        raise ValueError(f"depth_dpt must be a non-empty (H, W) tensor, got {getattr(depth_dpt, 'shape', depth_dpt)}")
+        raise ValueError(
+            f"depth_dpt must be a non-empty (H, W) tensor, got {getattr(depth_dpt, 'shape', depth_dpt)}"
+        )
     flat = depth_dpt.flatten().double()
     if flat.numel() > 1 << 20:  # torch.quantile's input limit; a regular subsample is as good
         flat = flat[:: math.ceil(flat.numel() / (1 << 20))]
@@ -108,8 +123,15 @@ def _box_means(s: torch.Tensor, k: int, rows: torch.Tensor, cols: torch.Tensor) 
     return (s[r + k, c + k] - s[r, c + k] - s[r + k, c] + s[r, c]) / (k * k)
 
 
-def pick_window(scene: Scene, n_px: int, target_dpt: float, *, tol_dpt: float = 0.05, edge_dpt: float = 0.5,
-                stride_px: int | None = None) -> FocusWindow:
+def pick_window(
+    scene: Scene,
+    n_px: int,
+    target_dpt: float,
+    *,
+    tol_dpt: float = 0.05,
+    edge_dpt: float = 0.5,
+    stride_px: int | None = None,
+) -> FocusWindow:
     """The ``n_px``-pixel window of ``scene`` to look at for a focus at ``target_dpt`` (dpt).
 
     Candidates are the windows (top-left corners every ``stride_px``, default ``n_px // 8``) whose
@@ -160,7 +182,9 @@ def pick_window(scene: Scene, n_px: int, target_dpt: float, *, tol_dpt: float = 
     patch = _box_means(s_d, k, r_c, c_c)
     patch_std = (_box_means(s_d2, k, r_c, c_c) - patch**2).clamp_min(0).sqrt()
 
-    score = (texture * texture_c).clamp_min(0).sqrt() * (1 + (std_d / edge_dpt).clamp(max=1))  # clamp: rounding
+    score = (texture * texture_c).clamp_min(0).sqrt() * (
+        1 + (std_d / edge_dpt).clamp(max=1)
+    )  # clamp: rounding
     miss = (patch - target_dpt).abs()
     on_surface = patch_std < tol_dpt / 2
     if not bool(on_surface.any()):
@@ -187,9 +211,16 @@ def crop(scene: Scene, row_px: int, col_px: int, n_px: int) -> Scene:
     """The ``n_px``-square window of ``scene`` with top-left pixel ``(row_px, col_px)``, as a scene of
     its own at the same pitch (e.g. ``crop(scene, w.row_px, w.col_px, w.n_px)`` for a :class:`FocusWindow`)."""
     r, c, n = row_px, col_px, n_px
-    if not all(isinstance(v, int) for v in (r, c, n)) or not (n >= 1 and 0 <= r and 0 <= c and r + n <= scene.height
-                                                               and c + n <= scene.width):
-        raise ValueError(f"window (row_px, col_px, n_px) = {(r, c, n)} does not fit in the scene's "
-                         f"{scene.height} x {scene.width} pixels")
-    return Scene(scene.color[:, r:r + n, c:c + n].contiguous(), scene.depth_dpt[r:r + n, c:c + n].contiguous(),
-                 n * scene.pitch_rad, scene.name)
+    if not all(isinstance(v, int) for v in (r, c, n)) or not (
+        n >= 1 and 0 <= r and 0 <= c and r + n <= scene.height and c + n <= scene.width
+    ):
+        raise ValueError(
+            f"window (row_px, col_px, n_px) = {(r, c, n)} does not fit in the scene's "
+            f"{scene.height} x {scene.width} pixels"
+        )
+    return Scene(
+        scene.color[:, r : r + n, c : c + n].contiguous(),
+        scene.depth_dpt[r : r + n, c : c + n].contiguous(),
+        n * scene.pitch_rad,
+        scene.name,
+    )

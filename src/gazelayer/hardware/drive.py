@@ -103,10 +103,15 @@ class DriveSpec:
             raise ValueError(f"homing_speed_fraction must lie in (0, 1], got {self.homing_speed_fraction!r}")
 
     @classmethod
-    def from_display(cls, display: DisplaySpec, **kwargs) -> "DriveSpec":
+    def from_display(cls, display: DisplaySpec, **kwargs) -> DriveSpec:
         """The drive of a :class:`~gazelayer.optics.DisplaySpec` (its range, lens and travel time)."""
-        return cls(display.near_limit_dpt, display.far_limit_dpt, display.magnifier_f_m,
-                   display.travel_time_s, **kwargs)
+        return cls(
+            display.near_limit_dpt,
+            display.far_limit_dpt,
+            display.magnifier_f_m,
+            display.travel_time_s,
+            **kwargs,
+        )
 
     @functools.cached_property
     def home_panel_m(self) -> float:
@@ -219,8 +224,16 @@ class DriveMonitor:
             does not move during a call).
     """
 
-    def __init__(self, drive: Drive, clock: Clock, *, answer_timeout_s: float = 1 / 60,
-                 stall_s: float = 0.1, stall_tol_dpt: float = 1e-4, wall_timer=time.perf_counter) -> None:
+    def __init__(
+        self,
+        drive: Drive,
+        clock: Clock,
+        *,
+        answer_timeout_s: float = 1 / 60,
+        stall_s: float = 0.1,
+        stall_tol_dpt: float = 1e-4,
+        wall_timer=time.perf_counter,
+    ) -> None:
         self.drive = drive
         self.clock = clock
         self.answer_timeout_s = real_number("answer_timeout_s", answer_timeout_s, positive=True)
@@ -281,18 +294,28 @@ class DriveMonitor:
         if st.lost_steps != self._lost_reported:
             self._lost_reported = st.lost_steps
             if st.lost_steps:
-                events.append(self._event(FaultKind.LOST_STEPS, f"homing found the count off by {st.lost_steps} steps"))
-        should_move = st.moving and not st.homing and abs(st.target_dpt - st.position_dpt) > self.stall_tol_dpt
-        if self._progress_pos is None or abs(st.position_dpt - self._progress_pos) > self.stall_tol_dpt or not should_move:
+                events.append(
+                    self._event(FaultKind.LOST_STEPS, f"homing found the count off by {st.lost_steps} steps")
+                )
+        should_move = (
+            st.moving and not st.homing and abs(st.target_dpt - st.position_dpt) > self.stall_tol_dpt
+        )
+        if (
+            self._progress_pos is None
+            or abs(st.position_dpt - self._progress_pos) > self.stall_tol_dpt
+            or not should_move
+        ):
             self._progress_pos, self._progress_t = st.position_dpt, now
             if self.stalled:
                 self.stalled = False
                 events.append(self._event(FaultKind.RECOVERED, f"moving again at {st.position_dpt:.3f} dpt"))
         elif not self.stalled and now - self._progress_t >= self.stall_s:
             self.stalled = True
-            events.append(self._event(
-                FaultKind.STALL,
-                f"no progress for {now - self._progress_t:.3f} s at {st.position_dpt:.3f} dpt (target {st.target_dpt:.3f} dpt)",
-            ))
+            events.append(
+                self._event(
+                    FaultKind.STALL,
+                    f"no progress for {now - self._progress_t:.3f} s at {st.position_dpt:.3f} dpt (target {st.target_dpt:.3f} dpt)",
+                )
+            )
         self.last_good = st
         return st, events

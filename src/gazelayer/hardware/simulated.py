@@ -137,9 +137,16 @@ class SimulatedDrive:
         microsteps_per_m: resolution of the count (for lost steps), microsteps per metre.
     """
 
-    def __init__(self, spec: DriveSpec, clock: Clock, *, name: str = "drive",
-                 faults: tuple[SimFault, ...] = (), start_dpt: float | None = None,
-                 microsteps_per_m: float = 2.0e5) -> None:
+    def __init__(
+        self,
+        spec: DriveSpec,
+        clock: Clock,
+        *,
+        name: str = "drive",
+        faults: tuple[SimFault, ...] = (),
+        start_dpt: float | None = None,
+        microsteps_per_m: float = 2.0e5,
+    ) -> None:
         if not isinstance(spec, DriveSpec):
             raise ValueError(f"spec must be a DriveSpec, got {type(spec).__name__}")
         self.spec = spec
@@ -190,7 +197,9 @@ class SimulatedDrive:
     def _advance(self, now: float) -> None:
         """Apply every event (fault starts/ends, homing end) up to ``now``, in time order."""
         while True:
-            pending = [(t, i, k) for t, i, k in self._transitions() if t <= now and (i not in self._done or i == -1)]
+            pending = [
+                (t, i, k) for t, i, k in self._transitions() if t <= now and (i not in self._done or i == -1)
+            ]
             if not pending:
                 break
             t, i, kind = pending[0]
@@ -223,7 +232,10 @@ class SimulatedDrive:
         x_true = x_count - self._slip
         speed = self.spec.homing_speed_fraction * self.spec.max_speed_m_s
         dur = max(0.0, x_true) / speed
-        self._segs = [Segment(t, x_count, -speed, 0.0, t + dur), Segment(t + dur, x_count - speed * dur, 0.0, 0.0, math.inf)]
+        self._segs = [
+            Segment(t, x_count, -speed, 0.0, t + dur),
+            Segment(t + dur, x_count - speed * dur, 0.0, 0.0, math.inf),
+        ]
         self._homing_until = t + dur
 
     def _finish_homing(self, t: float) -> None:

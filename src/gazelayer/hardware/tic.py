@@ -35,8 +35,16 @@ class TicDrive:
         invert: positive microsteps move the panel away from the lens (towards the endstop).
     """
 
-    def __init__(self, tic, spec: DriveSpec, microsteps_per_m: float, *, name: str = "tic",
-                 home_forward: bool = False, invert: bool = False) -> None:
+    def __init__(
+        self,
+        tic,
+        spec: DriveSpec,
+        microsteps_per_m: float,
+        *,
+        name: str = "tic",
+        home_forward: bool = False,
+        invert: bool = False,
+    ) -> None:
         if not isinstance(spec, DriveSpec):
             raise ValueError(f"spec must be a DriveSpec, got {type(spec).__name__}")
         self.tic = tic
@@ -57,7 +65,9 @@ class TicDrive:
         x = self._sign * steps / self.microsteps_per_m
         slack = 2.0 / self.microsteps_per_m
         if not -slack <= x <= self.spec.range_m + slack:
-            raise DriveError(f"{self.name}: Tic position {steps} lies off the rail (0..{self.spec.range_m:.4g} m)")
+            raise DriveError(
+                f"{self.name}: Tic position {steps} lies off the rail (0..{self.spec.range_m:.4g} m)"
+            )
         return self.spec.image_dpt(x)
 
     def _io(self, what: str, fn, *args):
@@ -101,13 +111,18 @@ class TicDrive:
             pos = target = self.spec.image_dpt(self._sign * cur / self.microsteps_per_m)
         else:
             pos, target = self.dpt_from_steps(cur), self.dpt_from_steps(tgt)
-        return DriveState(position_dpt=pos, target_dpt=target, moving=homing or cur != tgt,
-                          homed=not uncertain and not homing, homing=homing)
+        return DriveState(
+            position_dpt=pos,
+            target_dpt=target,
+            moving=homing or cur != tgt,
+            homed=not uncertain and not homing,
+            homing=homing,
+        )
 
     def close(self) -> None:
         try:
             self.tic.deenergize()
-        except Exception:  # noqa: BLE001 -- closing a dead port must not raise
+        except Exception:
             pass
 
 

@@ -14,7 +14,17 @@ from gazelayer.runtime.sinks import MemorySink, PngSink, PresentedFrame, Sink, V
 from gazelayer.runtime.worker import Decomposer, DecompositionWorker, Job, Patterns
 
 __all__ = [
-    "Runtime", "RuntimeConfig", "make_decomposer", "slice_weights",
-    "MemorySink", "PngSink", "PresentedFrame", "Sink", "VideoSink",
-    "Decomposer", "DecompositionWorker", "Job", "Patterns",
+    "Runtime",
+    "RuntimeConfig",
+    "make_decomposer",
+    "slice_weights",
+    "MemorySink",
+    "PngSink",
+    "PresentedFrame",
+    "Sink",
+    "VideoSink",
+    "Decomposer",
+    "DecompositionWorker",
+    "Job",
+    "Patterns",
 ]

@@ -150,17 +150,30 @@ class Runtime:
         threaded: run the decomposition on its own thread; default: unless the clock is virtual.
     """
 
-    def __init__(self, display: DisplaySpec, depth_dpt: torch.Tensor, source: GazeSource, front: Drive,
-                 back: Drive, decomposer: Decomposer, clock: Clock, sinks: Sequence[Sink] = (), *,
-                 config: RuntimeConfig = RuntimeConfig(), calib: Calibration | None = None,
-                 align_fn: Callable[..., tuple[torch.Tensor, torch.Tensor]] = align_patterns,
-                 threaded: bool | None = None) -> None:
+    def __init__(
+        self,
+        display: DisplaySpec,
+        depth_dpt: torch.Tensor,
+        source: GazeSource,
+        front: Drive,
+        back: Drive,
+        decomposer: Decomposer,
+        clock: Clock,
+        sinks: Sequence[Sink] = (),
+        *,
+        config: RuntimeConfig = RuntimeConfig(),
+        calib: Calibration | None = None,
+        align_fn: Callable[..., tuple[torch.Tensor, torch.Tensor]] = align_patterns,
+        threaded: bool | None = None,
+    ) -> None:
         if not isinstance(display, DisplaySpec):
             raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
         if not isinstance(config, RuntimeConfig):
             raise ValueError(f"config must be a RuntimeConfig, got {type(config).__name__}")
         if not isinstance(depth_dpt, torch.Tensor) or depth_dpt.ndim != 2:
-            raise ValueError(f"depth_dpt must be an (H, W) tensor in dpt, got {getattr(depth_dpt, 'shape', depth_dpt)!r}")
+            raise ValueError(
+                f"depth_dpt must be an (H, W) tensor in dpt, got {getattr(depth_dpt, 'shape', depth_dpt)!r}"
+            )
         if not bool(torch.isfinite(depth_dpt).all()) or bool((depth_dpt < 0).any()):
             raise ValueError("depth_dpt must be finite and >= 0 dpt everywhere")
         self.display = display
@@ -228,7 +241,7 @@ class Runtime:
         try:
             for r in self.source.poll(now):
                 self._window.append(r)
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             self._note("tracker_errors", f"gaze source failed: {_brief(exc)}")
 
     def _smoothed(self, now: float) -> tuple[tuple[float, float], float | None, float] | None:
@@ -264,21 +277,31 @@ class Runtime:
             slack = 2 * math.radians(self.config.accuracy_deg)
             if abs(gaze[0]) <= half_x + slack and abs(gaze[1]) <= half_y + slack:
                 gaze = (min(max(gaze[0], -half_x), half_x), min(max(gaze[1], -half_y), half_y))
-                est = estimate_focus(self.depth_dpt, gaze, verg, self.config.accuracy_deg, self.display.fov_rad,
-                                     self.config.ipd_m)
+                est = estimate_focus(
+                    self.depth_dpt,
+                    gaze,
+                    verg,
+                    self.config.accuracy_deg,
+                    self.display.fov_rad,
+                    self.config.ipd_m,
+                )
                 return est, verg, received
             self._note("gaze_outside_field", f"gaze {gaze} outside the field: covering the scene range")
         if self._scene_estimate is None:
             self._scene_estimate = scene_range_estimate(self.depth_dpt)
         return self._scene_estimate, None, None
 
-    def _retarget(self, now: float, est: FocusEstimate, volume: ViewVolume, mode: Mode,
-                  received: float | None) -> None:
+    def _retarget(
+        self, now: float, est: FocusEstimate, volume: ViewVolume, mode: Mode, received: float | None
+    ) -> None:
         job = self._job
-        moved = (job is None or mode is not job.mode
-                 or abs(volume.near_dpt - job.volume.near_dpt) > self.config.retarget_dpt
-                 or abs(volume.far_dpt - job.volume.far_dpt) > self.config.retarget_dpt
-                 or (est.source is FocusSource.SCENE_RANGE) != (job.estimate.source is FocusSource.SCENE_RANGE))
+        moved = (
+            job is None
+            or mode is not job.mode
+            or abs(volume.near_dpt - job.volume.near_dpt) > self.config.retarget_dpt
+            or abs(volume.far_dpt - job.volume.far_dpt) > self.config.retarget_dpt
+            or (est.source is FocusSource.SCENE_RANGE) != (job.estimate.source is FocusSource.SCENE_RANGE)
+        )
         if not moved:
             return
         if mode is Mode.VARIFOCAL:
@@ -287,8 +310,17 @@ class Runtime:
             front_dpt, back_dpt = volume.near_dpt, volume.far_dpt
         last = self.worker.latest()
         self._job_id += 1
-        self._job = Job(self._job_id, mode, volume, est, front_dpt, back_dpt, now, received,
-                        init=(last.front, last.back) if last is not None else None)
+        self._job = Job(
+            self._job_id,
+            mode,
+            volume,
+            est,
+            front_dpt,
+            back_dpt,
+            now,
+            received,
+            init=(last.front, last.back) if last is not None else None,
+        )
         self._received_by_job[self._job_id] = received
         while len(self._received_by_job) > 16:
             self._received_by_job.popitem(last=False)
@@ -317,7 +349,9 @@ class Runtime:
             mode, job_id, it = (self._mode or Mode.LAYERED), -1, 0
         else:
             mode, job_id, it = p.mode, p.job_id, p.iteration
-        pos_f = self._positions["front"] if self._positions["front"] is not None else (p.front_dpt if p else 0.0)
+        pos_f = (
+            self._positions["front"] if self._positions["front"] is not None else (p.front_dpt if p else 0.0)
+        )
         pos_b = self._positions["back"] if self._positions["back"] is not None else (p.back_dpt if p else 0.0)
         if p is not None:
             try:
@@ -328,10 +362,12 @@ class Runtime:
                 hi = max(float(front_img.max()), float(back_img.max()))
                 if lo < 0 or hi > 1:
                     if lo < -1e-4 or hi > 1 + 1e-4:
-                        self._note("clamped_frames", f"aligned values in [{lo:.4g}, {hi:.4g}] clamped to [0, 1]")
+                        self._note(
+                            "clamped_frames", f"aligned values in [{lo:.4g}, {hi:.4g}] clamped to [0, 1]"
+                        )
                     front_img, back_img = front_img.clamp(0, 1), back_img.clamp(0, 1)
                 self._last_good = (front_img, back_img)
-            except Exception as exc:  # noqa: BLE001 -- never show a bad frame
+            except Exception as exc:
                 stale = True
                 self._note("stale_frames", f"presenting the last good frame: {_brief(exc)}")
                 front_img, back_img = self._last_good if self._last_good is not None else self._blank()
@@ -340,7 +376,9 @@ class Runtime:
                 received = self._received_by_job.get(p.job_id)
                 if received is not None:
                     self._latency.push([t - received])
-        return PresentedFrame(index, t, front_img, back_img, float(pos_f), float(pos_b), mode, job_id, it, stale)
+        return PresentedFrame(
+            index, t, front_img, back_img, float(pos_f), float(pos_b), mode, job_id, it, stale
+        )
 
     # -- the loop ------------------------------------------------------------------------------
     def step(self) -> PresentedFrame:
@@ -368,18 +406,25 @@ class Runtime:
             self._retarget(now, est, volume, mode, received)
         except _Waiting:
             pass
-        except Exception as exc:  # noqa: BLE001 -- keep the last target
+        except Exception as exc:
             self._note("focus_errors", f"focus stage failed, keeping the last target: {_brief(exc)}")
         self._read_drives()
         frame = self._present(index, max(now, t_frame))
         for sink in self.sinks:
             try:
                 sink.write(frame)
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 self._note("sink_errors", f"{type(sink).__name__} failed: {_brief(exc)}")
         vol = self._volume
-        self._history.push([index, frame.time_s, vol.near_dpt if vol else np.nan, vol.far_dpt if vol else np.nan,
-                            np.nan if self._vergence_used is None else self._vergence_used])
+        self._history.push(
+            [
+                index,
+                frame.time_s,
+                vol.near_dpt if vol else np.nan,
+                vol.far_dpt if vol else np.nan,
+                np.nan if self._vergence_used is None else self._vergence_used,
+            ]
+        )
         self.frames += 1
         if not self.worker.threaded:
             self.worker.step(self.config.iterations_per_frame)
@@ -405,10 +450,10 @@ class Runtime:
         for thing in (*self.sinks, self.source, *(m.drive for m in self.monitors.values())):
             try:
                 thing.close()
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 self.notes.append(f"closing {type(thing).__name__}: {_brief(exc)}")
 
-    def __enter__(self) -> "Runtime":
+    def __enter__(self) -> Runtime:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -454,11 +499,13 @@ class Runtime:
         p = self.worker.latest()
         lat = self.latencies_ms()
         pos = " ".join(f"{n} {v:.2f}" if v is not None else f"{n} ?" for n, v in self._positions.items())
-        return (f"frame {self.frames} | volume "
-                + (f"{vol.far_dpt:.2f}-{vol.near_dpt:.2f} dpt" if vol else "-")
-                + f" | {self._mode.value if self._mode else '-'} | drives {pos} dpt"
-                + f" | job {p.job_id if p else '-'} it {p.iteration if p else 0}"
-                + (f" | latency {lat[-1]:.0f} ms" if lat.size else ""))
+        return (
+            f"frame {self.frames} | volume "
+            + (f"{vol.far_dpt:.2f}-{vol.near_dpt:.2f} dpt" if vol else "-")
+            + f" | {self._mode.value if self._mode else '-'} | drives {pos} dpt"
+            + f" | job {p.job_id if p else '-'} it {p.iteration if p else 0}"
+            + (f" | latency {lat[-1]:.0f} ms" if lat.size else "")
+        )
 
     def summary_lines(self) -> list[str]:
         """Human-readable final summary, including every kind of trouble met."""
@@ -472,13 +519,19 @@ class Runtime:
             f"dropped {st.dropped} (lost {st.lost}, low confidence {st.low_confidence}, out of order {st.out_of_order}), "
             f"garbage {st.garbage}",
             "latency gaze sample -> presented pattern: "
-            + (f"median {lat['median']:.1f} ms, p99 {lat['p99']:.1f} ms" if lat["median"] is not None else "n/a"),
+            + (
+                f"median {lat['median']:.1f} ms, p99 {lat['p99']:.1f} ms"
+                if lat["median"] is not None
+                else "n/a"
+            ),
         ]
         for e in self.faults:
             lines.append(f"drive {e.drive}: {e.kind.value} at {e.time_s:.3f} s: {e.detail}")
         troubles = {k: v for k, v in self.counts.items() if not k.startswith("drive_")}
         if troubles:
-            lines.append("kept running through: " + ", ".join(f"{k} {v}" for k, v in sorted(troubles.items())))
+            lines.append(
+                "kept running through: " + ", ".join(f"{k} {v}" for k, v in sorted(troubles.items()))
+            )
         lines.extend(self.notes)
         lines.extend(f"decomposition: {e}" for e in self.worker.errors)
         return lines

@@ -32,7 +32,9 @@ from gazelayer.scene import Scene
 __all__ = ["slice_weights", "make_decomposer"]
 
 
-def slice_weights(estimate: FocusEstimate, volume: ViewVolume, spacing_dpt: float = 0.1) -> tuple[torch.Tensor, torch.Tensor]:
+def slice_weights(
+    estimate: FocusEstimate, volume: ViewVolume, spacing_dpt: float = 0.1
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Focal-stack depths across ``volume`` and their weights from ``estimate``'s U (Sec. 3.4).
 
     Args:
@@ -63,9 +65,17 @@ def slice_weights(estimate: FocusEstimate, volume: ViewVolume, spacing_dpt: floa
     return depths.float(), (out / out.sum()).float()
 
 
-def make_decomposer(scene: Scene, display: DisplaySpec, *, max_iterations: int = 30, tol: float = 1e-4,
-                    spacing_dpt: float = 0.1, order: int = 10, refine_iterations: int = 3,
-                    warm_floor: float = 0.05) -> Decomposer:
+def make_decomposer(
+    scene: Scene,
+    display: DisplaySpec,
+    *,
+    max_iterations: int = 30,
+    tol: float = 1e-4,
+    spacing_dpt: float = 0.1,
+    order: int = 10,
+    refine_iterations: int = 3,
+    warm_floor: float = 0.05,
+) -> Decomposer:
     """The runtime's decomposition of ``scene`` on ``display`` (see the module docstring).
 
     Args:
@@ -94,15 +104,34 @@ def make_decomposer(scene: Scene, display: DisplaySpec, *, max_iterations: int =
     def _ntf_patterns(job: Job, init, first: int, count: int) -> Iterator[Patterns]:
         depths, weights = slice_weights(job.estimate, job.volume, spacing_dpt)
         stack = focal_stack(scene, depths, eye)
-        steps = ntf_steps(stack, depths, weights, job.front_dpt, job.back_dpt, f_px, fov, pupil,
-                          max_iterations=count, tol=tol, init=init)  # the model is built once per job
+        steps = ntf_steps(
+            stack,
+            depths,
+            weights,
+            job.front_dpt,
+            job.back_dpt,
+            f_px,
+            fov,
+            pupil,
+            max_iterations=count,
+            tol=tol,
+            init=init,
+        )  # the model is built once per job
         with contextlib.closing(steps):  # a superseded job closes this generator, and so the NTF
             for s in steps:
                 if s.iteration == 0:  # the starting point, already shown (or nothing to show)
                     continue
                 done = s.converged or s.iteration == count
-                yield Patterns(job.job_id, first + s.iteration - 1, s.front, s.back, job.front_dpt, job.back_dpt,
-                               job.mode, done)
+                yield Patterns(
+                    job.job_id,
+                    first + s.iteration - 1,
+                    s.front,
+                    s.back,
+                    job.front_dpt,
+                    job.back_dpt,
+                    job.mode,
+                    done,
+                )
 
     def decompose(job: Job) -> Iterator[Patterns]:
         if job.mode is Mode.VARIFOCAL:
@@ -113,11 +142,16 @@ def make_decomposer(scene: Scene, display: DisplaySpec, *, max_iterations: int =
         if job.mode is Mode.PANEL_ALIGNED:
             r_front = dof_image(scene, job.front_dpt, eye)
             r_back = dof_image(scene, job.back_dpt, eye)
-            front, back = panel_aligned_closed_form(r_front, r_back, job.front_dpt, job.back_dpt, fov, f_px,
-                                                    pupil_m=pupil, order=order)
-            yield Patterns(job.job_id, 1, front, back, job.front_dpt, job.back_dpt, job.mode, refine_iterations == 0)
+            front, back = panel_aligned_closed_form(
+                r_front, r_back, job.front_dpt, job.back_dpt, fov, f_px, pupil_m=pupil, order=order
+            )
+            yield Patterns(
+                job.job_id, 1, front, back, job.front_dpt, job.back_dpt, job.mode, refine_iterations == 0
+            )
             if refine_iterations:
-                yield from _ntf_patterns(job, (front.clamp(warm_floor, 1), back.clamp(warm_floor, 1)), 2, refine_iterations)
+                yield from _ntf_patterns(
+                    job, (front.clamp(warm_floor, 1), back.clamp(warm_floor, 1)), 2, refine_iterations
+                )
             return
         init = None
         if job.init is not None and job.init[0].shape[-1] == f_px and job.init[1].shape[-1] == n:

@@ -172,7 +172,7 @@ class DecompositionWorker:
         if self._gen is not None:
             try:
                 self._gen.close()  # type: ignore[attr-defined]
-            except Exception as exc:  # noqa: BLE001 -- a decomposer's cleanup must not kill the worker
+            except Exception as exc:
                 self.errors.append(f"closing job: {exc}")
         self._gen = None
 
@@ -183,7 +183,7 @@ class DecompositionWorker:
         self._job = job
         try:
             self._gen = iter(self._decomposer(job))
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             self._fail(job, exc)
             self._gen = None
 
@@ -195,7 +195,7 @@ class DecompositionWorker:
             self.finished += 1
             self._gen = None
             return
-        except Exception as exc:  # noqa: BLE001 -- keep running on the last good patterns
+        except Exception as exc:
             self._fail(job, exc)
             self._close_gen()
             return
@@ -236,7 +236,7 @@ class DecompositionWorker:
                     except queue.Empty:
                         continue
                 self._advance_once()
-            except Exception as exc:  # noqa: BLE001 -- never let the thread die
+            except Exception as exc:
                 self.errors.append(f"worker: {exc}")
         self._close_gen()
 

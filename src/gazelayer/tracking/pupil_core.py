@@ -61,17 +61,29 @@ class PupilCoreSource:
         context: a ``zmq.Context`` (the shared instance by default).
     """
 
-    def __init__(self, remote: str = "tcp://127.0.0.1:50020", topic: str = "gaze.3d.01.", *,
-                 config: DecodeConfig = DecodeConfig(), request_timeout_s: float = 0.5,
-                 retry_s: float = 0.5, reconnect_after_s: float = 1.0, max_messages: int = 1000,
-                 rcv_hwm: int = 2000, context: zmq.Context | None = None) -> None:
+    def __init__(
+        self,
+        remote: str = "tcp://127.0.0.1:50020",
+        topic: str = "gaze.3d.01.",
+        *,
+        config: DecodeConfig = DecodeConfig(),
+        request_timeout_s: float = 0.5,
+        retry_s: float = 0.5,
+        reconnect_after_s: float = 1.0,
+        max_messages: int = 1000,
+        rcv_hwm: int = 2000,
+        context: zmq.Context | None = None,
+    ) -> None:
         self.host, self.port = parse_address(remote)
         self.remote = f"tcp://{self.host}:{self.port}"
         if not isinstance(topic, str):
             raise ValueError(f"topic must be a str, got {topic!r}")
         self.topic = topic
-        for name, v in (("request_timeout_s", request_timeout_s), ("retry_s", retry_s),
-                        ("reconnect_after_s", reconnect_after_s)):
+        for name, v in (
+            ("request_timeout_s", request_timeout_s),
+            ("retry_s", retry_s),
+            ("reconnect_after_s", reconnect_after_s),
+        ):
             real_number(name, v, positive=True)
         if not (isinstance(max_messages, int) and max_messages > 0):
             raise ValueError(f"max_messages must be a positive int, got {max_messages!r}")
@@ -180,8 +192,10 @@ class PupilCoreSource:
                 break
             self._last_data = now
             try:
-                datum = msgpack.unpackb(parts[1], raw=False, strict_map_key=False) if len(parts) >= 2 else None
-            except Exception:  # noqa: BLE001 -- any undecodable payload is garbage
+                datum = (
+                    msgpack.unpackb(parts[1], raw=False, strict_map_key=False) if len(parts) >= 2 else None
+                )
+            except Exception:
                 datum = None
             r = self._intake.take(datum, now)
             if r is not None:

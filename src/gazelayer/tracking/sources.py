@@ -296,7 +296,9 @@ def decode_gaze_datum(datum: Any, config: DecodeConfig = DecodeConfig()) -> Deco
                 return Decoded(SampleStatus.GARBAGE, None, f"{exc3d}; {exc_n}; {exc2d}")
     sample = GazeSample(timestamp_s=ts, vergence_dpt=vergence, gaze_rad=gaze, confidence=conf)
     if conf < config.min_confidence:
-        return Decoded(SampleStatus.LOW_CONFIDENCE, sample, f"confidence {conf:.3g} < {config.min_confidence}")
+        return Decoded(
+            SampleStatus.LOW_CONFIDENCE, sample, f"confidence {conf:.3g} < {config.min_confidence}"
+        )
     return Decoded(status, sample, reason)
 
 
@@ -519,7 +521,8 @@ class ScriptedPath:
                 return fx[-1].gaze_rad, fx[-1].focus_dpt
             first_pass = True
         start = 0.0
-        for i, f in enumerate(fx):
+        i = 0
+        for i, f in enumerate(fx):  # noqa: B007 (i is used after the loop)
             if t < start + f.duration_s:
                 break
             start += f.duration_s
@@ -530,13 +533,22 @@ class ScriptedPath:
         dt = t - start
         a = 1.0 if self.saccade_s == 0 else _ease(dt / self.saccade_s)
         b = 1.0 if self.vergence_s == 0 else _ease(dt / self.vergence_s)
-        gaze = (prev.gaze_rad[0] + a * (f.gaze_rad[0] - prev.gaze_rad[0]),
-                prev.gaze_rad[1] + a * (f.gaze_rad[1] - prev.gaze_rad[1]))
+        gaze = (
+            prev.gaze_rad[0] + a * (f.gaze_rad[0] - prev.gaze_rad[0]),
+            prev.gaze_rad[1] + a * (f.gaze_rad[1] - prev.gaze_rad[1]),
+        )
         return gaze, prev.focus_dpt + b * (f.focus_dpt - prev.focus_dpt)
 
 
-def scene_path(depth_dpt, fov_rad: float, n_fixations: int = 6, fixation_s: float = 0.8,
-               seed: int = 0, margin: float = 0.15, **kwargs: Any) -> ScriptedPath:
+def scene_path(
+    depth_dpt,
+    fov_rad: float,
+    n_fixations: int = 6,
+    fixation_s: float = 0.8,
+    seed: int = 0,
+    margin: float = 0.15,
+    **kwargs: Any,
+) -> ScriptedPath:
     """A :class:`ScriptedPath` between random points of a scene: each fixation looks at a pixel
     (away from the border by ``margin`` of the field) and focuses at its depth.
 
@@ -549,7 +561,9 @@ def scene_path(depth_dpt, fov_rad: float, n_fixations: int = 6, fixation_s: floa
         margin: fraction of the field kept free at each border, in [0, 0.5).
         **kwargs: passed to :class:`ScriptedPath` (``saccade_s``, ``vergence_s``, ``loop``).
     """
-    depth = np.asarray(depth_dpt.detach().cpu() if hasattr(depth_dpt, "detach") else depth_dpt, dtype=np.float64)
+    depth = np.asarray(
+        depth_dpt.detach().cpu() if hasattr(depth_dpt, "detach") else depth_dpt, dtype=np.float64
+    )
     if depth.ndim != 2 or depth.size == 0:
         raise ValueError(f"depth_dpt must be a 2-D (H, W) map, got shape {depth.shape}")
     if not np.isfinite(depth).all() or (depth < 0).any():
@@ -572,7 +586,11 @@ def scene_path(depth_dpt, fov_rad: float, n_fixations: int = 6, fixation_s: floa
 
 
 _GARBAGE_KINDS = (
-    "not_a_map", "no_timestamp", "nan_timestamp", "string_confidence", "confidence_out_of_range",
+    "not_a_map",
+    "no_timestamp",
+    "nan_timestamp",
+    "string_confidence",
+    "confidence_out_of_range",
     "broken_gaze",
 )
 
@@ -620,10 +638,21 @@ class SyntheticSource:
         max_backlog_s: seconds of past ticks generated at most per poll.
     """
 
-    def __init__(self, path: ScriptedPath, accuracy_deg: float, rate_hz: float = 200.0, *,
-                 drop_rate: float = 0.0, garbage_rate: float = 0.0, reorder_rate: float = 0.0,
-                 seed: int = 0, ipd_m: float = 0.063, confidence: float = 1.0,
-                 config: DecodeConfig = DecodeConfig(), max_backlog_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        path: ScriptedPath,
+        accuracy_deg: float,
+        rate_hz: float = 200.0,
+        *,
+        drop_rate: float = 0.0,
+        garbage_rate: float = 0.0,
+        reorder_rate: float = 0.0,
+        seed: int = 0,
+        ipd_m: float = 0.063,
+        confidence: float = 1.0,
+        config: DecodeConfig = DecodeConfig(),
+        max_backlog_s: float = 1.0,
+    ) -> None:
         if not isinstance(path, ScriptedPath):
             raise ValueError(f"path must be a ScriptedPath, got {type(path).__name__}")
         self.path = path
@@ -666,8 +695,15 @@ class SyntheticSource:
                 self._intake.stats.lost += 1
                 continue
             gaze, focus = self.path.at(t - self._t0)
-            s = synthetic_sample(gaze, focus, self.accuracy_deg, self.ipd_m, seed=[self.seed, k],
-                                 timestamp_s=t, confidence=self.confidence)
+            s = synthetic_sample(
+                gaze,
+                focus,
+                self.accuracy_deg,
+                self.ipd_m,
+                seed=[self.seed, k],
+                timestamp_s=t,
+                confidence=self.confidence,
+            )
             datum = encode_gaze_datum(s, self.ipd_m, self._intake.config.fov_rad, integer_keys=bool(k % 2))
             if u < self.drop_rate + self.garbage_rate:
                 datum = _garbage(rng, datum)
@@ -700,9 +736,11 @@ def _csv_float(row: Mapping[str, str], key: str) -> float | None:
 
 
 def _row_datum(row: Mapping[str, str]) -> dict[str, Any]:
-    d: dict[str, Any] = {"timestamp": _csv_float(row, "gaze_timestamp"),
-                         "confidence": _csv_float(row, "confidence"),
-                         "norm_pos": [_csv_float(row, "norm_pos_x"), _csv_float(row, "norm_pos_y")]}
+    d: dict[str, Any] = {
+        "timestamp": _csv_float(row, "gaze_timestamp"),
+        "confidence": _csv_float(row, "confidence"),
+        "norm_pos": [_csv_float(row, "norm_pos_x"), _csv_float(row, "norm_pos_y")],
+    }
     d = {k: v for k, v in d.items() if v is not None}
     if d.get("norm_pos") and None in d["norm_pos"]:
         d.pop("norm_pos")
@@ -742,7 +780,9 @@ def read_gaze_positions(path: str | os.PathLike, config: DecodeConfig = DecodeCo
         reader = csv.DictReader(f)
         missing = [c for c in _CSV_REQUIRED if c not in (reader.fieldnames or [])]
         if missing:
-            raise ValueError(f"{os.fspath(path)} is not a Pupil Player gaze_positions.csv: missing columns {missing}")
+            raise ValueError(
+                f"{os.fspath(path)} is not a Pupil Player gaze_positions.csv: missing columns {missing}"
+            )
         return [decode_gaze_datum(_row_datum(row), config) for row in reader]
 
 
@@ -758,8 +798,14 @@ class ReplaySource:
         loop: start over at the end (ordering restarts, counted in ``stats.restarts``).
     """
 
-    def __init__(self, path: str | os.PathLike, config: DecodeConfig = DecodeConfig(), *,
-                 speed: float = 1.0, loop: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        config: DecodeConfig = DecodeConfig(),
+        *,
+        speed: float = 1.0,
+        loop: bool = False,
+    ) -> None:
         self.path = os.fspath(path)
         self.speed = real_number("speed", speed, positive=True)
         self.loop = bool(loop)
@@ -768,7 +814,9 @@ class ReplaySource:
             reader = csv.DictReader(f)
             missing = [c for c in _CSV_REQUIRED if c not in (reader.fieldnames or [])]
             if missing:
-                raise ValueError(f"{self.path} is not a Pupil Player gaze_positions.csv: missing columns {missing}")
+                raise ValueError(
+                    f"{self.path} is not a Pupil Player gaze_positions.csv: missing columns {missing}"
+                )
             self._rows = [_row_datum(r) for r in reader]
         ts = [r.get("timestamp") for r in self._rows]
         finite = [t for t in ts if isinstance(t, float) and math.isfinite(t)]

@@ -34,8 +34,8 @@ from gazelayer.displays import NTFSettings
 from gazelayer.web import pipeline
 from gazelayer.web.jobs import LatestRequests
 from gazelayer.web.pipeline import Effort
-from gazelayer.web.schemas import LIMITS, Architecture, ComputeRequest
 from gazelayer.web.scenes import SceneStore, UploadTooLarge
+from gazelayer.web.schemas import LIMITS, Architecture, ComputeRequest
 
 __all__ = ["ViewerConfig", "create_app"]
 
@@ -74,8 +74,9 @@ class ViewerConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and lo <= v <= hi):
                 raise ValueError(f"{name} must be an int in [{lo}, {hi}], got {v!r}")
-        if self.fov_deg is not None and not (isinstance(self.fov_deg, (int, float))
-                                             and 0 < self.fov_deg <= 90):
+        if self.fov_deg is not None and not (
+            isinstance(self.fov_deg, (int, float)) and 0 < self.fov_deg <= 90
+        ):
             raise ValueError(f"fov_deg must lie in (0, 90] or be None, got {self.fov_deg!r}")
         if self.preview_px > self.full_px:
             raise ValueError(f"preview_px ({self.preview_px}) must not exceed full_px ({self.full_px})")
@@ -100,8 +101,12 @@ def _static(name: str) -> str:
     return resources.files("gazelayer.web").joinpath(name).read_text(encoding="utf-8")
 
 
-def create_app(config: ViewerConfig = ViewerConfig(), *, store: SceneStore | None = None,
-               default_scene: str | None = None) -> FastAPI:
+def create_app(
+    config: ViewerConfig = ViewerConfig(),
+    *,
+    store: SceneStore | None = None,
+    default_scene: str | None = None,
+) -> FastAPI:
     """The viewer app.
 
     Args:
@@ -126,8 +131,11 @@ def create_app(config: ViewerConfig = ViewerConfig(), *, store: SceneStore | Non
             executor.shutdown(wait=False, cancel_futures=True)
             store.close()
 
-    app = FastAPI(title="gazelayer viewer", lifespan=lifespan,
-                  description="Look through the simulated gaze-contingent layered headset.")
+    app = FastAPI(
+        title="gazelayer viewer",
+        lifespan=lifespan,
+        description="Look through the simulated gaze-contingent layered headset.",
+    )
     app.state.store = store
     app.state.config = config
 
@@ -148,8 +156,11 @@ def create_app(config: ViewerConfig = ViewerConfig(), *, store: SceneStore | Non
         names = store.names()
         return {
             "limits": LIMITS.model_dump(),
-            "defaults": {k: v.default for k, v in ComputeRequest.model_fields.items()
-                         if k in ("accuracy_deg", "vergence_error_dpt", "seed")},
+            "defaults": {
+                k: v.default
+                for k, v in ComputeRequest.model_fields.items()
+                if k in ("accuracy_deg", "vergence_error_dpt", "seed")
+            },
             "architectures": [a.value for a in Architecture],
             "full_px": config.full_px,
             "preview_px": config.preview_px,
@@ -172,9 +183,12 @@ def create_app(config: ViewerConfig = ViewerConfig(), *, store: SceneStore | Non
         return Response(png, media_type="image/png", headers={"Cache-Control": "no-cache"})
 
     @app.post("/api/scenes/upload")
-    async def upload(color: UploadFile = File(...), depth: UploadFile = File(...),
-                     name: str | None = Form(None, max_length=64),
-                     fov_deg: float | None = Form(None, gt=0, le=90)) -> dict:
+    async def upload(
+        color: UploadFile = File(...),
+        depth: UploadFile = File(...),
+        name: str | None = Form(None, max_length=64),
+        fov_deg: float | None = Form(None, gt=0, le=90),
+    ) -> dict:
         try:
             color_bytes = await _read_limited(color, config.max_upload_bytes, "color")
             depth_bytes = await _read_limited(depth, config.max_upload_bytes, "depth")
@@ -182,8 +196,14 @@ def create_app(config: ViewerConfig = ViewerConfig(), *, store: SceneStore | Non
             raise HTTPException(413, str(exc)) from None
         try:
             added = await asyncio.to_thread(
-                store.add_upload, color_bytes, color.filename or "", depth_bytes,
-                depth.filename or "", name, None if fov_deg is None else math.radians(fov_deg))
+                store.add_upload,
+                color_bytes,
+                color.filename or "",
+                depth_bytes,
+                depth.filename or "",
+                name,
+                None if fov_deg is None else math.radians(fov_deg),
+            )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
         return store.describe_one(added)
@@ -208,8 +228,9 @@ def create_app(config: ViewerConfig = ViewerConfig(), *, store: SceneStore | Non
                 return store.ground_truth(req.scene, size_px, focus_dpt, eye)
 
             try:
-                return pipeline.simulate(scene, req, effort=effort, preview=preview, is_stale=stale,
-                                         ground_truth=truth)
+                return pipeline.simulate(
+                    scene, req, effort=effort, preview=preview, is_stale=stale, ground_truth=truth
+                )
             except pipeline.Superseded:
                 return None
 

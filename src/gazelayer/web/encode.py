@@ -40,14 +40,18 @@ def png_data_url(image: torch.Tensor) -> str:
     return "data:image/png;base64," + base64.b64encode(png_bytes(image)).decode("ascii")
 
 
-def weight_histogram(depths_dpt: torch.Tensor, weights: torch.Tensor | None,
-                     edges_dpt: torch.Tensor) -> list[float]:
+def weight_histogram(
+    depths_dpt: torch.Tensor, weights: torch.Tensor | None, edges_dpt: torch.Tensor
+) -> list[float]:
     """Sum of ``weights`` (all ones when ``None``) of the depths (dpt) falling in each bin of
     ``edges_dpt`` (``B + 1`` increasing edges; the last bin is closed); depths outside are
     dropped. Returns ``B`` floats: the histogram the depth strip draws."""
     d = torch.as_tensor(depths_dpt).detach().reshape(-1).to(torch.float64).cpu()
-    w = (torch.ones_like(d) if weights is None
-         else torch.as_tensor(weights).detach().reshape(-1).to(torch.float64).cpu())
+    w = (
+        torch.ones_like(d)
+        if weights is None
+        else torch.as_tensor(weights).detach().reshape(-1).to(torch.float64).cpu()
+    )
     if w.shape != d.shape:
         raise ValueError(f"weights must match depths_dpt, got {tuple(w.shape)} and {tuple(d.shape)}")
     e = torch.as_tensor(edges_dpt).detach().to(torch.float64).cpu()

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 
@@ -26,8 +26,7 @@ from gazelayer.tracking.sources import synthetic_sample
 from gazelayer.web.encode import png_data_url, weight_histogram
 from gazelayer.web.schemas import Architecture, ComputeRequest
 
-__all__ = ["Effort", "Superseded", "display_for", "architecture", "depth_at", "simulate",
-           "HISTOGRAM_BINS"]
+__all__ = ["Effort", "Superseded", "display_for", "architecture", "depth_at", "simulate", "HISTOGRAM_BINS"]
 
 HISTOGRAM_BINS = 60
 """Bins of the depth strip's histograms."""
@@ -96,8 +95,10 @@ def _check_gaze(scene: Scene, req: ComputeRequest) -> tuple[float, float]:
     hx, hy = _half_field_rad(scene)
     for name, value, half in (("gaze_x_deg", req.gaze_x_deg, hx), ("gaze_y_deg", req.gaze_y_deg, hy)):
         if abs(math.radians(value)) > half * (1 + 1e-9):
-            raise ValueError(f"{name}={value} lies outside the field of scene {req.scene!r} "
-                             f"(|{name}| <= {math.degrees(half):.4g})")
+            raise ValueError(
+                f"{name}={value} lies outside the field of scene {req.scene!r} "
+                f"(|{name}| <= {math.degrees(half):.4g})"
+            )
     return math.radians(req.gaze_x_deg), math.radians(req.gaze_y_deg)
 
 
@@ -120,9 +121,15 @@ class Superseded(Exception):
     """A newer request arrived while this one was being computed."""
 
 
-def simulate(scene: Scene, req: ComputeRequest, *, effort: Effort = Effort(), preview: bool = False,
-             is_stale: Callable[[], bool] | None = None,
-             ground_truth: Callable[[float, EyeModel], torch.Tensor] | None = None) -> dict:
+def simulate(
+    scene: Scene,
+    req: ComputeRequest,
+    *,
+    effort: Effort = Effort(),
+    preview: bool = False,
+    is_stale: Callable[[], bool] | None = None,
+    ground_truth: Callable[[float, EyeModel], torch.Tensor] | None = None,
+) -> dict:
     """Run the pipeline of Fig. 2 for one request on ``scene`` and pack it for the page.
 
     Args:
@@ -157,8 +164,11 @@ def simulate(scene: Scene, req: ComputeRequest, *, effort: Effort = Effort(), pr
 
     shown = architecture(req.architecture, display, effort).show(scene, target, callback=callback)
     perceived = shown.perceive(true_focus).clamp(0, 1)
-    truth = (dof_image(scene, true_focus, eye=display.eye) if ground_truth is None
-             else ground_truth(true_focus, display.eye))
+    truth = (
+        dof_image(scene, true_focus, eye=display.eye)
+        if ground_truth is None
+        else ground_truth(true_focus, display.eye)
+    )
     ppd = scene.width / math.degrees(scene.fov_rad)
     quality = {
         "psnr_db": metrics.psnr(perceived, truth),
@@ -167,8 +177,17 @@ def simulate(scene: Scene, req: ComputeRequest, *, effort: Effort = Effort(), pr
     }
 
     far, near = scene.depth_range_dpt
-    marks = [far, near, true_focus, est.far_dpt, est.near_dpt, shown.front_dpt, shown.back_dpt,
-             target.volume.far_dpt, target.volume.near_dpt]
+    marks = [
+        far,
+        near,
+        true_focus,
+        est.far_dpt,
+        est.near_dpt,
+        shown.front_dpt,
+        shown.back_dpt,
+        target.volume.far_dpt,
+        target.volume.near_dpt,
+    ]
     for depths in (est.v_depths_dpt, est.w_depths_dpt):
         if depths.numel():
             marks += [float(depths.min()), float(depths.max())]
@@ -188,21 +207,33 @@ def simulate(scene: Scene, req: ComputeRequest, *, effort: Effort = Effort(), pr
         "measured_gaze_clamped": clamped,
         "measured_vergence_dpt": vergence,
         "uncertainty_dpt": uncertainty_dpt(req.accuracy_deg),
-        "focus": {"focus_dpt": est.focus_dpt, "near_dpt": est.near_dpt, "far_dpt": est.far_dpt,
-                  "source": est.source.value},
-        "volume": {"near_dpt": target.volume.near_dpt, "far_dpt": target.volume.far_dpt,
-                   "half_width_dpt": target.volume.half_width_dpt,
-                   "center_dpt": target.volume.center_dpt},
+        "focus": {
+            "focus_dpt": est.focus_dpt,
+            "near_dpt": est.near_dpt,
+            "far_dpt": est.far_dpt,
+            "source": est.source.value,
+        },
+        "volume": {
+            "near_dpt": target.volume.near_dpt,
+            "far_dpt": target.volume.far_dpt,
+            "half_width_dpt": target.volume.half_width_dpt,
+            "center_dpt": target.volume.center_dpt,
+        },
         "mode": shown.mode.value,
         "layers": {"front_dpt": shown.front_dpt, "back_dpt": shown.back_dpt},
-        "histogram": {"edges_dpt": edges.tolist(),
-                      "counts": weight_histogram(scene.depth_dpt, None, edges)},
-        "sets": {"V": _set_dict(est.v_depths_dpt, est.v_weights, edges),
-                 "W": _set_dict(est.w_depths_dpt, est.w_weights, edges),
-                 "U": _set_dict(est.depths_dpt, est.weights, edges)},
+        "histogram": {"edges_dpt": edges.tolist(), "counts": weight_histogram(scene.depth_dpt, None, edges)},
+        "sets": {
+            "V": _set_dict(est.v_depths_dpt, est.v_weights, edges),
+            "W": _set_dict(est.w_depths_dpt, est.w_weights, edges),
+            "U": _set_dict(est.depths_dpt, est.weights, edges),
+        },
         "metrics": quality,
-        "images": {"perceived": png_data_url(perceived), "ground_truth": png_data_url(truth),
-                   "front": png_data_url(shown.front), "back": png_data_url(shown.back)},
+        "images": {
+            "perceived": png_data_url(perceived),
+            "ground_truth": png_data_url(truth),
+            "front": png_data_url(shown.front),
+            "back": png_data_url(shown.back),
+        },
         "iterations": shown.iterations,
         "seconds": time.perf_counter() - t0,
     }

@@ -96,8 +96,9 @@ class SceneStore:
         builtins: offer the built-in scenes.
     """
 
-    def __init__(self, full_px: int, fov_rad: float | None = None, *, max_uploads: int = 8,
-                 builtins: bool = True) -> None:
+    def __init__(
+        self, full_px: int, fov_rad: float | None = None, *, max_uploads: int = 8, builtins: bool = True
+    ) -> None:
         if not (isinstance(full_px, int) and full_px > 0):
             raise ValueError(f"full_px must be a positive int, got {full_px!r}")
         if fov_rad is not None and not (isinstance(fov_rad, (int, float)) and 0 < fov_rad < math.pi):
@@ -180,11 +181,17 @@ class SceneStore:
     def describe_one(self, name: str) -> dict:
         s = self.full(name)
         far, near = s.depth_range_dpt
-        return {"name": name, "source": self._sources[name], "width_px": s.width, "height_px": s.height,
-                "fov_deg": math.degrees(s.fov_rad),
-                "fov_y_deg": math.degrees(s.fov_rad * s.height / s.width),
-                "pitch_vs_prototype": s.pitch_rad / prototype().back.pitch_rad,
-                "far_dpt": far, "near_dpt": near}
+        return {
+            "name": name,
+            "source": self._sources[name],
+            "width_px": s.width,
+            "height_px": s.height,
+            "fov_deg": math.degrees(s.fov_rad),
+            "fov_y_deg": math.degrees(s.fov_rad * s.height / s.width),
+            "pitch_vs_prototype": s.pitch_rad / prototype().back.pitch_rad,
+            "far_dpt": far,
+            "near_dpt": near,
+        }
 
     def describe(self) -> list[dict]:
         return [self.describe_one(n) for n in self.names()]
@@ -214,15 +221,28 @@ class SceneStore:
             for key in [k for k in cache if k[0] == name]:
                 del cache[key]
 
-    def add_files(self, color_path: str, depth_path: str, name: str | None = None,
-                  fov_rad: float | None = None, source: str = "file") -> str:
+    def add_files(
+        self,
+        color_path: str,
+        depth_path: str,
+        name: str | None = None,
+        fov_rad: float | None = None,
+        source: str = "file",
+    ) -> str:
         """Load an RGB-D pair with :func:`gazelayer.scene.load_rgbd` (its file conventions; field
         ``fov_rad`` across, default the prototype's pitch) and offer it; returns its name."""
         loaded = scenes.load_rgbd(color_path, depth_path, fov_rad=fov_rad)
         return self.add(loaded, name or pathlib.Path(color_path).stem, source)
 
-    def add_upload(self, color: bytes, color_filename: str, depth: bytes, depth_filename: str,
-                   name: str | None = None, fov_rad: float | None = None) -> str:
+    def add_upload(
+        self,
+        color: bytes,
+        color_filename: str,
+        depth: bytes,
+        depth_filename: str,
+        name: str | None = None,
+        fov_rad: float | None = None,
+    ) -> str:
         """An uploaded RGB-D pair: written into this store's temporary folder under names of
         its own, loaded, deleted; returns the new scene's name. ``ValueError`` if unreadable."""
         c_suffix = _suffix(color_filename, "color")

@@ -55,24 +55,50 @@ class ComputeRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     scene: str = Field(min_length=1, max_length=64, description="scene name from /api/scenes")
-    gaze_x_deg: float = Field(0.0, ge=LIMITS.gaze_deg[0], le=LIMITS.gaze_deg[1],
-                              description="true gaze, horizontal angle in degrees (right > 0)")
-    gaze_y_deg: float = Field(0.0, ge=LIMITS.gaze_deg[0], le=LIMITS.gaze_deg[1],
-                              description="true gaze, vertical angle in degrees (down > 0)")
-    accuracy_deg: float = Field(1.0, ge=LIMITS.accuracy_deg[0], le=LIMITS.accuracy_deg[1],
-                                description="eye-tracker accuracy in degrees")
-    vergence_error_dpt: float = Field(0.0, ge=LIMITS.vergence_error_dpt[0],
-                                      le=LIMITS.vergence_error_dpt[1],
-                                      description="systematic error of the measured vergence, dpt")
-    true_focus_dpt: float | None = Field(None, ge=LIMITS.true_focus_dpt[0],
-                                         le=LIMITS.true_focus_dpt[1],
-                                         description="where the eye really focuses, dpt; "
-                                                     "null: the scene depth at the gaze point")
+    gaze_x_deg: float = Field(
+        0.0,
+        ge=LIMITS.gaze_deg[0],
+        le=LIMITS.gaze_deg[1],
+        description="true gaze, horizontal angle in degrees (right > 0)",
+    )
+    gaze_y_deg: float = Field(
+        0.0,
+        ge=LIMITS.gaze_deg[0],
+        le=LIMITS.gaze_deg[1],
+        description="true gaze, vertical angle in degrees (down > 0)",
+    )
+    accuracy_deg: float = Field(
+        1.0,
+        ge=LIMITS.accuracy_deg[0],
+        le=LIMITS.accuracy_deg[1],
+        description="eye-tracker accuracy in degrees",
+    )
+    vergence_error_dpt: float = Field(
+        0.0,
+        ge=LIMITS.vergence_error_dpt[0],
+        le=LIMITS.vergence_error_dpt[1],
+        description="systematic error of the measured vergence, dpt",
+    )
+    true_focus_dpt: float | None = Field(
+        None,
+        ge=LIMITS.true_focus_dpt[0],
+        le=LIMITS.true_focus_dpt[1],
+        description="where the eye really focuses, dpt; null: the scene depth at the gaze point",
+    )
     architecture: Architecture = Architecture.OURS
-    size_px: int | None = Field(None, ge=LIMITS.size_px[0], le=LIMITS.size_px[1],
-                                description="simulation size in pixels across (null: the "
-                                            "server's full size); the field stays the scene's")
+    size_px: int | None = Field(
+        None,
+        ge=LIMITS.size_px[0],
+        le=LIMITS.size_px[1],
+        description="simulation size in pixels across (null: the "
+        "server's full size); the field stays the scene's",
+    )
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the tracker noise")
     request_id: int = Field(0, ge=0, description="client's increasing request counter")
-    client_id: str = Field("default", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$",
-                           description="client's id; the newest request of a client wins")
+    client_id: str = Field(
+        "default",
+        min_length=1,
+        max_length=64,
+        pattern=r"^[A-Za-z0-9_-]+$",
+        description="client's id; the newest request of a client wins",
+    )
