@@ -469,3 +469,21 @@ class TestChooseMode:
             choose_mode((2.0, 1.0))  # type: ignore[arg-type]
         with pytest.raises(ValueError, match="thresholds"):
             choose_mode(ViewVolume(2.0, 1.0), (0.08, 0.125))  # type: ignore[arg-type]
+
+
+class TestConeWiderThanTheAccuracy:
+    def test_default_cone_is_the_papers(self):
+        depth = torch.rand(N, N, generator=torch.Generator().manual_seed(1)) * 3
+        a = gaze_set(depth, (0.0, 0.0), 1.0, FOV)
+        b = gaze_set(depth, (0.0, 0.0), 1.0, FOV, cone_deg=1.0)
+        assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+
+    def test_wider_cone_sees_farther_pixels(self):
+        depth = two_planes()
+        gaze = (-20 * PITCH, 0.0)  # 20 px left of the edge: the 1 deg cone (31 px) sees both
+        narrow = gaze_set(depth, gaze, 0.5, FOV)  # 15.6 px: the far plane only
+        wide = gaze_set(depth, gaze, 0.5, FOV, cone_deg=1.0)
+        assert narrow[0].tolist() == [1.0]
+        assert wide[0].tolist() == [1.0, 3.0] and float(wide[1][1]) < float(wide[1][0])
+        with pytest.raises(ValueError, match="cone_deg"):
+            gaze_set(depth, gaze, 0.5, FOV, cone_deg=0.0)

@@ -21,6 +21,7 @@ RANK = {
     "tracking": 2,
     "scene": 2,
     "focus": 3,
+    "fusion": 3.5,  # right after focus: strategies over its sets
     "render": 3,
     "layers": 4,
     "align": 4,

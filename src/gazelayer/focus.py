@@ -48,6 +48,7 @@ __all__ = [
     "FocusSource",
     "FocusEstimate",
     "estimate_focus",
+    "set_estimate",
     "scene_range_estimate",
     "joint_depth_dpt",
     "vergence_set",
@@ -78,6 +79,9 @@ class FocusSource(enum.Enum):
     """W alone: the vergence is unknown, or V and W are disjoint and W has the smaller variance."""
     SCENE_RANGE = "scene_range"
     """Nothing trustworthy: the whole depth range of the scene (:func:`scene_range_estimate`)."""
+    UNION = "union"
+    """V and W are disjoint and the interval spans both (a strategy of :mod:`gazelayer.fusion`,
+    beyond the paper)."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -189,17 +193,24 @@ def _vergence_bins(u: float, eps: float, q: float, device) -> tuple[int, int, to
 
 
 def _gaze_bins(
-    depth: torch.Tensor, gaze_xy: tuple[float, float], sigma_rad: float, fov_rad: float, quantum_dpt: float
+    depth: torch.Tensor,
+    gaze_xy: tuple[float, float],
+    sigma_rad: float,
+    fov_rad: float,
+    quantum_dpt: float,
+    cone_rad: float | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """W as (bin indices ascending int64, weights float64 summing to 1), on depth's device."""
+    """W as (bin indices ascending int64, weights float64 summing to 1), on depth's device; the
+    cone's half-angle is ``cone_rad`` (default ``sigma_rad``, the paper's)."""
+    cone = sigma_rad if cone_rad is None else cone_rad
     h, w = depth.shape
     pitch = fov_rad / w
     gx, gy = gaze_xy
     # pixel the gaze ray hits (centres at (i + 0.5 - n/2) * pitch)
     cg = min(w - 1, max(0, math.floor(gx / pitch + w / 2)))
     rg = min(h - 1, max(0, math.floor(gy / pitch + h / 2)))
-    # bounding box of the cone (half-angle sigma_rad), always containing the gaze pixel
-    r_px = sigma_rad / pitch
+    # bounding box of the cone (half-angle cone), always containing the gaze pixel
+    r_px = cone / pitch
     c0 = max(0, min(cg, math.ceil(gx / pitch + w / 2 - 0.5 - r_px)))
     c1 = min(w - 1, max(cg, math.floor(gx / pitch + w / 2 - 0.5 + r_px)))
     r0 = max(0, min(rg, math.ceil(gy / pitch + h / 2 - 0.5 - r_px)))
@@ -209,7 +220,7 @@ def _gaze_bins(
     xs = (torch.arange(c0, c1 + 1, device=dev, dtype=torch.float64) + 0.5 - w / 2) * pitch - gx
     ys = (torch.arange(r0, r1 + 1, device=dev, dtype=torch.float64) + 0.5 - h / 2) * pitch - gy
     dist2 = ys[:, None] ** 2 + xs[None, :] ** 2
-    inside = dist2 <= sigma_rad**2 * (1 + 1e-12)
+    inside = dist2 <= cone**2 * (1 + 1e-12)
     inside[rg - r0, cg - c0] = True
     # Gaussian of the angular distance; shifted by the nearest pixel's distance (a common factor
     # that normalisation removes) so that the gaze pixel never underflows to 0 in a narrow cone
@@ -228,6 +239,7 @@ def gaze_set(
     *,
     real_depth_dpt: torch.Tensor | None = None,
     quantum_dpt: float = DEPTH_QUANTUM_DPT,
+    cone_deg: float | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Set W of Sec. 3.1: depths of the joint depth map inside the gaze cone, 2-D Gaussian weights.
 
@@ -240,6 +252,8 @@ def gaze_set(
         fov_rad: angular width of the depth map in rad.
         real_depth_dpt: optional real-world depth map, combined by :func:`joint_depth_dpt`.
         quantum_dpt: depth bin width in dpt.
+        cone_deg: the cone's half-opening angle in degrees, in (0, 90], when it should differ
+            from ``accuracy_deg`` (the paper's choice; beyond the paper, :mod:`gazelayer.fusion`).
 
     Returns:
         ``(depths_dpt, weights)``: float64 tensors ``(K,)`` on the depth map's device, depths
@@ -249,14 +263,15 @@ def gaze_set(
     q = _check_quantum(quantum_dpt)
     gaze, fov = _check_gaze(gaze_rad, fov_rad, depth.shape)
     sigma = math.radians(_check_accuracy(accuracy_deg))
-    ks, w = _gaze_bins(depth, gaze, sigma, fov, q)
+    cone = None if cone_deg is None else math.radians(_check_accuracy(cone_deg, "cone_deg"))
+    ks, w = _gaze_bins(depth, gaze, sigma, fov, q, cone)
     return _centres(ks, q), w
 
 
-def _check_accuracy(accuracy_deg: float) -> float:
-    a = real_number("accuracy_deg", accuracy_deg)
+def _check_accuracy(accuracy_deg: float, name: str = "accuracy_deg") -> float:
+    a = real_number(name, accuracy_deg)
     if not 0 < a <= _MAX_ACCURACY_DEG:
-        raise ValueError(f"accuracy_deg must lie in (0, {_MAX_ACCURACY_DEG:g}] deg, got {accuracy_deg!r}")
+        raise ValueError(f"{name} must lie in (0, {_MAX_ACCURACY_DEG:g}] deg, got {accuracy_deg!r}")
     return a
 
 
@@ -406,6 +421,36 @@ def _summarise(
         w_depths_dpt=f32(w[0]),
         w_weights=f32(w[1]),
     )
+
+
+def set_estimate(
+    depths_dpt: torch.Tensor,
+    weights: torch.Tensor,
+    source: FocusSource,
+    v: tuple[torch.Tensor, torch.Tensor],
+    w: tuple[torch.Tensor, torch.Tensor],
+) -> FocusEstimate:
+    """The estimate of one weighted set of candidate depths, with the interval and median rules of
+    :func:`estimate_focus` (see the module docstring), for strategies that build U otherwise
+    (:mod:`gazelayer.fusion`).
+
+    Args:
+        depths_dpt: ``(K,)`` candidate depths in dpt, ascending, K >= 1.
+        weights: ``(K,)`` non-negative weights with a positive sum (normalised here).
+        source: which case produced the set.
+        v: the vergence set ``(depths_dpt, weights)`` (may be empty), for plotting.
+        w: the gaze set ``(depths_dpt, weights)`` (may be empty), for plotting.
+    """
+    if depths_dpt.ndim != 1 or depths_dpt.shape != weights.shape or depths_dpt.numel() == 0:
+        raise ValueError(
+            f"depths_dpt and weights must be 1-D of equal, non-zero length, got {tuple(depths_dpt.shape)} "
+            f"and {tuple(weights.shape)}"
+        )
+    if not (bool((weights >= 0).all()) and float(weights.sum()) > 0):
+        raise ValueError("weights must be >= 0 with a positive sum")
+    if not isinstance(source, FocusSource):
+        raise ValueError(f"source must be a FocusSource, got {source!r}")
+    return _summarise(depths_dpt.to(torch.float64), weights.to(torch.float64), source, v, w)
 
 
 def estimate_focus(

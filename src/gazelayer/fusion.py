@@ -1,0 +1,557 @@
+"""Fusion strategies: how the vergence set V and the gaze set W become the view volume (paper Sec.
+3.1-3.2, and beyond the paper: Sec. 5.3's open question).
+
+The paper combines the two sets of candidate focus distances of one tracker reading by
+``U = V * W`` per depth and, when they share no depth, keeps the set with the smaller variance
+(:func:`gazelayer.focus.estimate_focus`). Sec. 5.3 finds its worst case -- the true focus outside
+the view volume -- "almost exclusively" when V and W disagree and the wrong set wins, and leaves
+the cure open. The strategies here are alternatives behind one interface, selected by
+:class:`Fusion`:
+
+* :attr:`Fusion.PAPER` -- exactly :func:`~gazelayer.focus.estimate_focus` (the default).
+* :attr:`Fusion.COVER_GAZE` -- when V and W disagree (share no depth), discard V and cover W
+  (Sec. 5.3: "by discarding the set V, one could enforce that the display covers the entire
+  scene").
+* :attr:`Fusion.COVER_BOTH` -- when they disagree, a volume spanning both sets' intervals; U is
+  the even mixture of V and W (the slices of both get weight).
+* :attr:`Fusion.TEMPORAL` -- the paper's rule on a reading fused over the current fixation (a
+  :class:`FixationFilter`: the median of the samples since the last saccade, at most
+  ``window_s`` old) instead of the newest samples.
+* :attr:`Fusion.POSTERIOR` -- ours, from the failure cases the fixation study measured: the
+  paper's sets are both cut at one standard deviation (V at ``u_v +- eps_dpt``, W's cone at
+  ``eps_deg``), so the true focus lies outside V in about a third of the readings even when the
+  error model is right, and outside the cone in more; U then locks onto the wrong surface (V
+  overlaps it) or onto V alone (disjoint, smaller variance). POSTERIOR treats both as likelihoods
+  with their error models: W from a cone holding 95 % of a 2-D Gaussian gaze error of standard
+  deviation ``gaze_sigma_scale * eps_deg`` per component, weighted by that Gaussian; times the
+  untruncated Gaussian likelihood of the vergence with standard deviation ``vergence_sigma_scale
+  * eps_dpt`` (``sqrt 2``: the vergence angle is the difference of two eyes' errors). There is no
+  disjoint case; a vergence between two surfaces keeps both.
+
+Every strategy ends the same way (:func:`fuse`): the interval is clamped to the display's
+reachable range and, when a maximum volume size is given (e.g. the diffraction limit of Sec. 5.1),
+cut to the window of that size holding the most of U's weight. Missing input is handled alike by
+all: no gaze and no vergence -> the whole scene's range
+(:func:`~gazelayer.focus.scene_range_estimate`); no vergence -> W (the paper's rule); no gaze ->
+V.
+
+Readings (:class:`Reading`) come from the samples as the runtime forms them: the median over the
+last ``smoothing_s`` seconds (:mod:`gazelayer.runtime.loop`'s rule), or for
+:attr:`Fusion.TEMPORAL` the :class:`FixationFilter`; :class:`Fuser` holds that state explicitly
+and is fed sample by sample.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import math
+import statistics
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import torch
+
+from gazelayer.checks import positive_int, real_number
+from gazelayer.focus import (
+    DEPTH_QUANTUM_DPT,
+    FocusEstimate,
+    FocusSource,
+    ViewVolume,
+    estimate_focus,
+    gaze_set,
+    joint_depth_dpt,
+    scene_range_estimate,
+    set_estimate,
+    vergence_set,
+)
+from gazelayer.optics import DisplaySpec
+from gazelayer.tracking import GazeSample, uncertainty_dpt
+
+__all__ = [
+    "Fusion",
+    "DEFAULT_FUSION",
+    "Reading",
+    "Fused",
+    "fuse",
+    "limit_extent",
+    "in_field",
+    "PosteriorSettings",
+    "TemporalSettings",
+    "FixationFilter",
+    "Fuser",
+]
+
+
+class Fusion(enum.Enum):
+    """A fusion strategy (see the module docstring)."""
+
+    PAPER = "paper"
+    """Sec. 3.1: U = V * W; disjoint -> the set with the smaller depth variance."""
+    COVER_GAZE = "cover_gaze"
+    """As the paper, but disjoint -> W (discard V; Sec. 5.3)."""
+    COVER_BOTH = "cover_both"
+    """As the paper, but disjoint -> span both sets' intervals."""
+    TEMPORAL = "temporal"
+    """The paper's rule on the reading fused over the current fixation (:class:`FixationFilter`)."""
+    POSTERIOR = "posterior"
+    """Ours: U as a posterior with calibrated error models -- a 95 % gaze cone and an untruncated
+    vergence likelihood (:class:`PosteriorSettings`)."""
+
+    @property
+    def temporal(self) -> bool:
+        """Whether the reading comes from a :class:`FixationFilter` instead of the newest samples."""
+        return self is Fusion.TEMPORAL
+
+    @classmethod
+    def parse(cls, name: str) -> Fusion:
+        """The strategy named ``name`` (its value, e.g. ``"cover_both"``), for command lines and the
+        web API; a clear error lists the names."""
+        try:
+            return cls(name)
+        except ValueError:
+            raise ValueError(f"fusion must be one of {[f.value for f in cls]}, got {name!r}") from None
+
+
+DEFAULT_FUSION = Fusion.PAPER
+"""The strategy the planner uses unless told otherwise (chosen by the fixation study, README)."""
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One tracker reading as the focus stage sees it.
+
+    Attributes:
+        gaze_rad: gaze direction ``(x, y)`` in rad (x right, y down, 0 at the field centre), or
+            ``None`` when unknown.
+        vergence_dpt: vergence distance in dpt (>= 0), or ``None`` when unknown.
+    """
+
+    gaze_rad: tuple[float, float] | None
+    vergence_dpt: float | None
+
+    def __post_init__(self) -> None:
+        if self.gaze_rad is not None:
+            g = tuple(self.gaze_rad)
+            if len(g) != 2:
+                raise ValueError(f"gaze_rad must be (x, y) in rad or None, got {self.gaze_rad!r}")
+            object.__setattr__(
+                self, "gaze_rad", (real_number("gaze_rad[0]", g[0]), real_number("gaze_rad[1]", g[1]))
+            )
+        if self.vergence_dpt is not None:
+            object.__setattr__(
+                self, "vergence_dpt", real_number("vergence_dpt", self.vergence_dpt, nonnegative=True)
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class Fused:
+    """What a strategy decided for one reading.
+
+    Attributes:
+        strategy: the strategy.
+        estimate: U and its interval before clamping, with the sets V and W (for plots and slice
+            weights); ``estimate.source`` says which case happened.
+        volume: the view volume: the interval clamped to the display's reachable range (and to the
+            maximum size, if one was given). Finite, ``near_dpt >= far_dpt``.
+        focus_dpt: the inferred focus in dpt, inside ``volume`` (the varifocal plane).
+        disagree: V and W were both known and shared no depth (the case Sec. 5.3 names).
+    """
+
+    strategy: Fusion
+    estimate: FocusEstimate
+    volume: ViewVolume
+    focus_dpt: float
+    disagree: bool
+
+    def to_dict(self) -> dict:
+        """Plain-Python view for JSON output."""
+        return {
+            "strategy": self.strategy.value,
+            "near_dpt": self.volume.near_dpt,
+            "far_dpt": self.volume.far_dpt,
+            "focus_dpt": self.focus_dpt,
+            "disagree": self.disagree,
+            "estimate": self.estimate.to_dict(),
+        }
+
+
+# --------------------------------------------------------------------------------------------
+# one reading
+
+
+@dataclass(frozen=True)
+class PosteriorSettings:
+    """The error models of :attr:`Fusion.POSTERIOR`.
+
+    Attributes:
+        gaze_sigma_scale: the gaze error's standard deviation per component, in units of the
+            tracker accuracy ``eps_deg`` (1: the accuracy is the per-component error, as
+            :func:`gazelayer.tracking.sources.synthetic_sample` draws it).
+        vergence_sigma_scale: the vergence error's standard deviation in units of ``eps_dpt``
+            (:func:`gazelayer.tracking.uncertainty_dpt`); ``sqrt 2`` since the vergence angle is the
+            difference of two eyes' angles, each measured with the accuracy.
+        cone_coverage: the probability in (0, 1) that the true gaze lies in the cone (0.95: a
+            radius of 2.45 standard deviations).
+    """
+
+    gaze_sigma_scale: float = 1.0
+    vergence_sigma_scale: float = math.sqrt(2.0)
+    cone_coverage: float = 0.95
+
+    def __post_init__(self) -> None:
+        real_number("gaze_sigma_scale", self.gaze_sigma_scale, positive=True)
+        real_number("vergence_sigma_scale", self.vergence_sigma_scale, positive=True)
+        c = real_number("cone_coverage", self.cone_coverage)
+        if not 0 < c < 1:
+            raise ValueError(f"cone_coverage must lie in (0, 1), got {self.cone_coverage!r}")
+
+    @property
+    def cone_sigmas(self) -> float:
+        """The cone's half-angle in gaze standard deviations: ``sqrt(-2 ln(1 - coverage))``."""
+        return math.sqrt(-2.0 * math.log(1.0 - self.cone_coverage))
+
+
+def _posterior(
+    depth_dpt: torch.Tensor,
+    gaze: tuple[float, float],
+    vergence: float | None,
+    accuracy_deg: float,
+    fov_rad: float,
+    ipd_m: float,
+    real_depth_dpt: torch.Tensor | None,
+    quantum_dpt: float,
+    settings: PosteriorSettings,
+) -> FocusEstimate:
+    sigma_deg = min(90.0, settings.gaze_sigma_scale * accuracy_deg)
+    w = gaze_set(
+        depth_dpt,
+        gaze,
+        sigma_deg,
+        fov_rad,
+        real_depth_dpt=real_depth_dpt,
+        quantum_dpt=quantum_dpt,
+        cone_deg=min(90.0, settings.cone_sigmas * sigma_deg),
+    )
+    if vergence is None:
+        return set_estimate(*w, FocusSource.GAZE_ONLY, (w[0][:0], w[1][:0]), w)
+    sigma_v = settings.vergence_sigma_scale * uncertainty_dpt(accuracy_deg, ipd_m)
+    log_l = -0.5 * ((w[0] - vergence) / sigma_v) ** 2
+    likelihood = torch.exp(log_l - log_l.max())  # the likeliest candidate weighs 1: never all zero
+    return set_estimate(w[0], w[1] * likelihood, FocusSource.BOTH, (w[0], likelihood / likelihood.sum()), w)
+
+
+def _weighted(est: FocusEstimate, which: str) -> tuple[torch.Tensor, torch.Tensor]:
+    d, w = getattr(est, f"{which}_depths_dpt"), getattr(est, f"{which}_weights")
+    return d.to(torch.float64), w.to(torch.float64)
+
+
+def _union(est: FocusEstimate) -> FocusEstimate:
+    """The estimate spanning both sets of a disjoint ``est``: the interval from the farther of V's
+    and W's far ends to the nearer of their near ends (each the 95 % interval of its own set); U
+    the even mixture of V and W; the focus the mixture's weighted median."""
+    v, w = _weighted(est, "v"), _weighted(est, "w")
+    ev = set_estimate(*v, FocusSource.VERGENCE_ONLY, v, w)
+    ew = set_estimate(*w, FocusSource.GAZE_ONLY, v, w)
+    depths, inverse = torch.unique(torch.cat([v[0], w[0]]), sorted=True, return_inverse=True)
+    mix = torch.zeros_like(depths).index_add_(0, inverse, torch.cat([v[1] / v[1].sum(), w[1] / w[1].sum()]))
+    median = set_estimate(depths, mix, FocusSource.UNION, v, w)
+    return FocusEstimate(
+        near_dpt=max(ev.near_dpt, ew.near_dpt),
+        far_dpt=min(ev.far_dpt, ew.far_dpt),
+        focus_dpt=median.focus_dpt,
+        depths_dpt=median.depths_dpt,
+        weights=median.weights,
+        source=FocusSource.UNION,
+        v_depths_dpt=median.v_depths_dpt,
+        v_weights=median.v_weights,
+        w_depths_dpt=median.w_depths_dpt,
+        w_weights=median.w_weights,
+    )
+
+
+def limit_extent(volume: ViewVolume, estimate: FocusEstimate, max_extent_dpt: float) -> ViewVolume:
+    """``volume`` cut to at most ``max_extent_dpt`` (dpt): of the windows of that size inside it,
+    the one holding the most of U's weight (the farthest such window on a tie).
+
+    Args:
+        volume: the (clamped) view volume.
+        estimate: U, whose weights decide.
+        max_extent_dpt: the largest allowed ``near - far`` in dpt (>= 0).
+    """
+    cap = real_number("max_extent_dpt", max_extent_dpt, nonnegative=True)
+    if volume.near_dpt - volume.far_dpt <= cap:
+        return volume
+    d = estimate.depths_dpt.to(torch.float64)
+    w = estimate.weights.to(torch.float64)
+    lo, hi = volume.far_dpt, volume.near_dpt - cap
+    starts = torch.cat([torch.tensor([lo], dtype=torch.float64), d.clamp(lo, hi)])
+    c = torch.cat([torch.zeros(1, dtype=torch.float64), torch.cumsum(w, 0)])
+    # mass in [s, s + cap] for each candidate start s
+    i0 = torch.searchsorted(d, starts, right=False)
+    i1 = torch.searchsorted(d, starts + cap * (1 + 1e-12), right=True)
+    mass = c[i1] - c[i0]
+    best = float(starts[int(torch.argmax(mass))])
+    return ViewVolume(best + cap, best)
+
+
+def fuse(
+    strategy: Fusion,
+    depth_dpt: torch.Tensor,
+    reading: Reading,
+    accuracy_deg: float,
+    fov_rad: float,
+    display: DisplaySpec,
+    *,
+    ipd_m: float = 0.063,
+    max_extent_dpt: float | None = None,
+    real_depth_dpt: torch.Tensor | None = None,
+    quantum_dpt: float = DEPTH_QUANTUM_DPT,
+    posterior: PosteriorSettings = PosteriorSettings(),
+) -> Fused:
+    """The view volume of one reading under ``strategy`` (see the module docstring).
+
+    For :attr:`Fusion.TEMPORAL` the reading is expected from a :class:`FixationFilter`; the rule
+    applied to it is the paper's.
+
+    Args:
+        strategy: the fusion strategy.
+        depth_dpt: ``(H, W)`` depth map in dpt spanning ``fov_rad`` across (as
+            :func:`~gazelayer.focus.estimate_focus`).
+        reading: the gaze (inside the field) and the vergence, either of them possibly unknown.
+        accuracy_deg: the tracker's accuracy in degrees, in (0, 90].
+        fov_rad: angular width of the depth map in rad.
+        display: the headset; its reachable range clamps the volume.
+        ipd_m: inter-pupillary distance in m.
+        max_extent_dpt: optional largest volume ``near - far`` in dpt (e.g. the diffraction
+            limit, :func:`gazelayer.evaluate.diffraction.volume_dpt`); ``None``: no limit.
+        real_depth_dpt: optional real-world depth map (the nearer surface per pixel wins).
+        quantum_dpt: depth bin width in dpt.
+        posterior: the error models of :attr:`Fusion.POSTERIOR`.
+
+    Returns:
+        :class:`Fused`. With ``Fusion.PAPER`` and no maximum size its estimate is exactly
+        :func:`~gazelayer.focus.estimate_focus`'s and its volume that estimate's interval clamped
+        to the display.
+    """
+    if not isinstance(strategy, Fusion):
+        raise ValueError(f"strategy must be a Fusion, got {strategy!r}")
+    if not isinstance(reading, Reading):
+        raise ValueError(f"reading must be a fusion.Reading, got {type(reading).__name__}")
+    if not isinstance(display, DisplaySpec):
+        raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
+    gaze, vergence = reading.gaze_rad, reading.vergence_dpt
+    disagree = False
+    if gaze is not None:
+        est = estimate_focus(
+            depth_dpt, gaze, vergence, accuracy_deg, fov_rad, ipd_m, real_depth_dpt, quantum_dpt=quantum_dpt
+        )
+        disagree = vergence is not None and est.source is not FocusSource.BOTH
+        if disagree and strategy is Fusion.COVER_GAZE and est.source is FocusSource.VERGENCE_ONLY:
+            w = _weighted(est, "w")
+            est = set_estimate(*w, FocusSource.GAZE_ONLY, _weighted(est, "v"), w)
+        elif disagree and strategy is Fusion.COVER_BOTH:
+            est = _union(est)
+        elif strategy is Fusion.POSTERIOR:
+            est = _posterior(
+                depth_dpt,
+                gaze,
+                vergence,
+                accuracy_deg,
+                fov_rad,
+                ipd_m,
+                real_depth_dpt,
+                quantum_dpt,
+                posterior,
+            )
+    elif vergence is not None:
+        joint_depth_dpt(depth_dpt, real_depth_dpt)  # the same validation as with a gaze
+        eps = uncertainty_dpt(real_number("accuracy_deg", accuracy_deg, positive=True), ipd_m)
+        if strategy is Fusion.POSTERIOR:  # +- 2 sigma of its vergence error model
+            eps *= 2 * posterior.vergence_sigma_scale
+        v = vergence_set(vergence, eps, quantum_dpt=quantum_dpt)
+        empty = v[0][:0]
+        est = set_estimate(*v, FocusSource.VERGENCE_ONLY, v, (empty, empty))
+    else:
+        est = scene_range_estimate(depth_dpt, real_depth_dpt, quantum_dpt=quantum_dpt)
+    volume = est.volume.clamp(display)
+    if max_extent_dpt is not None:
+        volume = limit_extent(volume, est, max_extent_dpt)
+    focus = min(max(est.focus_dpt, volume.far_dpt), volume.near_dpt)
+    return Fused(strategy, est, volume, focus, disagree)
+
+
+# --------------------------------------------------------------------------------------------
+# readings from samples
+
+
+def in_field(reading: Reading, fov_rad: float, shape_hw: tuple[int, int], slack_rad: float) -> Reading:
+    """``reading`` with a gaze just outside the depth map's field (by at most ``slack_rad``) moved
+    onto its edge, and a gaze farther out made unknown (the runtime's rule: it looks past the
+    scene).
+
+    Args:
+        reading: the reading.
+        fov_rad: the map's angular width in rad; its height follows from ``shape_hw``.
+        shape_hw: the map's ``(H, W)`` in pixels.
+        slack_rad: how far outside (rad, >= 0) still counts as the edge.
+    """
+    if reading.gaze_rad is None:
+        return reading
+    fov = real_number("fov_rad", fov_rad, positive=True)
+    slack = real_number("slack_rad", slack_rad, nonnegative=True)
+    h, w = shape_hw
+    half_x, half_y = fov / 2, fov * h / w / 2
+    gx, gy = reading.gaze_rad
+    if abs(gx) > half_x + slack or abs(gy) > half_y + slack:
+        return Reading(None, reading.vergence_dpt)
+    return Reading((min(max(gx, -half_x), half_x), min(max(gy, -half_y), half_y)), reading.vergence_dpt)
+
+
+def _trim(q: collections.deque[GazeSample], oldest_s: float) -> None:
+    """Drop samples older than ``oldest_s`` (s; with a nanosecond of slack for sums of periods)."""
+    while q[0].timestamp_s < oldest_s - 1e-9:
+        q.popleft()
+
+
+def _median(recent: Sequence[GazeSample], newest: GazeSample) -> Reading:
+    gx = statistics.median(s.gaze_rad[0] for s in recent)
+    gy = statistics.median(s.gaze_rad[1] for s in recent)
+    verg = [s.vergence_dpt for s in recent if s.vergence_dpt is not None]
+    v = statistics.median(verg) if (verg and newest.vergence_dpt is not None) else None
+    return Reading((gx, gy), v)
+
+
+@dataclass(frozen=True)
+class TemporalSettings:
+    """How :class:`FixationFilter` fuses samples over a fixation.
+
+    Attributes:
+        window_s: the longest history kept, in s (a fixation lasts 200-400 ms).
+        saccade_deg: a new fixation starts when most of the last ``confirm_samples`` samples lie
+            farther than this (degrees) from the median gaze of the samples before them; it holds
+            those samples.
+        confirm_samples: the samples that vote on a saccade (a few noisy samples never reset the
+            window).
+    """
+
+    window_s: float = 0.3
+    saccade_deg: float = 3.0
+    confirm_samples: int = 10
+
+    def __post_init__(self) -> None:
+        real_number("window_s", self.window_s, positive=True)
+        real_number("saccade_deg", self.saccade_deg, positive=True)
+        positive_int("confirm_samples", self.confirm_samples)
+
+
+class FixationFilter:
+    """Temporal fusion: the samples of the current fixation, fused into one reading.
+
+    State (explicit, inspect :attr:`samples`): the samples since the last detected saccade, at
+    most ``settings.window_s`` older than the newest. :meth:`push` feeds one sample (in time
+    order); :meth:`reading` is the per-component median gaze and median vergence of the state (the
+    vergence unknown when the newest sample has none).
+    """
+
+    def __init__(self, settings: TemporalSettings = TemporalSettings()) -> None:
+        if not isinstance(settings, TemporalSettings):
+            raise ValueError(f"settings must be TemporalSettings, got {type(settings).__name__}")
+        self.settings = settings
+        self._samples: collections.deque[GazeSample] = collections.deque()
+        self.saccades = 0
+        """Saccades detected so far (each started a new fixation)."""
+
+    @property
+    def samples(self) -> tuple[GazeSample, ...]:
+        """The current fixation's samples, oldest first."""
+        return tuple(self._samples)
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self._samples.clear()
+
+    def push(self, sample: GazeSample) -> None:
+        """Add one sample (not older than the newest held; an older one raises ``ValueError``)."""
+        if not isinstance(sample, GazeSample):
+            raise ValueError(f"sample must be a GazeSample, got {type(sample).__name__}")
+        q = self._samples
+        if q and sample.timestamp_s < q[-1].timestamp_s:
+            raise ValueError(
+                f"sample.timestamp_s {sample.timestamp_s} is older than the newest held ({q[-1].timestamp_s})"
+            )
+        q.append(sample)
+        _trim(q, sample.timestamp_s - self.settings.window_s)
+        k = self.settings.confirm_samples
+        if len(q) > k:
+            items = list(q)
+            old, new = items[:-k], items[-k:]
+            ox = statistics.median(s.gaze_rad[0] for s in old)
+            oy = statistics.median(s.gaze_rad[1] for s in old)
+            threshold = math.radians(self.settings.saccade_deg)
+            away = [s for s in new if math.hypot(s.gaze_rad[0] - ox, s.gaze_rad[1] - oy) > threshold]
+            if 2 * len(away) > k:  # most of the last samples left the fixation: they start the next
+                q.clear()
+                q.extend(away)
+                self.saccades += 1
+
+    def reading(self) -> Reading | None:
+        """The fused reading of the current fixation, or ``None`` when empty."""
+        if not self._samples:
+            return None
+        return _median(self._samples, self._samples[-1])
+
+
+class Fuser:
+    """One strategy fed sample by sample, as the runtime runs it: :meth:`push` each accepted
+    sample, :meth:`reading` at each frame.
+
+    State (explicit): for :attr:`Fusion.TEMPORAL` a :class:`FixationFilter`
+    (:attr:`fixation_filter`); otherwise the samples of the last ``smoothing_s`` seconds
+    (:attr:`recent`), whose median is the reading: the per-component median gaze and the median
+    vergence, the vergence unknown when the newest sample has none (the runtime's rule).
+
+    Args:
+        strategy: the fusion strategy.
+        smoothing_s: the median window of the non-temporal strategies in s (the runtime's 0.1 s).
+        temporal: settings of the fixation filter.
+    """
+
+    def __init__(
+        self, strategy: Fusion, smoothing_s: float = 0.1, temporal: TemporalSettings = TemporalSettings()
+    ) -> None:
+        if not isinstance(strategy, Fusion):
+            raise ValueError(f"strategy must be a Fusion, got {strategy!r}")
+        self.strategy = strategy
+        self.smoothing_s = real_number("smoothing_s", smoothing_s, nonnegative=True)
+        self.fixation_filter = FixationFilter(temporal) if strategy.temporal else None
+        self._recent: collections.deque[GazeSample] = collections.deque()
+
+    @property
+    def recent(self) -> tuple[GazeSample, ...]:
+        """The samples the median of a non-temporal strategy takes (empty for the temporal one)."""
+        return tuple(self._recent)
+
+    def push(self, sample: GazeSample) -> None:
+        """Feed one sample, in time order."""
+        if self.fixation_filter is not None:
+            self.fixation_filter.push(sample)
+            return
+        if not isinstance(sample, GazeSample):
+            raise ValueError(f"sample must be a GazeSample, got {type(sample).__name__}")
+        q = self._recent
+        q.append(sample)
+        _trim(q, sample.timestamp_s - self.smoothing_s)
+
+    def extend(self, samples: Iterable[GazeSample]) -> None:
+        """:meth:`push` each of ``samples``."""
+        for s in samples:
+            self.push(s)
+
+    def reading(self) -> Reading | None:
+        """The reading the strategy fuses now (``None`` before any sample)."""
+        if self.fixation_filter is not None:
+            return self.fixation_filter.reading()
+        if not self._recent:
+            return None
+        return _median(self._recent, self._recent[-1])
