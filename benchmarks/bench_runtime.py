@@ -24,10 +24,10 @@ import torch
 
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
 from gazelayer.decompose import ntf
-from gazelayer.focus import choose_mode, estimate_focus
+from gazelayer.focus import Mode, choose_mode, estimate_focus
 from gazelayer.optics import prototype
+from gazelayer.planner import Planner, PlannerConfig, Target
 from gazelayer.render import focal_stack
-from gazelayer.runtime import slice_weights
 from gazelayer.scene import builtin
 from gazelayer.timing import time_ms
 
@@ -44,8 +44,8 @@ def budget(
     scene = builtin(scene_name, n_px=size).to(device)
     fov = display.fov_rad
     est = estimate_focus(scene.depth_dpt, (0.0, 0.0), focus_dpt, accuracy_deg, fov)
-    volume = est.volume.clamp(display)
-    depths, weights = slice_weights(est, volume)
+    plan = Planner(display, PlannerConfig(mode=Mode.LAYERED)).plan(Target.from_estimate(est, display))
+    volume, depths, weights = plan.volume, plan.stack_dpt, plan.weights
     stack = focal_stack(scene, depths.cpu(), display.eye)
     f_px = display.front.n_px
     res = ntf(

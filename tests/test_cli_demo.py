@@ -8,7 +8,7 @@ import math
 import pytest
 
 from gazelayer import scene as scenes
-from gazelayer.cli import demo, main
+from gazelayer.cli import _case, main
 
 SIZE = "48"
 
@@ -85,8 +85,8 @@ def test_demo_json_and_explicit_gaze(tmp_path, capsys):
 
 def test_default_gaze_is_where_depth_varies(tmp_path):
     scene = scenes.builtin("shelf", 64)
-    gx, gy = demo.default_gaze_rad(scene, 1.0)
-    y, x = demo.pixel_at(scene, (gx, gy))
+    gx, gy = _case.default_gaze_rad(scene, 1.0)
+    y, x = scene.pixel_at((gx, gy))
     r = round(math.radians(1.0) / scene.pitch_rad)
     patch = scene.depth_dpt[max(0, y - r) : y + r + 1, max(0, x - r) : x + r + 1]
     assert float(patch.max() - patch.min()) > 0.01
@@ -173,3 +173,10 @@ def test_help_explains_itself(capsys):
         main(["demo", "--help"])
     text = capsys.readouterr().out
     assert "--accuracy-deg" in text and "summary.json" in text
+
+
+def test_simulate_names_are_the_registry():
+    from gazelayer import displays
+    from gazelayer.cli import simulate
+
+    assert simulate._ARCHITECTURES == tuple(k.value for k in displays.DisplayKind)

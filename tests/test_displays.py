@@ -68,25 +68,6 @@ class TestTarget:
             displays.Target.from_estimate("nope", DISPLAY)
 
 
-class TestInterpolateWeights:
-    def test_linear_between_adjacent_depths(self):
-        w = displays.interpolate_weights(
-            torch.tensor([1.0, 1.05, 1.1, 1.2]), torch.tensor([1.0, 1.1, 1.2]), torch.tensor([0.2, 0.6, 0.2])
-        )
-        expected = torch.tensor([0.2, 0.4, 0.6, 0.2], dtype=torch.float64)
-        assert torch.allclose(w, expected / expected.sum())
-
-    def test_constant_beyond_ends_and_uniform(self):
-        w = displays.interpolate_weights(
-            torch.tensor([0.5, 2.0]), torch.tensor([1.0, 1.5]), torch.tensor([0.3, 0.7])
-        )
-        assert torch.allclose(w, torch.tensor([0.3, 0.7], dtype=torch.float64))
-        u = displays.interpolate_weights(torch.tensor([0.5, 1.0, 2.0]), None, None)
-        assert torch.allclose(u, torch.full((3,), 1 / 3, dtype=torch.float64))
-        one = displays.interpolate_weights(torch.tensor([0.5, 1.0]), torch.tensor([0.7]), torch.tensor([1.0]))
-        assert torch.allclose(one, torch.full((2,), 0.5, dtype=torch.float64))
-
-
 class TestConventional:
     def test_single_plane_of_the_all_in_focus_image(self, shelf):
         shown = displays.Conventional(DISPLAY).show(shelf, _target(1.0, 0.3))
@@ -126,7 +107,7 @@ class TestOurs:
         assert ours.mode_for(_target(1.0, 0.05))[0] is Mode.VARIFOCAL
         assert ours.mode_for(_target(1.0, 0.1))[0] is Mode.PANEL_ALIGNED
         assert ours.mode_for(_target(1.0, 0.3))[0] is Mode.LAYERED
-        custom = displays.Ours(DISPLAY, thresholds=ModeThresholds(0.2, 0.4))
+        custom = displays.Ours(DISPLAY, displays.PlannerConfig(thresholds=ModeThresholds(0.2, 0.4)))
         assert custom.mode_for(_target(1.0, 0.3))[0] is Mode.PANEL_ALIGNED
 
     def test_varifocal_mode(self, shelf):
@@ -137,7 +118,7 @@ class TestOurs:
     def test_layered_mode(self, two_planes):
         settings = displays.NTFSettings(max_iterations=6, tol=0)
         target = _target(1.0, 0.2)
-        shown = displays.Ours(DISPLAY, ntf=settings).show(two_planes, target)
+        shown = displays.Ours(DISPLAY, displays.PlannerConfig(ntf=settings)).show(two_planes, target)
         assert shown.mode is Mode.LAYERED and shown.iterations == 6
         assert shown.front_dpt == pytest.approx(1.2) and shown.back_dpt == pytest.approx(0.8)
         assert shown.front.shape == (3, 20, 20) and shown.back.shape == (3, N_PX, N_PX)
@@ -151,7 +132,7 @@ class TestOurs:
             assert metrics.psnr(shown.perceive(f), truth) > metrics.psnr(varifocal.perceive(f), truth)
 
     def test_panel_aligned_mode(self, shelf):
-        ours = displays.Ours(DISPLAY, panel_aligned_refine=2)
+        ours = displays.Ours(DISPLAY, displays.PlannerConfig(panel_aligned_refine=2))
         shown = ours.show(shelf, _target(1.0, 0.1))
         assert shown.mode is Mode.PANEL_ALIGNED and shown.iterations == 2
         assert shown.front_dpt == pytest.approx(1.1) and shown.back_dpt == pytest.approx(0.9)
@@ -161,7 +142,7 @@ class TestOurs:
 
     def test_callback_and_timing(self, shelf):
         seen = []
-        shown = displays.Ours(DISPLAY, ntf=displays.NTFSettings(3, 0)).show(
+        shown = displays.Ours(DISPLAY, displays.PlannerConfig(ntf=displays.NTFSettings(3, 0))).show(
             shelf, _target(1.0, 0.2), callback=lambda i, f, b: seen.append(i)
         )
         assert seen == [1, 2, 3] and shown.seconds > 0
@@ -187,12 +168,38 @@ class TestStaticLightField:
             displays.StaticLightField(DISPLAY, front_dpt=0.5, back_dpt=0.8)
 
 
-class TestNTFSettings:
+class TestRegistry:
+    def test_every_kind_builds_and_the_forced_ones_force(self, two_planes):
+        cfg = displays.PlannerConfig(ntf=displays.NTFSettings(2, 0, max_views_side=5), panel_aligned_refine=1)
+        target = _target(1.0, 0.2)
+        for kind in displays.DisplayKind:
+            arch = displays.architecture(kind, DISPLAY, cfg, static_dpt=(2.0, 0.8))
+            assert isinstance(arch, displays.Architecture)
+            shown = arch.show(two_planes, target)
+            if kind.forced_mode is not None:
+                assert shown.mode is kind.forced_mode
+            assert kind.uses_target is (
+                kind not in (displays.DisplayKind.CONVENTIONAL, displays.DisplayKind.STATIC_LF)
+            )
+        assert isinstance(displays.architecture(displays.DisplayKind.OURS, DISPLAY), displays.Ours)
+        assert [k.value for k in displays.COMPARED] == ["ours", "varifocal", "static_lf", "conventional"]
+
     def test_invalid(self):
-        with pytest.raises(ValueError, match="max_iterations"):
-            displays.NTFSettings(max_iterations=-1)
-        with pytest.raises(ValueError, match="tol"):
-            displays.NTFSettings(tol=float("nan"))
+        with pytest.raises(ValueError, match="kind"):
+            displays.architecture("static", DISPLAY)
+        with pytest.raises(ValueError, match="config"):
+            displays.architecture(displays.DisplayKind.OURS, DISPLAY, displays.NTFSettings())
+
+
+def test_display_for_cuts_the_prototype_to_the_scene(shelf):
+    d = displays.display_for(shelf)
+    assert (
+        d.back.n_px == N_PX
+        and d.front.n_px == N_PX // 2
+        and d.back.pitch_rad == pytest.approx(shelf.pitch_rad)
+    )
+    wide = scenes.Scene(shelf.color, shelf.depth_dpt, 0.1, "wide")
+    assert displays.display_for(wide).fov_rad == 0.1
 
 
 def test_front_hw_follows_display_ratio():

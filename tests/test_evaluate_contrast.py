@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from gazelayer.evaluate import contrast as c
-from gazelayer.evaluate.setup import StudySize, forced_thresholds, spec_to_dict
-from gazelayer.focus import Mode, ModeThresholds, ViewVolume, choose_mode
+from gazelayer.evaluate.setup import StudySize, spec_to_dict
+from gazelayer.focus import ModeThresholds
 from gazelayer.optics import prototype
 
 PITCH = prototype().back.pitch_rad
@@ -29,14 +29,6 @@ class TestGrating:
             c.grating_scene(2.0, 1.0, 64, PITCH, mean=0.5, amplitude=0.6)
         with pytest.raises(ValueError, match="image"):
             c.michelson(torch.ones(4, 4))
-
-
-class TestForcedModes:
-    @pytest.mark.parametrize("mode", list(Mode))
-    def test_forced(self, mode):
-        th = forced_thresholds(mode)
-        for hw in (0.0 if mode is Mode.VARIFOCAL else 1e-6, 0.05, 0.1, 0.5, 2.0):
-            assert choose_mode(ViewVolume.around(3.0, hw), th) is mode
 
 
 class TestDeriveThresholds:

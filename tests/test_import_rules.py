@@ -29,13 +29,14 @@ RANK = {
     "hardware": 4,
     "panel_aligned": 5,
     "decompose": 6,
-    "displays": 7,
-    "calibrate": 8,
-    "runtime": 9,
-    "evaluate": 9,
-    "bench": 10,
-    "web": 11,
-    "cli": 12,
+    "planner": 7,
+    "displays": 8,
+    "calibrate": 9,
+    "runtime": 10,
+    "evaluate": 10,
+    "bench": 11,
+    "web": 12,
+    "cli": 13,
 }
 
 

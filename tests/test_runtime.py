@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import tracemalloc
@@ -11,9 +12,10 @@ import pytest
 import torch
 
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
-from gazelayer.focus import FocusSource, Mode, ViewVolume, scene_range_estimate
+from gazelayer.focus import FocusSource, Mode, scene_range_estimate
 from gazelayer.hardware import DriveSpec, SimFault, SimFaultKind, SimulatedDrive, VirtualClock
 from gazelayer.optics import prototype
+from gazelayer.planner import NTFSettings, Planner, PlannerConfig
 from gazelayer.runtime import (
     DecompositionWorker,
     Job,
@@ -25,7 +27,6 @@ from gazelayer.runtime import (
     RuntimeConfig,
     VideoSink,
     make_decomposer,
-    slice_weights,
 )
 from gazelayer.tracking.sources import Fixation, ScriptedPath, SyntheticSource
 
@@ -36,6 +37,15 @@ def two_depth_map(n=16, near=2.5, far=0.5):
     d = torch.full((n, n), far)
     d[:, n // 2 :] = near
     return d
+
+
+def ramp_scene(n=16):
+    """A textured slanted wall from 0.8 dpt (left) to 1.6 dpt (right) on DISPLAY's grid."""
+    from gazelayer.scene import Scene
+
+    g = torch.Generator().manual_seed(0)
+    depth = torch.linspace(0.8, 1.6, n)[None, :].expand(n, n).contiguous()
+    return Scene(torch.rand(3, n, n, generator=g), depth, prototype().window(n).fov_rad, "ramp")
 
 
 def alternating_path(fov, near=2.5, far=0.5, fixation_s=0.5):
@@ -77,9 +87,11 @@ def constant_decomposer(n_iter=3, bad_every=0):
     return dec
 
 
-def make_job(job_id, mode=Mode.LAYERED):
-    est = scene_range_estimate(two_depth_map())
-    return Job(job_id, mode, est.volume, est, est.near_dpt, est.far_dpt, 0.0)
+def make_job(job_id, mode=Mode.LAYERED, display=DISPLAY, depth_dpt=None, config=PlannerConfig()):
+    """A job covering the scene's depth range, the mode forced to ``mode``."""
+    est = scene_range_estimate(two_depth_map() if depth_dpt is None else depth_dpt)
+    planner = Planner(display, dataclasses.replace(config, mode=mode))
+    return Job(job_id, planner.plan(planner.target(est)), est, 0.0)
 
 
 class TestWorker:
@@ -128,24 +140,6 @@ class TestWorker:
                 w.step()
             finally:
                 w.close()
-
-
-class TestSliceWeights:
-    def test_mass_and_mean_preserved(self):
-        est = scene_range_estimate(torch.tensor([[0.5, 0.73], [1.01, 1.5]]))
-        vol = ViewVolume(1.5, 0.5)
-        d, w = slice_weights(est, vol, 0.1)
-        assert d[0] == pytest.approx(0.5) and d[-1] == pytest.approx(1.5) and len(d) == 11
-        assert float(w.sum()) == pytest.approx(1.0, abs=1e-6)
-        mean_u = float((est.depths_dpt * est.weights).sum())
-        assert float((d * w).sum()) == pytest.approx(mean_u, abs=1e-5)  # linear interpolation keeps the mean
-
-    def test_empty_volume(self):
-        est = scene_range_estimate(torch.full((2, 2), 1.0))
-        d, w = slice_weights(est, ViewVolume(1.0, 1.0))
-        assert d.tolist() == [1.0] and w.tolist() == [1.0]
-        with pytest.raises(ValueError, match="spacing_dpt"):
-            slice_weights(est, ViewVolume(1.0, 1.0), 0.0)
 
 
 class TestSinks:
@@ -326,10 +320,14 @@ class TestRuntime:
             src,
             front,
             back,
-            make_decomposer(scene, display, max_iterations=5),
+            make_decomposer(scene, display),
             clock,
             [sink],
-            config=RuntimeConfig(accuracy_deg=0.5, iterations_per_frame=2),
+            config=RuntimeConfig(
+                accuracy_deg=0.5,
+                iterations_per_frame=2,
+                planner=PlannerConfig(ntf=NTFSettings(5), warm_start=True),
+            ),
         )
         r = rt.run(60)
         rt.close()
@@ -342,33 +340,29 @@ class TestRuntime:
 
 class TestMakeDecomposer:
     @staticmethod
-    def _setup():
-        from gazelayer.scene import builtin
-
-        display = prototype().window(16)
-        scene = builtin("candle", n_px=16)
-        est = scene_range_estimate(scene.depth_dpt)
-        vol = est.volume.clamp(display)
-        return display, scene, Job(1, Mode.LAYERED, vol, est, vol.near_dpt, vol.far_dpt, 0.0)
+    def _setup(config=PlannerConfig(ntf=NTFSettings(3, tol=0.0))):
+        display, scene = DISPLAY, ramp_scene()
+        return display, scene, make_job(1, Mode.LAYERED, display, scene.depth_dpt, config)
 
     def test_layered_job_publishes_the_ntf_iterates(self):
         from gazelayer.decompose import ntf
         from gazelayer.render import focal_stack
 
         display, scene, job = self._setup()
-        published = list(make_decomposer(scene, display, max_iterations=3, tol=0.0)(job))
+        published = list(make_decomposer(scene, display)(job))
         assert [p.iteration for p in published] == [1, 2, 3] and [p.final for p in published] == [
             False,
             False,
             True,
         ]
-        depths, weights = slice_weights(job.estimate, job.volume)
-        stack = focal_stack(scene, depths, display.eye)
+        plan = job.plan
+        assert (plan.front_dpt, plan.back_dpt) == (job.volume.near_dpt, job.volume.far_dpt)
+        stack = focal_stack(scene, plan.stack_dpt, display.eye)
         seen = []
         ntf(
             stack,
-            depths,
-            weights,
+            plan.stack_dpt,
+            plan.weights,
             job.front_dpt,
             job.back_dpt,
             display.front.n_px,
@@ -381,15 +375,120 @@ class TestMakeDecomposer:
         for p, (f, b) in zip(published, seen, strict=True):
             assert torch.equal(p.front, f) and torch.equal(p.back, b)
 
+    def test_warm_start_only_when_the_config_asks(self):
+        display, scene, cold = self._setup()
+        init = (torch.zeros(3, 8, 8), torch.full((3, 16, 16), 0.5))
+        for warm in (False, True):
+            _, _, job = self._setup(PlannerConfig(ntf=NTFSettings(1, tol=0.0), warm_start=warm))
+            job = dataclasses.replace(job, init=init)
+            (p,) = make_decomposer(scene, display)(job)
+            (q,) = make_decomposer(scene, display)(dataclasses.replace(job, init=None))
+            assert torch.equal(p.back, q.back) is not warm
+        with pytest.raises(ValueError, match="init"):
+            list(make_decomposer(scene, display)(dataclasses.replace(cold, init=(torch.ones(3, 4, 4),) * 2)))
+
     def test_newer_job_supersedes_a_running_ntf(self):
-        display, scene, job = self._setup()
-        w = DecompositionWorker(make_decomposer(scene, display, max_iterations=30, tol=0.0), threaded=False)
+        display, scene, job = self._setup(PlannerConfig(ntf=NTFSettings(30, tol=0.0)))
+        w = DecompositionWorker(make_decomposer(scene, display), threaded=False)
         w.submit(job)
         assert w.step(2) == 2 and w.latest().job_id == 1 and w.latest().iteration == 2
-        w.submit(Job(2, job.mode, job.volume, job.estimate, job.front_dpt, job.back_dpt, 0.1))
+        w.submit(dataclasses.replace(job, job_id=2, created_s=0.1))
         w.step(1)
         assert w.latest().job_id == 2 and w.latest().iteration == 1 and w.superseded == 1 and w.failed == 0
         w.close()
+
+    def test_refuses_a_plan_for_another_display(self):
+        display, scene, job = self._setup()
+        other = prototype().window(16)
+        other = dataclasses.replace(other, near_limit_dpt=4.0)
+        with pytest.raises(ValueError, match="another display"):
+            list(make_decomposer(scene, other)(job))
+
+
+class TestRuntimeDrivesWhatOursShows:
+    """Issue 14's must-hold: for the same target, the patterns the runtime publishes are, bit for
+    bit, those :class:`gazelayer.displays.Ours` evaluates (the planner's steps in order; a job
+    superseded early published a prefix of them)."""
+
+    @staticmethod
+    def _run(config, frames=90, retarget_dpt=0.1):
+        from gazelayer.tracking.sources import scene_path
+
+        display, scene = DISPLAY, ramp_scene()
+        clock = VirtualClock()
+        front, back = homed_drives(clock, DriveSpec.from_display(display))
+        src = SyntheticSource(scene_path(scene.depth_dpt, scene.fov_rad, seed=2), 0.5, seed=4)
+        real = make_decomposer(scene, display)
+        jobs, published = {}, {}
+
+        def spy(job):  # records what the runtime's worker publishes, changes nothing
+            jobs[job.job_id] = job
+            for p in real(job):
+                published.setdefault(job.job_id, []).append(p)
+                yield p
+
+        rt = Runtime(
+            display,
+            scene.depth_dpt,
+            src,
+            front,
+            back,
+            spy,
+            clock,
+            config=RuntimeConfig(accuracy_deg=0.5, planner=config, retarget_dpt=retarget_dpt),
+        )
+        rt.run(frames)
+        rt.close()
+        assert rt.worker.failed == 0, list(rt.worker.errors)
+        return display, scene, jobs, published
+
+    @pytest.mark.parametrize("mode", [None, *Mode])
+    def test_published_patterns_equal_ours(self, mode):
+        from gazelayer import displays
+
+        config = PlannerConfig(mode=mode, ntf=NTFSettings(4, tol=0.0), panel_aligned_refine=2)
+        display, scene, jobs, published = self._run(config)
+        finished = [j for j, ps in published.items() if ps[-1].final]
+        assert finished, "no job ran to the end"
+        modes = set()
+        for job_id, ps in published.items():
+            job = jobs[job_id]
+            ours = displays.Ours(display, config)
+            target = displays.Target.from_estimate(job.estimate, display)
+            plan = ours.plan(target)
+            assert (plan.mode, plan.volume, plan.front_dpt, plan.back_dpt) == (
+                job.mode,
+                job.volume,
+                job.front_dpt,
+                job.back_dpt,
+            )
+            seen = []
+            shown = ours.show(scene, target, callback=lambda i, f, b, seen=seen: seen.append((i, f, b)))
+            assert len(ps) <= len(seen)
+            for p, (i, f, b) in zip(ps, seen):
+                assert p.iteration == i and torch.equal(p.front, f) and torch.equal(p.back, b)
+            if ps[-1].final:
+                assert len(ps) == len(seen)
+                assert torch.equal(ps[-1].front, shown.front) and torch.equal(ps[-1].back, shown.back)
+                assert (shown.front_dpt, shown.back_dpt, shown.mode) == (p.front_dpt, p.back_dpt, p.mode)
+            modes.add(job.mode)
+        assert modes == {mode} if mode is not None else len(modes) >= 2, modes
+
+    def test_first_job_with_the_default_warm_start(self):
+        """With the runtime's default (warm start on) the first job has nothing to start from,
+        so it too publishes what Ours shows."""
+        from gazelayer import displays
+
+        config = dataclasses.replace(RuntimeConfig().planner, ntf=NTFSettings(4, tol=0.0), mode=Mode.LAYERED)
+        assert config.warm_start
+        display, scene, jobs, published = self._run(config, retarget_dpt=1.0)  # fewer jobs
+        first = published[1]
+        seen = []
+        target = displays.Target.from_estimate(jobs[1].estimate, display)
+        displays.Ours(display, config).show(scene, target, callback=lambda i, f, b: seen.append((f, b)))
+        assert first[-1].final and len(first) == len(seen) >= 2
+        for p, (f, b) in zip(first, seen):
+            assert torch.equal(p.front, f) and torch.equal(p.back, b)
 
 
 class _Checker:

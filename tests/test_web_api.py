@@ -24,7 +24,7 @@ from gazelayer.tracking.sources import synthetic_sample
 from gazelayer.web import SceneStore, ViewerConfig, create_app, pipeline
 from gazelayer.web.encode import png_bytes, to_srgb8, weight_histogram
 from gazelayer.web.jobs import LatestRequests
-from gazelayer.web.pipeline import HISTOGRAM_BINS, Effort, depth_at, display_for
+from gazelayer.web.pipeline import HISTOGRAM_BINS, Effort
 
 FULL_PX, PREVIEW_PX, FOV_DEG = 32, 16, 2.0  # twice the prototype's pitch
 SMALL_EFFORT = Effort(NTFSettings(max_iterations=2, max_views_side=3), spacing_dpt=0.25)  # quick
@@ -132,7 +132,7 @@ class TestScenes:
 
     def test_ground_truth_cache_is_the_renderer(self):
         store = SceneStore(16, math.radians(1.0))
-        eye = display_for(store.full("candle")).eye
+        eye = displays.display_for(store.full("candle")).eye
         first = store.ground_truth("candle", 16, 1.2, eye)
         assert torch.equal(first, render.dof_image(store.full("candle"), 1.2, eye))
         assert store.ground_truth("candle", 16, 1.2, eye) is first  # cached
@@ -176,10 +176,10 @@ class TestCompute:
         d = _compute(client, **req).json()
         s = ramp_scene()
         gaze = (math.radians(req["gaze_x_deg"]), math.radians(req["gaze_y_deg"]))
-        truth = depth_at(s, gaze)
+        truth = s.depth_at(gaze)
         sample = synthetic_sample(gaze, truth, req["accuracy_deg"], seed=3)
         est = estimate_focus(s.depth_dpt, sample.gaze_rad, sample.vergence_dpt + 0.2, 0.3, s.fov_rad)
-        target = displays.Target.from_estimate(est, display_for(s))
+        target = displays.Target.from_estimate(est, displays.display_for(s))
         assert d["true_focus_dpt"] == pytest.approx(truth) and d["measured_gaze_clamped"] is False
         assert d["measured_gaze_deg"] == pytest.approx([math.degrees(g) for g in sample.gaze_rad])
         assert d["focus"]["focus_dpt"] == pytest.approx(est.focus_dpt)

@@ -1,4 +1,5 @@
-"""The compared display architectures behind one interface (paper Sec. 3.2-3.5, 5.2-5.5).
+"""The compared display architectures behind one interface, and their registry (paper Sec.
+3.2-3.5, 5.2-5.5).
 
 Every architecture is a small frozen dataclass with ``show(scene, target) -> Shown``: it places its
 layers, renders what it needs from the RGB-D scene (:mod:`gazelayer.render`) and computes the two
@@ -10,20 +11,26 @@ distance sees (Eq. 2, :mod:`gazelayer.layers`). A transparent layer is all ones.
   that focus.
 * :class:`StaticLightField`: two fixed layers (5 and 0.8 dpt as in Sec. 5.5, after Huang et al.),
   NTF of a focal stack over their span with uniform weights.
-* :class:`Ours`: the confidence-driven display: layers at the bounds of the view volume (the
-  focus interval clamped to the display's range), the mode chosen by the volume's half-width
-  (:func:`gazelayer.focus.choose_mode`): varifocal (front transparent, back at the inferred focus
-  with its depth-of-field image), panel-aligned (Sec. 3.5 closed form, refined by a few NTF
-  iterations on the two bound slices) or layered (a 0.1 dpt focal stack over the volume, weights
-  from U interpolated linearly, Sec. 3.4, NTF from transparent layers).
+* :class:`Ours`: the confidence-driven display, i.e. the frame planner
+  (:mod:`gazelayer.planner`) run to the end: the view volume clamped to the display's range, the
+  mode by its half-width, and the varifocal image, the panel-aligned closed form with its
+  refinement, or the layered NTF. The runtime publishes the same planner's steps, so what the
+  studies evaluate is what ``gazelayer run`` drives.
+
+The registry: :class:`DisplayKind` names every architecture the project compares -- the four of
+the paper and ours forced into each of its modes -- and :func:`architecture` builds one by name.
+Every command, the web API and the report use these names.
 
 Patterns live on the display's grids: the back panel's resolution is the scene's (the retina), the
 front's follows the display's front/back ratio. The scene must be sampled at the display's back
-pitch (``DisplaySpec.window(W)`` for a ``W``-pixel scene at the prototype's pitch).
+pitch (``DisplaySpec.window(W)`` for a ``W``-pixel scene at the prototype's pitch, or
+:func:`display_for`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
 import time
 from collections.abc import Callable
@@ -32,11 +39,10 @@ from typing import Protocol, runtime_checkable
 
 import torch
 
-from gazelayer import decompose, layers, render
-from gazelayer.checks import real_number
-from gazelayer.focus import FocusEstimate, Mode, ModeThresholds, ViewVolume, choose_mode
-from gazelayer.optics import DisplaySpec, prototype
-from gazelayer.panel_aligned import panel_aligned_closed_form
+from gazelayer import layers, planner, render
+from gazelayer.focus import Mode, ViewVolume
+from gazelayer.optics import DisplaySpec, PanelSpec, prototype
+from gazelayer.planner import NTFSettings, PlannerConfig, Target, check_scene, front_hw
 from gazelayer.scene import Scene
 
 __all__ = [
@@ -48,58 +54,19 @@ __all__ = [
     "StaticLightField",
     "Ours",
     "NTFSettings",
-    "interpolate_weights",
+    "PlannerConfig",
     "front_hw",
+    "display_for",
+    "DisplayKind",
+    "COMPARED",
+    "architecture",
 ]
 
 Callback = Callable[[int, torch.Tensor, torch.Tensor], None]
 
 
 # ----------------------------------------------------------------------------------------------
-# what goes in and what comes out
-
-
-@dataclass(frozen=True, eq=False)
-class Target:
-    """What the focus estimation hands the display (Sec. 3.1-3.2).
-
-    Attributes:
-        focus_dpt: the inferred focus distance in dpt (>= 0).
-        volume: the view volume (the layers' bounds), in dpt.
-        depths_dpt: U's candidate depths ``(K,)`` in dpt, or ``None`` (uniform slice weights).
-        weights: U's weights ``(K,)`` (>= 0), or ``None``.
-    """
-
-    focus_dpt: float
-    volume: ViewVolume
-    depths_dpt: torch.Tensor | None = None
-    weights: torch.Tensor | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "focus_dpt", real_number("focus_dpt", self.focus_dpt, nonnegative=True))
-        if not isinstance(self.volume, ViewVolume):
-            raise ValueError(f"volume must be a ViewVolume, got {type(self.volume).__name__}")
-        if (self.depths_dpt is None) != (self.weights is None):
-            raise ValueError("depths_dpt and weights must be given together (or both None)")
-        if self.depths_dpt is not None:
-            d, w = torch.as_tensor(self.depths_dpt), torch.as_tensor(self.weights)
-            if d.ndim != 1 or d.shape != w.shape or d.numel() == 0:
-                raise ValueError(
-                    f"depths_dpt and weights must be 1-D of equal, non-zero length, got "
-                    f"{tuple(d.shape)} and {tuple(w.shape)}"
-                )
-            if not (torch.isfinite(d).all() and torch.isfinite(w).all()) or (w < 0).any() or not w.sum() > 0:
-                raise ValueError("depths_dpt and weights must be finite, weights >= 0 with a positive sum")
-
-    @staticmethod
-    def from_estimate(estimate: FocusEstimate, display: DisplaySpec) -> Target:
-        """The target for ``display`` from a :class:`gazelayer.focus.FocusEstimate`: its interval
-        clamped to the display's reachable range, the focus clamped into that volume, U's set."""
-        if not isinstance(estimate, FocusEstimate):
-            raise ValueError(f"estimate must be a FocusEstimate, got {type(estimate).__name__}")
-        volume = estimate.volume.clamp(display)
-        focus = min(max(estimate.focus_dpt, volume.far_dpt), volume.near_dpt)
-        return Target(focus, volume, estimate.depths_dpt, estimate.weights)
+# what comes out
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,74 +120,22 @@ class Architecture(Protocol):
     def show(self, scene: Scene, target: Target, *, callback: Callback | None = None) -> Shown: ...
 
 
-@dataclass(frozen=True)
-class NTFSettings:
-    """How the NTF of Eq. 4 is run (:func:`gazelayer.decompose.ntf`).
-
-    Attributes:
-        max_iterations: cap on iterations.
-        tol: relative change of the objective at which it stops.
-        update: the form of Eq. 4.
-        max_views_side: cap on the pupil grid's side per slice (``None``: Eq. 1 exactly).
-    """
-
-    max_iterations: int = 30
-    tol: float = 5e-3
-    update: decompose.Update = decompose.Update.RATIO_OF_SUMS
-    max_views_side: int | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.max_iterations, bool) or not (
-            isinstance(self.max_iterations, int) and self.max_iterations >= 0
-        ):
-            raise ValueError(f"max_iterations must be an int >= 0, got {self.max_iterations!r}")
-        real_number("tol", self.tol, nonnegative=True)
-
-
 # ----------------------------------------------------------------------------------------------
 # helpers
 
 
-def front_hw(display: DisplaySpec, back_hw: tuple[int, int]) -> tuple[int, int]:
-    """Front pattern ``(h, w)`` for a back grid ``back_hw``: the display's front/back ratio."""
-    ratio = display.front.n_px / display.back.n_px
-    return max(1, round(back_hw[0] * ratio)), max(1, round(back_hw[1] * ratio))
-
-
-def interpolate_weights(
-    stack_dpt: torch.Tensor, depths_dpt: torch.Tensor | None, weights: torch.Tensor | None
-) -> torch.Tensor:
-    """Slice weights ``w_n`` (Sec. 3.4): U's weights interpolated linearly between its two depth
-    values adjacent to each slice's focus distance (held constant beyond U's ends), normalised to
-    sum to 1. ``None`` gives uniform weights. All depths in dpt; returns ``(N,)`` float64."""
-    f = torch.as_tensor(stack_dpt, dtype=torch.float64).reshape(-1).cpu()
-    if depths_dpt is None:
-        return torch.full(f.shape, 1.0 / f.numel(), dtype=torch.float64)
-    d = torch.as_tensor(depths_dpt, dtype=torch.float64).cpu()
-    w = torch.as_tensor(weights, dtype=torch.float64).cpu()
-    order = torch.argsort(d)
-    d, w = d[order], w[order]
-    if d.numel() == 1:
-        out = torch.ones_like(f)
-    else:
-        i = torch.searchsorted(d, f).clamp(1, d.numel() - 1)
-        d0, d1, w0, w1 = d[i - 1], d[i], w[i - 1], w[i]
-        t = ((f - d0) / (d1 - d0)).clamp(0, 1)
-        out = w0 + t * (w1 - w0)
-    if not out.sum() > 0:
-        raise ValueError("U's weights vanish over the whole focal stack: no slice to fit")
-    return out / out.sum()
-
-
-def _check_scene(scene: Scene, display: DisplaySpec) -> None:
+def display_for(scene: Scene, base: DisplaySpec | None = None) -> DisplaySpec:
+    """The headset ``base`` (default the prototype, Sec. 4) with its panels cut to the scene's
+    grid: the back panel has the scene's pixels across its field, the front keeps ``base``'s
+    front/back resolution ratio. At the prototype's pitch this is ``base.window(scene.width)``."""
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be a gazelayer.scene.Scene, got {type(scene).__name__}")
-    pitch = display.back.pitch_rad
-    if not math.isclose(scene.pitch_rad, pitch, rel_tol=1e-6):
-        raise ValueError(
-            f"scene pitch {scene.pitch_rad:.6g} rad (fov {scene.fov_rad:.6g} rad over {scene.width} px) differs "
-            f"from the display's back pitch {pitch:.6g} rad; use display.window({scene.width}) or a scene at its pitch"
-        )
+    base = prototype() if base is None else base
+    n = scene.width
+    front_px = max(1, round(n * base.front.n_px / base.back.n_px))
+    back = PanelSpec(n, scene.fov_rad, base.back.refresh_hz, base.back.ppi)
+    front = PanelSpec(front_px, scene.fov_rad, base.front.refresh_hz, base.front.ppi)
+    return dataclasses.replace(base, front=front, back=back)
 
 
 def _check_target(target: Target) -> None:
@@ -244,50 +159,6 @@ def _single_plane(
     )
 
 
-def _layered(
-    scene: Scene,
-    display: DisplaySpec,
-    near_dpt: float,
-    far_dpt: float,
-    stack_dpt: torch.Tensor,
-    stack: torch.Tensor,
-    weights: torch.Tensor,
-    settings: NTFSettings,
-    mode: Mode,
-    start: float,
-    callback: Callback | None,
-    init=None,
-) -> Shown:
-    res = decompose.ntf(
-        stack,
-        stack_dpt,
-        weights,
-        near_dpt,
-        far_dpt,
-        front_hw(display, tuple(stack.shape[-2:])),
-        scene.fov_rad,
-        display.eye.pupil_m,
-        max_iterations=settings.max_iterations,
-        tol=settings.tol,
-        init=init,
-        update=settings.update,
-        max_views_side=settings.max_views_side,
-        callback=callback,
-    )
-    return Shown(
-        res.front,
-        res.back,
-        near_dpt,
-        far_dpt,
-        mode,
-        scene.fov_rad,
-        display.eye.pupil_m,
-        res.iterations,
-        time.perf_counter() - start,
-        res.objective,
-    )
-
-
 # ----------------------------------------------------------------------------------------------
 # the architectures
 
@@ -308,7 +179,7 @@ class Conventional:
     def show(self, scene: Scene, target: Target | None = None, *, callback: Callback | None = None) -> Shown:
         """The patterns for ``scene`` (``target`` is not used)."""
         start = time.perf_counter()
-        _check_scene(scene, self.display)
+        check_scene(scene, self.display)
         return _single_plane(scene, self.display, self.plane_dpt, scene.color, start)
 
 
@@ -326,7 +197,7 @@ class Varifocal:
     def show(self, scene: Scene, target: Target, *, callback: Callback | None = None) -> Shown:
         """The patterns for ``scene`` at ``target.focus_dpt``."""
         start = time.perf_counter()
-        _check_scene(scene, self.display)
+        check_scene(scene, self.display)
         _check_target(target)
         focus = min(max(target.focus_dpt, self.display.far_limit_dpt), self.display.near_limit_dpt)
         return _single_plane(
@@ -364,88 +235,147 @@ class StaticLightField:
                 f"need 0 <= back_dpt < front_dpt, got back {self.back_dpt!r}, front {self.front_dpt!r}"
             )
 
+    @property
+    def config(self) -> PlannerConfig:
+        """The planner settings of its decomposition (its spacing and NTF)."""
+        return PlannerConfig(spacing_dpt=self.spacing_dpt, ntf=self.ntf)
+
     def show(self, scene: Scene, target: Target | None = None, *, callback: Callback | None = None) -> Shown:
-        """The patterns for ``scene`` (``target`` is not used)."""
-        start = time.perf_counter()
-        _check_scene(scene, self.display)
-        depths = render.stack_depths(self.front_dpt, self.back_dpt, self.spacing_dpt)
-        stack = render.focal_stack(scene, depths, self.display.eye)
-        weights = interpolate_weights(depths, None, None)
-        return _layered(
-            scene,
-            self.display,
-            self.front_dpt,
-            self.back_dpt,
-            depths,
-            stack,
-            weights,
-            self.ntf,
-            Mode.LAYERED,
-            start,
-            callback,
-        )
+        """The patterns for ``scene`` (``target`` is not used); ``callback(iteration, front,
+        back)`` sees every NTF iteration."""
+        plan = planner.Planner(self.display, self.config).fixed(self.front_dpt, self.back_dpt)
+        return _run(plan, scene, callback)
+
+
+def _run(plan: planner.Plan, scene: Scene, callback: Callback | None) -> Shown:
+    start = time.perf_counter()
+    last = planner.run(plan, scene, callback=callback)
+    return Shown(
+        last.front,
+        last.back,
+        plan.front_dpt,
+        plan.back_dpt,
+        plan.mode,
+        scene.fov_rad,
+        plan.display.eye.pupil_m,
+        last.ntf_iterations,
+        time.perf_counter() - start,
+        torch.tensor(last.objectives, dtype=torch.float64) if last.objectives else None,
+    )
 
 
 @dataclass(frozen=True)
 class Ours:
-    """The confidence-driven display (Sec. 3.2-3.5): layers at the view volume's bounds, mode by
-    its half-width.
+    """The confidence-driven display (Sec. 3.2-3.5): the frame planner run to the end.
 
     Attributes:
         display: the headset (reachable range, grids, eye).
-        thresholds: half-widths (dpt) between varifocal, panel-aligned and layered modes.
-        spacing_dpt: focal-stack spacing in dpt of the layered mode (0.1 dpt, Sec. 5.7).
-        ntf: NTF settings of the layered mode.
-        panel_aligned_order: decomposition order ``m`` of the closed form (Eq. 6; 10 in Sec. 5.6).
-        panel_aligned_refine: NTF iterations after the closed form on the two bound slices.
+        config: the planner's settings (mode thresholds or a forced mode, stack spacing, NTF,
+            panel-aligned order and refinement).
     """
 
     display: DisplaySpec = field(default_factory=prototype)
-    thresholds: ModeThresholds = field(default_factory=ModeThresholds)
-    spacing_dpt: float = 0.1
-    ntf: NTFSettings = field(default_factory=NTFSettings)
-    panel_aligned_order: int = 10
-    panel_aligned_refine: int = 5
+    config: PlannerConfig = field(default_factory=PlannerConfig)
+
+    @property
+    def planner(self) -> planner.Planner:
+        """The :class:`gazelayer.planner.Planner` of this display."""
+        return planner.Planner(self.display, self.config)
+
+    def plan(self, target: Target) -> planner.Plan:
+        """The planner's decision for ``target`` (no pixels computed)."""
+        _check_target(target)
+        return self.planner.plan(target)
 
     def mode_for(self, target: Target) -> tuple[Mode, ViewVolume]:
         """The mode and the (clamped) view volume this display uses for ``target``."""
-        _check_target(target)
-        volume = target.volume.clamp(self.display)
-        return choose_mode(volume, self.thresholds), volume
+        plan = self.plan(target)
+        return plan.mode, plan.volume
 
     def show(self, scene: Scene, target: Target, *, callback: Callback | None = None) -> Shown:
-        """The patterns for ``scene`` and ``target``; ``callback(iteration, front, back)`` sees
-        every NTF iteration."""
-        start = time.perf_counter()
-        _check_scene(scene, self.display)
-        mode, volume = self.mode_for(target)
-        near, far = volume.near_dpt, volume.far_dpt
-        if mode is Mode.VARIFOCAL:
-            focus = min(max(target.focus_dpt, far), near)
-            return _single_plane(
-                scene, self.display, focus, render.dof_image(scene, focus, self.display.eye), start
-            )
-        if mode is Mode.PANEL_ALIGNED:
-            depths = torch.tensor([far, near], dtype=torch.float64)
-            stack = render.focal_stack(scene, depths, self.display.eye)
-            init = panel_aligned_closed_form(
-                stack[1],
-                stack[0],
-                near,
-                far,
-                scene.fov_rad,
-                front_hw(self.display, (scene.height, scene.width)),
-                pupil_m=self.display.eye.pupil_m,
-                order=self.panel_aligned_order,
-            )
-            settings = NTFSettings(
-                self.panel_aligned_refine, self.ntf.tol, self.ntf.update, self.ntf.max_views_side
-            )
-        else:
-            depths = render.stack_depths(near, far, self.spacing_dpt)
-            stack = render.focal_stack(scene, depths, self.display.eye)
-            init, settings = None, self.ntf
-        weights = interpolate_weights(depths, target.depths_dpt, target.weights)
-        return _layered(
-            scene, self.display, near, far, depths, stack, weights, settings, mode, start, callback, init
-        )
+        """The patterns for ``scene`` and ``target``; ``callback(step, front, back)`` sees every
+        published step (:func:`gazelayer.planner.steps`)."""
+        return _run(self.plan(target), scene, callback)
+
+
+# ----------------------------------------------------------------------------------------------
+# the registry
+
+
+class DisplayKind(enum.Enum):
+    """Every architecture the project compares, by the one name used everywhere (the CLI, the
+    web API, the studies' JSON and the report)."""
+
+    OURS = "ours"
+    VARIFOCAL = "varifocal"
+    STATIC_LF = "static_lf"
+    CONVENTIONAL = "conventional"
+    OURS_VARIFOCAL = "ours_varifocal"
+    OURS_PANEL_ALIGNED = "ours_panel_aligned"
+    OURS_LAYERED = "ours_layered"
+
+    @property
+    def forced_mode(self) -> Mode | None:
+        """The mode an ``OURS_*`` kind is forced into (``None`` otherwise)."""
+        return _FORCED.get(self)
+
+    @property
+    def uses_target(self) -> bool:
+        """Whether the architecture looks at the target at all (the static ones do not)."""
+        return self not in (DisplayKind.CONVENTIONAL, DisplayKind.STATIC_LF)
+
+    @property
+    def label(self) -> str:
+        """A human-readable name (plots, tables)."""
+        return _LABELS[self]
+
+
+_FORCED = {
+    DisplayKind.OURS_VARIFOCAL: Mode.VARIFOCAL,
+    DisplayKind.OURS_PANEL_ALIGNED: Mode.PANEL_ALIGNED,
+    DisplayKind.OURS_LAYERED: Mode.LAYERED,
+}
+_LABELS = {
+    DisplayKind.OURS: "ours",
+    DisplayKind.VARIFOCAL: "varifocal",
+    DisplayKind.STATIC_LF: "static light field",
+    DisplayKind.CONVENTIONAL: "conventional",
+    DisplayKind.OURS_VARIFOCAL: "ours, varifocal mode",
+    DisplayKind.OURS_PANEL_ALIGNED: "ours, panel-aligned mode",
+    DisplayKind.OURS_LAYERED: "ours, layered mode",
+}
+
+#: The four architectures of Table 1 and Fig. 8, in the paper's order.
+COMPARED = (DisplayKind.OURS, DisplayKind.VARIFOCAL, DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL)
+
+
+def architecture(
+    kind: DisplayKind,
+    display: DisplaySpec,
+    config: PlannerConfig = PlannerConfig(),
+    *,
+    static_dpt: tuple[float, float] = (5.0, 0.8),
+) -> Architecture:
+    """The architecture named ``kind`` on ``display``.
+
+    Args:
+        kind: which architecture.
+        display: the headset (its grids at the scene's pitch).
+        config: the settings of the decompositions: ours uses all of it (a forced kind with its
+            ``mode`` replaced), the static light field its ``spacing_dpt`` and ``ntf``; the
+            one-plane displays none.
+        static_dpt: the static light-field display's (front, back) layer positions in dpt.
+    """
+    if not isinstance(kind, DisplayKind):
+        raise ValueError(f"kind must be a DisplayKind, got {kind!r}")
+    if not isinstance(config, PlannerConfig):
+        raise ValueError(f"config must be a PlannerConfig, got {type(config).__name__}")
+    if kind is DisplayKind.CONVENTIONAL:
+        return Conventional(display)
+    if kind is DisplayKind.VARIFOCAL:
+        return Varifocal(display)
+    if kind is DisplayKind.STATIC_LF:
+        return StaticLightField(display, static_dpt[0], static_dpt[1], config.spacing_dpt, config.ntf)
+    if kind is DisplayKind.OURS:
+        return Ours(display, config)
+    return Ours(display, dataclasses.replace(config, mode=kind.forced_mode))

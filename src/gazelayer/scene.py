@@ -143,6 +143,40 @@ class Scene:
         """The same scene with its tensors on ``device``."""
         return Scene(self.color.to(device), self.depth_dpt.to(device), self.fov_rad, self.name)
 
+    @property
+    def half_field_rad(self) -> tuple[float, float]:
+        """Half the field across and down, ``(x, y)`` in rad."""
+        return self.fov_rad / 2, self.fov_rad * self.height / self.width / 2
+
+    def pixel_at(self, gaze_rad: tuple[float, float]) -> tuple[int, int]:
+        """``(row, col)`` of the pixel a ray at visual angle ``gaze_rad = (x, y)`` (rad; x right,
+        y down, 0 at the centre) hits; a ray on the field's edge hits the edge pixel.
+
+        Raises:
+            ValueError: the ray lies outside the field (the message gives both in degrees).
+        """
+        x, y = (float(v) for v in gaze_rad)
+        hx, hy = self.half_field_rad
+        if not (abs(x) <= hx * (1 + 1e-9) and abs(y) <= hy * (1 + 1e-9)):
+            raise ValueError(
+                f"gaze ({math.degrees(x):.3g}, {math.degrees(y):.3g}) deg lies outside the field of "
+                f"scene {self.name!r} (|x| <= {math.degrees(hx):.3g}, |y| <= {math.degrees(hy):.3g} deg)"
+            )
+        p = self.pitch_rad
+        col = min(self.width - 1, max(0, math.floor(x / p + self.width / 2)))
+        row = min(self.height - 1, max(0, math.floor(y / p + self.height / 2)))
+        return row, col
+
+    def depth_at(self, gaze_rad: tuple[float, float]) -> float:
+        """Depth in dpt of the pixel :meth:`pixel_at` finds."""
+        row, col = self.pixel_at(gaze_rad)
+        return float(self.depth_dpt[row, col])
+
+    def pixel_rad(self, row: int, col: int) -> tuple[float, float]:
+        """Visual angle ``(x, y)`` in rad of the centre of pixel ``(row, col)``."""
+        p = self.pitch_rad
+        return ((col + 0.5) - self.width / 2) * p, ((row + 0.5) - self.height / 2) * p
+
 
 def _prototype_fov(n_px: int) -> float:
     return n_px * prototype().back.pitch_rad

@@ -156,6 +156,7 @@ def _run(args) -> int:
     from gazelayer.align import Calibration
     from gazelayer.hardware import RealClock, VirtualClock
     from gazelayer.optics import prototype
+    from gazelayer.planner import NTFSettings, PlannerConfig
     from gazelayer.runtime import PngSink, Runtime, RuntimeConfig, VideoSink, make_decomposer
     from gazelayer.scene import builtin, builtin_names
 
@@ -177,8 +178,11 @@ def _run(args) -> int:
         sinks.append(PngSink(args.record))
     if args.video:
         sinks.append(VideoSink(args.video, fps=display.front.refresh_hz))
-    config = RuntimeConfig(accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame)
-    decomposer = make_decomposer(scene, display, max_iterations=args.iterations)
+    planner = PlannerConfig(ntf=NTFSettings(max_iterations=args.iterations), warm_start=True)
+    config = RuntimeConfig(
+        accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame, planner=planner
+    )
+    decomposer = make_decomposer(scene, display)
     rt = Runtime(
         display, scene.depth_dpt, source, front, back, decomposer, clock, sinks, config=config, calib=calib
     )

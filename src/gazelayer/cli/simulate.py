@@ -8,9 +8,19 @@ import argparse
 import json
 import math
 
-from gazelayer.cli.demo import ARCHITECTURES
-
 __all__ = ["register"]
+
+# gazelayer.displays.DisplayKind's values, repeated so that --help does not import torch (a test
+# checks that they agree)
+_ARCHITECTURES = (
+    "ours",
+    "varifocal",
+    "static_lf",
+    "conventional",
+    "ours_varifocal",
+    "ours_panel_aligned",
+    "ours_layered",
+)
 
 
 def register(subparsers) -> None:
@@ -76,10 +86,12 @@ def register(subparsers) -> None:
     p.add_argument(
         "--compare",
         nargs="+",
-        choices=ARCHITECTURES,
+        choices=_ARCHITECTURES,
         default=["ours", "conventional"],
-        help="architectures to simulate (default: ours conventional); 'static' is the "
-        "light-field stereoscope with layers at 5 and 0.8 dpt (slow: large blurs)",
+        metavar="NAME",
+        help="architectures to simulate, from " + ", ".join(_ARCHITECTURES) + " (default: ours "
+        "conventional); static_lf is the light-field stereoscope with layers at 5 and 0.8 dpt (slow: "
+        "large blurs)",
     )
     p.add_argument("--max-iterations", type=int, default=20, help="NTF iteration cap (default 20)")
     p.add_argument("--out", default=None, help="also write PNGs, summary.png and summary.json here")
@@ -89,7 +101,7 @@ def register(subparsers) -> None:
 
 def _handler(args: argparse.Namespace) -> int:
     from gazelayer import scene as scenes
-    from gazelayer.cli import demo
+    from gazelayer.cli import _case, demo
 
     if args.max_iterations < 0:
         raise ValueError(f"--max-iterations must be >= 0, got {args.max_iterations}")
@@ -107,9 +119,8 @@ def _handler(args: argparse.Namespace) -> int:
             raise ValueError(f"--size must be at least 16 px, got {args.size}")
         scene = scenes.builtin(args.scene or demo.DEFAULT_SCENE, args.size, fov)
     gaze = (math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1]))
-    y, x = demo.pixel_at(scene, gaze)
-    true_focus = float(scene.depth_dpt[y, x]) if args.true_focus_dpt is None else args.true_focus_dpt
-    case = demo.run_case(
+    true_focus = scene.depth_at(gaze) if args.true_focus_dpt is None else args.true_focus_dpt
+    case = _case.run_case(
         scene,
         measured_gaze_rad=gaze,
         measured_vergence_dpt=args.vergence_dpt,
@@ -118,9 +129,9 @@ def _handler(args: argparse.Namespace) -> int:
         architectures=tuple(args.compare),
         max_iterations=args.max_iterations,
     )
-    result = case.summary if args.out is None else demo.write_outputs(args.out, case)
+    result = case.summary if args.out is None else _case.write_outputs(args.out, case)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        demo.print_report(result, args.out)
+        _case.print_report(result, args.out)
     return 0

@@ -20,7 +20,7 @@ the last time, below the better of the two-layer modes, the panel-aligned thresh
 panel-aligned then falls below layered (each crossing interpolated linearly between the sampled
 ``sigma``). The two modes are compared on equal terms: the same offsets, pupil sampling and NTF
 iterations (the panel-aligned closed form is refined by as many iterations as the layered NTF
-runs; :func:`gazelayer.evaluate.setup.make_architecture`). When the simulation finds no range in
+runs; :meth:`gazelayer.evaluate.setup.StudySize.planner_config`). When the simulation finds no range in
 which panel-aligned beats layered, no thresholds are derived and the error says so (the study
 reports it, never a made-up value).
 :func:`derived_thresholds` runs this for any :class:`DisplaySpec` (cached per display and size)
@@ -229,7 +229,7 @@ def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
     }
     cases = []
     for kind in kinds:
-        if kind in (DisplayKind.CONVENTIONAL, DisplayKind.STATIC_LF):  # the target is ignored
+        if not kind.uses_target:  # the target is ignored
             cases.append(dict(base, kind=kind.value, sigma_dpt=config.sigmas_dpt[0], offset_dpt=0.0))
             continue
         for s in config.sigmas_dpt:
@@ -339,7 +339,7 @@ def contrast_study(
     sig = list(config.sigmas_dpt)
     by: dict[str, list[float]] = {}
     for kind in kinds:
-        if kind in (DisplayKind.CONVENTIONAL, DisplayKind.STATIC_LF):
+        if not kind.uses_target:
             val = next(r["relative_contrast"] for c, r in zip(cases, results) if c["kind"] == kind.value)
             by[kind.value] = [val] * len(sig)
             continue
@@ -400,7 +400,8 @@ def derived_thresholds(
     """The mode thresholds of ``display`` derived from its own contrast analysis (Sec. 5.2),
     cached in memory per (display, config) and, with ``cache_dir``, per case on disk.
 
-    Pass the result to ``displays.Ours(display, thresholds=...)`` or ``focus.choose_mode``.
+    Pass the result to ``displays.Ours(display, PlannerConfig(thresholds=...))`` or
+    ``focus.choose_mode``.
     """
     display = display or prototype()
     if not isinstance(display, DisplaySpec):

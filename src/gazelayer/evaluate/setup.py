@@ -1,28 +1,29 @@
 """What every study shares: the compared displays by name, study sizes, JSON-able display specs.
 
-The studies' cases travel as JSON (:mod:`.sweep`), so displays are named by
-:class:`DisplayKind` and rebuilt in the worker by :func:`make_architecture` from the public
-:mod:`gazelayer.displays` classes. *Ours forced into a mode* is :class:`gazelayer.displays.Ours`
-with thresholds that make :func:`gazelayer.focus.choose_mode` always pick that mode
-(:func:`forced_thresholds`).
+The studies' cases travel as JSON (:mod:`.sweep`), so displays are named by the registry's
+:class:`gazelayer.displays.DisplayKind` and rebuilt in the worker by :func:`make_architecture`:
+the registry's :func:`gazelayer.displays.architecture` with the frame planner's settings that a
+:class:`StudySize` implies (:meth:`StudySize.planner_config`). *Ours forced into a mode* is the
+planner with ``PlannerConfig.mode`` set.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import enum
 import math
 from dataclasses import dataclass
 
 from gazelayer import displays
-from gazelayer.focus import Mode, ModeThresholds
+from gazelayer.displays import DisplayKind
+from gazelayer.focus import ModeThresholds
 from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
+from gazelayer.planner import NTFSettings, PlannerConfig
 
 __all__ = [
+    "ARCHITECTURES",
     "DisplayKind",
     "StudySize",
-    "forced_thresholds",
     "make_architecture",
     "spec_to_dict",
     "spec_from_dict",
@@ -31,29 +32,8 @@ __all__ = [
 ]
 
 
-class DisplayKind(enum.Enum):
-    """The compared architectures (Sec. 5.2-5.3), plus ours forced into each of its modes."""
-
-    OURS = "ours"
-    VARIFOCAL = "varifocal"
-    STATIC_LF = "static_lf"
-    CONVENTIONAL = "conventional"
-    OURS_VARIFOCAL = "ours_varifocal"
-    OURS_PANEL_ALIGNED = "ours_panel_aligned"
-    OURS_LAYERED = "ours_layered"
-
-    @property
-    def forced_mode(self) -> Mode | None:
-        """The mode an ``OURS_*`` kind is forced into (``None`` otherwise)."""
-        return {
-            DisplayKind.OURS_VARIFOCAL: Mode.VARIFOCAL,
-            DisplayKind.OURS_PANEL_ALIGNED: Mode.PANEL_ALIGNED,
-            DisplayKind.OURS_LAYERED: Mode.LAYERED,
-        }.get(self)
-
-
 #: The four architectures of Table 1 and Fig. 8, in the paper's order.
-ARCHITECTURES = (DisplayKind.OURS, DisplayKind.VARIFOCAL, DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL)
+ARCHITECTURES = displays.COMPARED
 
 
 @dataclass(frozen=True)
@@ -92,6 +72,15 @@ class StudySize:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def planner_config(self, thresholds: ModeThresholds = ModeThresholds()) -> PlannerConfig:
+        """The frame planner's settings at this size: NTF iterations and view cap, stack spacing,
+        and the panel-aligned closed form refined by as many NTF iterations as the layered NTF
+        runs (every decomposing mode gets the same budget: a fair comparison of the modes)."""
+        ntf = NTFSettings(max_iterations=self.ntf_iterations, max_views_side=self.max_views_side)
+        return PlannerConfig(
+            thresholds, spacing_dpt=self.spacing_dpt, ntf=ntf, panel_aligned_refine=self.ntf_iterations
+        )
+
     @staticmethod
     def from_dict(d: dict) -> StudySize:
         return StudySize(**d)
@@ -105,18 +94,6 @@ def offsets_dpt(sigma_dpt: float, n: int, extent: float = 1.0) -> list[float]:
     return [float(-extent * sigma_dpt + 2 * extent * sigma_dpt * i / (n - 1)) for i in range(n)]
 
 
-def forced_thresholds(mode: Mode) -> ModeThresholds:
-    """Thresholds (dpt) under which :func:`gazelayer.focus.choose_mode` always returns ``mode``
-    for any volume narrower than 1000 dpt (varifocal) or wider than 1e-9 dpt (the others)."""
-    if mode is Mode.VARIFOCAL:
-        return ModeThresholds(1e3, 2e3)
-    if mode is Mode.PANEL_ALIGNED:
-        return ModeThresholds(1e-12, 1e3)
-    if mode is Mode.LAYERED:
-        return ModeThresholds(1e-12, 2e-12)
-    raise ValueError(f"mode must be a focus.Mode, got {mode!r}")
-
-
 def make_architecture(
     kind: DisplayKind,
     display: DisplaySpec,
@@ -124,39 +101,16 @@ def make_architecture(
     thresholds: ModeThresholds = ModeThresholds(),
     static_dpt: tuple[float, float] = (5.0, 0.8),
 ) -> displays.Architecture:
-    """The :mod:`gazelayer.displays` architecture for ``kind``.
+    """The registry's architecture for ``kind`` at a study's size (:meth:`StudySize.planner_config`).
 
     Args:
         kind: which display.
         display: the headset (already windowed to the scene's width).
-        size: NTF iterations, view cap and stack spacing of the decompositions (the panel-aligned
-            mode's closed form is refined by ``size.ntf_iterations`` NTF iterations, like the layered
-            mode's NTF).
+        size: NTF iterations, view cap and stack spacing of the decompositions.
         thresholds: our mode thresholds (ignored by the forced kinds).
         static_dpt: the static light-field display's (front, back) layer positions in dpt.
     """
-    ntf = displays.NTFSettings(max_iterations=size.ntf_iterations, max_views_side=size.max_views_side)
-    # every decomposing mode gets the same NTF budget and pupil sampling: the layered NTF, and the
-    # panel-aligned closed form refined by as many NTF iterations (a fair comparison of the modes)
-    if kind is DisplayKind.CONVENTIONAL:
-        return displays.Conventional(display)
-    if kind is DisplayKind.VARIFOCAL:
-        return displays.Varifocal(display)
-    if kind is DisplayKind.STATIC_LF:
-        return displays.StaticLightField(display, static_dpt[0], static_dpt[1], size.spacing_dpt, ntf)
-    if kind is DisplayKind.OURS:
-        return displays.Ours(
-            display, thresholds, size.spacing_dpt, ntf, panel_aligned_refine=size.ntf_iterations
-        )
-    if kind.forced_mode is not None:
-        return displays.Ours(
-            display,
-            forced_thresholds(kind.forced_mode),
-            size.spacing_dpt,
-            ntf,
-            panel_aligned_refine=size.ntf_iterations,
-        )
-    raise ValueError(f"kind must be a DisplayKind, got {kind!r}")
+    return displays.architecture(kind, display, size.planner_config(thresholds), static_dpt=static_dpt)
 
 
 def spec_to_dict(display: DisplaySpec) -> dict:

@@ -4,12 +4,12 @@ a presenter that aligns the newest patterns for the panels' current positions at
 
 * :mod:`~gazelayer.runtime.loop`: :class:`Runtime`, :class:`RuntimeConfig`;
 * :mod:`~gazelayer.runtime.worker`: :class:`Job`, :class:`Patterns`, :class:`DecompositionWorker`;
-* :mod:`~gazelayer.runtime.pipeline`: :func:`make_decomposer` (the real decomposition);
+* :mod:`~gazelayer.runtime.pipeline`: :func:`make_decomposer` (the frame planner's steps, published);
 * :mod:`~gazelayer.runtime.sinks`: :class:`MemorySink`, :class:`PngSink`, :class:`VideoSink`.
 """
 
 from gazelayer.runtime.loop import Runtime, RuntimeConfig
-from gazelayer.runtime.pipeline import make_decomposer, slice_weights
+from gazelayer.runtime.pipeline import make_decomposer
 from gazelayer.runtime.sinks import MemorySink, PngSink, PresentedFrame, Sink, VideoSink
 from gazelayer.runtime.worker import Decomposer, DecompositionWorker, Job, Patterns
 
@@ -17,7 +17,6 @@ __all__ = [
     "Runtime",
     "RuntimeConfig",
     "make_decomposer",
-    "slice_weights",
     "MemorySink",
     "PngSink",
     "PresentedFrame",

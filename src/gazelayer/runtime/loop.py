@@ -4,12 +4,14 @@ Per frame (one refresh of the front panel, 60 Hz on the prototype):
 
 1. read the samples that arrived (non-blocking) and smooth the newest ones (median over
    ``smoothing_s``);
-2. focus estimate (:func:`gazelayer.focus.estimate_focus`; W alone when the vergence is unknown;
-   :func:`gazelayer.focus.scene_range_estimate` when no sample is fresher than ``stale_s``, Sec.
-   5.3), view volume clamped to the display, mode (:func:`gazelayer.focus.choose_mode`);
+2. the frame planner (:class:`gazelayer.planner.Planner`): focus estimate (W alone when the
+   vergence is unknown; the scene's whole depth range when no sample is fresher than
+   ``stale_s`` or the gaze lies far outside the field, Sec. 5.3), view volume clamped to the
+   display, mode, layer positions (:meth:`~gazelayer.planner.Planner.plan`);
 3. when the volume moved by more than ``retarget_dpt`` or the mode changed: a new decomposition
-   job (warm-started from the last patterns) and new drive targets (front -> near end, back ->
-   far end; in varifocal mode the back goes to the volume's centre);
+   job with that plan (its last patterns passed along as the warm start) and new drive targets,
+   the plan's layer positions (front -> near end, back -> far end; both at the focus plane in
+   varifocal mode);
 4. read both drives through their watchdogs (timeouts, stalls, lost steps are reported; a silent
    drive keeps its last known position);
 5. present: the newest published patterns, warped by :func:`gazelayer.align.align_patterns` for
@@ -26,7 +28,6 @@ last good state. Histories are fixed-size ring buffers, so memory stays flat in 
 from __future__ import annotations
 
 import collections
-import math
 import statistics
 import traceback
 from collections.abc import Callable, Sequence
@@ -38,18 +39,10 @@ import torch
 
 from gazelayer.align import Calibration, align_patterns
 from gazelayer.checks import real_number
-from gazelayer.focus import (
-    FocusEstimate,
-    FocusSource,
-    Mode,
-    ModeThresholds,
-    ViewVolume,
-    choose_mode,
-    estimate_focus,
-    scene_range_estimate,
-)
+from gazelayer.focus import FocusEstimate, FocusSource, Mode, ViewVolume
 from gazelayer.hardware import Clock, Drive, DriveMonitor, FaultEvent, FaultKind, VirtualClock
 from gazelayer.optics import DisplaySpec
+from gazelayer.planner import Plan, Planner, PlannerConfig, Reading, gaze_in_field
 from gazelayer.runtime.sinks import PresentedFrame, Sink
 from gazelayer.runtime.worker import Decomposer, DecompositionWorker, Job, Patterns
 from gazelayer.tracking.sources import GazeSource, Received
@@ -69,7 +62,8 @@ class RuntimeConfig:
         retarget_dpt: a new job and new drive targets only when a volume end moves by more than
             this (dpt) or the mode changes, so decompositions get to converge.
         iterations_per_frame: decomposition iterations per frame with a virtual clock.
-        thresholds: mode thresholds (Sec. 5.2).
+        planner: the frame planner's settings (mode thresholds, NTF, panel-aligned refinement,
+            warm start; by default the planner's defaults with ``warm_start`` on).
         history_frames: frames of volume/vergence history kept (ring buffer).
         latency_samples: latency measurements kept (ring buffer).
         max_events: fault events and notes kept (oldest dropped; counts are kept).
@@ -82,7 +76,7 @@ class RuntimeConfig:
     stale_s: float = 0.25
     retarget_dpt: float = 0.1
     iterations_per_frame: int = 1
-    thresholds: ModeThresholds = field(default_factory=ModeThresholds)
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(warm_start=True))
     history_frames: int = 36_000
     latency_samples: int = 65_536
     max_events: int = 1000
@@ -99,8 +93,8 @@ class RuntimeConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
                 raise ValueError(f"{name} must be a positive int, got {v!r}")
-        if not isinstance(self.thresholds, ModeThresholds):
-            raise ValueError(f"thresholds must be ModeThresholds, got {type(self.thresholds).__name__}")
+        if not isinstance(self.planner, PlannerConfig):
+            raise ValueError(f"planner must be a PlannerConfig, got {type(self.planner).__name__}")
 
 
 class _Ring:
@@ -177,6 +171,7 @@ class Runtime:
         if not bool(torch.isfinite(depth_dpt).all()) or bool((depth_dpt < 0).any()):
             raise ValueError("depth_dpt must be finite and >= 0 dpt everywhere")
         self.display = display
+        self.planner = Planner(display, config.planner)
         self.depth_dpt = depth_dpt
         self.source = source
         self.clock = clock
@@ -264,37 +259,30 @@ class Runtime:
         v = statistics.median(verg) if (verg and newest.sample.vergence_dpt is not None) else None
         return (gx, gy), v, newest.received_s
 
+    def _scene_range(self) -> FocusEstimate:
+        if self._scene_estimate is None:
+            self._scene_estimate = self.planner.estimate(self.depth_dpt, None)
+        return self._scene_estimate
+
     def _estimate(self, now: float) -> tuple[FocusEstimate, float | None, float | None] | None:
         sm = self._smoothed(now)
         if sm is None and not self._window and now - self._t0 < self.config.stale_s:
             return None  # starting up: give the tracker ``stale_s`` before falling back
-        if sm is not None:
-            gaze, verg, received = sm
-            half_x = self.display.fov_rad / 2
-            h, w = self.depth_dpt.shape
-            half_y = half_x * h / w
-            # a gaze just outside the field (within two accuracies) still looks at its edge
-            slack = 2 * math.radians(self.config.accuracy_deg)
-            if abs(gaze[0]) <= half_x + slack and abs(gaze[1]) <= half_y + slack:
-                gaze = (min(max(gaze[0], -half_x), half_x), min(max(gaze[1], -half_y), half_y))
-                est = estimate_focus(
-                    self.depth_dpt,
-                    gaze,
-                    verg,
-                    self.config.accuracy_deg,
-                    self.display.fov_rad,
-                    self.config.ipd_m,
-                )
-                return est, verg, received
+        if sm is None:
+            return self._scene_range(), None, None
+        gaze, verg, received = sm
+        if (
+            gaze_in_field(gaze, self.display.fov_rad, tuple(self.depth_dpt.shape), self.config.accuracy_deg)
+            is None
+        ):
             self._note("gaze_outside_field", f"gaze {gaze} outside the field: covering the scene range")
-        if self._scene_estimate is None:
-            self._scene_estimate = scene_range_estimate(self.depth_dpt)
-        return self._scene_estimate, None, None
+            return self._scene_range(), None, None
+        reading = Reading(gaze, verg, self.config.accuracy_deg, self.config.ipd_m)
+        return self.planner.estimate(self.depth_dpt, reading), verg, received
 
-    def _retarget(
-        self, now: float, est: FocusEstimate, volume: ViewVolume, mode: Mode, received: float | None
-    ) -> None:
+    def _retarget(self, now: float, est: FocusEstimate, plan: Plan, received: float | None) -> None:
         job = self._job
+        volume, mode = plan.volume, plan.mode
         moved = (
             job is None
             or mode is not job.mode
@@ -304,19 +292,12 @@ class Runtime:
         )
         if not moved:
             return
-        if mode is Mode.VARIFOCAL:
-            front_dpt, back_dpt = volume.near_dpt, volume.center_dpt
-        else:
-            front_dpt, back_dpt = volume.near_dpt, volume.far_dpt
         last = self.worker.latest()
         self._job_id += 1
         self._job = Job(
             self._job_id,
-            mode,
-            volume,
+            plan,
             est,
-            front_dpt,
-            back_dpt,
             now,
             received,
             init=(last.front, last.back) if last is not None else None,
@@ -325,7 +306,7 @@ class Runtime:
         while len(self._received_by_job) > 16:
             self._received_by_job.popitem(last=False)
         self.worker.submit(self._job)
-        for name, target in (("front", front_dpt), ("back", back_dpt)):
+        for name, target in (("front", plan.front_dpt), ("back", plan.back_dpt)):
             self._targets[name] = target
             self._faults(self.monitors[name].move_to(target))
 
@@ -400,10 +381,9 @@ class Runtime:
             if got is None:
                 raise _Waiting
             est, verg, received = got
-            volume = est.volume.clamp(self.display)
-            mode = choose_mode(volume, self.config.thresholds)
-            self._volume, self._mode, self._vergence_used = volume, mode, verg
-            self._retarget(now, est, volume, mode, received)
+            plan = self.planner.plan(self.planner.target(est))
+            self._volume, self._mode, self._vergence_used = plan.volume, plan.mode, verg
+            self._retarget(now, est, plan, received)
         except _Waiting:
             pass
         except Exception as exc:

@@ -22,6 +22,7 @@ from typing import Any
 import torch
 
 from gazelayer.focus import FocusEstimate, Mode, ViewVolume
+from gazelayer.planner import Plan
 
 __all__ = ["Job", "Patterns", "Decomposer", "DecompositionWorker"]
 
@@ -32,25 +33,42 @@ class Job:
 
     Attributes:
         job_id: increasing id.
-        mode: display mode for this volume.
-        volume: target view volume (dpt), already clamped to the display.
-        estimate: the focus estimate it came from (depths and weights of U).
-        front_dpt, back_dpt: the layer positions the decomposition assumes (the drives' targets).
+        plan: the frame planner's decision (:class:`gazelayer.planner.Plan`): volume (clamped to
+            the display), mode, layer positions (the drives' targets), focal stack and weights.
+        estimate: the focus estimate it came from.
         created_s: runtime time the job was made (s).
         sample_received_s: arrival time (s, runtime clock) of the gaze sample behind it, ``None``
             for a scene-range fallback.
-        init: optional warm start ``(front, back)`` in [0, 1] (the previous patterns).
+        init: optional warm start ``(front, back)`` in [0, 1] (the previous patterns), used when
+            the plan's configuration asks for it.
     """
 
     job_id: int
-    mode: Mode
-    volume: ViewVolume
+    plan: Plan
     estimate: FocusEstimate
-    front_dpt: float
-    back_dpt: float
     created_s: float
     sample_received_s: float | None = None
     init: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    @property
+    def mode(self) -> Mode:
+        """The plan's display mode."""
+        return self.plan.mode
+
+    @property
+    def volume(self) -> ViewVolume:
+        """The plan's view volume (dpt, clamped to the display)."""
+        return self.plan.volume
+
+    @property
+    def front_dpt(self) -> float:
+        """The front layer's position the plan assumes (dpt)."""
+        return self.plan.front_dpt
+
+    @property
+    def back_dpt(self) -> float:
+        """The back layer's position the plan assumes (dpt)."""
+        return self.plan.back_dpt
 
 
 @dataclass(frozen=True, eq=False)

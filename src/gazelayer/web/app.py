@@ -30,12 +30,12 @@ from importlib import resources
 from fastapi import FastAPI, File, Form, HTTPException, UploadFile
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 
-from gazelayer.displays import NTFSettings
+from gazelayer.displays import COMPARED, NTFSettings
 from gazelayer.web import pipeline
 from gazelayer.web.jobs import LatestRequests
 from gazelayer.web.pipeline import Effort
 from gazelayer.web.scenes import SceneStore, UploadTooLarge
-from gazelayer.web.schemas import LIMITS, Architecture, ComputeRequest
+from gazelayer.web.schemas import LIMITS, ComputeRequest
 
 __all__ = ["ViewerConfig", "create_app"]
 
@@ -161,7 +161,7 @@ def create_app(
                 for k, v in ComputeRequest.model_fields.items()
                 if k in ("accuracy_deg", "vergence_error_dpt", "seed")
             },
-            "architectures": [a.value for a in Architecture],
+            "architectures": [k.value for k in COMPARED],
             "full_px": config.full_px,
             "preview_px": config.preview_px,
             "max_upload_bytes": config.max_upload_bytes,

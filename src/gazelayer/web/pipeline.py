@@ -1,10 +1,10 @@
 """One simulation of the viewer: tracker reading -> focus interval -> view volume and mode ->
 the display's patterns -> what the eye sees, against the ground truth (paper Fig. 2).
 
-Only glue: every number comes from the project's modules (:mod:`gazelayer.tracking.sources`,
-:mod:`gazelayer.focus`, :mod:`gazelayer.displays`, :mod:`gazelayer.render`,
-:mod:`gazelayer.metrics`); this module validates the request against the scene, calls them in
-order and packs the results for the page.
+Only glue: every number comes from the project's modules (:mod:`gazelayer.tracking.sources`, the
+frame planner :mod:`gazelayer.planner`, the registry of :mod:`gazelayer.displays`,
+:mod:`gazelayer.render`, :mod:`gazelayer.metrics`); this module validates the request against the
+scene, calls them in order and packs the results for the page.
 """
 
 from __future__ import annotations
@@ -17,31 +17,19 @@ from collections.abc import Callable
 import torch
 
 from gazelayer import displays, metrics
-from gazelayer.focus import estimate_focus
-from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
+from gazelayer.optics import EyeModel
+from gazelayer.planner import NTFSettings, Planner, PlannerConfig, Reading, gaze_in_field
 from gazelayer.render import dof_image
 from gazelayer.scene import Scene
 from gazelayer.tracking import uncertainty_dpt
 from gazelayer.tracking.sources import synthetic_sample
 from gazelayer.web.encode import png_data_url, weight_histogram
-from gazelayer.web.schemas import Architecture, ComputeRequest
+from gazelayer.web.schemas import ComputeRequest
 
-__all__ = ["Effort", "Superseded", "display_for", "architecture", "depth_at", "simulate", "HISTOGRAM_BINS"]
+__all__ = ["Effort", "Superseded", "simulate", "HISTOGRAM_BINS"]
 
 HISTOGRAM_BINS = 60
 """Bins of the depth strip's histograms."""
-
-
-def display_for(scene: Scene) -> DisplaySpec:
-    """The prototype headset (Sec. 4) reduced to the scene's grid: the back panel has the scene's
-    pixels over its field, the front keeps the prototype's front/back resolution ratio. At the
-    prototype's pitch this is ``prototype().window(scene.width)``."""
-    proto = prototype()
-    n = scene.width
-    front_px = max(1, round(n * proto.front.n_px / proto.back.n_px))
-    back = PanelSpec(n, scene.fov_rad, proto.back.refresh_hz, proto.back.ppi)
-    front = PanelSpec(front_px, scene.fov_rad, proto.front.refresh_hz, proto.front.ppi)
-    return dataclasses.replace(proto, front=front, back=back)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,50 +37,27 @@ class Effort:
     """How hard the layered architectures work for one simulation.
 
     Attributes:
-        ntf: the NTF's iteration cap and pupil-grid cap (:class:`gazelayer.displays.NTFSettings`).
+        ntf: the NTF's iteration cap and pupil-grid cap (:class:`gazelayer.planner.NTFSettings`).
         spacing_dpt: focal-stack spacing in dpt (the paper's 0.1 dpt, Sec. 5.7).
     """
 
-    ntf: displays.NTFSettings = displays.NTFSettings()
+    ntf: NTFSettings = NTFSettings()
     spacing_dpt: float = 0.1
 
     def __post_init__(self) -> None:
-        if not isinstance(self.ntf, displays.NTFSettings):
-            raise ValueError(f"ntf must be a displays.NTFSettings, got {type(self.ntf).__name__}")
+        if not isinstance(self.ntf, NTFSettings):
+            raise ValueError(f"ntf must be a planner.NTFSettings, got {type(self.ntf).__name__}")
         if not (isinstance(self.spacing_dpt, (int, float)) and 0 < self.spacing_dpt <= 1):
             raise ValueError(f"spacing_dpt must lie in (0, 1] dpt, got {self.spacing_dpt!r}")
 
-
-def architecture(kind: Architecture, display: DisplaySpec, effort: Effort = Effort()):
-    """The :mod:`gazelayer.displays` architecture for ``kind`` on ``display``."""
-    if kind is Architecture.OURS:
-        return displays.Ours(display, spacing_dpt=effort.spacing_dpt, ntf=effort.ntf)
-    if kind is Architecture.VARIFOCAL:
-        return displays.Varifocal(display)
-    if kind is Architecture.STATIC_LF:
-        return displays.StaticLightField(display, spacing_dpt=effort.spacing_dpt, ntf=effort.ntf)
-    if kind is Architecture.CONVENTIONAL:
-        return displays.Conventional(display)
-    raise ValueError(f"architecture must be one of {[a.value for a in Architecture]}, got {kind!r}")
-
-
-def _pixel(angle_rad: float, pitch_rad: float, n: int) -> int:
-    """Index of the pixel containing ``angle_rad`` (centres at ``(i + 0.5 - n/2) * pitch``)."""
-    return min(n - 1, max(0, math.floor(angle_rad / pitch_rad + n / 2)))
-
-
-def depth_at(scene: Scene, gaze_rad: tuple[float, float]) -> float:
-    """Scene depth (dpt) of the pixel the gaze ray ``(x, y)`` (rad) hits."""
-    p = scene.pitch_rad
-    return float(scene.depth_dpt[_pixel(gaze_rad[1], p, scene.height), _pixel(gaze_rad[0], p, scene.width)])
-
-
-def _half_field_rad(scene: Scene) -> tuple[float, float]:
-    return scene.fov_rad / 2, scene.fov_rad * scene.height / scene.width / 2
+    @property
+    def config(self) -> PlannerConfig:
+        """The frame planner's settings at this effort."""
+        return PlannerConfig(spacing_dpt=self.spacing_dpt, ntf=self.ntf)
 
 
 def _check_gaze(scene: Scene, req: ComputeRequest) -> tuple[float, float]:
-    hx, hy = _half_field_rad(scene)
+    hx, hy = scene.half_field_rad
     for name, value, half in (("gaze_x_deg", req.gaze_x_deg, hx), ("gaze_y_deg", req.gaze_y_deg, hy)):
         if abs(math.radians(value)) > half * (1 + 1e-9):
             raise ValueError(
@@ -100,15 +65,6 @@ def _check_gaze(scene: Scene, req: ComputeRequest) -> tuple[float, float]:
                 f"(|{name}| <= {math.degrees(half):.4g})"
             )
     return math.radians(req.gaze_x_deg), math.radians(req.gaze_y_deg)
-
-
-def _clamp_to_field(scene: Scene, gaze_rad: tuple[float, float]) -> tuple[tuple[float, float], bool]:
-    """The tracker's reading may fall outside the simulated field (a window of the headset's):
-    the nearest point of the field, and whether it was moved."""
-    hx, hy = _half_field_rad(scene)
-    x = min(hx, max(-hx, gaze_rad[0]))
-    y = min(hy, max(-hy, gaze_rad[1]))
-    return (x, y), (x, y) != tuple(gaze_rad)
 
 
 def _set_dict(depths: torch.Tensor, weights: torch.Tensor, edges: torch.Tensor) -> list[float] | None:
@@ -148,21 +104,25 @@ def simulate(
     """
     t0 = time.perf_counter()
     gaze_rad = _check_gaze(scene, req)
-    true_focus = depth_at(scene, gaze_rad) if req.true_focus_dpt is None else float(req.true_focus_dpt)
+    true_focus = scene.depth_at(gaze_rad) if req.true_focus_dpt is None else float(req.true_focus_dpt)
 
     sample = synthetic_sample(gaze_rad, true_focus, req.accuracy_deg, seed=req.seed)
     vergence = max(0.0, sample.vergence_dpt + req.vergence_error_dpt)
-    measured_gaze, clamped = _clamp_to_field(scene, sample.gaze_rad)
-    est = estimate_focus(scene.depth_dpt, measured_gaze, vergence, req.accuracy_deg, scene.fov_rad)
-
-    display = display_for(scene)
-    target = displays.Target.from_estimate(est, display)
+    display = displays.display_for(scene)
+    planner = Planner(display, effort.config)
+    reading = Reading(sample.gaze_rad, vergence, req.accuracy_deg)
+    est = planner.estimate(scene.depth_dpt, reading)
+    used_gaze = gaze_in_field(sample.gaze_rad, scene.fov_rad, (scene.height, scene.width), req.accuracy_deg)
+    measured_gaze = sample.gaze_rad if used_gaze is None else used_gaze
+    clamped = measured_gaze != tuple(sample.gaze_rad)
+    target = planner.target(est)
 
     def callback(_iteration, _front, _back) -> None:
         if is_stale is not None and is_stale():
             raise Superseded
 
-    shown = architecture(req.architecture, display, effort).show(scene, target, callback=callback)
+    arch = displays.architecture(req.architecture, display, effort.config)
+    shown = arch.show(scene, target, callback=callback)
     perceived = shown.perceive(true_focus).clamp(0, 1)
     truth = (
         dof_image(scene, true_focus, eye=display.eye)

@@ -6,25 +6,15 @@ a value outside it is answered with HTTP 422 and a message naming the field.
 
 from __future__ import annotations
 
-import enum
-
 from pydantic import BaseModel, ConfigDict, Field
 
+from gazelayer.displays import DisplayKind
+
 __all__ = [
-    "Architecture",
     "ComputeRequest",
     "Limits",
     "LIMITS",
 ]
-
-
-class Architecture(str, enum.Enum):
-    """The display architectures the viewer compares (paper Sec. 5.2-5.3)."""
-
-    OURS = "ours"
-    VARIFOCAL = "varifocal"
-    STATIC_LF = "static_lf"
-    CONVENTIONAL = "conventional"
 
 
 class Limits(BaseModel):
@@ -85,7 +75,9 @@ class ComputeRequest(BaseModel):
         le=LIMITS.true_focus_dpt[1],
         description="where the eye really focuses, dpt; null: the scene depth at the gaze point",
     )
-    architecture: Architecture = Architecture.OURS
+    architecture: DisplayKind = Field(
+        DisplayKind.OURS, description="display architecture, a name of gazelayer.displays.DisplayKind"
+    )
     size_px: int | None = Field(
         None,
         ge=LIMITS.size_px[0],

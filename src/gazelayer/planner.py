@@ -1,0 +1,605 @@
+"""The frame planner: the confidence-driven display's decision and work for one target (paper
+Fig. 2, Sec. 3.1-3.5).
+
+One implementation, used by :class:`gazelayer.displays.Ours` (and so by every study), by the
+runtime's decomposition worker (:func:`gazelayer.runtime.make_decomposer`), by ``gazelayer demo``
+and ``simulate`` and by the web viewer. It has two halves:
+
+* **deciding** (cheap, no pixels): :class:`Planner` ``(display, config)`` turns a tracker
+  :class:`Reading` into a focus estimate (:meth:`Planner.estimate`, Sec. 3.1), the estimate into
+  a :class:`Target` (:meth:`Planner.target`), and a target into a :class:`Plan`
+  (:meth:`Planner.plan`): the view volume clamped to the display's reachable range (Sec. 3.2), the
+  mode (:func:`gazelayer.focus.choose_mode`, or a mode forced by the configuration), the layer
+  positions, the focal stack's focus distances and its slice weights (:func:`slice_weights`);
+* **working**: :func:`steps` runs a plan on a scene as an iterator of :class:`Step` -- every
+  intermediate pair of patterns, so that the runtime can present each at the next vsync (Sec. 4)
+  -- and :func:`run` runs it to the end.
+
+The modes (Sec. 3.2-3.5):
+
+* :attr:`Mode.VARIFOCAL`: one plane at the inferred focus (clamped into the volume): the back
+  layer shows the depth-of-field image focused there, the front is transparent (all ones); both
+  layers sit at that plane. One step.
+* :attr:`Mode.PANEL_ALIGNED` (Sec. 3.5): the focal stack is the two images focused on the two
+  layers (the volume's ends); the closed form of Eq. 6 (order ``panel_aligned_order``, the paper's
+  m = 10) is the first step, then ``panel_aligned_refine`` NTF iterations on the same two slices
+  ("used as an initialization ... followed by a few iterative steps").
+* :attr:`Mode.LAYERED` (Sec. 3.3-3.4): a focal stack every ``spacing_dpt`` (0.1 dpt) across the
+  volume, weighted by U, decomposed by NTF (Eq. 4) from transparent layers -- or, with
+  ``warm_start``, from the previous patterns (the runtime's), clamped to ``[warm_floor, 1]``
+  because a multiplicative update can never lift an exact zero.
+
+Slice weights (Sec. 3.4): U's candidate depths are spread onto the slices by linear
+interpolation -- each depth's weight is split between its two neighbouring slices in proportion to
+its distance from them (the adjoint of linear interpolation), which conserves U's total weight and
+its mean; then normalised to one. The paper's sentence ("we perform a linear interpolation on the
+weights of the two adjacent depth values") could also be read as sampling U's weight function at
+each slice; that reading ignores the candidates between two slices (nine of every ten on U's
+0.01 dpt grid) and spreads a surface lying between two slices over the whole stack. The split
+used here is the quadrature of the expected error ``E_U ||r_hat(D) - r(D)||^2`` with the error
+interpolated linearly between slices, i.e. what Eq. 3 approximates. A target without U (a study's
+``Target(focus, volume)``) weighs every slice the same.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import torch
+
+from gazelayer import decompose, render
+from gazelayer.checks import real_number
+from gazelayer.focus import (
+    FocusEstimate,
+    Mode,
+    ModeThresholds,
+    ViewVolume,
+    choose_mode,
+    estimate_focus,
+    scene_range_estimate,
+)
+from gazelayer.optics import DisplaySpec
+from gazelayer.panel_aligned import panel_aligned_closed_form
+from gazelayer.scene import Scene
+
+__all__ = [
+    "NTFSettings",
+    "PlannerConfig",
+    "Reading",
+    "Target",
+    "Plan",
+    "Step",
+    "Planner",
+    "slice_weights",
+    "front_hw",
+    "gaze_in_field",
+    "check_scene",
+    "steps",
+    "run",
+    "FIELD_SLACK_ACCURACIES",
+]
+
+FIELD_SLACK_ACCURACIES = 2.0
+"""A measured gaze up to this many tracker accuracies outside the field is taken to look at the
+field's nearest point (the noise of an eye looking near the edge); farther out it says nothing
+about the scene, and the estimate covers the scene's whole depth range."""
+
+Callback = Callable[[int, torch.Tensor, torch.Tensor], None]
+
+
+# ----------------------------------------------------------------------------------------------
+# configuration
+
+
+def _int_at_least(name: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class NTFSettings:
+    """How the NTF of Eq. 4 is run (:func:`gazelayer.decompose.ntf_steps`).
+
+    Attributes:
+        max_iterations: cap on full (front + back) iterations (>= 0).
+        tol: relative change of the objective at which it stops (>= 0).
+        update: the form of Eq. 4.
+        max_views_side: cap on the pupil grid's side per slice (``None``: Eq. 1 exactly).
+    """
+
+    max_iterations: int = 30
+    tol: float = 5e-3
+    update: decompose.Update = decompose.Update.RATIO_OF_SUMS
+    max_views_side: int | None = None
+
+    def __post_init__(self) -> None:
+        _int_at_least("max_iterations", self.max_iterations, 0)
+        real_number("tol", self.tol, nonnegative=True)
+        if not isinstance(self.update, decompose.Update):
+            raise ValueError(f"update must be a decompose.Update, got {self.update!r}")
+        if self.max_views_side is not None:
+            _int_at_least("max_views_side", self.max_views_side, 1)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Every setting of the planner (one frozen value; see the module docstring).
+
+    Attributes:
+        thresholds: half-widths (dpt) between the varifocal, panel-aligned and layered modes
+            (Sec. 5.2).
+        mode: force this mode whatever the volume's width (the studies' "ours forced into a
+            mode"); ``None``: by ``thresholds``. A two-layer mode needs two planes: a volume of
+            zero width is shown varifocal even when a two-layer mode is forced.
+        spacing_dpt: focal-stack spacing of the layered mode in dpt (0.1 dpt, Sec. 5.7).
+        ntf: NTF settings of the layered mode (and the tolerance, update and view cap of the
+            panel-aligned refinement).
+        panel_aligned_order: order ``m`` of the closed form (Eq. 6; 10 in Sec. 5.6).
+        panel_aligned_refine: NTF iterations after the closed form, on its two slices (>= 0).
+        warm_start: start the layered NTF from the patterns passed to :func:`steps` as ``init``
+            (the runtime passes the previous job's); without it, from transparent layers.
+        warm_floor: a warm start is clamped to ``[warm_floor, 1]`` (in (0, 1)).
+    """
+
+    thresholds: ModeThresholds = field(default_factory=ModeThresholds)
+    mode: Mode | None = None
+    spacing_dpt: float = 0.1
+    ntf: NTFSettings = field(default_factory=NTFSettings)
+    panel_aligned_order: int = 10
+    panel_aligned_refine: int = 5
+    warm_start: bool = False
+    warm_floor: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.thresholds, ModeThresholds):
+            raise ValueError(f"thresholds must be ModeThresholds, got {type(self.thresholds).__name__}")
+        if self.mode is not None and not isinstance(self.mode, Mode):
+            raise ValueError(f"mode must be a focus.Mode or None, got {self.mode!r}")
+        real_number("spacing_dpt", self.spacing_dpt, positive=True)
+        if not isinstance(self.ntf, NTFSettings):
+            raise ValueError(f"ntf must be NTFSettings, got {type(self.ntf).__name__}")
+        _int_at_least("panel_aligned_order", self.panel_aligned_order, 1)
+        _int_at_least("panel_aligned_refine", self.panel_aligned_refine, 0)
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"warm_start must be a bool, got {self.warm_start!r}")
+        if not 0 < real_number("warm_floor", self.warm_floor) < 1:
+            raise ValueError(f"warm_floor must lie in (0, 1), got {self.warm_floor!r}")
+
+    @property
+    def refine_settings(self) -> NTFSettings:
+        """The NTF settings of the panel-aligned refinement."""
+        return dataclasses.replace(self.ntf, max_iterations=self.panel_aligned_refine)
+
+
+# ----------------------------------------------------------------------------------------------
+# what goes in
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One (smoothed) eye-tracker reading (Sec. 3.1).
+
+    Attributes:
+        gaze_rad: measured gaze ``(x, y)`` in rad (x right, y down, 0 at the field centre).
+        vergence_dpt: measured vergence distance in dpt, or ``None`` when unknown.
+        accuracy_deg: the tracker's angular accuracy in degrees (> 0).
+        ipd_m: inter-pupillary distance in m (> 0).
+    """
+
+    gaze_rad: tuple[float, float]
+    vergence_dpt: float | None
+    accuracy_deg: float
+    ipd_m: float = 0.063
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.gaze_rad, (tuple, list)) and len(self.gaze_rad) == 2):
+            raise ValueError(f"gaze_rad must be (x, y) in rad, got {self.gaze_rad!r}")
+        gaze = (real_number("gaze_rad[0]", self.gaze_rad[0]), real_number("gaze_rad[1]", self.gaze_rad[1]))
+        object.__setattr__(self, "gaze_rad", gaze)
+        if self.vergence_dpt is not None:
+            object.__setattr__(
+                self, "vergence_dpt", real_number("vergence_dpt", self.vergence_dpt, nonnegative=True)
+            )
+        real_number("accuracy_deg", self.accuracy_deg, positive=True)
+        real_number("ipd_m", self.ipd_m, positive=True)
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """What the focus estimation hands the display (Sec. 3.1-3.2).
+
+    Attributes:
+        focus_dpt: the inferred focus distance in dpt (>= 0).
+        volume: the view volume (the layers' bounds), in dpt.
+        depths_dpt: U's candidate depths ``(K,)`` in dpt, or ``None`` (uniform slice weights).
+        weights: U's weights ``(K,)`` (>= 0), or ``None``.
+    """
+
+    focus_dpt: float
+    volume: ViewVolume
+    depths_dpt: torch.Tensor | None = None
+    weights: torch.Tensor | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "focus_dpt", real_number("focus_dpt", self.focus_dpt, nonnegative=True))
+        if not isinstance(self.volume, ViewVolume):
+            raise ValueError(f"volume must be a ViewVolume, got {type(self.volume).__name__}")
+        if (self.depths_dpt is None) != (self.weights is None):
+            raise ValueError("depths_dpt and weights must be given together (or both None)")
+        if self.depths_dpt is not None:
+            d, w = torch.as_tensor(self.depths_dpt), torch.as_tensor(self.weights)
+            if d.ndim != 1 or d.shape != w.shape or d.numel() == 0:
+                raise ValueError(
+                    f"depths_dpt and weights must be 1-D of equal, non-zero length, got "
+                    f"{tuple(d.shape)} and {tuple(w.shape)}"
+                )
+            if not (torch.isfinite(d).all() and torch.isfinite(w).all()) or (w < 0).any() or not w.sum() > 0:
+                raise ValueError("depths_dpt and weights must be finite, weights >= 0 with a positive sum")
+
+    @staticmethod
+    def from_estimate(estimate: FocusEstimate, display: DisplaySpec) -> Target:
+        """The target for ``display`` from a :class:`gazelayer.focus.FocusEstimate`: its interval
+        clamped to the display's reachable range, the focus clamped into that volume, U's set."""
+        if not isinstance(estimate, FocusEstimate):
+            raise ValueError(f"estimate must be a FocusEstimate, got {type(estimate).__name__}")
+        volume = estimate.volume.clamp(display)
+        focus = min(max(estimate.focus_dpt, volume.far_dpt), volume.near_dpt)
+        return Target(focus, volume, estimate.depths_dpt, estimate.weights)
+
+
+# ----------------------------------------------------------------------------------------------
+# what comes out
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """The decision for one target: everything :func:`steps` needs besides the scene's pixels.
+
+    Attributes:
+        display: the headset.
+        config: the planner's settings.
+        target: the target it was made for.
+        volume: the view volume clamped to the display's reachable range (dpt).
+        mode: the display mode.
+        focus_dpt: the inferred focus clamped into ``volume`` (dpt).
+        front_dpt: the front layer's position (dpt): the volume's near end, or the focus plane
+            in varifocal mode.
+        back_dpt: the back layer's position (dpt): the volume's far end, or the focus plane.
+        stack_dpt: ``(N,)`` focus distances of the focal stack, ascending (dpt); ``None`` in
+            varifocal mode.
+        weights: ``(N,)`` float64 slice weights summing to 1; ``None`` in varifocal mode.
+    """
+
+    display: DisplaySpec
+    config: PlannerConfig
+    target: Target
+    volume: ViewVolume
+    mode: Mode
+    focus_dpt: float
+    front_dpt: float
+    back_dpt: float
+    stack_dpt: torch.Tensor | None
+    weights: torch.Tensor | None
+
+
+@dataclass(frozen=True, eq=False)
+class Step:
+    """One published pair of patterns of :func:`steps`.
+
+    Attributes:
+        count: 1-based index of this step within its plan.
+        ntf_iterations: NTF iterations made so far (0 for the varifocal image and the closed form).
+        front: front pattern ``(C, h, w)`` in [0, 1] (never modified afterwards).
+        back: back pattern ``(C, H, W)`` in [0, 1] (never modified afterwards).
+        final: the plan's last step.
+        objectives: the NTF objective (Eq. 3, :func:`gazelayer.decompose.weighted_objective`) at
+            the NTF's start and after each of its iterations so far; empty without NTF.
+    """
+
+    count: int
+    ntf_iterations: int
+    front: torch.Tensor
+    back: torch.Tensor
+    final: bool
+    objectives: tuple[float, ...] = ()
+
+
+# ----------------------------------------------------------------------------------------------
+# helpers
+
+
+def front_hw(display: DisplaySpec, back_hw: tuple[int, int]) -> tuple[int, int]:
+    """Front pattern ``(h, w)`` for a back grid ``back_hw`` (px): the display's front/back ratio."""
+    ratio = display.front.n_px / display.back.n_px
+    return max(1, round(back_hw[0] * ratio)), max(1, round(back_hw[1] * ratio))
+
+
+def slice_weights(
+    stack_dpt: torch.Tensor, depths_dpt: torch.Tensor | None = None, weights: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Slice weights ``w_n`` of a focal stack from U (Sec. 3.4; the rule is argued in the module
+    docstring): each candidate depth (clamped into the stack's span) gives its weight to its two
+    neighbouring slices, in proportion ``1 - t`` and ``t`` of its position ``t`` between them;
+    the result is normalised to sum to 1. This conserves U's weight and its mean depth.
+
+    Args:
+        stack_dpt: ``(N,)`` the slices' focus distances in dpt, strictly ascending.
+        depths_dpt: U's depths ``(K,)`` in dpt, or ``None`` for uniform weights.
+        weights: U's weights ``(K,)`` (>= 0, positive sum), or ``None``.
+
+    Returns:
+        ``(N,)`` float64 on the CPU, summing to 1.
+    """
+    f = torch.as_tensor(stack_dpt, dtype=torch.float64).reshape(-1).cpu()
+    n = f.numel()
+    if n == 0 or not bool(torch.isfinite(f).all()) or (n > 1 and not bool((f[1:] > f[:-1]).all())):
+        raise ValueError(f"stack_dpt must be finite and strictly ascending, got {f.tolist()}")
+    if (depths_dpt is None) != (weights is None):
+        raise ValueError("depths_dpt and weights must be given together (or both None)")
+    if depths_dpt is None:
+        return torch.full((n,), 1.0 / n, dtype=torch.float64)
+    if n == 1:
+        return torch.ones(1, dtype=torch.float64)
+    d = torch.as_tensor(depths_dpt, dtype=torch.float64).reshape(-1).cpu().clamp(float(f[0]), float(f[-1]))
+    w = torch.as_tensor(weights, dtype=torch.float64).reshape(-1).cpu()
+    if d.shape != w.shape:
+        raise ValueError(f"depths_dpt and weights must match, got {tuple(d.shape)} and {tuple(w.shape)}")
+    i = torch.searchsorted(f, d, right=True).clamp(1, n - 1)
+    f0, f1 = f[i - 1], f[i]
+    t = ((d - f0) / (f1 - f0)).clamp(0.0, 1.0)
+    out = torch.zeros(n, dtype=torch.float64)
+    out.index_add_(0, i - 1, w * (1 - t))
+    out.index_add_(0, i, w * t)
+    total = float(out.sum())
+    if not (math.isfinite(total) and total > 0):
+        raise ValueError("U's weights vanish over the whole focal stack: no slice to fit")
+    return out / total
+
+
+def gaze_in_field(
+    gaze_rad: tuple[float, float], fov_rad: float, shape_hw: tuple[int, int], accuracy_deg: float
+) -> tuple[float, float] | None:
+    """A measured gaze (rad) moved into a field ``fov_rad`` wide (rad) over ``shape_hw`` pixels,
+    if it lies at most :data:`FIELD_SLACK_ACCURACIES` tracker accuracies (deg) outside; ``None``
+    when farther out (nothing in the field is looked at)."""
+    half_x = fov_rad / 2
+    half_y = half_x * shape_hw[0] / shape_hw[1]
+    slack = FIELD_SLACK_ACCURACIES * math.radians(accuracy_deg)
+    x, y = gaze_rad
+    if abs(x) > half_x + slack or abs(y) > half_y + slack:
+        return None
+    return min(max(x, -half_x), half_x), min(max(y, -half_y), half_y)
+
+
+def check_scene(scene: Scene, display: DisplaySpec) -> None:
+    """Refuse a scene that is not sampled at the display's back pitch (its grid is the back
+    layer's), naming both pitches."""
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a gazelayer.scene.Scene, got {type(scene).__name__}")
+    pitch = display.back.pitch_rad
+    if not math.isclose(scene.pitch_rad, pitch, rel_tol=1e-6):
+        raise ValueError(
+            f"scene pitch {scene.pitch_rad:.6g} rad (fov {scene.fov_rad:.6g} rad over {scene.width} px) differs "
+            f"from the display's back pitch {pitch:.6g} rad; use display.window({scene.width}) or a scene at its pitch"
+        )
+
+
+# ----------------------------------------------------------------------------------------------
+# deciding
+
+
+@dataclass(frozen=True)
+class Planner:
+    """The decisions of the confidence-driven display (Sec. 3.1-3.2) for one headset.
+
+    Attributes:
+        display: the headset (reachable range, panel grids, eye).
+        config: the planner's settings.
+    """
+
+    display: DisplaySpec
+    config: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.display, DisplaySpec):
+            raise ValueError(f"display must be a DisplaySpec, got {type(self.display).__name__}")
+        if not isinstance(self.config, PlannerConfig):
+            raise ValueError(f"config must be a PlannerConfig, got {type(self.config).__name__}")
+
+    def estimate(
+        self, depth_dpt: torch.Tensor, reading: Reading | None, *, real_depth_dpt: torch.Tensor | None = None
+    ) -> FocusEstimate:
+        """The focus interval of Sec. 3.1 for one reading on a depth map spanning the display's
+        field (``display.fov_rad`` across its width).
+
+        The gaze is moved into the field when it lies at most :data:`FIELD_SLACK_ACCURACIES`
+        accuracies outside (:func:`gaze_in_field`). With no reading (``None``: nothing fresh) or
+        a gaze farther outside, the estimate covers the scene's whole depth range
+        (:func:`gazelayer.focus.scene_range_estimate`, source ``SCENE_RANGE``).
+
+        Args:
+            depth_dpt: ``(H, W)`` depth map in dpt.
+            reading: the tracker reading, or ``None``.
+            real_depth_dpt: optional ``(H, W)`` real-world depth in dpt (nearer surface wins).
+        """
+        fov = self.display.fov_rad
+        gaze = None
+        if reading is not None:
+            if not isinstance(reading, Reading):
+                raise ValueError(f"reading must be a planner.Reading or None, got {type(reading).__name__}")
+            gaze = gaze_in_field(reading.gaze_rad, fov, tuple(depth_dpt.shape[-2:]), reading.accuracy_deg)
+        if gaze is None:
+            return scene_range_estimate(depth_dpt, real_depth_dpt)
+        return estimate_focus(
+            depth_dpt,
+            gaze,
+            reading.vergence_dpt,
+            reading.accuracy_deg,
+            fov,
+            reading.ipd_m,
+            real_depth_dpt,
+        )
+
+    def target(self, estimate: FocusEstimate) -> Target:
+        """:meth:`Target.from_estimate` for this display."""
+        return Target.from_estimate(estimate, self.display)
+
+    def plan(self, target: Target) -> Plan:
+        """The plan for ``target``: clamped volume, mode, layers, focal stack and slice weights."""
+        if not isinstance(target, Target):
+            raise ValueError(f"target must be a planner.Target, got {type(target).__name__}")
+        cfg = self.config
+        volume = target.volume.clamp(self.display)
+        near, far = volume.near_dpt, volume.far_dpt
+        focus = min(max(target.focus_dpt, far), near)
+        forced = cfg.mode is not None and (cfg.mode is Mode.VARIFOCAL or near > far)
+        mode = cfg.mode if forced else choose_mode(volume, cfg.thresholds)
+        if mode is Mode.VARIFOCAL:
+            return Plan(self.display, cfg, target, volume, mode, focus, focus, focus, None, None)
+        if mode is Mode.PANEL_ALIGNED:
+            stack = torch.tensor([far, near], dtype=torch.float64)
+        else:
+            stack = render.stack_depths(near, far, cfg.spacing_dpt)
+        weights = slice_weights(stack, target.depths_dpt, target.weights)
+        return Plan(self.display, cfg, target, volume, mode, focus, near, far, stack, weights)
+
+    def fixed(self, front_dpt: float, back_dpt: float) -> Plan:
+        """A layered plan for two layers fixed at ``front_dpt`` > ``back_dpt`` (dpt, not clamped
+        to the reachable range): a stack every ``spacing_dpt`` over their span, uniform weights --
+        the static light-field display (Sec. 5.5)."""
+        front = real_number("front_dpt", front_dpt)
+        back = real_number("back_dpt", back_dpt, nonnegative=True)
+        if not back < front:
+            raise ValueError(f"need back_dpt < front_dpt, got back {back_dpt!r}, front {front_dpt!r}")
+        volume = ViewVolume(front, back)
+        stack = render.stack_depths(front, back, self.config.spacing_dpt)
+        target = Target(volume.center_dpt, volume)
+        return Plan(
+            self.display,
+            self.config,
+            target,
+            volume,
+            Mode.LAYERED,
+            target.focus_dpt,
+            front,
+            back,
+            stack,
+            slice_weights(stack),
+        )
+
+
+# ----------------------------------------------------------------------------------------------
+# working
+
+
+def _ntf(
+    plan: Plan,
+    scene: Scene,
+    stack: torch.Tensor,
+    init: tuple[torch.Tensor, torch.Tensor] | None,
+    settings: NTFSettings,
+    first: int,
+) -> Iterator[Step]:
+    """NTF steps on ``stack`` numbered from ``first``; the starting point is published only when
+    no iteration is allowed."""
+    eye = plan.display.eye
+    it = decompose.ntf_steps(
+        stack,
+        plan.stack_dpt,
+        plan.weights,
+        plan.front_dpt,
+        plan.back_dpt,
+        front_hw(plan.display, tuple(stack.shape[-2:])),
+        scene.fov_rad,
+        eye.pupil_m,
+        max_iterations=settings.max_iterations,
+        tol=settings.tol,
+        init=init,
+        update=settings.update,
+        max_views_side=settings.max_views_side,
+    )
+    objectives: list[float] = []
+    with contextlib.closing(it):  # a superseded job closes this generator, and so the NTF
+        for s in it:
+            objectives.append(s.objective)
+            if s.iteration == 0:
+                if settings.max_iterations == 0:
+                    yield Step(first, 0, s.front, s.back, True, tuple(objectives))
+                continue
+            final = s.converged or s.iteration == settings.max_iterations
+            yield Step(first + s.iteration - 1, s.iteration, s.front, s.back, final, tuple(objectives))
+
+
+def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
+    cfg, eye = plan.config, plan.display.eye
+    if plan.mode is Mode.VARIFOCAL:
+        back = render.dof_image(scene, plan.focus_dpt, eye)
+        front = torch.ones(
+            (back.shape[0], *front_hw(plan.display, tuple(back.shape[-2:]))),
+            device=back.device,
+            dtype=back.dtype,
+        )
+        yield Step(1, 0, front, back, True)
+        return
+    stack = render.focal_stack(scene, plan.stack_dpt, eye)
+    if plan.mode is Mode.PANEL_ALIGNED:
+        front, back = panel_aligned_closed_form(
+            stack[1],
+            stack[0],
+            plan.front_dpt,
+            plan.back_dpt,
+            scene.fov_rad,
+            front_hw(plan.display, (scene.height, scene.width)),
+            pupil_m=eye.pupil_m,
+            order=cfg.panel_aligned_order,
+        )
+        yield Step(1, 0, front, back, cfg.panel_aligned_refine == 0)
+        if cfg.panel_aligned_refine:
+            yield from _ntf(plan, scene, stack, (front, back), cfg.refine_settings, 2)
+        return
+    start = None
+    if cfg.warm_start and init is not None:
+        start = (init[0].clamp(cfg.warm_floor, 1.0), init[1].clamp(cfg.warm_floor, 1.0))
+    yield from _ntf(plan, scene, stack, start, cfg.ntf, 1)
+
+
+def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | None = None) -> Iterator[Step]:
+    """Run ``plan`` on ``scene``: an iterator of every intermediate :class:`Step` (Sec. 4).
+
+    The scene must be sampled at the display's back pitch (its grid is the back layer's); the
+    front grid follows the display's front/back ratio. Rendering and decomposition happen as the
+    iterator is advanced; closing it early (a superseded job) stops the work.
+
+    Args:
+        plan: from :meth:`Planner.plan`.
+        scene: the RGB-D scene.
+        init: the previous ``(front, back)`` patterns, used by the layered mode when
+            ``plan.config.warm_start`` is set (and ignored otherwise); shapes must match the
+            patterns this plan makes.
+    """
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan must be a planner.Plan, got {type(plan).__name__}")
+    check_scene(scene, plan.display)
+    if init is not None:
+        c, hw = scene.color.shape[0], (scene.height, scene.width)
+        want = ((c, *front_hw(plan.display, hw)), (c, *hw))
+        if not (isinstance(init, (tuple, list)) and len(init) == 2) or any(
+            not isinstance(x, torch.Tensor) or tuple(x.shape) != s for x, s in zip(init, want)
+        ):
+            raise ValueError(f"init must be (front, back) tensors of shapes {want[0]} and {want[1]}")
+    return _work(plan, scene, init)
+
+
+def run(plan: Plan, scene: Scene, *, callback: Callback | None = None) -> Step:
+    """:func:`steps` to the end; ``callback(count, front, back)`` sees every step. Returns the
+    final step."""
+    last = None
+    for last in steps(plan, scene):
+        if callback is not None:
+            callback(last.count, last.front, last.back)
+    return last

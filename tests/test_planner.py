@@ -1,0 +1,231 @@
+"""The frame planner (gazelayer.planner): decisions, slice weights, steps (paper Sec. 3.1-3.5)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from gazelayer import decompose, render
+from gazelayer.focus import FocusSource, Mode, ModeThresholds, ViewVolume, scene_range_estimate
+from gazelayer.optics import DisplaySpec, prototype
+from gazelayer.planner import (
+    FIELD_SLACK_ACCURACIES,
+    NTFSettings,
+    Planner,
+    PlannerConfig,
+    Reading,
+    Target,
+    gaze_in_field,
+    run,
+    slice_weights,
+    steps,
+)
+from gazelayer.scene import Scene
+
+N_PX = 16
+DISPLAY = prototype().window(N_PX)
+
+
+@pytest.fixture(scope="module")
+def ramp():
+    g = torch.Generator().manual_seed(1)
+    depth = torch.linspace(0.8, 1.6, N_PX)[None, :].expand(N_PX, N_PX).contiguous()
+    return Scene(torch.rand(3, N_PX, N_PX, generator=g), depth, DISPLAY.fov_rad, "ramp")
+
+
+def _target(focus, half_width):
+    return Target(focus, ViewVolume.around(focus, half_width))
+
+
+class TestSliceWeights:
+    def test_mass_and_mean_preserved(self):
+        est = scene_range_estimate(torch.tensor([[0.5, 0.73], [1.01, 1.5]]))
+        stack = render.stack_depths(1.5, 0.5, 0.1)
+        w = slice_weights(stack, est.depths_dpt, est.weights)
+        assert len(w) == 11 and w.dtype == torch.float64
+        assert float(w.sum()) == pytest.approx(1.0, abs=1e-12)
+        mean_u = float((est.depths_dpt.double() * est.weights.double()).sum())
+        assert float((stack.double() * w).sum()) == pytest.approx(mean_u, abs=1e-6)
+
+    def test_a_depth_between_slices_splits_between_its_neighbours(self):
+        w = slice_weights(torch.tensor([1.0, 1.1, 1.2, 1.3]), torch.tensor([1.125]), torch.tensor([1.0]))
+        assert torch.allclose(w, torch.tensor([0.0, 0.75, 0.25, 0.0], dtype=torch.float64))
+
+    def test_two_surfaces_weigh_only_their_slices(self):
+        """U on two surfaces: the slices between them get nothing (a sampled density would
+        spread the weight over the whole stack)."""
+        stack = render.stack_depths(3.0, 1.0, 0.5)
+        w = slice_weights(stack, torch.tensor([1.0, 3.0]), torch.tensor([0.3, 0.7]))
+        assert torch.allclose(w, torch.tensor([0.3, 0, 0, 0, 0.7], dtype=torch.float64), atol=1e-7)
+
+    def test_depths_outside_are_clamped_onto_the_ends(self):
+        w = slice_weights(
+            torch.tensor([1.0, 2.0]), torch.tensor([0.5, 2.5, 1.5]), torch.tensor([1.0, 1.0, 2.0])
+        )
+        assert torch.allclose(w, torch.tensor([0.5, 0.5], dtype=torch.float64))
+
+    def test_uniform_and_single_slice(self):
+        assert torch.allclose(slice_weights(torch.tensor([0.5, 1.0, 2.0])), torch.full((3,), 1 / 3).double())
+        assert slice_weights(torch.tensor([1.0]), torch.tensor([0.7]), torch.tensor([1.0])).tolist() == [1.0]
+
+    def test_invalid(self):
+        with pytest.raises(ValueError, match="ascending"):
+            slice_weights(torch.tensor([1.0, 1.0]))
+        with pytest.raises(ValueError, match="together"):
+            slice_weights(torch.tensor([1.0, 2.0]), torch.tensor([1.0]), None)
+        with pytest.raises(ValueError, match="vanish"):
+            slice_weights(torch.tensor([1.0, 2.0]), torch.tensor([1.5]), torch.tensor([0.0]))
+
+
+class TestPlan:
+    def test_modes_follow_half_width(self):
+        p = Planner(DISPLAY)
+        assert p.plan(_target(1.0, 0.05)).mode is Mode.VARIFOCAL
+        assert p.plan(_target(1.0, 0.1)).mode is Mode.PANEL_ALIGNED
+        assert p.plan(_target(1.0, 0.3)).mode is Mode.LAYERED
+        custom = Planner(DISPLAY, PlannerConfig(thresholds=ModeThresholds(0.2, 0.4)))
+        assert custom.plan(_target(1.0, 0.3)).mode is Mode.PANEL_ALIGNED
+
+    @pytest.mark.parametrize("mode", list(Mode))
+    def test_forced_mode(self, mode):
+        p = Planner(DISPLAY, PlannerConfig(mode=mode))
+        for hw in (1e-6, 0.05, 0.1, 0.5, 2.0):
+            assert p.plan(_target(2.5, hw)).mode is mode
+        # a volume of zero width is one plane, whatever is forced
+        assert p.plan(_target(2.5, 0.0)).mode is Mode.VARIFOCAL
+
+    def test_varifocal_plane_at_the_focus_clamped_into_the_volume(self):
+        plan = Planner(DISPLAY).plan(Target(1.3, ViewVolume(1.05, 1.0)))
+        assert plan.mode is Mode.VARIFOCAL and plan.focus_dpt == plan.front_dpt == plan.back_dpt == 1.05
+        assert plan.stack_dpt is None and plan.weights is None
+
+    def test_volume_clamped_to_the_display(self):
+        narrow = dataclasses.replace(DISPLAY, near_limit_dpt=2.0, far_limit_dpt=0.5)
+        plan = Planner(narrow).plan(Target(1.0, ViewVolume(3.0, 0.2)))
+        assert (plan.volume.near_dpt, plan.volume.far_dpt) == (2.0, 0.5)
+        assert (plan.front_dpt, plan.back_dpt) == (2.0, 0.5)
+
+    def test_panel_aligned_two_slices_at_the_layers(self):
+        plan = Planner(DISPLAY).plan(_target(1.0, 0.1))
+        assert plan.stack_dpt.tolist() == [0.9, 1.1] and (plan.front_dpt, plan.back_dpt) == (1.1, 0.9)
+        assert plan.weights.tolist() == [0.5, 0.5]
+
+    def test_layered_stack_every_spacing_weighted_by_u(self):
+        d, w = torch.tensor([0.8, 1.0, 1.2]), torch.tensor([0.2, 0.6, 0.2])
+        plan = Planner(DISPLAY, PlannerConfig(spacing_dpt=0.05)).plan(Target(1.0, ViewVolume(1.2, 0.8), d, w))
+        assert plan.mode is Mode.LAYERED and len(plan.stack_dpt) == 9
+        assert torch.equal(plan.weights, slice_weights(plan.stack_dpt, d, w))
+
+    def test_fixed_layers_are_not_clamped(self):
+        plan = Planner(DISPLAY, PlannerConfig(spacing_dpt=1.0)).fixed(7.0, 0.8)
+        assert plan.mode is Mode.LAYERED and (plan.front_dpt, plan.back_dpt) == (7.0, 0.8)
+        with pytest.raises(ValueError, match="back_dpt"):
+            Planner(DISPLAY).fixed(0.5, 0.8)
+
+
+class TestEstimate:
+    def test_gaze_slightly_outside_is_moved_in_far_outside_covers_the_scene(self):
+        depth = torch.full((N_PX, N_PX), 1.0)
+        depth[:, N_PX // 2 :] = 2.0
+        half = DISPLAY.fov_rad / 2
+        p = Planner(DISPLAY)
+        inside = p.estimate(depth, Reading((half + math.radians(0.5), 0.0), None, 0.5))
+        assert inside.source is FocusSource.GAZE_ONLY and inside.focus_dpt == pytest.approx(2.0)
+        edge = half + FIELD_SLACK_ACCURACIES * math.radians(0.5)
+        assert gaze_in_field((edge * 1.01, 0.0), DISPLAY.fov_rad, (N_PX, N_PX), 0.5) is None
+        far = p.estimate(depth, Reading((edge * 1.01, 0.0), 1.0, 0.5))
+        assert far.source is FocusSource.SCENE_RANGE and (far.far_dpt, far.near_dpt) == (1.0, 2.0)
+        assert p.estimate(depth, None).source is FocusSource.SCENE_RANGE
+
+    def test_reading_invalid(self):
+        with pytest.raises(ValueError, match="gaze_rad"):
+            Reading((0.0,), None, 1.0)
+        with pytest.raises(ValueError, match="vergence_dpt"):
+            Reading((0.0, 0.0), -1.0, 1.0)
+        with pytest.raises(ValueError, match="accuracy_deg"):
+            Reading((0.0, 0.0), None, 0.0)
+        with pytest.raises(ValueError, match="reading"):
+            Planner(DISPLAY).estimate(torch.ones(4, 4), (0.0, 0.0))
+
+
+class TestSteps:
+    def test_varifocal_one_step(self, ramp):
+        plan = Planner(DISPLAY).plan(_target(1.2, 0.01))
+        (s,) = steps(plan, ramp)
+        assert s.final and s.count == 1 and torch.equal(s.front, torch.ones(3, 8, 8))
+        assert torch.equal(s.back, render.dof_image(ramp, 1.2, DISPLAY.eye))
+
+    def test_panel_aligned_closed_form_then_refinement(self, ramp):
+        from gazelayer.panel_aligned import panel_aligned_closed_form
+
+        plan = Planner(DISPLAY, PlannerConfig(panel_aligned_refine=3, ntf=NTFSettings(tol=0.0))).plan(
+            _target(1.2, 0.1)
+        )
+        out = list(steps(plan, ramp))
+        assert [s.count for s in out] == [1, 2, 3, 4] and [s.final for s in out] == [False] * 3 + [True]
+        assert [s.ntf_iterations for s in out] == [0, 1, 2, 3] and len(out[-1].objectives) == 4
+        stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
+        front, back = panel_aligned_closed_form(stack[1], stack[0], 1.3, 1.1, ramp.fov_rad, (8, 8), order=10)
+        assert torch.equal(out[0].front, front) and torch.equal(out[0].back, back)
+        res = decompose.ntf(
+            stack, plan.stack_dpt, plan.weights, 1.3, 1.1, (8, 8), ramp.fov_rad, max_iterations=3, tol=0.0,
+            init=(front, back),
+        )  # fmt: skip
+        assert torch.equal(out[-1].front, res.front) and torch.equal(out[-1].back, res.back)
+        assert out[-1].objectives == tuple(res.objective.tolist())
+
+    def test_layered_without_iterations_shows_the_start(self, ramp):
+        plan = Planner(DISPLAY, PlannerConfig(ntf=NTFSettings(0))).plan(_target(1.2, 0.3))
+        (s,) = steps(plan, ramp)
+        assert s.final and s.ntf_iterations == 0 and torch.equal(s.front, torch.ones(3, 8, 8))
+
+    def test_warm_start_clamped_to_the_floor(self, ramp):
+        cfg = PlannerConfig(ntf=NTFSettings(1, tol=0.0), warm_start=True, warm_floor=0.25)
+        plan = Planner(DISPLAY, cfg).plan(_target(1.2, 0.3))
+        init = (torch.zeros(3, 8, 8), torch.ones(3, 16, 16))
+        (s,) = steps(plan, ramp, init)
+        stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
+        res = decompose.ntf(
+            stack, plan.stack_dpt, plan.weights, plan.front_dpt, plan.back_dpt, (8, 8), ramp.fov_rad,
+            max_iterations=1, tol=0.0, init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)),
+        )  # fmt: skip
+        assert torch.equal(s.front, res.front) and torch.equal(s.back, res.back)
+
+    def test_run_calls_back_every_step(self, ramp):
+        plan = Planner(DISPLAY, PlannerConfig(panel_aligned_refine=2, ntf=NTFSettings(tol=0.0))).plan(
+            _target(1.2, 0.1)
+        )
+        seen = []
+        last = run(plan, ramp, callback=lambda i, f, b: seen.append(i))
+        assert seen == [1, 2, 3] and last.final
+
+    def test_invalid(self, ramp):
+        plan = Planner(DISPLAY).plan(_target(1.2, 0.3))
+        with pytest.raises(ValueError, match="pitch"):
+            steps(plan, Scene(ramp.color, ramp.depth_dpt, 2 * ramp.fov_rad))
+        with pytest.raises(ValueError, match="init"):
+            steps(plan, ramp, (torch.ones(3, 4, 4), torch.ones(3, 16, 16)))
+        with pytest.raises(ValueError, match="plan"):
+            steps("plan", ramp)
+
+
+class TestConfig:
+    def test_invalid(self):
+        with pytest.raises(ValueError, match="max_iterations"):
+            NTFSettings(max_iterations=-1)
+        with pytest.raises(ValueError, match="tol"):
+            NTFSettings(tol=float("nan"))
+        with pytest.raises(ValueError, match="spacing_dpt"):
+            PlannerConfig(spacing_dpt=0.0)
+        with pytest.raises(ValueError, match="panel_aligned_order"):
+            PlannerConfig(panel_aligned_order=0)
+        with pytest.raises(ValueError, match="warm_floor"):
+            PlannerConfig(warm_floor=1.0)
+        with pytest.raises(ValueError, match="mode"):
+            PlannerConfig(mode="layered")
+        with pytest.raises(ValueError, match="display"):
+            Planner("prototype")
+        assert isinstance(Planner(DISPLAY).display, DisplaySpec)
