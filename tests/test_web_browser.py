@@ -1,23 +1,31 @@
 """The web viewer in a real browser: headless Chromium (Debian's ``chromium``) driven by Playwright.
 
-Loads the page, clicks a point of a test scene of known depth (a slanted plane), moves the
-tracker-accuracy slider and checks that the reported mode and view volume change as they must
-and that the perceived image updates; then switches to a built-in scene for the screenshot.
+The server runs the viewer at its default resolution (256 px at the prototype's pitch) with a
+small NTF effort, on a test scene of known depth (a slanted plane) and the built-in scenes. The
+tests click, drag sliders, type arrow keys, reload, upload a 3:2 image, stop the server, and
+check what a user would see at 1400 x 900, 800 and 400 px wide.
+
 The same code path writes the README's screenshot: set ``GAZELAYER_SCREENSHOT=docs/screenshot.png``
-(it then also runs at the viewer's default size); otherwise the screenshot goes to a temporary
-folder and is only checked. ``GAZELAYER_CHROMIUM`` names another Chromium binary.
+(that test then runs the viewer's default configuration, full effort included); otherwise the
+screenshot goes to a temporary folder and is only checked. ``GAZELAYER_CHROMIUM`` names another
+Chromium binary. The eye-focus scrub prints its time per step (a benchmark figure, not asserted).
 """
 
 from __future__ import annotations
 
+import io
 import os
 import pathlib
 import shutil
 import socket
+import statistics
 import threading
 import time
+import urllib.parse
 
+import numpy as np
 import pytest
+from PIL import Image
 
 pytestmark = pytest.mark.browser
 
@@ -31,8 +39,10 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-TIMEOUT_MS = 60_000
-SCREENSHOT_SCENE, SCREENSHOT_GAZE, SCREENSHOT_ACCURACY = "shelf", (0.3, 0.12), 0.4  # slider fraction
+TIMEOUT_MS = 90_000
+PROTO_PITCH_DEG = 46 / 1440
+FULL_PX = 256
+SCREENSHOT_QUERY = "?scene=shelf&gx=-1.2&gy=-2.3&acc=1.6&verr=0&arch=ours&cmp=varifocal"
 
 
 def _chromium() -> str | None:
@@ -47,51 +57,53 @@ def _chromium() -> str | None:
     return None
 
 
-@pytest.fixture(scope="module")
-def screenshot_path(tmp_path_factory) -> pathlib.Path:
-    env = os.environ.get("GAZELAYER_SCREENSHOT")
-    return pathlib.Path(env) if env else tmp_path_factory.mktemp("shot") / "screenshot.png"
-
-
-@pytest.fixture(scope="module")
-def server_url():
+class Server:
     """The viewer served by uvicorn on a free loopback port, in a thread of this process."""
-    import uvicorn
 
-    from gazelayer.web import SceneStore, ViewerConfig, create_app
-    from test_web_api import SMALL_EFFORT, ramp_scene
+    def __init__(self, default_config: bool = False) -> None:
+        import uvicorn
 
-    config = (
-        ViewerConfig()
-        if os.environ.get("GAZELAYER_SCREENSHOT")
-        else ViewerConfig(
-            full_px=32, preview_px=16, fov_deg=3.0, effort=SMALL_EFFORT, preview_effort=SMALL_EFFORT
-        )
-    )
-    store = SceneStore(config.full_px, config.fov_rad)
-    store.add(ramp_scene(config.full_px, config.fov_deg), "ramp")
-    app = create_app(config, store=store, default_scene="ramp")
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{port}/"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
-        sock.close()
+        from gazelayer.web import SceneStore, ViewerConfig, create_app
+        from test_web_api import SMALL_EFFORT, ramp_scene
+
+        if default_config:
+            config = ViewerConfig()
+        else:
+            config = ViewerConfig(
+                full_px=FULL_PX, preview_px=64, effort=SMALL_EFFORT, preview_effort=SMALL_EFFORT
+            )
+        store = SceneStore(config.full_px, config.fov_rad)
+        store.add(ramp_scene(config.full_px, config.full_px * PROTO_PITCH_DEG), "ramp")
+        app = create_app(config, store=store, default_scene="ramp")
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}/"
+        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
+        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
+        self.thread.start()
+        deadline = time.monotonic() + 30
+        while not self.server.started:
+            if time.monotonic() > deadline or not self.thread.is_alive():
+                raise RuntimeError("uvicorn did not start")
+            time.sleep(0.05)
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=15)
+        self.sock.close()
 
 
 @pytest.fixture(scope="module")
-def page(server_url):
+def server():
+    s = Server()
+    try:
+        yield s
+    finally:
+        s.stop()
+
+
+@pytest.fixture(scope="module")
+def browser():
     binary = _chromium()
     if binary is None:
         pytest.skip(
@@ -100,71 +112,124 @@ def page(server_url):
         )
     sync_api = pytest.importorskip("playwright.sync_api", reason="the browser test needs Playwright")
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=binary, args=CHROMIUM_ARGS)
+        b = p.chromium.launch(executable_path=binary, args=CHROMIUM_ARGS)
         try:
-            pg = browser.new_page(viewport={"width": 1400, "height": 900})
-            errors: list[str] = []
-            pg.on("pageerror", lambda exc: errors.append(str(exc)))
-            pg.set_default_timeout(TIMEOUT_MS)
-            pg.goto(server_url)
-            pg.errors = errors
-            yield pg
+            yield b
         finally:
-            browser.close()
+            b.close()
+
+
+@pytest.fixture
+def open_page(browser):
+    """``open_page(url, width=1400, height=900)``: a fresh page; at the end of the test no
+    page error may have happened."""
+    pages = []
+
+    def make(url: str, width: int = 1400, height: int = 900):
+        pg = browser.new_page(viewport={"width": width, "height": height})
+        pg.errors = []
+        pg.on("pageerror", lambda exc: pg.errors.append(str(exc)))
+        pg.set_default_timeout(TIMEOUT_MS)
+        pg.goto(url)
+        pages.append(pg)
+        return pg
+
+    yield make
+    for pg in pages:
+        assert pg.errors == []
+        pg.close()
+
+
+def _request_id(pg) -> int:
+    return int(pg.get_attribute("#status", "data-request-id"))
 
 
 def _wait_refined(pg, after_id: int) -> int:
-    """Wait until the page shows a refined (full-size) result newer than request ``after_id``."""
+    """Wait until the page shows a full-size result newer than request ``after_id``."""
     pg.wait_for_function(
         "(n) => { const s = document.getElementById('status');"
         " return s.dataset.state === 'refined' && Number(s.dataset.requestId) > n; }",
         arg=after_id,
         timeout=TIMEOUT_MS,
     )
-    return int(pg.get_attribute("#status", "data-request-id"))
+    return _request_id(pg)
 
 
 def _readout(pg) -> dict:
+    hw = pg.get_attribute("#volume", "data-half-width-dpt")
     return {
         "mode": pg.get_attribute("#mode", "data-mode"),
-        "half_width_dpt": float(pg.get_attribute("#volume", "data-half-width-dpt")),
+        "half_width_dpt": float(hw) if hw else None,
         "perceived": pg.get_attribute("#perceived", "src"),
         "error": pg.inner_text("#error"),
     }
 
 
-def _drag_slider(pg, selector: str, fraction: float) -> None:
+def _drag_slider(pg, selector: str, fraction: float, steps: int = 8, pause_s: float = 0.02) -> None:
     """Drag a range input's thumb with the mouse to ``fraction`` of its track."""
     box = pg.locator(selector).bounding_box()
     y = box["y"] + box["height"] / 2
     current = pg.eval_on_selector(selector, "e => (e.value - e.min) / (e.max - e.min)")
     pg.mouse.move(box["x"] + 8 + current * (box["width"] - 16), y)
     pg.mouse.down()
-    for k in range(1, 9):
-        f = current + (fraction - current) * k / 8
-        pg.mouse.move(box["x"] + f * box["width"], y)
-        time.sleep(0.02)
+    for k in range(1, steps + 1):
+        f = current + (fraction - current) * k / steps
+        pg.mouse.move(box["x"] + 8 + f * (box["width"] - 16), y)
+        time.sleep(pause_s)
     pg.mouse.move(
         box["x"] + fraction * box["width"] + (10 if fraction >= 1 else -10 if fraction <= 0 else 0), y
     )
     pg.mouse.up()
 
 
-def test_click_and_accuracy_slider_change_mode_and_volume(page, screenshot_path):
-    pg = page
+def _in_viewport(pg, selector: str) -> bool:
+    box = pg.locator(selector).bounding_box()
+    vp = pg.viewport_size
+    return (
+        box is not None
+        and box["x"] >= 0
+        and box["y"] >= 0
+        and box["x"] + box["width"] <= vp["width"]
+        and box["y"] + box["height"] <= vp["height"]
+    )
+
+
+def _click_scene(pg, fx: float, fy: float) -> None:
+    img = pg.locator("#scene-image").bounding_box()
+    pg.mouse.click(img["x"] + fx * img["width"], img["y"] + fy * img["height"])
+
+
+def _query(pg) -> dict:
+    return dict(urllib.parse.parse_qsl(urllib.parse.urlparse(pg.url).query))
+
+
+def test_first_view_at_1400x900_is_real_resolution_and_above_the_fold(server, open_page):
+    pg = open_page(server.url)
+    _wait_refined(pg, 0)
+    assert pg.evaluate("() => document.getElementById('perceived').naturalWidth") >= 256
+    for selector in ("#scene-image", "#perceived", "#metrics", "#mode", "#volume"):
+        assert _in_viewport(pg, selector), selector
+    assert "PSNR" in pg.inner_text("#metrics") and "SSIM" in pg.inner_text("#metrics")
+    info = pg.inner_text("#scene-info")
+    assert "0.0319°/px" in info and "the prototype's pitch" in info
+    assert "request" not in pg.inner_text("#status")  # no internal counters on the page
+
+
+def test_click_and_accuracy_slider_change_mode_and_volume(server, open_page):
+    pg = open_page(server.url)
     last = _wait_refined(pg, 0)
     start = _readout(pg)
-    assert start["error"] == ""
-    assert start["mode"] in {"varifocal", "panel_aligned", "layered"}
+    assert start["error"] == "" and start["mode"] in {"varifocal", "panel_aligned", "layered"}
     assert start["perceived"].startswith("data:image/png;base64,")
 
-    # the eye looks at a point of the scene: the gaze marker and the reading follow the click
-    img = pg.locator("#scene-image").bounding_box()
-    pg.mouse.click(img["x"] + 0.3 * img["width"], img["y"] + 0.7 * img["height"])
+    # the eye looks at a point of the scene: the gaze marker follows the click
+    _click_scene(pg, 0.3, 0.7)
     last = _wait_refined(pg, last)
+    img = pg.locator("#scene-image").bounding_box()
     marker = pg.locator("#gaze-true").bounding_box()
     assert abs(marker["x"] + marker["width"] / 2 - (img["x"] + 0.3 * img["width"])) < 3
     assert abs(marker["y"] + marker["height"] / 2 - (img["y"] + 0.7 * img["height"])) < 3
+    assert pg.locator("#gaze-cursor").is_hidden()  # nothing pending
     clicked = _readout(pg)
 
     # a precise tracker: a thin view volume, varifocal mode
@@ -182,28 +247,242 @@ def test_click_and_accuracy_slider_change_mode_and_volume(page, screenshot_path)
     assert float(pg.input_value("#accuracy")) == pytest.approx(4.0)
     assert poor["half_width_dpt"] > precise["half_width_dpt"] + 0.1
     assert poor["mode"] == "layered", poor
-    assert poor["perceived"] != precise["perceived"]
-    assert poor["error"] == ""
-    assert pg.errors == []
+    assert poor["perceived"] != precise["perceived"] and poor["error"] == ""
 
-    # the depth strip was drawn (not blank)
+    # the depth strip was drawn, and says in words what it shows
     painted = pg.evaluate(
         "() => { const c = document.getElementById('depth-strip');"
         " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
         " let n = 0; for (let i = 3; i < d.length; i += 4) n += d[i] > 0; return n; }"
     )
     assert painted > 1000
+    label = pg.get_attribute("#depth-strip", "aria-label")
+    assert "View volume" in label and "Eye focus" in label
 
-    # the README's screenshot: a built-in scene, a moderate tracker
-    pg.select_option("#scene-select", SCREENSHOT_SCENE)
-    last = _wait_refined(pg, last)
-    pg.mouse.click(
-        img["x"] + SCREENSHOT_GAZE[0] * img["width"], img["y"] + SCREENSHOT_GAZE[1] * img["height"]
+
+def test_eye_focus_slider_re_perceives_without_decomposing(server, open_page):
+    pg = open_page(server.url + "?scene=ramp&gx=0.5&gy=0&acc=3")
+    last = _wait_refined(pg, 0)
+    before = _readout(pg)
+    assert before["mode"] == "layered"
+    answers = []
+    pg.on(
+        "response",
+        lambda r: (
+            answers.append((time.perf_counter(), r.json()))
+            if r.url.endswith("/api/compute") and r.status == 200
+            else None
+        ),
     )
+    t0 = time.perf_counter()
+    _drag_slider(pg, "#true-focus", 0.6, steps=12, pause_s=0.05)
     last = _wait_refined(pg, last)
-    _drag_slider(pg, "#accuracy", SCREENSHOT_ACCURACY)
+    wall = time.perf_counter() - t0
+    shown = [a for _, a in answers if not a["stale"]]
+    assert shown, "no answer during the drag"
+    assert all(a["decomposed"] is False for a in shown)  # the same patterns, perceived again
+    assert all(a["size_px"] == FULL_PX for a in shown)  # no preview needed
+    assert _readout(pg)["perceived"] != before["perceived"]
+    assert not pg.is_checked("#focus-follows-gaze")
+    assert pg.get_attribute("#timing", "data-decomposed") == "false"
+    server_ms = [1e3 * a["seconds"] for a in shown if not a["cached"]]
+    print(
+        f"\neye-focus scrub at {FULL_PX} px (layered, test effort): {len(shown)} steps shown in {wall:.2f} s; "
+        f"server {statistics.median(server_ms):.0f} ms per step (median)"
+    )
+
+
+def test_target_beyond_the_reachable_range_names_the_range(server, open_page):
+    pg = open_page(server.url + "?scene=hall&acc=0.5")
+    last = _wait_refined(pg, 0)
+    _click_scene(pg, 211.5 / 256, 202.5 / 256)  # the hall's near object, 6.6 dpt
     _wait_refined(pg, last)
-    assert _readout(pg)["error"] == ""
-    screenshot_path.parent.mkdir(parents=True, exist_ok=True)
-    pg.screenshot(path=str(screenshot_path), full_page=True)
-    assert screenshot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    notices = pg.inner_text("#notices")
+    assert "reachable range 0.00–5.00 dpt" in notices and "6.6" in notices
+    assert "clamped" in pg.inner_text("#volume")
+    assert _in_viewport(pg, "#notices")
+
+
+def test_per_display_readouts_and_comparison(server, open_page):
+    pg = open_page(server.url + "?scene=ramp&acc=2")
+    last = _wait_refined(pg, 0)
+    assert pg.locator("#volume").is_visible() and pg.locator("#reading").is_visible()
+    pg.select_option("#architecture", "conventional")
+    last = _wait_refined(pg, last)
+    assert pg.locator("#volume").is_hidden() and pg.locator("#reading").is_hidden()
+    assert pg.locator("#tracker-note").is_visible()
+    assert pg.get_attribute("#mode", "data-mode") == "" and "no modes" in pg.inner_text("#mode")
+    assert "0.50 dpt" in pg.inner_text("#layers")
+    pg.select_option("#architecture", "ours")
+    pg.select_option("#compare", "varifocal")
+    _wait_refined(pg, last)
+    assert pg.locator("#compare-panel").is_visible()
+    assert "ours vs. varifocal" in pg.inner_text("#compare-title")
+    for selector in ("#compare-perceived", "#ssim-a", "#ssim-b"):
+        assert pg.get_attribute(selector, "src").startswith("data:image/png")
+    assert "SSIM" in pg.inner_text("#compare-metrics")
+
+
+def test_keyboard_gaze_and_help(server, open_page):
+    pg = open_page(server.url + "?scene=ramp&gx=0&gy=0")
+    last = _wait_refined(pg, 0)
+    pg.focus("#scene-box")
+    for _ in range(4):
+        pg.keyboard.press("ArrowRight")
+    pg.keyboard.press("Shift+ArrowDown")
+    assert pg.locator("#gaze-cursor").is_visible()  # a cursor, not yet looked at
+    assert _query(pg)["gx"] == "0.000"
+    pg.keyboard.press("Enter")
+    _wait_refined(pg, last)
+    fov = FULL_PX * PROTO_PITCH_DEG
+    q = _query(pg)
+    assert float(q["gx"]) == pytest.approx(4 * fov / 32, abs=2.5e-3)  # rounded to 0.001 deg a step
+    assert float(q["gy"]) == pytest.approx(fov / 8, abs=1e-3)
+    assert pg.locator("#gaze-cursor").is_hidden()
+    assert f"({float(q['gx']):.2f}°" in pg.get_attribute("#scene-box", "aria-label")  # text alternative
+
+    # hover help for the sets and the volume
+    for key, words in (("V", "vergence"), ("W", "gaze"), ("U", "95 %"), ("volume", "reachable range")):
+        pg.hover(f"#legend [data-help={key}]")
+        assert pg.locator("#tip").is_visible() and words in pg.inner_text("#tip")
+    pg.mouse.move(1, 1)
+    strip = pg.locator("#depth-strip").bounding_box()
+    pg.mouse.move(strip["x"] + strip["width"] / 2, strip["y"] + strip["height"] / 2)
+    assert "dpt" in pg.inner_text("#tip") and "maximum" in pg.inner_text("#tip")
+
+    # the depth-map view of the scene
+    pg.click("#view-depth")
+    assert pg.get_attribute("#scene-image", "src").endswith("/depth.png")
+    assert pg.locator("#depth-legend").is_visible() and _query(pg)["view"] == "depth"
+
+
+def test_reload_restores_the_state_from_the_url(server, open_page):
+    pg = open_page(server.url + "?scene=candle")
+    last = _wait_refined(pg, 0)
+    _click_scene(pg, 0.6, 0.35)
+    last = _wait_refined(pg, last)
+    _drag_slider(pg, "#vergence-error", 0.7)
+    last = _wait_refined(pg, last)
+    pg.select_option("#architecture", "varifocal")
+    last = _wait_refined(pg, last)
+    before = {
+        "query": _query(pg),
+        "verr": pg.input_value("#vergence-error"),
+        "marker": pg.locator("#gaze-true").bounding_box(),
+        "perceived": _readout(pg)["perceived"],
+    }
+    assert before["query"]["scene"] == "candle" and before["query"]["arch"] == "varifocal"
+    pg.reload()
+    _wait_refined(pg, 0)
+    assert _query(pg) == before["query"]
+    assert pg.input_value("#scene-select") == "candle" and pg.input_value("#architecture") == "varifocal"
+    assert pg.input_value("#vergence-error") == before["verr"]
+    marker = pg.locator("#gaze-true").bounding_box()
+    assert abs(marker["x"] - before["marker"]["x"]) < 2 and abs(marker["y"] - before["marker"]["y"]) < 2
+    assert _readout(pg)["perceived"] == before["perceived"]  # the same view
+    assert "from cache" in pg.inner_text("#status")  # identical settings: not recomputed
+
+
+def _upload_files(w: int, h: int) -> tuple[bytes, bytes]:
+    yy, xx = np.mgrid[0:h, 0:w]
+    rgb = np.stack([(xx * 7) % 256, (yy * 5) % 256, ((xx // 8 + yy // 8) % 2) * 200], -1).astype(np.uint8)
+    cbuf = io.BytesIO()
+    Image.fromarray(rgb).save(cbuf, format="PNG")
+    depth = np.where(xx < w // 2, 0.8, 2.2).astype(np.float32)
+    dbuf = io.BytesIO()
+    np.save(dbuf, depth)
+    return cbuf.getvalue(), dbuf.getvalue()
+
+
+def test_a_3_2_upload_is_shown_at_3_2_in_every_panel(server, open_page):
+    pg = open_page(server.url)
+    last = _wait_refined(pg, 0)
+    color, depth = _upload_files(240, 160)
+    pg.click("#upload-box summary")
+    pg.set_input_files(
+        'input[name="color"]', files=[{"name": "wide.png", "mimeType": "image/png", "buffer": color}]
+    )
+    pg.set_input_files(
+        'input[name="depth"]',
+        files=[{"name": "wide.npy", "mimeType": "application/octet-stream", "buffer": depth}],
+    )
+    pg.click("#upload-form button[type=submit]")
+    pg.wait_for_function("() => document.getElementById('upload-message').textContent.startsWith('added')")
+    _wait_refined(pg, last)
+    assert pg.input_value("#scene-select").startswith("wide")
+    for selector in ("#scene-image", "#perceived", "#ground-truth", "#front-pattern", "#back-pattern"):
+        box = pg.locator(selector).bounding_box()
+        assert box["width"] / box["height"] == pytest.approx(1.5, rel=0.05), selector
+        natural = pg.eval_on_selector(selector, "e => e.naturalWidth / e.naturalHeight")
+        assert natural == pytest.approx(1.5, rel=0.05), selector
+
+    # a bad upload speaks of the user's file
+    pg.set_input_files(
+        'input[name="color"]', files=[{"name": "x.png", "mimeType": "image/png", "buffer": b"not a png"}]
+    )
+    pg.click("#upload-form button[type=submit]")
+    pg.wait_for_function(
+        "() => document.getElementById('upload-message').textContent.includes('your colour image')"
+    )
+    assert "gazelayer-web" not in pg.inner_text("#upload-message")
+
+
+@pytest.mark.parametrize("width, height", [(800, 1000), (400, 800)])
+def test_narrow_layout_keeps_the_scene_and_its_result_adjacent(server, open_page, width, height):
+    pg = open_page(server.url + "?scene=shelf", width, height)
+    last = _wait_refined(pg, 0)
+    _click_scene(pg, 0.3, 0.2)
+    _wait_refined(pg, last)
+    scene_box = pg.locator("#scene-image").bounding_box()
+    seen = pg.locator("#perceived").bounding_box()
+    assert _in_viewport(pg, "#scene-image") and _in_viewport(pg, "#perceived")
+    # side by side: the perceived image right of the scene, in the same row
+    assert seen["x"] >= scene_box["x"] + scene_box["width"] - 1
+    assert seen["y"] < scene_box["y"] + scene_box["height"] and scene_box["y"] < seen["y"] + seen["height"]
+    assert pg.evaluate("() => document.documentElement.scrollWidth") <= width  # no sideways scrolling
+    # the strip's canvas is drawn at its displayed size: its text stays 12 css px
+    css_w = pg.eval_on_selector("#depth-strip", "e => e.clientWidth")
+    assert pg.eval_on_selector("#depth-strip", "e => e.width / devicePixelRatio") == pytest.approx(
+        css_w, abs=1
+    )
+
+
+def test_a_stopped_server_shows_the_unreachable_state(open_page):
+    own = Server()
+    try:
+        pg = open_page(own.url + "?scene=ramp")
+        _wait_refined(pg, 0)
+        before = _readout(pg)["perceived"]
+    finally:
+        own.stop()
+    _click_scene(pg, 0.8, 0.5)
+    pg.wait_for_function("() => document.getElementById('status').dataset.state === 'unreachable'")
+    assert "unreachable" in pg.inner_text("#status") and pg.locator("#banner").is_visible()
+    assert "stale" in pg.inner_text("#banner")
+    assert pg.locator("#result-panel .imgwrap.stale").count() == 2  # the last result, marked stale
+    assert _readout(pg)["perceived"] == before
+    assert pg.locator("#gaze-cursor").is_visible()  # the new gaze: pending, not shown as done
+
+
+@pytest.fixture(scope="module")
+def screenshot_path(tmp_path_factory) -> pathlib.Path:
+    env = os.environ.get("GAZELAYER_SCREENSHOT")
+    return pathlib.Path(env) if env else tmp_path_factory.mktemp("shot") / "screenshot.png"
+
+
+def test_screenshot(server, open_page, screenshot_path):
+    """The README's screenshot: the shelf, a moderate tracker, ours compared with varifocal."""
+    own = Server(default_config=True) if os.environ.get("GAZELAYER_SCREENSHOT") else None
+    try:
+        pg = open_page((own or server).url + SCREENSHOT_QUERY)
+        _wait_refined(pg, 0)
+        assert _readout(pg)["error"] == ""
+        screenshot_path.parent.mkdir(parents=True, exist_ok=True)
+        pg.screenshot(path=str(screenshot_path), full_page=True)
+    finally:
+        if own is not None:
+            own.stop()
+    data = screenshot_path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    w, h = Image.open(io.BytesIO(data)).size
+    assert w == 1400 and h >= 900

@@ -12,11 +12,13 @@ def register(subparsers) -> None:
         "serve",
         help="start the web viewer: click where the eye looks, change the tracker, see the result",
         description=(
-            "Start the live web viewer on http://HOST:PORT/. Click the scene where the eye looks, "
-            "move the tracker-accuracy, vergence-error and true-focus sliders, pick a display "
-            "architecture, and see the view volume, the mode, the two layer patterns, the perceived "
-            "image and its PSNR/SSIM/FLIP against the ground truth. Binds the loopback interface "
-            "unless --host says otherwise."
+            "Start the live web viewer on http://HOST:PORT/. Click the scene where the eye looks "
+            "(or move a cursor with the arrow keys and press Enter), move the tracker-accuracy and "
+            "vergence-error sliders, pick a display architecture (and a second one to compare), "
+            "and see the view volume, the mode, the two layer patterns, the perceived image and its "
+            "PSNR/SSIM/FLIP against the ground truth; the eye-focus slider re-perceives the same "
+            "patterns at another accommodation. Binds the loopback interface unless --host says "
+            "otherwise."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -33,25 +35,32 @@ def register(subparsers) -> None:
     p.add_argument(
         "--size",
         type=int,
-        default=64,
+        default=256,
         metavar="PX",
-        help="simulation size in pixels across once the sliders rest",
+        help="simulation size in pixels across of the refinement (and the largest a request may ask for)",
     )
     p.add_argument(
         "--preview-size",
         type=int,
-        default=32,
+        default=64,
         metavar="PX",
-        help="reduced size while a slider moves (same field, coarser pitch)",
+        help="size of the quick preview computed first when the gaze, tracker or display changes "
+        "(same field, coarser pitch)",
     )
     p.add_argument(
         "--fov-deg",
         type=float,
-        default=6.0,
+        default=0.0,
         metavar="DEG",
-        help="field across of the built-in scenes, a centred window of the headset's "
-        "46 deg (the default on 64 px is 2.9 times the prototype's pitch; 0 means "
-        "SIZE pixels at the prototype's pitch)",
+        help="field across of the built-in scenes, a centred window of the headset's 46 deg; "
+        "0: SIZE pixels at the prototype's pitch (46/1440 deg, 8.2 deg on 256 px)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        metavar="N",
+        help="computations run in parallel (for different browser tabs or clients; one each)",
     )
     p.add_argument(
         "--full-effort",
@@ -67,6 +76,8 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError("--color and --depth go together")
     if not 0 < args.port < 65536:
         raise ValueError(f"--port must lie in 1..65535, got {args.port}")
+    if args.fov_deg < 0:
+        raise ValueError(f"--fov-deg must be >= 0 (0: the prototype's pitch), got {args.fov_deg}")
 
     import uvicorn
 
@@ -75,7 +86,11 @@ def _run(args: argparse.Namespace) -> int:
 
     extra = {"effort": Effort()} if args.full_effort else {}
     config = ViewerConfig(
-        full_px=args.size, preview_px=min(args.preview_size, args.size), fov_deg=args.fov_deg or None, **extra
+        full_px=args.size,
+        preview_px=min(args.preview_size, args.size),
+        fov_deg=args.fov_deg or None,
+        workers=args.workers,
+        **extra,
     )
     store = SceneStore(config.full_px, config.fov_rad, max_uploads=config.max_uploads)
     default = args.scene

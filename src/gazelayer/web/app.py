@@ -3,19 +3,27 @@
 Endpoints:
 
 * ``GET /`` the page; ``GET /viewer.js``, ``GET /viewer.css`` its script and style;
-* ``GET /api/config``: input ranges, defaults, the preview and full sizes;
+* ``GET /api/config``: input ranges, defaults, the displays, the preview and full sizes;
 * ``GET /api/scenes``: the scenes (built-in, from the command line, uploaded);
 * ``GET /api/scenes/{name}/image.png``: a scene's all-in-focus image (sRGB PNG); 404 if unknown;
-* ``POST /api/scenes/upload``: the user's own RGB-D pair (multipart ``color``, ``depth``),
-  size-limited (413), kept only in a temporary folder;
+* ``GET /api/scenes/{name}/depth.png``: its depth map through a colour map (far dark, near bright);
+* ``POST /api/scenes/upload``: the user's own RGB-D pair (multipart ``color``, ``depth``,
+  optional ``name`` and ``fov_deg``), size-limited (413), kept only in a temporary folder;
 * ``POST /api/compute``: one simulation (:class:`~gazelayer.web.schemas.ComputeRequest`) ->
-  mode, view volume, V/W/U, layer positions, PSNR/SSIM/FLIP and the images as PNG data URLs.
+  the tracker reading, V/W/U, the display's mode, view volume, layers, notices (what the display
+  cannot do), PSNR/SSIM/FLIP and the images as PNG data URLs; with ``compare_with`` also a second
+  display's and both SSIM maps. ``decomposed`` says whether the display's patterns were computed
+  anew (``false``: the request only changed the eye's focus, or repeated one, and the cached
+  patterns were perceived again), ``cached`` whether the whole answer was a repeat;
+* ``GET /api/progress?client_id=...``: what that client's running computation is doing
+  (stage, NTF iterations done of total).
 
-Simulations run on a one-thread pool, off the event loop (scene images and uploads on the
-default pool, so they never wait behind a simulation). A request overtaken by a newer one of
-the same client is skipped if it has not started, or stopped at its next NTF iteration, and
-answered ``{"stale": true}``.
-Out-of-range inputs are answered 422 with a message, unknown scenes 404.
+Computations run on a small worker pool off the event loop, one per client at a time, behind one
+bounded queue per client (:class:`~gazelayer.web.jobs.Scheduler`): a request overtaken by a
+newer one of the same client is skipped if it has not started, or stopped at its next step if
+the newer one wants other patterns, and answered ``{"stale": true}``; so is a request whose client
+has gone. Out-of-range, non-finite or malformed inputs are answered 422 naming the field (never
+echoing uploaded bytes), unknown scenes 404, a full queue 429.
 """
 
 from __future__ import annotations
@@ -24,17 +32,20 @@ import asyncio
 import contextlib
 import dataclasses
 import math
-from concurrent.futures import ThreadPoolExecutor
+import time
 from importlib import resources
 
-from fastapi import FastAPI, File, Form, HTTPException, UploadFile
+from fastapi import FastAPI, File, Form, HTTPException, Request, UploadFile
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 
-from gazelayer.displays import COMPARED, NTFSettings
+from gazelayer.displays import COMPARED, DisplayKind
+from gazelayer.planner import NTFSettings
 from gazelayer.web import pipeline
-from gazelayer.web.jobs import LatestRequests
+from gazelayer.web.encode import SSIM_COLORMAP, colormap_stops, png_data_url
+from gazelayer.web.jobs import Busy, Cancelled, LRUCache, Scheduler, Ticket
 from gazelayer.web.pipeline import Effort
-from gazelayer.web.scenes import SceneStore, UploadTooLarge
+from gazelayer.web.scenes import MAX_FIELD_DEG, SceneStore, UploadTooLarge
 from gazelayer.web.schemas import LIMITS, ComputeRequest
 
 __all__ = ["ViewerConfig", "create_app"]
@@ -45,45 +56,51 @@ class ViewerConfig:
     """Sizes and limits of one viewer.
 
     Attributes:
-        full_px: simulation size in pixels across once the user stops (the refinement).
-        preview_px: reduced size while a slider moves (same field, coarser pitch).
+        full_px: simulation size in pixels across once the user stops (the refinement); also
+            the largest size a request may ask for.
+        preview_px: reduced size of the preview computed first after the gaze, the tracker or
+            the display changed (same field, coarser pitch).
         fov_deg: field across of the built-in scenes in degrees, a centred window of the
-            headset's 46 deg; ``None``: ``full_px`` pixels at the prototype's pitch (46/1440 deg).
-            The default, 6 deg on 64 pixels, is 2.9 times the prototype's pitch: a window wide
-            enough to hold several depths of each scene, with blur of several pixels, small
-            enough to compute on a CPU.
+            headset's 46 deg; ``None`` (default): ``full_px`` pixels at the prototype's pitch
+            (46/1440 deg, 8.2 deg on 256 px).
+        workers: computations run in parallel (of different clients; one per client).
+        max_queue: requests one client may have waiting (429 beyond).
         max_upload_bytes: largest accepted file of an uploaded RGB-D pair, in bytes.
         max_uploads: uploaded scenes kept in memory (the oldest is dropped first).
+        max_cached: decompositions and answers kept for reuse (each).
         effort: NTF settings and focal-stack spacing of the refinement. The defaults cap the
             NTF at 8 iterations and 5x5 pupil views (Eq. 1 asks for more on wide volumes), to
             stay interactive on a CPU; ``Effort()`` is the full computation.
-        preview_effort: the same for the previews while a slider moves.
+        preview_effort: the same for the previews.
     """
 
-    full_px: int = 64
-    preview_px: int = 32
-    fov_deg: float | None = 6.0
+    full_px: int = 256
+    preview_px: int = 64
+    fov_deg: float | None = None
+    workers: int = 2
+    max_queue: int = 4
     effort: Effort = Effort(NTFSettings(max_iterations=8, max_views_side=5), spacing_dpt=0.1)
     preview_effort: Effort = Effort(NTFSettings(max_iterations=3, max_views_side=3), spacing_dpt=0.25)
     max_upload_bytes: int = 16 * 2**20
     max_uploads: int = 8
+    max_cached: int = 32
 
     def __post_init__(self) -> None:
         lo, hi = LIMITS.size_px
         for name in ("full_px", "preview_px"):
             v = getattr(self, name)
-            if not (isinstance(v, int) and lo <= v <= hi):
+            if isinstance(v, bool) or not (isinstance(v, int) and lo <= v <= hi):
                 raise ValueError(f"{name} must be an int in [{lo}, {hi}], got {v!r}")
         if self.fov_deg is not None and not (
-            isinstance(self.fov_deg, (int, float)) and 0 < self.fov_deg <= 90
+            isinstance(self.fov_deg, (int, float)) and 0 < self.fov_deg <= MAX_FIELD_DEG
         ):
-            raise ValueError(f"fov_deg must lie in (0, 90] or be None, got {self.fov_deg!r}")
+            raise ValueError(f"fov_deg must lie in (0, {MAX_FIELD_DEG:g}] or be None, got {self.fov_deg!r}")
         if self.preview_px > self.full_px:
             raise ValueError(f"preview_px ({self.preview_px}) must not exceed full_px ({self.full_px})")
-        if not (isinstance(self.max_upload_bytes, int) and self.max_upload_bytes > 0):
-            raise ValueError(f"max_upload_bytes must be a positive int, got {self.max_upload_bytes!r}")
-        if not (isinstance(self.max_uploads, int) and self.max_uploads > 0):
-            raise ValueError(f"max_uploads must be a positive int, got {self.max_uploads!r}")
+        for name in ("workers", "max_queue", "max_upload_bytes", "max_uploads", "max_cached"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int) and v > 0):
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
         for name in ("effort", "preview_effort"):
             if not isinstance(getattr(self, name), Effort):
                 raise ValueError(f"{name} must be a gazelayer.web.pipeline.Effort")
@@ -96,9 +113,40 @@ class ViewerConfig:
 
 _STATIC = {"viewer.js": "text/javascript", "viewer.css": "text/css", "index.html": "text/html"}
 
+OFFERED = COMPARED + tuple(k for k in DisplayKind if k not in COMPARED)
+"""The displays the page offers: the paper's four, then ours forced into each mode."""
+
 
 def _static(name: str) -> str:
     return resources.files("gazelayer.web").joinpath(name).read_text(encoding="utf-8")
+
+
+def _plain_input(value):
+    """A validation error's offending input, if short and JSON-safe; else ``None`` (no NaN, no
+    uploaded bytes, no megabyte strings in a 422)."""
+    if isinstance(value, bool) or value is None:
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    if isinstance(value, int):
+        return value if abs(value) < 2**63 else "a very large integer"
+    if isinstance(value, str):
+        return value if len(value) <= 64 else None
+    return None
+
+
+def _validation_details(errors) -> list[dict]:
+    out = []
+    for e in errors:
+        item = {
+            "loc": [str(x) for x in e.get("loc", ())],
+            "msg": str(e.get("msg", "invalid value")),
+            "type": str(e.get("type", "")),
+        }
+        if "input" in e and (shown := _plain_input(e["input"])) is not None:
+            item["input"] = shown
+        out.append(item)
+    return out
 
 
 def create_app(
@@ -120,15 +168,16 @@ def create_app(
         store = SceneStore(config.full_px, config.fov_rad, max_uploads=config.max_uploads)
     if default_scene is not None and default_scene not in store:
         raise ValueError(f"default_scene {default_scene!r} is not one of {store.names()}")
-    executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gazelayer-web")
-    latest = LatestRequests()
+    scheduler = Scheduler(config.workers, max_queue=config.max_queue)
+    decompositions: LRUCache[tuple, pipeline.Decomposition] = LRUCache(config.max_cached)
+    answers: LRUCache[tuple, dict] = LRUCache(config.max_cached)
 
     @contextlib.asynccontextmanager
     async def lifespan(_app: FastAPI):
         try:
             yield
         finally:
-            executor.shutdown(wait=False, cancel_futures=True)
+            scheduler.shutdown()
             store.close()
 
     app = FastAPI(
@@ -138,6 +187,12 @@ def create_app(
     )
     app.state.store = store
     app.state.config = config
+    app.state.scheduler = scheduler
+    app.state.decompositions = decompositions
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        return JSONResponse({"detail": _validation_details(exc.errors())}, status_code=422)
 
     @app.get("/", response_class=HTMLResponse)
     def index() -> HTMLResponse:
@@ -154,17 +209,23 @@ def create_app(
     @app.get("/api/config")
     def get_config() -> dict:
         names = store.names()
+        limits = LIMITS.model_dump()
+        limits["size_px"] = (LIMITS.size_px[0], config.full_px)
         return {
-            "limits": LIMITS.model_dump(),
+            "limits": limits,
             "defaults": {
                 k: v.default
                 for k, v in ComputeRequest.model_fields.items()
                 if k in ("accuracy_deg", "vergence_error_dpt", "seed")
             },
-            "architectures": [k.value for k in COMPARED],
+            "architectures": [k.value for k in OFFERED],
+            "architecture_labels": {k.value: k.label for k in OFFERED},
+            "uses_tracker": {k.value: pipeline.uses_tracker(k) for k in OFFERED},
             "full_px": config.full_px,
             "preview_px": config.preview_px,
             "max_upload_bytes": config.max_upload_bytes,
+            "max_field_deg": MAX_FIELD_DEG,
+            "ssim_colormap": colormap_stops(SSIM_COLORMAP),
             "default_scene": default_scene or (names[0] if names else None),
         }
 
@@ -182,16 +243,22 @@ def create_app(
         png = await asyncio.to_thread(store.image_png, name)
         return Response(png, media_type="image/png", headers={"Cache-Control": "no-cache"})
 
+    @app.get("/api/scenes/{name}/depth.png")
+    async def scene_depth(name: str) -> Response:
+        _known(name)
+        png = await asyncio.to_thread(store.depth_png, name)
+        return Response(png, media_type="image/png", headers={"Cache-Control": "no-cache"})
+
     @app.post("/api/scenes/upload")
     async def upload(
-        color: UploadFile = File(...),
-        depth: UploadFile = File(...),
+        color: UploadFile = File(..., description="your colour image"),
+        depth: UploadFile = File(..., description="your depth map"),
         name: str | None = Form(None, max_length=64),
-        fov_deg: float | None = Form(None, gt=0, le=90),
+        fov_deg: float | None = Form(None, gt=0, le=MAX_FIELD_DEG),
     ) -> dict:
         try:
-            color_bytes = await _read_limited(color, config.max_upload_bytes, "color")
-            depth_bytes = await _read_limited(depth, config.max_upload_bytes, "depth")
+            color_bytes = await _read_limited(color, config.max_upload_bytes, "your colour image")
+            depth_bytes = await _read_limited(depth, config.max_upload_bytes, "your depth map")
         except UploadTooLarge as exc:
             raise HTTPException(413, str(exc)) from None
         try:
@@ -206,42 +273,122 @@ def create_app(
             )
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
+        live = {store.token(n) for n in store.names()}  # uploads dropped to make room: forget them
+        decompositions.drop(lambda key: key[0] not in live)
+        answers.drop(lambda key: key[0][0][0] not in live)
         return store.describe_one(added)
 
+    @app.get("/api/progress")
+    def progress(client_id: str) -> dict:
+        running = scheduler.progress(client_id)
+        return {"running": running is not None, **(running or {})}
+
     @app.post("/api/compute")
-    async def compute(req: ComputeRequest):
+    async def compute(req: ComputeRequest, request: Request):
         _known(req.scene)
-        latest.arrived(req.client_id, req.request_id)
         size_px = req.size_px or config.full_px
+        if size_px > config.full_px:
+            raise HTTPException(
+                422,
+                f"size_px={size_px} exceeds this server's full size {config.full_px} px (the largest allowed)",
+            )
         preview = size_px < config.full_px
-
-        def stale() -> bool:
-            return latest.is_stale(req.client_id, req.request_id)
-
-        def job():
-            if stale():
-                return None
-            scene = store.at_size(req.scene, size_px)
-            effort = config.preview_effort if preview else config.effort
-
-            def truth(focus_dpt, eye):
-                return store.ground_truth(req.scene, size_px, focus_dpt, eye)
-
-            try:
-                return pipeline.simulate(
-                    scene, req, effort=effort, preview=preview, is_stale=stale, ground_truth=truth
-                )
-            except pipeline.Superseded:
-                return None
-
-        loop = asyncio.get_running_loop()
         try:
-            result = await loop.run_in_executor(executor, job)
+            token = store.token(req.scene)
+        except KeyError:
+            _known(req.scene)  # removed meanwhile: 404
+        kinds = [req.architecture]
+        if req.compare_with is not None and req.compare_with is not req.architecture:
+            kinds.append(req.compare_with)
+        keys = tuple(pipeline.decomposition_key(token, size_px, preview, req, k) for k in kinds)
+        answer_key = (keys, req.true_focus_dpt)
+        if (repeat := answers.get(answer_key)) is not None:
+            return JSONResponse(
+                repeat
+                | {"request_id": req.request_id, "cached": True, "decomposed": False, "decomposed_for": []}
+            )
+
+        def job(ticket: Ticket) -> dict:
+            return _simulate(req, ticket, kinds, keys, size_px, preview)
+
+        try:
+            out = await scheduler.run(req.client_id, req.request_id, keys, job, request.is_disconnected)
+        except Busy as exc:
+            raise HTTPException(429, str(exc)) from None
+        except Cancelled:
+            out = None
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
-        if result is None:
+        except KeyError:  # the scene was dropped (uploads make room) while the request waited
+            _known(req.scene)
+            raise
+        if out is None:
             return {"stale": True, "request_id": req.request_id}
-        return JSONResponse(_finite(result))
+        out = _finite(out)
+        answers.put(answer_key, out)
+        return JSONResponse(out)
+
+    def _simulate(
+        req: ComputeRequest,
+        ticket: Ticket,
+        kinds: list[DisplayKind],
+        keys: tuple,
+        size_px: int,
+        preview: bool,
+    ) -> dict:
+        t0 = time.perf_counter()
+        ticket.report("tracker")
+        scene = store.at_size(req.scene, size_px)
+        reading = pipeline.read_tracker(scene, req, req.scene)
+        effort = config.preview_effort if preview else config.effort
+        decs, fresh = [], []
+        for kind, key in zip(kinds, keys):
+            dec = decompositions.get(key)
+            if dec is None:
+                dec = pipeline.decompose(scene, kind, reading, effort=effort, report=ticket.report)
+                decompositions.put(key, dec)
+                fresh.append(kind.value)
+            decs.append(dec)
+        ticket.report("perceiving")
+        t1 = time.perf_counter()
+        focus = reading.fixation_dpt if req.true_focus_dpt is None else float(req.true_focus_dpt)
+        eye = decs[0].display.eye
+
+        def truth(f: float):
+            return store.ground_truth(req.scene, size_px, f, eye)
+
+        seen = [pipeline.perceive(scene, d, focus, truth) for d in decs]
+        main = pipeline.pack(scene, decs[0], seen[0])
+        out = {
+            "stale": False,
+            "cached": False,
+            "request_id": req.request_id,
+            "scene": req.scene,
+            "size_px": scene.width,
+            "height_px": scene.height,
+            "fov_deg": math.degrees(scene.fov_rad),
+            "pitch_deg": math.degrees(scene.pitch_rad),
+            "preview": preview,
+            "decomposed": bool(fresh),
+            "decomposed_for": fresh,
+            "true_focus_dpt": focus,
+            "focus_follows_gaze": req.true_focus_dpt is None,
+            **pipeline.describe_reading(reading),
+            "histogram": pipeline.depth_histogram(scene),
+            **main,
+        }
+        out["images"]["ground_truth"] = png_data_url(seen[0].truth)
+        if len(decs) > 1:
+            other = pipeline.pack(scene, decs[1], seen[1])
+            (out["images"]["ssim_map"], other["images"]["ssim_map"]), lo = pipeline.ssim_map_urls(seen)
+            out["ssim_map_range"] = [lo, 1.0]
+            out["comparison"] = other
+        else:
+            out["comparison"] = None
+        now = time.perf_counter()
+        out["seconds"] = now - t0
+        out["perceive_seconds"] = now - t1
+        return out
 
     return app
 
@@ -252,7 +399,7 @@ async def _read_limited(upload: UploadFile, limit: int, what: str) -> bytes:
     while chunk := await upload.read(1 << 16):
         total += len(chunk)
         if total > limit:
-            raise UploadTooLarge(f"{what} file is larger than the limit of {limit} bytes")
+            raise UploadTooLarge(f"{what} is larger than the limit of {limit} bytes")
         chunks.append(chunk)
     return b"".join(chunks)
 

@@ -1,4 +1,4 @@
-"""Images and plots for the browser: linear-intensity tensors to sRGB PNGs, depth histograms.
+"""Images for the browser: linear-intensity tensors to sRGB PNGs, maps through colour maps.
 
 Images in the project are linear intensities (DESIGN.md); a browser shows sRGB, so the PNGs are
 encoded with the sRGB transfer function (IEC 61966-2-1).
@@ -13,7 +13,26 @@ import numpy as np
 import torch
 from PIL import Image
 
-__all__ = ["to_srgb8", "png_bytes", "png_data_url", "weight_histogram"]
+__all__ = [
+    "to_srgb8",
+    "png_bytes",
+    "png_data_url",
+    "colormap_png",
+    "colormap_stops",
+    "ssim_map_png_data_url",
+    "DEPTH_COLORMAP",
+    "SSIM_COLORMAP",
+]
+
+DEPTH_COLORMAP = "viridis"
+"""Matplotlib colour map of the depth-map view (far dark, near bright)."""
+
+SSIM_COLORMAP = "magma"
+"""Matplotlib colour map of the SSIM maps (dark: low similarity, bright: 1)."""
+
+_PNG_LEVEL = 1
+"""zlib level of the PNGs: the viewer's images are small and change every step; level 1 encodes
+a 256-px image several times faster than the default 6 for a few percent more bytes."""
 
 
 def to_srgb8(image: torch.Tensor) -> np.ndarray:
@@ -31,7 +50,7 @@ def to_srgb8(image: torch.Tensor) -> np.ndarray:
 def png_bytes(image: torch.Tensor) -> bytes:
     """PNG file contents of a linear-intensity ``(C, H, W)`` image (see :func:`to_srgb8`)."""
     buf = io.BytesIO()
-    Image.fromarray(to_srgb8(image), mode="RGB").save(buf, format="PNG")
+    Image.fromarray(to_srgb8(image), mode="RGB").save(buf, format="PNG", compress_level=_PNG_LEVEL)
     return buf.getvalue()
 
 
@@ -40,25 +59,34 @@ def png_data_url(image: torch.Tensor) -> str:
     return "data:image/png;base64," + base64.b64encode(png_bytes(image)).decode("ascii")
 
 
-def weight_histogram(
-    depths_dpt: torch.Tensor, weights: torch.Tensor | None, edges_dpt: torch.Tensor
-) -> list[float]:
-    """Sum of ``weights`` (all ones when ``None``) of the depths (dpt) falling in each bin of
-    ``edges_dpt`` (``B + 1`` increasing edges; the last bin is closed); depths outside are
-    dropped. Returns ``B`` floats: the histogram the depth strip draws."""
-    d = torch.as_tensor(depths_dpt).detach().reshape(-1).to(torch.float64).cpu()
-    w = (
-        torch.ones_like(d)
-        if weights is None
-        else torch.as_tensor(weights).detach().reshape(-1).to(torch.float64).cpu()
-    )
-    if w.shape != d.shape:
-        raise ValueError(f"weights must match depths_dpt, got {tuple(w.shape)} and {tuple(d.shape)}")
-    e = torch.as_tensor(edges_dpt).detach().to(torch.float64).cpu()
-    if e.ndim != 1 or e.numel() < 2 or not bool((e[1:] > e[:-1]).all()):
-        raise ValueError("edges_dpt must be a 1-D increasing tensor of at least 2 edges")
-    keep = (d >= e[0]) & (d <= e[-1]) & torch.isfinite(d) & torch.isfinite(w)
-    d, w = d[keep], w[keep]
-    idx = (torch.bucketize(d, e, right=True) - 1).clamp(0, e.numel() - 2)
-    out = torch.zeros(e.numel() - 1, dtype=torch.float64).index_add_(0, idx, w)
-    return [float(v) for v in out]
+def _cmap(name: str):
+    from matplotlib import colormaps
+
+    return colormaps[name]
+
+
+def colormap_png(values: torch.Tensor, lo: float, hi: float, cmap: str) -> bytes:
+    """PNG of a ``(H, W)`` map of ``values`` through the matplotlib colour map ``cmap``, ``lo``
+    mapped to its first colour and ``hi`` to its last (a constant map to the middle)."""
+    v = torch.as_tensor(values).detach().to(torch.float64).cpu().numpy()
+    if v.ndim != 2:
+        raise ValueError(f"values must be a (H, W) map, got shape {v.shape}")
+    span = hi - lo
+    t = np.full(v.shape, 0.5) if not span > 0 else np.clip((v - lo) / span, 0.0, 1.0)
+    rgb = (_cmap(cmap)(np.nan_to_num(t, nan=0.0))[..., :3] * 255 + 0.5).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(rgb, mode="RGB").save(buf, format="PNG", compress_level=_PNG_LEVEL)
+    return buf.getvalue()
+
+
+def colormap_stops(cmap: str, n: int = 9) -> list[str]:
+    """``n`` evenly spaced colours of ``cmap`` as ``#rrggbb`` (for the page's colour bars)."""
+    colors = _cmap(cmap)(np.linspace(0.0, 1.0, n))[:, :3]
+    return ["#" + "".join(f"{round(c * 255):02x}" for c in rgb) for rgb in colors]
+
+
+def ssim_map_png_data_url(ssim: torch.Tensor, lo: float = 0.0) -> str:
+    """Data URL of a per-pixel SSIM map ``(H, W)`` through :data:`SSIM_COLORMAP`, ``lo`` (and
+    below) to the first colour, 1 to the last."""
+    png = colormap_png(ssim, lo, 1.0, SSIM_COLORMAP)
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")

@@ -2,7 +2,13 @@
 
 Uploaded files are written only into the store's own temporary folder, under names the store
 chooses (never the client's file name), read back with :func:`gazelayer.scene.load_rgbd` and
-deleted at once; the folder goes when the store is closed.
+deleted at once; the folder goes when the store is closed. Messages about an upload speak of
+"your colour image" and "your depth map", never of the store's files.
+
+An upload is bounded before any simulation: at most :data:`MAX_UPLOAD_SIDE_PX` a side (read from
+the header), a field of at most :data:`MAX_FIELD_DEG`, a pitch no finer than the prototype's
+back panel (the display cannot show finer pixels, and blur kernels grow as the pitch shrinks),
+and depths of at most :data:`MAX_DEPTH_DPT`.
 """
 
 from __future__ import annotations
@@ -23,9 +29,19 @@ from gazelayer import scene as scenes
 from gazelayer.optics import EyeModel, prototype
 from gazelayer.render import dof_image
 from gazelayer.scene import Scene
-from gazelayer.web.encode import png_bytes
+from gazelayer.web.encode import DEPTH_COLORMAP, colormap_png, colormap_stops, png_bytes
+from gazelayer.web.schemas import LIMITS
 
-__all__ = ["SceneStore", "UploadTooLarge", "UPLOAD_SUFFIXES"]
+__all__ = [
+    "SceneStore",
+    "UploadTooLarge",
+    "UploadRefused",
+    "UPLOAD_SUFFIXES",
+    "MAX_FIELD_DEG",
+    "MAX_DEPTH_DPT",
+]
+
+_COLOUR, _DEPTH = "your colour image", "your depth map"
 
 UPLOAD_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".npy", ".pfm")
 """File name endings accepted for uploaded colour and depth files (EXR, whose size cannot be
@@ -36,8 +52,20 @@ MAX_UPLOAD_SIDE_PX = 4096
 small compressed file can decode to gigabytes)."""
 
 
+MAX_FIELD_DEG = 90.0
+"""Widest field across of an uploaded scene, in degrees (the upload form's cap)."""
+
+MAX_DEPTH_DPT = LIMITS.true_focus_dpt[1]
+"""Nearest depth of an uploaded scene in dpt (10 dpt = 10 cm, about the eye's near point): a
+depth map in the wrong unit (mm read as dpt) is refused instead of costing gigabytes of blur."""
+
+
 class UploadTooLarge(ValueError):
     """An uploaded file exceeds the size limit."""
+
+
+class UploadRefused(ValueError):
+    """An uploaded file breaks one of the upload bounds (its message says which and what to do)."""
 
 
 def _resample(scene: Scene, n_px: int) -> Scene:
@@ -59,30 +87,77 @@ def _safe_stem(text: str) -> str:
     return stem or "upload"
 
 
-def _check_side(path: pathlib.Path, what: str) -> None:
-    """Refuse an image larger than :data:`MAX_UPLOAD_SIDE_PX` from its header alone."""
+def _header_width(path: pathlib.Path, what: str) -> int | None:
+    """Width in px of an uploaded image or ``.npy`` array from its header alone (``None`` for
+    PFM, whose pixels the byte limit bounds); refuses more than :data:`MAX_UPLOAD_SIDE_PX` a side."""
     if path.suffix == ".npy":
         try:
             shape = np.load(path, mmap_mode="r", allow_pickle=False).shape  # reads the header only
         except (ValueError, OSError) as exc:
-            raise ValueError(f"{what} file is not a valid .npy array: {exc}") from None
+            raise UploadRefused(f"{what} is not a valid .npy array ({type(exc).__name__})") from None
+        height, width = (tuple(int(n) for n in shape[:2]) + (1, 1))[:2]
     elif path.suffix == ".pfm":
-        return  # raw floats: the byte limit bounds the pixels
+        return None
     else:
         try:
             with Image.open(path) as im:
-                shape = im.size
-        except (OSError, Image.DecompressionBombError) as exc:
-            raise ValueError(f"{what} file is not a readable image: {exc}") from None
-    if any(int(n) > MAX_UPLOAD_SIDE_PX for n in shape[:2]):
-        raise ValueError(f"{what} image is {tuple(shape)} px; at most {MAX_UPLOAD_SIDE_PX} px a side")
+                width, height = im.size
+        except (OSError, Image.DecompressionBombError):
+            raise UploadRefused(f"{what} is not a readable image") from None
+    if max(width, height) > MAX_UPLOAD_SIDE_PX:
+        raise UploadRefused(f"{what} is {width}x{height} px; at most {MAX_UPLOAD_SIDE_PX} px a side")
+    return width
 
 
 def _suffix(filename: str, what: str) -> str:
     suffix = pathlib.PurePath(filename).suffix.lower()
     if suffix not in UPLOAD_SUFFIXES:
-        raise ValueError(f"{what} file must end in one of {UPLOAD_SUFFIXES}, got {filename!r}")
+        raise UploadRefused(
+            f"{what} must be a file ending in one of {', '.join(UPLOAD_SUFFIXES)}, got {filename!r}"
+        )
     return suffix
+
+
+def _in_your_words(message: str, color_path: pathlib.Path, depth_path: pathlib.Path) -> str:
+    """``message`` with the store's file names replaced by "your colour image"/"your depth map"
+    (and any other mention of the store's folder removed)."""
+    for path, words in ((color_path, _COLOUR), (depth_path, _DEPTH)):
+        for form in (repr(str(path)), str(path), repr(path.name), path.name):
+            for role in ("colour file ", "color file ", "depth file ", ""):
+                message = message.replace(role + form, words)
+    return message.replace(str(color_path.parent) + "/", "").replace(str(color_path.parent), "")
+
+
+def _check_field(width_px: int, fov_rad: float | None, stored_px: int) -> None:
+    """Refuse an upload ``width_px`` across whose field (``fov_rad``, default the prototype's
+    pitch) exceeds :data:`MAX_FIELD_DEG` or whose pitch at ``stored_px`` pixels across is finer
+    than the prototype's back panel."""
+    proto_pitch_deg = math.degrees(prototype().back.pitch_rad)
+    fov_deg = width_px * proto_pitch_deg if fov_rad is None else math.degrees(fov_rad)
+    if fov_deg > MAX_FIELD_DEG * (1 + 1e-9):
+        raise UploadRefused(
+            f"{_COLOUR} is {width_px} px across: at the prototype's pitch ({proto_pitch_deg:.4f}°/px) "
+            f"that is a {fov_deg:.1f}° field, wider than the {MAX_FIELD_DEG:g}° the viewer accepts; "
+            f"give its field across in degrees (at most {MAX_FIELD_DEG:g})"
+        )
+    pitch_deg = fov_deg / stored_px
+    if pitch_deg < proto_pitch_deg * (1 - 1e-6):
+        raise UploadRefused(
+            f"a {fov_deg:.3g}° field over {stored_px} px is {pitch_deg:.4f}°/px, finer than the prototype's "
+            f"back panel ({proto_pitch_deg:.4f}°/px), which the display cannot show; give a field of at least "
+            f"{proto_pitch_deg * stored_px:.3g}° (or leave it empty for the prototype's pitch)"
+        )
+
+
+def _check_depths(scene: Scene) -> None:
+    """Refuse an uploaded scene with depths nearer than :data:`MAX_DEPTH_DPT`."""
+    near = scene.depth_range_dpt[1]
+    if near > MAX_DEPTH_DPT:
+        raise UploadRefused(
+            f"{_DEPTH} reaches {near:.4g} dpt ({100 / near:.3g} cm); the viewer accepts depths of "
+            f"0–{MAX_DEPTH_DPT:g} dpt (optical infinity to {100 / MAX_DEPTH_DPT:g} cm): is it in "
+            "diopters (.npy, float images) or millimetres (16-bit PNG)?"
+        )
 
 
 class SceneStore:
@@ -115,9 +190,15 @@ class SceneStore:
         self._lock = threading.RLock()
         self._tmp: tempfile.TemporaryDirectory | None = None
         self._counter = 0
+        self._tokens: dict[str, int] = {}  # name -> serial, new for every scene added
         if builtins:
             for name in scenes.builtin_names():
                 self._sources[name] = "builtin"
+                self._tokens[name] = self._next()
+
+    def _next(self) -> int:
+        self._counter += 1
+        return self._counter
 
     # -- lookup -----------------------------------------------------------------------------
     def __contains__(self, name: object) -> bool:
@@ -127,6 +208,12 @@ class SceneStore:
     def names(self) -> list[str]:
         with self._lock:
             return list(self._sources)
+
+    def token(self, name: str) -> int:
+        """A number that identifies the scene now called ``name`` (a later scene of the same name
+        gets another): the key of cached results. ``KeyError`` if unknown."""
+        with self._lock:
+            return self._tokens[name]
 
     def full(self, name: str) -> Scene:
         """The full-size scene ``name`` (``KeyError`` if unknown)."""
@@ -178,6 +265,13 @@ class SceneStore:
         """The full-size all-in-focus colour image of ``name`` as an sRGB PNG."""
         return png_bytes(self.full(name).color)
 
+    def depth_png(self, name: str) -> bytes:
+        """The full-size depth map of ``name`` as a PNG through :data:`DEPTH_COLORMAP`, from its
+        farthest depth (first colour) to its nearest (last colour)."""
+        s = self.full(name)
+        far, near = s.depth_range_dpt
+        return colormap_png(s.depth_dpt, far, near, DEPTH_COLORMAP)
+
     def describe_one(self, name: str) -> dict:
         s = self.full(name)
         far, near = s.depth_range_dpt
@@ -189,8 +283,10 @@ class SceneStore:
             "fov_deg": math.degrees(s.fov_rad),
             "fov_y_deg": math.degrees(s.fov_rad * s.height / s.width),
             "pitch_vs_prototype": s.pitch_rad / prototype().back.pitch_rad,
+            "pitch_deg": math.degrees(s.pitch_rad),
             "far_dpt": far,
             "near_dpt": near,
+            "depth_colormap": colormap_stops(DEPTH_COLORMAP),
         }
 
     def describe(self) -> list[dict]:
@@ -207,6 +303,7 @@ class SceneStore:
             while unique in self._sources:
                 unique, k = f"{base}-{k}", k + 1
             self._sources[unique] = source
+            self._tokens[unique] = self._next()
             self._full[unique] = _resample(scene, self.full_px) if scene.width > self.full_px else scene
             if source == "upload":
                 uploads = [n for n, s in self._sources.items() if s == "upload"]
@@ -216,6 +313,7 @@ class SceneStore:
 
     def _forget(self, name: str) -> None:
         self._sources.pop(name, None)
+        self._tokens.pop(name, None)
         self._full.pop(name, None)
         for cache in (self._sized, self._truth):
             for key in [k for k in cache if k[0] == name]:
@@ -244,29 +342,38 @@ class SceneStore:
         fov_rad: float | None = None,
     ) -> str:
         """An uploaded RGB-D pair: written into this store's temporary folder under names of
-        its own, loaded, deleted; returns the new scene's name. ``ValueError`` if unreadable."""
-        c_suffix = _suffix(color_filename, "color")
-        d_suffix = _suffix(depth_filename, "depth")
+        its own, loaded, checked against the upload bounds (module docstring), deleted; returns
+        the new scene's name. ``ValueError`` (speaking of "your colour image" and "your depth
+        map") if unreadable or out of bounds."""
+        c_suffix = _suffix(color_filename, _COLOUR)
+        d_suffix = _suffix(depth_filename, _DEPTH)
         with self._lock:
             if self._tmp is None:
                 self._tmp = tempfile.TemporaryDirectory(prefix="gazelayer-web-")
-            self._counter += 1
+            serial = self._next()
             folder = pathlib.Path(self._tmp.name)
-            c_path = folder / f"{self._counter}-color{c_suffix}"
-            d_path = folder / f"{self._counter}-depth{d_suffix}"
+            c_path = folder / f"{serial}-color{c_suffix}"
+            d_path = folder / f"{serial}-depth{d_suffix}"
         try:
             c_path.write_bytes(color)
             d_path.write_bytes(depth)
             try:
-                _check_side(c_path, "color")
-                _check_side(d_path, "depth")
-                return self.add_files(str(c_path), str(d_path), name or color_filename, fov_rad, "upload")
+                width = _header_width(c_path, _COLOUR)
+                _header_width(d_path, _DEPTH)
+                if width is not None:  # before decoding megapixels
+                    _check_field(width, fov_rad, min(width, self.full_px))
+                loaded = scenes.load_rgbd(c_path, d_path, fov_rad=fov_rad)
+            except UploadRefused:
+                raise
             except (ValueError, OSError, RuntimeError, TypeError, KeyError) as exc:  # unreadable contents
-                msg = str(exc).replace(str(folder) + "/", "")  # the client need not see our folder
+                msg = _in_your_words(str(exc), c_path, d_path)
                 raise ValueError(f"could not read the uploaded RGB-D pair: {msg}") from None
         finally:
             c_path.unlink(missing_ok=True)
             d_path.unlink(missing_ok=True)
+        _check_field(loaded.width, fov_rad, min(loaded.width, self.full_px))
+        _check_depths(loaded)
+        return self.add(loaded, name or color_filename, "upload")
 
     def close(self) -> None:
         """Remove the temporary folder (idempotent)."""

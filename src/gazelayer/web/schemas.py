@@ -1,7 +1,8 @@
 """Request and response models of the web viewer's JSON API (validated by pydantic).
 
 Every number carries its unit in its name (DESIGN.md) and its allowed range in its ``Field``;
-a value outside it is answered with HTTP 422 and a message naming the field.
+a value outside it, NaN, an infinity or a number too large for a float (``1e400``) is answered
+with HTTP 422 and a message naming the field.
 """
 
 from __future__ import annotations
@@ -14,11 +15,19 @@ __all__ = [
     "ComputeRequest",
     "Limits",
     "LIMITS",
+    "MAX_REQUEST_ID",
 ]
+
+MAX_REQUEST_ID = 2**53 - 1
+"""Largest request id (JavaScript's largest exact integer, ``Number.MAX_SAFE_INTEGER``)."""
 
 
 class Limits(BaseModel):
-    """Allowed ranges of the viewer's inputs (the page's sliders read them from ``/api/config``)."""
+    """Allowed ranges of the viewer's inputs (the page's sliders read them from ``/api/config``).
+
+    ``true_focus_dpt`` ends at 10 dpt (10 cm), about a young adult's near point: nearer
+    accommodation is not a viewing condition, and the blur it implies would only cost time.
+    """
 
     model_config = ConfigDict(frozen=True)
 
@@ -26,7 +35,7 @@ class Limits(BaseModel):
     vergence_error_dpt: tuple[float, float] = (-2.0, 2.0)
     true_focus_dpt: tuple[float, float] = (0.0, 10.0)
     gaze_deg: tuple[float, float] = (-60.0, 60.0)
-    size_px: tuple[int, int] = (16, 256)
+    size_px: tuple[int, int] = (16, 512)
 
 
 LIMITS = Limits()
@@ -35,14 +44,17 @@ LIMITS = Limits()
 class ComputeRequest(BaseModel):
     """One simulation of the headset: where the eye looks and focuses, how good the tracker is.
 
-    The eye looks at ``gaze_deg`` (visual angle from the field centre, x right, y down) and is
-    focused at ``true_focus_dpt`` (``None``: at the scene depth under the gaze point). A synthetic
-    tracker of accuracy ``accuracy_deg`` measures gaze and vergence with noise of that size
-    (``gazelayer.tracking.sources.synthetic_sample``, seeded by ``seed``); ``vergence_error_dpt`` is
-    added to the measured vergence as a systematic error.
+    The eye looks at ``gaze_deg`` (visual angle from the field centre, x right, y down): both
+    eyes verge on the scene point under the gaze. A synthetic tracker of accuracy
+    ``accuracy_deg`` measures gaze and vergence with noise of that size
+    (``gazelayer.tracking.sources.synthetic_sample``, seeded by ``seed``); ``vergence_error_dpt``
+    is added to the measured vergence as a systematic error. The display computes its patterns
+    from that reading. The eye then *accommodates* at ``true_focus_dpt`` (``None``: at the scene
+    depth under the gaze, where it verges): the perceived image and the ground truth are for that
+    focus. Changing only ``true_focus_dpt`` re-perceives the same patterns (no new decomposition).
     """
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     scene: str = Field(min_length=1, max_length=64, description="scene name from /api/scenes")
     gaze_x_deg: float = Field(
@@ -73,20 +85,24 @@ class ComputeRequest(BaseModel):
         None,
         ge=LIMITS.true_focus_dpt[0],
         le=LIMITS.true_focus_dpt[1],
-        description="where the eye really focuses, dpt; null: the scene depth at the gaze point",
+        description="where the eye accommodates, dpt; null: the scene depth at the gaze point",
     )
     architecture: DisplayKind = Field(
         DisplayKind.OURS, description="display architecture, a name of gazelayer.displays.DisplayKind"
+    )
+    compare_with: DisplayKind | None = Field(
+        None,
+        description="a second display (a DisplayKind name) on the same gaze and focus, shown beside the first",
     )
     size_px: int | None = Field(
         None,
         ge=LIMITS.size_px[0],
         le=LIMITS.size_px[1],
-        description="simulation size in pixels across (null: the "
-        "server's full size); the field stays the scene's",
+        description="simulation size in pixels across (null: the server's full size, also "
+        "the largest allowed); the field stays the scene's",
     )
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the tracker noise")
-    request_id: int = Field(0, ge=0, description="client's increasing request counter")
+    request_id: int = Field(0, ge=0, le=MAX_REQUEST_ID, description="client's increasing request counter")
     client_id: str = Field(
         "default",
         min_length=1,

@@ -1,185 +1,536 @@
 // gazelayer web viewer: click where the eye looks, change the tracker, see what the eye sees.
-// One request per client at a time: a reduced-size preview while the user acts, then the
-// full-size refinement. Every request carries an increasing id; only the newest answer is shown.
+//
+// Requests: when the gaze, the tracker or the display changes, a reduced-size preview first, then
+// the full-size refinement (with progress for long decompositions). When only the eye focus
+// changes and the server holds the full-size patterns, straight to full size: the server
+// re-perceives them (the answer says "decomposed": false). One request at a time; a long one that
+// no longer matches what the user wants is aborted (the server cancels it). Identical settings are
+// never sent twice. The page state lives in the URL, so reload and shared links restore it.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
 const clientId = "c" + Math.random().toString(36).slice(2, 12);
 const st = {
-  config: null, scenes: [], scene: null,
-  gazeDeg: [0, 0], focusFollowsGaze: true, seed: 0,
-  issued: 0, shown: 0, busy: false, dirty: true, refined: false, controller: null, inflightFull: false,
-  last: null,
+  config: null, scenes: [], scene: null, view: "colour",
+  gazeDeg: [0, 0], cursorDeg: null, focusFollowsGaze: true, seed: 0,
+  issued: 0, shown: 0, inflight: null, last: null,
+  shownFull: null, shownPreview: null, fullKeys: [], failed: null,
+  unreachable: false, retryTimer: null, progressTimer: null,
+};
+
+const HELP = {
+  V: "V (vergence): the depths consistent with the measured vergence, the scene's depths within the " +
+     "tracker's focus uncertainty of it, weighted by a Gaussian of that uncertainty (Sec. 3.1).",
+  W: "W (gaze cone): the scene depths seen inside a cone around the measured gaze whose half-angle is " +
+     "the tracker accuracy, each pixel weighted by its angular distance from the gaze point (Sec. 3.1).",
+  U: "U (combined): V times W per depth, normalised (or the tighter of the two when they do not overlap). " +
+     "Its central 95 % is the focus interval, its median the inferred focus (Sec. 3.1–3.2).",
+  volume: "95 % view volume: the focus interval (U's central 95 %) clamped to the display's reachable range. " +
+          "The two layers are placed at its ends; its half-width chooses the mode (Sec. 3.2).",
+  hist: "Scene depths: how many pixels of the scene lie at each depth (square-root scale, so small " +
+        "surfaces stay visible beside a large backdrop).",
+  layers: "Layers: where the display puts its two image planes (one plane when the front layer is transparent).",
+  focus: "Eye focus: where the eye accommodates (the eye-focus slider); the perceived image and the ground truth are for it.",
+  reach: "Out of reach: depths the display's layers cannot be moved to (the prototype reaches 0–5 dpt).",
+};
+const MODE_HELP = {
+  varifocal: "Varifocal mode: the view volume is thin (half-width under 0.08 dpt), so one layer sits at the " +
+             "inferred focus showing the depth-of-field image and the other layer is transparent.",
+  panel_aligned: "Panel-aligned mode: half-width 0.08–0.125 dpt. Both layers at the volume's ends, patterns " +
+                 "from the closed-form decomposition (Sec. 3.5) refined by a few NTF iterations.",
+  layered: "Layered mode: half-width 0.125 dpt or more. Both layers at the volume's ends; the NTF fits a " +
+           "focal stack over the volume, its slices weighted by U (Sec. 3.4).",
+};
+const SOURCE_WORDS = {
+  both: "from vergence and gaze (V·W)", vergence_only: "from the vergence alone (V; W disjoint)",
+  gaze_only: "from the gaze cone alone (W)", scene_range: "the whole scene range (no usable reading)",
 };
 
 function fmt(x, digits = 2) { return (x === null || x === undefined || !isFinite(x)) ? "–" : Number(x).toFixed(digits); }
+function metresText(dpt) { return dpt <= 1e-6 ? "infinity" : (dpt > 1 ? `${fmt(100 / dpt, 0)} cm` : `${fmt(1 / dpt, 2)} m`); }
 
-function setStatus(state, text) { const s = $("status"); s.dataset.state = state; s.textContent = text; }
+function setStatus(state, text, progress) {
+  const s = $("status"); s.dataset.state = state; $("status-text").textContent = text;
+  const bar = $("progress");
+  if (progress && progress.total > 0) { bar.hidden = false; bar.max = progress.total; bar.value = progress.done; }
+  else bar.hidden = true;
+}
 
 function showError(msg) { $("error").textContent = msg || ""; }
 
+class HttpError extends Error { constructor(status, msg) { super(`${status}: ${msg}`); this.status = status; } }
+
 async function getJSON(url, opts) {
-  const r = await fetch(url, opts);
+  const r = await fetch(url, opts);  // a network failure rejects with a TypeError
   let body = null;
   try { body = await r.json(); } catch (e) { body = null; }
   if (!r.ok) {
     const d = body && body.detail;
     const msg = Array.isArray(d) ? d.map((e) => `${(e.loc || []).slice(1).join(".")}: ${e.msg}`).join("\n")
                                  : (d || r.statusText);
-    const err = new Error(`${r.status}: ${msg}`); err.status = r.status; throw err;
+    throw new HttpError(r.status, msg);
   }
   return body;
 }
 
-function setupSlider(id, range, value, onInput) {
-  const el = $(id); el.min = range[0]; el.max = range[1]; el.value = value;
-  $(id + "-out").textContent = fmt(Number(el.value));
-  el.addEventListener("input", () => {
-    $(id + "-out").textContent = fmt(Number(el.value));
-    if (onInput) onInput();
-    touch();
-  });
-  el.addEventListener("change", () => touch());
+// ---------------------------------------------------------------------------------------------
+// state <-> URL
+
+function writeURL() {
+  const p = new URLSearchParams();
+  p.set("scene", st.scene);
+  p.set("gx", fmt(st.gazeDeg[0], 3)); p.set("gy", fmt(st.gazeDeg[1], 3));
+  p.set("acc", $("accuracy").value); p.set("verr", $("vergence-error").value);
+  if (!st.focusFollowsGaze) p.set("focus", $("true-focus").value);
+  p.set("arch", $("architecture").value);
+  if ($("compare").value) p.set("cmp", $("compare").value);
+  if (st.seed) p.set("seed", String(st.seed));
+  if (st.view !== "colour") p.set("view", st.view);
+  history.replaceState(null, "", "?" + p.toString());
 }
+
+function readURL() {
+  const p = new URLSearchParams(location.search), num = (k) => (p.has(k) && isFinite(Number(p.get(k))) ? Number(p.get(k)) : null);
+  return { scene: p.get("scene"), gx: num("gx"), gy: num("gy"), acc: num("acc"), verr: num("verr"), focus: num("focus"),
+           arch: p.get("arch"), cmp: p.get("cmp"), seed: num("seed"), view: p.get("view") };
+}
+
+// ---------------------------------------------------------------------------------------------
+// what to compute
 
 function currentScene() { return st.scenes.find((s) => s.name === st.scene); }
 
-function params(sizePx, id) {
+function wanted() {
   return {
     scene: st.scene, gaze_x_deg: st.gazeDeg[0], gaze_y_deg: st.gazeDeg[1],
     accuracy_deg: Number($("accuracy").value), vergence_error_dpt: Number($("vergence-error").value),
     true_focus_dpt: st.focusFollowsGaze ? null : Number($("true-focus").value),
-    architecture: $("architecture").value, size_px: sizePx, seed: st.seed,
-    request_id: id, client_id: clientId,
+    architecture: $("architecture").value, compare_with: $("compare").value || null, seed: st.seed,
   };
 }
+// what the patterns depend on (everything but the eye focus)
+function patternKey(w) { const { true_focus_dpt, ...rest } = w; return JSON.stringify(rest); }
 
-// the user changed something: show a preview soon, then refine
-function touch() {
-  st.dirty = true; st.refined = false;
-  if (st.busy && st.inflightFull && st.controller) st.controller.abort();  // stale refinement
-  pump();
-}
+// the user changed something
+function touch() { writeURL(); updateCursor(); pump(); }
 
 function pump() {
-  if (st.busy || !st.scene) return;
-  if (st.dirty) { st.dirty = false; send(st.config.preview_px, false); }
-  else if (!st.refined) { send(null, true); }
+  if (!st.scene || !st.config || st.unreachable) return;
+  const w = wanted(), str = JSON.stringify(w), key = patternKey(w);
+  const done = st.shownFull === str || st.failed === str;
+  const inf = st.inflight;
+  if (inf) {
+    const useful = inf.str === str || (inf.full && inf.key === key) || !inf.full;  // previews are short
+    if (!useful || done) inf.controller.abort();
+    return;
+  }
+  if (done) { if (st.last && !st.failed) readyStatus(); return; }
+  const full = st.fullKeys.includes(key) || st.shownPreview === str || st.config.preview_px >= st.config.full_px;
+  send(w, str, key, full);
 }
 
-async function send(sizePx, full) {
+function readyStatus() {
+  const r = st.last;
+  setStatus("refined", `ready · ${r.size_px}×${r.height_px} px` + (r.cached ? " (repeat, from cache)" : ""));
+}
+
+async function send(w, str, key, full) {
   const id = ++st.issued;
-  st.busy = true; st.inflightFull = full; st.controller = new AbortController();
-  setStatus("busy", full ? "refining…" : "preview…");
+  const controller = new AbortController();
+  st.inflight = { id, str, key, full, controller };
+  const size = full ? null : st.config.preview_px;
+  setStatus("busy", full ? `computing at ${st.config.full_px} px…` : `preview at ${size} px…`);
+  if (full) st.progressTimer = setTimeout(() => pollProgress(id), 350);
   try {
     const res = await getJSON("/api/compute", {
       method: "POST", headers: { "Content-Type": "application/json" },
-      body: JSON.stringify(params(sizePx, id)), signal: st.controller.signal,
+      body: JSON.stringify({ ...w, size_px: size, request_id: id, client_id: clientId }), signal: controller.signal,
     });
     if (!res.stale && id > st.shown) {
-      st.shown = id; apply(res);
-      if (full && !st.dirty) st.refined = true;
+      st.shown = id; st.failed = null; apply(res);
+      if (full) { st.shownFull = str; st.fullKeys = [key, ...st.fullKeys.filter((k) => k !== key)].slice(0, 24); }
+      else st.shownPreview = str;
     }
     showError("");
   } catch (e) {
-    if (e.name !== "AbortError") { showError(String(e.message || e)); if (full) st.refined = true; }
+    if (e.name === "AbortError") { /* superseded by the user */ }
+    else if (e instanceof HttpError) { st.failed = str; showError(e.message); setStatus("error", `not computed (${e.status})`); }
+    else { enterUnreachable(); }
   } finally {
-    st.busy = false; st.controller = null;
+    clearTimeout(st.progressTimer); st.inflight = null;
+    $("status").dataset.requestId = String(st.shown);
   }
-  if (st.refined && !st.dirty) {
-    setStatus("refined", st.last ? `refined · ${st.last.size_px} px · request ${st.shown}` : "error");
-  }
-  $("status").dataset.requestId = String(st.shown);
   pump();
 }
 
+async function pollProgress(id) {
+  if (!st.inflight || st.inflight.id !== id) return;
+  try {
+    const p = await getJSON(`/api/progress?client_id=${clientId}`);
+    if (st.inflight && st.inflight.id === id && p.running && p.request_id === id) {
+      const words = p.stage === "decomposing" ? `decomposing · NTF iteration ${p.done}/${p.total}`
+                  : p.stage === "focal stack" ? `rendering the focal stack (then ${p.total} NTF iterations)…`
+                  : `${p.stage}…`;
+      setStatus("busy", words, p);
+    }
+  } catch (e) { /* the compute request reports failures */ }
+  if (st.inflight && st.inflight.id === id) st.progressTimer = setTimeout(() => pollProgress(id), 400);
+}
+
+function enterUnreachable() {
+  st.unreachable = true;
+  setStatus("unreachable", "server unreachable");
+  const b = $("banner"); b.hidden = false;
+  b.textContent = "The server is unreachable (stopped, or the network is down). The images show the last result, " +
+                  "marked stale; retrying every 2 s.";
+  markStale(true);
+  clearTimeout(st.retryTimer);
+  st.retryTimer = setTimeout(retry, 2000);
+}
+
+async function retry() {
+  try {
+    await getJSON("/api/config");
+    st.unreachable = false; $("banner").hidden = true; markStale(false);
+    pump();
+  } catch (e) { st.retryTimer = setTimeout(retry, 2000); }
+}
+
+function markStale(on) {
+  for (const el of document.querySelectorAll(".imgwrap")) el.classList.toggle("stale", on);
+}
+
+// ---------------------------------------------------------------------------------------------
+// showing a result
+
 function placeMarker(el, deg) {
-  const sc = currentScene(); if (!sc) return;
+  const sc = currentScene();
+  if (!sc || !deg) { el.style.display = "none"; return; }
   const fx = deg[0] / sc.fov_deg + 0.5, fy = deg[1] / sc.fov_y_deg + 0.5;
   const inside = fx >= 0 && fx <= 1 && fy >= 0 && fy <= 1;
   el.style.display = inside ? "block" : "none";
   el.style.left = (100 * fx) + "%"; el.style.top = (100 * fy) + "%";
 }
 
-function apply(r) {
-  st.last = r;
-  $("perceived").src = r.images.perceived;
-  $("ground-truth").src = r.images.ground_truth;
-  $("front-pattern").src = r.images.front;
-  $("back-pattern").src = r.images.back;
-  $("front-caption").textContent = r.mode === "varifocal" ? "front layer: transparent"
-                                                         : `front layer at ${fmt(r.layers.front_dpt)} dpt`;
-  $("back-caption").textContent = `back layer at ${fmt(r.layers.back_dpt)} dpt`;
-  const mode = $("mode"); mode.textContent = r.mode.replace("_", "-"); mode.dataset.mode = r.mode;
-  const vol = $("volume");
-  vol.textContent = `${fmt(r.volume.far_dpt)}–${fmt(r.volume.near_dpt)} dpt (±${fmt(r.volume.half_width_dpt, 3)})`;
-  vol.dataset.halfWidthDpt = String(r.volume.half_width_dpt);
-  $("layers").textContent = `front ${fmt(r.layers.front_dpt)} · back ${fmt(r.layers.back_dpt)} dpt`;
-  $("focus").textContent = `${fmt(r.focus.focus_dpt)} dpt (${r.focus.source}); true ${fmt(r.true_focus_dpt)} dpt`;
-  $("reading").textContent = `gaze (${fmt(r.measured_gaze_deg[0])}°, ${fmt(r.measured_gaze_deg[1])}°), ` +
-    `vergence ${r.measured_vergence_dpt === null ? "unknown" : fmt(r.measured_vergence_dpt) + " dpt"}, ` +
-    `±${fmt(r.uncertainty_dpt)} dpt` + (r.measured_gaze_clamped ? " (gaze outside the window: clamped to its edge)" : "");
-  const psnr = r.metrics.psnr_db === null ? "∞" : fmt(r.metrics.psnr_db, 1);  // null: identical images
-  $("metrics").textContent = `PSNR ${psnr} dB · SSIM ${fmt(r.metrics.ssim, 3)} · FLIP ${fmt(r.metrics.flip, 3)}`;
-  $("timing").textContent = `${r.size_px} px${r.preview ? " (preview)" : ""} · ${fmt(r.seconds * 1000, 0)} ms`;
-  if (st.focusFollowsGaze) { $("true-focus").value = r.true_focus_dpt; $("true-focus-out").textContent = fmt(r.true_focus_dpt); }
-  placeMarker($("gaze-true"), [r.gaze_deg[0], r.gaze_deg[1]]);
-  placeMarker($("gaze-measured"), r.measured_gaze_deg);
-  drawStrip(r);
+function updateCursor() {
+  const r = st.last, pending = st.cursorDeg || st.gazeDeg;
+  const same = r && r.scene === st.scene && Math.abs(r.gaze_deg[0] - pending[0]) < 1e-6 && Math.abs(r.gaze_deg[1] - pending[1]) < 1e-6;
+  placeMarker($("gaze-cursor"), same ? null : pending);
 }
 
-// the depth axis: scene depth histogram, V, W, U, the 95 % volume, the layers, the true focus
+function layersText(d) {
+  const L = d.layers;
+  return L.front_transparent ? `one plane at ${fmt(L.back_dpt)} dpt (front transparent)`
+                             : `front ${fmt(L.front_dpt)} · back ${fmt(L.back_dpt)} dpt`;
+}
+function metricsText(m) {
+  const psnr = m.psnr_db === null ? "∞" : fmt(m.psnr_db, 1);  // null: identical images
+  return `PSNR ${psnr} dB · SSIM ${fmt(m.ssim, 3)} · FLIP ${fmt(m.flip, 3)}`;
+}
+function fillNotices(ul, list) {
+  ul.innerHTML = "";
+  for (const n of list) { const li = document.createElement("li"); li.dataset.kind = n.kind; li.textContent = n.text; ul.appendChild(li); }
+}
+
+function apply(r) {
+  st.last = r;
+  markStale(false);
+  for (const [id, key] of [["perceived", "perceived"], ["ground-truth", "ground_truth"], ["front-pattern", "front"], ["back-pattern", "back"]]) {
+    $(id).src = r.images[key];
+  }
+  $("perceived").alt = `perceived by an eye focused at ${fmt(r.true_focus_dpt)} dpt through the ${r.architecture} display`;
+  $("ground-truth").alt = `ground truth at ${fmt(r.true_focus_dpt)} dpt`;
+  $("perceived-caption").textContent = `perceived at ${fmt(r.true_focus_dpt)} dpt eye focus · ${r.size_px}×${r.height_px} px` +
+                                       (r.preview ? " (preview)" : "");
+  $("metrics").textContent = metricsText(r.metrics);
+  $("front-caption").textContent = r.layers.front_transparent ? "front layer: transparent"
+    : `front layer at ${fmt(r.layers.front_dpt)} dpt (the lower-resolution panel)`;
+  $("back-caption").textContent = `back layer at ${fmt(r.layers.back_dpt)} dpt`;
+
+  const mode = $("mode");
+  if (r.mode) {
+    mode.textContent = r.mode.replace("_", "-") + (r.architecture.startsWith("ours_") ? " (forced)" : "");
+    mode.className = "help"; mode.dataset.help = "mode:" + r.mode;
+  }
+  else { mode.textContent = "no modes (fixed design)"; mode.className = "none"; mode.dataset.help = ""; }
+  mode.dataset.mode = r.mode || "";
+  $("display-words").textContent = r.display.charAt(0).toUpperCase() + r.display.slice(1) + ".";
+  fillNotices($("notices"), r.notices);
+  for (const el of document.querySelectorAll(".tracker-only")) el.classList.toggle("hidden-for-display", !r.uses_tracker);
+  for (const el of document.querySelectorAll(".ours-only")) el.classList.toggle("hidden-for-display", !r.volume);
+  $("tracker-note").hidden = r.uses_tracker;
+
+  const vol = $("volume");
+  if (r.volume) {
+    vol.textContent = `${fmt(r.volume.far_dpt)}–${fmt(r.volume.near_dpt)} dpt (±${fmt(r.volume.half_width_dpt, 3)})` +
+                      (r.volume.clamped ? ` · clamped to the reachable ${fmt(r.reachable_dpt[0])}–${fmt(r.reachable_dpt[1])} dpt` : "");
+    vol.dataset.halfWidthDpt = String(r.volume.half_width_dpt);
+  } else { vol.textContent = "–"; vol.dataset.halfWidthDpt = ""; }
+  $("layers").textContent = layersText(r);
+  $("focus").textContent = `${fmt(r.focus.focus_dpt)} dpt, 95 %: ${fmt(r.focus.far_dpt)}–${fmt(r.focus.near_dpt)} dpt, ` +
+                           SOURCE_WORDS[r.focus.source];
+  $("reading").textContent = `gaze (${fmt(r.measured_gaze_deg[0])}°, ${fmt(r.measured_gaze_deg[1])}°), ` +
+    `vergence ${fmt(r.measured_vergence_dpt)} dpt (±${fmt(r.uncertainty_dpt)})`;
+  const what = r.cached ? "repeat (cached)" : r.decomposed ? `decomposed ${r.decomposed_for.join(" + ")}` : "re-perceived (no decomposition)";
+  $("timing").textContent = `${fmt(r.seconds * 1000, 0)} ms · ${what}` + (r.iterations ? ` · ${r.iterations} NTF it.` : "");
+  $("timing").dataset.decomposed = String(r.decomposed);
+
+  if (st.focusFollowsGaze) { $("true-focus").value = r.true_focus_dpt; $("true-focus-out").textContent = fmt(r.true_focus_dpt); }
+  placeMarker($("gaze-true"), r.gaze_deg);
+  placeMarker($("gaze-measured"), r.uses_tracker ? r.measured_gaze_deg : null);
+  updateCursor();
+  applyComparison(r);
+  drawStrip(r);
+  describeScene();
+  if (!st.inflight || st.inflight.full) readyStatus();
+}
+
+function applyComparison(r) {
+  const c = r.comparison, panel = $("compare-panel");
+  panel.hidden = !c;
+  if (!c) return;
+  $("compare-title").textContent = `${r.architecture} vs. ${c.architecture}, same gaze and eye focus`;
+  $("compare-perceived").src = c.images.perceived;
+  $("compare-caption").textContent = `${c.architecture}: ${layersText(c)}` + (c.mode ? `, ${c.mode.replace("_", "-")} mode` : "");
+  $("compare-metrics").textContent = metricsText(c.metrics);
+  $("ssim-a").src = r.images.ssim_map; $("ssim-b").src = c.images.ssim_map;
+  $("ssim-lo").textContent = `SSIM ${fmt(r.ssim_map_range[0], 2)}` + (r.ssim_map_range[0] > 0 ? " or less" : "");
+  $("ssim-a-caption").textContent = `SSIM map, ${r.architecture} vs. truth (mean ${fmt(r.metrics.ssim, 3)})`;
+  $("ssim-b-caption").textContent = `SSIM map, ${c.architecture} vs. truth (mean ${fmt(c.metrics.ssim, 3)})`;
+  fillNotices($("compare-notices"), c.notices.map((n) => ({ kind: n.kind, text: `${c.architecture}: ${n.text}` })));
+}
+
+// ---------------------------------------------------------------------------------------------
+// the depth strip: context bar (whole range), label lane, zoomed plot
+
+function niceStep(span, target) {
+  const raw = span / target, p = Math.pow(10, Math.floor(Math.log10(raw)));
+  for (const m of [1, 2, 2.5, 5, 10]) if (m * p >= raw) return m * p;
+  return 10 * p;
+}
+
+function zoomRange(r) {
+  const pts = [r.true_focus_dpt, r.layers.front_dpt, r.layers.back_dpt];
+  if (r.uses_tracker) pts.push(r.focus.far_dpt, r.focus.near_dpt, r.fixation_dpt, r.measured_vergence_dpt);
+  if (r.volume) pts.push(r.volume.far_dpt, r.volume.near_dpt);
+  let lo = Math.min(...pts), hi = Math.max(...pts);
+  const pad = Math.max(0.12, 0.25 * (hi - lo));
+  lo = Math.max(0, lo - pad); hi = hi + pad;
+  if (hi - lo < 0.4) { const c = (hi + lo) / 2; lo = Math.max(0, c - 0.2); hi = lo + 0.4; }
+  return [lo, hi];
+}
+
+function binSet(set, lo, hi, n) {
+  const out = new Array(n).fill(0);
+  if (!set) return null;
+  const bw = (hi - lo) / n;
+  for (let i = 0; i < set.depths_dpt.length; i++) {
+    const k = Math.floor((set.depths_dpt[i] - lo) / bw);
+    if (k >= 0 && k < n) out[k] += set.weights[i];
+  }
+  return out;
+}
+
+function histogramBins(h, lo, hi, n) {
+  const out = new Array(n).fill(0), bw = (hi - lo) / n;
+  for (let i = 0; i < h.counts.length; i++) {
+    if (!h.counts[i]) continue;
+    const k = Math.floor((i * h.bin_dpt - lo) / bw);
+    if (k >= 0 && k < n) out[k] += h.counts[i];
+  }
+  return out;
+}
+
+// greedy label placement: each label in the first row where it does not overlap a neighbour
+function placeLabels(g, labels, rows) {
+  const taken = Array.from({ length: rows }, () => []);
+  labels.sort((a, b) => a.x - b.x);
+  for (const l of labels) {
+    const w = g.measureText(l.text).width + 8;
+    l.x0 = l.x - w / 2; l.x1 = l.x + w / 2;
+    l.row = taken.findIndex((row) => row.every((o) => l.x1 <= o.x0 || l.x0 >= o.x1));
+    if (l.row < 0) l.row = rows - 1;
+    taken[l.row].push(l);
+  }
+  return labels;
+}
+
 function drawStrip(r) {
-  const cv = $("depth-strip"), g = cv.getContext("2d");
-  const W = cv.width, H = cv.height, L = 46, R = 14, T = 12, B = 34;
-  const e = r.histogram.edges_dpt, lo = e[0], hi = e[e.length - 1];
-  const X = (d) => L + (W - L - R) * (d - lo) / (hi - lo);
-  g.clearRect(0, 0, W, H);
+  const cv = $("depth-strip"), dpr = window.devicePixelRatio || 1;
+  const W = Math.max(200, cv.clientWidth), H = Math.max(150, cv.clientHeight);
+  cv.width = Math.round(W * dpr); cv.height = Math.round(H * dpr);
+  const g = cv.getContext("2d"); g.setTransform(dpr, 0, 0, dpr, 0, 0); g.clearRect(0, 0, W, H);
+  g.font = "12px system-ui, sans-serif"; g.textBaseline = "alphabetic";
+  const L = 10, R = 12, ctxTop = 4, ctxH = 14, laneTop = 26, rows = 2, laneH = 14;
+  const T = laneTop + rows * laneH + 4, B = 30;
+  const [zlo, zhi] = zoomRange(r);
+  const X = (d) => L + (W - L - R) * (d - zlo) / (zhi - zlo);
+  const reachHi = r.reachable_dpt[1], reachLo = r.reachable_dpt[0];
+  const sceneHi = Math.max(r.histogram.counts.length * r.histogram.bin_dpt + 0.1, reachHi + 0.1, zhi);
+
+  // context bar: the whole range 0..sceneHi with the zoom framed
+  const CX = (d) => L + (W - L - R) * d / sceneHi;
+  const nctx = Math.max(20, Math.floor((W - L - R) / 4));
+  const ch = histogramBins(r.histogram, 0, sceneHi, nctx).map(Math.sqrt), cm = Math.max(...ch, 1e-12);
+  g.fillStyle = "#f0f0f0"; g.fillRect(L, ctxTop, W - L - R, ctxH);
+  g.fillStyle = "#b5b5b5";
+  for (let i = 0; i < nctx; i++) { const hh = ctxH * ch[i] / cm; g.fillRect(CX(i * sceneHi / nctx), ctxTop + ctxH - hh, Math.max(1, (W - L - R) / nctx - 0.5), hh); }
+  if (reachHi < sceneHi) hatch(g, CX(reachHi), ctxTop, CX(sceneHi) - CX(reachHi), ctxH);
+  g.strokeStyle = "#111"; g.lineWidth = 1.5; g.strokeRect(CX(zlo), ctxTop - 1, Math.max(2, CX(zhi) - CX(zlo)), ctxH + 2);
+  g.fillStyle = "#555"; g.font = "10px system-ui, sans-serif"; g.textAlign = "left";  // inside the bar: no collisions
+  g.fillText("0", L + 2, ctxTop + ctxH - 3); g.textAlign = "right"; g.fillText(`${fmt(sceneHi, 1)} dpt`, W - R - 2, ctxTop + ctxH - 3);
   g.font = "12px system-ui, sans-serif";
-  // volume band
-  g.fillStyle = "rgba(230, 85, 13, 0.13)";
-  g.fillRect(X(r.volume.far_dpt), T, Math.max(1, X(r.volume.near_dpt) - X(r.volume.far_dpt)), H - T - B);
-  // histogram of the scene's depths
-  // (square-root scale, so that small surfaces stay visible next to a large backdrop)
-  const counts = r.histogram.counts.map(Math.sqrt), cmax = Math.max(...counts, 1e-12);
-  g.fillStyle = "#c8c8c8";
-  for (let i = 0; i < counts.length; i++) {
-    const h = (H - T - B) * counts[i] / cmax;
-    g.fillRect(X(e[i]) + 0.5, H - B - h, Math.max(1, X(e[i + 1]) - X(e[i]) - 1), h);
+
+  // zoomed plot
+  // bins: whole multiples of the sets' 0.01 dpt quantum, so each quantum falls in one bin
+  const q = r.histogram.bin_dpt, maxBins = Math.max(20, Math.min(160, Math.floor((W - L - R) / 3)));
+  const k = Math.max(1, Math.ceil((zhi - zlo) / q / maxBins)), bw = k * q;
+  const b0 = (Math.floor(zlo / q) - 0.5) * q, n = Math.ceil((zhi - b0) / bw), Y0 = H - B, PH = Y0 - T;
+  if (reachHi < zhi) hatch(g, X(Math.max(reachHi, zlo)), T, X(zhi) - X(Math.max(reachHi, zlo)), PH);
+  if (reachLo > zlo) hatch(g, X(zlo), T, X(reachLo) - X(zlo), PH);
+  if (r.volume) {
+    const x0 = X(r.volume.far_dpt), x1 = X(r.volume.near_dpt), wv = Math.max(3, x1 - x0);
+    g.fillStyle = "rgba(230, 85, 13, 0.16)"; g.fillRect((x0 + x1 - wv) / 2, T, wv, PH);
+    g.strokeStyle = "rgba(230, 85, 13, 0.7)"; g.lineWidth = 1; g.strokeRect((x0 + x1 - wv) / 2, T, wv, PH);
   }
-  // the weighted sets as step curves, each scaled to its own maximum
-  const curve = (vals, color, dash) => {
-    if (!vals) return;
-    const m = Math.max(...vals, 1e-12);
-    g.strokeStyle = color; g.lineWidth = 2; g.setLineDash(dash || []); g.beginPath();
-    for (let i = 0; i < vals.length; i++) {
-      const y = H - B - (H - T - B) * vals[i] / m;
-      if (i === 0) g.moveTo(X(e[i]), y); else g.lineTo(X(e[i]), y);
-      g.lineTo(X(e[i + 1]), y);
-    }
-    g.stroke(); g.setLineDash([]);
+  const b1 = b0 + n * bw;
+  g.save(); g.beginPath(); g.rect(L, 0, W - L - R, H); g.clip();  // bins may start left of the axis
+  const hist = histogramBins(r.histogram, b0, b1, n).map(Math.sqrt), hm = Math.max(...hist, 1e-12);
+  g.fillStyle = "#d0d0d0";
+  for (let i = 0; i < n; i++) { const hh = PH * 0.9 * hist[i] / hm; g.fillRect(X(b0 + i * bw) + 0.5, Y0 - hh, Math.max(1, X(b0 + bw) - X(b0) - 1), hh); }
+  const sets = r.uses_tracker ? { V: binSet(r.sets.V, b0, b1, n), W: binSet(r.sets.W, b0, b1, n), U: binSet(r.sets.U, b0, b1, n) } : {};
+  const yOf = (v, m) => Y0 - PH * 0.9 * v / m;
+  const stepPath = (vals) => {
+    const m = Math.max(...vals, 1e-12); g.beginPath();
+    for (let i = 0; i < n; i++) { const y = yOf(vals[i], m); if (i === 0) g.moveTo(X(b0), y); else g.lineTo(X(b0 + i * bw), y); g.lineTo(X(b0 + (i + 1) * bw), y); }
   };
-  curve(r.sets.V, "#2c7fb8", [5, 3]); curve(r.sets.W, "#31a354", [2, 2]); curve(r.sets.U, "#e6550d");
-  // layers and the true focus
-  const vline = (d, color, label, row) => {
-    if (d === null || d < lo || d > hi) return;
-    g.strokeStyle = color; g.lineWidth = 2; g.beginPath(); g.moveTo(X(d), T); g.lineTo(X(d), H - B); g.stroke();
-    g.fillStyle = color; g.textAlign = "center"; g.fillText(label, X(d), T + 10 + 13 * row);
-  };
-  vline(r.layers.back_dpt, "#6a3d9a", "back", 0);
-  if (r.layers.front_dpt !== r.layers.back_dpt) vline(r.layers.front_dpt, "#6a3d9a", "front", 1);
-  vline(r.true_focus_dpt, "#c0392b", "true focus", 2);
+  if (sets.U) {  // U: filled, under the lines
+    stepPath(sets.U); g.lineTo(X(b1), Y0); g.lineTo(X(b0), Y0); g.closePath();
+    g.fillStyle = "rgba(230, 85, 13, 0.30)"; g.fill();
+    stepPath(sets.U); g.strokeStyle = "#e6550d"; g.lineWidth = 1.5; g.setLineDash([]); g.stroke();
+  }
+  if (sets.V) { stepPath(sets.V); g.strokeStyle = "#2c7fb8"; g.lineWidth = 2; g.setLineDash([6, 3]); g.stroke(); g.setLineDash([]); }
+  if (sets.W) {  // W: a line with dots at its bins, drawn last so that U cannot hide it
+    stepPath(sets.W); g.strokeStyle = "#238b45"; g.lineWidth = 1.5; g.stroke();
+    const m = Math.max(...sets.W, 1e-12); g.fillStyle = "#238b45";
+    for (let i = 0; i < n; i++) if (sets.W[i] > 0) { g.beginPath(); g.arc(X(b0 + (i + 0.5) * bw), yOf(sets.W[i], m), 2, 0, 2 * Math.PI); g.fill(); }
+  }
+  g.restore();
+
+  // vertical markers with labels in a lane above the plot
+  const marks = [];
+  const vmark = (d, color, text, dash) => { if (d === null || d === undefined || d < zlo || d > zhi) return; marks.push({ x: X(d), color, text, dash }); };
+  if (r.layers.front_transparent) vmark(r.layers.back_dpt, "#6a3d9a", "plane");
+  else { vmark(r.layers.back_dpt, "#6a3d9a", "back"); vmark(r.layers.front_dpt, "#6a3d9a", "front"); }
+  vmark(r.true_focus_dpt, "#c0392b", "eye focus", [4, 3]);
+  if (r.uses_tracker) vmark(r.measured_vergence_dpt, "#2c7fb8", "vergence", [1, 3]);
+  placeLabels(g, marks, rows);
+  for (const m of marks) {
+    g.strokeStyle = m.color; g.lineWidth = 2; g.setLineDash(m.dash || []);
+    g.beginPath(); g.moveTo(m.x, laneTop + m.row * laneH + 3); g.lineTo(m.x, Y0); g.stroke(); g.setLineDash([]);
+    g.fillStyle = "#fff"; g.fillRect(m.x0 + 1, laneTop + m.row * laneH - 9, m.x1 - m.x0 - 2, 12);
+    g.fillStyle = m.color; g.textAlign = "center"; g.fillText(m.text, m.x, laneTop + m.row * laneH + 1);
+  }
+
   // axis
-  g.strokeStyle = "#555"; g.lineWidth = 1; g.beginPath(); g.moveTo(L, H - B); g.lineTo(W - R, H - B); g.stroke();
-  g.fillStyle = "#555"; g.textAlign = "center";
-  const step = (hi - lo) > 4 ? 1 : (hi - lo) > 1.5 ? 0.5 : (hi - lo) > 0.6 ? 0.2 : 0.1;
-  for (let d = Math.ceil(lo / step) * step; d <= hi + 1e-9; d += step) {
-    g.beginPath(); g.moveTo(X(d), H - B); g.lineTo(X(d), H - B + 4); g.stroke();
-    g.fillText(d.toFixed(step < 0.5 ? 1 : 1), X(d), H - B + 16);
+  g.strokeStyle = "#555"; g.lineWidth = 1; g.beginPath(); g.moveTo(L, Y0); g.lineTo(W - R, Y0); g.stroke();
+  g.fillStyle = "#444"; g.textAlign = "center";
+  const step = niceStep(zhi - zlo, Math.max(3, Math.floor((W - L - R) / 70)));
+  const digits = step < 0.1 ? 2 : 1;
+  let lastRight = -1e9;
+  for (let d = Math.ceil(zlo / step - 1e-9) * step; d <= zhi + 1e-9; d += step) {
+    const x = X(d), text = d.toFixed(digits), w = g.measureText(text).width;
+    g.beginPath(); g.moveTo(x, Y0); g.lineTo(x, Y0 + 4); g.stroke();
+    if (x - w / 2 > lastRight + 6 && x + w / 2 < W - R - 95) { g.fillText(text, x, Y0 + 16); lastRight = x + w / 2; }
   }
-  g.textAlign = "left"; g.fillText("dpt (far → near)", W - R - 110, H - 4);
-  g.save(); g.translate(14, (H - B + T) / 2); g.rotate(-Math.PI / 2); g.textAlign = "center";
-  g.fillText("weight", 0, 0); g.restore();
+  g.textAlign = "right"; g.fillText("dpt, far → near", W - R, Y0 + 16);
+  st.strip = { zlo, zhi, b0, L, R, W, n, bw, sets };
+  describeStrip(r, zlo, zhi);
+}
+
+function hatch(g, x, y, w, h) {
+  if (w <= 0) return;
+  g.save(); g.beginPath(); g.rect(x, y, w, h); g.clip();
+  g.fillStyle = "rgba(200,200,200,0.35)"; g.fillRect(x, y, w, h);
+  g.strokeStyle = "rgba(120,120,120,0.5)"; g.lineWidth = 1;
+  for (let k = -h; k < w; k += 6) { g.beginPath(); g.moveTo(x + k, y + h); g.lineTo(x + k + h, y); g.stroke(); }
+  g.restore();
+}
+
+function describeStrip(r, zlo, zhi) {
+  const sc = currentScene();
+  let t = `Depth strip zoomed to ${fmt(zlo)}–${fmt(zhi)} dpt` + (sc ? ` of the scene's ${fmt(sc.far_dpt)}–${fmt(sc.near_dpt)} dpt` : "") + ". ";
+  if (r.uses_tracker) t += `U's 95 % interval ${fmt(r.focus.far_dpt)}–${fmt(r.focus.near_dpt)} dpt, inferred focus ${fmt(r.focus.focus_dpt)} dpt. `;
+  if (r.volume) t += `View volume ${fmt(r.volume.far_dpt)}–${fmt(r.volume.near_dpt)} dpt. `;
+  t += `Display: ${layersText(r)}. Eye focus ${fmt(r.true_focus_dpt)} dpt. The display reaches ${fmt(r.reachable_dpt[0])}–${fmt(r.reachable_dpt[1])} dpt.`;
+  $("depth-strip").setAttribute("aria-label", t); $("strip-text").textContent = t;
+}
+
+function stripHover(ev) {
+  const s = st.strip, r = st.last; if (!s || !r) return;
+  const box = $("depth-strip").getBoundingClientRect(), x = ev.clientX - box.left;
+  const d = s.zlo + (x - s.L) / (s.W - s.L - s.R) * (s.zhi - s.zlo);
+  if (d < s.zlo || d > s.zhi) { hideTip(); return; }
+  const k = Math.min(s.n - 1, Math.max(0, Math.floor((d - s.b0) / s.bw)));
+  const rel = (vals) => (vals ? fmt(vals[k] / Math.max(...vals, 1e-12), 2) : "–");
+  let t = `${fmt(d)} dpt (${metresText(d)})`;
+  if (r.uses_tracker) t += ` · V ${rel(s.sets.V)} · W ${rel(s.sets.W)} · U ${rel(s.sets.U)} of each curve's maximum`;
+  if (d > r.reachable_dpt[1]) t += ` · beyond the display's reach (${fmt(r.reachable_dpt[1])} dpt)`;
+  if (r.volume && d >= r.volume.far_dpt && d <= r.volume.near_dpt) t += " · inside the view volume";
+  showTip(t, ev.clientX, ev.clientY);
+}
+
+// ---------------------------------------------------------------------------------------------
+// tooltips (hover and keyboard focus)
+
+function showTip(text, x, y) {
+  const tip = $("tip"); tip.textContent = text; tip.hidden = false;
+  const w = tip.offsetWidth, h = tip.offsetHeight;
+  tip.style.left = Math.max(4, Math.min(window.innerWidth - w - 4, x + 12)) + "px";
+  tip.style.top = Math.max(4, Math.min(window.innerHeight - h - 4, y + 14)) + "px";
+}
+function hideTip() { $("tip").hidden = true; }
+function helpFor(el) {
+  const k = el.dataset.help || "";
+  return k.startsWith("mode:") ? MODE_HELP[k.slice(5)] : HELP[k];
+}
+function setupHelp() {
+  for (const el of document.querySelectorAll(".help")) {
+    const show = (x, y) => { const t = helpFor(el); if (t) showTip(t, x, y); };
+    el.addEventListener("mouseenter", (e) => show(e.clientX, e.clientY));
+    el.addEventListener("mouseleave", hideTip);
+    el.addEventListener("focus", () => { const b = el.getBoundingClientRect(); show(b.left, b.bottom); });
+    el.addEventListener("blur", hideTip);
+  }
+  const cv = $("depth-strip");
+  cv.addEventListener("mousemove", stripHover); cv.addEventListener("mouseleave", hideTip);
+}
+
+// ---------------------------------------------------------------------------------------------
+// scenes, gaze, keyboard
+
+function describeScene() {
+  const sc = currentScene(); if (!sc) return;
+  const r = st.last && st.last.scene === st.scene ? st.last : null;
+  const view = st.view === "depth" ? "depth map" : "all-in-focus colour image";
+  let t = `Scene ${sc.name}, ${view}, ${fmt(sc.fov_deg, 1)}° × ${fmt(sc.fov_y_deg, 1)}°, depths ${fmt(sc.far_dpt)}–${fmt(sc.near_dpt)} dpt. `;
+  t += `The eye looks at (${fmt(st.gazeDeg[0])}°, ${fmt(st.gazeDeg[1])}°)` + (r ? `, scene depth ${fmt(r.fixation_dpt)} dpt` : "") + ". ";
+  t += "Arrow keys move a cursor, Enter makes the eye look there.";
+  $("scene-box").setAttribute("aria-label", t);
+  $("scene-image").alt = `${sc.name}: ${view}`;
+}
+
+function loadSceneImage() {
+  $("scene-image").src = `/api/scenes/${encodeURIComponent(st.scene)}/${st.view === "depth" ? "depth" : "image"}.png`;
+  $("view-colour").setAttribute("aria-pressed", String(st.view !== "depth"));
+  $("view-depth").setAttribute("aria-pressed", String(st.view === "depth"));
+  const sc = currentScene();
+  $("depth-legend").hidden = st.view !== "depth" || !sc;
+  if (sc) {
+    $("depth-legend").querySelector(".bar").style.background = `linear-gradient(to right, ${sc.depth_colormap.join(", ")})`;
+    $("depth-far").textContent = `far ${fmt(sc.far_dpt)} dpt`; $("depth-near").textContent = `near ${fmt(sc.near_dpt)} dpt`;
+  }
+  describeScene();
 }
 
 async function loadScenes(select) {
@@ -189,58 +540,134 @@ async function loadScenes(select) {
     const o = document.createElement("option"); o.value = s.name;
     o.textContent = `${s.name} (${s.source})`; sel.appendChild(o);
   }
-  const name = select || st.scene || st.config.default_scene || (st.scenes[0] && st.scenes[0].name);
-  selectScene(name);
+  const known = (n) => n && st.scenes.some((s) => s.name === n);
+  selectScene(known(select) ? select : known(st.scene) ? st.scene : st.config.default_scene || st.scenes[0].name);
 }
 
-function selectScene(name) {
+function selectScene(name, gaze) {
   st.scene = name; $("scene-select").value = name;
-  st.gazeDeg = [0, 0];
-  $("scene-image").src = `/api/scenes/${encodeURIComponent(name)}/image.png`;
   const sc = currentScene();
-  if (sc) $("true-focus").max = Math.min(st.config.limits.true_focus_dpt[1], Math.ceil(sc.near_dpt + 0.5));
-  if (sc) $("scene-info").textContent = `Field ${fmt(sc.fov_deg, 1)}° on ${sc.width_px} px ` +
-    `(${fmt(sc.pitch_vs_prototype, 1)}× the prototype's pitch), depths ${fmt(sc.far_dpt)}–${fmt(sc.near_dpt)} dpt.`;
-  placeMarker($("gaze-true"), st.gazeDeg); $("gaze-measured").style.display = "none";
+  st.gazeDeg = gaze || [0, 0]; st.cursorDeg = null;
+  document.documentElement.style.setProperty("--aspect", `${sc.width_px} / ${sc.height_px}`);
+  $("true-focus").max = Math.min(st.config.limits.true_focus_dpt[1], Math.ceil(Math.max(sc.near_dpt, 5) + 0.5));
+  const proto = sc.pitch_vs_prototype;
+  const pitch = Math.abs(proto - 1) < 0.01 ? "the prototype's pitch" : `${fmt(proto, 2)}× the prototype's pitch`;
+  $("scene-info").textContent = `Field ${fmt(sc.fov_deg, 2)}° × ${fmt(sc.fov_y_deg, 2)}° on ${sc.width_px}×${sc.height_px} px: ` +
+    `${fmt(sc.pitch_deg, 4)}°/px (${fmt(1 / sc.pitch_deg, 1)} px/deg), ${pitch}. Depths ${fmt(sc.far_dpt)}–${fmt(sc.near_dpt)} dpt.`;
+  loadSceneImage();
+  placeMarker($("gaze-true"), null); placeMarker($("gaze-measured"), null);
   touch();
 }
+
+function clampGaze(deg) {
+  const sc = currentScene(), hx = sc.fov_deg / 2, hy = sc.fov_y_deg / 2;
+  return [Math.min(hx, Math.max(-hx, deg[0])), Math.min(hy, Math.max(-hy, deg[1]))];
+}
+// gaze angles to 0.001 deg (a thirtieth of the prototype's pixel): what the URL keeps, so a
+// reloaded view asks for exactly the same computation
+function roundGaze(deg) { return clampGaze(deg.map((v) => Math.round(v * 1000) / 1000)); }
 
 function onSceneClick(ev) {
   const sc = currentScene(); if (!sc) return;
   const box = $("scene-image").getBoundingClientRect();
   const fx = (ev.clientX - box.left) / box.width, fy = (ev.clientY - box.top) / box.height;
   if (fx < 0 || fx > 1 || fy < 0 || fy > 1) return;
-  st.gazeDeg = [(fx - 0.5) * sc.fov_deg, (fy - 0.5) * sc.fov_y_deg];
-  placeMarker($("gaze-true"), st.gazeDeg);
+  st.gazeDeg = roundGaze([(fx - 0.5) * sc.fov_deg, (fy - 0.5) * sc.fov_y_deg]); st.cursorDeg = null;
   touch();
+}
+
+function onSceneKey(ev) {
+  const sc = currentScene(); if (!sc) return;
+  const moves = { ArrowLeft: [-1, 0], ArrowRight: [1, 0], ArrowUp: [0, -1], ArrowDown: [0, 1] };
+  if (moves[ev.key]) {
+    ev.preventDefault();
+    const step = sc.fov_deg / (ev.shiftKey ? 8 : 32), c = st.cursorDeg || st.gazeDeg.slice();
+    st.cursorDeg = roundGaze([c[0] + moves[ev.key][0] * step, c[1] + moves[ev.key][1] * step]);
+    updateCursor();
+    $("scene-live").textContent = `cursor at (${fmt(st.cursorDeg[0])}°, ${fmt(st.cursorDeg[1])}°); Enter to look there`;
+  } else if ((ev.key === "Enter" || ev.key === " ") && st.cursorDeg) {
+    ev.preventDefault();
+    st.gazeDeg = st.cursorDeg; st.cursorDeg = null;
+    $("scene-live").textContent = `the eye looks at (${fmt(st.gazeDeg[0])}°, ${fmt(st.gazeDeg[1])}°)`;
+    touch();
+  } else if (ev.key === "Escape" && st.cursorDeg) {
+    st.cursorDeg = null; updateCursor();
+  }
 }
 
 async function onUpload(ev) {
   ev.preventDefault();
-  const msg = $("upload-message"); msg.textContent = "uploading…";
+  const msg = $("upload-message"); msg.className = ""; msg.textContent = "uploading…";
   try {
     const res = await getJSON("/api/scenes/upload", { method: "POST", body: new FormData($("upload-form")) });
-    msg.textContent = `added ${res.name}`;
+    msg.className = "ok"; msg.textContent = `added ${res.name} (${res.width_px}×${res.height_px} px, ${fmt(res.fov_deg, 1)}° across)`;
     await loadScenes(res.name);
-  } catch (e) { msg.textContent = String(e.message || e); }
+  } catch (e) { msg.textContent = e instanceof HttpError ? e.message.replace(/^\d+: /, "") : "the server is unreachable"; }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+function setupSlider(id, range, value) {
+  const el = $(id); el.min = range[0]; el.max = range[1]; el.value = value;
+  $(id + "-out").textContent = fmt(Number(el.value));
+  el.addEventListener("input", () => { $(id + "-out").textContent = fmt(Number(el.value)); touch(); });
+}
+
+function fillDisplays(sel, withNone) {
+  for (const a of st.config.architectures) {
+    const o = document.createElement("option"); o.value = a; o.textContent = st.config.architecture_labels[a]; sel.appendChild(o);
+  }
+  if (withNone) sel.value = "";
 }
 
 async function main() {
   try {
     st.config = await getJSON("/api/config");
-    const lim = st.config.limits, d = st.config.defaults;
-    setupSlider("accuracy", lim.accuracy_deg, d.accuracy_deg);
-    setupSlider("vergence-error", lim.vergence_error_dpt, d.vergence_error_dpt);
-    setupSlider("true-focus", lim.true_focus_dpt, 1.0,
-                () => { st.focusFollowsGaze = false; $("focus-follows-gaze").checked = false; });
+    const lim = st.config.limits, d = st.config.defaults, u = readURL();
+    const within = (v, range, dflt) => (v === null ? dflt : Math.min(range[1], Math.max(range[0], v)));
+    setupSlider("accuracy", lim.accuracy_deg, within(u.acc, lim.accuracy_deg, d.accuracy_deg));
+    setupSlider("vergence-error", lim.vergence_error_dpt, within(u.verr, lim.vergence_error_dpt, d.vergence_error_dpt));
+    setupSlider("true-focus", lim.true_focus_dpt, within(u.focus, lim.true_focus_dpt, 1.0));
+    $("true-focus").addEventListener("input", () => { st.focusFollowsGaze = false; $("focus-follows-gaze").checked = false; touch(); });
+    if (u.focus !== null) { st.focusFollowsGaze = false; $("focus-follows-gaze").checked = false; }
     $("focus-follows-gaze").addEventListener("change", (e) => { st.focusFollowsGaze = e.target.checked; touch(); });
+    fillDisplays($("architecture"), false); fillDisplays($("compare"), true);
+    if (st.config.architectures.includes(u.arch)) $("architecture").value = u.arch;
+    if (st.config.architectures.includes(u.cmp)) $("compare").value = u.cmp;
     $("architecture").addEventListener("change", touch);
+    $("compare").addEventListener("change", touch);
+    st.seed = u.seed !== null && u.seed >= 0 ? Math.floor(u.seed) : 0; $("seed-out").textContent = st.seed;
     $("resample").addEventListener("click", () => { st.seed += 1; $("seed-out").textContent = st.seed; touch(); });
+    st.view = u.view === "depth" ? "depth" : "colour";
+    $("view-colour").addEventListener("click", () => { st.view = "colour"; loadSceneImage(); writeURL(); });
+    $("view-depth").addEventListener("click", () => { st.view = "depth"; loadSceneImage(); writeURL(); });
     $("scene-select").addEventListener("change", (e) => selectScene(e.target.value));
     $("scene-box").addEventListener("click", onSceneClick);
+    $("scene-box").addEventListener("keydown", onSceneKey);
     $("upload-form").addEventListener("submit", onUpload);
-    await loadScenes();
-  } catch (e) { showError(String(e.message || e)); setStatus("error", "error"); }
+    setupHelp();
+    $("ssim-legend").querySelector(".bar").style.background = `linear-gradient(to right, ${st.config.ssim_colormap.join(", ")})`;
+    window.addEventListener("resize", () => { if (st.last) drawStrip(st.last); });
+    st.scenes = await getJSON("/api/scenes");
+    await loadScenesFromURL(u);
+  } catch (e) {
+    if (e instanceof HttpError) { showError(String(e.message)); setStatus("error", "error"); }
+    else enterUnreachableAtStart();
+  }
+}
+
+async function loadScenesFromURL(u) {
+  const sel = $("scene-select"); sel.innerHTML = "";
+  for (const s of st.scenes) { const o = document.createElement("option"); o.value = s.name; o.textContent = `${s.name} (${s.source})`; sel.appendChild(o); }
+  const name = st.scenes.some((s) => s.name === u.scene) ? u.scene : st.config.default_scene || st.scenes[0].name;
+  st.scene = name;
+  const gaze = u.scene === name && u.gx !== null && u.gy !== null ? roundGaze([u.gx, u.gy]) : null;
+  selectScene(name, gaze);
+}
+
+function enterUnreachableAtStart() {
+  setStatus("unreachable", "server unreachable");
+  const b = $("banner"); b.hidden = false; b.textContent = "The server is unreachable; reload the page once it runs.";
 }
 
 main();
