@@ -305,14 +305,13 @@ class TestCompute:
             assert (d["layers"]["front_dpt"], d["layers"]["back_dpt"]) == pytest.approx(layers)
         assert _data_url_size(d["images"]["perceived"]) == (PREVIEW_PX, PREVIEW_PX)
 
-    @pytest.mark.parametrize(
-        "kind, mode", [("ours_layered", "layered"), ("ours_panel_aligned", "panel_aligned")]
-    )
+    @pytest.mark.parametrize("kind, mode", [("ours_layered", "layered"), ("ours_varifocal", "varifocal")])
     def test_ours_forced_into_a_mode(self, client, kind, mode):
-        """A precise tracker would make ours varifocal; the forced kinds keep their mode."""
-        free = _compute(client, gaze_x_deg=-0.2, accuracy_deg=0.3, size_px=16).json()
-        forced = _compute(client, gaze_x_deg=-0.2, accuracy_deg=0.3, size_px=16, architecture=kind).json()
-        assert free["mode"] == "varifocal" and forced["mode"] == mode
+        """This reading makes ours panel-aligned (half-width 0.095 dpt); the forced kinds keep
+        their mode on the same volume."""
+        free = _compute(client, gaze_x_deg=-0.2, accuracy_deg=0.5, size_px=16).json()
+        forced = _compute(client, gaze_x_deg=-0.2, accuracy_deg=0.5, size_px=16, architecture=kind).json()
+        assert free["mode"] == "panel_aligned" and forced["mode"] == mode
         assert forced["volume"] == free["volume"] and forced["uses_tracker"] is True
 
     def test_eye_focus_re_perceives_the_same_patterns(self, client):
