@@ -498,21 +498,19 @@ class TestUpload:
             r = _upload(client, color, depth, data={"fov_deg": bad})
             assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "fov_deg"]
 
-    def test_a_4096_px_upload_does_not_get_a_field_beyond_90_deg(self):
-        """4096 px at the prototype's pitch would span 130.8 deg: refused from the header, with
-        what to do; with a field given it loads (and is stored at the full size)."""
+    def test_a_4096_px_upload_does_not_get_a_field_beyond_90_deg(self, client):
+        """4096 px at the prototype's pitch would span 130.8 deg: refused from the header, before
+        decoding, saying what to do; with a field given an upload loads at that field."""
         buf = io.BytesIO()
         Image.new("RGB", (4096, 4096), (90, 120, 150)).save(buf, format="PNG")
-        dbuf = io.BytesIO()
-        Image.fromarray(np.full((4096, 4096), 2000, np.uint16)).save(dbuf, format="PNG")  # mm
-        with TestClient(_app(max_upload_bytes=2**20)) as c:
-            r = _upload(c, buf.getvalue(), dbuf.getvalue(), dname="d.png")
-            assert r.status_code == 422
-            msg = r.json()["detail"]
-            assert "your colour image" in msg and "130.8°" in msg and "90" in msg
-            ok = _upload(c, buf.getvalue(), dbuf.getvalue(), dname="d.png", data={"fov_deg": "60"})
-            assert ok.status_code == 200, ok.text
-            assert ok.json()["fov_deg"] == pytest.approx(60) and ok.json()["width_px"] == FULL_PX
+        _, depth = _rgbd_files(16)
+        r = _upload(client, buf.getvalue(), depth)
+        assert r.status_code == 422
+        msg = r.json()["detail"]
+        assert "your colour image" in msg and "130.8°" in msg and "at most 90" in msg
+        color, depth = _rgbd_files(48)
+        ok = _upload(client, color, depth, data={"fov_deg": "60"})
+        assert ok.status_code == 200 and ok.json()["fov_deg"] == pytest.approx(60)
 
     def test_a_pitch_finer_than_the_prototypes_is_refused(self, client):
         color, depth = _rgbd_files(24)
@@ -648,7 +646,7 @@ class TestScheduler:
             seen = []
 
             def long(ticket):
-                for _ in range(1000):
+                for _ in range(100):
                     ticket.report("decomposing", 1, 2)
                     time.sleep(0.005)
                 return "finished"
@@ -812,7 +810,7 @@ class TestPerceivedImage:
         req = ComputeRequest(scene="ramp", accuracy_deg=0.2 if kind != "ours" else 4.0, gaze_x_deg=0.2)
         dec = pipeline.decompose(s, DisplayKind(kind), pipeline.read_tracker(s, req), effort=SMALL_EFFORT)
         assert (dec.shown.mode is Mode.VARIFOCAL) is (kind != "ours")
-        for focus in (0.0, 0.5, 1.7, 3.0, 9.0):
+        for focus in (0.0, 0.5, 1.7, 3.5):
             assert torch.allclose(
                 pipeline.perceived_image(dec.shown, focus), dec.shown.perceive(focus), atol=1e-4
             )

@@ -237,6 +237,12 @@ def create_app(
         if name not in store:
             raise HTTPException(404, f"unknown scene {name!r}; known: {store.names()}")
 
+    def _token(name: str) -> int:
+        try:
+            return store.token(name)
+        except KeyError:
+            raise HTTPException(404, f"unknown scene {name!r}; known: {store.names()}") from None
+
     @app.get("/api/scenes/{name}/image.png")
     async def scene_image(name: str) -> Response:
         _known(name)
@@ -285,7 +291,7 @@ def create_app(
 
     @app.post("/api/compute")
     async def compute(req: ComputeRequest, request: Request):
-        _known(req.scene)
+        token = _token(req.scene)
         size_px = req.size_px or config.full_px
         if size_px > config.full_px:
             raise HTTPException(
@@ -293,10 +299,6 @@ def create_app(
                 f"size_px={size_px} exceeds this server's full size {config.full_px} px (the largest allowed)",
             )
         preview = size_px < config.full_px
-        try:
-            token = store.token(req.scene)
-        except KeyError:
-            _known(req.scene)  # removed meanwhile: 404
         kinds = [req.architecture]
         if req.compare_with is not None and req.compare_with is not req.architecture:
             kinds.append(req.compare_with)

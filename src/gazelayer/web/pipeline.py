@@ -186,7 +186,8 @@ class Decomposition:
         kind: the display architecture.
         shown: the patterns on their layers (:class:`gazelayer.displays.Shown`).
         display: the headset reduced to the scene's grid (its reachable range, its eye).
-        reading: the tracker reading (also for displays that ignore it: the page plots it).
+        reading: the tracker reading it was made for (displays that ignore the tracker reuse
+            their decomposition for every reading, so theirs is only the first one's).
         target: what the focus estimation handed the display (volume clamped to its range).
         seconds: wall time of the decomposition in s.
         pattern_urls: the front and back patterns as PNG data URLs (encoded once: a new eye
