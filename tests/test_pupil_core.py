@@ -1,87 +1,51 @@
-"""Pupil Core network API against a loopback fake Pupil Capture (127.0.0.1 only)."""
+"""Pupil Core's network API against loopback stand-ins for Pupil Capture (127.0.0.1 only).
+
+The real-time tests check the connection (both map-key styles, never blocking, reconnection,
+garbage, time sync, ``gazelayer run``). The lockstep tests run the frame loop on a virtual clock
+against a modelled Pupil Capture stream (:func:`pupil_fakes.pupil_stream`), over real sockets:
+binocular gaze, one eye below 0.6 for 2.5 s, both eyes low, out-of-order arrivals, malformed
+datums, a restart -- and compare the replay of a ``gaze_positions.csv`` with the live decisions.
+"""
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 import threading
 import time
+from types import SimpleNamespace
 
 import msgpack
 import numpy as np
 import pytest
+import torch
 import zmq
 
+from gazelayer.focus import FocusSource, estimate_focus, scene_range_estimate
+from gazelayer.hardware import DriveSpec, SimulatedDrive, VirtualClock
+from gazelayer.optics import prototype
+from gazelayer.runtime import Patterns, Runtime, RuntimeConfig
+from gazelayer.scene import builtin
 from gazelayer.tracking import GazeSample
 from gazelayer.tracking.pupil_core import ConnectionState, PupilCoreSource, parse_address
-from gazelayer.tracking.sources import encode_gaze_datum
-
-LOOPBACK = "tcp://127.0.0.1"
-
-
-class FakePupilCapture:
-    """Pupil Remote (REP answering ``SUB_PORT``) and the IPC publisher (PUB sending msgpack gaze
-    datums, alternately with integer and string per-eye keys), on one thread, loopback only.
-    ``gaze()`` returns the ``(gaze_rad, vergence_dpt)`` to send; ``restart()`` rebinds the
-    publisher on a new port, as a restarted Pupil Capture does."""
-
-    def __init__(self, gaze, rate_hz=200.0):
-        self.ctx = zmq.Context()
-        self.rep = self.ctx.socket(zmq.REP)
-        self.rep.setsockopt(zmq.LINGER, 0)
-        self.remote_port = self.rep.bind_to_random_port(LOOPBACK)
-        self.gaze = gaze
-        self.rate_hz = rate_hz
-        self.sent = 0
-        self.requests = 0
-        self._restart = threading.Event()
-        self._stop = threading.Event()
-        self._bind_pub()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _bind_pub(self):
-        self.pub = self.ctx.socket(zmq.PUB)
-        self.pub.setsockopt(zmq.LINGER, 0)
-        self.pub_port = self.pub.bind_to_random_port(LOOPBACK)
-
-    def restart(self):
-        old = self.pub_port
-        self._restart.set()
-        t0 = time.monotonic()
-        while self.pub_port == old and time.monotonic() - t0 < 5:
-            time.sleep(0.01)
-
-    def _run(self):
-        poller = zmq.Poller()
-        poller.register(self.rep, zmq.POLLIN)
-        t_next = time.monotonic()
-        ts = 1000.0
-        while not self._stop.is_set():
-            if self._restart.is_set():
-                self.pub.close(linger=0)
-                self._bind_pub()
-                ts = 5.0  # the new process's clock starts afresh
-                self._restart.clear()
-            for sock, _ in poller.poll(timeout=2):
-                msg = sock.recv_string()
-                self.requests += 1
-                sock.send_string(str(self.pub_port) if msg == "SUB_PORT" else "unknown")
-            now = time.monotonic()
-            while now >= t_next:
-                gaze, verg = self.gaze()
-                ts += 1.0 / self.rate_hz
-                datum = encode_gaze_datum(GazeSample(ts, verg, gaze, 0.99), integer_keys=self.sent % 2 == 0)
-                payload = msgpack.packb(datum, use_bin_type=True, strict_types=False)
-                self.pub.send_multipart([b"gaze.3d.01.", payload])
-                self.sent += 1
-                t_next += 1.0 / self.rate_hz
-        self.pub.close(linger=0)
-        self.rep.close(linger=0)
-
-    def close(self):
-        self._stop.set()
-        self.thread.join(5)
-        self.ctx.term()
+from gazelayer.tracking.replay import GAZE_POSITIONS_COLUMNS
+from gazelayer.tracking.sources import (
+    GazeKind,
+    ReplaySource,
+    SampleStatus,
+    TrackerConfig,
+    decode_gaze_datum,
+    encode_gaze_datum,
+)
+from pupil_fakes import (
+    LOOPBACK,
+    PUPIL_EYES_MM,
+    FakePupilCapture,
+    LockstepPupil,
+    LockstepSource,
+    pupil_stream,
+)
 
 
 @pytest.fixture
@@ -125,6 +89,20 @@ class TestPupilCoreSource:
         assert all(r.sample.vergence_dpt == pytest.approx(2.0) for r in got)
         assert all(b.sample.timestamp_s > a.sample.timestamp_s for a, b in zip(got, got[1:]))
 
+    def test_time_sync(self, fake_pupil):
+        """The offset to Pupil's clock from Pupil Remote's ``t``: wrong by at most half the kept
+        round trip; each sample's tracker delay follows."""
+        src = PupilCoreSource(f"{LOOPBACK}:{fake_pupil.remote_port}", sync_wait_s=0.2)
+        try:
+            got = poll_for(src, 5.0, until=lambda o: src.clock_offset_s is not None and len(o) >= 20)
+        finally:
+            src.close()
+        assert src.syncs >= 1 and src.sync_rtt_s is not None
+        assert abs(src.clock_offset_s - fake_pupil.clock_offset_s) <= src.sync_rtt_s / 2 + 1e-6
+        delays = [r.tracker_delay_s for r in got if r.tracker_delay_s is not None]
+        # 10 ms before sending plus our polling (the exact split is checked in lockstep below)
+        assert delays and all(0.005 < d < 1.0 for d in delays)
+
     def test_never_blocks_without_pupil(self):
         ctx = zmq.Context()
         rep = ctx.socket(zmq.REP)  # bound but never answering: a hung Pupil Remote
@@ -145,20 +123,28 @@ class TestPupilCoreSource:
             ctx.term()
 
     def test_reconnects_after_restart(self, fake_pupil):
-        src = PupilCoreSource(f"{LOOPBACK}:{fake_pupil.remote_port}", reconnect_after_s=0.2, retry_s=0.05)
+        src = PupilCoreSource(
+            f"{LOOPBACK}:{fake_pupil.remote_port}", reconnect_after_s=0.2, retry_s=0.05, sync_wait_s=0.2
+        )
         try:
-            assert poll_for(src, 5.0, until=lambda o: len(o) >= 10)
-            first_port = src.sub_port
+            assert poll_for(src, 5.0, until=lambda o: len(o) >= 10 and src.clock_offset_s is not None)
+            first_port, first_syncs = src.sub_port, src.syncs
             fake_pupil.restart()  # the old publisher is gone before the new vergence is sent
             fake_pupil.state["gaze"] = ((0.0, 0.0), 3.0)
             got = poll_for(
-                src, 5.0, until=lambda o: any(r.sample.vergence_dpt == pytest.approx(3.0) for r in o)
+                src,
+                5.0,
+                until=lambda o: (
+                    any(r.sample.vergence_dpt == pytest.approx(3.0) for r in o) and src.syncs > first_syncs
+                ),
             )
         finally:
             src.close()
         assert src.sub_port == fake_pupil.pub_port != first_port and src.connections == 2
         assert any(r.sample.vergence_dpt == pytest.approx(3.0) for r in got)
         assert src.stats.restarts >= 1  # ordering restarted with Pupil's clock
+        # synchronised again with the restarted clock
+        assert abs(src.clock_offset_s - fake_pupil.clock_offset_s) <= src.sync_rtt_s / 2 + 1e-6
 
     def test_garbage_payload_counted(self, fake_pupil):
         src = PupilCoreSource(f"{LOOPBACK}:{fake_pupil.remote_port}")
@@ -179,22 +165,351 @@ class TestPupilCoreSource:
         assert src.stats.garbage == 3
 
 
+# ---------------------------------------------------------------------------------------------
+# the frame loop against a modelled Pupil Capture, in lockstep on a virtual clock
+
+N_PX = 96
+ACC_DEG = 0.3
+SCENE = builtin("candle", n_px=N_PX)
+DISPLAY = prototype().window(N_PX)
+PITCH = DISPLAY.fov_rad / N_PX
+
+
+def pix(i, j):
+    """Headset direction (rad) of pixel (row i, column j) of the 96 px candle window."""
+    return ((j + 0.5 - N_PX / 2) * PITCH, (i + 0.5 - N_PX / 2) * PITCH)
+
+
+WALL, WALL_EDGE, CANDLE = pix(16, 10), pix(22, 10), pix(70, 48)  # 0.4, 0.4 (candle in the cone), 3.1 dpt
+DEPTH = SCENE.depth_dpt
+
+
+def depth_at(gaze):
+    j = int(gaze[0] / PITCH + N_PX / 2)
+    i = int(gaze[1] / PITCH + N_PX / 2)
+    return float(DEPTH[i, j])
+
+
+def gaze_only_volume(gaze):
+    est = estimate_focus(DEPTH, gaze, None, ACC_DEG, DISPLAY.fov_rad)
+    v = est.volume.clamp(DISPLAY)
+    return v.near_dpt, v.far_dpt
+
+
+def cheap_decomposer(job):
+    f, b = DISPLAY.front.n_px, DISPLAY.back.n_px
+    yield Patterns(
+        job.job_id,
+        1,
+        torch.full((3, f, f), 0.5),
+        torch.full((3, b, b), 0.5),
+        job.front_dpt,
+        job.back_dpt,
+        job.mode,
+        True,
+    )
+
+
+def run_lockstep(script, restarts, frames, *, offset_s=1000.0):
+    clock = VirtualClock()
+    fake = LockstepPupil(clock, offset_s)
+    src = PupilCoreSource(
+        f"{LOOPBACK}:{fake.remote_port}",
+        clock=clock.now,
+        sync_wait_s=0.5,
+        reconnect_after_s=1.0,
+    )
+    spec = DriveSpec.from_display(DISPLAY)
+    front, back = SimulatedDrive(spec, clock, name="front"), SimulatedDrive(spec, clock, name="back")
+    source = LockstepSource(src, fake, script, restarts)
+    rt = Runtime(
+        DISPLAY,
+        DEPTH,
+        source,
+        front,
+        back,
+        cheap_decomposer,
+        clock,
+        config=RuntimeConfig(accuracy_deg=ACC_DEG),
+    )
+    offsets = []
+    try:
+        for _ in range(frames):
+            rt.step()
+            offsets.append(src.clock_offset_s)
+        report = rt.report()
+        return SimpleNamespace(
+            rt=rt,
+            report=report,
+            src=src,
+            source=source,
+            fake=fake,
+            offsets=offsets,
+            sources=rt.focus_sources(),
+        )
+    finally:
+        rt.close()
+        fake.close()
+
+
+def _segments(t, segs):
+    for t_end, value in segs:
+        if t < t_end:
+            return value
+    return segs[-1][1]
+
+
+@pytest.fixture(scope="module")
+def pupil_session():
+    """8.5 s of a Pupil Core session (runtime clock; Pupil's clock = ours + 1000 s, then, after
+    the restart at 6.5 s, ours - 1.5 s):
+
+    ====== ==========================================================================
+     0-1   binocular, on the wall (0.4 dpt)
+     1-3.5 eye 1 at confidence 0.3: monocular eye-0 data only; the gaze moves at 2.2 s to a
+           wall point whose accuracy cone reaches the candle
+     3.5-5 binocular there; at 4.5 s onto the candle (3.1 dpt)
+     5-5.5 both eyes at 0.3: nothing trustworthy
+     5.5-6.5 binocular on the candle, arrivals shuffled by up to 60 ms, 4 datums 250 ms late,
+           6 malformed payloads and 3 binocular datums with an absurd gaze point
+     6.5   Pupil restarts (new port, new clock); binocular on the wall until 8.5 s
+    ====== ==========================================================================
+    """
+    wall, candle = depth_at(WALL), depth_at(CANDLE)
+    truth = lambda t: _segments(  # noqa: E731
+        t, [(2.2, (WALL, wall)), (4.5, (WALL_EDGE, wall)), (6.5, (CANDLE, candle)), (99, (WALL, wall))]
+    )
+    conf = lambda t: _segments(  # noqa: E731
+        t,
+        [(1.0, (0.95, 0.95)), (3.5, (0.97, 0.3)), (5.0, (0.95, 0.95)), (5.5, (0.3, 0.3)), (99, (0.95, 0.95))],
+    )
+    script = pupil_stream(0.0, 5.5, truth, conf, offset_s=1000.0)
+    rng = np.random.default_rng(7)
+    shuffled = pupil_stream(5.5, 6.5, truth, conf, offset_s=1000.0)
+    late = set(rng.choice(len(shuffled) // 2, 4, replace=False).tolist())  # all before the restart
+    for k, (a, topic, d) in enumerate(shuffled):
+        jitter = 0.25 if k in late else float(rng.uniform(0.0, 0.06))
+        if k % 40 == 5 and d["topic"] == "gaze.3d.01." and k not in late:
+            d = dict(d, gaze_point_3d=[0.0, 0.0, 4.0])  # 250 dpt: absurd, its rays still count
+        script.append((a + jitter, topic, d))
+    garbage = [b"\xc1\xc1", msgpack.packb({"timestamp": "soon"}), msgpack.packb([1, 2])] * 2
+    script += [(5.6 + 0.1 * k, "gaze.3d.01.", g) for k, g in enumerate(garbage)]
+    script += pupil_stream(6.5, 8.5, truth, conf, offset_s=-1.5)
+    n_absurd = sum(
+        1
+        for k, (_, _, d) in enumerate(shuffled)
+        if k % 40 == 5 and d["topic"] == "gaze.3d.01." and k not in late
+    )
+    s = run_lockstep(script, [(6.5, -1.5)], 510)
+    s.late_sent, s.n_absurd, s.n_garbage = len(late), n_absurd, len(garbage)
+    s.wall, s.candle = wall, candle
+    return s
+
+
+def frames_between(t0, t1):
+    return range(int(math.ceil(t0 * 60)), int(t1 * 60))
+
+
+class TestPupilSession:
+    def test_monocular_stretch_is_gaze_only(self, pupil_session):
+        r, src = pupil_session.report, pupil_session.sources
+        verg, vols = r["vergence_dpt"], r["volumes_dpt"]
+        # never the scene range while one eye still delivers (nor just after, while it is fresh)
+        assert all(src[i] is not FocusSource.SCENE_RANGE for i in frames_between(1.0, 3.7))
+        # 0.35 s after the stretch starts: the binocular vergence is gone (fresh 0.1 s after the
+        # last pair, which leaves the 80 ms buffer ~0.1 s after its capture); gaze alone
+        for t0, t1, gaze in ((1.35, 2.2, WALL), (2.55, 3.5, WALL_EDGE)):
+            expect = gaze_only_volume(gaze)
+            for i in frames_between(t0, t1):
+                assert verg[i] is None and src[i] is FocusSource.GAZE_ONLY, i
+                assert vols[i] == pytest.approx(list(expect), abs=1e-6), i
+        # the two gaze-only volumes differ (the second cone reaches the candle): the volume follows
+        assert gaze_only_volume(WALL_EDGE)[0] > gaze_only_volume(WALL)[0] + 2.0
+
+    def test_binocular_vergence_returns_within_a_few_frames(self, pupil_session):
+        verg = pupil_session.report["vergence_dpt"]
+        first = next(i for i in range(int(3.5 * 60), 300) if verg[i] is not None)
+        pupil_session.vergence_back_frames = first - int(3.5 * 60)
+        assert first - int(3.5 * 60) <= 10  # backlog flush + 12 ms + 80 ms buffer + one frame
+        assert all(v == pytest.approx(pupil_session.wall, abs=1e-9) for v in verg[first : int(4.5 * 60)])
+
+    def test_both_eyes_low_is_the_scene_range(self, pupil_session):
+        src, verg = pupil_session.sources, pupil_session.report["vergence_dpt"]
+        # fresh for 0.25 s after the last sample arrived (captured ~5.0 s, released ~5.1 s)
+        for i in frames_between(5.4, 5.5):
+            assert src[i] is FocusSource.SCENE_RANGE and verg[i] is None
+        whole = scene_range_estimate(DEPTH).volume.clamp(DISPLAY)
+        assert pupil_session.report["volumes_dpt"][int(5.45 * 60)] == [whole.near_dpt, whole.far_dpt]
+
+    def test_shuffled_arrivals_and_malformed_datums(self, pupil_session):
+        s = pupil_session
+        st = s.src.stats
+        assert st.late == s.late_sent and st.reordered > 100  # within 80 ms: put back in order
+        assert st.garbage == s.n_garbage and s.n_absurd >= 2
+        verg = s.report["vergence_dpt"]
+        # an absurd gaze point or a late datum never costs the vergence of a frame
+        assert all(
+            v == pytest.approx(s.candle, abs=1e-6) for v in (verg[i] for i in frames_between(5.8, 6.5))
+        )
+
+    def test_restart_and_time_sync(self, pupil_session):
+        s = pupil_session
+        assert s.src.connections == 2 and s.src.syncs >= 2 and s.src.stats.restarts >= 1
+        before, after = s.offsets[int(6.4 * 60)], s.offsets[-1]
+        assert before == pytest.approx(1000.0, abs=1e-9) and after == pytest.approx(-1.5, abs=1e-9)
+        verg, src = s.report["vergence_dpt"], s.sources
+        assert all(src[i] is FocusSource.SCENE_RANGE for i in frames_between(6.9, 7.4))  # Pupil is down
+        assert all(v == pytest.approx(s.wall, abs=1e-6) for v in verg[int(8.0 * 60) :])  # and back
+
+    def test_latency_split(self, pupil_session):
+        """The tracker's own delay of every binocular sample of the first second, from the synced
+        clocks: 12 ms publication delay, plus the pairing (the pair's mean timestamp is 1.25 ms
+        before its later pupil), plus up to one frame until our poll. The runtime's latency
+        includes the 80 ms buffer; the totals add the tracker's part."""
+        got = [r for r in pupil_session.source.received if r.sample.timestamp_s < 1001.0]
+        delays = [r.tracker_delay_s for r in got if r.kind is GazeKind.BINOCULAR_3D and r.tracker_delay_s]
+        assert len(delays) > 300
+        assert 0.012 + 0.00125 - 1e-9 <= min(delays) and max(delays) <= 0.012 + 0.00125 + 1 / 60 + 1e-9
+        lat = pupil_session.report["latency_ms"]
+        assert lat["tracker_median"] >= 12 and lat["median"] >= 80
+        assert lat["total_median"] >= lat["median"] + 12 - 1e-6
+
+
+# ---------------------------------------------------------------------------------------------
+# one fixation, three decoders, two window sizes
+
+
+@pytest.mark.parametrize("size", [96, 1440])
+def test_the_same_fixation_from_3d_monocular_and_norm_pos(size):
+    """A fixation at 0.5 m seen by Pupil's default eye geometry (eyes 15 mm below and 20 mm
+    behind the world camera, 60 mm apart) decodes to the same headset direction, within 0.1 deg,
+    from the binocular datum, from either eye's monocular datum and from ``norm_pos`` alone --
+    through the source ``gazelayer run`` builds, whatever ``--size``."""
+    from gazelayer.cli.run import _make_source
+
+    args = SimpleNamespace(tracker="pupil://127.0.0.1:50020", tracker_config=None)
+    src = _make_source(args, builtin("candle", n_px=min(size, 96)), VirtualClock())
+    cfg = src.intake.config
+    half = prototype().window(size).fov_rad / 2
+    worst = 0.0
+    for gx, gy in ((0.0, 0.0), (0.9 * half, -0.5 * half), (-0.7 * half, 0.8 * half)):
+        truth = GazeSample(1.0, 2.0, (gx, gy), 0.95)
+        datums = [
+            encode_gaze_datum(truth, cfg, eye_centers_mm=PUPIL_EYES_MM),
+            encode_gaze_datum(truth, cfg, kind=GazeKind.EYE_RAY, eye=0, eye_centers_mm=PUPIL_EYES_MM),
+            encode_gaze_datum(truth, cfg, kind=GazeKind.EYE_RAY, eye=1, eye_centers_mm=PUPIL_EYES_MM),
+            {
+                k: v
+                for k, v in encode_gaze_datum(truth, cfg).items()
+                if k in ("timestamp", "confidence", "norm_pos")
+            },
+        ]
+        decoded = [decode_gaze_datum(d, cfg) for d in datums]
+        kinds = [d.kind for d in decoded]
+        assert kinds == [GazeKind.BINOCULAR_3D, GazeKind.EYE_RAY, GazeKind.EYE_RAY, GazeKind.NORM_POS]
+        for d in decoded:
+            err = math.degrees(math.hypot(d.sample.gaze_rad[0] - gx, d.sample.gaze_rad[1] - gy))
+            worst = max(worst, err)
+    src.close()
+    assert worst < 0.1
+
+
+# ---------------------------------------------------------------------------------------------
+# replay == live
+
+
+def export_gaze_positions(path, datums):
+    """Write datums as Pupil Player's Raw Data Exporter (>= v1.11) does (its rules, our code)."""
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=GAZE_POSITIONS_COLUMNS)
+        w.writeheader()
+        for k, g in enumerate(datums):
+            row = dict.fromkeys(GAZE_POSITIONS_COLUMNS, None)
+            row.update(gaze_timestamp=str(g["timestamp"]), world_index=k // 8, confidence=g.get("confidence"))
+            row["norm_pos_x"], row["norm_pos_y"] = g["norm_pos"]
+            if g.get("base_data") is not None:
+                row["base_data"] = " ".join(f"{b['timestamp']}-{b['id']}" for b in g["base_data"])
+            cols = {}
+            if g.get("gaze_point_3d") is not None:
+                cols["gaze_point_3d"] = g["gaze_point_3d"]
+                if g.get("eye_centers_3d") is not None:
+                    for e in (0, 1):
+                        cols[f"eye_center{e}_3d"] = g["eye_centers_3d"][str(e)]
+                        cols[f"gaze_normal{e}"] = g["gaze_normals_3d"][str(e)]
+                elif g.get("eye_center_3d") is not None:
+                    e = g["base_data"][0]["id"]
+                    cols[f"eye_center{e}_3d"], cols[f"gaze_normal{e}"] = (
+                        g["eye_center_3d"],
+                        g["gaze_normal_3d"],
+                    )
+            for prefix, v in cols.items():
+                for a, x in zip("xyz", v):
+                    row[f"{prefix}_{a}"] = x
+            w.writerow(row)
+
+
+def test_replay_gives_the_live_decisions(tmp_path):
+    """Every row kind -- binocular, eye 0 only, eye 1 only, 2-D (binocular and monocular), low
+    confidence, an absurd binocular gaze point -- decided the same from the CSV as live."""
+    cfg = TrackerConfig()
+    rng = np.random.default_rng(3)
+    datums = []
+    for k in range(64):
+        s = GazeSample(
+            500.0 + k / 200,
+            float(rng.uniform(0.3, 4.0)),
+            tuple(rng.uniform(-0.3, 0.3, 2)),
+            float(rng.uniform(0.4, 1.0)),
+        )
+        kind = k % 4
+        if kind == 0:
+            d = encode_gaze_datum(s, cfg, eye_centers_mm=PUPIL_EYES_MM)
+            if k % 16 == 0:
+                d["gaze_point_3d"] = [1.0, 2.0, 3.0]
+        elif kind in (1, 2):
+            d = encode_gaze_datum(s, cfg, kind=GazeKind.EYE_RAY, eye=kind - 1, eye_centers_mm=PUPIL_EYES_MM)
+        else:
+            d = encode_gaze_datum(s, cfg, kind=GazeKind.NORM_POS)
+            if k % 8 == 7:
+                d.update(topic="gaze.2d.1.", base_data=d["base_data"][1:])
+        datums.append(d)
+    live = run_lockstep([(k / 200, d["topic"], d) for k, d in enumerate(datums)], [], 90)
+    live_log = list(live.src.intake.log)
+    path = tmp_path / "gaze_positions.csv"
+    export_gaze_positions(path, datums)
+    replay = ReplaySource(path, cfg)
+    for i in range(90):
+        replay.poll(i / 60)
+    replay_log = list(replay.intake.log)
+
+    def key(dec):
+        d = dec.decoded
+        s = d.sample
+        return (d.status, d.kind, d.eye, s.timestamp_s, s.gaze_rad, s.vergence_dpt, s.confidence)
+
+    assert len(live_log) == len(replay_log) == 64
+    assert [key(d) for d in replay_log] == [key(d) for d in live_log]
+    kinds = {(d.decoded.status, d.decoded.kind, d.decoded.eye) for d in live_log}
+    assert (SampleStatus.OK, GazeKind.EYE_RAY, 1) in kinds and (
+        SampleStatus.OK,
+        GazeKind.NORM_POS,
+        1,
+    ) in kinds
+    assert any(d.decoded.status is SampleStatus.LOW_CONFIDENCE for d in live_log)
+    assert sum(d.decoded.kind is GazeKind.EYE_RAY and d.decoded.eye is None for d in live_log) == 4  # absurd
+
+
 def test_gazelayer_run_follows_vergence(fake_pupil, tmp_path, capsys):
     """``gazelayer run`` on the fake Pupil Capture: the view volume follows the vergence it sends."""
     from gazelayer.cli import main
-    from gazelayer.optics import prototype
-    from gazelayer.scene import builtin
 
     n = 96  # the candle scene's window at the prototype's pitch: the candle (3.1 dpt) and the wall (0.4 dpt)
-    scene = builtin("candle", n_px=n)
-    depth = scene.depth_dpt.numpy()
-    fov = prototype().window(n).fov_rad
+    depth = SCENE.depth_dpt.numpy()
     # two fixation targets: the nearest and the farthest pixel away from the border
     inner = depth[16:-16, 16:-16]
     (i1, j1), (i2, j2) = (np.unravel_index(f(inner), inner.shape) for f in (np.argmax, np.argmin))
-    pix = lambda i, j: (((j + 16 + 0.5) / n - 0.5) * fov, ((i + 16 + 0.5) / n - 0.5) * fov)  # noqa: E731
-    near = (pix(i1, j1), float(inner[i1, j1]))
-    far = (pix(i2, j2), float(inner[i2, j2]))
+    near = (pix(i1 + 16, j1 + 16), float(inner[i1, j1]))
+    far = (pix(i2 + 16, j2 + 16), float(inner[i2, j2]))
     assert near[1] - far[1] > 1.0
     fake_pupil.state["gaze"] = near
     timer = threading.Timer(2.0, lambda: fake_pupil.state.update(gaze=far))
@@ -244,4 +559,6 @@ def test_gazelayer_run_follows_vergence(fake_pupil, tmp_path, capsys):
             verg[i] == pytest.approx(far[1], abs=1e-4) and vols[i][1] - 0.006 <= far[1] <= vols[i][0] + 0.006
         )
     assert r["decompositions"] >= 2 and r["latency_ms"]["median"] > 0
-    assert "frames presented: 240" in capsys.readouterr().out
+    assert r["latency_ms"]["tracker_median"] is not None  # Pupil Remote's clock was synchronised
+    out_text = capsys.readouterr().out
+    assert "frames presented: 240" in out_text and "(tracker)" in out_text

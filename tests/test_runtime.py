@@ -248,7 +248,9 @@ class TestRuntime:
         clock = VirtualClock()
         spec = DriveSpec.from_display(DISPLAY)
         front, back = homed_drives(clock, spec)
-        src = SyntheticSource(alternating_path(DISPLAY.fov_rad, fixation_s=1.0), 0.05, seed=2)
+        src = SyntheticSource(
+            alternating_path(DISPLAY.fov_rad, fixation_s=1.0), 0.05, seed=2, tracker_delay_s=0.012
+        )
         rt = Runtime(
             DISPLAY,
             two_depth_map(),
@@ -269,18 +271,35 @@ class TestRuntime:
             "drive_faults",
             "volumes_dpt",
             "vergence_dpt",
+            "focus_source",
         }
-        assert set(r["samples"]) == {"received", "dropped", "garbage"} and set(r["latency_ms"]) == {
-            "median",
-            "p99",
+        assert set(r["samples"]) == {
+            "received",
+            "accepted",
+            "without_vergence",
+            "dropped",
+            "low_confidence",
+            "late",
+            "reordered",
+            "garbage",
         }
-        assert len(r["volumes_dpt"]) == len(r["vergence_dpt"]) == 240
+        assert set(r["latency_ms"]) == {
+            f"{p}{q}" for p in ("", "tracker_", "total_") for q in ("median", "p99")
+        }
+        assert len(r["volumes_dpt"]) == len(r["vergence_dpt"]) == len(r["focus_source"]) == 240
+        assert "scene_range" not in r["focus_source"][6:]  # only while waiting for the first sample
+        assert r["focus_source"][100] == "both" and r["focus_source"][40] == "both"
         # mid-fixation frames: far fixation on 0.5 dpt, near one on 2.5 dpt
         for frame, truth in ((40, 0.5), (100, 2.5), (160, 0.5), (220, 2.5)):
             near, far = r["volumes_dpt"][frame]
             assert far - 1e-6 <= truth <= near + 1e-6
             assert r["vergence_dpt"][frame] == pytest.approx(truth, abs=0.1)
-        assert r["latency_ms"]["median"] >= 1000 / 60 - 1e-6  # shown at the earliest on the next vsync
+        lat = r["latency_ms"]
+        # the runtime's part: the 80 ms reordering delay, then shown at the earliest on the next vsync
+        assert lat["median"] >= 80 + 1000 / 60 - 1e-6
+        # the tracker's own part is the synthetic tracker's 12 ms, and the total adds up
+        assert lat["tracker_median"] == pytest.approx(12.0) and lat["tracker_p99"] == pytest.approx(12.0)
+        assert lat["total_median"] == pytest.approx(lat["median"] + 12.0)
 
     def test_scene_range_without_samples(self):
         clock = VirtualClock()

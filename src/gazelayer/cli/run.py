@@ -17,6 +17,9 @@ examples:
 
 tracker: synthetic (scripted fixations and saccades between scene points plus tracker error),
 replay:FILE (Pupil Player gaze_positions.csv), pupil://HOST:PORT (Pupil Capture's Pupil Remote).
+--tracker-config FILE (TOML): the world camera's intrinsics (or Pupil Capture's own
+world.intrinsics), its rotation relative to the display, thresholds and the reordering delay;
+default: Pupil's 1280x720 world camera looking along the display's axis (see the README).
 drives: simulated (prototype timing, ~1 s across the range), tic:PORT (two Pololu Tics on one
 serial port, device numbers --tic-devices, default 14 front and 15 back).
 """
@@ -39,6 +42,12 @@ def register(subparsers) -> None:
         "--tracker",
         default="synthetic",
         help="synthetic | replay:FILE | pupil://HOST:PORT (default synthetic)",
+    )
+    p.add_argument(
+        "--tracker-config",
+        metavar="FILE",
+        default=None,
+        help="tracker config TOML: world camera, its pose, thresholds, reordering (default: Pupil's world camera)",
     )
     p.add_argument("--drives", default="simulated", help="simulated | tic:PORT (default simulated)")
     p.add_argument("--scene", default="candle", help="built-in scene name (default candle)")
@@ -107,10 +116,18 @@ def _check(args) -> None:
         raise ValueError(f"--drives must be simulated or tic:PORT, got {args.drives!r}")
 
 
-def _make_source(args, scene, display):
-    from gazelayer.tracking.sources import DecodeConfig, ReplaySource, SyntheticSource, scene_path
+def _make_source(args, scene, clock):
+    """The gaze source of ``--tracker`` with ``--tracker-config`` (the display window's size plays
+    no part: directions are in the headset's frame)."""
+    from gazelayer.tracking.sources import (
+        ReplaySource,
+        SyntheticSource,
+        TrackerConfig,
+        load_tracker_config,
+        scene_path,
+    )
 
-    cfg = DecodeConfig(fov_rad=display.fov_rad)
+    cfg = load_tracker_config(args.tracker_config) if args.tracker_config else TrackerConfig()
     if args.tracker == "synthetic":
         path = scene_path(scene.depth_dpt, scene.fov_rad, seed=args.seed)
         return SyntheticSource(
@@ -125,7 +142,7 @@ def _make_source(args, scene, display):
         return ReplaySource(args.tracker[len("replay:") :], cfg)
     from gazelayer.tracking.pupil_core import PupilCoreSource
 
-    return PupilCoreSource("tcp://" + args.tracker[len("pupil://") :], config=cfg)
+    return PupilCoreSource("tcp://" + args.tracker[len("pupil://") :], config=cfg, clock=clock.now)
 
 
 def _make_drives(args, display, clock):
@@ -171,7 +188,7 @@ def _run(args) -> int:
         raise ValueError("--clock virtual needs a synthetic or replay tracker and simulated drives")
     clock = VirtualClock() if virtual else RealClock()
     calib = Calibration.from_json(args.calibration) if args.calibration else Calibration.identity()
-    source = _make_source(args, scene, display)
+    source = _make_source(args, scene, clock)
     front, back = _make_drives(args, display, clock)
     sinks = []
     if args.record:

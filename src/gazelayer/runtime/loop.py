@@ -2,12 +2,15 @@
 
 Per frame (one refresh of the front panel, 60 Hz on the prototype):
 
-1. read the samples that arrived (non-blocking) and smooth the newest ones (median over
-   ``smoothing_s``);
+1. read the samples the source released (non-blocking, in timestamp order after its
+   reordering buffer) into a :class:`~gazelayer.tracking.window.GazeWindow`: median gaze of
+   every kind over ``smoothing_s``, vergence only from binocular samples no older than
+   ``vergence_fresh_s`` than the newest sample;
 2. the frame planner (:class:`gazelayer.planner.Planner`): focus estimate (W alone when the
-   vergence is unknown; the scene's whole depth range when no sample is fresher than
-   ``stale_s`` or the gaze lies far outside the field, Sec. 5.3), view volume clamped to the
-   display, mode, layer positions (:meth:`~gazelayer.planner.Planner.plan`);
+   vergence is unknown, e.g. while only monocular data is fresh; the scene's whole depth range
+   only when no sample arrived within ``stale_s`` or the gaze lies far outside the field, Sec.
+   5.3), view volume clamped to the display, mode, layer positions
+   (:meth:`~gazelayer.planner.Planner.plan`);
 3. when the volume moved by more than ``retarget_dpt`` or the mode changed: a new decomposition
    job with that plan (its last patterns passed along as the warm start) and new drive targets,
    the plan's layer positions (front -> near end, back -> far end; both at the focus plane in
@@ -23,12 +26,16 @@ Per frame (one refresh of the front panel, 60 Hz on the prototype):
 
 Nothing escapes: every stage's exception is caught, counted and reported, and the loop keeps the
 last good state. Histories are fixed-size ring buffers, so memory stays flat in long runs.
+
+Latency is reported in two parts: the runtime's (a sample's arrival -> the first presented frame
+of the job it started, including the source's reordering delay) and the tracker's own (the
+sample's timestamp -> its arrival, known when the source synchronises the clocks, e.g. Pupil
+Remote's time sync).
 """
 
 from __future__ import annotations
 
 import collections
-import statistics
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -45,7 +52,8 @@ from gazelayer.optics import DisplaySpec
 from gazelayer.planner import Plan, Planner, PlannerConfig, Reading, gaze_in_field
 from gazelayer.runtime.sinks import PresentedFrame, Sink
 from gazelayer.runtime.worker import Decomposer, DecompositionWorker, Job, Patterns
-from gazelayer.tracking.sources import GazeSource, Received
+from gazelayer.tracking.intake import GazeSource
+from gazelayer.tracking.window import GazeReading, GazeWindow
 
 __all__ = ["RuntimeConfig", "Runtime"]
 
@@ -57,8 +65,11 @@ class RuntimeConfig:
     Attributes:
         accuracy_deg: the tracker's angular accuracy (deg), for the focus stage (Sec. 3.1).
         ipd_m: inter-pupillary distance (m).
-        smoothing_s: samples of the last ``smoothing_s`` seconds are median-filtered (s; 0: newest only).
-        stale_s: no sample newer than this (s) means nothing trustworthy: cover the scene range.
+        smoothing_s: samples of the last ``smoothing_s`` seconds (tracker time) are median-filtered
+            (s; 0: newest only).
+        vergence_fresh_s: the vergence counts while the newest binocular sample is at most this
+            much (s, tracker time) older than the newest sample; else it is unknown (gaze only).
+        stale_s: no sample arrived within this (s) means nothing trustworthy: cover the scene range.
         retarget_dpt: a new job and new drive targets only when a volume end moves by more than
             this (dpt) or the mode changes, so decompositions get to converge.
         iterations_per_frame: decomposition iterations per frame with a virtual clock.
@@ -73,6 +84,7 @@ class RuntimeConfig:
     accuracy_deg: float = 1.0
     ipd_m: float = 0.063
     smoothing_s: float = 0.1
+    vergence_fresh_s: float = 0.1
     stale_s: float = 0.25
     retarget_dpt: float = 0.1
     iterations_per_frame: int = 1
@@ -86,6 +98,7 @@ class RuntimeConfig:
         real_number("accuracy_deg", self.accuracy_deg, positive=True)
         real_number("ipd_m", self.ipd_m, positive=True)
         real_number("smoothing_s", self.smoothing_s, nonnegative=True)
+        real_number("vergence_fresh_s", self.vergence_fresh_s, nonnegative=True)
         real_number("stale_s", self.stale_s, positive=True)
         real_number("retarget_dpt", self.retarget_dpt, nonnegative=True)
         real_number("stall_s", self.stall_s, positive=True)
@@ -95,6 +108,21 @@ class RuntimeConfig:
                 raise ValueError(f"{name} must be a positive int, got {v!r}")
         if not isinstance(self.planner, PlannerConfig):
             raise ValueError(f"planner must be a PlannerConfig, got {type(self.planner).__name__}")
+
+
+_SOURCES = list(FocusSource)
+
+
+def _ms(lat: dict[str, float | None], prefix: str) -> str:
+    med, p99 = lat[f"{prefix}median"], lat[f"{prefix}p99"]
+    return "n/a" if med is None else f"median {med:.1f} ms, p99 {p99:.1f} ms"
+
+
+def _stats(ms: np.ndarray, prefix: str) -> dict[str, float | None]:
+    return {
+        f"{prefix}median": float(np.median(ms)) if ms.size else None,
+        f"{prefix}p99": float(np.percentile(ms, 99)) if ms.size else None,
+    }
 
 
 class _Ring:
@@ -187,7 +215,7 @@ class Runtime:
         if threaded is None:
             threaded = not isinstance(clock, VirtualClock)
         self.worker = DecompositionWorker(decomposer, threaded=threaded)
-        self._window: collections.deque[Received] = collections.deque(maxlen=512)
+        self._gaze = GazeWindow(config.smoothing_s, config.vergence_fresh_s, config.stale_s)
         self._scene_estimate: FocusEstimate | None = None
         self._job_id = 0
         self._job: Job | None = None
@@ -195,12 +223,13 @@ class Runtime:
         self._positions: dict[str, float | None] = {"front": None, "back": None}
         self._last_good: tuple[torch.Tensor, torch.Tensor] | None = None
         self._last_presented_job = -1
-        self._received_by_job: collections.OrderedDict[int, float | None] = collections.OrderedDict()
+        self._reading_by_job: collections.OrderedDict[int, GazeReading | None] = collections.OrderedDict()
         self._vergence_used: float | None = None
         self._volume: ViewVolume | None = None
         self._mode: Mode | None = None
-        self._latency = _Ring(config.latency_samples, 1)
-        self._history = _Ring(config.history_frames, 5)  # frame, time, near, far, vergence
+        self._source_kind: FocusSource | None = None
+        self._latency = _Ring(config.latency_samples, 2)  # runtime, tracker (NaN: unknown)
+        self._history = _Ring(config.history_frames, 6)  # frame, time, near, far, vergence, source
         self.faults: collections.deque[FaultEvent] = collections.deque(maxlen=config.max_events)
         self.notes: collections.deque[str] = collections.deque(maxlen=config.max_events)
         self.counts: collections.Counter[str] = collections.Counter()
@@ -235,42 +264,22 @@ class Runtime:
     def _read_tracker(self, now: float) -> None:
         try:
             for r in self.source.poll(now):
-                self._window.append(r)
+                self._gaze.push(r)
         except Exception as exc:
             self._note("tracker_errors", f"gaze source failed: {_brief(exc)}")
-
-    def _smoothed(self, now: float) -> tuple[tuple[float, float], float | None, float] | None:
-        """Median gaze and vergence of the fresh samples; ``None`` if none is fresh."""
-        if not self._window:
-            return None
-        newest = self._window[-1]
-        if now - newest.received_s > self.config.stale_s:
-            return None
-        lo = newest.received_s - self.config.smoothing_s
-        recent = []
-        for r in reversed(self._window):  # newest first; stop at the first too old
-            if r.received_s < lo:
-                break
-            recent.append(r)
-        gx = statistics.median(r.sample.gaze_rad[0] for r in recent)
-        gy = statistics.median(r.sample.gaze_rad[1] for r in recent)
-        verg = [r.sample.vergence_dpt for r in recent if r.sample.vergence_dpt is not None]
-        # vergence only from the newest sample's kind: a monocular newest sample means unknown
-        v = statistics.median(verg) if (verg and newest.sample.vergence_dpt is not None) else None
-        return (gx, gy), v, newest.received_s
 
     def _scene_range(self) -> FocusEstimate:
         if self._scene_estimate is None:
             self._scene_estimate = self.planner.estimate(self.depth_dpt, None)
         return self._scene_estimate
 
-    def _estimate(self, now: float) -> tuple[FocusEstimate, float | None, float | None] | None:
-        sm = self._smoothed(now)
-        if sm is None and not self._window and now - self._t0 < self.config.stale_s:
+    def _estimate(self, now: float) -> tuple[FocusEstimate, float | None, GazeReading | None] | None:
+        gaze_reading = self._gaze.reading(now)
+        if gaze_reading is None and not self._gaze and now - self._t0 < self.config.stale_s:
             return None  # starting up: give the tracker ``stale_s`` before falling back
-        if sm is None:
+        if gaze_reading is None:
             return self._scene_range(), None, None
-        gaze, verg, received = sm
+        gaze, verg = gaze_reading.gaze_rad, gaze_reading.vergence_dpt
         if (
             gaze_in_field(gaze, self.display.fov_rad, tuple(self.depth_dpt.shape), self.config.accuracy_deg)
             is None
@@ -278,9 +287,9 @@ class Runtime:
             self._note("gaze_outside_field", f"gaze {gaze} outside the field: covering the scene range")
             return self._scene_range(), None, None
         reading = Reading(gaze, verg, self.config.accuracy_deg, self.config.ipd_m)
-        return self.planner.estimate(self.depth_dpt, reading), verg, received
+        return self.planner.estimate(self.depth_dpt, reading), verg, gaze_reading
 
-    def _retarget(self, now: float, est: FocusEstimate, plan: Plan, received: float | None) -> None:
+    def _retarget(self, now: float, est: FocusEstimate, plan: Plan, reading: GazeReading | None) -> None:
         job = self._job
         volume, mode = plan.volume, plan.mode
         moved = (
@@ -299,12 +308,12 @@ class Runtime:
             plan,
             est,
             now,
-            received,
+            reading.received_s if reading is not None else None,
             init=(last.front, last.back) if last is not None else None,
         )
-        self._received_by_job[self._job_id] = received
-        while len(self._received_by_job) > 16:
-            self._received_by_job.popitem(last=False)
+        self._reading_by_job[self._job_id] = reading
+        while len(self._reading_by_job) > 16:
+            self._reading_by_job.popitem(last=False)
         self.worker.submit(self._job)
         for name, target in (("front", plan.front_dpt), ("back", plan.back_dpt)):
             self._targets[name] = target
@@ -354,9 +363,10 @@ class Runtime:
                 front_img, back_img = self._last_good if self._last_good is not None else self._blank()
             if not stale and p.job_id != self._last_presented_job:
                 self._last_presented_job = p.job_id
-                received = self._received_by_job.get(p.job_id)
-                if received is not None:
-                    self._latency.push([t - received])
+                reading = self._reading_by_job.get(p.job_id)
+                if reading is not None:
+                    tracker = reading.tracker_delay_s
+                    self._latency.push([t - reading.received_s, np.nan if tracker is None else tracker])
         return PresentedFrame(
             index, t, front_img, back_img, float(pos_f), float(pos_b), mode, job_id, it, stale
         )
@@ -380,10 +390,11 @@ class Runtime:
             got = self._estimate(now)
             if got is None:
                 raise _Waiting
-            est, verg, received = got
+            est, verg, reading = got
             plan = self.planner.plan(self.planner.target(est))
             self._volume, self._mode, self._vergence_used = plan.volume, plan.mode, verg
-            self._retarget(now, est, plan, received)
+            self._source_kind = est.source
+            self._retarget(now, est, plan, reading)
         except _Waiting:
             pass
         except Exception as exc:
@@ -403,6 +414,7 @@ class Runtime:
                 vol.near_dpt if vol else np.nan,
                 vol.far_dpt if vol else np.nan,
                 np.nan if self._vergence_used is None else self._vergence_used,
+                np.nan if self._source_kind is None else _SOURCES.index(self._source_kind),
             ]
         )
         self.frames += 1
@@ -441,19 +453,34 @@ class Runtime:
 
     # -- reports -------------------------------------------------------------------------------
     def latencies_ms(self) -> np.ndarray:
-        """Gaze-sample-to-first-presented-pattern latencies kept so far, in ms."""
+        """Runtime latencies kept so far (a sample's arrival -> the first presented frame of the job
+        it started), in ms."""
         return self._latency.rows()[:, 0] * 1e3
 
+    def tracker_delays_ms(self) -> np.ndarray:
+        """The tracker's own delays (sample timestamp -> arrival) of the same samples, in ms (NaN
+        where the source's clock is not synchronised)."""
+        return self._latency.rows()[:, 1] * 1e3
+
     def history(self) -> np.ndarray:
-        """``(n, 5)`` rows ``frame, time_s, near_dpt, far_dpt, vergence_dpt`` (NaN = unknown)."""
+        """``(n, 6)`` rows ``frame, time_s, near_dpt, far_dpt, vergence_dpt, source`` (NaN =
+        unknown; ``source`` indexes ``list(FocusSource)``)."""
         return self._history.rows()
+
+    def focus_sources(self) -> list[FocusSource | None]:
+        """The focus estimate's source per kept frame (``None`` before the first estimate)."""
+        return [None if not np.isfinite(c) else _SOURCES[int(c)] for c in self._history.rows()[:, 5]]
 
     def report(self, per_frame_up_to: int = 3600) -> dict[str, Any]:
         """The run's summary with exactly the keys of ``gazelayer run --json``.
 
-        ``volumes_dpt`` / ``vergence_dpt`` hold one entry per presented frame for runs of up to
-        ``per_frame_up_to`` frames, else one per second."""
+        ``volumes_dpt`` / ``vergence_dpt`` / ``focus_source`` hold one entry per presented frame for
+        runs of up to ``per_frame_up_to`` frames, else one per second. ``latency_ms``: ``median`` /
+        ``p99`` of the runtime's part (arrival -> presented), ``tracker_*`` of the tracker's own
+        delay (timestamp -> arrival) and ``total_*`` of their sum, ``None`` without time sync."""
         lat = self.latencies_ms()
+        trk = self.tracker_delays_ms()
+        both = np.isfinite(trk)
         h = self.history()
         if len(h) > per_frame_up_to:
             sec = np.floor((h[:, 1] - h[0, 1]) + 1e-9)
@@ -463,14 +490,25 @@ class Runtime:
         return {
             "frames": self.frames,
             "decompositions": self.worker.finished,
-            "samples": {"received": st.received, "dropped": st.dropped, "garbage": st.garbage},
+            "samples": {
+                "received": st.received,
+                "accepted": st.accepted,
+                "without_vergence": st.without_vergence,
+                "dropped": st.dropped,
+                "low_confidence": st.low_confidence,
+                "late": st.late,
+                "reordered": st.reordered,
+                "garbage": st.garbage,
+            },
             "latency_ms": {
-                "median": float(np.median(lat)) if lat.size else None,
-                "p99": float(np.percentile(lat, 99)) if lat.size else None,
+                **_stats(lat, ""),
+                **_stats(trk[both], "tracker_"),
+                **_stats(lat[both] + trk[both], "total_"),
             },
             "drive_faults": [e.to_dict() for e in self.faults if e.kind is not FaultKind.RECOVERED],
             "volumes_dpt": [[float(r[2]), float(r[3])] if np.isfinite(r[2]) else None for r in h],
             "vergence_dpt": [float(r[4]) if np.isfinite(r[4]) else None for r in h],
+            "focus_source": [_SOURCES[int(r[5])].value if np.isfinite(r[5]) else None for r in h],
         }
 
     def status_line(self) -> str:
@@ -495,16 +533,17 @@ class Runtime:
         lines = [
             f"frames presented: {r['frames']}",
             f"decompositions finished: {r['decompositions']} (superseded {self.worker.superseded}, failed {self.worker.failed})",
-            f"samples: received {st.received}, accepted {st.accepted} ({st.monocular} without vergence), "
-            f"dropped {st.dropped} (lost {st.lost}, low confidence {st.low_confidence}, out of order {st.out_of_order}), "
-            f"garbage {st.garbage}",
-            "latency gaze sample -> presented pattern: "
+            f"samples: received {st.received}, accepted {st.accepted} ({st.without_vergence} without vergence, "
+            f"{st.reordered} put back in order), dropped {st.dropped} (lost {st.lost}, low confidence "
+            f"{st.low_confidence}, late {st.late}), garbage {st.garbage}",
+            "latency sample arrival -> presented pattern (runtime): " + _ms(lat, ""),
+            "latency sample timestamp -> arrival (tracker): "
             + (
-                f"median {lat['median']:.1f} ms, p99 {lat['p99']:.1f} ms"
-                if lat["median"] is not None
-                else "n/a"
+                _ms(lat, "tracker_") if lat["tracker_median"] is not None else "n/a (clocks not synchronised)"
             ),
         ]
+        if lat["total_median"] is not None:
+            lines.append("latency total: " + _ms(lat, "total_"))
         for e in self.faults:
             lines.append(f"drive {e.drive}: {e.kind.value} at {e.time_s:.3f} s: {e.detail}")
         troubles = {k: v for k, v in self.counts.items() if not k.startswith("drive_")}

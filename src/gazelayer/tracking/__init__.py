@@ -1,7 +1,8 @@
 """Eye-tracker input: gaze samples and the tracker's focus-distance uncertainty (paper Sec. 3.1).
 
-Gaze sources (synthetic, Pupil Player replay, Pupil Core live) live in
-:mod:`gazelayer.tracking.sources` and :mod:`gazelayer.tracking.pupil_core`.
+Gaze sources (synthetic, Pupil Player replay, Pupil Core live), their decoder, intake and
+configuration are gathered in :mod:`gazelayer.tracking.sources` (see there for the modules) and
+:mod:`gazelayer.tracking.pupil_core`.
 """
 
 from __future__ import annotations

@@ -1,17 +1,31 @@
 """Live gaze from Pupil Core (Pupil Capture / Service) over its network API (paper Sec. 4).
 
-Protocol (Pupil Core network API): a ZeroMQ REQ socket to Pupil Remote (default
-``tcp://127.0.0.1:50020``) sends ``"SUB_PORT"`` and receives the port of the IPC backbone's
-publisher; a SUB socket connected to it and subscribed to ``gaze.3d.01.`` (binocular 3-D gaze)
-receives multipart messages ``[topic, msgpack payload, ...]``. Payloads are decoded with
-``msgpack.unpackb(raw=False, strict_map_key=False)`` (older Pupil versions send integer map keys
-such as ``eye_centers_3d = {0: ..., 1: ...}``) and converted by
-:func:`gazelayer.tracking.sources.decode_gaze_datum`.
+Protocol (Pupil Core network API, Pupil Remote in ``pupil_remote.py``): a ZeroMQ REQ socket to
+Pupil Remote (default ``tcp://127.0.0.1:50020``) sends ``"SUB_PORT"`` and receives the port of the
+IPC backbone's publisher; a SUB socket connected to it and subscribed to ``gaze.`` receives every
+gaze topic Pupil publishes -- ``gaze.3d.01.`` (binocular), ``gaze.3d.0.`` / ``gaze.3d.1.``
+(monocular: Pupil maps a pupil below 0.6 confidence, and its partner, one eye at a time) and
+``gaze.2d.*`` (when the 2-D mapper runs) -- as multipart messages ``[topic, msgpack payload,
+...]``. Payloads are decoded with ``msgpack.unpackb(raw=False, strict_map_key=False)`` (older
+Pupil versions send integer map keys) and go through one decoder
+(:func:`~gazelayer.tracking.decode.decode_gaze_datum`) and the shared intake (reordering
+buffer, counts).
 
-Everything is non-blocking: :meth:`PupilCoreSource.poll` advances a small connection state
-machine (ask -> wait for the reply at most ``request_timeout_s`` -> subscribe) and drains at most
+**Time sync.** Pupil Remote's ``"t"`` command answers Pupil's current clock (``repr`` of a
+float, s). After every (re)subscription, after a detected clock restart and every ``resync_s``,
+the source asks it ``sync_rounds`` times and keeps the answer with the shortest round trip:
+offset = Pupil time - (sent + received) / 2 on the runtime's clock, uncertain by half that
+round trip (sub-millisecond on one machine). With it each sample's
+:attr:`~gazelayer.tracking.intake.Received.tracker_delay_s` -- from the eye camera's timestamp
+to the sample's arrival -- can be reported beside the runtime's own latency. The source never
+sets Pupil's clock (``"T"`` would disturb other clients).
+
+Everything is non-blocking except the reply to ``"t"``, which is awaited at most ``sync_wait_s``
+within one poll (a reply that comes later is discarded: its round trip would be unknown).
+:meth:`PupilCoreSource.poll` advances a small connection state machine and drains at most
 ``max_messages`` queued messages. When no data arrives for ``reconnect_after_s`` it asks Pupil
-Remote again; a new port (Pupil restarted) gets a new subscription and ordering restarts.
+Remote again; a new port (Pupil restarted) gets a new subscription, ordering restarts and the
+clock is synchronised again.
 """
 
 from __future__ import annotations
@@ -19,14 +33,20 @@ from __future__ import annotations
 import enum
 import math
 import re
+import time
+from collections.abc import Callable, Sequence
 
 import msgpack
 import zmq
 
 from gazelayer.checks import real_number
-from gazelayer.tracking.sources import DecodeConfig, Intake, Received, SourceStats
+from gazelayer.tracking.config import TrackerConfig
+from gazelayer.tracking.intake import Intake, Received, SourceStats
 
-__all__ = ["PupilCoreSource", "ConnectionState", "parse_address"]
+__all__ = ["PupilCoreSource", "ConnectionState", "parse_address", "GAZE_TOPICS"]
+
+GAZE_TOPICS = ("gaze.",)
+"""Subscription prefixes: every gaze topic (3-D binocular and monocular, 2-D)."""
 
 
 class ConnectionState(enum.Enum):
@@ -35,6 +55,11 @@ class ConnectionState(enum.Enum):
     IDLE = "idle"
     ASKING = "asking"
     SUBSCRIBED = "subscribed"
+
+
+class _Ask(enum.Enum):
+    SUB_PORT = "SUB_PORT"
+    TIME = "t"
 
 
 def parse_address(address: str) -> tuple[str, int]:
@@ -47,15 +72,20 @@ def parse_address(address: str) -> tuple[str, int]:
 
 class PupilCoreSource:
     """Gaze samples from Pupil Capture's network API (satisfies
-    :class:`~gazelayer.tracking.sources.GazeSource`).
+    :class:`~gazelayer.tracking.intake.GazeSource`).
 
     Args:
         remote: Pupil Remote's address, ``tcp://HOST:PORT``.
-        topic: subscription topic (binocular 3-D gaze by default).
-        config: decoding rules.
-        request_timeout_s: how long to wait for Pupil Remote's reply (s) before retrying.
+        topics: subscription prefixes (default :data:`GAZE_TOPICS`, every gaze topic).
+        config: decoding rules, world camera, pose, reordering delay.
+        clock: the runtime's clock (s); must be the one ``poll``'s ``now_s`` comes from
+            (default ``time.monotonic``, as :class:`gazelayer.hardware.RealClock`).
+        request_timeout_s: how long to wait for Pupil Remote's reply to ``SUB_PORT`` (s).
         retry_s: pause before asking again after a failed request (s).
         reconnect_after_s: silence (s) after which Pupil Remote is asked for the port again.
+        sync_rounds: ``"t"`` round trips per synchronisation (the shortest is kept).
+        sync_wait_s: longest wait (s) for one ``"t"`` reply inside a poll.
+        resync_s: period of re-synchronisation (s).
         max_messages: messages drained per poll at most (the rest wait for the next poll).
         rcv_hwm: ZeroMQ receive high-water mark (messages buffered at most; older ones are lost).
         context: a ``zmq.Context`` (the shared instance by default).
@@ -64,32 +94,45 @@ class PupilCoreSource:
     def __init__(
         self,
         remote: str = "tcp://127.0.0.1:50020",
-        topic: str = "gaze.3d.01.",
+        topics: Sequence[str] = GAZE_TOPICS,
         *,
-        config: DecodeConfig = DecodeConfig(),
+        config: TrackerConfig = TrackerConfig(),
+        clock: Callable[[], float] = time.monotonic,
         request_timeout_s: float = 0.5,
         retry_s: float = 0.5,
         reconnect_after_s: float = 1.0,
+        sync_rounds: int = 5,
+        sync_wait_s: float = 0.003,
+        resync_s: float = 10.0,
         max_messages: int = 1000,
         rcv_hwm: int = 2000,
         context: zmq.Context | None = None,
     ) -> None:
         self.host, self.port = parse_address(remote)
         self.remote = f"tcp://{self.host}:{self.port}"
-        if not isinstance(topic, str):
-            raise ValueError(f"topic must be a str, got {topic!r}")
-        self.topic = topic
+        if isinstance(topics, str) or not all(isinstance(t, str) for t in topics) or not topics:
+            raise ValueError(f"topics must be a non-empty sequence of str, got {topics!r}")
+        self.topics = tuple(topics)
+        if not callable(clock):
+            raise ValueError(f"clock must be a callable returning seconds, got {clock!r}")
+        self.clock = clock
         for name, v in (
             ("request_timeout_s", request_timeout_s),
             ("retry_s", retry_s),
             ("reconnect_after_s", reconnect_after_s),
+            ("sync_wait_s", sync_wait_s),
+            ("resync_s", resync_s),
         ):
             real_number(name, v, positive=True)
-        if not (isinstance(max_messages, int) and max_messages > 0):
-            raise ValueError(f"max_messages must be a positive int, got {max_messages!r}")
+        for name, v in (("sync_rounds", sync_rounds), ("max_messages", max_messages)):
+            if not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
         self.request_timeout_s = float(request_timeout_s)
         self.retry_s = float(retry_s)
         self.reconnect_after_s = float(reconnect_after_s)
+        self.sync_rounds = sync_rounds
+        self.sync_wait_s = float(sync_wait_s)
+        self.resync_s = float(resync_s)
         self.max_messages = max_messages
         self.rcv_hwm = int(rcv_hwm)
         self._ctx = context or zmq.Context.instance()
@@ -98,9 +141,19 @@ class PupilCoreSource:
         self._sub: zmq.Socket | None = None
         self.sub_port: int | None = None
         self.state = ConnectionState.IDLE
+        self._asking: _Ask | None = None
         self._asked_at = -math.inf
         self._retry_at = -math.inf
         self._last_data = -math.inf
+        self._sync_due = False
+        self._sync_left = 0
+        self._sync_best: tuple[float, float] | None = None  # (round trip, offset)
+        self._synced_at = -math.inf
+        self.clock_offset_s: float | None = None
+        """Pupil's clock minus the runtime's (s), once synchronised."""
+        self.sync_rtt_s: float | None = None
+        """Round trip of the kept ``"t"`` exchange (s): the offset is uncertain by half of it."""
+        self.syncs = 0
         self.connections = 0
         self.errors = 0
 
@@ -108,25 +161,37 @@ class PupilCoreSource:
     def stats(self) -> SourceStats:
         return self._intake.stats
 
-    # -- connection state machine -----------------------------------------------------------
+    @property
+    def intake(self) -> Intake:
+        """The intake (its :attr:`~Intake.log` holds the recent per-datum decisions)."""
+        return self._intake
+
+    # -- requests to Pupil Remote --------------------------------------------------------------
     def _close_req(self) -> None:
         if self._req is not None:
             self._req.close(linger=0)
             self._req = None
+        self._asking = None
 
-    def _ask(self, now: float) -> None:
-        self._close_req()
-        self._req = self._ctx.socket(zmq.REQ)
-        self._req.setsockopt(zmq.LINGER, 0)
-        self._req.connect(self.remote)
+    def _send(self, ask: _Ask, now: float) -> bool:
+        if self._req is None:
+            self._req = self._ctx.socket(zmq.REQ)
+            self._req.setsockopt(zmq.LINGER, 0)
+            self._req.connect(self.remote)
         try:
-            self._req.send_string("SUB_PORT", zmq.NOBLOCK)
+            self._req.send_string(ask.value, zmq.NOBLOCK)
         except zmq.ZMQError:
             self._close_req()
             self._retry_at = now + self.retry_s
-            return
-        self._asked_at = now
-        self.state = ConnectionState.ASKING
+            return False
+        self._asking, self._asked_at = ask, now
+        return True
+
+    def _fail_request(self, now: float, *, error: bool = True) -> None:
+        self.errors += int(error)
+        self._close_req()  # a REQ socket without its reply is stuck: start a new one
+        self._retry_at = now + self.retry_s
+        self.state = ConnectionState.SUBSCRIBED if self._sub is not None else ConnectionState.IDLE
 
     def _subscribe(self, port: int, now: float) -> None:
         if self._sub is not None and port == self.sub_port:
@@ -137,15 +202,55 @@ class PupilCoreSource:
         self._sub.setsockopt(zmq.LINGER, 0)
         self._sub.setsockopt(zmq.RCVHWM, self.rcv_hwm)
         self._sub.connect(f"tcp://{self.host}:{port}")
-        self._sub.setsockopt_string(zmq.SUBSCRIBE, self.topic)
+        for t in self.topics:
+            self._sub.setsockopt_string(zmq.SUBSCRIBE, t)
         if self.sub_port is not None:
             self._intake.restart()  # Pupil restarted: its clock may have too
         self.sub_port = port
         self.connections += 1
         self._last_data = now
+        self._start_sync()
+
+    def _start_sync(self) -> None:
+        """The offset is unknown (first connection, or Pupil's clock restarted): sync soon."""
+        self._sync_due = True
+        self._sync_left = 0
+        self.clock_offset_s = None
+
+    def _time_exchange(self, now: float) -> None:
+        """One ``"t"`` round trip, awaited at most ``sync_wait_s``."""
+        if self._sync_left == 0:
+            self._sync_left, self._sync_best = self.sync_rounds, None
+        t_send = self.clock()
+        if not self._send(_Ask.TIME, now):
+            return
+        assert self._req is not None
+        if not self._req.poll(int(math.ceil(self.sync_wait_s * 1000)), zmq.POLLIN):
+            self._fail_request(now)  # too slow to be useful: try again later
+            return
+        try:
+            reply = self._req.recv_string(zmq.NOBLOCK)
+            t_recv = self.clock()
+            pupil_t = float(reply)
+            if not math.isfinite(pupil_t):
+                raise ValueError(reply)
+        except (zmq.ZMQError, ValueError, UnicodeDecodeError):
+            self._fail_request(now)
+            return
+        self._asking = None
+        rtt = t_recv - t_send
+        cand = (rtt, pupil_t - (t_send + t_recv) / 2)
+        if self._sync_best is None or cand[0] < self._sync_best[0]:
+            self._sync_best = cand
+        self._sync_left -= 1
+        if self._sync_left == 0:
+            self.sync_rtt_s, self.clock_offset_s = self._sync_best
+            self._sync_due = False
+            self._synced_at = now
+            self.syncs += 1
 
     def _service(self, now: float) -> None:
-        if self.state is ConnectionState.ASKING:
+        if self._asking is _Ask.SUB_PORT:
             assert self._req is not None
             if self._req.poll(0, zmq.POLLIN):
                 try:
@@ -154,53 +259,63 @@ class PupilCoreSource:
                     if not 0 < port < 65536:
                         raise ValueError(reply)
                 except (zmq.ZMQError, ValueError, UnicodeDecodeError):
-                    self.errors += 1
-                    self._close_req()
-                    self.state = ConnectionState.SUBSCRIBED if self._sub is not None else ConnectionState.IDLE
-                    self._retry_at = now + self.retry_s
+                    self._fail_request(now)
                     return
-                self._close_req()
+                self._asking = None
                 self._subscribe(port, now)
                 self._last_data = now  # the port was checked just now
                 self.state = ConnectionState.SUBSCRIBED
             elif now - self._asked_at > self.request_timeout_s:
-                self._close_req()
-                self.state = ConnectionState.SUBSCRIBED if self._sub is not None else ConnectionState.IDLE
-                self._retry_at = now + self.retry_s
+                self._fail_request(now, error=False)  # silent, not wrong
                 self._last_data = now if self._sub is not None else self._last_data
-        elif self.state is ConnectionState.IDLE:
-            if now >= self._retry_at:
-                self._ask(now)
-        elif now - self._last_data > self.reconnect_after_s and now >= self._retry_at:
-            self._ask(now)  # silent for a while: has Pupil restarted on another port?
+            return
+        if now < self._retry_at:
+            return
+        if self.state is ConnectionState.IDLE:
+            if self._send(_Ask.SUB_PORT, now):
+                self.state = ConnectionState.ASKING
+        elif now - self._last_data > self.reconnect_after_s:
+            self._send(_Ask.SUB_PORT, now)  # silent for a while: has Pupil restarted on another port?
 
-    # -- the GazeSource interface -----------------------------------------------------------------
+    def _maybe_sync(self, now: float) -> None:
+        if (
+            self.state is ConnectionState.SUBSCRIBED
+            and self._asking is None
+            and now >= self._retry_at
+            and (self._sync_due or now - self._synced_at > self.resync_s)
+        ):
+            self._time_exchange(now)
+
+    # -- the GazeSource interface ----------------------------------------------------------------
     def poll(self, now_s: float) -> list[Received]:
-        """Advance the connection and return the samples that arrived (runtime time ``now_s``)."""
+        """Advance the connection and return the samples released at ``now_s`` (runtime time)."""
         now = float(now_s)
         self._service(now)
-        out: list[Received] = []
-        if self._sub is None:
-            return out
-        for _ in range(self.max_messages):
-            try:
-                parts = self._sub.recv_multipart(zmq.NOBLOCK)
-            except zmq.Again:
-                break
-            except zmq.ZMQError:
-                self.errors += 1
-                break
-            self._last_data = now
-            try:
-                datum = (
-                    msgpack.unpackb(parts[1], raw=False, strict_map_key=False) if len(parts) >= 2 else None
-                )
-            except Exception:
-                datum = None
-            r = self._intake.take(datum, now)
-            if r is not None:
-                out.append(r)
-        return out
+        if self._sub is not None:
+            restarts = self._intake.stats.restarts
+            for _ in range(self.max_messages):
+                try:
+                    parts = self._sub.recv_multipart(zmq.NOBLOCK)
+                except zmq.Again:
+                    break
+                except zmq.ZMQError:
+                    self.errors += 1
+                    break
+                self._last_data = now
+                try:
+                    datum = (
+                        msgpack.unpackb(parts[1], raw=False, strict_map_key=False)
+                        if len(parts) >= 2
+                        else None
+                    )
+                except Exception:
+                    datum = None
+                self._intake.take(datum, now, self.clock_offset_s)
+            if self._intake.stats.restarts != restarts:
+                self._start_sync()  # Pupil's clock jumped: the offset is stale
+        # after draining, so that a reply awaited here does not make the drained samples look early
+        self._maybe_sync(now)
+        return self._intake.release(now)
 
     def close(self) -> None:
         self._close_req()
