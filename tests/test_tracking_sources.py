@@ -10,6 +10,7 @@ import pytest
 
 from gazelayer.tracking import GazeSample, uncertainty_dpt
 from gazelayer.tracking.camera import rotation_matrix
+from gazelayer.tracking.replay import GAZE_POSITIONS_COLUMNS
 from gazelayer.tracking.sources import (
     Fixation,
     GazeKind,
@@ -368,29 +369,7 @@ class TestSyntheticSource:
             SyntheticSource("path", 1.0)
 
 
-HEADER = [
-    "gaze_timestamp",
-    "world_index",
-    "confidence",
-    "norm_pos_x",
-    "norm_pos_y",
-    "base_data",
-    "gaze_point_3d_x",
-    "gaze_point_3d_y",
-    "gaze_point_3d_z",
-    "eye_center0_3d_x",
-    "eye_center0_3d_y",
-    "eye_center0_3d_z",
-    "gaze_normal0_x",
-    "gaze_normal0_y",
-    "gaze_normal0_z",
-    "eye_center1_3d_x",
-    "eye_center1_3d_y",
-    "eye_center1_3d_z",
-    "gaze_normal1_x",
-    "gaze_normal1_y",
-    "gaze_normal1_z",
-]
+HEADER = list(GAZE_POSITIONS_COLUMNS)
 
 
 def write_csv(path, rows):

@@ -27,7 +27,7 @@ from gazelayer.tracking import GazeSample
 from gazelayer.tracking.config import TrackerConfig
 from gazelayer.tracking.decode import Decoded, GazeKind, SampleStatus, decode_gaze_datum
 
-__all__ = ["Received", "SourceStats", "Decision", "GazeSource", "Intake"]
+__all__ = ["Received", "SourceStats", "Decision", "GazeSource", "Intake", "IntakeSource"]
 
 
 @dataclass(frozen=True)
@@ -212,3 +212,21 @@ class Intake:
     def buffered(self) -> int:
         """Samples waiting in the reordering buffer."""
         return len(self._buffer)
+
+
+class IntakeSource:
+    """Base of the sources that decode through an :class:`Intake` (held as ``self._intake``)."""
+
+    _intake: Intake
+
+    @property
+    def stats(self) -> SourceStats:
+        return self._intake.stats
+
+    @property
+    def intake(self) -> Intake:
+        """The intake (its :attr:`~Intake.log` holds the recent per-datum decisions)."""
+        return self._intake
+
+    def close(self) -> None:
+        """Nothing to release (sources with resources override this)."""

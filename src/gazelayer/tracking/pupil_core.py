@@ -41,7 +41,7 @@ import zmq
 
 from gazelayer.checks import real_number
 from gazelayer.tracking.config import TrackerConfig
-from gazelayer.tracking.intake import Intake, Received, SourceStats
+from gazelayer.tracking.intake import Intake, IntakeSource, Received
 
 __all__ = ["PupilCoreSource", "ConnectionState", "parse_address", "GAZE_TOPICS"]
 
@@ -70,7 +70,7 @@ def parse_address(address: str) -> tuple[str, int]:
     return m.group(1), int(m.group(2))
 
 
-class PupilCoreSource:
+class PupilCoreSource(IntakeSource):
     """Gaze samples from Pupil Capture's network API (satisfies
     :class:`~gazelayer.tracking.intake.GazeSource`).
 
@@ -156,15 +156,6 @@ class PupilCoreSource:
         self.syncs = 0
         self.connections = 0
         self.errors = 0
-
-    @property
-    def stats(self) -> SourceStats:
-        return self._intake.stats
-
-    @property
-    def intake(self) -> Intake:
-        """The intake (its :attr:`~Intake.log` holds the recent per-datum decisions)."""
-        return self._intake
 
     # -- requests to Pupil Remote --------------------------------------------------------------
     def _close_req(self) -> None:

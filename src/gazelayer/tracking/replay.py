@@ -24,7 +24,7 @@ from typing import Any
 from gazelayer.checks import real_number
 from gazelayer.tracking.config import TrackerConfig
 from gazelayer.tracking.decode import Decoded, decode_gaze_datum
-from gazelayer.tracking.intake import Intake, Received, SourceStats
+from gazelayer.tracking.intake import Intake, IntakeSource, Received
 
 __all__ = ["row_datum", "read_gaze_positions", "ReplaySource", "GAZE_POSITIONS_COLUMNS"]
 
@@ -151,7 +151,7 @@ def read_gaze_positions(path: str | os.PathLike, config: TrackerConfig = Tracker
     return [decode_gaze_datum(r, config) for r in rows]
 
 
-class ReplaySource:
+class ReplaySource(IntakeSource):
     """Replays a Pupil Player ``gaze_positions.csv`` in (scaled) real time on the runtime's clock
     (satisfies :class:`~gazelayer.tracking.intake.GazeSource`): the row with timestamp ``ts``
     arrives at ``start + (ts - ts_first) / speed`` where ``start`` is the first poll's time (a row
@@ -199,15 +199,6 @@ class ReplaySource:
         self._pass = 0
 
     @property
-    def stats(self) -> SourceStats:
-        return self._intake.stats
-
-    @property
-    def intake(self) -> Intake:
-        """The intake (its :attr:`~Intake.log` holds the recent per-datum decisions)."""
-        return self._intake
-
-    @property
     def exhausted(self) -> bool:
         """All rows delivered and released (never, when looping)."""
         return not self.loop and self._i >= len(self._rows) and self._intake.buffered == 0
@@ -230,6 +221,3 @@ class ReplaySource:
             self._intake.take(self._rows[self._i], arrive)
             self._i += 1
         return self._intake.release(now)
-
-    def close(self) -> None:
-        pass

@@ -23,7 +23,7 @@ from gazelayer.checks import real_number
 from gazelayer.tracking import GazeSample, uncertainty_dpt
 from gazelayer.tracking.config import TrackerConfig
 from gazelayer.tracking.decode import encode_gaze_datum
-from gazelayer.tracking.intake import Intake, Received, SourceStats
+from gazelayer.tracking.intake import Intake, IntakeSource, Received
 
 __all__ = ["synthetic_sample", "Fixation", "ScriptedPath", "scene_path", "SyntheticSource"]
 
@@ -252,7 +252,7 @@ def _garbage(rng: np.random.Generator, datum: dict[str, Any]) -> Any:
     return d
 
 
-class SyntheticSource:
+class SyntheticSource(IntakeSource):
     """A simulated tracker following a :class:`ScriptedPath` (satisfies
     :class:`~gazelayer.tracking.intake.GazeSource`).
 
@@ -315,10 +315,6 @@ class SyntheticSource:
         self._t0: float | None = None
         self._next_tick = 0
 
-    @property
-    def stats(self) -> SourceStats:
-        return self._intake.stats
-
     def truth(self, now_s: float) -> tuple[tuple[float, float], float]:
         """The true ``(gaze_rad, focus_dpt)`` at runtime time ``now_s`` (for tests and plots)."""
         return self.path.at(now_s - (self._t0 if self._t0 is not None else now_s))
@@ -357,6 +353,3 @@ class SyntheticSource:
             self._intake.take(datum, t + self.tracker_delay_s, clock_offset_s=0.0)
         self._next_tick = max(self._next_tick, last + 1)
         return self._intake.release(now)
-
-    def close(self) -> None:
-        pass
