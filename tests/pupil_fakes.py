@@ -198,8 +198,12 @@ class LockstepSource:
         while self.restarts and self.restarts[0][0] <= now_s:
             self.fake.restart(self.restarts.pop(0)[1])
         deadline = time.monotonic() + 5.0
-        while not self.fake.check_subscribed() and self._i == 0 and time.monotonic() < deadline:
-            out += self.source.poll(now_s)  # first connection: wait for the subscription
+        while (
+            self._i == 0
+            and time.monotonic() < deadline
+            and not (self.fake.check_subscribed() and self.source.clock_offset_s is not None)
+        ):
+            out += self.source.poll(now_s)  # first connection: wait for the subscription and the sync
             time.sleep(0.0005)
         while self._i < len(self.script) and self.script[self._i][0] <= now_s:
             _, topic, datum = self.script[self._i]

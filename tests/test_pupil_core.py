@@ -92,7 +92,7 @@ class TestPupilCoreSource:
     def test_time_sync(self, fake_pupil):
         """The offset to Pupil's clock from Pupil Remote's ``t``: wrong by at most half the kept
         round trip; each sample's tracker delay follows."""
-        src = PupilCoreSource(f"{LOOPBACK}:{fake_pupil.remote_port}", sync_wait_s=0.2)
+        src = PupilCoreSource(f"{LOOPBACK}:{fake_pupil.remote_port}")
         try:
             got = poll_for(src, 5.0, until=lambda o: src.clock_offset_s is not None and len(o) >= 20)
         finally:
@@ -123,9 +123,7 @@ class TestPupilCoreSource:
             ctx.term()
 
     def test_reconnects_after_restart(self, fake_pupil):
-        src = PupilCoreSource(
-            f"{LOOPBACK}:{fake_pupil.remote_port}", reconnect_after_s=0.2, retry_s=0.05, sync_wait_s=0.2
-        )
+        src = PupilCoreSource(f"{LOOPBACK}:{fake_pupil.remote_port}", reconnect_after_s=0.2, retry_s=0.05)
         try:
             assert poll_for(src, 5.0, until=lambda o: len(o) >= 10 and src.clock_offset_s is not None)
             first_port, first_syncs = src.sub_port, src.syncs
@@ -216,7 +214,6 @@ def run_lockstep(script, restarts, frames, *, offset_s=1000.0):
     src = PupilCoreSource(
         f"{LOOPBACK}:{fake.remote_port}",
         clock=clock.now,
-        sync_wait_s=0.5,
         reconnect_after_s=1.0,
     )
     spec = DriveSpec.from_display(DISPLAY)
@@ -236,7 +233,7 @@ def run_lockstep(script, restarts, frames, *, offset_s=1000.0):
     try:
         for _ in range(frames):
             rt.step()
-            offsets.append(src.clock_offset_s)
+            offsets.append((src.clock_offset_s, src.sync_rtt_s))
         report = rt.report()
         return SimpleNamespace(
             rt=rt,
@@ -355,8 +352,8 @@ class TestPupilSession:
     def test_restart_and_time_sync(self, pupil_session):
         s = pupil_session
         assert s.src.connections == 2 and s.src.syncs >= 2 and s.src.stats.restarts >= 1
-        before, after = s.offsets[int(6.4 * 60)], s.offsets[-1]
-        assert before == pytest.approx(1000.0, abs=1e-9) and after == pytest.approx(-1.5, abs=1e-9)
+        (before, rtt0), (after, rtt1) = s.offsets[int(6.4 * 60)], s.offsets[-1]
+        assert abs(before - 1000.0) <= rtt0 / 2 + 1e-9 and abs(after + 1.5) <= rtt1 / 2 + 1e-9
         verg, src = s.report["vergence_dpt"], s.sources
         assert all(src[i] is FocusSource.SCENE_RANGE for i in frames_between(6.9, 7.4))  # Pupil is down
         assert all(v == pytest.approx(s.wall, abs=1e-6) for v in verg[int(8.0 * 60) :])  # and back

@@ -13,16 +13,16 @@ buffer, counts).
 
 **Time sync.** Pupil Remote's ``"t"`` command answers Pupil's current clock (``repr`` of a
 float, s). After every (re)subscription, after a detected clock restart and every ``resync_s``,
-the source asks it ``sync_rounds`` times and keeps the answer with the shortest round trip:
-offset = Pupil time - (sent + received) / 2 on the runtime's clock, uncertain by half that
-round trip (sub-millisecond on one machine). With it each sample's
+a thread of the source's own (with its own REQ socket, so the frame loop never waits) asks it
+``sync_rounds`` times and keeps the answer with the shortest round trip: offset = Pupil time -
+(sent + received) / 2 on the runtime's clock, uncertain by half that round trip
+(sub-millisecond on one machine). With it each sample's
 :attr:`~gazelayer.tracking.intake.Received.tracker_delay_s` -- from the eye camera's timestamp
 to the sample's arrival -- can be reported beside the runtime's own latency. The source never
 sets Pupil's clock (``"T"`` would disturb other clients).
 
-Everything is non-blocking except the reply to ``"t"``, which is awaited at most ``sync_wait_s``
-within one poll (a reply that comes later is discarded: its round trip would be unknown).
-:meth:`PupilCoreSource.poll` advances a small connection state machine and drains at most
+Everything is non-blocking: :meth:`PupilCoreSource.poll` advances a small connection state
+machine and drains at most
 ``max_messages`` queued messages. When no data arrives for ``reconnect_after_s`` it asks Pupil
 Remote again; a new port (Pupil restarted) gets a new subscription, ordering restarts and the
 clock is synchronised again.
@@ -33,6 +33,7 @@ from __future__ import annotations
 import enum
 import math
 import re
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -57,11 +58,6 @@ class ConnectionState(enum.Enum):
     SUBSCRIBED = "subscribed"
 
 
-class _Ask(enum.Enum):
-    SUB_PORT = "SUB_PORT"
-    TIME = "t"
-
-
 def parse_address(address: str) -> tuple[str, int]:
     """``"tcp://HOST:PORT"`` or ``"pupil://HOST:PORT"`` (or ``"HOST:PORT"``) -> ``(host, port)``."""
     m = re.fullmatch(r"(?:(?:tcp|pupil)://)?([^:/\s]+):(\d{1,5})/?", str(address))
@@ -84,7 +80,7 @@ class PupilCoreSource(IntakeSource):
         retry_s: pause before asking again after a failed request (s).
         reconnect_after_s: silence (s) after which Pupil Remote is asked for the port again.
         sync_rounds: ``"t"`` round trips per synchronisation (the shortest is kept).
-        sync_wait_s: longest wait (s) for one ``"t"`` reply inside a poll.
+        sync_timeout_s: how long the sync thread waits for one ``"t"`` reply (s).
         resync_s: period of re-synchronisation (s).
         max_messages: messages drained per poll at most (the rest wait for the next poll).
         rcv_hwm: ZeroMQ receive high-water mark (messages buffered at most; older ones are lost).
@@ -102,7 +98,7 @@ class PupilCoreSource(IntakeSource):
         retry_s: float = 0.5,
         reconnect_after_s: float = 1.0,
         sync_rounds: int = 5,
-        sync_wait_s: float = 0.003,
+        sync_timeout_s: float = 0.5,
         resync_s: float = 10.0,
         max_messages: int = 1000,
         rcv_hwm: int = 2000,
@@ -120,7 +116,7 @@ class PupilCoreSource(IntakeSource):
             ("request_timeout_s", request_timeout_s),
             ("retry_s", retry_s),
             ("reconnect_after_s", reconnect_after_s),
-            ("sync_wait_s", sync_wait_s),
+            ("sync_timeout_s", sync_timeout_s),
             ("resync_s", resync_s),
         ):
             real_number(name, v, positive=True)
@@ -130,9 +126,6 @@ class PupilCoreSource(IntakeSource):
         self.request_timeout_s = float(request_timeout_s)
         self.retry_s = float(retry_s)
         self.reconnect_after_s = float(reconnect_after_s)
-        self.sync_rounds = sync_rounds
-        self.sync_wait_s = float(sync_wait_s)
-        self.resync_s = float(resync_s)
         self.max_messages = max_messages
         self.rcv_hwm = int(rcv_hwm)
         self._ctx = context or zmq.Context.instance()
@@ -141,19 +134,13 @@ class PupilCoreSource(IntakeSource):
         self._sub: zmq.Socket | None = None
         self.sub_port: int | None = None
         self.state = ConnectionState.IDLE
-        self._asking: _Ask | None = None
+        self._asking = False  # a SUB_PORT request is out
         self._asked_at = -math.inf
         self._retry_at = -math.inf
         self._last_data = -math.inf
-        self._sync_due = False
-        self._sync_left = 0
-        self._sync_best: tuple[float, float] | None = None  # (round trip, offset)
-        self._synced_at = -math.inf
-        self.clock_offset_s: float | None = None
-        """Pupil's clock minus the runtime's (s), once synchronised."""
-        self.sync_rtt_s: float | None = None
-        """Round trip of the kept ``"t"`` exchange (s): the offset is uncertain by half of it."""
-        self.syncs = 0
+        self._sync = _ClockSync(
+            self._ctx, self.remote, clock, sync_rounds, float(sync_timeout_s), float(resync_s), self.retry_s
+        )
         self.connections = 0
         self.errors = 0
 
@@ -162,20 +149,20 @@ class PupilCoreSource(IntakeSource):
         if self._req is not None:
             self._req.close(linger=0)
             self._req = None
-        self._asking = None
+        self._asking = False
 
-    def _send(self, ask: _Ask, now: float) -> bool:
+    def _ask_port(self, now: float) -> bool:
         if self._req is None:
             self._req = self._ctx.socket(zmq.REQ)
             self._req.setsockopt(zmq.LINGER, 0)
             self._req.connect(self.remote)
         try:
-            self._req.send_string(ask.value, zmq.NOBLOCK)
+            self._req.send_string("SUB_PORT", zmq.NOBLOCK)
         except zmq.ZMQError:
             self._close_req()
             self._retry_at = now + self.retry_s
             return False
-        self._asking, self._asked_at = ask, now
+        self._asking, self._asked_at = True, now
         return True
 
     def _fail_request(self, now: float, *, error: bool = True) -> None:
@@ -200,48 +187,10 @@ class PupilCoreSource(IntakeSource):
         self.sub_port = port
         self.connections += 1
         self._last_data = now
-        self._start_sync()
-
-    def _start_sync(self) -> None:
-        """The offset is unknown (first connection, or Pupil's clock restarted): sync soon."""
-        self._sync_due = True
-        self._sync_left = 0
-        self.clock_offset_s = None
-
-    def _time_exchange(self, now: float) -> None:
-        """One ``"t"`` round trip, awaited at most ``sync_wait_s``."""
-        if self._sync_left == 0:
-            self._sync_left, self._sync_best = self.sync_rounds, None
-        t_send = self.clock()
-        if not self._send(_Ask.TIME, now):
-            return
-        assert self._req is not None
-        if not self._req.poll(int(math.ceil(self.sync_wait_s * 1000)), zmq.POLLIN):
-            self._fail_request(now)  # too slow to be useful: try again later
-            return
-        try:
-            reply = self._req.recv_string(zmq.NOBLOCK)
-            t_recv = self.clock()
-            pupil_t = float(reply)
-            if not math.isfinite(pupil_t):
-                raise ValueError(reply)
-        except (zmq.ZMQError, ValueError, UnicodeDecodeError):
-            self._fail_request(now)
-            return
-        self._asking = None
-        rtt = t_recv - t_send
-        cand = (rtt, pupil_t - (t_send + t_recv) / 2)
-        if self._sync_best is None or cand[0] < self._sync_best[0]:
-            self._sync_best = cand
-        self._sync_left -= 1
-        if self._sync_left == 0:
-            self.sync_rtt_s, self.clock_offset_s = self._sync_best
-            self._sync_due = False
-            self._synced_at = now
-            self.syncs += 1
+        self._sync.invalidate()  # (first) connection, or Pupil restarted: measure the offset
 
     def _service(self, now: float) -> None:
-        if self._asking is _Ask.SUB_PORT:
+        if self._asking:
             assert self._req is not None
             if self._req.poll(0, zmq.POLLIN):
                 try:
@@ -252,7 +201,7 @@ class PupilCoreSource(IntakeSource):
                 except (zmq.ZMQError, ValueError, UnicodeDecodeError):
                     self._fail_request(now)
                     return
-                self._asking = None
+                self._asking = False
                 self._subscribe(port, now)
                 self._last_data = now  # the port was checked just now
                 self.state = ConnectionState.SUBSCRIBED
@@ -263,25 +212,17 @@ class PupilCoreSource(IntakeSource):
         if now < self._retry_at:
             return
         if self.state is ConnectionState.IDLE:
-            if self._send(_Ask.SUB_PORT, now):
+            if self._ask_port(now):
                 self.state = ConnectionState.ASKING
         elif now - self._last_data > self.reconnect_after_s:
-            self._send(_Ask.SUB_PORT, now)  # silent for a while: has Pupil restarted on another port?
-
-    def _maybe_sync(self, now: float) -> None:
-        if (
-            self.state is ConnectionState.SUBSCRIBED
-            and self._asking is None
-            and now >= self._retry_at
-            and (self._sync_due or now - self._synced_at > self.resync_s)
-        ):
-            self._time_exchange(now)
+            self._ask_port(now)  # silent for a while: has Pupil restarted on another port?
 
     # -- the GazeSource interface ----------------------------------------------------------------
     def poll(self, now_s: float) -> list[Received]:
         """Advance the connection and return the samples released at ``now_s`` (runtime time)."""
         now = float(now_s)
         self._service(now)
+        offset = self.clock_offset_s
         if self._sub is not None:
             restarts = self._intake.stats.restarts
             for _ in range(self.max_messages):
@@ -301,16 +242,120 @@ class PupilCoreSource(IntakeSource):
                     )
                 except Exception:
                     datum = None
-                self._intake.take(datum, now, self.clock_offset_s)
+                self._intake.take(datum, now, offset)
             if self._intake.stats.restarts != restarts:
-                self._start_sync()  # Pupil's clock jumped: the offset is stale
-        # after draining, so that a reply awaited here does not make the drained samples look early
-        self._maybe_sync(now)
+                self._sync.invalidate()  # Pupil's clock jumped: the offset is stale
         return self._intake.release(now)
 
+    @property
+    def clock_offset_s(self) -> float | None:
+        """Pupil's clock minus the runtime's (s), once synchronised (``None`` before, and after a
+        restart until measured again)."""
+        return self._sync.result()[0]
+
+    @property
+    def sync_rtt_s(self) -> float | None:
+        """Round trip of the kept ``"t"`` exchange (s): the offset is uncertain by half of it."""
+        return self._sync.result()[1]
+
+    @property
+    def syncs(self) -> int:
+        """Completed synchronisations."""
+        return self._sync.syncs
+
     def close(self) -> None:
+        self._sync.close()
         self._close_req()
         if self._sub is not None:
             self._sub.close(linger=0)
             self._sub = None
         self.state = ConnectionState.IDLE
+
+
+class _ClockSync:
+    """Pupil Remote's ``"t"``, asked from a thread with its own REQ socket (see the module
+    docstring). :meth:`invalidate` forgets the offset and asks at once; a result measured across
+    an invalidation is discarded. The thread starts at the first :meth:`invalidate` and stops at
+    :meth:`close`."""
+
+    def __init__(self, ctx, remote, clock, rounds, timeout_s, period_s, retry_s) -> None:
+        self._ctx, self._remote, self._clock = ctx, remote, clock
+        self._rounds, self._timeout_ms = rounds, max(1, int(math.ceil(timeout_s * 1000)))
+        self._period_s, self._retry_s = period_s, retry_s
+        self._lock = threading.Lock()
+        self._wake, self._stop = threading.Event(), threading.Event()
+        self._generation = 0
+        self._result: tuple[float | None, float | None] = (None, None)
+        self.syncs = 0
+        self.errors = 0
+        self._thread: threading.Thread | None = None
+
+    def result(self) -> tuple[float | None, float | None]:
+        """``(offset_s, round_trip_s)``, ``(None, None)`` while unknown."""
+        with self._lock:
+            return self._result
+
+    def invalidate(self) -> None:
+        with self._lock:
+            self._generation += 1
+            self._result = (None, None)
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="pupil-clock-sync", daemon=True)
+            self._thread.start()
+        self._wake.set()
+
+    def _exchange(self, sock: zmq.Socket) -> tuple[float, float] | None:
+        """One round trip: ``(round_trip_s, offset_s)``, or ``None`` (no or a bad reply)."""
+        t_send = self._clock()
+        sock.send_string("t")
+        if not sock.poll(self._timeout_ms, zmq.POLLIN):
+            return None
+        reply = sock.recv_string()
+        t_recv = self._clock()
+        try:
+            pupil_t = float(reply)
+        except ValueError:
+            return (math.inf, math.nan)  # answered, but not a time: the socket is still usable
+        if not math.isfinite(pupil_t):
+            return (math.inf, math.nan)
+        return t_recv - t_send, pupil_t - (t_send + t_recv) / 2
+
+    def _run(self) -> None:
+        sock: zmq.Socket | None = None
+        wait = 0.0
+        while not self._stop.is_set():
+            self._wake.wait(wait)
+            self._wake.clear()
+            if self._stop.is_set():
+                break
+            with self._lock:
+                generation = self._generation
+            best: tuple[float, float] | None = None
+            for _ in range(self._rounds):
+                if sock is None:
+                    sock = self._ctx.socket(zmq.REQ)
+                    sock.setsockopt(zmq.LINGER, 0)
+                    sock.connect(self._remote)
+                got = self._exchange(sock)
+                if got is None:  # a REQ socket without its reply is stuck: start a new one
+                    sock.close(linger=0)
+                    sock = None
+                    break
+                if math.isfinite(got[0]) and (best is None or got[0] < best[0]):
+                    best = got
+            with self._lock:
+                if best is not None and generation == self._generation:
+                    self._result = (best[1], best[0])
+                    self.syncs += 1
+                    wait = self._period_s
+                else:
+                    self.errors += int(best is None)
+                    wait = self._retry_s
+        if sock is not None:
+            sock.close(linger=0)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(5)
