@@ -168,8 +168,8 @@ async function pollProgress(id) {
   try {
     const p = await getJSON(`/api/progress?client_id=${clientId}`);
     if (st.inflight && st.inflight.id === id && p.running && p.request_id === id) {
-      const words = p.stage === "decomposing" ? `decomposing · NTF iteration ${p.done}/${p.total}`
-                  : p.stage === "focal stack" ? `rendering the focal stack (then ${p.total} NTF iterations)…`
+      const words = p.stage === "decomposing" ? `decomposing · iteration ${p.done}/${p.total}`
+                  : p.stage === "focal stack" ? `rendering the focal stack (then ${p.total} iterations)…`
                   : `${p.stage}…`;
       setStatus("busy", words, p);
     }
@@ -533,7 +533,8 @@ function loadSceneImage() {
   describeScene();
 }
 
-async function loadScenes(select) {
+// fetch the scenes and show ``name`` (if known; else the current or the default one) with ``gaze``
+async function loadScenes(name, gaze) {
   st.scenes = await getJSON("/api/scenes");
   const sel = $("scene-select"); sel.innerHTML = "";
   for (const s of st.scenes) {
@@ -541,7 +542,9 @@ async function loadScenes(select) {
     o.textContent = `${s.name} (${s.source})`; sel.appendChild(o);
   }
   const known = (n) => n && st.scenes.some((s) => s.name === n);
-  selectScene(known(select) ? select : known(st.scene) ? st.scene : st.config.default_scene || st.scenes[0].name);
+  const chosen = known(name) ? name : known(st.scene) ? st.scene : st.config.default_scene || st.scenes[0].name;
+  st.scene = chosen;
+  selectScene(chosen, chosen === name && gaze ? roundGaze(gaze) : null);
 }
 
 function selectScene(name, gaze) {
@@ -648,21 +651,11 @@ async function main() {
     setupHelp();
     $("ssim-legend").querySelector(".bar").style.background = `linear-gradient(to right, ${st.config.ssim_colormap.join(", ")})`;
     window.addEventListener("resize", () => { if (st.last) drawStrip(st.last); });
-    st.scenes = await getJSON("/api/scenes");
-    await loadScenesFromURL(u);
+    await loadScenes(u.scene, u.gx !== null && u.gy !== null ? [u.gx, u.gy] : null);
   } catch (e) {
     if (e instanceof HttpError) { showError(String(e.message)); setStatus("error", "error"); }
     else enterUnreachableAtStart();
   }
-}
-
-async function loadScenesFromURL(u) {
-  const sel = $("scene-select"); sel.innerHTML = "";
-  for (const s of st.scenes) { const o = document.createElement("option"); o.value = s.name; o.textContent = `${s.name} (${s.source})`; sel.appendChild(o); }
-  const name = st.scenes.some((s) => s.name === u.scene) ? u.scene : st.config.default_scene || st.scenes[0].name;
-  st.scene = name;
-  const gaze = u.scene === name && u.gx !== null && u.gy !== null ? roundGaze([u.gx, u.gy]) : null;
-  selectScene(name, gaze);
 }
 
 function enterUnreachableAtStart() {
