@@ -31,7 +31,7 @@ from gazelayer.planner import NTFSettings
 from gazelayer.tracking.sources import synthetic_sample
 from gazelayer.web import SceneStore, ViewerConfig, create_app, pipeline
 from gazelayer.web.encode import colormap_stops, png_bytes, png_data_url, to_srgb8
-from gazelayer.web.jobs import Busy, Cancelled, LRUCache, Scheduler
+from gazelayer.web.jobs import Busy, Cancelled, Claims, LRUCache, Scheduler
 from gazelayer.web.pipeline import Effort
 from gazelayer.web.schemas import MAX_REQUEST_ID, ComputeRequest
 
@@ -726,6 +726,56 @@ class TestScheduler:
         assert c.get("b") is None and c.get("a") == 1 and len(c) == 2
         c.drop(lambda k: k == "a")
         assert c.get("a") is None
+
+
+class TestClaims:
+    def test_one_decomposition_for_two_clients_that_want_the_same(self, monkeypatch):
+        """Two clients ask for the static light field (its patterns ignore the gaze) at once: it
+        is decomposed once, the second request waits without a worker and finds it cached."""
+        calls, started, release = [], threading.Event(), threading.Event()
+        real = pipeline.decompose
+
+        def slow(scene_, kind, *args, **kw):
+            if kind is DisplayKind.STATIC_LF:
+                calls.append(1)
+                started.set()
+                assert release.wait(10)
+            return real(scene_, kind, *args, **kw)
+
+        monkeypatch.setattr(pipeline, "decompose", slow)
+        with TestClient(_app()) as c:
+            answers = {}
+            body = {"architecture": "static_lf", "size_px": 16}
+            first = threading.Thread(target=lambda: answers.update(a=_compute(c, gaze_x_deg=-0.5, **body)))
+            first.start()
+            assert started.wait(10)
+            second = threading.Thread(target=lambda: answers.update(b=_compute(c, gaze_x_deg=0.5, **body)))
+            second.start()
+            time.sleep(0.3)
+            fresh = _compute(c, architecture="varifocal", size_px=16)  # a worker is still free
+            assert fresh.status_code == 200 and fresh.json()["stale"] is False
+            release.set()
+            first.join(10)
+            second.join(10)
+        assert len(calls) == 1
+        a, b = answers["a"].json(), answers["b"].json()
+        assert a["decomposed"] is True and b["decomposed"] is False and b["stale"] is False
+
+    def test_a_waiter_whose_client_leaves_is_cancelled(self):
+        async def go():
+            claims = Claims(poll_s=0.01)
+            assert claims.claim("k") and not claims.claim("k") and "k" in claims
+
+            async def gone():
+                return True
+
+            with pytest.raises(Cancelled):
+                await claims.wait("k", gone)
+            claims.release("k")
+            await asyncio.wait_for(claims.wait("k"), 1)  # released: no wait
+            assert "k" not in claims and claims.claim("k")
+
+        _run(go())
 
 
 class TestCancellationOverHTTP:

@@ -43,7 +43,7 @@ from gazelayer.displays import COMPARED, DisplayKind
 from gazelayer.planner import NTFSettings
 from gazelayer.web import pipeline
 from gazelayer.web.encode import SSIM_COLORMAP, colormap_stops, png_data_url
-from gazelayer.web.jobs import Busy, Cancelled, LRUCache, Scheduler, Ticket
+from gazelayer.web.jobs import Busy, Cancelled, Claims, LRUCache, Scheduler, Ticket
 from gazelayer.web.pipeline import Effort
 from gazelayer.web.scenes import MAX_FIELD_DEG, SceneStore, UploadTooLarge
 from gazelayer.web.schemas import LIMITS, ComputeRequest
@@ -171,6 +171,7 @@ def create_app(
     scheduler = Scheduler(config.workers, max_queue=config.max_queue)
     decompositions: LRUCache[tuple, pipeline.Decomposition] = LRUCache(config.max_cached)
     answers: LRUCache[tuple, dict] = LRUCache(config.max_cached)
+    claims = Claims()  # decompositions being computed: not started twice (e.g. one static LF for all)
 
     @contextlib.asynccontextmanager
     async def lifespan(_app: FastAPI):
@@ -313,7 +314,14 @@ def create_app(
         def job(ticket: Ticket) -> dict:
             return _simulate(req, ticket, kinds, keys, size_px, preview)
 
+        owned = []
         try:
+            for key in keys:  # a decomposition another request is computing: wait for it
+                while decompositions.get(key) is None:
+                    if claims.claim(key):
+                        owned.append(key)
+                        break
+                    await claims.wait(key, request.is_disconnected)
             out = await scheduler.run(req.client_id, req.request_id, keys, job, request.is_disconnected)
         except Busy as exc:
             raise HTTPException(429, str(exc)) from None
@@ -324,6 +332,9 @@ def create_app(
         except KeyError:  # the scene was dropped (uploads make room) while the request waited
             _known(req.scene)
             raise
+        finally:
+            for key in owned:
+                claims.release(key)
         if out is None:
             return {"stale": True, "request_id": req.request_id}
         out = _finite(out)

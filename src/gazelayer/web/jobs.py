@@ -13,6 +13,8 @@ newest-request-wins, cancellation, progress, and a thread-safe LRU cache.
   lets it finish, since it needs the result.
 * A client's record is dropped when it has nothing queued or running, so request ids only
   compare between requests that overlap in time: a huge id cannot make later requests stale.
+* :class:`Claims`: a result being computed for one request is not computed again for another
+  (of any client) meanwhile; the later request waits, without a worker, and then finds it cached.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from collections.abc import Callable, Hashable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Generic, TypeVar
 
-__all__ = ["Cancelled", "Busy", "Ticket", "Scheduler", "LRUCache"]
+__all__ = ["Cancelled", "Busy", "Ticket", "Scheduler", "Claims", "LRUCache"]
 
 K = TypeVar("K", bound=Hashable)
 V = TypeVar("V")
@@ -196,6 +198,43 @@ class Scheduler:
     def shutdown(self) -> None:
         """Stop the workers (queued jobs are dropped, running ones finish)."""
         self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+class Claims:
+    """Which results are being computed, by key (used on the event loop only): the first request
+    that needs a key claims it; later requests wait until it is released, then look again (in the
+    cache, or claim it themselves when the first one was cancelled)."""
+
+    def __init__(self, poll_s: float = 0.1) -> None:
+        self.poll_s = poll_s
+        self._events: dict[Hashable, asyncio.Event] = {}
+
+    def claim(self, key: Hashable) -> bool:
+        """Claim ``key``; ``False`` if another request holds it."""
+        if key in self._events:
+            return False
+        self._events[key] = asyncio.Event()
+        return True
+
+    def release(self, key: Hashable) -> None:
+        """Release ``key`` (idempotent): its waiters wake up."""
+        event = self._events.pop(key, None)
+        if event is not None:
+            event.set()
+
+    async def wait(self, key: Hashable, is_disconnected: Callable[[], Any] | None = None) -> None:
+        """Until ``key`` is released; :class:`Cancelled` if ``is_disconnected()`` says the client
+        has gone meanwhile (polled every ``poll_s``)."""
+        event = self._events.get(key)
+        while event is not None and not event.is_set():
+            try:
+                await asyncio.wait_for(event.wait(), self.poll_s)
+            except TimeoutError:
+                if is_disconnected is not None and await is_disconnected():
+                    raise Cancelled from None
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._events
 
 
 class LRUCache(Generic[K, V]):
