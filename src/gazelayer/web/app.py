@@ -22,7 +22,8 @@ Computations run on a small worker pool off the event loop, one per client at a 
 bounded queue per client (:class:`~gazelayer.web.jobs.Scheduler`): a request overtaken by a
 newer one of the same client is skipped if it has not started, or stopped at its next step if
 the newer one wants other patterns, and answered ``{"stale": true}``; so is a request whose client
-has gone. Out-of-range, non-finite or malformed inputs are answered 422 naming the field (never
+has gone. A decomposition another request is computing is waited for, not started again
+(:class:`~gazelayer.web.jobs.Claims`). Out-of-range, non-finite or malformed inputs are answered 422 naming the field (never
 echoing uploaded bytes), unknown scenes 404, a full queue 429.
 """
 
