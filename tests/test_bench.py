@@ -187,8 +187,7 @@ class TestCLI:
     def test_bad_arguments(self, capsys):
         with pytest.raises(SystemExit):
             cli_main(["bench", "--cases", "nope"])
-        with pytest.raises(SystemExit):
-            cli_main(["bench", "--size", "4"])
+        assert cli_main(["bench", "--size", "4"]) == 2
         assert cli_main(["bench", "--size", "16", "--repeats", "0"]) == 2
         assert "repeats" in capsys.readouterr().err
 

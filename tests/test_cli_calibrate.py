@@ -20,7 +20,7 @@ def test_simulate_json_and_calibration_file(tmp_path, capsys):
             "1",
             "--positions",
             "4",
-            "--out",
+            "--calibration",
             str(out),
             "--json",
             str(report),
@@ -47,8 +47,9 @@ def test_simulate_json_and_calibration_file(tmp_path, capsys):
 
 
 def test_requires_simulate(tmp_path, capsys):
-    assert main(["calibrate", "--out", str(tmp_path / "c.json")]) == 2
-    assert "only --simulate" in capsys.readouterr().err
+    assert main(["calibrate", "--out", str(tmp_path / "c.json")]) == 2  # the old spelling, still read
+    err = capsys.readouterr().err
+    assert "only --simulate" in err and "--out is deprecated" in err
     assert not (tmp_path / "c.json").exists()
 
 
@@ -61,5 +62,5 @@ def test_help_explains_itself():
     parser = build_parser()
     sub = parser._subparsers._group_actions[0].choices["calibrate"]
     text = sub.format_help()
-    for word in ("--simulate", "--seed", "--out", "--json", "Sec. 3.7"):
+    for word in ("--simulate", "--seed", "--calibration", "--json", "Sec. 3.7"):
         assert word in text

@@ -74,6 +74,7 @@ def test_demo_json_and_explicit_gaze(tmp_path, capsys):
             "--out",
             str(tmp_path),
             "--json",
+            "-",
         ]
     )
     assert rc == 0
@@ -112,6 +113,7 @@ def test_simulate_json(capsys):
             "--max-iterations",
             "2",
             "--json",
+            "-",
         ]
     )
     assert rc == 0
@@ -161,11 +163,37 @@ def test_simulate_own_files(tmp_path, capsys):
         ["demo", "--size", SIZE, "--focus-dpt", "-1"],
         ["simulate", "--depth", "x.npy"],
         ["simulate", "--scene", "shelf", "--size", SIZE, "--vergence-dpt", "-2"],
+        ["simulate", "--scene", "shelf", "--size", SIZE, "--true-focus-dpt", "nan"],
+        ["simulate", "--scene", "shelf", "--size", SIZE, "--gaze-deg", "10", "0"],
+        ["demo", "--scene", "middlebury", "--middlebury-scale", "0", "--size", SIZE],
     ],
 )
 def test_bad_input_is_a_clean_error(argv, tmp_path, capsys):
     assert main(argv + ["--out", str(tmp_path)]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_demo_and_simulate_on_middlebury(tmp_path, capsys):
+    """Issue 20 item 3: the Middlebury scene is a scene name like the built-ins, its scale an option."""
+    rc = main(
+        ["demo", "--scene", "middlebury", "--size", "32", "--max-iterations", "2", "--out", str(tmp_path)]
+    )
+    assert rc == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["scene"] == "middlebury-x0.25" and 0.7 < summary["true_focus_dpt"] < 2.0
+    capsys.readouterr()
+    argv = ["simulate", "--scene", "middlebury", "--middlebury-scale", "0.5", "--size", "32", "--json", "-"]
+    assert main([*argv, "--max-iterations", "2"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["scene"] == "middlebury-x0.5" and result["true_focus_dpt"] < 1.0
+
+
+def test_json_file_and_report(tmp_path, capsys):
+    out = tmp_path / "res" / "s.json"
+    argv = ["simulate", "--size", "32", "--max-iterations", "1", "--json", str(out)]
+    assert main(argv) == 0
+    assert json.loads(out.read_text())["scene"] == "shelf"
+    assert "PSNR" in capsys.readouterr().out  # the text report stays on stdout
 
 
 def test_help_explains_itself(capsys):
@@ -179,4 +207,4 @@ def test_simulate_names_are_the_registry():
     from gazelayer import displays
     from gazelayer.cli import simulate
 
-    assert simulate._ARCHITECTURES == tuple(k.value for k in displays.DisplayKind)
+    assert simulate.options.ARCHITECTURE_NAMES == tuple(k.value for k in displays.DisplayKind)

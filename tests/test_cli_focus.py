@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from gazelayer.cli import main
-from gazelayer.cli.focus import EXAMPLES, example_depth_dpt, read_depth_dpt
+from gazelayer.cli.focus import EXAMPLES, example_depth_dpt
+from gazelayer.scene import load_depth
 
 
 def run_json(capsys, *args: str) -> dict:
-    assert main(["focus", *args, "--json"]) == 0
+    assert main(["focus", *args, "--json", "-"]) == 0
     return json.loads(capsys.readouterr().out)
 
 
@@ -59,8 +60,8 @@ class TestExamples:
         )
 
     def test_ramp_gaze_moves_the_focus(self, capsys):
-        up = run_json(capsys, "--example", "ramp", "--gaze-deg=0,-3", "--accuracy-deg", "0.2")
-        down = run_json(capsys, "--example", "ramp", "--gaze-deg", "0,3", "--accuracy-deg", "0.2")
+        up = run_json(capsys, "--example", "ramp", "--gaze-deg", "0", "-3", "--accuracy-deg", "0.2")
+        down = run_json(capsys, "--example", "ramp", "--gaze-deg", "0", "3", "--accuracy-deg", "0.2")
         assert up["focus_dpt"] < 1.0 < 3.0 < down["focus_dpt"]
 
     def test_view_volume_clamped_to_the_display(self, tmp_path, capsys):
@@ -102,6 +103,16 @@ class TestExamples:
             assert d.shape == (256, 256) and float(d.min()) >= 0
 
 
+class TestScenesByName:
+    def test_middlebury_and_a_builtin(self, capsys):
+        out = run_json(capsys, "--scene", "middlebury", "--middlebury-scale", "0.5")
+        assert out["input"]["depth"] == "scene 'middlebury-x0.5" + "'" and 0.4 < out["far_dpt"] < 1.0
+        out = run_json(capsys, "--scene", "shelf", "--vergence-dpt", "0.85")
+        assert out["input"]["shape"] == [256, 256] and out["input"]["fov_deg"] == pytest.approx(
+            46 / 1440 * 256
+        )
+
+
 class TestDepthFiles:
     def test_npy(self, tmp_path, capsys):
         path = tmp_path / "d.npy"
@@ -111,13 +122,21 @@ class TestDepthFiles:
 
     def test_png_16bit_mm(self, tmp_path, capsys):
         mm = np.full((32, 32), 400, dtype=np.uint16)
-        mm[:, :16] = 0  # no surface: infinity
+        mm[:, :16] = 1000
         path = tmp_path / "d.png"
         assert cv2.imwrite(str(path), mm)
-        dpt = read_depth_dpt(path)
-        assert float(dpt[0, 20]) == pytest.approx(2.5) and float(dpt[0, 0]) == 0.0
-        out = run_json(capsys, "--depth", str(path), "--gaze-deg", "10,0", "--accuracy-deg", "0.5")
+        dpt = load_depth(path)  # the one depth loader of every command (gazelayer.scene)
+        assert float(dpt[0, 20]) == pytest.approx(2.5) and float(dpt[0, 0]) == pytest.approx(1.0)
+        out = run_json(capsys, "--depth", str(path), "--gaze-deg", "10", "0", "--accuracy-deg", "0.5")
         assert out["focus_dpt"] == pytest.approx(2.5)
+
+    def test_zero_millimetres_is_missing_depth_not_infinity(self, tmp_path, capsys):
+        mm = np.full((8, 8), 400, dtype=np.uint16)
+        mm[:, :4] = 0
+        assert cv2.imwrite(str(tmp_path / "z.png"), mm)
+        assert "missing depth" in run_error(capsys, "--depth", str(tmp_path / "z.png"))
+        out = run_json(capsys, "--depth", str(tmp_path / "z.png"), "--depth-unit", "dpt")  # as diopters
+        assert out["near_dpt"] == 400.0
 
     def test_real_depth_nearer_wins(self, tmp_path, capsys):
         virt, real = tmp_path / "v.npy", tmp_path / "r.npy"
@@ -133,16 +152,18 @@ class TestDepthFiles:
 
     def test_colour_png_refused(self, tmp_path, capsys):
         path = tmp_path / "c.png"
-        cv2.imwrite(str(path), np.full((8, 8, 3), 100, dtype=np.uint16))
-        assert "single-channel" in run_error(capsys, "--depth", str(path))
+        rgb = np.full((8, 8, 3), 100, dtype=np.uint16)
+        rgb[..., 1] = 200
+        cv2.imwrite(str(path), rgb)
+        assert "need one" in run_error(capsys, "--depth", str(path))
 
     @pytest.mark.parametrize(
         "content,match",
         [
             (np.ones((2, 4, 4)), "2-D"),
-            (np.array([[1.0, -1.0]]), "depth_dpt"),
-            (np.array([[1.0, np.nan]]), "depth_dpt"),
-            (np.array([["a", "b"]]), "real numbers"),
+            (np.array([[1.0, -1.0]]), ">= 0"),
+            (np.array([[1.0, np.nan]]), "NaN"),
+            (np.array([["a", "b"]]), "numeric"),
         ],
     )
     def test_bad_npy(self, tmp_path, capsys, content, match):
@@ -151,18 +172,20 @@ class TestDepthFiles:
         assert match in run_error(capsys, "--depth", str(path))
 
     def test_missing_and_unknown_files(self, tmp_path, capsys):
-        assert "no such file" in run_error(capsys, "--depth", str(tmp_path / "nope.npy"))
+        assert "does not exist" in run_error(capsys, "--depth", str(tmp_path / "nope.npy"))
         other = tmp_path / "d.txt"
         other.write_text("1 2 3")
-        assert ".npy" in run_error(capsys, "--depth", str(other))
+        assert "d.txt" in run_error(capsys, "--depth", str(other))
         broken = tmp_path / "broken.png"
         broken.write_bytes(b"not a png")
-        assert "cannot read" in run_error(capsys, "--depth", str(broken))
+        assert "could not be read" in run_error(capsys, "--depth", str(broken))
 
 
 class TestBadArguments:
     def test_gaze_outside_the_field(self, capsys):
-        assert "outside the field" in run_error(capsys, "--gaze-deg", "20,0")
+        assert "outside the field" in run_error(capsys, "--gaze-deg", "20", "0")
+        err = run_error(capsys, "--gaze-deg=20,0")  # the old spelling: still read, with a warning
+        assert "outside the field" in err and "deprecated" in err
 
     @pytest.mark.parametrize(
         "args,match",
@@ -172,8 +195,8 @@ class TestBadArguments:
             (["--ipd-mm", "0"], "ipd-mm"),
             (["--fov-deg", "0"], "fov-deg"),
             (["--fov-deg", "200"], "fov-deg"),
-            (["--vergence-dpt", "-1"], "vergence_dpt"),
-            (["--vergence-dpt", "nan"], "vergence_dpt"),
+            (["--vergence-dpt", "-1"], "--vergence-dpt"),
+            (["--vergence-dpt", "nan"], "--vergence-dpt"),
             (["--varifocal-below-dpt", "0.2"], "varifocal_below_dpt"),
         ],
     )
@@ -189,6 +212,8 @@ class TestBadArguments:
     def test_depth_and_example_exclusive(self, capsys):
         with pytest.raises(SystemExit):
             main(["focus", "--example", "wall", "--depth", "x.npy"])
+        with pytest.raises(SystemExit):
+            main(["focus", "--example", "wall", "--scene", "hall"])
 
 
 def test_help_is_light():

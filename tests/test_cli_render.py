@@ -25,13 +25,14 @@ class TestRenderCommand:
                 "render",
                 "--scene",
                 "candle",
-                "--n-px",
+                "--size",
                 "24",
                 "--focus-dpt",
                 "0.5,3",
                 "--out",
                 str(tmp_path),
                 "--json",
+                "-",
             ]
         )
         assert rc == 0
@@ -92,7 +93,10 @@ class TestRenderCommand:
             ]
         )
         assert rc == 0
-        summary = json.loads(capsys.readouterr().out)
+        captured = capsys.readouterr()
+        summary = json.loads(captured.out)
+        # the old spellings still work for this release, with a warning each
+        assert "--n-px is deprecated" in captured.err and "--json without FILE" in captured.err
         assert summary["scene"] == "middlebury-x0.25"
         assert 0.7 < summary["depth_range_dpt"][0] < summary["depth_range_dpt"][1] < 2.0
 
@@ -101,7 +105,10 @@ class TestRenderCommand:
         [
             (["--color", "c.png", "--focus-dpt", "1"], "--depth"),
             (["--scene", "hall", "--depth", "d.npy", "--focus-dpt", "1"], "--depth"),
-            (["--scene", "hall", "--n-px", "0", "--focus-dpt", "1"], "--n-px"),
+            (["--scene", "hall", "--size", "0", "--focus-dpt", "1"], "--size"),
+            (["--scene", "hall", "--depth-unit", "mm", "--focus-dpt", "1"], "--depth-unit"),
+            (["--scene", "nowhere", "--focus-dpt", "1"], "middlebury"),
+            (["--scene", "middlebury", "--middlebury-scale", "0", "--focus-dpt", "1"], "--middlebury-scale"),
             (["--scene", "hall", "--focus-dpt", "1", "--pupil-mm", "-1"], "--pupil-mm"),
             (["--color", "missing.png", "--depth", "missing.npy", "--focus-dpt", "1"], "missing.png"),
         ],

@@ -17,6 +17,7 @@ RANK = {
     "linop": 0,
     "timing": 0,
     "checks": 0,
+    "errors": -1,
     "optics": 1,
     "tracking": 2,
     "scene": 2,
@@ -37,12 +38,29 @@ RANK = {
     "bench": 11,
     "web": 12,
     "cli": 13,
+    # the command line's shared vocabulary: no numerics (scene files only), so that every
+    # module's command-line registration -- the studies' included -- can use it
+    "cli.options": 9,
 }
+
+#: modules ranked on their own inside a sub-package
+_OWN_RANK = {"cli.options"}
 
 
 def _top(path: pathlib.Path) -> str:
     rel = path.relative_to(PKG)
-    return rel.parts[0].removesuffix(".py")
+    dotted = ".".join(rel.with_suffix("").parts)
+    return dotted if dotted in _OWN_RANK else rel.parts[0].removesuffix(".py")
+
+
+def _name(dotted: str, names=()) -> set[str]:
+    """Ranked names an import of ``gazelayer.<dotted>`` (``from ... import names``) refers to."""
+    found = set()
+    for n in names or ("",):
+        full = f"{dotted}.{n}".strip(".")
+        own = next((o for o in _OWN_RANK if full == o or full.startswith(o + ".")), None)
+        found.add(own or dotted.split(".")[0])
+    return found
 
 
 def _imports(path: pathlib.Path) -> set[str]:
@@ -52,10 +70,10 @@ def _imports(path: pathlib.Path) -> set[str]:
         if isinstance(node, ast.Import):
             for a in node.names:
                 if a.name.startswith("gazelayer."):
-                    found.add(a.name.split(".")[1])
+                    found |= _name(a.name.removeprefix("gazelayer."))
         elif isinstance(node, ast.ImportFrom):
             if node.level == 0 and node.module and node.module.startswith("gazelayer."):
-                found.add(node.module.split(".")[1])
+                found |= _name(node.module.removeprefix("gazelayer."), [a.name for a in node.names])
             elif node.level == 0 and node.module == "gazelayer":
                 found.update(a.name for a in node.names)
             elif node.level == 1 and path.parent == PKG and node.module:
@@ -79,7 +97,7 @@ def test_imports_follow_the_pipeline():
             continue
         me = _top(path)
         for other in _imports(path):
-            if other == me or other == "__version__":
+            if other == me or other == "__version__" or (me == "cli" and other == "cli.options"):
                 continue
             if other not in RANK:
                 bad.append(f"{path.relative_to(PKG)} imports unknown module {other}")

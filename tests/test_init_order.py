@@ -70,7 +70,7 @@ def test_cli(tmp_path, capsys):
         [
             "evaluate",
             "init-order",
-            "--n-px",
+            "--size",
             "16",
             "--max-order",
             "2",

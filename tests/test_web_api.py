@@ -1028,7 +1028,7 @@ class TestServeCommand:
     @pytest.mark.parametrize(
         "argv, message",
         [
-            (["serve", "--color", "c.png"], "--color and --depth"),
+            (["serve", "--color", "c.png"], "--color needs --depth"),
             (["serve", "--port", "0"], "--port"),
             (["serve", "--scene", "atlantis"], "--scene"),
             (["serve", "--fov-deg", "-1"], "--fov-deg"),

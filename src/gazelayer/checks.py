@@ -3,6 +3,10 @@
 Each check raises a ``ValueError`` whose message begins with the argument's name (so a caller's
 error names what the user passed), and returns the value in the form the numerics use. Modules
 keep their own domain checks (ranges in dpt, shapes that must match) on top of these.
+
+:class:`InputError` (from :mod:`gazelayer.errors`) is the one exception that means "the user's
+input is wrong" at a boundary of the program; a plain ``ValueError`` from inside the numerics is a
+bug, not bad input.
 """
 
 from __future__ import annotations
@@ -14,7 +18,9 @@ from typing import Any
 
 import torch
 
-__all__ = ["real_number", "positive_int", "image_tensor"]
+from gazelayer.errors import InputError
+
+__all__ = ["InputError", "real_number", "positive_int", "image_tensor"]
 
 _LAYOUTS = {2: "(H, W)", 3: "(C, H, W)", 4: "(N, C, H, W)"}
 

@@ -57,6 +57,7 @@ __all__ = [
     "PlannerConfig",
     "front_hw",
     "display_for",
+    "display_for_field",
     "DisplayKind",
     "COMPARED",
     "architecture",
@@ -130,11 +131,15 @@ def display_for(scene: Scene, base: DisplaySpec | None = None) -> DisplaySpec:
     front/back resolution ratio. At the prototype's pitch this is ``base.window(scene.width)``."""
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be a gazelayer.scene.Scene, got {type(scene).__name__}")
+    return display_for_field(scene.width, scene.fov_rad, base)
+
+
+def display_for_field(back_px: int, fov_rad: float, base: DisplaySpec | None = None) -> DisplaySpec:
+    """:func:`display_for` for a grid of ``back_px`` pixels across ``fov_rad`` (rad)."""
     base = prototype() if base is None else base
-    n = scene.width
-    front_px = max(1, round(n * base.front.n_px / base.back.n_px))
-    back = PanelSpec(n, scene.fov_rad, base.back.refresh_hz, base.back.ppi)
-    front = PanelSpec(front_px, scene.fov_rad, base.front.refresh_hz, base.front.ppi)
+    front_px = max(1, round(back_px * base.front.n_px / base.back.n_px))
+    back = PanelSpec(back_px, fov_rad, base.back.refresh_hz, base.back.ppi)
+    front = PanelSpec(front_px, fov_rad, base.front.refresh_hz, base.front.ppi)
     return dataclasses.replace(base, front=front, back=back)
 
 

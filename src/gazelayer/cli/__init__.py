@@ -3,7 +3,11 @@
 Each sub-command lives in its own module of this package and exposes
 ``register(subparsers) -> None``, which adds an ``argparse`` sub-parser whose ``func`` default
 runs the command and returns an exit code. Modules are discovered, so adding a command means
-adding a module.
+adding a module; :mod:`.options` holds the vocabulary they share.
+
+Exit status: 0 on success; 2 for bad input -- an argparse error or a
+:class:`gazelayer.checks.InputError`, reported as one line; 1 for anything else, which is a bug
+and is reported with its traceback.
 """
 
 from __future__ import annotations
@@ -13,6 +17,9 @@ import importlib
 import os
 import pkgutil
 import sys
+import traceback
+
+from gazelayer.errors import InputError
 
 __all__ = ["main", "build_parser"]
 
@@ -42,7 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
         if info.name.startswith("_"):
             continue
         module = importlib.import_module(f"{__name__}.{info.name}")
-        module.register(sub)
+        register = getattr(module, "register", None)  # the shared options module is no command
+        if register is not None:
+            register(sub)
     return parser
 
 
@@ -61,9 +70,20 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(threads)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
+    except InputError as exc:
         print(f"gazelayer {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"gazelayer {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception:
+        print(
+            f"gazelayer {args.command}: internal error (a bug in gazelayer, not in your input; "
+            "please report it with this traceback):",
+            file=sys.stderr,
+        )
+        traceback.print_exc()
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Case", "run_case", "write_outputs", "print_report", "default_gaze_rad"]
+__all__ = ["Case", "run_case", "write_outputs", "print_report", "default_gaze_rad", "depth_at", "check_focus"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,6 +31,25 @@ class Case:
     summary: dict
     images: dict
     estimate: Any
+
+
+def check_focus(focus_dpt: float | None, flag: str) -> None:
+    """A true focus given on the command line: finite and >= 0 dpt (``None``: not given)."""
+    from gazelayer.cli.options import require
+
+    if focus_dpt is not None:
+        require(
+            math.isfinite(focus_dpt) and focus_dpt >= 0,
+            f"{flag} must be finite and >= 0 dpt, got {focus_dpt:g}",
+        )
+
+
+def depth_at(scene, gaze_rad: tuple[float, float], flag: str) -> float:
+    """The scene depth (dpt) where a gaze given on the command line (``flag``) looks."""
+    from gazelayer.cli.options import bad_input
+
+    with bad_input(flag):
+        return scene.depth_at(gaze_rad)
 
 
 def default_gaze_rad(scene, accuracy_deg: float, ipd_m: float = 0.063) -> tuple[float, float]:
@@ -185,6 +204,8 @@ def write_outputs(out_dir, case: Case) -> dict:
     ``out_dir``; returns the JSON-ready summary (with the file list)."""
     from matplotlib.figure import Figure
 
+    from gazelayer.cli.options import write_text
+
     summary, images, est = case.summary, case.images, case.estimate
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -256,27 +277,31 @@ def write_outputs(out_dir, case: Case) -> dict:
 
     result = dict(summary)
     result["files"] = sorted(files + ["summary.json"])
-    (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
+    write_text(out / "summary.json", json.dumps(result, indent=2) + "\n")
     return result
 
 
-def print_report(result: dict, out_dir=None) -> None:
-    """A short human-readable report on stdout."""
+def print_report(result: dict, out_dir=None, *, file=None) -> None:
+    """A short human-readable report on ``file`` (default standard output)."""
+    file = sys.stdout if file is None else file
     vol = result["volume"]
     print(
         f"scene {result['scene']} {result['size_px'][1]}x{result['size_px'][0]} px, tracker "
-        f"{result['accuracy_deg']:g} deg, true focus {result['true_focus_dpt']:.3f} dpt"
+        f"{result['accuracy_deg']:g} deg, true focus {result['true_focus_dpt']:.3f} dpt",
+        file=file,
     )
     print(
         f"estimate {result['estimate']['focus_dpt']:.3f} dpt ({result['estimate']['source']}), volume "
-        f"[{vol['far_dpt']:.3f}, {vol['near_dpt']:.3f}] dpt, mode {result['mode']}"
+        f"[{vol['far_dpt']:.3f}, {vol['near_dpt']:.3f}] dpt, mode {result['mode']}",
+        file=file,
     )
     for name, a in result["architectures"].items():
         t = a["perceived"]["true_focus"]
         layout = a.get("mode", "one plane" if a["planes"] == 1 else "two layers")
         print(
             f"  {name:<12} PSNR {t['psnr_db']:6.2f} dB  SSIM {t['ssim']:.4f}  MSE {t['mse255']:8.2f}  "
-            f"({layout}, {a['iterations']} it, {a['seconds']:.2f} s)"
+            f"({layout}, {a['iterations']} it, {a['seconds']:.2f} s)",
+            file=file,
         )
     if out_dir is not None:
-        print(f"wrote {len(result['files'])} files to {out_dir}")
+        print(f"wrote {len(result['files'])} files to {out_dir}", file=file)

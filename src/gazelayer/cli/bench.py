@@ -4,9 +4,8 @@ memory-bandwidth floor (issue 10; :mod:`gazelayer.bench`)."""
 from __future__ import annotations
 
 import argparse
-import json
-import pathlib
-import sys
+
+from gazelayer.cli import options
 
 __all__ = ["register", "CASE_NAMES"]
 
@@ -23,16 +22,6 @@ CASE_NAMES = (
 )
 
 
-def _size(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected pixels across (e.g. 256), got {text!r}") from None
-    if v < 8:
-        raise argparse.ArgumentTypeError(f"--size must be at least 8 pixels, got {v}")
-    return v
-
-
 def _cases(text: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in text.split(",") if v.strip())
     bad = [v for v in names if v not in CASE_NAMES]
@@ -44,7 +33,8 @@ def _cases(text: str) -> tuple[str, ...]:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "bench",
         help="benchmark the numerical core against naive baselines and the bandwidth floor",
         description=(
@@ -62,13 +52,11 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="where to run (default cpu)")
-    p.add_argument(
-        "--size",
-        type=_size,
-        default=256,
-        metavar="PX",
-        help="back-panel pixels across: 256, 720 or 1440 (the reported sizes; any size >= 8 "
-        "works); the front has half as many (default 256)",
+    options.add_size(
+        p,
+        256,
+        what="back-panel pixels across: 256, 720 or 1440 (the reported sizes; any size >= 8 works); "
+        "the front has half as many (default 256)",
     )
     p.add_argument(
         "--repeats",
@@ -93,36 +81,22 @@ def register(subparsers) -> None:
         metavar="A,B,...",
         help="comma-separated subset of the cases (default all)",
     )
-    p.add_argument(
-        "--json",
-        metavar="FILE",
-        default=None,
-        help='also write {"device", "threads", "cases": [{"name", "size", "ms", "baseline_ms", '
-        '"floor_ms"}]} to FILE ("-" for stdout instead of the table)',
-    )
+    options.add_json(p, '{"device", "threads", "cases": [{"name", "size", "ms", "baseline_ms", "floor_ms"}]}')
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    import torch
+
     from gazelayer.bench import run_bench
 
-    if args.repeats < 1:
-        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    options.require(args.size >= 8, f"--size must be at least 8 pixels, got {args.size}")
+    options.require(args.repeats >= 1, f"--repeats must be >= 1, got {args.repeats}")
+    options.require(args.device != "cuda" or torch.cuda.is_available(), "--device cuda: no CUDA device here")
     if args.threads is not None:
-        if args.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {args.threads}")
-        import torch
-
+        options.require(args.threads >= 1, f"--threads must be >= 1, got {args.threads}")
         torch.set_num_threads(args.threads)
     report = run_bench(args.device, args.size, args.repeats, args.cases, progress=True)
-    data = json.dumps(report.to_json(), indent=2)
-    if args.json == "-":
-        print(data)
-        return 0
-    print(report.table())
-    if args.json:
-        path = pathlib.Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(data + "\n")
-        print(f"wrote {path}", file=sys.stderr)
+    options.write_json(options.json_target(args), report.to_json())
+    print(report.table(), file=options.report_stream(args))
     return 0

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import json
-import pathlib
-import sys
+
+from gazelayer.cli import options
 
 __all__ = ["register"]
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "calibrate",
         help="calibrate the pattern alignment (Sec. 3.7) on a simulated headset and camera",
         description=(
@@ -22,30 +22,34 @@ def register(subparsers) -> None:
             "errors at 10 hold-out positions per layer. A real camera needs a small adapter and "
             "the Python API (gazelayer.calibrate.calibrate); see the README."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(
         "--simulate",
         action="store_true",
         help="use the simulated rig (required: the command line has no real-camera adapter)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the rig's random imperfections and noise")
     p.add_argument(
-        "--out",
-        type=pathlib.Path,
-        default=pathlib.Path("calib.json"),
-        help="where to write the calibration (JSON, loadable with Calibration.from_json)",
+        "--seed", type=int, default=0, help="seed of the rig's random imperfections and noise (default 0)"
     )
     p.add_argument(
-        "--json",
-        dest="json_out",
-        metavar="F",
-        default=None,
-        help="also write the errors, truth and recovered parameters as JSON to F ('-' = stdout)",
+        "--calibration",
+        metavar="FILE",
+        default="calib.json",
+        help="where to write the calibration (JSON, loadable with Calibration.from_json and by "
+        "gazelayer run --calibration; default calib.json)",
     )
-    p.add_argument("--positions", type=int, default=6, help="captured positions per layer (ends included)")
     p.add_argument(
-        "--degree", type=int, default=2, help="polynomial degree of T_i(delta)'s scale and translation"
+        "--out", dest="calibration", action=options._Renamed, new="--calibration FILE", help=argparse.SUPPRESS
+    )
+    options.add_json(p, "the errors, the truth and the recovered parameters")
+    p.add_argument(
+        "--positions", type=int, default=6, help="captured positions per layer (ends included; default 6)"
+    )
+    p.add_argument(
+        "--degree",
+        type=int,
+        default=2,
+        help="polynomial degree of T_i(delta)'s scale and translation (default 2)",
     )
     p.set_defaults(func=_run)
 
@@ -72,15 +76,14 @@ def _table(truth: dict, recovered: dict) -> list[str]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    if not args.simulate:
-        raise ValueError(
-            "only --simulate is available from the command line; calibrate a real headset "
-            "with gazelayer.calibrate.calibrate and a camera adapter (see the README)"
-        )
-    if args.positions < 2:
-        raise ValueError(f"--positions must be >= 2, got {args.positions}")
-    if args.degree < 0:
-        raise ValueError(f"--degree must be >= 0, got {args.degree}")
+    options.require(
+        args.simulate,
+        "only --simulate is available from the command line; calibrate a real headset "
+        "with gazelayer.calibrate.calibrate and a camera adapter (see the README)",
+    )
+    options.require(args.positions >= 2, f"--positions must be >= 2, got {args.positions}")
+    options.require(args.degree >= 0, f"--degree must be >= 0, got {args.degree}")
+    calib_path = options.output_path(args.calibration, "--calibration")
 
     from gazelayer.calibrate import calibrate
     from gazelayer.calibrate.check import holdout_corner_errors, layer_alignment_errors, recovered_summary
@@ -98,7 +101,7 @@ def _run(args: argparse.Namespace) -> int:
         degree=args.degree,
         progress=True,
     )
-    result.calibration.to_json(args.out)
+    result.calibration.to_json(calib_path)
     report = {
         "holdout_corner_error_px": holdout_corner_errors(result, rig),
         "layer_alignment_error_px": layer_alignment_errors(result, rig),
@@ -106,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
         "recovered": recovered_summary(result, rig),
     }
     lines = [
-        f"calibration of the simulated rig (seed {args.seed}) written to {args.out}",
+        f"calibration of the simulated rig (seed {args.seed}) written to {calib_path}",
         f"  {'parameter':<38} {'truth':>28} {'recovered':>28}",
     ]
     lines += _table(report["truth"], report["recovered"])
@@ -117,12 +120,6 @@ def _run(args: argparse.Namespace) -> int:
         f"back max {h['back']['max']:.3f} rms {h['back']['rms']:.3f}"
     )
     lines.append(f"back-on-front alignment error (camera px): max {a['max']:.3f} rms {a['rms']:.3f}")
-    text = json.dumps(report, indent=2)
-    if args.json_out == "-":
-        print("\n".join(lines), file=sys.stderr)
-        print(text)
-    else:
-        print("\n".join(lines))
-        if args.json_out is not None:
-            pathlib.Path(args.json_out).write_text(text + "\n")
+    options.write_json(options.json_target(args), report)
+    print("\n".join(lines), file=options.report_stream(args))
     return 0

@@ -12,8 +12,8 @@ The machinery it shares with ``gazelayer simulate`` is :mod:`gazelayer.cli._case
 from __future__ import annotations
 
 import argparse
-import json
-import math
+
+from gazelayer.cli import options
 
 __all__ = ["register"]
 
@@ -22,40 +22,25 @@ DEFAULT_SIZE_PX = 128
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "demo",
         help="the confidence-driven layered display end to end on a built-in scene",
         description=(
-            "Simulate the gaze-contingent two-layer display on a built-in scene: a synthetic eye "
-            "tracker of the given accuracy reads an eye looking at a true focus point; the focus "
-            "interval, view volume and mode are estimated, the focal stack is decomposed into two "
-            "layer patterns (NTF), and the perceived images at the true focus and at both volume "
-            "bounds are compared with the ground truth and with a conventional display (one plane "
-            "at 0.5 dpt). Writes PNGs, a labelled summary sheet and summary.json to --out."
+            "Simulate the gaze-contingent two-layer display on a scene: a synthetic eye tracker of "
+            "the given accuracy reads an eye looking at a true focus point; the focus interval, view "
+            "volume and mode are estimated, the focal stack is decomposed into two layer patterns, "
+            "and the perceived images at the true focus and at both volume bounds are compared with "
+            "the ground truth and with a conventional display (one plane at 0.5 dpt). Writes PNGs, a "
+            "labelled summary sheet and summary.json to --out."
         ),
         epilog="example: gazelayer demo --scene candle --accuracy-deg 2 --out demo-out",
     )
-    p.add_argument(
-        "--scene",
-        default=DEFAULT_SCENE,
-        help=f"built-in scene: hall, shelf or candle (default {DEFAULT_SCENE})",
-    )
-    p.add_argument(
-        "--size",
-        type=int,
-        default=DEFAULT_SIZE_PX,
-        metavar="PX",
-        help=f"back-panel pixels across, a window of the prototype's field at its pitch "
-        f"(default {DEFAULT_SIZE_PX}; 1440 is the full 46 deg field)",
-    )
-    p.add_argument(
-        "--accuracy-deg", type=float, default=1.0, help="eye-tracker accuracy in degrees (default 1)"
-    )
-    p.add_argument(
-        "--gaze-deg",
-        type=float,
-        nargs=2,
-        metavar=("X", "Y"),
+    options.add_scene_source(p, default=DEFAULT_SCENE)
+    options.add_size(p, DEFAULT_SIZE_PX)
+    options.add_accuracy(p)
+    options.add_gaze(
+        p,
         default=None,
         help="true gaze direction in degrees from the field centre, x right, y down "
         "(default: the point nearest the centre where the depth within the tracker's "
@@ -69,42 +54,37 @@ def register(subparsers) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the tracker noise (default 0)")
     p.add_argument("--max-iterations", type=int, default=20, help="NTF iteration cap (default 20)")
-    p.add_argument("--out", default="demo-out", help="output folder (default ./demo-out)")
-    p.add_argument("--json", action="store_true", help="print summary.json to stdout")
+    options.add_out(p, default="demo-out", what="the PNGs, summary.png and summary.json")
+    options.add_json(p, "the summary (summary.json's contents)")
     p.set_defaults(func=_handler)
 
 
 def _handler(args: argparse.Namespace) -> int:
-    from gazelayer import scene as scenes
-    from gazelayer.cli._case import default_gaze_rad, print_report, run_case, write_outputs
+    from gazelayer.cli import _case
     from gazelayer.tracking.sources import synthetic_sample
 
-    if args.size < 16:
-        raise ValueError(f"--size must be at least 16 px, got {args.size}")
-    if not (math.isfinite(args.accuracy_deg) and args.accuracy_deg > 0):
-        raise ValueError(f"--accuracy-deg must be > 0, got {args.accuracy_deg}")
-    if args.max_iterations < 0:
-        raise ValueError(f"--max-iterations must be >= 0, got {args.max_iterations}")
-    scene = scenes.builtin(args.scene, args.size)
-    if args.gaze_deg is None:
-        gaze = default_gaze_rad(scene, args.accuracy_deg)
-    else:
-        gaze = (math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1]))
-    true_focus = scene.depth_at(gaze) if args.focus_dpt is None else args.focus_dpt
-    sample = synthetic_sample(gaze, true_focus, args.accuracy_deg, seed=args.seed)
-    case = run_case(
+    options.require(args.size >= 16, f"--size must be at least 16 px, got {args.size}")
+    accuracy = options.accuracy_deg(args)
+    options.require(args.max_iterations >= 0, f"--max-iterations must be >= 0, got {args.max_iterations}")
+    _case.check_focus(args.focus_dpt, "--focus-dpt")
+    out = options.out_dir(args.out)
+    scene = options.load_scene(args, args.size)
+    gaze = options.gaze_rad(args)
+    if gaze is None:
+        gaze = _case.default_gaze_rad(scene, accuracy)
+    true_focus = _case.depth_at(scene, gaze, "--gaze-deg") if args.focus_dpt is None else args.focus_dpt
+    sample = synthetic_sample(gaze, true_focus, accuracy, seed=args.seed)
+    case = _case.run_case(
         scene,
         measured_gaze_rad=sample.gaze_rad,
         measured_vergence_dpt=sample.vergence_dpt,
-        accuracy_deg=args.accuracy_deg,
+        accuracy_deg=accuracy,
         true_focus_dpt=true_focus,
         true_gaze_rad=gaze,
         architectures=("conventional",),
         max_iterations=args.max_iterations,
     )
-    result = write_outputs(args.out, case)
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        print_report(result, args.out)
+    result = _case.write_outputs(out, case)
+    options.write_json(options.json_target(args), result)
+    _case.print_report(result, out, file=options.report_stream(args))
     return 0

@@ -12,6 +12,8 @@ import argparse
 import importlib
 import pkgutil
 
+from gazelayer.cli import options
+
 _HELP = {
     "diffraction": "diffraction-limited view volume (Fig. 7)",
     "contrast": "relative contrast and derived mode thresholds (Fig. 8)",
@@ -31,7 +33,9 @@ def _study_modules() -> list[str]:
 def build_study_parser(prog: str = "gazelayer evaluate") -> argparse.ArgumentParser:
     """The parser of all studies, built by importing every :mod:`gazelayer.evaluate` module that
     has ``register_cli``."""
-    parser = argparse.ArgumentParser(prog=prog, description="Run one of the paper's studies (Sec. 5).")
+    parser = argparse.ArgumentParser(
+        prog=prog, description="Run one of the paper's studies (Sec. 5).", formatter_class=options.Formatter
+    )
     sub = parser.add_subparsers(dest="study", metavar="STUDY", required=True)
     for name in _study_modules():
         module = importlib.import_module(f"gazelayer.evaluate.{name}")
@@ -47,12 +51,18 @@ def _run(args: argparse.Namespace) -> int:
         parser.print_help()
         return 2
     inner = parser.parse_args([args.study, *args.study_args])
+    # the options every sweep shares (gazelayer.evaluate.setup.add_sweep_arguments)
+    workers = getattr(inner, "workers", None)
+    options.require(workers is None or workers >= 1, f"--workers must be >= 1, got {workers}")
+    if getattr(inner, "cache", None) is not None:
+        inner.cache = str(options.out_dir(inner.cache, "--cache"))
     return int(inner.func(inner) or 0)
 
 
 def register(subparsers) -> None:
     names = ", ".join(_HELP)
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "evaluate",
         help="run one of the paper's studies (Sec. 5): " + names,
         description=(
@@ -61,7 +71,6 @@ def register(subparsers) -> None:
             + ". `gazelayer evaluate STUDY --help` shows a study's options; most take --json FILE "
             "and --plot PNG."
         ),
-        add_help=True,
     )
     p.add_argument("study", nargs="?", metavar="STUDY", help="the study to run")
     p.add_argument("study_args", nargs=argparse.REMAINDER, metavar="...", help="the study's options")

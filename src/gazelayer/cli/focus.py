@@ -4,12 +4,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import pathlib
-import sys
 
-__all__ = ["register", "EXAMPLES", "example_depth_dpt", "read_depth_dpt"]
+from gazelayer.cli import options
+
+__all__ = ["register", "EXAMPLES", "example_depth_dpt"]
 
 # Built-in depth maps: EXAMPLE_PX^2 pixels at the prototype's angular pitch (46 deg / 1440 px),
 # i.e. a field of about 8.2 deg around the view axis.
@@ -41,92 +40,43 @@ def example_depth_dpt(name: str):
     raise ValueError(f"--example must be one of {', '.join(EXAMPLES)}, got {name!r}")
 
 
-def read_depth_dpt(path: str | pathlib.Path):
-    """Read a depth map: ``.npy`` holding a 2-D array in dpt, or a single-channel 16-bit PNG in
-    millimetres (converted to ``1000 / mm`` dpt; 0 mm, "no surface", reads as 0 dpt = infinity).
-    Returns a float32 ``(H, W)`` tensor in dpt."""
-    import numpy as np
-    import torch
-
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"--depth: no such file: {path}")
-    suffix = path.suffix.lower()
-    if suffix == ".npy":
-        try:
-            array = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise ValueError(f"--depth: cannot read {path} as .npy: {exc}") from None
-        if array.dtype.kind not in "fiu":
-            raise ValueError(f"--depth: {path} must hold real numbers (dpt), got dtype {array.dtype}")
-        if array.ndim != 2:
-            raise ValueError(f"--depth: {path} must hold a 2-D (H, W) depth map, got shape {array.shape}")
-        return torch.from_numpy(array.astype(np.float32))
-    if suffix == ".png":
-        import cv2
-
-        array = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if array is None:
-            raise ValueError(f"--depth: cannot read {path} as PNG")
-        if array.dtype != np.uint16 or array.ndim != 2:
-            raise ValueError(
-                f"--depth: {path} must be a single-channel 16-bit PNG in millimetres, got dtype "
-                f"{array.dtype} with shape {array.shape}"
-            )
-        mm = array.astype(np.float32)
-        dpt = np.where(mm > 0, 1000.0 / np.maximum(mm, 1.0), 0.0).astype(np.float32)
-        return torch.from_numpy(dpt)
-    raise ValueError(f"--depth: {path} must be a .npy (dpt) or a 16-bit .png (mm) file")
-
-
-def _pair_deg(text: str) -> tuple[float, float]:
-    parts = text.split(",")
-    try:
-        x, y = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in degrees (e.g. 0.5,-1), got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"gaze angles must be finite, got {text!r}")
-    return x, y
-
-
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "focus",
         help="focus interval, view volume and display mode from one eye-tracker reading",
         description=(
             "Estimate the interval of likely focus distances (paper Sec. 3.1) from a depth map, a "
             "gaze direction, a vergence distance and the eye tracker's accuracy; print the interval "
             "(95 % of the weight), the inferred focus, which cue it came from, the view volume "
-            "clamped to the prototype's reachable range and the display mode (Sec. 3.2)."
+            "clamped to the prototype's reachable range and the display mode (Sec. 3.2), as the "
+            "frame planner decides them."
         ),
         epilog=(
             "Built-in examples: "
             + "; ".join(f"{k}: {v}" for k, v in EXAMPLES.items())
             + f". They are {EXAMPLE_PX}x{EXAMPLE_PX} px at the prototype's pitch "
-            f"({EXAMPLE_FOV_DEG:.2f} deg field). Negative gaze angles need '=': --gaze-deg=-1,0.5."
+            f"({EXAMPLE_FOV_DEG:.2f} deg field), as is a scene by name (--scene)."
         ),
     )
-    src = p.add_mutually_exclusive_group()
-    src.add_argument(
-        "--example", choices=sorted(EXAMPLES), default=None, help="use a built-in depth map (default: wall)"
+    sources = options.add_scene_source(
+        p,
+        depth_only=True,
+        fov_help=f"angular width of the depth map in degrees (default: {EXAMPLE_FOV_DEG:.2f} for the "
+        f"examples and scenes, {PROTOTYPE_FOV_DEG:g} (the prototype's field) for files)",
     )
-    src.add_argument(
-        "--depth",
-        metavar="FILE",
-        help="depth map: .npy in dpt, or a 16-bit PNG in millimetres (0 = infinity)",
+    sources.add_argument(
+        "--example", choices=sorted(EXAMPLES), default=None, help="a built-in depth map (default: wall)"
     )
     p.add_argument(
         "--real-depth",
         metavar="FILE",
         help="optional depth map of the real world (same format and size); the nearer surface wins",
     )
-    p.add_argument(
-        "--gaze-deg",
-        type=_pair_deg,
+    options.add_gaze(
+        p,
         default=(0.0, 0.0),
-        metavar="X,Y",
-        help="gaze direction in degrees, x right, y down, 0,0 at the field centre (default 0,0)",
+        help="gaze direction in degrees, x right, y down, 0 0 at the field centre (default 0 0)",
     )
     p.add_argument(
         "--vergence-dpt",
@@ -134,17 +84,8 @@ def register(subparsers) -> None:
         default=None,
         help="vergence distance in dpt (default: unknown, use the gaze cone alone)",
     )
-    p.add_argument(
-        "--accuracy-deg", type=float, default=1.0, help="eye-tracker accuracy in degrees (default 1)"
-    )
+    options.add_accuracy(p)
     p.add_argument("--ipd-mm", type=float, default=63.0, help="inter-pupillary distance in mm (default 63)")
-    p.add_argument(
-        "--fov-deg",
-        type=float,
-        default=None,
-        help=f"angular width of the depth map in degrees (default: {EXAMPLE_FOV_DEG:.2f} for the "
-        f"examples, {PROTOTYPE_FOV_DEG:g} (the prototype's field) for files)",
-    )
     p.add_argument(
         "--varifocal-below-dpt",
         type=float,
@@ -157,49 +98,70 @@ def register(subparsers) -> None:
         default=0.125,
         help="half-width below which the mode is panel-aligned (default 0.125, Sec. 5.2)",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    options.add_json(p, "the interval, the sets V, W, U, the volume and the mode")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gazelayer.focus import ModeThresholds, choose_mode, estimate_focus
+    from gazelayer import scene
+    from gazelayer.displays import display_for_field
+    from gazelayer.focus import ModeThresholds
     from gazelayer.optics import prototype
+    from gazelayer.planner import Planner, PlannerConfig, Reading
     from gazelayer.tracking import uncertainty_dpt
 
-    if args.depth is not None:
-        depth = read_depth_dpt(args.depth)
-        label = str(args.depth)
-        fov_deg = PROTOTYPE_FOV_DEG if args.fov_deg is None else args.fov_deg
-    else:
+    if args.example is not None or (args.depth is None and args.scene is None):
+        options.require(args.depth_unit is None, "--depth-unit goes with --depth")
         name = args.example or "wall"
         depth = example_depth_dpt(name)
         label = f"example {name!r}"
         fov_deg = EXAMPLE_FOV_DEG if args.fov_deg is None else args.fov_deg
-    real = read_depth_dpt(args.real_depth) if args.real_depth is not None else None
-    if not (math.isfinite(fov_deg) and 0 < fov_deg < 180):
-        raise ValueError(f"--fov-deg must lie in (0, 180), got {fov_deg!r}")
-    if not (math.isfinite(args.ipd_mm) and args.ipd_mm > 0):
-        raise ValueError(f"--ipd-mm must be > 0, got {args.ipd_mm!r}")
-    if not (math.isfinite(args.accuracy_deg) and args.accuracy_deg > 0):
-        raise ValueError(f"--accuracy-deg must be > 0, got {args.accuracy_deg!r}")
-    thresholds = ModeThresholds(args.varifocal_below_dpt, args.panel_aligned_below_dpt)
-    gaze_rad = (math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1]))
-    ipd_m = args.ipd_mm / 1000
-    est = estimate_focus(
-        depth,
-        gaze_rad,
-        args.vergence_dpt,
-        args.accuracy_deg,
-        math.radians(fov_deg),
-        ipd_m=ipd_m,
-        real_depth_dpt=real,
+    else:
+        depth, label, fov = options.load_depth_source(
+            args, EXAMPLE_PX, fov_rad=math.radians(PROTOTYPE_FOV_DEG)
+        )
+        fov_deg = math.degrees(fov)
+    options.require(
+        math.isfinite(fov_deg) and 0 < fov_deg < 180, f"--fov-deg must lie in (0, 180), got {fov_deg:g}"
     )
-    display = prototype()
-    volume = est.volume.clamp(display)
-    mode = choose_mode(volume, thresholds)
-    eps = uncertainty_dpt(args.accuracy_deg, ipd_m)
+    real = None
+    if args.real_depth is not None:
+        with options.bad_input("--real-depth"):
+            real = scene.load_depth(args.real_depth)
+        options.require(
+            real.shape == depth.shape,
+            f"--real-depth: {tuple(real.shape)} px differs from the depth map's {tuple(depth.shape)}",
+        )
+    options.require(
+        math.isfinite(args.ipd_mm) and args.ipd_mm > 0, f"--ipd-mm must be > 0, got {args.ipd_mm:g}"
+    )
+    accuracy = options.accuracy_deg(args)
+    v = args.vergence_dpt
+    options.require(
+        v is None or (math.isfinite(v) and v >= 0), f"--vergence-dpt must be finite and >= 0, got {v}"
+    )
+    with options.bad_input("--varifocal-below-dpt/--panel-aligned-below-dpt"):
+        thresholds = ModeThresholds(args.varifocal_below_dpt, args.panel_aligned_below_dpt)
+    h, w = depth.shape
+    half_x, half_y = fov_deg / 2, fov_deg * h / w / 2
+    gx, gy = args.gaze_deg
+    options.require(
+        abs(gx) <= half_x and abs(gy) <= half_y,
+        f"--gaze-deg {gx:g} {gy:g} lies outside the field of the depth map (|x| <= {half_x:.3g}, "
+        f"|y| <= {half_y:.3g} deg)",
+    )
+    ipd_m = args.ipd_mm / 1000
+    display = display_for_field(w, math.radians(fov_deg))
+    planner = Planner(display, PlannerConfig(thresholds=thresholds))
+    est = planner.estimate(
+        depth, Reading((math.radians(gx), math.radians(gy)), v, accuracy, ipd_m), real_depth_dpt=real
+    )
+    plan = planner.plan(planner.target(est))
+    volume, mode = plan.volume, plan.mode
+    eps = uncertainty_dpt(accuracy, ipd_m)
+    limits = prototype()
 
-    if args.json:
+    if options.json_target(args) is not None:
         out = est.to_dict()
         out.update(
             mode=mode.value,
@@ -214,30 +176,24 @@ def _run(args: argparse.Namespace) -> int:
                 "shape": list(depth.shape),
                 "fov_deg": fov_deg,
                 "gaze_deg": list(args.gaze_deg),
-                "vergence_dpt": args.vergence_dpt,
-                "accuracy_deg": args.accuracy_deg,
+                "vergence_dpt": v,
+                "accuracy_deg": accuracy,
                 "ipd_mm": args.ipd_mm,
             },
         )
-        json.dump(out, sys.stdout)
-        sys.stdout.write("\n")
-        return 0
-    h, w = depth.shape
-    vergence = "unknown" if args.vergence_dpt is None else f"{args.vergence_dpt:g} dpt"
-    print(f"depth map    {label}, {w}x{h} px, {fov_deg:.2f} deg wide")
-    print(
-        f"tracker      gaze {args.gaze_deg[0]:g},{args.gaze_deg[1]:g} deg, vergence {vergence}, "
-        f"accuracy {args.accuracy_deg:g} deg -> uncertainty {eps:.3f} dpt"
-    )
-    print(
+        options.write_json(options.json_target(args), out)
+    vergence = "unknown" if v is None else f"{v:g} dpt"
+    lines = [
+        f"depth map    {label}, {w}x{h} px, {fov_deg:.2f} deg wide",
+        f"tracker      gaze {gx:g} {gy:g} deg, vergence {vergence}, accuracy {accuracy:g} deg -> "
+        f"uncertainty {eps:.3f} dpt",
         f"interval     {est.far_dpt:.3f} .. {est.near_dpt:.3f} dpt (95 % of the weight), "
-        f"half-width {est.half_width_dpt:.3f} dpt"
-    )
-    print(f"focus        {est.focus_dpt:.3f} dpt")
-    print(f"source       {est.source.value}")
-    print(
+        f"half-width {est.half_width_dpt:.3f} dpt",
+        f"focus        {est.focus_dpt:.3f} dpt",
+        f"source       {est.source.value}",
         f"view volume  {volume.far_dpt:.3f} .. {volume.near_dpt:.3f} dpt "
-        f"(display reaches {display.far_limit_dpt:g} .. {display.near_limit_dpt:g} dpt)"
-    )
-    print(f"mode         {mode.value}")
+        f"(display reaches {limits.far_limit_dpt:g} .. {limits.near_limit_dpt:g} dpt)",
+        f"mode         {mode.value}",
+    ]
+    print("\n".join(lines), file=options.report_stream(args))
     return 0

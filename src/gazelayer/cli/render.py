@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import pathlib
+
+from gazelayer.cli import options
 
 __all__ = ["register"]
-
-MIDDLEBURY = "middlebury"
-BUILTIN_NAMES = ("hall", "shelf", "candle")  # gazelayer.scene.builtin_names(), kept light for --help
 
 
 def _focus_list(text: str) -> list[float]:
@@ -26,7 +23,8 @@ def _focus_list(text: str) -> list[float]:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "render",
         help="render depth-of-field images (a focal stack) of a scene to PNG files",
         description=(
@@ -35,25 +33,17 @@ def register(subparsers) -> None:
             "Writes one sRGB PNG per focus distance and a labelled contact sheet."
         ),
         epilog=(
-            f"Scenes: {', '.join(BUILTIN_NAMES)} (the paper's scenes (a), (b), (c), procedural) and "
-            f"{MIDDLEBURY} (Middlebury 2014 Motorcycle, bundled with scikit-image). Example: "
+            f"Scenes: {', '.join(options.BUILTIN_SCENES)} (the paper's scenes (a), (b), (c), procedural) "
+            "and middlebury (Middlebury 2014 Motorcycle, bundled with scikit-image). Example: "
             "gazelayer render --scene candle --focus-dpt 0.5,1,3 --out out/candle"
         ),
     )
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scene", choices=BUILTIN_NAMES + (MIDDLEBURY,), help="a built-in scene")
-    src.add_argument("--color", metavar="FILE", help="colour image (PNG/JPEG/EXR); needs --depth")
+    options.add_scene_source(p, required=True)
     p.add_argument(
-        "--depth",
-        metavar="FILE",
-        help="depth map for --color: .npy (dpt unless --depth-unit), 16-bit PNG (mm) or EXR",
-    )
-    p.add_argument(
-        "--depth-unit",
-        choices=("dpt", "m", "mm"),
-        default=None,
-        help="unit of the depth file's values (default: mm for 16-bit PNG, dpt otherwise)",
-    )
+        "--scale", dest="middlebury_scale", type=float, action=options._Renamed, new="--middlebury-scale",
+        help=argparse.SUPPRESS,
+    )  # fmt: skip
+    options.add_size(p, 256)
     p.add_argument(
         "--focus-dpt",
         type=_focus_list,
@@ -61,77 +51,42 @@ def register(subparsers) -> None:
         metavar="D1,D2,...",
         help="focus distances in diopters, comma-separated",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    p.add_argument(
-        "--n-px",
-        type=int,
-        default=256,
-        help="pixels across for built-in scenes (default 256; 1440 is the prototype's full field)",
-    )
-    p.add_argument(
-        "--fov-deg",
-        type=float,
-        default=None,
-        help="field across in degrees (default: the prototype's pitch, 46 deg per 1440 px; "
-        "for middlebury the camera's own)",
-    )
-    p.add_argument(
-        "--scale",
-        type=float,
-        default=0.25,
-        help="middlebury: geometric scale, every dpt x 1/scale (default 0.25: 0.8-1.9 dpt)",
-    )
     p.add_argument("--pupil-mm", type=float, default=4.0, help="pupil diameter in mm (default 4)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
+    options.add_out(p, required=True, what="the PNGs and the contact sheet")
+    options.add_json(p, "a summary (files, depth range)")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import cv2
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.figure import Figure
 
     from gazelayer import render, scene
     from gazelayer.optics import EyeModel
 
-    if args.n_px <= 0:
-        raise ValueError(f"--n-px must be positive, got {args.n_px}")
-    if args.fov_deg is not None and not (0 < args.fov_deg < 180):
-        raise ValueError(f"--fov-deg must lie in (0, 180), got {args.fov_deg}")
-    if not (math.isfinite(args.pupil_mm) and args.pupil_mm > 0):
-        raise ValueError(f"--pupil-mm must be positive, got {args.pupil_mm}")
-    fov = None if args.fov_deg is None else math.radians(args.fov_deg)
-    if args.color is not None:
-        if args.depth is None:
-            raise ValueError("--color needs --depth")
-        unit = None if args.depth_unit is None else scene.DepthUnit(args.depth_unit)
-        sc = scene.load_rgbd(args.color, args.depth, depth_unit=unit, fov_rad=fov)
-    elif args.depth is not None:
-        raise ValueError("--depth goes with --color, not with --scene")
-    elif args.scene == MIDDLEBURY:
-        sc = scene.middlebury(args.scale, n_px=args.n_px, fov_rad=fov)
-    else:
-        sc = scene.builtin(args.scene, args.n_px, fov)
+    options.require(args.size > 0, f"--size must be positive, got {args.size}")
+    options.require(
+        math.isfinite(args.pupil_mm) and args.pupil_mm > 0,
+        f"--pupil-mm must be positive, got {args.pupil_mm}",
+    )
+    out = options.out_dir(args.out)
+    sc = options.load_scene(args, args.size)
     eye = EyeModel(pupil_m=args.pupil_mm * 1e-3)
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
 
     slices = render.focal_stack(sc, args.focus_dpt, eye, progress=True)
     files = []
     for f, img in zip(args.focus_dpt, slices):
         path = out / f"{sc.name}_focus_{f:.2f}dpt.png"
         srgb = (scene.linear_to_srgb(img).permute(1, 2, 0).cpu().numpy() * 255 + 0.5).astype(np.uint8)
-        if not cv2.imwrite(str(path), srgb[..., ::-1]):
-            raise ValueError(f"--out: could not write {path}")
+        options.require(cv2.imwrite(str(path), srgb[..., ::-1]), f"--out: could not write {path}")
         files.append(str(path))
 
     n = len(slices) + 1
     cols = min(n, 4)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    fig = Figure(figsize=(3.2 * cols, 3.4 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax in axes.flat:
         ax.axis("off")
     depth = axes.flat[0].imshow(sc.depth_dpt.cpu().numpy(), cmap="turbo")
@@ -147,7 +102,6 @@ def _run(args) -> int:
     fig.tight_layout()
     sheet = out / f"{sc.name}_contact_sheet.png"
     fig.savefig(sheet, dpi=100)
-    plt.close(fig)
 
     far, near = sc.depth_range_dpt
     summary = {
@@ -161,8 +115,6 @@ def _run(args) -> int:
         "slices": files,
         "contact_sheet": str(sheet),
     }
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(f"wrote {len(files)} slices and {sheet}")
+    options.write_json(options.json_target(args), summary)
+    print(f"wrote {len(files)} slices and {sheet}", file=options.report_stream(args))
     return 0

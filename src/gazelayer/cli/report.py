@@ -3,22 +3,36 @@
 from __future__ import annotations
 
 import argparse
+import json
+
+from gazelayer.cli import options
+
+STUDIES = ("diffraction", "contrast", "quality", "fig9", "fig10", "resolution", "init_order", "runtime")
+"""gazelayer.evaluate.report's study names (repeated so that --help does not import torch)."""
 
 
 def _run(args: argparse.Namespace) -> int:
     from gazelayer.evaluate.report import build_report
 
+    bad = [s for s in args.studies or () if s not in STUDIES]
+    options.require(not bad, f"--studies must be among {', '.join(STUDIES)}, got {' '.join(bad)}")
+    options.require(args.workers is None or args.workers >= 1, f"--workers must be >= 1, got {args.workers}")
+    out = options.out_dir(args.out)
     summary = build_report(
-        args.out, args.size, scheduler=args.scheduler, workers=args.workers, studies=args.studies
+        out, args.size, scheduler=args.scheduler, workers=args.workers, studies=args.studies
     )
-    print(f"wrote {args.out}/report.md and report.html ({len(summary['results'])} studies)")
+    plain = json.loads(json.dumps(summary, default=str))  # as in results.json
+    options.write_json(options.json_target(args), plain)
+    stream = options.report_stream(args)
+    print(f"wrote {out}/report.md and report.html ({len(summary['results'])} studies)", file=stream)
     for name, err in summary["failed"].items():
-        print(f"FAILED {name}: {err}")
+        print(f"FAILED {name}: {err}", file=stream)
     return 1 if summary["failed"] else 0
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "report",
         help="run every study of the paper's evaluation into report.md / report.html",
         description=(
@@ -29,7 +43,9 @@ def register(subparsers) -> None:
             "Example: gazelayer report --out report --quick"
         ),
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    options.add_out(
+        p, required=True, what="report.md, report.html, results.json, the figures and the case cache"
+    )
     p.add_argument(
         "--quick",
         dest="size",
@@ -60,6 +76,7 @@ def register(subparsers) -> None:
         nargs="+",
         metavar="NAME",
         default=None,
-        help="only these studies: diffraction contrast quality fig9 fig10 resolution init_order runtime",
+        help="only these studies: " + " ".join(STUDIES),
     )
+    options.add_json(p, "the summary (results.json's contents)")
     p.set_defaults(func=_run)

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
 import sys
+
+from gazelayer.cli import options
 
 __all__ = ["register"]
 
@@ -17,16 +16,19 @@ examples:
 
 tracker: synthetic (scripted fixations and saccades between scene points plus tracker error),
 replay:FILE (Pupil Player gaze_positions.csv), pupil://HOST:PORT (Pupil Capture's Pupil Remote).
+
 --tracker-config FILE (TOML): the world camera's intrinsics (or Pupil Capture's own
 world.intrinsics), its rotation relative to the display, thresholds and the reordering delay;
 default: Pupil's 1280x720 world camera looking along the display's axis (see the README).
+
 drives: simulated (prototype timing, ~1 s across the range), tic:PORT (two Pololu Tics on one
 serial port, device numbers --tic-devices, default 14 front and 15 back).
 """
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "run",
         help="run the gaze-contingent display loop (tracker -> focus -> drives -> patterns)",
         description=(
@@ -36,7 +38,6 @@ def register(subparsers) -> None:
             "refresh. Prints a live status line (stderr) and a final summary."
         ),
         epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--tracker",
@@ -50,14 +51,9 @@ def register(subparsers) -> None:
         help="tracker config TOML: world camera, its pose, thresholds, reordering (default: Pupil's world camera)",
     )
     p.add_argument("--drives", default="simulated", help="simulated | tic:PORT (default simulated)")
-    p.add_argument("--scene", default="candle", help="built-in scene name (default candle)")
+    options.add_scene_source(p, default="candle", fov=False)
     p.add_argument("--frames", type=int, default=600, help="frames to present (default 600, 10 s at 60 Hz)")
-    p.add_argument(
-        "--size",
-        type=int,
-        default=96,
-        help="back-panel pixels across: a centred window of the prototype at its pitch (default 96; 1440 = full)",
-    )
+    options.add_size(p, 96)
     p.add_argument(
         "--clock",
         choices=("real", "virtual"),
@@ -65,9 +61,7 @@ def register(subparsers) -> None:
         help="real time, or a virtual clock as fast as the computer allows (default: virtual "
         "for synthetic/replay with simulated drives, else real)",
     )
-    p.add_argument(
-        "--accuracy-deg", type=float, default=1.0, help="tracker accuracy in degrees (default 1.0)"
-    )
+    options.add_accuracy(p)
     p.add_argument("--iterations", type=int, default=30, help="NTF iterations per decomposition (default 30)")
     p.add_argument(
         "--iterations-per-frame",
@@ -95,25 +89,28 @@ def register(subparsers) -> None:
     p.add_argument(
         "--video", metavar="FILE", default=None, help="write the panels side by side to a video file"
     )
-    p.add_argument("--json", metavar="F", default=None, help="write the machine-readable summary to F")
+    options.add_json(p, "the machine-readable summary")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.set_defaults(func=_run)
 
 
 def _check(args) -> None:
-    if args.frames < 0:
-        raise ValueError(f"--frames must be >= 0, got {args.frames}")
-    if args.size < 2:
-        raise ValueError(f"--size must be >= 2, got {args.size}")
-    if not (math.isfinite(args.accuracy_deg) and args.accuracy_deg > 0):
-        raise ValueError(f"--accuracy-deg must be > 0, got {args.accuracy_deg}")
-    if args.iterations < 1 or args.iterations_per_frame < 1:
-        raise ValueError("--iterations and --iterations-per-frame must be >= 1")
+    options.require(args.frames >= 0, f"--frames must be >= 0, got {args.frames}")
+    options.require(args.size >= 2, f"--size must be >= 2, got {args.size}")
+    options.accuracy_deg(args)
+    options.require(
+        args.iterations >= 1 and args.iterations_per_frame >= 1,
+        "--iterations and --iterations-per-frame must be >= 1",
+    )
     t = args.tracker
-    if not (t == "synthetic" or t.startswith("replay:") or t.startswith("pupil://")):
-        raise ValueError(f"--tracker must be synthetic, replay:FILE or pupil://HOST:PORT, got {t!r}")
-    if not (args.drives == "simulated" or args.drives.startswith("tic:")):
-        raise ValueError(f"--drives must be simulated or tic:PORT, got {args.drives!r}")
+    options.require(
+        t == "synthetic" or t.startswith("replay:") or t.startswith("pupil://"),
+        f"--tracker must be synthetic, replay:FILE or pupil://HOST:PORT, got {t!r}",
+    )
+    options.require(
+        args.drives == "simulated" or args.drives.startswith("tic:"),
+        f"--drives must be simulated or tic:PORT, got {args.drives!r}",
+    )
 
 
 def _make_source(args, scene, clock):
@@ -127,7 +124,10 @@ def _make_source(args, scene, clock):
         scene_path,
     )
 
-    cfg = load_tracker_config(args.tracker_config) if args.tracker_config else TrackerConfig()
+    cfg = TrackerConfig()
+    if args.tracker_config:
+        with options.bad_input("--tracker-config"):
+            cfg = load_tracker_config(args.tracker_config)
     if args.tracker == "synthetic":
         path = scene_path(scene.depth_dpt, scene.fov_rad, seed=args.seed)
         return SyntheticSource(
@@ -139,7 +139,8 @@ def _make_source(args, scene, clock):
             config=cfg,
         )
     if args.tracker.startswith("replay:"):
-        return ReplaySource(args.tracker[len("replay:") :], cfg)
+        with options.bad_input("--tracker replay:FILE"):
+            return ReplaySource(args.tracker[len("replay:") :], cfg)
     from gazelayer.tracking.pupil_core import PupilCoreSource
 
     return PupilCoreSource("tcp://" + args.tracker[len("pupil://") :], config=cfg, clock=clock.now)
@@ -156,7 +157,9 @@ def _make_drives(args, display, clock):
     try:
         dev_front, dev_back = (int(v) for v in args.tic_devices.split(","))
     except ValueError:
-        raise ValueError(f"--tic-devices must be two ints FRONT,BACK, got {args.tic_devices!r}") from None
+        raise options.InputError(
+            f"--tic-devices must be two ints FRONT,BACK, got {args.tic_devices!r}"
+        ) from None
     port = open_tic_port(args.drives[len("tic:") :], baud=args.tic_baud)
     steps = args.tic_microsteps_per_mm * 1000.0
     return (
@@ -175,26 +178,32 @@ def _run(args) -> int:
     from gazelayer.optics import prototype
     from gazelayer.planner import NTFSettings, PlannerConfig
     from gazelayer.runtime import PngSink, Runtime, RuntimeConfig, VideoSink, make_decomposer
-    from gazelayer.scene import builtin, builtin_names
 
-    if args.scene not in builtin_names():
-        raise ValueError(f"--scene must be one of {', '.join(builtin_names())}, got {args.scene!r}")
-    display = prototype().window(args.size)
-    scene = builtin(args.scene, n_px=args.size)
+    scene = options.load_scene(args, args.size)
+    options.require(
+        scene.width == scene.height,
+        f"--color/--depth: the runtime needs a square scene (the panels), got {scene.width}x{scene.height} px",
+    )
+    display = prototype().window(scene.width)
     virtual = args.clock == "virtual" or (
         args.clock is None and not args.tracker.startswith("pupil://") and args.drives == "simulated"
     )
-    if virtual and (args.tracker.startswith("pupil://") or args.drives != "simulated"):
-        raise ValueError("--clock virtual needs a synthetic or replay tracker and simulated drives")
+    options.require(
+        not (virtual and (args.tracker.startswith("pupil://") or args.drives != "simulated")),
+        "--clock virtual needs a synthetic or replay tracker and simulated drives",
+    )
     clock = VirtualClock() if virtual else RealClock()
-    calib = Calibration.from_json(args.calibration) if args.calibration else Calibration.identity()
+    calib = Calibration.identity()
+    if args.calibration:
+        with options.bad_input("--calibration"):
+            calib = Calibration.from_json(args.calibration)
     source = _make_source(args, scene, clock)
     front, back = _make_drives(args, display, clock)
     sinks = []
     if args.record:
-        sinks.append(PngSink(args.record))
+        sinks.append(PngSink(options.out_dir(args.record, "--record")))
     if args.video:
-        sinks.append(VideoSink(args.video, fps=display.front.refresh_hz))
+        sinks.append(VideoSink(options.output_path(args.video, "--video"), fps=display.front.refresh_hz))
     planner = PlannerConfig(ntf=NTFSettings(max_iterations=args.iterations), warm_start=True)
     config = RuntimeConfig(
         accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame, planner=planner
@@ -216,13 +225,13 @@ def _run(args) -> int:
         bar.close()
         rt.close()
     report = rt.report()
+    stream = options.report_stream(args)
     print(
-        f"gazelayer run: {args.scene} at {args.size}px, tracker {args.tracker}, drives {args.drives}, "
-        f"{'virtual' if virtual else 'real'} clock"
+        f"gazelayer run: {scene.name} at {scene.width}px, tracker {args.tracker}, drives {args.drives}, "
+        f"{'virtual' if virtual else 'real'} clock",
+        file=stream,
     )
     for line in rt.summary_lines():
-        print("  " + line)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(report, f, indent=1)
+        print("  " + line, file=stream)
+    options.write_json(options.json_target(args), report)
     return 0

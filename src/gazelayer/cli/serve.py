@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
+
+from gazelayer.cli import options
 
 __all__ = ["register"]
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "serve",
         help="start the web viewer: click where the eye looks, change the tracker, see the result",
         description=(
@@ -20,24 +24,23 @@ def register(subparsers) -> None:
             "patterns at another accommodation. Binds the loopback interface unless --host says "
             "otherwise."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(
         "--host",
         default="127.0.0.1",
-        help="interface to bind; anything but loopback exposes the viewer to the network",
+        help="interface to bind (default 127.0.0.1); anything but loopback exposes the viewer to the network",
     )
-    p.add_argument("--port", type=int, default=8765, help="TCP port")
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--scene", metavar="NAME", help="built-in scene to open with")
-    src.add_argument("--color", metavar="F", help="your own colour image (with --depth)")
-    p.add_argument("--depth", metavar="F", help="depth map in dpt of --color (.npy or image)")
-    p.add_argument(
-        "--size",
-        type=int,
-        default=256,
-        metavar="PX",
-        help="simulation size in pixels across of the refinement (and the largest a request may ask for)",
+    p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765)")
+    options.add_scene_source(
+        p,
+        fov_help="field across of the scenes by name in degrees, a centred window of the headset's 46 deg "
+        "(default 0: SIZE pixels at the prototype's pitch, 46/1440 deg, 8.2 deg on 256 px)",
+    )
+    options.add_size(
+        p,
+        256,
+        what="simulation size in pixels across of the refinement (and the largest a request may ask for; "
+        "default 256)",
     )
     p.add_argument(
         "--preview-size",
@@ -45,22 +48,14 @@ def register(subparsers) -> None:
         default=64,
         metavar="PX",
         help="size of the quick preview computed first when the gaze, tracker or display changes "
-        "(same field, coarser pitch)",
-    )
-    p.add_argument(
-        "--fov-deg",
-        type=float,
-        default=0.0,
-        metavar="DEG",
-        help="field across of the built-in scenes, a centred window of the headset's 46 deg; "
-        "0: SIZE pixels at the prototype's pitch (46/1440 deg, 8.2 deg on 256 px)",
+        "(same field, coarser pitch; default 64)",
     )
     p.add_argument(
         "--workers",
         type=int,
         default=2,
         metavar="N",
-        help="computations run in parallel (for different browser tabs or clients; one each)",
+        help="computations run in parallel (for different browser tabs or clients; one each; default 2)",
     )
     p.add_argument(
         "--full-effort",
@@ -68,16 +63,23 @@ def register(subparsers) -> None:
         help="run the NTF to its defaults (30 iterations, Eq. 1's pupil views) instead "
         "of the interactive caps (8 iterations, 5x5 views); slow on a CPU",
     )
-    p.set_defaults(func=_run)
+    options.add_json(p, "the viewer's address, scenes and settings once it listens")
+    p.set_defaults(func=_run, fov_deg=0.0)
 
 
 def _run(args: argparse.Namespace) -> int:
-    if (args.color is None) != (args.depth is None):
-        raise ValueError("--color and --depth go together")
-    if not 0 < args.port < 65536:
-        raise ValueError(f"--port must lie in 1..65535, got {args.port}")
-    if args.fov_deg < 0:
-        raise ValueError(f"--fov-deg must be >= 0 (0: the prototype's pitch), got {args.fov_deg}")
+    options.require(0 < args.port < 65536, f"--port must lie in 1..65535, got {args.port}")
+    options.require(args.size >= 16, f"--size must be at least 16 px, got {args.size}")
+    options.require(args.workers >= 1, f"--workers must be >= 1, got {args.workers}")
+    options.require(
+        math.isfinite(args.fov_deg) and 0 <= args.fov_deg <= 90,
+        f"--fov-deg must lie in [0, 90] (0: the prototype's pitch), got {args.fov_deg:g}",
+    )
+    own = None
+    if args.color is not None or args.depth is not None:  # your files keep the prototype's pitch
+        own = options.load_scene(argparse.Namespace(**{**vars(args), "fov_deg": None}), args.size)
+    elif args.scene is not None:
+        options.scene_name(args)  # the store renders scenes by name itself
 
     import uvicorn
 
@@ -92,13 +94,16 @@ def _run(args: argparse.Namespace) -> int:
         workers=args.workers,
         **extra,
     )
-    store = SceneStore(config.full_px, config.fov_rad, max_uploads=config.max_uploads)
-    default = args.scene
-    if args.color is not None:
-        default = store.add_files(args.color, args.depth)
-    elif default is not None and default not in store:
-        raise ValueError(f"--scene must be one of {store.names()}, got {default!r}")
+    store = SceneStore(
+        config.full_px, config.fov_rad, max_uploads=config.max_uploads, middlebury_scale=args.middlebury_scale
+    )
+    default = args.scene if own is None else store.add(own, own.name)
     app = create_app(config, store=store, default_scene=default)
-    print(f"gazelayer viewer on http://{args.host}:{args.port}/ (Ctrl-C stops it)", flush=True)
+    url = f"http://{args.host}:{args.port}/"
+    options.write_json(
+        options.json_target(args),
+        {"url": url, "scenes": store.names(), "default_scene": default, "size_px": config.full_px},
+    )
+    print(f"gazelayer viewer on {url} (Ctrl-C stops it)", file=options.report_stream(args), flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0

@@ -32,13 +32,13 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import math
 from dataclasses import dataclass
 
 import torch
 
 from gazelayer import render
+from gazelayer.cli import options
 from gazelayer.displays import Target
 from gazelayer.evaluate.setup import (
     ARCHITECTURES,
@@ -461,30 +461,30 @@ def plot_fig8(result: dict, path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    out = options.report_stream(args)
     config = {"quick": ContrastConfig.quick, "full": ContrastConfig.full, "tiny": ContrastConfig.tiny}[
         args.size
     ]()
     res = contrast_study(None, config, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
     th = res["thresholds_dpt"] or {}
     if th.get("varifocal") is not None:
-        print(f"derived: varifocal below {th['varifocal']:.3f} dpt (paper 0.08)")
+        print(f"derived: varifocal below {th['varifocal']:.3f} dpt (paper 0.08)", file=out)
     if th.get("panel_aligned") is not None:
-        print(f"derived: panel-aligned below {th['panel_aligned']:.3f} dpt (paper 0.125)")
+        print(f"derived: panel-aligned below {th['panel_aligned']:.3f} dpt (paper 0.125)", file=out)
     if "threshold_error" in res:
-        print(f"not derived: {res['threshold_error']}")
+        print(f"not derived: {res['threshold_error']}", file=out)
     for c in res["curves"]:
-        print(f"{c['display']:>20}: " + " ".join(f"{v:.3f}" for v in c["relative_contrast"]))
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(res, fh, indent=1)
+        print(f"{c['display']:>20}: " + " ".join(f"{v:.3f}" for v in c["relative_contrast"]), file=out)
+    options.write_json(options.json_target(args), res)
     if args.plot:
-        plot_fig8(res, args.plot)
+        plot_fig8(res, options.output_path(args.plot, "--plot"))
     return 0
 
 
 def register_cli(subparsers) -> None:
     """Add ``contrast`` to ``gazelayer evaluate``."""
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "contrast",
         help="relative contrast and derived mode thresholds (Fig. 8)",
         description="Relative Michelson contrast of sine gratings at the true focus versus focus "

@@ -39,12 +39,12 @@ the Airy factor 2.44 is our choice and reproduces both numbers. A square apertur
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from dataclasses import dataclass
 
 import torch
 
+from gazelayer.cli import options
 from gazelayer.optics import INCH_M, DisplaySpec, image_dpt_from_panel_m, panel_m_from_image_dpt, prototype
 
 __all__ = [
@@ -261,29 +261,39 @@ def plot_fig7(
 
 
 def _run(args: argparse.Namespace) -> int:
-    model = DiffractionModel(wavelength_m=args.wavelength_nm * 1e-9)
+    out = options.report_stream(args)
+    with options.bad_input("--wavelength-nm"):
+        model = DiffractionModel(wavelength_m=args.wavelength_nm * 1e-9)
+    limits = prototype()
+    options.require(
+        math.isfinite(args.front_dpt) and limits.far_limit_dpt <= args.front_dpt <= limits.near_limit_dpt,
+        f"--front-dpt must lie in the display's range [{limits.far_limit_dpt:g}, {limits.near_limit_dpt:g}] dpt, "
+        f"got {args.front_dpt:g}",
+    )
     result = {
         "prototype": prototype_summary(None, args.front_dpt, model),
         "curves": curves(front_dpt=args.front_dpt, model=model),
         "model": {"wavelength_m": model.wavelength_m, "lobe_factor": model.lobe_factor},
     }
     p = result["prototype"]
-    print(f"max panel gap: {p['max_gap_mm']:.3f} mm")
-    print(f"front layer at {args.front_dpt:g} dpt: {p['front_4dpt_volume_dpt']:.3f} dpt (paper 0.66)")
+    print(f"max panel gap: {p['max_gap_mm']:.3f} mm", file=out)
     print(
-        f"layers far (back at 0 dpt): {p['far_volume_dpt']:.3f} dpt, front at {p['far_front_dpt']:.3f} dpt (paper 0.44)"
+        f"front layer at {args.front_dpt:g} dpt: {p['front_4dpt_volume_dpt']:.3f} dpt (paper 0.66)", file=out
     )
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(result, fh, indent=1)
+    print(
+        f"layers far (back at 0 dpt): {p['far_volume_dpt']:.3f} dpt, front at {p['far_front_dpt']:.3f} dpt (paper 0.44)",
+        file=out,
+    )
+    options.write_json(options.json_target(args), result)
     if args.plot:
-        plot_fig7(args.plot, None, args.front_dpt, model)
+        plot_fig7(options.output_path(args.plot, "--plot"), None, args.front_dpt, model)
     return 0
 
 
 def register_cli(subparsers) -> None:
     """Add ``diffraction`` to ``gazelayer evaluate``."""
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "diffraction",
         help="diffraction-limited view volume (Fig. 7, Sec. 5.1)",
         description="Largest layer separation (dpt) at which diffraction through the front panel's "
@@ -291,6 +301,6 @@ def register_cli(subparsers) -> None:
     )
     p.add_argument("--front-dpt", type=float, default=4.0, help="front layer position in dpt (default 4)")
     p.add_argument("--wavelength-nm", type=float, default=550.0, help="wavelength in nm (default 550)")
-    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
-    p.add_argument("--plot", metavar="PNG", help="write Fig. 7 (a), (b) as a PNG")
+    options.add_json(p)
+    options.add_plot(p, "Fig. 7 (a), (b)")
     p.set_defaults(func=_run)

@@ -21,19 +21,19 @@ untimed call that fills its cache of transfer functions), on the device named in
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from collections.abc import Callable, Sequence
 
 import torch
 
+from gazelayer.cli import options
 from gazelayer.decompose import ntf
 from gazelayer.layers import perceive_stack
 from gazelayer.metrics import psnr
 from gazelayer.optics import prototype
 from gazelayer.panel_aligned import panel_aligned_closed_form
 from gazelayer.render import focal_stack
-from gazelayer.scene import builtin
+from gazelayer.scene import MIDDLEBURY_SCALE, named
 from gazelayer.timing import time_ms
 
 __all__ = ["PAPER_PSNR_DB_AT_10", "run_init_order", "plot_fig13", "register_cli"]
@@ -61,11 +61,12 @@ def run_init_order(
     repeats: int = 3,
     device: torch.device | str = "cpu",
     progress: bool = False,
+    middlebury_scale: float = MIDDLEBURY_SCALE,
 ) -> dict:
     """The Fig. 13 study: PSNR and runtime versus decomposition order.
 
     Args:
-        scene_name: built-in scene (``"shelf"`` is the paper's scene (b)).
+        scene_name: a scene name (:func:`gazelayer.scene.names`; ``"shelf"`` is the paper's scene (b)).
         n_px: back-panel pixels across (a window of the prototype's field; front ``n_px / 2``).
         center_dpt: the view volume's centre in dpt.
         half_width_dpt: its half-width in dpt (layers at ``center +- half_width``; > 0).
@@ -76,6 +77,7 @@ def run_init_order(
         repeats: timed repeats per case (>= 1); the median is reported.
         device: torch device.
         progress: tqdm progress bar on stderr.
+        middlebury_scale: scale of the Middlebury miniature when ``scene_name`` is ``"middlebury"``.
 
     Returns:
         A JSON-ready dict: the setup, ``orders``, ``closed_form`` / ``refined`` (``psnr_db`` and
@@ -103,7 +105,7 @@ def run_init_order(
     display = prototype().window(n_px)
     fov, front_px, pupil = display.fov_rad, display.front.n_px, display.eye.pupil_m
     front_dpt, back_dpt = center_dpt + half_width_dpt, center_dpt - half_width_dpt
-    scene = builtin(scene_name, n_px, fov, device=dev)
+    scene = named(scene_name, n_px, fov, middlebury_scale=middlebury_scale, device=dev)
     eval_dpt = torch.linspace(back_dpt, front_dpt, n_eval, dtype=torch.float64)
     truth = focal_stack(scene, eval_dpt, display.eye)
     layer_dpt = torch.tensor([back_dpt, front_dpt], dtype=torch.float64)
@@ -204,9 +206,24 @@ def plot_fig13(result: dict, path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    out = options.report_stream(args)
+    options.require(args.max_order >= 1, f"--max-order must be >= 1, got {args.max_order}")
+    for flag, value, low in (
+        ("--size", args.size, 4),
+        ("--refine-iterations", args.refine_iterations, 1),
+        ("--ntf-iterations", args.ntf_iterations, 1),
+        ("--n-eval", args.n_eval, 2),
+        ("--repeats", args.repeats, 1),
+    ):
+        options.require(value >= low, f"{flag} must be >= {low}, got {value}")
+    options.require(
+        args.half_width_dpt > 0 and args.center_dpt - args.half_width_dpt >= 0,
+        f"need --half-width-dpt > 0 and --center-dpt >= --half-width-dpt, got {args.center_dpt:g}, "
+        f"{args.half_width_dpt:g}",
+    )
     res = run_init_order(
-        args.scene,
-        args.n_px,
+        options.scene_name(args),
+        args.size,
         args.center_dpt,
         args.half_width_dpt,
         tuple(range(1, args.max_order + 1)),
@@ -216,43 +233,46 @@ def _run(args: argparse.Namespace) -> int:
         args.repeats,
         args.device,
         progress=True,
+        middlebury_scale=options.middlebury_scale(args),
     )
     k = res["refined"]["ntf_iterations"]
     print(
         f"scene {res['scene']}, {res['n_px']} px (front {res['front_px']}), layers at {res['back_dpt']:.2f} and "
-        f"{res['front_dpt']:.2f} dpt, device: {res['device']}"
+        f"{res['front_dpt']:.2f} dpt, device: {res['device']}",
+        file=out,
     )
-    print(f"| m | closed form dB | ms | + {k} NTF dB | ms |\n|---|---|---|---|---|")
+    print(f"| m | closed form dB | ms | + {k} NTF dB | ms |\n|---|---|---|---|---|", file=out)
     for i, m in enumerate(res["orders"]):
         c, r = res["closed_form"], res["refined"]
         print(
-            f"| {m} | {c['psnr_db'][i]:.2f} | {c['ms'][i]:.1f} | {r['psnr_db'][i]:.2f} | {r['ms'][i]:.1f} |"
+            f"| {m} | {c['psnr_db'][i]:.2f} | {c['ms'][i]:.1f} | {r['psnr_db'][i]:.2f} | {r['ms'][i]:.1f} |",
+            file=out,
         )
     for key in ("ntf_k", "ntf"):
         print(
-            f"plain NTF, {res[key]['iterations']} it.: {res[key]['psnr_db']:.2f} dB, {res[key]['ms']:.1f} ms"
+            f"plain NTF, {res[key]['iterations']} it.: {res[key]['psnr_db']:.2f} dB, {res[key]['ms']:.1f} ms",
+            file=out,
         )
-    print(f"paper (its own scene (b)), m = 10: {res['paper']['psnr_db']:.2f} dB")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(res, fh, indent=1)
+    print(f"paper (its own scene (b)), m = 10: {res['paper']['psnr_db']:.2f} dB", file=out)
+    options.write_json(options.json_target(args), res)
     if args.plot:
-        plot_fig13(res, args.plot)
+        plot_fig13(res, options.output_path(args.plot, "--plot"))
     return 0
 
 
 def register_cli(subparsers) -> None:
     """Add ``init-order`` to ``gazelayer evaluate``."""
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "init-order",
         help="decomposition order of the initialisation (Fig. 13, Sec. 5.6)",
         description="PSNR (averaged over focus distances across the view volume) and runtime of the "
         "panel-aligned closed form (Eq. 6) versus its order m, alone and followed by a few "
         "NTF iterations, against plain NTF (Sec. 5.6, Fig. 13). Example: gazelayer evaluate "
-        "init-order --n-px 128 --json fig13.json --plot fig13.png",
+        "init-order --size 128 --json fig13.json --plot fig13.png",
     )
-    p.add_argument("--scene", default="shelf", help="built-in scene (default shelf, the paper's scene (b))")
-    p.add_argument("--n-px", type=int, default=128, help="back-panel pixels across (default 128; front half)")
+    options.add_scene_source(p, default="shelf", files=False, fov=False)
+    options.add_size(p, 128, what="back-panel pixels across (default 128; front half)")
     p.add_argument("--center-dpt", type=float, default=0.2, help="view-volume centre in dpt (default 0.2)")
     p.add_argument(
         "--half-width-dpt", type=float, default=0.1, help="view-volume half-width in dpt (default 0.1)"
@@ -271,6 +291,6 @@ def register_cli(subparsers) -> None:
         "--repeats", type=int, default=3, help="timed repeats per case, median reported (default 3)"
     )
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="torch device")
-    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
-    p.add_argument("--plot", metavar="PNG", help="write Fig. 13 (PSNR and ms versus m) as a PNG")
+    options.add_json(p)
+    options.add_plot(p, "Fig. 13 (PSNR and ms versus m)")
     p.set_defaults(func=_run)

@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
-import json
 import math
 from dataclasses import dataclass
 
@@ -45,6 +44,7 @@ import torch
 
 from gazelayer import metrics, render
 from gazelayer import scene as scene_mod
+from gazelayer.cli import options
 from gazelayer.displays import Target
 from gazelayer.evaluate.setup import (
     ARCHITECTURES,
@@ -56,7 +56,14 @@ from gazelayer.evaluate.setup import (
     spec_to_dict,
 )
 from gazelayer.evaluate.sweep import run_cases
-from gazelayer.evaluate.windows import FocusWindow, crop, focus_windows, full_field_scene, pick_window
+from gazelayer.evaluate.windows import (
+    MIDDLEBURY_SCALE,
+    FocusWindow,
+    crop,
+    focus_windows,
+    full_field_scene,
+    pick_window,
+)
 from gazelayer.focus import ModeThresholds, ViewVolume
 from gazelayer.optics import DisplaySpec, prototype
 
@@ -165,6 +172,7 @@ class QualityConfig:
         size: scene size and decomposition settings; ``size.n_offsets`` offsets in ``[-sigma, sigma]``.
         thresholds: our mode thresholds (default: the paper's).
         foci: which of the focus distances ``"front"``, ``"center"``, ``"back"`` to run.
+        middlebury_scale: scale of the Middlebury miniature (every dpt x 1/scale; 0.25: 0.8-1.9 dpt).
     """
 
     scenes: tuple = ("hall", "shelf", "candle", "middlebury")
@@ -172,9 +180,10 @@ class QualityConfig:
     size: StudySize = StudySize()
     thresholds: ModeThresholds = ModeThresholds()
     foci: tuple = FOCI
+    middlebury_scale: float = MIDDLEBURY_SCALE
 
     def __post_init__(self) -> None:
-        known = set(scene_mod.builtin_names()) | {"middlebury"}
+        known = set(scene_mod.names())
         bad = [s for s in self.scenes if s not in known]
         if bad or not self.scenes:
             raise ValueError(f"scenes must be among {sorted(known)}, got {list(self.scenes)}")
@@ -184,6 +193,8 @@ class QualityConfig:
             raise ValueError(f"uncertainties_dpt must be positive dpt values, got {self.uncertainties_dpt!r}")
         if not self.foci or any(f not in FOCI for f in self.foci):
             raise ValueError(f"foci must be among {FOCI}, got {self.foci!r}")
+        if not (math.isfinite(self.middlebury_scale) and self.middlebury_scale > 0):
+            raise ValueError(f"middlebury_scale must be > 0, got {self.middlebury_scale!r}")
         object.__setattr__(self, "scenes", tuple(self.scenes))
         object.__setattr__(self, "uncertainties_dpt", tuple(float(u) for u in self.uncertainties_dpt))
         object.__setattr__(self, "foci", tuple(f for f in FOCI if f in self.foci))
@@ -207,31 +218,47 @@ class QualityConfig:
 
 
 @functools.lru_cache(maxsize=32)
-def scene_windows(name: str, display: DisplaySpec, n_px: int) -> dict[str, FocusWindow]:
+def scene_windows(
+    name: str, display: DisplaySpec, n_px: int, middlebury_scale: float = MIDDLEBURY_SCALE
+) -> dict[str, FocusWindow]:
     """Table 1's three gaze windows (``"front"``, ``"center"``, ``"back"``) of scene ``name`` for
     ``display``: :func:`gazelayer.evaluate.windows.focus_windows` of its full field (cached)."""
-    full = full_field_scene(name, display.back.n_px, display.back.pitch_rad)
+    full = full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
     return focus_windows(full, n_px, display)
 
 
 @functools.lru_cache(maxsize=32)
-def window_at(name: str, display: DisplaySpec, n_px: int, target_dpt: float) -> FocusWindow:
+def window_at(
+    name: str, display: DisplaySpec, n_px: int, target_dpt: float, middlebury_scale: float = MIDDLEBURY_SCALE
+) -> FocusWindow:
     """The gaze window of scene ``name`` on a surface at ``target_dpt`` (dpt), for Figs. 9-11
     (:func:`gazelayer.evaluate.windows.pick_window`, cached)."""
-    return pick_window(
-        full_field_scene(name, display.back.n_px, display.back.pitch_rad), n_px, float(target_dpt)
-    )
+    full = full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
+    return pick_window(full, n_px, float(target_dpt))
 
 
-def _window_scene(name: str, display: DisplaySpec, window: tuple[int, int], n_px: int):
-    return crop(full_field_scene(name, display.back.n_px, display.back.pitch_rad), window[0], window[1], n_px)
+def _window_scene(
+    name: str,
+    display: DisplaySpec,
+    window: tuple[int, int],
+    n_px: int,
+    middlebury_scale: float = MIDDLEBURY_SCALE,
+):
+    full = full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
+    return crop(full, window[0], window[1], n_px)
 
 
 @functools.lru_cache(maxsize=64)
 def _ground_truth(
-    name: str, display: DisplaySpec, window: tuple[int, int], n_px: int, focus_dpt: float
+    name: str,
+    display: DisplaySpec,
+    window: tuple[int, int],
+    n_px: int,
+    focus_dpt: float,
+    middlebury_scale: float = MIDDLEBURY_SCALE,
 ) -> torch.Tensor:
-    return render.dof_image(_window_scene(name, display, window, n_px), focus_dpt, display.eye).clamp(0, 1)
+    sc = _window_scene(name, display, window, n_px, middlebury_scale)
+    return render.dof_image(sc, focus_dpt, display.eye).clamp(0, 1)
 
 
 def _measure(perceived: torch.Tensor, gt: torch.Tensor, ppd: float) -> dict:
@@ -260,14 +287,17 @@ def quality_case(case: dict) -> dict:
     spec = full.window(size.n_px)
     pitch = spec.back.pitch_rad
     window = (int(case["window"][0]), int(case["window"][1]))
-    sc = _window_scene(case["scene"], full, window, size.n_px)
+    scale = float(case.get("middlebury_scale", MIDDLEBURY_SCALE))
+    sc = _window_scene(case["scene"], full, window, size.n_px, scale)
     arch = make_architecture(DisplayKind(case["kind"]), spec, size, ModeThresholds(*case["thresholds"]))
     d_i = max(0.0, case["inferred_dpt"])
     target = Target(d_i, ViewVolume.around(d_i, case["half_width_dpt"]))
     shown = arch.show(sc, target)
     ppd = 1.0 / math.degrees(pitch)
     out = [
-        _measure(shown.perceive(d_t), _ground_truth(case["scene"], full, window, size.n_px, float(d_t)), ppd)
+        _measure(
+            shown.perceive(d_t), _ground_truth(case["scene"], full, window, size.n_px, float(d_t), scale), ppd
+        )
         for d_t in case["true_dpt"]
     ]
     return {"metrics": out, "mode": shown.mode.value, "iterations": shown.iterations}
@@ -283,6 +313,7 @@ def case_base(config: QualityConfig, display: DisplaySpec) -> dict:
         "spec": spec_to_dict(display),
         "size": config.size.to_dict(),
         "thresholds": [th.varifocal_below_dpt, th.panel_aligned_below_dpt],
+        "middlebury_scale": config.middlebury_scale,
     }
 
 
@@ -308,7 +339,9 @@ def table1(
     config = config or QualityConfig.quick()
     size = config.size
     base = case_base(config, display)
-    windows = {name: scene_windows(name, display, size.n_px) for name in config.scenes}
+    windows = {
+        name: scene_windows(name, display, size.n_px, config.middlebury_scale) for name in config.scenes
+    }
     cases, meta = [], []
     for name in config.scenes:
         for f in config.foci:
@@ -639,27 +672,28 @@ def plot_fig10(result: dict, path) -> None:
 def _run(args: argparse.Namespace) -> int:
     from gazelayer.evaluate.contrast import ContrastConfig, derived_thresholds
 
+    out = options.report_stream(args)
     config = {"quick": QualityConfig.quick, "full": QualityConfig.full, "tiny": QualityConfig.tiny}[
         args.size
     ]()
+    config = dataclasses.replace(config, middlebury_scale=options.middlebury_scale(args))
     if args.derived_thresholds:
         config = dataclasses.replace(
             config, thresholds=derived_thresholds(prototype(), ContrastConfig.quick(), args.cache)
         )
     res = table1(None, config, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
-    print(markdown_table(res["rows"]))
-    print()
-    print(markdown_table(res["rows"], ("psnr", "flip"), with_paper=False))
+    print(markdown_table(res["rows"]), file=out)
+    print(file=out)
+    print(markdown_table(res["rows"], ("psnr", "flip"), with_paper=False), file=out)
     o = res["ordering"]
     print(
         f"\nours < static LF in {o['ours_below_static_lf']:.0%} of {o['cells']} cells, < conventional in "
-        f"{o['ours_below_conventional']:.0%}, <= varifocal in {o['ours_at_most_varifocal']:.0%}"
+        f"{o['ours_below_conventional']:.0%}, <= varifocal in {o['ours_at_most_varifocal']:.0%}",
+        file=out,
     )
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(res, fh, indent=1)
+    options.write_json(options.json_target(args), res)
     if args.plot:
-        picture_sheet(args.plot)
+        picture_sheet(options.output_path(args.plot, "--plot"))
     return 0
 
 
@@ -667,7 +701,8 @@ def register_cli(subparsers) -> None:
     """Add ``quality`` to ``gazelayer evaluate``."""
     from gazelayer.evaluate.setup import add_sweep_arguments
 
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "quality",
         help="image quality per architecture (Table 1, Figs. 9, 10)",
         description="MSE (0-255), SSIM, PSNR and FLIP of every display on the built-in and Middlebury "
@@ -680,4 +715,5 @@ def register_cli(subparsers) -> None:
         action="store_true",
         help="use the mode thresholds derived by the contrast study instead of the paper's",
     )
+    options.add_middlebury_scale(p)
     p.set_defaults(func=_run)

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 
+from gazelayer.cli import options
 from gazelayer.evaluate.quality import CASE_VERSION, QualityConfig, case_base, quality_case, window_at
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.evaluate.sweep import run_cases
@@ -131,24 +131,24 @@ def plot_fig11(result: dict, path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    out = options.report_stream(args)
     size = {
         "quick": QualityConfig.quick().size,
         "full": QualityConfig.full().size,
         "tiny": StudySize(n_px=24, ntf_iterations=5, max_views_side=5),
     }[args.size]
     res = resolution_study(size=size, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
-    print("front/back ratio: " + " ".join(f"{r:g}" for r in res["ratios"]))
+    print("front/back ratio: " + " ".join(f"{r:g}" for r in res["ratios"]), file=out)
     for c in res["curves"]:
         print(
             f"volume {2 * c['half_width_dpt']:.2f} dpt, offset {c['offset_dpt']:+.2f} dpt: "
             + " ".join(f"{v:.2f}" for v in c["psnr"])
-            + " dB"
+            + " dB",
+            file=out,
         )
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(res, fh, indent=1)
+    options.write_json(options.json_target(args), res)
     if args.plot:
-        plot_fig11(res, args.plot)
+        plot_fig11(res, options.output_path(args.plot, "--plot"))
     return 0
 
 
@@ -156,7 +156,8 @@ def register_cli(subparsers) -> None:
     """Add ``resolution`` to ``gazelayer evaluate``."""
     from gazelayer.evaluate.setup import add_sweep_arguments
 
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "resolution",
         help="PSNR versus front-layer resolution (Fig. 11)",
         description="PSNR of the confidence-driven display versus the front panel's resolution for two "

@@ -13,12 +13,12 @@ assertions; the tests check only the shape of the output.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 
 import torch
 
+from gazelayer.cli import options
 from gazelayer.decompose import ntf
 from gazelayer.render import focal_stack, stack_depths
 from gazelayer.scene import builtin
@@ -154,22 +154,37 @@ def plot_fig14(result: dict, path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    out = options.report_stream(args)
+    options.require(
+        all(r >= 2 for r in args.resolutions), f"--resolutions must be >= 2 px, got {args.resolutions}"
+    )
+    options.require(
+        all(0 < v <= 3.0 for v in args.volumes),
+        f"--volumes must lie in (0, 3] dpt (centred at 1.5), got {args.volumes}",
+    )
+    options.require(args.iterations >= 1, f"--iterations must be >= 1, got {args.iterations}")
+    options.require(
+        torch.device(args.device).type != "cuda" or torch.cuda.is_available(),
+        "--device cuda: no CUDA device here",
+    )
     res = runtime_study(tuple(args.resolutions), tuple(args.volumes), args.iterations, args.device)
-    print(f"device: {res['device']}")
-    print("| back px | volume (dpt) | slices | ms / iteration |\n|---|---|---|---|")
+    print(f"device: {res['device']}", file=out)
+    print("| back px | volume (dpt) | slices | ms / iteration |\n|---|---|---|---|", file=out)
     for r in res["rows"]:
-        print(f"| {r['back_px']} | {r['volume_dpt']:.2f} | {r['n_slices']} | {r['ms_per_iteration']:.1f} |")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(res, fh, indent=1)
+        print(
+            f"| {r['back_px']} | {r['volume_dpt']:.2f} | {r['n_slices']} | {r['ms_per_iteration']:.1f} |",
+            file=out,
+        )
+    options.write_json(options.json_target(args), res)
     if args.plot:
-        plot_fig14(res, args.plot)
+        plot_fig14(res, options.output_path(args.plot, "--plot"))
     return 0
 
 
 def register_cli(subparsers) -> None:
     """Add ``runtime`` to ``gazelayer evaluate``."""
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "runtime",
         help="ms per decomposition iteration (Fig. 14)",
         description="Median ms of one NTF iteration versus view-volume size at several resolutions "
@@ -183,6 +198,6 @@ def register_cli(subparsers) -> None:
     )
     p.add_argument("--iterations", type=int, default=3, help="timed iterations per case")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="torch device")
-    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
-    p.add_argument("--plot", metavar="PNG", help="write Fig. 14 as a PNG")
+    options.add_json(p)
+    options.add_plot(p, "Fig. 14")
     p.set_defaults(func=_run)

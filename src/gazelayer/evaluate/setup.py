@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 from gazelayer import displays
+from gazelayer.cli import options
 from gazelayer.displays import DisplayKind
 from gazelayer.focus import ModeThresholds
 from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
@@ -150,5 +151,5 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="local worker processes (default 1: in this process; with N > 1 set OMP_NUM_THREADS=cores/N)",
     )
-    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
-    p.add_argument("--plot", metavar="PNG", help="write the figure as a PNG")
+    options.add_json(p)
+    options.add_plot(p, "the figure")

@@ -41,7 +41,7 @@ __all__ = [
 ]
 
 #: Geometric scale of the Middlebury miniature (0.8-1.9 dpt instead of 0.20-0.47 dpt as captured).
-MIDDLEBURY_SCALE = 0.25
+MIDDLEBURY_SCALE = scene_mod.MIDDLEBURY_SCALE
 
 
 @dataclass(frozen=True)
@@ -76,20 +76,23 @@ class FocusWindow:
 
 
 @functools.lru_cache(maxsize=8)
-def full_field_scene(name: str, field_px: int, pitch_rad: float) -> Scene:
+def full_field_scene(
+    name: str, field_px: int, pitch_rad: float, middlebury_scale: float = MIDDLEBURY_SCALE
+) -> Scene:
     """Scene ``name`` over a whole field at ``pitch_rad`` (rad per back pixel), cached per process.
 
     Built-ins (:func:`gazelayer.scene.builtin`) are ``field_px`` square (the display's back
     panel, 1440 px on the prototype; a few seconds to render); ``"middlebury"`` is the Middlebury
-    miniature (scale :data:`MIDDLEBURY_SCALE`, 0.8-1.9 dpt) at its own 741 x 500 pixels, one
-    image pixel per display pixel (``field_px`` unused). Callers must not modify the tensors.
+    miniature (scale ``middlebury_scale``, default :data:`MIDDLEBURY_SCALE`: 0.8-1.9 dpt) at its own
+    741 x 500 pixels, one image pixel per display pixel (``field_px`` unused). Callers must not
+    modify the tensors.
     """
     if not (isinstance(field_px, int) and field_px > 0):
         raise ValueError(f"field_px must be a positive int, got {field_px!r}")
     if not (math.isfinite(pitch_rad) and pitch_rad > 0):
         raise ValueError(f"pitch_rad must be > 0, got {pitch_rad!r}")
     if name == "middlebury":
-        m = scene_mod.middlebury(MIDDLEBURY_SCALE)
+        m = scene_mod.middlebury(middlebury_scale)
         return Scene(m.color, m.depth_dpt, m.width * pitch_rad, m.name)
     return scene_mod.builtin(name, field_px, field_px * pitch_rad)
 

@@ -168,11 +168,19 @@ class SceneStore:
         fov_rad: field across of the built-in scenes in rad (a centred window of the headset's
             field); ``None``: ``full_px`` times the prototype's back-panel pitch.
         max_uploads: uploaded scenes kept (the oldest is dropped first).
-        builtins: offer the built-in scenes.
+        builtins: offer the scenes by name (:func:`gazelayer.scene.names`: the built-ins and the
+            Middlebury scene).
+        middlebury_scale: scale of the Middlebury miniature (every dpt x 1/scale).
     """
 
     def __init__(
-        self, full_px: int, fov_rad: float | None = None, *, max_uploads: int = 8, builtins: bool = True
+        self,
+        full_px: int,
+        fov_rad: float | None = None,
+        *,
+        max_uploads: int = 8,
+        builtins: bool = True,
+        middlebury_scale: float = scenes.MIDDLEBURY_SCALE,
     ) -> None:
         if not (isinstance(full_px, int) and full_px > 0):
             raise ValueError(f"full_px must be a positive int, got {full_px!r}")
@@ -180,8 +188,15 @@ class SceneStore:
             raise ValueError(f"fov_rad must be an angle in (0, pi) rad or None, got {fov_rad!r}")
         if not (isinstance(max_uploads, int) and max_uploads > 0):
             raise ValueError(f"max_uploads must be a positive int, got {max_uploads!r}")
+        if not (
+            isinstance(middlebury_scale, (int, float))
+            and math.isfinite(middlebury_scale)
+            and middlebury_scale > 0
+        ):
+            raise ValueError(f"middlebury_scale must be > 0, got {middlebury_scale!r}")
         self.full_px = full_px
         self.fov_rad = fov_rad
+        self.middlebury_scale = float(middlebury_scale)
         self._max_uploads = max_uploads
         self._sources: OrderedDict[str, str] = OrderedDict()  # name -> "builtin" | "file" | "upload"
         self._full: dict[str, Scene] = {}
@@ -192,7 +207,7 @@ class SceneStore:
         self._counter = 0
         self._tokens: dict[str, int] = {}  # name -> serial, new for every scene added
         if builtins:
-            for name in scenes.builtin_names():
+            for name in scenes.names():
                 self._sources[name] = "builtin"
                 self._tokens[name] = self._next()
 
@@ -221,7 +236,7 @@ class SceneStore:
             if name not in self._sources:
                 raise KeyError(name)
             if name not in self._full:
-                self._full[name] = scenes.builtin(name, n_px=self.full_px, fov_rad=self.fov_rad)
+                self._full[name] = self._named(name, self.full_px, self.fov_rad)
             return self._full[name]
 
     def at_size(self, name: str, n_px: int) -> Scene:
@@ -235,13 +250,16 @@ class SceneStore:
             if n_px == full.width:
                 out = full
             elif self._sources[name] == "builtin":  # rendered anew: sharp at any size
-                out = scenes.builtin(name, n_px=n_px, fov_rad=full.fov_rad)
+                out = self._named(name, n_px, full.fov_rad)
             else:
                 out = _resample(full, n_px)
             self._sized[key] = out
             while len(self._sized) > 16:
                 self._sized.popitem(last=False)
             return out
+
+    def _named(self, name: str, n_px: int, fov_rad: float | None) -> Scene:
+        return scenes.named(name, n_px, fov_rad, middlebury_scale=self.middlebury_scale)
 
     def ground_truth(self, name: str, n_px: int, focus_dpt: float, eye: EyeModel) -> torch.Tensor:
         """The depth-of-field image (:func:`gazelayer.render.dof_image`) of scene ``name`` at

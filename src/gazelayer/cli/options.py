@@ -1,0 +1,529 @@
+"""The command line's shared vocabulary: one spelling, one meaning and one set of messages for the
+options every command has in common.
+
+* **scene source** (:func:`add_scene_source`, :func:`load_scene`): ``--scene NAME`` (a built-in
+  scene or ``middlebury``, with ``--middlebury-scale``) or ``--color FILE --depth FILE``
+  (``--depth-unit``), and ``--fov-deg``; ``gazelayer focus`` takes a depth map alone
+  (``--depth FILE``);
+* ``--size PX`` (:func:`add_size`): back-panel pixels across;
+* ``--gaze-deg X Y`` (:func:`add_gaze`): a gaze direction in degrees, x right, y down;
+* ``--accuracy-deg DEG`` (:func:`add_accuracy`): the eye tracker's accuracy;
+* ``--json FILE`` (:func:`add_json`, :func:`write_json`): the machine-readable result; ``-`` is
+  standard output, and then the human-readable report goes to standard error;
+* ``--out DIR`` (:func:`add_out`, :func:`out_dir`): the folder a command writes its files into.
+
+Boundaries. Bad input is an :class:`gazelayer.checks.InputError` raised here or in a command's
+own checks, answered by ``gazelayer`` with one line and exit status 2; anything else escaping a
+command is a bug (reported with its traceback, exit status 1). Every value the numerics would
+refuse is therefore checked at the boundary first (:func:`require`, :func:`bad_input`), and every
+path the program writes goes through :func:`output_path` (the one place for output-path checks;
+:func:`write_text` writes atomically).
+
+Old spellings (``--n-px``, ``--gaze-deg=X,Y``, a bare ``--json`` meaning standard output,
+``render --scale``, ``calibrate --out FILE``, the architecture name ``static``) still work for
+this release and print a deprecation warning on standard error.
+
+This module imports no numerics (``--help`` stays fast); the names it offers are checked against
+the registries they mirror by the tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import pathlib
+import sys
+import tempfile
+from collections.abc import Iterator
+from typing import Any
+
+from gazelayer.errors import InputError
+
+__all__ = [
+    "InputError",
+    "Formatter",
+    "add_command",
+    "SCENE_NAMES",
+    "BUILTIN_SCENES",
+    "ARCHITECTURE_NAMES",
+    "STDOUT",
+    "add_scene_source",
+    "load_scene",
+    "load_depth_source",
+    "scene_name",
+    "add_middlebury_scale",
+    "middlebury_scale",
+    "add_size",
+    "add_gaze",
+    "gaze_rad",
+    "add_accuracy",
+    "add_architectures",
+    "add_json",
+    "json_target",
+    "report_stream",
+    "write_json",
+    "add_plot",
+    "add_out",
+    "out_dir",
+    "output_path",
+    "write_text",
+    "require",
+    "bad_input",
+    "deprecated",
+]
+
+#: gazelayer.scene.builtin_names(), repeated so that --help does not import torch
+BUILTIN_SCENES = ("hall", "shelf", "candle")
+#: gazelayer.scene.names(): every scene name
+SCENE_NAMES = (*BUILTIN_SCENES, "middlebury")
+#: gazelayer.scene.MIDDLEBURY_SCALE
+MIDDLEBURY_SCALE = 0.25
+#: the values of gazelayer.displays.DisplayKind
+ARCHITECTURE_NAMES = (
+    "ours",
+    "varifocal",
+    "static_lf",
+    "conventional",
+    "ours_varifocal",
+    "ours_panel_aligned",
+    "ours_layered",
+)
+_RENAMED_ARCHITECTURES = {"static": "static_lf"}
+DEPTH_UNITS = ("dpt", "m", "mm")
+
+STDOUT = "-"
+"""The ``--json`` value meaning standard output."""
+
+_BARE = object()  # a bare --json (deprecated)
+
+
+def deprecated(old: str, new: str) -> None:
+    """Warn on standard error that ``old`` is deprecated in favour of ``new``."""
+    print(
+        f"gazelayer: warning: {old} is deprecated and will be removed in the next release; use {new}",
+        file=sys.stderr,
+    )
+
+
+def require(ok: bool, message: str) -> None:
+    """Raise :class:`InputError` with ``message`` (which names the option) unless ``ok``."""
+    if not ok:
+        raise InputError(message)
+
+
+@contextlib.contextmanager
+def bad_input(what: str) -> Iterator[None]:
+    """Inside this block a ``ValueError`` or a missing file is the user's input ``what`` (an
+    option or a file) being wrong: it becomes an :class:`InputError` prefixed with ``what``. Wrap
+    only the call that takes the user's value, never a computation."""
+    try:
+        yield
+    except InputError:
+        raise
+    except (ValueError, FileNotFoundError) as exc:
+        raise InputError(f"{what}: {exc}") from exc
+
+
+# ----------------------------------------------------------------------------------------------
+# parsers and help
+
+
+class _Gaze(argparse.Action):
+    """``--gaze-deg X Y`` (and the deprecated ``--gaze-deg=X,Y``) -> ``(x, y)`` in degrees."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parts = list(values)
+        if len(parts) == 1 and "," in parts[0]:
+            deprecated(f"{option_string}=X,Y", f"{option_string} X Y")
+            parts = parts[0].split(",")
+        try:
+            x, y = (float(v) for v in parts)
+        except ValueError:
+            parser.error(f"{option_string} takes two angles X Y in degrees, got {' '.join(values)!r}")
+        if not (math.isfinite(x) and math.isfinite(y)):
+            parser.error(f"{option_string} angles must be finite, got {' '.join(values)!r}")
+        setattr(namespace, self.dest, (x, y))
+
+
+class _Json(argparse.Action):
+    """``--json FILE`` / ``--json -``; a bare ``--json`` (deprecated) means standard output."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if values is _BARE:
+            deprecated(f"{option_string} without FILE", f"{option_string} - (standard output)")
+            values = STDOUT
+        setattr(namespace, self.dest, values)
+
+
+class _Renamed(argparse.Action):
+    """A deprecated spelling of another option: warns, then stores into its ``dest``."""
+
+    def __init__(self, option_strings, dest, new: str = "", **kwargs):
+        self.new = new
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        deprecated(option_string, self.new)
+        setattr(namespace, self.dest, values)
+
+
+class Formatter(argparse.HelpFormatter):
+    """The help layout of every command: paragraphs are wrapped, blocks whose lines are indented
+    (examples) are kept as written, and the shared options show their metavars (``X Y``, ``FILE``)."""
+
+    def _fill_text(self, text, width, indent):
+        blocks = []
+        for block in text.split("\n\n"):
+            lines = block.splitlines()
+            if any(line.startswith(" ") for line in lines):
+                blocks.append("\n".join(indent + line for line in lines))
+            else:
+                blocks.append(super()._fill_text(block, width, indent))
+        return "\n\n".join(blocks)
+
+    def _format_args(self, action, default_metavar):
+        if isinstance(action, _Gaze):
+            return "X Y"
+        if isinstance(action, _Json):
+            return "FILE"
+        return super()._format_args(action, default_metavar)
+
+
+OUTPUT = "output"
+"""The title of the help section of ``--out``, ``--json`` and ``--plot``."""
+
+
+def _group(parser: argparse.ArgumentParser, title: str):
+    """The parser's argument group ``title`` (made once), so shared options share a help section."""
+    for g in parser._action_groups:
+        if g.title == title:
+            return g
+    return parser.add_argument_group(title)
+
+
+def add_command(subparsers, name: str, *, help: str, description: str, epilog: str | None = None):
+    """A command's parser, with the shared :class:`Formatter`."""
+    return subparsers.add_parser(
+        name, help=help, description=description, epilog=epilog, formatter_class=Formatter
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# the scene source
+
+
+def add_scene_source(
+    parser: argparse.ArgumentParser,
+    *,
+    default: str | None = None,
+    required: bool = False,
+    depth_only: bool = False,
+    files: bool = True,
+    fov: bool = True,
+    fov_help: str = "field across the scene's width in degrees (default: the prototype's pitch, "
+    "46 deg per 1440 px)",
+):
+    """``--scene NAME | --color FILE --depth FILE`` with ``--depth-unit``, ``--middlebury-scale``
+    and (with ``fov``) ``--fov-deg``; read them with :func:`load_scene`. With ``depth_only`` the
+    source is ``--scene NAME | --depth FILE`` (a depth map; :func:`load_depth_source`); without
+    ``files`` it is a name only (:func:`scene_name`). Returns the mutually exclusive group of the
+    sources (a command may add one of its own)."""
+    group = parser.add_argument_group(
+        "scene source",
+        "a scene by name"
+        + ("" if not files else ", or your own " + ("depth map" if depth_only else "RGB-D files")),
+    )
+    exclusive = group.add_mutually_exclusive_group(required=required)
+    exclusive.add_argument(
+        "--scene",
+        metavar="NAME",
+        default=None,
+        help=f"a scene by name: {', '.join(SCENE_NAMES)}" + (f" (default {default})" if default else ""),
+    )
+    depth_help = "depth map: .npy (dpt), 16-bit PNG/TIFF (mm) or float TIFF/EXR/PFM (dpt); see --depth-unit"
+    if not files:
+        pass
+    elif depth_only:
+        exclusive.add_argument("--depth", metavar="FILE", default=None, help=depth_help)
+    else:
+        exclusive.add_argument(
+            "--color",
+            metavar="FILE",
+            default=None,
+            help="your colour image (PNG/JPEG/TIFF sRGB, or EXR/PFM linear); needs --depth",
+        )
+        group.add_argument("--depth", metavar="FILE", default=None, help=depth_help + "; goes with --color")
+    if files:
+        group.add_argument(
+            "--depth-unit",
+            choices=DEPTH_UNITS,
+            default=None,
+            help="unit of the depth file's values (default: mm for 16-bit images, dpt otherwise)",
+        )
+    add_middlebury_scale(group)
+    if fov:
+        group.add_argument("--fov-deg", type=float, default=None, metavar="DEG", help=fov_help)
+    parser.set_defaults(scene_default=default, scene_fov=fov)
+    return exclusive
+
+
+def add_middlebury_scale(parser) -> None:
+    """``--middlebury-scale S``: the Middlebury miniature's scale (read by :func:`middlebury_scale`)."""
+    parser.add_argument(
+        "--middlebury-scale",
+        type=float,
+        default=MIDDLEBURY_SCALE,
+        metavar="S",
+        help=f"scale of the Middlebury miniature, every dpt x 1/S (default {MIDDLEBURY_SCALE:g}: 0.8-1.9 dpt)",
+    )
+
+
+def middlebury_scale(args: argparse.Namespace) -> float:
+    """``--middlebury-scale``, checked: finite and > 0."""
+    scale = args.middlebury_scale
+    require(math.isfinite(scale) and scale > 0, f"--middlebury-scale must be > 0, got {scale:g}")
+    return scale
+
+
+def _fov_rad(args, fov_rad: float | None) -> float | None:
+    fov_deg = getattr(args, "fov_deg", None) if args.scene_fov else None
+    if fov_deg is None:
+        return fov_rad
+    require(math.isfinite(fov_deg) and 0 < fov_deg < 180, f"--fov-deg must lie in (0, 180), got {fov_deg:g}")
+    return math.radians(fov_deg)
+
+
+def scene_name(args) -> str:
+    """The scene name the options give (``--scene`` or the command's default), checked."""
+    name = args.scene or args.scene_default
+    require(name is not None, "give a scene: --scene NAME or your own files")
+    require(name in SCENE_NAMES, f"--scene must be one of {', '.join(SCENE_NAMES)}, got {name!r}")
+    middlebury_scale(args)
+    return name
+
+
+def _depth_unit(args):
+    from gazelayer.scene import DepthUnit
+
+    return None if args.depth_unit is None else DepthUnit(args.depth_unit)
+
+
+def load_scene(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None, device=None):
+    """The :class:`gazelayer.scene.Scene` the scene-source options name.
+
+    Args:
+        args: parsed options of a parser with :func:`add_scene_source`.
+        n_px: pixels across of a scene by name (files keep their own size).
+        fov_rad: field of a scene by name, or of the files, when ``--fov-deg`` is not given
+            (default: the prototype's pitch).
+        device: torch device of the tensors.
+
+    Raises:
+        InputError: a missing or extra option, an unknown name, an unreadable file (the loader's
+            message, prefixed with the options).
+    """
+    from gazelayer import scene
+
+    fov = _fov_rad(args, fov_rad)
+    color, depth = getattr(args, "color", None), getattr(args, "depth", None)
+    if color is not None:
+        require(depth is not None, "--color needs --depth")
+        with bad_input("--color/--depth"):
+            return scene.load_rgbd(color, depth, _depth_unit(args), fov, device=device)
+    require(depth is None, "--depth goes with --color (or give --scene NAME)")
+    require(getattr(args, "depth_unit", None) is None, "--depth-unit goes with --color/--depth")
+    name = scene_name(args)
+    return scene.named(name, n_px, fov, middlebury_scale=args.middlebury_scale, device=device)
+
+
+def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None):
+    """``(depth_dpt (H, W), label, fov_rad)`` of a depth-only scene source (``depth_only``):
+    ``--depth FILE`` (field: ``fov_rad``, default the prototype's 46 deg) or ``--scene NAME``."""
+    from gazelayer import scene
+
+    if args.depth is not None:
+        fov = _fov_rad(args, fov_rad)
+        with bad_input("--depth"):
+            depth = scene.load_depth(args.depth, _depth_unit(args))
+        return depth, str(args.depth), fov if fov is not None else math.radians(46.0)
+    sc = load_scene(args, n_px)
+    return sc.depth_dpt, f"scene {sc.name!r}", sc.fov_rad
+
+
+# ----------------------------------------------------------------------------------------------
+# sizes, gaze, tracker, architectures
+
+
+def add_size(parser: argparse.ArgumentParser, default: int, *, what: str | None = None) -> None:
+    """``--size PX`` (and the deprecated ``--n-px``)."""
+    parser.add_argument(
+        "--size",
+        type=int,
+        default=default,
+        metavar="PX",
+        help=what
+        or f"back-panel pixels across, a window of the prototype's field at its pitch (default {default}; "
+        "1440 is the full 46 deg field)",
+    )
+    parser.add_argument(
+        "--n-px", dest="size", type=int, action=_Renamed, new="--size", help=argparse.SUPPRESS
+    )
+
+
+def add_gaze(parser: argparse.ArgumentParser, *, default, help: str) -> None:
+    """``--gaze-deg X Y``: degrees from the field centre, x right, y down (``gaze_rad`` reads it)."""
+    parser.add_argument("--gaze-deg", nargs="+", action=_Gaze, default=default, metavar="X", help=help)
+
+
+def gaze_rad(args: argparse.Namespace) -> tuple[float, float] | None:
+    """``--gaze-deg`` in rad (``None`` if not given and without a default)."""
+    if args.gaze_deg is None:
+        return None
+    return math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1])
+
+
+def add_accuracy(parser: argparse.ArgumentParser, default: float = 1.0) -> None:
+    """``--accuracy-deg DEG``: the eye tracker's accuracy (checked > 0 by :func:`accuracy_deg`)."""
+    parser.add_argument(
+        "--accuracy-deg",
+        type=float,
+        default=default,
+        metavar="DEG",
+        help=f"eye-tracker accuracy in degrees (default {default:g})",
+    )
+
+
+def accuracy_deg(args: argparse.Namespace) -> float:
+    """``--accuracy-deg``, checked: finite and > 0."""
+    a = args.accuracy_deg
+    require(math.isfinite(a) and a > 0, f"--accuracy-deg must be > 0, got {a:g}")
+    return a
+
+
+def _architecture(text: str) -> str:
+    name = _RENAMED_ARCHITECTURES.get(text, text)
+    if name != text:
+        deprecated(f"the architecture name {text!r}", repr(name))
+    if name not in ARCHITECTURE_NAMES:
+        raise argparse.ArgumentTypeError(
+            f"unknown architecture {text!r}; choose from {', '.join(ARCHITECTURE_NAMES)}"
+        )
+    return name
+
+
+def add_architectures(parser: argparse.ArgumentParser, *, default: list[str], help: str) -> None:
+    """``--compare NAME ...``: architecture names of :class:`gazelayer.displays.DisplayKind`."""
+    parser.add_argument(
+        "--compare",
+        nargs="+",
+        type=_architecture,
+        default=default,
+        metavar="NAME",
+        help=help + f" ({', '.join(ARCHITECTURE_NAMES)}; default: {' '.join(default)})",
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# outputs
+
+
+def add_json(parser: argparse.ArgumentParser, what: str = "the results") -> None:
+    """``--json FILE``: write ``what`` as JSON to FILE, ``-`` for standard output."""
+    _group(parser, OUTPUT).add_argument(
+        "--json",
+        nargs="?",
+        const=_BARE,
+        default=None,
+        action=_Json,
+        metavar="FILE",
+        help=f"write {what} as JSON to FILE ('-': standard output, the text report then goes to standard error)",
+    )
+
+
+def json_target(args: argparse.Namespace) -> str | None:
+    """The ``--json`` value: a file name, :data:`STDOUT`, or ``None``."""
+    return args.json
+
+
+def report_stream(args: argparse.Namespace):
+    """Where the human-readable report goes: standard error when the JSON goes to standard output."""
+    return sys.stderr if json_target(args) == STDOUT else sys.stdout
+
+
+def output_path(value: str | os.PathLike, what: str) -> pathlib.Path:
+    """A file the program is about to write, checked: not a folder; its folder is created.
+
+    The one place that validates output paths (``--json``, ``--plot``, ``--video``, ...)."""
+    path = pathlib.Path(value)
+    require(str(value) != "", f"{what}: empty file name")
+    require(not path.is_dir(), f"{what}: {str(path)!r} is a folder, not a file")
+    with bad_input(what):
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"cannot create the folder {str(path.parent)!r}: {exc.strerror}") from None
+    return path
+
+
+def write_text(path: pathlib.Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, then renamed)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(target: str | None, data: Any, what: str = "--json") -> None:
+    """Write ``data`` as JSON to ``target`` (a file, :data:`STDOUT`, or ``None``: nothing)."""
+    if target is None:
+        return
+    text = json.dumps(data, indent=2) + "\n"
+    if target == STDOUT:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    write_text(output_path(target, what), text)
+
+
+def add_plot(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--plot PNG``: write ``what`` as a PNG (checked by :func:`output_path`)."""
+    _group(parser, OUTPUT).add_argument("--plot", metavar="PNG", default=None, help=f"write {what} as a PNG")
+
+
+def add_out(
+    parser: argparse.ArgumentParser, *, default: str | None = None, required: bool = False, what: str
+) -> None:
+    """``--out DIR``: the folder ``what`` is written into (created)."""
+    if default is not None:
+        when = f"default ./{default}"
+    else:
+        when = "required" if required else "default: none written"
+    _group(parser, OUTPUT).add_argument(
+        "--out",
+        metavar="DIR",
+        default=default,
+        required=required,
+        help=f"folder for {what}, created ({when})",
+    )
+
+
+def out_dir(value: str | os.PathLike | None, what: str = "--out") -> pathlib.Path | None:
+    """The ``--out`` folder, checked (not a file) and created; ``None`` stays ``None``."""
+    if value is None:
+        return None
+    path = pathlib.Path(value)
+    require(str(value) != "", f"{what}: empty folder name")
+    require(not (path.exists() and not path.is_dir()), f"{what}: {str(path)!r} exists and is not a folder")
+    with bad_input(what):
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"cannot create the folder {str(path)!r}: {exc.strerror}") from None
+    return path

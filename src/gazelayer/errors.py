@@ -1,0 +1,15 @@
+"""The program's own exception types (no imports, so that the command line's ``--help`` stays light).
+
+:class:`InputError` is the one exception that means "the user's input is wrong" at a boundary of
+the program (a command-line value, a file named on the command line): the CLI answers it with one
+line and exit status 2. A plain ``ValueError`` from inside the numerics is a bug, not bad input.
+"""
+
+from __future__ import annotations
+
+__all__ = ["InputError"]
+
+
+class InputError(ValueError):
+    """Bad input from outside the program, raised at a boundary (the CLI's options, the files it
+    was given). Its message is one line that names the option or file and what is wrong with it."""
