@@ -292,7 +292,7 @@ def limit_extent(volume: ViewVolume, estimate: FocusEstimate, max_extent_dpt: fl
     i1 = torch.searchsorted(d, starts + cap * (1 + 1e-12), right=True)
     mass = c[i1] - c[i0]
     best = float(starts[int(torch.argmax(mass))])
-    return ViewVolume(best + cap, best)
+    return ViewVolume(min(best + cap, volume.near_dpt), best)  # (near - cap) + cap may round past near
 
 
 def fuse(
