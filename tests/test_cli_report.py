@@ -6,22 +6,42 @@ from gazelayer.cli import main
 from gazelayer.evaluate import report
 
 
-def test_tiny_report(tmp_path):
-    out = tmp_path / "r"
-    assert main(["report", "--out", str(out), "--tiny", "--workers", "1"]) == 0
+def _check_report(out, figures, studies):
     md = (out / "report.md").read_text()
     html = (out / "report.html").read_text()
-    for fig in ("fig7", "fig8", "fig9", "fig10", "fig11", "fig13", "fig14"):
+    for fig in figures:
         assert (out / f"{fig}.png").stat().st_size > 5_000, fig
         assert f"{fig}.png" in md and f"{fig}.png" in html
-    assert "0.66 dpt" in md and "FAILED" not in md  # the paper's values beside ours, no failed study
-    assert "<table>" in html
+    assert "FAILED" not in md and "<table>" in html
     summary = json.loads((out / "results.json").read_text())
-    assert not summary["failed"]
+    assert not summary["failed"] and set(summary["results"]) == set(studies)
+    assert list((out / "cache").glob("*.json"))  # cases cached: a rerun resumes
+    return md, summary
+
+
+def test_report_of_three_studies(tmp_path, capsys):
+    """The report's machinery in the default run: a sweep study (cached cases), two others, the
+    figures, the paper's values beside ours, results.json and --json."""
+    out, js = tmp_path / "r", tmp_path / "summary.json"
+    studies = ["diffraction", "contrast", "runtime"]
+    argv = ["report", "--out", str(out), "--tiny", "--workers", "1", "--studies", *studies, "--json", str(js)]
+    assert main(argv) == 0
+    md, summary = _check_report(out, ("fig7", "fig8", "fig14"), studies)
+    assert "0.66 dpt" in md and summary["results"]["runtime"]["device"]
+    assert json.loads(js.read_text())["results"].keys() == summary["results"].keys()
+
+
+@pytest.mark.slow
+def test_tiny_report(tmp_path):
+    """Every study of the report at the tiny size (the default run covers three of them)."""
+    out = tmp_path / "r"
+    assert main(["report", "--out", str(out), "--tiny", "--workers", "1"]) == 0
+    names = [s[0] for s in report._STUDIES]
+    md, summary = _check_report(out, ("fig7", "fig8", "fig9", "fig10", "fig11", "fig13", "fig14"), names)
+    assert "0.66 dpt" in md
     rows = summary["results"]["quality"]["rows"]
     assert {"scene", "focus", "uncertainty_dpt", "display", "mse", "ssim", "psnr", "flip"} <= set(rows[0])
     assert summary["results"]["runtime"]["device"]
-    assert list((out / "cache").glob("*.json"))  # cases cached: a rerun resumes
 
 
 def test_failed_study_is_reported(tmp_path, monkeypatch):

@@ -112,22 +112,14 @@ def test_markdown_layout():
     assert md[2].startswith("| 0.3 dpt | (a) hall | Ours | 1.00 (2.00)")
 
 
-def test_small_sweep_ordering(tmp_path):
-    """Table 1's finding on a tiny sweep: ours beats static LF and conventional in every cell and
-    is at most varifocal in at least 80 % of them.
-
-    Cells: the true foci more than 1.3 dpt from the conventional plane (0.5 dpt): scene (c) at its
-    front (3.1 dpt) and centre (1.8 dpt) focus and the shelf's front (2.2 dpt), each at sigma = 0.3
-    and 0.6 dpt (the shelf's centre, 1.2 dpt, is run but not covered). Where the eye focuses
-    within a few tenths of a diopter of that plane the
-    conventional display is nearly exact and beats ours in our simulation (see
-    ``test_conventional_wins_at_its_own_plane`` and the README), so those cells are not covered here.
-    """
-    config = q.QualityConfig(
-        scenes=("candle", "shelf"), uncertainties_dpt=(0.3, 0.6), foci=("front", "center"), size=TINY
-    )
-    res = q.table1(None, config, workers=1, cache_dir=tmp_path, progress=False)
-    assert {r["display"] for r in res["rows"]} == {"ours", "varifocal", "static_lf", "conventional"}
+def _sweep_ordering(tmp_path, scenes_foci, cells):
+    rows = []
+    for scenes, foci in scenes_foci:
+        config = q.QualityConfig(scenes=scenes, uncertainties_dpt=(0.3, 0.6), foci=foci, size=TINY)
+        res = q.table1(None, config, workers=1, cache_dir=tmp_path, progress=False)
+        json.dumps(res)
+        rows += res["rows"]
+    assert {r["display"] for r in rows} == {"ours", "varifocal", "static_lf", "conventional"}
     keys = {
         "scene",
         "focus",
@@ -140,16 +132,34 @@ def test_small_sweep_ordering(tmp_path):
         "flip",
         "gaze_deg",
     }
-    assert all(
-        keys <= set(r) and all(math.isfinite(r[k]) for k in ("mse", "ssim", "flip")) for r in res["rows"]
-    )
-    covered = [r for r in res["rows"] if abs(r["focus_dpt"] - 0.5) > 1.3]
+    assert all(keys <= set(r) and all(math.isfinite(r[k]) for k in ("mse", "ssim", "flip")) for r in rows)
+    covered = [r for r in rows if abs(r["focus_dpt"] - 0.5) > 1.3]
     o = q.ordering(covered)
-    assert o["cells"] == 6
+    assert o["cells"] == cells
     assert o["ours_below_static_lf"] == 1.0
     assert o["ours_below_conventional"] == 1.0, o["exceptions"]
     assert o["ours_at_most_varifocal"] >= 0.8
-    json.dumps(res)
+
+
+def test_small_sweep_ordering(tmp_path):
+    """Table 1's finding on a tiny sweep: ours beats static LF and conventional in every cell and
+    is at most varifocal in at least 80 % of them.
+
+    Cells: the true foci more than 1.3 dpt from the conventional plane (0.5 dpt): scene (c) at its
+    front (3.1 dpt) and centre (1.8 dpt) focus, each at sigma = 0.3 and 0.6 dpt. Where the eye
+    focuses within a few tenths of a diopter of that plane the conventional display is nearly exact
+    and beats ours in our simulation (see ``test_conventional_wins_at_its_own_plane`` and the
+    README), so those cells are not covered here. The slow run adds the shelf
+    (``test_sweep_ordering_two_scenes``).
+    """
+    _sweep_ordering(tmp_path, [(("candle",), ("front", "center"))], cells=4)
+
+
+@pytest.mark.slow
+def test_sweep_ordering_two_scenes(tmp_path):
+    """As :func:`test_small_sweep_ordering`, plus the shelf at its front focus (2.2 dpt; its centre,
+    1.2 dpt, is run but not covered): six cells."""
+    _sweep_ordering(tmp_path, [(("candle", "shelf"), ("front", "center"))], cells=6)
 
 
 def test_conventional_wins_at_its_own_plane():

@@ -104,3 +104,27 @@ def test_imports_follow_the_pipeline():
             elif RANK[other] >= RANK[me]:
                 bad.append(f"{path.relative_to(PKG)} (rank {RANK[me]}) imports {other} (rank {RANK[other]})")
     assert not bad, "\n".join(bad)
+
+
+def test_library_builds_figures_without_pyplot():
+    """Library code draws on ``matplotlib.figure.Figure``: no ``pyplot`` (global figure state) and no
+    ``matplotlib.use`` (the backend is the application's choice)."""
+    bad = []
+    for path in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [f"{node.module}.{a.name}" for a in node.names]
+            if any(n.startswith("matplotlib.pyplot") for n in names):
+                bad.append(f"{path.relative_to(PKG)} imports matplotlib.pyplot")
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "use"
+                and isinstance(node.func.value, ast.Name)
+                and node.func.value.id == "matplotlib"
+            ):
+                bad.append(f"{path.relative_to(PKG)} calls matplotlib.use")
+    assert not bad, "\n".join(bad)

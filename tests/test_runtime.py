@@ -529,10 +529,24 @@ class _Checker:
         pass
 
 
-def test_soak_10000_frames():
+def _soak(
+    untraced: int,
+    warm: int,
+    measured: int,
+    stall_at_s: float,
+    loss_tol: float,
+    garbage_tol: float,
+    grow_kib: int,
+) -> None:
+    """Run virtual-clock frames with 10 % lost samples, 1 % garbage, a NaN pattern every 7th job
+    and a back-drive stall at ``stall_at_s``: ``untraced`` frames, then ``warm`` traced ones (long
+    enough for every ring buffer to hold only traced objects: the gaze window's 2 x 1024 samples
+    take about 1100 frames), then ``measured`` frames over which traced memory may grow by at most
+    ``grow_kib`` KiB."""
+    frames = untraced + warm + measured
     clock = VirtualClock()
     spec = DriveSpec.from_display(DISPLAY)
-    front, back = homed_drives(clock, spec, faults_back=(SimFault(SimFaultKind.STALL, 100.0, 1.5),))
+    front, back = homed_drives(clock, spec, faults_back=(SimFault(SimFaultKind.STALL, stall_at_s, 1.5),))
     src = SyntheticSource(
         alternating_path(DISPLAY.fov_rad, fixation_s=0.5),
         0.05,
@@ -553,24 +567,40 @@ def test_soak_10000_frames():
         [checker],
         config=RuntimeConfig(accuracy_deg=0.05),
     )
-    rt.run(5000)  # untraced (tracing triples the cost of every allocation)
+    rt.run(untraced)  # untraced (tracing triples the cost of every allocation)
     tracemalloc.start()
     try:
-        rt.run(1000)  # the traced part's own first allocations
+        rt.run(warm)  # the traced part's own first allocations, and the buffers refilled
         base, _ = tracemalloc.get_traced_memory()
-        rt.run(4000)
+        rt.run(measured)
         end, _ = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
     r = rt.report()
     rt.close()
-    assert r["frames"] == 10_000 and checker.count == 10_000 and checker.bad == 0
-    assert end - base < 128 * 1024, f"memory grew by {(end - base) / 1024:.0f} KiB over 4000 frames"
+    assert r["frames"] == frames and checker.count == frames and checker.bad == 0
+    assert end - base < grow_kib * 1024, f"memory grew by {(end - base) / 1024:.0f} KiB"
     ticks = src.stats.received + src.stats.lost
-    assert abs(src.stats.lost / ticks - 0.1) < 0.01 and abs(r["samples"]["garbage"] / ticks - 0.01) < 0.003
+    assert abs(src.stats.lost / ticks - 0.1) < loss_tol
+    assert abs(r["samples"]["garbage"] / ticks - 0.01) < garbage_tol
     stalls = [f for f in r["drive_faults"] if f["kind"] == "stall"]
-    assert len(stalls) == 1 and stalls[0]["drive"] == "back" and 100.0 <= stalls[0]["time_s"] <= 100.5
+    assert len(stalls) == 1 and stalls[0]["drive"] == "back"
+    assert stall_at_s <= stalls[0]["time_s"] <= stall_at_s + 0.5
     assert (
         rt.worker.rejected > 0 and rt.worker.failed > 0
     )  # the bad decompositions happened, and were survived
-    assert len(r["volumes_dpt"]) == len(r["vergence_dpt"]) == math.floor(10_000 / 60) + 1
+    per_second = frames > 3600  # the report keeps one entry per second beyond an hour of frames
+    n = math.floor(frames / 60) + 1 if per_second else frames
+    assert len(r["volumes_dpt"]) == len(r["vergence_dpt"]) == n
+
+
+def test_soak_2100_frames():
+    """The soak in the default run: 35 s of virtual time (4200 tracker ticks: the loss and garbage
+    rates within 4 and 3 standard deviations), memory flat over 600 frames, the stall reported."""
+    _soak(300, 1200, 600, 20.0, loss_tol=0.02, garbage_tol=0.005, grow_kib=64)
+
+
+@pytest.mark.slow
+def test_soak_10000_frames():
+    """The long soak: 167 s of virtual time, memory flat over 4000 frames."""
+    _soak(5000, 1000, 4000, 100.0, loss_tol=0.01, garbage_tol=0.003, grow_kib=128)

@@ -1,6 +1,6 @@
 """Decomposition of a focal stack into two attenuation patterns by NTF (paper Sec. 3.4, Eq. 3-4).
 
-Eq. 3 is read as the weighted least-squares problem (DESIGN.md, "Decomposition notes")
+Eq. 3 is read as the weighted least-squares problem (docs/design.md, "Decomposition notes")
 
     min_{p1, p2}  sum_n w_n || r_hat_n - r_n(p1, p2) ||^2,   sum_n w_n = 1,   0 <= p_i <= 1,
 
@@ -42,7 +42,7 @@ __all__ = ["Update", "NTFResult", "NTFStep", "ntf", "ntf_steps", "weighted_objec
 class Update(enum.Enum):
     """Form of the multiplicative update of Eq. 4."""
 
-    #: ratio of the weighted sums over slices (and views): monotone, the default (DESIGN.md).
+    #: ratio of the weighted sums over slices (and views): monotone, the default (docs/design.md).
     RATIO_OF_SUMS = "ratio_of_sums"
     #: the paper's printed Eq. 4: weighted sum over slices of per-slice ratios.
     PRINTED = "printed"

@@ -1,4 +1,4 @@
-"""The two-layer multiplicative forward model (paper Sec. 3.4, Eq. 1-2; DESIGN.md "The optics" 1-2).
+"""The two-layer multiplicative forward model (paper Sec. 3.4, Eq. 1-2; docs/design.md "The optics" 1-2).
 
 An eye focused at ``D_f`` dpt looks through a front pattern ``p1`` whose virtual image lies at
 ``D1`` and a back pattern ``p2`` at ``D2``. The ray through pupil point ``u`` (m) that reaches
@@ -365,7 +365,7 @@ class _TranslationPlan:
     are below :data:`_IN_FOCUS_PX` for every view), or is ``None``. That layer is then sampled
     once for the slice, without shift (``zero[i]``: its x and y phases): Eq. 2 becomes
     ``r = s_i * mean_v s_j,v`` and its adjoints need one pass over the views of the other layer
-    only (the exact case of DESIGN.md "The optics" 2)."""
+    only (the exact case of docs/design.md "The optics" 2)."""
 
     columns: tuple[_ColumnViews, ...]
     pads: tuple[int, int]

@@ -1,7 +1,7 @@
 """Image-quality metrics of the evaluation (paper Sec. 5.3, Table 1, Figs. 9-11).
 
 All metrics compare a test image with a reference, both ``torch.float32`` tensors of shape
-``(C, H, W)`` (``C = 3`` for :func:`flip`) holding **linear** intensity in [0, 1] (DESIGN.md), on
+``(C, H, W)`` (``C = 3`` for :func:`flip`) holding **linear** intensity in [0, 1] (docs/design.md), on
 any device. Shapes must match exactly; NaN/inf or values outside [0, 1] (beyond a float32
 rounding tolerance of ``1e-4``, which is clamped) raise ``ValueError`` naming the argument.
 

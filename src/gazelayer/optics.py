@@ -1,6 +1,6 @@
-"""Optics of the eye, the panels and the magnifier (paper Sec. 3.3, 3.4 Eq. 1, 4; DESIGN.md "The optics").
+"""Optics of the eye, the panels and the magnifier (paper Sec. 3.3, 3.4 Eq. 1, 4; docs/design.md "The optics").
 
-Conventions (binding, see DESIGN.md):
+Conventions (binding, see docs/design.md):
 
 * depth is in diopters (``*_dpt``), 0 dpt is optical infinity, larger is nearer;
 * lateral position is paraxial visual angle from the pupil centre in radians (``*_rad``);
@@ -102,7 +102,7 @@ class PanelSpec:
         return self.n_px * self.pixel_pitch_m
 
     def window(self, n_px: int) -> PanelSpec:
-        """A centred window of ``n_px`` pixels that keeps this panel's angular pitch (DESIGN.md)."""
+        """A centred window of ``n_px`` pixels that keeps this panel's angular pitch (docs/design.md)."""
         positive_int("n_px", n_px)
         return PanelSpec(n_px, self.pitch_rad * n_px, self.refresh_hz, self.ppi)
 

@@ -2,7 +2,7 @@
 
 When the focal stack holds just the two images focused on the two layers (``r_front`` at the
 front layer's distance ``D1``, ``r_back`` at the back layer's ``D2``), the forward model has an
-exact special case (DESIGN.md "The optics" 2): focused on layer ``i`` the eye sees that layer
+exact special case (docs/design.md "The optics" 2): focused on layer ``i`` the eye sees that layer
 sharp and the other blurred by the pupil disc of angular diameter ``pupil_m * |D1 - D2|``,
 
     r_i = p_i * (c * p_j).
@@ -14,7 +14,7 @@ blurred pattern) -- gives a linear system in the log-patterns ``x_i = log p_i``:
     log r_front = U x_front + C x_back        (retina on the back grid, H x W)
     log r_back  = x_back + C U x_front
 
-Grids and resampling (DESIGN.md: both layers cover the same field ``fov_rad``, the retina is the
+Grids and resampling (docs/design.md: both layers cover the same field ``fov_rad``, the retina is the
 back grid): ``x_back`` lives on the back grid ``(H, W)``, ``x_front`` on the front grid
 ``(h, w)``. ``C`` is the disc of diameter ``pupil_m |D1 - D2| / pitch_back`` pixels on the back
 grid (:func:`gazelayer.optics.disc_kernel`, the forward model's pupil sampling). ``U`` carries the

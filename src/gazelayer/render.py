@@ -1,6 +1,6 @@
 """Depth-of-field images and dense focal stacks: the ground truth (paper Sec. 3.3).
 
-The eye is the thin lens of :class:`gazelayer.optics.EyeModel` (DESIGN.md "The optics"): a point
+The eye is the thin lens of :class:`gazelayer.optics.EyeModel` (docs/design.md "The optics"): a point
 at depth ``D`` seen by an eye focused at ``D_f`` blurs into a uniform disc of angular diameter
 ``pupil_m * |D - D_f|``, i.e. ``pupil_m * |D - D_f| / pitch_rad`` pixels. The disc is the discrete
 PSF :func:`gazelayer.optics.disc_kernel`, built from the same pupil grid as the layered display's
@@ -93,7 +93,7 @@ def _stack_kernels(diameters_px: Sequence[float], n_side: int | None, device) ->
 
 def disc_blur(image: torch.Tensor, diameter_px: float, *, n_side: int | None = None) -> torch.Tensor:
     """Convolve ``image`` with the uniform disc PSF of :func:`gazelayer.optics.disc_kernel`
-    (Sec. 3.3; DESIGN.md "The optics" 1), edges clamped (replicate padding).
+    (Sec. 3.3; docs/design.md "The optics" 1), edges clamped (replicate padding).
 
     Args:
         image: ``(C, H, W)`` or ``(N, C, H, W)`` floating-point tensor (any values, finite).

@@ -423,12 +423,10 @@ _STYLE = {
 
 def plot_fig8(result: dict, path) -> None:
     """Fig. 8 as a PNG: average relative contrast versus uncertainty, thresholds marked."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
     for c in result["curves"]:
         color, ls, label = _STYLE[c["display"]]
         ax.plot(
@@ -457,7 +455,6 @@ def plot_fig8(result: dict, path) -> None:
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=7)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -222,10 +222,7 @@ def plot_fig7(
     """Fig. 7 as a PNG: the diffraction-limited volume (dpt) over front x back pixel density,
     (a) front layer at ``front_dpt``, (b) layers far away (back at infinity); the display's
     panels are marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     display = display or prototype()
     fp = torch.linspace(100, 800, 141, dtype=torch.float64)
@@ -234,7 +231,8 @@ def plot_fig7(
     near = volume_dpt(F, B, front_dpt, display.magnifier_f_m, model)
     far, _ = far_volume_dpt(F, B, 0.0, display.magnifier_f_m, model)
     summ = prototype_summary(display, front_dpt, model)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    axes = fig.subplots(1, 2)
     for ax, data, key, title in (
         (axes[0], near, "front_4dpt_volume_dpt", f"(a) front layer at {front_dpt:g} dpt"),
         (axes[1], far, "far_volume_dpt", "(b) layers far (back at 0 dpt)"),
@@ -257,7 +255,6 @@ def plot_fig7(
         ax.set_title(title)
         fig.colorbar(im, ax=ax, label="view volume (dpt)")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -178,14 +178,12 @@ def run_init_order(
 
 def plot_fig13(result: dict, path) -> None:
     """Fig. 13 as a PNG: PSNR (left) and runtime in ms (right) versus the decomposition order."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     m = result["orders"]
     k = result["refined"]["ntf_iterations"]
-    fig, (ax_q, ax_t) = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
+    fig = Figure(figsize=(9, 3.6), layout="constrained")
+    (ax_q, ax_t) = fig.subplots(1, 2)
     for ax, key, unit in ((ax_q, "psnr_db", "PSNR (dB)"), (ax_t, "ms", "runtime (ms)")):
         ax.plot(m, result["closed_form"][key], "o-", label="closed form (Eq. 6)")
         ax.plot(m, result["refined"][key], "s-", label=f"closed form + {k} NTF it.")
@@ -202,7 +200,6 @@ def plot_fig13(result: dict, path) -> None:
         fontsize=9,
     )
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -517,10 +517,7 @@ def picture_sheet(
     Returns:
         ``{"scene", "true_dpt", "window", "offsets_dpt", "ssim": {display: [per offset]}}``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     display = display or prototype()
     size = size or QualityConfig.quick().size
@@ -558,7 +555,8 @@ def picture_sheet(
             maps[(label, e)] = metrics.ssim_map(p, gt)
             scores[label].append(metrics.ssim(p, gt))
     n_rows, n_cols = 2 * len(offsets), len(columns) + 1
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(1.8 * n_cols, 1.9 * n_rows), constrained_layout=True)
+    fig = Figure(figsize=(1.8 * n_cols, 1.9 * n_rows), layout="constrained")
+    axes = fig.subplots(n_rows, n_cols)
     for i, e in enumerate(offsets):
         for j, (label, _, _) in enumerate(columns):
             ax = axes[2 * i, j]
@@ -575,7 +573,6 @@ def picture_sheet(
         ax.set_yticks([])
     fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.5, label="SSIM")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return {
         "scene": scene_name,
         "true_dpt": d_t,
@@ -651,12 +648,10 @@ def offset_curves(
 
 def plot_fig10(result: dict, path) -> None:
     """Fig. 10 as a PNG: PSNR, SSIM and FLIP versus offset, one line per volume size."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.3), constrained_layout=True)
+    fig = Figure(figsize=(11, 3.3), layout="constrained")
+    axes = fig.subplots(1, 3)
     for ax, key, label in zip(axes, ("psnr", "ssim", "flip"), ("PSNR (dB) ↑", "SSIM ↑", "FLIP ↓")):
         for c in result["curves"]:
             ax.plot(c["offset_dpt"], c[key], "o-", ms=3, label=f"volume {2 * c['half_width_dpt']:.1f} dpt")
@@ -666,7 +661,6 @@ def plot_fig10(result: dict, path) -> None:
     axes[0].legend(fontsize=7)
     fig.suptitle(f"scene {result['scene']}, true focus {result['true_dpt']:.2f} dpt", fontsize=9)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _run(args: argparse.Namespace) -> int:

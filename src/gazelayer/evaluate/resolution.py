@@ -106,12 +106,10 @@ def resolution_study(
 
 def plot_fig11(result: dict, path) -> None:
     """Fig. 11 as a PNG: PSNR versus front resolution, one line per volume size and offset."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 3.8), constrained_layout=True)
+    fig = Figure(figsize=(5.5, 3.8), layout="constrained")
+    ax = fig.subplots()
     for c in result["curves"]:
         ls = "-" if c["half_width_dpt"] == result["curves"][0]["half_width_dpt"] else "--"
         ax.plot(
@@ -127,7 +125,6 @@ def plot_fig11(result: dict, path) -> None:
     ax.set_title(f"scene {result['scene']}, true focus {result['true_dpt']:.2f} dpt", fontsize=9)
     ax.legend(fontsize=7)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _run(args: argparse.Namespace) -> int:

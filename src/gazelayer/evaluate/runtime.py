@@ -134,12 +134,10 @@ def runtime_study(
 
 def plot_fig14(result: dict, path) -> None:
     """Fig. 14 as a PNG: ms per iteration versus volume size, one line per resolution."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
+    fig = Figure(figsize=(5, 3.6), layout="constrained")
+    ax = fig.subplots()
     for r in sorted({row["back_px"] for row in result["rows"]}):
         rows = [row for row in result["rows"] if row["back_px"] == r]
         ax.plot(
@@ -150,7 +148,6 @@ def plot_fig14(result: dict, path) -> None:
     ax.set_title(f"NTF iteration runtime ({result['device']})", fontsize=9)
     ax.legend()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -42,7 +42,7 @@ class StudySize:
     """How big a study runs (the knobs that trade fidelity for time).
 
     Attributes:
-        n_px: scene width in back-panel pixels, at the display's angular pitch (DESIGN.md).
+        n_px: scene width in back-panel pixels, at the display's angular pitch (docs/design.md).
         ntf_iterations: NTF iteration cap of the layered decompositions.
         max_views_side: cap on the pupil grid's side in the decompositions (``None``: Eq. 1
             exactly; the perceived images are always evaluated with Eq. 1's full sampling).

@@ -1,6 +1,6 @@
 """Where the eye looks in a study's scene: focus distances and gaze windows (paper Sec. 5.3).
 
-Reduced-size studies keep the prototype's angular pitch by cropping the field (DESIGN.md), but a
+Reduced-size studies keep the prototype's angular pitch by cropping the field (docs/design.md), but a
 small centred crop is nearly flat in depth, so the front, centre and back focus distances of
 Table 1 would all see the same patch. Instead, as the paper does on its full images:
 

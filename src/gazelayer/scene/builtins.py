@@ -172,7 +172,7 @@ def builtin(name: str, n_px: int = 256, fov_rad: float | None = None, *, device=
         name: one of :func:`builtin_names`: ``"hall"`` (a), ``"shelf"`` (b), ``"candle"`` (c).
         n_px: pixels across (and down).
         fov_rad: field across in radians; default ``n_px`` times the prototype's back-panel pitch
-            (a centred window of the 46 deg field, DESIGN.md), so that 1440 px is the full field.
+            (a centred window of the 46 deg field, docs/design.md), so that 1440 px is the full field.
         device: torch device of the tensors.
 
     Deterministic: the same arguments give bit-identical tensors.

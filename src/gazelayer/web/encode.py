@@ -1,6 +1,6 @@
 """Images for the browser: linear-intensity tensors to sRGB PNGs, maps through colour maps.
 
-Images in the project are linear intensities (DESIGN.md); a browser shows sRGB, so the PNGs are
+Images in the project are linear intensities (docs/design.md); a browser shows sRGB, so the PNGs are
 encoded with the sRGB transfer function (IEC 61966-2-1).
 """
 

@@ -1,6 +1,6 @@
 """Request and response models of the web viewer's JSON API (validated by pydantic).
 
-Every number carries its unit in its name (DESIGN.md) and its allowed range in its ``Field``;
+Every number carries its unit in its name (docs/design.md) and its allowed range in its ``Field``;
 a value outside it, NaN, an infinity or a number too large for a float (``1e400``) is answered
 with HTTP 422 and a message naming the field.
 """
