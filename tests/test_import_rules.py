@@ -128,3 +128,10 @@ def test_library_builds_figures_without_pyplot():
             ):
                 bad.append(f"{path.relative_to(PKG)} calls matplotlib.use")
     assert not bad, "\n".join(bad)
+
+
+def test_one_layer_enum():
+    """``layers`` and ``align`` speak of the same two layers (``optics.Layer``)."""
+    from gazelayer import align, layers, optics
+
+    assert align.Layer is layers.Layer is optics.Layer

@@ -41,7 +41,6 @@ inverted by fixed-point iteration) and returns the patterns the eye sees.
 
 from __future__ import annotations
 
-import enum
 import json
 import math
 import pathlib
@@ -51,6 +50,7 @@ import torch
 import torch.nn.functional as F
 
 from gazelayer.checks import image_tensor, real_number
+from gazelayer.optics import Layer
 
 __all__ = [
     "Layer",
@@ -78,13 +78,6 @@ N_CHANNELS = 3
 
 _SCHEMA_NAME = "gazelayer.calibration"
 _NO_DISTORTION = (0.0, 0.0, 0.0, 0.0, 0.0)
-
-
-class Layer(enum.Enum):
-    """The two display layers. ``FRONT`` is nearer the eye (larger dpt), ``BACK`` farther."""
-
-    FRONT = "front"
-    BACK = "back"
 
 
 def _floats(name: str, values, n: int | None = None) -> tuple[float, ...]:

@@ -30,7 +30,6 @@ adjoint by the same slices. Other ratios batch the views of a focus distance int
 
 from __future__ import annotations
 
-import enum
 import functools
 import math
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ import torch.nn.functional as F
 
 from gazelayer import optics
 from gazelayer.checks import image_tensor, real_number
+from gazelayer.optics import Layer
 
 __all__ = [
     "Layer",
@@ -69,13 +69,6 @@ def chunk_elements(device) -> int:
     """Sampled values per ``grid_sample`` call on ``device`` (:data:`CPU_CHUNK_ELEMENTS` or
     :data:`DEVICE_CHUNK_ELEMENTS`)."""
     return CPU_CHUNK_ELEMENTS if torch.device(device).type == "cpu" else DEVICE_CHUNK_ELEMENTS
-
-
-class Layer(enum.Enum):
-    """Which of the two layers a pattern belongs to."""
-
-    FRONT = "front"
-    BACK = "back"
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ image reproduces the renderer's ground truth exactly.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
 
@@ -26,6 +27,7 @@ import torch
 from gazelayer.checks import positive_int, real_number
 
 __all__ = [
+    "Layer",
     "EyeModel",
     "PanelSpec",
     "DisplaySpec",
@@ -44,6 +46,14 @@ __all__ = [
 ]
 
 INCH_M = 0.0254
+
+
+class Layer(enum.Enum):
+    """The two display layers (the one enum of every module): ``FRONT`` is the nearer virtual
+    image (larger dpt, the low-resolution panel), ``BACK`` the farther one."""
+
+    FRONT = "front"
+    BACK = "back"
 
 
 @dataclass(frozen=True)
