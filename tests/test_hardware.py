@@ -163,6 +163,12 @@ class TestSimulatedDrive:
             d.move_to(-1.0)
 
 
+def _still() -> float:
+    """A wall timer that does not move: a call's duration is 0, so a call that takes long on a
+    loaded machine is never a TIMEOUT (the tests that want one give their own ticks)."""
+    return 0.0
+
+
 class TestDriveMonitor:
     def _homed(self, faults=()):
         clock = VirtualClock()
@@ -173,7 +179,7 @@ class TestDriveMonitor:
 
     def test_timeout_detected_within_one_frame(self):
         clock, d = self._homed(faults=(SimFault(SimFaultKind.TIMEOUT, 1.0, 0.5),))
-        mon = DriveMonitor(d, clock, answer_timeout_s=1 / 60)
+        mon = DriveMonitor(d, clock, answer_timeout_s=1 / 60, wall_timer=_still)
         events_at = []
         clock.sleep_until(0.99)
         for _ in range(60):
@@ -196,7 +202,7 @@ class TestDriveMonitor:
 
     def test_stall_reported_once(self):
         clock, d = self._homed(faults=(SimFault(SimFaultKind.STALL, 1.0, 1.0),))
-        mon = DriveMonitor(d, clock, stall_s=0.1)
+        mon = DriveMonitor(d, clock, stall_s=0.1, wall_timer=_still)
         clock.sleep_until(1.0)
         d.move_to(4.0)
         kinds = []
@@ -207,7 +213,7 @@ class TestDriveMonitor:
 
     def test_lost_steps_reported(self):
         clock, d = self._homed(faults=(SimFault(SimFaultKind.LOST_STEPS, 5.0, steps=-25),))
-        mon = DriveMonitor(d, clock)
+        mon = DriveMonitor(d, clock, wall_timer=_still)
         assert mon.update()[1] == []
         clock.sleep_until(5.1)
         d.home()
@@ -312,7 +318,9 @@ class TestTicDrive:
         port = FakeTicPort()
         drive = self._drive(port)
         clock = VirtualClock()
-        mon = DriveMonitor(drive, clock)
+        # with the wall clock, a loaded machine made the first, healthy call "late" (a TIMEOUT
+        # already), and the dead port's then went unreported (one event per episode)
+        mon = DriveMonitor(drive, clock, wall_timer=_still)
         assert mon.update()[0] is not None
         port.dead = True
         st, ev = mon.update()

@@ -18,6 +18,7 @@ RANK = {
     "timing": 0,
     "checks": 0,
     "errors": -1,
+    "atomic": -1,
     "optics": 1,
     "tracking": 2,
     "scene": 2,

@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
+from gazelayer import atomic
 from gazelayer.checks import image_tensor, real_number
 from gazelayer.optics import Layer
 
@@ -298,8 +299,9 @@ class Calibration:
             raise ValueError(f"{source}: {exc}") from None
 
     def to_json(self, path) -> None:
-        """Write the calibration to ``path`` as JSON (schema version :data:`SCHEMA_VERSION`)."""
-        pathlib.Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        """Write the calibration to ``path`` as JSON (schema version :data:`SCHEMA_VERSION`),
+        atomically (:func:`gazelayer.atomic.write_text`)."""
+        atomic.write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
     def from_json(cls, path) -> Calibration:

@@ -20,7 +20,7 @@ import torch
 
 from gazelayer.errors import InputError
 
-__all__ = ["InputError", "real_number", "positive_int", "image_tensor"]
+__all__ = ["InputError", "real_number", "positive_int", "image_tensor", "without_grad"]
 
 _LAYOUTS = {2: "(H, W)", 3: "(C, H, W)", 4: "(N, C, H, W)"}
 
@@ -93,9 +93,33 @@ def image_tensor(
         raise ValueError(f"{name} must have shape {layout} with no empty dimension, got {tuple(x.shape)}")
     if not x.is_floating_point():
         raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
-    lo, hi = (float(v) for v in torch.aminmax(x))  # one pass; NaN and inf show in the extremes
+    lo, hi = (float(v) for v in torch.aminmax(x.detach()))  # one pass; NaN and inf show in the extremes
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError(f"{name} contains NaN or inf")
     if unit_range and (lo < -range_tol or hi > 1 + range_tol):
         raise ValueError(f"{name} must hold values in [0, 1], got range [{lo:.4g}, {hi:.4g}]")
     return x
+
+
+def without_grad(what: str, **tensors: Any) -> None:
+    """Refuse tensors that require grad while autograd records (``torch.is_grad_enabled()``).
+
+    For functions whose kernels write into preallocated buffers (``out=``, in-place sums): they
+    are not differentiable, and torch would fail deep inside with "functions with out=...
+    arguments don't support automatic differentiation".
+
+    Args:
+        what: the function, for the message.
+        tensors: the arguments by name (non-tensors are ignored).
+
+    Raises:
+        ValueError: naming ``what`` and the first argument that requires grad.
+    """
+    if not torch.is_grad_enabled():
+        return
+    for name, x in tensors.items():
+        if isinstance(x, torch.Tensor) and x.requires_grad:
+            raise ValueError(
+                f"{what}: {name} requires grad, but this model is not differentiable (its kernels write "
+                f"into preallocated buffers); pass {name}.detach() or call it under torch.no_grad()"
+            )

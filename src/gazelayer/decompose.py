@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer.checks import image_tensor, real_number
+from gazelayer.checks import image_tensor, real_number, without_grad
 from gazelayer.layers import Layer, LayerGeometry, StackModel
 
 __all__ = ["Update", "NTFResult", "NTFStep", "ntf", "ntf_steps", "weighted_objective"]
@@ -162,6 +162,8 @@ def ntf_steps(
     called, not at the first ``next``. Closing the iterator early (e.g. a runtime abandoning a
     superseded job, Sec. 4) costs nothing further.
     """
+    inits = dict(zip(("init_front", "init_back"), init)) if isinstance(init, (tuple, list)) else {}
+    without_grad("ntf", stack=stack, **inits)
     image_tensor("stack", stack, ndim=4, unit_range=True)
     n, c, h, w = stack.shape
     wts = _check_weights(weights, n, stack.device)

@@ -7,9 +7,16 @@ line and exit status 2. A plain ``ValueError`` from inside the numerics is a bug
 
 from __future__ import annotations
 
-__all__ = ["InputError"]
+__all__ = ["InputError", "Terminated"]
 
 
 class InputError(ValueError):
     """Bad input from outside the program, raised at a boundary (the CLI's options, the files it
     was given). Its message is one line that names the option or file and what is wrong with it."""
+
+
+class Terminated(KeyboardInterrupt):
+    """The process was asked to stop (``SIGTERM``): raised in the main thread by the command
+    line's signal handler, so that it unwinds like Ctrl-C (``KeyboardInterrupt``) -- temporary
+    files are removed, ``gazelayer run`` finalises its video and JSON -- instead of dying where it
+    stands."""

@@ -38,7 +38,7 @@ import torch
 import torch.nn.functional as F
 
 from gazelayer import optics
-from gazelayer.checks import image_tensor, real_number
+from gazelayer.checks import image_tensor, real_number, without_grad
 from gazelayer.optics import Layer
 
 __all__ = [
@@ -573,7 +573,9 @@ class StackModel:
                 )
 
     def perceive(self, front: torch.Tensor, back: torch.Tensor) -> torch.Tensor:
-        """Retinal images ``(N, C, H, W)`` of ``front`` ``(C, h, w)`` and ``back`` ``(C, H, W)``."""
+        """Retinal images ``(N, C, H, W)`` of ``front`` ``(C, h, w)`` and ``back`` ``(C, H, W)``
+        (not differentiable: tensors that require grad are refused, :func:`gazelayer.checks.without_grad`)."""
+        without_grad("perceive", front=front, back=back)
         counts = torch.tensor(self.n_views, device=back.device, dtype=back.dtype)
         if self._plan is not None:
             return self._plan.perceive(self, front, back) / counts[:, None, None, None]
@@ -595,6 +597,7 @@ class StackModel:
         samples. Returns ``sum_n F_n^T y_n`` ``(G, C, h, w)``, or with ``per_slice`` each
         ``F_n^T y_n`` ``(G, N, C, h, w)``.
         """
+        without_grad("the adjoint", fixed=fixed, y=y)
         g, n_slices, c, h, w = y.shape
         hw = self.front_hw if layer is Layer.FRONT else self.back_hw
         counts = torch.tensor(self.n_views, device=y.device, dtype=y.dtype)

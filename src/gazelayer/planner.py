@@ -366,12 +366,12 @@ def gaze_in_field(
 ) -> tuple[float, float] | None:
     """A measured gaze (rad) moved into a field ``fov_rad`` wide (rad) over ``shape_hw`` pixels,
     if it lies at most :data:`FIELD_SLACK_ACCURACIES` tracker accuracies (deg) outside; ``None``
-    when farther out (nothing in the field is looked at)."""
+    when farther out (nothing in the field is looked at) or not a finite direction."""
     half_x = fov_rad / 2
     half_y = half_x * shape_hw[0] / shape_hw[1]
     slack = FIELD_SLACK_ACCURACIES * math.radians(accuracy_deg)
     x, y = gaze_rad
-    if abs(x) > half_x + slack or abs(y) > half_y + slack:
+    if not (abs(x) <= half_x + slack and abs(y) <= half_y + slack):  # NaN compares False
         return None
     return min(max(x, -half_x), half_x), min(max(y, -half_y), half_y)
 

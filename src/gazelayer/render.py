@@ -123,6 +123,8 @@ def _focus_list(focus_dpt) -> list[float]:
         values = [float(v) for v in focus_dpt.reshape(-1).tolist()]
     elif isinstance(focus_dpt, numbers.Real) and not isinstance(focus_dpt, bool):
         values = [float(focus_dpt)]
+    elif isinstance(focus_dpt, (str, bytes)):  # a string is iterable: "12" would be 1 and 2 dpt
+        raise ValueError(f"focus_dpt must be diopters (numbers), got the string {focus_dpt!r}")
     else:
         try:
             values = [float(v) for v in focus_dpt]

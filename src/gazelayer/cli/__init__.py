@@ -7,7 +7,10 @@ adding a module; :mod:`.options` holds the vocabulary they share.
 
 Exit status: 0 on success; 2 for bad input -- an argparse error or a
 :class:`gazelayer.checks.InputError`, reported as one line; 1 for anything else, which is a bug
-and is reported with its traceback.
+and is reported with its traceback; 130 after Ctrl-C (``SIGINT``) and 143 after ``SIGTERM``,
+which unwinds the same way (:class:`gazelayer.errors.Terminated`: temporary files are removed,
+``gazelayer run`` finalises its outputs). The shared outputs (``--json``, ``--plot``, ``--out``)
+are checked before the command starts.
 """
 
 from __future__ import annotations
@@ -16,10 +19,13 @@ import argparse
 import importlib
 import os
 import pkgutil
+import signal
 import sys
+import threading
 import traceback
 
-from gazelayer.errors import InputError
+from gazelayer.cli import options
+from gazelayer.errors import InputError, Terminated
 
 __all__ = ["main", "build_parser"]
 
@@ -55,6 +61,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask; at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def torch_threads(requested: int | None) -> int | None:
+    """The thread count for torch: ``--threads`` (else ``$OMP_NUM_THREADS``, else 1), capped to
+    :func:`available_cpus` with a warning on standard error (torch crashes on absurd counts:
+    ``--threads 100000`` was a segfault); ``None``: leave torch's own setting."""
+    env = os.environ.get("OMP_NUM_THREADS")
+    if requested is None and env:
+        try:
+            requested = int(env)
+        except ValueError:
+            return None  # torch and OpenMP make of it what they do
+        what = f"OMP_NUM_THREADS={env}"
+    else:
+        what = f"--threads {requested}"
+    threads = requested or 1
+    cpus = available_cpus()
+    if threads > cpus:
+        print(
+            f"gazelayer: warning: {what} is more than the {cpus} CPU(s) here; using {cpus}", file=sys.stderr
+        )
+        threads = cpus
+    return threads
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated(f"signal {signum}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -63,16 +104,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.torch_threads is not None and args.torch_threads < 1:
         parser.error(f"--threads must be >= 1, got {args.torch_threads}")
-    threads = args.torch_threads or (None if os.environ.get("OMP_NUM_THREADS") else 1)
+    threads = torch_threads(args.torch_threads)
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)  # unwind like Ctrl-C
     try:
+        options.check_outputs(args)
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"gazelayer {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"gazelayer {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"gazelayer {args.command}: interrupted", file=sys.stderr)
         return 130
@@ -84,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         traceback.print_exc()
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

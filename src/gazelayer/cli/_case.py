@@ -190,12 +190,14 @@ def run_case(
 def _png(path: pathlib.Path, image, *, srgb: bool) -> None:
     import matplotlib.image
 
+    from gazelayer import atomic
     from gazelayer.scene import linear_to_srgb
 
     x = image.detach().clamp(0, 1)
     if srgb:
         x = linear_to_srgb(x)
-    matplotlib.image.imsave(path, x.permute(1, 2, 0).cpu().numpy())
+    with atomic.replacing(path) as tmp:
+        matplotlib.image.imsave(tmp, x.permute(1, 2, 0).cpu().numpy())
 
 
 def write_outputs(out_dir, case: Case) -> dict:
@@ -272,7 +274,10 @@ def write_outputs(out_dir, case: Case) -> dict:
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(out / "summary.png", dpi=110)
+    from gazelayer import atomic
+
+    with atomic.replacing(out / "summary.png") as tmp:
+        fig.savefig(tmp, dpi=110)
     files.append("summary.png")
 
     result = dict(summary)

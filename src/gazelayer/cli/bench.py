@@ -90,12 +90,14 @@ def _run(args) -> int:
 
     from gazelayer.bench import run_bench
 
-    options.require(args.size >= 8, f"--size must be at least 8 pixels, got {args.size}")
+    options.size_px(args, 8)
     options.require(args.repeats >= 1, f"--repeats must be >= 1, got {args.repeats}")
     options.require(args.device != "cuda" or torch.cuda.is_available(), "--device cuda: no CUDA device here")
     if args.threads is not None:
+        from gazelayer.cli import torch_threads
+
         options.require(args.threads >= 1, f"--threads must be >= 1, got {args.threads}")
-        torch.set_num_threads(args.threads)
+        torch.set_num_threads(torch_threads(args.threads))
     report = run_bench(args.device, args.size, args.repeats, args.cases, progress=True)
     options.write_json(options.json_target(args), report.to_json())
     print(report.table(), file=options.report_stream(args))

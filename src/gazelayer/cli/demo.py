@@ -63,12 +63,12 @@ def _handler(args: argparse.Namespace) -> int:
     from gazelayer.cli import _case
     from gazelayer.tracking.sources import synthetic_sample
 
-    options.require(args.size >= 16, f"--size must be at least 16 px, got {args.size}")
+    options.size_px(args, 16)
     accuracy = options.accuracy_deg(args)
     options.require(args.max_iterations >= 0, f"--max-iterations must be >= 0, got {args.max_iterations}")
     _case.check_focus(args.focus_dpt, "--focus-dpt")
     out = options.out_dir(args.out)
-    scene = options.load_scene(args, args.size)
+    scene = options.load_scene(args, args.size, min_px=16)
     gaze = options.gaze_rad(args)
     if gaze is None:
         gaze = _case.default_gaze_rad(scene, accuracy)

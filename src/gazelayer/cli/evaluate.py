@@ -12,6 +12,7 @@ import argparse
 import importlib
 import pkgutil
 
+from gazelayer import atomic
 from gazelayer.cli import options
 
 _HELP = {
@@ -51,12 +52,20 @@ def _run(args: argparse.Namespace) -> int:
         parser.print_help()
         return 2
     inner = parser.parse_args([args.study, *args.study_args])
+    options.check_outputs(inner)  # --json, --plot: before the study runs
     # the options every sweep shares (gazelayer.evaluate.setup.add_sweep_arguments)
     workers = getattr(inner, "workers", None)
     options.require(workers is None or workers >= 1, f"--workers must be >= 1, got {workers}")
+    options.check_scheduler(getattr(inner, "scheduler", None))
     if getattr(inner, "cache", None) is not None:
         inner.cache = str(options.out_dir(inner.cache, "--cache"))
-    return int(inner.func(inner) or 0)
+    plot = getattr(inner, "plot", None)
+    if plot is None or atomic.is_special(plot):
+        return int(inner.func(inner) or 0)
+    # the study draws its figure into a temporary file, renamed onto --plot once complete
+    with atomic.replacing(options.output_path(plot, "--plot")) as tmp:
+        inner.plot = str(tmp)
+        return int(inner.func(inner) or 0)
 
 
 def register(subparsers) -> None:

@@ -127,7 +127,9 @@ def _run(args: argparse.Namespace) -> int:
     real = None
     if args.real_depth is not None:
         with options.bad_input("--real-depth"):
-            real = scene.load_depth(args.real_depth)
+            real_file = scene.read_depth(args.real_depth)
+        options.note(real_file.note())
+        real = real_file.depth_dpt
         options.require(
             real.shape == depth.shape,
             f"--real-depth: {tuple(real.shape)} px differs from the depth map's {tuple(depth.shape)}",

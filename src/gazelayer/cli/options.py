@@ -36,10 +36,10 @@ import math
 import os
 import pathlib
 import sys
-import tempfile
 from collections.abc import Iterator
 from typing import Any
 
+from gazelayer import atomic
 from gazelayer.errors import InputError
 
 __all__ = [
@@ -53,14 +53,18 @@ __all__ = [
     "add_scene_source",
     "load_scene",
     "load_depth_source",
+    "note",
     "scene_name",
     "add_middlebury_scale",
     "middlebury_scale",
     "add_size",
+    "size_px",
+    "MAX_SIZE_PX",
     "add_gaze",
     "gaze_rad",
     "add_accuracy",
     "add_architectures",
+    "check_scheduler",
     "add_json",
     "json_target",
     "report_stream",
@@ -69,7 +73,12 @@ __all__ = [
     "add_out",
     "out_dir",
     "output_path",
+    "check_output_file",
+    "check_output_folder",
+    "check_outputs",
     "write_text",
+    "finite_json",
+    "os_error",
     "require",
     "bad_input",
     "deprecated",
@@ -93,6 +102,8 @@ ARCHITECTURE_NAMES = (
 )
 _RENAMED_ARCHITECTURES = {"static": "static_lf"}
 DEPTH_UNITS = ("dpt", "m", "mm")
+#: gazelayer.scene.MAX_IMAGE_PX: the largest image side (px) a command works on
+MAX_SIZE_PX = 8192
 
 STDOUT = "-"
 """The ``--json`` value meaning standard output."""
@@ -117,14 +128,26 @@ def require(ok: bool, message: str) -> None:
 @contextlib.contextmanager
 def bad_input(what: str) -> Iterator[None]:
     """Inside this block a ``ValueError`` or a missing file is the user's input ``what`` (an
-    option or a file) being wrong: it becomes an :class:`InputError` prefixed with ``what``. Wrap
-    only the call that takes the user's value, never a computation."""
+    option or a file) being wrong: it becomes an :class:`InputError` prefixed with ``what``. Any
+    ``OSError`` there (a folder given for a file, a device that cannot be opened, no permission)
+    is the same. Wrap only the call that takes the user's value, never a computation."""
     try:
         yield
     except InputError:
         raise
-    except (ValueError, FileNotFoundError) as exc:
+    except OSError as exc:
+        raise InputError(f"{what}: {os_error(exc)}") from exc
+    except ValueError as exc:
         raise InputError(f"{what}: {exc}") from exc
+
+
+def os_error(exc: OSError) -> str:
+    """An ``OSError`` in words: ``'PATH': reason`` (``[Errno 21] Is a directory: '/tmp'`` ->
+    ``'/tmp': is a directory``), or its own message when it names no file."""
+    if not exc.strerror:
+        return str(exc) or type(exc).__name__
+    reason = exc.strerror[:1].lower() + exc.strerror[1:]
+    return reason if exc.filename is None else f"{str(exc.filename)!r}: {reason}"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -311,7 +334,14 @@ def _depth_unit(args):
     return None if args.depth_unit is None else DepthUnit(args.depth_unit)
 
 
-def load_scene(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None, device=None):
+def note(text: str) -> None:
+    """A line of information on standard error (``gazelayer: TEXT``), never on the JSON's stream."""
+    print(f"gazelayer: {text}", file=sys.stderr)
+
+
+def load_scene(
+    args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None, device=None, min_px: int = 1
+):
     """The :class:`gazelayer.scene.Scene` the scene-source options name.
 
     Args:
@@ -320,10 +350,14 @@ def load_scene(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = N
         fov_rad: field of a scene by name, or of the files, when ``--fov-deg`` is not given
             (default: the prototype's pitch).
         device: torch device of the tensors.
+        min_px: the smallest side the command can work with (the user's files are checked
+            before any work).
+
+    The unit the depth file was read in is stated on standard error (:meth:`DepthFile.note`).
 
     Raises:
         InputError: a missing or extra option, an unknown name, an unreadable file (the loader's
-            message, prefixed with the options).
+            message, prefixed with the options), files smaller than ``min_px``.
     """
     from gazelayer import scene
 
@@ -332,7 +366,14 @@ def load_scene(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = N
     if color is not None:
         require(depth is not None, "--color needs --depth")
         with bad_input("--color/--depth"):
-            return scene.load_rgbd(color, depth, _depth_unit(args), fov, device=device)
+            sc, depth_file = scene.read_rgbd(color, depth, _depth_unit(args), fov, device=device)
+        note(depth_file.note() + ("; --depth-unit changes it" if depth_file.assumed else ""))
+        require(
+            min(sc.height, sc.width) >= min_px,
+            f"--color/--depth: the images are {sc.width}x{sc.height} px; this command needs at least "
+            f"{min_px} px a side",
+        )
+        return sc
     require(depth is None, "--depth goes with --color (or give --scene NAME)")
     require(getattr(args, "depth_unit", None) is None, "--depth-unit goes with --color/--depth")
     name = scene_name(args)
@@ -341,14 +382,16 @@ def load_scene(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = N
 
 def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None):
     """``(depth_dpt (H, W), label, fov_rad)`` of a depth-only scene source (``depth_only``):
-    ``--depth FILE`` (field: ``fov_rad``, default the prototype's 46 deg) or ``--scene NAME``."""
+    ``--depth FILE`` (field: ``fov_rad``, default the prototype's 46 deg) or ``--scene NAME``.
+    The unit the depth file was read in is stated on standard error."""
     from gazelayer import scene
 
     if args.depth is not None:
         fov = _fov_rad(args, fov_rad)
         with bad_input("--depth"):
-            depth = scene.load_depth(args.depth, _depth_unit(args))
-        return depth, str(args.depth), fov if fov is not None else math.radians(46.0)
+            depth_file = scene.read_depth(args.depth, _depth_unit(args))
+        note(depth_file.note() + ("; --depth-unit changes it" if depth_file.assumed else ""))
+        return depth_file.depth_dpt, str(args.depth), fov if fov is not None else math.radians(46.0)
     sc = load_scene(args, n_px)
     return sc.depth_dpt, f"scene {sc.name!r}", sc.fov_rad
 
@@ -371,6 +414,16 @@ def add_size(parser: argparse.ArgumentParser, default: int, *, what: str | None 
     parser.add_argument(
         "--n-px", dest="size", type=int, action=_Renamed, new="--size", help=argparse.SUPPRESS
     )
+
+
+def size_px(args: argparse.Namespace, minimum: int = 1, what: str = "--size") -> int:
+    """``--size``, checked: an int in ``[minimum, MAX_SIZE_PX]``."""
+    n = args.size
+    require(
+        minimum <= n <= MAX_SIZE_PX,
+        f"{what} must lie in {minimum}..{MAX_SIZE_PX} px (the largest image accepted), got {n}",
+    )
+    return n
 
 
 def add_gaze(parser: argparse.ArgumentParser, *, default, help: str) -> None:
@@ -426,6 +479,33 @@ def add_architectures(parser: argparse.ArgumentParser, *, default: list[str], he
     )
 
 
+def check_scheduler(address: str | None, timeout_s: float = 5.0) -> None:
+    """``--scheduler tcp://HOST:PORT``: a Dask scheduler that answers, checked before any work (a
+    TCP connection within ``timeout_s``; Dask itself would wait 30 s and then fail mid-study)."""
+    if address is None:
+        return
+    import urllib.parse
+
+    parsed = urllib.parse.urlsplit(address)
+    try:
+        host, port = parsed.hostname, parsed.port
+    except ValueError:
+        host = port = None
+    require(
+        parsed.scheme in ("tcp", "tls") and host and port,
+        f"--scheduler must be an address tcp://HOST:PORT, got {address!r}",
+    )
+    import socket
+
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise InputError(
+            f"--scheduler {address}: no Dask scheduler answers there ({os_error(exc)}); start one "
+            "with `dask scheduler` or leave --scheduler out"
+        ) from None
+
+
 # ----------------------------------------------------------------------------------------------
 # outputs
 
@@ -453,13 +533,69 @@ def report_stream(args: argparse.Namespace):
     return sys.stderr if json_target(args) == STDOUT else sys.stdout
 
 
+def _existing_ancestor(path: pathlib.Path) -> pathlib.Path:
+    """The nearest folder above ``path`` (or ``path`` itself) that exists."""
+    p = path.absolute()
+    while not (p.exists() or p.is_symlink()) and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _check_folder(folder: pathlib.Path, what: str) -> None:
+    """``folder`` exists and can be written, or can be created: its nearest existing ancestor is a
+    folder a file can be created in."""
+    base = _existing_ancestor(folder)
+    require(base.is_dir(), f"{what}: {str(base)!r} is a file, not a folder")
+    try:
+        atomic.probe_folder(base)
+    except OSError as exc:
+        raise InputError(
+            f"{what}: cannot write into the folder {str(base)!r}: {exc.strerror or exc}"
+        ) from None
+
+
+def check_output_file(value: str | os.PathLike, what: str) -> pathlib.Path:
+    """Check, before any work, that the program can write the file ``value`` later: not a folder,
+    in a folder that exists and is writable or can be created; an existing device (``/dev/null``)
+    must be writable. Creates nothing."""
+    require(str(value) != "", f"{what}: empty file name")
+    path = pathlib.Path(value)
+    require(not path.is_dir(), f"{what}: {str(path)!r} is a folder, not a file")
+    if atomic.is_special(path):
+        require(os.access(path, os.W_OK), f"{what}: {str(path)!r} cannot be written")
+        return path
+    _check_folder(path.parent, what)
+    return path
+
+
+def check_output_folder(value: str | os.PathLike, what: str) -> pathlib.Path:
+    """Check, before any work, that files can be written into the folder ``value`` (existing, or
+    to be created). Creates nothing."""
+    require(str(value) != "", f"{what}: empty folder name")
+    path = pathlib.Path(value)
+    require(not (path.exists() and not path.is_dir()), f"{what}: {str(path)!r} exists and is not a folder")
+    _check_folder(path, what)
+    return path
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check the shared outputs a command was given -- ``--json FILE``, ``--plot PNG``, ``--out
+    DIR`` -- before it does any work (:func:`check_output_file`, :func:`check_output_folder`)."""
+    target = getattr(args, "json", None)
+    if isinstance(target, (str, os.PathLike)) and target != STDOUT:
+        check_output_file(target, "--json")
+    if getattr(args, "plot", None) is not None:
+        check_output_file(args.plot, "--plot")
+    if getattr(args, "out", None) is not None:
+        check_output_folder(args.out, "--out")
+
+
 def output_path(value: str | os.PathLike, what: str) -> pathlib.Path:
-    """A file the program is about to write, checked: not a folder; its folder is created.
+    """A file the program is about to write, checked (:func:`check_output_file`); its folder is
+    created.
 
     The one place that validates output paths (``--json``, ``--plot``, ``--video``, ...)."""
-    path = pathlib.Path(value)
-    require(str(value) != "", f"{what}: empty file name")
-    require(not path.is_dir(), f"{what}: {str(path)!r} is a folder, not a file")
+    path = check_output_file(value, what)
     with bad_input(what):
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -468,28 +604,41 @@ def output_path(value: str | os.PathLike, what: str) -> pathlib.Path:
     return path
 
 
-def write_text(path: pathlib.Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, then renamed)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+def write_text(path: pathlib.Path, text: str, what: str | None = None) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`gazelayer.atomic.write_text`: a temporary
+    file in the same folder, then renamed). An ``OSError`` (a full disk, a vanished folder) is
+    the output's fault, named by ``what`` (default: the path)."""
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
+        atomic.write_text(path, text)
+    except OSError as exc:
+        raise InputError(f"{what or str(path)}: cannot write {str(path)!r}: {exc.strerror or exc}") from exc
+
+
+def finite_json(data: Any) -> Any:
+    """``data`` with every non-finite float (NaN, +-inf: not JSON) replaced by ``None`` (``null``),
+    recursively through dicts, lists and tuples."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: finite_json(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [finite_json(v) for v in data]
+    return data
 
 
 def write_json(target: str | None, data: Any, what: str = "--json") -> None:
-    """Write ``data`` as JSON to ``target`` (a file, :data:`STDOUT`, or ``None``: nothing)."""
+    """Write ``data`` as JSON to ``target`` (a file, :data:`STDOUT`, or ``None``: nothing).
+
+    Non-finite numbers are written as ``null`` (:func:`finite_json`): the output is strict JSON.
+    """
     if target is None:
         return
-    text = json.dumps(data, indent=2) + "\n"
+    text = json.dumps(finite_json(data), indent=2, allow_nan=False) + "\n"
     if target == STDOUT:
         sys.stdout.write(text)
         sys.stdout.flush()
         return
-    write_text(output_path(target, what), text)
+    write_text(output_path(target, what), text, what)
 
 
 def add_plot(parser: argparse.ArgumentParser, what: str) -> None:
@@ -515,12 +664,10 @@ def add_out(
 
 
 def out_dir(value: str | os.PathLike | None, what: str = "--out") -> pathlib.Path | None:
-    """The ``--out`` folder, checked (not a file) and created; ``None`` stays ``None``."""
+    """The ``--out`` folder, checked (:func:`check_output_folder`) and created; ``None`` stays ``None``."""
     if value is None:
         return None
-    path = pathlib.Path(value)
-    require(str(value) != "", f"{what}: empty folder name")
-    require(not (path.exists() and not path.is_dir()), f"{what}: {str(path)!r} exists and is not a folder")
+    path = check_output_folder(value, what)
     with bad_input(what):
         try:
             path.mkdir(parents=True, exist_ok=True)

@@ -62,10 +62,10 @@ def _run(args) -> int:
     import numpy as np
     from matplotlib.figure import Figure
 
-    from gazelayer import render, scene
+    from gazelayer import atomic, render, scene
     from gazelayer.optics import EyeModel
 
-    options.require(args.size > 0, f"--size must be positive, got {args.size}")
+    options.size_px(args)
     options.require(
         math.isfinite(args.pupil_mm) and args.pupil_mm > 0,
         f"--pupil-mm must be positive, got {args.pupil_mm}",
@@ -79,7 +79,8 @@ def _run(args) -> int:
     for f, img in zip(args.focus_dpt, slices):
         path = out / f"{sc.name}_focus_{f:.2f}dpt.png"
         srgb = (scene.linear_to_srgb(img).permute(1, 2, 0).cpu().numpy() * 255 + 0.5).astype(np.uint8)
-        options.require(cv2.imwrite(str(path), srgb[..., ::-1]), f"--out: could not write {path}")
+        with atomic.replacing(path) as tmp:  # a killed render leaves no half-written PNG
+            options.require(cv2.imwrite(str(tmp), srgb[..., ::-1]), f"--out: could not write {path}")
         files.append(str(path))
 
     n = len(slices) + 1
@@ -101,7 +102,8 @@ def _run(args) -> int:
     )
     fig.tight_layout()
     sheet = out / f"{sc.name}_contact_sheet.png"
-    fig.savefig(sheet, dpi=100)
+    with atomic.replacing(sheet) as tmp:
+        fig.savefig(tmp, dpi=100)
 
     far, near = sc.depth_range_dpt
     summary = {

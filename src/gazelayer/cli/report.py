@@ -17,6 +17,7 @@ def _run(args: argparse.Namespace) -> int:
     bad = [s for s in args.studies or () if s not in STUDIES]
     options.require(not bad, f"--studies must be among {', '.join(STUDIES)}, got {' '.join(bad)}")
     options.require(args.workers is None or args.workers >= 1, f"--workers must be >= 1, got {args.workers}")
+    options.check_scheduler(args.scheduler)
     out = options.out_dir(args.out)
     summary = build_report(
         out, args.size, scheduler=args.scheduler, workers=args.workers, studies=args.studies
@@ -24,7 +25,10 @@ def _run(args: argparse.Namespace) -> int:
     plain = json.loads(json.dumps(summary, default=str))  # as in results.json
     options.write_json(options.json_target(args), plain)
     stream = options.report_stream(args)
-    print(f"wrote {out}/report.md and report.html ({len(summary['results'])} studies)", file=stream)
+    files = summary.get("files", ["report.md", "report.html"])
+    print(f"wrote {', '.join(f'{out}/{f}' for f in files)} ({len(summary['results'])} studies)", file=stream)
+    if files[0] != "report.md":
+        print(f"a study failed: the previous {out}/report.md is kept", file=stream)
     for name, err in summary["failed"].items():
         print(f"FAILED {name}: {err}", file=stream)
     return 1 if summary["failed"] else 0

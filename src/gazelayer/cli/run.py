@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import math
+import signal
 import sys
+import threading
 
+from gazelayer import atomic
 from gazelayer.cli import options
 
 __all__ = ["register"]
@@ -94,23 +99,80 @@ def register(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
+MAX_FRAMES = 100_000_000
+"""The most frames one run presents (19 days at 60 Hz): a bound on the run's report, not a wish."""
+MAX_ITERATIONS = 10_000
+"""The most NTF iterations per decomposition (``--iterations``, ``--iterations-per-frame``)."""
+TRACKER_SILENT_S = 2.0
+"""A tracker that delivered nothing for this long (s, runtime clock) is reported on standard
+error and in the JSON's ``warnings``."""
+
+
 def _check(args) -> None:
-    options.require(args.frames >= 0, f"--frames must be >= 0, got {args.frames}")
-    options.require(args.size >= 2, f"--size must be >= 2, got {args.size}")
-    options.accuracy_deg(args)
     options.require(
-        args.iterations >= 1 and args.iterations_per_frame >= 1,
-        "--iterations and --iterations-per-frame must be >= 1",
+        0 <= args.frames <= MAX_FRAMES, f"--frames must lie in 0..{MAX_FRAMES}, got {args.frames}"
     )
+    options.size_px(args, 2)
+    options.accuracy_deg(args)
+    for flag, v in (("--iterations", args.iterations), ("--iterations-per-frame", args.iterations_per_frame)):
+        options.require(1 <= v <= MAX_ITERATIONS, f"{flag} must lie in 1..{MAX_ITERATIONS}, got {v}")
+    for flag, v in (("--drop-rate", args.drop_rate), ("--garbage-rate", args.garbage_rate)):
+        options.require(math.isfinite(v) and 0 <= v <= 1, f"{flag} must lie in [0, 1], got {v:g}")
     t = args.tracker
     options.require(
         t == "synthetic" or t.startswith("replay:") or t.startswith("pupil://"),
         f"--tracker must be synthetic, replay:FILE or pupil://HOST:PORT, got {t!r}",
     )
+    if t.startswith("pupil://"):
+        _pupil_address(t)
     options.require(
         args.drives == "simulated" or args.drives.startswith("tic:"),
         f"--drives must be simulated or tic:PORT, got {args.drives!r}",
     )
+    if args.drives.startswith("tic:"):
+        _tic_devices(args)
+        options.require(
+            math.isfinite(args.tic_microsteps_per_mm) and args.tic_microsteps_per_mm > 0,
+            f"--tic-microsteps-per-mm must be > 0, got {args.tic_microsteps_per_mm:g}",
+        )
+        options.require(
+            0 < args.tic_baud <= 10_000_000, f"--tic-baud must lie in 1..10000000, got {args.tic_baud}"
+        )
+    if args.video is not None:
+        options.check_output_file(args.video, "--video")
+        options.require(not atomic.is_special(args.video), f"--video: {args.video!r} is not a regular file")
+    if args.record is not None:
+        options.check_output_folder(args.record, "--record")
+
+
+def _pupil_address(tracker: str) -> str:
+    """``pupil://HOST:PORT`` -> ``tcp://HOST:PORT``, checked."""
+    import urllib.parse
+
+    parsed = urllib.parse.urlsplit(tracker)
+    try:
+        port = parsed.port
+    except ValueError:
+        port = None
+    options.require(
+        bool(parsed.hostname) and port is not None and 0 < port < 65536 and parsed.path in ("", "/"),
+        f"--tracker must be pupil://HOST:PORT (Pupil Remote's address, port 1..65535), got {tracker!r}",
+    )
+    return f"tcp://{parsed.netloc}"
+
+
+def _tic_devices(args) -> tuple[int, int]:
+    try:
+        front, back = (int(v) for v in args.tic_devices.split(","))
+    except ValueError:
+        raise options.InputError(
+            f"--tic-devices must be two ints FRONT,BACK, got {args.tic_devices!r}"
+        ) from None
+    options.require(
+        0 <= front <= 127 and 0 <= back <= 127,
+        f"--tic-devices must be Tic device numbers 0..127, got {args.tic_devices!r}",
+    )
+    return front, back
 
 
 def _make_source(args, scene, clock):
@@ -143,7 +205,8 @@ def _make_source(args, scene, clock):
             return ReplaySource(args.tracker[len("replay:") :], cfg)
     from gazelayer.tracking.pupil_core import PupilCoreSource
 
-    return PupilCoreSource("tcp://" + args.tracker[len("pupil://") :], config=cfg, clock=clock.now)
+    with options.bad_input("--tracker"):
+        return PupilCoreSource(_pupil_address(args.tracker), config=cfg, clock=clock.now)
 
 
 def _make_drives(args, display, clock):
@@ -154,18 +217,46 @@ def _make_drives(args, display, clock):
         return SimulatedDrive(spec, clock, name="front"), SimulatedDrive(spec, clock, name="back")
     from ticlib import TicSerial
 
-    try:
-        dev_front, dev_back = (int(v) for v in args.tic_devices.split(","))
-    except ValueError:
-        raise options.InputError(
-            f"--tic-devices must be two ints FRONT,BACK, got {args.tic_devices!r}"
-        ) from None
-    port = open_tic_port(args.drives[len("tic:") :], baud=args.tic_baud)
+    dev_front, dev_back = _tic_devices(args)
+    with options.bad_input(f"--drives {args.drives}"):
+        port = open_tic_port(args.drives[len("tic:") :], baud=args.tic_baud)
     steps = args.tic_microsteps_per_mm * 1000.0
     return (
         TicDrive(TicSerial(port, device_number=dev_front), spec, steps, name="front"),
         TicDrive(TicSerial(port, device_number=dev_back), spec, steps, name="back"),
     )
+
+
+class _SilenceWatch:
+    """Says (once per silent stretch) when the tracker has delivered nothing for
+    :data:`TRACKER_SILENT_S` seconds of the runtime's clock."""
+
+    def __init__(self, tracker: str, clock, stream) -> None:
+        self.tracker, self.clock, self.stream = tracker, clock, stream
+        self.last_count = 0
+        self.start = self.since = clock.now()
+        self.warned = False
+        self.warnings: list[str] = []
+
+    def update(self, received: int) -> None:
+        now = self.clock.now()
+        if received != self.last_count:
+            self.last_count, self.since, self.warned = received, now, False
+            return
+        if not self.warned and now - self.since >= TRACKER_SILENT_S:
+            self.warned = True
+            what = "nothing arrived yet" if received == 0 else f"nothing arrived after {received} datums"
+            hint = (
+                " (is Pupil Capture running, with Pupil Remote on that port?)"
+                if self.tracker.startswith("pupil://")
+                else ""
+            )
+            text = (
+                f"tracker {self.tracker} silent for {now - self.since:.1f} s, {now - self.start:.1f} s into "
+                f"the run: {what}{hint}"
+            )
+            self.warnings.append(text)
+            print(f"gazelayer run: warning: {text}", file=self.stream)
 
 
 def _run(args) -> int:
@@ -177,9 +268,16 @@ def _run(args) -> int:
     from gazelayer.hardware import RealClock, VirtualClock
     from gazelayer.optics import prototype
     from gazelayer.planner import NTFSettings, PlannerConfig
-    from gazelayer.runtime import PngSink, Runtime, RuntimeConfig, VideoSink, make_decomposer
+    from gazelayer.runtime import (
+        PngSink,
+        Runtime,
+        RuntimeConfig,
+        VideoSink,
+        make_decomposer,
+        video_frame_size,
+    )
 
-    scene = options.load_scene(args, args.size)
+    scene = options.load_scene(args, args.size, min_px=2)
     options.require(
         scene.width == scene.height,
         f"--color/--depth: the runtime needs a square scene (the panels), got {scene.width}x{scene.height} px",
@@ -197,41 +295,99 @@ def _run(args) -> int:
     if args.calibration:
         with options.bad_input("--calibration"):
             calib = Calibration.from_json(args.calibration)
-    source = _make_source(args, scene, clock)
-    front, back = _make_drives(args, display, clock)
+    # the sinks open first (a video that cannot be written fails here, before the run)
     sinks = []
     if args.record:
-        sinks.append(PngSink(options.out_dir(args.record, "--record")))
+        with options.bad_input("--record"):
+            sinks.append(PngSink(options.out_dir(args.record, "--record")))
     if args.video:
-        sinks.append(VideoSink(options.output_path(args.video, "--video"), fps=display.front.refresh_hz))
-    planner = PlannerConfig(ntf=NTFSettings(max_iterations=args.iterations), warm_start=True)
-    config = RuntimeConfig(
-        accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame, planner=planner
-    )
-    decomposer = make_decomposer(scene, display)
-    rt = Runtime(
-        display, scene.depth_dpt, source, front, back, decomposer, clock, sinks, config=config, calib=calib
-    )
-    bar = tqdm(total=args.frames, file=sys.stderr, unit="frame", disable=args.quiet, dynamic_ncols=True)
+        size = video_frame_size((display.back.n_px, display.back.n_px))
+        with options.bad_input("--video"):
+            sinks.append(
+                VideoSink(
+                    options.output_path(args.video, "--video"), fps=display.front.refresh_hz, frame_size=size
+                )
+            )
     try:
+        source = _make_source(args, scene, clock)
+        front, back = _make_drives(args, display, clock)
+        planner = PlannerConfig(ntf=NTFSettings(max_iterations=args.iterations), warm_start=True)
+        config = RuntimeConfig(
+            accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame, planner=planner
+        )
+        decomposer = make_decomposer(scene, display)
+        rt = Runtime(
+            display,
+            scene.depth_dpt,
+            source,
+            front,
+            back,
+            decomposer,
+            clock,
+            sinks,
+            config=config,
+            calib=calib,
+        )
+    except BaseException:
+        for sink in sinks:  # no half-made video left behind
+            sink.close()
+        raise
+    watch = _SilenceWatch(args.tracker, clock, sys.stderr)
+    bar = tqdm(total=args.frames, file=sys.stderr, unit="frame", disable=args.quiet, dynamic_ncols=True)
+    with _stop_requests() as stop:
         for i in range(args.frames):
-            rt.step()
+            if stop.signum is not None:
+                break
+            rt.step()  # a signal waits for the frame to end: sinks and counts agree
+            watch.update(rt.source.stats.received)
             bar.update(1)
             if i % 10 == 0 and not args.quiet:
                 bar.set_postfix_str(rt.status_line(), refresh=False)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-    finally:
+        # finalise: the video, the summary and the JSON are completed even when interrupted
         bar.close()
         rt.close()
-    report = rt.report()
-    stream = options.report_stream(args)
-    print(
-        f"gazelayer run: {scene.name} at {scene.width}px, tracker {args.tracker}, drives {args.drives}, "
-        f"{'virtual' if virtual else 'real'} clock",
-        file=stream,
-    )
-    for line in rt.summary_lines():
-        print("  " + line, file=stream)
-    options.write_json(options.json_target(args), report)
-    return 0
+        report = rt.report()
+        report["interrupted"] = stop.signum is not None
+        report["warnings"] = watch.warnings
+        stream = options.report_stream(args)
+        if stop.signum is not None:
+            print(
+                f"gazelayer run: {signal.Signals(stop.signum).name} after {rt.frames} frames; the outputs "
+                "are complete up to there",
+                file=sys.stderr,
+            )
+        print(
+            f"gazelayer run: {scene.name} at {scene.width}px, tracker {args.tracker}, drives {args.drives}, "
+            f"{'virtual' if virtual else 'real'} clock",
+            file=stream,
+        )
+        for line in rt.summary_lines():
+            print("  " + line, file=stream)
+        options.write_json(options.json_target(args), report)
+    return 0 if stop.signum is None else 128 + stop.signum
+
+
+class _StopRequest:
+    """The signal (``SIGINT``, ``SIGTERM``) that asked the run to stop, or ``None``."""
+
+    signum: int | None = None
+
+    def __call__(self, signum, frame) -> None:
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _stop_requests():
+    """While the run lasts, SIGINT and SIGTERM only ask it to stop (:class:`_StopRequest`): the
+    loop ends after the current frame and the outputs are finalised; a second signal changes
+    nothing (a second Ctrl-C would otherwise leave a video without its index)."""
+    stop = _StopRequest()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)

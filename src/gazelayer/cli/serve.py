@@ -69,7 +69,7 @@ def register(subparsers) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     options.require(0 < args.port < 65536, f"--port must lie in 1..65535, got {args.port}")
-    options.require(args.size >= 16, f"--size must be at least 16 px, got {args.size}")
+    options.size_px(args, 16)
     options.require(args.workers >= 1, f"--workers must be >= 1, got {args.workers}")
     options.require(
         math.isfinite(args.fov_deg) and 0 <= args.fov_deg <= 90,
@@ -77,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     own = None
     if args.color is not None or args.depth is not None:  # your files keep the prototype's pitch
-        own = options.load_scene(argparse.Namespace(**{**vars(args), "fov_deg": None}), args.size)
+        own = options.load_scene(argparse.Namespace(**{**vars(args), "fov_deg": None}), args.size, min_px=16)
     elif args.scene is not None:
         options.scene_name(args)  # the store renders scenes by name itself
 

@@ -74,9 +74,9 @@ def _handler(args: argparse.Namespace) -> int:
     )
     _case.check_focus(args.true_focus_dpt, "--true-focus-dpt")
     if args.color is None:
-        options.require(args.size >= 16, f"--size must be at least 16 px, got {args.size}")
+        options.size_px(args, 16)
     out = options.out_dir(args.out)
-    scene = options.load_scene(args, args.size)
+    scene = options.load_scene(args, args.size, min_px=16)
     gaze = options.gaze_rad(args)
     truth = _case.depth_at(scene, gaze, "--gaze-deg")
     true_focus = truth if args.true_focus_dpt is None else args.true_focus_dpt

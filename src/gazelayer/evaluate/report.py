@@ -16,6 +16,7 @@ import pathlib
 import time
 import traceback
 
+from gazelayer import atomic
 from gazelayer.evaluate import contrast, diffraction, quality, resolution
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.optics import prototype
@@ -366,8 +367,29 @@ def build_report(
     doc.table(
         "| study | seconds |\n|---|---|\n" + "\n".join(f"| {k} | {v:.1f} |" for k, v in seconds.items())
     )
-    (out / "report.md").write_text(doc.markdown())
-    (out / "report.html").write_text(doc.html(f"gazelayer report ({size})"))
     summary = {"size": size, "results": results, "failed": failed, "seconds": seconds}
-    (out / "results.json").write_text(json.dumps(summary, indent=1, default=str))
+    summary["files"] = write_report(out, doc.markdown(), doc.html(f"gazelayer report ({size})"), summary)
     return summary
+
+
+REPORT_FILES = ("report.md", "report.html", "results.json")
+"""The report's files in ``DIR``; a run with a failed study writes ``*.partial.*`` beside a
+previous complete report instead (:func:`write_report`)."""
+
+
+def write_report(out: pathlib.Path, markdown: str, html_text: str, summary: dict) -> list[str]:
+    """Write the report's files atomically (:mod:`gazelayer.atomic`); returns their names.
+
+    A run in which a study failed never replaces a previous report: if ``out`` holds one
+    (``results.json``), this run goes to ``report.partial.md``, ``report.partial.html`` and
+    ``results.partial.json`` beside it. A run without failures writes :data:`REPORT_FILES` and
+    removes stale partial files."""
+    partial = bool(summary["failed"]) and (out / "results.json").exists()
+    names = [n.replace(".", ".partial.", 1) for n in REPORT_FILES] if partial else list(REPORT_FILES)
+    texts = (markdown, html_text, json.dumps(summary, indent=1, default=str))
+    for name, text in zip(names, texts):
+        atomic.write_text(out / name, text)
+    if not summary["failed"]:
+        for name in REPORT_FILES:
+            (out / name.replace(".", ".partial.", 1)).unlink(missing_ok=True)
+    return names

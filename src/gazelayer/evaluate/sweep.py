@@ -12,9 +12,11 @@ architecture). :func:`run_cases` evaluates a module-level function on each case 
   workers on two cores);
 * ``scheduler="tcp://HOST:PORT"``: the cases are submitted to that ``dask.distributed`` scheduler
   (its workers must be able to import ``gazelayer``);
-* ``cache_dir``: each finished case is written at once to ``cache_dir/<key>.json``, ``key`` the
-  SHA-256 of the function's name, a version tag and the case, so an interrupted sweep resumes
-  where it stopped and a rerun with the same cases costs nothing.
+* ``cache_dir``: each finished case is written at once (atomically: a temporary file, renamed)
+  to ``cache_dir/<key>.json``, ``key`` the SHA-256 of the function's name, a version tag and the
+  case, so an interrupted sweep resumes where it stopped and a rerun with the same cases costs
+  nothing. An entry that cannot be read back (truncated, not JSON, not a result) is named in a
+  ``RuntimeWarning``, removed and recomputed.
 
 Results go through JSON in every path (``inf`` allowed), so a cached, a local and a Dask run give
 identical numbers.
@@ -28,10 +30,13 @@ import json
 import multiprocessing
 import os
 import pathlib
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from tqdm.auto import tqdm
+
+from gazelayer import atomic
 
 __all__ = ["case_key", "run_cases"]
 
@@ -53,10 +58,24 @@ def _roundtrip(result: Any) -> Any:
     return json.loads(json.dumps(result))
 
 
-def _write_atomic(path: pathlib.Path, data: Any) -> None:
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data))
-    os.replace(tmp, path)
+def _read_cached(path: pathlib.Path) -> dict | None:
+    """The result cached at ``path``; ``None`` if there is none. A corrupt entry is named in a
+    ``RuntimeWarning`` and removed (the case is then recomputed)."""
+    if not path.exists():
+        return None
+    try:
+        value = json.loads(path.read_text())
+        if not isinstance(value, dict):
+            raise ValueError(f"holds a {type(value).__name__}, not a result")
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        warnings.warn(
+            f"cache entry {str(path)!r} is corrupt ({exc}); it is discarded and the case recomputed",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        path.unlink(missing_ok=True)
+        return None
+    return value
 
 
 def run_cases(
@@ -107,9 +126,9 @@ def run_cases(
     results: list[Any] = [None] * len(cases)
     todo = []
     for i, k in enumerate(keys):
-        path = cache / f"{k}.json" if cache is not None else None
-        if path is not None and path.exists():
-            results[i] = json.loads(path.read_text())
+        cached = _read_cached(cache / f"{k}.json") if cache is not None else None
+        if cached is not None:
+            results[i] = cached
         else:
             todo.append(i)
 
@@ -125,7 +144,7 @@ def run_cases(
     def done(i: int, value: Any) -> None:
         results[i] = _roundtrip(value)
         if cache is not None:
-            _write_atomic(cache / f"{keys[i]}.json", results[i])
+            atomic.write_text(cache / f"{keys[i]}.json", json.dumps(results[i]))
         bar.update(1)
 
     try:

@@ -10,7 +10,7 @@ a presenter that aligns the newest patterns for the panels' current positions at
 
 from gazelayer.runtime.loop import Runtime, RuntimeConfig
 from gazelayer.runtime.pipeline import make_decomposer
-from gazelayer.runtime.sinks import MemorySink, PngSink, PresentedFrame, Sink, VideoSink
+from gazelayer.runtime.sinks import MemorySink, PngSink, PresentedFrame, Sink, VideoSink, video_frame_size
 from gazelayer.runtime.worker import Decomposer, DecompositionWorker, Job, Patterns
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "PresentedFrame",
     "Sink",
     "VideoSink",
+    "video_frame_size",
     "Decomposer",
     "DecompositionWorker",
     "Job",

@@ -33,7 +33,16 @@ from gazelayer.scene.builtins import (
     names,
 )
 from gazelayer.scene.core import Scene, linear_to_srgb, prototype_fov_rad, srgb_to_linear
-from gazelayer.scene.files import DepthUnit, load_depth, load_rgbd
+from gazelayer.scene.files import (
+    ACCEPTED_DEPTH,
+    MAX_IMAGE_PX,
+    DepthFile,
+    DepthUnit,
+    load_depth,
+    load_rgbd,
+    read_depth,
+    read_rgbd,
+)
 
 __all__ = [
     "Scene",
@@ -45,6 +54,11 @@ __all__ = [
     "named",
     "load_rgbd",
     "load_depth",
+    "read_rgbd",
+    "read_depth",
+    "DepthFile",
+    "ACCEPTED_DEPTH",
+    "MAX_IMAGE_PX",
     "srgb_to_linear",
     "linear_to_srgb",
     "prototype_fov_rad",

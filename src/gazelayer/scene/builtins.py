@@ -5,6 +5,7 @@ of them by its name, the vocabulary of every command's ``--scene`` (paper Sec. 5
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 import torch
@@ -181,8 +182,22 @@ def builtin(name: str, n_px: int = 256, fov_rad: float | None = None, *, device=
         raise ValueError(f"name must be one of {builtin_names()}, got {name!r}")
     if not (isinstance(n_px, int) and n_px > 0):
         raise ValueError(f"n_px must be a positive int, got {n_px!r}")
-    fov = prototype_fov_rad(n_px) if fov_rad is None else fov_rad
-    if not (isinstance(fov, (int, float)) and math.isfinite(fov) and 0 < fov < math.radians(120)):
+    if fov_rad is None:
+        fov = prototype_fov_rad(n_px)
+        if not fov < math.radians(120):
+            raise ValueError(
+                f"n_px={n_px} at the prototype's pitch spans {math.degrees(fov):.4g} deg; the built-in "
+                f"scenes cover less than 120 deg (at most {math.ceil(math.radians(120) / prototype_fov_rad(1)) - 1} "
+                "px at that pitch): give a smaller n_px or a field fov_rad"
+            )
+    else:
+        fov = fov_rad
+    if not (
+        isinstance(fov, numbers.Real)
+        and not isinstance(fov, bool)
+        and math.isfinite(fov)
+        and 0 < fov < math.radians(120)
+    ):
         raise ValueError(f"fov_rad must be a finite angle in (0, 120 deg), got {fov_rad!r}")
     color, depth = _raycast(_BUILTINS[name](), n_px, float(fov), device or "cpu")
     return Scene(color, depth, float(fov), name)

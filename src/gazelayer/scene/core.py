@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +44,8 @@ class Scene:
         depth_dpt: ``(H, W)`` float32 tensor, depth in diopters (finite, >= 0; 0 = infinity), on
             the same device as ``color``. Depth is axial (``1 / z``), so a fronto-parallel plane has
             constant depth.
-        fov_rad: field of view across the width ``W`` in radians; pixels are square with pitch
+        fov_rad: field of view across the width ``W`` in radians (any real scalar, stored as a
+            ``float``); pixels are square with pitch
             ``fov_rad / W``; pixel ``j`` is centred at ``((j + 0.5) / W - 0.5) * fov_rad``.
         name: a label for plots and file names.
     """
@@ -77,8 +79,13 @@ class Scene:
         if bool((d < 0).any()):
             raise ValueError(f"depth_dpt must be >= 0 dpt, got minimum {float(d.min())}")
         f = self.fov_rad
-        if not (isinstance(f, (int, float)) and math.isfinite(f) and 0 < f < math.pi):
-            raise ValueError(f"fov_rad must be a finite angle in (0, pi) rad, got {f!r}")
+        if isinstance(f, torch.Tensor) and f.ndim == 0 and f.is_floating_point():
+            f = f.item()
+        if not (
+            isinstance(f, numbers.Real) and not isinstance(f, bool) and math.isfinite(f) and 0 < f < math.pi
+        ):
+            raise ValueError(f"fov_rad must be a finite angle in (0, pi) rad, got {self.fov_rad!r}")
+        object.__setattr__(self, "fov_rad", float(f))  # a NumPy or 0-d tensor scalar becomes a float
         if not isinstance(self.name, str):
             raise ValueError(f"name must be a str, got {self.name!r}")
 
