@@ -26,11 +26,11 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-import torch  # noqa: E402
-import uvicorn  # noqa: E402
+import torch
+import uvicorn
 
-import gazelayer.cli  # noqa: E402
-from gazelayer.cli import main  # noqa: E402
+import gazelayer.cli
+from gazelayer.cli import main
 
 torch.set_num_threads(1)
 gazelayer.cli.build_parser()  # imports every command module once, before forking
@@ -45,7 +45,9 @@ def _child(case: dict, memory_bytes: int, time_s: int) -> None:
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null, 0)
     for fd, name in ((1, "stdout.txt"), (2, "stderr.txt")):
-        f = os.open(os.path.join(case["cwd"], f".fuzz-{case['id']}-{name}"), os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        f = os.open(
+            os.path.join(case["cwd"], f".fuzz-{case['id']}-{name}"), os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+        )
         os.dup2(f, fd)
     sys.stdout = os.fdopen(1, "w", buffering=1)
     sys.stderr = os.fdopen(2, "w", buffering=1)
@@ -55,7 +57,7 @@ def _child(case: dict, memory_bytes: int, time_s: int) -> None:
         rc = main(case["argv"])
     except SystemExit as exc:  # argparse
         rc = exc.code if isinstance(exc.code, int) else 2
-    except BaseException:  # noqa: BLE001 - a crash of the harness' own making is reported as 99
+    except BaseException:
         import traceback
 
         traceback.print_exc()

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import socket
-import time
 import zlib
 
 import cv2
@@ -99,16 +98,19 @@ class TestSizes:
         ):
             scene.builtin("hall", 5000)
 
-    def test_a_huge_image_is_refused_before_it_is_decoded(self, tmp_path):
+    def test_a_huge_image_is_refused_before_it_is_decoded(self, tmp_path, monkeypatch):
         ok, buf = cv2.imencode(".png", np.zeros((8, 8), np.uint16))
         data = bytearray(buf.tobytes())
         data[16:24] = (30000).to_bytes(4, "big") * 2  # IHDR: 30000 x 30000 (a few bytes on disk)
         data[29:33] = zlib.crc32(bytes(data[12:29])).to_bytes(4, "big")
         (tmp_path / "huge.png").write_bytes(bytes(data))
-        t0 = time.perf_counter()
+
+        def no_decoding(*a, **k):  # decoding it would take 1.8 GB
+            raise AssertionError("the image was decoded")
+
+        monkeypatch.setattr(cv2, "imread", no_decoding)
         with pytest.raises(ValueError, match="30000x30000 px; at most 8192 px a side"):
             scene.load_depth(tmp_path / "huge.png")
-        assert time.perf_counter() - t0 < 5  # not decoded (that would take 1.8 GB)
 
 
 class TestBoundaryOSErrors:
@@ -125,15 +127,21 @@ class TestBoundaryOSErrors:
         _one_line_error(capsys, "is a directory")
 
     @pytest.mark.parametrize("cmd", [["report", "--out", "{tmp}/r"], ["evaluate", "quality", "--tiny"]])
-    def test_unreachable_scheduler_fails_fast(self, cmd, tmp_path, capsys):
+    def test_unreachable_scheduler_refused_before_any_work(self, cmd, tmp_path, capsys, monkeypatch):
+        import distributed
+
+        def no_client(*a, **k):  # Dask's own client would wait 30 s, then fail mid-study
+            raise AssertionError("a Dask client was made")
+
+        monkeypatch.setattr(distributed, "Client", no_client)
         with socket.socket() as s:  # a port where nothing listens
             s.bind(("127.0.0.1", 0))
             port = s.getsockname()[1]
-        t0 = time.perf_counter()
         argv = [a.format(tmp=tmp_path) for a in cmd] + ["--scheduler", f"tcp://127.0.0.1:{port}"]
         assert main(argv) == 2
-        assert time.perf_counter() - t0 < 10
         _one_line_error(capsys, "no Dask scheduler answers there")
+        assert main([*argv[:-1], "tcp://nowhere"]) == 2
+        _one_line_error(capsys, "--scheduler must be an address tcp://HOST:PORT")
 
     def test_threads_capped(self, capsys):
         assert main(["--threads", "100000", "focus"]) == 0  # was a segfault

@@ -467,6 +467,8 @@ class TestUpload:
         info = r.json()
         assert info["source"] == "upload" and info["name"].startswith("my-photo")
         assert info["far_dpt"] == pytest.approx(0.5) and info["near_dpt"] == pytest.approx(2.0)
+        # the unit the depth map was read in is stated (issue 18: every loader says so)
+        assert info["depth_read_as"] == ".npy array read as diopters (the default for .npy arrays)"
         assert info["name"] in [s["name"] for s in client.get("/api/scenes").json()]
         d = _compute(client, scene=info["name"], accuracy_deg=0.5).json()
         assert d["stale"] is False and d["mode"] in {m.value for m in Mode}

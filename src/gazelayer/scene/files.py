@@ -71,15 +71,17 @@ class DepthFile:
     unit: DepthUnit
     assumed: bool
 
+    def how(self) -> str:
+        """How the values were read, e.g. ``16-bit image read as millimetres (the default for
+        16-bit images)``."""
+        why = f" (the default for {self.kind}s)" if self.assumed else " (as given)"
+        return f"{self.kind} read as {self.unit.words}{why}"
+
     def note(self) -> str:
         """One line saying the unit the values were read in, e.g. ``depth file 'd.png': 16-bit
-        image read as millimetres (the default for 16-bit images)``."""
-        why = f" (the default for {self.kind}s)" if self.assumed else " (as given)"
+        image read as millimetres (the default for 16-bit images), 0.5-2.1 dpt``."""
         far, near = (float(v) for v in torch.aminmax(self.depth_dpt))
-        return (
-            f"depth file {str(self.path)!r}: {self.kind} read as {self.unit.words}{why}, "
-            f"{far:.3g}-{near:.3g} dpt"
-        )
+        return f"depth file {str(self.path)!r}: {self.how()}, {far:.3g}-{near:.3g} dpt"
 
 
 def _imread(path: pathlib.Path, role: str) -> np.ndarray:

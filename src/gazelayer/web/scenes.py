@@ -199,6 +199,7 @@ class SceneStore:
         self.middlebury_scale = float(middlebury_scale)
         self._max_uploads = max_uploads
         self._sources: OrderedDict[str, str] = OrderedDict()  # name -> "builtin" | "file" | "upload"
+        self._depth_read: dict[str, str] = {}  # an upload -> how its depth file was read (its unit)
         self._full: dict[str, Scene] = {}
         self._sized: OrderedDict[tuple[str, int], Scene] = OrderedDict()
         self._truth: OrderedDict[tuple, torch.Tensor] = OrderedDict()
@@ -305,6 +306,7 @@ class SceneStore:
             "far_dpt": far,
             "near_dpt": near,
             "depth_colormap": colormap_stops(DEPTH_COLORMAP),
+            "depth_read_as": self._depth_read.get(name),  # an upload: the unit its depth was read in
         }
 
     def describe(self) -> list[dict]:
@@ -331,6 +333,7 @@ class SceneStore:
 
     def _forget(self, name: str) -> None:
         self._sources.pop(name, None)
+        self._depth_read.pop(name, None)
         self._tokens.pop(name, None)
         self._full.pop(name, None)
         for cache in (self._sized, self._truth):
@@ -380,7 +383,7 @@ class SceneStore:
                 _header_width(d_path, _DEPTH)
                 if width is not None:  # before decoding megapixels
                     _check_field(width, fov_rad, min(width, self.full_px))
-                loaded = scenes.load_rgbd(c_path, d_path, fov_rad=fov_rad)
+                loaded, depth_file = scenes.read_rgbd(c_path, d_path, fov_rad=fov_rad)
             except UploadRefused:
                 raise
             except (ValueError, OSError, RuntimeError, TypeError, KeyError) as exc:  # unreadable contents
@@ -391,7 +394,10 @@ class SceneStore:
             d_path.unlink(missing_ok=True)
         _check_field(loaded.width, fov_rad, min(loaded.width, self.full_px))
         _check_depths(loaded)
-        return self.add(loaded, name or color_filename, "upload")
+        added = self.add(loaded, name or color_filename, "upload")
+        with self._lock:
+            self._depth_read[added] = depth_file.how()
+        return added
 
     def close(self) -> None:
         """Remove the temporary folder (idempotent)."""
