@@ -3,14 +3,15 @@
 For each back-panel size (front at half the resolution, both at the prototype's angular pitch, so
 that the pupil views per slice do not depend on the size) it prints the median ms of
 
-* ``perceive``: one :func:`gazelayer.layers.perceive` call at the volume's centre, and the
-  baseline: the same image by a per-view Python loop of ``grid_sample`` calls (one view at a
-  time, the obvious implementation) in the same process;
+* ``perceive``: one :func:`gazelayer.layers.perceive` call at the volume's centre by the accurate
+  eye (the default) and by Eq. 1's grid (``PupilSampling.EQ1``), and the baseline: Eq. 1's image
+  by a per-view Python loop of ``grid_sample`` calls (one view at a time, the obvious
+  implementation) in the same process, with its difference from the EQ1 model;
 * ``NTF iteration``: one iteration of :func:`gazelayer.decompose.ntf` (front and back updates and
-  the objective) on a focal stack over the volume, 0.1 dpt apart, and its ratio to the stacked
-  forward model (:func:`gazelayer.layers.perceive_stack`) of the same stack;
+  the objective) on a focal stack over the volume, 0.1 dpt apart, with either eye, and its ratio
+  to the stacked forward model (:func:`gazelayer.layers.perceive_stack`) of the same stack;
 
-with the pupil views of each slice (Eq. 1) and the slice count. Geometry: layers at 1.3 and
+with the views of each slice and the slice count. Geometry: layers at 1.3 and
 1.0 dpt (a 0.3 dpt volume, four slices), pupil 4 mm.
 
     python benchmarks/bench_layers.py                 # 256 and 1440 px back on the CPU
@@ -63,54 +64,58 @@ def bench(size: int, device, repeats: int) -> None:
     back = torch.rand(3, size, size, generator=g).to(device)
     centre = (FRONT_DPT + BACK_DPT) / 2
     stack_dpt = render.stack_depths(FRONT_DPT, BACK_DPT, 0.1)
-    model = layers.StackModel.create(
-        layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov),
-        front.shape[1:],
-        back.shape[1:],
-        stack_dpt,
-        device=device,
-    )
-    centre_views = layers.StackModel.create(
-        model.geometry, front.shape[1:], back.shape[1:], [centre]
-    ).n_views[0]
-
-    ours = median_ms(lambda: layers.perceive(front, back, FRONT_DPT, BACK_DPT, centre, fov), repeats, device)
-    base = median_ms(lambda: loop_perceive(front, back, centre, fov), repeats, device)
-    diff = float(
-        (
-            layers.perceive(front, back, FRONT_DPT, BACK_DPT, centre, fov)
-            - loop_perceive(front, back, centre, fov)
-        )
-        .abs()
-        .max()
-    )
-    print(
-        f"{size:>5}/{display.front.n_px:<5} perceive      {ours:10.1f} ms   per-view loop {base:10.1f} ms   "
-        f"x{base / ours:5.2f}   ({centre_views} views, max |diff| {diff:.1e})"
-    )
-
+    geometry = layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov)
     target = layers.perceive_stack(front, back, FRONT_DPT, BACK_DPT, stack_dpt, fov).clamp(0, 1)
     weights = torch.full((len(stack_dpt),), 1.0 / len(stack_dpt))
-    stack_ms = median_ms(lambda: model.perceive(front, back), repeats, device)
-    it_ms = median_ms(
-        lambda: decompose.ntf(
-            target, stack_dpt, weights, FRONT_DPT, BACK_DPT, display.front.n_px, fov, max_iterations=1, tol=0
-        ),
-        repeats,
-        device,
-    )
-    zero_ms = median_ms(
-        lambda: decompose.ntf(
-            target, stack_dpt, weights, FRONT_DPT, BACK_DPT, display.front.n_px, fov, max_iterations=0
-        ),
-        repeats,
-        device,
-    )
-    per_it = it_ms - zero_ms  # without the set-up and the initial objective
-    print(
-        f"{'':>11} NTF iteration {per_it:10.1f} ms   perceive_stack {stack_ms:9.1f} ms   "
-        f"x{per_it / stack_ms:5.2f}   ({len(stack_dpt)} slices, views {list(model.n_views)})"
-    )
+    base = median_ms(lambda: loop_perceive(front, back, centre, fov), repeats, device)
+    for sampling in layers.PupilSampling:
+        name = sampling.name.lower()
+        model = layers.StackModel.create(
+            geometry, front.shape[1:], back.shape[1:], stack_dpt, sampling=sampling, device=device
+        )
+        centre_views = layers.StackModel.create(
+            geometry, front.shape[1:], back.shape[1:], [centre], sampling=sampling
+        ).n_views[0]
+
+        def seen(sampling=sampling):
+            return layers.perceive(front, back, FRONT_DPT, BACK_DPT, centre, fov, sampling=sampling)
+
+        ours = median_ms(seen, repeats, device)
+        diff = float((seen(layers.PupilSampling.EQ1) - loop_perceive(front, back, centre, fov)).abs().max())
+        print(
+            f"{size:>5}/{display.front.n_px:<5} perceive {name:8} {ours:8.1f} ms   per-view loop {base:9.1f} ms   "
+            f"x{base / ours:5.2f}   ({centre_views} views; the loop is Eq. 1's, max |diff| from EQ1 {diff:.1e})"
+        )
+        stack_ms = median_ms(lambda model=model: model.perceive(front, back), repeats, device)
+
+        def run(iterations, sampling=sampling):
+            return decompose.ntf(
+                target,
+                stack_dpt,
+                weights,
+                FRONT_DPT,
+                BACK_DPT,
+                display.front.n_px,
+                fov,
+                max_iterations=iterations,
+                tol=0,
+                sampling=sampling,
+            )
+
+        per_it = median_ms(lambda: run(1), repeats, device) - median_ms(lambda: run(0), repeats, device)
+        fit = layers.StackModel.create(
+            geometry,
+            front.shape[1:],
+            back.shape[1:],
+            stack_dpt,
+            sampling=sampling,
+            cell_px=decompose.FIT_CELL_PX,
+        )
+        print(
+            f"{'':>11} NTF iter {name:8} {per_it:8.1f} ms   perceive_stack {stack_ms:8.1f} ms   "
+            f"x{per_it / stack_ms:5.2f}   ({len(stack_dpt)} slices, views {list(model.n_views)}, "
+            f"fitted with {list(fit.n_views)})"
+        )
 
 
 def main() -> None:

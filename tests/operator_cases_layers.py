@@ -1,4 +1,5 @@
-"""Linear operators of the two-layer forward model (gazelayer.layers, Eq. 2), for test_operators.py."""
+"""Linear operators of the two-layer forward model (gazelayer.layers, Eq. 2), for test_operators.py:
+the accurate eye (the default: cells, residual views, one-view slices) and Eq. 1's grid."""
 
 from __future__ import annotations
 
@@ -29,9 +30,43 @@ def _back_single_equal_res():
     return layers.back_operator(front, (1, 16, 16), 0.5, 1.5, 1.0, _FOV, n_side=5)
 
 
+def _front_stack_eq1():
+    back = torch.rand(3, 24, 24)
+    return layers.front_operator(
+        back,
+        (3, 12, 12),
+        1.4,
+        0.9,
+        torch.tensor([0.9, 1.15, 1.4, 1.7]),
+        _FOV,
+        sampling=layers.PupilSampling.EQ1,
+    )
+
+
+def _back_stack_eq1_nonsquare():
+    front = torch.rand(2, 9, 14)
+    return layers.back_operator(
+        front, (2, 20, 28), 2.0, 1.2, torch.tensor([1.2, 1.6]), _FOV, sampling=layers.PupilSampling.EQ1
+    )
+
+
+def _back_transparent_front():
+    # the fixed layer constant: the accurate eye's one-view shortcut
+    return layers.back_operator(torch.ones(3, 12, 12), (3, 24, 24), 1.4, 0.9, torch.tensor([0.7, 1.1]), _FOV)
+
+
+def _front_many_cells():
+    back = torch.rand(1, 24, 24)
+    return layers.front_operator(back, (1, 12, 12), 3.0, 0.5, torch.tensor([1.6]), _FOV)  # 6 cells per side
+
+
 CASES = {
     "front_stack": _front_stack,
     "back_stack": _back_stack,
     "front_single_nonsquare": _front_single_nonsquare,
     "back_single_equal_res": _back_single_equal_res,
+    "front_stack_eq1": _front_stack_eq1,
+    "back_stack_eq1_nonsquare": _back_stack_eq1_nonsquare,
+    "back_transparent_front": _back_transparent_front,
+    "front_many_cells": _front_many_cells,
 }

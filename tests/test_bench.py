@@ -40,11 +40,14 @@ class TestSparseSamplingMatrix:
         np.testing.assert_allclose(got, ref.numpy(), atol=1e-6)
 
 
+EQ1 = layers.PupilSampling.EQ1  # the sparse matrices are Eq. 1's pupil grid: the fast model
+
+
 class TestSparseTwoLayer:
     @pytest.mark.parametrize("focus_dpt", [1.0, 1.17, 1.3, 2.0])
     def test_equals_perceive(self, focus_dpt):
         front, back = _patterns((16, 16), (32, 32))
-        ours = layers.perceive(front, back, 1.3, 1.0, focus_dpt, FOV_32)
+        ours = layers.perceive(front, back, 1.3, 1.0, focus_dpt, FOV_32, sampling=EQ1)
         model = bench.SparseTwoLayer.create((16, 16), (32, 32), 1.3, 1.0, [focus_dpt], FOV_32)
         base = model.perceive(front.numpy(), back.numpy())[0]
         np.testing.assert_allclose(base, ours.numpy(), atol=1e-4)
@@ -52,7 +55,7 @@ class TestSparseTwoLayer:
     def test_non_square_and_stack(self):
         front, back = _patterns((10, 14), (20, 28), seed=3)
         focus = torch.tensor([0.9, 1.4])
-        ours = layers.perceive_stack(front, back, 1.5, 0.8, focus, FOV_32)
+        ours = layers.perceive_stack(front, back, 1.5, 0.8, focus, FOV_32, sampling=EQ1)
         model = bench.SparseTwoLayer.create((10, 14), (20, 28), 1.5, 0.8, focus.tolist(), FOV_32)
         np.testing.assert_allclose(model.perceive(front.numpy(), back.numpy()), ours.numpy(), atol=1e-4)
         assert model.nnz > 0
@@ -66,7 +69,7 @@ class TestSparseTwoLayer:
         front, back = _patterns(front_hw, back_hw, seed=5)
         focus = [1.0, 1.25, 1.5, 2.2]  # on the back layer, between, on the front layer, beyond
         geo = layers.LayerGeometry(1.5, 1.0, FOV_32)
-        model = layers.StackModel.create(geo, front_hw, back_hw, torch.tensor(focus))
+        model = layers.StackModel.create(geo, front_hw, back_hw, torch.tensor(focus), sampling=EQ1)
         sparse = bench.SparseTwoLayer.create(front_hw, back_hw, 1.5, 1.0, focus, FOV_32)
         np.testing.assert_allclose(
             model.perceive(front, back).numpy(), sparse.perceive(front.numpy(), back.numpy()), atol=1e-5
@@ -95,7 +98,18 @@ class TestSparseNTFIteration:
         depths = render.stack_depths(1.3, 1.0, 0.1)
         stack = render.focal_stack(scene, depths)
         w = torch.full((4,), 0.25, dtype=torch.float64)
-        res = decompose.ntf(stack, depths, w, 1.3, 1.0, (16, 16), scene.fov_rad, max_iterations=1, tol=0.0)
+        res = decompose.ntf(
+            stack,
+            depths,
+            w,
+            1.3,
+            1.0,
+            (16, 16),
+            scene.fov_rad,
+            max_iterations=1,
+            tol=0.0,
+            sampling=EQ1,
+        )
         model = bench.SparseTwoLayer.create((16, 16), (32, 32), 1.3, 1.0, depths.tolist(), scene.fov_rad)
         f, b, obj = bench.sparse_ntf_iteration(
             model,

@@ -36,10 +36,31 @@ class TestNTF:
         res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=60, tol=0)
         fit = layers.perceive_stack(res.front, res.back, D1, D2, FOCUS, FOV)
         assert _psnr(fit, realisable) > 40
-        # the reported objective is Eq. 3 of the returned patterns
-        assert math.isclose(
-            float(res.objective[-1]), float(decompose.weighted_objective(realisable, fit, W)), rel_tol=1e-4
+        # the reported objective is Eq. 3 of the returned patterns, under the eye they were fitted by
+        model = layers.StackModel.create(
+            layers.LayerGeometry(D1, D2, FOV), (16, 16), (32, 32), FOCUS, cell_px=decompose.FIT_CELL_PX
         )
+        fitted = model.perceive(res.front, res.back)
+        assert math.isclose(
+            float(res.objective[-1]), float(decompose.weighted_objective(realisable, fitted, W)), rel_tol=1e-4
+        )
+
+    def test_fit_with_the_eye_that_judges(self, realisable):
+        # patterns fitted with Eq. 1's biased grid look worse to the accurate eye (issue 13)
+        ev = torch.tensor([1.0, 1.1, 1.25, 1.4, 1.5])
+        truth = layers.perceive_stack(*self._truth(), D1, D2, ev, FOV)
+        psnr = {}
+        for sampling in layers.PupilSampling:
+            res = decompose.ntf(
+                realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=40, tol=0, sampling=sampling
+            )
+            psnr[sampling] = _psnr(layers.perceive_stack(res.front, res.back, D1, D2, ev, FOV), truth)
+            assert bool((res.objective[1:] <= res.objective[:-1] * (1 + 1e-6)).all())
+        assert psnr[layers.PupilSampling.ACCURATE] > psnr[layers.PupilSampling.EQ1] + 3
+
+    @staticmethod
+    def _truth():
+        return _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
 
     def test_objective_never_increases(self, realisable):
         res = decompose.ntf(
@@ -143,6 +164,8 @@ class TestNTF:
             (dict(init=(torch.ones(3, 16, 16), torch.full((3, 32, 32), 1.5))), "init back"),
             (dict(max_iterations=-1), "max_iterations"),
             (dict(update="printed"), "update"),
+            (dict(sampling="eq1"), "sampling"),
+            (dict(cell_px=0.0), "cell_px"),
         ],
     )
     def test_invalid_input(self, kwargs, match):

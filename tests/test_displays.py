@@ -116,10 +116,11 @@ class TestOurs:
         assert torch.allclose(shown.perceive(0.9), render.dof_image(shelf, 0.9), atol=1e-6)
 
     def test_layered_mode(self, two_planes):
-        settings = displays.NTFSettings(max_iterations=6, tol=0)
+        # 20 iterations: judged by the accurate eye, 6 do not yet beat varifocal at the far bound
+        settings = displays.NTFSettings(max_iterations=20, tol=0)
         target = _target(1.0, 0.2)
         shown = displays.Ours(DISPLAY, displays.PlannerConfig(ntf=settings)).show(two_planes, target)
-        assert shown.mode is Mode.LAYERED and shown.iterations == 6
+        assert shown.mode is Mode.LAYERED and shown.iterations == 20
         assert shown.front_dpt == pytest.approx(1.2) and shown.back_dpt == pytest.approx(0.8)
         assert shown.front.shape == (3, 20, 20) and shown.back.shape == (3, N_PX, N_PX)
         _in_unit_range(shown)

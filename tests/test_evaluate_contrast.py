@@ -109,7 +109,11 @@ def test_study_must_hold():
         "ours_layered",
     }
     best_at_zero = max(v[0] for v in curves.values())
-    assert curves["varifocal"][0] == pytest.approx(best_at_zero, abs=1e-6)
+    # within the decompositions' fitting error: judged by the accurate eye, varifocal is no longer
+    # exactly 1 at sigma = 0.01 dpt (its eye offsets of 0.0075 dpt blur 0.05 px), and the
+    # panel-aligned fit came out 3e-5 higher (issue 13)
+    assert curves["varifocal"][0] == pytest.approx(best_at_zero, abs=1e-4)
+    assert curves["varifocal"][0] > 0.998
     layered = curves["ours_layered"]
     assert layered[0] > layered[1] > layered[2]
     assert curves["static_lf"][0] < curves["ours_layered"][-1]

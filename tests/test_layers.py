@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 
 from gazelayer import layers, optics, render
+from mtf_helpers import MTF_COC_PX, MTF_RHO_CPP, fundamental, grating
 
 FOV = optics.prototype().window(32).fov_rad  # 32 back pixels at the prototype's pitch
 PITCH_BACK = FOV / 32
@@ -20,20 +21,23 @@ def _rand(*shape, seed=0, lo=0.0):
     return lo + (1 - lo) * torch.rand(*shape, generator=g)
 
 
-def _disc_blur(img, diameter_px, n_side):
-    """Reference: replicate-padded convolution with optics.disc_kernel (what render.disc_blur does)."""
-    k = optics.disc_kernel(diameter_px, n_side)
-    p = k.shape[0] // 2
-    x = F.pad(img[None], (p, p, p, p), mode="replicate")
-    c = img.shape[0]
-    return F.conv2d(x, k.flip(0, 1)[None, None].expand(c, 1, -1, -1), groups=c)[0]
+def _up(front: torch.Tensor, hw=(32, 32)) -> torch.Tensor:
+    """The front seen on the retina in focus: bilinear, clamped edges (the forward model's ``U``)."""
+    return F.interpolate(front[None], size=hw, mode="bilinear", align_corners=False)[0]
+
+
+def _nearly_ones(*shape) -> torch.Tensor:
+    """All ones but one pixel 1e-6 darker: not constant, so the model takes its cells' path."""
+    x = torch.ones(*shape)
+    x[0, 0, 0] = 1 - 1e-6
+    return x
 
 
 class TestPerceive:
     def test_shape_and_range(self):
         r = layers.perceive(_rand(3, 16, 16), _rand(3, 32, 32, seed=1), 1.5, 0.9, 1.2, FOV)
         assert r.shape == (3, 32, 32) and r.dtype == torch.float32
-        assert float(r.min()) >= 0 and float(r.max()) <= 1
+        assert float(r.min()) >= -1e-3 and float(r.max()) <= 1 + 1e-3  # the true disc rings a little
 
     def test_special_case_focus_on_front(self):
         # D_f = D_1: the front is seen sharp (resampled to the back grid), the back disc-blurred
@@ -42,9 +46,7 @@ class TestPerceive:
         r = layers.perceive(front, back, d1, d2, d1, FOV)
         coc = optics.coc_px(d2, d1, PITCH_BACK)
         assert coc > 5  # a real blur
-        up = F.interpolate(front[None], size=(32, 32), mode="bilinear", align_corners=False)[0]
-        expected = up * _disc_blur(back, coc, optics.pupil_side(coc))
-        assert torch.allclose(r, expected, atol=1e-4)
+        assert torch.allclose(r, _up(front) * render.disc_blur(back, coc), atol=1e-4)
 
     def test_special_case_focus_on_back_equal_resolution(self):
         # D_f = D_2 with equal grids: the back is sharp, the front disc-blurred on the same grid
@@ -52,30 +54,28 @@ class TestPerceive:
         d1, d2 = 1.6, 0.8
         r = layers.perceive(front, back, d1, d2, d2, FOV)
         coc = optics.coc_px(d1, d2, PITCH_BACK)
-        assert torch.allclose(r, _disc_blur(front, coc, optics.pupil_side(coc)) * back, atol=1e-4)
+        assert torch.allclose(r, render.disc_blur(front, coc) * back, atol=1e-4)
 
-    def test_transparent_front_is_disc_blur_of_back(self):
+    @pytest.mark.parametrize("n_side", [None, 1, 2, 5])
+    def test_transparent_front_is_disc_blur_of_back(self, n_side):
         back = _rand(3, 32, 32, seed=2)
         d1, d2, df = 1.5, 0.5, 1.1
-        coc_b, coc_f = optics.coc_px(d2, df, PITCH_BACK), optics.coc_px(d1, df, PITCH_FRONT)
-        n_side = optics.pupil_side(max(coc_b, coc_f))
-        r = layers.perceive(torch.ones(3, 16, 16), back, d1, d2, df, FOV)
-        assert torch.allclose(r, _disc_blur(back, coc_b, n_side), atol=1e-5)
-
-    def test_transparent_front_equals_render_disc_blur(self):
-        back = _rand(3, 32, 32, seed=3)
-        d1, d2, df = 1.5, 0.5, 0.9
         coc_b = optics.coc_px(d2, df, PITCH_BACK)
-        n_side = layers.view_side((16, 16), (32, 32), d1, d2, df, FOV)
-        r = layers.perceive(torch.ones(3, 16, 16), back, d1, d2, df, FOV, n_side=n_side)
-        assert torch.allclose(r, render.disc_blur(back, coc_b, n_side=n_side), atol=1e-4)
-        # with its own Eq. 1 views when the back's blur is the larger one
-        assert n_side == optics.pupil_side(coc_b)
-        assert torch.allclose(
-            layers.perceive(torch.ones(3, 16, 16), back, d1, d2, df, FOV),
-            render.disc_blur(back, coc_b),
-            atol=1e-4,
-        )
+        ref = render.disc_blur(back, coc_b)
+        for front in (torch.ones(3, 16, 16), _nearly_ones(3, 16, 16)):  # constant and cells' path
+            r = layers.perceive(front, back, d1, d2, df, FOV, n_side=n_side)
+            assert torch.allclose(r, ref, atol=1e-4)
+
+    @pytest.mark.parametrize("n_side", [None, 1, 3])
+    def test_transparent_back_is_disc_blur_of_front(self, n_side):
+        # the mirror case: the front's pattern blurred by its disc (in retinal pixels, twice its own)
+        front = _rand(3, 16, 16, seed=4)
+        d1, d2, df = 1.5, 0.5, 0.9
+        coc = optics.coc_px(d1, df, PITCH_BACK)
+        ref = render.disc_blur(_up(front), coc)
+        for back in (torch.ones(3, 32, 32), _nearly_ones(3, 32, 32)):
+            r = layers.perceive(front, back, d1, d2, df, FOV, n_side=n_side)
+            assert torch.allclose(r, ref, atol=1e-4)
 
     def test_symmetric_under_swapping_layers(self):
         a, b = _rand(3, 24, 24), _rand(3, 24, 24, seed=1)
@@ -87,12 +87,42 @@ class TestPerceive:
     def test_constant_patterns_give_constant_image(self, focus):
         r = layers.perceive(torch.full((3, 16, 16), 0.5), torch.full((3, 32, 32), 0.6), 1.5, 0.8, focus, FOV)
         assert torch.allclose(r, torch.full_like(r, 0.3), atol=1e-6)
+        r = layers.perceive(
+            0.5 * _nearly_ones(3, 16, 16), 0.6 * _nearly_ones(3, 32, 32), 1.5, 0.8, focus, FOV
+        )
+        assert torch.allclose(r, torch.full_like(r, 0.3), atol=1e-5)  # the residual views kill constants
 
     def test_views_follow_eq1(self):
         # the largest CoC, in pixels of its own layer, sets the pupil grid
         c = layers.max_coc_px((16, 16), (32, 32), 1.5, 0.5, 1.5, FOV)
         assert math.isclose(c, 4e-3 * 1.0 / PITCH_BACK, rel_tol=1e-9)
         assert layers.view_side((16, 16), (32, 32), 1.5, 0.5, 1.5, FOV) == optics.pupil_side(c)
+
+    def test_cells_follow_the_cocs(self):
+        focus = torch.tensor([0.5, 0.8, 1.0, 1.5])
+        model = layers.StackModel.create(layers.LayerGeometry(1.5, 0.5, FOV), (16, 16), (32, 32), focus)
+        expected = [
+            layers.cell_side(optics.coc_px(1.5, f, PITCH_FRONT), optics.coc_px(0.5, f, PITCH_BACK))
+            for f in focus.tolist()
+        ]
+        assert list(model.sides) == expected and expected[0] == expected[-1] == 1
+        assert model.n_views[0] == model.n_views[-1] == 1  # a layer in focus: one exact view
+        assert model.n_views[1] == len(optics.pupil_cells(expected[1])) + 2  # cells + residual views
+        assert layers.cell_side(0.0, 3.0) == 1
+        assert layers.cell_side(100.0, 100.0) == layers.cell_side(layers.CELL_COC_CAP_PX, 50.0)
+
+    def test_two_layers_converge_to_fine_cells(self):
+        # second-order accurate in the cell size: the default is within 55 dB (PSNR) of 24 cells
+        # per side even on uniform noise, and halving the cells gains about 12 dB
+        front, back = _rand(3, 16, 16).double(), _rand(3, 32, 32, seed=1).double()
+        args = (front, back, 1.4, 0.8, 1.1, FOV)
+        ref = layers.perceive(*args, n_side=24)
+
+        def psnr(n_side):
+            return -10 * math.log10(float(((layers.perceive(*args, n_side=n_side) - ref) ** 2).mean()))
+
+        assert psnr(None) > 55
+        assert psnr(4) - psnr(2) > 9
 
     def test_follows_input_dtype(self):
         r = layers.perceive(_rand(1, 8, 8).double(), _rand(1, 16, 16).double(), 1.0, 0.5, 0.7, FOV)
@@ -134,12 +164,16 @@ class TestPerceiveStack:
         focus = torch.tensor([0.7, 1.0, 1.6])
         st = layers.perceive_stack(front, back, 1.5, 0.8, focus, FOV)
         assert st.shape == (3, 3, 32, 32)
-        for n, f in enumerate(focus.tolist()):
-            assert torch.allclose(st[n], layers.perceive(front, back, 1.5, 0.8, f, FOV), atol=1e-6)
+        for n, f in enumerate(focus.tolist()):  # (a stack's FFT margin is its largest blur's)
+            assert torch.allclose(st[n], layers.perceive(front, back, 1.5, 0.8, f, FOV), atol=1e-4)
 
-    def test_views_per_slice(self):
+    def test_views_per_slice_eq1(self):
         model = layers.StackModel.create(
-            layers.LayerGeometry(1.5, 0.8, FOV), (16, 16), (32, 32), torch.tensor([0.8, 1.15, 1.5])
+            layers.LayerGeometry(1.5, 0.8, FOV),
+            (16, 16),
+            (32, 32),
+            torch.tensor([0.8, 1.15, 1.5]),
+            sampling=layers.PupilSampling.EQ1,
         )
         m = model.n_views
         assert m[1] <= m[0] and m[1] < m[2]  # the middle slice sees the smallest blur
@@ -235,7 +269,56 @@ class TestStackModel:
         assert layers.chunk_elements("cpu") == 6 * 32 * 32 * 5
 
     def test_max_views_side_caps_eq1(self):
-        full, capped = self._model(), self._model(max_views_side=3)
+        eq1 = layers.PupilSampling.EQ1
+        full, capped = self._model(sampling=eq1), self._model(max_views_side=3, sampling=eq1)
         assert max(full.n_views) > 9 and capped.n_views == (9, 9, 9)
         with pytest.raises(ValueError, match="max_views_side"):
             self._model(max_views_side=0)
+
+    def test_max_views_side_caps_cells(self):
+        geo = layers.LayerGeometry(3.0, 0.5, FOV)
+        full = layers.StackModel.create(geo, (16, 16), (32, 32), torch.tensor([1.7]))
+        capped = layers.StackModel.create(geo, (16, 16), (32, 32), torch.tensor([1.7]), max_views_side=2)
+        assert full.sides[0] > 2 and capped.sides == (2,)
+
+    def test_sampling_must_be_the_enum(self):
+        with pytest.raises(ValueError, match="sampling"):
+            self._model(sampling="accurate")
+
+
+class TestAccurateEyeMTF:
+    """Issue 13 "Must hold": through one transparent and one patterned layer, a grating loses
+    contrast by the disc's MTF at every circle of confusion 0-3 px (in that layer's pixels)."""
+
+    N = 96  # retina (back) pixels; the front has 48
+
+    def _contrast(
+        self, layer: str, rho: float, coc_px: float, sampling=layers.PupilSampling.ACCURATE
+    ) -> float:
+        n, fov = self.N, self.N * PITCH_BACK
+        d_front, d_back = 3.0, 0.5
+        if layer == "back":  # grating on the back grid, front transparent
+            front, back = _nearly_ones(1, n // 2, n // 2), grating(n, n, rho)
+            d_layer, pitch, rho_retina = d_back, PITCH_BACK, rho
+        else:  # the mirror case: grating on the front grid, back transparent
+            front, back = grating(n // 2, n // 2, rho), _nearly_ones(1, n, n)
+            d_layer, pitch, rho_retina = d_front, PITCH_FRONT, rho / 2
+        focus = d_layer + (coc_px if layer == "back" else -coc_px) * pitch / 4e-3
+
+        def seen(f):
+            return fundamental(
+                layers.perceive(front, back, d_front, d_back, f, fov, sampling=sampling), rho_retina
+            )
+
+        return seen(focus) / seen(d_layer)  # relative to the same layer seen in focus
+
+    @pytest.mark.parametrize("layer", ["back", "front"])
+    @pytest.mark.parametrize("rho", MTF_RHO_CPP)
+    def test_grating_contrast_is_the_disc_mtf(self, layer, rho):
+        for c in MTF_COC_PX:
+            assert abs(self._contrast(layer, rho, c) - optics.disc_mtf(rho, c)) < 0.03, (layer, rho, c)
+
+    @pytest.mark.parametrize("layer", ["back", "front"])
+    def test_no_dead_zone(self, layer):
+        contrast = [self._contrast(layer, 0.3, c) for c in (0.1, 0.2, 0.35, 0.5)]
+        assert all(v < 1 - 1e-4 for v in contrast) and all(a > b for a, b in zip(contrast, contrast[1:]))

@@ -185,6 +185,81 @@ class TestDiscKernel:
             optics.disc_kernel(float("nan"))
 
 
+class TestTrueDisc:
+    def test_disc_mtf_is_the_closed_form(self):
+        from scipy.special import j1
+
+        for rho, c in ((0.3, 2.0), (0.19, 0.4), (0.05, 20.0), (0.31, 1.2)):
+            x = math.pi * rho * c
+            assert optics.disc_mtf(rho, c) == pytest.approx(2 * j1(x) / x, abs=2e-6)
+        assert optics.disc_mtf(0.3, 0.0) == 1.0
+        assert optics.disc_mtf(0.0, 5.0) == 1.0
+        t = optics.disc_mtf(torch.tensor([0.1, 0.2]), 3.0)
+        assert isinstance(t, torch.Tensor) and t.shape == (2,)
+
+    @pytest.mark.parametrize("n", [7, 16, 33, 288])
+    def test_frequencies_exact_in_band_smooth_beyond(self, n):
+        f = torch.fft.fftfreq(n, dtype=torch.float64)
+        even, odd = optics.transfer_frequencies(n)
+        band = f.abs() <= optics.EXACT_BAND_CPP
+        torch.testing.assert_close(even[band], f[band].abs())
+        torch.testing.assert_close(odd[band], f[band])
+        assert float(even.max()) <= 0.4 + 1e-12 and float((even - f.abs()).max()) <= 1e-12
+        torch.testing.assert_close(even, optics.transfer_frequencies(n)[0].flip(0).roll(1))  # even
+        torch.testing.assert_close(odd, -odd.flip(0).roll(1))  # odd
+        half_even, half_odd = optics.transfer_frequencies(n, half=True)
+        torch.testing.assert_close(half_even, even[: n // 2 + 1].abs())
+        if n % 2 == 0:  # the Nyquist bin: real phase, the plateau of the even warp
+            assert float(odd[n // 2]) == 0.0 and float(even[n // 2]) == pytest.approx(0.4, abs=1e-12)
+
+    def test_warp_is_smooth_at_nyquist(self):
+        # the even warp's slope and the odd warp vanish towards Nyquist (C-infinity plateau)
+        f = torch.linspace(0.0, 0.5, 2001, dtype=torch.float64)
+        even, odd = optics.transfer_frequencies(4000, half=True)
+        slope = torch.diff(even) * 4000
+        assert float(slope[:600].min()) == pytest.approx(1.0) and float(slope[-20:].abs().max()) < 1e-6
+        assert float(odd[-20:].abs().max()) < 1e-6
+        assert f.shape == (2001,)
+
+    def test_disc_transfer(self):
+        tf = optics.disc_transfer((40, 48), 2.5, dtype=torch.float64)
+        assert tf.shape == (40, 25)
+        fy = torch.fft.fftfreq(40, dtype=torch.float64)[:, None]
+        fx = torch.fft.rfftfreq(48, dtype=torch.float64)[None, :]
+        band = (fy.abs() <= 0.3) & (fx.abs() <= 0.3)
+        ref = optics.disc_mtf(torch.sqrt(fy**2 + fx**2), 2.5).expand(40, 25)
+        torch.testing.assert_close(tf[band], ref[band], atol=2e-6, rtol=0)
+        assert torch.equal(optics.disc_transfer((8, 8), 0.0), torch.ones(8, 5))
+        ell = optics.disc_transfer((40, 48), (2.0, 4.0), half=False, dtype=torch.float64)
+        assert ell.shape == (40, 48) and float(ell[0, 5]) < float(ell[5, 0])  # wider along x
+        with pytest.raises(ValueError, match="diameter_px"):
+            optics.disc_transfer((8, 8), -1.0)
+
+    @pytest.mark.parametrize("n", [1, 2, 3, 5, 8])
+    def test_pupil_cells_partition_the_disc(self, n):
+        cells = optics.pupil_cells(n)
+        assert len(cells) <= n * n and float(cells.area.sum()) == pytest.approx(1.0, abs=1e-12)
+        assert float((cells.centre_x**2 + cells.centre_y**2).max()) < 0.25
+        # the disc's moments: mean 0, E[x^2] = E[y^2] = r^2 / 4 = 1/16
+        for c, w in ((cells.centre_x, cells.width_x), (cells.centre_y, cells.width_y)):
+            assert float((cells.area * c).sum()) == pytest.approx(0.0, abs=1e-12)
+            assert float((cells.area * (c**2 + w**2 / 12)).sum()) == pytest.approx(1 / 16, abs=1e-12)
+        key = lambda a, b: sorted(zip(a.round(decimals=9).tolist(), b.round(decimals=9).tolist()))  # noqa: E731
+        assert key(cells.centre_x, cells.centre_y) == key(-cells.centre_x, -cells.centre_y)
+        if len(cells) == n * n:  # nothing merged: also symmetric under swapping x and y
+            assert key(cells.centre_x, cells.centre_y) == key(cells.centre_y, cells.centre_x)
+        whole = 1 / n**2 / (math.pi / 4)
+        assert float(cells.area.min()) >= 0.35 * whole  # slivers merged
+        assert len(optics.pupil_cells(4)) == 12 and len(optics.pupil_cells(3)) == 9
+        with pytest.raises(ValueError, match="n_side"):
+            optics.pupil_cells(0)
+
+    def test_fft_helpers(self):
+        assert optics.fft_length(97) == 100 and optics.fft_length(1) == 1 and optics.fft_length(128) == 128
+        assert optics.blur_margin_px(0.0) == optics.FFT_MARGIN_PX
+        assert optics.blur_margin_px(3.1) == 2 + optics.FFT_MARGIN_PX
+
+
 class TestMagnifier:
     @FAST
     @given(st.floats(0.0, 20.0), st.floats(0.02, 0.2))

@@ -7,14 +7,15 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy import ndimage
 
 from gazelayer import render
-from gazelayer.optics import EyeModel, disc_kernel, prototype
+from gazelayer.optics import FFT_MARGIN_PX, EyeModel, disc_mtf, prototype
 from gazelayer.render import disc_blur, dof_image, focal_stack, stack_depths
 from gazelayer.scene import Scene
+from mtf_helpers import MTF_COC_PX, MTF_RHO_CPP, fundamental, grating
 
 PITCH = prototype().back.pitch_rad
 PUPIL = 4e-3
@@ -33,13 +34,19 @@ def _diameter(depth, focus, pupil=PUPIL):
     return pupil * abs(depth - focus) / PITCH
 
 
-def _moment_diameter(img: torch.Tensor) -> float:
-    """Diameter of a uniform disc with the same second moment about the centroid: sqrt(8 E[r^2])."""
-    m = img.double() / img.double().sum()
-    h, w = m.shape
+def _moment_diameter(img: torch.Tensor, radius: float | None = None) -> float:
+    """The area-equivalent diameter of a point's blur: the diameter of the uniform disc with the
+    same second moment about the centroid, ``sqrt(8 E[r^2])`` (for the sampled disc, the only
+    measure of its size that stays meaningful below a pixel). ``radius``: only pixels that near
+    the image's centre count (float32 rounding far away would dominate a sub-pixel moment)."""
+    h, w = img.shape
     y, x = torch.meshgrid(
         torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij"
     )
+    m = img.double()
+    if radius is not None:
+        m = m * ((y - (h - 1) / 2) ** 2 + (x - (w - 1) / 2) ** 2 <= radius**2)
+    m = m / m.sum()
     cy, cx = (m * y).sum(), (m * x).sum()
     return math.sqrt(8 * float((m * ((y - cy) ** 2 + (x - cx) ** 2)).sum()))
 
@@ -49,23 +56,43 @@ class TestDiscBlur:
         img = _texture()
         assert torch.equal(disc_blur(img, 0.0), img)
 
-    @pytest.mark.parametrize("diameter", [3.3, 7.7, 12.0, 20.5, 33.0])
+    @pytest.mark.parametrize("rho", MTF_RHO_CPP)
+    def test_grating_contrast_is_the_disc_mtf(self, rho):
+        g = grating(48, 96, rho)
+        for c in MTF_COC_PX:
+            contrast = fundamental(disc_blur(g, c), rho) / 0.4
+            assert abs(contrast - disc_mtf(rho, c)) < 0.03, (rho, c, contrast)
+            assert abs(contrast - disc_mtf(rho, c)) < 2e-3  # measured: exact to rounding up to 0.3
+
+    def test_contrast_falls_continuously_from_one(self):
+        g = grating(48, 96, 0.3)
+        cs = [0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.5, 0.55, 0.7, 1.0, 1.5]
+        contrast = [fundamental(disc_blur(g, c), 0.3) / 0.4 for c in cs]
+        assert contrast[0] == pytest.approx(1.0, abs=1e-6)
+        assert all(a > b for a, b in zip(contrast, contrast[1:]))  # no step, no plateau
+        assert all(v < 1 - 1e-4 for v, c in zip(contrast, cs) if c >= 0.1)  # no dead zone
+
+    @pytest.mark.parametrize("diameter", [0.3, 0.7, 1.0, 1.5, 2.0, 3.3, 7.7, 12.0, 20.0])
     def test_diameter_and_energy_of_a_point(self, diameter):
-        img = torch.zeros(1, 81, 81)
-        img[0, 40, 40] = 1.0
+        img = torch.zeros(1, 121, 121, dtype=torch.float64)
+        img[0, 60, 60] = 1.0
         out = disc_blur(img, diameter)[0]
         assert abs(float(out.sum()) - 1.0) < 1e-5  # energy conserved
-        assert abs(_moment_diameter(out) - diameter) < 0.5
-        y, x = torch.meshgrid(torch.arange(81.0), torch.arange(81.0), indexing="ij")
-        r = torch.sqrt((y - 40) ** 2 + (x - 40) ** 2)
-        assert float(out[r > diameter / 2 + 1.5].abs().max()) < 1e-6  # no energy outside the disc
+        assert abs(_moment_diameter(out) - diameter) < 0.25  # the disc's area-equivalent diameter
+        y, x = torch.meshgrid(torch.arange(121.0), torch.arange(121.0), indexing="ij")
+        r = torch.sqrt((y - 60) ** 2 + (x - 60) ** 2).double()
+        total = float(out.abs().sum())
+        assert float(out[r > diameter / 2 + 3].abs().sum()) < 0.03 * total  # the ring stays at the edge
+        assert float(out[r > diameter / 2 + FFT_MARGIN_PX].abs().max()) < 1e-4
 
-    @pytest.mark.parametrize("diameter", [2.5, 6.0, 15.0, 26.0])  # direct and FFT paths
-    def test_matches_scipy_with_clamped_edges(self, diameter):
+    @pytest.mark.parametrize("diameter", [0.6, 2.5, 6.0, 15.0, 26.0])
+    def test_edges_are_clamped(self, diameter):
+        # the blur of the image equals the interior of the blur of the image extended by
+        # replicating its border (far beyond the disc and its tails)
         img = _texture(30, 37)
-        kern = disc_kernel(diameter).double().numpy()
-        ref = np.stack([ndimage.convolve(c, kern, mode="nearest") for c in img.double().numpy()])
-        np.testing.assert_allclose(disc_blur(img, diameter).numpy(), ref, atol=2e-6)
+        wide = F.pad(img[None], (60, 60, 60, 60), mode="replicate")[0]
+        ref = disc_blur(wide, diameter)[:, 60:-60, 60:-60]
+        torch.testing.assert_close(disc_blur(img, diameter), ref, atol=2e-5, rtol=0)
 
     def test_constant_image_stays_constant_at_edges(self):
         img = torch.full((3, 20, 25), 0.3)
@@ -77,14 +104,6 @@ class TestDiscBlur:
         assert out.shape == imgs.shape
         for i in range(3):
             torch.testing.assert_close(out[i], disc_blur(imgs[i], 11.0), atol=1e-6, rtol=0)
-
-    def test_n_side_is_passed_to_the_kernel(self):
-        img = torch.zeros(1, 31, 31)
-        img[0, 15, 15] = 1
-        out = disc_blur(img, 6.0, n_side=3)[0]
-        k = disc_kernel(6.0, 3)
-        c = k.shape[0] // 2
-        torch.testing.assert_close(out[15 - c : 16 + c, 15 - c : 16 + c], k)
 
     @pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, "3", True])
     def test_bad_diameter(self, bad):
@@ -118,14 +137,24 @@ class TestDofImage:
         out = dof_image(_plane(tex, 2.0), 0.5, eye)
         assert float((out - disc_blur(tex, _diameter(2.0, 0.5, 2e-3))).abs().max()) < 2e-6
 
-    @pytest.mark.parametrize("depth, focus", [(2.0, 0.5), (0.3, 3.5)])
+    @pytest.mark.parametrize("depth, focus", [(2.0, 0.5), (0.3, 3.5), (1.0, 1.05), (1.0, 1.2)])
     def test_bright_point_becomes_a_disc(self, depth, focus):
-        color = torch.zeros(3, 65, 65)
-        color[:, 32, 32] = 1.0
-        out = dof_image(_plane(color, depth), focus)[0]
+        # on a grey background, so that the disc's ring is not clipped at 0
+        color = torch.full((3, 65, 65), 0.25)
+        color[:, 32, 32] = 0.75
+        out = dof_image(_plane(color, depth), focus)[0] - 0.25
         d = _diameter(depth, focus)
-        assert abs(float(out.sum()) - 1.0) < 1e-5
-        assert abs(_moment_diameter(out) - d) < 0.5
+        assert abs(float(out.double().sum()) - 0.5) < 1e-4  # float32 rounding over 4225 pixels
+        assert abs(_moment_diameter(out, d / 2 + FFT_MARGIN_PX) - d) < 0.25
+
+    @pytest.mark.parametrize("rho", MTF_RHO_CPP)
+    def test_grating_plane_contrast_is_the_disc_mtf(self, rho):
+        tex = grating(48, 96, rho, channels=3)
+        for c in MTF_COC_PX:
+            out = dof_image(_plane(tex, 1.0), 1.0 + c * PITCH / PUPIL)
+            assert abs(fundamental(out, rho) / 0.4 - disc_mtf(rho, c)) < 0.03, (rho, c)
+        out = dof_image(_plane(tex, 1.0), 1.0 + 0.1 * PITCH / PUPIL)
+        assert rho < 0.3 or fundamental(out, rho) / 0.4 < 1 - 1e-4
 
     def test_focus_as_tensor_or_numpy_scalar(self):
         sc = _plane(_texture(), 1.0)
@@ -182,8 +211,8 @@ class TestFocalStack:
         focus = [0.5, 1.0, 4.0]
         stack = focal_stack(sc, torch.tensor(focus))
         assert stack.shape == (3, 3, 64, 64) and stack.dtype == torch.float32
-        for i, f in enumerate(focus):
-            torch.testing.assert_close(stack[i], dof_image(sc, f), atol=2e-6, rtol=0)
+        for i, f in enumerate(focus):  # to the tails beyond each disc's own FFT margin
+            torch.testing.assert_close(stack[i], dof_image(sc, f), atol=2e-5, rtol=0)
 
     def test_in_focus_slice_exact_within_a_stack(self):
         tex = _texture()

@@ -8,10 +8,13 @@ Every case times one operation of the pipeline (paper Fig. 2) on the same inputs
 
   - Eq. 2 (``perceive``, one NTF iteration): the explicit sparse-matrix formulation of
     tensor-display codes, one ``scipy.sparse`` matrix per pupil view and layer (bilinear weights,
-    clamped edges; :class:`SparseTwoLayer`), matrices built once outside the timed region;
-  - Eq. 6 (panel-aligned closed form): ``m`` spatial Jacobi iterations of Eq. 5
+    clamped edges; :class:`SparseTwoLayer`), matrices built once outside the timed region. It is
+    Eq. 1's pupil grid, so ``max_abs_diff`` compares it with the project's Eq. 1 model
+    (:attr:`gazelayer.layers.PupilSampling.EQ1`); ``ms`` is the accurate eye (the default,
+    issue 13) and the note gives the Eq. 1 model's time in the same run: what accuracy costs;
+  - Eq. 6 (panel-aligned closed form): ``m`` Jacobi iterations of Eq. 5, one FFT blur per step
     (:func:`gazelayer.panel_aligned.panel_aligned_iterate`);
-  - focal-stack rendering: a per-focus, per-depth-layer loop of full-frame direct convolutions
+  - focal-stack rendering: a per-focus, per-depth-layer loop of full-frame blurs by the true disc
     (:func:`loop_focal_stack`);
   - alignment and whole frames: none (``None``);
 
@@ -35,7 +38,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import torch
-import torch.nn.functional as F
 
 from gazelayer import align, decompose, displays, layers, optics, panel_aligned, render
 from gazelayer.focus import ViewVolume
@@ -167,7 +169,8 @@ class SparseTwoLayer:
     """Eq. 2 for a focal stack as explicit sparse matrices, the way tensor-display codes build it:
     per focus distance ``n`` and pupil view ``v`` a matrix ``P1[n][v]`` (front, ``(H W, h w)``) and
     ``P2[n][v]`` (back, ``(H W, H W)``), and ``r_n = mean_v (P1 p1) * (P2 p2)`` per channel. The
-    views are those of :func:`gazelayer.layers.view_side` and :func:`gazelayer.optics.pupil_offsets_m`.
+    views are those of :func:`gazelayer.layers.view_side` and :func:`gazelayer.optics.pupil_offsets_m`
+    (Eq. 1, the fast model :attr:`gazelayer.layers.PupilSampling.EQ1`).
     Build with :meth:`create`; patterns are numpy arrays ``(C, h, w)`` / ``(C, H, W)``."""
 
     front_hw: tuple[int, int]
@@ -279,8 +282,9 @@ def loop_focal_stack(
 ) -> torch.Tensor:
     """The occlusion-aware focal stack of :func:`gazelayer.render.focal_stack` computed the
     straightforward way: for every focus distance and every depth layer (nearest first), a
-    full-frame direct convolution of the layer's premultiplied colour and coverage with its disc
-    (replicate padding), composited "over". ``(N, 3, H, W)``."""
+    full-frame blur of the layer's premultiplied colour and coverage by the true disc
+    (:func:`gazelayer.render.disc_blur`, replicate padding), composited "over" with the same
+    coverage clamp. ``(N, 3, H, W)``."""
     pitch = scene.pitch_rad
     bin_dpt = layer_px * pitch / eye.pupil_m
     idx = torch.floor(scene.depth_dpt.double() / bin_dpt).long()
@@ -291,13 +295,14 @@ def loop_focal_stack(
         for b in torch.unique(idx).flip(0).tolist():  # nearest (largest dpt) first
             mask = idx == b
             depth = float(scene.depth_dpt.double()[mask].mean())
-            k = optics.disc_kernel(eye.pupil_m * abs(depth - float(f)) / pitch, device=scene.color.device)
-            r = k.shape[-1] // 2
             m = mask.to(scene.color.dtype)
-            src = torch.cat([scene.color * m, m[None]])[:, None]
-            blurred = F.conv2d(F.pad(src, (r, r, r, r), mode="replicate"), k.flip(-1, -2)[None, None])[:, 0]
-            acc = acc + trans * blurred[:3].clamp_min(0)
-            trans = trans * (1 - blurred[3:].clamp(0, 1))
+            blurred = render.disc_blur(
+                torch.cat([scene.color * m, m[None]]), eye.pupil_m * abs(depth - float(f)) / pitch
+            )
+            alpha = blurred[3:].clamp(0, 1)
+            color = blurred[:3] * torch.where(blurred[3:] > 0, alpha / blurred[3:].clamp_min(1e-30), 0.0)
+            acc = acc + trans * color
+            trans = trans * (1 - alpha)
         out.append((acc / (1 - trans).clamp_min(1e-12)).clamp(0, 1))
     return torch.stack(out)
 
@@ -450,16 +455,31 @@ class _Bench:
     def _sparse_note(self) -> str:
         return f"sparse baseline skipped above {SPARSE_MAX_PX}^2 (its matrices outgrow memory)"
 
+    def _eq1_note(self, accurate_ms: float, eq1_ms: float) -> str:
+        return (
+            f"Eq. 1 grid (fast, biased): {eq1_ms:.2f} ms, the accurate eye costs {accurate_ms / eq1_ms:.1f}x"
+        )
+
     def perceive(self) -> CaseResult:
         front, back = self.patterns()
         near, far = _LAYERED
         focus = (near + far) / 2  # between the layers: both are shifted in every view
         args = (near, far, focus, self.fov, self.pupil)
+        eq1 = layers.PupilSampling.EQ1
         ours = layers.perceive(front, back, *args)
         ms = self.time(lambda: layers.perceive(front, back, *args))
+        ours_eq1 = layers.perceive(front, back, *args, sampling=eq1)
+        eq1_ms = self.time(lambda: layers.perceive(front, back, *args, sampling=eq1))
+        cells = layers.StackModel.create(
+            layers.LayerGeometry(near, far, self.fov, self.pupil), self.front_hw, (self.size,) * 2, [focus]
+        ).n_views[0]
+        note = (
+            f"focus {focus:.2f} dpt between the layers, {cells} views (cells + residuals); "
+            + self._eq1_note(ms, eq1_ms)
+        )
         floor = self.floor(_nbytes(front, back, ours))
         if self.size > SPARSE_MAX_PX:
-            return CaseResult("perceive", self.size, ms, None, floor, "", self._sparse_note())
+            return CaseResult("perceive", self.size, ms, None, floor, "", f"{note}; {self._sparse_note()}")
         model = SparseTwoLayer.create(
             self.front_hw, (self.size,) * 2, near, far, [focus], self.fov, self.pupil
         )
@@ -474,8 +494,8 @@ class _Bench:
             base_ms,
             floor,
             "scipy.sparse Eq. 2",
-            f"focus {focus:.2f} dpt between the layers, {views} views; sparse matrices: {model.nnz / 1e6:.1f} M weights",
-            _diff(ours, base),
+            f"{note} ({views} views; sparse matrices: {model.nnz / 1e6:.1f} M weights; |diff| against Eq. 1)",
+            _diff(ours_eq1, base),
         )
 
     def ntf_iteration(self) -> CaseResult:
@@ -484,7 +504,7 @@ class _Bench:
         weights = torch.full((n,), 1.0 / n, dtype=torch.float64)
         near, far = _LAYERED
 
-        def ours_fn():
+        def ours_fn(sampling=layers.PupilSampling.ACCURATE):
             return decompose.ntf(
                 stack,
                 self.stack_dpt,
@@ -496,10 +516,13 @@ class _Bench:
                 self.pupil,
                 max_iterations=1,
                 tol=0.0,
+                sampling=sampling,
             )
 
-        res = ours_fn()
         ms = self.time(ours_fn)
+        res = ours_fn(layers.PupilSampling.EQ1)
+        eq1_ms = self.time(lambda: ours_fn(layers.PupilSampling.EQ1))
+        note = self._eq1_note(ms, eq1_ms)
         c = stack.shape[1]
         floor = self.floor(
             _nbytes(
@@ -509,7 +532,9 @@ class _Bench:
             )
         )
         if self.size > SPARSE_MAX_PX:
-            return CaseResult("ntf_iteration", self.size, ms, None, floor, "", self._sparse_note())
+            return CaseResult(
+                "ntf_iteration", self.size, ms, None, floor, "", f"{note}; {self._sparse_note()}"
+            )
         model = SparseTwoLayer.create(
             self.front_hw, (self.size,) * 2, near, far, self.stack_dpt.tolist(), self.fov, self.pupil
         )
@@ -526,8 +551,8 @@ class _Bench:
             base_ms,
             floor,
             "scipy.sparse Eq. 2",
-            f"ntf(max_iterations=1): {n} slices, {sum(len(v) for v in model.front_mats)} views in all; "
-            f"3 perceives, 2 adjoint pairs",
+            f"ntf(max_iterations=1): {n} slices, 3 perceives, 2 adjoint pairs; {note} "
+            f"({sum(len(v) for v in model.front_mats)} views in all; |diff| against Eq. 1)",
             diff,
         )
 
@@ -547,7 +572,7 @@ class _Bench:
             ms,
             base_ms,
             floor,
-            "m=10 spatial Eq. 5",
+            "m=10 steps of Eq. 5",
             "closed form (Eq. 6, order 10) vs 10 Jacobi steps, symmetric edges",
             diff,
         )

@@ -34,9 +34,13 @@ from dataclasses import dataclass
 import torch
 
 from gazelayer.checks import image_tensor, real_number, without_grad
-from gazelayer.layers import Layer, LayerGeometry, StackModel
+from gazelayer.layers import Layer, LayerGeometry, LayerViews, PupilSampling, StackModel
 
-__all__ = ["Update", "NTFResult", "NTFStep", "ntf", "ntf_steps", "weighted_objective"]
+#: The accurate eye's pupil-cell size (pixels) for fitting: coarser than the judging eye's
+#: :data:`gazelayer.layers.CELL_PX` (see :func:`ntf`). A single layer is exact at any size.
+FIT_CELL_PX = 1.0
+
+__all__ = ["Update", "NTFResult", "NTFStep", "ntf", "ntf_steps", "weighted_objective", "FIT_CELL_PX"]
 
 
 class Update(enum.Enum):
@@ -152,6 +156,8 @@ def ntf_steps(
     update: Update = Update.RATIO_OF_SUMS,
     eps: float = 1e-6,
     max_views_side: int | None = None,
+    sampling: PupilSampling = PupilSampling.ACCURATE,
+    cell_px: float = FIT_CELL_PX,
 ) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
@@ -192,6 +198,8 @@ def ntf_steps(
         (h, w),
         focus[active.cpu()],
         max_views_side=max_views_side,
+        sampling=sampling,
+        cell_px=cell_px,
         device=stack.device,
         dtype=stack.dtype,
     )
@@ -202,26 +210,28 @@ def ntf_steps(
     else:
         front, back = _check_init(init, c, front_hw, (h, w), stack)
 
-    def step(
-        layer: Layer, pattern: torch.Tensor, fixed: torch.Tensor, perceived: torch.Tensor
-    ) -> torch.Tensor:
+    def step(layer: Layer, pattern: torch.Tensor, fixed: LayerViews, perceived: torch.Tensor) -> torch.Tensor:
         if update is Update.RATIO_OF_SUMS:
-            num, den = model.adjoint(layer, fixed, torch.stack([weighted_target, w4 * perceived]))
+            num, den = model.adjoint_views(layer, fixed, torch.stack([weighted_target, w4 * perceived]))
             ratio = (num + eps) / (den + eps)
         else:
-            num, den = model.adjoint(layer, fixed, torch.stack([target, perceived]), per_slice=True)
+            num, den = model.adjoint_views(layer, fixed, torch.stack([target, perceived]), per_slice=True)
             ratio = (w4 * (num + eps) / (den + eps)).sum(0)
         return (pattern * ratio).clamp(0.0, 1.0)
 
     def iterate(front: torch.Tensor, back: torch.Tensor) -> Iterator[NTFStep]:
-        perceived = model.perceive(front, back)
+        # each pattern's views are computed once and serve the perceive and adjoint that follow
+        vf, vb = model.layer_views(Layer.FRONT, front), model.layer_views(Layer.BACK, back)
+        perceived = model.perceive_views(vf, vb)
         prev = float(weighted_objective(target, perceived, w_active))
         yield NTFStep(0, front, back, prev, False)
         for it in range(1, max_iterations + 1):
-            front = step(Layer.FRONT, front, back, perceived)
-            perceived = model.perceive(front, back)
-            back = step(Layer.BACK, back, front, perceived)
-            perceived = model.perceive(front, back)
+            front = step(Layer.FRONT, front, vb, perceived)
+            vf = model.layer_views(Layer.FRONT, front)
+            perceived = model.perceive_views(vf, vb)
+            back = step(Layer.BACK, back, vf, perceived)
+            vb = model.layer_views(Layer.BACK, back)
+            perceived = model.perceive_views(vf, vb)
             cur = float(weighted_objective(target, perceived, w_active))
             converged = abs(prev - cur) <= tol * max(prev, 1e-30)
             yield NTFStep(it, front, back, cur, converged)
@@ -248,9 +258,12 @@ def ntf(
     update: Update = Update.RATIO_OF_SUMS,
     eps: float = 1e-6,
     max_views_side: int | None = None,
+    sampling: PupilSampling = PupilSampling.ACCURATE,
+    cell_px: float = FIT_CELL_PX,
     callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
 ) -> NTFResult:
-    """Two attenuation patterns whose perceived images fit a weighted focal stack (Eq. 3-4).
+    """Two attenuation patterns whose perceived images fit a weighted focal stack (Eq. 3-4), with the
+    forward model of :mod:`gazelayer.layers` (by default the accurate eye, issue 13).
 
     Args:
         stack: target focal stack ``(N, C, H, W)`` in [0, 1] (the back grid; Sec. 3.3).
@@ -270,8 +283,16 @@ def ntf(
             multiplicative updates.
         update: :class:`Update` form of Eq. 4.
         eps: added to numerator and denominator of every ratio (no 0/0; keeps monotonicity).
-        max_views_side: cap on the pupil grid's side per slice (default: Eq. 1 exactly); an
-            approximation that speeds up stacks with very large blurs (e.g. static layers far apart).
+        max_views_side: cap on the pupil grid's (or cells') side per slice (default: Eq. 1, or
+            :func:`gazelayer.layers.cell_side`, exactly); an approximation that speeds up stacks
+            with very large blurs (e.g. static layers far apart).
+        sampling: the forward model fitted (:class:`gazelayer.layers.PupilSampling`): the
+            accurate eye (default), or Eq. 1's fast grid, the paper's (patterns fitted with it
+            lose 0.2-2.2 dB, 1.0 on average, under the accurate eye that judges results, issue 13).
+        cell_px: the accurate eye's pupil-cell size (:func:`gazelayer.layers.cell_side`) for the
+            fit: :data:`FIT_CELL_PX` = 1 px, twice the judging eye's. Measured (issue 13): under
+            the judging eye as good as fitting with its own cells (the same or up to 0.2 dB
+            better) at about half the time, 0.6-1.4 times Eq. 1's.
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.
@@ -295,6 +316,8 @@ def ntf(
         update=update,
         eps=eps,
         max_views_side=max_views_side,
+        sampling=sampling,
+        cell_px=cell_px,
     ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:

@@ -100,16 +100,19 @@ class Shown:
     objective: torch.Tensor | None = None
 
     def perceive(self, focus_dpt: float) -> torch.Tensor:
-        """What an eye focused at ``focus_dpt`` (dpt) sees: ``(C, H, W)`` (Eq. 2)."""
+        """What an eye focused at ``focus_dpt`` (dpt) sees: ``(C, H, W)`` (Eq. 2, by the accurate eye of
+        :mod:`gazelayer.layers`, the one that judges every result), clamped to [0, 1] like the
+        ground truth of :mod:`gazelayer.render` (the true disc rings by up to about 1e-3 at sharp
+        edges)."""
         return layers.perceive(
             self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt, self.fov_rad, self.pupil_m
-        )
+        ).clamp(0, 1)
 
     def perceive_stack(self, focus_dpt: torch.Tensor) -> torch.Tensor:
         """:meth:`perceive` for each of ``focus_dpt`` ``(N,)`` (dpt): ``(N, C, H, W)``."""
         return layers.perceive_stack(
             self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt, self.fov_rad, self.pupil_m
-        )
+        ).clamp(0, 1)
 
 
 @runtime_checkable

@@ -6,19 +6,50 @@ retinal angle ``x`` (rad) crosses layer ``i`` at ``x + u (D_i - D_f)``, so the r
 
     r(x) = mean_u  p1(x + u (D1 - D_f)) * p2(x + u (D2 - D_f))            (Eq. 2)
 
-with the pupil sampled on the regular grid :func:`gazelayer.optics.pupil_offsets_m` of
-:func:`gazelayer.optics.pupil_side` points per side, from the largest circle of confusion (in
-pixels of its layer) over both layers (Eq. 1). Both layers cover the same field: ``fov_rad`` across
-the width and ``fov_rad * H / W`` down the height of the back grid; the retina is sampled on the
-back grid. Layers are sampled bilinearly with clamped edges (``grid_sample`` with
-``align_corners=False``, where the normalised coordinate of angle ``theta`` is ``2 theta / fov``
-for either layer, whatever its resolution).
+the mean over the pupil disc. Both layers cover the same field: ``fov_rad`` across the width and
+``fov_rad * H / W`` down the height of the back grid; the retina is sampled on the back grid, and
+the front reaches it by bilinear resampling with clamped edges (``align_corners=False``).
+
+Two ways to take the mean over the pupil (:class:`PupilSampling`):
+
+* ``ACCURATE`` (the default; issue 13): the eye that judges every result. The pupil disc is split
+  into cells (:func:`gazelayer.optics.pupil_cells`, :func:`cell_side` per side); through each cell
+  each layer is seen shifted and box-blurred by the cell, both as exact transfer functions in the
+  Fourier domain of the replicate-padded layer, and the two residuals that make each layer's cells
+  add up to the true disc (:func:`gazelayer.optics.disc_transfer`) enter as two more views (see
+  "the accurate model" below). Through one constant (e.g. transparent) layer it is *exactly* the
+  true disc blur of the other, :func:`gazelayer.render.disc_blur` (the front blurred on the
+  retina's grid after its resampling: what the eye sees of the front panel), at every circle of
+  confusion down to zero; with the eye focused on a layer it is exactly ``p_i * disc_blur(p_j)``.
+  With both layers patterned and blurred it is second-order accurate in the cells' size.
+* ``EQ1``: the paper's Eq. 1, the pupil sampled on the grid :func:`gazelayer.optics.pupil_offsets_m`
+  of :func:`gazelayer.optics.pupil_side` points per side from the largest circle of confusion,
+  each view a bilinear shift. Fast, but biased exactly where the paper's decisions live: below
+  half a pixel of circle of confusion one view and no blur at all, above it the bilinear tent on
+  top of the disc (0.72 instead of 0.91 contrast at 0.31 cycles/px for a 0.9 px disc).
+
+Measured (``python`` on 64 px windows at the prototype's pitch, float64, PSNR of each model against
+48 cells per side; uniform-noise patterns, the worst case, / smooth patterns): layers 1.3/1.0 dpt
+focused at 1.15 (circles of confusion 1.1 back px, 0.54 front px): EQ1 28.7 / 55.0 dB, cells
+n = 1, 2, 4, 8: 47.6 / 75.4, 57.9 / 86.5, 66.0 / 95.3, 73.9 / 108.8 dB; 1.5/0.9 at 1.2 (2.2, 1.1
+px): EQ1 32.9 / 55.1, cells n = 4 (the default) 56.1 / 84.0; 5.0/0.8 at 2.0 (8.6, 10.8 px): EQ1
+with 23^2 views 49.4 / 63.2, 8 cells per side (the default) 50.3 / 77.8. On patterns fitted by NTF
+the default is 74-95 dB from 32 cells. The options weighed: a plain set of band-limited (Fourier)
+shifts on a supersampled pupil sums to a staircase disc, so it cannot be exactly the true disc
+through a single layer unless the renderer used that same staircase; cells whose own blur is
+part of each view converge faster and, with the two residual views, are exact for one layer at
+any cell count. The cost is one inverse FFT per view and layer (about 3-4 times Eq. 1's ``lerp``
+per view; the accurate eye needs fewer views: see ``gazelayer bench``). Fitting (NTF) uses the
+same model with cells of 1 px (:data:`gazelayer.decompose.FIT_CELL_PX`): patterns fitted with
+Eq. 1 lose 0.2-2.2 dB (1.0 on average) under the accurate eye.
 
 For one layer held fixed, the map from the other pattern to the retinal image is linear
-(:class:`LayerOperator`, with its exact adjoint: the scatter of ``grid_sample``'s backward pass),
-which is what the NTF updates of Eq. 4 need (:mod:`gazelayer.decompose`).
+(:class:`LayerOperator`, with its exact adjoint: conjugate transfer functions and the folded
+padding, or the scatter of ``grid_sample``'s backward pass for EQ1), which is what the NTF updates
+of Eq. 4 need (:mod:`gazelayer.decompose`). :meth:`StackModel.layer_views` keeps one layer's views
+for the perceive and adjoint that follow (one set of FFTs per pattern and NTF half-step).
 
-Every view is a pure translation of each layer. When the back grid is an integer multiple of the
+EQ1's views are pure translations of each layer. When the back grid is an integer multiple of the
 front grid along both axes (the prototype's 2:1, or 1:1), views are computed as integer-plus-
 fractional shifts: ``lerp`` of two slices of the layer padded by replication, the x pass shared by
 the views of one pupil column (see "views as translations" below) -- the same values as
@@ -49,6 +80,11 @@ __all__ = [
     "perceive",
     "perceive_stack",
     "StackModel",
+    "PupilSampling",
+    "LayerViews",
+    "cell_side",
+    "CELL_PX",
+    "CELL_COC_CAP_PX",
     "LayerOperator",
     "front_operator",
     "back_operator",
@@ -240,6 +276,11 @@ def _check_n_side(n_side, name: str = "n_side") -> None:
         raise ValueError(f"{name} must be a positive int or None, got {n_side!r}")
 
 
+def _flat(x: torch.Tensor) -> bool:
+    """Whether ``x`` ``(C, h, w)`` is constant in each channel (e.g. a transparent layer)."""
+    return bool((x == x[:, :1, :1]).all())
+
+
 def _focus_list(focus_dpt) -> list[float]:
     f = torch.as_tensor(focus_dpt, dtype=torch.float64)
     if f.ndim != 1 or f.numel() < 1:
@@ -346,7 +387,7 @@ def _replicate_pad_adjoint(z: torch.Tensor, pad: int) -> torch.Tensor:
 
 
 #: A layer whose shifts stay below this (pixels) for every view of a slice counts as in focus there.
-_IN_FOCUS_PX = 1e-6
+_IN_FOCUS_PX = optics.IN_FOCUS_PX
 
 
 @dataclass(frozen=True)
@@ -498,20 +539,372 @@ class _TranslationPlan:
         return _replicate_pad_adjoint(acc, p_in)
 
 
+# ----------------------------------------------------------------------------------------------
+# the accurate model: pupil cells with exact transfer functions (issue 13)
+#
+# The pupil disc is split into the cells of an ``n x n`` grid (:func:`gazelayer.optics.pupil_cells`,
+# ``n`` from :func:`cell_side`). Both layers are filtered on the retina's grid, the front after its
+# resampling ``U`` (bilinear, the same as Eq. 1's unshifted sampling of the front). Through cell ``v``
+# (area share ``a_v``) each layer is seen averaged over the cell's rays, ``B_v,i``: a shift by the
+# cell's centroid times the layer's signed circle of confusion (in retinal pixels) and a box blur of
+# the width of the rectangle with the cell's second moments, both as transfer functions in the
+# Fourier domain of the replicate-padded retina (the shift as an exact integer part times a warped
+# fractional phase, :func:`gazelayer.optics.transfer_frequencies`). The residual of each layer's
+# cell views, ``E_i = K_i - sum_v a_v B_v,i`` (``K_i`` the true disc of
+# :func:`gazelayer.optics.disc_transfer`; ``E_i`` kills constants), enters as two more views:
+#
+#     r = sum_v a_v (B_v,1 U p1)(B_v,2 p2) + (E_1 U p1)(K_2 p2) + (K_1 U p1)(E_2 p2)
+#
+# With either layer constant this is exactly the true disc blur of the other; with one layer in
+# focus it is exactly ``p_i * K_j p_j`` (one view). With both layers blurred, replacing the mean
+# over a cell of the product by the product of the cell means is second-order accurate in the
+# cell's size (about 10 dB per halving; measurements in the module docstring).
+
+#: Target width of a pupil cell, as the geometric mean of the two layers' circles of confusion
+#: across it, in pixels of each layer (capped at :data:`CELL_COC_CAP_PX`).
+CELL_PX = 0.5
+#: Circles of confusion above this (pixels) count as this much in :func:`cell_side`: the blurred
+#: patterns' gradients fall like ``1 / CoC`` beyond it, and with them the cells' error.
+CELL_COC_CAP_PX = 4.0
+
+
+def cell_side(front_coc_px: float, back_coc_px: float, cell_px: float | None = None) -> int:
+    """Pupil cells per side of the accurate model for circles of confusion of ``front_coc_px`` and
+    ``back_coc_px`` pixels (each in its own layer's pixels): ``ceil(sqrt(c1 c2) / cell_px)`` with
+    each ``c`` capped at :data:`CELL_COC_CAP_PX`, at least 1 (one cell when either layer is in
+    focus: then the model is exact). ``cell_px`` defaults to :data:`CELL_PX`."""
+    c1 = min(real_number("front_coc_px", front_coc_px, nonnegative=True), CELL_COC_CAP_PX)
+    c2 = min(real_number("back_coc_px", back_coc_px, nonnegative=True), CELL_COC_CAP_PX)
+    size = CELL_PX if cell_px is None else real_number("cell_px", cell_px, positive=True)
+    return max(1, math.ceil(math.sqrt(c1 * c2) / size - 1e-9))
+
+
+def _pitches_rad(layer_hw, retina_hw, fov_rad: float) -> tuple[float, float]:
+    """Angular pixel pitch ``(y, x)`` (rad) of a layer of ``layer_hw`` covering the retina's field."""
+    return fov_rad * retina_hw[0] / retina_hw[1] / layer_hw[0], fov_rad / layer_hw[1]
+
+
+def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float):
+    """Signed circle of confusion ``(y, x)`` in pixels of the layer: ``pupil (D - D_f) / pitch``."""
+    py, px = _pitches_rad(layer_hw, retina_hw, geometry.fov_rad)
+    s = geometry.pupil_m * (depth_dpt - focus_dpt)
+    return s / py, s / px
+
+
+@dataclass(frozen=True, eq=False)
+class _Grid:
+    """One layer's Fourier domain: its ``(h, w)``, replicate padding ``pad`` (top/left; the rest of
+    the FFT size at the bottom/right) and FFT size ``fft_hw``, with the DFT and warped frequencies
+    (float64) along y (full) and x (``rfft`` half)."""
+
+    hw: tuple[int, int]
+    pad: int
+    fft_hw: tuple[int, int]
+    freq: tuple[torch.Tensor, torch.Tensor]  # DFT frequencies (y, x)
+    even: tuple[torch.Tensor, torch.Tensor]
+    odd: tuple[torch.Tensor, torch.Tensor]
+
+    @staticmethod
+    def create(hw, max_coc_px: float, device) -> _Grid:
+        pad = optics.blur_margin_px(max_coc_px)
+        fh, fw = optics.fft_length(hw[0] + 2 * pad), optics.fft_length(hw[1] + 2 * pad)
+        ey, oy = optics.transfer_frequencies(fh, device=device)
+        ex, ox = optics.transfer_frequencies(fw, half=True, device=device)
+        freq = (
+            torch.fft.fftfreq(fh, dtype=torch.float64, device=device),
+            torch.fft.rfftfreq(fw, dtype=torch.float64, device=device),
+        )
+        return _Grid(tuple(hw), pad, (fh, fw), freq, (ey, ex), (oy, ox))
+
+    def spectrum(self, x: torch.Tensor) -> torch.Tensor:
+        """``rfft2`` of ``x`` ``(..., h, w)`` replicate-padded to the FFT size."""
+        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
+        lead = x.shape[:-2]
+        padded = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
+        return torch.fft.rfft2(padded).reshape(*lead, fh, fw // 2 + 1)
+
+    def spectrum_adjoint(self, z: torch.Tensor) -> torch.Tensor:
+        """Adjoint of ``crop o irfft2(. T)`` up to the transfer function: ``z`` ``(..., h, w)``
+        embedded at the padding offset, ``rfft2`` (the transfer's conjugate is applied by the
+        caller, the padding folded back by :meth:`fold`)."""
+        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
+        return torch.fft.rfft2(F.pad(z, (p, fw - w - p, p, fh - h - p)))
+
+    def crop(self, full: torch.Tensor) -> torch.Tensor:
+        (h, w), p = self.hw, self.pad
+        return full[..., p : p + h, p : p + w]
+
+    def fold(self, full: torch.Tensor) -> torch.Tensor:
+        """Adjoint of the replicate padding: ``(..., Fh, Fw)`` -> ``(..., h, w)``."""
+        (h, w), p = self.hw, self.pad
+        rows = full[..., p : p + h, :].clone()
+        rows[..., 0, :] += full[..., :p, :].sum(-2)
+        rows[..., -1, :] += full[..., p + h :, :].sum(-2)
+        out = rows[..., p : p + w].clone()
+        out[..., 0] += rows[..., :p].sum(-1)
+        out[..., -1] += rows[..., p + w :].sum(-1)
+        return out
+
+    def cell_factors(self, cells: optics.PupilCells, coc_yx) -> tuple[torch.Tensor, torch.Tensor]:
+        """The separable transfer functions of every cell on this layer, ``(V, Fh)`` along y and
+        ``(V, Fw // 2 + 1)`` along x (complex128): for a circle of confusion ``coc_yx`` (signed
+        pixels), shift by ``centre * coc`` (integer part exact, fraction by the odd warped phase)
+        and box blur of ``width * |coc|`` (at the even warped frequency)."""
+        out = []
+        for axis, (centre, width) in enumerate(
+            ((cells.centre_y, cells.width_y), (cells.centre_x, cells.width_x))
+        ):
+            c = coc_yx[axis]
+            dev = self.freq[axis].device
+            shift = (centre * c).to(dev)[:, None]
+            whole = torch.round(shift)
+            phase = 2 * math.pi * (self.freq[axis][None] * whole + self.odd[axis][None] * (shift - whole))
+            box = torch.sinc(self.even[axis][None] * (width.to(dev)[:, None] * abs(c)))
+            out.append(torch.polar(torch.ones_like(phase), phase) * box)
+        return out[0], out[1]
+
+
+@dataclass(frozen=True, eq=False)
+class _CellSlice:
+    """One focus distance of the accurate model. ``moving[i]``: layer ``i`` (0 front, 1 back) is
+    out of focus. Both moving: the cells (``area``, separable ``factors`` per layer) plus the two
+    residual views (``disc`` and ``resid`` per layer, real 2-D). One moving: one view, its
+    ``disc``. None: the plain product."""
+
+    n: int
+    moving: tuple[bool, bool]
+    area: torch.Tensor | None = None
+    factors: tuple | None = None  # ((ty, tx) front, (ty, tx) back)
+    disc: tuple = (None, None)
+    resid: tuple = (None, None)
+
+    @property
+    def n_views(self) -> int:
+        return len(self.area) + 2 if self.area is not None else 1
+
+    def views(self, moving: tuple[bool, bool], step: int):
+        """Chunks ``(weights (V,) or None, T_front, T_back)`` of at most ``step`` of the slice's
+        views, a transfer ``(V, Fh, Fw // 2 + 1)`` or ``None`` (the layer unfiltered); weights
+        ``None`` are ones. ``moving`` may drop a layer of ``self.moving`` (constant, so unchanged
+        by every filter): then one view."""
+        if not all(moving):
+            yield None, *(self.disc[i][None] if moving[i] else None for i in range(2))
+            return
+        for a in range(0, len(self.area), step):
+            t = tuple(ty[a : a + step, :, None] * tx[a : a + step, None, :] for ty, tx in self.factors)
+            yield self.area[a : a + step], t[0], t[1]
+        yield None, torch.stack([self.resid[0], self.disc[0]]), torch.stack([self.disc[1], self.resid[1]])
+
+
+@dataclass(frozen=True, eq=False)
+class _CellPlan:
+    """The accurate model of a :class:`StackModel`: the retina's Fourier grid (both layers are
+    filtered there, the front after its resampling ``U``) and one :class:`_CellSlice` per focus
+    distance."""
+
+    grid: _Grid
+    slices: tuple[_CellSlice, ...]
+    front_hw: tuple[int, int]
+
+    @staticmethod
+    def create(model: StackModel, sides: tuple[int, ...], device, dtype) -> _CellPlan:
+        g, retina = model.geometry, model.back_hw
+        depths = (g.front_dpt, g.back_dpt)
+        # circles of confusion in retinal (back) pixels: the front is filtered after U
+        cocs = [[_signed_coc(g, retina, retina, d, f) for d in depths] for f in model.focus_dpt]
+        grid = _Grid.create(retina, max([abs(v) for cc in cocs for c in cc for v in c] + [0.0]), device)
+        cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
+        slices = []
+        for n, (cc, side) in enumerate(zip(cocs, sides)):
+            moving = tuple(max(abs(v) for v in cc[i]) >= _IN_FOCUS_PX for i in range(2))
+            disc = tuple(
+                optics.disc_transfer_at(*grid.even, (abs(cc[i][0]), abs(cc[i][1]))).to(dtype)
+                if moving[i]
+                else None
+                for i in range(2)
+            )
+            if not all(moving):
+                slices.append(_CellSlice(n, moving, disc=disc))
+                continue
+            cells = optics.pupil_cells(side)
+            area = cells.area.to(device)
+            factors, resid = [], []
+            for i in range(2):
+                ty, tx = grid.cell_factors(cells, cc[i])
+                total = ((area[:, None] * ty).transpose(0, 1) @ tx).real  # sum_v a_v B_v
+                resid.append((disc[i].double() - total).to(dtype))
+                factors.append((ty.to(cdtype), tx.to(cdtype)))
+            slices.append(_CellSlice(n, moving, area.to(dtype), tuple(factors), disc, tuple(resid)))
+        return _CellPlan(grid, tuple(slices), tuple(model.front_hw))
+
+    def _up(self, x: torch.Tensor) -> torch.Tensor:
+        """``U``: front grid ``(C, h, w)`` -> retina (bilinear, clamped edges, ``align_corners=False``:
+        the fast model's unshifted sampling of the front)."""
+        if tuple(x.shape[-2:]) == self.grid.hw:
+            return x
+        return F.interpolate(x[None], size=self.grid.hw, mode="bilinear", align_corners=False)[0]
+
+    def _up_adjoint(self, y: torch.Tensor) -> torch.Tensor:
+        """``U^T``: ``(..., H, W)`` -> ``(..., h, w)``."""
+        if self.front_hw == self.grid.hw:
+            return y
+        lead = y.shape[:-2]
+        flat = y.reshape(1, -1, *self.grid.hw)
+        out = torch.ops.aten.upsample_bilinear2d_backward(
+            flat, list(self.grid.hw), [1, flat.shape[1], *self.front_hw], False
+        )
+        return out.reshape(*lead, *self.front_hw)
+
+    def _see(self, x: torch.Tensor, spec: torch.Tensor | None, t: torch.Tensor | None) -> torch.Tensor:
+        """A layer's views on the retina ``(V, C, H, W)``, or the layer itself ``(C, H, W)``."""
+        if t is None:
+            return x
+        return self.grid.crop(torch.fft.irfft2(spec[None] * t[:, None], s=self.grid.fft_hw))
+
+    def _step(self, channels: int, device) -> int:
+        """Views per chunk: :func:`chunk_elements` complex values of one layer's spectra."""
+        per_view = channels * self.grid.fft_hw[0] * (self.grid.fft_hw[1] // 2 + 1)
+        return max(1, (CPU_CHUNK_ELEMENTS if device.type == "cpu" else DEVICE_CHUNK_ELEMENTS) // per_view)
+
+    def _chunks(self, i: int, x: torch.Tensor, moving_of):
+        """``(slice, weights, T_front, T_back, views of layer i)`` for every chunk of every slice;
+        ``moving_of(s)`` gives the layers that move in slice ``s``. ``x`` is the layer on the
+        retina; its spectrum is computed once, if any slice filters it."""
+        spec = None
+        step = self._step(x.shape[-3], x.device)
+        for s in self.slices:
+            moving = moving_of(s)
+            if moving[i] and spec is None:
+                spec = self.grid.spectrum(x)
+            for w, t0, t1 in s.views(moving, step):
+                yield s, w, t0, t1, self._see(x, spec, (t0, t1)[i])
+
+    def retinal(self, i: int, x: torch.Tensor) -> torch.Tensor:
+        """Layer ``i``'s pattern on the retina (``U`` for the front)."""
+        return self._up(x) if i == 0 else x
+
+    def views(self, i: int, x: torch.Tensor) -> tuple:
+        """Every view of layer ``i`` (pattern ``x``) for every slice, kept: per chunk ``(V, C, H, W)``
+        (or the retinal pattern itself where the layer is in focus)."""
+        return tuple(v for *_, v in self._chunks(i, self.retinal(i, x), lambda s: s.moving))
+
+    # -- forward and adjoint -------------------------------------------------------------------
+
+    @staticmethod
+    def _flat_moving(flat: tuple[bool, bool]):
+        return lambda s: tuple(m and not f for m, f in zip(s.moving, flat))
+
+    def perceive(self, front: torch.Tensor, back: torch.Tensor, flat: tuple[bool, bool]) -> torch.Tensor:
+        """Retinal images ``(N, C, H, W)``, computing the views chunk by chunk. ``flat[i]``: layer
+        ``i`` is constant (per channel), so every filter leaves it unchanged and each slice needs
+        one view."""
+        moving_of = self._flat_moving(flat)
+        back_chunks = self._chunks(1, back, moving_of)
+        pairs = (
+            (s, w, v0, next(back_chunks)[-1])
+            for s, w, _, _, v0 in self._chunks(0, self._up(front), moving_of)
+        )
+        return self._perceive(pairs, back)
+
+    def perceive_views(self, front_views: tuple, back_views: tuple, like: torch.Tensor) -> torch.Tensor:
+        """:meth:`perceive` from the kept views of :meth:`views` of both layers."""
+        chunks = (
+            (s, w) for s in self.slices for w, *_ in s.views(s.moving, self._step(like.shape[0], like.device))
+        )
+        return self._perceive(
+            ((s, w, v0, v1) for (s, w), v0, v1 in zip(chunks, front_views, back_views)), like
+        )
+
+    def _perceive(self, pairs, like: torch.Tensor) -> torch.Tensor:
+        out = like.new_zeros((len(self.slices), like.shape[0], *self.grid.hw))
+        for s, w, v0, v1 in pairs:
+            out[s.n] += self._weighted_sum(w, v0 * v1)
+        return out
+
+    @staticmethod
+    def _weighted_sum(w: torch.Tensor | None, v: torch.Tensor) -> torch.Tensor:
+        """``sum_v w_v v[v]`` over the first axis (plain sum for ``w`` None: residual views)."""
+        if v.ndim == 3:
+            return v
+        return v.sum(0) if w is None else torch.tensordot(w.to(v.dtype), v, dims=1)
+
+    def adjoint(
+        self, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, per_slice: bool, flat_fixed: bool
+    ) -> torch.Tensor:
+        """``sum_n F_n^T y_n`` ``(G, C, h, w)`` (or per slice ``(N, G, C, h, w)``) for the pattern of
+        ``layer``, the other layer ``fixed``; ``y`` is ``(G, N, C, H, W)``."""
+        i, j = (0, 1) if layer is Layer.FRONT else (1, 0)
+        moving_of = self._flat_moving((flat_fixed and j == 0, flat_fixed and j == 1))
+        chunks = (
+            (s, w, (t0, t1)[i], v) for s, w, t0, t1, v in self._chunks(j, self.retinal(j, fixed), moving_of)
+        )
+        return self._adjoint(i, chunks, y, per_slice)
+
+    def adjoint_views(
+        self, layer: Layer, fixed_views: tuple, y: torch.Tensor, per_slice: bool
+    ) -> torch.Tensor:
+        """:meth:`adjoint` with the other layer's kept views (:meth:`views`)."""
+        i = 0 if layer is Layer.FRONT else 1
+        step = self._step(y.shape[2], y.device)
+        transfers = ((s, w, (t0, t1)[i]) for s in self.slices for w, t0, t1 in s.views(s.moving, step))
+        return self._adjoint(i, ((s, w, t, v) for (s, w, t), v in zip(transfers, fixed_views)), y, per_slice)
+
+    def _adjoint(self, i: int, chunks, y: torch.Tensor, per_slice: bool) -> torch.Tensor:
+        g, n_slices, c = y.shape[:3]
+        grid = self.grid
+        rows = n_slices if per_slice else 1
+        acc_freq = None
+        acc_space = y.new_zeros((rows, g, c, *grid.hw))
+        for s, w, t, other in chunks:  # t: the pattern layer's transfers, other: the fixed views
+            k = s.n if per_slice else 0
+            if other.ndim == 3:
+                other = other[None]
+            if w is not None:
+                other = w.to(other.dtype)[:, None, None, None] * other
+            z = y[:, s.n, None] * other[None]  # (G, V, C, H, W)
+            if t is None:
+                acc_space[k] += z.sum(1)
+                continue
+            part = (grid.spectrum_adjoint(z) * t.conj()[None, :, None]).sum(1)  # (G, C, Fh, Fw2)
+            if acc_freq is None:
+                acc_freq = part.new_zeros((rows, *part.shape))
+            acc_freq[k] += part
+        if acc_freq is not None:
+            acc_space = acc_space + grid.fold(torch.fft.irfft2(acc_freq, s=grid.fft_hw))
+        return self._up_adjoint(acc_space) if i == 0 else acc_space
+
+
+class PupilSampling(enum.Enum):
+    """How the forward model integrates over the pupil (issue 13)."""
+
+    #: Pupil cells with exact transfer functions (see "the accurate model" above): the true disc
+    #: through one layer at every defocus, the judging eye. The default.
+    ACCURATE = "accurate"
+    #: Eq. 1's grid of pupil points, each a bilinear shift (the paper's sampling): fast, but no blur
+    #: at all below half a pixel of circle of confusion and a tent blur on top of the disc above.
+    EQ1 = "eq1"
+
+
 @dataclass(frozen=True, eq=False)
 class StackModel:
-    """Eq. 2 for a whole focal stack at fixed layer geometry and resolutions: the pupil views of
-    every focus distance (Eq. 1), sampled in chunks of views of one slice (at most
-    :func:`chunk_elements` sampled values per ``grid_sample`` call). The workhorse of
+    """Eq. 2 for a whole focal stack at fixed layer geometry and resolutions: the workhorse of
     :func:`perceive_stack`, :class:`LayerOperator` and :func:`gazelayer.decompose.ntf`; build it
     with :meth:`create`.
+
+    With :attr:`PupilSampling.ACCURATE` (the default) each focus distance uses ``sides[n]`` pupil
+    cells per side (:func:`cell_side`); the cells' transfer functions are computed once, on the
+    model. With :attr:`PupilSampling.EQ1`, the pupil points of Eq. 1 as bilinear shifts, sampled
+    in chunks of views of one slice (at most :func:`chunk_elements` sampled values per call).
 
     Attributes:
         geometry: the layers' distances, field and pupil.
         front_hw: front pattern ``(h, w)`` in pixels.
         back_hw: back pattern ``(H, W)`` in pixels (the retina's grid).
         focus_dpt: the ``N`` focus distances in dpt.
-        offsets_m: per focus distance, its pupil views ``(M_n, 2)`` in m.
+        offsets_m: per focus distance, its pupil points ``(M_n, 2)`` in m: Eq. 1's views, or the
+            centroids of the accurate model's cells.
+        sampling: the pupil integration.
+        sides: per focus distance, pupil points or cells per side.
     """
 
     geometry: LayerGeometry
@@ -519,6 +912,8 @@ class StackModel:
     back_hw: tuple[int, int]
     focus_dpt: tuple[float, ...]
     offsets_m: tuple[torch.Tensor, ...]
+    sampling: PupilSampling = PupilSampling.EQ1
+    sides: tuple[int, ...] = ()
 
     @staticmethod
     def create(
@@ -529,27 +924,66 @@ class StackModel:
         n_side: int | None = None,
         *,
         max_views_side: int | None = None,
+        sampling: PupilSampling = PupilSampling.ACCURATE,
+        cell_px: float | None = None,
         device=None,
         dtype=torch.float32,
     ) -> StackModel:
-        """Views per focus distance ``focus_dpt`` (``(N,)``, dpt) from Eq. 1, or ``n_side`` per side.
+        """The model for focus distances ``focus_dpt`` (``(N,)``, dpt).
 
-        ``max_views_side`` caps Eq. 1's grid side (an approximation for very large blurs: views
-        then shift the blurriest layer by more than half a pixel); it does not apply to ``n_side``.
+        ``n_side`` fixes the pupil points (EQ1) or cells (ACCURATE) per side for every slice;
+        by default Eq. 1 (:func:`view_side`) or :func:`cell_side` choose per slice.
+        ``max_views_side`` caps that choice (an approximation for very large blurs: EQ1's views
+        then shift the blurriest layer by more than half a pixel, ACCURATE's cells grow; a single
+        layer stays exact with ACCURATE); it does not apply to ``n_side``. ``cell_px``: the
+        cells' size for :func:`cell_side` (default :data:`CELL_PX`, the judging eye's).
         """
         _check_n_side(n_side)
         _check_n_side(max_views_side, "max_views_side")
+        if cell_px is not None:
+            real_number("cell_px", cell_px, positive=True)
+        if not isinstance(sampling, PupilSampling):
+            raise ValueError(f"sampling must be a PupilSampling, got {sampling!r}")
         focus = tuple(_focus_list(focus_dpt))
         front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
-        offsets = tuple(
-            _views(front_hw, back_hw, geometry, f, n_side, device, dtype, max_views_side) for f in focus
-        )
-        return StackModel(geometry, front_hw, back_hw, focus, offsets)
+        if sampling is PupilSampling.EQ1:
+            offsets = tuple(
+                _views(front_hw, back_hw, geometry, f, n_side, device, dtype, max_views_side) for f in focus
+            )
+            sides = tuple(round(math.sqrt(4 * u.shape[0] / math.pi)) for u in offsets)
+            return StackModel(geometry, front_hw, back_hw, focus, offsets, sampling, sides)
+        sides = []
+        for f in focus:
+            if n_side is not None:
+                sides.append(n_side)
+                continue
+            c = [
+                max(abs(v) for v in _signed_coc(geometry, hw, back_hw, d, f))
+                for hw, d in ((front_hw, geometry.front_dpt), (back_hw, geometry.back_dpt))
+            ]
+            side = cell_side(*c, cell_px)
+            sides.append(side if max_views_side is None else min(side, max_views_side))
+        offsets = []
+        for side in sides:
+            cells = optics.pupil_cells(side)
+            u = torch.stack([cells.centre_x, cells.centre_y], dim=-1) * geometry.pupil_m
+            offsets.append(u.to(device=device, dtype=dtype))
+        return StackModel(geometry, front_hw, back_hw, focus, tuple(offsets), sampling, tuple(sides))
 
     @property
     def n_views(self) -> tuple[int, ...]:
-        """Pupil views ``M_n`` per focus distance."""
-        return tuple(int(u.shape[0]) for u in self.offsets_m)
+        """Per focus distance, the products of the two layers' views computed: Eq. 1's pupil
+        points, or the accurate model's cells plus its two residual views (1 with a layer in
+        focus)."""
+        if self.sampling is PupilSampling.EQ1:
+            return tuple(int(u.shape[0]) for u in self.offsets_m)
+        return tuple(s.n_views for s in self._cells.slices)
+
+    @functools.cached_property
+    def _cells(self) -> _CellPlan:
+        """The accurate model's transfer functions, computed once per model."""
+        u = self.offsets_m[0]
+        return _CellPlan.create(self, self.sides, u.device, u.dtype)
 
     @functools.cached_property
     def _plan(self) -> _TranslationPlan | None:
@@ -576,6 +1010,8 @@ class StackModel:
         """Retinal images ``(N, C, H, W)`` of ``front`` ``(C, h, w)`` and ``back`` ``(C, H, W)``
         (not differentiable: tensors that require grad are refused, :func:`gazelayer.checks.without_grad`)."""
         without_grad("perceive", front=front, back=back)
+        if self.sampling is PupilSampling.ACCURATE:
+            return self._cells.perceive(front, back, (_flat(front), _flat(back)))
         counts = torch.tensor(self.n_views, device=back.device, dtype=back.dtype)
         if self._plan is not None:
             return self._plan.perceive(self, front, back) / counts[:, None, None, None]
@@ -598,6 +1034,9 @@ class StackModel:
         ``F_n^T y_n`` ``(G, N, C, h, w)``.
         """
         without_grad("the adjoint", fixed=fixed, y=y)
+        if self.sampling is PupilSampling.ACCURATE:
+            res = self._cells.adjoint(layer, fixed, y, per_slice, _flat(fixed))
+            return res.transpose(0, 1) if per_slice else res[0]
         g, n_slices, c, h, w = y.shape
         hw = self.front_hw if layer is Layer.FRONT else self.back_hw
         counts = torch.tensor(self.n_views, device=y.device, dtype=y.dtype)
@@ -613,6 +1052,48 @@ class StackModel:
         out = out.reshape(-1, g, c, *hw)
         return out.transpose(0, 1) if per_slice else out[0]
 
+    # -- kept views (the accurate eye's fast path for iterative solvers) -----------------------
+
+    def layer_views(self, layer: Layer, pattern: torch.Tensor) -> LayerViews:
+        """``pattern``'s views through every pupil cell of every slice, kept for
+        :meth:`perceive_views` and :meth:`adjoint_views` (the accurate eye: one set of inverse
+        FFTs per pattern instead of one per call; memory: about the views' count times the
+        retina per layer). With Eq. 1's grid it only holds the pattern."""
+        if self.sampling is PupilSampling.EQ1:
+            return LayerViews(layer, pattern, None)
+        return LayerViews(layer, pattern, self._cells.views(0 if layer is Layer.FRONT else 1, pattern))
+
+    def perceive_views(self, front: LayerViews, back: LayerViews) -> torch.Tensor:
+        """:meth:`perceive` of two :meth:`layer_views`."""
+        if front.views is None or back.views is None:
+            return self.perceive(front.pattern, back.pattern)
+        return self._cells.perceive_views(front.views, back.views, back.pattern)
+
+    def adjoint_views(
+        self, layer: Layer, fixed: LayerViews, y: torch.Tensor, *, per_slice: bool = False
+    ) -> torch.Tensor:
+        """:meth:`adjoint` with the fixed layer's :meth:`layer_views`."""
+        if fixed.views is None:
+            return self.adjoint(layer, fixed.pattern, y, per_slice=per_slice)
+        res = self._cells.adjoint_views(layer, fixed.views, y, per_slice)
+        return res.transpose(0, 1) if per_slice else res[0]
+
+
+@dataclass(frozen=True, eq=False)
+class LayerViews:
+    """A layer's pattern and, for the accurate eye, its kept views (:meth:`StackModel.layer_views`).
+
+    Attributes:
+        layer: which layer.
+        pattern: the pattern ``(C, h, w)``.
+        views: per chunk of every slice's views, ``(V, C, H, W)`` on the retina (or the retinal
+            pattern where the layer is in focus); ``None`` for Eq. 1's grid.
+    """
+
+    layer: Layer
+    pattern: torch.Tensor
+    views: tuple | None
+
 
 def perceive(
     front: torch.Tensor,
@@ -624,6 +1105,7 @@ def perceive(
     pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
+    sampling: PupilSampling = PupilSampling.ACCURATE,
 ) -> torch.Tensor:
     """Retinal image of an eye focused at ``focus_dpt`` looking through two layers (Eq. 1-2).
 
@@ -635,13 +1117,16 @@ def perceive(
         focus_dpt: the eye's focus distance in dpt (>= 0).
         fov_rad: field of view of both layers across the width in rad (> 0).
         pupil_m: pupil diameter in metres.
-        n_side: pupil-grid points per side; default :func:`view_side` (Eq. 1).
+        n_side: pupil cells (ACCURATE) or grid points (EQ1) per side; default
+            :func:`cell_side` or :func:`view_side` (Eq. 1).
+        sampling: :class:`PupilSampling`: the accurate eye (default) or Eq. 1's fast grid.
 
     Returns:
-        The perceived image ``(C, H, W)``. A transparent layer is all ones: then the image is
-        the other layer blurred by the disc of diameter ``pupil_m * |D - focus_dpt|``
-        (``render.disc_blur`` with the same ``n_side``); at ``focus_dpt == front_dpt`` it is
-        ``front (resampled) * disc_blur(back)`` exactly.
+        The perceived image ``(C, H, W)``. With the accurate eye a transparent layer (all ones)
+        gives the other layer blurred by the true disc of diameter ``pupil_m * |D - focus_dpt|``
+        in its own pixels (:func:`gazelayer.render.disc_blur`; for the front layer, on the front
+        grid, then resampled like an in-focus front), and at ``focus_dpt == front_dpt`` the image
+        is ``front (resampled) * disc_blur(back)``.
     """
     focus = real_number("focus_dpt", focus_dpt, nonnegative=True)
     return perceive_stack(
@@ -653,6 +1138,7 @@ def perceive(
         fov_rad,
         pupil_m,
         n_side=n_side,
+        sampling=sampling,
     )[0]
 
 
@@ -666,15 +1152,23 @@ def perceive_stack(
     pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
+    sampling: PupilSampling = PupilSampling.ACCURATE,
 ) -> torch.Tensor:
     """:func:`perceive` for every focus distance of ``focus_dpt`` ``(N,)`` (dpt): ``(N, C, H, W)``.
 
-    Each focus distance uses its own number of views (Eq. 1) unless ``n_side`` fixes it.
+    Each focus distance uses its own number of cells or views unless ``n_side`` fixes it.
     """
     _check_pair(front, back)
     g = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
     model = StackModel.create(
-        g, front.shape[1:], back.shape[1:], focus_dpt, n_side, device=back.device, dtype=back.dtype
+        g,
+        front.shape[1:],
+        back.shape[1:],
+        focus_dpt,
+        n_side,
+        sampling=sampling,
+        device=back.device,
+        dtype=back.dtype,
     )
     return model.perceive(front, back)
 
@@ -690,8 +1184,8 @@ class LayerOperator:
 
     Implements :class:`gazelayer.linop.LinearOperator`: ``forward`` maps a pattern
     ``in_shape = (C, h, w)`` to ``out_shape = (N, C, H, W)``; ``adjoint`` is its exact transpose
-    (the bilinear scatter of ``grid_sample``'s backward pass). Build it with
-    :func:`front_operator` or :func:`back_operator`.
+    (conjugate transfer functions and the folded padding for the accurate eye; the bilinear
+    scatter for Eq. 1's). Build it with :func:`front_operator` or :func:`back_operator`.
 
     Attributes:
         layer: the layer whose pattern is the operator's input.
@@ -728,7 +1222,16 @@ class LayerOperator:
 
 
 def _operator(
-    layer: Layer, fixed: torch.Tensor, pattern_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side
+    layer: Layer,
+    fixed: torch.Tensor,
+    pattern_shape,
+    front_dpt,
+    back_dpt,
+    focus_dpt,
+    fov_rad,
+    pupil_m,
+    n_side,
+    sampling: PupilSampling,
 ) -> LayerOperator:
     image_tensor("fixed", fixed)
     shape = tuple(int(s) for s in pattern_shape)
@@ -741,7 +1244,9 @@ def _operator(
     g = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
     focus = torch.as_tensor(focus_dpt, dtype=torch.float64).reshape(-1)
     front_hw, back_hw = (shape[1:], fixed.shape[1:]) if layer is Layer.FRONT else (fixed.shape[1:], shape[1:])
-    model = StackModel.create(g, front_hw, back_hw, focus, n_side, device=fixed.device, dtype=fixed.dtype)
+    model = StackModel.create(
+        g, front_hw, back_hw, focus, n_side, sampling=sampling, device=fixed.device, dtype=fixed.dtype
+    )
     return LayerOperator(layer, fixed, model)
 
 
@@ -755,12 +1260,15 @@ def front_operator(
     pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
+    sampling: PupilSampling = PupilSampling.ACCURATE,
 ) -> LayerOperator:
     """The map ``front (C, h, w) -> perceived stack (N, C, H, W)`` with ``back`` ``(C, H, W)`` fixed.
 
     ``focus_dpt`` is one distance or a tensor ``(N,)`` in dpt; other arguments as :func:`perceive`.
     """
-    return _operator(Layer.FRONT, back, front_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side)
+    return _operator(
+        Layer.FRONT, back, front_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side, sampling
+    )
 
 
 def back_operator(
@@ -773,9 +1281,12 @@ def back_operator(
     pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
+    sampling: PupilSampling = PupilSampling.ACCURATE,
 ) -> LayerOperator:
     """The map ``back (C, H, W) -> perceived stack (N, C, H, W)`` with ``front`` ``(C, h, w)`` fixed.
 
     ``focus_dpt`` is one distance or a tensor ``(N,)`` in dpt; other arguments as :func:`perceive`.
     """
-    return _operator(Layer.BACK, front, back_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side)
+    return _operator(
+        Layer.BACK, front, back_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side, sampling
+    )

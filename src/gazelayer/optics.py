@@ -11,9 +11,26 @@ A ray through pupil point ``u`` (m) that reaches retinal angle ``x`` (rad) of an
 ``D_f`` crosses the plane at depth ``D`` at angle ``x + u (D - D_f)``; a point at ``D`` therefore
 blurs into a uniform disc of angular diameter ``pupil_m * |D - D_f|`` (:func:`coc_rad`).
 
-The pupil is sampled on one regular grid (:func:`pupil_offsets_m`), shared by the layered forward
-model and the depth-of-field renderer (:func:`disc_kernel`), so that a display showing the right
-image reproduces the renderer's ground truth exactly.
+The true disc (issue 13). Its transfer function is ``2 J1(x) / x`` with ``x = pi rho c`` (``rho``
+in cycles per pixel, ``c`` the diameter in pixels; :func:`disc_mtf`). The renderer and the
+accurate forward model apply it in the Fourier domain of a replicate-padded image
+(:func:`disc_transfer`, :func:`fft_length`, :func:`blur_margin_px`), exactly for every frequency
+whose components along both axes are at most :data:`EXACT_BAND_CPP` = 0.3 cycles per pixel, for
+every diameter down to zero: contrast falls continuously from exactly 1, with no dead zone and no
+interpolation blur. Above that band the frequency is *warped* (:func:`transfer_frequencies`): the
+transfer function is evaluated at a frequency that bends smoothly into a plateau at the Nyquist
+limit, so that it is smooth on the whole periodic frequency grid. Measured alternatives, and why
+not them: the plain transfer function cut at Nyquist has a kink there, so its spatial kernel rings
+with tails decaying like ``1 / r^2`` (a point's second moment does not converge: the
+area-equivalent diameter of a 1 px disc came out 0.0-1.4 px depending on the window); exact
+pixel-area coverage of the disc adds a pixel-box blur (``sinc(0.3) = 0.86`` at 0.3 cycles per
+pixel) and has its own dead zone below 1 px. With the warp the point spread function sums to
+exactly 1, has exactly the disc's second moment ``c^2 / 8`` (area-equivalent diameter ``c``), and
+its tails fall below 5e-5 of the total within :data:`FFT_MARGIN_PX` pixels beyond the disc.
+
+The accurate forward model (:mod:`gazelayer.layers`) splits the pupil into the cells of
+:func:`pupil_cells`. The pupil grid of Eq. 1 (:func:`pupil_side`, :func:`pupil_offsets_m`,
+:func:`disc_kernel`) remains the fast model's (the paper's) sampling.
 """
 
 from __future__ import annotations
@@ -22,6 +39,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 
 from gazelayer.checks import positive_int, real_number
@@ -39,6 +57,17 @@ __all__ = [
     "pupil_side",
     "pupil_offsets_m",
     "disc_kernel",
+    "EXACT_BAND_CPP",
+    "FFT_MARGIN_PX",
+    "IN_FOCUS_PX",
+    "fft_length",
+    "blur_margin_px",
+    "transfer_frequencies",
+    "disc_mtf",
+    "disc_transfer",
+    "disc_transfer_at",
+    "PupilCells",
+    "pupil_cells",
     "image_dpt_from_panel_m",
     "panel_m_from_image_dpt",
     "virtual_image_fov_rad",
@@ -257,14 +286,15 @@ def pupil_offsets_m(n_side: int, pupil_m: float = 4e-3, *, device=None, dtype=to
 def disc_kernel(
     diameter_px: float, n_side: int | None = None, *, device=None, dtype=torch.float32
 ) -> torch.Tensor:
-    """The discrete uniform-disc PSF of angular diameter ``diameter_px`` pixels, shape ``(K, K)``,
-    ``K`` odd, summing to 1.
+    """The disc as the fast forward model (Eq. 1's pupil grid, :class:`gazelayer.layers.PupilSampling`
+    ``EQ1``) sees it through a single layer: shape ``(K, K)``, ``K`` odd, summing to 1.
 
-    Built exactly as the forward model sees a single layer: the pupil grid of
-    :func:`pupil_offsets_m` scaled to shifts in pixels, each shift splatted bilinearly onto the
-    integer grid. Convolving an image with this kernel therefore equals averaging its bilinearly
-    shifted copies over the pupil views (up to edge clamping). ``n_side`` defaults to
-    :func:`pupil_side` of the diameter; diameter 0 gives the 1x1 identity kernel.
+    The pupil grid of :func:`pupil_offsets_m` scaled to shifts in pixels, each shift splatted
+    bilinearly onto the integer grid: convolving an image with this kernel equals averaging its
+    bilinearly shifted copies over the pupil views (up to edge clamping). It is *not* the true
+    disc: below half a pixel it is the identity (one pupil sample) and above it the bilinear
+    splats add a tent blur (issue 13); the ground truth uses :func:`disc_transfer`. ``n_side``
+    defaults to :func:`pupil_side` of the diameter; diameter 0 gives the 1x1 identity kernel.
     """
     real_number("diameter_px", diameter_px, nonnegative=True)
     if n_side is None:
@@ -292,6 +322,235 @@ def disc_kernel(
     ):
         k = k[1:-1, 1:-1]
     return k.to(device=device, dtype=dtype)
+
+
+# ----------------------------------------------------------------------------------------------
+# the true disc in the Fourier domain
+
+#: Frequencies (cycles per pixel, along each axis) up to which the transfer functions of
+#: :func:`disc_transfer` and of the accurate forward model are exact.
+EXACT_BAND_CPP = 0.3
+#: Blurs with a diameter below this (pixels) are the identity: their transfer function differs
+#: from 1 by less than 1e-12, below float rounding (depths given in float32 differ by that much).
+IN_FOCUS_PX = 1e-6
+#: Replicate padding (pixels) added beyond a blur's radius before a Fourier-domain blur: the
+#: point spread function's tails are below 5e-5 there (measured for diameters 0.1-20 px), and
+#: images blurred with different FFT sizes (e.g. within a stack) agree to 1e-4.
+FFT_MARGIN_PX = 12
+_NYQUIST_CPP = 0.5
+
+
+def fft_length(n: int) -> int:
+    """Smallest integer ``>= n`` whose prime factors are 2, 3 and 5 (a fast FFT length)."""
+    n = positive_int("n", n)
+    while True:
+        m = n
+        for p in (2, 3, 5):
+            while m % p == 0:
+                m //= p
+        if m == 1:
+            return n
+        n += 1
+
+
+def blur_margin_px(diameter_px: float) -> int:
+    """Replicate padding (pixels per side) for a Fourier-domain blur of diameter ``diameter_px``
+    pixels: the radius, rounded up, plus :data:`FFT_MARGIN_PX`."""
+    d = real_number("diameter_px", diameter_px, nonnegative=True)
+    return math.ceil(d / 2 - 1e-9) + FFT_MARGIN_PX
+
+
+def _smooth_step(x: torch.Tensor) -> torch.Tensor:
+    """The C-infinity step: 0 for ``x <= 0``, 1 for ``x >= 1``, ``1 / (1 + exp(1/x - 1/(1-x)))``
+    between (all derivatives vanish at both ends)."""
+    inner = (x > 0) & (x < 1)
+    xc = x.clamp(1e-12, 1 - 1e-12)
+    mid = torch.sigmoid(1.0 / (1.0 - xc) - 1.0 / xc)
+    return torch.where(inner, mid, (x >= 1).to(x.dtype))
+
+
+def transfer_frequencies(n: int, *, half: bool = False, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The warped frequencies (cycles per pixel, float64) at which transfer functions are evaluated
+    on an ``n``-point DFT axis: ``(even, odd)``, each ``(n,)`` in ``torch.fft.fftfreq`` order, or
+    ``(n // 2 + 1,)`` in ``rfftfreq`` order with ``half``.
+
+    Both equal the DFT frequency ``f`` for ``|f| <=`` :data:`EXACT_BAND_CPP`. Beyond it, ``even``
+    (for zero-phase factors: the disc, box blurs) is ``|f|`` bent by a C-infinity step into a
+    plateau (0.4 at Nyquist, zero slope there); ``odd`` (for phase ramps of sub-pixel shifts) is
+    ``f`` faded to 0 at Nyquist by the same step. Either way a transfer function is C-infinity on
+    the periodic frequency grid (and real at Nyquist), so its spatial kernel is compact to
+    rounding.
+    """
+    n = positive_int("n", n)
+    f = (torch.fft.rfftfreq if half else torch.fft.fftfreq)(n, dtype=torch.float64)
+    a, b = EXACT_BAND_CPP, _NYQUIST_CPP
+    af = f.abs()
+    # even: a + integral_a^|f| (1 - step((t - a) / (b - a))) dt, by 48-point Gauss-Legendre
+    nodes, weights = (torch.from_numpy(v) for v in _leggauss(48))
+    hi = af.clamp(a, b)
+    t = a + (hi - a)[:, None] * (nodes[None] + 1) / 2
+    integral = ((1 - _smooth_step((t - a) / (b - a))) * weights[None]).sum(1) * (hi - a) / 2
+    even = torch.where(af <= a, af, a + integral)
+    odd = torch.where(af <= a, f, f * (1 - _smooth_step((af - a) / (b - a))))
+    return even.to(device), odd.to(device)
+
+
+def _leggauss(n: int):
+    """Gauss-Legendre nodes and weights on [-1, 1] (numpy, float64), for the two sizes used here."""
+    return _GAUSS_LEGENDRE[n]
+
+
+_GAUSS_LEGENDRE = {n: np.polynomial.legendre.leggauss(n) for n in (24, 48)}
+
+
+def _jinc(x: torch.Tensor) -> torch.Tensor:
+    """``2 J1(x) / x`` (1 at 0), by its series below ``x = 1e-3``."""
+    small = x.abs() < 1e-3
+    xs = torch.where(small, torch.ones_like(x), x)
+    return torch.where(small, 1 - x * x / 8, 2 * torch.special.bessel_j1(xs) / xs)
+
+
+def disc_mtf(rho_cpp, diameter_px):
+    """The analytic transfer function of a uniform disc of diameter ``diameter_px`` pixels at
+    ``rho_cpp`` cycles per pixel: ``2 J1(x) / x``, ``x = pi rho c`` (floats or tensors; a float in,
+    a float out). The reference every blur of the eye is tested against."""
+    as_float = not isinstance(rho_cpp, torch.Tensor) and not isinstance(diameter_px, torch.Tensor)
+    x = (
+        math.pi
+        * torch.as_tensor(rho_cpp, dtype=torch.float64)
+        * torch.as_tensor(diameter_px, dtype=torch.float64)
+    )
+    out = _jinc(x)
+    return float(out) if as_float else out
+
+
+def _diameters(diameter_px) -> tuple[float, float]:
+    if isinstance(diameter_px, (tuple, list)):
+        if len(diameter_px) != 2:
+            raise ValueError(f"diameter_px must be a number or a (dy, dx) pair, got {diameter_px!r}")
+        return tuple(real_number("diameter_px", v, nonnegative=True) for v in diameter_px)
+    d = real_number("diameter_px", diameter_px, nonnegative=True)
+    return d, d
+
+
+def disc_transfer(
+    fft_hw: tuple[int, int], diameter_px, *, half: bool = True, device=None, dtype=torch.float32
+):
+    """The true disc's transfer function on an ``fft_hw = (Fh, Fw)`` DFT grid: real, shape
+    ``(Fh, Fw // 2 + 1)`` (the ``rfft2`` layout) or ``(Fh, Fw)`` without ``half``.
+
+    ``2 J1(x) / x`` with ``x = pi sqrt((g_y d_y)^2 + (g_x d_x)^2)``, ``g`` the even warped
+    frequencies of :func:`transfer_frequencies` and ``diameter_px`` the disc's diameter in pixels:
+    one number, ``(d_y, d_x)`` where the pixels are not square (an ellipse in pixel units), or a
+    1-D tensor of ``N`` diameters (then ``(N, Fh, ...)``, the frequencies computed once).
+    Exactly :func:`disc_mtf` for frequencies up to :data:`EXACT_BAND_CPP` along both axes;
+    1 everywhere for diameter 0.
+    """
+    fh, fw = (positive_int("fft_hw", v) for v in fft_hw)
+    gy, _ = transfer_frequencies(fh, device=device)
+    gx, _ = transfer_frequencies(fw, half=half, device=device)
+    return disc_transfer_at(gy, gx, diameter_px).to(dtype)
+
+
+def disc_transfer_at(even_y: torch.Tensor, even_x: torch.Tensor, diameter_px) -> torch.Tensor:
+    """:func:`disc_transfer` (float64) at given even warped frequencies ``(Fy,)`` and ``(Fx,)`` of
+    :func:`transfer_frequencies` (computed once by a caller that needs many discs on one grid)."""
+    if isinstance(diameter_px, torch.Tensor):
+        d = diameter_px.to(device=even_y.device, dtype=torch.float64).reshape(-1, 1, 1)
+        if not (torch.isfinite(d).all() and (d >= 0).all()):
+            raise ValueError(f"diameter_px must be finite and >= 0, got {diameter_px!r}")
+        return _jinc(math.pi * d * torch.sqrt(even_y[:, None] ** 2 + even_x[None, :] ** 2))
+    dy, dx = _diameters(diameter_px)
+    return _jinc(math.pi * torch.sqrt((even_y[:, None] * dy) ** 2 + (even_x[None, :] * dx) ** 2))
+
+
+#: Cells of :func:`pupil_cells` smaller than this fraction of a whole grid cell are merged into a
+#: neighbour (the corner slivers: 4 of 16 cells for a 4 x 4 grid).
+_MERGE_BELOW = 0.35
+
+
+@dataclass(frozen=True, eq=False)
+class PupilCells:
+    """A partition of the pupil disc into the cells of an ``n x n`` grid over its bounding square,
+    each clipped to the disc (cells of zero area dropped, slivers merged into a neighbour). Lengths in units of the pupil diameter
+    (the disc has radius 1/2, centred at 0); every field is a float64 ``(V,)`` tensor.
+
+    Attributes:
+        area: each cell's share of the disc's area (they sum to 1).
+        centre_x: the cell's centroid, x.
+        centre_y: the cell's centroid, y.
+        width_x: width of the rectangle with the cell's variance along x, ``sqrt(12 var_x)``.
+        width_y: the same along y.
+    """
+
+    area: torch.Tensor
+    centre_x: torch.Tensor
+    centre_y: torch.Tensor
+    width_x: torch.Tensor
+    width_y: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.area.shape[0])
+
+
+def pupil_cells(n_side: int) -> PupilCells:
+    """The cells of an ``n_side x n_side`` grid over the pupil, clipped to the disc
+    (:class:`PupilCells`): area shares, centroids and the widths of the rectangles with the same
+    second moments. Slivers under a third of a whole cell are merged into their neighbour
+    towards the centre along x. The moments are integrated exactly along y and, along x, by Gauss-Legendre
+    quadrature in ``theta`` (``x = r sin theta``) on the pieces between the points where the circle
+    crosses a row edge, where every integrand is smooth: exact to rounding. The set is symmetric
+    under ``u -> -u`` (and under swapping x and y where nothing is merged)."""
+    n = positive_int("n_side", n_side)
+    r = 0.5
+    edges = np.linspace(-r, r, n + 1)
+    nodes, weights = _leggauss(24)
+    crossings = np.sqrt(np.maximum(r * r - edges**2, 0.0))
+    cols = []
+    for j in range(n):
+        x0, x1 = edges[j], edges[j + 1]
+        cuts = np.unique(np.clip(np.concatenate([[x0, x1], crossings, -crossings]), x0, x1))
+        ta, tb = np.arcsin(cuts[:-1] / r), np.arcsin(cuts[1:] / r)  # pieces in theta
+        theta = (ta + tb)[:, None] / 2 + (tb - ta)[:, None] / 2 * nodes[None]
+        wq = (weights[None] * (tb - ta)[:, None] / 2 * r * np.cos(theta)).ravel()  # dx = r cos(t) dt
+        xs, half = (r * np.sin(theta)).ravel(), (r * np.cos(theta)).ravel()
+        lo = np.maximum(edges[:-1, None], -half[None])  # (rows, nodes)
+        hi = np.minimum(edges[1:, None], half[None])
+        inside = hi > lo
+        length = np.where(inside, hi - lo, 0.0)
+        cols.append(
+            np.stack(
+                [
+                    (wq * length).sum(-1),
+                    (wq * length * xs).sum(-1),
+                    (wq * length * xs * xs).sum(-1),
+                    (wq * np.where(inside, (hi**2 - lo**2) / 2, 0.0)).sum(-1),
+                    (wq * np.where(inside, (hi**3 - lo**3) / 3, 0.0)).sum(-1),
+                ]
+            )
+        )
+    moments = np.stack(cols)  # (columns, 5, rows)
+    # slivers (less than MERGE_BELOW of a whole cell) join their neighbour towards the centre
+    # along x (along y in the middle column): a view less, for little of the disc
+    whole = 1.0 / n**2  # a whole cell's area
+    order = sorted(((moments[j, 0, k], j, k) for j in range(n) for k in range(n)), key=lambda t: t[0])
+    for area, j, k in order:
+        if area <= 1e-12 * whole or area >= _MERGE_BELOW * whole:
+            continue
+        if 2 * j + 1 != n:
+            tj, tk = j + (1 if 2 * j + 1 < n else -1), k
+        else:
+            tj, tk = j, k + (1 if 2 * k + 1 < n else -1)
+        moments[tj, :, tk] += moments[j, :, k]
+        moments[j, :, k] = 0.0
+    m0, m1x, m2x, m1y, m2y = moments.transpose(1, 0, 2).reshape(5, -1)  # cells in column-major order
+    keep = m0 > 1e-12 / n**2
+    m0, m1x, m2x, m1y, m2y = (v[keep] for v in (m0, m1x, m2x, m1y, m2y))
+    cx, cy = m1x / m0, m1y / m0
+    wx = np.sqrt(np.maximum(12 * (m2x / m0 - cx**2), 0.0))
+    wy = np.sqrt(np.maximum(12 * (m2y / m0 - cy**2), 0.0))
+    area = m0 / m0.sum()
+    return PupilCells(*(torch.from_numpy(np.ascontiguousarray(v)) for v in (area, cx, cy, wx, wy)))
 
 
 def image_dpt_from_panel_m(panel_m, magnifier_f_m: float = 0.07):

@@ -16,8 +16,10 @@ blurred pattern) -- gives a linear system in the log-patterns ``x_i = log p_i``:
 
 Grids and resampling (docs/design.md: both layers cover the same field ``fov_rad``, the retina is the
 back grid): ``x_back`` lives on the back grid ``(H, W)``, ``x_front`` on the front grid
-``(h, w)``. ``C`` is the disc of diameter ``pupil_m |D1 - D2| / pitch_back`` pixels on the back
-grid (:func:`gazelayer.optics.disc_kernel`, the forward model's pupil sampling). ``U`` carries the
+``(h, w)``. ``C`` is the true disc of diameter ``pupil_m |D1 - D2| / pitch_back`` pixels on the back
+grid, its transfer function :func:`gazelayer.optics.disc_transfer` applied by FFT (:class:`DiscBlur`)
+-- the same disc as the renderer's ground truth and the accurate forward model's, so the three
+agree (issue 13). ``U`` carries the
 front grid onto the back grid by **area overlap** (each back pixel takes the front pixels it
 overlaps, weighted by the overlap: for an integer ratio ``H = s h`` that is pixel replication, the
 footprint of an LCD pixel), and ``D = (h w / H W) U^T`` is the area average back onto the front
@@ -32,9 +34,9 @@ and Eq. 5 (Jacobi, from zero) reads, with ``rho = D log r_front``,
     x_front <- x_front + (rho         - x_front - A x_back ) / 2
     x_back  <- x_back  + (log r_back  - x_back  - B x_front) / 2.
 
-(The forward model of :mod:`gazelayer.layers` samples the front layer bilinearly; the area
-resampling here is the log-domain model's own choice. It keeps ``D U = I``, which the closed form
-and the consistency of the system rely on.)
+(The forward model of :mod:`gazelayer.layers` resamples the front layer bilinearly before the eye
+blurs it, in the same order as ``C U`` here; the area resampling is the log-domain model's own
+choice. It keeps ``D U = I``, which the closed form and the consistency of the system rely on.)
 
 Closed form (Eq. 6-7). With ``K = [[0, A], [B, 0]]`` the iteration is ``z <- (I - K) z / 2 + b / 2``,
 so after ``m`` steps from zero ``z = sum_l (-1)^l c_l K^l b`` with
@@ -148,55 +150,23 @@ def panel_aligned_weights(m: int) -> tuple[torch.Tensor, torch.Tensor]:
 # linear operators of the log-domain system
 
 
-@functools.lru_cache(maxsize=64)
-def _pad_index_list(n: int, r: int, boundary: Boundary) -> tuple[int, ...]:
-    j = [(i - r) % (n if boundary is Boundary.CIRCULAR else 2 * n) for i in range(n + 2 * r)]
-    return tuple(k if k < n else 2 * n - 1 - k for k in j)
-
-
-def _pad_index(n: int, r: int, boundary: Boundary, device: torch.device) -> torch.Tensor:
-    """Source index of each of the ``n + 2r`` samples of ``n`` padded by ``r`` per side."""
-    return torch.tensor(_pad_index_list(n, r, boundary), device=device)
-
-
-def _pad(x: torch.Tensor, r: int, boundary: Boundary) -> torch.Tensor:
-    if r == 0:
-        return x
-    if r <= min(x.shape[-2:]):  # the same samples as the index lists, by slicing (no gather)
-        for dim in (-2, -1):
-            n = x.shape[dim]
-            lo, hi = x.narrow(dim, n - r, r), x.narrow(dim, 0, r)  # circular: wrap around
-            if boundary is Boundary.SYMMETRIC:
-                lo, hi = x.narrow(dim, 0, r).flip(dim), x.narrow(dim, n - r, r).flip(dim)
-            x = torch.cat([lo, x, hi], dim=dim)
-        return x
-    iy = _pad_index(x.shape[-2], r, boundary, x.device)
-    ix = _pad_index(x.shape[-1], r, boundary, x.device)
-    return x.index_select(-2, iy).index_select(-1, ix)
-
-
-def _pad_adjoint(z: torch.Tensor, hw: tuple[int, int], r: int, boundary: Boundary) -> torch.Tensor:
-    for dim, n in ((-2, hw[0]), (-1, hw[1])):
-        shape = list(z.shape)
-        shape[dim] = n
-        z = torch.zeros(shape, device=z.device, dtype=z.dtype).index_add_(
-            dim, _pad_index(n, r, boundary, z.device), z
-        )
-    return z
-
-
-@functools.lru_cache(maxsize=32)
-def _kernel(diameter_px: float, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    return optics.disc_kernel(diameter_px, device=device, dtype=dtype)
+def _mirror_adjoint(z: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
+    """Adjoint of :func:`_mirror`: fold the four quadrants ``(..., 2H, 2W)`` back onto ``(..., H, W)``."""
+    h, w = hw
+    z = z[..., :h, :] + z[..., h:, :].flip(-2)
+    return z[..., :w] + z[..., w:].flip(-1)
 
 
 @dataclass(frozen=True)
 class DiscBlur:
-    """Convolution of ``(C, H, W)`` images with the pupil disc of ``diameter_px`` pixels (the ``C``
-    of the log-domain system; :func:`gazelayer.optics.disc_kernel`), edges per ``boundary``.
+    """Convolution of ``(C, H, W)`` images with the true pupil disc of ``diameter_px`` pixels (the
+    ``C`` of the log-domain system): its transfer function
+    :func:`gazelayer.optics.disc_transfer` -- the same disc as the renderer and the accurate
+    forward model -- applied by FFT, edges per ``boundary``: ``CIRCULAR`` on the grid itself,
+    ``SYMMETRIC`` on the half-sample mirror extension (twice the size per axis, cropped).
 
-    Implements :class:`gazelayer.linop.LinearOperator`: ``forward`` pads (wrapping or mirroring)
-    and convolves; ``adjoint`` convolves with the transposed kernel and folds the padding back.
+    Implements :class:`gazelayer.linop.LinearOperator`; ``adjoint`` applies the (real, even)
+    transfer function to the zero-embedded image and folds the mirror extension back.
     """
 
     shape: tuple[int, int, int]
@@ -216,16 +186,31 @@ class DiscBlur:
     def out_shape(self) -> tuple[int, ...]:
         return tuple(self.shape)
 
+    @property
+    def _fft_hw(self) -> tuple[int, int]:
+        h, w = self.shape[1:]
+        return (h, w) if self.boundary is Boundary.CIRCULAR else (2 * h, 2 * w)
+
+    def _blur(self, x: torch.Tensor) -> torch.Tensor:
+        hw = self._fft_hw
+        tf = optics.disc_transfer(hw, self.diameter_px, device=x.device, dtype=x.dtype)
+        return torch.fft.irfft2(torch.fft.rfft2(x) * tf, s=hw)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        k = _kernel(self.diameter_px, x.device, x.dtype)
-        r = k.shape[-1] // 2
-        return F.conv2d(_pad(x, r, self.boundary).unsqueeze(1), k[None, None]).squeeze(1)
+        if self.diameter_px == 0:
+            return x.clone()
+        if self.boundary is Boundary.CIRCULAR:
+            return self._blur(x)
+        h, w = self.shape[1:]
+        return self._blur(_mirror(x))[..., :h, :w]
 
     def adjoint(self, y: torch.Tensor) -> torch.Tensor:
-        k = _kernel(self.diameter_px, y.device, y.dtype)
-        r = k.shape[-1] // 2
-        z = F.conv_transpose2d(y.unsqueeze(1), k[None, None]).squeeze(1)  # (C, H + 2r, W + 2r)
-        return _pad_adjoint(z, tuple(self.shape[1:]), r, self.boundary)
+        if self.diameter_px == 0:
+            return y.clone()
+        if self.boundary is Boundary.CIRCULAR:
+            return self._blur(y)  # a real, even transfer function: self-adjoint
+        h, w = self.shape[1:]
+        return _mirror_adjoint(self._blur(F.pad(y, (0, w, 0, h))), (h, w))
 
 
 @functools.lru_cache(maxsize=32)
@@ -510,13 +495,7 @@ def _transfer64(back_hw: tuple[int, int], front_hw: tuple[int, int], diameter_px
     """Circular transfer functions (rfft2 layout, real, float64 on the CPU): the disc ``C`` on the
     back grid and ``AB`` on the front grid (from its impulse response at the origin)."""
     hh, ww = back_hw
-    k = optics.disc_kernel(diameter_px, dtype=torch.float64)
-    r = k.shape[-1] // 2
-    wrapped = torch.zeros(hh, ww, dtype=torch.float64)
-    iy = (torch.arange(-r, r + 1) % hh)[:, None]
-    ix = (torch.arange(-r, r + 1) % ww)[None, :]
-    wrapped.index_put_((iy.expand_as(k), ix.expand_as(k)), k, accumulate=True)
-    c_hat = torch.fft.rfft2(wrapped).real
+    c_hat = optics.disc_transfer((hh, ww), diameter_px, dtype=torch.float64)
     sys = PanelAlignedSystem((1, *front_hw), (1, hh, ww), diameter_px, Boundary.CIRCULAR)
     delta = torch.zeros(1, *front_hw, dtype=torch.float64)
     delta[0, 0, 0] = 1.0

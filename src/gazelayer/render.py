@@ -2,18 +2,27 @@
 
 The eye is the thin lens of :class:`gazelayer.optics.EyeModel` (docs/design.md "The optics"): a point
 at depth ``D`` seen by an eye focused at ``D_f`` blurs into a uniform disc of angular diameter
-``pupil_m * |D - D_f|``, i.e. ``pupil_m * |D - D_f| / pitch_rad`` pixels. The disc is the discrete
-PSF :func:`gazelayer.optics.disc_kernel`, built from the same pupil grid as the layered display's
-forward model, so that a display showing the right patterns reproduces this ground truth exactly.
+``pupil_m * |D - D_f|``, i.e. ``pupil_m * |D - D_f| / pitch_rad`` pixels. The disc is the true
+one (issue 13): its transfer function ``2 J1(x) / x`` (:func:`gazelayer.optics.disc_transfer`)
+applied in the Fourier domain of the replicate-padded image, exact for frequencies up to
+:data:`gazelayer.optics.EXACT_BAND_CPP` cycles per pixel along each axis and every diameter down to
+zero (see :mod:`gazelayer.optics` for why this and not pixel-area coverage). The accurate forward
+model of :mod:`gazelayer.layers` applies the same transfer function, so a display showing the right
+image reproduces this ground truth.
 
 Occlusion (:func:`focal_stack`): the depth map is cut into thin layers (bins of ``layer_px`` pixels
 of circle of confusion); each layer's premultiplied colour and its coverage are blurred with the
 disc of the layer's mean depth and composited front to back (nearest first, "over"), and the
 result is divided by the accumulated coverage (normalised layered blur, as in Ebner et al.'s
-renderer the paper uses). A fronto-parallel plane is one layer, so it renders exactly as
-``disc_blur`` of its texture; in focus, as the texture itself. Edges are clamped (the image is
-extended by replicating its border pixels). Large kernels are applied by FFT on each layer's
-bounding window, small ones by direct convolution.
+renderer the paper uses). The true disc's spectrum ends at the Nyquist limit, so its kernel rings
+a little at sharp edges (down to -0.7 % of the peak for a 1.5 px disc): a layer's coverage is
+clamped to [0, 1] with its colour scaled alike (a uniform colour stays uniform over any depth
+map), colour is otherwise kept signed, and only the result is clamped to [0, 1] (a bright point on
+black loses its negative ring there, about 2 % more energy for a 10 px disc). A fronto-parallel
+plane is one layer, so it renders as ``disc_blur`` of its texture; in focus, as the texture itself. Edges are clamped (the image is
+extended by replicating its border pixels, :func:`gazelayer.optics.blur_margin_px` of them per
+side). Each layer's blurs are computed on its bounding window: one real FFT of the window and one
+inverse per focus distance.
 """
 
 from __future__ import annotations
@@ -26,94 +35,68 @@ import torch
 import torch.nn.functional as F
 
 from gazelayer.checks import image_tensor, real_number
-from gazelayer.optics import EyeModel, disc_kernel
+from gazelayer.optics import IN_FOCUS_PX, EyeModel, blur_margin_px, disc_transfer, fft_length
 from gazelayer.scene import Scene
 
 __all__ = ["disc_blur", "dof_image", "focal_stack", "stack_depths"]
 
-# kernels up to this size (pixels across) are applied by direct convolution, larger ones by FFT
-_DIRECT_MAX_PX = 9
 # complex elements of one batched FFT product (bounds the memory of a step, ~256 MiB)
 _FFT_BUDGET = 1 << 25
 
 
-def _fast_len(n: int) -> int:
-    """Smallest integer >= n whose prime factors are 2, 3 and 5 (fast FFT sizes)."""
-    while True:
-        m = n
-        for p in (2, 3, 5):
-            while m % p == 0:
-                m //= p
-        if m == 1:
-            return n
-        n += 1
-
-
-def _conv_valid(x: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
-    """Each channel of ``x`` ``(C, h + 2r, w + 2r)`` convolved with each kernel ``(N, K, K)``
-    (``K = 2r + 1``), keeping the fully supported part: ``(N, C, h, w)``."""
-    n, k = kernels.shape[0], kernels.shape[-1]
+def _blur_valid(x: torch.Tensor, diameters_px: Sequence[float], r: int) -> torch.Tensor:
+    """Each channel of ``x`` ``(C, h + 2r, w + 2r)`` (the window replicate-padded by ``r`` per
+    side, ``r >= blur_margin_px`` of every diameter) blurred by the true disc of each of
+    ``diameters_px``, keeping the window: ``(N, C, h, w)``. Diameters below
+    :data:`gazelayer.optics.IN_FOCUS_PX` give an exact copy."""
     c, hp, wp = x.shape
-    r = k // 2
     h, w = hp - 2 * r, wp - 2 * r
-    if k == 1:
-        return x[None] * kernels[:, :, :, None].reshape(n, 1, 1, 1)
-    if k <= _DIRECT_MAX_PX:
-        # conv2d is a correlation: flip the kernels; output channel c * n + j = channel c, kernel j
-        weight = kernels.flip(-1, -2)[None].expand(c, n, k, k).reshape(c * n, 1, k, k)
-        out = F.conv2d(x[None], weight, groups=c)[0]
-        return out.reshape(c, n, h, w).transpose(0, 1)
-    fh, fw = _fast_len(hp), _fast_len(wp)
-    spec = torch.fft.rfft2(x, s=(fh, fw))
-    kpad = torch.zeros(n, fh, fw, dtype=x.dtype, device=x.device)
-    kpad[:, :k, :k] = kernels
-    kspec = torch.fft.rfft2(torch.roll(kpad, shifts=(-r, -r), dims=(-2, -1)))
+    n = len(diameters_px)
     out = torch.empty(n, c, h, w, dtype=x.dtype, device=x.device)
+    moving = [j for j, d in enumerate(diameters_px) if d >= IN_FOCUS_PX]
+    for j in set(range(n)) - set(moving):  # in focus: the window itself, without FFT rounding
+        out[j] = x[:, r : r + h, r : r + w]
+    if not moving:
+        return out
+    fh, fw = fft_length(hp), fft_length(wp)
+    padded = F.pad(x[None], (0, fw - wp, 0, fh - hp), mode="replicate")[0] if (fh, fw) != (hp, wp) else x
+    spec = torch.fft.rfft2(padded)
     step = max(1, _FFT_BUDGET // (c * fh * (fw // 2 + 1)))
-    for j in range(0, n, step):
-        full = torch.fft.irfft2(spec[None] * kspec[j : j + step, None], s=(fh, fw))
-        out[j : j + step] = full[..., r : r + h, r : r + w]
-    # in-focus slices (identity kernel) exactly, without the FFT's rounding
-    identity = (kernels[:, r, r] == 1).nonzero().reshape(-1)
-    if identity.numel():
-        out[identity] = x[:, r : r + h, r : r + w]
+    for a in range(0, len(moving), step):
+        idx = moving[a : a + step]
+        tf = disc_transfer(
+            (fh, fw), torch.tensor([diameters_px[j] for j in idx]), device=x.device, dtype=x.dtype
+        )
+        full = torch.fft.irfft2(spec[None] * tf[:, None], s=(fh, fw))
+        out[idx] = full[..., r : r + h, r : r + w]
     return out
 
 
-def _stack_kernels(diameters_px: Sequence[float], n_side: int | None, device) -> torch.Tensor:
-    """The disc kernels of ``diameters_px``, zero-padded to a common odd size: ``(N, K, K)``."""
-    ks = [disc_kernel(float(d), n_side, device=device) for d in diameters_px]
-    size = max(k.shape[0] for k in ks)
-    out = torch.zeros(len(ks), size, size, device=device)
-    for i, k in enumerate(ks):
-        o = (size - k.shape[0]) // 2
-        out[i, o : o + k.shape[0], o : o + k.shape[0]] = k
-    return out
-
-
-def disc_blur(image: torch.Tensor, diameter_px: float, *, n_side: int | None = None) -> torch.Tensor:
-    """Convolve ``image`` with the uniform disc PSF of :func:`gazelayer.optics.disc_kernel`
-    (Sec. 3.3; docs/design.md "The optics" 1), edges clamped (replicate padding).
+def disc_blur(image: torch.Tensor, diameter_px: float) -> torch.Tensor:
+    """Blur ``image`` by the true uniform disc of ``diameter_px`` pixels (Sec. 3.3; docs/design.md
+    "The optics" 1): its transfer function :func:`gazelayer.optics.disc_transfer` applied in the
+    Fourier domain, edges clamped (replicate padding of :func:`gazelayer.optics.blur_margin_px`
+    pixels per side).
 
     Args:
         image: ``(C, H, W)`` or ``(N, C, H, W)`` floating-point tensor (any values, finite).
-        diameter_px: the disc's diameter in pixels (>= 0; 0 is the identity).
-        n_side: pupil-grid points per side of the kernel; default
-            :func:`gazelayer.optics.pupil_side` of the diameter.
+        diameter_px: the disc's diameter in pixels (>= 0; below
+            :data:`gazelayer.optics.IN_FOCUS_PX` the identity, any larger value blurs).
 
     Returns:
-        The blurred image, same shape, dtype and device. Energy is conserved away from the edges
-        (the kernel sums to one).
+        The blurred image, same shape, dtype and device. A grating's contrast falls by exactly
+        ``2 J1(x) / x`` (:func:`gazelayer.optics.disc_mtf`) up to 0.3 cycles per pixel; a point's
+        energy stays 1 and its second moment is the disc's.
     """
     image_tensor("image", image, ndim=(3, 4))
     d = real_number("diameter_px", diameter_px, nonnegative=True)
-    kern = disc_kernel(d, n_side, device=image.device, dtype=image.dtype)
-    r = kern.shape[0] // 2
+    if d < IN_FOCUS_PX:
+        return image.clone()
+    r = blur_margin_px(d)
     shape = image.shape
     flat = image.reshape(-1, *shape[-2:])
-    padded = F.pad(flat, (r, r, r, r), mode="replicate") if r else flat
-    out = _conv_valid(padded, kern[None])[0]
-    return out.reshape(shape)
+    padded = F.pad(flat[None], (r, r, r, r), mode="replicate")[0]
+    return _blur_valid(padded, [d], r)[0].reshape(shape)
 
 
 def _focus_list(focus_dpt) -> list[float]:
@@ -223,13 +206,15 @@ def focal_stack(
         layers, desc=f"focal stack {scene.name}", unit="layer", disable=not progress, leave=False
     ):
         diam = (eye.pupil_m * (depth - focus_t).abs() / pitch).tolist()
-        kernels = _stack_kernels(diam, None, dev)
-        r = kernels.shape[-1] // 2
+        r = blur_margin_px(max(diam))
         oy0, oy1, ox0, ox1 = max(0, y0 - r), min(h, y1 + r), max(0, x0 - r), min(w, x1 + r)
         src = _layer_window(scene.color, bins, b, oy0, oy1, ox0, ox1, r)
-        blurred = _conv_valid(src, kernels)  # (N, 4, h', w')
-        color = blurred[:, :3].clamp_min(0)
-        alpha = blurred[:, 3:].clamp(0, 1)
+        blurred = _blur_valid(src, diam, r)  # (N, 4, h', w')
+        # the true disc rings a little at sharp edges (its spectrum is band-limited): clamp the
+        # coverage to [0, 1] and scale the colour with it, so the layer keeps its colour
+        raw = blurred[:, 3:]
+        alpha = raw.clamp(0, 1)
+        color = blurred[:, :3] * torch.where(raw > 0, alpha / raw.clamp_min(1e-30), 0.0)
         t = trans[:, :, oy0:oy1, ox0:ox1]
         acc[:, :, oy0:oy1, ox0:ox1] += t * color
         trans[:, :, oy0:oy1, ox0:ox1] = t * (1 - alpha)

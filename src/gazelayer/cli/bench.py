@@ -42,7 +42,7 @@ def register(subparsers) -> None:
             "(Eq. 2, perceive), one NTF iteration (Eq. 4), the panel-aligned closed form (Eq. 6), "
             "pattern alignment (Sec. 3.6) and a whole frame per mode, each beside a naive baseline "
             "run in the same process on the same inputs (scipy.sparse matrices for Eq. 2, m = 10 "
-            "spatial iterations of Eq. 5 for Eq. 6, a per-depth-layer loop for rendering) and the "
+            "Jacobi iterations of Eq. 5 for Eq. 6, a per-depth-layer loop for rendering) and the "
             "floor: the time of a copy moving the bytes the operation must read and write once. "
             "The table names the device, threads, dtype and sizes."
         ),
