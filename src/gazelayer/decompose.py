@@ -292,7 +292,7 @@ def ntf(
         cell_px: the accurate eye's pupil-cell size (:func:`gazelayer.layers.cell_side`) for the
             fit: :data:`FIT_CELL_PX` = 1 px, twice the judging eye's. Measured (issue 13): under
             the judging eye as good as fitting with its own cells (the same or up to 0.2 dB
-            better) at about half the time, 0.6-1.4 times Eq. 1's.
+            better) at about half the time, 0.7-2 times Eq. 1's.
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.

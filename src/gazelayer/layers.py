@@ -34,7 +34,7 @@ focused at 1.15 (circles of confusion 1.1 back px, 0.54 front px): EQ1 28.7 / 55
 n = 1, 2, 4, 8: 47.6 / 75.4, 57.9 / 86.5, 66.0 / 95.3, 73.9 / 108.8 dB; 1.5/0.9 at 1.2 (2.2, 1.1
 px): EQ1 32.9 / 55.1, cells n = 4 (the default) 56.1 / 84.0; 5.0/0.8 at 2.0 (8.6, 10.8 px): EQ1
 with 23^2 views 49.4 / 63.2, 8 cells per side (the default) 50.3 / 77.8. On patterns fitted by NTF
-the default is 74-95 dB from 32 cells. The options weighed: a plain set of band-limited (Fourier)
+the default is 74-88 dB from 32 cells. The options weighed: a plain set of band-limited (Fourier)
 shifts on a supersampled pupil sums to a staircase disc, so it cannot be exactly the true disc
 through a single layer unless the renderer used that same staircase; cells whose own blur is
 part of each view converge faster and, with the two residual views, are exact for one layer at
@@ -61,6 +61,7 @@ adjoint by the same slices. Other ratios batch the views of a focus distance int
 
 from __future__ import annotations
 
+import enum
 import functools
 import math
 from dataclasses import dataclass

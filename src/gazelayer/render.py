@@ -35,7 +35,14 @@ import torch
 import torch.nn.functional as F
 
 from gazelayer.checks import image_tensor, real_number
-from gazelayer.optics import IN_FOCUS_PX, EyeModel, blur_margin_px, disc_transfer, fft_length
+from gazelayer.optics import (
+    IN_FOCUS_PX,
+    EyeModel,
+    blur_margin_px,
+    disc_transfer_at,
+    fft_length,
+    transfer_frequencies,
+)
 from gazelayer.scene import Scene
 
 __all__ = ["disc_blur", "dof_image", "focal_stack", "stack_depths"]
@@ -44,11 +51,15 @@ __all__ = ["disc_blur", "dof_image", "focal_stack", "stack_depths"]
 _FFT_BUDGET = 1 << 25
 
 
-def _blur_valid(x: torch.Tensor, diameters_px: Sequence[float], r: int) -> torch.Tensor:
+def _blur_valid(
+    x: torch.Tensor, diameters_px: Sequence[float], r: int, frequencies: dict | None = None
+) -> torch.Tensor:
     """Each channel of ``x`` ``(C, h + 2r, w + 2r)`` (the window replicate-padded by ``r`` per
     side, ``r >= blur_margin_px`` of every diameter) blurred by the true disc of each of
     ``diameters_px``, keeping the window: ``(N, C, h, w)``. Diameters below
-    :data:`gazelayer.optics.IN_FOCUS_PX` give an exact copy."""
+    :data:`gazelayer.optics.IN_FOCUS_PX` give an exact copy. ``frequencies``: a dict the caller
+    keeps for one call of its own (e.g. a focal stack), holding the warped frequencies per FFT
+    length so that windows of the same size share them."""
     c, hp, wp = x.shape
     h, w = hp - 2 * r, wp - 2 * r
     n = len(diameters_px)
@@ -64,12 +75,25 @@ def _blur_valid(x: torch.Tensor, diameters_px: Sequence[float], r: int) -> torch
     step = max(1, _FFT_BUDGET // (c * fh * (fw // 2 + 1)))
     for a in range(0, len(moving), step):
         idx = moving[a : a + step]
-        tf = disc_transfer(
-            (fh, fw), torch.tensor([diameters_px[j] for j in idx]), device=x.device, dtype=x.dtype
-        )
+        tf = disc_transfer_at(
+            _even(frequencies, fh, False, x.device),
+            _even(frequencies, fw, True, x.device),
+            torch.tensor([diameters_px[j] for j in idx]),
+        ).to(x.dtype)
         full = torch.fft.irfft2(spec[None] * tf[:, None], s=(fh, fw))
         out[idx] = full[..., r : r + h, r : r + w]
     return out
+
+
+def _even(cache: dict | None, n: int, half: bool, device) -> torch.Tensor:
+    """The even warped frequencies of an ``n``-point axis (:func:`gazelayer.optics.transfer_frequencies`),
+    from ``cache`` where present."""
+    if cache is None:
+        return transfer_frequencies(n, half=half, device=device)[0]
+    key = (n, half)
+    if key not in cache:
+        cache[key] = transfer_frequencies(n, half=half, device=device)[0]
+    return cache[key]
 
 
 def disc_blur(image: torch.Tensor, diameter_px: float) -> torch.Tensor:
@@ -202,6 +226,7 @@ def focal_stack(
     trans = torch.ones(n, 1, h, w, device=dev)
     focus_t = torch.tensor(focus, dtype=torch.float64)
     bins, layers = _layers(scene.depth_dpt, layer_px * pitch / eye.pupil_m)
+    frequencies: dict = {}  # warped frequencies per FFT length, for this stack only
     for depth, b, (y0, y1, x0, x1) in tqdm(
         layers, desc=f"focal stack {scene.name}", unit="layer", disable=not progress, leave=False
     ):
@@ -209,7 +234,7 @@ def focal_stack(
         r = blur_margin_px(max(diam))
         oy0, oy1, ox0, ox1 = max(0, y0 - r), min(h, y1 + r), max(0, x0 - r), min(w, x1 + r)
         src = _layer_window(scene.color, bins, b, oy0, oy1, ox0, ox1, r)
-        blurred = _blur_valid(src, diam, r)  # (N, 4, h', w')
+        blurred = _blur_valid(src, diam, r, frequencies)  # (N, 4, h', w')
         # the true disc rings a little at sharp edges (its spectrum is band-limited): clamp the
         # coverage to [0, 1] and scale the colour with it, so the layer keeps its colour
         raw = blurred[:, 3:]

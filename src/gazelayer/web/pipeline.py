@@ -22,7 +22,7 @@ from collections.abc import Callable, Hashable
 
 import torch
 
-from gazelayer import displays, layers, metrics, optics, planner
+from gazelayer import displays, metrics, optics, planner
 from gazelayer.displays import DisplayKind
 from gazelayer.focus import DEPTH_QUANTUM_DPT, FocusEstimate, Mode
 from gazelayer.optics import DisplaySpec
@@ -259,18 +259,14 @@ class Perception:
 
 
 def perceived_image(shown: displays.Shown, focus_dpt: float) -> torch.Tensor:
-    """:meth:`gazelayer.displays.Shown.perceive` (Eq. 2), computed faster for one-plane
-    patterns: with the front layer transparent (all ones) Eq. 2 is the back pattern convolved with
-    the disc kernel of the same pupil grid (the identity :func:`gazelayer.layers.perceive` states
-    and ``tests/test_layers.py`` checks), one convolution instead of one resampling per view."""
+    """:meth:`gazelayer.displays.Shown.perceive` (Eq. 2, the accurate eye), computed directly for
+    one-plane patterns: with the front layer transparent (all ones) Eq. 2 is the back pattern
+    blurred by the true disc (the identity :func:`gazelayer.layers.perceive` states and
+    ``tests/test_layers.py`` checks), clamped to [0, 1] like :meth:`~gazelayer.displays.Shown.perceive`."""
     if shown.mode is Mode.VARIFOCAL and bool((shown.front == 1).all()):
-        front_hw, back_hw = tuple(shown.front.shape[-2:]), tuple(shown.back.shape[-2:])
-        n_side = layers.view_side(
-            front_hw, back_hw, shown.front_dpt, shown.back_dpt, focus_dpt, shown.fov_rad, shown.pupil_m
-        )
-        pitch_rad = shown.fov_rad / back_hw[1]
+        pitch_rad = shown.fov_rad / shown.back.shape[-1]
         diameter_px = optics.coc_px(shown.back_dpt, focus_dpt, pitch_rad, shown.pupil_m)
-        return disc_blur(shown.back, float(diameter_px), n_side=n_side)
+        return disc_blur(shown.back, float(diameter_px)).clamp(0, 1)
     return shown.perceive(focus_dpt)
 
 
