@@ -39,7 +39,12 @@ def median_ms(fn, repeats: int, device) -> float:
 def loop_perceive(front, back, focus_dpt, fov_rad, pupil_m=4e-3):
     """Baseline: Eq. 2 with one ``grid_sample`` per pupil view and layer."""
     c, h, w = back.shape
-    side = layers.view_side(front.shape[1:], back.shape[1:], FRONT_DPT, BACK_DPT, focus_dpt, fov_rad, pupil_m)
+    side = layers.view_side(
+        front.shape[1:],
+        back.shape[1:],
+        layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov_rad, optics.EyeModel(pupil_m=pupil_m)),
+        focus_dpt,
+    )
     views = optics.pupil_offsets_m(side, pupil_m, device=back.device)
     gx = (2 * torch.arange(w, device=back.device) + 1.0) / w - 1
     gy = (2 * torch.arange(h, device=back.device) + 1.0) / h - 1
@@ -65,7 +70,9 @@ def bench(size: int, device, repeats: int) -> None:
     centre = (FRONT_DPT + BACK_DPT) / 2
     stack_dpt = render.stack_depths(FRONT_DPT, BACK_DPT, 0.1)
     geometry = layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov)
-    target = layers.perceive_stack(front, back, FRONT_DPT, BACK_DPT, stack_dpt, fov).clamp(0, 1)
+    target = layers.perceive_stack(
+        front, back, layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov), stack_dpt
+    ).clamp(0, 1)
     weights = torch.full((len(stack_dpt),), 1.0 / len(stack_dpt))
     base = median_ms(lambda: loop_perceive(front, back, centre, fov), repeats, device)
     for sampling in layers.PupilSampling:
@@ -78,7 +85,9 @@ def bench(size: int, device, repeats: int) -> None:
         ).n_views[0]
 
         def seen(sampling=sampling):
-            return layers.perceive(front, back, FRONT_DPT, BACK_DPT, centre, fov, sampling=sampling)
+            return layers.perceive(
+                front, back, layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov), centre, sampling=sampling
+            )
 
         ours = median_ms(seen, repeats, device)
         diff = float((seen(layers.PupilSampling.EQ1) - loop_perceive(front, back, centre, fov)).abs().max())
@@ -93,10 +102,8 @@ def bench(size: int, device, repeats: int) -> None:
                 target,
                 stack_dpt,
                 weights,
-                FRONT_DPT,
-                BACK_DPT,
+                layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov),
                 display.front.n_px,
-                fov,
                 max_iterations=iterations,
                 tol=0,
                 sampling=sampling,

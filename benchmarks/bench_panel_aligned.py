@@ -1,5 +1,5 @@
 """Panel-aligned decomposition (paper Sec. 3.5): closed form in the Fourier domain (Eq. 6) against
-the same order of spatial Jacobi iterations (Eq. 5), which give the same output.
+the same order of Jacobi iterations (Eq. 5, one FFT blur per step), which give the same output.
 
     python benchmarks/bench_panel_aligned.py                 # 256^2 (front 256^2) and 1440^2 / 720^2
     python benchmarks/bench_panel_aligned.py --device cuda --order 16
@@ -16,8 +16,9 @@ import argparse
 import torch
 import torch.nn.functional as F
 
+from gazelayer.layers import LayerGeometry
 from gazelayer.optics import prototype
-from gazelayer.panel_aligned import Boundary, panel_aligned_closed_form, panel_aligned_iterate
+from gazelayer.panel_aligned import Boundary, panel_aligned_system, system_closed_form, system_iterate
 from gazelayer.timing import time_ms
 
 
@@ -45,17 +46,15 @@ def main() -> None:
     print("| back / front px | iterate ms | closed form ms | ratio | max abs diff |\n|---|---|---|---|---|")
     for spec in args.sizes:
         back_px, front_px = (int(v) for v in spec.split("/"))
-        fov = prototype().window(back_px).fov_rad
+        geometry = LayerGeometry.of(prototype().window(back_px), front_dpt, back_dpt)
         g = torch.Generator().manual_seed(0)
         smooth = lambda: F.avg_pool2d(torch.rand(1, 3, back_px + 4, back_px + 4, generator=g), 5, 1)[0]
         r_front, r_back = smooth().to(dev), smooth().to(dev)
-        common = (r_front, r_back, front_dpt, back_dpt, fov, front_px)
-        it, ms_it = _median_ms(
-            lambda: panel_aligned_iterate(*common, steps=args.order, boundary=boundary), args.repeats, dev
-        )
-        cf, ms_cf = _median_ms(
-            lambda: panel_aligned_closed_form(*common, order=args.order, boundary=boundary), args.repeats, dev
-        )
+        # one system for the geometry: the closed form's spectra are computed once and kept on it
+        system = panel_aligned_system(tuple(r_back.shape), geometry, front_px, boundary)
+        common = (system, r_front, r_back)
+        it, ms_it = _median_ms(lambda: system_iterate(*common, steps=args.order), args.repeats, dev)
+        cf, ms_cf = _median_ms(lambda: system_closed_form(*common, order=args.order), args.repeats, dev)
         diff = max(float((a - b).abs().max()) for a, b in zip(it, cf))
         print(f"| {back_px} / {front_px} | {ms_it:.1f} | {ms_cf:.1f} | {ms_it / ms_cf:.2f}x | {diff:.2e} |")
 

@@ -22,6 +22,7 @@ import argparse
 
 import torch
 
+from gazelayer import layers
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
 from gazelayer.decompose import ntf
 from gazelayer.focus import Mode, choose_mode, estimate_focus
@@ -52,10 +53,8 @@ def budget(
         stack,
         depths.cpu(),
         weights.cpu(),
-        volume.near_dpt,
-        volume.far_dpt,
+        layers.LayerGeometry(volume.near_dpt, volume.far_dpt, fov),
         f_px,
-        fov,
         max_iterations=1,
         tol=0.0,
     )
@@ -72,10 +71,8 @@ def budget(
                 stack,
                 depths.cpu(),
                 weights.cpu(),
-                volume.near_dpt,
-                volume.far_dpt,
+                layers.LayerGeometry(volume.near_dpt, volume.far_dpt, fov),
                 f_px,
-                fov,
                 max_iterations=1,
                 tol=0.0,
                 init=(front, back),

@@ -61,7 +61,10 @@ def mtf(rhos, cocs, n: int = 128) -> None:
 
         def seen(front, back, focus, sampling, rho_retina):
             return fundamental(
-                layers.perceive(front, back, d_front, d_back, focus, fov, sampling=sampling), rho_retina
+                layers.perceive(
+                    front, back, layers.LayerGeometry(d_front, d_back, fov), focus, sampling=sampling
+                ),
+                rho_retina,
             )
 
         for c in cocs:
@@ -114,14 +117,22 @@ def cells(n: int = 64) -> None:
         side = layers.StackModel.create(geo, (n // 2, n // 2), (n, n), [focus]).sides[0]
         cb, cf = optics.coc_px(d2, focus, PITCH), optics.coc_px(d1, focus, 2 * PITCH)
         for name, (front, back) in (("noise", noise), ("smooth", smooth)):
-            ref = layers.perceive(front, back, d1, d2, focus, fov, n_side=48)
+            ref = layers.perceive(front, back, layers.LayerGeometry(d1, d2, fov), focus, n_side=48)
             row = [f"{d1}/{d2} dpt at {focus} (CoC {cb:.2f} back px, {cf:.2f} front px), {name}:"]
             row += [
-                f"n={k} {_psnr(layers.perceive(front, back, d1, d2, focus, fov, n_side=k), ref):.1f}"
+                f"n={k} {_psnr(layers.perceive(front, back, layers.LayerGeometry(d1, d2, fov), focus, n_side=k), ref):.1f}"
                 for k in (1, 2, 4, 8)
             ]
-            row.append(f"default n={side} {_psnr(layers.perceive(front, back, d1, d2, focus, fov), ref):.1f}")
-            eq1 = layers.perceive(front.float(), back.float(), d1, d2, focus, fov, sampling=PupilSampling.EQ1)
+            row.append(
+                f"default n={side} {_psnr(layers.perceive(front, back, layers.LayerGeometry(d1, d2, fov), focus), ref):.1f}"
+            )
+            eq1 = layers.perceive(
+                front.float(),
+                back.float(),
+                layers.LayerGeometry(d1, d2, fov),
+                focus,
+                sampling=PupilSampling.EQ1,
+            )
             row.append(f"EQ1 {_psnr(eq1, ref):.1f} dB")
             print(" | ".join(row))
 
@@ -148,12 +159,11 @@ def mismatch(sizes, half_widths, iterations: int = 30) -> None:
                 row = [f"{name} {n} px, {near:.2f}-{far:.2f} dpt ({len(depths)} slices):"]
                 for label, sampling, cell_px in variants:
                     t = time.process_time()
-                    res = decompose.ntf(
-                        stack, depths, weights, near, far, n // 2, fov, max_iterations=iterations, tol=0,
-                        sampling=sampling, cell_px=cell_px,
-                    )  # fmt: skip
+                    res = decompose.ntf(stack, depths, weights, layers.LayerGeometry(near, far, fov), n // 2, max_iterations=iterations, tol=0, sampling=sampling, cell_px=cell_px)  # fmt: skip
                     cpu = time.process_time() - t
-                    seen = layers.perceive_stack(res.front, res.back, near, far, ev, fov).clamp(0, 1)
+                    seen = layers.perceive_stack(
+                        res.front, res.back, layers.LayerGeometry(near, far, fov), ev
+                    ).clamp(0, 1)
                     psnr = sum(_psnr(seen[i], truth[i]) for i in range(len(ev))) / len(ev)
                     row.append(f"{label} {psnr:.2f} dB ({cpu:.1f} s)")
                 print(" | ".join(row), flush=True)

@@ -12,22 +12,26 @@ _FOV = optics.prototype().window(24).fov_rad
 
 def _front_stack():
     back = torch.rand(3, 24, 24)
-    return layers.front_operator(back, (3, 12, 12), 1.4, 0.9, torch.tensor([0.9, 1.15, 1.4, 1.7]), _FOV)
+    return layers.front_operator(
+        back, (3, 12, 12), layers.LayerGeometry(1.4, 0.9, _FOV), torch.tensor([0.9, 1.15, 1.4, 1.7])
+    )
 
 
 def _back_stack():
     front = torch.rand(3, 12, 12)
-    return layers.back_operator(front, (3, 24, 24), 1.4, 0.9, torch.tensor([0.8, 1.1, 1.4]), _FOV)
+    return layers.back_operator(
+        front, (3, 24, 24), layers.LayerGeometry(1.4, 0.9, _FOV), torch.tensor([0.8, 1.1, 1.4])
+    )
 
 
 def _front_single_nonsquare():
     back = torch.rand(2, 20, 28)
-    return layers.front_operator(back, (2, 9, 14), 2.0, 1.2, 1.6, _FOV)
+    return layers.front_operator(back, (2, 9, 14), layers.LayerGeometry(2.0, 1.2, _FOV), 1.6)
 
 
 def _back_single_equal_res():
     front = torch.randn(1, 16, 16)  # any real fixed pattern: the map stays linear
-    return layers.back_operator(front, (1, 16, 16), 0.5, 1.5, 1.0, _FOV, n_side=5)
+    return layers.back_operator(front, (1, 16, 16), layers.LayerGeometry(0.5, 1.5, _FOV), 1.0, n_side=5)
 
 
 def _front_stack_eq1():
@@ -35,10 +39,8 @@ def _front_stack_eq1():
     return layers.front_operator(
         back,
         (3, 12, 12),
-        1.4,
-        0.9,
+        layers.LayerGeometry(1.4, 0.9, _FOV),
         torch.tensor([0.9, 1.15, 1.4, 1.7]),
-        _FOV,
         sampling=layers.PupilSampling.EQ1,
     )
 
@@ -46,18 +48,26 @@ def _front_stack_eq1():
 def _back_stack_eq1_nonsquare():
     front = torch.rand(2, 9, 14)
     return layers.back_operator(
-        front, (2, 20, 28), 2.0, 1.2, torch.tensor([1.2, 1.6]), _FOV, sampling=layers.PupilSampling.EQ1
+        front,
+        (2, 20, 28),
+        layers.LayerGeometry(2.0, 1.2, _FOV),
+        torch.tensor([1.2, 1.6]),
+        sampling=layers.PupilSampling.EQ1,
     )
 
 
 def _back_transparent_front():
     # the fixed layer constant: the accurate eye's one-view shortcut
-    return layers.back_operator(torch.ones(3, 12, 12), (3, 24, 24), 1.4, 0.9, torch.tensor([0.7, 1.1]), _FOV)
+    return layers.back_operator(
+        torch.ones(3, 12, 12), (3, 24, 24), layers.LayerGeometry(1.4, 0.9, _FOV), torch.tensor([0.7, 1.1])
+    )
 
 
 def _front_many_cells():
     back = torch.rand(1, 24, 24)
-    return layers.front_operator(back, (1, 12, 12), 3.0, 0.5, torch.tensor([1.6]), _FOV)  # 6 cells per side
+    return layers.front_operator(
+        back, (1, 12, 12), layers.LayerGeometry(3.0, 0.5, _FOV), torch.tensor([1.6])
+    )  # 6 cells per side
 
 
 CASES = {

@@ -1,5 +1,6 @@
 """Linear operators of the panel-aligned log-domain system (paper Sec. 3.5, Eq. 5-6)."""
 
+from gazelayer.layers import LayerGeometry
 from gazelayer.panel_aligned import (
     AreaDownsample,
     AreaUpsample,
@@ -12,7 +13,9 @@ _FOV = 5.575e-4  # the prototype's back pitch in rad per pixel
 
 
 def _system(back_px: int, front_px: int, boundary: Boundary):
-    return panel_aligned_system((2, back_px, back_px), 1.0, 0.2, back_px * _FOV, front_px, boundary=boundary)
+    return panel_aligned_system(
+        (2, back_px, back_px), LayerGeometry(1.0, 0.2, back_px * _FOV), front_px, boundary=boundary
+    )
 
 
 CASES = {

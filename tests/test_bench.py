@@ -47,16 +47,20 @@ class TestSparseTwoLayer:
     @pytest.mark.parametrize("focus_dpt", [1.0, 1.17, 1.3, 2.0])
     def test_equals_perceive(self, focus_dpt):
         front, back = _patterns((16, 16), (32, 32))
-        ours = layers.perceive(front, back, 1.3, 1.0, focus_dpt, FOV_32, sampling=EQ1)
-        model = bench.SparseTwoLayer.create((16, 16), (32, 32), 1.3, 1.0, [focus_dpt], FOV_32)
+        ours = layers.perceive(front, back, layers.LayerGeometry(1.3, 1.0, FOV_32), focus_dpt, sampling=EQ1)
+        model = bench.SparseTwoLayer.create(
+            (16, 16), (32, 32), layers.LayerGeometry(1.3, 1.0, FOV_32), [focus_dpt]
+        )
         base = model.perceive(front.numpy(), back.numpy())[0]
         np.testing.assert_allclose(base, ours.numpy(), atol=1e-4)
 
     def test_non_square_and_stack(self):
         front, back = _patterns((10, 14), (20, 28), seed=3)
         focus = torch.tensor([0.9, 1.4])
-        ours = layers.perceive_stack(front, back, 1.5, 0.8, focus, FOV_32, sampling=EQ1)
-        model = bench.SparseTwoLayer.create((10, 14), (20, 28), 1.5, 0.8, focus.tolist(), FOV_32)
+        ours = layers.perceive_stack(front, back, layers.LayerGeometry(1.5, 0.8, FOV_32), focus, sampling=EQ1)
+        model = bench.SparseTwoLayer.create(
+            (10, 14), (20, 28), layers.LayerGeometry(1.5, 0.8, FOV_32), focus.tolist()
+        )
         np.testing.assert_allclose(model.perceive(front.numpy(), back.numpy()), ours.numpy(), atol=1e-4)
         assert model.nnz > 0
 
@@ -70,7 +74,7 @@ class TestSparseTwoLayer:
         focus = [1.0, 1.25, 1.5, 2.2]  # on the back layer, between, on the front layer, beyond
         geo = layers.LayerGeometry(1.5, 1.0, FOV_32)
         model = layers.StackModel.create(geo, front_hw, back_hw, torch.tensor(focus), sampling=EQ1)
-        sparse = bench.SparseTwoLayer.create(front_hw, back_hw, 1.5, 1.0, focus, FOV_32)
+        sparse = bench.SparseTwoLayer.create(front_hw, back_hw, layers.LayerGeometry(1.5, 1.0, FOV_32), focus)
         np.testing.assert_allclose(
             model.perceive(front, back).numpy(), sparse.perceive(front.numpy(), back.numpy()), atol=1e-5
         )
@@ -83,7 +87,9 @@ class TestSparseTwoLayer:
 
     def test_adjoint_is_transpose(self):
         front, back = _patterns((8, 8), (16, 16), seed=1)
-        model = bench.SparseTwoLayer.create((8, 8), (16, 16), 1.4, 1.0, [1.1, 1.3], FOV_32)
+        model = bench.SparseTwoLayer.create(
+            (8, 8), (16, 16), layers.LayerGeometry(1.4, 1.0, FOV_32), [1.1, 1.3]
+        )
         y = np.random.default_rng(0).random((2, 3, 16, 16)).astype(np.float32)
         lhs = float((model.perceive(front.numpy(), back.numpy()) * y).sum())
         rhs = float((model.adjoint(layers.Layer.FRONT, back.numpy(), y).sum(0) * front.numpy()).sum())
@@ -102,15 +108,15 @@ class TestSparseNTFIteration:
             stack,
             depths,
             w,
-            1.3,
-            1.0,
+            layers.LayerGeometry(1.3, 1.0, scene.fov_rad),
             (16, 16),
-            scene.fov_rad,
             max_iterations=1,
             tol=0.0,
             sampling=EQ1,
         )
-        model = bench.SparseTwoLayer.create((16, 16), (32, 32), 1.3, 1.0, depths.tolist(), scene.fov_rad)
+        model = bench.SparseTwoLayer.create(
+            (16, 16), (32, 32), layers.LayerGeometry(1.3, 1.0, scene.fov_rad), depths.tolist()
+        )
         f, b, obj = bench.sparse_ntf_iteration(
             model,
             stack.numpy(),

@@ -170,15 +170,15 @@ class TestLibrary:
         front = torch.rand(3, 8, 8, requires_grad=True)
         back = torch.rand(3, 16, 16)
         with pytest.raises(ValueError, match="perceive: front requires grad.*front.detach()"):
-            layers.perceive(front, back, 1.3, 1.0, 1.1, 0.01)
+            layers.perceive(front, back, layers.LayerGeometry(1.3, 1.0, 0.01), 1.1)
         stack = torch.rand(2, 3, 16, 16, requires_grad=True)
-        args = (torch.tensor([1.0, 1.2]), torch.tensor([0.5, 0.5]), 1.3, 1.0, 8, 0.01)
+        args = (torch.tensor([1.0, 1.2]), torch.tensor([0.5, 0.5]), layers.LayerGeometry(1.3, 1.0, 0.01), 8)
         with pytest.raises(ValueError, match="ntf: stack requires grad"):
             decompose.ntf(stack, *args, max_iterations=1)
         with pytest.raises(ValueError, match="ntf: init_front requires grad"):
             decompose.ntf(stack.detach(), *args, max_iterations=1, init=(front, back))
         with torch.no_grad():  # not recording: fine
-            out = layers.perceive(front, back, 1.3, 1.0, 1.1, 0.01)
+            out = layers.perceive(front, back, layers.LayerGeometry(1.3, 1.0, 0.01), 1.1)
         assert out.shape == (3, 16, 16) and not out.requires_grad
 
     def test_focus_as_a_string_refused(self):

@@ -12,6 +12,7 @@ from gazelayer.decompose import Update
 
 FOV = optics.prototype().window(32).fov_rad
 D1, D2 = 1.5, 1.0
+GEO = layers.LayerGeometry(D1, D2, FOV)
 FOCUS = torch.tensor([1.0, 1.25, 1.5])
 W = torch.full((3,), 1 / 3)
 
@@ -24,7 +25,7 @@ def _rand(*shape, seed=0, lo=0.2):
 @pytest.fixture(scope="module")
 def realisable():
     front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
-    return layers.perceive_stack(front, back, D1, D2, FOCUS, FOV)
+    return layers.perceive_stack(front, back, GEO, FOCUS)
 
 
 def _psnr(a, b):
@@ -33,8 +34,8 @@ def _psnr(a, b):
 
 class TestNTF:
     def test_realisable_target_reaches_40db(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=60, tol=0)
-        fit = layers.perceive_stack(res.front, res.back, D1, D2, FOCUS, FOV)
+        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=60, tol=0)
+        fit = layers.perceive_stack(res.front, res.back, GEO, FOCUS)
         assert _psnr(fit, realisable) > 40
         # the reported objective is Eq. 3 of the returned patterns, under the eye they were fitted by
         model = layers.StackModel.create(
@@ -48,13 +49,11 @@ class TestNTF:
     def test_fit_with_the_eye_that_judges(self, realisable):
         # patterns fitted with Eq. 1's biased grid look worse to the accurate eye (issue 13)
         ev = torch.tensor([1.0, 1.1, 1.25, 1.4, 1.5])
-        truth = layers.perceive_stack(*self._truth(), D1, D2, ev, FOV)
+        truth = layers.perceive_stack(*self._truth(), GEO, ev)
         psnr = {}
         for sampling in layers.PupilSampling:
-            res = decompose.ntf(
-                realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=40, tol=0, sampling=sampling
-            )
-            psnr[sampling] = _psnr(layers.perceive_stack(res.front, res.back, D1, D2, ev, FOV), truth)
+            res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=40, tol=0, sampling=sampling)
+            psnr[sampling] = _psnr(layers.perceive_stack(res.front, res.back, GEO, ev), truth)
             assert bool((res.objective[1:] <= res.objective[:-1] * (1 + 1e-6)).all())
         assert psnr[layers.PupilSampling.ACCURATE] > psnr[layers.PupilSampling.EQ1] + 3
 
@@ -64,7 +63,7 @@ class TestNTF:
 
     def test_objective_never_increases(self, realisable):
         res = decompose.ntf(
-            realisable, FOCUS, torch.tensor([0.5, 0.2, 0.3]), D1, D2, 16, FOV, max_iterations=15, tol=0
+            realisable, FOCUS, torch.tensor([0.5, 0.2, 0.3]), GEO, 16, max_iterations=15, tol=0
         )
         obj = res.objective
         assert obj.shape == (16,) and res.iterations == 15
@@ -72,7 +71,7 @@ class TestNTF:
         assert float(obj[-1]) < 0.1 * float(obj[0])
 
     def test_patterns_in_unit_range_and_shapes(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, (16, 16), FOV, max_iterations=5)
+        res = decompose.ntf(realisable, FOCUS, W, GEO, (16, 16), max_iterations=5)
         assert res.front.shape == (3, 16, 16) and res.back.shape == (3, 32, 32)
         for p in (res.front, res.back):
             assert float(p.min()) >= 0 and float(p.max()) <= 1
@@ -80,7 +79,7 @@ class TestNTF:
     def test_unrealisable_bright_target_stays_in_range(self):
         # a target brighter than the transparent display can show pushes the update above 1
         target = torch.ones(3, 3, 32, 32)
-        res = decompose.ntf(target, FOCUS, W, D1, D2, 16, FOV, max_iterations=3)
+        res = decompose.ntf(target, FOCUS, W, GEO, 16, max_iterations=3)
         assert float(res.front.max()) <= 1 and float(res.back.max()) <= 1
         assert torch.allclose(res.front, torch.ones_like(res.front))
 
@@ -88,39 +87,35 @@ class TestNTF:
         target = _rand(3, 3, 32, 32, seed=4, lo=0.0)
         target[:, :, 8:20, 8:20] = 0.0
         for update in Update:
-            res = decompose.ntf(target, FOCUS, W, D1, D2, 16, FOV, max_iterations=4, update=update)
+            res = decompose.ntf(target, FOCUS, W, GEO, 16, max_iterations=4, update=update)
             assert torch.isfinite(res.front).all() and torch.isfinite(res.back).all()
             assert torch.isfinite(res.objective).all()
-        all_black = decompose.ntf(torch.zeros(3, 3, 32, 32), FOCUS, W, D1, D2, 16, FOV, max_iterations=3)
+        all_black = decompose.ntf(torch.zeros(3, 3, 32, 32), FOCUS, W, GEO, 16, max_iterations=3)
         assert torch.isfinite(all_black.front).all() and float(all_black.objective[-1]) < 1e-6
 
     def test_printed_update_also_fits(self, realisable):
-        res = decompose.ntf(
-            realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=10, tol=0, update=Update.PRINTED
-        )
+        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=10, tol=0, update=Update.PRINTED)
         assert float(res.objective[-1]) < 0.1 * float(res.objective[0])
 
     def test_printed_equals_ratio_for_a_single_slice(self, realisable):
         kw = dict(max_iterations=3, tol=0)
-        a = decompose.ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), D1, D2, 16, FOV, **kw)
-        b = decompose.ntf(
-            realisable[1:2], FOCUS[1:2], torch.ones(1), D1, D2, 16, FOV, update=Update.PRINTED, **kw
-        )
+        a = decompose.ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), GEO, 16, **kw)
+        b = decompose.ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), GEO, 16, update=Update.PRINTED, **kw)
         assert torch.allclose(a.front, b.front, atol=1e-6) and torch.allclose(a.back, b.back, atol=1e-6)
 
     def test_zero_weight_slices_are_ignored(self, realisable):
         kw = dict(max_iterations=3, tol=0)
-        a = decompose.ntf(realisable, FOCUS, torch.tensor([0.5, 0.0, 0.5]), D1, D2, 16, FOV, **kw)
-        b = decompose.ntf(realisable[[0, 2]], FOCUS[[0, 2]], torch.tensor([0.5, 0.5]), D1, D2, 16, FOV, **kw)
+        a = decompose.ntf(realisable, FOCUS, torch.tensor([0.5, 0.0, 0.5]), GEO, 16, **kw)
+        b = decompose.ntf(realisable[[0, 2]], FOCUS[[0, 2]], torch.tensor([0.5, 0.5]), GEO, 16, **kw)
         assert torch.allclose(a.front, b.front) and torch.allclose(a.back, b.back)
 
     def test_tolerance_stops_early(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=200, tol=0.05)
+        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05)
         assert res.converged and res.iterations < 200 and res.objective.shape == (res.iterations + 1,)
         o = res.objective
         assert abs(float(o[-2] - o[-1])) <= 0.05 * float(o[-2])
         assert abs(float(o[-3] - o[-2])) > 0.05 * float(o[-3])  # it stopped at the first such step
-        none = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=0)
+        none = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=0)
         assert none.iterations == 0 and torch.equal(none.front, torch.ones(3, 16, 16))
 
     def test_callback_sees_every_iteration(self, realisable):
@@ -129,10 +124,8 @@ class TestNTF:
             realisable,
             FOCUS,
             W,
-            D1,
-            D2,
+            GEO,
             16,
-            FOV,
             max_iterations=4,
             tol=0,
             callback=lambda i, f, b: seen.append((i, f.clone(), b.clone())),
@@ -143,9 +136,9 @@ class TestNTF:
     def test_init_is_used_and_not_modified(self, realisable):
         f0, b0 = torch.full((3, 16, 16), 0.7), torch.full((3, 32, 32), 0.9)
         keep = f0.clone()
-        res0 = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=0, init=(f0, b0))
+        res0 = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=0, init=(f0, b0))
         assert torch.equal(res0.front, f0) and torch.equal(f0, keep)
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=2, init=(f0, b0))
+        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=2, init=(f0, b0))
         assert torch.equal(f0, keep) and not torch.equal(res.front, f0)
 
     @pytest.mark.parametrize(
@@ -180,7 +173,10 @@ class TestNTF:
         )
         args.update(kwargs)
         with pytest.raises(ValueError, match=match):
-            decompose.ntf(**args)
+            geometry = layers.LayerGeometry(args.pop("front_dpt"), args.pop("back_dpt"), args.pop("fov_rad"))
+            decompose.ntf(geometry=geometry, **args)
+        with pytest.raises(ValueError, match="geometry"):
+            decompose.ntf(torch.full((3, 3, 32, 32), 0.5), FOCUS, W, (D1, D2, FOV), 16)
 
 
 class TestNTFSteps:
@@ -188,9 +184,9 @@ class TestNTFSteps:
         kw = dict(max_iterations=4, tol=0, update=Update.RATIO_OF_SUMS)
         seen = []
         res = decompose.ntf(
-            realisable, FOCUS, W, D1, D2, 16, FOV, callback=lambda i, f, b: seen.append((i, f, b)), **kw
+            realisable, FOCUS, W, GEO, 16, callback=lambda i, f, b: seen.append((i, f, b)), **kw
         )
-        steps = list(decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, **kw))
+        steps = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, **kw))
         assert [s.iteration for s in steps] == [0, 1, 2, 3, 4]
         assert torch.equal(steps[0].front, torch.ones(3, 16, 16)) and torch.equal(
             steps[0].back, torch.ones(3, 32, 32)
@@ -201,8 +197,8 @@ class TestNTFSteps:
         assert not any(s.converged for s in steps) and not res.converged
 
     def test_stops_where_ntf_stops(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=200, tol=0.05)
-        steps = list(decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=200, tol=0.05))
+        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05)
+        steps = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05))
         assert steps[-1].iteration == res.iterations and steps[-1].converged and res.converged
         assert [s.converged for s in steps[:-1]] == [False] * res.iterations
         assert torch.equal(steps[-1].front, res.front) and torch.equal(steps[-1].back, res.back)
@@ -213,23 +209,23 @@ class TestNTFSteps:
         init = (f0, b0)
         chained = []
         for _ in range(3):
-            r = decompose.ntf(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=1, tol=0, init=init)
+            r = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=1, tol=0, init=init)
             init = (r.front, r.back)
             chained.append((r.front, r.back, float(r.objective[-1])))
         steps = list(
-            decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=3, tol=0, init=(f0, b0))
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=3, tol=0, init=(f0, b0))
         )[1:]
         for (f, b, o), s in zip(chained, steps, strict=True):
             assert torch.equal(f, s.front) and torch.equal(b, s.back) and o == s.objective
 
     def test_checks_arguments_when_called(self, realisable):
         with pytest.raises(ValueError, match="stack"):
-            decompose.ntf_steps(torch.ones(3, 32, 32), FOCUS, W, D1, D2, 16, FOV)
+            decompose.ntf_steps(torch.ones(3, 32, 32), FOCUS, W, GEO, 16)
         with pytest.raises(ValueError, match="tol"):
-            decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, tol=math.nan)
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, tol=math.nan)
 
     def test_close_early(self, realisable):
-        it = decompose.ntf_steps(realisable, FOCUS, W, D1, D2, 16, FOV, max_iterations=50, tol=0)
+        it = decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=50, tol=0)
         first = [next(it), next(it)]
         it.close()
         assert next(it, None) is None and first[1].iteration == 1

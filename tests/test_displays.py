@@ -204,6 +204,6 @@ def test_display_for_cuts_the_prototype_to_the_scene(shelf):
 
 
 def test_front_hw_follows_display_ratio():
-    assert displays.front_hw(DISPLAY, (40, 40)) == (20, 20)
-    assert displays.front_hw(DISPLAY, (30, 50)) == (15, 25)
+    assert DISPLAY.front_hw((40, 40)) == (20, 20)
+    assert DISPLAY.front_hw((30, 50)) == (15, 25)
     assert math.isclose(DISPLAY.back.pitch_rad, optics.prototype().back.pitch_rad)

@@ -26,6 +26,13 @@ def _up(front: torch.Tensor, hw=(32, 32)) -> torch.Tensor:
     return F.interpolate(front[None], size=hw, mode="bilinear", align_corners=False)[0]
 
 
+def _geometry_of(args: dict) -> layers.LayerGeometry:
+    """The geometry of a test's loose arguments (popped from ``args``), built inside the caller's
+    ``pytest.raises``: its own checks name the bad value."""
+    eye = optics.EyeModel(args.pop("pupil_m")) if "pupil_m" in args else optics.EyeModel()
+    return layers.LayerGeometry(args.pop("front_dpt"), args.pop("back_dpt"), args.pop("fov_rad"), eye)
+
+
 def _nearly_ones(*shape) -> torch.Tensor:
     """All ones but one pixel 1e-6 darker: not constant, so the model takes its cells' path."""
     x = torch.ones(*shape)
@@ -35,7 +42,9 @@ def _nearly_ones(*shape) -> torch.Tensor:
 
 class TestPerceive:
     def test_shape_and_range(self):
-        r = layers.perceive(_rand(3, 16, 16), _rand(3, 32, 32, seed=1), 1.5, 0.9, 1.2, FOV)
+        r = layers.perceive(
+            _rand(3, 16, 16), _rand(3, 32, 32, seed=1), layers.LayerGeometry(1.5, 0.9, FOV), 1.2
+        )
         assert r.shape == (3, 32, 32) and r.dtype == torch.float32
         assert float(r.min()) >= -1e-3 and float(r.max()) <= 1 + 1e-3  # the true disc rings a little
 
@@ -43,7 +52,7 @@ class TestPerceive:
         # D_f = D_1: the front is seen sharp (resampled to the back grid), the back disc-blurred
         front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
         d1, d2 = 1.6, 0.8
-        r = layers.perceive(front, back, d1, d2, d1, FOV)
+        r = layers.perceive(front, back, layers.LayerGeometry(d1, d2, FOV), d1)
         coc = optics.coc_px(d2, d1, PITCH_BACK)
         assert coc > 5  # a real blur
         assert torch.allclose(r, _up(front) * render.disc_blur(back, coc), atol=1e-4)
@@ -52,7 +61,7 @@ class TestPerceive:
         # D_f = D_2 with equal grids: the back is sharp, the front disc-blurred on the same grid
         front, back = _rand(3, 32, 32), _rand(3, 32, 32, seed=1)
         d1, d2 = 1.6, 0.8
-        r = layers.perceive(front, back, d1, d2, d2, FOV)
+        r = layers.perceive(front, back, layers.LayerGeometry(d1, d2, FOV), d2)
         coc = optics.coc_px(d1, d2, PITCH_BACK)
         assert torch.allclose(r, render.disc_blur(front, coc) * back, atol=1e-4)
 
@@ -63,7 +72,7 @@ class TestPerceive:
         coc_b = optics.coc_px(d2, df, PITCH_BACK)
         ref = render.disc_blur(back, coc_b)
         for front in (torch.ones(3, 16, 16), _nearly_ones(3, 16, 16)):  # constant and cells' path
-            r = layers.perceive(front, back, d1, d2, df, FOV, n_side=n_side)
+            r = layers.perceive(front, back, layers.LayerGeometry(d1, d2, FOV), df, n_side=n_side)
             assert torch.allclose(r, ref, atol=1e-4)
 
     @pytest.mark.parametrize("n_side", [None, 1, 3])
@@ -74,29 +83,39 @@ class TestPerceive:
         coc = optics.coc_px(d1, df, PITCH_BACK)
         ref = render.disc_blur(_up(front), coc)
         for back in (torch.ones(3, 32, 32), _nearly_ones(3, 32, 32)):
-            r = layers.perceive(front, back, d1, d2, df, FOV, n_side=n_side)
+            r = layers.perceive(front, back, layers.LayerGeometry(d1, d2, FOV), df, n_side=n_side)
             assert torch.allclose(r, ref, atol=1e-4)
 
     def test_symmetric_under_swapping_layers(self):
         a, b = _rand(3, 24, 24), _rand(3, 24, 24, seed=1)
-        r1 = layers.perceive(a, b, 1.4, 0.7, 1.0, FOV)
-        r2 = layers.perceive(b, a, 0.7, 1.4, 1.0, FOV)
+        r1 = layers.perceive(a, b, layers.LayerGeometry(1.4, 0.7, FOV), 1.0)
+        r2 = layers.perceive(b, a, layers.LayerGeometry(0.7, 1.4, FOV), 1.0)
         assert torch.allclose(r1, r2, atol=1e-6)
 
     @pytest.mark.parametrize("focus", [0.0, 0.9, 1.3, 3.0])
     def test_constant_patterns_give_constant_image(self, focus):
-        r = layers.perceive(torch.full((3, 16, 16), 0.5), torch.full((3, 32, 32), 0.6), 1.5, 0.8, focus, FOV)
+        r = layers.perceive(
+            torch.full((3, 16, 16), 0.5),
+            torch.full((3, 32, 32), 0.6),
+            layers.LayerGeometry(1.5, 0.8, FOV),
+            focus,
+        )
         assert torch.allclose(r, torch.full_like(r, 0.3), atol=1e-6)
         r = layers.perceive(
-            0.5 * _nearly_ones(3, 16, 16), 0.6 * _nearly_ones(3, 32, 32), 1.5, 0.8, focus, FOV
+            0.5 * _nearly_ones(3, 16, 16),
+            0.6 * _nearly_ones(3, 32, 32),
+            layers.LayerGeometry(1.5, 0.8, FOV),
+            focus,
         )
         assert torch.allclose(r, torch.full_like(r, 0.3), atol=1e-5)  # the residual views kill constants
 
     def test_views_follow_eq1(self):
         # the largest CoC, in pixels of its own layer, sets the pupil grid
-        c = layers.max_coc_px((16, 16), (32, 32), 1.5, 0.5, 1.5, FOV)
+        c = layers.max_coc_px((16, 16), (32, 32), layers.LayerGeometry(1.5, 0.5, FOV), 1.5)
         assert math.isclose(c, 4e-3 * 1.0 / PITCH_BACK, rel_tol=1e-9)
-        assert layers.view_side((16, 16), (32, 32), 1.5, 0.5, 1.5, FOV) == optics.pupil_side(c)
+        assert layers.view_side(
+            (16, 16), (32, 32), layers.LayerGeometry(1.5, 0.5, FOV), 1.5
+        ) == optics.pupil_side(c)
 
     def test_cells_follow_the_cocs(self):
         focus = torch.tensor([0.5, 0.8, 1.0, 1.5])
@@ -115,7 +134,7 @@ class TestPerceive:
         # second-order accurate in the cell size: the default is within 55 dB (PSNR) of 24 cells
         # per side even on uniform noise, and halving the cells gains about 12 dB
         front, back = _rand(3, 16, 16).double(), _rand(3, 32, 32, seed=1).double()
-        args = (front, back, 1.4, 0.8, 1.1, FOV)
+        args = (front, back, layers.LayerGeometry(1.4, 0.8, FOV), 1.1)
         ref = layers.perceive(*args, n_side=24)
 
         def psnr(n_side):
@@ -125,7 +144,9 @@ class TestPerceive:
         assert psnr(4) - psnr(2) > 9
 
     def test_follows_input_dtype(self):
-        r = layers.perceive(_rand(1, 8, 8).double(), _rand(1, 16, 16).double(), 1.0, 0.5, 0.7, FOV)
+        r = layers.perceive(
+            _rand(1, 8, 8).double(), _rand(1, 16, 16).double(), layers.LayerGeometry(1.0, 0.5, FOV), 0.7
+        )
         assert r.dtype == torch.float64
 
     @pytest.mark.parametrize(
@@ -155,17 +176,23 @@ class TestPerceive:
         )
         args.update(kwargs)
         with pytest.raises(ValueError, match=match):
-            layers.perceive(**args)
+            layers.perceive(geometry=_geometry_of(args), **args)
+
+    def test_geometry_must_be_a_layer_geometry(self):
+        with pytest.raises(ValueError, match="geometry"):
+            layers.perceive(torch.ones(3, 16, 16), torch.ones(3, 32, 32), (1.5, 0.8, FOV), 1.0)
 
 
 class TestPerceiveStack:
     def test_matches_single_calls(self):
         front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
         focus = torch.tensor([0.7, 1.0, 1.6])
-        st = layers.perceive_stack(front, back, 1.5, 0.8, focus, FOV)
+        st = layers.perceive_stack(front, back, layers.LayerGeometry(1.5, 0.8, FOV), focus)
         assert st.shape == (3, 3, 32, 32)
         for n, f in enumerate(focus.tolist()):  # (a stack's FFT margin is its largest blur's)
-            assert torch.allclose(st[n], layers.perceive(front, back, 1.5, 0.8, f, FOV), atol=1e-4)
+            assert torch.allclose(
+                st[n], layers.perceive(front, back, layers.LayerGeometry(1.5, 0.8, FOV), f), atol=1e-4
+            )
 
     def test_views_per_slice_eq1(self):
         model = layers.StackModel.create(
@@ -180,10 +207,18 @@ class TestPerceiveStack:
 
     def test_invalid_focus(self):
         with pytest.raises(ValueError, match="focus_dpt"):
-            layers.perceive_stack(torch.ones(3, 8, 8), torch.ones(3, 16, 16), 1.0, 0.5, torch.ones(2, 2), FOV)
+            layers.perceive_stack(
+                torch.ones(3, 8, 8),
+                torch.ones(3, 16, 16),
+                layers.LayerGeometry(1.0, 0.5, FOV),
+                torch.ones(2, 2),
+            )
         with pytest.raises(ValueError, match="focus_dpt"):
             layers.perceive_stack(
-                torch.ones(3, 8, 8), torch.ones(3, 16, 16), 1.0, 0.5, torch.tensor([-0.5]), FOV
+                torch.ones(3, 8, 8),
+                torch.ones(3, 16, 16),
+                layers.LayerGeometry(1.0, 0.5, FOV),
+                torch.tensor([-0.5]),
             )
 
 
@@ -193,9 +228,13 @@ class TestOperators:
         g = torch.Generator().manual_seed(5)
         focus = torch.tensor([0.6, 1.0, 1.5])
         if which == "front":
-            op = layers.front_operator(_rand(3, 32, 32), (3, 16, 16), 1.5, 0.8, focus, FOV)
+            op = layers.front_operator(
+                _rand(3, 32, 32), (3, 16, 16), layers.LayerGeometry(1.5, 0.8, FOV), focus
+            )
         else:
-            op = layers.back_operator(_rand(3, 16, 16), (3, 32, 32), 1.5, 0.8, focus, FOV)
+            op = layers.back_operator(
+                _rand(3, 16, 16), (3, 32, 32), layers.LayerGeometry(1.5, 0.8, FOV), focus
+            )
         x, y = torch.randn(op.in_shape, generator=g), torch.randn(op.out_shape, generator=g)
         lhs = float((op.forward(x).double() * y.double()).sum())
         rhs = float((x.double() * op.adjoint(y).double()).sum())
@@ -204,25 +243,35 @@ class TestOperators:
     def test_forward_matches_perceive(self):
         front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
         focus = torch.tensor([0.9, 1.2])
-        ref = layers.perceive_stack(front, back, 1.5, 0.8, focus, FOV)
+        ref = layers.perceive_stack(front, back, layers.LayerGeometry(1.5, 0.8, FOV), focus)
         assert torch.allclose(
-            layers.front_operator(back, front.shape, 1.5, 0.8, focus, FOV).forward(front), ref
+            layers.front_operator(back, front.shape, layers.LayerGeometry(1.5, 0.8, FOV), focus).forward(
+                front
+            ),
+            ref,
         )
         assert torch.allclose(
-            layers.back_operator(front, back.shape, 1.5, 0.8, focus, FOV).forward(back), ref
+            layers.back_operator(front, back.shape, layers.LayerGeometry(1.5, 0.8, FOV), focus).forward(back),
+            ref,
         )
 
     def test_adjoint_of_ones_is_nonnegative_and_mass_preserving(self):
         # A^T 1 with an all-ones fixed layer: each retinal pixel's unit weight lands on the pattern
-        op = layers.back_operator(torch.ones(1, 16, 16), (1, 32, 32), 1.5, 0.8, 1.1, FOV)
+        op = layers.back_operator(
+            torch.ones(1, 16, 16), (1, 32, 32), layers.LayerGeometry(1.5, 0.8, FOV), 1.1
+        )
         a = op.adjoint(torch.ones(op.out_shape))
         assert float(a.min()) >= 0
         assert math.isclose(float(a.sum()), 32 * 32, rel_tol=1e-5)
 
     def test_invalid(self):
         with pytest.raises(ValueError, match="channels"):
-            layers.front_operator(torch.ones(3, 32, 32), (1, 16, 16), 1.5, 0.8, 1.0, FOV)
-        op = layers.front_operator(torch.ones(3, 32, 32), (3, 16, 16), 1.5, 0.8, 1.0, FOV)
+            layers.front_operator(
+                torch.ones(3, 32, 32), (1, 16, 16), layers.LayerGeometry(1.5, 0.8, FOV), 1.0
+            )
+        op = layers.front_operator(
+            torch.ones(3, 32, 32), (3, 16, 16), layers.LayerGeometry(1.5, 0.8, FOV), 1.0
+        )
         with pytest.raises(ValueError, match="shape"):
             op.forward(torch.ones(3, 8, 8))
         with pytest.raises(ValueError, match="shape"):
@@ -307,7 +356,10 @@ class TestAccurateEyeMTF:
 
         def seen(f):
             return fundamental(
-                layers.perceive(front, back, d_front, d_back, f, fov, sampling=sampling), rho_retina
+                layers.perceive(
+                    front, back, layers.LayerGeometry(d_front, d_back, fov), f, sampling=sampling
+                ),
+                rho_retina,
             )
 
         return seen(focus) / seen(d_layer)  # relative to the same layer seen in focus

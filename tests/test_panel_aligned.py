@@ -8,6 +8,8 @@ from fractions import Fraction
 import pytest
 import torch
 
+from gazelayer.layers import LayerGeometry
+from gazelayer.optics import EyeModel
 from gazelayer.panel_aligned import (
     LOG_FLOOR,
     Boundary,
@@ -86,7 +88,7 @@ class TestClosedFormEqualsIterate:
     @pytest.mark.parametrize("boundary", list(Boundary))
     @pytest.mark.parametrize("front", [32, 16])  # matching resolutions, then the real 1:2 ratio
     def test_log_domain_m_1_to_12(self, boundary, front):
-        system = panel_aligned_system((2, 32, 32), D1, D2, _fov(32), front, boundary=boundary)
+        system = panel_aligned_system((2, 32, 32), LayerGeometry(D1, D2, _fov(32)), front, boundary=boundary)
         lf, lb = _random_logs(32, front)
         for m in range(1, 13):
             a_f, a_b = log_iterate(system, lf, lb, m)
@@ -100,15 +102,21 @@ class TestClosedFormEqualsIterate:
         rf, rb = torch.rand(3, 32, 32, generator=g), torch.rand(3, 32, 32, generator=g)
         for m in range(1, 13):
             for boundary in Boundary:
-                it = panel_aligned_iterate(rf, rb, D1, D2, _fov(32), 32, steps=m, boundary=boundary)
-                cf = panel_aligned_closed_form(rf, rb, D1, D2, _fov(32), 32, order=m, boundary=boundary)
+                it = panel_aligned_iterate(
+                    rf, rb, LayerGeometry(D1, D2, _fov(32)), 32, steps=m, boundary=boundary
+                )
+                cf = panel_aligned_closed_form(
+                    rf, rb, LayerGeometry(D1, D2, _fov(32)), 32, order=m, boundary=boundary
+                )
                 for a, b in zip(it, cf):
                     assert float((a - b).abs().max()) <= 1e-5
 
     def test_non_integer_ratio_is_approximate(self):
         # 31 back / 16 front px: AB is not shift-invariant on the front grid; the closed form uses
         # its response at the origin. Stated tolerance: 0.05 in log units on N(0, 1) inputs, m <= 12.
-        system = panel_aligned_system((2, 31, 31), D1, D2, _fov(31), 16, boundary=Boundary.SYMMETRIC)
+        system = panel_aligned_system(
+            (2, 31, 31), LayerGeometry(D1, D2, _fov(31)), 16, boundary=Boundary.SYMMETRIC
+        )
         lf, lb = _random_logs(31, 16)
         worst = 0.0
         for m in (1, 4, 8, 12):
@@ -122,7 +130,7 @@ class TestClosedFormEqualsIterate:
             torch.rand(1, 16, 16, generator=g) * 0.9 + 0.1,
             torch.rand(1, 16, 16, generator=g) * 0.9 + 0.1,
         )
-        f, b = panel_aligned_closed_form(rf, rb, D1, D2, _fov(16), 16, order=1)
+        f, b = panel_aligned_closed_form(rf, rb, LayerGeometry(D1, D2, _fov(16)), 16, order=1)
         torch.testing.assert_close(f, rf.sqrt(), atol=1e-6, rtol=0)
         torch.testing.assert_close(b, rb.sqrt(), atol=1e-6, rtol=0)
 
@@ -130,7 +138,7 @@ class TestClosedFormEqualsIterate:
 class TestConsistentSystem:
     def test_large_order_recovers_known_log_patterns(self):
         g = torch.Generator().manual_seed(5)
-        system = panel_aligned_system((3, 64, 64), D1, D2, _fov(64), 32)
+        system = panel_aligned_system((3, 64, 64), LayerGeometry(D1, D2, _fov(64)), 32)
         xf = torch.rand(3, 32, 32, generator=g).clamp_min(0.05).log()
         xb = torch.rand(3, 64, 64, generator=g).clamp_min(0.05).log()
         tf, tb = system.render_log(xf, xb)
@@ -147,7 +155,7 @@ class TestConsistentSystem:
         from gazelayer.metrics import psnr
 
         g = torch.Generator().manual_seed(6)
-        system = panel_aligned_system((3, 48, 48), D1, D2, _fov(48), 24)
+        system = panel_aligned_system((3, 48, 48), LayerGeometry(D1, D2, _fov(48)), 24)
         xf = torch.rand(3, 24, 24, generator=g).clamp_min(0.05).log()
         xb = torch.rand(3, 48, 48, generator=g).clamp_min(0.05).log()
         tf, tb = system.render_log(xf, xb)
@@ -168,11 +176,16 @@ class TestConsistentSystem:
         pf = torch.rand(3, 24, 24, generator=g) * 0.8 + 0.2
         pb = torch.rand(3, 48, 48, generator=g) * 0.8 + 0.2
         fov = _fov(48)
-        rf, rb = perceive(pf, pb, D1, D2, D1, fov), perceive(pf, pb, D1, D2, D2, fov)
+        rf, rb = (
+            perceive(pf, pb, LayerGeometry(D1, D2, fov), D1),
+            perceive(pf, pb, LayerGeometry(D1, D2, fov), D2),
+        )
 
         def quality(m):
-            f, b = panel_aligned_closed_form(rf, rb, D1, D2, fov, 24, order=m)
-            return psnr(perceive(f, b, D1, D2, D1, fov), rf), psnr(perceive(f, b, D1, D2, D2, fov), rb)
+            f, b = panel_aligned_closed_form(rf, rb, LayerGeometry(D1, D2, fov), 24, order=m)
+            return psnr(perceive(f, b, LayerGeometry(D1, D2, fov), D1), rf), psnr(
+                perceive(f, b, LayerGeometry(D1, D2, fov), D2), rb
+            )
 
         q1, q4 = quality(1), quality(4)
         assert q4[0] > q1[0] + 1.0 and q4[1] > q1[1] + 1.0
@@ -183,7 +196,7 @@ class TestPublicFunctions:
     def test_smoke_shapes_range(self, fn):
         g = torch.Generator().manual_seed(8)
         rf, rb = torch.rand(3, 24, 32, generator=g), torch.rand(3, 24, 32, generator=g)
-        f, b = fn(rf, rb, D1, D2, _fov(32), 16)
+        f, b = fn(rf, rb, LayerGeometry(D1, D2, _fov(32)), 16)
         assert f.shape == (3, 12, 16) and b.shape == (3, 24, 32)
         assert f.dtype == b.dtype == torch.float32
         for x in (f, b):
@@ -194,25 +207,25 @@ class TestPublicFunctions:
         rf = torch.zeros(3, 16, 16)
         rb = torch.zeros(3, 16, 16)
         rb[:, 4:8] = 1.0
-        f, b = fn(rf, rb, D1, D2, _fov(16), 8)
+        f, b = fn(rf, rb, LayerGeometry(D1, D2, _fov(16)), 8)
         for x in (f, b):
             assert torch.isfinite(x).all() and float(x.min()) >= 0 and float(x.max()) <= 1
         # black everywhere: each log-pattern tends to log(floor) / 2, the floor split between layers
-        f, b = fn(torch.zeros(1, 16, 16), torch.zeros(1, 16, 16), D1, D2, _fov(16), 16)
+        f, b = fn(torch.zeros(1, 16, 16), torch.zeros(1, 16, 16), LayerGeometry(D1, D2, _fov(16)), 16)
         assert torch.isfinite(f).all() and float(f.max()) <= math.sqrt(LOG_FLOOR) * 1.01
 
     def test_channels_are_independent(self):
         g = torch.Generator().manual_seed(9)
         rf, rb = torch.rand(3, 16, 16, generator=g), torch.rand(3, 16, 16, generator=g)
-        f, b = panel_aligned_closed_form(rf, rb, D1, D2, _fov(16), 8)
-        f1, b1 = panel_aligned_closed_form(rf[1:2], rb[1:2], D1, D2, _fov(16), 8)
+        f, b = panel_aligned_closed_form(rf, rb, LayerGeometry(D1, D2, _fov(16)), 8)
+        f1, b1 = panel_aligned_closed_form(rf[1:2], rb[1:2], LayerGeometry(D1, D2, _fov(16)), 8)
         torch.testing.assert_close(f[1:2], f1, atol=1e-6, rtol=0)
         torch.testing.assert_close(b[1:2], b1, atol=1e-6, rtol=0)
 
     def test_equal_distances_split_evenly(self):
         # no blur: every order gives p_f = p_b = sqrt(r) when both targets agree
         r = torch.rand(1, 16, 16, generator=torch.Generator().manual_seed(10)) * 0.9 + 0.1
-        f, b = panel_aligned_closed_form(r, r, 0.5, 0.5, _fov(16), 16, order=7)
+        f, b = panel_aligned_closed_form(r, r, LayerGeometry(0.5, 0.5, _fov(16)), 16, order=7)
         torch.testing.assert_close(f, r.sqrt(), atol=1e-5, rtol=0)
         torch.testing.assert_close(b, r.sqrt(), atol=1e-5, rtol=0)
 
@@ -243,26 +256,31 @@ class TestPublicFunctions:
             front_px=8,
         )
         args.update(kwargs)
-        with pytest.raises(ValueError, match=match):
-            panel_aligned_closed_form(**args)
-        with pytest.raises(ValueError, match=match):
-            panel_aligned_iterate(**args)
+
+        def geometry(a):
+            eye = EyeModel(a.pop("pupil_m")) if "pupil_m" in a else EyeModel()
+            return LayerGeometry(a.pop("front_dpt"), a.pop("back_dpt"), a.pop("fov_rad"), eye)
+
+        for fn in (panel_aligned_closed_form, panel_aligned_iterate):
+            with pytest.raises(ValueError, match=match):
+                a = dict(args)
+                fn(geometry=geometry(a), **a)
 
     def test_invalid_order_and_steps(self):
         r = torch.rand(1, 8, 8)
         with pytest.raises(ValueError, match="order"):
-            panel_aligned_closed_form(r, r, D1, D2, _fov(8), 4, order=0)
+            panel_aligned_closed_form(r, r, LayerGeometry(D1, D2, _fov(8)), 4, order=0)
         with pytest.raises(ValueError, match="steps"):
-            panel_aligned_iterate(r, r, D1, D2, _fov(8), 4, steps=-1)
+            panel_aligned_iterate(r, r, LayerGeometry(D1, D2, _fov(8)), 4, steps=-1)
 
     def test_clamped_steps_stay_in_range(self):
         g = torch.Generator().manual_seed(11)
         rf, rb = torch.rand(1, 16, 16, generator=g), torch.rand(1, 16, 16, generator=g)
-        f, b = panel_aligned_iterate(rf, rb, D1, D2, _fov(16), 8, steps=6, clamp_steps=True)
+        f, b = panel_aligned_iterate(rf, rb, LayerGeometry(D1, D2, _fov(16)), 8, steps=6, clamp_steps=True)
         assert float(f.min()) >= LOG_FLOOR * 0.999 and float(b.min()) >= LOG_FLOOR * 0.999
 
     def test_does_not_modify_inputs(self):
         rf, rb = torch.rand(1, 16, 16), torch.rand(1, 16, 16)
         cf, cb = rf.clone(), rb.clone()
-        panel_aligned_closed_form(rf, rb, D1, D2, _fov(16), 8)
+        panel_aligned_closed_form(rf, rb, LayerGeometry(D1, D2, _fov(16)), 8)
         assert torch.equal(rf, cf) and torch.equal(rb, cb)

@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from gazelayer import decompose, render
+from gazelayer import decompose, layers, render
 from gazelayer.focus import FocusSource, Mode, ModeThresholds, ViewVolume, scene_range_estimate
 from gazelayer.optics import DisplaySpec, prototype
 from gazelayer.planner import (
@@ -168,12 +168,11 @@ class TestSteps:
         assert [s.count for s in out] == [1, 2, 3, 4] and [s.final for s in out] == [False] * 3 + [True]
         assert [s.ntf_iterations for s in out] == [0, 1, 2, 3] and len(out[-1].objectives) == 4
         stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
-        front, back = panel_aligned_closed_form(stack[1], stack[0], 1.3, 1.1, ramp.fov_rad, (8, 8), order=10)
+        front, back = panel_aligned_closed_form(
+            stack[1], stack[0], layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), order=10
+        )
         assert torch.equal(out[0].front, front) and torch.equal(out[0].back, back)
-        res = decompose.ntf(
-            stack, plan.stack_dpt, plan.weights, 1.3, 1.1, (8, 8), ramp.fov_rad, max_iterations=3, tol=0.0,
-            init=(front, back),
-        )  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), max_iterations=3, tol=0.0, init=(front, back))  # fmt: skip
         assert torch.equal(out[-1].front, res.front) and torch.equal(out[-1].back, res.back)
         assert out[-1].objectives == tuple(res.objective.tolist())
 
@@ -188,10 +187,7 @@ class TestSteps:
         init = (torch.zeros(3, 8, 8), torch.ones(3, 16, 16))
         (s,) = steps(plan, ramp, init)
         stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
-        res = decompose.ntf(
-            stack, plan.stack_dpt, plan.weights, plan.front_dpt, plan.back_dpt, (8, 8), ramp.fov_rad,
-            max_iterations=1, tol=0.0, init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)),
-        )  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad), (8, 8), max_iterations=1, tol=0.0, init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)))  # fmt: skip
         assert torch.equal(s.front, res.front) and torch.equal(s.back, res.back)
 
     def test_run_calls_back_every_step(self, ramp):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from gazelayer import layers
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
 from gazelayer.focus import FocusSource, Mode, scene_range_estimate
 from gazelayer.hardware import DriveSpec, SimFault, SimFaultKind, SimulatedDrive, VirtualClock
@@ -382,11 +383,8 @@ class TestMakeDecomposer:
             stack,
             plan.stack_dpt,
             plan.weights,
-            job.front_dpt,
-            job.back_dpt,
+            layers.LayerGeometry(job.front_dpt, job.back_dpt, display.fov_rad, display.eye),
             display.front.n_px,
-            display.fov_rad,
-            display.eye.pupil_m,
             max_iterations=3,
             tol=0.0,
             callback=lambda i, f, b: seen.append((f, b)),

@@ -482,9 +482,7 @@ class TestUpload:
         d = _compute(client, scene=info["name"], accuracy_deg=3.0).json()
         for key in ("perceived", "ground_truth", "back"):
             assert _data_url_size(d["images"][key]) == (32, 21)
-        front_hw = displays.front_hw(
-            displays.display_for(ramp_scene(32, 2.4, 21)), (21, 32)
-        )  # the ratio, to a pixel
+        front_hw = displays.display_for(ramp_scene(32, 2.4, 21)).front_hw((21, 32))  # the ratio, to a pixel
         assert _data_url_size(d["images"]["front"])[::-1] == front_hw
 
     def test_field_of_view(self, client):

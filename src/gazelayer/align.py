@@ -51,6 +51,7 @@ import torch.nn.functional as F
 
 from gazelayer import atomic
 from gazelayer.checks import image_tensor, real_number
+from gazelayer.linop import LinearOperator
 from gazelayer.optics import Layer
 
 __all__ = [
@@ -69,6 +70,7 @@ __all__ = [
     "valid_mask",
     "align_patterns",
     "unalign_patterns",
+    "PatternWarp",
 ]
 
 SCHEMA_VERSION = 1
@@ -457,19 +459,98 @@ def _check_pattern(name: str, p: torch.Tensor) -> tuple[torch.Tensor, bool]:
     return (p if batched else p.unsqueeze(0)), batched
 
 
+@dataclass(frozen=True, eq=False)
+class PatternWarp(LinearOperator):
+    """One layer's pattern warp as a :class:`gazelayer.linop.LinearOperator`: a pattern
+    ``in_shape = (C, H, W)`` (``C`` 1 or 3) -> the image ``out_shape = (3, h, w)`` whose channel
+    ``c`` samples the pattern bilinearly at ``grids[c]`` (normalised coordinates,
+    ``align_corners=False``), zero outside the pattern's field; a 1-channel pattern feeds all three
+    colours. Its adjoint scatters back with the same bilinear weights (``grid_sample``'s backward
+    pass). :func:`align_patterns` applies it (with the fill value as an offset) per layer."""
+
+    grids: torch.Tensor  # (3, h, w, 2)
+    channels: int
+    pattern_hw: tuple[int, int]
+
+    def __post_init__(self) -> None:
+        if not (
+            isinstance(self.grids, torch.Tensor)
+            and self.grids.ndim == 4
+            and self.grids.shape[0] == N_CHANNELS
+        ):
+            raise ValueError(f"grids must be a ({N_CHANNELS}, h, w, 2) tensor")
+        if self.channels not in (1, N_CHANNELS):
+            raise ValueError(f"channels must be 1 or {N_CHANNELS}, got {self.channels!r}")
+
+    @staticmethod
+    def of(
+        warp: LayerCalibration,
+        position_dpt: float,
+        pattern_hw: tuple[int, int],
+        channels: int = N_CHANNELS,
+        *,
+        inverse: bool = False,
+        device=None,
+    ) -> PatternWarp:
+        """The warp of a layer calibrated by ``warp`` at ``position_dpt`` (dpt) for patterns of
+        ``pattern_hw`` pixels and ``channels`` colours: onto the panel (what
+        :func:`align_patterns` does) or, with ``inverse``, back to the reference frame (what
+        :func:`unalign_patterns` does); the output has the input's size."""
+        if not isinstance(warp, LayerCalibration):
+            raise ValueError(f"warp must be a LayerCalibration, got {type(warp).__name__}")
+        warp.check_position(position_dpt)
+        h, w = (int(v) for v in pattern_hw)
+        return PatternWarp(_grids(warp, position_dpt, h, w, inverse, device), channels, (h, w))
+
+    @property
+    def in_shape(self) -> tuple[int, ...]:
+        return (self.channels, *self.pattern_hw)
+
+    @property
+    def out_shape(self) -> tuple[int, ...]:
+        return (N_CHANNELS, *self.grids.shape[1:3])
+
+    def _grid(self, b: int, like: torch.Tensor) -> torch.Tensor:
+        return (
+            self.grids.unsqueeze(0)
+            .expand(b, *self.grids.shape)
+            .reshape(b * N_CHANNELS, *self.grids.shape[1:])
+            .to(like)
+        )
+
+    def _forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        src = (x.expand(b, N_CHANNELS, h, w) if c == 1 else x).reshape(b * N_CHANNELS, 1, h, w)
+        out = F.grid_sample(
+            src, self._grid(b, src), mode="bilinear", padding_mode="zeros", align_corners=False
+        )
+        return out.reshape(b, *self.out_shape)
+
+    def _adjoint(self, y: torch.Tensor) -> torch.Tensor:
+        b = y.shape[0]
+        grad_out = y.reshape(b * N_CHANNELS, 1, *y.shape[-2:])
+        shape_in = torch.empty((b * N_CHANNELS, 1, *self.pattern_hw), device=y.device, dtype=y.dtype)
+        grad_in, _ = torch.ops.aten.grid_sampler_2d_backward(
+            grad_out,
+            shape_in,
+            self._grid(b, y),
+            0,
+            0,
+            False,
+            [True, False],  # bilinear, zeros
+        )
+        out = grad_in.reshape(b, N_CHANNELS, *self.pattern_hw)
+        return out.sum(1, keepdim=True) if self.channels == 1 else out
+
+
 def _resample(image: torch.Tensor, grids: torch.Tensor, fill: float) -> torch.Tensor:
     """Sample ``image`` ``(B, C, H, W)`` (C = 1 or 3) with one grid per output channel ``grids``
-    ``(3, h, w, 2)``: one ``grid_sample`` call. Outside the image the result is ``fill``."""
-    b, c, h, w = image.shape
-    src = image.expand(b, N_CHANNELS, h, w) if c == 1 else image
-    src = src.reshape(b * N_CHANNELS, 1, h, w)
-    g = grids.unsqueeze(0).expand(b, *grids.shape).reshape(b * N_CHANNELS, *grids.shape[1:])
-    if fill != 0.0:
-        src = src - fill
-    out = F.grid_sample(src, g.to(src.dtype), mode="bilinear", padding_mode="zeros", align_corners=False)
-    if fill != 0.0:
-        out = out + fill
-    return out.reshape(b, N_CHANNELS, *grids.shape[1:3])
+    ``(3, h, w, 2)``: the :class:`PatternWarp` of those grids, applied to ``image - fill`` and
+    offset by ``fill`` again (so that outside the image the result is ``fill``)."""
+    warp = PatternWarp(grids, image.shape[1], tuple(image.shape[-2:]))
+    if fill == 0.0:
+        return warp.forward(image)
+    return warp.forward(image - fill) + fill
 
 
 def _grids(

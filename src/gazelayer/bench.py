@@ -180,21 +180,21 @@ class SparseTwoLayer:
 
     @staticmethod
     def create(
-        front_hw,
-        back_hw,
-        front_dpt: float,
-        back_dpt: float,
-        focus_dpt: Sequence[float],
-        fov_rad: float,
-        pupil_m: float = 4e-3,
+        front_hw, back_hw, geometry: layers.LayerGeometry, focus_dpt: Sequence[float]
     ) -> SparseTwoLayer:
-        """Matrices for layers at ``front_dpt``/``back_dpt`` (dpt), each focus of ``focus_dpt``
-        (dpt), a field ``fov_rad`` (rad) across the back grid's width, pupil ``pupil_m`` (m)."""
+        """Matrices for the layers of ``geometry`` (distances in dpt, the field in rad across the
+        back grid's width, the eye's pupil) and each focus of ``focus_dpt`` (dpt)."""
         front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
+        front_dpt, back_dpt, fov_rad, pupil_m = (
+            geometry.front_dpt,
+            geometry.back_dpt,
+            geometry.fov_rad,
+            geometry.pupil_m,
+        )
         fov_xy = (fov_rad, fov_rad * back_hw[0] / back_hw[1])
         fronts, backs = [], []
         for f in focus_dpt:
-            side = layers.view_side(front_hw, back_hw, front_dpt, back_dpt, float(f), fov_rad, pupil_m)
+            side = layers.view_side(front_hw, back_hw, geometry, float(f))
             u = optics.pupil_offsets_m(side, pupil_m, dtype=torch.float64).numpy()
             mats = []
             for hw, delta in ((front_hw, front_dpt - f), (back_hw, back_dpt - f)):
@@ -409,10 +409,13 @@ class _Bench:
         self.display = optics.prototype().window(size)
         self.scene = bench_scene(size, device)
         self.fov = self.scene.fov_rad
-        self.pupil = self.display.eye.pupil_m
-        self.front_hw = displays.front_hw(self.display, (size, size))
+        self.eye = self.display.eye
+        self.front_hw = self.display.front_hw((size, size))
         self.stack_dpt = render.stack_depths(*_LAYERED, _STACK_SPACING_DPT)
         self._stack = None
+
+    def geometry(self, front_dpt: float, back_dpt: float) -> layers.LayerGeometry:
+        return layers.LayerGeometry(front_dpt, back_dpt, self.fov, self.eye)
 
     def time(self, fn) -> float:
         return time_ms(fn, self.device, repeats=self.repeats)
@@ -464,14 +467,18 @@ class _Bench:
         front, back = self.patterns()
         near, far = _LAYERED
         focus = (near + far) / 2  # between the layers: both are shifted in every view
-        args = (near, far, focus, self.fov, self.pupil)
+        geometry = self.geometry(near, far)
+        args = (geometry, focus)
         eq1 = layers.PupilSampling.EQ1
         ours = layers.perceive(front, back, *args)
         ms = self.time(lambda: layers.perceive(front, back, *args))
         ours_eq1 = layers.perceive(front, back, *args, sampling=eq1)
         eq1_ms = self.time(lambda: layers.perceive(front, back, *args, sampling=eq1))
         cells = layers.StackModel.create(
-            layers.LayerGeometry(near, far, self.fov, self.pupil), self.front_hw, (self.size,) * 2, [focus]
+            geometry,
+            self.front_hw,
+            (self.size,) * 2,
+            [focus],
         ).n_views[0]
         note = (
             f"focus {focus:.2f} dpt between the layers, {cells} views (cells + residuals); "
@@ -480,9 +487,7 @@ class _Bench:
         floor = self.floor(_nbytes(front, back, ours))
         if self.size > SPARSE_MAX_PX:
             return CaseResult("perceive", self.size, ms, None, floor, "", f"{note}; {self._sparse_note()}")
-        model = SparseTwoLayer.create(
-            self.front_hw, (self.size,) * 2, near, far, [focus], self.fov, self.pupil
-        )
+        model = SparseTwoLayer.create(self.front_hw, (self.size,) * 2, geometry, [focus])
         f_np, b_np = front.cpu().numpy(), back.cpu().numpy()
         base = model.perceive(f_np, b_np)[0]
         base_ms = self.time(lambda: model.perceive(f_np, b_np))
@@ -509,11 +514,8 @@ class _Bench:
                 stack,
                 self.stack_dpt,
                 weights,
-                near,
-                far,
+                self.geometry(near, far),
                 self.front_hw,
-                self.fov,
-                self.pupil,
                 max_iterations=1,
                 tol=0.0,
                 sampling=sampling,
@@ -536,7 +538,7 @@ class _Bench:
                 "ntf_iteration", self.size, ms, None, floor, "", f"{note}; {self._sparse_note()}"
             )
         model = SparseTwoLayer.create(
-            self.front_hw, (self.size,) * 2, near, far, self.stack_dpt.tolist(), self.fov, self.pupil
+            self.front_hw, (self.size,) * 2, self.geometry(near, far), self.stack_dpt.tolist()
         )
         target, w_np = stack.cpu().numpy(), weights.numpy()
         ones_f = np.ones((c, *self.front_hw), np.float32)
@@ -559,11 +561,15 @@ class _Bench:
     def panel_aligned(self) -> CaseResult:
         near, far = _PANEL_ALIGNED
         stack = render.focal_stack(self.scene, [far, near], self.display.eye)
-        args = (stack[1], stack[0], near, far, self.fov, self.front_hw)
-        ours = panel_aligned.panel_aligned_closed_form(*args, pupil_m=self.pupil, order=10)
-        ms = self.time(lambda: panel_aligned.panel_aligned_closed_form(*args, pupil_m=self.pupil, order=10))
-        base = panel_aligned.panel_aligned_iterate(*args, pupil_m=self.pupil, steps=10)
-        base_ms = self.time(lambda: panel_aligned.panel_aligned_iterate(*args, pupil_m=self.pupil, steps=10))
+        # one system per geometry, its spectra kept on it (what a caller reusing a geometry does)
+        system = panel_aligned.panel_aligned_system(
+            tuple(stack[0].shape), self.geometry(near, far), self.front_hw
+        )
+        args = (system, stack[1], stack[0])
+        ours = panel_aligned.system_closed_form(*args, order=10)
+        ms = self.time(lambda: panel_aligned.system_closed_form(*args, order=10))
+        base = panel_aligned.system_iterate(*args, steps=10)
+        base_ms = self.time(lambda: panel_aligned.system_iterate(*args, steps=10))
         floor = self.floor(_nbytes(stack, *ours))
         diff = max(_diff(ours[0], base[0]), _diff(ours[1], base[1]))
         return CaseResult(

@@ -6,8 +6,10 @@ Eq. 3 is read as the weighted least-squares problem (docs/design.md, "Decomposit
 
 with ``r_n`` the forward model of Eq. 2 (:mod:`gazelayer.layers`). It is solved by multiplicative
 updates alternating front and back, starting from fully transparent layers (all ones) and clamping
-to [0, 1] after each update. With the other layer fixed, ``r_n = F_n p`` is linear and non-negative,
-and the default update (:attr:`Update.RATIO_OF_SUMS`)
+to [0, 1] after each update. With the other layer fixed, ``r_n = F_n p`` is linear and non-negative
+(:class:`gazelayer.layers.LayerOperator`, a :class:`gazelayer.linop.LinearOperator` whose adjoint,
+batched over the numerator's and denominator's stacks, is what each update applies), and the default
+update (:attr:`Update.RATIO_OF_SUMS`)
 
     p <- clamp(p * (sum_n w_n F_n^T r_hat_n + eps) / (sum_n w_n F_n^T r_n + eps), 0, 1)
 
@@ -33,8 +35,9 @@ from dataclasses import dataclass
 
 import torch
 
+from gazelayer import optics
 from gazelayer.checks import image_tensor, real_number, without_grad
-from gazelayer.layers import Layer, LayerGeometry, LayerViews, PupilSampling, StackModel
+from gazelayer.layers import Layer, LayerGeometry, LayerOperator, PupilSampling, StackModel
 
 #: The accurate eye's pupil-cell size (pixels) for fitting: coarser than the judging eye's
 #: :data:`gazelayer.layers.CELL_PX` (see :func:`ntf`). A single layer is exact at any size.
@@ -114,18 +117,6 @@ def _check_weights(weights, n: int, device) -> torch.Tensor:
     return w.to(device)
 
 
-def _front_hw(front_px, back_hw: tuple[int, int]) -> tuple[int, int]:
-    if isinstance(front_px, int) and not isinstance(front_px, bool):
-        hw = (max(1, round(front_px * back_hw[0] / back_hw[1])), front_px)
-    elif isinstance(front_px, (tuple, list)) and len(front_px) == 2:
-        hw = tuple(front_px)
-    else:
-        raise ValueError(f"front_px must be an int or an (h, w) pair, got {front_px!r}")
-    if not all(isinstance(v, int) and v >= 1 for v in hw):
-        raise ValueError(f"front_px must be positive ints, got {front_px!r}")
-    return hw
-
-
 def _check_init(init, c: int, front_hw, back_hw, like: torch.Tensor):
     if not (isinstance(init, (tuple, list)) and len(init) == 2):
         raise ValueError("init must be a (front, back) pair of tensors")
@@ -144,11 +135,8 @@ def ntf_steps(
     stack: torch.Tensor,
     focus_dpt: torch.Tensor,
     weights: torch.Tensor,
-    front_dpt: float,
-    back_dpt: float,
+    geometry: LayerGeometry,
     front_px: int | tuple[int, int],
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     max_iterations: int = 30,
     tol: float = 1e-4,
@@ -178,8 +166,9 @@ def ntf_steps(
         raise ValueError(
             f"focus_dpt must have shape ({n},) like the stack's slices, got {tuple(focus.shape)}"
         )
-    geometry = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
-    front_hw = _front_hw(front_px, (h, w))
+    if not isinstance(geometry, LayerGeometry):
+        raise ValueError(f"geometry must be a LayerGeometry, got {type(geometry).__name__}")
+    front_hw = optics.front_hw((h, w), front_px)
     if isinstance(max_iterations, bool) or not (isinstance(max_iterations, int) and max_iterations >= 0):
         raise ValueError(f"max_iterations must be an int >= 0, got {max_iterations!r}")
     tol = real_number("tol", tol, nonnegative=True)
@@ -210,28 +199,34 @@ def ntf_steps(
     else:
         front, back = _check_init(init, c, front_hw, (h, w), stack)
 
-    def step(layer: Layer, pattern: torch.Tensor, fixed: LayerViews, perceived: torch.Tensor) -> torch.Tensor:
+    def step(op: LayerOperator, pattern: torch.Tensor, perceived: torch.Tensor) -> torch.Tensor:
+        """The multiplicative update of ``pattern`` through ``op`` (its layer -> the stack)."""
         if update is Update.RATIO_OF_SUMS:
-            num, den = model.adjoint_views(layer, fixed, torch.stack([weighted_target, w4 * perceived]))
+            num, den = op.adjoint(torch.stack([weighted_target, w4 * perceived]))
             ratio = (num + eps) / (den + eps)
         else:
-            num, den = model.adjoint_views(layer, fixed, torch.stack([target, perceived]), per_slice=True)
+            num, den = op.adjoint_per_slice(torch.stack([target, perceived]))
             ratio = (w4 * (num + eps) / (den + eps)).sum(0)
         return (pattern * ratio).clamp(0.0, 1.0)
 
     def iterate(front: torch.Tensor, back: torch.Tensor) -> Iterator[NTFStep]:
-        # each pattern's views are computed once and serve the perceive and adjoint that follow
-        vf, vb = model.layer_views(Layer.FRONT, front), model.layer_views(Layer.BACK, back)
-        perceived = model.perceive_views(vf, vb)
+        # each half-step's operator keeps the fixed layer's views; the updated pattern's views
+        # serve the perceive that follows and the next operator
+        vb = model.layer_views(Layer.BACK, back)
+        a_front = model.operator(Layer.FRONT, vb)
+        vf = a_front.views(front)
+        perceived = a_front.forward_views(vf)
         prev = float(weighted_objective(target, perceived, w_active))
         yield NTFStep(0, front, back, prev, False)
         for it in range(1, max_iterations + 1):
-            front = step(Layer.FRONT, front, vb, perceived)
-            vf = model.layer_views(Layer.FRONT, front)
-            perceived = model.perceive_views(vf, vb)
-            back = step(Layer.BACK, back, vf, perceived)
-            vb = model.layer_views(Layer.BACK, back)
-            perceived = model.perceive_views(vf, vb)
+            front = step(a_front, front, perceived)
+            vf = a_front.views(front)
+            perceived = a_front.forward_views(vf)
+            a_back = model.operator(Layer.BACK, vf)
+            back = step(a_back, back, perceived)
+            vb = a_back.views(back)
+            perceived = a_back.forward_views(vb)
+            a_front = model.operator(Layer.FRONT, vb)
             cur = float(weighted_objective(target, perceived, w_active))
             converged = abs(prev - cur) <= tol * max(prev, 1e-30)
             yield NTFStep(it, front, back, cur, converged)
@@ -246,11 +241,8 @@ def ntf(
     stack: torch.Tensor,
     focus_dpt: torch.Tensor,
     weights: torch.Tensor,
-    front_dpt: float,
-    back_dpt: float,
+    geometry: LayerGeometry,
     front_px: int | tuple[int, int],
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     max_iterations: int = 30,
     tol: float = 1e-4,
@@ -270,12 +262,12 @@ def ntf(
         focus_dpt: focus distance of each slice, ``(N,)`` in dpt.
         weights: slice weights ``w_n`` ``(N,)``, >= 0, summing to 1 (refused otherwise; slices of
             weight 0 are skipped).
-        front_dpt: front layer's virtual-image distance in dpt.
-        back_dpt: back layer's virtual-image distance in dpt.
+        geometry: the layers' virtual-image distances (dpt), their field (rad) and the eye
+            (its pupil, the eye box of Sec. 3.3): a :class:`gazelayer.layers.LayerGeometry`, e.g.
+            ``LayerGeometry.of(display, front_dpt, back_dpt)``.
         front_px: front panel resolution: pixels across (an int; the height follows the back's
-            aspect ratio, ``round(front_px * H / W)``) or ``(h, w)``.
-        fov_rad: field of both layers across the width in rad.
-        pupil_m: pupil diameter in m (the eye box, Sec. 3.3).
+            aspect ratio, :func:`gazelayer.optics.front_hw`) or ``(h, w)``
+            (``display.front_hw((H, W))``).
         max_iterations: cap on full (front then back) iterations (>= 0).
         tol: stop when the objective's relative change over one iteration is at most ``tol``.
         init: starting ``(front, back)`` in [0, 1] (e.g. the panel-aligned closed form of
@@ -305,11 +297,8 @@ def ntf(
         stack,
         focus_dpt,
         weights,
-        front_dpt,
-        back_dpt,
+        geometry,
         front_px,
-        fov_rad,
-        pupil_m,
         max_iterations=max_iterations,
         tol=tol,
         init=init,

@@ -41,8 +41,8 @@ import torch
 
 from gazelayer import layers, planner, render
 from gazelayer.focus import Mode, ViewVolume
-from gazelayer.optics import DisplaySpec, PanelSpec, prototype
-from gazelayer.planner import NTFSettings, PlannerConfig, Target, check_scene, front_hw
+from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
+from gazelayer.planner import NTFSettings, PlannerConfig, Target, check_scene
 from gazelayer.scene import Scene
 
 __all__ = [
@@ -55,7 +55,6 @@ __all__ = [
     "Ours",
     "NTFSettings",
     "PlannerConfig",
-    "front_hw",
     "display_for",
     "display_for_field",
     "DisplayKind",
@@ -104,15 +103,18 @@ class Shown:
         :mod:`gazelayer.layers`, the one that judges every result), clamped to [0, 1] like the
         ground truth of :mod:`gazelayer.render` (the true disc rings by up to about 1e-3 at sharp
         edges)."""
-        return layers.perceive(
-            self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt, self.fov_rad, self.pupil_m
-        ).clamp(0, 1)
+        return layers.perceive(self.front, self.back, self.geometry, focus_dpt).clamp(0, 1)
 
     def perceive_stack(self, focus_dpt: torch.Tensor) -> torch.Tensor:
         """:meth:`perceive` for each of ``focus_dpt`` ``(N,)`` (dpt): ``(N, C, H, W)``."""
-        return layers.perceive_stack(
-            self.front, self.back, self.front_dpt, self.back_dpt, focus_dpt, self.fov_rad, self.pupil_m
-        ).clamp(0, 1)
+        return layers.perceive_stack(self.front, self.back, self.geometry, focus_dpt).clamp(0, 1)
+
+    @property
+    def geometry(self) -> layers.LayerGeometry:
+        """The layers as :mod:`gazelayer.layers` sees them: distances, field and this pupil."""
+        return layers.LayerGeometry(
+            self.front_dpt, self.back_dpt, self.fov_rad, EyeModel(pupil_m=self.pupil_m)
+        )
 
 
 @runtime_checkable
@@ -154,7 +156,7 @@ def _check_target(target: Target) -> None:
 def _single_plane(
     scene: Scene, display: DisplaySpec, plane_dpt: float, image: torch.Tensor, start: float
 ) -> Shown:
-    front = torch.ones((image.shape[0], *front_hw(display, tuple(image.shape[1:]))), device=image.device)
+    front = torch.ones((image.shape[0], *display.front_hw(tuple(image.shape[1:]))), device=image.device)
     return Shown(
         front,
         image,

@@ -64,14 +64,15 @@ from __future__ import annotations
 import enum
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 import torch.nn.functional as F
 
 from gazelayer import optics
 from gazelayer.checks import image_tensor, real_number, without_grad
-from gazelayer.optics import Layer
+from gazelayer.linop import LinearOperator
+from gazelayer.optics import DisplaySpec, EyeModel, Layer
 
 __all__ = [
     "Layer",
@@ -116,23 +117,42 @@ class LayerGeometry:
         front_dpt: virtual-image distance of the front layer in dpt (>= 0).
         back_dpt: virtual-image distance of the back layer in dpt (>= 0).
         fov_rad: field of view of both layers across the width, in rad (> 0).
-        pupil_m: pupil diameter in metres (> 0).
+        eye: the viewer's eye (its ``pupil_m`` sets every circle of confusion).
     """
 
     front_dpt: float
     back_dpt: float
     fov_rad: float
-    pupil_m: float = 4e-3
+    eye: EyeModel = field(default_factory=EyeModel)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "front_dpt", real_number("front_dpt", self.front_dpt, nonnegative=True))
         object.__setattr__(self, "back_dpt", real_number("back_dpt", self.back_dpt, nonnegative=True))
         object.__setattr__(self, "fov_rad", real_number("fov_rad", self.fov_rad, positive=True))
-        object.__setattr__(self, "pupil_m", real_number("pupil_m", self.pupil_m, positive=True))
+        if not isinstance(self.eye, EyeModel):
+            raise ValueError(f"eye must be an EyeModel, got {type(self.eye).__name__}")
+
+    @staticmethod
+    def of(display: DisplaySpec, front_dpt: float, back_dpt: float) -> LayerGeometry:
+        """The layers of ``display`` (its field and eye) at ``front_dpt`` and ``back_dpt`` (dpt)."""
+        if not isinstance(display, DisplaySpec):
+            raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
+        return LayerGeometry(front_dpt, back_dpt, display.fov_rad, display.eye)
+
+    @property
+    def pupil_m(self) -> float:
+        """The eye's pupil diameter in m."""
+        return self.eye.pupil_m
 
     def depth_dpt(self, layer: Layer) -> float:
         """The virtual-image distance (dpt) of ``layer``."""
         return self.front_dpt if layer is Layer.FRONT else self.back_dpt
+
+
+def _geometry(geometry) -> LayerGeometry:
+    if not isinstance(geometry, LayerGeometry):
+        raise ValueError(f"geometry must be a LayerGeometry, got {type(geometry).__name__}")
+    return geometry
 
 
 def _pitch_rad(shape_hw: tuple[int, int], retina_hw: tuple[int, int], fov_rad: float) -> float:
@@ -142,20 +162,12 @@ def _pitch_rad(shape_hw: tuple[int, int], retina_hw: tuple[int, int], fov_rad: f
 
 
 def max_coc_px(
-    front_hw: tuple[int, int],
-    back_hw: tuple[int, int],
-    front_dpt: float,
-    back_dpt: float,
-    focus_dpt: float,
-    fov_rad: float,
-    pupil_m: float = 4e-3,
+    front_hw: tuple[int, int], back_hw: tuple[int, int], geometry: LayerGeometry, focus_dpt: float
 ) -> float:
-    """The largest circle of confusion over both layers, in pixels of its own layer (Eq. 1).
-
-    ``front_hw``/``back_hw`` are the layers' ``(H, W)`` in pixels, distances in dpt, ``fov_rad``
-    the field across the width in rad, ``pupil_m`` the pupil diameter in m.
-    """
-    g = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
+    """The largest circle of confusion over both layers, in pixels of its own layer (Eq. 1), for
+    layers of ``front_hw``/``back_hw`` pixels placed by ``geometry`` and an eye focused at
+    ``focus_dpt`` (dpt)."""
+    g = _geometry(geometry)
     focus = real_number("focus_dpt", focus_dpt, nonnegative=True)
     return max(
         optics.coc_px(g.front_dpt, focus, _pitch_rad(front_hw, back_hw, g.fov_rad), g.pupil_m),
@@ -164,17 +176,11 @@ def max_coc_px(
 
 
 def view_side(
-    front_hw: tuple[int, int],
-    back_hw: tuple[int, int],
-    front_dpt: float,
-    back_dpt: float,
-    focus_dpt: float,
-    fov_rad: float,
-    pupil_m: float = 4e-3,
+    front_hw: tuple[int, int], back_hw: tuple[int, int], geometry: LayerGeometry, focus_dpt: float
 ) -> int:
-    """Pupil-grid points per side used for ``focus_dpt``: :func:`gazelayer.optics.pupil_side` of
-    :func:`max_coc_px` (Eq. 1). The views are ``optics.pupil_offsets_m(view_side(...), pupil_m)``."""
-    return optics.pupil_side(max_coc_px(front_hw, back_hw, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m))
+    """Eq. 1's pupil-grid points per side for ``focus_dpt``: :func:`gazelayer.optics.pupil_side` of
+    :func:`max_coc_px`. The views are ``optics.pupil_offsets_m(view_side(...), geometry.pupil_m)``."""
+    return optics.pupil_side(max_coc_px(front_hw, back_hw, geometry, focus_dpt))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -240,15 +246,7 @@ def _views(
     max_side: int | None = None,
 ):
     if n_side is None:
-        n_side = view_side(
-            front_hw,
-            back_hw,
-            geometry.front_dpt,
-            geometry.back_dpt,
-            focus_dpt,
-            geometry.fov_rad,
-            geometry.pupil_m,
-        )
+        n_side = view_side(front_hw, back_hw, geometry, focus_dpt)
         if max_side is not None:
             n_side = min(n_side, max_side)
     return optics.pupil_offsets_m(n_side, geometry.pupil_m, device=device, dtype=dtype)
@@ -939,6 +937,7 @@ class StackModel:
         layer stays exact with ACCURATE); it does not apply to ``n_side``. ``cell_px``: the
         cells' size for :func:`cell_side` (default :data:`CELL_PX`, the judging eye's).
         """
+        geometry = _geometry(geometry)
         _check_n_side(n_side)
         _check_n_side(max_views_side, "max_views_side")
         if cell_px is not None:
@@ -1079,6 +1078,18 @@ class StackModel:
         res = self._cells.adjoint_views(layer, fixed.views, y, per_slice)
         return res.transpose(0, 1) if per_slice else res[0]
 
+    def operator(self, layer: Layer, fixed) -> LayerOperator:
+        """The :class:`LayerOperator` of ``layer``'s pattern with the other layer ``fixed``: a
+        pattern ``(C, h, w)`` or its :meth:`layer_views` (kept, not recomputed)."""
+        other = Layer.BACK if layer is Layer.FRONT else Layer.FRONT
+        if not isinstance(fixed, LayerViews):
+            fixed = self.layer_views(other, fixed)
+        elif fixed.layer is not other:
+            raise ValueError(
+                f"fixed must be the views of the {other.value} layer, got the {fixed.layer.value}'s"
+            )
+        return LayerOperator(layer, fixed, self)
+
 
 @dataclass(frozen=True, eq=False)
 class LayerViews:
@@ -1099,11 +1110,8 @@ class LayerViews:
 def perceive(
     front: torch.Tensor,
     back: torch.Tensor,
-    front_dpt: float,
-    back_dpt: float,
+    geometry: LayerGeometry,
     focus_dpt: float,
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
@@ -1111,13 +1119,11 @@ def perceive(
     """Retinal image of an eye focused at ``focus_dpt`` looking through two layers (Eq. 1-2).
 
     Args:
-        front: front pattern ``(C, h, w)``, transmittance in [0, 1], virtual image at ``front_dpt``.
-        back: back pattern ``(C, H, W)`` in [0, 1] at ``back_dpt``; the retina uses its grid.
-        front_dpt: front layer's virtual-image distance in dpt (>= 0).
-        back_dpt: back layer's virtual-image distance in dpt (>= 0).
+        front: front pattern ``(C, h, w)``, transmittance in [0, 1], virtual image at
+            ``geometry.front_dpt``.
+        back: back pattern ``(C, H, W)`` in [0, 1] at ``geometry.back_dpt``; the retina uses its grid.
+        geometry: the layers' distances (dpt), their field (rad) and the eye.
         focus_dpt: the eye's focus distance in dpt (>= 0).
-        fov_rad: field of view of both layers across the width in rad (> 0).
-        pupil_m: pupil diameter in metres.
         n_side: pupil cells (ACCURATE) or grid points (EQ1) per side; default
             :func:`cell_side` or :func:`view_side` (Eq. 1).
         sampling: :class:`PupilSampling`: the accurate eye (default) or Eq. 1's fast grid.
@@ -1125,32 +1131,21 @@ def perceive(
     Returns:
         The perceived image ``(C, H, W)``. With the accurate eye a transparent layer (all ones)
         gives the other layer blurred by the true disc of diameter ``pupil_m * |D - focus_dpt|``
-        in its own pixels (:func:`gazelayer.render.disc_blur`; for the front layer, on the front
-        grid, then resampled like an in-focus front), and at ``focus_dpt == front_dpt`` the image
-        is ``front (resampled) * disc_blur(back)``.
+        (:func:`gazelayer.render.disc_blur`; the front on the retina's grid after its
+        resampling), and at ``focus_dpt == front_dpt`` the image is
+        ``front (resampled) * disc_blur(back)``.
     """
     focus = real_number("focus_dpt", focus_dpt, nonnegative=True)
     return perceive_stack(
-        front,
-        back,
-        front_dpt,
-        back_dpt,
-        torch.tensor([focus], dtype=torch.float64),
-        fov_rad,
-        pupil_m,
-        n_side=n_side,
-        sampling=sampling,
+        front, back, geometry, torch.tensor([focus], dtype=torch.float64), n_side=n_side, sampling=sampling
     )[0]
 
 
 def perceive_stack(
     front: torch.Tensor,
     back: torch.Tensor,
-    front_dpt: float,
-    back_dpt: float,
+    geometry: LayerGeometry,
     focus_dpt: torch.Tensor,
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
@@ -1160,9 +1155,8 @@ def perceive_stack(
     Each focus distance uses its own number of cells or views unless ``n_side`` fixes it.
     """
     _check_pair(front, back)
-    g = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
     model = StackModel.create(
-        g,
+        _geometry(geometry),
         front.shape[1:],
         back.shape[1:],
         focus_dpt,
@@ -1179,60 +1173,60 @@ def perceive_stack(
 
 
 @dataclass(frozen=True, eq=False)
-class LayerOperator:
+class LayerOperator(LinearOperator):
     """The linear map from one layer's pattern to the retinal images of a focal stack, the other
-    layer held fixed (Eq. 2 as ``r_n = F_{n,i} p_i``; the ``F`` of Eq. 4).
+    layer held fixed (Eq. 2 as ``r_n = F_{n,i} p_i``; the ``F`` of Eq. 4, what NTF's updates use).
 
-    Implements :class:`gazelayer.linop.LinearOperator`: ``forward`` maps a pattern
-    ``in_shape = (C, h, w)`` to ``out_shape = (N, C, H, W)``; ``adjoint`` is its exact transpose
-    (conjugate transfer functions and the folded padding for the accurate eye; the bilinear
-    scatter for Eq. 1's). Build it with :func:`front_operator` or :func:`back_operator`.
+    A :class:`gazelayer.linop.LinearOperator`: ``in_shape = (C, h, w)`` (the pattern),
+    ``out_shape = (N, C, H, W)`` (the stack), leading dimensions a batch; the adjoint is exact
+    (conjugate transfer functions and the folded padding for the accurate eye, the bilinear scatter
+    for Eq. 1's). The fixed layer's views are computed once, when the operator is built
+    (:meth:`StackModel.operator`, :func:`front_operator`, :func:`back_operator`).
 
     Attributes:
         layer: the layer whose pattern is the operator's input.
-        fixed: the other layer's pattern (any real values: the map is linear whatever they are).
-        model: the stack's geometry and pupil views.
+        fixed: the other layer's pattern and views (any real values: the map is linear whatever
+            they are).
+        model: the stack's geometry and pupil sampling.
     """
 
     layer: Layer
-    fixed: torch.Tensor
+    fixed: LayerViews
     model: StackModel
 
     @property
     def in_shape(self) -> tuple[int, ...]:
         hw = self.model.front_hw if self.layer is Layer.FRONT else self.model.back_hw
-        return (self.fixed.shape[0], *hw)
+        return (self.fixed.pattern.shape[0], *hw)
 
     @property
     def out_shape(self) -> tuple[int, ...]:
-        return (len(self.model.focus_dpt), self.fixed.shape[0], *self.model.back_hw)
+        return (len(self.model.focus_dpt), self.fixed.pattern.shape[0], *self.model.back_hw)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``A x``: pattern ``(C, h, w)`` -> retinal images ``(N, C, H, W)``."""
-        if tuple(x.shape) != self.in_shape:
-            raise ValueError(f"x must have shape {self.in_shape}, got {tuple(x.shape)}")
-        if self.layer is Layer.FRONT:
-            return self.model.perceive(x, self.fixed)
-        return self.model.perceive(self.fixed, x)
+    def views(self, x: torch.Tensor) -> LayerViews:
+        """The input pattern's own views (for :meth:`forward_views`, and as the fixed layer of the
+        other layer's operator)."""
+        return self.model.layer_views(self.layer, x)
 
-    def adjoint(self, y: torch.Tensor) -> torch.Tensor:
-        """``A^T y``: retinal images ``(N, C, H, W)`` -> pattern ``(C, h, w)``."""
-        if tuple(y.shape) != self.out_shape:
-            raise ValueError(f"y must have shape {self.out_shape}, got {tuple(y.shape)}")
-        return self.model.adjoint(self.layer, self.fixed, y.unsqueeze(0))[0]
+    def forward_views(self, x: LayerViews) -> torch.Tensor:
+        """``A x`` from the input's :meth:`views`: ``(N, C, H, W)``."""
+        pair = (x, self.fixed) if self.layer is Layer.FRONT else (self.fixed, x)
+        return self.model.perceive_views(*pair)
+
+    def _forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([self.forward_views(self.views(p)) for p in x])
+
+    def _adjoint(self, y: torch.Tensor) -> torch.Tensor:
+        return self.model.adjoint_views(self.layer, self.fixed, y)
+
+    def adjoint_per_slice(self, y: torch.Tensor) -> torch.Tensor:
+        """Each slice's ``F_n^T y_n`` for ``y`` ``(G, N, C, H, W)``: ``(G, N, C, h, w)`` (the
+        printed Eq. 4's per-slice ratios)."""
+        return self.model.adjoint_views(self.layer, self.fixed, y, per_slice=True)
 
 
 def _operator(
-    layer: Layer,
-    fixed: torch.Tensor,
-    pattern_shape,
-    front_dpt,
-    back_dpt,
-    focus_dpt,
-    fov_rad,
-    pupil_m,
-    n_side,
-    sampling: PupilSampling,
+    layer: Layer, fixed: torch.Tensor, pattern_shape, geometry, focus_dpt, n_side, sampling: PupilSampling
 ) -> LayerOperator:
     image_tensor("fixed", fixed)
     shape = tuple(int(s) for s in pattern_shape)
@@ -1242,23 +1236,26 @@ def _operator(
         raise ValueError(
             f"pattern and fixed layer must have the same channels, got {shape[0]} and {fixed.shape[0]}"
         )
-    g = LayerGeometry(front_dpt, back_dpt, fov_rad, pupil_m)
     focus = torch.as_tensor(focus_dpt, dtype=torch.float64).reshape(-1)
     front_hw, back_hw = (shape[1:], fixed.shape[1:]) if layer is Layer.FRONT else (fixed.shape[1:], shape[1:])
     model = StackModel.create(
-        g, front_hw, back_hw, focus, n_side, sampling=sampling, device=fixed.device, dtype=fixed.dtype
+        _geometry(geometry),
+        front_hw,
+        back_hw,
+        focus,
+        n_side,
+        sampling=sampling,
+        device=fixed.device,
+        dtype=fixed.dtype,
     )
-    return LayerOperator(layer, fixed, model)
+    return model.operator(layer, fixed)
 
 
 def front_operator(
     back: torch.Tensor,
     front_shape: tuple[int, int, int],
-    front_dpt: float,
-    back_dpt: float,
+    geometry: LayerGeometry,
     focus_dpt,
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
@@ -1267,19 +1264,14 @@ def front_operator(
 
     ``focus_dpt`` is one distance or a tensor ``(N,)`` in dpt; other arguments as :func:`perceive`.
     """
-    return _operator(
-        Layer.FRONT, back, front_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side, sampling
-    )
+    return _operator(Layer.FRONT, back, front_shape, geometry, focus_dpt, n_side, sampling)
 
 
 def back_operator(
     front: torch.Tensor,
     back_shape: tuple[int, int, int],
-    front_dpt: float,
-    back_dpt: float,
+    geometry: LayerGeometry,
     focus_dpt,
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     n_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
@@ -1288,6 +1280,4 @@ def back_operator(
 
     ``focus_dpt`` is one distance or a tensor ``(N,)`` in dpt; other arguments as :func:`perceive`.
     """
-    return _operator(
-        Layer.BACK, front, back_shape, front_dpt, back_dpt, focus_dpt, fov_rad, pupil_m, n_side, sampling
-    )
+    return _operator(Layer.BACK, front, back_shape, geometry, focus_dpt, n_side, sampling)

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import enum
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +51,7 @@ __all__ = [
     "PanelSpec",
     "DisplaySpec",
     "prototype",
+    "front_hw",
     "pixel_centres_rad",
     "coc_rad",
     "coc_px",
@@ -184,6 +186,12 @@ class DisplaySpec:
         """The common field of both (aligned) panels, in radians."""
         return self.back.fov_rad
 
+    def front_hw(self, back_hw: tuple[int, int]) -> tuple[int, int]:
+        """The front pattern's ``(h, w)`` for a back grid ``back_hw``: the display's front/back
+        resolution ratio across the width (rounded, at least 1), the height by :func:`front_hw`."""
+        ratio = self.front.n_px / self.back.n_px
+        return front_hw(back_hw, max(1, round(int(back_hw[1]) * ratio)))
+
     def window(self, back_px: int) -> DisplaySpec:
         """A reduced-size display: a centred window of the field with the same angular pitches.
 
@@ -228,7 +236,25 @@ def pixel_centres_rad(n_px: int, fov_rad: float, *, device=None, dtype=torch.flo
     return ((i + 0.5) / n_px - 0.5) * fov_rad
 
 
-def coc_rad(depth_dpt, focus_dpt, pupil_m: float = 4e-3):
+def front_hw(back_hw: tuple[int, int], front_px) -> tuple[int, int]:
+    """The one rule for the front grid's size: ``(h, w)`` for a back grid ``back_hw = (H, W)`` and
+    ``front_px``, either pixels across (an int: the height follows the back's aspect ratio,
+    ``max(1, round(front_px * H / W))``) or an ``(h, w)`` pair of positive ints.
+
+    Raises:
+        ValueError: naming ``front_px``, for anything else.
+    """
+    hh, ww = (positive_int("back_hw", v) for v in back_hw)
+    if isinstance(front_px, (tuple, list)) and len(front_px) == 2:
+        hw = tuple(front_px)
+        if all(isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 1 for v in hw):
+            return int(hw[0]), int(hw[1])
+    elif isinstance(front_px, numbers.Integral) and not isinstance(front_px, bool) and front_px >= 1:
+        return max(1, round(int(front_px) * hh / ww)), int(front_px)
+    raise ValueError(f"front_px must be a positive int or an (h, w) pair of positive ints, got {front_px!r}")
+
+
+def coc_rad(depth_dpt, focus_dpt, pupil_m: float = EyeModel.pupil_m):
     """Angular diameter (rad) of the circle of confusion of a point at ``depth_dpt`` seen by an eye
     focused at ``focus_dpt`` through a pupil of ``pupil_m`` metres: ``pupil_m * |D - D_f|``.
 
@@ -237,7 +263,7 @@ def coc_rad(depth_dpt, focus_dpt, pupil_m: float = 4e-3):
     return pupil_m * abs(depth_dpt - focus_dpt)
 
 
-def coc_px(depth_dpt, focus_dpt, pitch_rad: float, pupil_m: float = 4e-3):
+def coc_px(depth_dpt, focus_dpt, pitch_rad: float, pupil_m: float = EyeModel.pupil_m):
     """Circle-of-confusion diameter in pixels of a grid whose pixels subtend ``pitch_rad`` rad."""
     real_number("pitch_rad", pitch_rad, positive=True)
     return coc_rad(depth_dpt, focus_dpt, pupil_m) / pitch_rad
@@ -265,7 +291,9 @@ def pupil_side(max_coc_px: float) -> int:
     return n if n % 2 == 1 else n + 1
 
 
-def pupil_offsets_m(n_side: int, pupil_m: float = 4e-3, *, device=None, dtype=torch.float32) -> torch.Tensor:
+def pupil_offsets_m(
+    n_side: int, pupil_m: float = EyeModel.pupil_m, *, device=None, dtype=torch.float32
+) -> torch.Tensor:
     """Pupil sample positions ``u`` (m), shape ``(M, 2)`` as ``(u_x, u_y)``.
 
     A regular ``n_side x n_side`` grid of cell centres over the pupil's bounding square, keeping

@@ -62,6 +62,7 @@ from gazelayer.focus import (
     estimate_focus,
     scene_range_estimate,
 )
+from gazelayer.layers import LayerGeometry
 from gazelayer.optics import DisplaySpec
 from gazelayer.panel_aligned import panel_aligned_closed_form
 from gazelayer.scene import Scene
@@ -75,7 +76,6 @@ __all__ = [
     "Step",
     "Planner",
     "slice_weights",
-    "front_hw",
     "gaze_in_field",
     "check_scene",
     "steps",
@@ -313,12 +313,6 @@ class Step:
 # helpers
 
 
-def front_hw(display: DisplaySpec, back_hw: tuple[int, int]) -> tuple[int, int]:
-    """Front pattern ``(h, w)`` for a back grid ``back_hw`` (px): the display's front/back ratio."""
-    ratio = display.front.n_px / display.back.n_px
-    return max(1, round(back_hw[0] * ratio)), max(1, round(back_hw[1] * ratio))
-
-
 def slice_weights(
     stack_dpt: torch.Tensor, depths_dpt: torch.Tensor | None = None, weights: torch.Tensor | None = None
 ) -> torch.Tensor:
@@ -497,6 +491,11 @@ class Planner:
 # working
 
 
+def _geometry(plan: Plan, scene: Scene) -> LayerGeometry:
+    """The plan's layers over the scene's field, seen by the display's eye."""
+    return LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, plan.display.eye)
+
+
 def _ntf(
     plan: Plan,
     scene: Scene,
@@ -507,16 +506,12 @@ def _ntf(
 ) -> Iterator[Step]:
     """NTF steps on ``stack`` numbered from ``first``; the starting point is published only when
     no iteration is allowed."""
-    eye = plan.display.eye
     it = decompose.ntf_steps(
         stack,
         plan.stack_dpt,
         plan.weights,
-        plan.front_dpt,
-        plan.back_dpt,
-        front_hw(plan.display, tuple(stack.shape[-2:])),
-        scene.fov_rad,
-        eye.pupil_m,
+        _geometry(plan, scene),
+        plan.display.front_hw(tuple(stack.shape[-2:])),
         max_iterations=settings.max_iterations,
         tol=settings.tol,
         init=init,
@@ -540,7 +535,7 @@ def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
     if plan.mode is Mode.VARIFOCAL:
         back = render.dof_image(scene, plan.focus_dpt, eye)
         front = torch.ones(
-            (back.shape[0], *front_hw(plan.display, tuple(back.shape[-2:]))),
+            (back.shape[0], *plan.display.front_hw(tuple(back.shape[-2:]))),
             device=back.device,
             dtype=back.dtype,
         )
@@ -551,11 +546,8 @@ def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         front, back = panel_aligned_closed_form(
             stack[1],
             stack[0],
-            plan.front_dpt,
-            plan.back_dpt,
-            scene.fov_rad,
-            front_hw(plan.display, (scene.height, scene.width)),
-            pupil_m=eye.pupil_m,
+            _geometry(plan, scene),
+            plan.display.front_hw((scene.height, scene.width)),
             order=cfg.panel_aligned_order,
         )
         yield Step(1, 0, front, back, cfg.panel_aligned_refine == 0)
@@ -587,7 +579,7 @@ def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | No
     check_scene(scene, plan.display)
     if init is not None:
         c, hw = scene.color.shape[0], (scene.height, scene.width)
-        want = ((c, *front_hw(plan.display, hw)), (c, *hw))
+        want = ((c, *plan.display.front_hw(hw)), (c, *hw))
         if not (isinstance(init, (tuple, list)) and len(init) == 2) or any(
             not isinstance(x, torch.Tensor) or tuple(x.shape) != s for x, s in zip(init, want)
         ):

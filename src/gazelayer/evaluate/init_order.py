@@ -28,10 +28,10 @@ import torch
 
 from gazelayer.cli import options
 from gazelayer.decompose import ntf
-from gazelayer.layers import perceive_stack
+from gazelayer.layers import LayerGeometry, perceive_stack
 from gazelayer.metrics import psnr
 from gazelayer.optics import prototype
-from gazelayer.panel_aligned import panel_aligned_closed_form
+from gazelayer.panel_aligned import panel_aligned_system, system_closed_form
 from gazelayer.render import focal_stack
 from gazelayer.scene import MIDDLEBURY_SCALE, named
 from gazelayer.timing import time_ms
@@ -43,8 +43,8 @@ PAPER_PSNR_DB_AT_10 = 38.65
 
 
 def _timed(fn: Callable[[], tuple], repeats: int, device: torch.device) -> tuple[tuple, float]:
-    """``fn()``'s result (from an untimed first run, which also fills the closed form's
-    per-geometry cache of transfer functions) and its median wall-clock ms over ``repeats`` runs."""
+    """``fn()``'s result (from an untimed first run, which also computes the closed form's spectra
+    on its system, once per order) and its median wall-clock ms over ``repeats`` runs."""
     out = fn()
     return out, time_ms(fn, device, repeats=repeats, warmup=0)
 
@@ -113,26 +113,24 @@ def run_init_order(
         scene, layer_dpt, display.eye
     )  # (2, 3, H, W): focused on the back, then the front layer
     weights = torch.full((2,), 0.5, device=dev)
+    geometry = LayerGeometry.of(display, front_dpt, back_dpt)
 
     def quality(front: torch.Tensor, back: torch.Tensor) -> float:
-        seen = perceive_stack(front, back, front_dpt, back_dpt, eval_dpt, fov, pupil)
+        seen = perceive_stack(front, back, geometry, eval_dpt)
         return statistics.fmean(psnr(s.clamp(0, 1), t) for s, t in zip(seen, truth))
 
+    system = panel_aligned_system(tuple(stack[0].shape), geometry, front_px)  # its spectra kept on it
+
     def closed(m: int):
-        return panel_aligned_closed_form(
-            stack[1], stack[0], front_dpt, back_dpt, fov, front_px, pupil_m=pupil, order=m
-        )
+        return system_closed_form(system, stack[1], stack[0], order=m)
 
     def run_ntf(iterations: int, init=None):
         res = ntf(
             stack,
             layer_dpt,
             weights,
-            front_dpt,
-            back_dpt,
+            geometry,
             front_px,
-            fov,
-            pupil,
             max_iterations=iterations,
             tol=0.0 if init is not None else 1e-4,
             init=init,

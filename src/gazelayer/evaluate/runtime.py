@@ -20,6 +20,7 @@ import torch
 
 from gazelayer.cli import options
 from gazelayer.decompose import ntf
+from gazelayer.layers import LayerGeometry
 from gazelayer.render import focal_stack, stack_depths
 from gazelayer.scene import builtin
 
@@ -93,10 +94,8 @@ def iteration_ms(
         stack,
         depths,
         weights,
-        near,
-        far,
+        LayerGeometry(near, far, scene.fov_rad),
         max(1, back_px // 2),
-        scene.fov_rad,
         max_iterations=iterations,
         tol=0.0,
         callback=tick,
