@@ -63,7 +63,7 @@ DEPTH_QUANTUM_DPT = 0.01
 """Bin width (dpt) on which candidate focus depths are collected and equal depths accumulate."""
 
 _LO_TAIL = 0.025
-_HI_TAIL = 0.975
+_MAX_TAIL = 0.45  # a tail of 0.5 could put the far end past the median
 _MAX_DPT = 1e4  # 0.1 mm: anything nearer is a unit error (and float32 could not hold 0.01 dpt bins)
 _MAX_ACCURACY_DEG = 90.0  # a cone wider than a hemisphere means nothing
 
@@ -394,16 +394,18 @@ def _summarise(
     w: tuple[torch.Tensor, torch.Tensor],
     *,
     full_range: bool = False,
+    tail: float = _LO_TAIL,
 ) -> FocusEstimate:
-    """Interval and median of an ascending weighted set (see the module docstring). The quantiles
-    are taken on exactly the float32 weights that are reported, cumulated in float64."""
+    """Interval and median of an ascending weighted set (see the module docstring; ``tail`` is
+    the weight left out on each side, 2.5 % in the paper). The quantiles are taken on exactly the
+    float32 weights that are reported, cumulated in float64."""
     w32 = (weights / weights.sum()).to(torch.float32)
     c = torch.cumsum(w32.to(torch.float64), 0)
     total = c[-1]
     last = c.shape[0] - 1
-    i_far = torch.searchsorted(c, total * _LO_TAIL, right=True)  # first C > 2.5 %
+    i_far = torch.searchsorted(c, total * tail, right=True)  # first C > 2.5 %
     i_mid = torch.searchsorted(c, total * 0.5)  # first C >= 50 %
-    i_near = torch.searchsorted(c, total * _HI_TAIL)  # first C >= 97.5 %
+    i_near = torch.searchsorted(c, total * (1.0 - tail))  # first C >= 97.5 %
     if full_range:
         i_far, i_near = torch.zeros_like(i_far), torch.full_like(i_near, last)
     idx = torch.stack([i_far, i_mid, i_near]).clamp(max=last)
@@ -429,6 +431,8 @@ def set_estimate(
     source: FocusSource,
     v: tuple[torch.Tensor, torch.Tensor],
     w: tuple[torch.Tensor, torch.Tensor],
+    *,
+    tail: float = _LO_TAIL,
 ) -> FocusEstimate:
     """The estimate of one weighted set of candidate depths, with the interval and median rules of
     :func:`estimate_focus` (see the module docstring), for strategies that build U otherwise
@@ -440,7 +444,12 @@ def set_estimate(
         source: which case produced the set.
         v: the vergence set ``(depths_dpt, weights)`` (may be empty), for plotting.
         w: the gaze set ``(depths_dpt, weights)`` (may be empty), for plotting.
+        tail: the weight in (0, 0.45] left outside the interval on each side (the paper's 2.5 %:
+            the interval holds 95 %).
     """
+    t = real_number("tail", tail)
+    if not 0 < t <= _MAX_TAIL:
+        raise ValueError(f"tail must lie in (0, {_MAX_TAIL}], got {tail!r}")
     if depths_dpt.ndim != 1 or depths_dpt.shape != weights.shape or depths_dpt.numel() == 0:
         raise ValueError(
             f"depths_dpt and weights must be 1-D of equal, non-zero length, got {tuple(depths_dpt.shape)} "
@@ -450,7 +459,7 @@ def set_estimate(
         raise ValueError("weights must be >= 0 with a positive sum")
     if not isinstance(source, FocusSource):
         raise ValueError(f"source must be a FocusSource, got {source!r}")
-    return _summarise(depths_dpt.to(torch.float64), weights.to(torch.float64), source, v, w)
+    return _summarise(depths_dpt.to(torch.float64), weights.to(torch.float64), source, v, w, tail=t)
 
 
 def estimate_focus(

@@ -193,11 +193,16 @@ class PosteriorSettings:
             difference of two eyes' angles, each measured with the accuracy.
         cone_coverage: the probability in (0, 1) that the true gaze lies in the cone (0.95: a
             radius of 2.45 standard deviations).
+        tail: the posterior weight left outside the interval on each side, in (0, 0.45] (0.025:
+            the paper's 95 % interval). If every dpt of volume costs ``k_w`` and every dpt by which
+            the volume misses the true focus costs ``k_m`` (both linear), the expected cost is least
+            for the central interval with tails ``k_w / k_m``: the tail is the price of width.
     """
 
     gaze_sigma_scale: float = 1.0
     vergence_sigma_scale: float = math.sqrt(2.0)
     cone_coverage: float = 0.95
+    tail: float = 0.025
 
     def __post_init__(self) -> None:
         real_number("gaze_sigma_scale", self.gaze_sigma_scale, positive=True)
@@ -205,6 +210,9 @@ class PosteriorSettings:
         c = real_number("cone_coverage", self.cone_coverage)
         if not 0 < c < 1:
             raise ValueError(f"cone_coverage must lie in (0, 1), got {self.cone_coverage!r}")
+        t = real_number("tail", self.tail)
+        if not 0 < t <= 0.45:
+            raise ValueError(f"tail must lie in (0, 0.45], got {self.tail!r}")
 
     @property
     def cone_sigmas(self) -> float:
@@ -234,11 +242,18 @@ def _posterior(
         cone_deg=min(90.0, settings.cone_sigmas * sigma_deg),
     )
     if vergence is None:
-        return set_estimate(*w, FocusSource.GAZE_ONLY, (w[0][:0], w[1][:0]), w)
+        return set_estimate(*w, FocusSource.GAZE_ONLY, (w[0][:0], w[1][:0]), w, tail=settings.tail)
     sigma_v = settings.vergence_sigma_scale * uncertainty_dpt(accuracy_deg, ipd_m)
     log_l = -0.5 * ((w[0] - vergence) / sigma_v) ** 2
     likelihood = torch.exp(log_l - log_l.max())  # the likeliest candidate weighs 1: never all zero
-    return set_estimate(w[0], w[1] * likelihood, FocusSource.BOTH, (w[0], likelihood / likelihood.sum()), w)
+    return set_estimate(
+        w[0],
+        w[1] * likelihood,
+        FocusSource.BOTH,
+        (w[0], likelihood / likelihood.sum()),
+        w,
+        tail=settings.tail,
+    )
 
 
 def _weighted(est: FocusEstimate, which: str) -> tuple[torch.Tensor, torch.Tensor]:
@@ -367,11 +382,13 @@ def fuse(
     elif vergence is not None:
         joint_depth_dpt(depth_dpt, real_depth_dpt)  # the same validation as with a gaze
         eps = uncertainty_dpt(real_number("accuracy_deg", accuracy_deg, positive=True), ipd_m)
+        tail = 0.025
         if strategy is Fusion.POSTERIOR:  # +- 2 sigma of its vergence error model
             eps *= 2 * posterior.vergence_sigma_scale
+            tail = posterior.tail
         v = vergence_set(vergence, eps, quantum_dpt=quantum_dpt)
         empty = v[0][:0]
-        est = set_estimate(*v, FocusSource.VERGENCE_ONLY, v, (empty, empty))
+        est = set_estimate(*v, FocusSource.VERGENCE_ONLY, v, (empty, empty), tail=tail)
     else:
         est = scene_range_estimate(depth_dpt, real_depth_dpt, quantum_dpt=quantum_dpt)
     volume = est.volume.clamp(display)

@@ -1,0 +1,154 @@
+"""The fixation study (gazelayer.evaluate.fixations): fixation points, records, summary, CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import pytest
+import torch
+
+from gazelayer.evaluate.fixations import (
+    CATEGORIES,
+    FixationConfig,
+    fixation_case,
+    fixation_points,
+    fixation_study,
+    markdown_table,
+    summarise,
+    targets,
+)
+from gazelayer.fusion import Fusion
+from gazelayer.optics import prototype
+
+PITCH = prototype().back.pitch_rad
+
+
+def test_points_fall_in_their_categories():
+    # a far wall at 0.5 dpt, a near block (right half) at 2 dpt, a thin pole 10 px wide at 3 dpt
+    d = torch.full((200, 200), 0.5)
+    d[:, 120:] = 2.0
+    d[:, 40:50] = 3.0
+    pts = fixation_points(d, 60, seed=1, margin_px=20, display=prototype(), pitch_rad=PITCH)
+    assert [p.category for p in pts[:3]] == list(CATEGORIES)
+    for p in pts:
+        assert 20 <= p.row_px < 180 and 20 <= p.col_px < 180
+        assert p.focus_dpt == float(d[p.row_px, p.col_px])
+        if p.category == "thin":
+            assert 40 <= p.col_px < 50
+        if p.category == "edge":
+            # the near side of a step: the pole's sides or the block's left border
+            assert p.col_px in (40, 41, 42, 47, 48, 49) or 120 <= p.col_px <= 122
+
+
+def test_points_outside_the_reach_are_not_used():
+    d = torch.full((100, 100), 7.0)  # nearer than the 5 dpt reach
+    d[:, :50] = 1.0
+    pts = fixation_points(d, 30, seed=0, margin_px=5, display=prototype(), pitch_rad=PITCH)
+    assert all(p.focus_dpt == 1.0 for p in pts)
+    with pytest.raises(ValueError, match="reach"):
+        fixation_points(torch.full((50, 50), 9.0), 3, 0, 5, prototype(), PITCH)
+
+
+@pytest.fixture(scope="module")
+def tiny_case():
+    config = FixationConfig.tiny()
+    return config, fixation_case(
+        {"config": config.to_dict(), "scene": "candle", "accuracy_deg": 2.0, "first": 0, "count": 3}
+    )
+
+
+def test_records_are_consistent(tiny_case):
+    config, out = tiny_case
+    assert [r["index"] for r in out["records"]] == [0, 1, 2]
+    for r in out["records"]:
+        assert set(r["strategies"]) == {s.value for s in Fusion}
+        for rec in r["strategies"].values():
+            assert rec["far_dpt"] <= rec["near_dpt"]
+            inside = (
+                rec["far_dpt"] - config.miss_tol_dpt
+                <= r["focus_dpt"]
+                <= rec["near_dpt"] + config.miss_tol_dpt
+            )
+            assert rec["miss"] is (not inside)
+            assert math.isfinite(rec["psnr_db"]) and 0 < rec["ssim"] <= 1
+        # without a disagreement the set strategies take the paper's volume
+        paper = r["strategies"]["paper"]
+        for s in ("cover_gaze", "cover_both"):
+            if not paper["disagree"]:
+                other = r["strategies"][s]
+                assert (other["near_dpt"], other["far_dpt"], other["psnr_db"]) == (
+                    paper["near_dpt"],
+                    paper["far_dpt"],
+                    paper["psnr_db"],
+                )
+
+
+def test_same_fixations_for_every_strategy_and_deterministic(tiny_case):
+    config, out = tiny_case
+    again = fixation_case(
+        {"config": config.to_dict(), "scene": "candle", "accuracy_deg": 2.0, "first": 1, "count": 2}
+    )
+    assert again["records"] == out["records"][1:]
+
+
+def test_summary_and_targets():
+    recs = [
+        {
+            "strategies": {
+                "paper": {"miss": m, "psnr_db": p},
+                "cover_both": {"miss": False, "psnr_db": p - 0.2},
+            }
+        }
+        for m, p in [(True, 20.0), (False, 40.0), (False, 41.0), (True, 25.0)]
+    ]
+    rows = summarise(recs, [Fusion.PAPER, Fusion.COVER_BOTH], "hall", 1.0)
+    assert rows[0] == {
+        "strategy": "paper",
+        "scene": "hall",
+        "accuracy_deg": 1.0,
+        "fixations": 4,
+        "miss_rate": 0.5,
+        "psnr_median_db": 32.5,
+        "psnr_p5_db": pytest.approx(20.75),
+    }
+    t = targets({"records": {"hall@1": recs}}, accuracies=(1.0,))
+    both = next(x for x in t if x["strategy"] == "cover_both")
+    assert both["miss_rate"] == 0.0 and both["miss_halved"]
+    assert both["psnr_median_change_db"] == pytest.approx(-0.2) and both["median_within_0_5_db"]
+    assert not both["p5_improves"]
+
+
+def test_study_json_and_table():
+    config = dataclasses.replace(
+        FixationConfig.tiny(), fixations=3, strategies=(Fusion.PAPER, Fusion.POSTERIOR)
+    )
+    res = fixation_study(config, progress=False)
+    assert res["default"] == "paper"
+    assert len(res["results"]) == 2
+    for row in res["results"]:
+        assert set(row) == {
+            "strategy",
+            "scene",
+            "accuracy_deg",
+            "fixations",
+            "miss_rate",
+            "psnr_median_db",
+            "psnr_p5_db",
+        }
+        assert row["fixations"] == 3 and 0 <= row["miss_rate"] <= 1
+    table = markdown_table(res)
+    assert table.splitlines()[0] == "| scene | accuracy | fixations | paper | posterior |"
+    json.dumps({"default": res["default"], "results": res["results"]}, allow_nan=False)
+
+
+def test_config_checks():
+    with pytest.raises(ValueError, match="eval_px"):
+        dataclasses.replace(FixationConfig.tiny(), eval_px=40)
+    with pytest.raises(ValueError, match="strategies"):
+        dataclasses.replace(FixationConfig.tiny(), strategies=("paper",))
+    with pytest.raises(ValueError, match="blink_rate"):
+        dataclasses.replace(FixationConfig.tiny(), blink_rate=2.0)
+    c = FixationConfig.tiny()
+    assert FixationConfig.from_dict(json.loads(json.dumps(c.to_dict()))) == c
