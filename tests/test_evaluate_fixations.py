@@ -73,10 +73,10 @@ def test_records_are_consistent(tiny_case):
             )
             assert rec["miss"] is (not inside)
             assert math.isfinite(rec["psnr_db"]) and 0 < rec["ssim"] <= 1
-        # without a disagreement the set strategies take the paper's volume
+        # where V and W overlap (U = V * W) the set strategies take the paper's volume
         paper = r["strategies"]["paper"]
         for s in ("cover_gaze", "cover_both"):
-            if not paper["disagree"]:
+            if paper["source"] == "both":
                 other = r["strategies"][s]
                 assert (other["near_dpt"], other["far_dpt"], other["psnr_db"]) == (
                     paper["near_dpt"],

@@ -21,7 +21,6 @@ from gazelayer.fusion import (
     Reading,
     TemporalSettings,
     fuse,
-    in_field,
     limit_extent,
 )
 from gazelayer.optics import prototype
@@ -335,13 +334,3 @@ class TestFuser:
         assert fu.recent == () and len(fu.fixation_filter.samples) == 50
         assert fu.reading() == Reading((0.0, 0.0), 1.0)
         assert Fuser(Fusion.TEMPORAL).reading() is None and Fuser(Fusion.PAPER).reading() is None
-
-
-class TestInField:
-    def test_edge_and_outside(self):
-        r = in_field(Reading((FOV / 2 + 1e-3, 0.0), 1.0), FOV, (N, N), 2e-3)
-        assert r.gaze_rad == (FOV / 2, 0.0)
-        r = in_field(Reading((FOV / 2 + 3e-3, 0.0), 1.0), FOV, (N, N), 2e-3)
-        assert r.gaze_rad is None and r.vergence_dpt == 1.0
-        r = Reading(None, None)
-        assert in_field(r, FOV, (N, N), 0.0) is r

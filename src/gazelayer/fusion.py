@@ -75,9 +75,9 @@ __all__ = [
     "Fused",
     "fuse",
     "limit_extent",
-    "in_field",
     "PosteriorSettings",
     "TemporalSettings",
+    "FusionSettings",
     "FixationFilter",
     "Fuser",
 ]
@@ -402,29 +402,6 @@ def fuse(
 # readings from samples
 
 
-def in_field(reading: Reading, fov_rad: float, shape_hw: tuple[int, int], slack_rad: float) -> Reading:
-    """``reading`` with a gaze just outside the depth map's field (by at most ``slack_rad``) moved
-    onto its edge, and a gaze farther out made unknown (the runtime's rule: it looks past the
-    scene).
-
-    Args:
-        reading: the reading.
-        fov_rad: the map's angular width in rad; its height follows from ``shape_hw``.
-        shape_hw: the map's ``(H, W)`` in pixels.
-        slack_rad: how far outside (rad, >= 0) still counts as the edge.
-    """
-    if reading.gaze_rad is None:
-        return reading
-    fov = real_number("fov_rad", fov_rad, positive=True)
-    slack = real_number("slack_rad", slack_rad, nonnegative=True)
-    h, w = shape_hw
-    half_x, half_y = fov / 2, fov * h / w / 2
-    gx, gy = reading.gaze_rad
-    if abs(gx) > half_x + slack or abs(gy) > half_y + slack:
-        return Reading(None, reading.vergence_dpt)
-    return Reading((min(max(gx, -half_x), half_x), min(max(gy, -half_y), half_y)), reading.vergence_dpt)
-
-
 def _trim(q: collections.deque[GazeSample], oldest_s: float) -> None:
     """Drop samples older than ``oldest_s`` (s; with a nanosecond of slack for sums of periods)."""
     while q[0].timestamp_s < oldest_s - 1e-9:
@@ -460,6 +437,63 @@ class TemporalSettings:
         real_number("window_s", self.window_s, positive=True)
         real_number("saccade_deg", self.saccade_deg, positive=True)
         positive_int("confirm_samples", self.confirm_samples)
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    """Everything a consumer (the frame planner, the runtime) needs to run a strategy.
+
+    Attributes:
+        strategy: the fusion strategy (default :data:`DEFAULT_FUSION`).
+        max_extent_dpt: the largest view volume ``near - far`` in dpt (e.g. the diffraction
+            limit), or ``None`` for no limit.
+        posterior: the error models and interval of :attr:`Fusion.POSTERIOR`.
+        temporal: the fixation filter of :attr:`Fusion.TEMPORAL`.
+    """
+
+    strategy: Fusion = DEFAULT_FUSION
+    max_extent_dpt: float | None = None
+    posterior: PosteriorSettings = PosteriorSettings()
+    temporal: TemporalSettings = TemporalSettings()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.strategy, Fusion):
+            raise ValueError(f"strategy must be a Fusion, got {self.strategy!r}")
+        if self.max_extent_dpt is not None:
+            real_number("max_extent_dpt", self.max_extent_dpt, nonnegative=True)
+        if not isinstance(self.posterior, PosteriorSettings):
+            raise ValueError(f"posterior must be PosteriorSettings, got {type(self.posterior).__name__}")
+        if not isinstance(self.temporal, TemporalSettings):
+            raise ValueError(f"temporal must be TemporalSettings, got {type(self.temporal).__name__}")
+
+    def fuse(
+        self,
+        depth_dpt: torch.Tensor,
+        reading: Reading,
+        accuracy_deg: float,
+        fov_rad: float,
+        display: DisplaySpec,
+        *,
+        ipd_m: float = 0.063,
+        real_depth_dpt: torch.Tensor | None = None,
+    ) -> Fused:
+        """:func:`fuse` with these settings."""
+        return fuse(
+            self.strategy,
+            depth_dpt,
+            reading,
+            accuracy_deg,
+            fov_rad,
+            display,
+            ipd_m=ipd_m,
+            max_extent_dpt=self.max_extent_dpt,
+            real_depth_dpt=real_depth_dpt,
+            posterior=self.posterior,
+        )
+
+    def fuser(self, smoothing_s: float = 0.1) -> Fuser:
+        """A :class:`Fuser` of this strategy (``smoothing_s``: the non-temporal median's window)."""
+        return Fuser(self.strategy, smoothing_s, self.temporal)
 
 
 class FixationFilter:

@@ -59,9 +59,9 @@ from gazelayer.focus import (
     ModeThresholds,
     ViewVolume,
     choose_mode,
-    estimate_focus,
-    scene_range_estimate,
 )
+from gazelayer.fusion import FusionSettings, limit_extent
+from gazelayer.fusion import Reading as FusionReading
 from gazelayer.layers import LayerGeometry
 from gazelayer.optics import DisplaySpec
 from gazelayer.panel_aligned import panel_aligned_closed_form
@@ -144,6 +144,9 @@ class PlannerConfig:
         warm_start: start the layered NTF from the patterns passed to :func:`steps` as ``init``
             (the runtime passes the previous job's); without it, from transparent layers.
         warm_floor: a warm start is clamped to ``[warm_floor, 1]`` (in (0, 1)).
+        fusion: how the vergence and gaze sets become the view volume
+            (:class:`gazelayer.fusion.FusionSettings`: the strategy, default the paper's, and an
+            optional maximum volume size).
     """
 
     thresholds: ModeThresholds = field(default_factory=ModeThresholds)
@@ -154,6 +157,7 @@ class PlannerConfig:
     panel_aligned_refine: int = 5
     warm_start: bool = False
     warm_floor: float = 0.05
+    fusion: FusionSettings = field(default_factory=FusionSettings)
 
     def __post_init__(self) -> None:
         if not isinstance(self.thresholds, ModeThresholds):
@@ -169,6 +173,8 @@ class PlannerConfig:
             raise ValueError(f"warm_start must be a bool, got {self.warm_start!r}")
         if not 0 < real_number("warm_floor", self.warm_floor) < 1:
             raise ValueError(f"warm_floor must lie in (0, 1), got {self.warm_floor!r}")
+        if not isinstance(self.fusion, FusionSettings):
+            raise ValueError(f"fusion must be fusion.FusionSettings, got {type(self.fusion).__name__}")
 
     @property
     def refine_settings(self) -> NTFSettings:
@@ -409,7 +415,8 @@ class Planner:
         self, depth_dpt: torch.Tensor, reading: Reading | None, *, real_depth_dpt: torch.Tensor | None = None
     ) -> FocusEstimate:
         """The focus interval of Sec. 3.1 for one reading on a depth map spanning the display's
-        field (``display.fov_rad`` across its width).
+        field (``display.fov_rad`` across its width), combined by the configured fusion strategy
+        (:func:`gazelayer.fusion.fuse`; the paper's: exactly :func:`gazelayer.focus.estimate_focus`).
 
         The gaze is moved into the field when it lies at most :data:`FIELD_SLACK_ACCURACIES`
         accuracies outside (:func:`gaze_in_field`). With no reading (``None``: nothing fresh) or
@@ -427,21 +434,26 @@ class Planner:
             if not isinstance(reading, Reading):
                 raise ValueError(f"reading must be a planner.Reading or None, got {type(reading).__name__}")
             gaze = gaze_in_field(reading.gaze_rad, fov, tuple(depth_dpt.shape[-2:]), reading.accuracy_deg)
-        if gaze is None:
-            return scene_range_estimate(depth_dpt, real_depth_dpt)
-        return estimate_focus(
-            depth_dpt,
-            gaze,
-            reading.vergence_dpt,
-            reading.accuracy_deg,
-            fov,
-            reading.ipd_m,
-            real_depth_dpt,
+        if gaze is None:  # the scene's range (fusion: neither gaze nor vergence)
+            fused_reading, accuracy, ipd = FusionReading(None, None), 1.0, 0.063
+        else:
+            fused_reading = FusionReading(gaze, reading.vergence_dpt)
+            accuracy, ipd = reading.accuracy_deg, reading.ipd_m
+        fused = self.config.fusion.fuse(
+            depth_dpt, fused_reading, accuracy, fov, self.display, ipd_m=ipd, real_depth_dpt=real_depth_dpt
         )
+        return fused.estimate
 
     def target(self, estimate: FocusEstimate) -> Target:
-        """:meth:`Target.from_estimate` for this display."""
-        return Target.from_estimate(estimate, self.display)
+        """:meth:`Target.from_estimate` for this display, cut to the fusion settings' maximum
+        volume size if there is one (:func:`gazelayer.fusion.limit_extent`)."""
+        target = Target.from_estimate(estimate, self.display)
+        cap = self.config.fusion.max_extent_dpt
+        if cap is None:
+            return target
+        volume = limit_extent(target.volume, estimate, cap)
+        focus = min(max(target.focus_dpt, volume.far_dpt), volume.near_dpt)
+        return Target(focus, volume, target.depths_dpt, target.weights)
 
     def plan(self, target: Target) -> Plan:
         """The plan for ``target``: clamped volume, mode, layers, focal stack and slice weights."""

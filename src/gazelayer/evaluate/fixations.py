@@ -51,9 +51,11 @@ from gazelayer.displays import Target
 from gazelayer.evaluate.setup import DisplayKind, StudySize, make_architecture
 from gazelayer.evaluate.sweep import run_cases
 from gazelayer.evaluate.windows import crop, full_field_scene
-from gazelayer.focus import ModeThresholds, choose_mode
-from gazelayer.fusion import DEFAULT_FUSION, Fuser, Fusion, PosteriorSettings, Reading, fuse, in_field
+from gazelayer.focus import ModeThresholds
+from gazelayer.fusion import DEFAULT_FUSION, Fusion, FusionSettings, PosteriorSettings
 from gazelayer.optics import DisplaySpec, prototype
+from gazelayer.planner import Planner
+from gazelayer.planner import Reading as PlannerReading
 from gazelayer.tracking.model import NoiseModel, TrackerModel
 
 __all__ = [
@@ -289,15 +291,17 @@ def _points(config: FixationConfig, scene_name: str) -> list[FixationPoint]:
     return fixation_points(scene.depth_dpt, config.fixations, seed, margin, display, scene.pitch_rad)
 
 
-def _quality(scene, point: FixationPoint, fused, config: FixationConfig, cache: dict, gt_cache: dict) -> dict:
-    """PSNR/SSIM at the true focus over the fovea, for one strategy's volume (shared by identical
+def _quality(
+    scene, point: FixationPoint, target: Target, config: FixationConfig, cache: dict, gt_cache: dict
+) -> dict:
+    """PSNR/SSIM at the true focus over the fovea, for one strategy's target (shared by identical
     targets)."""
     key = (
-        round(fused.volume.near_dpt, 6),
-        round(fused.volume.far_dpt, 6),
-        round(fused.focus_dpt, 6),
-        tuple(fused.estimate.depths_dpt.tolist()),
-        tuple(round(x, 7) for x in fused.estimate.weights.tolist()),
+        target.volume.near_dpt,
+        target.volume.far_dpt,
+        target.focus_dpt,
+        tuple(target.depths_dpt.tolist()),
+        tuple(target.weights.tolist()),
     )
     if key in cache:
         return cache[key]
@@ -308,7 +312,6 @@ def _quality(scene, point: FixationPoint, fused, config: FixationConfig, cache: 
     window = crop(scene, r0, c0, n)
     display = prototype().window(n)
     arch = make_architecture(DisplayKind.OURS, display, config.size, config.thresholds)
-    target = Target(fused.focus_dpt, fused.volume, fused.estimate.depths_dpt, fused.estimate.weights)
     shown = arch.show(window, target)
     if "gt" not in gt_cache:
         gt_cache["gt"] = render.dof_image(window, point.focus_dpt, display.eye)
@@ -326,7 +329,7 @@ def _quality(scene, point: FixationPoint, fused, config: FixationConfig, cache: 
 def fixation_case(case: dict) -> dict:
     """One chunk of fixations (a sweep case): ``{"config", "scene", "accuracy_deg", "first",
     "count"}`` -> ``{"records": [...]}``, one record per fixation with, per strategy, the volume,
-    the mode, whether V and W disagreed, the miss and the quality."""
+    the mode, the estimate's source, the miss and the quality."""
     config = FixationConfig.from_dict(case["config"])
     scene_name, acc = case["scene"], float(case["accuracy_deg"])
     display = prototype()
@@ -335,7 +338,6 @@ def fixation_case(case: dict) -> dict:
     shape = tuple(depth.shape)
     points = _points(config, scene_name)
     tracker = config.tracker(acc)
-    slack = 2 * math.radians(acc)
     records = []
     for i in range(case["first"], min(case["first"] + case["count"], len(points))):
         p = points[i]
@@ -358,26 +360,29 @@ def fixation_case(case: dict) -> dict:
         gt_cache: dict = {}
         per = {}
         for strategy in config.strategies:
-            fuser = Fuser(strategy)
-            fuser.extend(seen)
-            reading = fuser.reading()
-            reading = (
-                Reading(None, None) if reading is None else in_field(reading, scene.fov_rad, shape, slack)
+            settings = FusionSettings(strategy, posterior=config.posterior)
+            planner = Planner(
+                display, dataclasses.replace(config.size.planner_config(config.thresholds), fusion=settings)
             )
-            fused = fuse(strategy, depth, reading, acc, scene.fov_rad, display, posterior=config.posterior)
-            v = fused.volume
+            fuser = settings.fuser()
+            fuser.extend(seen)
+            r = fuser.reading()
+            reading = None if r is None else PlannerReading(r.gaze_rad, r.vergence_dpt, acc, tracker.ipd_m)
+            estimate = planner.estimate(depth, reading)
+            target = planner.target(estimate)
+            plan = planner.plan(target)
+            v = plan.volume
             outside = max(v.far_dpt - p.focus_dpt, p.focus_dpt - v.near_dpt, 0.0)
             rec = {
                 "near_dpt": v.near_dpt,
                 "far_dpt": v.far_dpt,
-                "mode": choose_mode(v, config.thresholds).value,
-                "source": fused.estimate.source.value,
-                "disagree": fused.disagree,
+                "mode": plan.mode.value,
+                "source": estimate.source.value,
                 "outside_dpt": outside,
                 "miss": outside > config.miss_tol_dpt,
             }
             if config.quality:
-                rec.update(_quality(scene, p, fused, config, cache, gt_cache))
+                rec.update(_quality(scene, p, target, config, cache, gt_cache))
             per[strategy.value] = rec
         records.append({"index": i, "category": p.category, "focus_dpt": p.focus_dpt, "strategies": per})
     return {"records": records}
