@@ -225,7 +225,7 @@ class TestEveryStrategyIsValid:
         no_gaze = fuse(strategy, depth, Reading(None, 2.0), 1.0, FOV, DISPLAY)
         check_valid(no_gaze)
         assert no_gaze.estimate.source is FocusSource.VERGENCE_ONLY
-        assert no_gaze.volume.far_dpt < 2.0 < no_gaze.volume.near_dpt <= 2.0 + 2 * math.sqrt(2) * eps + 0.01
+        assert no_gaze.volume.far_dpt < 2.0 < no_gaze.volume.near_dpt <= 2.0 + 2 * eps + 0.01
         nothing = fuse(strategy, depth, Reading(None, None), 1.0, FOV, DISPLAY)
         check_valid(nothing)
         assert nothing.estimate.source is FocusSource.SCENE_RANGE

@@ -62,6 +62,17 @@ def test_white_noise_statistics():
     assert abs(v.mean() - 1.0) < 0.03
 
 
+def test_correlated_eyes_trade_gaze_error_for_vergence_error():
+    acc, rho = 1.0, 0.6
+    m = TrackerModel(acc, noise=NoiseModel.PER_SAMPLE, eye_correlation=rho)
+    rng = np.random.default_rng(4)
+    s = [m.measure((0.0, 0.0), 1.0, m.fixation_error(rng), rng) for _ in range(4000)]
+    gx = np.array([x.gaze_rad[0] for x in s])
+    v = np.array([x.vergence_dpt for x in s])
+    assert gx.std() == pytest.approx(math.radians(acc) * math.sqrt((1 + rho) / 2), rel=0.05)
+    assert v.std() == pytest.approx(math.sqrt(2 * (1 - rho)) * uncertainty_dpt(acc, IPD), rel=0.06)
+
+
 def test_per_fixation_error_is_held():
     m = TrackerModel(2.0, noise=NoiseModel.PER_FIXATION, precision_deg=0.05)
     rng = np.random.default_rng(2)
@@ -97,6 +108,7 @@ def test_losses_and_rates():
         ({"accuracy_deg": 1.0, "gaze_bias_deg": (1.0,)}, "gaze_bias_deg"),
         ({"accuracy_deg": 1.0, "precision_deg": -1.0}, "precision_deg"),
         ({"accuracy_deg": 1.0, "rate_hz": 0.0}, "rate_hz"),
+        ({"accuracy_deg": 1.0, "eye_correlation": 1.0}, "eye_correlation"),
     ],
 )
 def test_bad_settings_named(kwargs, name):

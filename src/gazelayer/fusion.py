@@ -21,12 +21,13 @@ the cure open. The strategies here are alternatives behind one interface, select
   paper's sets are both cut at one standard deviation (V at ``u_v +- eps_dpt``, W's cone at
   ``eps_deg``), so the true focus lies outside V in about a third of the readings even when the
   error model is right, and outside the cone in more; U then locks onto the wrong surface (V
-  overlaps it) or onto V alone (disjoint, smaller variance). POSTERIOR treats both as likelihoods
-  with their error models: W from a cone holding 95 % of a 2-D Gaussian gaze error of standard
-  deviation ``gaze_sigma_scale * eps_deg`` per component, weighted by that Gaussian; times the
-  untruncated Gaussian likelihood of the vergence with standard deviation ``vergence_sigma_scale
-  * eps_dpt`` (``sqrt 2``: the vergence angle is the difference of two eyes' errors). There is no
-  disjoint case; a vergence between two surfaces keeps both.
+  overlaps it) or onto V alone (disjoint, smaller variance). POSTERIOR keeps the paper's error
+  models but treats them as likelihoods instead of cutting them: W from a cone holding 95 % of a
+  2-D Gaussian gaze error of standard deviation ``gaze_sigma_scale * eps_deg`` per component
+  (2.45 of them), weighted by that Gaussian; times the untruncated Gaussian likelihood of the
+  vergence with standard deviation ``vergence_sigma_scale * eps_dpt`` (both scales 1 by
+  default: the paper's own parameters). There is no disjoint case; a vergence between two
+  surfaces keeps both.
 
 Every strategy ends the same way (:func:`fuse`): the interval is clamped to the display's
 reachable range and, when a maximum volume size is given (e.g. the diffraction limit of Sec. 5.1),
@@ -189,8 +190,10 @@ class PosteriorSettings:
             tracker accuracy ``eps_deg`` (1: the accuracy is the per-component error, as
             :func:`gazelayer.tracking.sources.synthetic_sample` draws it).
         vergence_sigma_scale: the vergence error's standard deviation in units of ``eps_dpt``
-            (:func:`gazelayer.tracking.uncertainty_dpt`); ``sqrt 2`` since the vergence angle is the
-            difference of two eyes' angles, each measured with the accuracy.
+            (:func:`gazelayer.tracking.uncertainty_dpt`; 1: the paper's Gaussian of parameter
+            ``eps_dpt``). Two eyes' independent errors of the accuracy each would make it ``sqrt 2``;
+            the fixation study measured 1 as robust to how correlated the eyes' errors are
+            (README).
         cone_coverage: the probability in (0, 1) that the true gaze lies in the cone (0.95: a
             radius of 2.45 standard deviations).
         tail: the posterior weight left outside the interval on each side, in (0, 0.45] (0.025:
@@ -200,7 +203,7 @@ class PosteriorSettings:
     """
 
     gaze_sigma_scale: float = 1.0
-    vergence_sigma_scale: float = math.sqrt(2.0)
+    vergence_sigma_scale: float = 1.0
     cone_coverage: float = 0.95
     tail: float = 0.025
 

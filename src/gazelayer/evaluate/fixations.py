@@ -110,6 +110,7 @@ class FixationConfig:
         noise: how the tracker error evolves (:class:`NoiseModel`).
         precision_deg: per-sample jitter in degrees (with :attr:`NoiseModel.PER_FIXATION`).
         vergence_bias_deg: constant extra convergence in degrees.
+        eye_correlation: correlation between the two eyes' errors, in [0, 1).
         blink_rate: probability that a sample is lost.
         monocular_rate: probability that a sample has no vergence.
         window_px: side of the window decomposed per fixation (the proxy), back pixels.
@@ -132,6 +133,7 @@ class FixationConfig:
     noise: NoiseModel = NoiseModel.PER_FIXATION
     precision_deg: float = 0.1
     vergence_bias_deg: float = 0.0
+    eye_correlation: float = 0.0
     blink_rate: float = 0.0
     monocular_rate: float = 0.0
     window_px: int = 64
@@ -168,6 +170,7 @@ class FixationConfig:
             noise=self.noise,
             precision_deg=self.precision_deg,
             vergence_bias_deg=self.vergence_bias_deg,
+            eye_correlation=self.eye_correlation,
             blink_rate=self.blink_rate,
             monocular_rate=self.monocular_rate,
         )
@@ -332,8 +335,8 @@ def fixation_case(case: dict) -> dict:
     the mode, the estimate's source, the miss and the quality."""
     config = FixationConfig.from_dict(case["config"])
     scene_name, acc = case["scene"], float(case["accuracy_deg"])
-    display = prototype()
-    scene = full_field_scene(scene_name, display.back.n_px, _pitch(display))
+    scene = full_field_scene(scene_name, prototype().back.n_px, _pitch(prototype()))
+    display = prototype().window(scene.width)  # the field the scene's depth map spans
     depth = scene.depth_dpt
     shape = tuple(depth.shape)
     points = _points(config, scene_name)
@@ -623,11 +626,24 @@ def _config_from_args(args: argparse.Namespace) -> FixationConfig:
         changes["accuracies_deg"] = tuple(args.accuracy_deg)
     if args.strategies:
         changes["strategies"] = tuple(Fusion.parse(s) for s in args.strategies)
-    for name in ("fixations", "window_px", "precision_deg", "vergence_bias_deg", "blink_rate", "seed"):
+    for name in (
+        "fixations",
+        "window_px",
+        "precision_deg",
+        "vergence_bias_deg",
+        "eye_correlation",
+        "blink_rate",
+        "seed",
+    ):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
-    if args.posterior_tail is not None:
-        changes["posterior"] = dataclasses.replace(config.posterior, tail=args.posterior_tail)
+    post = {
+        k: getattr(args, f"posterior_{k}")
+        for k in ("tail", "gaze_sigma_scale", "vergence_sigma_scale")
+        if getattr(args, f"posterior_{k}") is not None
+    }
+    if post:
+        changes["posterior"] = dataclasses.replace(config.posterior, **post)
     if args.noise:
         changes["noise"] = NoiseModel(args.noise)
     if args.no_quality:
@@ -692,10 +708,15 @@ def register_cli(subparsers) -> None:
     p.add_argument("--noise", choices=[n.value for n in NoiseModel], help="tracker noise model")
     p.add_argument("--precision-deg", type=float, help="per-sample jitter (deg)")
     p.add_argument("--vergence-bias-deg", type=float, help="constant extra convergence (deg)")
+    p.add_argument("--eye-correlation", type=float, help="correlation of the two eyes' errors, in [0, 1)")
     p.add_argument("--blink-rate", type=float, help="probability that a sample is lost")
     p.add_argument("--seed", type=int, help="seed of the points and the noise")
     p.add_argument(
         "--posterior-tail", type=float, help="posterior weight left out on each side of its interval"
+    )
+    p.add_argument("--posterior-gaze-sigma-scale", type=float, help="posterior's gaze error, in accuracies")
+    p.add_argument(
+        "--posterior-vergence-sigma-scale", type=float, help="posterior's vergence error, in eps_dpt"
     )
     p.add_argument("--no-quality", action="store_true", help="volumes and misses only (fast)")
     p.add_argument("--records", metavar="FILE", help="write every fixation's record and the targets as JSON")

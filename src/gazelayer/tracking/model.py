@@ -49,7 +49,7 @@ class NoiseModel(enum.Enum):
     every sample adds white jitter of standard deviation ``precision_deg``."""
     PER_SAMPLE = "per_sample"
     """Each sample draws each eye's error afresh with standard deviation ``accuracy_deg`` (white
-    noise; ``precision_deg`` is not used)."""
+    noise, correlated between the eyes by ``eye_correlation``; ``precision_deg`` is not used)."""
 
 
 def _fraction(name: str, value: float) -> float:
@@ -113,6 +113,9 @@ class TrackerModel:
         gaze_bias_deg: constant ``(x, y)`` offset of both eyes in degrees.
         vergence_bias_deg: constant extra convergence in degrees (each eye turned inward by half;
             positive reads nearer).
+        eye_correlation: correlation in [0, 1) between the two eyes' held errors (a shared
+            calibration error): the gaze errs by ``accuracy sqrt((1 + rho) / 2)``, the vergence angle
+            by ``accuracy sqrt(2 (1 - rho))``.
         blink_rate: probability in [0, 1] that a sample is lost (both eyes closed).
         monocular_rate: probability in [0, 1] that a delivered sample has one eye only (vergence
             unknown, gaze from the remaining eye's error).
@@ -125,6 +128,7 @@ class TrackerModel:
     precision_deg: float = 0.1
     gaze_bias_deg: tuple[float, float] = (0.0, 0.0)
     vergence_bias_deg: float = 0.0
+    eye_correlation: float = 0.0
     blink_rate: float = 0.0
     monocular_rate: float = 0.0
     ipd_m: float = 0.063
@@ -140,6 +144,8 @@ class TrackerModel:
         bias = tuple(real_number(f"gaze_bias_deg[{i}]", v) for i, v in enumerate(self.gaze_bias_deg))
         object.__setattr__(self, "gaze_bias_deg", bias)
         real_number("vergence_bias_deg", self.vergence_bias_deg)
+        if not 0.0 <= real_number("eye_correlation", self.eye_correlation) < 1.0:
+            raise ValueError(f"eye_correlation must lie in [0, 1), got {self.eye_correlation!r}")
         _fraction("blink_rate", self.blink_rate)
         _fraction("monocular_rate", self.monocular_rate)
         real_number("ipd_m", self.ipd_m, positive=True)
@@ -149,7 +155,14 @@ class TrackerModel:
         """Draw the error held over one fixation (zero under :attr:`NoiseModel.PER_SAMPLE`)."""
         if self.noise is NoiseModel.PER_SAMPLE:
             return EyeError(np.zeros((2, 2)))
-        return EyeError(rng.standard_normal((2, 2)) * math.radians(self.accuracy_deg))
+        return EyeError(self._correlated(rng) * math.radians(self.accuracy_deg))
+
+    def _correlated(self, rng: np.random.Generator) -> np.ndarray:
+        """``(2, 2)`` standard normal errors (eye, angle), correlated between the eyes by ``eye_correlation``."""
+        z = rng.standard_normal((2, 2))
+        rho = self.eye_correlation
+        z[1] = rho * z[0] + math.sqrt(1.0 - rho * rho) * z[1]
+        return z
 
     def _jitter_rad(self) -> float:
         return math.radians(self.accuracy_deg if self.noise is NoiseModel.PER_SAMPLE else self.precision_deg)
@@ -178,7 +191,8 @@ class TrackerModel:
             real_number("true_gaze_rad[1]", true_gaze_rad[1]),
         )
         u_blink, u_mono, u_eye = rng.random(3)
-        jitter = rng.standard_normal((2, 2)) * self._jitter_rad()
+        white = self._correlated(rng) if self.noise is NoiseModel.PER_SAMPLE else rng.standard_normal((2, 2))
+        jitter = white * self._jitter_rad()
         if u_blink < self.blink_rate:
             return None
         angles = _true_angles(gaze, focus, self.ipd_m) + error.offset_rad + jitter
