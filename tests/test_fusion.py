@@ -334,3 +334,54 @@ class TestFuser:
         assert fu.recent == () and len(fu.fixation_filter.samples) == 50
         assert fu.reading() == Reading((0.0, 0.0), 1.0)
         assert Fuser(Fusion.TEMPORAL).reading() is None and Fuser(Fusion.PAPER).reading() is None
+
+
+class TestPlannerSetting:
+    """The strategy is a frame-planner setting (``PlannerConfig.fusion``)."""
+
+    def _planner(self, **kwargs):
+        from gazelayer.fusion import FusionSettings
+        from gazelayer.planner import Planner, PlannerConfig
+
+        return Planner(DISPLAY.window(N), PlannerConfig(fusion=FusionSettings(**kwargs)))
+
+    def test_default_planner_is_the_paper(self):
+        from gazelayer.planner import Reading as PlannerReading
+
+        depth = two_planes()
+        est = self._planner().estimate(depth, PlannerReading(GAZE_ON_FAR_PLANE, 1.6, 1.0))
+        ref = estimate_focus(depth, GAZE_ON_FAR_PLANE, 1.6, 1.0, FOV)
+        assert est.source is ref.source and (est.near_dpt, est.far_dpt) == (ref.near_dpt, ref.far_dpt)
+        assert torch.equal(est.weights, ref.weights)
+
+    def test_cover_both_through_the_planner(self):
+        from gazelayer.planner import Reading as PlannerReading
+
+        depth = two_planes()
+        p = self._planner(strategy=Fusion.COVER_BOTH)
+        plan = p.plan(p.target(p.estimate(depth, PlannerReading(GAZE_ON_FAR_PLANE, 1.6, 1.0))))
+        assert plan.volume == ViewVolume(3.0, 1.0) and plan.mode.value == "layered"
+        capped = self._planner(strategy=Fusion.COVER_BOTH, max_extent_dpt=0.8)
+        target = capped.target(capped.estimate(depth, PlannerReading(GAZE_ON_FAR_PLANE, 1.6, 1.0)))
+        assert target.volume.near_dpt - target.volume.far_dpt == pytest.approx(0.8)
+        assert target.volume.far_dpt <= target.focus_dpt <= target.volume.near_dpt
+
+    def test_gaze_outside_the_field_still_covers_the_scene(self):
+        from gazelayer.planner import Reading as PlannerReading
+
+        est = self._planner(strategy=Fusion.POSTERIOR).estimate(
+            two_planes(), PlannerReading((1.0, 0.0), 2.0, 1.0)
+        )
+        assert est.source is FocusSource.SCENE_RANGE
+
+    def test_settings_checked(self):
+        from gazelayer.fusion import FusionSettings
+        from gazelayer.planner import PlannerConfig
+
+        with pytest.raises(ValueError, match="strategy"):
+            FusionSettings(strategy="paper")
+        with pytest.raises(ValueError, match="max_extent_dpt"):
+            FusionSettings(max_extent_dpt=-1.0)
+        with pytest.raises(ValueError, match="fusion"):
+            PlannerConfig(fusion=Fusion.PAPER)
+        assert FusionSettings(strategy=Fusion.TEMPORAL).fuser().fixation_filter is not None
