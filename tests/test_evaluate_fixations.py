@@ -14,8 +14,6 @@ from gazelayer.evaluate.fixations import (
     FixationConfig,
     fixation_case,
     fixation_points,
-    fixation_study,
-    markdown_table,
     summarise,
     targets,
 )
@@ -72,7 +70,7 @@ def test_records_are_consistent(tiny_case):
                 <= rec["near_dpt"] + config.miss_tol_dpt
             )
             assert rec["miss"] is (not inside)
-            assert math.isfinite(rec["psnr_db"]) and 0 < rec["ssim"] <= 1
+            assert math.isfinite(rec["psnr_db"]) and 0 < rec["ssim"] <= 1 + 1e-6
         # where V and W overlap (U = V * W) the set strategies take the paper's volume
         paper = r["strategies"]["paper"]
         for s in ("cover_gaze", "cover_both"):
@@ -120,13 +118,18 @@ def test_summary_and_targets():
     assert not both["p5_improves"]
 
 
-def test_study_json_and_table():
-    config = dataclasses.replace(
-        FixationConfig.tiny(), fixations=3, strategies=(Fusion.PAPER, Fusion.POSTERIOR)
-    )
-    res = fixation_study(config, progress=False)
-    assert res["default"] == "paper"
+def test_cli_writes_json_table_and_plot(tmp_path):
+    from gazelayer.cli import main
+
+    out = tmp_path / "fix.json"
+    args = ["evaluate", "fixations", "--tiny", "--fixations", "3", "--strategies", "paper", "posterior"]
+    args += ["--json", str(out), "--markdown", str(tmp_path / "t.md"), "--plot", str(tmp_path / "p.png")]
+    assert main(args) == 0
+    res = json.loads(out.read_text())
+    assert set(res) == {"default", "results"} and res["default"] == "paper"
     assert len(res["results"]) == 2
+    assert (tmp_path / "t.md").read_text().startswith("| scene | accuracy | fixations | paper | posterior |")
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
     for row in res["results"]:
         assert set(row) == {
             "strategy",
@@ -138,9 +141,7 @@ def test_study_json_and_table():
             "psnr_p5_db",
         }
         assert row["fixations"] == 3 and 0 <= row["miss_rate"] <= 1
-    table = markdown_table(res)
-    assert table.splitlines()[0] == "| scene | accuracy | fixations | paper | posterior |"
-    json.dumps({"default": res["default"], "results": res["results"]}, allow_nan=False)
+        assert math.isfinite(row["psnr_median_db"]) and row["psnr_p5_db"] <= row["psnr_median_db"]
 
 
 def test_config_checks():

@@ -22,6 +22,7 @@ _HELP = {
     "resolution": "PSNR versus front-layer resolution (Fig. 11)",
     "runtime": "ms per decomposition iteration (Fig. 14)",
     "init-order": "decomposition order of the initialisation (Fig. 13)",
+    "fixations": "miss rate and quality per fusion strategy (beyond the paper, Sec. 5.3)",
 }
 
 

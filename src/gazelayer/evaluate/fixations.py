@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -47,10 +46,11 @@ import numpy as np
 import torch
 
 from gazelayer import metrics, render
+from gazelayer.cli import options
 from gazelayer.displays import Target
 from gazelayer.evaluate.setup import DisplayKind, StudySize, make_architecture
 from gazelayer.evaluate.sweep import run_cases
-from gazelayer.evaluate.windows import crop, full_field_scene
+from gazelayer.evaluate.windows import MIDDLEBURY_SCALE, crop, full_field_scene
 from gazelayer.focus import ModeThresholds
 from gazelayer.fusion import DEFAULT_FUSION, Fusion, FusionSettings, PosteriorSettings
 from gazelayer.optics import DisplaySpec, prototype
@@ -119,6 +119,7 @@ class FixationConfig:
             is not used (``window_px`` is).
         thresholds: mode thresholds (Sec. 5.2).
         posterior: the error models and interval of :attr:`Fusion.POSTERIOR`.
+        middlebury_scale: geometric scale of the Middlebury miniature.
         quality: compute the perceived quality (else only volumes, modes and misses).
         miss_tol_dpt: how far outside the volume (dpt) the true focus may lie before it counts as
             a miss.
@@ -141,6 +142,7 @@ class FixationConfig:
     size: StudySize = field(default_factory=lambda: StudySize(ntf_iterations=10, max_views_side=5))
     thresholds: ModeThresholds = field(default_factory=ModeThresholds)
     posterior: PosteriorSettings = field(default_factory=PosteriorSettings)
+    middlebury_scale: float = MIDDLEBURY_SCALE
     quality: bool = True
     miss_tol_dpt: float = 0.005
     chunk: int = 10
@@ -288,7 +290,7 @@ def _gaze_of(r: int, c: int, shape: tuple[int, int], pitch: float) -> tuple[floa
 
 def _points(config: FixationConfig, scene_name: str) -> list[FixationPoint]:
     display = prototype()
-    scene = full_field_scene(scene_name, display.back.n_px, _pitch(display))
+    scene = full_field_scene(scene_name, display.back.n_px, _pitch(display), config.middlebury_scale)
     margin = config.window_px // 2 + 1
     seed = int(np.random.SeedSequence([config.seed, *scene_name.encode()]).generate_state(1)[0])
     return fixation_points(scene.depth_dpt, config.fixations, seed, margin, display, scene.pitch_rad)
@@ -335,7 +337,7 @@ def fixation_case(case: dict) -> dict:
     the mode, the estimate's source, the miss and the quality."""
     config = FixationConfig.from_dict(case["config"])
     scene_name, acc = case["scene"], float(case["accuracy_deg"])
-    scene = full_field_scene(scene_name, prototype().back.n_px, _pitch(prototype()))
+    scene = full_field_scene(scene_name, prototype().back.n_px, _pitch(prototype()), config.middlebury_scale)
     display = prototype().window(scene.width)  # the field the scene's depth map spans
     depth = scene.depth_dpt
     shape = tuple(depth.shape)
@@ -568,7 +570,7 @@ def plot_fixations(result: dict, path) -> None:
 
 
 def validate_proxy(
-    config: FixationConfig, fixations: int = 3, validate_px: int = 160, iterations: int = 30
+    config: FixationConfig, fixations: int = 3, validate_px: int = 128, iterations: int = 30
 ) -> dict:
     """PSNR of the proxy (``config``'s window and budget) against the full computation (a window
     ``validate_px`` wide, Eq. 1's exact pupil sampling, ``iterations`` NTF iterations) for the first
@@ -648,40 +650,41 @@ def _config_from_args(args: argparse.Namespace) -> FixationConfig:
         changes["noise"] = NoiseModel(args.noise)
     if args.no_quality:
         changes["quality"] = False
+    changes["middlebury_scale"] = options.middlebury_scale(args)
     return dataclasses.replace(config, **changes)
 
 
 def _run(args: argparse.Namespace) -> int:
     config = _config_from_args(args)
+    out = options.report_stream(args)
+    if args.validate:
+        v = validate_proxy(config, args.validate)
+        print(
+            f"proxy vs full ({len(v['pairs'])} volumes): mean |dPSNR| {v['mean_abs_diff_db']:.2f} dB, "
+            f"max {v['max_abs_diff_db']:.2f} dB, Spearman {v['spearman']:.3f} ({v['seconds']:.0f} s)",
+            file=out,
+        )
+        options.write_json(options.json_target(args), v)
+        return 0
     res = fixation_study(config, workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache)
-    print(markdown_table(res))
-    print()
+    print(markdown_table(res), file=out)
+    print(file=out)
     for t in targets(res):
         if t["strategy"] == "paper":
             continue
         print(
             f"{t['accuracy_deg']:g} deg, {t['strategy']}: miss {t['miss_rate']:.0%} vs paper "
             f"{t['paper_miss_rate']:.0%} (halved: {t['miss_halved']}); median PSNR "
-            f"{t['psnr_median_change_db']:+.2f} dB; p5 {t['psnr_p5_change_db']:+.2f} dB"
+            f"{t['psnr_median_change_db']:+.2f} dB; p5 {t['psnr_p5_change_db']:+.2f} dB",
+            file=out,
         )
-    print(f"\n{res['seconds']:.0f} s")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"default": res["default"], "results": res["results"]}, fh, indent=1)
-    if args.records:
-        with open(args.records, "w") as fh:
-            json.dump({**res, "targets": targets(res)}, fh)
+    print(f"\n{res['seconds']:.0f} s", file=out)
+    options.write_json(options.json_target(args), {"default": res["default"], "results": res["results"]})
+    options.write_json(args.records, {**res, "targets": targets(res)}, "--records")
     if args.markdown:
-        with open(args.markdown, "w") as fh:
-            fh.write(markdown_table(res) + "\n")
+        options.write_text(options.output_path(args.markdown, "--markdown"), markdown_table(res) + "\n")
     if args.plot:
-        plot_fixations(res, args.plot)
-    if args.validate:
-        v = validate_proxy(config, args.validate)
-        print(
-            f"proxy vs full ({len(v['pairs'])} volumes): mean |dPSNR| {v['mean_abs_diff_db']:.2f} dB, "
-            f"max {v['max_abs_diff_db']:.2f} dB, Spearman {v['spearman']:.3f} ({v['seconds']:.0f} s)"
-        )
+        plot_fixations(res, options.output_path(args.plot, "--plot"))
     return 0
 
 
@@ -689,15 +692,17 @@ def register_cli(subparsers) -> None:
     """Add ``fixations`` to ``gazelayer evaluate``."""
     from gazelayer.evaluate.setup import add_sweep_arguments
 
-    p = subparsers.add_parser(
+    p = options.add_command(
+        subparsers,
         "fixations",
         help="miss rate and quality per fusion strategy over simulated fixations (beyond the paper)",
-        description="Many simulated fixations per scene through a binocular tracker model and every "
-        "fusion strategy: how often the view volume misses the true focus, and the PSNR at the true "
-        "focus (median, 5th percentile). --json writes {default, results}; --records the "
-        "per-fixation records.",
+        description="Many simulated fixations per scene through a binocular tracker model, the frame "
+        "planner and every fusion strategy: how often the view volume misses the true focus, and the "
+        "PSNR at the true focus over the fovea (median, 5th percentile). --json writes {default, "
+        "results}; --records every fixation's record and the issue's targets.",
     )
     add_sweep_arguments(p)
+    options.add_middlebury_scale(p)
     p.add_argument(
         "--scenes", nargs="+", metavar="NAME", help="scenes (default: hall shelf candle middlebury)"
     )
@@ -725,6 +730,7 @@ def register_cli(subparsers) -> None:
         "--validate",
         type=int,
         metavar="K",
-        help="compare the proxy with the full computation on K fixations per scene and accuracy",
+        help="instead of the study: compare the proxy with the full computation on the first K "
+        "fixations of each scene and accuracy (--json writes the pairs)",
     )
     p.set_defaults(func=_run)
