@@ -319,21 +319,47 @@ class TestFixationFilter:
         assert FixationFilter().reading() is None
 
 
-class TestFuser:
-    def test_non_temporal_median_over_smoothing(self):
-        fu = Fuser(Fusion.PAPER, smoothing_s=0.02)
-        fu.extend(GazeSample(k / 200, float(k), (k * 1e-3, 0.0), 1.0) for k in range(10))
-        # samples at 0.025 .. 0.045 s: k = 5..9
-        assert [s.vergence_dpt for s in fu.recent] == [5.0, 6.0, 7.0, 8.0, 9.0]
-        assert fu.reading() == Reading((7e-3, 0.0), 7.0)
-        assert fu.fixation_filter is None
+def received(samples):
+    from gazelayer.tracking.decode import GazeKind
+    from gazelayer.tracking.intake import Received
 
-    def test_temporal_keeps_the_fixation(self):
-        fu = Fuser(Fusion.TEMPORAL, smoothing_s=0.02)
-        fu.extend(samples_at([(0.0, 0.0)] * 50))
-        assert fu.recent == () and len(fu.fixation_filter.samples) == 50
-        assert fu.reading() == Reading((0.0, 0.0), 1.0)
-        assert Fuser(Fusion.TEMPORAL).reading() is None and Fuser(Fusion.PAPER).reading() is None
+    return [
+        Received(s, s.timestamp_s, GazeKind.BINOCULAR_3D if s.vergence_dpt is not None else GazeKind.EYE_RAY)
+        for s in samples
+    ]
+
+
+class TestFuser:
+    def test_non_temporal_is_the_runtime_window(self):
+        from gazelayer.tracking.window import GazeWindow
+
+        samples = [GazeSample(k / 200, float(k), (k * 1e-3, 0.0), 1.0) for k in range(10)]
+        fu, ref = Fuser(Fusion.PAPER, GazeWindow(smoothing_s=0.02)), GazeWindow(smoothing_s=0.02)
+        for r in received(samples):
+            fu.push(r)
+            ref.push(r)
+        assert fu.reading(0.05) == ref.reading(0.05)
+        assert fu.reading(0.05).gaze_rad == (7e-3, 0.0) and fu.reading(0.05).vergence_dpt == 7.0
+        assert fu.fixation_filter is None and fu.reading(1.0) is None  # stale
+
+    def test_temporal_takes_the_fixation_median(self):
+        fu = Fuser(Fusion.TEMPORAL)
+        # 0.2 s at 1 dpt, then the vergence drifts to 3 dpt over the last 0.1 s of the same fixation
+        samples = samples_at([(0.0, 0.0)] * 40, vergence=1.0) + samples_at(
+            [(0.0, 0.0)] * 20, 0.2, vergence=3.0
+        )
+        fu.extend(received(samples))
+        r = fu.reading(0.3)
+        assert r.vergence_dpt == 1.0 and r.samples == 60  # the window's 0.1 s median would say 3.0
+        assert Fuser(Fusion.PAPER).extend(received(samples)) is None
+
+    def test_monocular_newest_leaves_the_vergence_unknown(self):
+        fu = Fuser(Fusion.TEMPORAL)
+        fu.extend(received(samples_at([(0.0, 0.0)] * 30) + [GazeSample(0.2, None, (0.0, 0.0), 1.0)]))
+        assert fu.reading(0.2).vergence_dpt == 1.0  # binocular samples are still fresh
+        assert Fuser(Fusion.TEMPORAL).reading(0.0) is None
+        with pytest.raises(ValueError, match="received"):
+            fu.push(GazeSample(0.3, 1.0, (0.0, 0.0), 1.0))
 
 
 class TestPlannerSetting:
@@ -385,3 +411,33 @@ class TestPlannerSetting:
         with pytest.raises(ValueError, match="fusion"):
             PlannerConfig(fusion=Fusion.PAPER)
         assert FusionSettings(strategy=Fusion.TEMPORAL).fuser().fixation_filter is not None
+
+
+class TestRuntimeSetting:
+    def test_run_switches_the_strategy(self, capsys):
+        from gazelayer.cli import main
+
+        assert main(["run", "--frames", "20", "--size", "24", "--fusion", "temporal", "--quiet"]) == 0
+        assert main(["run", "--frames", "2", "--size", "24", "--fusion", "nope", "--quiet"]) == 2
+        assert "fusion must be one of" in capsys.readouterr().err
+
+    def test_the_runtime_window_carries_the_temporal_state(self):
+        from gazelayer.fusion import FusionSettings
+        from gazelayer.hardware import DriveSpec, SimulatedDrive, VirtualClock
+        from gazelayer.planner import PlannerConfig
+        from gazelayer.runtime import Runtime, RuntimeConfig, make_decomposer
+        from gazelayer.scene import builtin
+        from gazelayer.tracking.sources import SyntheticSource, scene_path
+
+        sc = builtin("candle", 24)
+        display = DISPLAY.window(24)
+        clock = VirtualClock()
+        spec = DriveSpec.from_display(display)
+        cfg = RuntimeConfig(planner=PlannerConfig(fusion=FusionSettings(Fusion.TEMPORAL)))
+        src = SyntheticSource(scene_path(sc.depth_dpt, sc.fov_rad, 2, fixation_s=1.0), 1.0)
+        drives = SimulatedDrive(spec, clock, name="front"), SimulatedDrive(spec, clock, name="back")
+        rt = Runtime(display, sc.depth_dpt, src, *drives, make_decomposer(sc, display), clock, [], config=cfg)
+        for _ in range(20):  # a third of a second at 60 Hz, inside the first fixation
+            rt.step()
+        held = rt._gaze.fixation_filter.samples
+        assert len(held) > 40  # the fixation's samples, not the window's 0.1 s (20 samples)

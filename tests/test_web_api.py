@@ -1042,3 +1042,23 @@ class TestServeCommand:
 def test_prototype_reach_is_what_the_notices_name():
     proto = prototype()
     assert (proto.far_limit_dpt, proto.near_limit_dpt) == (0.0, 5.0)
+
+
+class TestFusion:
+    """The fusion strategy (gazelayer.fusion) is a request setting and a select of the viewer."""
+
+    def test_offered_and_switchable(self, client):
+        from gazelayer.fusion import DEFAULT_FUSION, Fusion
+
+        c = client.get("/api/config").json()
+        assert c["fusions"] == [f.value for f in Fusion] and c["fusion"] == DEFAULT_FUSION.value
+        assert 'id="fusion"' in client.get("/").text
+        ranges = {}
+        for name in ("paper", "posterior"):
+            r = _compute(client, fusion=name, gaze_x_deg=0.5, accuracy_deg=2.0, size_px=PREVIEW_PX)
+            assert r.status_code == 200, r.text
+            f = r.json()["focus"]
+            ranges[name] = f["near_dpt"] - f["far_dpt"]
+        # the posterior's 95 % cone (2.45 accuracies) sees more of the ramp than the paper's
+        assert ranges["posterior"] > ranges["paper"]
+        assert _compute(client, fusion="papr").status_code == 422

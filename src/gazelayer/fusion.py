@@ -36,15 +36,16 @@ all: no gaze and no vergence -> the whole scene's range
 (:func:`~gazelayer.focus.scene_range_estimate`); no vergence -> W (the paper's rule); no gaze ->
 V.
 
-Readings (:class:`Reading`) come from the samples as the runtime forms them: the median over the
-last ``smoothing_s`` seconds (:mod:`gazelayer.runtime.loop`'s rule), or for
-:attr:`Fusion.TEMPORAL` the :class:`FixationFilter`; :class:`Fuser` holds that state explicitly
-and is fed sample by sample.
+Readings come from the samples as the runtime forms them: its gaze window
+(:class:`gazelayer.tracking.window.GazeWindow`, the median over the last 0.1 s), or for
+:attr:`Fusion.TEMPORAL` the :class:`FixationFilter`; :class:`Fuser` holds that state explicitly,
+is fed sample by sample and stands in for the runtime's window.
 """
 
 from __future__ import annotations
 
 import collections
+import dataclasses
 import enum
 import math
 import statistics
@@ -68,6 +69,9 @@ from gazelayer.focus import (
 )
 from gazelayer.optics import DisplaySpec
 from gazelayer.tracking import GazeSample, uncertainty_dpt
+from gazelayer.tracking.decode import GazeKind
+from gazelayer.tracking.intake import Received
+from gazelayer.tracking.window import GazeReading, GazeWindow
 
 __all__ = [
     "Fusion",
@@ -494,9 +498,9 @@ class FusionSettings:
             posterior=self.posterior,
         )
 
-    def fuser(self, smoothing_s: float = 0.1) -> Fuser:
-        """A :class:`Fuser` of this strategy (``smoothing_s``: the non-temporal median's window)."""
-        return Fuser(self.strategy, smoothing_s, self.temporal)
+    def fuser(self, window: GazeWindow | None = None) -> Fuser:
+        """A :class:`Fuser` of this strategy around ``window`` (default: the runtime's defaults)."""
+        return Fuser(self.strategy, window, self.temporal)
 
 
 class FixationFilter:
@@ -557,55 +561,66 @@ class FixationFilter:
 
 
 class Fuser:
-    """One strategy fed sample by sample, as the runtime runs it: :meth:`push` each accepted
-    sample, :meth:`reading` at each frame.
+    """The runtime's gaze window with a strategy's temporal state: :meth:`push` each released
+    sample, :meth:`reading` at each frame -- a drop-in for
+    :class:`gazelayer.tracking.window.GazeWindow`, which it wraps.
 
-    State (explicit): for :attr:`Fusion.TEMPORAL` a :class:`FixationFilter`
-    (:attr:`fixation_filter`); otherwise the samples of the last ``smoothing_s`` seconds
-    (:attr:`recent`), whose median is the reading: the per-component median gaze and the median
-    vergence, the vergence unknown when the newest sample has none (the runtime's rule).
+    State (explicit): :attr:`window`, the runtime's window (median of the last ``smoothing_s``,
+    vergence only from fresh binocular samples, staleness); for :attr:`Fusion.TEMPORAL` also a
+    :class:`FixationFilter` (:attr:`fixation_filter`), whose median over the current fixation
+    replaces the window's median gaze and vergence (the vergence stays unknown whenever the window
+    has none).
 
     Args:
         strategy: the fusion strategy.
-        smoothing_s: the median window of the non-temporal strategies in s (the runtime's 0.1 s).
+        window: the gaze window (default: the runtime's defaults, 0.1 s median).
         temporal: settings of the fixation filter.
     """
 
     def __init__(
-        self, strategy: Fusion, smoothing_s: float = 0.1, temporal: TemporalSettings = TemporalSettings()
+        self,
+        strategy: Fusion,
+        window: GazeWindow | None = None,
+        temporal: TemporalSettings = TemporalSettings(),
     ) -> None:
         if not isinstance(strategy, Fusion):
             raise ValueError(f"strategy must be a Fusion, got {strategy!r}")
+        if window is not None and not isinstance(window, GazeWindow):
+            raise ValueError(f"window must be a GazeWindow, got {type(window).__name__}")
         self.strategy = strategy
-        self.smoothing_s = real_number("smoothing_s", smoothing_s, nonnegative=True)
+        self.window = GazeWindow() if window is None else window
         self.fixation_filter = FixationFilter(temporal) if strategy.temporal else None
-        self._recent: collections.deque[GazeSample] = collections.deque()
 
-    @property
-    def recent(self) -> tuple[GazeSample, ...]:
-        """The samples the median of a non-temporal strategy takes (empty for the temporal one)."""
-        return tuple(self._recent)
+    def __bool__(self) -> bool:
+        return bool(self.window)
 
-    def push(self, sample: GazeSample) -> None:
-        """Feed one sample, in time order."""
-        if self.fixation_filter is not None:
-            self.fixation_filter.push(sample)
-            return
-        if not isinstance(sample, GazeSample):
-            raise ValueError(f"sample must be a GazeSample, got {type(sample).__name__}")
-        q = self._recent
-        q.append(sample)
-        _trim(q, sample.timestamp_s - self.smoothing_s)
+    def push(self, received: Received) -> None:
+        """Feed one released sample (in timestamp order; an older one restarts, as the window)."""
+        if not isinstance(received, Received):
+            raise ValueError(f"received must be a tracking Received, got {type(received).__name__}")
+        self.window.push(received)
+        f = self.fixation_filter
+        if f is not None:
+            if f.samples and received.sample.timestamp_s < f.samples[-1].timestamp_s:
+                f.reset()  # the tracker's clock restarted
+            vergence = received.sample.vergence_dpt if received.kind is GazeKind.BINOCULAR_3D else None
+            f.push(dataclasses.replace(received.sample, vergence_dpt=vergence))
 
-    def extend(self, samples: Iterable[GazeSample]) -> None:
-        """:meth:`push` each of ``samples``."""
-        for s in samples:
-            self.push(s)
+    def extend(self, received: Iterable[Received]) -> None:
+        """:meth:`push` each of ``received``."""
+        for r in received:
+            self.push(r)
 
-    def reading(self) -> Reading | None:
-        """The reading the strategy fuses now (``None`` before any sample)."""
-        if self.fixation_filter is not None:
-            return self.fixation_filter.reading()
-        if not self._recent:
-            return None
-        return _median(self._recent, self._recent[-1])
+    def reading(self, now_s: float) -> GazeReading | None:
+        """The reading the strategy fuses at ``now_s`` (runtime clock, s); ``None`` when nothing
+        is fresh."""
+        base = self.window.reading(now_s)
+        if base is None or self.fixation_filter is None:
+            return base
+        held = self.fixation_filter.samples
+        fused = self.fixation_filter.reading()
+        binocular = [s.vergence_dpt for s in held if s.vergence_dpt is not None]
+        vergence = statistics.median(binocular) if base.vergence_dpt is not None and binocular else None
+        return dataclasses.replace(
+            base, gaze_rad=fused.gaze_rad, vergence_dpt=vergence, samples=len(held), binocular=len(binocular)
+        )

@@ -69,6 +69,13 @@ def register(subparsers) -> None:
     options.add_accuracy(p)
     p.add_argument("--iterations", type=int, default=30, help="NTF iterations per decomposition (default 30)")
     p.add_argument(
+        "--fusion",
+        metavar="NAME",
+        default=None,
+        help="how vergence and gaze become the view volume: paper, cover_gaze, cover_both, temporal, "
+        "posterior (default: the planner's, gazelayer.fusion.DEFAULT_FUSION; README, fusion strategies)",
+    )
+    p.add_argument(
         "--iterations-per-frame",
         type=int,
         default=1,
@@ -265,6 +272,7 @@ def _run(args) -> int:
     from tqdm import tqdm
 
     from gazelayer.align import Calibration
+    from gazelayer.fusion import Fusion, FusionSettings
     from gazelayer.hardware import RealClock, VirtualClock
     from gazelayer.optics import prototype
     from gazelayer.planner import NTFSettings, PlannerConfig
@@ -311,7 +319,11 @@ def _run(args) -> int:
     try:
         source = _make_source(args, scene, clock)
         front, back = _make_drives(args, display, clock)
-        planner = PlannerConfig(ntf=NTFSettings(max_iterations=args.iterations), warm_start=True)
+        with options.bad_input("--fusion"):
+            fusion = FusionSettings(Fusion.parse(args.fusion)) if args.fusion else FusionSettings()
+        planner = PlannerConfig(
+            ntf=NTFSettings(max_iterations=args.iterations), warm_start=True, fusion=fusion
+        )
         config = RuntimeConfig(
             accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame, planner=planner
         )

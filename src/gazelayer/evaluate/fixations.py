@@ -10,8 +10,8 @@ tracker accuracy (:class:`gazelayer.tracking.model.TrackerModel`: angular error 
 vergence following from the two rays; held over a fixation with per-sample jitter by default),
 the eye first fixates another point for 0.3 s, then this one for a duration drawn in 200-400 ms;
 the tracker samples at 200 Hz. At a frame drawn uniformly from 0.1 s into the fixation to its end,
-each strategy reads the samples as the runtime does (:class:`gazelayer.fusion.Fuser`: the median
-of the last 0.1 s, or the fixation filter), and :func:`gazelayer.fusion.fuse` gives the view
+each strategy reads the samples as the runtime does (:class:`gazelayer.fusion.Fuser`: the
+runtime's gaze window, the median of the last 0.1 s, or the fixation filter), and :func:`gazelayer.fusion.fuse` gives the view
 volume, which the display (:class:`gazelayer.displays.Ours` with the study's decomposition
 budget, :func:`gazelayer.evaluate.setup.make_architecture`) clamps and turns into a mode and
 patterns.
@@ -56,6 +56,9 @@ from gazelayer.fusion import DEFAULT_FUSION, Fusion, FusionSettings, PosteriorSe
 from gazelayer.optics import DisplaySpec, prototype
 from gazelayer.planner import Planner
 from gazelayer.planner import Reading as PlannerReading
+from gazelayer.tracking import GazeSample
+from gazelayer.tracking.decode import GazeKind
+from gazelayer.tracking.intake import Received
 from gazelayer.tracking.model import NoiseModel, TrackerModel
 
 __all__ = [
@@ -279,6 +282,13 @@ def fixation_points(
     return out
 
 
+def _released(sample: GazeSample) -> Received:
+    """A simulated sample as the runtime receives it: at its timestamp, binocular when it has a
+    vergence, one eye's ray otherwise."""
+    kind = GazeKind.BINOCULAR_3D if sample.vergence_dpt is not None else GazeKind.EYE_RAY
+    return Received(sample, sample.timestamp_s, kind)
+
+
 def _gaze_of(r: int, c: int, shape: tuple[int, int], pitch: float) -> tuple[float, float]:
     h, w = shape
     return ((c + 0.5 - w / 2) * pitch, (r + 0.5 - h / 2) * pitch)
@@ -360,7 +370,7 @@ def fixation_case(case: dict) -> dict:
             start_s=_PREVIOUS_S,
         )
         t_eval = _PREVIOUS_S + float(rng.uniform(_SETTLE_S, duration))
-        seen = [s for s in samples if s.timestamp_s <= t_eval]
+        seen = [_released(s) for s in samples if s.timestamp_s <= t_eval]
         cache: dict = {}
         gt_cache: dict = {}
         per = {}
@@ -371,7 +381,7 @@ def fixation_case(case: dict) -> dict:
             )
             fuser = settings.fuser()
             fuser.extend(seen)
-            r = fuser.reading()
+            r = fuser.reading(t_eval)
             reading = None if r is None else PlannerReading(r.gaze_rad, r.vergence_dpt, acc, tracker.ipd_m)
             estimate = planner.estimate(depth, reading)
             target = planner.target(estimate)

@@ -215,7 +215,10 @@ class Runtime:
         if threaded is None:
             threaded = not isinstance(clock, VirtualClock)
         self.worker = DecompositionWorker(decomposer, threaded=threaded)
-        self._gaze = GazeWindow(config.smoothing_s, config.vergence_fresh_s, config.stale_s)
+        # the gaze window, with the fusion strategy's temporal state (gazelayer.fusion.Fuser)
+        self._gaze = config.planner.fusion.fuser(
+            GazeWindow(config.smoothing_s, config.vergence_fresh_s, config.stale_s)
+        )
         self._scene_estimate: FocusEstimate | None = None
         self._job_id = 0
         self._job: Job | None = None

@@ -41,6 +41,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 
 from gazelayer.displays import COMPARED, DisplayKind
+from gazelayer.fusion import DEFAULT_FUSION, Fusion
 from gazelayer.planner import NTFSettings
 from gazelayer.web import pipeline
 from gazelayer.web.encode import SSIM_COLORMAP, colormap_stops, png_data_url
@@ -221,6 +222,8 @@ def create_app(
                 if k in ("accuracy_deg", "vergence_error_dpt", "seed")
             },
             "architectures": [k.value for k in OFFERED],
+            "fusions": [f.value for f in Fusion],
+            "fusion": DEFAULT_FUSION.value,
             "architecture_labels": {k.value: k.label for k in OFFERED},
             "uses_tracker": {k.value: pipeline.uses_tracker(k) for k in OFFERED},
             "full_px": config.full_px,

@@ -25,6 +25,7 @@ import torch
 from gazelayer import displays, metrics, optics, planner
 from gazelayer.displays import DisplayKind
 from gazelayer.focus import DEPTH_QUANTUM_DPT, FocusEstimate, Mode
+from gazelayer.fusion import FusionSettings
 from gazelayer.optics import DisplaySpec
 from gazelayer.render import disc_blur, dof_image
 from gazelayer.scene import Scene
@@ -156,7 +157,8 @@ def read_tracker(scene: Scene, req: ComputeRequest, name: str = "") -> Reading:
     sample = synthetic_sample(gaze_rad, fixation, req.accuracy_deg, seed=req.seed)
     vergence = max(0.0, sample.vergence_dpt + req.vergence_error_dpt)
     reading = planner.Reading(sample.gaze_rad, vergence, req.accuracy_deg)
-    est = planner.Planner(displays.display_for(scene)).estimate(scene.depth_dpt, reading)
+    config = planner.PlannerConfig(fusion=FusionSettings(req.fusion))
+    est = planner.Planner(displays.display_for(scene), config).estimate(scene.depth_dpt, reading)
     moved = planner.gaze_in_field(
         sample.gaze_rad, scene.fov_rad, (scene.height, scene.width), req.accuracy_deg
     )
@@ -171,7 +173,7 @@ def decomposition_key(
     """What a decomposition depends on: the scene, its size, the effort, the display and, for
     displays that follow the tracker, the gaze and the tracker's settings. Not the true focus."""
     tracker = (
-        (req.gaze_x_deg, req.gaze_y_deg, req.accuracy_deg, req.vergence_error_dpt, req.seed)
+        (req.gaze_x_deg, req.gaze_y_deg, req.accuracy_deg, req.vergence_error_dpt, req.seed, req.fusion.value)
         if uses_tracker(kind)
         else None
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field
 
 from gazelayer.displays import DisplayKind
+from gazelayer.fusion import DEFAULT_FUSION, Fusion
 
 __all__ = [
     "ComputeRequest",
@@ -89,6 +90,10 @@ class ComputeRequest(BaseModel):
     )
     architecture: DisplayKind = Field(
         DisplayKind.OURS, description="display architecture, a name of gazelayer.displays.DisplayKind"
+    )
+    fusion: Fusion = Field(
+        DEFAULT_FUSION,
+        description="how vergence and gaze become the view volume, a name of gazelayer.fusion.Fusion",
     )
     compare_with: DisplayKind | None = Field(
         None,

@@ -44,6 +44,7 @@ const MODE_HELP = {
 const SOURCE_WORDS = {
   both: "from vergence and gaze (V·W)", vergence_only: "from the vergence alone (V; W disjoint)",
   gaze_only: "from the gaze cone alone (W)", scene_range: "the whole scene range (no usable reading)",
+  union: "spanning both V and W (they disagree)",
 };
 
 function fmt(x, digits = 2) { return (x === null || x === undefined || !isFinite(x)) ? "–" : Number(x).toFixed(digits); }
@@ -83,6 +84,7 @@ function writeURL() {
   p.set("acc", $("accuracy").value); p.set("verr", $("vergence-error").value);
   if (!st.focusFollowsGaze) p.set("focus", $("true-focus").value);
   p.set("arch", $("architecture").value);
+  if ($("fusion").value !== st.config.fusion) p.set("fusion", $("fusion").value);
   if ($("compare").value) p.set("cmp", $("compare").value);
   if (st.seed) p.set("seed", String(st.seed));
   if (st.view !== "colour") p.set("view", st.view);
@@ -92,7 +94,7 @@ function writeURL() {
 function readURL() {
   const p = new URLSearchParams(location.search), num = (k) => (p.has(k) && isFinite(Number(p.get(k))) ? Number(p.get(k)) : null);
   return { scene: p.get("scene"), gx: num("gx"), gy: num("gy"), acc: num("acc"), verr: num("verr"), focus: num("focus"),
-           arch: p.get("arch"), cmp: p.get("cmp"), seed: num("seed"), view: p.get("view") };
+           arch: p.get("arch"), cmp: p.get("cmp"), seed: num("seed"), view: p.get("view"), fusion: p.get("fusion") };
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -106,6 +108,7 @@ function wanted() {
     accuracy_deg: Number($("accuracy").value), vergence_error_dpt: Number($("vergence-error").value),
     true_focus_dpt: st.focusFollowsGaze ? null : Number($("true-focus").value),
     architecture: $("architecture").value, compare_with: $("compare").value || null, seed: st.seed,
+    fusion: $("fusion").value,
   };
 }
 // what the patterns depend on (everything but the eye focus)
@@ -639,6 +642,11 @@ async function main() {
     if (st.config.architectures.includes(u.cmp)) $("compare").value = u.cmp;
     $("architecture").addEventListener("change", touch);
     $("compare").addEventListener("change", touch);
+    for (const f of st.config.fusions) {
+      const o = document.createElement("option"); o.value = f; o.textContent = f.replace("_", " "); $("fusion").appendChild(o);
+    }
+    $("fusion").value = st.config.fusions.includes(u.fusion) ? u.fusion : st.config.fusion;
+    $("fusion").addEventListener("change", touch);
     st.seed = u.seed !== null && u.seed >= 0 ? Math.floor(u.seed) : 0; $("seed-out").textContent = st.seed;
     $("resample").addEventListener("click", () => { st.seed += 1; $("seed-out").textContent = st.seed; touch(); });
     st.view = u.view === "depth" ? "depth" : "colour";
