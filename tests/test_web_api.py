@@ -328,7 +328,9 @@ class TestCompute:
         assert second["measured_vergence_dpt"] == first["measured_vergence_dpt"]
         assert second["images"]["perceived"] != first["images"]["perceived"]
         decs = [
-            d for k, d in client.app.state.decompositions._items.items() if k[-1] == (0.1, 0.0, 4.0, 0.0, 0)
+            d
+            for k, d in client.app.state.decompositions._items.items()
+            if k[-1] == (0.1, 0.0, 4.0, 0.0, 0, "paper")
         ]
         assert len(decs) == 1
         expected = png_data_url(decs[0].shown.perceive(2.5).clamp(0, 1))

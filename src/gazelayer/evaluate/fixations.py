@@ -651,7 +651,7 @@ def _config_from_args(args: argparse.Namespace) -> FixationConfig:
             changes[name] = getattr(args, name)
     post = {
         k: getattr(args, f"posterior_{k}")
-        for k in ("tail", "gaze_sigma_scale", "vergence_sigma_scale")
+        for k in ("tail", "gaze_sigma_scale", "vergence_sigma_scale", "cone_coverage")
         if getattr(args, f"posterior_{k}") is not None
     }
     if post:
@@ -732,6 +732,9 @@ def register_cli(subparsers) -> None:
     p.add_argument("--posterior-gaze-sigma-scale", type=float, help="posterior's gaze error, in accuracies")
     p.add_argument(
         "--posterior-vergence-sigma-scale", type=float, help="posterior's vergence error, in eps_dpt"
+    )
+    p.add_argument(
+        "--posterior-cone-coverage", type=float, help="probability the posterior's gaze cone holds"
     )
     p.add_argument("--no-quality", action="store_true", help="volumes and misses only (fast)")
     p.add_argument("--records", metavar="FILE", help="write every fixation's record and the targets as JSON")
