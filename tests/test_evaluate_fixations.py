@@ -153,3 +153,12 @@ def test_config_checks():
         dataclasses.replace(FixationConfig.tiny(), blink_rate=2.0)
     c = FixationConfig.tiny()
     assert FixationConfig.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+
+
+def test_proxy_validation_pairs_the_same_fixations():
+    from gazelayer.evaluate.fixations import validate_proxy
+
+    config = dataclasses.replace(FixationConfig.tiny(), strategies=(Fusion.PAPER, Fusion.COVER_BOTH))
+    v = validate_proxy(config, fixations=1, validate_px=40, iterations=3)
+    assert 1 <= len(v["pairs"]) <= 2
+    assert v["mean_abs_diff_db"] <= v["max_abs_diff_db"]

@@ -123,6 +123,8 @@ class FixationConfig:
         thresholds: mode thresholds (Sec. 5.2).
         posterior: the error models and interval of :attr:`Fusion.POSTERIOR`.
         middlebury_scale: geometric scale of the Middlebury miniature.
+        margin_px: border of the field kept free of fixation points, in pixels (``None``: half the
+            window, so that it fits).
         quality: compute the perceived quality (else only volumes, modes and misses).
         miss_tol_dpt: how far outside the volume (dpt) the true focus may lie before it counts as
             a miss.
@@ -146,6 +148,7 @@ class FixationConfig:
     thresholds: ModeThresholds = field(default_factory=ModeThresholds)
     posterior: PosteriorSettings = field(default_factory=PosteriorSettings)
     middlebury_scale: float = MIDDLEBURY_SCALE
+    margin_px: int | None = None
     quality: bool = True
     miss_tol_dpt: float = 0.005
     chunk: int = 10
@@ -158,6 +161,8 @@ class FixationConfig:
             raise ValueError(f"accuracies_deg must be in (0, 10] deg, got {self.accuracies_deg!r}")
         if not self.strategies or not all(isinstance(s, Fusion) for s in self.strategies):
             raise ValueError(f"strategies must be Fusion values, got {self.strategies!r}")
+        if self.margin_px is not None and not (isinstance(self.margin_px, int) and self.margin_px >= 0):
+            raise ValueError(f"margin_px must be None or an int >= 0, got {self.margin_px!r}")
         for name in ("fixations", "window_px", "eval_px", "chunk"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
@@ -301,7 +306,7 @@ def _gaze_of(r: int, c: int, shape: tuple[int, int], pitch: float) -> tuple[floa
 def _points(config: FixationConfig, scene_name: str) -> list[FixationPoint]:
     display = prototype()
     scene = full_field_scene(scene_name, display.back.n_px, _pitch(display), config.middlebury_scale)
-    margin = config.window_px // 2 + 1
+    margin = config.window_px // 2 + 1 if config.margin_px is None else config.margin_px
     seed = int(np.random.SeedSequence([config.seed, *scene_name.encode()]).generate_state(1)[0])
     return fixation_points(scene.depth_dpt, config.fixations, seed, margin, display, scene.pitch_rad)
 
@@ -592,7 +597,8 @@ def validate_proxy(
     from scipy import stats
 
     start = time.perf_counter()
-    small = dataclasses.replace(config, fixations=config.fixations, chunk=fixations)
+    # the same points for both: the proxy's margin
+    small = dataclasses.replace(config, chunk=fixations, margin_px=config.window_px // 2 + 1)
     full = dataclasses.replace(
         small,
         window_px=validate_px,
@@ -605,6 +611,8 @@ def validate_proxy(
             a = fixation_case({**case, "config": small.to_dict()})["records"]
             b = fixation_case({**case, "config": full.to_dict()})["records"]
             for ra, rb in zip(a, b):
+                if (ra["index"], ra["focus_dpt"]) != (rb["index"], rb["focus_dpt"]):
+                    raise RuntimeError(f"proxy and full computation look at different points: {ra} / {rb}")
                 seen = set()
                 for s in config.strategies:
                     pa, pb = ra["strategies"][s.value], rb["strategies"][s.value]
