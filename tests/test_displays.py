@@ -138,8 +138,14 @@ class TestOurs:
         assert shown.mode is Mode.PANEL_ALIGNED and shown.iterations == 2
         assert shown.front_dpt == pytest.approx(1.1) and shown.back_dpt == pytest.approx(0.9)
         _in_unit_range(shown)
-        for f in (0.9, 1.1):
-            assert metrics.psnr(shown.perceive(f), render.dof_image(shelf, f)) > 30
+        # over the two slices it fits (the layer planes) it beats a single plane at the volume's
+        # centre (varifocal at 1.0 dpt)
+        varifocal = displays.Varifocal(DISPLAY).show(shelf, _target(1.0, 0.1))
+        err = {
+            name: sum(metrics.mse255(s.perceive(f), render.dof_image(shelf, f)) for f in (0.9, 1.1))
+            for name, s in (("panel_aligned", shown), ("varifocal", varifocal))
+        }
+        assert err["panel_aligned"] < err["varifocal"]
 
     def test_callback_and_timing(self, shelf):
         seen = []

@@ -1,3 +1,8 @@
+"""The Table 1 study's mechanics (Sec. 5.3): windows, one case per row kind (the tracked one through
+the frame planner), the cell-by-cell claim check on rows whose answer is known, and one tiny sweep's
+bookkeeping. No test selects the cells that pass or compares with the paper's numbers: the report
+carries that comparison, every cell of it."""
+
 import json
 import math
 
@@ -5,30 +10,13 @@ import pytest
 
 from gazelayer.evaluate import quality as q
 from gazelayer.evaluate.setup import StudySize, spec_from_dict, spec_to_dict
+from gazelayer.evaluate.windows import FocusWindow
 from gazelayer.optics import prototype
 
-TINY = StudySize(n_px=24, ntf_iterations=10, max_views_side=5, n_offsets=3)
+TINY = StudySize(n_px=24, ntf_iterations=6, max_views_side=5, n_offsets=3)
 
 
-class TestPaperTable:
-    def test_transcription(self):
-        assert len(q.PAPER_TABLE1) == 3 * 3 * 4 * 3
-        assert q.PAPER_TABLE1[(0.3, "hall", "front", "ours")] == {"mse": 17.50, "ssim": 0.989}
-        assert q.PAPER_TABLE1[(0.9, "hall", "back", "conventional")]["mse"] == 714.58
-        assert q.PAPER_TABLE1[(0.6, "candle", "center", "static_lf")]["mse"] == 1193.05
-
-    def test_paper_ordering_mostly_holds_in_the_paper(self):
-        rows = [
-            {"scene": sc, "focus": f, "uncertainty_dpt": s, "display": d, "mse": v["mse"]}
-            for (s, sc, f, d), v in q.PAPER_TABLE1.items()
-        ]
-        o = q.ordering(rows)
-        assert o["cells"] == 27
-        assert o["ours_below_static_lf"] == o["ours_below_conventional"] == o["ours_at_most_varifocal"] == 1.0
-        assert o["exceptions"] == []
-
-
-class TestSceneWindows:
+class TestWindows:
     def test_three_windows_on_the_whole_scenes_depth(self):
         wins = q.scene_windows("shelf", prototype(), 24)
         assert set(wins) == set(q.FOCI)
@@ -39,149 +27,276 @@ class TestSceneWindows:
         win = q.window_at("candle", prototype(), 24, 1.0)
         assert win.focus_dpt == pytest.approx(1.0, abs=0.05) and win.n_px == 24
 
+    def test_window_origin_centres_and_stays_inside(self):
+        g = FocusWindow(100, 200, 20, 1.0, 1.0, (0.0, 0.0))
+        assert q.window_origin(g, 60, 1440, 1440) == (80, 180, 60)  # centre (110, 210) kept
+        edge = FocusWindow(0, 1430, 10, 1.0, 1.0, (0.0, 0.0))
+        assert q.window_origin(edge, 100, 1440, 1440) == (0, 1340, 100)
+        assert q.window_origin(g, 1440, 500, 741) == (0, 0, 500)  # whole height of a wide image
+
+
+def _case(row, inferred, true, half=0.3, window=None, **extra):
+    win = q.scene_windows("shelf", prototype(), TINY.n_px)["front"]
+    case = {
+        "scene": "shelf",
+        "window": window or [win.row_px, win.col_px],
+        "n_px": TINY.n_px,
+        "row": row,
+        "spec": spec_to_dict(prototype()),
+        "size": TINY.to_dict(),
+        "thresholds": [0.08, 0.125],
+        "true_dpt": [true],
+        "inferred_dpt": inferred,
+        "half_width_dpt": half,
+        "max_gap_m": None,
+        "tracker": None,
+    }
+    case.update(extra)
+    return case
+
 
 class TestQualityCase:
-    def _case(self, kind, inferred, true, half=0.3):
-        win = q.scene_windows("shelf", prototype(), TINY.n_px)["front"]
-        return {
-            "scene": "shelf",
-            "window": [win.row_px, win.col_px],
-            "kind": kind,
-            "spec": spec_to_dict(prototype()),
-            "size": TINY.to_dict(),
-            "thresholds": [0.08, 0.125],
-            "true_dpt": [true],
-            "inferred_dpt": inferred,
-            "half_width_dpt": half,
-        }
-
     def test_varifocal_in_focus_is_perfect(self):
         d = q.scene_windows("shelf", prototype(), TINY.n_px)["front"].focus_dpt
-        r = q.quality_case(self._case("varifocal", d, d))
-        m = r["metrics"][0]
-        assert m["mse"] == pytest.approx(0.0, abs=1e-6)
-        assert (
-            m["psnr"] > 90
-            and m["ssim"] == pytest.approx(1.0, abs=1e-6)
-            and m["flip"] == pytest.approx(0.0, abs=1e-6)
-        )
+        m = q.quality_case(_case("varifocal", d, d))["metrics"][0]
+        assert m["mse"] == pytest.approx(0.0, abs=1e-6) and m["psnr"] > 90
+        assert m["ssim"] == pytest.approx(1.0, abs=1e-6) and m["flip"] == pytest.approx(0.0, abs=1e-6)
 
     def test_defocus_degrades(self):
         d = q.scene_windows("shelf", prototype(), TINY.n_px)["front"].focus_dpt
-        near = q.quality_case(self._case("varifocal", d + 0.2, d))["metrics"][0]
-        far = q.quality_case(self._case("varifocal", d + 0.8, d))["metrics"][0]
+        near = q.quality_case(_case("varifocal", d + 0.2, d))["metrics"][0]
+        far = q.quality_case(_case("varifocal", d + 0.8, d))["metrics"][0]
         assert 0 < near["mse"] < far["mse"]
 
+    def test_ours_reports_its_volume(self):
+        d = q.scene_windows("shelf", prototype(), TINY.n_px)["front"].focus_dpt
+        r = q.quality_case(_case("ours", d + 0.1, d, half=0.3))
+        assert r["mode"] == "layered" and r["volume_dpt"] == pytest.approx([d + 0.4, d - 0.2])
+        assert r["inside"] == [True]
+
+    def test_clamped_volume_is_cut_to_the_gap(self):
+        d = q.scene_windows("shelf", prototype(), TINY.n_px)["front"].focus_dpt
+        from gazelayer.evaluate.diffraction import max_gap_m, volume_dpt
+
+        r = q.quality_case(_case("ours_clamped", d, d, half=0.6, max_gap_m=max_gap_m(329, 706)))
+        near, far = r["volume_dpt"]
+        assert near - far == pytest.approx(volume_dpt(329, 706, near), abs=0.006) and near - far < 1.0
+
+    def test_tracked_row_runs_the_planner_on_the_whole_field(self):
+        """A nearly perfect tracker looking at a surface: the planner's U holds that surface only, so
+        it chooses varifocal at its depth and the eye sees the ground truth."""
+        w = q.scene_windows("shelf", prototype(), TINY.n_px)["front"]
+        tracker = {"accuracy_deg": 0.02, "seed": 3, "gaze_rad": list(w.gaze_rad), "smoothing_s": 0.05}
+        r = q.quality_case(_case("ours_tracked", None, w.focus_dpt, None, tracker=tracker))
+        assert r["inside"] == [True] and r["volume_dpt"][0] - r["volume_dpt"][1] < 0.05
+        assert r["metrics"][0]["psnr"] > 35
+
     def test_window_must_fit(self):
-        case = dict(self._case("conventional", 1.0, 1.0), window=[1430, 0])
         with pytest.raises(ValueError, match="does not fit"):
-            q.quality_case(case)
+            q.quality_case(_case("conventional", 1.0, 1.0, window=[1430, 0]))
 
     def test_json_round_trip_of_the_spec(self):
         assert spec_from_dict(spec_to_dict(prototype())) == prototype()
+
+
+class TestTrackedReading:
+    def test_deterministic_and_near_the_truth_for_a_good_tracker(self):
+        a = q.tracked_reading(0.01, (0.05, -0.02), 2.0, seed=7)
+        assert a == q.tracked_reading(0.01, (0.05, -0.02), 2.0, seed=7)
+        assert a.gaze_rad == pytest.approx((0.05, -0.02), abs=1e-3)
+        assert a.vergence_dpt == pytest.approx(2.0, abs=0.05) and a.accuracy_deg == 0.01
+
+    def test_error_grows_with_the_accuracy(self):
+        def spread(acc):
+            errs = [q.tracked_reading(acc, (0.0, 0.0), 1.0, seed=s).vergence_dpt - 1.0 for s in range(40)]
+            return math.sqrt(sum(e * e for e in errs) / len(errs))
+
+        assert spread(0.5) < spread(2.0)
+
+
+def _rows(cells):
+    """Synthetic Table 1 rows: ``cells`` maps (scene, window_px) -> {display: (mse, ssim)}."""
+    return [
+        {
+            "scene": sc,
+            "focus": "front",
+            "uncertainty_dpt": 0.3,
+            "window_px": n,
+            "display": d,
+            "mse": m,
+            "ssim": s,
+        }
+        for (sc, n), ds in cells.items()
+        for d, (m, s) in ds.items()
+    ]
+
+
+class TestOrdering:
+    def test_counts_and_findings(self):
+        rows = _rows(
+            {
+                ("hall", 160): {
+                    "ours": (1, 0.9),
+                    "varifocal": (2, 0.8),
+                    "static_lf": (3, 0.7),
+                    "conventional": (4, 0.6),
+                },
+                ("hall", 64): {
+                    "ours": (5, 0.9),
+                    "varifocal": (2, 0.95),
+                    "static_lf": (3, 0.7),
+                    "conventional": (4, 0.6),
+                },
+                ("shelf", 160): {
+                    "ours": (2, 0.8),
+                    "varifocal": (2, 0.8),
+                    "static_lf": (3, 0.7),
+                    "conventional": (1, 0.6),
+                },
+            }
+        )
+        o = q.ordering(rows)
+        assert o["cells"] == 3 and o["best_mse"] == 1 and o["best_ssim"] == 2 and o["best_both"] == 1
+        assert o["versus"]["varifocal"] == {"mse": 2, "ssim": 2}  # a tie counts as at least as good
+        assert o["versus"]["conventional"] == {"mse": 1, "ssim": 3}
+        found = {(e["scene"], e["window_px"], e["metric"], e["versus"]) for e in o["exceptions"]}
+        assert found == {
+            ("hall", 64, "mse", "varifocal"),
+            ("hall", 64, "mse", "static_lf"),
+            ("hall", 64, "mse", "conventional"),
+            ("hall", 64, "ssim", "varifocal"),
+            ("shelf", 160, "mse", "conventional"),
+        }
+
+    def test_another_row_as_ours(self):
+        rows = _rows({("hall", 160): {"ours": (9, 0.5), "ours_tracked": (1, 0.99), "varifocal": (2, 0.9)}})
+        assert q.ordering(rows, "ours_tracked")["best_both"] == 1 and q.ordering(rows)["best_both"] == 0
 
 
 def test_invalid_config():
     with pytest.raises(ValueError, match="scenes"):
         q.QualityConfig(scenes=("nope",))
     with pytest.raises(ValueError, match="uncertainties_dpt"):
-        q.QualityConfig(uncertainties_dpt=(-0.3,))
+        q.QualityConfig(uncertainties_dpt=(-0.3,), tracker_accuracy_deg=(1.0,))
+    with pytest.raises(ValueError, match="tracker_accuracy_deg"):
+        q.QualityConfig(uncertainties_dpt=(0.3,))
     with pytest.raises(ValueError, match="foci"):
         q.QualityConfig(foci=("middle",))
+    with pytest.raises(ValueError, match="rows"):
+        q.QualityConfig(rows=("ours",))
 
 
-def test_markdown_layout():
+def test_quick_windows_are_large():
+    assert q.QualityConfig.quick().size.n_px >= 160 and q.QualityConfig.full().size.n_px == 1440
+    assert set(q.QualityConfig.quick().rows) == set(q.Row)
+
+
+def test_markdown_layout_with_window_sizes():
     rows = [
         {
             "scene": "hall",
             "focus": f,
             "uncertainty_dpt": 0.3,
             "display": d,
+            "window_px": n,
             "mse": 1.0,
             "ssim": 0.9,
             "psnr": 30.0,
             "flip": 0.1,
-            "paper_mse": 2.0,
-            "paper_ssim": 0.8,
+            "paper_mse": 2.0 if d == "ours" else None,
+            "paper_ssim": 0.8 if d == "ours" else None,
         }
         for f in q.FOCI
-        for d in ("ours", "varifocal", "static_lf", "conventional")
+        for d in ("ours", "ours_tracked", "varifocal")
+        for n in (160, 64)
     ]
     md = q.markdown_table(rows).splitlines()
-    assert len(md) == 2 + 4
-    assert md[2].startswith("| 0.3 dpt | (a) hall | Ours | 1.00 (2.00)")
+    assert len(md) == 2 + 3 * 2
+    assert md[2].startswith("| 0.3 dpt | (a) hall | Ours | 160 px | 1.00 (2.00)")
+    assert md[3].startswith("| 0.3 dpt | (a) hall | Ours | 64 px |")
+    assert "Ours, tracked" in md[4]
 
 
-def _sweep_ordering(tmp_path, scenes_foci, cells):
-    rows = []
-    for scenes, foci in scenes_foci:
-        config = q.QualityConfig(scenes=scenes, uncertainties_dpt=(0.3, 0.6), foci=foci, size=TINY)
-        res = q.table1(None, config, workers=1, cache_dir=tmp_path, progress=False)
-        json.dumps(res)
-        rows += res["rows"]
-    assert {r["display"] for r in rows} == {"ours", "varifocal", "static_lf", "conventional"}
-    keys = {
-        "scene",
-        "focus",
-        "focus_dpt",
-        "uncertainty_dpt",
-        "display",
-        "mse",
-        "ssim",
-        "psnr",
-        "flip",
-        "gaze_deg",
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    config = q.QualityConfig(
+        scenes=("candle",),
+        uncertainties_dpt=(0.3,),
+        tracker_accuracy_deg=(1.0,),
+        foci=("front", "back"),
+        size=TINY,
+        gaze_px=24,
+    )
+    return q.table1(None, config, workers=1, cache_dir=tmp_path_factory.mktemp("cache"), progress=False)
+
+
+class TestTable1:
+    def test_every_cell_has_every_row(self, sweep):
+        cells = {}
+        for r in sweep["rows"]:
+            cells.setdefault((r["scene"], r["focus"], r["uncertainty_dpt"]), set()).add(r["display"])
+        assert len(cells) == 2 and all(v == {row.value for row in q.Row} for v in cells.values())
+
+    def test_row_fields(self, sweep):
+        keys = {
+            "scene",
+            "focus",
+            "uncertainty_dpt",
+            "display",
+            "mse",
+            "ssim",
+            "psnr",
+            "flip",
+            "window_px",
+            "inside",
+        }
+        for r in sweep["rows"]:
+            assert keys <= set(r) and r["window_px"] == TINY.n_px
+            assert all(math.isfinite(r[k]) for k in ("mse", "ssim", "flip"))
+            assert len(r["per_offset"]["mse"]) == (1 if r["display"] in ("static_lf", "conventional") else 3)
+            assert r["mse"] == pytest.approx(sum(r["per_offset"]["mse"]) / len(r["per_offset"]["mse"]))
+            assert ("accuracy_deg" in r) == r["display"].startswith("ours_tracked")
+        ours = [r for r in sweep["rows"] if r["display"] == "ours"]
+        assert all(r["paper_mse"] is not None for r in ours)
+        assert set(sweep["ordering"]) == {"ours", "ours_tracked", "ours_clamped", "ours_tracked_clamped"}
+        json.dumps(sweep)
+
+    def test_clamped_volumes_are_smaller(self, sweep):
+        by = {(r["focus"], r["display"]): r for r in sweep["rows"]}
+        for f in ("front", "back"):
+            assert by[(f, "ours_clamped")]["volume_dpt"] <= by[(f, "ours")]["volume_dpt"] + 1e-9
+            assert (
+                by[(f, "ours_tracked_clamped")]["volume_dpt"] <= by[(f, "ours_tracked")]["volume_dpt"] + 1e-9
+            )
+
+
+def test_cli_json(tmp_path, monkeypatch):
+    from gazelayer.cli import main
+
+    tiny = q.QualityConfig(
+        scenes=("shelf",),
+        uncertainties_dpt=(0.3,),
+        tracker_accuracy_deg=(1.0,),
+        foci=("front",),
+        size=TINY,
+        gaze_px=24,
+    )
+    monkeypatch.setattr(q.QualityConfig, "tiny", staticmethod(lambda: tiny))
+    out = tmp_path / "q.json"
+    assert main(["evaluate", "quality", "--tiny", "--json", str(out), "--cache", str(tmp_path / "c")]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert {r["display"] for r in rows} == {
+        "ours",
+        "ours_tracked",
+        "ours_clamped",
+        "ours_tracked_clamped",
+        "varifocal",
+        "static_lf",
+        "conventional",
     }
-    assert all(keys <= set(r) and all(math.isfinite(r[k]) for k in ("mse", "ssim", "flip")) for r in rows)
-    covered = [r for r in rows if abs(r["focus_dpt"] - 0.5) > 1.3]
-    o = q.ordering(covered)
-    assert o["cells"] == cells
-    assert o["ours_below_static_lf"] == 1.0
-    assert o["ours_below_conventional"] == 1.0, o["exceptions"]
-    assert o["ours_at_most_varifocal"] >= 0.8
-
-
-def test_small_sweep_ordering(tmp_path):
-    """Table 1's finding on a tiny sweep: ours beats static LF and conventional in every cell and
-    is at most varifocal in at least 80 % of them.
-
-    Cells: the true foci more than 1.3 dpt from the conventional plane (0.5 dpt): scene (c) at its
-    front (3.1 dpt) and centre (1.8 dpt) focus, each at sigma = 0.3 and 0.6 dpt. Where the eye
-    focuses within a few tenths of a diopter of that plane the conventional display is nearly exact
-    and beats ours in our simulation (see ``test_conventional_wins_at_its_own_plane`` and the
-    README), so those cells are not covered here. The slow run adds the shelf
-    (``test_sweep_ordering_two_scenes``).
-    """
-    _sweep_ordering(tmp_path, [(("candle",), ("front", "center"))], cells=4)
-
-
-@pytest.mark.slow
-def test_sweep_ordering_two_scenes(tmp_path):
-    """As :func:`test_small_sweep_ordering`, plus the shelf at its front focus (2.2 dpt; its centre,
-    1.2 dpt, is run but not covered): six cells."""
-    _sweep_ordering(tmp_path, [(("candle", "shelf"), ("front", "center"))], cells=6)
-
-
-def test_conventional_wins_at_its_own_plane():
-    """The documented exception to Table 1's ordering: the hall's centre focus (0.57 dpt) lies
-    0.07 dpt from the conventional plane, whose image is then nearly in focus, while ours pays
-    the layered decomposition's loss (0.6 dpt volume, offsets -0.3 / 0 / +0.3 dpt)."""
-    win = q.scene_windows("hall", prototype(), TINY.n_px)["center"]
-    assert abs(win.focus_dpt - 0.5) < 0.1
-    base = {
-        "scene": "hall",
-        "window": [win.row_px, win.col_px],
-        "spec": spec_to_dict(prototype()),
-        "size": TINY.to_dict(),
-        "thresholds": [0.08, 0.125],
-        "true_dpt": [win.focus_dpt],
-    }
-    conv = q.quality_case(dict(base, kind="conventional", inferred_dpt=win.focus_dpt, half_width_dpt=0.0))
-    ours = [
-        q.quality_case(dict(base, kind="ours", inferred_dpt=win.focus_dpt + e, half_width_dpt=0.3))
-        for e in (-0.3, 0.0, 0.3)
-    ]
-    assert conv["metrics"][0]["mse"] < sum(r["metrics"][0]["mse"] for r in ours) / 3
+    assert all(
+        {"scene", "focus", "uncertainty_dpt", "display", "mse", "ssim", "window_px"} <= set(r) for r in rows
+    )
 
 
 class TestStudySize:

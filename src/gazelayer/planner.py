@@ -76,6 +76,7 @@ __all__ = [
     "Step",
     "Planner",
     "slice_weights",
+    "diffraction_cut",
     "gaze_in_field",
     "check_scene",
     "steps",
@@ -147,6 +148,10 @@ class PlannerConfig:
         fusion: how the vergence and gaze sets become the view volume
             (:class:`gazelayer.fusion.FusionSettings`: the strategy, default the paper's, and an
             optional maximum volume size).
+        max_gap_m: the largest physical separation of the panels behind the magnifier in m, the
+            diffraction limit of Sec. 5.1 (e.g. ``gazelayer.evaluate.diffraction.max_gap_m(329,
+            706)``, 2.07 mm on the prototype); a volume needing more is cut by
+            :func:`diffraction_cut` before the mode is chosen. ``None``: no limit (the paper).
     """
 
     thresholds: ModeThresholds = field(default_factory=ModeThresholds)
@@ -158,6 +163,7 @@ class PlannerConfig:
     warm_start: bool = False
     warm_floor: float = 0.05
     fusion: FusionSettings = field(default_factory=FusionSettings)
+    max_gap_m: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.thresholds, ModeThresholds):
@@ -175,6 +181,8 @@ class PlannerConfig:
             raise ValueError(f"warm_floor must lie in (0, 1), got {self.warm_floor!r}")
         if not isinstance(self.fusion, FusionSettings):
             raise ValueError(f"fusion must be fusion.FusionSettings, got {type(self.fusion).__name__}")
+        if self.max_gap_m is not None:
+            real_number("max_gap_m", self.max_gap_m, positive=True)
 
     @property
     def refine_settings(self) -> NTFSettings:
@@ -361,6 +369,60 @@ def slice_weights(
     return out / total
 
 
+def diffraction_cut(
+    volume: ViewVolume,
+    focus_dpt: float,
+    magnifier_f_m: float,
+    max_gap_m: float,
+    depths_dpt: torch.Tensor | None = None,
+    weights: torch.Tensor | None = None,
+    step_dpt: float = 0.005,
+) -> ViewVolume:
+    """``volume`` cut so that its layers' panels lie at most ``max_gap_m`` apart (Sec. 5.1).
+
+    A layer whose virtual image is at ``D`` dpt sits ``1 / (D + 1/f)`` m behind the magnifier
+    (:func:`gazelayer.optics.panel_m_from_image_dpt`), so a front layer at ``D1`` allows a back
+    layer down to ``D2(D1) = 1 / (1/(D1 + 1/f) + gap) - 1/f`` dpt (not below 0). A volume that
+    needs more is replaced by the window ``[D2(D1), D1]`` inside it (``D1`` on a ``step_dpt``
+    grid, and the volume's near end) holding the most of U's weight -- the farthest such window
+    on a tie -- or, without U, the one whose centre lies nearest ``focus_dpt``.
+
+    Args:
+        volume: the (clamped) view volume in dpt.
+        focus_dpt: the inferred focus in dpt.
+        magnifier_f_m: the magnifier's focal length in m.
+        max_gap_m: the largest panel separation in m (> 0).
+        depths_dpt, weights: U's candidate depths (dpt) and weights, or ``None``.
+        step_dpt: the grid of candidate front positions in dpt.
+    """
+    gap = real_number("max_gap_m", max_gap_m, positive=True)
+    inv_f = 1.0 / real_number("magnifier_f_m", magnifier_f_m, positive=True)
+
+    def far_end(near: torch.Tensor) -> torch.Tensor:
+        return (1.0 / (1.0 / (near + inv_f) + gap) - inv_f).clamp_min(0.0)
+
+    near, far = volume.near_dpt, volume.far_dpt
+    if float(far_end(torch.tensor(near, dtype=torch.float64))) <= far + 1e-12:
+        return volume
+    # the lowest front position whose window still lies inside the volume
+    s_back = 1.0 / (far + inv_f)
+    lowest = 1.0 / max(s_back - gap, 1e-12) - inv_f
+    n = max(1, math.ceil((near - lowest) / step_dpt))
+    d1 = torch.cat(
+        [torch.arange(n, dtype=torch.float64) * step_dpt + lowest, torch.tensor([near], dtype=torch.float64)]
+    )
+    d1 = d1[d1 <= near]
+    d2 = far_end(d1).clamp_min(far)
+    if depths_dpt is not None:
+        d = torch.as_tensor(depths_dpt, dtype=torch.float64).reshape(-1).cpu()
+        w = torch.as_tensor(weights, dtype=torch.float64).reshape(-1).cpu()
+        inside = (d[None, :] >= d2[:, None] - 1e-9) & (d[None, :] <= d1[:, None] + 1e-9)
+        best = int(torch.argmax((inside * w[None, :]).sum(1)))
+    else:
+        best = int(torch.argmin(((d1 + d2) / 2 - focus_dpt).abs()))
+    return ViewVolume(float(d1[best]), float(d2[best]))
+
+
 def gaze_in_field(
     gaze_rad: tuple[float, float], fov_rad: float, shape_hw: tuple[int, int], accuracy_deg: float
 ) -> tuple[float, float] | None:
@@ -456,11 +518,21 @@ class Planner:
         return Target(focus, volume, target.depths_dpt, target.weights)
 
     def plan(self, target: Target) -> Plan:
-        """The plan for ``target``: clamped volume, mode, layers, focal stack and slice weights."""
+        """The plan for ``target``: clamped volume (cut to the diffraction limit when
+        ``config.max_gap_m`` is set), mode, layers, focal stack and slice weights."""
         if not isinstance(target, Target):
             raise ValueError(f"target must be a planner.Target, got {type(target).__name__}")
         cfg = self.config
         volume = target.volume.clamp(self.display)
+        if cfg.max_gap_m is not None:
+            volume = diffraction_cut(
+                volume,
+                target.focus_dpt,
+                self.display.magnifier_f_m,
+                cfg.max_gap_m,
+                target.depths_dpt,
+                target.weights,
+            )
         near, far = volume.near_dpt, volume.far_dpt
         focus = min(max(target.focus_dpt, far), near)
         forced = cfg.mode is not None and (cfg.mode is Mode.VARIFOCAL or near > far)

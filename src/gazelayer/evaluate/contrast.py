@@ -1,68 +1,88 @@
-"""Perceived contrast of sine gratings and the mode thresholds derived from it (paper Sec. 5.2, Fig. 8).
+"""Perceived contrast of sine gratings at equal compute, and the mode thresholds derived from it
+(paper Sec. 5.2, Fig. 8).
 
 Method (Sec. 5.2). A vertical sine grating of ``f`` cycles/degree, ``0.5 + 0.4 sin(2 pi f x)``, on
 a fronto-parallel plane at the true focus ``D_t`` (1.5 dpt by default) is shown by each display
 for an eye tracker of uncertainty ``sigma``: the inferred focus is ``D_i = D_t + eps`` and the
 view volume ``2 sigma`` wide, centred on ``D_i``, for offsets ``eps`` evenly in
-``[-1.5 sigma, 1.5 sigma]``. The eye, focused at ``D_t``, sees :meth:`Shown.perceive`; the
-ground truth is :func:`gazelayer.render.dof_image` at ``D_t`` (the grating itself). The relative
-contrast is the Michelson contrast ``(max - min) / (max + min)`` of the perceived grating over
-that of the ground truth, both measured on the central half of the row-averaged profile (away
-from the clamped edges), averaged over the frequencies and the offsets.
+``[-1.5 sigma, 1.5 sigma]`` (the paper's sampling; at least 7 in the quick size). The eye,
+focused at ``D_t``, sees :meth:`gazelayer.displays.Shown.perceive`; the ground truth is
+:func:`gazelayer.render.dof_image` at ``D_t``. The relative contrast is the Michelson contrast of
+the perceived grating over that of the ground truth, both on the central half of the
+row-averaged profile (away from the clamped edges), per frequency and averaged over the
+frequencies, averaged over the offsets. Frequencies stop below the back panel's Nyquist limit
+(15.6 cpd on the prototype), so the paper's 1-20 cpd become 2-14 cpd.
 
-Frequencies stop below the back panel's Nyquist limit (the prototype's 31.3 px/deg carry at most
-15.6 cpd), so the paper's 1-20 cpd become 1-14 cpd here; a 20 cpd grating cannot be shown by the
-panel at all.
+The modes as the paper defines them, each run by the frame planner
+(:func:`gazelayer.planner.steps`, through the registry :func:`gazelayer.displays.architecture`)
+exactly as the runtime runs it: *varifocal* (the depth-of-field image on one plane), *panel-aligned*
+(the two slices at the layer planes, the closed form of Eq. 6 with m = 10, then ``k`` NTF
+iterations, Sec. 3.5) and *layered* (the stack every 0.1 dpt across the volume, NTF with ``k'``
+iterations, Sec. 3.4). The contrast is recorded after every step of each run, so one run per
+case serves every budget.
 
-Mode thresholds (:func:`derive_thresholds`). *Ours* forced into each of its modes gives three
-curves over ``sigma``: the varifocal threshold is where the varifocal mode's contrast falls, for
-the last time, below the better of the two-layer modes, the panel-aligned threshold where
-panel-aligned then falls below layered (each crossing interpolated linearly between the sampled
-``sigma``). The two modes are compared on equal terms: the same offsets, pupil sampling and NTF
-iterations (the panel-aligned closed form is refined by as many iterations as the layered NTF
-runs; :meth:`gazelayer.evaluate.setup.StudySize.planner_config`). When the simulation finds no range in
-which panel-aligned beats layered, no thresholds are derived and the error says so (the study
-reports it, never a made-up value).
-:func:`derived_thresholds` runs this for any :class:`DisplaySpec` (cached per display and size)
-and returns a :class:`gazelayer.focus.ModeThresholds` to pass to ``displays.Ours`` or
-``focus.choose_mode``. The paper finds 0.08 and 0.125 dpt for its prototype.
+Equal compute (:func:`mode_costs`, :func:`iterations_within`). The modes exist for different
+budgets: panel-aligned "to provide real-time frame rates" (Sec. 3.5, 5.6). In the same run the
+study times each mode's steps on a cost probe (a ``probe_px`` square grating; stack rendering,
+the closed form and model set-up included; warm caches, median of ``cost_repeats``), converts
+each compute budget into the iterations each mode can afford at each ``sigma`` and records both.
+The budgets are multiples of the panel-aligned closed form's own cost (its largest over the
+sampled ``sigma``: the smallest budget in which it can show anything), plus *converged*: every
+mode run until the NTF's tolerance stops it, as the runtime does. A mode that cannot show
+anything within a budget (layered needs one iteration, panel-aligned its closed form) is absent
+from that budget's curves. A budget allowing more iterations than a run needed to converge uses
+the converged patterns.
+
+Mode thresholds (:func:`policy_thresholds`): the robust rule is the pair ``t1 <= t2`` that
+maximises the area under the contrast of the policy "varifocal below ``t1``, panel-aligned below
+``t2``, layered above" over the sampled ``sigma`` range (curves interpolated linearly in
+``sigma``). A crossing caused by noise encloses little area and cannot move the thresholds; the
+"last crossing" rule it replaces jumped to whichever crossing came last. Every crossing is still
+listed (``crossings``). A threshold at an end of the sampled range is not a threshold: the JSON
+says so in ``threshold_notes`` and gives ``None``. :func:`derived_thresholds` returns the
+:class:`gazelayer.focus.ModeThresholds` of a display at a budget in ms (default: converged); the
+paper's 0.08 / 0.125 dpt stay the planner's documented defaults.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import math
+import statistics
+import time
 from dataclasses import dataclass
 
 import torch
 
-from gazelayer import render
+from gazelayer import displays, planner, render
 from gazelayer.cli import options
-from gazelayer.displays import Target
-from gazelayer.evaluate.setup import (
-    ARCHITECTURES,
-    DisplayKind,
-    StudySize,
-    add_sweep_arguments,
-    make_architecture,
-    offsets_dpt,
-    spec_from_dict,
-    spec_to_dict,
-)
+from gazelayer.displays import DisplayKind, Shown, Target
+from gazelayer.evaluate.setup import add_sweep_arguments, offsets_dpt, spec_from_dict, spec_to_dict
 from gazelayer.evaluate.sweep import run_cases
 from gazelayer.focus import ModeThresholds, ViewVolume
 from gazelayer.optics import DisplaySpec, prototype
+from gazelayer.planner import NTFSettings, PlannerConfig
 from gazelayer.scene import Scene
+from gazelayer.timing import sync
 
 __all__ = [
     "PAPER_THRESHOLDS_DPT",
+    "FORCED",
+    "REFERENCE",
     "ContrastConfig",
     "grating_scene",
     "michelson",
     "contrast_case",
+    "mode_costs",
+    "monotone_costs",
+    "iterations_within",
+    "policy_thresholds",
+    "crossings",
+    "max_rise",
     "contrast_study",
-    "derive_thresholds",
+    "budget_thresholds",
     "derived_thresholds",
     "plot_fig8",
     "register_cli",
@@ -71,7 +91,14 @@ __all__ = [
 #: The paper's thresholds (Sec. 5.2) for its prototype, in dpt of half-width.
 PAPER_THRESHOLDS_DPT = {"varifocal": 0.08, "panel_aligned": 0.125}
 
-_FORCED = (DisplayKind.OURS_VARIFOCAL, DisplayKind.OURS_PANEL_ALIGNED, DisplayKind.OURS_LAYERED)
+#: Ours forced into each of its modes, in the order of the thresholds.
+FORCED = (DisplayKind.OURS_VARIFOCAL, DisplayKind.OURS_PANEL_ALIGNED, DisplayKind.OURS_LAYERED)
+#: The other architectures of Fig. 8 (not budgeted: static LF runs to convergence).
+REFERENCE = (DisplayKind.VARIFOCAL, DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL)
+_MODE = {k: k.forced_mode for k in FORCED}
+
+# ----------------------------------------------------------------------------------------------
+# the stimulus and the measure
 
 
 def grating_scene(
@@ -126,47 +153,106 @@ def michelson(image: torch.Tensor) -> float:
     return (hi - lo) / (hi + lo) if hi + lo > 0 else 0.0
 
 
+# ----------------------------------------------------------------------------------------------
+# configuration
+
+
 @dataclass(frozen=True)
 class ContrastConfig:
-    """The contrast study's grid.
+    """The contrast study's grid and budgets.
 
     Attributes:
         sigmas_dpt: uncertainties (half-widths) in dpt, ascending.
         cpd: grating frequencies in cycles/degree.
         true_dpt: the true focus distance in dpt.
         n_offsets: offsets per uncertainty, evenly in ``[-1.5 sigma, 1.5 sigma]``.
-        width_px: grating width in back pixels.
-        size: decomposition settings (:class:`StudySize`; its ``n_px``/``n_offsets`` unused), the
-            same for every display and mode. The quick size caps the pupil grid at 15 per side:
-            Eq. 1 asks for at most about 15 for *ours* at these ``sigma`` (2.5 sigma = 1 dpt of
-            defocus, 7 px of CoC), but for about 60 for the static light field's 4.2 dpt span,
-            whose contrast the cap changes by 0.0003 (0.3228 vs 0.3226) at a 7x lower cost.
+        width_px, rows: the grating's size in back pixels.
+        ntf_iterations: cap on the NTF iterations of every run (layered and panel-aligned
+            refinement; the converged budget's runs stop earlier by ``tol``).
+        tol: the NTF's relative tolerance (the planner's default 5e-3).
+        max_views_side: cap on the pupil grid's side in the decompositions (``None``: Eq. 1).
+            The judging eye is never capped. The static light field's 4.2 dpt span asks for up
+            to ~60 per side; 15 changes its contrast by 3e-4 at a 7x lower cost.
+        spacing_dpt: the layered stack's spacing in dpt (0.1, Sec. 5.7).
+        budget_multiples: the compute budgets as multiples of the panel-aligned closed form's
+            own cost (ascending, the first >= 1); a converged budget is always added.
+        budgets_ms: explicit budgets in ms instead of the multiples (e.g. the runtime's frame
+            budget on its device, :func:`derived_thresholds`), or ``None``.
+        probe_px: side of the square grating the modes' costs are timed on (``None``: the
+            study's own ``rows x width_px`` grating).
+        cost_repeats: timed repeats per mode and ``sigma`` (median taken), after one warm-up.
+        monotone_tolerance: the stated noise of a curve's monotonicity in ``sigma``: a rise up
+            to this much (relative contrast) counts as noise (reported with every curve).
     """
 
-    sigmas_dpt: tuple = (0.02, 0.05, 0.08, 0.11, 0.15, 0.25, 0.4)
+    sigmas_dpt: tuple = (0.02, 0.05, 0.08, 0.11, 0.15, 0.2, 0.3, 0.4)
     cpd: tuple = (2.0, 4.0, 8.0, 14.0)
     true_dpt: float = 1.5
-    n_offsets: int = 5
+    n_offsets: int = 7
     width_px: int = 64
-    size: StudySize = StudySize(n_px=64, ntf_iterations=15, max_views_side=15)
+    rows: int = 8
+    ntf_iterations: int = 40
+    tol: float = 5e-3
+    max_views_side: int | None = 15
+    spacing_dpt: float = 0.1
+    budget_multiples: tuple = (1.0, 4.0, 16.0, 64.0)
+    budgets_ms: tuple | None = None
+    probe_px: int | None = 64
+    cost_repeats: int = 3
+    monotone_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
         sig = tuple(float(x) for x in self.sigmas_dpt)
-        if not sig or any(not (math.isfinite(x) and x > 0) for x in sig):
-            raise ValueError(f"sigmas_dpt must be positive dpt values, got {self.sigmas_dpt!r}")
-        if list(sig) != sorted(sig):
-            raise ValueError(f"sigmas_dpt must be ascending, got {self.sigmas_dpt!r}")
+        if len(sig) < 2 or any(not (math.isfinite(x) and x > 0) for x in sig):
+            raise ValueError(f"sigmas_dpt must be >= 2 positive dpt values, got {self.sigmas_dpt!r}")
+        if list(sig) != sorted(sig) or len(set(sig)) != len(sig):
+            raise ValueError(f"sigmas_dpt must be strictly ascending, got {self.sigmas_dpt!r}")
         if not self.cpd or any(not (math.isfinite(f) and f > 0) for f in self.cpd):
             raise ValueError(f"cpd must be positive frequencies, got {self.cpd!r}")
         if not (math.isfinite(self.true_dpt) and self.true_dpt >= 0):
             raise ValueError(f"true_dpt must be >= 0 dpt, got {self.true_dpt!r}")
-        if not (isinstance(self.n_offsets, int) and self.n_offsets >= 1):
-            raise ValueError(f"n_offsets must be an int >= 1, got {self.n_offsets!r}")
-        if not (isinstance(self.width_px, int) and self.width_px >= 8):
-            raise ValueError(f"width_px must be an int >= 8, got {self.width_px!r}")
+        for name, low in (("n_offsets", 1), ("width_px", 8), ("rows", 1), ("ntf_iterations", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int) and v >= low):
+                raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
+        if not (isinstance(self.cost_repeats, int) and self.cost_repeats >= 1):
+            raise ValueError(f"cost_repeats must be an int >= 1, got {self.cost_repeats!r}")
+        if self.probe_px is not None and not (isinstance(self.probe_px, int) and self.probe_px >= 8):
+            raise ValueError(f"probe_px must be None or an int >= 8, got {self.probe_px!r}")
+        mult = tuple(float(m) for m in self.budget_multiples)
+        if not mult or mult[0] < 1 or list(mult) != sorted(set(mult)):
+            raise ValueError(
+                f"budget_multiples must be ascending, distinct and >= 1, got {self.budget_multiples!r}"
+            )
+        if self.budgets_ms is not None:
+            ms = tuple(float(b) for b in self.budgets_ms)
+            if not ms or any(not (math.isfinite(b) and b > 0) for b in ms) or list(ms) != sorted(set(ms)):
+                raise ValueError(f"budgets_ms must be ascending positive ms, got {self.budgets_ms!r}")
+            object.__setattr__(self, "budgets_ms", ms)
+        if not (math.isfinite(self.monotone_tolerance) and self.monotone_tolerance >= 0):
+            raise ValueError(f"monotone_tolerance must be >= 0, got {self.monotone_tolerance!r}")
+        # validates tol, max_views_side
+        NTFSettings(self.ntf_iterations, self.tol, max_views_side=self.max_views_side)
         object.__setattr__(self, "sigmas_dpt", sig)
         object.__setattr__(self, "cpd", tuple(float(f) for f in self.cpd))
         object.__setattr__(self, "true_dpt", float(self.true_dpt))
+        object.__setattr__(self, "budget_multiples", mult)
+
+    def run_settings(self) -> dict:
+        """The settings a run depends on (part of every case; :func:`planner_config`)."""
+        return {
+            "ntf_iterations": self.ntf_iterations,
+            "tol": self.tol,
+            "max_views_side": self.max_views_side,
+            "spacing_dpt": self.spacing_dpt,
+        }
+
+    def planner_config(self) -> PlannerConfig:
+        """The planner settings of every run (:func:`planner_config` of :meth:`run_settings`)."""
+        return planner_config(**self.run_settings())
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
 
     @staticmethod
     def quick() -> ContrastConfig:
@@ -177,9 +263,12 @@ class ContrastConfig:
         return ContrastConfig(
             sigmas_dpt=(0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.125, 0.15, 0.2, 0.3, 0.45, 0.6),
             cpd=(1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0),
-            n_offsets=7,
+            n_offsets=11,
             width_px=128,
-            size=StudySize(n_px=128, ntf_iterations=30, max_views_side=None),
+            ntf_iterations=60,
+            max_views_side=None,
+            budget_multiples=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0),
+            probe_px=256,
         )
 
     @staticmethod
@@ -188,35 +277,321 @@ class ContrastConfig:
             sigmas_dpt=(0.02, 0.1, 0.3),
             cpd=(4.0, 12.0),
             n_offsets=3,
-            width_px=48,
-            size=StudySize(n_px=48, ntf_iterations=6, max_views_side=5),
+            width_px=32,
+            ntf_iterations=6,
+            max_views_side=5,
+            budget_multiples=(1.0, 4.0, 16.0),
+            probe_px=None,
+            cost_repeats=1,
         )
 
 
-def contrast_case(case: dict) -> dict:
-    """One display, uncertainty and offset: relative contrast per frequency (a sweep case).
+def planner_config(
+    ntf_iterations: int, tol: float, max_views_side: int | None, spacing_dpt: float
+) -> PlannerConfig:
+    """The planner settings of every run: the paper's m = 10, the NTF (and the panel-aligned
+    refinement) capped at ``ntf_iterations`` and stopping at the relative change ``tol``, views
+    capped at ``max_views_side`` per side, the layered stack every ``spacing_dpt`` dpt."""
+    ntf = NTFSettings(ntf_iterations, tol, max_views_side=max_views_side)
+    return PlannerConfig(
+        spacing_dpt=spacing_dpt, ntf=ntf, panel_aligned_order=10, panel_aligned_refine=ntf_iterations
+    )
 
-    ``case``: ``{"kind", "sigma_dpt", "offset_dpt", "true_dpt", "cpd", "width_px", "size", "spec"}``
-    (``spec`` from :func:`spec_to_dict`, ``size`` from :meth:`StudySize.to_dict`).
+
+# ----------------------------------------------------------------------------------------------
+# one case: every step of one run
+
+
+def _relative(shown: Shown, true_dpt: float, gt_contrast: float) -> float:
+    return michelson(shown.perceive(true_dpt)) / gt_contrast
+
+
+def contrast_case(case: dict) -> dict:
+    """One display, uncertainty and offset: relative contrast per frequency after every step of
+    the planner's run (a sweep case).
+
+    ``case``: ``{"kind", "sigma_dpt", "offset_dpt", "true_dpt", "cpd", "width_px", "rows",
+    "spec", "run"}`` (``spec`` from :func:`spec_to_dict`, ``run`` from
+    :meth:`ContrastConfig.run_settings`).
 
     Returns:
-        ``{"per_cpd": [...], "relative_contrast": mean, "mode": ...}``.
+        ``{"per_cpd": [[contrast after each step] per cpd], "iterations": [[NTF iterations of
+        each step] per cpd], "mode"}``; a display without steps (varifocal, conventional, static
+        light field) has one entry per cpd, its final image.
     """
     kind = DisplayKind(case["kind"])
     spec = spec_from_dict(case["spec"]).window(case["width_px"])
-    size = StudySize.from_dict(case["size"])
-    arch = make_architecture(kind, spec, size)
+    arch = displays.architecture(kind, spec, planner_config(**case["run"]))
     d_t = case["true_dpt"]
     d_i = max(0.0, d_t + case["offset_dpt"])
     target = Target(d_i, ViewVolume.around(d_i, case["sigma_dpt"]))
-    per, mode = [], None
+    per, its, mode = [], [], None
     for f in case["cpd"]:
-        scene = grating_scene(f, d_t, case["width_px"], spec.back.pitch_rad)
-        shown = arch.show(scene, target)
-        mode = shown.mode.value
-        gt = render.dof_image(scene, d_t, spec.eye)
-        per.append(michelson(shown.perceive(d_t)) / michelson(gt))
-    return {"per_cpd": per, "relative_contrast": sum(per) / len(per), "mode": mode}
+        scene = grating_scene(f, d_t, case["width_px"], spec.back.pitch_rad, rows=case["rows"])
+        gt = michelson(render.dof_image(scene, d_t, spec.eye))
+        if kind.forced_mode is None:
+            shown = arch.show(scene, target)
+            per.append([_relative(shown, d_t, gt)])
+            its.append([shown.iterations])
+            mode = shown.mode.value
+            continue
+        plan = arch.plan(target)
+        mode = plan.mode.value
+        curve, counts = [], []
+        for step in planner.steps(plan, scene):
+            shown = Shown(
+                step.front,
+                step.back,
+                plan.front_dpt,
+                plan.back_dpt,
+                plan.mode,
+                scene.fov_rad,
+                spec.eye.pupil_m,
+            )
+            curve.append(_relative(shown, d_t, gt))
+            counts.append(step.ntf_iterations)
+        per.append(curve)
+        its.append(counts)
+    return {"per_cpd": per, "iterations": its, "mode": mode}
+
+
+# ----------------------------------------------------------------------------------------------
+# costs and budgets
+
+
+def mode_costs(
+    display: DisplaySpec, config: ContrastConfig, sigma_dpt: float, probe_iterations: int = 4
+) -> dict:
+    """Wall-clock cost of each mode at ``sigma_dpt`` on the cost probe, in ms (the stack
+    rendering, the closed form and the model set-up included; warm caches).
+
+    The probe is a ``probe_px`` square 8 cpd grating (or the study's grating when
+    ``config.probe_px`` is ``None``) at ``config.true_dpt`` with the volume centred on it. Each
+    mode's planner run is timed step by step (CUDA synchronised), once to warm up and then
+    ``config.cost_repeats`` times; the median cumulative time after each step is kept.
+
+    Returns:
+        ``{"varifocal_ms", "panel_aligned_ms": [after the closed form, + 1, ..., +
+        probe_iterations iterations], "layered_ms": [after 1, ..., probe_iterations iterations]}``
+        (cumulative ms).
+    """
+    if not (isinstance(probe_iterations, int) and probe_iterations >= 3):
+        raise ValueError(f"probe_iterations must be an int >= 3, got {probe_iterations!r}")
+    rows, width = (config.rows, config.width_px) if config.probe_px is None else (config.probe_px,) * 2
+    spec = display.window(width)
+    nyquist_cpd = 0.5 / math.degrees(spec.back.pitch_rad)
+    scene = grating_scene(min(8.0, nyquist_cpd / 2), config.true_dpt, width, spec.back.pitch_rad, rows=rows)
+    device = scene.color.device
+    cfg = dataclasses.replace(
+        config.planner_config(),
+        ntf=dataclasses.replace(config.planner_config().ntf, max_iterations=probe_iterations, tol=0.0),
+        panel_aligned_refine=probe_iterations,
+    )
+    target = Target(config.true_dpt, ViewVolume.around(config.true_dpt, sigma_dpt))
+    out = {}
+    for kind, key in zip(FORCED, ("varifocal_ms", "panel_aligned_ms", "layered_ms")):
+        plan = displays.architecture(kind, spec, cfg).plan(target)
+        runs = []
+        for r in range(config.cost_repeats + 1):
+            sync(device)
+            t0 = time.perf_counter()
+            stamps = []
+            for _ in planner.steps(plan, scene):
+                sync(device)
+                stamps.append(1e3 * (time.perf_counter() - t0))
+            if r:  # the first run warms the caches up
+                runs.append(stamps)
+        med = [statistics.median(col) for col in zip(*runs)]
+        out[key] = med[0] if kind is DisplayKind.OURS_VARIFOCAL else med
+    return out
+
+
+def monotone_costs(costs: list[dict]) -> list[dict]:
+    """:func:`mode_costs` per ascending ``sigma`` made non-decreasing in ``sigma`` (the running
+    maximum of every entry): a wider volume never needs fewer slices or pupil views, so a cost
+    that falls with ``sigma`` is timing noise (a loaded machine), which would otherwise give a
+    wider volume more iterations."""
+    out, run = [], None
+    for c in costs:
+        if run is None:
+            run = {k: (list(v) if isinstance(v, list) else v) for k, v in c.items()}
+        else:
+            run = {
+                k: ([max(a, b) for a, b in zip(run[k], v)] if isinstance(v, list) else max(run[k], v))
+                for k, v in c.items()
+            }
+        out.append({k: (list(v) if isinstance(v, list) else v) for k, v in run.items()})
+    return out
+
+
+def _cost(cum: list[float], k: int, first: int) -> float:
+    """Cumulative cost (ms) of ``k`` iterations from ``cum`` (entry ``i`` = ``first + i``
+    iterations), extrapolated linearly beyond by the last measured iteration's cost."""
+    i = k - first
+    if i < len(cum):
+        return cum[i]
+    per = (cum[-1] - cum[-3]) / 2  # steady state: the model set-up lies in the first steps
+    return cum[-1] + (i - len(cum) + 1) * per
+
+
+def iterations_within(costs: dict, budget_ms: float, cap: int) -> dict:
+    """The iterations each mode can afford within ``budget_ms`` (ms), from :func:`mode_costs`:
+    ``{"varifocal": bool, "panel_aligned": k or None, "layered": k' or None}`` -- ``k`` NTF
+    iterations after the closed form (>= 0), ``k'`` layered NTF iterations (>= 1), at most ``cap``;
+    ``None`` (``False``) where the mode cannot show anything within the budget."""
+
+    def most(cum: list[float], first: int) -> int | None:
+        if _cost(cum, first, first) > budget_ms:
+            return None
+        k = first
+        while k < cap and _cost(cum, k + 1, first) <= budget_ms:
+            k += 1
+        return k
+
+    return {
+        "varifocal": costs["varifocal_ms"] <= budget_ms,
+        "panel_aligned": most(costs["panel_aligned_ms"], 0),
+        "layered": most(costs["layered_ms"], 1),
+    }
+
+
+def _at(curve: list[float], counts: list[int], k: int | None) -> float | None:
+    """The contrast after ``k`` NTF iterations of a run (its last step when it stopped earlier);
+    ``None`` when ``k`` is ``None`` (unaffordable)."""
+    if k is None:
+        return None
+    best = None
+    for c, n in zip(curve, counts):
+        if n <= k:
+            best = c
+    return best
+
+
+# ----------------------------------------------------------------------------------------------
+# thresholds
+
+
+def _interp(s: list[float], c: list[float | None], grid: torch.Tensor) -> torch.Tensor:
+    """``c`` (``None``: unaffordable) interpolated linearly on ``grid``; -1 (below any contrast)
+    wherever a neighbouring sample is unaffordable."""
+    out = torch.empty_like(grid)
+    st = torch.tensor(s, dtype=torch.float64)
+    i = torch.searchsorted(st, grid, right=True).clamp(1, len(s) - 1)
+    for j, x in enumerate(grid.tolist()):
+        a, b = int(i[j]) - 1, int(i[j])
+        if c[a] is None or c[b] is None:
+            out[j] = -1.0
+            continue
+        t = (x - s[a]) / (s[b] - s[a])
+        out[j] = (1 - t) * c[a] + t * c[b]
+    return out
+
+
+def policy_thresholds(
+    sigmas_dpt, varifocal, panel_aligned, layered, n_grid: int = 801
+) -> tuple[float, float, list[str]]:
+    """The robust thresholds: the pair ``t1 <= t2`` (dpt) maximising the area under the policy's
+    contrast (varifocal below ``t1``, panel-aligned in ``[t1, t2)``, layered above) over the
+    sampled range of ``sigmas_dpt``, the curves interpolated linearly (``None`` entries: the mode
+    is unaffordable there and never chosen). Ties go to the cheaper mode (larger ``t1``, then
+    larger ``t2``).
+
+    Returns:
+        ``(t1, t2, notes)``; ``notes`` says where a threshold lies at an end of the sampled range
+        (no switch inside it) or where the panel-aligned range is empty (``t1 == t2``).
+    """
+    s = [float(x) for x in sigmas_dpt]
+    curves = [list(varifocal), list(panel_aligned), list(layered)]
+    if len(s) < 2 or any(len(c) != len(s) for c in curves):
+        raise ValueError("sigmas_dpt and the three curves must have the same length >= 2")
+    if s != sorted(s) or s[0] <= 0:
+        raise ValueError(f"sigmas_dpt must be positive and ascending, got {s}")
+    grid = torch.linspace(s[0], s[-1], n_grid, dtype=torch.float64)
+    v, p, l = (_interp(s, c, grid) for c in curves)
+    dx = (grid[1] - grid[0]).item()
+
+    def cum(y: torch.Tensor) -> torch.Tensor:  # trapezoid integral from s[0] to each grid point
+        return torch.cat([torch.zeros(1, dtype=y.dtype), torch.cumsum((y[1:] + y[:-1]) * dx / 2, 0)])
+
+    cv, cp, cl = cum(v), cum(p), cum(l)
+    # area(i, j) = cv[i] + cp[j] - cp[i] + cl[-1] - cl[j] for i <= j
+    a = (cv - cp)[:, None] + (cp - cl)[None, :] + cl[-1]
+    a = torch.where(torch.ones_like(a, dtype=torch.bool).triu(), a, torch.full_like(a, -math.inf))
+    # ties (equal area within rounding) go to the cheaper mode: the largest t1, then the largest t2
+    ties = (a >= a.max() - 1e-12 * max(1.0, abs(float(a.max())))).nonzero()
+    i, j = (int(x) for x in ties[torch.argmax(ties[:, 0] * n_grid + ties[:, 1])])
+    t1, t2 = float(grid[i]), float(grid[j])
+    notes = []
+    if i == 0:
+        notes.append(f"varifocal is nowhere the best mode in the sampled range (threshold <= {s[0]:g} dpt)")
+    if i == n_grid - 1:
+        notes.append(f"varifocal is the best mode over the whole sampled range (threshold >= {s[-1]:g} dpt)")
+    if i == j and i < n_grid - 1:
+        notes.append("no panel-aligned range: where varifocal stops being best, layered beats panel-aligned")
+    elif j == n_grid - 1 and i < n_grid - 1:
+        notes.append(f"panel-aligned still beats layered at the largest sigma (threshold >= {s[-1]:g} dpt)")
+    return t1, t2, notes
+
+
+def crossings(sigmas_dpt, a, b) -> list[float]:
+    """Every ``sigma`` (dpt) where ``a - b`` changes sign between two samples (linearly
+    interpolated); pairs with an unaffordable (``None``) side are skipped."""
+    out = []
+    for i in range(1, len(sigmas_dpt)):
+        if None in (a[i - 1], a[i], b[i - 1], b[i]):
+            continue
+        d0, d1 = a[i - 1] - b[i - 1], a[i] - b[i]
+        if (d0 >= 0 > d1) or (d0 < 0 <= d1):
+            t = d0 / (d0 - d1)
+            out.append(sigmas_dpt[i - 1] + t * (sigmas_dpt[i] - sigmas_dpt[i - 1]))
+    return out
+
+
+def max_rise(values) -> float:
+    """The largest increase of a curve over any later sample (0 for a non-increasing curve;
+    ``None`` entries skipped)."""
+    v = [x for x in values if x is not None]
+    best, low = 0.0, math.inf
+    for x in v:
+        best = max(best, x - low)
+        low = min(low, x)
+    return best
+
+
+def _policy(sigmas_dpt, t1: float, t2: float):
+    """The mode index (0 varifocal, 1 panel-aligned, 2 layered) the policy ``(t1, t2)`` of
+    :func:`policy_thresholds` picks at a sampled ``sigma``; a threshold at the largest sample
+    keeps its mode there."""
+    end = sigmas_dpt[-1]
+    return lambda x: 0 if (x < t1 or t1 >= end) else 1 if (x < t2 or t2 >= end) else 2
+
+
+def budget_thresholds(sigmas_dpt, curves: dict) -> dict:
+    """Thresholds of one budget from its forced-mode curves ``{"ours_varifocal": [...],
+    "ours_panel_aligned": [...], "ours_layered": [...]}``: ``{"thresholds_dpt": {"varifocal",
+    "panel_aligned"} (``None`` where not a threshold), "threshold_notes", "policy_dpt": [t1, t2],
+    "crossings": {"varifocal_vs_best_other", "panel_aligned_vs_layered"}}``."""
+    s = list(sigmas_dpt)
+    v, p, l = (curves[k.value] for k in FORCED)
+    t1, t2, notes = policy_thresholds(s, v, p, l)
+    best_other = [
+        None if (a is None and b is None) else max(x for x in (a, b) if x is not None) for a, b in zip(p, l)
+    ]
+    inside = lambda t: s[0] < t < s[-1]  # noqa: E731
+    th = {"varifocal": t1 if inside(t1) else None, "panel_aligned": t2 if (inside(t2) and t2 > t1) else None}
+    return {
+        "thresholds_dpt": th,
+        "threshold_notes": notes,
+        "policy_dpt": [t1, t2],
+        "crossings": {
+            "varifocal_vs_best_other": crossings(s, v, best_other),
+            "panel_aligned_vs_layered": crossings(s, p, l),
+        },
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# the study
 
 
 def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
@@ -224,8 +599,9 @@ def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
         "true_dpt": config.true_dpt,
         "cpd": list(config.cpd),
         "width_px": config.width_px,
-        "size": config.size.to_dict(),
+        "rows": config.rows,
         "spec": spec_to_dict(display),
+        "run": config.run_settings(),
     }
     cases = []
     for kind in kinds:
@@ -238,60 +614,9 @@ def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
     return cases
 
 
-def _cross(s: list[float], diff: list[float], i: int) -> float:
-    t = diff[i - 1] / (diff[i - 1] - diff[i])
-    return s[i - 1] + t * (s[i] - s[i - 1])
-
-
-def _varifocal_crossing(s, v, p, l) -> tuple[float, int]:
-    d1 = [vi - max(pi, li) for vi, pi, li in zip(v, p, l)]
-    if d1[-1] >= 0:
-        raise ValueError(
-            f"the varifocal mode is still the best at sigma = {s[-1]} dpt: sample larger uncertainties"
-        )
-    last = max((i for i in range(1, len(s)) if d1[i] < 0 <= d1[i - 1]), default=None)
-    if last is None:
-        raise ValueError(
-            f"the varifocal mode is not the best even at sigma = {s[0]} dpt: sample smaller uncertainties"
-        )
-    return _cross(s, d1, last), last
-
-
-def derive_thresholds(sigmas_dpt, varifocal, panel_aligned, layered) -> ModeThresholds:
-    """Mode thresholds (dpt) from the forced-mode contrast curves over ``sigmas_dpt`` (ascending).
-
-    * varifocal: the *last* crossing of the varifocal curve below ``max(panel_aligned, layered)``
-      -- above it the varifocal mode is nowhere the best (robust to a noisy tie at tiny ``sigma``);
-    * panel-aligned: the first crossing, above that, of the panel-aligned curve below the layered one.
-
-    Each crossing is interpolated linearly between the sampled ``sigma``.
-
-    Raises:
-        ValueError: when a crossing does not happen inside the sampled range, or when the
-            panel-aligned mode is already below the layered one where varifocal stops winning
-            (no panel-aligned range: ``ModeThresholds`` needs ``0 < varifocal < panel_aligned``).
-    """
-    s = [float(x) for x in sigmas_dpt]
-    v, p, l = (list(map(float, c)) for c in (varifocal, panel_aligned, layered))
-    if not (len(s) == len(v) == len(p) == len(l) >= 2):
-        raise ValueError("sigmas_dpt and the three curves must have the same length >= 2")
-    if s != sorted(s) or s[0] <= 0:
-        raise ValueError(f"sigmas_dpt must be positive and ascending, got {s}")
-
-    t1, last = _varifocal_crossing(s, v, p, l)
-    d2 = [pi - li for pi, li in zip(p, l)]
-    if d2[last] < 0:
-        raise ValueError(
-            f"no panel-aligned range: where the varifocal mode stops winning (sigma = {t1:.3g} dpt) the "
-            f"panel-aligned mode is already below the layered one ({p[last]:.3f} < {l[last]:.3f} at "
-            f"sigma = {s[last]} dpt)"
-        )
-    t2 = next((_cross(s, d2, i) for i in range(last + 1, len(s)) if d2[i] < 0 <= d2[i - 1]), None)
-    if t2 is None:
-        raise ValueError(
-            f"panel-aligned beats layered up to sigma = {s[-1]} dpt: sample larger uncertainties"
-        )
-    return ModeThresholds(t1, t2)
+def _mean(xs):
+    xs = list(xs)
+    return None if any(x is None for x in xs) else sum(xs) / len(xs)
 
 
 def contrast_study(
@@ -304,27 +629,39 @@ def contrast_study(
     workers: int | None = None,
     progress: bool = True,
 ) -> dict:
-    """Fig. 8: average relative contrast versus uncertainty for every display, and the thresholds.
+    """Fig. 8 at equal compute: relative contrast versus uncertainty for every display and
+    budget, and the thresholds of every budget.
 
     Args:
         display: the headset (default: the prototype).
         config: the grid (default :meth:`ContrastConfig.quick`).
-        kinds: displays to run (default: the architectures of Fig. 8 and ours forced into each mode;
-            ``ours`` itself follows from the forced curves and the derived thresholds).
+        kinds: displays to run (default: ours forced into each mode and the references of
+            Fig. 8; the forced modes are always run).
         scheduler, cache_dir, workers: see :func:`gazelayer.evaluate.sweep.run_cases`.
 
     Returns:
-        ``{"thresholds_dpt": {"varifocal", "panel_aligned"} (a value is None, and "threshold_error"
-        says why, where the curves do not cross),
-        "paper_thresholds_dpt", "curves": [{"display", "sigma_dpt", "relative_contrast"}], "config"}``.
+        A JSON-ready dict: ``"budgets"``, a list of ``{"budget_ms", "multiple" (of the closed
+        form's cost; ``None`` for explicit or converged budgets), "converged", "iterations":
+        {"panel_aligned", "layered"} (per sigma; ``None``: unaffordable; converged: the mean
+        iterations the runs took), "thresholds_dpt": {"varifocal", "panel_aligned"},
+        "threshold_notes", "policy_dpt", "crossings", "curves": [{"display", "sigma_dpt",
+        "relative_contrast", "per_cpd": {cpd: [...]}, "max_rise"}], "sensitivity": [{"variant",
+        "thresholds_dpt", "threshold_notes"}] (one setting changed at a time: a frequency
+        dropped, every other offset, every other sigma)}``; ``"thresholds_dpt"`` and
+        ``"curves"`` of the default (converged) budget; ``"costs"`` per sigma (:func:`mode_costs`),
+        ``"closed_form_ms"``, ``"device"``, ``"paper_thresholds_dpt"``, ``"monotone"`` (the stated
+        tolerance and every curve rising by more) and ``"config"``. The costs behind the
+        iteration counts are :func:`monotone_costs` of the measured ones (``"measured_costs"``).
     """
+    from gazelayer.evaluate.runtime import device_name
+
     display = display or prototype()
     config = config or ContrastConfig.quick()
-    kinds = (
-        list(kinds)
-        if kinds is not None
-        else [DisplayKind.VARIFOCAL, DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL, *_FORCED]
-    )
+    kinds = list(FORCED) + [k for k in (kinds if kinds is not None else REFERENCE) if k not in FORCED]
+    sig = list(config.sigmas_dpt)
+    raw = [mode_costs(display, config, s) for s in sig]
+    costs = monotone_costs(raw)
+    closed_ms = max(c["panel_aligned_ms"][0] for c in costs)
     cases = _cases(config, display, kinds)
     results = run_cases(
         contrast_case,
@@ -332,83 +669,221 @@ def contrast_study(
         cache_dir=cache_dir,
         scheduler=scheduler,
         workers=workers,
-        version="contrast-2",
+        version="contrast-3",
         desc="contrast",
         progress=progress,
     )
-    sig = list(config.sigmas_dpt)
-    by: dict[str, list[float]] = {}
-    for kind in kinds:
-        if not kind.uses_target:
-            val = next(r["relative_contrast"] for c, r in zip(cases, results) if c["kind"] == kind.value)
-            by[kind.value] = [val] * len(sig)
-            continue
-        means = []
-        for s in sig:
-            vals = [
-                r["relative_contrast"]
-                for c, r in zip(cases, results)
-                if c["kind"] == kind.value and c["sigma_dpt"] == s
-            ]
-            means.append(sum(vals) / len(vals))
-        by[kind.value] = means
-    out = {
+    by_case = {(c["kind"], c["sigma_dpt"], c["offset_dpt"]): r for c, r in zip(cases, results)}
+    offs = {s: offsets_dpt(s, config.n_offsets, 1.5) for s in sig}
+
+    def curve(kind: DisplayKind, ks, cpds=None, offset_idx=None, sigma_idx=None) -> dict:
+        """Per-cpd and mean contrast over sigma; ``ks`` the NTF iterations per sigma (``None``:
+        the run's last step); optionally only the frequencies ``cpds``, the offsets of index
+        ``offset_idx`` and the sigmas of index ``sigma_idx``."""
+        cpds = config.cpd if cpds is None else cpds
+        idx = range(len(sig)) if sigma_idx is None else sigma_idx
+        per = {}
+        for f in cpds:
+            j = config.cpd.index(f)
+            vals = []
+            for i in idx:
+                s = sig[i]
+                chosen = offs[s] if offset_idx is None else [offs[s][o] for o in offset_idx]
+                rs = (
+                    [by_case[(kind.value, s, e)] for e in chosen]
+                    if kind.uses_target
+                    else [by_case[(kind.value, sig[0], 0.0)]]
+                )
+                k = math.inf if ks is None else ks[i]
+                vals.append(
+                    _mean(_at(r["per_cpd"][j], r["iterations"][j], k) if k is not None else None for r in rs)
+                )
+            per[f"{f:g}"] = vals
+        mean = [_mean(per[f"{f:g}"][i] for f in cpds) for i in range(len(idx))]
+        return {
+            "display": kind.value,
+            "sigma_dpt": [sig[i] for i in idx],
+            "relative_contrast": mean,
+            "per_cpd": per,
+            "max_rise": max_rise(mean),
+        }
+
+    def forced_curves(aff, **subset) -> dict:
+        return {
+            DisplayKind.OURS_VARIFOCAL: curve(
+                DisplayKind.OURS_VARIFOCAL, [0 if a["varifocal"] else None for a in aff], **subset
+            ),
+            DisplayKind.OURS_PANEL_ALIGNED: curve(
+                DisplayKind.OURS_PANEL_ALIGNED, [a["panel_aligned"] for a in aff], **subset
+            ),
+            DisplayKind.OURS_LAYERED: curve(DisplayKind.OURS_LAYERED, [a["layered"] for a in aff], **subset),
+        }
+
+    variants = [(f"without {f:g} cpd", {"cpds": tuple(g for g in config.cpd if g != f)}) for f in config.cpd]
+    if len(config.cpd) < 2:
+        variants = []
+    if config.n_offsets >= 3:
+        variants.append(
+            (
+                f"every other offset ({len(range(0, config.n_offsets, 2))} of {config.n_offsets})",
+                {"offset_idx": range(0, config.n_offsets, 2)},
+            )
+        )
+    if len(sig) >= 4:
+        variants.append(
+            (
+                f"every other sigma ({len(range(0, len(sig), 2))} of {len(sig)})",
+                {"sigma_idx": range(0, len(sig), 2)},
+            )
+        )
+
+    budgets = []
+    explicit = config.budgets_ms is not None
+    ladder = (
+        [(b, None) for b in config.budgets_ms]
+        if explicit
+        else [(m * closed_ms, m) for m in config.budget_multiples]
+    )
+    cap = config.ntf_iterations
+    for budget_ms, multiple in [*ladder, (None, None)]:
+        converged = budget_ms is None
+        if converged:
+            aff = [{"varifocal": True, "panel_aligned": math.inf, "layered": math.inf} for _ in sig]
+        else:
+            aff = [iterations_within(c, budget_ms, cap) for c in costs]
+        forced = forced_curves(aff)
+        entry = {"budget_ms": budget_ms, "multiple": multiple, "converged": converged}
+        if converged:
+            used = {}
+            for kind, name in (
+                (DisplayKind.OURS_PANEL_ALIGNED, "panel_aligned"),
+                (DisplayKind.OURS_LAYERED, "layered"),
+            ):
+                used[name] = [
+                    statistics.fmean(
+                        max(it) for e in offs[s] for it in by_case[(kind.value, s, e)]["iterations"]
+                    )
+                    for s in sig
+                ]
+            entry["iterations"] = used
+            entry["budget_ms"] = max(
+                max(
+                    _cost(c["panel_aligned_ms"], math.ceil(pa), 0),
+                    _cost(c["layered_ms"], max(1, math.ceil(la)), 1),
+                )
+                for c, pa, la in zip(costs, used["panel_aligned"], used["layered"])
+            )
+        else:
+            entry["iterations"] = {
+                "panel_aligned": [a["panel_aligned"] for a in aff],
+                "layered": [a["layered"] for a in aff],
+            }
+        entry.update(budget_thresholds(sig, {k.value: c["relative_contrast"] for k, c in forced.items()}))
+        mode_of = _policy(sig, *entry["policy_dpt"])
+        ours = [forced[FORCED[mode_of(x)]] for x in sig]
+        ours_curve = {
+            "display": DisplayKind.OURS.value,
+            "sigma_dpt": sig,
+            "relative_contrast": [o["relative_contrast"][i] for i, o in enumerate(ours)],
+            "per_cpd": {f: [o["per_cpd"][f][i] for i, o in enumerate(ours)] for f in ours[0]["per_cpd"]},
+        }
+        ours_curve["max_rise"] = max_rise(ours_curve["relative_contrast"])
+        refs = [curve(k, None) for k in kinds if k not in FORCED]
+        entry["curves"] = [ours_curve, *refs, *forced.values()]
+        entry["sensitivity"] = []
+        for name, subset in variants:
+            sub = forced_curves(aff, **subset)
+            th = budget_thresholds(
+                sub[FORCED[0]]["sigma_dpt"], {k.value: c["relative_contrast"] for k, c in sub.items()}
+            )
+            entry["sensitivity"].append(
+                {
+                    "variant": name,
+                    "thresholds_dpt": th["thresholds_dpt"],
+                    "threshold_notes": th["threshold_notes"],
+                }
+            )
+        budgets.append(entry)
+
+    default = budgets[-1]
+    tol = config.monotone_tolerance
+    rising = [
+        {
+            "budget_ms": b["budget_ms"],
+            "converged": b["converged"],
+            "display": c["display"],
+            "max_rise": c["max_rise"],
+        }
+        for b in budgets
+        for c in b["curves"]
+        if c["max_rise"] > tol
+    ]
+    return {
         "paper_thresholds_dpt": dict(PAPER_THRESHOLDS_DPT),
-        "thresholds_dpt": {"varifocal": None, "panel_aligned": None},
-        "config": {
-            "sigmas_dpt": sig,
-            "cpd": list(config.cpd),
-            "true_dpt": config.true_dpt,
-            "n_offsets": config.n_offsets,
-            "width_px": config.width_px,
-            "size": config.size.to_dict(),
-        },
+        "thresholds_dpt": default["thresholds_dpt"],
+        "threshold_notes": default["threshold_notes"],
+        "default_budget": "converged",
+        "curves": default["curves"],
+        "budgets": budgets,
+        "closed_form_ms": closed_ms,
+        "costs": [dict(c, sigma_dpt=s) for c, s in zip(costs, sig)],
+        "measured_costs": [dict(c, sigma_dpt=s) for c, s in zip(raw, sig)],
+        "device": device_name(torch.device("cpu")),
+        "monotone": {"tolerance": tol, "rising_curves": rising},
+        "config": config.to_dict(),
     }
-    if all(k.value in by for k in _FORCED):
-        forced = [by[k.value] for k in _FORCED]
-        try:
-            out["thresholds_dpt"]["varifocal"], _ = _varifocal_crossing(sig, *forced)
-            th = derive_thresholds(sig, *forced)
-            out["thresholds_dpt"]["panel_aligned"] = th.panel_aligned_below_dpt
-        except ValueError as exc:
-            out["threshold_error"] = str(exc)
-        th = out["thresholds_dpt"]
-        if (
-            th["varifocal"] is not None
-        ):  # ours: the mode the thresholds pick (layered when no panel-aligned range)
-            v, p, l = forced
-            pa = th["panel_aligned"] if th["panel_aligned"] is not None else th["varifocal"]
-            by[DisplayKind.OURS.value] = [
-                v[i] if x < th["varifocal"] else p[i] if x < pa else l[i] for i, x in enumerate(sig)
-            ]
-    order = [k.value for k in (*ARCHITECTURES, *_FORCED)]
-    out["curves"] = [{"display": k, "sigma_dpt": sig, "relative_contrast": by[k]} for k in order if k in by]
-    return out
 
 
 @functools.lru_cache(maxsize=16)
-def _derived(display: DisplaySpec, config: ContrastConfig, cache_dir: str | None) -> ModeThresholds:
-    res = contrast_study(display, config, kinds=list(_FORCED), cache_dir=cache_dir, workers=1, progress=False)
-    if "threshold_error" in res:
-        raise ValueError(f"cannot derive mode thresholds for this display: {res['threshold_error']}")
-    return ModeThresholds(res["thresholds_dpt"]["varifocal"], res["thresholds_dpt"]["panel_aligned"])
+def _derived(
+    display: DisplaySpec, config: ContrastConfig, cache_dir: str | None
+) -> tuple[ModeThresholds, list]:
+    res = contrast_study(display, config, kinds=[], cache_dir=cache_dir, workers=1, progress=False)
+    b = res["budgets"][0] if config.budgets_ms is not None else res["budgets"][-1]
+    th = b["thresholds_dpt"]
+    if th["varifocal"] is None or th["panel_aligned"] is None:
+        raise ValueError(
+            f"cannot derive mode thresholds for this display at budget {b['budget_ms']:.3g} ms: "
+            + "; ".join(b["threshold_notes"] or ["a threshold lies outside the sampled range"])
+        )
+    return ModeThresholds(th["varifocal"], th["panel_aligned"])
 
 
 def derived_thresholds(
-    display: DisplaySpec | None = None, config: ContrastConfig | None = None, cache_dir: str | None = None
+    display: DisplaySpec | None = None,
+    *,
+    budget_ms: float | None = None,
+    config: ContrastConfig | None = None,
+    cache_dir: str | None = None,
 ) -> ModeThresholds:
-    """The mode thresholds of ``display`` derived from its own contrast analysis (Sec. 5.2),
-    cached in memory per (display, config) and, with ``cache_dir``, per case on disk.
+    """The mode thresholds of ``display`` from its own contrast analysis (Sec. 5.2) at a compute
+    budget, cached in memory per (display, budget, config) and, with ``cache_dir``, per case on
+    disk.
 
-    Pass the result to ``displays.Ours(display, PlannerConfig(thresholds=...))`` or
-    ``focus.choose_mode``.
+    Args:
+        display: the headset (default: the prototype).
+        budget_ms: the time a frame's decomposition may take on this device, in ms, as timed on
+            ``config``'s cost probe (set ``config.probe_px`` to the display's back resolution for
+            its real cost); ``None``: every mode run to convergence.
+        config: the study's grid (default :meth:`ContrastConfig.quick`).
+
+    Raises:
+        ValueError: where the curves give no threshold inside the sampled range (the message
+            says which and why); the planner's default :class:`ModeThresholds` are the paper's.
     """
     display = display or prototype()
     if not isinstance(display, DisplaySpec):
         raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
     config = config or ContrastConfig.quick()
+    if budget_ms is not None:
+        if not (isinstance(budget_ms, (int, float)) and math.isfinite(budget_ms) and budget_ms > 0):
+            raise ValueError(f"budget_ms must be a positive number of ms or None, got {budget_ms!r}")
+        config = dataclasses.replace(config, budgets_ms=(float(budget_ms),))
     return _derived(display, config, None if cache_dir is None else str(cache_dir))
 
+
+# ----------------------------------------------------------------------------------------------
+# figure and command line
 
 _STYLE = {
     "ours": ("k", "-", "ours"),
@@ -421,40 +896,58 @@ _STYLE = {
 }
 
 
+def _budget_label(b: dict) -> str:
+    if b["converged"]:
+        return f"converged (~{b['budget_ms']:.0f} ms)"
+    mult = f" = {b['multiple']:g}x closed form" if b.get("multiple") else ""
+    return f"{b['budget_ms']:.1f} ms{mult}"
+
+
 def plot_fig8(result: dict, path) -> None:
-    """Fig. 8 as a PNG: average relative contrast versus uncertainty, thresholds marked."""
+    """Fig. 8 as a PNG: one panel per budget, average relative contrast versus uncertainty,
+    thresholds marked (the paper's dotted grey)."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(6, 4), layout="constrained")
-    ax = fig.subplots()
-    for c in result["curves"]:
-        color, ls, label = _STYLE[c["display"]]
-        ax.plot(
-            c["sigma_dpt"],
-            c["relative_contrast"],
-            ls,
-            color=color,
-            marker="o",
-            ms=3,
-            label=label,
-            lw=2.2 if c["display"] == "ours" else 1.3,
-        )
-    th = result.get("thresholds_dpt") or {}
-    for val in result["paper_thresholds_dpt"].values():
-        ax.axvline(val, color="grey", ls=":", lw=0.8)
-    txt = []
-    for name in ("varifocal", "panel_aligned"):
-        if th.get(name) is not None:
-            ax.axvline(th[name], color="k", ls="-.", lw=0.8)
-            txt.append(f"{name} {th[name]:.3f}")
-        else:
-            txt.append(f"{name} –")
-    ax.set_title("derived thresholds: " + ", ".join(txt) + " dpt (paper 0.08 / 0.125, grey)", fontsize=9)
-    ax.set_xlabel("focus uncertainty sigma (dpt); view volume 2 sigma")
-    ax.set_ylabel("relative contrast")
-    ax.set_ylim(0, 1.05)
-    ax.legend(fontsize=7)
+    budgets = result["budgets"]
+    n = len(budgets)
+    cols = min(3, n)
+    rows = math.ceil(n / cols)
+    fig = Figure(figsize=(4.2 * cols, 3.4 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for ax, b in zip(axes.flat, budgets):
+        for c in b["curves"]:
+            color, ls, label = _STYLE[c["display"]]
+            xs = [x for x, y in zip(c["sigma_dpt"], c["relative_contrast"]) if y is not None]
+            ys = [y for y in c["relative_contrast"] if y is not None]
+            ax.plot(
+                xs,
+                ys,
+                ls,
+                color=color,
+                marker="o",
+                ms=2.5,
+                label=label,
+                lw=2.2 if c["display"] == "ours" else 1.2,
+            )
+        for val in result["paper_thresholds_dpt"].values():
+            ax.axvline(val, color="grey", ls=":", lw=0.8)
+        th = b["thresholds_dpt"]
+        for name in ("varifocal", "panel_aligned"):
+            if th[name] is not None:
+                ax.axvline(th[name], color="k", ls="-.", lw=0.8)
+        txt = ", ".join("–" if th[k] is None else f"{th[k]:.3f}" for k in ("varifocal", "panel_aligned"))
+        ax.set_title(f"{_budget_label(b)}\nthresholds {txt} dpt", fontsize=8)
+        ax.set_xlabel("uncertainty sigma (dpt); volume 2 sigma", fontsize=8)
+        ax.set_ylabel("relative contrast", fontsize=8)
+        ax.set_ylim(0, 1.05)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=6)
     fig.savefig(path, dpi=110)
+
+
+def _fmt(v) -> str:
+    return "–" if v is None else f"{v:.3f}"
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -462,16 +955,28 @@ def _run(args: argparse.Namespace) -> int:
     config = {"quick": ContrastConfig.quick, "full": ContrastConfig.full, "tiny": ContrastConfig.tiny}[
         args.size
     ]()
+    if args.budget_ms:
+        with options.bad_input("--budget-ms"):
+            config = dataclasses.replace(config, budgets_ms=tuple(args.budget_ms))
     res = contrast_study(None, config, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
-    th = res["thresholds_dpt"] or {}
-    if th.get("varifocal") is not None:
-        print(f"derived: varifocal below {th['varifocal']:.3f} dpt (paper 0.08)", file=out)
-    if th.get("panel_aligned") is not None:
-        print(f"derived: panel-aligned below {th['panel_aligned']:.3f} dpt (paper 0.125)", file=out)
-    if "threshold_error" in res:
-        print(f"not derived: {res['threshold_error']}", file=out)
-    for c in res["curves"]:
-        print(f"{c['display']:>20}: " + " ".join(f"{v:.3f}" for v in c["relative_contrast"]), file=out)
+    print(
+        f"closed form (m = 10) costs {res['closed_form_ms']:.1f} ms on the cost probe ({res['device']})",
+        file=out,
+    )
+    for b in res["budgets"]:
+        th = b["thresholds_dpt"]
+        print(
+            f"budget {_budget_label(b)}: varifocal below {_fmt(th['varifocal'])} dpt (paper 0.08), "
+            f"panel-aligned below {_fmt(th['panel_aligned'])} dpt (paper 0.125)"
+            + (f" -- {'; '.join(b['threshold_notes'])}" if b["threshold_notes"] else ""),
+            file=out,
+        )
+        it = b["iterations"]
+        print(
+            f"   iterations per sigma: panel-aligned {it['panel_aligned']}, layered {it['layered']}", file=out
+        )
+        for c in b["curves"]:
+            print(f"{c['display']:>20}: " + " ".join(_fmt(v) for v in c["relative_contrast"]), file=out)
     options.write_json(options.json_target(args), res)
     if args.plot:
         plot_fig8(res, options.output_path(args.plot, "--plot"))
@@ -483,9 +988,17 @@ def register_cli(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "contrast",
-        help="relative contrast and derived mode thresholds (Fig. 8)",
+        help="relative contrast at equal compute and derived mode thresholds (Fig. 8)",
         description="Relative Michelson contrast of sine gratings at the true focus versus focus "
-        "uncertainty for each display, and the mode thresholds derived from it (Sec. 5.2).",
+        "uncertainty for each display, at several compute budgets (each mode timed in the run), and "
+        "the mode thresholds of each budget (Sec. 5.2).",
     )
     add_sweep_arguments(p)
+    p.add_argument(
+        "--budget-ms",
+        type=float,
+        nargs="+",
+        metavar="MS",
+        help="explicit budgets in ms on the cost probe (instead of multiples of the closed form's cost)",
+    )
     p.set_defaults(func=_run)

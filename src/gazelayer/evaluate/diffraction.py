@@ -17,7 +17,8 @@ The back layer keeps its resolution while this spot does not exceed one back pix
 
     g_max = p2 * p1 / (2.44 * lambda)                                    (1)
 
--- about 2.07 mm for the prototype (329 / 706 ppi). The angles are the same whether measured
+-- about 2.07 mm for the prototype (329 / 706 ppi); with a fill factor ``phi`` the aperture is
+``phi * p1``. The angles are the same whether measured
 in the panel space or in the virtual-image space behind the magnifier (the eye sits at the lens,
 so a lateral size ``x`` at panel distance ``s`` subtends ``x / s`` either way), so (1) is the
 criterion in the virtual image, too. The magnifier of focal length ``f`` maps a panel at
@@ -30,15 +31,22 @@ with the front panel at ``s1``. The view volume in diopters therefore *grows* wi
 pitches (falls with both pixel densities) and *shrinks* as the layers move away from the user
 (``s1`` grows towards ``f``). With the front layer's image at 4 dpt the prototype supports
 0.668 dpt (paper: 0.66 dpt); with the back layer at infinity (the farthest position) the front
-layer can come no nearer than 0.436 dpt (paper: 0.44 dpt). The paper does not state its model;
-the Airy factor 2.44 is our choice and reproduces both numbers. A square aperture's first zero
-(factor 2 instead of 2.44) would give 0.81 and 0.53 dpt, a half-width criterion (factor 1.22)
-1.29 and 0.90 dpt: the absolute values depend on that convention, the trends do not.
+layer can come no nearer than 0.436 dpt (paper: 0.44 dpt).
+
+This is a **calibrated** model, not a reproduction: the paper does not state its model, and the
+three constants (lobe factor 2.44, fill factor 1, 550 nm) enter only through one number,
+``lobe * lambda / fill``, which we chose so that the prototype's gap gives the paper's 0.66 dpt.
+The second number (0.44 dpt for far layers) is then a prediction of the magnifier geometry alone
+(both volumes scale with the same gap), and it matches. :func:`sensitivity` shows how much the
+convention moves both: a square aperture's first zero (factor 2) gives 0.81 / 0.53 dpt, a fill
+factor of 0.8 gives 0.54 / 0.35 dpt, 450 nm gives 0.81 / 0.53 dpt. The planner can enforce the
+limit (``PlannerConfig.max_gap_m`` = :func:`max_gap_m`; off by default, as in the paper).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -53,6 +61,7 @@ __all__ = [
     "volume_dpt",
     "far_volume_dpt",
     "prototype_summary",
+    "sensitivity",
     "curves",
     "plot_fig7",
     "PAPER",
@@ -185,6 +194,42 @@ def prototype_summary(
     }
 
 
+#: The variations of :func:`sensitivity`: ``(parameter, values)``, one at a time from the default.
+SENSITIVITY = (
+    ("lobe_factor", (2.44, 2.0, 1.22)),
+    ("fill_factor", (1.0, 0.8, 0.6)),
+    ("wavelength_m", (550e-9, 450e-9, 650e-9)),
+)
+
+
+def sensitivity(display: DisplaySpec | None = None, front_dpt: float = 4.0) -> list[dict]:
+    """The Sec. 5.1 numbers of ``display`` (default: the prototype) with one constant of
+    :class:`DiffractionModel` changed at a time (:data:`SENSITIVITY`: lobe factor 2.44 / 2 / 1.22,
+    fill factor 1 / 0.8 / 0.6, wavelength 550 / 450 / 650 nm).
+
+    Returns:
+        ``[{"parameter", "value", "max_gap_mm", "front_4dpt_volume_dpt", "far_volume_dpt",
+        "default": bool}]``.
+    """
+    base = DiffractionModel()
+    out = []
+    for name, values in SENSITIVITY:
+        for v in values:
+            model = dataclasses.replace(base, **{name: v})
+            s = prototype_summary(display, front_dpt, model)
+            out.append(
+                {
+                    "parameter": name,
+                    "value": v,
+                    "max_gap_mm": s["max_gap_mm"],
+                    "front_4dpt_volume_dpt": s["front_4dpt_volume_dpt"],
+                    "far_volume_dpt": s["far_volume_dpt"],
+                    "default": v == getattr(base, name),
+                }
+            )
+    return out
+
+
 def curves(
     front_ppi=None,
     back_ppi=(400.0, 706.0, 1000.0, 1400.0),
@@ -259,8 +304,8 @@ def plot_fig7(
 
 def _run(args: argparse.Namespace) -> int:
     out = options.report_stream(args)
-    with options.bad_input("--wavelength-nm"):
-        model = DiffractionModel(wavelength_m=args.wavelength_nm * 1e-9)
+    with options.bad_input("--wavelength-nm / --lobe-factor / --fill-factor"):
+        model = DiffractionModel(args.wavelength_nm * 1e-9, args.lobe_factor, args.fill_factor)
     limits = prototype()
     options.require(
         math.isfinite(args.front_dpt) and limits.far_limit_dpt <= args.front_dpt <= limits.near_limit_dpt,
@@ -270,7 +315,9 @@ def _run(args: argparse.Namespace) -> int:
     result = {
         "prototype": prototype_summary(None, args.front_dpt, model),
         "curves": curves(front_dpt=args.front_dpt, model=model),
-        "model": {"wavelength_m": model.wavelength_m, "lobe_factor": model.lobe_factor},
+        "model": dataclasses.asdict(model),
+        "sensitivity": sensitivity(None, args.front_dpt),
+        "calibrated": True,
     }
     p = result["prototype"]
     print(f"max panel gap: {p['max_gap_mm']:.3f} mm", file=out)
@@ -281,6 +328,14 @@ def _run(args: argparse.Namespace) -> int:
         f"layers far (back at 0 dpt): {p['far_volume_dpt']:.3f} dpt, front at {p['far_front_dpt']:.3f} dpt (paper 0.44)",
         file=out,
     )
+    print("a calibrated model (see --help); one constant changed at a time:", file=out)
+    print("| parameter | value | gap (mm) | front at 4 dpt (dpt) | far (dpt) |", file=out)
+    for r in result["sensitivity"]:
+        print(
+            f"| {r['parameter']} | {r['value']:.3g} | {r['max_gap_mm']:.2f} | {r['front_4dpt_volume_dpt']:.3f} "
+            f"| {r['far_volume_dpt']:.3f} |",
+            file=out,
+        )
     options.write_json(options.json_target(args), result)
     if args.plot:
         plot_fig7(options.output_path(args.plot, "--plot"), None, args.front_dpt, model)
@@ -294,10 +349,16 @@ def register_cli(subparsers) -> None:
         "diffraction",
         help="diffraction-limited view volume (Fig. 7, Sec. 5.1)",
         description="Largest layer separation (dpt) at which diffraction through the front panel's "
-        "pixel grid keeps the back layer's resolution, for the prototype and as Fig. 7.",
+        "pixel grid keeps the back layer's resolution, for the prototype and as Fig. 7. A calibrated "
+        "model: its constants were chosen to give the paper's 0.66 dpt; the JSON's sensitivity "
+        "table shows how the convention moves the numbers.",
     )
     p.add_argument("--front-dpt", type=float, default=4.0, help="front layer position in dpt (default 4)")
     p.add_argument("--wavelength-nm", type=float, default=550.0, help="wavelength in nm (default 550)")
+    p.add_argument(
+        "--lobe-factor", type=float, default=2.44, help="spot diameter in lambda / aperture (default 2.44)"
+    )
+    p.add_argument("--fill-factor", type=float, default=1.0, help="aperture width / pixel pitch (default 1)")
     options.add_json(p)
     options.add_plot(p, "Fig. 7 (a), (b)")
     p.set_defaults(func=_run)

@@ -1,40 +1,45 @@
 """Decomposition order of the panel-aligned initialisation (paper Sec. 5.6, Fig. 13).
 
-Scene (b) (the built-in ``"shelf"``) on a window of the prototype (front panel at half the back
-resolution, the prototype's angular pitch), a view volume of +-0.1 dpt around 0.2 dpt: the layers
-sit at the volume's ends (front 0.3 dpt, back 0.1 dpt) and the panel-aligned focal stack is the two
-depth-of-field images focused on them (:func:`gazelayer.render.focal_stack`). For every order
-``m`` the study runs
+The paper: scene (b), a view volume of +-0.1 dpt around a user focus of 0.2 dpt, PSNR "measured
+using the average focus distance across the view volume", 38.65 dB at its chosen m = 10. Here: the
+built-in ``"shelf"`` (scene (b)) over the prototype's whole field, and the ``n_px`` window of it
+whose content lies **inside** the studied volume (:func:`gazelayer.evaluate.windows.volume_window`:
+at least 99 % of its pixels within 0.1-0.3 dpt, the most textured such window) -- a window whose
+content lay outside the volume would make both targets smooth blurs and the PSNR meaningless. The
+frame planner runs the panel-aligned mode exactly as the runtime does (:func:`gazelayer.planner.
+steps`, forced ``Mode.PANEL_ALIGNED``): the two slices focused on the layers (front 0.3 dpt, back
+0.1 dpt), the closed form of Eq. 6 of order ``m`` as its first step, then ``k`` NTF iterations on
+the same two slices (the "initialisation scheme"). The baselines are plain NTF on the same
+two-slice stack from transparent layers (the planner's layered mode with a 0.2 dpt spacing, i.e.
+the same two slices), with ``k`` iterations and to convergence.
 
-* the closed form of Eq. 6 alone (:func:`gazelayer.panel_aligned.panel_aligned_closed_form`),
-* the closed form followed by ``k`` NTF iterations (:func:`gazelayer.decompose.ntf` with
-  ``init=``), the paper's "initialisation scheme",
-
-against plain NTF on the same two-image stack from transparent layers, both with ``k`` iterations
-(equal iteration budget) and to convergence. Quality is the PSNR (:func:`gazelayer.metrics.psnr`)
-of the perceived image (:func:`gazelayer.layers.perceive_stack`) against the depth-of-field ground
-truth, averaged over focus distances spread evenly across the volume; runtime is the median
-wall-clock ms of the decomposition over a few repeats (CUDA synchronised; the closed form after one
-untimed call that fills its cache of transfer functions), on the device named in the result. The paper reports 38.65 dB at m = 10 on its own scene (b); ours differs.
+Quality is the PSNR (:func:`gazelayer.metrics.psnr`) of the perceived image
+(:meth:`gazelayer.displays.Shown.perceive`, the judging eye) against the depth-of-field ground
+truth, averaged over ``n_eval`` focus distances spread evenly across the volume (ends included).
+Runtime is the median wall-clock ms of each planner step over ``repeats`` runs after a warm-up
+(the closed form's step includes rendering its two slices; the rendering alone is reported
+beside), on the device named in the result.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
-from collections.abc import Callable, Sequence
+import time
 
 import torch
 
+from gazelayer import planner, render
 from gazelayer.cli import options
-from gazelayer.decompose import ntf
-from gazelayer.layers import LayerGeometry, perceive_stack
+from gazelayer.displays import Shown
+from gazelayer.evaluate.windows import crop, full_field_scene, volume_window
+from gazelayer.focus import Mode, ViewVolume
 from gazelayer.metrics import psnr
 from gazelayer.optics import prototype
-from gazelayer.panel_aligned import panel_aligned_system, system_closed_form
-from gazelayer.render import focal_stack
-from gazelayer.scene import MIDDLEBURY_SCALE, named
-from gazelayer.timing import time_ms
+from gazelayer.planner import NTFSettings, PlannerConfig, Target
+from gazelayer.scene import MIDDLEBURY_SCALE
+from gazelayer.timing import sync, time_ms
 
 __all__ = ["PAPER_PSNR_DB_AT_10", "run_init_order", "plot_fig13", "register_cli"]
 
@@ -42,11 +47,20 @@ __all__ = ["PAPER_PSNR_DB_AT_10", "run_init_order", "plot_fig13", "register_cli"
 PAPER_PSNR_DB_AT_10 = 38.65
 
 
-def _timed(fn: Callable[[], tuple], repeats: int, device: torch.device) -> tuple[tuple, float]:
-    """``fn()``'s result (from an untimed first run, which also computes the closed form's spectra
-    on its system, once per order) and its median wall-clock ms over ``repeats`` runs."""
-    out = fn()
-    return out, time_ms(fn, device, repeats=repeats, warmup=0)
+def _timed_steps(plan: planner.Plan, scene, repeats: int, device) -> tuple[list, list[float]]:
+    """The steps of ``plan`` on ``scene`` (from a warm-up run) and the median ms of each step over
+    ``repeats`` further runs."""
+    steps = list(planner.steps(plan, scene))
+    runs = []
+    for _ in range(repeats):
+        stamps = []
+        sync(device)
+        t0 = time.perf_counter()
+        for _ in planner.steps(plan, scene):
+            sync(device)
+            stamps.append(1e3 * (time.perf_counter() - t0))
+        runs.append([b - a for a, b in zip([0.0, *stamps[:-1]], stamps)])
+    return steps, [statistics.median(col) for col in zip(*runs)]
 
 
 def run_init_order(
@@ -54,7 +68,7 @@ def run_init_order(
     n_px: int = 128,
     center_dpt: float = 0.2,
     half_width_dpt: float = 0.1,
-    orders: Sequence[int] = tuple(range(1, 17)),
+    orders=tuple(range(1, 17)),
     refine_iterations: int = 5,
     ntf_iterations: int = 50,
     n_eval: int = 5,
@@ -67,28 +81,30 @@ def run_init_order(
 
     Args:
         scene_name: a scene name (:func:`gazelayer.scene.names`; ``"shelf"`` is the paper's scene (b)).
-        n_px: back-panel pixels across (a window of the prototype's field; front ``n_px / 2``).
+        n_px: the window's side in back-panel pixels (front ``n_px / 2``).
         center_dpt: the view volume's centre in dpt.
         half_width_dpt: its half-width in dpt (layers at ``center +- half_width``; > 0).
         orders: decomposition orders ``m`` (positive ints).
         refine_iterations: ``k``, NTF iterations after the closed form (>= 1).
-        ntf_iterations: cap on plain NTF's iterations for the converged baseline (>= 1).
+        ntf_iterations: cap on plain NTF's iterations for the converged baseline (>= 1; it stops
+            at a relative change of 1e-4).
         n_eval: focus distances (>= 2) spread evenly over the volume for the PSNR.
-        repeats: timed repeats per case (>= 1); the median is reported.
+        repeats: timed repeats (>= 1); the median is reported.
         device: torch device.
         progress: tqdm progress bar on stderr.
         middlebury_scale: scale of the Middlebury miniature when ``scene_name`` is ``"middlebury"``.
 
     Returns:
-        A JSON-ready dict: the setup, ``orders``, ``closed_form`` / ``refined`` (``psnr_db`` and
-        ``ms`` per order), ``ntf_k`` and ``ntf`` (plain NTF: ``psnr_db``, ``ms``, ``iterations``)
-        and the paper's figure at m = 10.
+        A JSON-ready dict: the setup (the window and the depth range of its content),
+        ``orders``, ``closed_form`` / ``refined`` (``psnr_db`` and ``ms`` per order), ``ntf_k`` and
+        ``ntf`` (plain NTF: ``psnr_db``, ``ms``, ``iterations``), ``render_ms`` and the paper's
+        figure at m = 10.
     """
     orders = list(orders)
     if not orders or any(isinstance(m, bool) or not isinstance(m, int) or m < 1 for m in orders):
         raise ValueError(f"orders must be positive ints, got {orders!r}")
     for name, v, low in (
-        ("n_px", n_px, 4),
+        ("n_px", n_px, 8),
         ("refine_iterations", refine_iterations, 1),
         ("ntf_iterations", ntf_iterations, 1),
         ("n_eval", n_eval, 2),
@@ -102,74 +118,90 @@ def run_init_order(
             f"center_dpt={center_dpt!r}, half_width_dpt={half_width_dpt!r}"
         )
     dev = torch.device(device)
-    display = prototype().window(n_px)
-    fov, front_px, pupil = display.fov_rad, display.front.n_px, display.eye.pupil_m
-    front_dpt, back_dpt = center_dpt + half_width_dpt, center_dpt - half_width_dpt
-    scene = named(scene_name, n_px, fov, middlebury_scale=middlebury_scale, device=dev)
-    eval_dpt = torch.linspace(back_dpt, front_dpt, n_eval, dtype=torch.float64)
-    truth = focal_stack(scene, eval_dpt, display.eye)
-    layer_dpt = torch.tensor([back_dpt, front_dpt], dtype=torch.float64)
-    stack = focal_stack(
-        scene, layer_dpt, display.eye
-    )  # (2, 3, H, W): focused on the back, then the front layer
-    weights = torch.full((2,), 0.5, device=dev)
-    geometry = LayerGeometry.of(display, front_dpt, back_dpt)
+    whole = prototype()
+    near, far = center_dpt + half_width_dpt, center_dpt - half_width_dpt
+    full = full_field_scene(scene_name, whole.back.n_px, whole.back.pitch_rad, middlebury_scale)
+    win = volume_window(full, n_px, near, far)
+    sc = crop(full, win.row_px, win.col_px, n_px)
+    if dev.type != "cpu":
+        sc = dataclasses.replace(sc, color=sc.color.to(dev), depth_dpt=sc.depth_dpt.to(dev))
+    display = whole.window(n_px)
+    content = sc.depth_dpt
+    eval_dpt = torch.linspace(far, near, n_eval, dtype=torch.float64)
+    truth = render.focal_stack(sc, eval_dpt, display.eye)
+    target = Target(center_dpt, ViewVolume(near, far))
 
-    def quality(front: torch.Tensor, back: torch.Tensor) -> float:
-        seen = perceive_stack(front, back, geometry, eval_dpt)
-        return statistics.fmean(psnr(s.clamp(0, 1), t) for s, t in zip(seen, truth))
-
-    system = panel_aligned_system(tuple(stack[0].shape), geometry, front_px)  # its spectra kept on it
-
-    def closed(m: int):
-        return system_closed_form(system, stack[1], stack[0], order=m)
-
-    def run_ntf(iterations: int, init=None):
-        res = ntf(
-            stack,
-            layer_dpt,
-            weights,
-            geometry,
-            front_px,
-            max_iterations=iterations,
-            tol=0.0 if init is not None else 1e-4,
-            init=init,
+    def quality(plan: planner.Plan, step: planner.Step) -> float:
+        shown = Shown(
+            step.front, step.back, plan.front_dpt, plan.back_dpt, plan.mode, sc.fov_rad, display.eye.pupil_m
         )
-        return res.front, res.back, res.iterations
+        return statistics.fmean(
+            psnr(shown.perceive(float(f)).clamp(0, 1), t) for f, t in zip(eval_dpt, truth)
+        )
 
+    def plan_for(**kw) -> planner.Plan:
+        return planner.Planner(display, PlannerConfig(**kw)).plan(target)
+
+    render_ms = time_ms(lambda: render.focal_stack(sc, [far, near], display.eye), dev, repeats=repeats)
     closed_rows, refined_rows = [], []
     from tqdm.auto import tqdm
 
     for m in tqdm(orders, desc="init-order", unit="order", disable=not progress):
-        (f, b), ms = _timed(lambda: closed(m), repeats, dev)
-        closed_rows.append((quality(f, b), ms))
-        (rf, rb, _), ms_r = _timed(lambda: run_ntf(refine_iterations, closed(m)), repeats, dev)
-        refined_rows.append((quality(rf, rb), ms_r))
-    (kf, kb, _), ms_k = _timed(lambda: run_ntf(refine_iterations), repeats, dev)
-    (nf, nb, n_it), ms_n = _timed(lambda: run_ntf(ntf_iterations), repeats, dev)
+        plan = plan_for(
+            mode=Mode.PANEL_ALIGNED,
+            panel_aligned_order=m,
+            panel_aligned_refine=refine_iterations,
+            ntf=NTFSettings(refine_iterations, 0.0),
+        )
+        steps, ms = _timed_steps(plan, sc, repeats, dev)
+        closed_rows.append((quality(plan, steps[0]), ms[0]))
+        refined_rows.append((quality(plan, steps[-1]), sum(ms)))
+    # plain NTF on the same two slices: the layered mode with one stack interval across the volume
+    two = dict(mode=Mode.LAYERED, spacing_dpt=near - far)
+    plan_k = plan_for(**two, ntf=NTFSettings(refine_iterations, 0.0))
+    if plan_k.stack_dpt.numel() != 2:
+        raise RuntimeError(f"expected the two layer slices, got a stack at {plan_k.stack_dpt.tolist()} dpt")
+    steps_k, ms_k = _timed_steps(plan_k, sc, repeats, dev)
+    plan_n = plan_for(**two, ntf=NTFSettings(ntf_iterations, 1e-4))
+    steps_n, ms_n = _timed_steps(plan_n, sc, repeats, dev)
 
     from gazelayer.evaluate.runtime import device_name
 
     return {
         "scene": scene_name,
         "n_px": n_px,
-        "front_px": front_px,
-        "fov_rad": fov,
-        "pupil_m": pupil,
-        "front_dpt": front_dpt,
-        "back_dpt": back_dpt,
+        "front_px": display.front.n_px,
+        "fov_rad": display.fov_rad,
+        "pupil_m": display.eye.pupil_m,
+        "front_dpt": near,
+        "back_dpt": far,
+        "window": win.to_dict(),
+        "content_dpt": {
+            "min": float(content.min()),
+            "max": float(content.max()),
+            "inside": float(((content >= far - 1e-6) & (content <= near + 1e-6)).float().mean()),
+        },
         "eval_focus_dpt": eval_dpt.tolist(),
         "device": device_name(dev),
         "repeats": repeats,
         "orders": orders,
+        "render_ms": render_ms,
         "closed_form": {"psnr_db": [q for q, _ in closed_rows], "ms": [t for _, t in closed_rows]},
         "refined": {
             "ntf_iterations": refine_iterations,
             "psnr_db": [q for q, _ in refined_rows],
             "ms": [t for _, t in refined_rows],
         },
-        "ntf_k": {"iterations": refine_iterations, "psnr_db": quality(kf, kb), "ms": ms_k},
-        "ntf": {"iterations": n_it, "psnr_db": quality(nf, nb), "ms": ms_n},
+        "ntf_k": {
+            "iterations": steps_k[-1].ntf_iterations,
+            "psnr_db": quality(plan_k, steps_k[-1]),
+            "ms": sum(ms_k),
+        },
+        "ntf": {
+            "iterations": steps_n[-1].ntf_iterations,
+            "psnr_db": quality(plan_n, steps_n[-1]),
+            "ms": sum(ms_n),
+        },
         "paper": {"order": 10, "psnr_db": PAPER_PSNR_DB_AT_10},
     }
 
@@ -181,7 +213,7 @@ def plot_fig13(result: dict, path) -> None:
     m = result["orders"]
     k = result["refined"]["ntf_iterations"]
     fig = Figure(figsize=(9, 3.6), layout="constrained")
-    (ax_q, ax_t) = fig.subplots(1, 2)
+    ax_q, ax_t = fig.subplots(1, 2)
     for ax, key, unit in ((ax_q, "psnr_db", "PSNR (dB)"), (ax_t, "ms", "runtime (ms)")):
         ax.plot(m, result["closed_form"][key], "o-", label="closed form (Eq. 6)")
         ax.plot(m, result["refined"][key], "s-", label=f"closed form + {k} NTF it.")
@@ -192,9 +224,10 @@ def plot_fig13(result: dict, path) -> None:
     ax_q.plot([result["paper"]["order"]], [result["paper"]["psnr_db"]], "r*", ms=10, label="paper, m = 10")
     ax_q.legend(fontsize=7)
     ax_t.set_yscale("log")
+    c = result["content_dpt"]
     fig.suptitle(
-        f"scene {result['scene']}, {result['n_px']} px, layers {result['back_dpt']:.2f}-"
-        f"{result['front_dpt']:.2f} dpt ({result['device']})",
+        f"scene {result['scene']}, {result['n_px']} px window (content {c['min']:.2f}-{c['max']:.2f} dpt), layers "
+        f"{result['back_dpt']:.2f}-{result['front_dpt']:.2f} dpt ({result['device']})",
         fontsize=9,
     )
     fig.savefig(path, dpi=110)
@@ -204,7 +237,7 @@ def _run(args: argparse.Namespace) -> int:
     out = options.report_stream(args)
     options.require(args.max_order >= 1, f"--max-order must be >= 1, got {args.max_order}")
     for flag, value, low in (
-        ("--size", args.size, 4),
+        ("--size", args.size, 8),
         ("--refine-iterations", args.refine_iterations, 1),
         ("--ntf-iterations", args.ntf_iterations, 1),
         ("--n-eval", args.n_eval, 2),
@@ -216,31 +249,34 @@ def _run(args: argparse.Namespace) -> int:
         f"need --half-width-dpt > 0 and --center-dpt >= --half-width-dpt, got {args.center_dpt:g}, "
         f"{args.half_width_dpt:g}",
     )
-    res = run_init_order(
-        options.scene_name(args),
-        args.size,
-        args.center_dpt,
-        args.half_width_dpt,
-        tuple(range(1, args.max_order + 1)),
-        args.refine_iterations,
-        args.ntf_iterations,
-        args.n_eval,
-        args.repeats,
-        args.device,
-        progress=True,
-        middlebury_scale=options.middlebury_scale(args),
-    )
+    with options.bad_input("--scene / --size"):
+        res = run_init_order(
+            options.scene_name(args),
+            args.size,
+            args.center_dpt,
+            args.half_width_dpt,
+            tuple(range(1, args.max_order + 1)),
+            args.refine_iterations,
+            args.ntf_iterations,
+            args.n_eval,
+            args.repeats,
+            args.device,
+            progress=True,
+            middlebury_scale=options.middlebury_scale(args),
+        )
     k = res["refined"]["ntf_iterations"]
+    c = res["content_dpt"]
     print(
-        f"scene {res['scene']}, {res['n_px']} px (front {res['front_px']}), layers at {res['back_dpt']:.2f} and "
-        f"{res['front_dpt']:.2f} dpt, device: {res['device']}",
+        f"scene {res['scene']}, {res['n_px']} px window (front {res['front_px']}) with content at "
+        f"{c['min']:.3f}-{c['max']:.3f} dpt ({c['inside']:.0%} inside), layers at {res['back_dpt']:.2f} and "
+        f"{res['front_dpt']:.2f} dpt, device: {res['device']}; rendering the two slices: {res['render_ms']:.1f} ms",
         file=out,
     )
     print(f"| m | closed form dB | ms | + {k} NTF dB | ms |\n|---|---|---|---|---|", file=out)
     for i, m in enumerate(res["orders"]):
-        c, r = res["closed_form"], res["refined"]
+        cf, r = res["closed_form"], res["refined"]
         print(
-            f"| {m} | {c['psnr_db'][i]:.2f} | {c['ms'][i]:.1f} | {r['psnr_db'][i]:.2f} | {r['ms'][i]:.1f} |",
+            f"| {m} | {cf['psnr_db'][i]:.2f} | {cf['ms'][i]:.1f} | {r['psnr_db'][i]:.2f} | {r['ms'][i]:.1f} |",
             file=out,
         )
     for key in ("ntf_k", "ntf"):
@@ -263,11 +299,12 @@ def register_cli(subparsers) -> None:
         help="decomposition order of the initialisation (Fig. 13, Sec. 5.6)",
         description="PSNR (averaged over focus distances across the view volume) and runtime of the "
         "panel-aligned closed form (Eq. 6) versus its order m, alone and followed by a few "
-        "NTF iterations, against plain NTF (Sec. 5.6, Fig. 13). Example: gazelayer evaluate "
-        "init-order --size 128 --json fig13.json --plot fig13.png",
+        "NTF iterations, against plain NTF, on a window of scene (b) whose content lies inside the "
+        "volume (Sec. 5.6, Fig. 13). Example: gazelayer evaluate init-order --size 128 --json "
+        "fig13.json --plot fig13.png",
     )
     options.add_scene_source(p, default="shelf", files=False, fov=False)
-    options.add_size(p, 128, what="back-panel pixels across (default 128; front half)")
+    options.add_size(p, 128, what="window side in back-panel pixels (default 128; front half)")
     p.add_argument("--center-dpt", type=float, default=0.2, help="view-volume centre in dpt (default 0.2)")
     p.add_argument(
         "--half-width-dpt", type=float, default=0.1, help="view-volume half-width in dpt (default 0.1)"
@@ -282,9 +319,7 @@ def register_cli(subparsers) -> None:
     p.add_argument(
         "--n-eval", type=int, default=5, help="focus distances across the volume for the PSNR (default 5)"
     )
-    p.add_argument(
-        "--repeats", type=int, default=3, help="timed repeats per case, median reported (default 3)"
-    )
+    p.add_argument("--repeats", type=int, default=3, help="timed repeats, median reported (default 3)")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="torch device")
     options.add_json(p)
     options.add_plot(p, "Fig. 13 (PSNR and ms versus m)")

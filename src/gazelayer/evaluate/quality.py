@@ -5,25 +5,45 @@ beyond the paper, the real Middlebury *Motorcycle* scene (as a miniature at scal
 spans 0.8-1.9 dpt) -- three true focus distances are taken from the **whole** scene's depth: the
 front (95th percentile of the depth in dpt), the back (5th percentile) and the centre of that
 range, clamped to the display's reachable range (:mod:`.windows`). For each focus the gaze goes to
-a textured surface at that depth, preferably beside a depth edge, and the study runs on the
-``n_px``-pixel window of the full field around it, at the display's pitch; the true focus is the
-depth of that surface. For each uncertainty ``sigma`` (0.3 / 0.6 / 0.9 dpt: 1 / 2 / 3 deg)
-the inferred focus is ``D_i = D_t + eps`` for offsets ``eps`` evenly in ``[-sigma, sigma]``
-(Table 1's caption); *ours* gets the volume ``2 sigma`` centred on ``D_i`` and picks its mode by
-the thresholds, the varifocal display its plane at ``D_i``. The eye, focused at ``D_t``, sees
-:meth:`gazelayer.displays.Shown.perceive`, compared with the depth-of-field ground truth
-:func:`gazelayer.render.dof_image` at ``D_t`` by MSE (0-255 scale), SSIM, PSNR and FLIP
-(:mod:`gazelayer.metrics`, FLIP at the display's pixels per degree); each table cell averages
-the offsets (PSNR: computed from the cell's mean MSE, since a varifocal display at zero offset is
-exact and a mean of dB values with an infinite one is meaningless).
+a textured surface at that depth, preferably beside a depth edge (a ``gaze_px`` window picked by
+:func:`gazelayer.evaluate.windows.pick_window`); the true focus is the depth of that surface and
+the study runs on the ``n_px``-pixel window of the full field centred on the gaze, at the
+display's pitch (``--quick``: 160 px, and a second table at 64 px; ``--full``: the whole
+1440-pixel image, as the paper measures; the Middlebury miniature is at most 500 px high, so its
+window is at most that). Every row carries its window size (``window_px``).
 
+The rows (:class:`Row`):
+
+* ``ours`` -- the paper's test: for each uncertainty ``sigma`` (0.3 / 0.6 / 0.9 dpt) the inferred
+  focus is ``D_i = D_t + eps`` for offsets ``eps`` evenly in ``[-sigma, sigma]`` (Table 1's
+  caption), the given volume ``2 sigma`` centred on ``D_i``, uniform slice weights; the frame
+  planner picks the mode by the thresholds.
+* ``ours_tracked`` -- the confidence-driven display as the runtime runs it: a simulated binocular
+  tracker (:class:`gazelayer.tracking.model.TrackerModel`, 1 / 2 / 3 deg accuracy for the three
+  ``sigma``; its ``uncertainty_dpt`` is 0.28 / 0.55 / 0.83 dpt) looks at the gazed surface for
+  ``smoothing_s`` (its samples median-filtered as the runtime's frame loop does), and the frame
+  planner turns the reading into the focus estimate on the whole field's depth map (U, its
+  weights, the 95 % volume, Sec. 3.1-3.2), the target, the mode and the patterns. One fixation
+  error drawn per offset slot (seeded, reproducible); the true focus can fall outside the volume.
+* ``ours_clamped``, ``ours_tracked_clamped`` -- the same with the planner's diffraction limit on
+  (``PlannerConfig.max_gap_m`` = :func:`gazelayer.evaluate.diffraction.max_gap_m` of the display):
+  the volume is cut to the size at which diffraction keeps the back layer's resolution (Sec. 5.1;
+  the paper's 0.6-1.8 dpt volumes exceed it).
+* ``varifocal`` (its plane at ``D_i``), ``static_lf`` (layers at 5 and 0.8 dpt) and
+  ``conventional`` (0.5 dpt): the other architectures.
+
+The eye, focused at ``D_t``, sees :meth:`gazelayer.displays.Shown.perceive`, compared with the
+depth-of-field ground truth :func:`gazelayer.render.dof_image` at ``D_t`` by MSE (0-255 scale),
+SSIM, PSNR and FLIP (:mod:`gazelayer.metrics`, FLIP at the display's pixels per degree); each
+table cell averages the offsets (PSNR: computed from the cell's mean MSE, since a varifocal
+display at zero offset is exact and a mean of dB values with an infinite one is meaningless).
+
+The paper's claim (Sec. 5.3: "our approach yields superior results throughout all test cases") is
+checked cell by cell by :func:`ordering`: in how many of the cells (scene x focus x ``sigma``) ours
+has the lowest MSE and the highest SSIM, and every cell where it does not, with its numbers.
 Differences from the paper, by construction: the static light-field and conventional displays
 ignore the inferred focus, and we hold the *true* focus fixed, so their rows do not change with
 ``sigma`` (the paper's do, slightly: it seems to have held the inferred focus fixed instead).
-Quick sizes use small windows of the field at the prototype's pitch (MSE over a window around the
-gaze, not over the whole 1440-pixel image as in the paper, so absolute values differ) and capped
-decompositions (:class:`gazelayer.evaluate.setup.StudySize`); the ordering of the displays is what
-the tests check.
 
 Fig. 9 (:func:`picture_sheet`): perceived images and per-pixel SSIM maps of every display for
 three offsets, *ours best* (half-width = the offset: the true focus lies on a layer) and *ours
@@ -36,20 +56,26 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import enum
 import functools
+import json
 import math
+import statistics
+import zlib
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
-from gazelayer import metrics, render
+from gazelayer import displays, metrics, planner, render
 from gazelayer import scene as scene_mod
 from gazelayer.cli import options
 from gazelayer.displays import Target
+from gazelayer.evaluate import diffraction
 from gazelayer.evaluate.setup import (
-    ARCHITECTURES,
     DisplayKind,
     StudySize,
+    add_sweep_arguments,
     make_architecture,
     offsets_dpt,
     spec_from_dict,
@@ -64,19 +90,26 @@ from gazelayer.evaluate.windows import (
     full_field_scene,
     pick_window,
 )
-from gazelayer.focus import ModeThresholds, ViewVolume
+from gazelayer.focus import DEPTH_QUANTUM_DPT, ModeThresholds, ViewVolume
 from gazelayer.optics import DisplaySpec, prototype
+from gazelayer.tracking import uncertainty_dpt
+from gazelayer.tracking.model import TrackerModel
 
 __all__ = [
     "PAPER_TABLE1",
     "SCENE_LABELS",
     "CASE_VERSION",
+    "Row",
+    "PAPER_ROWS",
     "QualityConfig",
     "scene_windows",
     "window_at",
+    "window_origin",
+    "tracked_reading",
     "quality_case",
     "table1",
     "ordering",
+    "claim_summary",
     "markdown_table",
     "picture_sheet",
     "offset_curves",
@@ -162,24 +195,84 @@ PAPER_TABLE1 = {
 }
 
 
+class Row(enum.Enum):
+    """The rows of Table 1 (see the module docstring)."""
+
+    OURS = "ours"
+    OURS_TRACKED = "ours_tracked"
+    OURS_CLAMPED = "ours_clamped"
+    OURS_TRACKED_CLAMPED = "ours_tracked_clamped"
+    VARIFOCAL = "varifocal"
+    STATIC_LF = "static_lf"
+    CONVENTIONAL = "conventional"
+
+    @property
+    def kind(self) -> DisplayKind:
+        """The registry's architecture behind this row."""
+        return DisplayKind.OURS if self.value.startswith("ours") else DisplayKind(self.value)
+
+    @property
+    def tracked(self) -> bool:
+        """Whether the target comes from the simulated tracker through the planner."""
+        return self in (Row.OURS_TRACKED, Row.OURS_TRACKED_CLAMPED)
+
+    @property
+    def clamped(self) -> bool:
+        """Whether the planner cuts the volume to the diffraction limit."""
+        return self in (Row.OURS_CLAMPED, Row.OURS_TRACKED_CLAMPED)
+
+    @property
+    def label(self) -> str:
+        return _LABELS[self]
+
+
+_LABELS = {
+    Row.OURS: "Ours",
+    Row.OURS_TRACKED: "Ours, tracked",
+    Row.OURS_CLAMPED: "Ours, diffraction-limited",
+    Row.OURS_TRACKED_CLAMPED: "Ours, tracked, diffraction-limited",
+    Row.VARIFOCAL: "Varifocal",
+    Row.STATIC_LF: "Static LF",
+    Row.CONVENTIONAL: "Conventional",
+}
+
+#: The paper's four rows.
+PAPER_ROWS = (Row.OURS, Row.VARIFOCAL, Row.STATIC_LF, Row.CONVENTIONAL)
+#: The architectures ours is compared with.
+OTHERS = (Row.VARIFOCAL, Row.STATIC_LF, Row.CONVENTIONAL)
+
+
 @dataclass(frozen=True)
 class QualityConfig:
     """The Table 1 grid.
 
     Attributes:
         scenes: scene names (built-ins and ``"middlebury"``).
-        uncertainties_dpt: the ``sigma`` values in dpt.
-        size: scene size and decomposition settings; ``size.n_offsets`` offsets in ``[-sigma, sigma]``.
+        uncertainties_dpt: the ``sigma`` values in dpt (Table 1: 0.3, 0.6, 0.9).
+        tracker_accuracy_deg: the simulated tracker's accuracy (deg) for each ``sigma`` of the
+            tracked rows (the paper's 1 / 2 / 3 deg).
+        size: decomposition settings; ``size.n_px`` is the evaluated window's side in pixels and
+            ``size.n_offsets`` the offsets in ``[-sigma, sigma]`` (and tracker draws).
+        gaze_px: side of the window (px) in which the gazed surface is looked for.
         thresholds: our mode thresholds (default: the paper's).
         foci: which of the focus distances ``"front"``, ``"center"``, ``"back"`` to run.
+        rows: which rows (:class:`Row`) to run.
+        smoothing_s: the tracked rows' samples of this many seconds are median-filtered (the
+            runtime's ``RuntimeConfig.smoothing_s``).
+        seed: seed of the tracker draws.
         middlebury_scale: scale of the Middlebury miniature (every dpt x 1/scale; 0.25: 0.8-1.9 dpt).
     """
 
     scenes: tuple = ("hall", "shelf", "candle", "middlebury")
     uncertainties_dpt: tuple = (0.3, 0.6, 0.9)
-    size: StudySize = StudySize()
+    tracker_accuracy_deg: tuple = (1.0, 2.0, 3.0)
+    size: StudySize = StudySize(n_px=160, ntf_iterations=40, max_views_side=7, n_offsets=3)
+    gaze_px: int = 160
     thresholds: ModeThresholds = ModeThresholds()
     foci: tuple = FOCI
+    rows: tuple = tuple(Row)
+    smoothing_s: float = 0.1
+    seed: int = 0
     middlebury_scale: float = MIDDLEBURY_SCALE
 
     def __post_init__(self) -> None:
@@ -191,29 +284,56 @@ class QualityConfig:
             not (math.isfinite(u) and u > 0) for u in self.uncertainties_dpt
         ):
             raise ValueError(f"uncertainties_dpt must be positive dpt values, got {self.uncertainties_dpt!r}")
+        if len(self.tracker_accuracy_deg) != len(self.uncertainties_dpt) or any(
+            not (math.isfinite(a) and a > 0) for a in self.tracker_accuracy_deg
+        ):
+            raise ValueError(
+                f"tracker_accuracy_deg must give one positive accuracy (deg) per uncertainty, got "
+                f"{self.tracker_accuracy_deg!r} for {self.uncertainties_dpt!r}"
+            )
         if not self.foci or any(f not in FOCI for f in self.foci):
             raise ValueError(f"foci must be among {FOCI}, got {self.foci!r}")
+        if not self.rows or any(not isinstance(r, Row) for r in self.rows):
+            raise ValueError(f"rows must be quality.Row values, got {self.rows!r}")
+        if not (isinstance(self.gaze_px, int) and self.gaze_px >= 3):
+            raise ValueError(f"gaze_px must be an int >= 3, got {self.gaze_px!r}")
         if not (math.isfinite(self.middlebury_scale) and self.middlebury_scale > 0):
             raise ValueError(f"middlebury_scale must be > 0, got {self.middlebury_scale!r}")
+        if not (math.isfinite(self.smoothing_s) and self.smoothing_s > 0):
+            raise ValueError(f"smoothing_s must be > 0 s, got {self.smoothing_s!r}")
         object.__setattr__(self, "scenes", tuple(self.scenes))
         object.__setattr__(self, "uncertainties_dpt", tuple(float(u) for u in self.uncertainties_dpt))
+        object.__setattr__(self, "tracker_accuracy_deg", tuple(float(a) for a in self.tracker_accuracy_deg))
         object.__setattr__(self, "foci", tuple(f for f in FOCI if f in self.foci))
+        object.__setattr__(self, "rows", tuple(r for r in Row if r in self.rows))
 
     @staticmethod
     def quick() -> QualityConfig:
-        return QualityConfig(size=StudySize(n_px=48, ntf_iterations=60, max_views_side=7, n_offsets=3))
+        """160-px windows, every row."""
+        return QualityConfig()
+
+    @staticmethod
+    def quick_small() -> QualityConfig:
+        """The second window size of the quick report: 64 px, the paper's four rows (how much
+        the window matters)."""
+        return dataclasses.replace(
+            QualityConfig(), size=dataclasses.replace(QualityConfig().size, n_px=64), rows=PAPER_ROWS
+        )
 
     @staticmethod
     def full() -> QualityConfig:
-        return QualityConfig(size=StudySize(n_px=256, ntf_iterations=100, max_views_side=None, n_offsets=5))
+        """Whole 1440-px images (the paper's), uncapped decompositions: for a GPU."""
+        return QualityConfig(size=StudySize(n_px=1440, ntf_iterations=100, max_views_side=None, n_offsets=5))
 
     @staticmethod
     def tiny() -> QualityConfig:
         return QualityConfig(
             scenes=("shelf", "candle"),
             uncertainties_dpt=(0.3,),
+            tracker_accuracy_deg=(1.0,),
             foci=("front", "back"),
             size=StudySize(n_px=24, ntf_iterations=6, max_views_side=5, n_offsets=3),
+            gaze_px=24,
         )
 
 
@@ -223,8 +343,7 @@ def scene_windows(
 ) -> dict[str, FocusWindow]:
     """Table 1's three gaze windows (``"front"``, ``"center"``, ``"back"``) of scene ``name`` for
     ``display``: :func:`gazelayer.evaluate.windows.focus_windows` of its full field (cached)."""
-    full = full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
-    return focus_windows(full, n_px, display)
+    return focus_windows(_full(name, display, middlebury_scale), n_px, display)
 
 
 @functools.lru_cache(maxsize=32)
@@ -233,8 +352,22 @@ def window_at(
 ) -> FocusWindow:
     """The gaze window of scene ``name`` on a surface at ``target_dpt`` (dpt), for Figs. 9-11
     (:func:`gazelayer.evaluate.windows.pick_window`, cached)."""
-    full = full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
-    return pick_window(full, n_px, float(target_dpt))
+    return pick_window(_full(name, display, middlebury_scale), n_px, float(target_dpt))
+
+
+def window_origin(gaze: FocusWindow, n_px: int, height_px: int, width_px: int) -> tuple[int, int, int]:
+    """The evaluated window around a gaze window: ``(row_px, col_px, side_px)`` of the square of
+    side ``min(n_px, height_px, width_px)`` centred on the gaze window's centre, moved inside the
+    ``height_px x width_px`` field."""
+    side = min(n_px, height_px, width_px)
+    cr, cc = gaze.row_px + gaze.n_px // 2, gaze.col_px + gaze.n_px // 2
+    r = min(max(cr - side // 2, 0), height_px - side)
+    c = min(max(cc - side // 2, 0), width_px - side)
+    return r, c, side
+
+
+def _full(name: str, display: DisplaySpec, middlebury_scale: float = MIDDLEBURY_SCALE):
+    return full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
 
 
 def _window_scene(
@@ -244,8 +377,7 @@ def _window_scene(
     n_px: int,
     middlebury_scale: float = MIDDLEBURY_SCALE,
 ):
-    full = full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
-    return crop(full, window[0], window[1], n_px)
+    return crop(_full(name, display, middlebury_scale), window[0], window[1], n_px)
 
 
 @functools.lru_cache(maxsize=64)
@@ -271,40 +403,94 @@ def _measure(perceived: torch.Tensor, gt: torch.Tensor, ppd: float) -> dict:
     }
 
 
-def quality_case(case: dict) -> dict:
-    """One display showing one scene for one target, seen at one or more true focus distances
-    (a sweep case).
+def tracked_reading(
+    accuracy_deg: float,
+    true_gaze_rad: tuple[float, float],
+    true_dpt: float,
+    seed: int,
+    smoothing_s: float = 0.1,
+    ipd_m: float = 0.063,
+) -> planner.Reading:
+    """What the runtime's frame loop hands the planner after a fixation of ``smoothing_s`` s on a
+    point at ``true_dpt`` (dpt) along ``true_gaze_rad`` (rad): the samples of a
+    :class:`gazelayer.tracking.model.TrackerModel` of ``accuracy_deg`` (one fixation error, drawn
+    from ``seed``), median-filtered per component (the vergence over the samples that have one)."""
+    model = TrackerModel(accuracy_deg, ipd_m=ipd_m)
+    rng = np.random.default_rng(seed)
+    samples = model.fixation(true_gaze_rad, true_dpt, smoothing_s, rng)
+    gx = statistics.median(s.gaze_rad[0] for s in samples)
+    gy = statistics.median(s.gaze_rad[1] for s in samples)
+    verg = [s.vergence_dpt for s in samples if s.vergence_dpt is not None]
+    return planner.Reading((gx, gy), statistics.median(verg) if verg else None, accuracy_deg, ipd_m)
 
-    ``case``: ``{"scene", "window": [row_px, col_px], "kind", "spec", "size", "thresholds": [v, p],
-    "true_dpt": [...], "inferred_dpt", "half_width_dpt"}`` (dpt); ``spec`` is the whole display,
-    ``window`` the top-left pixel of the ``size.n_px`` window of its field that the scene is cut to.
+
+def quality_case(case: dict) -> dict:
+    """One row's display showing one scene window for one target, seen at the true focus (a sweep
+    case).
+
+    ``case``: ``{"scene", "window": [row_px, col_px], "n_px", "row", "spec", "size",
+    "thresholds": [v, p], "true_dpt": [...], "inferred_dpt", "half_width_dpt", "max_gap_m",
+    "tracker"}`` (dpt); ``spec`` is the whole display, ``window`` the top-left pixel of the
+    ``n_px`` window of its field that the scene is cut to; ``max_gap_m`` the planner's diffraction
+    limit or ``None``; ``tracker`` ``{"accuracy_deg", "seed", "gaze_rad", "smoothing_s"}`` for a
+    tracked row (then the target comes from :func:`tracked_reading` through the planner on the
+    whole field, and ``inferred_dpt`` / ``half_width_dpt`` are not used) or ``None``.
 
     Returns:
-        ``{"metrics": [{"mse", "ssim", "psnr", "flip"} per true focus], "mode", "iterations"}``.
+        ``{"metrics": [{"mse", "ssim", "psnr", "flip"} per true focus], "mode", "iterations",
+        "volume_dpt": [near, far] (ours), "inside": [true focus inside the volume (within half a
+        bin of U's depth grid), per true focus]}``.
     """
     size = StudySize.from_dict(case["size"])
     full = spec_from_dict(case["spec"])
-    spec = full.window(size.n_px)
+    n_px = int(case.get("n_px", size.n_px))
+    spec = full.window(n_px)
     pitch = spec.back.pitch_rad
     window = (int(case["window"][0]), int(case["window"][1]))
     scale = float(case.get("middlebury_scale", MIDDLEBURY_SCALE))
-    sc = _window_scene(case["scene"], full, window, size.n_px, scale)
-    arch = make_architecture(DisplayKind(case["kind"]), spec, size, ModeThresholds(*case["thresholds"]))
-    d_i = max(0.0, case["inferred_dpt"])
-    target = Target(d_i, ViewVolume.around(d_i, case["half_width_dpt"]))
+    sc = _window_scene(case["scene"], full, window, n_px, scale)
+    row = Row(case["row"])
+    config = size.planner_config(ModeThresholds(*case["thresholds"]))
+    if case.get("max_gap_m") is not None:
+        config = dataclasses.replace(config, max_gap_m=float(case["max_gap_m"]))
+    arch = displays.architecture(row.kind, spec, config)
+    tracker = case.get("tracker")
+    if tracker is not None:
+        reading = tracked_reading(
+            tracker["accuracy_deg"],
+            tuple(tracker["gaze_rad"]),
+            float(case["true_dpt"][0]),
+            int(tracker["seed"]),
+            float(tracker["smoothing_s"]),
+        )
+        whole = planner.Planner(full, config)
+        target = whole.target(whole.estimate(_full(case["scene"], full, scale).depth_dpt, reading))
+    else:
+        d_i = max(0.0, case["inferred_dpt"])
+        target = Target(d_i, ViewVolume.around(d_i, case["half_width_dpt"]))
     shown = arch.show(sc, target)
     ppd = 1.0 / math.degrees(pitch)
     out = [
         _measure(
-            shown.perceive(d_t), _ground_truth(case["scene"], full, window, size.n_px, float(d_t), scale), ppd
+            shown.perceive(d_t), _ground_truth(case["scene"], full, window, n_px, float(d_t), scale), ppd
         )
         for d_t in case["true_dpt"]
     ]
-    return {"metrics": out, "mode": shown.mode.value, "iterations": shown.iterations}
+    lo, hi = min(shown.front_dpt, shown.back_dpt), max(shown.front_dpt, shown.back_dpt)
+    return {
+        "metrics": out,
+        "mode": shown.mode.value,
+        "iterations": shown.iterations,
+        "volume_dpt": [hi, lo],
+        "inside": [lo - _HALF_BIN <= d_t <= hi + _HALF_BIN for d_t in case["true_dpt"]],
+    }
 
+
+#: U's depths are bins of DEPTH_QUANTUM_DPT: a true focus within half a bin of the volume is inside it.
+_HALF_BIN = DEPTH_QUANTUM_DPT / 2 + 1e-9
 
 #: Cache tag of :func:`quality_case` results in sweeps (bump when they change).
-CASE_VERSION = "quality-2"
+CASE_VERSION = "quality-3"
 
 
 def case_base(config: QualityConfig, display: DisplaySpec) -> dict:
@@ -313,8 +499,14 @@ def case_base(config: QualityConfig, display: DisplaySpec) -> dict:
         "spec": spec_to_dict(display),
         "size": config.size.to_dict(),
         "thresholds": [th.varifocal_below_dpt, th.panel_aligned_below_dpt],
+        "max_gap_m": None,
+        "tracker": None,
         "middlebury_scale": config.middlebury_scale,
     }
+
+
+def _seed(config: QualityConfig, *key) -> int:
+    return zlib.crc32(json.dumps([config.seed, *key]).encode())
 
 
 def table1(
@@ -326,37 +518,56 @@ def table1(
     workers: int | None = None,
     progress: bool = True,
 ) -> dict:
-    """Table 1: metrics per scene x focus x uncertainty x display, averaged over the offsets.
+    """Table 1: metrics per scene x focus x uncertainty x row, averaged over the offsets (or the
+    tracker draws).
 
     Returns:
-        ``{"rows": [{"scene", "focus", "focus_dpt", "target_dpt", "gaze_deg", "window_px",
-        "uncertainty_dpt", "display", "mse", "ssim", "psnr", "flip", "paper_mse", "paper_ssim"}],
-        "ordering": ordering(rows), "config": ...}`` (``focus_dpt``: the true focus, the depth of
-        the gazed surface; ``target_dpt``: the percentile it was looked for at; ``window_px``:
-        the window's top-left pixel in the full field).
+        ``{"rows": [{"scene", "focus", "focus_dpt", "target_dpt", "gaze_deg", "window_px" (the
+        evaluated window's side), "window_origin_px", "uncertainty_dpt", "display" (a
+        :class:`Row` value), "mse", "ssim", "psnr", "flip", "modes", "volume_dpt" (mean near -
+        far), "inside" (fraction of offsets / draws with the true focus inside the volume),
+        "accuracy_deg" (tracked rows), "per_offset": {"mse", "ssim"} (per offset or draw),
+        "paper_mse", "paper_ssim"}], "ordering": {ours row:
+        ordering(rows, ours row)},
+        "windows", "max_gap_m", "config"}`` (``focus_dpt``: the true focus, the depth of the
+        gazed surface; ``target_dpt``: the percentile it was looked for at).
     """
     display = display or prototype()
     config = config or QualityConfig.quick()
     size = config.size
     base = case_base(config, display)
-    windows = {
-        name: scene_windows(name, display, size.n_px, config.middlebury_scale) for name in config.scenes
-    }
+    gap = diffraction.max_gap_m(display.front.ppi, display.back.ppi)
+    scale = config.middlebury_scale
+    gazes = {name: scene_windows(name, display, config.gaze_px, scale) for name in config.scenes}
     cases, meta = [], []
     for name in config.scenes:
+        full = _full(name, display, scale)
         for f in config.foci:
-            w = windows[name][f]
-            at = dict(base, scene=name, window=[w.row_px, w.col_px], true_dpt=[w.focus_dpt])
-            for kind in (DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL):  # independent of the target
-                cases.append(dict(at, kind=kind.value, inferred_dpt=w.focus_dpt, half_width_dpt=0.0))
-                meta.append((name, kind.value, None, f))
-            for s in config.uncertainties_dpt:
-                for e in offsets_dpt(s, size.n_offsets, 1.0):
-                    for kind in (DisplayKind.OURS, DisplayKind.VARIFOCAL):
-                        cases.append(
-                            dict(at, kind=kind.value, inferred_dpt=w.focus_dpt + e, half_width_dpt=s)
-                        )
-                        meta.append((name, kind.value, s, f))
+            g = gazes[name][f]
+            r0, c0, side = window_origin(g, size.n_px, full.height, full.width)
+            at = dict(base, scene=name, window=[r0, c0], n_px=side, true_dpt=[g.focus_dpt])
+            for row in (Row.STATIC_LF, Row.CONVENTIONAL):  # independent of the target
+                if row in config.rows:
+                    cases.append(dict(at, row=row.value, inferred_dpt=g.focus_dpt, half_width_dpt=0.0))
+                    meta.append((name, row, None, f))
+            for s, acc in zip(config.uncertainties_dpt, config.tracker_accuracy_deg):
+                for i, e in enumerate(offsets_dpt(s, size.n_offsets, 1.0)):
+                    for row in config.rows:
+                        if row in (Row.STATIC_LF, Row.CONVENTIONAL):
+                            continue
+                        case = dict(at, row=row.value, inferred_dpt=g.focus_dpt + e, half_width_dpt=s)
+                        if row.clamped:
+                            case["max_gap_m"] = gap
+                        if row.tracked:
+                            case["tracker"] = {
+                                "accuracy_deg": acc,
+                                "seed": _seed(config, name, f, s, i),
+                                "gaze_rad": list(g.gaze_rad),
+                                "smoothing_s": config.smoothing_s,
+                            }
+                            case["inferred_dpt"] = case["half_width_dpt"] = None
+                        cases.append(case)
+                        meta.append((name, row, s, f))
     results = run_cases(
         quality_case,
         cases,
@@ -364,134 +575,161 @@ def table1(
         scheduler=scheduler,
         workers=workers,
         version=CASE_VERSION,
-        desc="table 1",
+        desc=f"table 1 ({size.n_px} px)",
         progress=progress,
     )
     rows = []
     for name in config.scenes:
-        for s in config.uncertainties_dpt:
+        for s, acc in zip(config.uncertainties_dpt, config.tracker_accuracy_deg):
             for f in config.foci:
-                w = windows[name][f]
-                for kind in ARCHITECTURES:
-                    fixed = kind in (DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL)
-                    ms = [
-                        r["metrics"][0]
-                        for m, r in zip(meta, results)
-                        if m == (name, kind.value, None if fixed else s, f)
-                    ]
-                    row = {
+                g = gazes[name][f]
+                full = _full(name, display, scale)
+                r0, c0, side = window_origin(g, size.n_px, full.height, full.width)
+                for row in config.rows:
+                    fixed = row in (Row.STATIC_LF, Row.CONVENTIONAL)
+                    rs = [r for m, r in zip(meta, results) if m == (name, row, None if fixed else s, f)]
+                    ms = [r["metrics"][0] for r in rs]
+                    out = {
                         "scene": name,
                         "focus": f,
-                        "focus_dpt": w.focus_dpt,
-                        "target_dpt": w.target_dpt,
-                        "gaze_deg": [math.degrees(a) for a in w.gaze_rad],
-                        "window_px": [w.row_px, w.col_px],
+                        "focus_dpt": g.focus_dpt,
+                        "target_dpt": g.target_dpt,
+                        "gaze_deg": [math.degrees(a) for a in g.gaze_rad],
+                        "window_px": side,
+                        "window_origin_px": [r0, c0],
                         "uncertainty_dpt": s,
-                        "display": kind.value,
+                        "display": row.value,
                     }
                     for key in ("mse", "ssim", "flip"):
-                        row[key] = sum(m[key] for m in ms) / len(ms)
+                        out[key] = sum(m[key] for m in ms) / len(ms)
+                    out["per_offset"] = {key: [m[key] for m in ms] for key in ("mse", "ssim")}
                     # PSNR of the cell from its mean MSE (a mean in dB is undefined once one offset is exact)
-                    row["psnr"] = math.inf if row["mse"] == 0 else 10 * math.log10(255.0**2 / row["mse"])
-                    paper = PAPER_TABLE1.get((s, name, f, kind.value))
-                    row["paper_mse"] = paper["mse"] if paper else None
-                    row["paper_ssim"] = paper["ssim"] if paper else None
-                    rows.append(row)
+                    out["psnr"] = math.inf if out["mse"] == 0 else 10 * math.log10(255.0**2 / out["mse"])
+                    out["modes"] = {
+                        m: sum(r["mode"] == m for r in rs) for m in sorted({r["mode"] for r in rs})
+                    }
+                    out["volume_dpt"] = statistics.fmean(r["volume_dpt"][0] - r["volume_dpt"][1] for r in rs)
+                    out["inside"] = statistics.fmean(float(r["inside"][0]) for r in rs)
+                    if row.tracked:
+                        out["accuracy_deg"] = acc
+                        out["tracker_uncertainty_dpt"] = uncertainty_dpt(acc)
+                    paper = PAPER_TABLE1.get((s, name, f, row.value))
+                    out["paper_mse"] = paper["mse"] if paper else None
+                    out["paper_ssim"] = paper["ssim"] if paper else None
+                    rows.append(out)
     return {
         "rows": rows,
-        "ordering": ordering(rows),
-        "windows": {name: {f: windows[name][f].to_dict() for f in config.foci} for name in config.scenes},
+        "ordering": {r.value: ordering(rows, r.value) for r in config.rows if r.kind is DisplayKind.OURS},
+        "windows": {name: {f: gazes[name][f].to_dict() for f in config.foci} for name in config.scenes},
+        "max_gap_m": gap,
         "config": {
             "scenes": list(config.scenes),
             "foci": list(config.foci),
             "uncertainties_dpt": list(config.uncertainties_dpt),
+            "tracker_accuracy_deg": list(config.tracker_accuracy_deg),
+            "rows": [r.value for r in config.rows],
             "size": size.to_dict(),
+            "gaze_px": config.gaze_px,
             "thresholds": base["thresholds"],
+            "smoothing_s": config.smoothing_s,
+            "seed": config.seed,
+            "middlebury_scale": scale,
         },
     }
 
 
-def ordering(rows: list[dict]) -> dict:
-    """Table 1's finding on ``rows``: per cell (scene, focus, uncertainty), is *ours*' MSE lower
-    than the static light field's and the conventional display's, and at most the varifocal's?
+def ordering(rows: list[dict], ours: str = "ours") -> dict:
+    """The paper's claim on ``rows``, cell by cell (scene x focus x uncertainty x window size):
+    does row ``ours`` have the lowest MSE and the highest SSIM of the architectures present
+    (varifocal, static light field, conventional)?
 
     Returns:
-        ``{"cells", "ours_below_static_lf", "ours_below_conventional", "ours_at_most_varifocal"
-        (fractions of cells), "exceptions": [...]}``.
+        ``{"ours", "cells", "best_mse", "best_ssim", "best_both" (cell counts), "versus": {other:
+        {"mse", "ssim"} (cells where ours is at least as good)}, "exceptions": [{"scene", "focus",
+        "uncertainty_dpt", "window_px", "metric", "versus", "ours", "other"}]}``.
     """
-    cells: dict[tuple, dict[str, float]] = {}
+    cells: dict[tuple, dict[str, dict]] = {}
     for r in rows:
-        cells.setdefault((r["scene"], r["focus"], r["uncertainty_dpt"]), {})[r["display"]] = r["mse"]
-    n = len(cells)
-    out = {"cells": n, "exceptions": []}
-    for other, name, strict in (
-        ("static_lf", "ours_below_static_lf", True),
-        ("conventional", "ours_below_conventional", True),
-        ("varifocal", "ours_at_most_varifocal", False),
-    ):
-        good = 0
-        for key, c in cells.items():
-            ok = c["ours"] < c[other] if strict else c["ours"] <= c[other]
-            good += ok
-            if not ok:
-                out["exceptions"].append(
-                    {
-                        "scene": key[0],
-                        "focus": key[1],
-                        "uncertainty_dpt": key[2],
-                        "versus": other,
-                        "ours_mse": c["ours"],
-                        "other_mse": c[other],
-                    }
-                )
-        out[name] = good / n if n else float("nan")
+        key = (r["scene"], r["focus"], r["uncertainty_dpt"], r.get("window_px"))
+        cells.setdefault(key, {})[r["display"]] = r
+    cells = {k: c for k, c in cells.items() if ours in c}
+    others = [o.value for o in OTHERS]
+    out = {"ours": ours, "cells": len(cells), "best_mse": 0, "best_ssim": 0, "best_both": 0, "exceptions": []}
+    out["versus"] = {o: {"mse": 0, "ssim": 0} for o in others}
+    for key, c in cells.items():
+        good = {"mse": True, "ssim": True}
+        for o in others:
+            if o not in c:
+                continue
+            for metric, better in (("mse", lambda a, b: a <= b), ("ssim", lambda a, b: a >= b)):
+                ok = better(c[ours][metric], c[o][metric])
+                out["versus"][o][metric] += ok
+                good[metric] &= ok
+                if not ok:
+                    out["exceptions"].append(
+                        {
+                            "scene": key[0],
+                            "focus": key[1],
+                            "uncertainty_dpt": key[2],
+                            "window_px": key[3],
+                            "metric": metric,
+                            "versus": o,
+                            "ours": c[ours][metric],
+                            "other": c[o][metric],
+                        }
+                    )
+        out["best_mse"] += good["mse"]
+        out["best_ssim"] += good["ssim"]
+        out["best_both"] += good["mse"] and good["ssim"]
     return out
 
 
-_DISPLAY_NAMES = {
-    "ours": "Ours",
-    "varifocal": "Varifocal",
-    "static_lf": "Static LF",
-    "conventional": "Conventional",
-}
-
-
 def markdown_table(rows: list[dict], metrics_pair=("mse", "ssim"), with_paper: bool = True) -> str:
-    """Table 1 in the paper's layout (uncertainty > scene > display; front / center / back for two
-    metrics), each cell ``ours (paper)`` where the paper has a value."""
+    """Table 1 in the paper's layout (uncertainty > scene > display > window size; front / center
+    / back for two metrics), each cell ``ours (paper)`` where the paper has a value. Rows of
+    several window sizes make one table, the sizes side by side in the ``window`` column."""
     fmt = {"mse": "{:.2f}", "ssim": "{:.3f}", "psnr": "{:.2f}", "flip": "{:.4f}"}
     arrow = {"mse": "MSE ↓", "ssim": "SSIM ↑", "psnr": "PSNR ↑", "flip": "FLIP ↓"}
     a, b = metrics_pair
     head = (
-        "| σ | scene | display | "
+        "| σ | scene | display | window | "
         + " | ".join(f"{arrow[a]} {f}" for f in FOCI)
         + " | "
         + " | ".join(f"{arrow[b]} {f}" for f in FOCI)
         + " |"
     )
-    lines = [head, "|" + "---|" * (3 + 2 * len(FOCI))]
-    index = {(r["uncertainty_dpt"], r["scene"], r["focus"], r["display"]): r for r in rows}
+    lines = [head, "|" + "---|" * (4 + 2 * len(FOCI))]
+    index = {
+        (r["uncertainty_dpt"], r["scene"], r["focus"], r["display"], r.get("window_px")): r for r in rows
+    }
     sigmas = sorted({r["uncertainty_dpt"] for r in rows})
     scenes = list(dict.fromkeys(r["scene"] for r in rows))
-    displays = list(dict.fromkeys(r["display"] for r in rows))
+    order = {row.value: i for i, row in enumerate(Row)}
+    names = sorted(dict.fromkeys(r["display"] for r in rows), key=lambda d: order.get(d, len(order)))
     for s in sigmas:
         for sc in scenes:
-            for d in displays:
-                cells = []
-                for m in (a, b):
-                    for f in FOCI:
-                        r = index.get((s, sc, f, d))
-                        if r is None:
-                            cells.append("–")
-                            continue
-                        txt = fmt[m].format(r[m])
-                        paper = r.get(f"paper_{m}") if with_paper else None
-                        cells.append(f"{txt} ({fmt[m].format(paper)})" if paper is not None else txt)
-                lines.append(
-                    f"| {s:g} dpt | {SCENE_LABELS.get(sc, sc)} | {_DISPLAY_NAMES.get(d, d)} | "
-                    + " | ".join(cells)
-                    + " |"
+            for d in names:
+                sizes = sorted(
+                    {r.get("window_px") for r in rows if r["scene"] == sc and r["display"] == d},
+                    key=lambda x: -(x or 0),
                 )
+                for size in sizes:
+                    cells = []
+                    for m in (a, b):
+                        for f in FOCI:
+                            r = index.get((s, sc, f, d, size))
+                            if r is None:
+                                cells.append("–")
+                                continue
+                            txt = fmt[m].format(r[m])
+                            paper = r.get(f"paper_{m}") if with_paper else None
+                            cells.append(f"{txt} ({fmt[m].format(paper)})" if paper is not None else txt)
+                    label = Row(d).label if d in order else d
+                    lines.append(
+                        f"| {s:g} dpt | {SCENE_LABELS.get(sc, sc)} | {label} | {size} px | "
+                        + " | ".join(cells)
+                        + " |"
+                    )
     return "\n".join(lines)
 
 
@@ -615,7 +853,8 @@ def offset_curves(
             base,
             scene=scene_name,
             window=[w.row_px, w.col_px],
-            kind="ours",
+            row=Row.OURS.value,
+            n_px=size.n_px,
             true_dpt=[d_t],
             inferred_dpt=d_t + e,
             half_width_dpt=h,
@@ -663,6 +902,17 @@ def plot_fig10(result: dict, path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def claim_summary(o: dict) -> str:
+    """One line of :func:`ordering`'s result: how often the row is best, per competitor."""
+    vs = ", ".join(
+        f"{k}: MSE {v['mse']}/{o['cells']}, SSIM {v['ssim']}/{o['cells']}" for k, v in o["versus"].items()
+    )
+    return (
+        f"{o['ours']}: lowest MSE in {o['best_mse']}/{o['cells']} cells, highest SSIM in {o['best_ssim']}/"
+        f"{o['cells']}, both in {o['best_both']}/{o['cells']} (at least as good as {vs})"
+    )
+
+
 def _run(args: argparse.Namespace) -> int:
     from gazelayer.evaluate.contrast import ContrastConfig, derived_thresholds
 
@@ -671,43 +921,43 @@ def _run(args: argparse.Namespace) -> int:
         args.size
     ]()
     config = dataclasses.replace(config, middlebury_scale=options.middlebury_scale(args))
+    if args.window_px is not None:
+        options.require(args.window_px >= 11, f"--window-px must be >= 11, got {args.window_px}")
+        config = dataclasses.replace(config, size=dataclasses.replace(config.size, n_px=args.window_px))
     if args.derived_thresholds:
-        config = dataclasses.replace(
-            config, thresholds=derived_thresholds(prototype(), ContrastConfig.quick(), args.cache)
-        )
+        th = derived_thresholds(prototype(), config=ContrastConfig.quick(), cache_dir=args.cache)
+        config = dataclasses.replace(config, thresholds=th)
     res = table1(None, config, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
     print(markdown_table(res["rows"]), file=out)
     print(file=out)
     print(markdown_table(res["rows"], ("psnr", "flip"), with_paper=False), file=out)
-    o = res["ordering"]
-    print(
-        f"\nours < static LF in {o['ours_below_static_lf']:.0%} of {o['cells']} cells, < conventional in "
-        f"{o['ours_below_conventional']:.0%}, <= varifocal in {o['ours_at_most_varifocal']:.0%}",
-        file=out,
-    )
+    print(file=out)
+    for o in res["ordering"].values():
+        print(claim_summary(o), file=out)
     options.write_json(options.json_target(args), res)
     if args.plot:
-        picture_sheet(options.output_path(args.plot, "--plot"))
+        picture_sheet(options.output_path(args.plot, "--plot"), size=config.size)
     return 0
 
 
 def register_cli(subparsers) -> None:
     """Add ``quality`` to ``gazelayer evaluate``."""
-    from gazelayer.evaluate.setup import add_sweep_arguments
-
     p = options.add_command(
         subparsers,
         "quality",
         help="image quality per architecture (Table 1, Figs. 9, 10)",
-        description="MSE (0-255), SSIM, PSNR and FLIP of every display on the built-in and Middlebury "
-        "scenes, three focus distances and three uncertainties (Table 1), beside the paper's "
-        "numbers; --plot writes the Fig. 9 picture sheet.",
+        description="MSE (0-255), SSIM, PSNR and FLIP of every display (ours given a volume, ours with a "
+        "simulated tracker through the frame planner, both with and without the diffraction limit, "
+        "varifocal, static light field, conventional) on the built-in and Middlebury scenes, three focus "
+        "distances and three uncertainties (Table 1), beside the paper's numbers, with every cell "
+        "checked against its claim; --plot writes the Fig. 9 picture sheet.",
     )
     add_sweep_arguments(p)
     p.add_argument(
         "--derived-thresholds",
         action="store_true",
-        help="use the mode thresholds derived by the contrast study instead of the paper's",
+        help="use the mode thresholds derived by the contrast study (converged budget) instead of the paper's",
     )
+    p.add_argument("--window-px", type=int, default=None, help="evaluated window side in px (quick: 160)")
     options.add_middlebury_scale(p)
     p.set_defaults(func=_run)

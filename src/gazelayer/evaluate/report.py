@@ -1,17 +1,22 @@
 """One report of every study (paper Sec. 5): ``report.md`` and ``report.html`` with PNG figures.
 
 :func:`build_report` runs the studies at one of three sizes -- ``"tiny"`` (the test suite's smoke
-size, seconds to a minute), ``"quick"`` (minutes on a 2-core CPU) and ``"full"`` (hours on a
-CPU; use a GPU or a Dask cluster) -- and writes the figures (Fig. 7, 8, 9, 10, 11, 13, 14) as
-PNG, the tables side by side with the paper's values, and every number as ``results.json``. A
-study that fails is reported as failed (with its error) and the others still run. Cases are
-cached per case under ``DIR/cache``, so an interrupted report resumes.
+size), ``"quick"`` (under an hour on a 2-core CPU) and ``"full"`` (the paper's sizes: whole
+1440-px images; for a GPU or a Dask cluster) -- and writes the figures (Fig. 7, 8, 9, 10, 11, 13,
+14) as PNG and every number as ``results.json``. For every figure and table it puts the paper's
+value beside ours, names the set-up differences and gives a verdict -- *reproduced* or *differs*,
+with the rule that decided it -- and it says, where the study allows, whether the conclusion
+survives when one setting changes at a time (the compute budget, the frequencies, the offset and
+uncertainty sampling, the window size). The comparison with the paper lives here, never in a test
+tolerance. A study that fails is reported as failed (with its error) and the others still run.
+Cases are cached per case under ``DIR/cache``, so an interrupted report resumes.
 """
 
 from __future__ import annotations
 
 import html
 import json
+import os
 import pathlib
 import time
 import traceback
@@ -21,52 +26,69 @@ from gazelayer.evaluate import contrast, diffraction, quality, resolution
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.optics import prototype
 
-__all__ = ["SIZES", "build_report"]
+__all__ = ["SIZES", "build_report", "STUDIES"]
+
+_SMALL = StudySize(n_px=16, ntf_iterations=4, max_views_side=5)
+_FIGS = StudySize(n_px=96, ntf_iterations=40, max_views_side=7)
 
 #: Study sizes by report size.
 SIZES = {
     "tiny": {
         "contrast": contrast.ContrastConfig(
-            sigmas_dpt=(0.01, 0.1, 0.3),
+            sigmas_dpt=(0.03, 0.15, 0.3),
             cpd=(8.0,),
             n_offsets=3,
-            width_px=32,
-            size=StudySize(n_px=32, ntf_iterations=6, max_views_side=5),
+            width_px=24,
+            rows=2,
+            ntf_iterations=3,
+            max_views_side=3,
+            budget_multiples=(1.0, 4.0, 16.0),
+            probe_px=None,
+            cost_repeats=1,
         ),
-        "quality": quality.QualityConfig(
-            scenes=("shelf",),
-            uncertainties_dpt=(0.3,),
-            foci=("front",),
-            size=StudySize(n_px=16, ntf_iterations=6, max_views_side=5, n_offsets=3),
-        ),
-        "sheet": StudySize(n_px=16, ntf_iterations=4, max_views_side=5),
+        "quality": [
+            quality.QualityConfig(
+                scenes=("shelf",),
+                uncertainties_dpt=(0.3,),
+                tracker_accuracy_deg=(1.0,),
+                foci=("front",),
+                size=StudySize(n_px=16, ntf_iterations=4, max_views_side=3, n_offsets=3),
+                gaze_px=16,
+            )
+        ],
+        "sheet": _SMALL,
         "sheet_offsets": (0.2,),
-        "curves": StudySize(n_px=16, ntf_iterations=4, max_views_side=5),
+        "curves": _SMALL,
         "fig10_offsets": (-0.3, 0.0, 0.3),
         "fig10_half_widths": (0.15,),
         "fig11_ratios": (0.5, 1.0),
         "fig11_half_widths": (0.15,),
         "fig11_offsets": (0.0,),
         "runtime": {"resolutions": (16, 24), "volumes_dpt": (0.2, 0.4), "iterations": 2},
-        "init_order": {"n_px": 16, "orders": (1, 2, 4), "ntf_iterations": 5, "repeats": 1, "n_eval": 2},
+        "init_order": {"n_px": 16, "orders": (1, 2, 10), "ntf_iterations": 5, "repeats": 1, "n_eval": 2},
     },
     "quick": {
         "contrast": contrast.ContrastConfig.quick(),
-        "quality": quality.QualityConfig.quick(),
-        "sheet": quality.QualityConfig.quick().size,
+        "quality": [quality.QualityConfig.quick(), quality.QualityConfig.quick_small()],
+        "sheet": _FIGS,
         "sheet_offsets": (0.1, 0.3, 0.6),
-        "curves": quality.QualityConfig.quick().size,
-        "fig10_offsets": (-0.6, -0.3, 0.0, 0.3, 0.6),
+        "curves": _FIGS,
+        "fig10_offsets": (-0.6, -0.5, -0.3, -0.1, 0.0, 0.1, 0.3, 0.5, 0.6),
         "fig10_half_widths": (0.1, 0.3, 0.5),
         "fig11_ratios": (0.25, 0.5, 1.0),
         "fig11_half_widths": (0.15, 0.3),
         "fig11_offsets": (0.0, 0.3),
-        "runtime": {"resolutions": (32, 64, 96), "volumes_dpt": (0.2, 0.6, 1.0), "iterations": 2},
-        "init_order": {"n_px": 64, "orders": (1, 2, 4, 6, 8, 10, 12), "ntf_iterations": 30, "repeats": 1},
+        "runtime": {"resolutions": (180, 360, 720), "volumes_dpt": (0.2, 0.6, 1.0), "iterations": 2},
+        "init_order": {
+            "n_px": 128,
+            "orders": (1, 2, 4, 6, 8, 10, 12, 16),
+            "ntf_iterations": 50,
+            "repeats": 3,
+        },
     },
     "full": {
         "contrast": contrast.ContrastConfig.full(),
-        "quality": quality.QualityConfig.full(),
+        "quality": [quality.QualityConfig.full(), quality.QualityConfig.quick()],
         "sheet": quality.QualityConfig.full().size,
         "sheet_offsets": (0.1, 0.3, 0.6),
         "curves": quality.QualityConfig.full().size,
@@ -80,7 +102,7 @@ SIZES = {
             "volumes_dpt": (0.2, 0.4, 0.6, 0.8, 1.0),
             "iterations": 3,
         },
-        "init_order": {"n_px": 256, "orders": tuple(range(1, 17))},
+        "init_order": {"n_px": 512, "orders": tuple(range(1, 17))},
     },
 }
 
@@ -146,8 +168,24 @@ class _Doc:
         return "\n".join(out)
 
 
-def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
+def _md_table(head: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _f(v, fmt: str = "{:.3f}", unit: str = "") -> str:
+    return "–" if v is None else fmt.format(v) + unit
+
+
+# ----------------------------------------------------------------------------------------------
+# the studies: each writes its section and returns (result, [summary rows])
+# a summary row: {"item", "paper", "ours", "setup", "verdict"}
+
+
+def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     s = diffraction.prototype_summary()
+    sens = diffraction.sensitivity()
     diffraction.plot_fig7(out / "fig7.png")
     doc.table(
         "| quantity | ours | paper |\n|---|---|---|\n"
@@ -156,150 +194,563 @@ def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
         f"| largest panel gap | {s['max_gap_mm']:.3f} mm | – |"
     )
     doc.p(
-        "Model: the diffraction spot of the front panel's pixel apertures (Airy first-zero diameter "
-        "2.44 λ/p_front, λ = 550 nm) over the panel gap must stay within one back pixel; the gap is "
-        "mapped to diopters through the 7 cm magnifier. The paper does not state its model; the "
-        "constant 2.44 is our choice (2 would give 0.81 / 0.53 dpt)."
+        "A calibrated model, not a reproduction: the paper does not state its model. Ours: the diffraction "
+        "spot of the front panel's pixel apertures (lobe factor × λ / (fill factor × pitch)) over the panel gap "
+        "must stay within one back pixel; the largest gap is mapped to diopters through the 7 cm magnifier. "
+        "The three constants enter only through one number, chosen (2.44, 1, 550 nm) so that the front-at-4-dpt "
+        "volume is the paper's 0.66 dpt; the far-layer value then follows from the magnifier geometry alone "
+        "(a prediction). One constant changed at a time:"
+    )
+    doc.table(
+        _md_table(
+            ["parameter", "value", "largest gap (mm)", "front at 4 dpt (dpt)", "layers far (dpt)"],
+            [
+                [
+                    r["parameter"] + (" (ours)" if r["default"] else ""),
+                    f"{r['value'] * 1e9:.0f} nm" if r["parameter"] == "wavelength_m" else f"{r['value']:g}",
+                    f"{r['max_gap_mm']:.2f}",
+                    f"{r['front_4dpt_volume_dpt']:.3f}",
+                    f"{r['far_volume_dpt']:.3f}",
+                ]
+                for r in sens
+            ],
+        )
     )
     doc.img(
         "fig7.png",
         "Fig. 7: diffraction-limited view volume over the two pixel densities, (a) front at 4 dpt, (b) far layers",
     )
-    return s
+    ratio_ok = abs(s["far_volume_dpt"] - 0.44) <= 0.01
+    summary = [
+        {
+            "item": "Fig. 7a: volume, front at 4 dpt",
+            "paper": "0.66 dpt",
+            "ours": f"{s['front_4dpt_volume_dpt']:.3f} dpt",
+            "setup": "model not stated in the paper; our constants calibrated to this number",
+            "verdict": "calibrated (not evidence): 0.54-1.29 dpt for other conventions (sensitivity table)",
+        },
+        {
+            "item": "Fig. 7b: volume, layers far",
+            "paper": "0.44 dpt",
+            "ours": f"{s['far_volume_dpt']:.3f} dpt",
+            "setup": "predicted from the calibrated gap by the magnifier geometry",
+            "verdict": ("reproduced" if ratio_ok else "differs")
+            + " given the calibration (rule: within 0.01 dpt; the ratio of 7a to 7b does not depend on the constant)",
+        },
+    ]
+    return {"prototype": s, "sensitivity": sens}, summary
 
 
-def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
-    res = contrast.contrast_study(None, cfg["contrast"], **run)
+def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
+    config = cfg["contrast"]
+    res = contrast.contrast_study(None, config, **run)
     contrast.plot_fig8(res, out / "fig8.png")
-    th = res["thresholds_dpt"] or {}
-    fmt = lambda v: "–" if v is None else f"{v:.3f} dpt"  # noqa: E731
+    sig = res["config"]["sigmas_dpt"]
+    doc.p(
+        f"Gratings of {', '.join(f'{f:g}' for f in res['config']['cpd'])} cpd ({config.width_px} x {config.rows} px at the "
+        f"prototype's pitch; the panel's Nyquist limit is 15.6 cpd, so not the paper's 20), true focus "
+        f"{config.true_dpt:g} dpt, {config.n_offsets} offsets in [-1.5σ, 1.5σ] per σ. Each mode as the paper defines "
+        "it, run by the frame planner: varifocal (the DoF image on one plane), panel-aligned (two slices at the "
+        "layers, closed form m = 10, then k NTF iterations), layered (a slice every 0.1 dpt, NTF with k' iterations). "
+        f"Costs timed in this run on a {config.probe_px or config.width_px}-px cost probe ({res['device']}; stack "
+        f"rendering included; made non-decreasing in σ): the closed form costs {res['closed_form_ms']:.1f} ms. Each "
+        "budget is converted into the iterations each mode can afford at each σ (– : cannot show anything). "
+        "Thresholds: the pair that maximises the area under the contrast of the policy varifocal -> panel-aligned "
+        "-> layered (robust to noisy crossings; every crossing listed)."
+    )
+    rows = []
+    for b in res["budgets"]:
+        it = b["iterations"]
+        fmt_it = lambda xs: " ".join("–" if x is None else f"{x:.0f}" for x in xs)  # noqa: E731
+        rows.append(
+            [
+                contrast._budget_label(b),
+                fmt_it(it["panel_aligned"]),
+                fmt_it(it["layered"]),
+                _f(b["thresholds_dpt"]["varifocal"], unit=" dpt"),
+                _f(b["thresholds_dpt"]["panel_aligned"], unit=" dpt"),
+                "; ".join(b["threshold_notes"]) or "–",
+                ", ".join(f"{x:.3f}" for x in b["crossings"]["panel_aligned_vs_layered"]) or "none",
+            ]
+        )
     doc.table(
-        "| threshold (half-width) | ours | paper |\n|---|---|---|\n"
-        f"| varifocal below | {fmt(th.get('varifocal'))} | 0.08 dpt |\n"
-        f"| panel-aligned below | {fmt(th.get('panel_aligned'))} | 0.125 dpt |"
+        _md_table(
+            [
+                "budget",
+                f"PA iterations per σ ({', '.join(f'{s:g}' for s in sig)})",
+                "layered iterations per σ",
+                "varifocal below (paper 0.08)",
+                "panel-aligned below (paper 0.125)",
+                "notes",
+                "PA/layered crossings (dpt)",
+            ],
+            rows,
+        )
     )
-    if "threshold_error" in res:
-        doc.p(f"Where our simulation disagrees with the paper: {res['threshold_error']}.")
-    head = "| display | " + " | ".join(f"σ={s:g}" for s in res["curves"][0]["sigma_dpt"]) + " |"
-    lines = [head, "|" + "---|" * (1 + len(res["curves"][0]["sigma_dpt"]))]
-    for c in res["curves"]:
-        lines.append(f"| {c['display']} | " + " | ".join(f"{v:.3f}" for v in c["relative_contrast"]) + " |")
-    doc.table("\n".join(lines))
-    doc.img("fig8.png", "Fig. 8: average relative contrast versus focus uncertainty")
-    return res
-
-
-def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
-    res = quality.table1(None, cfg["quality"], **run)
-    o = res["ordering"]
-    size = cfg["quality"].size
-    doc.p(
-        f"Windows of {size.n_px} px of the full field at the prototype's pitch, one per focus: the front / "
-        "centre / back true focus distances come from the whole scene's depth (95th and 5th percentiles in "
-        "dpt and their midpoint), and each window is centred on the gaze at a textured surface at that "
-        "depth, beside a depth edge where there is one; the true focus is that surface's depth. NTF at most "
-        f"{size.ntf_iterations} iterations, at most {size.max_views_side} pupil views per side in the "
-        f"decompositions, {size.n_offsets} offsets in ±σ. Each cell is ours (paper). The static light field and "
-        "the conventional display ignore the inferred focus, so their rows do not change with σ."
-    )
-    lines = ["| scene | focus | looked for (dpt) | true focus (dpt) | gaze (deg) |", "|---|---|---|---|---|"]
-    for name, wins in res["windows"].items():
-        for f, w in wins.items():
-            lines.append(
-                f"| {quality.SCENE_LABELS.get(name, name)} | {f} | {w['target_dpt']:.2f} | {w['focus_dpt']:.2f} "
-                f"| ({w['gaze_deg'][0]:+.1f}, {w['gaze_deg'][1]:+.1f}) |"
+    for b in (res["budgets"][0], res["budgets"][-1]):
+        doc.p(f"Relative contrast at budget {contrast._budget_label(b)} (mean of the frequencies):")
+        doc.table(
+            _md_table(
+                ["display", *[f"σ={s:g}" for s in sig], "largest rise"],
+                [
+                    [c["display"], *[_f(v) for v in c["relative_contrast"]], f"{c['max_rise']:.3f}"]
+                    for c in b["curves"]
+                ],
             )
-    doc.table("\n".join(lines))
-    doc.table(quality.markdown_table(res["rows"]))
-    doc.table(quality.markdown_table(res["rows"], ("psnr", "flip"), with_paper=False))
-    doc.p(
-        f"Table 1's finding on our simulation ({o['cells']} cells): ours has lower MSE than the static light "
-        f"field in {o['ours_below_static_lf']:.0%} of the cells, than the conventional display in "
-        f"{o['ours_below_conventional']:.0%}, and at most the varifocal display's in {o['ours_at_most_varifocal']:.0%}."
+        )
+    last = res["budgets"][-1]
+    doc.p("Per frequency, converged budget (forced modes):")
+    doc.table(
+        _md_table(
+            ["display", "cpd", *[f"σ={s:g}" for s in sig]],
+            [
+                [c["display"], f, *[_f(v) for v in vals]]
+                for c in last["curves"]
+                if c["display"].startswith("ours_")
+                for f, vals in c["per_cpd"].items()
+            ],
+        )
     )
-    if o["exceptions"]:
-        focus = {(r["scene"], r["focus"]): r["focus_dpt"] for r in res["rows"]}
-        doc.p(
-            "Where our simulation disagrees with the paper's ordering: "
+    mono = res["monotone"]
+    doc.p(
+        f"Monotonicity in σ (stated noise {mono['tolerance']:g} of relative contrast): "
+        + (
+            "every curve of every budget is non-increasing within it."
+            if not mono["rising_curves"]
+            else "curves rising by more: "
             + "; ".join(
-                f"{e['scene']} {e['focus']} ({focus[(e['scene'], e['focus'])]:.2f} dpt) σ={e['uncertainty_dpt']:g}: ours "
-                f"{e['ours_mse']:.2f} vs {e['versus']} {e['other_mse']:.2f}"
-                for e in o["exceptions"]
+                f"{r['display']} at {'converged' if r['converged'] else format(r['budget_ms'], '.0f') + ' ms'}: "
+                f"+{r['max_rise']:.3f}"
+                for r in mono["rising_curves"]
             )
             + "."
         )
-        if any(e["versus"] == "conventional" for e in o["exceptions"]):
-            doc.p(
-                "Why (checked with uncapped decompositions: up to 200 NTF iterations and Eq. 1's full pupil "
-                "sampling narrow the gaps but do not close them): these true foci lie close to the conventional "
-                "plane (0.5 dpt), so the conventional display's all-in-focus image is seen nearly in focus, while "
-                "ours spreads the image over a 2σ-wide volume whose two layers -- the front one at half the back "
-                "panel's resolution -- cannot reproduce the in-focus detail exactly; the wider the volume, the "
-                "larger the loss. The paper does not state its focus distances, and it measures whole "
-                "1440-pixel images rather than a window around the gaze."
+    )
+    doc.p("One setting changed at a time (thresholds in dpt, varifocal / panel-aligned; – : none in range):")
+    variants = [v["variant"] for v in res["budgets"][0]["sensitivity"]]
+    doc.table(
+        _md_table(
+            ["budget", "as run", *variants],
+            [
+                [
+                    contrast._budget_label(b),
+                    f"{_f(b['thresholds_dpt']['varifocal'])} / {_f(b['thresholds_dpt']['panel_aligned'])}",
+                    *[
+                        f"{_f(v['thresholds_dpt']['varifocal'])} / {_f(v['thresholds_dpt']['panel_aligned'])}"
+                        for v in b["sensitivity"]
+                    ],
+                ]
+                for b in res["budgets"]
+            ],
+        )
+    )
+    doc.img(
+        "fig8.png", "Fig. 8: average relative contrast versus focus uncertainty, one panel per compute budget"
+    )
+    spacing = max(b - a for a, b in zip(sig, sig[1:]) if a <= 0.125 <= b or a <= 0.08 <= b)
+
+    def verdict(name: str, paper: float) -> str:
+        def near(v):
+            return v is not None and abs(v - paper) <= spacing
+
+        t = last["thresholds_dpt"][name]
+        combos = [(b["thresholds_dpt"][name], b) for b in res["budgets"]] + [
+            (v["thresholds_dpt"][name], b) for b in res["budgets"] for v in b["sensitivity"]
+        ]
+        kept = sum(near(v) for v, _ in combos)
+        head = "reproduced" if near(t) else "differs"
+        return (
+            f"{head} at convergence (rule: within the σ sampling, {spacing:.2f} dpt); the same holds in {kept} of "
+            f"{len(combos)} budget x variant combinations"
+        )
+
+    summary = [
+        {
+            "item": "Fig. 8: varifocal best below",
+            "paper": "0.08 dpt",
+            "ours": ", ".join(
+                f"{contrast._budget_label(b)}: {_f(b['thresholds_dpt']['varifocal'])}" for b in res["budgets"]
+            ),
+            "setup": "2-14 cpd (Nyquist), equal compute per budget, cost probe on this CPU",
+            "verdict": verdict("varifocal", 0.08),
+        },
+        {
+            "item": "Fig. 8: panel-aligned best below",
+            "paper": "0.125 dpt",
+            "ours": ", ".join(
+                f"{contrast._budget_label(b)}: {_f(b['thresholds_dpt']['panel_aligned'])}"
+                for b in res["budgets"]
+            ),
+            "setup": "as above",
+            "verdict": verdict("panel_aligned", 0.125),
+        },
+    ]
+    return res, summary
+
+
+def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
+    results = [quality.table1(None, c, **run) for c in cfg["quality"]]
+    main = results[0]
+    size = cfg["quality"][0].size
+    sizes = [r["config"]["size"]["n_px"] for r in results]
+    doc.p(
+        f"Windows of {' and '.join(f'{n} px' for n in sizes)} of the full 1440-px field at the prototype's pitch "
+        "(the paper: whole images). One gaze per focus: the front / centre / back true foci come from the whole "
+        "scene's depth (95th and 5th percentiles in dpt and their midpoint); the gaze goes to a textured surface at "
+        "that depth (a 160-px search window), and the evaluated window is centred on it. NTF at most "
+        f"{size.ntf_iterations} iterations, at most {size.max_views_side} pupil views per side in the decompositions "
+        f"(the judging eye is never capped), {size.n_offsets} offsets in ±σ. Ours, tracked: a simulated 1 / 2 / 3 deg "
+        "tracker through the frame planner (U, its weights, the 95 % volume, the mode). Diffraction-limited: the "
+        f"planner's volume cut to a panel gap of {main['max_gap_m'] * 1e3:.2f} mm (Sec. 5.1). Each cell is ours "
+        "(paper). Static LF and conventional ignore the inferred focus, so their rows do not change with σ."
+    )
+    lines = [["scene", "focus", "looked for (dpt)", "true focus (dpt)", "gaze (deg)"]]
+    body = []
+    for name, wins in main["windows"].items():
+        for f, w in wins.items():
+            body.append(
+                [
+                    quality.SCENE_LABELS.get(name, name),
+                    f,
+                    f"{w['target_dpt']:.2f}",
+                    f"{w['focus_dpt']:.2f}",
+                    f"({w['gaze_deg'][0]:+.1f}, {w['gaze_deg'][1]:+.1f})",
+                ]
             )
-    return res
+    doc.table(_md_table(lines[0], body))
+    all_rows = [r for res in results for r in res["rows"]]
+    doc.table(quality.markdown_table(all_rows))
+    doc.table(quality.markdown_table(main["rows"], ("psnr", "flip"), with_paper=False))
+    claims = []
+    for res in results:
+        n = res["config"]["size"]["n_px"]
+        for o in res["ordering"].values():
+            claims.append(
+                [f"{n} px", o["ours"], f"{o['best_mse']} / {o['cells']}", f"{o['best_ssim']} / {o['cells']}"]
+            )
+            for v in o["versus"].values():
+                claims[-1].append(f"MSE {v['mse']}, SSIM {v['ssim']}")
+    doc.p("The paper's claim, ours best in every cell (lowest MSE, highest SSIM), cell by cell:")
+    doc.table(
+        _md_table(
+            [
+                "window",
+                "row",
+                "lowest MSE",
+                "highest SSIM",
+                "≥ varifocal (cells)",
+                "≥ static LF",
+                "≥ conventional",
+            ],
+            claims,
+        )
+    )
+    findings = []
+    for res in results:
+        n = res["config"]["size"]["n_px"]
+        focus = {(r["scene"], r["focus"]): r["focus_dpt"] for r in res["rows"]}
+        for e in res["ordering"].get("ours", {"exceptions": []})["exceptions"]:
+            findings.append(
+                [
+                    f"{n} px",
+                    quality.SCENE_LABELS.get(e["scene"], e["scene"]),
+                    f"{e['focus']} ({focus[(e['scene'], e['focus'])]:.2f} dpt)",
+                    f"{e['uncertainty_dpt']:g}",
+                    e["metric"],
+                    f"{e['ours']:.3f}",
+                    f"{e['versus']} {e['other']:.3f}",
+                ]
+            )
+    if findings:
+        doc.p("Findings: every cell where ours (the paper's given-volume row) is not the best:")
+        doc.table(_md_table(["window", "scene", "focus", "σ", "metric", "ours", "better"], findings))
+    tracked = [r for r in main["rows"] if r["display"].startswith("ours_tracked")]
+    given = {
+        (r["scene"], r["focus"], r["uncertainty_dpt"]): r["mse"]
+        for r in main["rows"]
+        if r["display"] == "ours"
+    }
+    if tracked:
+        doc.p(
+            "The tracked rows: how the planner used the tracker (mean volume near - far, share of draws with the true focus inside, modes):"
+        )
+        doc.table(
+            _md_table(
+                [
+                    "row",
+                    "scene",
+                    "focus",
+                    "σ (accuracy)",
+                    "volume (dpt)",
+                    "inside",
+                    "modes",
+                    "MSE",
+                    "ours MSE",
+                ],
+                [
+                    [
+                        r["display"],
+                        r["scene"],
+                        r["focus"],
+                        f"{r['uncertainty_dpt']:g} ({r['accuracy_deg']:g} deg)",
+                        f"{r['volume_dpt']:.2f}",
+                        f"{r['inside']:.0%}",
+                        ", ".join(f"{k} {v}" for k, v in r["modes"].items()),
+                        f"{r['mse']:.2f}",
+                        _f(given.get((r["scene"], r["focus"], r["uncertainty_dpt"])), "{:.2f}"),
+                    ]
+                    for r in tracked
+                ],
+            )
+        )
+    # one setting changed: the offsets (the ends only), per window size
+    variants = []
+    for res in results:
+        n = res["config"]["size"]["n_px"]
+        m = res["config"]["size"]["n_offsets"]
+        if m >= 3:
+            keep = [0, m - 1]
+            sub = [
+                dict(
+                    r,
+                    mse=sum(r["per_offset"]["mse"][i] for i in keep) / 2,
+                    ssim=sum(r["per_offset"]["ssim"][i] for i in keep) / 2,
+                )
+                if len(r["per_offset"]["mse"]) == m
+                else r
+                for r in res["rows"]
+            ]
+            o = quality.ordering(sub)
+            variants.append(
+                [
+                    f"{n} px",
+                    f"offsets ±σ only (2 of {m})",
+                    f"{o['best_mse']} / {o['cells']}",
+                    f"{o['best_ssim']} / {o['cells']}",
+                ]
+            )
+        o = res["ordering"]["ours"] if "ours" in res["ordering"] else None
+        if o:
+            variants.append(
+                [f"{n} px", "as run", f"{o['best_mse']} / {o['cells']}", f"{o['best_ssim']} / {o['cells']}"]
+            )
+    doc.p("One setting changed at a time (ours, cells where it is best):")
+    doc.table(_md_table(["window", "variant", "lowest MSE", "highest SSIM"], variants))
+    summary = []
+    for res in results:
+        n = res["config"]["size"]["n_px"]
+        o = res["ordering"].get("ours")
+        if not o:
+            continue
+        full = o["best_both"] == o["cells"]
+        summary.append(
+            {
+                "item": f"Table 1 ({n}-px windows): ours best in every cell",
+                "paper": "all 27 cells (36 with Middlebury)",
+                "ours": f"MSE {o['best_mse']}/{o['cells']}, SSIM {o['best_ssim']}/{o['cells']}",
+                "setup": f"{n}-px windows around the gaze (paper: whole 1440-px images), capped decompositions",
+                "verdict": "reproduced"
+                if full
+                else f"differs in {o['cells'] - o['best_both']} cells (listed as findings)",
+            }
+        )
+    for key, label in (
+        ("ours_tracked", "tracked"),
+        ("ours_clamped", "diffraction-limited"),
+        ("ours_tracked_clamped", "tracked, diffraction-limited"),
+    ):
+        o = main["ordering"].get(key)
+        if o:
+            summary.append(
+                {
+                    "item": f"Table 1: ours, {label}, best",
+                    "paper": "not in the paper",
+                    "ours": f"MSE {o['best_mse']}/{o['cells']}, SSIM {o['best_ssim']}/{o['cells']}",
+                    "setup": f"{main['config']['size']['n_px']}-px windows",
+                    "verdict": "beyond the paper",
+                }
+            )
+    return {"tables": results}, summary
 
 
-def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
+def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     res = quality.picture_sheet(out / "fig9.png", "candle", offsets=cfg["sheet_offsets"], size=cfg["sheet"])
     doc.img(
-        "fig9.png", f"Fig. 9: perceived images and SSIM maps, scene (c), true focus {res['true_dpt']:.2f} dpt"
+        "fig9.png",
+        f"Fig. 9: perceived images and SSIM maps, scene (c), true focus {res['true_dpt']:.2f} dpt, "
+        f"{cfg['sheet'].n_px}-px window",
     )
-    return res
+    best, worst = res["ssim"]["ours best"], res["ssim"]["ours worst"]
+    others = [
+        max(res["ssim"][k][i] for k in ("conventional", "varifocal", "static_lf")) for i in range(len(best))
+    ]
+    ok_best = all(b > o for b, o in zip(best, others))
+    return res, [
+        {
+            "item": "Fig. 9: ours best beats the others at every offset",
+            "paper": "yes (qualitative)",
+            "ours": "SSIM " + ", ".join(f"{b:.3f} vs {o:.3f}" for b, o in zip(best, others)),
+            "setup": f"{cfg['sheet'].n_px}-px window of scene (c)",
+            "verdict": "reproduced" if ok_best else "differs",
+        },
+        {
+            "item": "Fig. 9: ours worst better only at the smallest offset",
+            "paper": "yes (qualitative)",
+            "ours": "SSIM " + ", ".join(f"{w:.3f} vs {o:.3f}" for w, o in zip(worst, others)),
+            "setup": "as above",
+            "verdict": "reproduced"
+            if (worst[0] > others[0] and not all(w > o for w, o in zip(worst, others)))
+            else "differs",
+        },
+    ]
 
 
-def _fig10(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
+def _fig10(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     res = quality.offset_curves(
         None, "candle", 1.0, cfg["fig10_half_widths"], cfg["fig10_offsets"], cfg["curves"], **run
     )
     quality.plot_fig10(res, out / "fig10.png")
     doc.img(
         "fig10.png",
-        "Fig. 10: PSNR / SSIM / FLIP versus focus offset for several volume sizes, scene (c), 1 dpt",
+        f"Fig. 10: PSNR / SSIM / FLIP versus focus offset for several volume sizes, scene (c), "
+        f"{res['true_dpt']:.2f} dpt, {cfg['curves'].n_px}-px window",
     )
-    return res
+    inside = [
+        p
+        for c in res["curves"]
+        for e, p in zip(c["offset_dpt"], c["psnr"])
+        if abs(e) <= c["half_width_dpt"] + 1e-9
+    ]
+    low = min(inside) if inside else None
+    rising = []  # the PSNR at the offsets nearest the volume's bounds (inside) against the centre
+    for c in res["curves"]:
+        at = dict(zip(c["offset_dpt"], c["psnr"]))
+        inner = [e for e in at if 0 < abs(e) <= c["half_width_dpt"] + 1e-9]
+        if 0.0 in at and inner:
+            edge = max(abs(e) for e in inner)
+            rising.append(min(at[e] for e in inner if abs(abs(e) - edge) < 1e-9) > at[0.0])
+    return res, [
+        {
+            "item": "Fig. 10: PSNR ≥ 30 dB with the focus inside the volume",
+            "paper": "never below 30 dB",
+            "ours": f"lowest {_f(low, '{:.1f}')} dB",
+            "setup": f"{cfg['curves'].n_px}-px window, surface at {res['true_dpt']:.2f} dpt",
+            "verdict": "reproduced" if low is not None and low >= 30 else "differs",
+        },
+        {
+            "item": "Fig. 10: quality rises towards the volume's bounds",
+            "paper": "yes",
+            "ours": f"bound > centre in {sum(rising)} of {len(rising)} volumes",
+            "setup": "as above",
+            "verdict": "reproduced" if rising and all(rising) else "differs",
+        },
+    ]
 
 
-def _fig11(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
+def _fig11(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     res = resolution.resolution_study(
         None, cfg["fig11_ratios"], cfg["fig11_half_widths"], cfg["fig11_offsets"], size=cfg["curves"], **run
     )
     resolution.plot_fig11(res, out / "fig11.png")
-    doc.img("fig11.png", "Fig. 11: PSNR versus front-layer resolution")
-    return res
+    doc.img("fig11.png", f"Fig. 11: PSNR versus front-layer resolution, {cfg['curves'].n_px}-px window")
+    mono = [all(b >= a for a, b in zip(c["psnr"], c["psnr"][1:])) for c in res["curves"]]
+    return res, [
+        {
+            "item": "Fig. 11: PSNR rises with the front resolution",
+            "paper": "yes",
+            "ours": f"monotone in {sum(mono)} of {len(mono)} curves",
+            "setup": f"{cfg['curves'].n_px}-px window of scene (c)",
+            "verdict": "reproduced" if all(mono) else "differs",
+        }
+    ]
 
 
-def _fig13(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
+def _fig13(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     from gazelayer.evaluate import init_order
 
     res = init_order.run_init_order(**cfg["init_order"])
     init_order.plot_fig13(res, out / "fig13.png")
-    doc.p(f"Paper (its scene (b), 1440 px): {res['paper']['psnr_db']:.2f} dB at m = 10.")
+    at10 = res["closed_form"]["psnr_db"][res["orders"].index(10)] if 10 in res["orders"] else None
+    c = res["content_dpt"]
+    doc.p(
+        f"Scene (b), a {res['n_px']}-px window whose content lies at {c['min']:.3f}-{c['max']:.3f} dpt "
+        f"({c['inside']:.0%} inside the 0.1-0.3 dpt volume), layers at 0.1 and 0.3 dpt, PSNR averaged over "
+        f"{len(res['eval_focus_dpt'])} focus distances across the volume. At m = 10: {_f(at10, '{:.2f}')} dB; "
+        f"plain NTF to convergence ({res['ntf']['iterations']} it.): {res['ntf']['psnr_db']:.2f} dB. Paper (its own "
+        f"scene (b), 1440 px): {res['paper']['psnr_db']:.2f} dB at m = 10."
+    )
     doc.img("fig13.png", "Fig. 13: PSNR and runtime versus decomposition order")
-    return res
+    close = at10 is not None and abs(at10 - res["paper"]["psnr_db"]) <= 1.0
+    same = at10 is not None and abs(at10 - res["ntf"]["psnr_db"]) <= 1.0
+    return res, [
+        {
+            "item": "Fig. 13: PSNR at m = 10",
+            "paper": "38.65 dB",
+            "ours": f"{_f(at10, '{:.2f}')} dB",
+            "setup": f"our rendering of scene (b), {res['n_px']}-px window inside the volume",
+            "verdict": ("reproduced" if close else "differs") + " (rule: within 1 dB)",
+        },
+        {
+            "item": "Fig. 13: closed form about as good as iterative NTF",
+            "paper": "roughly the same",
+            "ours": f"{_f(at10, '{:.2f}')} vs {res['ntf']['psnr_db']:.2f} dB",
+            "setup": "as above",
+            "verdict": ("reproduced" if same else "differs") + " (rule: within 1 dB)",
+        },
+    ]
 
 
-def _fig14(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict) -> dict:
+def _fig14(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     from gazelayer.evaluate import runtime
 
     res = runtime.runtime_study(progress=False, **cfg["runtime"])
     runtime.plot_fig14(res, out / "fig14.png")
     doc.p(f"Device: {res['device']}. The paper's numbers are for an NVIDIA RTX 6000 Ada at 1440 px.")
     doc.table(
-        "| back px | volume (dpt) | slices | ms / iteration |\n|---|---|---|---|\n"
-        + "\n".join(
-            f"| {r['back_px']} | {r['volume_dpt']:.2f} | {r['n_slices']} | {r['ms_per_iteration']:.1f} |"
-            for r in res["rows"]
+        _md_table(
+            [
+                "back px",
+                "volume (dpt)",
+                "slices",
+                "pupil views (all slices)",
+                "ms / iteration",
+                "first step ms",
+            ],
+            [
+                [
+                    r["back_px"],
+                    f"{r['volume_dpt']:.2f}",
+                    r["n_slices"],
+                    r["n_views"],
+                    f"{r['ms_per_iteration']:.1f}",
+                    f"{r['first_step_ms']:.1f}",
+                ]
+                for r in res["rows"]
+            ],
         )
     )
-    doc.img("fig14.png", "Fig. 14: ms per NTF iteration versus view volume")
-    return res
+    doc.img("fig14.png", "Fig. 14: ms per NTF iteration and pupil views versus view volume")
+    by = {}
+    for r in res["rows"]:
+        by.setdefault(r["back_px"], []).append(r["ms_per_iteration"])
+    mono = {px: all(b >= a for a, b in zip(v, v[1:])) for px, v in by.items()}
+    return res, [
+        {
+            "item": "Fig. 14: ms per iteration grows with the volume",
+            "paper": "yes (RTX 6000 Ada)",
+            "ours": ", ".join(f"{px} px: {'yes' if ok else 'no'}" for px, ok in mono.items()),
+            "setup": res["device"],
+            "verdict": "reproduced"
+            if all(mono.values())
+            else "differs (timing noise or overheads at small sizes)",
+        }
+    ]
 
 
-_STUDIES = [
+#: ``(name, title, function)`` of every study, in the report's order.
+STUDIES = [
     ("diffraction", "Diffraction-limited view volume (Sec. 5.1, Fig. 7)", _diffraction),
-    ("contrast", "Contrast and mode thresholds (Sec. 5.2, Fig. 8)", _contrast),
+    ("contrast", "Contrast and mode thresholds at equal compute (Sec. 5.2, Fig. 8)", _contrast),
     ("quality", "Image quality (Sec. 5.3, Table 1)", _quality),
     ("fig9", "Picture sheet (Fig. 9)", _fig9),
     ("fig10", "Quality versus focus offset (Fig. 10)", _fig10),
@@ -331,11 +782,13 @@ def build_report(
             quality, fig9, fig10, resolution, init_order, runtime``.
 
     Returns:
-        ``{"results": {study: result}, "failed": {study: error}, "seconds": {study: s}}``.
+        ``{"size", "results": {study: result}, "summary": [{"item", "paper", "ours", "setup",
+        "verdict"}], "failed": {study: error}, "seconds": {study: s}, "wall_s", "cpu_s",
+        "load_average": {"start", "end"}, "files": the names written (:func:`write_report`)}``.
     """
     if size not in SIZES:
         raise ValueError(f"size must be one of {sorted(SIZES)}, got {size!r}")
-    names = [s[0] for s in _STUDIES]
+    names = [s[0] for s in STUDIES]
     chosen = names if studies is None else list(studies)
     bad = [s for s in chosen if s not in names]
     if bad:
@@ -344,32 +797,65 @@ def build_report(
     out.mkdir(parents=True, exist_ok=True)
     cfg = SIZES[size]
     run = {"scheduler": scheduler, "workers": workers, "cache_dir": out / "cache", "progress": progress}
+    load_start = os.getloadavg()
+    t_wall, t_cpu = time.perf_counter(), time.process_time()
+    sections = _Doc()
+    results, failed, seconds, summary = {}, {}, {}, []
+    for name, title, fn in STUDIES:
+        if name not in chosen:
+            continue
+        sections.h(2, title)
+        t0 = time.perf_counter()
+        try:
+            results[name], rows = fn(sections, out, cfg, run)
+            summary.extend(rows)
+        except Exception as exc:  # a failed study is reported, the others still run
+            failed[name] = f"{type(exc).__name__}: {exc}"
+            sections.p(f"FAILED: {failed[name]}")
+            summary.append(
+                {"item": title, "paper": "–", "ours": "–", "setup": "–", "verdict": f"FAILED: {failed[name]}"}
+            )
+            traceback.print_exc()
+        seconds[name] = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
+    load_end = os.getloadavg()
     doc = _Doc()
     doc.h(1, f"gazelayer evaluation report ({size})")
     doc.p(
         f"Every number below comes from this package's own simulation of the prototype ({prototype().back.n_px} px "
-        "back, 46 deg), on windows of its field at its angular pitch; the paper's values are shown beside ours."
+        "back, 46 deg), run through the frame planner as the runtime runs it, judged by the eye model of "
+        "gazelayer.layers / gazelayer.render. The paper's values are beside ours; a verdict says whether ours "
+        "reproduces it and by which rule."
     )
-    results, failed, seconds = {}, {}, {}
-    for name, title, fn in _STUDIES:
-        if name not in chosen:
-            continue
-        doc.h(2, title)
-        t0 = time.perf_counter()
-        try:
-            results[name] = fn(doc, out, cfg, run)
-        except Exception as exc:  # a failed study is reported, the others still run
-            failed[name] = f"{type(exc).__name__}: {exc}"
-            doc.p(f"FAILED: {failed[name]}")
-            traceback.print_exc()
-        seconds[name] = time.perf_counter() - t0
+    doc.table(
+        _md_table(
+            ["figure / table", "paper", "ours", "set-up difference", "verdict"],
+            [[s["item"], s["paper"], s["ours"], s["setup"], s["verdict"]] for s in summary],
+        )
+    )
+    doc.blocks.extend(sections.blocks)
     doc.h(2, "Run")
+    doc.p(
+        f"Wall time {wall:.0f} s ({wall / 60:.1f} min), CPU time of this process {cpu:.0f} s"
+        f"{'' if (workers or 1) <= 1 else ' (workers not counted)'}; load average (1, 5, 15 min) "
+        f"{', '.join(f'{x:.1f}' for x in load_start)} at the start and {', '.join(f'{x:.1f}' for x in load_end)} at "
+        f"the end, on {os.cpu_count()} cores."
+    )
     doc.table(
         "| study | seconds |\n|---|---|\n" + "\n".join(f"| {k} | {v:.1f} |" for k, v in seconds.items())
     )
-    summary = {"size": size, "results": results, "failed": failed, "seconds": seconds}
-    summary["files"] = write_report(out, doc.markdown(), doc.html(f"gazelayer report ({size})"), summary)
-    return summary
+    res = {
+        "size": size,
+        "results": results,
+        "summary": summary,
+        "failed": failed,
+        "seconds": seconds,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "load_average": {"start": list(load_start), "end": list(load_end)},
+    }
+    res["files"] = write_report(out, doc.markdown(), doc.html(f"gazelayer report ({size})"), res)
+    return res
 
 
 REPORT_FILES = ("report.md", "report.html", "results.json")

@@ -1,13 +1,16 @@
 """Runtime of one decomposition iteration (paper Sec. 5.7, Fig. 14).
 
-For each back-panel resolution and view-volume size (full width, centred on ``center_dpt``) the
-focal stack of a built-in scene is rendered with the paper's 0.1 dpt slice spacing
-(:func:`gazelayer.render.stack_depths`) and decomposed by :func:`gazelayer.decompose.ntf`
-(front panel at half the back resolution, like the prototype). Each full iteration (front then
-back update) is timed from the NTF callback -- synchronising CUDA first -- and the median is
-reported in ms, with the device named. Both the stack size and the circles of confusion grow with
-the volume, so the time per iteration does too. Timings are measurements of this machine, not
-assertions; the tests check only the shape of the output.
+For each back-panel resolution (the display's whole field at that many pixels, the front at the
+display's front/back ratio, :func:`gazelayer.displays.display_for`) and view-volume size (full
+width, centred on ``center_dpt``), the frame planner runs the layered mode exactly as the runtime
+does (:func:`gazelayer.planner.steps`, forced ``Mode.LAYERED``): a focal stack with the paper's
+0.1 dpt slice spacing across the volume, decomposed by NTF with Eq. 1's pupil sampling (or a cap).
+Every step after the first is one full NTF iteration (front then back update and the objective);
+the median over the timed steps is reported in ms (CUDA synchronised), with the slice count, the
+pupil views per slice (Eq. 1: more for slices far from a layer) and their total, and the first
+step's time (stack rendering, model set-up and the first iteration) beside. Both the stack size
+and the circles of confusion grow with the volume, so the time per iteration does too. Timings
+are measurements of this machine, not assertions; the tests check only the mechanics.
 """
 
 from __future__ import annotations
@@ -18,11 +21,14 @@ import time
 
 import torch
 
+from gazelayer import layers, planner
 from gazelayer.cli import options
-from gazelayer.decompose import ntf
-from gazelayer.layers import LayerGeometry
-from gazelayer.render import focal_stack, stack_depths
+from gazelayer.displays import display_for
+from gazelayer.focus import Mode, ViewVolume
+from gazelayer.optics import prototype
+from gazelayer.planner import NTFSettings, PlannerConfig, Target, front_hw
 from gazelayer.scene import builtin
+from gazelayer.timing import sync
 
 __all__ = ["device_name", "iteration_ms", "runtime_study", "plot_fig14", "register_cli"]
 
@@ -51,20 +57,24 @@ def iteration_ms(
     scene_name: str = "candle",
     device: torch.device | str = "cpu",
     spacing_dpt: float = 0.1,
+    max_views_side: int | None = None,
 ) -> dict:
-    """Median ms of one NTF iteration for a ``back_px`` x ``back_px`` back panel.
+    """Median ms of one NTF iteration of the planner's layered mode on a ``back_px`` x ``back_px``
+    back panel over the prototype's field.
 
     Args:
-        back_px: back-panel pixels across (the front has half, at least 1).
+        back_px: back-panel pixels across (the front at the prototype's 1:2, at least 1).
         volume_dpt: view-volume full width in dpt (> 0).
         center_dpt: the volume's centre in dpt (>= volume_dpt / 2).
-        iterations: timed iterations (>= 1), after which the median is taken.
+        iterations: timed iterations (>= 1), after the first step; the median is taken.
         scene_name: the built-in scene whose focal stack is decomposed.
         device: torch device to run on.
         spacing_dpt: focal-stack slice spacing in dpt (0.1, Sec. 5.7).
+        max_views_side: cap on the pupil grid's side (``None``: Eq. 1).
 
     Returns:
-        ``{"back_px", "volume_dpt", "n_slices", "ms_per_iteration", "device"}``.
+        ``{"back_px", "front_px", "volume_dpt", "n_slices", "views_per_slice", "n_views",
+        "ms_per_iteration", "first_step_ms", "device"}``.
     """
     if not (isinstance(back_px, int) and back_px >= 2):
         raise ValueError(f"back_px must be an int >= 2, got {back_px!r}")
@@ -74,39 +84,48 @@ def iteration_ms(
         raise ValueError(f"center_dpt must be >= volume_dpt / 2 = {volume_dpt / 2}, got {center_dpt!r}")
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
-    scene = builtin(scene_name, back_px, device=device)
-    near, far = center_dpt + volume_dpt / 2, center_dpt - volume_dpt / 2
-    depths = stack_depths(near, far, spacing_dpt).to(device)
-    stack = focal_stack(scene, depths).clamp(0, 1)
-    weights = torch.full((len(depths),), 1.0 / len(depths), device=device)
     dev = torch.device(device)
-    stamps: list[float] = []
-
-    def tick(_i, _front, _back) -> None:
-        if dev.type == "cuda":
-            torch.cuda.synchronize(dev)
-        stamps.append(time.perf_counter())
-
-    if dev.type == "cuda":
-        torch.cuda.synchronize(dev)
-    stamps.append(time.perf_counter())
-    ntf(
-        stack,
-        depths,
-        weights,
-        LayerGeometry(near, far, scene.fov_rad),
-        max(1, back_px // 2),
-        max_iterations=iterations,
-        tol=0.0,
-        callback=tick,
+    scene = builtin(scene_name, back_px, prototype().fov_rad, device=dev)
+    display = display_for(scene)
+    cfg = PlannerConfig(
+        mode=Mode.LAYERED,
+        spacing_dpt=spacing_dpt,
+        ntf=NTFSettings(iterations + 1, 0.0, max_views_side=max_views_side),
     )
-    per = [1e3 * (b - a) for a, b in zip(stamps[1:-1], stamps[2:])] or [1e3 * (stamps[1] - stamps[0])]
+    plan = planner.Planner(display, cfg).plan(
+        Target(center_dpt, ViewVolume.around(center_dpt, volume_dpt / 2))
+    )
+    fhw = front_hw(display, (back_px, back_px))
+    sides = [
+        layers.view_side(
+            fhw,
+            (back_px, back_px),
+            plan.front_dpt,
+            plan.back_dpt,
+            float(f),
+            scene.fov_rad,
+            display.eye.pupil_m,
+        )
+        for f in plan.stack_dpt
+    ]
+    if max_views_side is not None:
+        sides = [min(n, max_views_side) for n in sides]
+    sync(dev)
+    stamps = [time.perf_counter()]
+    for _ in planner.steps(plan, scene):
+        sync(dev)
+        stamps.append(time.perf_counter())
+    per = [1e3 * (b - a) for a, b in zip(stamps[1:-1], stamps[2:])]
     return {
         "back_px": back_px,
+        "front_px": fhw[1],
         "volume_dpt": float(volume_dpt),
-        "n_slices": int(len(depths)),
+        "n_slices": int(plan.stack_dpt.numel()),
+        "views_per_slice": [n * n for n in sides],
+        "n_views": sum(n * n for n in sides),
         "ms_per_iteration": statistics.median(per),
-        "device": device_name(device),
+        "first_step_ms": 1e3 * (stamps[1] - stamps[0]),
+        "device": device_name(dev),
     }
 
 
@@ -116,36 +135,54 @@ def runtime_study(
     iterations: int = 3,
     device: torch.device | str = "cpu",
     progress: bool = True,
+    max_views_side: int | None = None,
 ) -> dict:
-    """Fig. 14's data: ms per iteration for every resolution x volume size.
+    """Fig. 14's data: ms per iteration for every resolution x volume size (:func:`iteration_ms`).
 
     Returns:
-        ``{"device", "rows": [iteration_ms(...), ...]}``.
+        ``{"device", "max_views_side", "rows": [iteration_ms(...), ...]}``.
     """
     from tqdm.auto import tqdm
 
     rows = []
     grid = [(r, v) for r in resolutions for v in volumes_dpt]
     for r, v in tqdm(grid, desc="runtime", disable=not progress, leave=False):
-        rows.append(iteration_ms(int(r), float(v), iterations=iterations, device=device))
-    return {"device": device_name(device), "rows": rows}
+        rows.append(
+            iteration_ms(
+                int(r), float(v), iterations=iterations, device=device, max_views_side=max_views_side
+            )
+        )
+    return {"device": device_name(device), "max_views_side": max_views_side, "rows": rows}
 
 
 def plot_fig14(result: dict, path) -> None:
     """Fig. 14 as a PNG: ms per iteration versus volume size, one line per resolution."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(5, 3.6), layout="constrained")
-    ax = fig.subplots()
+    fig = Figure(figsize=(9, 3.6), layout="constrained")
+    ax, ax_v = fig.subplots(1, 2)
     for r in sorted({row["back_px"] for row in result["rows"]}):
         rows = [row for row in result["rows"] if row["back_px"] == r]
-        ax.plot(
-            [x["volume_dpt"] for x in rows], [x["ms_per_iteration"] for x in rows], "o-", label=f"{r}x{r} px"
-        )
+        vol = [x["volume_dpt"] for x in rows]
+        ax.plot(vol, [x["ms_per_iteration"] for x in rows], "o-", label=f"{r}x{r} px")
+        ax_v.plot(vol, [x["n_views"] for x in rows], "o-", label=f"{r}x{r} px")
+        for x in rows:
+            ax_v.annotate(
+                f"{x['n_slices']}",
+                (x["volume_dpt"], x["n_views"]),
+                fontsize=6,
+                xytext=(2, 2),
+                textcoords="offset points",
+            )
     ax.set_xlabel("view volume (dpt)")
     ax.set_ylabel("ms per iteration")
+    ax.set_yscale("log")
     ax.set_title(f"NTF iteration runtime ({result['device']})", fontsize=9)
-    ax.legend()
+    ax.legend(fontsize=7)
+    ax_v.set_xlabel("view volume (dpt)")
+    ax_v.set_ylabel("pupil views, all slices (Eq. 1)")
+    ax_v.set_yscale("log")
+    ax_v.set_title("views per iteration (numbers: slices)", fontsize=9)
     fig.savefig(path, dpi=110)
 
 
@@ -160,15 +197,27 @@ def _run(args: argparse.Namespace) -> int:
     )
     options.require(args.iterations >= 1, f"--iterations must be >= 1, got {args.iterations}")
     options.require(
+        args.max_views_side is None or args.max_views_side >= 1,
+        f"--max-views-side must be >= 1, got {args.max_views_side}",
+    )
+    options.require(
         torch.device(args.device).type != "cuda" or torch.cuda.is_available(),
         "--device cuda: no CUDA device here",
     )
-    res = runtime_study(tuple(args.resolutions), tuple(args.volumes), args.iterations, args.device)
+    res = runtime_study(
+        tuple(args.resolutions),
+        tuple(args.volumes),
+        args.iterations,
+        args.device,
+        max_views_side=args.max_views_side,
+    )
     print(f"device: {res['device']}", file=out)
-    print("| back px | volume (dpt) | slices | ms / iteration |\n|---|---|---|---|", file=out)
+    print("| back px | volume (dpt) | slices | views (total) | ms / iteration | first step ms |", file=out)
+    print("|---|---|---|---|---|---|", file=out)
     for r in res["rows"]:
         print(
-            f"| {r['back_px']} | {r['volume_dpt']:.2f} | {r['n_slices']} | {r['ms_per_iteration']:.1f} |",
+            f"| {r['back_px']} | {r['volume_dpt']:.2f} | {r['n_slices']} | {r['n_views']} | "
+            f"{r['ms_per_iteration']:.1f} | {r['first_step_ms']:.1f} |",
             file=out,
         )
     options.write_json(options.json_target(args), res)
@@ -183,8 +232,9 @@ def register_cli(subparsers) -> None:
         subparsers,
         "runtime",
         help="ms per decomposition iteration (Fig. 14)",
-        description="Median ms of one NTF iteration versus view-volume size at several resolutions "
-        "(Sec. 5.7, Fig. 14), on the chosen device.",
+        description="Median ms of one NTF iteration of the planner's layered mode versus view-volume "
+        "size at several resolutions, with the slice and pupil-view counts (Sec. 5.7, Fig. 14), on the "
+        "chosen device.",
     )
     p.add_argument(
         "--resolutions", type=int, nargs="+", default=[64, 96, 128], help="back-panel pixels across"
@@ -193,6 +243,9 @@ def register_cli(subparsers) -> None:
         "--volumes", type=float, nargs="+", default=[0.2, 0.4, 0.6, 0.8, 1.0], help="volume sizes in dpt"
     )
     p.add_argument("--iterations", type=int, default=3, help="timed iterations per case")
+    p.add_argument(
+        "--max-views-side", type=int, default=None, help="cap on the pupil grid's side (default: Eq. 1)"
+    )
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="torch device")
     options.add_json(p)
     options.add_plot(p, "Fig. 14")

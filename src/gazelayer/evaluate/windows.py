@@ -37,6 +37,7 @@ __all__ = [
     "focus_distances",
     "pick_window",
     "focus_windows",
+    "volume_window",
     "crop",
 ]
 
@@ -208,6 +209,66 @@ def focus_windows(scene: Scene, n_px: int, display: DisplaySpec) -> dict[str, Fo
     ``scene``: :func:`focus_distances` of its whole depth, each looked at by :func:`pick_window`."""
     targets = focus_distances(scene.depth_dpt, display)
     return {f: pick_window(scene, n_px, d) for f, d in targets.items()}
+
+
+def volume_window(
+    scene: Scene,
+    n_px: int,
+    near_dpt: float,
+    far_dpt: float,
+    *,
+    min_inside: float = 0.99,
+    stride_px: int | None = None,
+) -> FocusWindow:
+    """The ``n_px``-pixel window of ``scene`` whose content lies inside the volume
+    ``[far_dpt, near_dpt]`` (dpt), for a study of that volume (Fig. 13): among the windows (top-left
+    corners every ``stride_px``, default ``n_px // 8``) with at least ``min_inside`` of their
+    pixels inside, the largest ``texture * (1 + min(depth_std / (0.25 * (near - far)), 1))``
+    (mean luminance-gradient magnitude; up to twice for depth spread across the volume).
+
+    Returns:
+        The window; its ``focus_dpt`` is the window's mean depth and ``target_dpt`` the volume's
+        centre.
+
+    Raises:
+        ValueError: when no window has ``min_inside`` of its pixels inside (the largest fraction
+            found is named).
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a gazelayer.scene.Scene, got {type(scene).__name__}")
+    h, w = scene.height, scene.width
+    if not (isinstance(n_px, int) and 3 <= n_px <= min(h, w)):
+        raise ValueError(f"n_px must be an int in [3, {min(h, w)}] (the scene's size), got {n_px!r}")
+    if not (math.isfinite(near_dpt) and math.isfinite(far_dpt) and 0 <= far_dpt < near_dpt):
+        raise ValueError(f"need 0 <= far_dpt < near_dpt, got far {far_dpt!r}, near {near_dpt!r}")
+    if not 0 < min_inside <= 1:
+        raise ValueError(f"min_inside must lie in (0, 1], got {min_inside!r}")
+    stride = max(1, n_px // 8) if stride_px is None else stride_px
+    depth = scene.depth_dpt.double()
+    lum = scene.color.double().mean(0)
+    grad = torch.zeros_like(lum)
+    grad[:, :-1] += (lum[:, 1:] - lum[:, :-1]).abs()
+    grad[:-1, :] += (lum[1:, :] - lum[:-1, :]).abs()
+    inside = ((depth >= far_dpt - 1e-6) & (depth <= near_dpt + 1e-6)).double()
+    rows = torch.arange(0, h - n_px + 1, stride, device=depth.device)
+    cols = torch.arange(0, w - n_px + 1, stride, device=depth.device)
+    frac = _box_means(_integral(inside), n_px, rows, cols)
+    texture = _box_means(_integral(grad), n_px, rows, cols)
+    mean_d = _box_means(_integral(depth), n_px, rows, cols)
+    std_d = (_box_means(_integral(depth * depth), n_px, rows, cols) - mean_d**2).clamp_min(0).sqrt()
+    ok = frac >= min_inside - 1e-12
+    if not bool(ok.any()):
+        raise ValueError(
+            f"no {n_px}-px window has {min_inside:.0%} of its pixels in [{far_dpt}, {near_dpt}] dpt "
+            f"(at most {float(frac.max()):.0%})"
+        )
+    score = texture * (1 + (std_d / (0.25 * (near_dpt - far_dpt))).clamp(max=1))
+    best = int(torch.argmax(torch.where(ok, score, torch.full_like(score, -1.0))))
+    i, j = divmod(best, cols.numel())
+    r0, c0 = int(rows[i]), int(cols[j])
+    pitch = scene.pitch_rad
+    gaze = ((c0 + n_px / 2 - w / 2) * pitch, (r0 + n_px / 2 - h / 2) * pitch)
+    return FocusWindow(r0, c0, n_px, (near_dpt + far_dpt) / 2, float(mean_d[i, j]), gaze)
 
 
 def crop(scene: Scene, row_px: int, col_px: int, n_px: int) -> Scene:
