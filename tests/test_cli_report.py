@@ -48,7 +48,7 @@ def test_tiny_report(tmp_path):
     """Every study of the report at the tiny size (the default run covers three of them)."""
     out = tmp_path / "r"
     assert main(["report", "--out", str(out), "--tiny", "--workers", "1"]) == 0
-    names = [s[0] for s in report.STUDIES]
+    names = [s[0] for s in report._STUDIES]
     md, summary = _check_report(out, ("fig7", "fig8", "fig9", "fig10", "fig11", "fig13", "fig14"), names)
     for name in ("Table 1", "Fig. 9", "Fig. 10", "Fig. 11", "Fig. 13"):
         assert name in _items(summary), name
@@ -72,7 +72,7 @@ def test_failed_study_is_reported(tmp_path, monkeypatch):
 
     monkeypatch.setattr(
         report,
-        "STUDIES",
+        "_STUDIES",
         [("diffraction", "Diffraction", report._diffraction), ("contrast", "Contrast", boom)],
     )
     summary = report.build_report(tmp_path, "tiny", progress=False)

@@ -26,7 +26,7 @@ from gazelayer.evaluate import contrast, diffraction, quality, resolution
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.optics import prototype
 
-__all__ = ["SIZES", "build_report", "STUDIES"]
+__all__ = ["SIZES", "build_report"]
 
 _SMALL = StudySize(n_px=16, ntf_iterations=4, max_views_side=5)
 _FIGS = StudySize(n_px=96, ntf_iterations=40, max_views_side=7)
@@ -748,7 +748,7 @@ def _fig14(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
 
 
 #: ``(name, title, function)`` of every study, in the report's order.
-STUDIES = [
+_STUDIES = [
     ("diffraction", "Diffraction-limited view volume (Sec. 5.1, Fig. 7)", _diffraction),
     ("contrast", "Contrast and mode thresholds at equal compute (Sec. 5.2, Fig. 8)", _contrast),
     ("quality", "Image quality (Sec. 5.3, Table 1)", _quality),
@@ -788,7 +788,7 @@ def build_report(
     """
     if size not in SIZES:
         raise ValueError(f"size must be one of {sorted(SIZES)}, got {size!r}")
-    names = [s[0] for s in STUDIES]
+    names = [s[0] for s in _STUDIES]
     chosen = names if studies is None else list(studies)
     bad = [s for s in chosen if s not in names]
     if bad:
@@ -801,7 +801,7 @@ def build_report(
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     sections = _Doc()
     results, failed, seconds, summary = {}, {}, {}, []
-    for name, title, fn in STUDIES:
+    for name, title, fn in _STUDIES:
         if name not in chosen:
             continue
         sections.h(2, title)
