@@ -127,6 +127,21 @@ def _box_means(s: torch.Tensor, k: int, rows: torch.Tensor, cols: torch.Tensor) 
     return (s[r + k, c + k] - s[r, c + k] - s[r + k, c] + s[r, c]) / (k * k)
 
 
+def _gradient(scene: Scene) -> torch.Tensor:
+    """The luminance-gradient magnitude ``(H, W)`` (float64) of ``scene``: |d/dx| + |d/dy|."""
+    lum = scene.color.double().mean(0)
+    grad = torch.zeros_like(lum)
+    grad[:, :-1] += (lum[:, 1:] - lum[:, :-1]).abs()
+    grad[:-1, :] += (lum[1:, :] - lum[:-1, :]).abs()
+    return grad
+
+
+def _gaze_rad(scene: Scene, row_px: int, col_px: int, n_px: int) -> tuple[float, float]:
+    """The visual angle ``(x, y)`` in rad of the centre of a window from the field's centre."""
+    pitch, h, w = scene.pitch_rad, scene.height, scene.width
+    return ((col_px + n_px / 2 - w / 2) * pitch, (row_px + n_px / 2 - h / 2) * pitch)
+
+
 def pick_window(
     scene: Scene,
     n_px: int,
@@ -170,10 +185,7 @@ def pick_window(
         raise ValueError(f"stride_px must be an int >= 1, got {stride_px!r}")
 
     depth = scene.depth_dpt.double()
-    lum = scene.color.double().mean(0)
-    grad = torch.zeros_like(lum)
-    grad[:, :-1] += (lum[:, 1:] - lum[:, :-1]).abs()
-    grad[:-1, :] += (lum[1:, :] - lum[:-1, :]).abs()
+    grad = _gradient(scene)
     s_grad, s_d, s_d2 = _integral(grad), _integral(depth), _integral(depth * depth)
     rows = torch.arange(0, h - n_px + 1, stride, device=depth.device)
     cols = torch.arange(0, w - n_px + 1, stride, device=depth.device)
@@ -199,9 +211,7 @@ def pick_window(
     best = int(torch.argmax(flat))  # first maximum: deterministic
     i, j = divmod(best, cols.numel())
     r0, c0 = int(rows[i]), int(cols[j])
-    pitch = scene.pitch_rad
-    gaze = ((c0 + n_px / 2 - w / 2) * pitch, (r0 + n_px / 2 - h / 2) * pitch)
-    return FocusWindow(r0, c0, n_px, float(target_dpt), float(patch[i, j]), gaze)
+    return FocusWindow(r0, c0, n_px, float(target_dpt), float(patch[i, j]), _gaze_rad(scene, r0, c0, n_px))
 
 
 def focus_windows(scene: Scene, n_px: int, display: DisplaySpec) -> dict[str, FocusWindow]:
@@ -245,10 +255,7 @@ def volume_window(
         raise ValueError(f"min_inside must lie in (0, 1], got {min_inside!r}")
     stride = max(1, n_px // 8) if stride_px is None else stride_px
     depth = scene.depth_dpt.double()
-    lum = scene.color.double().mean(0)
-    grad = torch.zeros_like(lum)
-    grad[:, :-1] += (lum[:, 1:] - lum[:, :-1]).abs()
-    grad[:-1, :] += (lum[1:, :] - lum[:-1, :]).abs()
+    grad = _gradient(scene)
     inside = ((depth >= far_dpt - 1e-6) & (depth <= near_dpt + 1e-6)).double()
     rows = torch.arange(0, h - n_px + 1, stride, device=depth.device)
     cols = torch.arange(0, w - n_px + 1, stride, device=depth.device)
@@ -266,9 +273,8 @@ def volume_window(
     best = int(torch.argmax(torch.where(ok, score, torch.full_like(score, -1.0))))
     i, j = divmod(best, cols.numel())
     r0, c0 = int(rows[i]), int(cols[j])
-    pitch = scene.pitch_rad
-    gaze = ((c0 + n_px / 2 - w / 2) * pitch, (r0 + n_px / 2 - h / 2) * pitch)
-    return FocusWindow(r0, c0, n_px, (near_dpt + far_dpt) / 2, float(mean_d[i, j]), gaze)
+    centre = (near_dpt + far_dpt) / 2
+    return FocusWindow(r0, c0, n_px, centre, float(mean_d[i, j]), _gaze_rad(scene, r0, c0, n_px))
 
 
 def crop(scene: Scene, row_px: int, col_px: int, n_px: int) -> Scene:
