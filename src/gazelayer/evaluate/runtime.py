@@ -4,10 +4,11 @@ For each back-panel resolution (the display's whole field at that many pixels, t
 display's front/back ratio, :func:`gazelayer.displays.display_for`) and view-volume size (full
 width, centred on ``center_dpt``), the frame planner runs the layered mode exactly as the runtime
 does (:func:`gazelayer.planner.steps`, forced ``Mode.LAYERED``): a focal stack with the paper's
-0.1 dpt slice spacing across the volume, decomposed by NTF with Eq. 1's pupil sampling (or a cap).
-Every step after the first is one full NTF iteration (front then back update and the objective);
-the median over the timed steps is reported in ms (CUDA synchronised), with the slice count, the
-pupil views per slice (Eq. 1: more for slices far from a layer) and their total, and the first
+0.1 dpt slice spacing across the volume, decomposed by NTF with the accurate forward model's pupil
+cells (:class:`gazelayer.layers.StackModel`, or a cap on them). Every step after the first is one
+full NTF iteration (front then back update and the objective); the median over the timed steps is
+reported in ms (CUDA synchronised), with the slice count, the views per slice (the products of
+the two layers the model computes: more for slices far from a layer) and their total, and the first
 step's time (stack rendering, model set-up and the first iteration) beside. Both the stack size
 and the circles of confusion grow with the volume, so the time per iteration does too. Timings
 are measurements of this machine, not assertions; the tests check only the mechanics.
@@ -96,20 +97,16 @@ def iteration_ms(
         Target(center_dpt, ViewVolume.around(center_dpt, volume_dpt / 2))
     )
     fhw = front_hw(display, (back_px, back_px))
-    sides = [
-        layers.view_side(
-            fhw,
-            (back_px, back_px),
-            plan.front_dpt,
-            plan.back_dpt,
-            float(f),
-            scene.fov_rad,
-            display.eye.pupil_m,
-        )
-        for f in plan.stack_dpt
-    ]
-    if max_views_side is not None:
-        sides = [min(n, max_views_side) for n in sides]
+    # the views of the model the NTF fits (gazelayer.decompose.ntf_steps builds the same one)
+    model = layers.StackModel.create(
+        layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, display.eye.pupil_m),
+        fhw,
+        (back_px, back_px),
+        plan.stack_dpt,
+        max_views_side=max_views_side,
+        device=dev,
+    )
+    views = list(model.n_views)
     sync(dev)
     stamps = [time.perf_counter()]
     for _ in planner.steps(plan, scene):
@@ -121,8 +118,8 @@ def iteration_ms(
         "front_px": fhw[1],
         "volume_dpt": float(volume_dpt),
         "n_slices": int(plan.stack_dpt.numel()),
-        "views_per_slice": [n * n for n in sides],
-        "n_views": sum(n * n for n in sides),
+        "views_per_slice": views,
+        "n_views": sum(views),
         "ms_per_iteration": statistics.median(per),
         "first_step_ms": 1e3 * (stamps[1] - stamps[0]),
         "device": device_name(dev),
@@ -180,7 +177,7 @@ def plot_fig14(result: dict, path) -> None:
     ax.set_title(f"NTF iteration runtime ({result['device']})", fontsize=9)
     ax.legend(fontsize=7)
     ax_v.set_xlabel("view volume (dpt)")
-    ax_v.set_ylabel("pupil views, all slices (Eq. 1)")
+    ax_v.set_ylabel("views computed, all slices")
     ax_v.set_yscale("log")
     ax_v.set_title("views per iteration (numbers: slices)", fontsize=9)
     fig.savefig(path, dpi=110)
