@@ -22,12 +22,12 @@ import time
 
 import torch
 
-from gazelayer import layers, planner
+from gazelayer import decompose, layers, planner
 from gazelayer.cli import options
 from gazelayer.displays import display_for
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.optics import prototype
-from gazelayer.planner import NTFSettings, PlannerConfig, Target, front_hw
+from gazelayer.planner import NTFSettings, PlannerConfig, Target
 from gazelayer.scene import builtin
 from gazelayer.timing import sync
 
@@ -96,14 +96,16 @@ def iteration_ms(
     plan = planner.Planner(display, cfg).plan(
         Target(center_dpt, ViewVolume.around(center_dpt, volume_dpt / 2))
     )
-    fhw = front_hw(display, (back_px, back_px))
-    # the views of the model the NTF fits (gazelayer.decompose.ntf_steps builds the same one)
+    fhw = display.front_hw((back_px, back_px))
+    # the views of the model the NTF fits (gazelayer.decompose.ntf_steps builds the same one:
+    # its slices of weight > 0, cells of decompose.FIT_CELL_PX)
     model = layers.StackModel.create(
-        layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, display.eye.pupil_m),
+        layers.LayerGeometry.of(display, plan.front_dpt, plan.back_dpt),
         fhw,
         (back_px, back_px),
-        plan.stack_dpt,
+        plan.stack_dpt[plan.weights.cpu() > 0],
         max_views_side=max_views_side,
+        cell_px=decompose.FIT_CELL_PX,
         device=dev,
     )
     views = list(model.n_views)
