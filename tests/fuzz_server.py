@@ -9,7 +9,8 @@ fails, so a case that would grow past it shows up as a failure rather than a swa
 ``--time-s T`` (``SIGALRM`` after T seconds: the child dies by signal 14), ``--jobs J`` (children
 at a time).
 
-``gazelayer serve`` would listen forever: the children's ``uvicorn.run`` returns at once (the
+Each child leads a process group of its own, killed when the child ends (a case that started
+worker processes leaves none behind). ``gazelayer serve`` would listen forever: the children's ``uvicorn.run`` returns at once (the
 command's checks, its scene store and its app are still built).
 """
 
@@ -41,6 +42,7 @@ uvicorn.run = lambda *a, **k: None  # serve: build the app, do not listen
 
 
 def _child(case: dict, memory_bytes: int, time_s: int) -> None:
+    os.setpgid(0, 0)  # a process group of its own: whatever it starts is removed with it
     os.chdir(case["cwd"])
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null, 0)
@@ -87,9 +89,17 @@ def main_loop(memory_bytes: int, time_s: int, jobs: int) -> None:
             pid = os.fork()
             if pid == 0:
                 _child(case, memory_bytes, time_s)
+            try:
+                os.setpgid(pid, pid)  # also here, so that it holds before the child runs
+            except OSError:
+                pass
             running[pid] = (case, time.monotonic())
         pid, status, usage = os.wait4(-1, 0)
         case, t0 = running.pop(pid)
+        try:  # the case's own process group: worker processes it left behind
+            os.killpg(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
         result = {
             "id": case["id"],
             "rc": os.waitstatus_to_exitcode(status) if os.WIFEXITED(status) else None,

@@ -131,12 +131,19 @@ class TestDepthFiles:
         assert out["focus_dpt"] == pytest.approx(2.5)
 
     def test_zero_millimetres_is_missing_depth_not_infinity(self, tmp_path, capsys):
-        mm = np.full((8, 8), 400, dtype=np.uint16)
+        mm = np.full((8, 8), 4, dtype=np.uint16)
         mm[:, :4] = 0
         assert cv2.imwrite(str(tmp_path / "z.png"), mm)
         assert "missing depth" in run_error(capsys, "--depth", str(tmp_path / "z.png"))
         out = run_json(capsys, "--depth", str(tmp_path / "z.png"), "--depth-unit", "dpt")  # as diopters
-        assert out["near_dpt"] == 400.0
+        assert out["near_dpt"] == 4.0
+        # as millimetres without the zeros: 250 dpt, nearer than anything can be seen
+        mm[:, :4] = 4
+        assert cv2.imwrite(str(tmp_path / "z.png"), mm)
+        assert (
+            "is the file in the unit it was read in"
+            in run_error(capsys, "--depth", str(tmp_path / "z.png")).lower()
+        )
 
     def test_real_depth_nearer_wins(self, tmp_path, capsys):
         virt, real = tmp_path / "v.npy", tmp_path / "r.npy"

@@ -20,6 +20,7 @@ RANK = {
     "errors": -1,
     "atomic": -1,
     "optics": 1,
+    "cost": 1.5,  # right after optics: what a call will allocate, from the sizes the numerics use
     "tracking": 2,
     "scene": 2,
     "focus": 3,

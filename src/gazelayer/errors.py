@@ -7,12 +7,19 @@ line and exit status 2. A plain ``ValueError`` from inside the numerics is a bug
 
 from __future__ import annotations
 
-__all__ = ["InputError", "Terminated"]
+__all__ = ["InputError", "CostError", "Terminated"]
 
 
 class InputError(ValueError):
     """Bad input from outside the program, raised at a boundary (the CLI's options, the files it
     was given). Its message is one line that names the option or file and what is wrong with it."""
+
+
+class CostError(InputError):
+    """A computation would need more memory than its limit (:func:`gazelayer.cost.check`): the
+    request is too large -- a size, a diopter range, a pupil, a slice count. At a boundary it is
+    bad input like any other (one line, exit status 2); its message says what drives the cost and
+    how to change the limit."""
 
 
 class Terminated(KeyboardInterrupt):

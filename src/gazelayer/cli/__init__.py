@@ -50,6 +50,13 @@ def build_parser() -> argparse.ArgumentParser:
         "numerics are many small kernels: on a CPU shared with other work, torch's default "
         "thread pool can run them 10-100x slower than one thread does.",
     )
+    parser.add_argument(
+        "--max-memory",
+        metavar="SIZE",
+        default=None,
+        help="the most memory one computation may take, e.g. 8G or 512M (default: $GAZELAYER_MAX_MEMORY, "
+        "else 8G); a larger request is refused before it starts, with what drives its cost",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
         if info.name.startswith("_"):
@@ -61,17 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def available_cpus() -> int:
-    """CPUs this process may run on (its affinity mask; at least 1)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
 def torch_threads(requested: int | None) -> int | None:
     """The thread count for torch: ``--threads`` (else ``$OMP_NUM_THREADS``, else 1), capped to
-    :func:`available_cpus` with a warning on standard error (torch crashes on absurd counts:
+    :func:`options.available_cpus` with a warning on standard error (torch crashes on absurd counts:
     ``--threads 100000`` was a segfault); ``None``: leave torch's own setting."""
     env = os.environ.get("OMP_NUM_THREADS")
     if requested is None and env:
@@ -83,7 +82,7 @@ def torch_threads(requested: int | None) -> int | None:
     else:
         what = f"--threads {requested}"
     threads = requested or 1
-    cpus = available_cpus()
+    cpus = options.available_cpus()
     if threads > cpus:
         print(
             f"gazelayer: warning: {what} is more than the {cpus} CPU(s) here; using {cpus}", file=sys.stderr
@@ -104,6 +103,20 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.torch_threads is not None and args.torch_threads < 1:
         parser.error(f"--threads must be >= 1, got {args.torch_threads}")
+    from gazelayer import cost
+
+    memory_env = os.environ.get(cost.MAX_MEMORY_ENV)
+    if args.max_memory is not None:
+        try:
+            limit = cost.parse_bytes(args.max_memory)
+        except ValueError as exc:
+            parser.error(f"--max-memory: {exc}")
+        os.environ[cost.MAX_MEMORY_ENV] = str(limit)  # every computation, and every worker process
+    else:
+        try:
+            cost.default_max_bytes()
+        except ValueError as exc:
+            parser.error(str(exc))
     threads = torch_threads(args.torch_threads)
     if threads is not None:
         import torch
@@ -135,6 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if memory_env is None:  # main() may be called in a process that goes on (tests)
+            os.environ.pop(cost.MAX_MEMORY_ENV, None)
+        else:
+            os.environ[cost.MAX_MEMORY_ENV] = memory_env
 
 
 if __name__ == "__main__":  # pragma: no cover

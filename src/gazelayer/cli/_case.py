@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Case", "run_case", "write_outputs", "print_report", "default_gaze_rad", "depth_at", "check_focus"]
+__all__ = ["Case", "run_case", "write_outputs", "print_report", "default_gaze_rad", "depth_at"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,17 +31,6 @@ class Case:
     summary: dict
     images: dict
     estimate: Any
-
-
-def check_focus(focus_dpt: float | None, flag: str) -> None:
-    """A true focus given on the command line: finite and >= 0 dpt (``None``: not given)."""
-    from gazelayer.cli.options import require
-
-    if focus_dpt is not None:
-        require(
-            math.isfinite(focus_dpt) and focus_dpt >= 0,
-            f"{flag} must be finite and >= 0 dpt, got {focus_dpt:g}",
-        )
 
 
 def depth_at(scene, gaze_rad: tuple[float, float], flag: str) -> float:

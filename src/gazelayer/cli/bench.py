@@ -91,7 +91,7 @@ def _run(args) -> int:
     from gazelayer.bench import run_bench
 
     options.size_px(args, 8)
-    options.require(args.repeats >= 1, f"--repeats must be >= 1, got {args.repeats}")
+    options.int_in(args.repeats, "--repeats", 1, 1000)
     options.require(args.device != "cuda" or torch.cuda.is_available(), "--device cuda: no CUDA device here")
     if args.threads is not None:
         from gazelayer.cli import torch_threads

@@ -81,8 +81,9 @@ def _run(args: argparse.Namespace) -> int:
         "only --simulate is available from the command line; calibrate a real headset "
         "with gazelayer.calibrate.calibrate and a camera adapter (see the README)",
     )
-    options.require(args.positions >= 2, f"--positions must be >= 2, got {args.positions}")
-    options.require(args.degree >= 0, f"--degree must be >= 0, got {args.degree}")
+    options.int_in(args.positions, "--positions", 2, 100)
+    options.int_in(args.degree, "--degree", 0, min(8, args.positions - 1))
+    options.seed(args.seed)
     calib_path = options.output_path(args.calibration, "--calibration")
 
     from gazelayer.calibrate import calibrate

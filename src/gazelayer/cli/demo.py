@@ -65,8 +65,9 @@ def _handler(args: argparse.Namespace) -> int:
 
     options.size_px(args, 16)
     accuracy = options.accuracy_deg(args)
-    options.require(args.max_iterations >= 0, f"--max-iterations must be >= 0, got {args.max_iterations}")
-    _case.check_focus(args.focus_dpt, "--focus-dpt")
+    options.int_in(args.max_iterations, "--max-iterations", 0, options.MAX_ITERATIONS)
+    options.focus_dpt(args.focus_dpt, "--focus-dpt")
+    options.seed(args.seed)
     out = options.out_dir(args.out)
     scene = options.load_scene(args, args.size, min_px=16)
     gaze = options.gaze_rad(args)

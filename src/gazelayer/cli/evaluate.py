@@ -55,9 +55,11 @@ def _run(args: argparse.Namespace) -> int:
     inner = parser.parse_args([args.study, *args.study_args])
     options.check_outputs(inner)  # --json, --plot: before the study runs
     # the options every sweep shares (gazelayer.evaluate.setup.add_sweep_arguments)
-    workers = getattr(inner, "workers", None)
-    options.require(workers is None or workers >= 1, f"--workers must be >= 1, got {workers}")
+    if hasattr(inner, "workers"):
+        inner.workers = options.capped_workers(inner.workers)
     options.check_scheduler(getattr(inner, "scheduler", None))
+    if getattr(inner, "device", None) is not None:  # the studies that run on a torch device
+        options.check_device(inner.device)
     if getattr(inner, "cache", None) is not None:
         inner.cache = str(options.out_dir(inner.cache, "--cache"))
     plot = getattr(inner, "plot", None)

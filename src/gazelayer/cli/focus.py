@@ -135,13 +135,11 @@ def _run(args: argparse.Namespace) -> int:
             f"--real-depth: {tuple(real.shape)} px differs from the depth map's {tuple(depth.shape)}",
         )
     options.require(
-        math.isfinite(args.ipd_mm) and args.ipd_mm > 0, f"--ipd-mm must be > 0, got {args.ipd_mm:g}"
+        math.isfinite(args.ipd_mm) and 30 <= args.ipd_mm <= 100,
+        f"--ipd-mm must lie in [30, 100] mm (adults: 50-75), got {args.ipd_mm:g}",
     )
     accuracy = options.accuracy_deg(args)
-    v = args.vergence_dpt
-    options.require(
-        v is None or (math.isfinite(v) and v >= 0), f"--vergence-dpt must be finite and >= 0, got {v}"
-    )
+    v = options.vergence_dpt(args.vergence_dpt)
     with options.bad_input("--varifocal-below-dpt/--panel-aligned-below-dpt"):
         thresholds = ModeThresholds(args.varifocal_below_dpt, args.panel_aligned_below_dpt)
     h, w = depth.shape

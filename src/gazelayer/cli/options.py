@@ -54,6 +54,8 @@ __all__ = [
     "load_scene",
     "load_depth_source",
     "note",
+    "check_scene",
+    "check_pitch",
     "scene_name",
     "add_middlebury_scale",
     "middlebury_scale",
@@ -63,8 +65,18 @@ __all__ = [
     "add_gaze",
     "gaze_rad",
     "add_accuracy",
+    "accuracy_deg",
+    "ACCURACY_DEG",
+    "int_in",
+    "MAX_ITERATIONS",
+    "seed",
+    "focus_dpt",
+    "vergence_dpt",
     "add_architectures",
     "check_scheduler",
+    "check_device",
+    "available_cpus",
+    "capped_workers",
     "add_json",
     "json_target",
     "report_stream",
@@ -304,10 +316,20 @@ def add_middlebury_scale(parser) -> None:
     )
 
 
+MIDDLEBURY_SCALES = (0.025, 1000.0)
+"""The Middlebury miniature's scales accepted: at 0.025 the scene reaches 19 dpt (its nearest
+point, 0.474 dpt at scale 1, times 1/scale; nothing nearer than 20 dpt can be seen)."""
+
+
 def middlebury_scale(args: argparse.Namespace) -> float:
-    """``--middlebury-scale``, checked: finite and > 0."""
+    """``--middlebury-scale``, checked: in :data:`MIDDLEBURY_SCALES`."""
     scale = args.middlebury_scale
-    require(math.isfinite(scale) and scale > 0, f"--middlebury-scale must be > 0, got {scale:g}")
+    lo, hi = MIDDLEBURY_SCALES
+    require(
+        math.isfinite(scale) and lo <= scale <= hi,
+        f"--middlebury-scale must lie in [{lo:g}, {hi:g}] (every dpt x 1/S; below {lo:g} the scene comes "
+        f"nearer than 5 cm), got {scale:g}",
+    )
     return scale
 
 
@@ -373,11 +395,48 @@ def load_scene(
             f"--color/--depth: the images are {sc.width}x{sc.height} px; this command needs at least "
             f"{min_px} px a side",
         )
+        check_scene(sc.depth_dpt, sc.pitch_rad, f"--depth {depth!r}", unit_hint=True)
         return sc
     require(depth is None, "--depth goes with --color (or give --scene NAME)")
     require(getattr(args, "depth_unit", None) is None, "--depth-unit goes with --color/--depth")
     name = scene_name(args)
-    return scene.named(name, n_px, fov, middlebury_scale=args.middlebury_scale, device=device)
+    if fov is not None:
+        check_pitch(fov / n_px, f"--fov-deg {math.degrees(fov):g} over {n_px} px")
+    sc = scene.named(name, n_px, fov, middlebury_scale=args.middlebury_scale, device=device)
+    check_scene(
+        sc.depth_dpt,
+        sc.pitch_rad,
+        f"--scene {name}" + (" --middlebury-scale" if name == "middlebury" else ""),
+    )
+    return sc
+
+
+def check_pitch(pitch_rad: float, what: str) -> None:
+    """A scene's pixel pitch, checked: not finer than :data:`gazelayer.cost.MIN_PITCH_RAD`."""
+    from gazelayer.cost import MIN_PITCH_RAD
+
+    require(
+        pitch_rad >= MIN_PITCH_RAD,
+        f"{what}: pixels of {math.degrees(pitch_rad) * 60:.3g} arcmin are finer than the "
+        f"{math.degrees(MIN_PITCH_RAD) * 60:g} arcmin accepted (a tenth of what the eye resolves)",
+    )
+
+
+def check_scene(depth_dpt, pitch_rad: float | None, what: str, *, unit_hint: bool = False) -> None:
+    """A scene's depth and pitch, checked against the physics (:mod:`gazelayer.cost`): no depth
+    nearer than ``MAX_SCENE_DPT`` (with ``unit_hint``, the message asks whether the file's unit
+    is right), no pixel finer than ``MIN_PITCH_RAD``."""
+    from gazelayer.cost import MAX_SCENE_DPT
+
+    if pitch_rad is not None:
+        check_pitch(pitch_rad, what)
+    near = float(depth_dpt.max())
+    if near > MAX_SCENE_DPT:
+        hint = " Is the file in the unit it was read in? (--depth-unit dpt, m or mm)" if unit_hint else ""
+        raise InputError(
+            f"{what}: the scene reaches {near:.4g} dpt ({100 / near:.3g} cm from the eye); nothing nearer than "
+            f"{MAX_SCENE_DPT:g} dpt ({100 / MAX_SCENE_DPT:g} cm) can be seen.{hint}"
+        )
 
 
 def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None):
@@ -391,7 +450,14 @@ def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | N
         with bad_input("--depth"):
             depth_file = scene.read_depth(args.depth, _depth_unit(args))
         note(depth_file.note() + ("; --depth-unit changes it" if depth_file.assumed else ""))
-        return depth_file.depth_dpt, str(args.depth), fov if fov is not None else math.radians(46.0)
+        fov = fov if fov is not None else math.radians(46.0)
+        check_scene(
+            depth_file.depth_dpt,
+            fov / depth_file.depth_dpt.shape[1],
+            f"--depth {args.depth!r}",
+            unit_hint=True,
+        )
+        return depth_file.depth_dpt, str(args.depth), fov
     sc = load_scene(args, n_px)
     return sc.depth_dpt, f"scene {sc.name!r}", sc.fov_rad
 
@@ -449,11 +515,62 @@ def add_accuracy(parser: argparse.ArgumentParser, default: float = 1.0) -> None:
     )
 
 
+ACCURACY_DEG = (0.001, 45.0)
+"""The tracker accuracies a command accepts (deg): 3.6 arcsec (far better than any tracker) to
+45 deg (a gaze cone over the whole field)."""
+
+
 def accuracy_deg(args: argparse.Namespace) -> float:
-    """``--accuracy-deg``, checked: finite and > 0."""
+    """``--accuracy-deg``, checked: in :data:`ACCURACY_DEG`."""
     a = args.accuracy_deg
-    require(math.isfinite(a) and a > 0, f"--accuracy-deg must be > 0, got {a:g}")
+    lo, hi = ACCURACY_DEG
+    require(math.isfinite(a) and lo <= a <= hi, f"--accuracy-deg must lie in [{lo:g}, {hi:g}] deg, got {a:g}")
     return a
+
+
+MAX_ITERATIONS = 10_000
+"""The most NTF iterations a command runs per decomposition (``--max-iterations``, ``--iterations``)."""
+
+
+def int_in(value: int, what: str, low: int, high: int) -> int:
+    """An integer option in ``[low, high]`` (the message names the option and the range)."""
+    require(low <= value <= high, f"{what} must lie in {low}..{high}, got {value}")
+    return value
+
+
+def seed(value: int, what: str = "--seed") -> int:
+    """A random seed: ``0 <= seed < 2**32`` (what NumPy and torch generators accept alike)."""
+    return int_in(value, what, 0, 2**32 - 1)
+
+
+def focus_dpt(value: float | None, what: str) -> float | None:
+    """A focus distance of the eye (dpt), checked: within the eye's accommodation range
+    (:data:`gazelayer.cost.ACCOMMODATION_DPT`); ``None`` stays ``None``."""
+    from gazelayer.cost import ACCOMMODATION_DPT
+
+    if value is None:
+        return None
+    lo, hi = ACCOMMODATION_DPT
+    require(
+        math.isfinite(value) and lo <= value <= hi,
+        f"{what} must lie in [{lo:g}, {hi:g}] dpt (the eye accommodates from infinity to about 10 cm), "
+        f"got {value:g}",
+    )
+    return value
+
+
+def vergence_dpt(value: float | None, what: str = "--vergence-dpt") -> float | None:
+    """A measured vergence (dpt): ``None`` (unknown) or in ``[0, MAX_SCENE_DPT]``."""
+    from gazelayer.cost import MAX_SCENE_DPT
+
+    if value is None:
+        return None
+    require(
+        math.isfinite(value) and 0 <= value <= MAX_SCENE_DPT,
+        f"{what} must lie in [0, {MAX_SCENE_DPT:g}] dpt (0 = infinity, {MAX_SCENE_DPT:g} = "
+        f"{100 / MAX_SCENE_DPT:g} cm), got {value:g}",
+    )
+    return value
 
 
 def _architecture(text: str) -> str:
@@ -477,6 +594,43 @@ def add_architectures(parser: argparse.ArgumentParser, *, default: list[str], he
         metavar="NAME",
         help=help + f" ({', '.join(ARCHITECTURE_NAMES)}; default: {' '.join(default)})",
     )
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask; at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def capped_workers(n: int | None, what: str = "--workers") -> int | None:
+    """A count of worker processes or threads: at least 1, and at most :func:`available_cpus`
+    (more would only share the same cores, each with its own memory: ``--workers 1000000000``
+    started a thousand processes), capped with a warning on standard error."""
+    if n is None:
+        return None
+    require(n >= 1, f"{what} must be >= 1, got {n}")
+    cpus = available_cpus()
+    if n > cpus:
+        print(
+            f"gazelayer: warning: {what} {n} is more than the {cpus} CPU(s) here; using {cpus}",
+            file=sys.stderr,
+        )
+        return cpus
+    return n
+
+
+def check_device(name: str, what: str = "--device") -> None:
+    """A torch device name (``cpu``, ``cuda``, ``cuda:1``) that exists here."""
+    import torch
+
+    try:
+        device = torch.device(name)
+    except (RuntimeError, ValueError, TypeError):
+        raise InputError(f"{what} must be a torch device such as cpu or cuda, got {name!r}") from None
+    require(device.type in ("cpu", "cuda"), f"{what} must be cpu or cuda, got {name!r}")
+    require(device.type != "cuda" or torch.cuda.is_available(), f"{what} {name}: no CUDA device here")
 
 
 def check_scheduler(address: str | None, timeout_s: float = 5.0) -> None:

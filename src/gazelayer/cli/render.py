@@ -7,7 +7,10 @@ import math
 
 from gazelayer.cli import options
 
-__all__ = ["register"]
+__all__ = ["register", "MAX_SLICES"]
+
+MAX_SLICES = 1000
+"""The most focus distances one ``render`` takes (a PNG each)."""
 
 
 def _focus_list(text: str) -> list[float]:
@@ -63,13 +66,18 @@ def _run(args) -> int:
     from matplotlib.figure import Figure
 
     from gazelayer import atomic, render, scene
+    from gazelayer.cost import PUPIL_M
     from gazelayer.optics import EyeModel
 
     options.size_px(args)
+    lo, hi = (v * 1e3 for v in PUPIL_M)
     options.require(
-        math.isfinite(args.pupil_mm) and args.pupil_mm > 0,
-        f"--pupil-mm must be positive, got {args.pupil_mm}",
+        math.isfinite(args.pupil_mm) and lo <= args.pupil_mm <= hi,
+        f"--pupil-mm must lie in [{lo:g}, {hi:g}] mm (an eye's pupil), got {args.pupil_mm:g}",
     )
+    options.int_in(len(args.focus_dpt), "--focus-dpt: the number of focus distances", 1, MAX_SLICES)
+    for f in args.focus_dpt:
+        options.focus_dpt(f, "--focus-dpt")
     out = options.out_dir(args.out)
     sc = options.load_scene(args, args.size)
     eye = EyeModel(pupil_m=args.pupil_mm * 1e-3)

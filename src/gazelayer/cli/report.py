@@ -16,7 +16,7 @@ def _run(args: argparse.Namespace) -> int:
 
     bad = [s for s in args.studies or () if s not in STUDIES]
     options.require(not bad, f"--studies must be among {', '.join(STUDIES)}, got {' '.join(bad)}")
-    options.require(args.workers is None or args.workers >= 1, f"--workers must be >= 1, got {args.workers}")
+    args.workers = options.capped_workers(args.workers)
     options.check_scheduler(args.scheduler)
     out = options.out_dir(args.out)
     summary = build_report(

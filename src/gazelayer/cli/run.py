@@ -108,8 +108,6 @@ def register(subparsers) -> None:
 
 MAX_FRAMES = 100_000_000
 """The most frames one run presents (19 days at 60 Hz): a bound on the run's report, not a wish."""
-MAX_ITERATIONS = 10_000
-"""The most NTF iterations per decomposition (``--iterations``, ``--iterations-per-frame``)."""
 TRACKER_SILENT_S = 2.0
 """A tracker that delivered nothing for this long (s, runtime clock) is reported on standard
 error and in the JSON's ``warnings``."""
@@ -122,9 +120,10 @@ def _check(args) -> None:
     options.size_px(args, 2)
     options.accuracy_deg(args)
     for flag, v in (("--iterations", args.iterations), ("--iterations-per-frame", args.iterations_per_frame)):
-        options.require(1 <= v <= MAX_ITERATIONS, f"{flag} must lie in 1..{MAX_ITERATIONS}, got {v}")
+        options.int_in(v, flag, 1, options.MAX_ITERATIONS)
     for flag, v in (("--drop-rate", args.drop_rate), ("--garbage-rate", args.garbage_rate)):
         options.require(math.isfinite(v) and 0 <= v <= 1, f"{flag} must lie in [0, 1], got {v:g}")
+    options.seed(args.seed)
     t = args.tracker
     options.require(
         t == "synthetic" or t.startswith("replay:") or t.startswith("pupil://"),

@@ -68,13 +68,18 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from gazelayer.web.schemas import LIMITS
+
     options.require(0 < args.port < 65536, f"--port must lie in 1..65535, got {args.port}")
-    options.size_px(args, 16)
-    options.require(args.workers >= 1, f"--workers must be >= 1, got {args.workers}")
+    lo, hi = LIMITS.size_px
+    options.int_in(args.size, "--size", lo, hi)
+    options.int_in(args.preview_size, "--preview-size", lo, args.size)
+    args.workers = options.capped_workers(args.workers)
     options.require(
         math.isfinite(args.fov_deg) and 0 <= args.fov_deg <= 90,
         f"--fov-deg must lie in [0, 90] (0: the prototype's pitch), got {args.fov_deg:g}",
     )
+    options.middlebury_scale(args)  # the store renders the Middlebury scene by name
     own = None
     if args.color is not None or args.depth is not None:  # your files keep the prototype's pitch
         own = options.load_scene(argparse.Namespace(**{**vars(args), "fov_deg": None}), args.size, min_px=16)

@@ -5,7 +5,6 @@ volume's bounds, against the depth-of-field ground truth."""
 from __future__ import annotations
 
 import argparse
-import math
 
 from gazelayer.cli import options
 
@@ -66,13 +65,10 @@ def register(subparsers) -> None:
 def _handler(args: argparse.Namespace) -> int:
     from gazelayer.cli import _case
 
-    options.require(args.max_iterations >= 0, f"--max-iterations must be >= 0, got {args.max_iterations}")
+    options.int_in(args.max_iterations, "--max-iterations", 0, options.MAX_ITERATIONS)
     accuracy = options.accuracy_deg(args)
-    v = args.vergence_dpt
-    options.require(
-        v is None or (math.isfinite(v) and v >= 0), f"--vergence-dpt must be finite and >= 0, got {v}"
-    )
-    _case.check_focus(args.true_focus_dpt, "--true-focus-dpt")
+    v = options.vergence_dpt(args.vergence_dpt)
+    options.focus_dpt(args.true_focus_dpt, "--true-focus-dpt")
     if args.color is None:
         options.size_px(args, 16)
     out = options.out_dir(args.out)

@@ -235,15 +235,15 @@ def plot_fig13(result: dict, path) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     out = options.report_stream(args)
-    options.require(args.max_order >= 1, f"--max-order must be >= 1, got {args.max_order}")
-    for flag, value, low in (
-        ("--size", args.size, 8),
-        ("--refine-iterations", args.refine_iterations, 1),
-        ("--ntf-iterations", args.ntf_iterations, 1),
-        ("--n-eval", args.n_eval, 2),
-        ("--repeats", args.repeats, 1),
+    for flag, value, low, high in (
+        ("--max-order", args.max_order, 1, 64),
+        ("--size", args.size, 8, options.MAX_SIZE_PX),
+        ("--refine-iterations", args.refine_iterations, 1, options.MAX_ITERATIONS),
+        ("--ntf-iterations", args.ntf_iterations, 1, options.MAX_ITERATIONS),
+        ("--n-eval", args.n_eval, 2, 1000),
+        ("--repeats", args.repeats, 1, 100),
     ):
-        options.require(value >= low, f"{flag} must be >= {low}, got {value}")
+        options.int_in(value, flag, low, high)
     options.require(
         args.half_width_dpt > 0 and args.center_dpt - args.half_width_dpt >= 0,
         f"need --half-width-dpt > 0 and --center-dpt >= --half-width-dpt, got {args.center_dpt:g}, "

@@ -188,21 +188,16 @@ def plot_fig14(result: dict, path) -> None:
 def _run(args: argparse.Namespace) -> int:
     out = options.report_stream(args)
     options.require(
-        all(r >= 2 for r in args.resolutions), f"--resolutions must be >= 2 px, got {args.resolutions}"
+        all(2 <= r <= 3756 for r in args.resolutions),
+        f"--resolutions must lie in 2..3756 px (120 deg at the prototype's pitch), got {args.resolutions}",
     )
     options.require(
         all(0 < v <= 3.0 for v in args.volumes),
         f"--volumes must lie in (0, 3] dpt (centred at 1.5), got {args.volumes}",
     )
-    options.require(args.iterations >= 1, f"--iterations must be >= 1, got {args.iterations}")
-    options.require(
-        args.max_views_side is None or args.max_views_side >= 1,
-        f"--max-views-side must be >= 1, got {args.max_views_side}",
-    )
-    options.require(
-        torch.device(args.device).type != "cuda" or torch.cuda.is_available(),
-        "--device cuda: no CUDA device here",
-    )
+    options.int_in(args.iterations, "--iterations", 1, 1000)
+    if args.max_views_side is not None:
+        options.int_in(args.max_views_side, "--max-views-side", 1, 64)
     res = runtime_study(
         tuple(args.resolutions),
         tuple(args.volumes),

@@ -163,8 +163,10 @@ def _load_depth(path: pathlib.Path, unit: DepthUnit | None) -> tuple[np.ndarray,
             raise ValueError(f"depth file {str(path)!r} is not a file")
         try:
             raw = np.load(path, allow_pickle=False, mmap_mode="r")
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"depth file {str(path)!r} could not be read: {exc}") from None
+        except (OSError, ValueError, EOFError) as exc:  # EOFError: an empty or truncated file
+            raise ValueError(
+                f"depth file {str(path)!r} could not be read: {exc or type(exc).__name__}"
+            ) from None
         if raw.ndim == 2:
             _check_size(raw.shape, path, "depth")
         raw = np.asarray(raw)

@@ -1,0 +1,309 @@
+"""A fuzz of every command-line option (issue 18, "Must hold"): every numeric and path option of
+every command and study, with absurd, hostile and edge values, must end in exit 0 or in a clear
+error with exit 2 -- never a traceback, a crash (a signal), or more than the stated budget.
+
+Each case runs in a child process forked from a server that imported gazelayer once
+(``tests/fuzz_server.py``), under a memory limit (``RLIMIT_AS``) and a time limit (``SIGALRM``):
+
+* **budget**: address space at most :data:`MEMORY_LIMIT` (an allocation beyond it fails and shows
+  as a failure), peak resident memory at most :data:`RSS_BUDGET`, wall time at most
+  :data:`TIME_LIMIT_S` per case;
+* the table (:func:`cases`) covers every option the parsers define -- a test checks that no
+  option is left out -- with the values of :data:`INT_VALUES`, :data:`FLOAT_VALUES` and the
+  path and string tables;
+* the default run takes a fixed, seeded sample of :data:`DEFAULT_SAMPLE` cases (the same every
+  run, drawn without looking at the outcomes); ``pytest -m slow`` runs the whole table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import random
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from gazelayer.cli import build_parser
+from gazelayer.cli.evaluate import build_study_parser
+
+MEMORY_LIMIT = 6 * 2**30
+"""Address space of each case's process (``RLIMIT_AS``), 1 GiB of it the imported libraries."""
+RSS_BUDGET = 3 * 2**30
+"""Peak resident memory of a case, shared library pages included (bytes)."""
+TIME_LIMIT_S = 120
+"""Wall time of a case (s): the slowest valid runs (a tiny study) take well under it."""
+DEFAULT_SAMPLE = 60
+"""Cases of the default run (a seeded sample of the whole table)."""
+
+INT_VALUES = ("-1", "0", "1", "2", "1000000000", "9223372036854775808", "1e3", "abc", "")
+FLOAT_VALUES = ("-1", "0", "1e-300", "1e300", "nan", "inf", "-inf", "1e400", "abc", "")
+
+# a fast, valid run of each command; a case replaces one option's value in it (or adds it)
+BASE = {
+    "demo": ["demo", "--size", "16", "--max-iterations", "2", "--out", "out"],
+    "simulate": ["simulate", "--size", "16", "--max-iterations", "2"],
+    "render": ["render", "--scene", "candle", "--size", "16", "--focus-dpt", "1", "--out", "out"],
+    "focus": ["focus"],
+    "run": ["run", "--size", "16", "--frames", "3", "--iterations", "2", "--quiet"],
+    "calibrate": ["calibrate", "--simulate", "--positions", "2", "--calibration", "c.json"],
+    "bench": ["bench", "--size", "8", "--repeats", "1", "--cases", "perceive"],
+    "serve": ["serve", "--size", "16", "--preview-size", "16"],
+    "report": ["report", "--out", "rep", "--tiny", "--studies", "diffraction"],
+    "evaluate diffraction": ["evaluate", "diffraction"],
+    "evaluate contrast": ["evaluate", "contrast", "--tiny"],
+    "evaluate quality": ["evaluate", "quality", "--tiny"],
+    "evaluate resolution": ["evaluate", "resolution", "--tiny"],
+    "evaluate runtime": [
+        "evaluate",
+        "runtime",
+        "--resolutions",
+        "16",
+        "--volumes",
+        "0.2",
+        "--iterations",
+        "1",
+    ],
+    "evaluate init-order": [
+        *("evaluate", "init-order", "--size", "16", "--max-order", "1", "--ntf-iterations", "2"),
+        *("--refine-iterations", "1", "--repeats", "1", "--n-eval", "1"),
+    ],
+}
+
+# path values by the role of the option ({d}: the inputs folder)
+INPUT_FILES = (
+    "{d}/missing.npy",
+    "{d}",  # a folder
+    "/dev/null",
+    "{d}/empty.npy",
+    "{d}/garbage.png",
+    "{d}/garbage.npy",
+    "",
+)
+OUTPUT_FILES = ("{d}", "{d}/afile/x.json", "/sys/gazelayer-x.json", "/proc/x/y.json", "", "/dev/null")
+OUTPUT_FOLDERS = ("{d}/afile", "{d}/afile/sub", "/sys/gazelayer-x", "")
+
+# the role of every option that is neither numeric nor a flag or a choice
+ROLES = {
+    "--color": "colour",
+    "--depth": "depth",
+    "--real-depth": "input",
+    "--tracker-config": "input",
+    "--json": "output-file",
+    "--plot": "output-file",
+    "--video": "output-file",
+    "--out": "output-folder",
+    "--record": "output-folder",
+    "--cache": "output-folder",
+}
+STRINGS = {
+    "--scene": ("atlantis", "", "../../etc/passwd"),
+    "--focus-dpt": ("abc", ",", "-1", "nan", "1e3", "1e400", "0,1e9", "0.5,,1", "1" + ",1" * 300),
+    "--gaze-deg": (["nan", "0"], ["1e9", "0"], ["1"], ["a", "b"], ["0", "0", "0"], ["inf", "-inf"]),
+    "--tracker": (
+        "replay:{d}/missing.csv",
+        "replay:{d}",
+        "replay:{d}/garbage.png",
+        "replay:{d}/empty.npy",
+        "pupil://",
+        "pupil://127.0.0.1:99999",
+        "pupil://:1",
+        "pupil://127.0.0.1:1/x",
+        "nope",
+    ),
+    "--drives": ("tic:/dev/null", "tic:{d}/missing", "tic:", "tic:{d}", "nope"),
+    "--tic-devices": ("x", "1", "200,300", "-1,2", "1,2,3"),
+    "--scheduler": ("tcp://127.0.0.1:1", "x", "tcp://:0", "tcp://127.0.0.1:99999"),
+    "--compare": (["atlantis"], ["static"], [""]),
+    "--studies": (["atlantis"], [""]),
+    "--cases": ("atlantis", ",", ""),
+    "--host": ("256.1.1.1", ""),
+    "--calibration": ("{d}", "{d}/afile/c.json", "/sys/c.json", "{d}/garbage.npy", "{d}/missing.json", ""),
+    "--device": ("cuda", "tpu", ""),
+}
+SKIP = {"-h"}
+
+
+def _parsers() -> dict[str, argparse.ArgumentParser]:
+    root = build_parser()
+    out = dict(root._subparsers._group_actions[0].choices)
+    for name, p in build_study_parser()._subparsers._group_actions[0].choices.items():
+        out[f"evaluate {name}"] = p
+    del out["evaluate"]
+    return out
+
+
+def _kind(action: argparse.Action) -> str | None:
+    """``int``, ``float``, a role, ``string`` or ``None`` (nothing to fuzz: a flag, a choice)."""
+    flag = action.option_strings[0]
+    if flag in SKIP or action.nargs == 0 or action.choices is not None or action.help == argparse.SUPPRESS:
+        return None
+    if action.type is int:
+        return "int"
+    if action.type is float:
+        return "float"
+    return ROLES.get(flag, "string")
+
+
+def _with(base: list[str], flag: str, value) -> list[str]:
+    """``base`` with ``flag`` set to ``value`` (a string or a list of strings)."""
+    values = value if isinstance(value, list) else [value]
+    argv = list(base)
+    if flag in argv:  # replace the option's value(s)
+        i = argv.index(flag)
+        j = i + 1
+        while j < len(argv) and not argv[j].startswith("--"):
+            j += 1
+        return argv[:i] + [flag, *values] + argv[j:]
+    return argv + [flag, *values]
+
+
+def _source(base: list[str], colour: str, depth: str) -> list[str]:
+    argv = list(base)
+    if "--scene" in argv:
+        i = argv.index("--scene")
+        del argv[i : i + 2]
+    return argv + ["--color", colour, "--depth", depth]
+
+
+def cases() -> list[tuple[str, list[str]]]:
+    """``(case id, argv)`` for every fuzzed value of every option of every command."""
+    out = []
+    for name, parser in sorted(_parsers().items()):
+        base = BASE[name]
+        for action in parser._actions:
+            if not action.option_strings:
+                continue
+            flag, kind = action.option_strings[0], _kind(action)
+            if kind is None:
+                continue
+            if kind in ("int", "float"):
+                values = INT_VALUES if kind == "int" else FLOAT_VALUES
+                argvs = [_with(base, flag, v) for v in values]
+            elif kind == "colour":
+                argvs = [_source(base, v, "{d}/d.npy") for v in INPUT_FILES]
+            elif kind == "depth":
+                if name == "focus":
+                    argvs = [_with(base, flag, v) for v in (*INPUT_FILES, "{d}/d8.png", "{d}/dinf.npy")]
+                else:
+                    argvs = [
+                        _source(base, "{d}/c.png", v) for v in (*INPUT_FILES, "{d}/d8.png", "{d}/dinf.npy")
+                    ]
+            elif kind == "input":
+                argvs = [_with(base, flag, v) for v in INPUT_FILES]
+            elif kind == "output-file":
+                argvs = [_with(base, flag, v) for v in OUTPUT_FILES]
+            elif kind == "output-folder":
+                argvs = [_with(base, flag, v) for v in OUTPUT_FOLDERS]
+            else:
+                assert flag in STRINGS, f"{name} {flag}: add it to STRINGS or ROLES"
+                argvs = [_with(base, flag, v) for v in STRINGS[flag]]
+            for i, argv in enumerate(argvs):
+                out.append((f"{name} {flag} #{i}", argv))
+    for i, v in enumerate(INT_VALUES):  # the global option
+        out.append((f"gazelayer --threads #{i}", ["--threads", v, "focus"]))
+    # the files the scene source reads, at their extremes
+    for i, (c, d) in enumerate(
+        [("{d}/c1.png", "{d}/d1.npy"), ("{d}/c.png", "{d}/dmm.npy"), ("{d}/c.png", "{d}/dfar.npy")]
+    ):
+        out.append((f"simulate files #{i}", _source(BASE["simulate"], c, d)))
+        out.append((f"render files #{i}", _source(BASE["render"], c, d)))
+    return out
+
+
+def _inputs(d: pathlib.Path) -> None:
+    rng = np.random.default_rng(0)
+    cv2.imwrite(str(d / "c.png"), rng.integers(0, 255, (32, 32, 3), dtype=np.uint8))
+    np.save(d / "d.npy", np.full((32, 32), 1.5, np.float32))
+    cv2.imwrite(str(d / "d8.png"), np.full((32, 32), 40, np.uint8))
+    z = np.full((32, 32), 1.5, np.float32)
+    z[2, 3] = np.inf
+    np.save(d / "dinf.npy", z)
+    np.save(d / "dmm.npy", np.full((32, 32), 1500.0, np.float32))  # millimetres read as diopters
+    np.save(d / "dfar.npy", np.linspace(0, 5, 32 * 32, dtype=np.float32).reshape(32, 32))
+    cv2.imwrite(str(d / "c1.png"), np.zeros((1, 1, 3), np.uint8))
+    np.save(d / "d1.npy", np.ones((1, 1), np.float32))
+    (d / "empty.npy").write_bytes(b"")
+    (d / "garbage.png").write_bytes(rng.bytes(3000))
+    (d / "garbage.npy").write_bytes(b"\x93NUMPY" + rng.bytes(200))
+    (d / "afile").write_text("a file, not a folder")
+
+
+def run_cases(selected: list[tuple[str, list[str]]], tmp: pathlib.Path) -> list[dict]:
+    """Run ``selected`` in the fork server; one outcome per case, in order."""
+    inputs = tmp / "inputs"
+    inputs.mkdir()
+    _inputs(inputs)
+    lines = []
+    for i, (_cid, argv) in enumerate(selected):
+        cwd = tmp / f"case{i:04d}"
+        cwd.mkdir()
+        argv = [a.format(d=inputs) for a in argv]
+        lines.append(json.dumps({"id": i, "argv": argv, "cwd": str(cwd)}))
+    server = pathlib.Path(__file__).with_name("fuzz_server.py")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    proc = subprocess.run(
+        [sys.executable, str(server), "--memory-bytes", str(MEMORY_LIMIT), "--time-s", str(TIME_LIMIT_S)],
+        input="\n".join(lines) + "\n",
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+        timeout=TIME_LIMIT_S * len(selected) + 120,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = {r["id"]: r for r in map(json.loads, proc.stdout.splitlines())}
+    return [results[i] | {"case": cid, "argv": selected[i][1]} for i, (cid, _) in enumerate(selected)]
+
+
+def trouble(r: dict) -> str | None:
+    """What is wrong with an outcome, or ``None``."""
+    err = r["stderr"]
+    if r["signal"] is not None:
+        return f"killed by signal {r['signal']}" + (" (the time limit)" if r["signal"] == 14 else "")
+    if "Traceback" in err:
+        return "a traceback"
+    if r["rc"] not in (0, 2):
+        return f"exit status {r['rc']}"
+    if r["rc"] == 2:
+        errors = [line for line in err.splitlines() if ": error: " in line]
+        if len(errors) != 1 or not errors[0].startswith("gazelayer"):
+            return "exit 2 without one 'gazelayer ...: error: ...' line"
+    if r["maxrss_kb"] * 1024 > RSS_BUDGET:
+        return f"peak memory {r['maxrss_kb'] / 2**20:.2f} GiB"
+    if r["wall_s"] > TIME_LIMIT_S:
+        return f"{r['wall_s']:.0f} s"
+    return None
+
+
+def _check(selected, tmp_path):
+    outcomes = run_cases(selected, tmp_path)
+    bad = [(r, t) for r in outcomes if (t := trouble(r))]
+    report = "\n\n".join(f"{r['case']}: {t}\n  {' '.join(r['argv'])}\n{r['stderr'][-1500:]}" for r, t in bad)
+    assert not bad, f"{len(bad)} of {len(outcomes)} cases failed:\n\n{report}"
+    return outcomes
+
+
+def test_every_option_is_fuzzed():
+    covered = {(cid.rsplit(" #", 1)[0]) for cid, _ in cases()}
+    for name, parser in _parsers().items():
+        for action in parser._actions:
+            if action.option_strings and _kind(action) is not None:
+                assert f"{name} {action.option_strings[0]}" in covered, (name, action.option_strings)
+    assert len(cases()) > 500
+
+
+def test_fuzz_sample(tmp_path):
+    table = cases()
+    selected = random.Random(18).sample(table, DEFAULT_SAMPLE)
+    _check(selected, tmp_path)
+
+
+@pytest.mark.slow
+def test_fuzz_every_case(tmp_path):
+    _check(cases(), tmp_path)
