@@ -30,11 +30,14 @@ than :data:`MAX_SCENE_DPT` can be seen at all, and no pixel is finer than :data:
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from gazelayer import optics
 from gazelayer.errors import CostError
 
 __all__ = [
@@ -50,6 +53,21 @@ __all__ = [
     "parse_bytes",
     "format_bytes",
     "check",
+    "SLACK",
+    "CPU_CHUNK_ELEMENTS",
+    "DEVICE_CHUNK_ELEMENTS",
+    "FFT_BUDGET",
+    "CELL_PX",
+    "CELL_COC_CAP_PX",
+    "cell_side",
+    "signed_coc_px",
+    "fourier_grid",
+    "depth_bin_dpt",
+    "depth_layer_count",
+    "focal_stack_cost",
+    "disc_blur_cost",
+    "stack_model_cost",
+    "ntf_cost",
 ]
 
 DEFAULT_MAX_BYTES = 8 * 2**30
@@ -179,3 +197,334 @@ def check(cost: Cost, max_bytes: int | None = None) -> Cost:
         + (f" {cost.hint}" if cost.hint else "")
         + f" The limit is max_bytes= or gazelayer --max-memory (${MAX_MEMORY_ENV})."
     )
+
+
+# ----------------------------------------------------------------------------------------------
+# the sizes the numerics use (render and layers size their work with these)
+
+#: Sampled values (views x channels x pixels) per ``grid_sample`` call on the CPU (16 MiB per
+#: tensor: a few views at 256 px; larger calls gain nothing single-threaded, and far fewer
+#: thread synchronisations than tiny ones on a busy machine); the accurate forward model's
+#: complex values per chunk of views (:mod:`gazelayer.layers`).
+CPU_CHUNK_ELEMENTS = 1 << 22
+#: The same on accelerators, where few large calls are fastest (bounded to ~128 MiB per tensor).
+DEVICE_CHUNK_ELEMENTS = 1 << 25
+#: Complex elements of one batched FFT product of the renderer (:mod:`gazelayer.render`; bounds
+#: the memory of one step, ~256 MiB).
+FFT_BUDGET = 1 << 25
+
+#: Target width of a pupil cell, as the geometric mean of the two layers' circles of confusion
+#: across it, in pixels of each layer (capped at :data:`CELL_COC_CAP_PX`).
+CELL_PX = 0.5
+#: Circles of confusion above this (pixels) count as this much in :func:`cell_side`: the blurred
+#: patterns' gradients fall like ``1 / CoC`` beyond it, and with them the cells' error.
+CELL_COC_CAP_PX = 4.0
+
+_F32, _C64 = 4, 8  # bytes per float32 and complex64 value
+
+SLACK = 1.25
+"""Every estimate is the modelled buffers times this: the allocator's rounding and the small
+temporaries not modelled (measured peaks came to 0.77-1.1 of the modelled buffers,
+``tests/test_cost.py``)."""
+
+
+def _chunk_elements(device_type: str) -> int:
+    return CPU_CHUNK_ELEMENTS if device_type == "cpu" else DEVICE_CHUNK_ELEMENTS
+
+
+def cell_side(front_coc_px: float, back_coc_px: float, cell_px: float | None = None) -> int:
+    """Pupil cells per side of the accurate model for circles of confusion of ``front_coc_px`` and
+    ``back_coc_px`` pixels (each in its own layer's pixels): ``ceil(sqrt(c1 c2) / cell_px)`` with
+    each ``c`` capped at :data:`CELL_COC_CAP_PX`, at least 1 (one cell when either layer is in
+    focus: then the model is exact). ``cell_px`` defaults to :data:`CELL_PX`."""
+    from gazelayer.checks import real_number
+
+    c1 = min(real_number("front_coc_px", front_coc_px, nonnegative=True), CELL_COC_CAP_PX)
+    c2 = min(real_number("back_coc_px", back_coc_px, nonnegative=True), CELL_COC_CAP_PX)
+    size = CELL_PX if cell_px is None else real_number("cell_px", cell_px, positive=True)
+    return max(1, math.ceil(math.sqrt(c1 * c2) / size - 1e-9))
+
+
+def signed_coc_px(
+    pupil_m: float, fov_rad: float, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float
+) -> tuple[float, float]:
+    """Signed circle of confusion ``(y, x)`` in pixels of a layer of ``layer_hw`` covering the
+    retina's field (``fov_rad`` across ``retina_hw``): ``pupil (D - D_f) / pitch`` (docs/design.md
+    "The optics" 1)."""
+    py = fov_rad * retina_hw[0] / retina_hw[1] / layer_hw[0]
+    px = fov_rad / layer_hw[1]
+    s = pupil_m * (depth_dpt - focus_dpt)
+    return s / py, s / px
+
+
+def fourier_grid(hw, max_coc_px: float) -> tuple[int, tuple[int, int]]:
+    """``(pad, (Fh, Fw))``: the replicate padding (px per side) and FFT size of the accurate
+    forward model's Fourier grid over a retina of ``hw`` for blurs up to ``max_coc_px`` pixels
+    (:func:`gazelayer.optics.blur_margin_px`, :func:`gazelayer.optics.fft_length`)."""
+    pad = optics.blur_margin_px(max_coc_px)
+    return pad, (optics.fft_length(int(hw[0]) + 2 * pad), optics.fft_length(int(hw[1]) + 2 * pad))
+
+
+def depth_bin_dpt(pitch_rad: float, pupil_m: float, layer_px: float) -> float:
+    """The renderer's depth-layer thickness (dpt): ``layer_px`` pixels of circle of confusion."""
+    return layer_px * pitch_rad / pupil_m
+
+
+def depth_layer_count(far_dpt: float, near_dpt: float, bin_dpt: float) -> int:
+    """The most depth layers the renderer cuts a depth map spanning ``far_dpt..near_dpt`` into
+    (bins of ``bin_dpt``; empty bins are skipped, so this is an upper bound)."""
+    return int(math.floor(near_dpt / bin_dpt) - math.floor(far_dpt / bin_dpt)) + 1
+
+
+@functools.lru_cache(maxsize=64)
+def _cells(side: int) -> int:
+    return len(optics.pupil_cells(side))
+
+
+def _depth_hint(far_dpt: float, near_dpt: float) -> str:
+    return (
+        f"The depths span {far_dpt:.4g}-{near_dpt:.4g} dpt: are they in diopters? Fewer or nearer focus "
+        "distances, a smaller image or a smaller pupil cost less."
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# what a call allocates
+
+
+def _blur_bytes(channels: int, window_hw, n_diameters: int, r: int) -> tuple[int, tuple[int, int]]:
+    """Peak bytes of :mod:`gazelayer.render`'s Fourier-domain blur of a ``(channels, h + 2r, w + 2r)``
+    window by ``n_diameters`` discs: the padded window, its spectrum, one batch of transfer
+    functions, products and inverse transforms (at most :data:`FFT_BUDGET` complex values, or one
+    diameter's), and the ``(n, channels, h, w)`` result. Also returns the FFT size."""
+    hp, wp = int(window_hw[0]) + 2 * r, int(window_hw[1]) + 2 * r
+    fh, fw = optics.fft_length(hp), optics.fft_length(wp)
+    k = fw // 2 + 1
+    step = max(1, min(n_diameters, FFT_BUDGET // (channels * fh * k)))
+    window = 2 * _F32 * channels * fh * fw  # the window and its padded copy
+    spectrum = _C64 * channels * fh * k
+    # per diameter: its transfer function (and the float64 temporaries that compute it); per
+    # channel: the product with the spectrum, the inverse transform's own copy of it, the result
+    batch = step * fh * k * (6 * 8 + _F32) + step * channels * fh * (2 * _C64 * k + _F32 * fw)
+    out = _F32 * n_diameters * channels * int(window_hw[0]) * int(window_hw[1])
+    return window + spectrum + batch + out, (fh, fw)
+
+
+def focal_stack_cost(
+    shape_hw,
+    depth_range_dpt: tuple[float, float],
+    focus_dpt: Sequence[float],
+    pitch_rad: float,
+    pupil_m: float,
+    layer_px: float = 0.5,
+) -> Cost:
+    """What :func:`gazelayer.render.focal_stack` allocates for a scene of ``shape_hw = (H, W)``
+    pixels of ``pitch_rad`` whose depths span ``depth_range_dpt = (far, near)``, at the ``N``
+    distances ``focus_dpt`` (dpt), for a pupil of ``pupil_m`` (m).
+
+    The stack's accumulators (``(N, 4, H, W)``), the depth bins, and at its largest depth layer
+    (taken to cover the whole image: an upper bound) the layer's padded window, its Fourier-domain
+    blurs (:func:`gazelayer.optics.blur_margin_px` of the largest circle of confusion) and the
+    compositing's temporaries; then the final normalisation. Counts: ``depth_layers`` (an upper
+    bound), ``slices``, ``blur_px`` (the largest circle of confusion), ``fft_px``.
+    """
+    h, w = (int(v) for v in shape_hw)
+    far, near = (float(v) for v in depth_range_dpt)
+    focus = [float(f) for f in focus_dpt]
+    n = len(focus)
+    bins = depth_layer_count(far, near, depth_bin_dpt(pitch_rad, pupil_m, layer_px))
+    blur = pupil_m * max(max(abs(near - f), abs(f - far)) for f in focus) / pitch_rad
+    r = optics.blur_margin_px(blur)
+    hw = h * w
+    persistent = _F32 * 4 * n * hw + 8 * 3 * hw + min(bins, 1 << 16) * (h + w)
+    window = 9 * _F32 * (h + 2 * r) * (w + 2 * r)  # the layer's mask, premultiplied colour, padding
+    blur_bytes, (fh, fw) = _blur_bytes(4, (h, w), n, r)
+    composite = 12 * _F32 * n * hw
+    final = 8 * _F32 * n * hw
+    peak = persistent + max(window + blur_bytes, _F32 * 4 * n * hw + composite, final)
+    return Cost(
+        "focal stack",
+        int(SLACK * peak),
+        {"depth_layers": bins, "slices": n, "blur_px": blur, "fft_px": max(fh, fw), "image_px": f"{w}x{h}"},
+        _depth_hint(far, near),
+    )
+
+
+def disc_blur_cost(shape, diameter_px: float) -> Cost:
+    """What :func:`gazelayer.render.disc_blur` allocates for an image of ``shape`` (``(C, H, W)`` or
+    ``(N, C, H, W)``) blurred by a disc of ``diameter_px`` pixels."""
+    *lead, h, w = (int(v) for v in shape)
+    channels = math.prod(lead)
+    r = optics.blur_margin_px(diameter_px)
+    blur_bytes, (fh, fw) = _blur_bytes(channels, (h, w), 1, r)
+    return Cost(
+        "disc blur",
+        int(SLACK * (blur_bytes + _F32 * channels * h * w)),
+        {"blur_px": float(diameter_px), "fft_px": max(fh, fw), "image_px": f"{w}x{h}"},
+        "A smaller blur or image costs less.",
+    )
+
+
+def stack_model_cost(
+    front_hw,
+    back_hw,
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt: Sequence[float],
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    channels: int = 3,
+    accurate: bool = True,
+    cell_px: float | None = None,
+    n_side: int | None = None,
+    max_views_side: int | None = None,
+    device_type: str = "cpu",
+    kept_views: int = 0,
+    stacks: int = 1,
+    flat_front: bool = False,
+    what: str = "forward model",
+) -> Cost:
+    """What :mod:`gazelayer.layers`' forward model (Eq. 2, :class:`~gazelayer.layers.StackModel`)
+    allocates for ``N`` focus distances ``focus_dpt`` (dpt) through layers of ``front_hw`` and
+    ``back_hw`` pixels at ``front_dpt``/``back_dpt`` (dpt) over ``fov_rad``: one ``perceive`` and
+    one adjoint of ``stacks`` stacks at once, with ``kept_views`` sets of one layer's views held
+    (:meth:`~gazelayer.layers.StackModel.layer_views`: NTF holds three). ``flat_front``: the front
+    pattern is constant (a one-plane display's transparent front), so no slice needs more than one
+    view.
+
+    The accurate model (``accurate``, the default): its Fourier grid
+    (:func:`fourier_grid` of the largest circle of confusion of either layer on the retina), the
+    transfer functions of every slice (the disc and the residual of each moving layer), the two
+    layers' spectra, one chunk of views (:data:`CPU_CHUNK_ELEMENTS` complex values, or one view's)
+    per layer and their inverse transforms, and the ``(N, C, H, W)`` result. Eq. 1's grid
+    (``accurate=False``): the pupil points of :func:`gazelayer.optics.pupil_side` per slice,
+    sampled in chunks. Counts: ``slices``, ``pupil_views`` (over all slices), ``blur_px`` (the
+    largest circle of confusion, retinal px), ``fft_px``.
+    """
+    fh_, fw_ = (int(v) for v in front_hw)
+    bh, bw = (int(v) for v in back_hw)
+    focus = [float(f) for f in focus_dpt]
+    n, c = len(focus), int(channels)
+    retina = (bh, bw)
+    depths = (float(front_dpt), float(back_dpt))
+    cocs = [[signed_coc_px(pupil_m, fov_rad, retina, retina, d, f) for d in depths] for f in focus]
+    max_coc = max(abs(v) for cc in cocs for cyx in cc for v in cyx)
+    image = _F32 * c * bh * bw
+    out = _F32 * stacks * n * c * bh * bw
+    e = _chunk_elements(device_type)
+    if not accurate:
+        views = 0
+        for f in focus:
+            own = [
+                max(abs(v) for v in signed_coc_px(pupil_m, fov_rad, hw, retina, d, f))
+                for hw, d in (((fh_, fw_), depths[0]), (retina, depths[1]))
+            ]
+            side = n_side or optics.pupil_side(max(own))
+            if n_side is None and max_views_side is not None:
+                side = min(side, max_views_side)
+            views += int(optics.pupil_offsets_m(side).shape[0])
+        pad = math.ceil(max_coc) + 2
+        padded = _F32 * c * ((fh_ + 2 * pad) * (fw_ + 2 * pad) + (bh + 2 * pad) * (bw + 2 * pad))
+        peak = 2 * padded + 6 * _F32 * max(e, c * bh * bw) + 4 * out + 4 * image
+        return Cost(
+            what,
+            int(SLACK * peak),
+            {"slices": n, "pupil_views": views, "blur_px": max_coc, "image_px": f"{bw}x{bh}"},
+        )
+    _, (fh, fw) = fourier_grid(retina, max_coc)
+    k = fw // 2 + 1
+    plane = fh * k  # one real transfer function (half spectrum)
+    views, plan, max_views = 0, 0, 1
+    kept_per_set = 0
+    for f, cc in zip(focus, cocs):
+        moving = [max(abs(v) for v in cc[i]) >= optics.IN_FOCUS_PX for i in range(2)]
+        if flat_front:
+            moving[0] = False
+        if all(moving):
+            if n_side is not None:
+                side = n_side
+            else:
+                own = [
+                    max(abs(v) for v in signed_coc_px(pupil_m, fov_rad, hw, retina, d, f))
+                    for hw, d in (((fh_, fw_), depths[0]), (retina, depths[1]))
+                ]
+                side = cell_side(own[0], own[1], cell_px)
+                side = side if max_views_side is None else min(side, max_views_side)
+            v = _cells(side) + 2
+            plan += _F32 * 4 * plane + 2 * _C64 * v * (fh + k)
+        else:
+            v = 1
+            plan += _F32 * plane * sum(moving)
+        views += v
+        max_views = max(max_views, v)
+        kept_per_set += v * _F32 * c * fh * fw if any(moving) else 0
+    # views per chunk: CPU_CHUNK_ELEMENTS complex values of one layer's spectra, at most a slice's
+    step = min(max(1, e // (c * plane)), max_views)
+    # per view and layer: its transfer, the product with the layer's spectrum, the inverse
+    # transform's copy of it and its result; the generators of both layers hold two chunks each
+    chunk_view = step * (_C64 * plane + c * (2 * _C64 * plane + _F32 * fh * fw))
+    forward_chunk = 2 * (2 * chunk_view) + 3 * _F32 * step * c * bh * bw
+    adjoint_chunk = stacks * step * c * (2 * _F32 * bh * bw + _F32 * fh * fw + 3 * _C64 * plane) + chunk_view
+    spectra = 2 * c * (_F32 * fh * fw + _C64 * plane)
+    accumulators = stacks * c * (2 * _C64 * plane + _F32 * fh * fw)
+    creation = 4 * 8 * plane
+    peak = (
+        plan
+        + max(creation, spectra + max(forward_chunk, adjoint_chunk) + accumulators)
+        + kept_views * kept_per_set
+        + 2 * out
+        + 4 * image
+    )
+    return Cost(
+        what,
+        int(SLACK * peak),
+        {
+            "slices": n,
+            "pupil_views": views,
+            "blur_px": max_coc,
+            "fft_px": max(fh, fw),
+            "image_px": f"{bw}x{bh}",
+        },
+        "Focus distances nearer the layers (or the layers nearer each other), fewer slices or a smaller image cost less.",
+    )
+
+
+def ntf_cost(
+    front_hw,
+    back_hw,
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt: Sequence[float],
+    fov_rad: float,
+    pupil_m: float = 4e-3,
+    *,
+    channels: int = 3,
+    accurate: bool = True,
+    cell_px: float | None = None,
+    max_views_side: int | None = None,
+    device_type: str = "cpu",
+) -> Cost:
+    """What :func:`gazelayer.decompose.ntf` allocates (Eq. 3-4): its forward model
+    (:func:`stack_model_cost`) with three sets of one layer's kept views (the previous and the new
+    pattern of the layer just updated, and the other layer's), two stacks mapped back at once
+    (numerator and denominator), and the target, weighted target and perceived stacks."""
+    c = stack_model_cost(
+        front_hw,
+        back_hw,
+        front_dpt,
+        back_dpt,
+        focus_dpt,
+        fov_rad,
+        pupil_m,
+        channels=channels,
+        accurate=accurate,
+        cell_px=cell_px,
+        max_views_side=max_views_side,
+        device_type=device_type,
+        kept_views=3 if accurate else 0,
+        stacks=2,
+        what="NTF",
+    )
+    stacks = 4 * _F32 * len(focus_dpt) * channels * int(back_hw[0]) * int(back_hw[1])
+    return Cost(c.what, c.bytes + int(SLACK * stacks), c.counts, c.hint)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer import optics
+from gazelayer import cost, optics
 from gazelayer.checks import image_tensor, real_number, without_grad
 from gazelayer.layers import Layer, LayerGeometry, LayerOperator, PupilSampling, StackModel
 
@@ -146,6 +146,7 @@ def ntf_steps(
     max_views_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
     cell_px: float = FIT_CELL_PX,
+    max_bytes: int | None = None,
 ) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
@@ -153,8 +154,9 @@ def ntf_steps(
     one step per full (front then back) iteration, and stops after ``max_iterations`` or after the
     step whose objective changed by at most ``tol`` (relative; that step has ``converged``). The
     arguments are those of :func:`ntf` and are checked, and the forward model built, when this is
-    called, not at the first ``next``. Closing the iterator early (e.g. a runtime abandoning a
-    superseded job, Sec. 4) costs nothing further.
+    called, not at the first ``next`` -- the memory too (:func:`gazelayer.cost.ntf_cost`, against
+    ``max_bytes``). Closing the iterator early (e.g. a runtime abandoning a superseded job, Sec.
+    4) costs nothing further.
     """
     inits = dict(zip(("init_front", "init_back"), init)) if isinstance(init, (tuple, list)) else {}
     without_grad("ntf", stack=stack, **inits)
@@ -181,6 +183,23 @@ def ntf_steps(
     w_active = wts[active]
     w4 = w_active.to(stack.dtype)[:, None, None, None]
     weighted_target = w4 * target
+    cost.check(
+        cost.ntf_cost(
+            front_hw,
+            (h, w),
+            geometry.front_dpt,
+            geometry.back_dpt,
+            focus[active.cpu()].tolist(),
+            geometry.fov_rad,
+            geometry.pupil_m,
+            channels=c,
+            accurate=sampling is PupilSampling.ACCURATE,
+            cell_px=cell_px,
+            max_views_side=max_views_side,
+            device_type=stack.device.type,
+        ),
+        max_bytes,
+    )
     model = StackModel.create(
         geometry,
         front_hw,
@@ -191,6 +210,7 @@ def ntf_steps(
         cell_px=cell_px,
         device=stack.device,
         dtype=stack.dtype,
+        max_bytes=max_bytes,
     )
 
     if init is None:
@@ -253,6 +273,7 @@ def ntf(
     sampling: PupilSampling = PupilSampling.ACCURATE,
     cell_px: float = FIT_CELL_PX,
     callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
+    max_bytes: int | None = None,
 ) -> NTFResult:
     """Two attenuation patterns whose perceived images fit a weighted focal stack (Eq. 3-4), with the
     forward model of :mod:`gazelayer.layers` (by default the accurate eye, issue 13).
@@ -288,6 +309,10 @@ def ntf(
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.
+        max_bytes: the memory limit, checked before the forward model is built
+            (:func:`gazelayer.cost.ntf_cost`; default :func:`gazelayer.cost.default_max_bytes`):
+            :class:`gazelayer.errors.CostError` when the fit would not fit (a slice far from both
+            layers, e.g. ``focus_dpt = [1e3, 1, 2]``, needs blurs thousands of pixels wide).
 
     Returns:
         :class:`NTFResult` with the patterns, the objective per iteration and the count.
@@ -307,6 +332,7 @@ def ntf(
         max_views_side=max_views_side,
         sampling=sampling,
         cell_px=cell_px,
+        max_bytes=max_bytes,
     ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:

@@ -39,7 +39,7 @@ from typing import Protocol, runtime_checkable
 
 import torch
 
-from gazelayer import layers, planner, render
+from gazelayer import cost, layers, planner, render
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
 from gazelayer.planner import NTFSettings, PlannerConfig, Target, check_scene
@@ -56,6 +56,7 @@ __all__ = [
     "NTFSettings",
     "PlannerConfig",
     "display_for",
+    "judging_cost",
     "display_for_field",
     "DisplayKind",
     "COMPARED",
@@ -125,6 +126,11 @@ class Architecture(Protocol):
 
     def show(self, scene: Scene, target: Target, *, callback: Callback | None = None) -> Shown: ...
 
+    def cost(self, scene: Scene, target: Target, perceive_dpt=()) -> cost.Cost:
+        """The memory :meth:`show` will take, and :meth:`Shown.perceive` at ``perceive_dpt``
+        (:mod:`gazelayer.cost`; nothing is computed)."""
+        ...
+
 
 # ----------------------------------------------------------------------------------------------
 # helpers
@@ -169,6 +175,35 @@ def _single_plane(
     )
 
 
+def judging_cost(
+    scene: Scene,
+    display: DisplaySpec,
+    front_dpt: float,
+    back_dpt: float,
+    focus_dpt=(),
+    *,
+    one_plane: bool = False,
+) -> cost.Cost:
+    """The memory of :meth:`Shown.perceive` at each of ``focus_dpt`` (dpt) for patterns at
+    ``front_dpt``/``back_dpt`` on ``scene``'s grid (the accurate eye; :mod:`gazelayer.cost`);
+    ``one_plane``: the front is transparent (a one-plane display)."""
+    hw = (scene.height, scene.width)
+    costs = [
+        cost.stack_model_cost(
+            front_hw(display, hw),
+            hw,
+            front_dpt,
+            back_dpt,
+            [f],
+            scene.fov_rad,
+            display.eye.pupil_m,
+            flat_front=one_plane,
+        )
+        for f in focus_dpt
+    ]
+    return cost.Cost.peak(cost.Cost("perceive", 0), *costs)
+
+
 # ----------------------------------------------------------------------------------------------
 # the architectures
 
@@ -192,6 +227,14 @@ class Conventional:
         check_scene(scene, self.display)
         return _single_plane(scene, self.display, self.plane_dpt, scene.color, start)
 
+    def cost(self, scene: Scene, target: Target | None = None, perceive_dpt=()) -> cost.Cost:
+        """The memory of :meth:`show` (the image itself) and of perceiving at ``perceive_dpt``."""
+        shown = cost.Cost("conventional", 8 * scene.color.numel())
+        return cost.Cost.peak(
+            shown,
+            judging_cost(scene, self.display, self.plane_dpt, self.plane_dpt, perceive_dpt, one_plane=True),
+        )
+
 
 @dataclass(frozen=True)
 class Varifocal:
@@ -209,9 +252,27 @@ class Varifocal:
         start = time.perf_counter()
         check_scene(scene, self.display)
         _check_target(target)
-        focus = min(max(target.focus_dpt, self.display.far_limit_dpt), self.display.near_limit_dpt)
+        focus = self._plane(target)
         return _single_plane(
             scene, self.display, focus, render.dof_image(scene, focus, self.display.eye), start
+        )
+
+    def _plane(self, target: Target) -> float:
+        return min(max(target.focus_dpt, self.display.far_limit_dpt), self.display.near_limit_dpt)
+
+    def cost(self, scene: Scene, target: Target, perceive_dpt=()) -> cost.Cost:
+        """The memory of :meth:`show` (its depth-of-field image) and of perceiving at ``perceive_dpt``."""
+        _check_target(target)
+        focus = self._plane(target)
+        shown = cost.focal_stack_cost(
+            (scene.height, scene.width),
+            scene.depth_range_dpt,
+            [focus],
+            scene.pitch_rad,
+            self.display.eye.pupil_m,
+        )
+        return cost.Cost.peak(
+            shown, judging_cost(scene, self.display, focus, focus, perceive_dpt, one_plane=True)
         )
 
 
@@ -255,6 +316,15 @@ class StaticLightField:
         back)`` sees every NTF iteration."""
         plan = planner.Planner(self.display, self.config).fixed(self.front_dpt, self.back_dpt)
         return _run(plan, scene, callback)
+
+    def cost(self, scene: Scene, target: Target | None = None, perceive_dpt=()) -> cost.Cost:
+        """The memory of :meth:`show` (:func:`gazelayer.planner.plan_cost`) and of perceiving at
+        ``perceive_dpt``."""
+        plan = planner.Planner(self.display, self.config).fixed(self.front_dpt, self.back_dpt)
+        return cost.Cost.peak(
+            planner.plan_cost(plan, scene),
+            judging_cost(scene, self.display, self.front_dpt, self.back_dpt, perceive_dpt),
+        )
 
 
 def _run(plan: planner.Plan, scene: Scene, callback: Callback | None) -> Shown:
@@ -306,6 +376,22 @@ class Ours:
         """The patterns for ``scene`` and ``target``; ``callback(step, front, back)`` sees every
         published step (:func:`gazelayer.planner.steps`)."""
         return _run(self.plan(target), scene, callback)
+
+    def cost(self, scene: Scene, target: Target, perceive_dpt=()) -> cost.Cost:
+        """The memory of :meth:`show` (:func:`gazelayer.planner.plan_cost`) and of perceiving at
+        ``perceive_dpt``."""
+        plan = self.plan(target)
+        return cost.Cost.peak(
+            planner.plan_cost(plan, scene),
+            judging_cost(
+                scene,
+                self.display,
+                plan.front_dpt,
+                plan.back_dpt,
+                perceive_dpt,
+                one_plane=plan.mode is Mode.VARIFOCAL,
+            ),
+        )
 
 
 # ----------------------------------------------------------------------------------------------

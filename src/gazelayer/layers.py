@@ -69,8 +69,17 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
-from gazelayer import optics
+from gazelayer import cost, optics
 from gazelayer.checks import image_tensor, real_number, without_grad
+from gazelayer.cost import (
+    CELL_COC_CAP_PX,
+    CELL_PX,
+    CPU_CHUNK_ELEMENTS,
+    DEVICE_CHUNK_ELEMENTS,
+    cell_side,
+    fourier_grid,
+    signed_coc_px,
+)
 from gazelayer.linop import LinearOperator
 from gazelayer.optics import DisplaySpec, EyeModel, Layer
 
@@ -94,13 +103,6 @@ __all__ = [
     "CPU_CHUNK_ELEMENTS",
     "DEVICE_CHUNK_ELEMENTS",
 ]
-
-#: Sampled values (views x channels x pixels) per ``grid_sample`` call on the CPU (16 MiB per
-#: tensor: a few views at 256 px; larger calls gain nothing single-threaded, and far fewer
-#: thread synchronisations than tiny ones on a busy machine).
-CPU_CHUNK_ELEMENTS = 1 << 22
-#: The same on accelerators, where few large calls are fastest (bounded to ~128 MiB per tensor).
-DEVICE_CHUNK_ELEMENTS = 1 << 25
 
 
 def chunk_elements(device) -> int:
@@ -559,35 +561,11 @@ class _TranslationPlan:
 # over a cell of the product by the product of the cell means is second-order accurate in the
 # cell's size (about 10 dB per halving; measurements in the module docstring).
 
-#: Target width of a pupil cell, as the geometric mean of the two layers' circles of confusion
-#: across it, in pixels of each layer (capped at :data:`CELL_COC_CAP_PX`).
-CELL_PX = 0.5
-#: Circles of confusion above this (pixels) count as this much in :func:`cell_side`: the blurred
-#: patterns' gradients fall like ``1 / CoC`` beyond it, and with them the cells' error.
-CELL_COC_CAP_PX = 4.0
-
-
-def cell_side(front_coc_px: float, back_coc_px: float, cell_px: float | None = None) -> int:
-    """Pupil cells per side of the accurate model for circles of confusion of ``front_coc_px`` and
-    ``back_coc_px`` pixels (each in its own layer's pixels): ``ceil(sqrt(c1 c2) / cell_px)`` with
-    each ``c`` capped at :data:`CELL_COC_CAP_PX`, at least 1 (one cell when either layer is in
-    focus: then the model is exact). ``cell_px`` defaults to :data:`CELL_PX`."""
-    c1 = min(real_number("front_coc_px", front_coc_px, nonnegative=True), CELL_COC_CAP_PX)
-    c2 = min(real_number("back_coc_px", back_coc_px, nonnegative=True), CELL_COC_CAP_PX)
-    size = CELL_PX if cell_px is None else real_number("cell_px", cell_px, positive=True)
-    return max(1, math.ceil(math.sqrt(c1 * c2) / size - 1e-9))
-
-
-def _pitches_rad(layer_hw, retina_hw, fov_rad: float) -> tuple[float, float]:
-    """Angular pixel pitch ``(y, x)`` (rad) of a layer of ``layer_hw`` covering the retina's field."""
-    return fov_rad * retina_hw[0] / retina_hw[1] / layer_hw[0], fov_rad / layer_hw[1]
-
 
 def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float):
-    """Signed circle of confusion ``(y, x)`` in pixels of the layer: ``pupil (D - D_f) / pitch``."""
-    py, px = _pitches_rad(layer_hw, retina_hw, geometry.fov_rad)
-    s = geometry.pupil_m * (depth_dpt - focus_dpt)
-    return s / py, s / px
+    """Signed circle of confusion ``(y, x)`` in pixels of the layer: ``pupil (D - D_f) / pitch``
+    (:func:`gazelayer.cost.signed_coc_px`, which the cost model sizes the work with)."""
+    return signed_coc_px(geometry.pupil_m, geometry.fov_rad, layer_hw, retina_hw, depth_dpt, focus_dpt)
 
 
 @dataclass(frozen=True, eq=False)
@@ -605,8 +583,7 @@ class _Grid:
 
     @staticmethod
     def create(hw, max_coc_px: float, device) -> _Grid:
-        pad = optics.blur_margin_px(max_coc_px)
-        fh, fw = optics.fft_length(hw[0] + 2 * pad), optics.fft_length(hw[1] + 2 * pad)
+        pad, (fh, fw) = fourier_grid(hw, max_coc_px)  # as the cost model sizes it
         ey, oy = optics.transfer_frequencies(fh, device=device)
         ex, ox = optics.transfer_frequencies(fw, half=True, device=device)
         freq = (
@@ -927,6 +904,7 @@ class StackModel:
         cell_px: float | None = None,
         device=None,
         dtype=torch.float32,
+        max_bytes: int | None = None,
     ) -> StackModel:
         """The model for focus distances ``focus_dpt`` (``(N,)``, dpt).
 
@@ -936,6 +914,11 @@ class StackModel:
         then shift the blurriest layer by more than half a pixel, ACCURATE's cells grow; a single
         layer stays exact with ACCURATE); it does not apply to ``n_side``. ``cell_px``: the
         cells' size for :func:`cell_side` (default :data:`CELL_PX`, the judging eye's).
+
+        Before anything is allocated, the memory of one forward and one adjoint pass of three
+        colour channels (:func:`gazelayer.cost.stack_model_cost`) is checked against ``max_bytes``
+        (default :func:`gazelayer.cost.default_max_bytes`): :class:`gazelayer.errors.CostError`
+        when it would not fit (layers far apart, huge blurs, very many slices).
         """
         geometry = _geometry(geometry)
         _check_n_side(n_side)
@@ -946,6 +929,23 @@ class StackModel:
             raise ValueError(f"sampling must be a PupilSampling, got {sampling!r}")
         focus = tuple(_focus_list(focus_dpt))
         front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
+        cost.check(
+            cost.stack_model_cost(
+                front_hw,
+                back_hw,
+                geometry.front_dpt,
+                geometry.back_dpt,
+                focus,
+                geometry.fov_rad,
+                geometry.pupil_m,
+                accurate=sampling is PupilSampling.ACCURATE,
+                cell_px=cell_px,
+                n_side=n_side,
+                max_views_side=max_views_side,
+                device_type=torch.device(device if device is not None else "cpu").type,
+            ),
+            max_bytes,
+        )
         if sampling is PupilSampling.EQ1:
             offsets = tuple(
                 _views(front_hw, back_hw, geometry, f, n_side, device, dtype, max_views_side) for f in focus
@@ -1115,6 +1115,7 @@ def perceive(
     *,
     n_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
+    max_bytes: int | None = None,
 ) -> torch.Tensor:
     """Retinal image of an eye focused at ``focus_dpt`` looking through two layers (Eq. 1-2).
 
@@ -1127,6 +1128,8 @@ def perceive(
         n_side: pupil cells (ACCURATE) or grid points (EQ1) per side; default
             :func:`cell_side` or :func:`view_side` (Eq. 1).
         sampling: :class:`PupilSampling`: the accurate eye (default) or Eq. 1's fast grid.
+        max_bytes: the memory limit (:meth:`StackModel.create`; default
+            :func:`gazelayer.cost.default_max_bytes`).
 
     Returns:
         The perceived image ``(C, H, W)``. With the accurate eye a transparent layer (all ones)
@@ -1137,7 +1140,13 @@ def perceive(
     """
     focus = real_number("focus_dpt", focus_dpt, nonnegative=True)
     return perceive_stack(
-        front, back, geometry, torch.tensor([focus], dtype=torch.float64), n_side=n_side, sampling=sampling
+        front,
+        back,
+        geometry,
+        torch.tensor([focus], dtype=torch.float64),
+        n_side=n_side,
+        sampling=sampling,
+        max_bytes=max_bytes,
     )[0]
 
 
@@ -1149,10 +1158,12 @@ def perceive_stack(
     *,
     n_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
+    max_bytes: int | None = None,
 ) -> torch.Tensor:
     """:func:`perceive` for every focus distance of ``focus_dpt`` ``(N,)`` (dpt): ``(N, C, H, W)``.
 
-    Each focus distance uses its own number of cells or views unless ``n_side`` fixes it.
+    Each focus distance uses its own number of cells or views unless ``n_side`` fixes it; the
+    memory is checked against ``max_bytes`` first (:meth:`StackModel.create`).
     """
     _check_pair(front, back)
     model = StackModel.create(
@@ -1164,6 +1175,7 @@ def perceive_stack(
         sampling=sampling,
         device=back.device,
         dtype=back.dtype,
+        max_bytes=max_bytes,
     )
     return model.perceive(front, back)
 

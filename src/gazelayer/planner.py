@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-from gazelayer import decompose, render
+from gazelayer import cost, decompose, render
 from gazelayer.checks import real_number
 from gazelayer.focus import (
     FocusEstimate,
@@ -80,6 +80,7 @@ __all__ = [
     "gaze_in_field",
     "check_scene",
     "steps",
+    "plan_cost",
     "run",
     "FIELD_SLACK_ACCURACIES",
 ]
@@ -152,6 +153,8 @@ class PlannerConfig:
             diffraction limit of Sec. 5.1 (e.g. ``gazelayer.evaluate.diffraction.max_gap_m(329,
             706)``, 2.07 mm on the prototype); a volume needing more is cut by
             :func:`diffraction_cut` before the mode is chosen. ``None``: no limit (the paper).
+        max_bytes: the memory limit of a plan's work (:func:`plan_cost`, checked by :func:`steps`
+            before any; bytes); ``None``: :func:`gazelayer.cost.default_max_bytes`.
     """
 
     thresholds: ModeThresholds = field(default_factory=ModeThresholds)
@@ -164,6 +167,7 @@ class PlannerConfig:
     warm_floor: float = 0.05
     fusion: FusionSettings = field(default_factory=FusionSettings)
     max_gap_m: float | None = None
+    max_bytes: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.thresholds, ModeThresholds):
@@ -183,6 +187,8 @@ class PlannerConfig:
             raise ValueError(f"fusion must be fusion.FusionSettings, got {type(self.fusion).__name__}")
         if self.max_gap_m is not None:
             real_number("max_gap_m", self.max_gap_m, positive=True)
+        if self.max_bytes is not None:
+            _int_at_least("max_bytes", self.max_bytes, 1)
 
     @property
     def refine_settings(self) -> NTFSettings:
@@ -601,6 +607,7 @@ def _ntf(
         init=init,
         update=settings.update,
         max_views_side=settings.max_views_side,
+        max_bytes=plan.config.max_bytes,
     )
     objectives: list[float] = []
     with contextlib.closing(it):  # a superseded job closes this generator, and so the NTF
@@ -617,7 +624,7 @@ def _ntf(
 def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
     cfg, eye = plan.config, plan.display.eye
     if plan.mode is Mode.VARIFOCAL:
-        back = render.dof_image(scene, plan.focus_dpt, eye)
+        back = render.dof_image(scene, plan.focus_dpt, eye, max_bytes=cfg.max_bytes)
         front = torch.ones(
             (back.shape[0], *plan.display.front_hw(tuple(back.shape[-2:]))),
             device=back.device,
@@ -625,7 +632,7 @@ def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         )
         yield Step(1, 0, front, back, True)
         return
-    stack = render.focal_stack(scene, plan.stack_dpt, eye)
+    stack = render.focal_stack(scene, plan.stack_dpt, eye, max_bytes=cfg.max_bytes)
     if plan.mode is Mode.PANEL_ALIGNED:
         front, back = panel_aligned_closed_form(
             stack[1],
@@ -668,7 +675,40 @@ def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | No
             not isinstance(x, torch.Tensor) or tuple(x.shape) != s for x, s in zip(init, want)
         ):
             raise ValueError(f"init must be (front, back) tensors of shapes {want[0]} and {want[1]}")
+    cost.check(plan_cost(plan, scene), plan.config.max_bytes)  # before any work
     return _work(plan, scene, init)
+
+
+def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
+    """The memory :func:`steps` will take for ``plan`` on ``scene`` (:mod:`gazelayer.cost`): the
+    depth-of-field image (varifocal), or the focal stack and then, with the stack held, the NTF
+    on it (layered; panel-aligned: its refinement on two slices), whichever is larger."""
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan must be a planner.Plan, got {type(plan).__name__}")
+    eye, hw = plan.display.eye, (scene.height, scene.width)
+    focus = [plan.focus_dpt] if plan.mode is Mode.VARIFOCAL else plan.stack_dpt.tolist()
+    rendering = cost.focal_stack_cost(hw, scene.depth_range_dpt, focus, scene.pitch_rad, eye.pupil_m)
+    if plan.mode is Mode.VARIFOCAL:
+        return rendering
+    cfg = plan.config
+    settings = cfg.ntf if plan.mode is Mode.LAYERED else cfg.refine_settings
+    if plan.mode is Mode.PANEL_ALIGNED and cfg.panel_aligned_refine == 0:
+        return rendering
+    fit = cost.ntf_cost(
+        front_hw(plan.display, hw),
+        hw,
+        plan.front_dpt,
+        plan.back_dpt,
+        [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
+        scene.fov_rad,
+        eye.pupil_m,
+        channels=scene.color.shape[0],
+        max_views_side=settings.max_views_side,
+        cell_px=decompose.FIT_CELL_PX,
+        device_type=scene.color.device.type,
+    )
+    stack = cost.Cost("the focal stack", 4 * len(focus) * scene.color.shape[0] * hw[0] * hw[1])
+    return cost.Cost.peak(rendering, stack + fit)
 
 
 def run(plan: Plan, scene: Scene, *, callback: Callback | None = None) -> Step:

@@ -34,7 +34,9 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 
+from gazelayer import cost
 from gazelayer.checks import image_tensor, real_number
+from gazelayer.cost import FFT_BUDGET, depth_bin_dpt
 from gazelayer.optics import (
     IN_FOCUS_PX,
     EyeModel,
@@ -46,9 +48,6 @@ from gazelayer.optics import (
 from gazelayer.scene import Scene
 
 __all__ = ["disc_blur", "dof_image", "focal_stack", "stack_depths"]
-
-# complex elements of one batched FFT product (bounds the memory of a step, ~256 MiB)
-_FFT_BUDGET = 1 << 25
 
 
 def _blur_valid(
@@ -72,7 +71,7 @@ def _blur_valid(
     fh, fw = fft_length(hp), fft_length(wp)
     padded = F.pad(x[None], (0, fw - wp, 0, fh - hp), mode="replicate")[0] if (fh, fw) != (hp, wp) else x
     spec = torch.fft.rfft2(padded)
-    step = max(1, _FFT_BUDGET // (c * fh * (fw // 2 + 1)))
+    step = max(1, FFT_BUDGET // (c * fh * (fw // 2 + 1)))
     for a in range(0, len(moving), step):
         idx = moving[a : a + step]
         tf = disc_transfer_at(
@@ -96,7 +95,7 @@ def _even(cache: dict | None, n: int, half: bool, device) -> torch.Tensor:
     return cache[key]
 
 
-def disc_blur(image: torch.Tensor, diameter_px: float) -> torch.Tensor:
+def disc_blur(image: torch.Tensor, diameter_px: float, *, max_bytes: int | None = None) -> torch.Tensor:
     """Blur ``image`` by the true uniform disc of ``diameter_px`` pixels (Sec. 3.3; docs/design.md
     "The optics" 1): its transfer function :func:`gazelayer.optics.disc_transfer` applied in the
     Fourier domain, edges clamped (replicate padding of :func:`gazelayer.optics.blur_margin_px`
@@ -106,6 +105,8 @@ def disc_blur(image: torch.Tensor, diameter_px: float) -> torch.Tensor:
         image: ``(C, H, W)`` or ``(N, C, H, W)`` floating-point tensor (any values, finite).
         diameter_px: the disc's diameter in pixels (>= 0; below
             :data:`gazelayer.optics.IN_FOCUS_PX` the identity, any larger value blurs).
+        max_bytes: the memory limit, checked before anything is allocated
+            (:func:`gazelayer.cost.disc_blur_cost`; default :func:`gazelayer.cost.default_max_bytes`).
 
     Returns:
         The blurred image, same shape, dtype and device. A grating's contrast falls by exactly
@@ -116,6 +117,7 @@ def disc_blur(image: torch.Tensor, diameter_px: float) -> torch.Tensor:
     d = real_number("diameter_px", diameter_px, nonnegative=True)
     if d < IN_FOCUS_PX:
         return image.clone()
+    cost.check(cost.disc_blur_cost(image.shape, d), max_bytes)
     r = blur_margin_px(d)
     shape = image.shape
     flat = image.reshape(-1, *shape[-2:])
@@ -194,7 +196,13 @@ def _layer_window(
 
 
 def focal_stack(
-    scene: Scene, focus_dpt, eye: EyeModel = EyeModel(), progress: bool = False, *, layer_px: float = 0.5
+    scene: Scene,
+    focus_dpt,
+    eye: EyeModel = EyeModel(),
+    progress: bool = False,
+    *,
+    layer_px: float = 0.5,
+    max_bytes: int | None = None,
 ) -> torch.Tensor:
     """The dense focal stack of ``scene``: its depth-of-field image for each focus distance
     (Sec. 3.3), occlusion-aware (see the module docstring).
@@ -206,6 +214,11 @@ def focal_stack(
         progress: show a tqdm progress bar (stderr) over the depth layers.
         layer_px: thickness of a depth layer in pixels of circle of confusion
             (``layer_px * pitch / pupil_m`` dpt); smaller is more accurate and slower.
+        max_bytes: the memory limit, checked before anything is allocated
+            (:func:`gazelayer.cost.focal_stack_cost`; default
+            :func:`gazelayer.cost.default_max_bytes`): a :class:`gazelayer.errors.CostError`
+            names what drives the cost (a depth map read in the wrong unit spans thousands of
+            dpt: tens of thousands of depth layers and blurs wider than the image).
 
     Returns:
         ``(N, 3, H, W)`` float32 on the scene's device, linear intensity in [0, 1].
@@ -216,6 +229,12 @@ def focal_stack(
         raise ValueError(f"eye must be an EyeModel, got {type(eye).__name__}")
     real_number("layer_px", layer_px, positive=True)
     focus = _focus_list(focus_dpt)
+    cost.check(
+        cost.focal_stack_cost(
+            (scene.height, scene.width), scene.depth_range_dpt, focus, scene.pitch_rad, eye.pupil_m, layer_px
+        ),
+        max_bytes,
+    )
     from tqdm.auto import tqdm
 
     pitch = scene.pitch_rad
@@ -225,7 +244,7 @@ def focal_stack(
     acc = torch.zeros(n, 3, h, w, device=dev)
     trans = torch.ones(n, 1, h, w, device=dev)
     focus_t = torch.tensor(focus, dtype=torch.float64)
-    bins, layers = _layers(scene.depth_dpt, layer_px * pitch / eye.pupil_m)
+    bins, layers = _layers(scene.depth_dpt, depth_bin_dpt(pitch, eye.pupil_m, layer_px))
     frequencies: dict = {}  # warped frequencies per FFT length, for this stack only
     for depth, b, (y0, y1, x0, x1) in tqdm(
         layers, desc=f"focal stack {scene.name}", unit="layer", disable=not progress, leave=False
@@ -247,12 +266,15 @@ def focal_stack(
     return (acc / coverage.clamp_min(1e-12)).clamp(0, 1)
 
 
-def dof_image(scene: Scene, focus_dpt: float, eye: EyeModel = EyeModel()) -> torch.Tensor:
+def dof_image(
+    scene: Scene, focus_dpt: float, eye: EyeModel = EyeModel(), *, max_bytes: int | None = None
+) -> torch.Tensor:
     """The depth-of-field image ``(3, H, W)`` of ``scene`` seen by ``eye`` focused at
-    ``focus_dpt`` dpt (Sec. 3.3; the varifocal mode's input). See :func:`focal_stack`."""
+    ``focus_dpt`` dpt (Sec. 3.3; the varifocal mode's input). See :func:`focal_stack` (and its
+    ``max_bytes``)."""
     if isinstance(focus_dpt, torch.Tensor) and focus_dpt.numel() == 1:
         focus_dpt = focus_dpt.reshape(())
-    return focal_stack(scene, [real_number("focus_dpt", focus_dpt)], eye)[0]
+    return focal_stack(scene, [real_number("focus_dpt", focus_dpt)], eye, max_bytes=max_bytes)[0]
 
 
 def stack_depths(near_dpt: float, far_dpt: float, spacing_dpt: float = 0.1) -> torch.Tensor:

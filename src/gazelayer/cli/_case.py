@@ -97,7 +97,7 @@ def run_case(
     """
     from tqdm.auto import tqdm
 
-    from gazelayer import displays, focus, metrics, render
+    from gazelayer import cost, displays, focus, metrics, render
     from gazelayer.planner import NTFSettings, Planner, PlannerConfig, Reading
 
     if not (math.isfinite(true_focus_dpt) and true_focus_dpt >= 0):
@@ -116,12 +116,20 @@ def run_case(
     plan = planner.plan(target)
     volume = plan.volume
     bounds = {"true_focus": true_focus_dpt, "near_bound": volume.near_dpt, "far_bound": volume.far_dpt}
+    archs = {kind: displays.architecture(kind, display, config) for kind in kinds}
+    # what every part will take, checked before any is computed (gazelayer.cost)
+    hw = (scene.height, scene.width)
+    truths = [
+        cost.focal_stack_cost(hw, scene.depth_range_dpt, [f], scene.pitch_rad, display.eye.pupil_m)
+        for f in bounds.values()
+    ]
+    shows = [arch.cost(scene, target, list(bounds.values())) for arch in archs.values()]
+    cost.check(cost.Cost.peak(*truths, *shows))
     truth = {k: render.dof_image(scene, f, display.eye) for k, f in bounds.items()}
     images = {f"ground_truth_{k}": v for k, v in truth.items()}
     arch_summary = {}
-    for kind in kinds:
+    for kind, arch in archs.items():
         name = kind.value
-        arch = displays.architecture(kind, display, config)
         bar = tqdm(desc=f"{name}", unit="step", file=sys.stderr, leave=False, disable=not progress)
         shown = arch.show(scene, target, callback=lambda i, f, b, bar=bar: bar.update(1))
         bar.close()

@@ -88,10 +88,13 @@ def _run(args: argparse.Namespace) -> int:
 
     import uvicorn
 
+    from gazelayer import cost
     from gazelayer.web import SceneStore, ViewerConfig, create_app
     from gazelayer.web.pipeline import Effort
 
     extra = {"effort": Effort()} if args.full_effort else {}
+    # a request may take the viewer's limit, or the command's (--max-memory) if that is less
+    extra["max_request_bytes"] = min(ViewerConfig.max_request_bytes, cost.default_max_bytes())
     config = ViewerConfig(
         full_px=args.size,
         preview_px=min(args.preview_size, args.size),

@@ -40,6 +40,7 @@ from fastapi import FastAPI, File, Form, HTTPException, Request, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 
+from gazelayer import cost
 from gazelayer.displays import COMPARED, DisplayKind
 from gazelayer.fusion import DEFAULT_FUSION, Fusion
 from gazelayer.planner import NTFSettings
@@ -74,6 +75,12 @@ class ViewerConfig:
             NTF at 8 iterations and 5x5 pupil views (Eq. 1 asks for more on wide volumes), to
             stay interactive on a CPU; ``Effort()`` is the full computation.
         preview_effort: the same for the previews.
+        max_request_bytes: the memory one request may take (:func:`gazelayer.web.pipeline.request_cost`,
+            checked before any work; a larger request gets a 422 saying what drives its cost):
+            4 GiB, stricter than the command line's 8 GiB, since ``workers`` requests run at once
+            for clients the server does not know. (The static light field at 256 px, the
+            heaviest request of the default viewer, takes 2.3 GB: its 43-slice NTF keeps every
+            pupil cell's view of both layers.)
     """
 
     full_px: int = 256
@@ -86,6 +93,7 @@ class ViewerConfig:
     max_upload_bytes: int = 16 * 2**20
     max_uploads: int = 8
     max_cached: int = 32
+    max_request_bytes: int = 4 * 2**30
 
     def __post_init__(self) -> None:
         lo, hi = LIMITS.size_px
@@ -99,7 +107,14 @@ class ViewerConfig:
             raise ValueError(f"fov_deg must lie in (0, {MAX_FIELD_DEG:g}] or be None, got {self.fov_deg!r}")
         if self.preview_px > self.full_px:
             raise ValueError(f"preview_px ({self.preview_px}) must not exceed full_px ({self.full_px})")
-        for name in ("workers", "max_queue", "max_upload_bytes", "max_uploads", "max_cached"):
+        for name in (
+            "workers",
+            "max_queue",
+            "max_upload_bytes",
+            "max_uploads",
+            "max_cached",
+            "max_request_bytes",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int) and v > 0):
                 raise ValueError(f"{name} must be a positive int, got {v!r}")
@@ -358,6 +373,13 @@ def create_app(
         scene = store.at_size(req.scene, size_px)
         reading = pipeline.read_tracker(scene, req, req.scene)
         effort = config.preview_effort if preview else config.effort
+        focus = reading.fixation_dpt if req.true_focus_dpt is None else float(req.true_focus_dpt)
+        cached = {k: d for k, key in zip(kinds, keys) if (d := decompositions.get(key)) is not None}
+        # the per-request limit, stricter than the command line's (a ValueError: 422)
+        cost.check(
+            pipeline.request_cost(scene, kinds, reading, focus, effort=effort, cached=cached),
+            config.max_request_bytes,
+        )
         decs, fresh = [], []
         for kind, key in zip(kinds, keys):
             dec = decompositions.get(key)
@@ -368,7 +390,6 @@ def create_app(
             decs.append(dec)
         ticket.report("perceiving")
         t1 = time.perf_counter()
-        focus = reading.fixation_dpt if req.true_focus_dpt is None else float(req.true_focus_dpt)
         eye = decs[0].display.eye
 
         def truth(f: float):

@@ -22,7 +22,7 @@ from collections.abc import Callable, Hashable
 
 import torch
 
-from gazelayer import displays, metrics, optics, planner
+from gazelayer import cost, displays, metrics, optics, planner
 from gazelayer.displays import DisplayKind
 from gazelayer.focus import DEPTH_QUANTUM_DPT, FocusEstimate, Mode
 from gazelayer.fusion import FusionSettings
@@ -47,6 +47,7 @@ __all__ = [
     "decompose",
     "perceive",
     "perceived_image",
+    "request_cost",
     "notices",
     "depth_histogram",
     "pack",
@@ -239,6 +240,34 @@ def decompose(
     shown = arch.show(scene, target, callback=callback)
     urls = {"front": png_data_url(shown.front), "back": png_data_url(shown.back)}
     return Decomposition(kind, shown, display, reading, target, time.perf_counter() - t0, urls)
+
+
+def request_cost(
+    scene: Scene, kinds, reading: Reading, focus_dpt: float, *, effort: Effort = Effort(), cached=None
+) -> cost.Cost:
+    """The memory one request takes (:mod:`gazelayer.cost`, nothing computed): for every display
+    of ``kinds``, its decomposition (unless ``cached``, a ``{kind: Decomposition}``, holds it) and
+    perceiving it at ``focus_dpt``; and the ground truth there."""
+    display = displays.display_for(scene)
+    target = planner.Planner(display, effort.config).target(reading.estimate)
+    cached = cached or {}
+    parts = [
+        displays.judging_cost(
+            scene,
+            display,
+            cached[k].shown.front_dpt,
+            cached[k].shown.back_dpt,
+            [focus_dpt],
+            one_plane=cached[k].shown.mode is Mode.VARIFOCAL,
+        )
+        if k in cached
+        else displays.architecture(k, display, effort.config).cost(scene, target, [focus_dpt])
+        for k in kinds
+    ]
+    truth = cost.focal_stack_cost(
+        (scene.height, scene.width), scene.depth_range_dpt, [focus_dpt], scene.pitch_rad, display.eye.pupil_m
+    )
+    return cost.Cost.peak(truth, *parts)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
