@@ -84,3 +84,248 @@ class TestCommandLine:
         with pytest.raises(SystemExit) as e:
             main(["--max-memory", "lots", "focus"])
         assert e.value.code == 2 and "--max-memory: a memory size must be like 8G" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------------------------
+# the estimates follow the implementation
+
+
+class TestSameSizesAsTheWork:
+    """The cost model's counts are the ones the renderer and the forward model use."""
+
+    @pytest.mark.parametrize(
+        "n, front, back, focus",
+        [
+            (64, 1.3, 1.0, [1.0, 1.1, 1.2, 1.3]),
+            (48, 5.0, 0.8, [0.8, 2.0, 5.0, 9.0]),
+            (32, 2.0, 2.0, [2.0, 0.5]),
+        ],
+    )
+    def test_views_and_fourier_grid(self, n, front, back, focus):
+        import torch
+
+        from gazelayer import layers, optics
+
+        d = optics.prototype().window(n)
+        fr = d.front.n_px
+        for cell_px in (None, 1.0):
+            model = layers.StackModel.create(
+                layers.LayerGeometry(front, back, d.fov_rad),
+                (fr, fr),
+                (n, n),
+                torch.tensor(focus),
+                cell_px=cell_px,
+            )
+            c = cost.stack_model_cost((fr, fr), (n, n), front, back, focus, d.fov_rad, cell_px=cell_px)
+            assert c.counts["pupil_views"] == sum(model.n_views)
+            assert c.counts["fft_px"] == max(model._cells.grid.fft_hw)
+
+    def test_depth_layers_and_blur(self):
+        from gazelayer import render, scene
+
+        sc = scene.builtin("hall", 64)
+        focus = [0.5, 2.0, 6.0]
+        c = cost.focal_stack_cost(sc.depth_dpt.shape, sc.depth_range_dpt, focus, sc.pitch_rad, 4e-3)
+        _, used = render._layers(sc.depth_dpt, cost.depth_bin_dpt(sc.pitch_rad, 4e-3, 0.5))
+        assert len(used) <= c.counts["depth_layers"] <= 2 * len(used) + 2
+        largest = max(4e-3 * abs(d - f) / sc.pitch_rad for d, _, _ in used for f in focus)
+        assert largest <= c.counts["blur_px"] <= largest * 1.05
+
+
+# A call's peak memory, measured in a fresh process: the peak resident set is reset just before
+# the call (/proc/self/clear_refs), so only the call's own allocations count.
+_MEASURE = """
+import json, re, sys, torch
+torch.set_num_threads(1)
+from gazelayer import cost, decompose, layers, optics, render, scene
+def kb(field):
+    return int(re.search(field + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1)) * 1024
+cfg = json.loads(sys.argv[1])
+if cfg["kind"] == "stack":
+    sc = scene.builtin(cfg["scene"], cfg["n"])
+    est = cost.focal_stack_cost(sc.depth_dpt.shape, sc.depth_range_dpt, cfg["focus"], sc.pitch_rad, 4e-3)
+    call = lambda: render.focal_stack(sc, cfg["focus"])
+else:
+    n, fr = cfg["n"], cfg["n"] // 2
+    d = optics.prototype().window(n)
+    focus = torch.linspace(cfg["back"], cfg["front"], cfg["slices"], dtype=torch.float64)
+    stack, w = torch.rand(len(focus), 3, n, n), torch.full((len(focus),), 1 / len(focus))
+    est = cost.ntf_cost((fr, fr), (n, n), cfg["front"], cfg["back"], focus.tolist(), d.fov_rad, cell_px=1.0)
+    call = lambda: decompose.ntf(stack, focus, w, cfg["front"], cfg["back"], fr, d.fov_rad, max_iterations=1, tol=0)
+before = kb("VmRSS")
+open("/proc/self/clear_refs", "w").write("5")
+call()
+print(json.dumps({"estimate": est.bytes, "peak": kb("VmHWM") - before}))
+"""
+
+MEASURED = {
+    "focal stack, 4 slices": {"kind": "stack", "scene": "hall", "n": 128, "focus": [0.5, 1.0, 2.0, 3.0]},
+    "NTF, layers 0.8 and 5 dpt": {"kind": "ntf", "n": 64, "front": 5.0, "back": 0.8, "slices": 12},
+}
+MEASURED_SLOW = {
+    "focal stack, 21 slices": {
+        "kind": "stack",
+        "scene": "shelf",
+        "n": 160,
+        "focus": [0.1 * i for i in range(21)],
+    },
+    "NTF, layers 1 and 2 dpt": {"kind": "ntf", "n": 128, "front": 2.0, "back": 1.0, "slices": 11},
+    "NTF, layers 0.8 and 5 dpt, 43 slices": {
+        "kind": "ntf",
+        "n": 128,
+        "front": 5.0,
+        "back": 0.8,
+        "slices": 43,
+    },
+}
+
+
+def test_estimates_bound_the_measured_peak():
+    """Each estimate is at least the call's peak memory and at most about twice it."""
+    _measure(MEASURED)
+
+
+@pytest.mark.slow
+def test_estimates_bound_the_measured_peak_larger():
+    _measure(MEASURED_SLOW)
+
+
+def _measure(configs: dict) -> None:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    procs = {
+        name: subprocess.Popen(
+            [sys.executable, "-c", _MEASURE, json.dumps(cfg)], env=env, stdout=subprocess.PIPE, text=True
+        )
+        for name, cfg in configs.items()
+    }
+    for name, proc in procs.items():
+        out, _ = proc.communicate(timeout=600)
+        assert proc.returncode == 0, name
+        r = json.loads(out.strip().splitlines()[-1])
+        assert r["peak"] <= r["estimate"] <= 2.2 * r["peak"] + 8 * 2**20, (name, r)
+
+
+# ----------------------------------------------------------------------------------------------
+# the entry points refuse before the work
+
+
+class TestRefusedBeforeTheWork:
+    def test_depth_in_the_wrong_unit(self):
+        """The issue's 48 x 48 depth map read as millimetres (0.5-2 dpt -> 500-2000 dpt): 24 GB."""
+        from gazelayer import render, scene
+
+        sc = scene.builtin("candle", 48)
+        wrong = scene.Scene(sc.color, 1 / (sc.depth_dpt.clamp_min(0.5) * 1e-3), sc.fov_rad)
+        with pytest.raises(
+            CostError, match=r"focal stack: needs about .* GiB \(depth layers .* are they in diopters"
+        ):
+            render.focal_stack(wrong, [1.0])
+
+    def test_ntf_with_a_slice_far_from_both_layers(self):
+        import torch
+
+        from gazelayer import decompose, optics
+
+        d = optics.prototype().window(32)
+        args = (
+            torch.rand(3, 3, 32, 32),
+            torch.tensor([1e3, 1.0, 2.0]),
+            torch.full((3,), 1 / 3),
+            2.0,
+            1.0,
+            16,
+        )
+        with pytest.raises(CostError, match="NTF: needs about"):
+            decompose.ntf(*args, d.fov_rad)
+
+    def test_the_callers_limit(self, monkeypatch):
+        import torch
+
+        from gazelayer import layers, render, scene
+
+        monkeypatch.delenv(cost.MAX_MEMORY_ENV, raising=False)
+        sc = scene.builtin("candle", 32)
+        with pytest.raises(CostError, match="limit of 1000 B"):
+            render.dof_image(sc, 1.0, max_bytes=1000)
+        assert render.dof_image(sc, 1.0, max_bytes=2**30).shape == (3, 32, 32)
+        with pytest.raises(CostError, match="forward model: needs about"):
+            layers.perceive(
+                torch.rand(3, 16, 16), torch.rand(3, 32, 32), 2.0, 1.0, 1.5, sc.fov_rad, max_bytes=1000
+            )
+        monkeypatch.setenv(cost.MAX_MEMORY_ENV, "1K")  # the default follows --max-memory
+        with pytest.raises(CostError, match="limit of 1 KiB"):
+            render.dof_image(sc, 1.0)
+
+    def test_planner_refuses_when_asked_not_when_advanced(self):
+        from gazelayer import displays, planner, scene
+        from gazelayer.focus import ViewVolume
+
+        sc = scene.builtin("shelf", 32)
+        display = displays.display_for(sc)
+        config = planner.PlannerConfig(max_bytes=10_000)
+        plan = planner.Planner(display, config).plan(displays.Target(1.0, ViewVolume(1.3, 0.8)))
+        with pytest.raises(CostError, match=r"the focal stack \+ NTF|focal stack"):
+            planner.steps(plan, sc)  # at the call, before any pixel
+
+    def test_simulate_checks_every_part_first(self, monkeypatch, capsys):
+        import gazelayer.render as render
+
+        def no_work(*a, **k):
+            raise AssertionError("a part was computed before the cost was checked")
+
+        monkeypatch.setattr(render, "focal_stack", no_work)
+        assert main(["--max-memory", "1M", "simulate", "--size", "32", "--compare", "ours", "static_lf"]) == 2
+        err = capsys.readouterr().err
+        assert "needs about" in err and "more than the limit of 1 MiB" in err and "Traceback" not in err
+
+    def test_web_request_over_its_limit_is_a_422(self):
+        """The viewer's per-request limit (at 32 px the static light field needs about 220 MiB,
+        the varifocal display about 1 MiB)."""
+        from fastapi.testclient import TestClient
+
+        from gazelayer.web import ViewerConfig, create_app
+
+        with TestClient(
+            create_app(ViewerConfig(full_px=32, preview_px=16, max_request_bytes=16 * 2**20))
+        ) as client:
+            r = client.post("/api/compute", json={"scene": "shelf", "architecture": "static_lf"})
+            assert r.status_code == 422, r.text
+            assert "needs about" in r.json()["detail"] and "limit of 16 MiB" in r.json()["detail"]
+            ok = client.post("/api/compute", json={"scene": "shelf", "architecture": "varifocal"})
+            assert ok.status_code == 200 and ok.json()["stale"] is False
+
+
+_SCENE = """
+import json, re, sys, torch
+from gazelayer import cost, scene
+def kb(field):
+    return int(re.search(field + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1)) * 1024
+out = {}
+for name in scene.names():
+    before = kb("VmRSS")
+    open("/proc/self/clear_refs", "w").write("5")
+    scene.named(name, 256)
+    out[name] = {"peak": kb("VmHWM") - before, "estimate": cost.scene_cost(256).bytes}
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow
+def test_scene_cost_bounds_building_the_scene():
+    """Building every scene by name takes at most :func:`gazelayer.cost.scene_cost` (measured in a
+    fresh process, the peak reset before each)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", _SCENE], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    for name, r in json.loads(out.stdout.strip().splitlines()[-1]).items():
+        assert r["peak"] <= r["estimate"], (name, r)

@@ -5,9 +5,10 @@ error with exit 2 -- never a traceback, a crash (a signal), or more than the sta
 Each case runs in a child process forked from a server that imported gazelayer once
 (``tests/fuzz_server.py``), under a memory limit (``RLIMIT_AS``) and a time limit (``SIGALRM``):
 
-* **budget**: address space at most :data:`MEMORY_LIMIT` (an allocation beyond it fails and shows
-  as a failure), peak resident memory at most :data:`RSS_BUDGET`, wall time at most
-  :data:`TIME_LIMIT_S` per case;
+* **budget**: the cost model's limit is :data:`COST_LIMIT` (``$GAZELAYER_MAX_MEMORY`` of the
+  children), their address space at most :data:`MEMORY_LIMIT` (an allocation beyond it fails and
+  shows as a failure: a computation the cost model let through but that took more), peak
+  resident memory at most :data:`RSS_BUDGET`, wall time at most :data:`TIME_LIMIT_S` per case;
 * the table (:func:`cases`) covers every option the parsers define -- a test checks that no
   option is left out -- with the values of :data:`INT_VALUES`, :data:`FLOAT_VALUES` and the
   path and string tables;
@@ -32,12 +33,15 @@ import pytest
 from gazelayer.cli import build_parser
 from gazelayer.cli.evaluate import build_study_parser
 
+COST_LIMIT = "2G"
+"""The cost model's limit in the fuzzed commands (``$GAZELAYER_MAX_MEMORY``)."""
 MEMORY_LIMIT = 6 * 2**30
 """Address space of each case's process (``RLIMIT_AS``), 1 GiB of it the imported libraries."""
 RSS_BUDGET = 3 * 2**30
 """Peak resident memory of a case, shared library pages included (bytes)."""
-TIME_LIMIT_S = 120
-"""Wall time of a case (s): the slowest valid runs (a tiny study) take well under it."""
+TIME_LIMIT_S = 300
+"""Wall time of a case (s): the slowest valid runs (a tiny study with two worker processes) take
+40-130 s on this shared 2-core machine."""
 DEFAULT_SAMPLE = 60
 """Cases of the default run (a seeded sample of the whole table)."""
 
@@ -205,8 +209,10 @@ def cases() -> list[tuple[str, list[str]]]:
                 argvs = [_with(base, flag, v) for v in STRINGS[flag]]
             for i, argv in enumerate(argvs):
                 out.append((f"{name} {flag} #{i}", argv))
-    for i, v in enumerate(INT_VALUES):  # the global option
+    for i, v in enumerate(INT_VALUES):  # the global options
         out.append((f"gazelayer --threads #{i}", ["--threads", v, "focus"]))
+    for i, v in enumerate(("0", "-1", "x", "", "1", "1e400", "99999999T", "1K", "64M")):
+        out.append((f"gazelayer --max-memory #{i}", ["--max-memory", v, *BASE["simulate"]]))
     # the files the scene source reads, at their extremes
     for i, (c, d) in enumerate(
         [("{d}/c1.png", "{d}/d1.npy"), ("{d}/c.png", "{d}/dmm.npy"), ("{d}/c.png", "{d}/dfar.npy")]
@@ -246,7 +252,7 @@ def run_cases(selected: list[tuple[str, list[str]]], tmp: pathlib.Path) -> list[
         argv = [a.format(d=inputs) for a in argv]
         lines.append(json.dumps({"id": i, "argv": argv, "cwd": str(cwd)}))
     server = pathlib.Path(__file__).with_name("fuzz_server.py")
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg", "GAZELAYER_MAX_MEMORY": COST_LIMIT}
     proc = subprocess.run(
         [sys.executable, str(server), "--memory-bytes", str(MEMORY_LIMIT), "--time-s", str(TIME_LIMIT_S)],
         input="\n".join(lines) + "\n",

@@ -64,6 +64,9 @@ __all__ = [
     "fourier_grid",
     "depth_bin_dpt",
     "depth_layer_count",
+    "scene_cost",
+    "SCENE_BYTES",
+    "SCENE_BYTES_PER_PX",
     "focal_stack_cost",
     "disc_blur_cost",
     "stack_model_cost",
@@ -308,6 +311,27 @@ def _blur_bytes(channels: int, window_hw, n_diameters: int, r: int) -> tuple[int
     batch = step * fh * k * (6 * 8 + _F32) + step * channels * fh * (2 * _C64 * k + _F32 * fw)
     out = _F32 * n_diameters * channels * int(window_hw[0]) * int(window_hw[1])
     return window + spectrum + batch + out, (fh, fw)
+
+
+SCENE_BYTES = 64 * 2**20
+"""Fixed memory of building a scene by name (its textures, the ray caster's set-up), bytes."""
+SCENE_BYTES_PER_PX = 320
+"""Memory per pixel of building a scene by name (the ray caster's per-pixel rays and hits):
+measured 55-266 B/px at 512 px (hall the most), 156-1004 at 256 px where the fixed part weighs
+in (``tests/test_cost.py``)."""
+
+
+def scene_cost(n_px: int) -> Cost:
+    """What building a scene by name of ``n_px`` pixels across takes (:func:`gazelayer.scene.named`:
+    ray casting the built-ins, resampling the Middlebury pair): :data:`SCENE_BYTES` plus
+    :data:`SCENE_BYTES_PER_PX` per pixel."""
+    n = int(n_px)
+    return Cost(
+        "the scene",
+        int(SCENE_BYTES + SCENE_BYTES_PER_PX * n * n),
+        {"image_px": f"{n}x{n}"},
+        "A smaller --size costs less.",
+    )
 
 
 def focal_stack_cost(

@@ -402,6 +402,9 @@ def load_scene(
     name = scene_name(args)
     if fov is not None:
         check_pitch(fov / n_px, f"--fov-deg {math.degrees(fov):g} over {n_px} px")
+    from gazelayer import cost
+
+    cost.check(cost.scene_cost(n_px))
     sc = scene.named(name, n_px, fov, middlebury_scale=args.middlebury_scale, device=device)
     check_scene(
         sc.depth_dpt,

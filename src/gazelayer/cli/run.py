@@ -233,6 +233,17 @@ def _make_drives(args, display, clock):
     )
 
 
+def _check_cost(scene, display, config) -> None:
+    """The memory of the widest plan the runtime can make -- the scene's whole depth range, what it
+    covers when no gaze is trusted -- checked before the run (:func:`gazelayer.planner.plan_cost`)."""
+    from gazelayer import cost
+    from gazelayer.planner import Planner, plan_cost
+
+    planner = Planner(display, config)
+    widest = planner.plan(planner.target(planner.estimate(scene.depth_dpt, None)))
+    cost.check(plan_cost(widest, scene), config.max_bytes)
+
+
 class _SilenceWatch:
     """Says (once per silent stretch) when the tracker has delivered nothing for
     :data:`TRACKER_SILENT_S` seconds of the runtime's clock."""
@@ -315,6 +326,9 @@ def _run(args) -> int:
                     options.output_path(args.video, "--video"), fps=display.front.refresh_hz, frame_size=size
                 )
             )
+    _check_cost(
+        scene, display, PlannerConfig(ntf=NTFSettings(max_iterations=args.iterations), warm_start=True)
+    )
     try:
         source = _make_source(args, scene, clock)
         front, back = _make_drives(args, display, clock)
