@@ -7,6 +7,7 @@ import pytest
 from gazelayer import cost
 from gazelayer.cli import main
 from gazelayer.errors import CostError, InputError
+from gazelayer.optics import EyeModel
 
 
 class TestSizes:
@@ -116,7 +117,9 @@ class TestSameSizesAsTheWork:
                 torch.tensor(focus),
                 cell_px=cell_px,
             )
-            c = cost.stack_model_cost((fr, fr), (n, n), front, back, focus, d.fov_rad, cell_px=cell_px)
+            c = cost.stack_model_cost(
+                layers.LayerGeometry(front, back, d.fov_rad), (fr, fr), (n, n), focus, cell_px=cell_px
+            )
             assert c.counts["pupil_views"] == sum(model.n_views)
             assert c.counts["fft_px"] == max(model._cells.grid.fft_hw)
 
@@ -125,10 +128,10 @@ class TestSameSizesAsTheWork:
 
         sc = scene.builtin("hall", 64)
         focus = [0.5, 2.0, 6.0]
-        c = cost.focal_stack_cost(sc.depth_dpt.shape, sc.depth_range_dpt, focus, sc.pitch_rad, 4e-3)
-        _, used = render._layers(sc.depth_dpt, cost.depth_bin_dpt(sc.pitch_rad, 4e-3, 0.5))
+        c = cost.focal_stack_cost(sc.depth_dpt.shape, sc.depth_range_dpt, focus, sc.pitch_rad, EyeModel())
+        _, used = render._layers(sc.depth_dpt, cost.depth_bin_dpt(sc.pitch_rad, EyeModel().pupil_m, 0.5))
         assert len(used) <= c.counts["depth_layers"] <= 2 * len(used) + 2
-        largest = max(4e-3 * abs(d - f) / sc.pitch_rad for d, _, _ in used for f in focus)
+        largest = max(EyeModel().pupil_m * abs(d - f) / sc.pitch_rad for d, _, _ in used for f in focus)
         assert largest <= c.counts["blur_px"] <= largest * 1.05
 
 
@@ -143,15 +146,16 @@ def kb(field):
 cfg = json.loads(sys.argv[1])
 if cfg["kind"] == "stack":
     sc = scene.builtin(cfg["scene"], cfg["n"])
-    est = cost.focal_stack_cost(sc.depth_dpt.shape, sc.depth_range_dpt, cfg["focus"], sc.pitch_rad, 4e-3)
+    est = cost.focal_stack_cost(sc.depth_dpt.shape, sc.depth_range_dpt, cfg["focus"], sc.pitch_rad, optics.EyeModel())
     call = lambda: render.focal_stack(sc, cfg["focus"])
 else:
     n, fr = cfg["n"], cfg["n"] // 2
     d = optics.prototype().window(n)
     focus = torch.linspace(cfg["back"], cfg["front"], cfg["slices"], dtype=torch.float64)
     stack, w = torch.rand(len(focus), 3, n, n), torch.full((len(focus),), 1 / len(focus))
-    est = cost.ntf_cost((fr, fr), (n, n), cfg["front"], cfg["back"], focus.tolist(), d.fov_rad, cell_px=1.0)
-    call = lambda: decompose.ntf(stack, focus, w, cfg["front"], cfg["back"], fr, d.fov_rad, max_iterations=1, tol=0)
+    g = layers.LayerGeometry(cfg["front"], cfg["back"], d.fov_rad)
+    est = cost.ntf_cost(g, (fr, fr), (n, n), focus.tolist(), cell_px=1.0)
+    call = lambda: decompose.ntf(stack, focus, w, g, fr, max_iterations=1, tol=0)
 before = kb("VmRSS")
 open("/proc/self/clear_refs", "w").write("5")
 call()
@@ -229,19 +233,18 @@ class TestRefusedBeforeTheWork:
     def test_ntf_with_a_slice_far_from_both_layers(self):
         import torch
 
-        from gazelayer import decompose, optics
+        from gazelayer import decompose, layers, optics
 
         d = optics.prototype().window(32)
         args = (
             torch.rand(3, 3, 32, 32),
             torch.tensor([1e3, 1.0, 2.0]),
             torch.full((3,), 1 / 3),
-            2.0,
-            1.0,
+            layers.LayerGeometry(2.0, 1.0, d.fov_rad),
             16,
         )
         with pytest.raises(CostError, match="NTF: needs about"):
-            decompose.ntf(*args, d.fov_rad)
+            decompose.ntf(*args)
 
     def test_the_callers_limit(self, monkeypatch):
         import torch
@@ -255,7 +258,11 @@ class TestRefusedBeforeTheWork:
         assert render.dof_image(sc, 1.0, max_bytes=2**30).shape == (3, 32, 32)
         with pytest.raises(CostError, match="forward model: needs about"):
             layers.perceive(
-                torch.rand(3, 16, 16), torch.rand(3, 32, 32), 2.0, 1.0, 1.5, sc.fov_rad, max_bytes=1000
+                torch.rand(3, 16, 16),
+                torch.rand(3, 32, 32),
+                layers.LayerGeometry(2.0, 1.0, sc.fov_rad),
+                1.5,
+                max_bytes=1000,
             )
         monkeypatch.setenv(cost.MAX_MEMORY_ENV, "1K")  # the default follows --max-memory
         with pytest.raises(CostError, match="limit of 1 KiB"):

@@ -295,6 +295,12 @@ def _depth_hint(far_dpt: float, near_dpt: float) -> str:
 # what a call allocates
 
 
+def _eye(eye) -> optics.EyeModel:
+    if not isinstance(eye, optics.EyeModel):
+        raise ValueError(f"eye must be an EyeModel, got {type(eye).__name__}")
+    return eye
+
+
 def _blur_bytes(channels: int, window_hw, n_diameters: int, r: int) -> tuple[int, tuple[int, int]]:
     """Peak bytes of :mod:`gazelayer.render`'s Fourier-domain blur of a ``(channels, h + 2r, w + 2r)``
     window by ``n_diameters`` discs: the padded window, its spectrum, one batch of transfer
@@ -339,12 +345,13 @@ def focal_stack_cost(
     depth_range_dpt: tuple[float, float],
     focus_dpt: Sequence[float],
     pitch_rad: float,
-    pupil_m: float,
+    eye: optics.EyeModel,
     layer_px: float = 0.5,
 ) -> Cost:
     """What :func:`gazelayer.render.focal_stack` allocates for a scene of ``shape_hw = (H, W)``
-    pixels of ``pitch_rad`` whose depths span ``depth_range_dpt = (far, near)``, at the ``N``
-    distances ``focus_dpt`` (dpt), for a pupil of ``pupil_m`` (m).
+    pixels of ``pitch_rad`` (rad) whose depths span ``depth_range_dpt = (far, near)`` (dpt), at the
+    ``N`` distances ``focus_dpt`` (dpt), seen by ``eye`` (an :class:`gazelayer.optics.EyeModel`:
+    its pupil sets the blurs); ``layer_px`` as in the renderer.
 
     The stack's accumulators (``(N, 4, H, W)``), the depth bins, and at its largest depth layer
     (taken to cover the whole image: an upper bound) the layer's padded window, its Fourier-domain
@@ -356,6 +363,7 @@ def focal_stack_cost(
     far, near = (float(v) for v in depth_range_dpt)
     focus = [float(f) for f in focus_dpt]
     n = len(focus)
+    pupil_m = _eye(eye).pupil_m
     bins = depth_layer_count(far, near, depth_bin_dpt(pitch_rad, pupil_m, layer_px))
     blur = pupil_m * max(max(abs(near - f), abs(f - far)) for f in focus) / pitch_rad
     r = optics.blur_margin_px(blur)
@@ -390,13 +398,10 @@ def disc_blur_cost(shape, diameter_px: float) -> Cost:
 
 
 def stack_model_cost(
+    geometry,
     front_hw,
     back_hw,
-    front_dpt: float,
-    back_dpt: float,
     focus_dpt: Sequence[float],
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     channels: int = 3,
     accurate: bool = True,
@@ -411,7 +416,9 @@ def stack_model_cost(
 ) -> Cost:
     """What :mod:`gazelayer.layers`' forward model (Eq. 2, :class:`~gazelayer.layers.StackModel`)
     allocates for ``N`` focus distances ``focus_dpt`` (dpt) through layers of ``front_hw`` and
-    ``back_hw`` pixels at ``front_dpt``/``back_dpt`` (dpt) over ``fov_rad``: one ``perceive`` and
+    ``back_hw`` pixels placed by ``geometry`` (a :class:`gazelayer.layers.LayerGeometry`: the
+    layers' distances in dpt, their field in rad, the eye; the arguments of
+    :meth:`~gazelayer.layers.StackModel.create`, in its order): one ``perceive`` and
     one adjoint of ``stacks`` stacks at once, with ``kept_views`` sets of one layer's views held
     (:meth:`~gazelayer.layers.StackModel.layer_views`: NTF holds three). ``flat_front``: the front
     pattern is constant (a one-plane display's transparent front), so no slice needs more than one
@@ -431,7 +438,8 @@ def stack_model_cost(
     focus = [float(f) for f in focus_dpt]
     n, c = len(focus), int(channels)
     retina = (bh, bw)
-    depths = (float(front_dpt), float(back_dpt))
+    depths = (float(geometry.front_dpt), float(geometry.back_dpt))
+    fov_rad, pupil_m = float(geometry.fov_rad), _eye(geometry.eye).pupil_m
     cocs = [[signed_coc_px(pupil_m, fov_rad, retina, retina, d, f) for d in depths] for f in focus]
     max_coc = max(abs(v) for cc in cocs for cyx in cc for v in cyx)
     image = _F32 * c * bh * bw
@@ -515,13 +523,10 @@ def stack_model_cost(
 
 
 def ntf_cost(
+    geometry,
     front_hw,
     back_hw,
-    front_dpt: float,
-    back_dpt: float,
     focus_dpt: Sequence[float],
-    fov_rad: float,
-    pupil_m: float = 4e-3,
     *,
     channels: int = 3,
     accurate: bool = True,
@@ -534,13 +539,10 @@ def ntf_cost(
     pattern of the layer just updated, and the other layer's), two stacks mapped back at once
     (numerator and denominator), and the target, weighted target and perceived stacks."""
     c = stack_model_cost(
+        geometry,
         front_hw,
         back_hw,
-        front_dpt,
-        back_dpt,
         focus_dpt,
-        fov_rad,
-        pupil_m,
         channels=channels,
         accurate=accurate,
         cell_px=cell_px,

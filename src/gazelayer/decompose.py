@@ -185,13 +185,10 @@ def ntf_steps(
     weighted_target = w4 * target
     cost.check(
         cost.ntf_cost(
+            geometry,
             front_hw,
             (h, w),
-            geometry.front_dpt,
-            geometry.back_dpt,
             focus[active.cpu()].tolist(),
-            geometry.fov_rad,
-            geometry.pupil_m,
             channels=c,
             accurate=sampling is PupilSampling.ACCURATE,
             cell_px=cell_px,

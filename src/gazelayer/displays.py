@@ -190,13 +190,10 @@ def judging_cost(
     hw = (scene.height, scene.width)
     costs = [
         cost.stack_model_cost(
-            front_hw(display, hw),
+            layers.LayerGeometry(front_dpt, back_dpt, scene.fov_rad, display.eye),
+            display.front_hw(hw),
             hw,
-            front_dpt,
-            back_dpt,
             [f],
-            scene.fov_rad,
-            display.eye.pupil_m,
             flat_front=one_plane,
         )
         for f in focus_dpt
@@ -269,7 +266,7 @@ class Varifocal:
             scene.depth_range_dpt,
             [focus],
             scene.pitch_rad,
-            self.display.eye.pupil_m,
+            self.display.eye,
         )
         return cost.Cost.peak(
             shown, judging_cost(scene, self.display, focus, focus, perceive_dpt, one_plane=True)

@@ -931,13 +931,10 @@ class StackModel:
         front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
         cost.check(
             cost.stack_model_cost(
+                geometry,
                 front_hw,
                 back_hw,
-                geometry.front_dpt,
-                geometry.back_dpt,
                 focus,
-                geometry.fov_rad,
-                geometry.pupil_m,
                 accurate=sampling is PupilSampling.ACCURATE,
                 cell_px=cell_px,
                 n_side=n_side,

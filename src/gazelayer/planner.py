@@ -687,7 +687,7 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
         raise ValueError(f"plan must be a planner.Plan, got {type(plan).__name__}")
     eye, hw = plan.display.eye, (scene.height, scene.width)
     focus = [plan.focus_dpt] if plan.mode is Mode.VARIFOCAL else plan.stack_dpt.tolist()
-    rendering = cost.focal_stack_cost(hw, scene.depth_range_dpt, focus, scene.pitch_rad, eye.pupil_m)
+    rendering = cost.focal_stack_cost(hw, scene.depth_range_dpt, focus, scene.pitch_rad, eye)
     if plan.mode is Mode.VARIFOCAL:
         return rendering
     cfg = plan.config
@@ -695,13 +695,10 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
     if plan.mode is Mode.PANEL_ALIGNED and cfg.panel_aligned_refine == 0:
         return rendering
     fit = cost.ntf_cost(
-        front_hw(plan.display, hw),
+        _geometry(plan, scene),
+        plan.display.front_hw(hw),
         hw,
-        plan.front_dpt,
-        plan.back_dpt,
         [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
-        scene.fov_rad,
-        eye.pupil_m,
         channels=scene.color.shape[0],
         max_views_side=settings.max_views_side,
         cell_px=decompose.FIT_CELL_PX,

@@ -231,7 +231,7 @@ def focal_stack(
     focus = _focus_list(focus_dpt)
     cost.check(
         cost.focal_stack_cost(
-            (scene.height, scene.width), scene.depth_range_dpt, focus, scene.pitch_rad, eye.pupil_m, layer_px
+            (scene.height, scene.width), scene.depth_range_dpt, focus, scene.pitch_rad, eye, layer_px
         ),
         max_bytes,
     )

@@ -120,7 +120,7 @@ def run_case(
     # what every part will take, checked before any is computed (gazelayer.cost)
     hw = (scene.height, scene.width)
     truths = [
-        cost.focal_stack_cost(hw, scene.depth_range_dpt, [f], scene.pitch_rad, display.eye.pupil_m)
+        cost.focal_stack_cost(hw, scene.depth_range_dpt, [f], scene.pitch_rad, display.eye)
         for f in bounds.values()
     ]
     shows = [arch.cost(scene, target, list(bounds.values())) for arch in archs.values()]

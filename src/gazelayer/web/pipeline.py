@@ -265,7 +265,7 @@ def request_cost(
         for k in kinds
     ]
     truth = cost.focal_stack_cost(
-        (scene.height, scene.width), scene.depth_range_dpt, [focus_dpt], scene.pitch_rad, display.eye.pupil_m
+        (scene.height, scene.width), scene.depth_range_dpt, [focus_dpt], scene.pitch_rad, display.eye
     )
     return cost.Cost.peak(truth, *parts)
 
