@@ -12,8 +12,10 @@ Each case runs in a child process forked from a server that imported gazelayer o
 * the table (:func:`cases`) covers every option the parsers define -- a test checks that no
   option is left out -- with the values of :data:`INT_VALUES`, :data:`FLOAT_VALUES` and the
   path and string tables;
-* the default run takes a fixed, seeded sample of :data:`DEFAULT_SAMPLE` cases (the same every
-  run, drawn without looking at the outcomes); ``pytest -m slow`` runs the whole table.
+* the default run takes a representative table (:func:`representative`): for every command, its
+  first option of each kind (integer, float, input file, depth file, output file or folder,
+  string) with that kind's hostile value of :data:`PICK`, and the issue's worst cases
+  (:data:`WORST`); ``pytest -m slow`` runs the whole table.
 """
 
 from __future__ import annotations
@@ -22,7 +24,6 @@ import argparse
 import json
 import os
 import pathlib
-import random
 import subprocess
 import sys
 
@@ -42,8 +43,30 @@ RSS_BUDGET = 3 * 2**30
 TIME_LIMIT_S = 300
 """Wall time of a case (s): the slowest valid runs (a tiny study with two worker processes) take
 40-130 s on this shared 2-core machine."""
-DEFAULT_SAMPLE = 60
-"""Cases of the default run (a seeded sample of the whole table)."""
+PICK = {
+    "int": "1000000000",
+    "float": "1e300",
+    "colour": "{d}/garbage.png",
+    "depth": "{d}/d8.png",
+    "input": "{d}",
+    "output-file": "{d}/afile/x.json",
+    "output-folder": "{d}/afile",
+}
+"""The hostile value of each kind of option in the default run (strings: their first of
+:data:`STRINGS`)."""
+WORST = (
+    "render files #1",  # a depth map in mm read as dpt: 24 GB before the cost model
+    "simulate files #1",
+    "simulate --true-focus-dpt #3",  # 1e300 dpt (1e9 asked for 114 GB)
+    "simulate --size #4",  # 10^9 px
+    "gazelayer --threads #4",  # 10^9 threads (100000 was a segfault)
+    "gazelayer --max-memory #6",  # 99999999T
+    "gazelayer --max-memory #7",  # 1K: every computation refused
+    "run --tracker #5",  # pupil:// where nothing listens
+    "run --drives #0",  # tic:/dev/null
+    "serve --size #4",
+)
+"""Cases of the issue's worst inputs, always in the default run."""
 
 INT_VALUES = ("-1", "0", "1", "2", "1000000000", "9223372036854775808", "1e3", "abc", "")
 FLOAT_VALUES = ("-1", "0", "1e-300", "1e300", "nan", "inf", "-inf", "1e400", "abc", "")
@@ -73,6 +96,9 @@ BASE = {
         "--iterations",
         "1",
     ],
+    "evaluate fixations": [
+        *("evaluate", "fixations", "--tiny", "--no-quality", "--scenes", "hall", "--fixations", "2"),
+    ],
     "evaluate init-order": [
         *("evaluate", "init-order", "--size", "16", "--max-order", "1", "--ntf-iterations", "2"),
         *("--refine-iterations", "1", "--repeats", "1", "--n-eval", "1"),
@@ -101,6 +127,8 @@ ROLES = {
     "--json": "output-file",
     "--plot": "output-file",
     "--video": "output-file",
+    "--records": "output-file",
+    "--markdown": "output-file",
     "--out": "output-folder",
     "--record": "output-folder",
     "--cache": "output-folder",
@@ -125,6 +153,9 @@ STRINGS = {
     "--scheduler": ("tcp://127.0.0.1:1", "x", "tcp://:0", "tcp://127.0.0.1:99999"),
     "--compare": (["atlantis"], ["static"], [""]),
     "--studies": (["atlantis"], [""]),
+    "--scenes": (["atlantis"], [""], ["hall", "hall"]),
+    "--fusion": ("atlantis", "", "PAPER", "posterior"),
+    "--strategies": (["atlantis"], [""], ["paper", "paper"]),
     "--cases": ("atlantis", ",", ""),
     "--host": ("256.1.1.1", ""),
     "--calibration": ("{d}", "{d}/afile/c.json", "/sys/c.json", "{d}/garbage.npy", "{d}/missing.json", ""),
@@ -175,6 +206,9 @@ def _source(base: list[str], colour: str, depth: str) -> list[str]:
     return argv + ["--color", colour, "--depth", depth]
 
 
+_KIND: dict[str, str] = {}  # "command --option" -> its kind (filled by cases())
+
+
 def cases() -> list[tuple[str, list[str]]]:
     """``(case id, argv)`` for every fuzzed value of every option of every command."""
     out = []
@@ -209,6 +243,7 @@ def cases() -> list[tuple[str, list[str]]]:
                 argvs = [_with(base, flag, v) for v in STRINGS[flag]]
             for i, argv in enumerate(argvs):
                 out.append((f"{name} {flag} #{i}", argv))
+            _KIND[f"{name} {flag}"] = kind
     for i, v in enumerate(INT_VALUES):  # the global options
         out.append((f"gazelayer --threads #{i}", ["--threads", v, "focus"]))
     for i, v in enumerate(("0", "-1", "x", "", "1", "1e400", "99999999T", "1K", "64M")):
@@ -304,10 +339,42 @@ def test_every_option_is_fuzzed():
     assert len(cases()) > 500
 
 
-def test_fuzz_sample(tmp_path):
+def representative(table: list[tuple[str, list[str]]]) -> list[tuple[str, list[str]]]:
+    """The default run's cases: :data:`WORST`, and for every command the first option of each
+    kind with :data:`PICK`'s value (a string option: its first value)."""
+    out, seen = [c for c in table if c[0] in WORST], set()
+    for cid, argv in table:
+        option, i = cid.rsplit(" #", 1)
+        kind = _KIND.get(option)
+        command = option.rsplit(" ", 1)[0]
+        if kind is None or (command, kind) in seen:
+            continue
+        values = (INT_VALUES if kind == "int" else FLOAT_VALUES) if kind in ("int", "float") else None
+        wanted = PICK.get(kind)
+        if values is not None:
+            hit = values[int(i)] == wanted
+        elif wanted is None:  # a string option
+            hit = i == "0"
+        else:
+            hit = any(a == wanted for a in argv)
+        if hit:
+            seen.add((command, kind))
+            if (cid, argv) not in out:
+                out.append((cid, argv))
+    return out
+
+
+def test_the_default_run_covers_every_command_and_the_worst_cases():
     table = cases()
-    selected = random.Random(18).sample(table, DEFAULT_SAMPLE)
-    _check(selected, tmp_path)
+    chosen = representative(table)
+    assert {cid for cid, _ in chosen} >= set(WORST)
+    commands = {cid.rsplit(" #", 1)[0].rsplit(" ", 1)[0] for cid, _ in table}
+    assert commands == {cid.rsplit(" #", 1)[0].rsplit(" ", 1)[0] for cid, _ in chosen}
+    assert len(chosen) < len(table) / 5
+
+
+def test_fuzz_representative(tmp_path):
+    _check(representative(cases()), tmp_path)
 
 
 @pytest.mark.slow

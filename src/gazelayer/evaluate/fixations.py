@@ -56,6 +56,7 @@ from gazelayer.fusion import DEFAULT_FUSION, Fusion, FusionSettings, PosteriorSe
 from gazelayer.optics import DisplaySpec, prototype
 from gazelayer.planner import Planner
 from gazelayer.planner import Reading as PlannerReading
+from gazelayer.scene import names as scene_names
 from gazelayer.tracking import GazeSample
 from gazelayer.tracking.decode import GazeKind
 from gazelayer.tracking.intake import Received
@@ -155,8 +156,8 @@ class FixationConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not self.scenes or not all(isinstance(s, str) for s in self.scenes):
-            raise ValueError(f"scenes must be a non-empty tuple of names, got {self.scenes!r}")
+        if not self.scenes or not all(s in scene_names() for s in self.scenes):
+            raise ValueError(f"scenes must be a non-empty tuple of {scene_names()}, got {self.scenes!r}")
         if not self.accuracies_deg or not all(0 < a <= 10 for a in self.accuracies_deg):
             raise ValueError(f"accuracies_deg must be in (0, 10] deg, got {self.accuracies_deg!r}")
         if not self.strategies or not all(isinstance(s, Fusion) for s in self.strategies):
@@ -635,6 +636,10 @@ def validate_proxy(
 # command line
 
 
+POSTERIOR_SCALES = (0.01, 100.0)
+"""The posterior's error scales the command line accepts (in accuracies or ``eps_dpt``)."""
+
+
 def _config_from_args(args: argparse.Namespace) -> FixationConfig:
     config = {"quick": FixationConfig.quick, "full": FixationConfig.full, "tiny": FixationConfig.tiny}[
         args.size
@@ -645,7 +650,8 @@ def _config_from_args(args: argparse.Namespace) -> FixationConfig:
     if args.accuracy_deg:
         changes["accuracies_deg"] = tuple(args.accuracy_deg)
     if args.strategies:
-        changes["strategies"] = tuple(Fusion.parse(s) for s in args.strategies)
+        with options.bad_input("--strategies"):
+            changes["strategies"] = tuple(Fusion.parse(s) for s in args.strategies)
     for name in (
         "fixations",
         "window_px",
@@ -662,14 +668,35 @@ def _config_from_args(args: argparse.Namespace) -> FixationConfig:
         for k in ("tail", "gaze_sigma_scale", "vergence_sigma_scale", "cone_coverage")
         if getattr(args, f"posterior_{k}") is not None
     }
-    if post:
-        changes["posterior"] = dataclasses.replace(config.posterior, **post)
     if args.noise:
         changes["noise"] = NoiseModel(args.noise)
     if args.no_quality:
         changes["quality"] = False
     changes["middlebury_scale"] = options.middlebury_scale(args)
-    return dataclasses.replace(config, **changes)
+    for flag, values, (lo, hi) in (
+        ("--accuracy-deg", args.accuracy_deg or (), (options.ACCURACY_DEG[0], 10.0)),
+        ("--posterior-gaze-sigma-scale", [args.posterior_gaze_sigma_scale], POSTERIOR_SCALES),
+        ("--posterior-vergence-sigma-scale", [args.posterior_vergence_sigma_scale], POSTERIOR_SCALES),
+        ("--posterior-cone-coverage", [args.posterior_cone_coverage], (0.01, 0.9999)),
+    ):
+        for v in values:
+            options.require(
+                v is None or (math.isfinite(v) and lo <= v <= hi),
+                f"{flag} must lie in [{lo:g}, {hi:g}], got {v}",
+            )
+    if args.fixations is not None:
+        options.int_in(args.fixations, "--fixations", 1, 100_000)
+    if args.window_px is not None:
+        options.int_in(args.window_px, "--window-px", config.eval_px, 1024)
+    if args.seed is not None:
+        options.seed(args.seed)
+    if args.validate is not None:
+        options.int_in(args.validate, "--validate", 1, 1000)
+        options.require(not args.no_quality, "--validate compares PSNRs: it cannot go with --no-quality")
+    with options.bad_input("evaluate fixations"):  # the config checks the other numbers
+        if post:
+            changes["posterior"] = dataclasses.replace(config.posterior, **post)
+        return dataclasses.replace(config, **changes)
 
 
 def _run(args: argparse.Namespace) -> int:
