@@ -148,7 +148,21 @@ class TestEstimate:
         with pytest.raises(ValueError, match="accuracy_deg"):
             Reading((0.0, 0.0), None, 0.0)
         with pytest.raises(ValueError, match="reading"):
-            Planner(DISPLAY).estimate(torch.ones(4, 4), (0.0, 0.0))
+            Planner(DISPLAY).estimate(torch.ones(N_PX, N_PX), (0.0, 0.0))
+
+    def test_depth_map_must_span_the_field(self):
+        # a map half as wide as the display's field (a window of it): the gaze would be looked up
+        # at the wrong pixels, so it is refused, naming the parameter and the fix
+        reading = Reading((0.0, 0.0), 1.0, 1.0)
+        with pytest.raises(ValueError, match=rf"depth_dpt is {N_PX // 2} px wide.*window\({N_PX // 2}\)"):
+            Planner(DISPLAY).estimate(torch.ones(N_PX, N_PX // 2), reading)
+        with pytest.raises(ValueError, match="depth_dpt is"):
+            Planner(DISPLAY).estimate(torch.ones(N_PX, N_PX // 2), None)  # with no reading as well
+        with pytest.raises(ValueError, match="depth_dpt must be an"):
+            Planner(DISPLAY).estimate(torch.ones(2, N_PX, N_PX), reading)
+        # the same map with the display cut to it is fine
+        est = Planner(prototype().window(N_PX // 2)).estimate(torch.ones(N_PX, N_PX // 2), reading)
+        assert est.focus_dpt == pytest.approx(1.0)
 
 
 class TestSteps:

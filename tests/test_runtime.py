@@ -319,6 +319,8 @@ class TestRuntime:
         src = SyntheticSource(alternating_path(DISPLAY.fov_rad), 0.05)
         with pytest.raises(ValueError, match="depth_dpt"):
             Runtime(DISPLAY, torch.full((16, 16), float("nan")), src, f, b, constant_decomposer(), clock)
+        with pytest.raises(ValueError, match=r"depth_dpt is 8 px wide.*window\(8\)"):  # not the field
+            Runtime(DISPLAY, torch.ones(16, 8), src, f, b, constant_decomposer(), clock)
         with pytest.raises(ValueError, match="retarget_dpt"):
             RuntimeConfig(retarget_dpt=-1.0)
 

@@ -79,6 +79,7 @@ __all__ = [
     "diffraction_cut",
     "gaze_in_field",
     "check_scene",
+    "check_depth",
     "steps",
     "plan_cost",
     "run",
@@ -457,6 +458,25 @@ def check_scene(scene: Scene, display: DisplaySpec) -> None:
         )
 
 
+def check_depth(depth_dpt: torch.Tensor, display: DisplaySpec) -> None:
+    """Refuse a depth map that is not an ``(H, W)`` tensor or whose width at the display's back
+    pitch does not span the display's field (the planner looks the gaze up on the back grid; a
+    narrower map, e.g. a window of the field, needs ``display.window(W)``, else the gaze would be
+    looked up at the wrong pixels), naming ``depth_dpt``, both fields and the fix."""
+    if not isinstance(depth_dpt, torch.Tensor) or depth_dpt.ndim != 2:
+        raise ValueError(
+            f"depth_dpt must be an (H, W) tensor in dpt, got {getattr(depth_dpt, 'shape', depth_dpt)!r}"
+        )
+    width = int(depth_dpt.shape[-1])
+    span_rad = width * display.back.pitch_rad
+    if not math.isclose(span_rad, display.fov_rad, rel_tol=1e-6):
+        raise ValueError(
+            f"depth_dpt is {width} px wide, {span_rad:.6g} rad at the display's back pitch, but the "
+            f"display's field is {display.fov_rad:.6g} rad ({display.back.n_px} px); use "
+            f"display.window({width}) or a depth map on the back grid"
+        )
+
+
 # ----------------------------------------------------------------------------------------------
 # deciding
 
@@ -495,7 +515,12 @@ class Planner:
             depth_dpt: ``(H, W)`` depth map in dpt.
             reading: the tracker reading, or ``None``.
             real_depth_dpt: optional ``(H, W)`` real-world depth in dpt (nearer surface wins).
+
+        Raises:
+            ValueError: naming ``depth_dpt``, when it does not span the display's field
+                (:func:`check_depth`).
         """
+        check_depth(depth_dpt, self.display)
         fov = self.display.fov_rad
         gaze = None
         if reading is not None:

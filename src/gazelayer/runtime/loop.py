@@ -49,7 +49,7 @@ from gazelayer.checks import real_number
 from gazelayer.focus import FocusEstimate, FocusSource, Mode, ViewVolume
 from gazelayer.hardware import Clock, Drive, DriveMonitor, FaultEvent, FaultKind, VirtualClock
 from gazelayer.optics import DisplaySpec
-from gazelayer.planner import Plan, Planner, PlannerConfig, Reading, gaze_in_field
+from gazelayer.planner import Plan, Planner, PlannerConfig, Reading, check_depth, gaze_in_field
 from gazelayer.runtime.sinks import PresentedFrame, Sink
 from gazelayer.runtime.worker import Decomposer, DecompositionWorker, Job, Patterns
 from gazelayer.tracking.intake import GazeSource
@@ -192,10 +192,7 @@ class Runtime:
             raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
         if not isinstance(config, RuntimeConfig):
             raise ValueError(f"config must be a RuntimeConfig, got {type(config).__name__}")
-        if not isinstance(depth_dpt, torch.Tensor) or depth_dpt.ndim != 2:
-            raise ValueError(
-                f"depth_dpt must be an (H, W) tensor in dpt, got {getattr(depth_dpt, 'shape', depth_dpt)!r}"
-            )
+        check_depth(depth_dpt, display)  # an (H, W) map spanning the display's field
         if not bool(torch.isfinite(depth_dpt).all()) or bool((depth_dpt < 0).any()):
             raise ValueError("depth_dpt must be finite and >= 0 dpt everywhere")
         self.display = display
