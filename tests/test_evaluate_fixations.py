@@ -162,3 +162,8 @@ def test_proxy_validation_pairs_the_same_fixations():
     v = validate_proxy(config, fixations=1, validate_px=40, iterations=3)
     assert 1 <= len(v["pairs"]) <= 2
     assert v["mean_abs_diff_db"] <= v["max_abs_diff_db"]
+    # one fixation: each strategy's medians are its own frame's PSNR, by the proxy and in full
+    assert set(v["medians"]) == {"paper", "cover_both"}
+    for by_acc in v["medians"].values():
+        (proxy, full) = by_acc[2.0]
+        assert [proxy, full] in v["pairs"]

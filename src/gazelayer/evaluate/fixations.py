@@ -25,8 +25,10 @@ central ``eval_px`` = 32 px, 1 deg, around the fixated pixel).
 The fast proxy (validated by :func:`validate_proxy`): the patterns are computed for a small
 window of ``window_px`` pixels around the fixation (not the whole field), with the study's capped
 pupil sampling and iteration budget; strategies that arrive at the same volume and U share one
-decomposition. The full computation decomposes a window ``validate_px`` wide with Eq. 1's exact
-pupil sampling and more iterations, and is compared with the proxy fixation by fixation.
+decomposition. The full computation decomposes a window ``validate_px`` wide with the fit's
+uncapped pupil cells (``max_views_side=None``) and more iterations, and is compared with the
+proxy fixation by fixation. Both are judged by the same eye, the accurate one of issue 13
+(:meth:`gazelayer.displays.Shown.perceive`).
 
 Output: ``{"default": NAME, "results": [{"strategy", "scene", "accuracy_deg", "fixations",
 "miss_rate", "psnr_median_db", "psnr_p5_db"}]}``, a Markdown table and a plot; the per-fixation
@@ -589,11 +591,15 @@ def validate_proxy(
     config: FixationConfig, fixations: int = 3, validate_px: int = 128, iterations: int = 30
 ) -> dict:
     """PSNR of the proxy (``config``'s window and budget) against the full computation (a window
-    ``validate_px`` wide, Eq. 1's exact pupil sampling, ``iterations`` NTF iterations) for the first
+    ``validate_px`` wide, the fit's uncapped pupil cells, ``iterations`` NTF iterations) for the first
     ``fixations`` fixations of every scene and accuracy of ``config`` and every distinct volume.
 
     Returns ``{"pairs": [[proxy_db, full_db], ...], "mean_abs_diff_db", "max_abs_diff_db",
-    "spearman", "seconds"}``.
+    "spearman", "medians", "seconds"}``; ``pairs`` has one entry per distinct volume of a
+    fixation, ``medians`` per strategy and accuracy the median PSNR over the fixations (every
+    strategy's own frame) by the proxy and by the full computation,
+    ``{strategy: {accuracy: [proxy_db, full_db]}}``: whether the proxy's bias changes a
+    strategy's median against another's.
     """
     from scipy import stats
 
@@ -606,6 +612,7 @@ def validate_proxy(
         size=dataclasses.replace(config.size, ntf_iterations=iterations, max_views_side=None),
     )
     pairs = []
+    per: dict[str, dict[float, list[list[float]]]] = {s.value: {} for s in config.strategies}
     for scene in config.scenes:
         for acc in config.accuracies_deg:
             case = {"scene": scene, "accuracy_deg": acc, "first": 0, "count": fixations}
@@ -617,6 +624,7 @@ def validate_proxy(
                 seen = set()
                 for s in config.strategies:
                     pa, pb = ra["strategies"][s.value], rb["strategies"][s.value]
+                    per[s.value].setdefault(acc, []).append([pa["psnr_db"], pb["psnr_db"]])
                     key = (pa["near_dpt"], pa["far_dpt"], pa["psnr_db"])
                     if key not in seen:
                         seen.add(key)
@@ -628,6 +636,10 @@ def validate_proxy(
         "mean_abs_diff_db": float(diff.mean()),
         "max_abs_diff_db": float(diff.max()),
         "spearman": float(stats.spearmanr(p[:, 0], p[:, 1]).statistic) if len(p) > 2 else math.nan,
+        "medians": {
+            s: {a: np.median(np.array(v), axis=0).tolist() for a, v in by_acc.items()}
+            for s, by_acc in per.items()
+        },
         "seconds": time.perf_counter() - start,
     }
 
@@ -709,6 +721,9 @@ def _run(args: argparse.Namespace) -> int:
             f"max {v['max_abs_diff_db']:.2f} dB, Spearman {v['spearman']:.3f} ({v['seconds']:.0f} s)",
             file=out,
         )
+        for s, by_acc in v["medians"].items():
+            for a, (proxy, full) in by_acc.items():
+                print(f"{s} at {a:g} deg: median PSNR {proxy:.1f} dB proxy, {full:.1f} dB full", file=out)
         options.write_json(options.json_target(args), v)
         return 0
     res = fixation_study(config, workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache)
