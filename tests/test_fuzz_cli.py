@@ -14,8 +14,8 @@ Each case runs in a child process forked from a server that imported gazelayer o
   path and string tables;
 * the default run takes a representative table (:func:`representative`): for every command, its
   first option of each kind (integer, float, input file, depth file, output file or folder,
-  string) with that kind's hostile value of :data:`PICK`, and the issue's worst cases
-  (:data:`WORST`); ``pytest -m slow`` runs the whole table.
+  string) with that kind's hostile value of :data:`PICK` (an option several commands share, once),
+  and the issue's worst cases (:data:`WORST`); ``pytest -m slow`` runs the whole table.
 """
 
 from __future__ import annotations
@@ -54,6 +54,10 @@ PICK = {
 }
 """The hostile value of each kind of option in the default run (strings: their first of
 :data:`STRINGS`)."""
+COSTLY = {"evaluate contrast", "evaluate quality", "evaluate resolution"}
+"""Studies whose valid tiny run takes 25-80 s on this shared machine: in the default run their
+numbers get ``-1`` (out of every range: refused before the work) instead of :data:`PICK`'s
+value; the slow run gives them every value."""
 WORST = (
     "render files #1",  # a depth map in mm read as dpt: 24 GB before the cost model
     "simulate files #1",
@@ -340,27 +344,38 @@ def test_every_option_is_fuzzed():
 
 
 def representative(table: list[tuple[str, list[str]]]) -> list[tuple[str, list[str]]]:
-    """The default run's cases: :data:`WORST`, and for every command the first option of each
-    kind with :data:`PICK`'s value (a string option: its first value)."""
-    out, seen = [c for c in table if c[0] in WORST], set()
+    """The default run's cases: :data:`WORST`, and for every command (in :data:`BASE`'s order, the
+    cheap ones first) its first option of each kind not already chosen for an earlier command
+    (options shared by several commands, such as a study's ``--workers``, are fuzzed once), with
+    :data:`PICK`'s value (a string option: its first value)."""
+    out = [c for c in table if c[0] in WORST]
+    order = {name: i for i, name in enumerate(BASE)}
+    by_option: dict[str, list[tuple[str, list[str]]]] = {}
     for cid, argv in table:
-        option, i = cid.rsplit(" #", 1)
+        by_option.setdefault(cid.rsplit(" #", 1)[0], []).append((cid, argv))
+    seen, flags = set(), set()
+    for option in sorted(by_option, key=lambda o: order.get(o.rsplit(" ", 1)[0], len(order))):
+        command, flag = option.rsplit(" ", 1)
         kind = _KIND.get(option)
-        command = option.rsplit(" ", 1)[0]
-        if kind is None or (command, kind) in seen:
+        if kind is None or (command, kind) in seen or flag in flags:
             continue
-        values = (INT_VALUES if kind == "int" else FLOAT_VALUES) if kind in ("int", "float") else None
-        wanted = PICK.get(kind)
-        if values is not None:
-            hit = values[int(i)] == wanted
-        elif wanted is None:  # a string option
-            hit = i == "0"
-        else:
-            hit = any(a == wanted for a in argv)
-        if hit:
-            seen.add((command, kind))
-            if (cid, argv) not in out:
-                out.append((cid, argv))
+        wanted = "-1" if command in COSTLY and kind in ("int", "float") else PICK.get(kind)
+        for cid, argv in by_option[option]:
+            i = int(cid.rsplit(" #", 1)[1])
+            if kind in ("int", "float"):
+                hit = (INT_VALUES if kind == "int" else FLOAT_VALUES)[i] == wanted
+            else:
+                hit = i == 0 if wanted is None else wanted in argv
+            if hit:
+                seen.add((command, kind))
+                flags.add(flag)
+                if (cid, argv) not in out:
+                    out.append((cid, argv))
+                break
+    # a command all of whose options are shared: its output file, refused before the work
+    for command in BASE:
+        if not any(kind for c, kind in seen if c == command):
+            out.append(next(c for c in by_option[f"{command} --json"] if PICK["output-file"] in c[1]))
     return out
 
 
