@@ -110,5 +110,7 @@ class TestRuntime:
             iteration_ms(1, 0.2)
         with pytest.raises(ValueError, match="volume_dpt"):
             iteration_ms(16, 0.0)
+        with pytest.raises(ValueError, match="volume_dpt"):
+            iteration_ms(16, 1e-300)  # one plane to the planner: nothing to time (a fuzz case)
         with pytest.raises(ValueError, match="center_dpt"):
             iteration_ms(16, 1.0, center_dpt=0.2)

@@ -31,7 +31,7 @@ from gazelayer.planner import NTFSettings, PlannerConfig, Target
 from gazelayer.scene import builtin
 from gazelayer.timing import sync
 
-__all__ = ["device_name", "iteration_ms", "runtime_study", "plot_fig14", "register_cli"]
+__all__ = ["device_name", "MIN_VOLUME_DPT", "iteration_ms", "runtime_study", "plot_fig14", "register_cli"]
 
 
 def device_name(device: torch.device | str) -> str:
@@ -50,6 +50,11 @@ def device_name(device: torch.device | str) -> str:
     return f"CPU {cpu} ({torch.get_num_threads()} torch threads)"
 
 
+MIN_VOLUME_DPT = 0.01
+"""The narrowest view volume timed (dpt): a tenth of the slice spacing. Narrower ones are one
+plane to the planner (a volume of 1e-300 dpt is varifocal, with no NTF to time)."""
+
+
 def iteration_ms(
     back_px: int,
     volume_dpt: float,
@@ -65,7 +70,7 @@ def iteration_ms(
 
     Args:
         back_px: back-panel pixels across (the front at the prototype's 1:2, at least 1).
-        volume_dpt: view-volume full width in dpt (> 0).
+        volume_dpt: view-volume full width in dpt (>= :data:`MIN_VOLUME_DPT`).
         center_dpt: the volume's centre in dpt (>= volume_dpt / 2).
         iterations: timed iterations (>= 1), after the first step; the median is taken.
         scene_name: the built-in scene whose focal stack is decomposed.
@@ -79,8 +84,8 @@ def iteration_ms(
     """
     if not (isinstance(back_px, int) and back_px >= 2):
         raise ValueError(f"back_px must be an int >= 2, got {back_px!r}")
-    if not (volume_dpt > 0):
-        raise ValueError(f"volume_dpt must be > 0, got {volume_dpt!r}")
+    if not (volume_dpt >= MIN_VOLUME_DPT):
+        raise ValueError(f"volume_dpt must be >= {MIN_VOLUME_DPT} dpt, got {volume_dpt!r}")
     if center_dpt < volume_dpt / 2:
         raise ValueError(f"center_dpt must be >= volume_dpt / 2 = {volume_dpt / 2}, got {center_dpt!r}")
     if not (isinstance(iterations, int) and iterations >= 1):
@@ -192,8 +197,8 @@ def _run(args: argparse.Namespace) -> int:
         f"--resolutions must lie in 2..3756 px (120 deg at the prototype's pitch), got {args.resolutions}",
     )
     options.require(
-        all(0 < v <= 3.0 for v in args.volumes),
-        f"--volumes must lie in (0, 3] dpt (centred at 1.5), got {args.volumes}",
+        all(MIN_VOLUME_DPT <= v <= 3.0 for v in args.volumes),
+        f"--volumes must lie in [{MIN_VOLUME_DPT}, 3] dpt (centred at 1.5), got {args.volumes}",
     )
     options.int_in(args.iterations, "--iterations", 1, 1000)
     if args.max_views_side is not None:
