@@ -117,6 +117,23 @@ def test_summary_and_targets():
     assert both["psnr_median_change_db"] == pytest.approx(-0.2) and both["median_within_0_5_db"]
     assert not both["p5_improves"]
 
+    # Without quality (--no-quality) the PSNR targets are absent, never NaN.
+    bare = [{"strategies": {k: {"miss": v["miss"]} for k, v in r["strategies"].items()}} for r in recs]
+    for row in targets({"records": {"hall@1": bare}}, accuracies=(1.0,)):
+        assert row["psnr_median_change_db"] is None and row["p5_improves"] is None
+        assert isinstance(row["miss_halved"], bool)
+
+
+def test_cli_without_quality_prints_no_nan(tmp_path, capsys):
+    from gazelayer.cli import main
+
+    args = ["evaluate", "fixations", "--tiny", "--fixations", "3", "--strategies", "paper", "cover_both"]
+    assert main([*args, "--no-quality", "--records", str(tmp_path / "r.json")]) == 0
+    printed = capsys.readouterr()
+    assert "nan" not in (printed.out + printed.err).lower()
+    assert "no quality" in printed.out + printed.err
+    assert json.loads((tmp_path / "r.json").read_text())["targets"]
+
 
 def test_cli_writes_json_table_and_plot(tmp_path):
     from gazelayer.cli import main

@@ -514,6 +514,7 @@ def targets(result: dict, builtin=("hall", "shelf", "candle"), accuracies=(1.0, 
         m0, med0, p50 = stats(pooled["paper"])
         for s, recs in pooled.items():
             m, med, p5 = stats(recs)
+            quality = not (math.isnan(med) or math.isnan(med0))  # False under --no-quality
             out.append(
                 {
                     "strategy": s,
@@ -522,10 +523,10 @@ def targets(result: dict, builtin=("hall", "shelf", "candle"), accuracies=(1.0, 
                     "miss_rate": m,
                     "paper_miss_rate": m0,
                     "miss_halved": m <= m0 / 2,
-                    "psnr_median_change_db": med - med0,
-                    "median_within_0_5_db": med - med0 >= -0.5,
-                    "psnr_p5_change_db": p5 - p50,
-                    "p5_improves": p5 > p50,
+                    "psnr_median_change_db": med - med0 if quality else None,
+                    "median_within_0_5_db": med - med0 >= -0.5 if quality else None,
+                    "psnr_p5_change_db": p5 - p50 if quality else None,
+                    "p5_improves": p5 > p50 if quality else None,
                 }
             )
     return out
@@ -732,10 +733,14 @@ def _run(args: argparse.Namespace) -> int:
     for t in targets(res):
         if t["strategy"] == "paper":
             continue
+        quality = (
+            "no quality (--no-quality)"
+            if t["psnr_median_change_db"] is None
+            else f"median PSNR {t['psnr_median_change_db']:+.2f} dB; p5 {t['psnr_p5_change_db']:+.2f} dB"
+        )
         print(
             f"{t['accuracy_deg']:g} deg, {t['strategy']}: miss {t['miss_rate']:.0%} vs paper "
-            f"{t['paper_miss_rate']:.0%} (halved: {t['miss_halved']}); median PSNR "
-            f"{t['psnr_median_change_db']:+.2f} dB; p5 {t['psnr_p5_change_db']:+.2f} dB",
+            f"{t['paper_miss_rate']:.0%} (halved: {t['miss_halved']}); {quality}",
             file=out,
         )
     print(f"\n{res['seconds']:.0f} s", file=out)
