@@ -7,23 +7,30 @@ Times, on the prototype's panels (back 1440^2, front 720^2 by default) or a wind
 * iteration: one NTF iteration (Eq. 4) on that stack (per published intermediate);
 * alignment: :func:`gazelayer.align.align_patterns` with the identity and with a calibration whose
   magnification depends on position (per frame);
-* presentation: the presenter's finite check and clamp (per frame).
+* presentation: the presenter's finite check and clamp (per frame);
+* time to target (issue 19, ``gazelayer bench --cases time_to_target``): from a new target (a gaze
+  jump to another depth) to (a) its first pattern and (b) a pattern within 1 dB PSNR of the
+  converged one, per mode and layered start, in ms and in 60 Hz frames.
 
 Prints median ms over ``--repeat`` runs and each per-frame stage's share of the 60 Hz budget, on
-the CPU and, when available, on CUDA (same process, same inputs)::
+the CPU and, when available, on CUDA (same process, same inputs; ``--devices`` picks)::
 
     python benchmarks/bench_runtime.py              # 1440^2 / 720^2
     python benchmarks/bench_runtime.py --size 360   # a 360^2 / 180^2 window, same pitch
+    python benchmarks/bench_runtime.py --devices cuda --size 1440 --json out/runtime-1440.json
 """
 
 from __future__ import annotations
 
 import argparse
+import pathlib
 
 import torch
 
 from gazelayer import layers
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
+from gazelayer.bench import run_bench
+from gazelayer.cli.options import write_json
 from gazelayer.decompose import ntf
 from gazelayer.focus import Mode, choose_mode, estimate_focus
 from gazelayer.optics import prototype
@@ -108,11 +115,23 @@ def main() -> None:
     ap.add_argument("--scene", default="candle")
     ap.add_argument("--focus-dpt", type=float, default=1.0, help="measured vergence in dpt")
     ap.add_argument("--accuracy-deg", type=float, default=1.0, help="tracker accuracy in deg")
+    ap.add_argument(
+        "--devices",
+        nargs="+",
+        choices=("cpu", "cuda"),
+        default=None,
+        help="default: cpu, and cuda if present",
+    )
+    ap.add_argument("--json", default=None, help="write the figures (both parts, every device) to this file")
+    ap.add_argument("--skip-budget", action="store_true", help="only the time to target")
     args = ap.parse_args()
-    devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+    devices = args.devices or ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+    if "cuda" in devices and not torch.cuda.is_available():
+        ap.error("--devices cuda: no CUDA device visible to torch")
     frame_ms = 1000 / prototype().front.refresh_hz
     base = None
-    for dev in devices:
+    out = {"size": args.size, "frame_ms": frame_ms, "budget": {}, "time_to_target": {}}
+    for dev in [] if args.skip_budget else devices:
         r = budget(args.size, dev, args.repeat, args.scene, args.focus_dpt, args.accuracy_deg)
         name = torch.cuda.get_device_name() if dev == "cuda" else "cpu"
         print(
@@ -133,6 +152,20 @@ def main() -> None:
             f"  {'presenter total':24s} {per_frame:10.2f} ms  per frame      {per_frame / frame_ms * 100:6.1f}% of a 60 Hz frame"
         )
         base = base or r["times"]
+        out["budget"][dev] = r
+    for dev in devices:
+        report = run_bench(dev, args.size, args.repeat, ["time_to_target"])
+        name = torch.cuda.get_device_name() if dev == "cuda" else "cpu"
+        print(f"\n{name}: time from a new target, back {args.size}^2 (the frame: {frame_ms:.1f} ms at 60 Hz)")
+        for c in report.cases:
+            frames = "never" if c.ms is None else f"{c.ms / frame_ms:6.1f} frames"
+            ms = "      -" if c.ms is None else f"{c.ms:10.1f} ms"
+            print(f"  {c.name:52s} {ms}  {frames}  {c.note}")
+        out["time_to_target"][dev] = report.to_json()
+    if args.json:
+        pathlib.Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        write_json(args.json, out)  # strict JSON: non-finite numbers as null
+        print(f"\nwrote {args.json}")
 
 
 if __name__ == "__main__":

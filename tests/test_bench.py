@@ -4,12 +4,13 @@ output has the documented schema. No timing is asserted."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
 import torch
 
-from gazelayer import bench, decompose, layers, optics, render
+from gazelayer import bench, decompose, layers, optics, planner, render
 from gazelayer.cli import main as cli_main
 
 FOV_32 = optics.prototype().window(32).back.fov_rad
@@ -142,26 +143,53 @@ class TestLoopFocalStack:
 class TestTiming:
     def test_time_and_floor_positive(self):
         assert bench.time_ms(lambda: torch.ones(10).sum(), "cpu", repeats=2) > 0
-        assert bench.floor_ms(1 << 16, "cpu", repeats=1) > 0
+        bandwidth = bench.copy_bandwidth("cpu", repeats=1, n_bytes=1 << 20)
+        assert bandwidth > 0 and bench.floor_ms(1 << 16, bandwidth) == pytest.approx((1 << 16) / bandwidth)
 
     @pytest.mark.parametrize("kwargs", [{"repeats": 0}, {"warmup": -1}, {"repeats": 1.5}])
     def test_invalid(self, kwargs):
         with pytest.raises(ValueError, match="repeats"):
             bench.time_ms(lambda: None, "cpu", **kwargs)
         with pytest.raises(ValueError, match="n_bytes"):
-            bench.floor_ms(0, "cpu")
+            bench.floor_ms(0, 1.0)
+        with pytest.raises(ValueError, match="bandwidth"):
+            bench.floor_ms(10, 0.0)
+        with pytest.raises(ValueError, match="n_bytes"):
+            bench.copy_bandwidth("cpu", n_bytes=2)
+
+
+class TestFloorBytes:
+    """The floor counts the bytes of every pass over every pupil view and slice (issue 19)."""
+
+    def test_pass_and_ntf_bytes(self):
+        geo = layers.LayerGeometry(1.3, 1.0, FOV_32)
+        model = layers.StackModel.create(geo, (16, 16), (32, 32), torch.tensor([1.0, 1.15, 1.3]))
+        image = 3 * 32 * 32 * 4
+        views = sum(model.n_views)
+        assert model.n_views[0] == 1 and model.n_views[2] == 1 and views > 3  # focused on a layer: 1
+        assert bench.pass_bytes(model, 3, forward=1) == 3 * views * image
+        assert bench.pass_bytes(model, 3, adjoint_stacks=(2,)) == 5 * views * image
+        # ntf(max_iterations=1): start, then 2 forward and 2 adjoint passes of 2 stacks: 19 images
+        assert bench.ntf_bytes(model, 3, 1) == 19 * views * image
+        assert bench.ntf_bytes(model, 3, 4, starts=2) == (6 + 4 * 16) * views * image
+
+    def test_render_bytes(self):
+        scene = bench.bench_scene(16)
+        assert bench.render_bytes(scene, 2) == 2 * (3 + 1 + 3) * 16 * 16 * 4
 
 
 class TestRunBench:
     def test_report_and_json_schema(self):
         report = bench.run_bench("cpu", 16, repeats=1, cases=["perceive", "panel_aligned", "align"])
         data = report.to_json()
-        assert set(data) == {"device", "threads", "cases"}
+        assert set(data) == {"device", "threads", "copy_gb_per_s", "cases"}
         assert data["device"] == "cpu" and data["threads"] == torch.get_num_threads()
+        assert data["copy_gb_per_s"] > 0
         assert [c["name"] for c in data["cases"]] == ["perceive", "panel_aligned", "align"]
         for c in data["cases"]:
-            assert set(c) == {"name", "size", "ms", "baseline_ms", "floor_ms"}
+            assert set(c) == {"name", "size", "ms", "baseline_ms", "floor_ms", "x_floor", "detail"}
             assert c["size"] == 16 and c["ms"] > 0 and c["floor_ms"] > 0
+            assert c["x_floor"] == pytest.approx(c["ms"] / c["floor_ms"])
         assert data["cases"][2]["baseline_ms"] is None
         assert data["cases"][0]["baseline_ms"] > 0
         # same outputs as the baselines
@@ -201,7 +229,7 @@ class TestCLI:
         assert rc == 0
         data = json.loads(out.read_text())
         assert [c["name"] for c in data["cases"]] == ["perceive", "frame_varifocal"]
-        assert set(data["cases"][1]) == {"name", "size", "ms", "baseline_ms", "floor_ms"}
+        assert set(data["cases"][1]) == {"name", "size", "ms", "baseline_ms", "floor_ms", "x_floor", "detail"}
         assert "frame_varifocal" in capsys.readouterr().out
 
     def test_bad_arguments(self, capsys):
@@ -210,6 +238,34 @@ class TestCLI:
         assert cli_main(["bench", "--size", "4"]) == 2
         assert cli_main(["bench", "--size", "16", "--repeats", "0"]) == 2
         assert "repeats" in capsys.readouterr().err
+
+    def test_time_to_target(self, capsys):
+        """Every mode and layered start, (a) first pattern and (b) within 1 dB, with PSNRs that
+        say why; the varifocal mode's only step is its target."""
+        report = bench.run_bench("cpu", 8, repeats=1, cases=["time_to_target"])
+        names = [c.name for c in report.cases]
+        variants = {n.split(":", 1)[1] for n in names}
+        want = {"varifocal", "panel_aligned"} | {f"layered-{s.value}" for s in planner.LayeredStart}
+        assert want <= variants and "layered-transparent-warm-jump" in variants
+        assert len(names) == 2 * len(variants)
+        for c in report.cases:
+            d = c.detail
+            assert len(d["psnr_db"]) == len(d["step_ms"]) == len(d["ntf_iterations"]) >= 1
+            assert all(a <= b for a, b in zip(d["step_ms"], d["step_ms"][1:]))  # times from the target
+            if c.name.startswith("to_target_first"):
+                assert d["step"] == 0 and c.ms == pytest.approx(d["step_ms"][0] + d["align_ms"])
+            elif d["step"] is not None:
+                k = d["step"]
+                assert d["psnr_db"][k] >= d["converged_db"] - 1.0
+                assert all(p < d["converged_db"] - 1.0 for p in d["psnr_db"][:k])
+            if c.ms is not None:
+                assert c.floor_ms > 0 and c.x_floor == c.ms / c.floor_ms
+            if c.name.split(":")[1].startswith("layered"):
+                assert c.baseline == "paper's start" and c.baseline_ms > 0
+        vf = [c for c in report.cases if c.name.endswith(":varifocal")]
+        assert all(c.ms == vf[0].ms and c.detail["psnr_db"] == [math.inf] for c in vf)
+        json.dumps(report.to_json())  # serialisable
+        assert "to_target_1dB:layered-transparent" in report.table()
 
     def test_case_names_match(self):
         from gazelayer.cli.bench import CASE_NAMES

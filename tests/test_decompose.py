@@ -231,6 +231,75 @@ class TestNTFSteps:
         assert next(it, None) is None and first[1].iteration == 1
 
 
+class TestCandidates:
+    """Several starting points (issue 19): the NTF takes the one with the lowest objective."""
+
+    def test_starts_from_the_best_candidate(self, realisable):
+        bad, good = (
+            (torch.full((3, 16, 16), 0.1), torch.full((3, 32, 32), 0.1)),
+            (_rand(3, 16, 16, seed=4), _rand(3, 32, 32, seed=5)),
+        )
+        kw = dict(max_iterations=2, tol=0)
+        alone = {
+            k: list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, init=p, **kw))
+            for k, p in (("bad", bad), ("good", good))
+        }
+        assert alone["good"][0].objective < alone["bad"][0].objective
+        for init, cands, want in ((bad, [good], 1), (good, [bad], 0), (None, [bad, good], 2)):
+            got = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, init=init, candidates=cands, **kw))
+            assert all(s.start == want for s in got)
+            for s, ref in zip(got, alone["good"], strict=True):  # the same iterates as from the good one
+                assert torch.equal(s.front, ref.front) and torch.equal(s.back, ref.back)
+                assert s.objective == ref.objective
+        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, init=bad, candidates=[good], **kw)
+        assert torch.equal(res.back, alone["good"][-1].back)
+
+    def test_invalid_candidates(self, realisable):
+        with pytest.raises(ValueError, match="candidate 0 back"):
+            decompose.ntf_steps(
+                realisable, FOCUS, W, GEO, 16, candidates=[(torch.ones(3, 16, 16), torch.ones(3, 8, 8))]
+            )
+        with pytest.raises(ValueError, match="candidate 1 front"):
+            decompose.ntf_steps(
+                realisable,
+                FOCUS,
+                W,
+                GEO,
+                16,
+                candidates=[
+                    (torch.ones(3, 16, 16), torch.ones(3, 32, 32)),
+                    (torch.full((3, 16, 16), 2.0), torch.ones(3, 32, 32)),
+                ],
+            )
+        with pytest.raises(ValueError, match="candidates"):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, candidates=torch.ones(2))
+        with pytest.raises(ValueError, match="grad"):
+            decompose.ntf_steps(
+                realisable,
+                FOCUS,
+                W,
+                GEO,
+                16,
+                candidates=[(torch.ones(3, 16, 16, requires_grad=True), torch.ones(3, 32, 32))],
+            )
+
+
+class TestThreads:
+    def test_result_does_not_depend_on_the_thread_count(self, realisable):
+        """Beyond float rounding (issue 19): the same fit on 1 and 2 torch threads."""
+        before = torch.get_num_threads()
+        out = []
+        try:
+            for threads in (1, 2):
+                torch.set_num_threads(threads)
+                out.append(decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=5, tol=0))
+        finally:
+            torch.set_num_threads(before)
+        torch.testing.assert_close(out[0].front, out[1].front, atol=1e-5, rtol=0)
+        torch.testing.assert_close(out[0].back, out[1].back, atol=1e-5, rtol=0)
+        torch.testing.assert_close(out[0].objective, out[1].objective, atol=0, rtol=1e-5)
+
+
 class TestWeightedObjective:
     def test_values(self):
         t = torch.zeros(2, 1, 2, 2)

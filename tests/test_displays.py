@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from gazelayer import displays, metrics, optics, render
 from gazelayer import scene as scenes
 from gazelayer.focus import Mode, ModeThresholds, ViewVolume, estimate_focus
+from gazelayer.planner import LayeredStart
 
 N_PX = 40
 DISPLAY = optics.prototype().window(N_PX)
@@ -149,7 +150,10 @@ class TestOurs:
 
     def test_callback_and_timing(self, shelf):
         seen = []
-        shown = displays.Ours(DISPLAY, displays.PlannerConfig(ntf=displays.NTFSettings(3, 0))).show(
+        config = displays.PlannerConfig(
+            ntf=displays.NTFSettings(3, 0), layered_start=LayeredStart.TRANSPARENT
+        )
+        shown = displays.Ours(DISPLAY, config).show(
             shelf, _target(1.0, 0.2), callback=lambda i, f, b: seen.append(i)
         )
         assert seen == [1, 2, 3] and shown.seconds > 0

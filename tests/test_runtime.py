@@ -16,7 +16,7 @@ from gazelayer.align import Calibration, LayerCalibration, align_patterns
 from gazelayer.focus import FocusSource, Mode, scene_range_estimate
 from gazelayer.hardware import DriveSpec, SimFault, SimFaultKind, SimulatedDrive, VirtualClock
 from gazelayer.optics import prototype
-from gazelayer.planner import NTFSettings, Planner, PlannerConfig
+from gazelayer.planner import LayeredStart, NTFSettings, Planner, PlannerConfig
 from gazelayer.runtime import (
     DecompositionWorker,
     Job,
@@ -362,7 +362,7 @@ class TestRuntime:
 
 class TestMakeDecomposer:
     @staticmethod
-    def _setup(config=PlannerConfig(ntf=NTFSettings(3, tol=0.0))):
+    def _setup(config=PlannerConfig(ntf=NTFSettings(3, tol=0.0), layered_start=LayeredStart.TRANSPARENT)):
         display, scene = DISPLAY, ramp_scene()
         return display, scene, make_job(1, Mode.LAYERED, display, scene.depth_dpt, config)
 
@@ -398,7 +398,11 @@ class TestMakeDecomposer:
         display, scene, cold = self._setup()
         init = (torch.zeros(3, 8, 8), torch.full((3, 16, 16), 0.5))
         for warm in (False, True):
-            _, _, job = self._setup(PlannerConfig(ntf=NTFSettings(1, tol=0.0), warm_start=warm))
+            _, _, job = self._setup(
+                PlannerConfig(
+                    ntf=NTFSettings(1, tol=0.0), layered_start=LayeredStart.TRANSPARENT, warm_start=warm
+                )
+            )
             job = dataclasses.replace(job, init=init)
             (p,) = make_decomposer(scene, display)(job)
             (q,) = make_decomposer(scene, display)(dataclasses.replace(job, init=None))

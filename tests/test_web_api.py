@@ -878,8 +878,10 @@ class TestDecomposeProgress:
             s, DisplayKind.OURS, reading, effort=SMALL_EFFORT, report=lambda *a: reports.append(a)
         )
         assert dec.shown.mode is Mode.LAYERED
-        assert reports[0] == ("focal stack", 0, 2)
-        assert reports[1:] == [("decomposing", i, 2) for i in range(1, dec.shown.iterations + 1)]
+        total = 1 + SMALL_EFFORT.ntf.max_iterations  # the first pattern (issue 19), then the NTF
+        assert reports[0] == ("focal stack", 0, total)
+        assert reports[1:] == [("decomposing", i, total) for i in range(1, len(reports))]
+        assert 2 <= len(reports) <= total + 1
 
 
 # ------------------------------------------------------------------------------------------------

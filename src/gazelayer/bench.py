@@ -18,20 +18,43 @@ Every case times one operation of the pipeline (paper Fig. 2) on the same inputs
     (:func:`loop_focal_stack`);
   - alignment and whole frames: none (``None``);
 
-* ``floor_ms``: the time to stream, once, the bytes the operation must read and write: a
-  ``copy_`` between two buffers on the same device that together hold that many bytes (it reads
-  half of them and writes the other half), measured in the same run. ``ms / floor_ms`` is the
-  "x floor" column: 1 would be an operation as fast as memory allows.
+* ``floor_ms`` (issue 19): the bytes the algorithm must touch, at the copy bandwidth measured in
+  the same run (:func:`copy_bandwidth`: a ``copy_`` between two buffers larger than the caches).
+  For the two-layer model the bytes are counted per pupil view and slice (:func:`pass_bytes`):
+  a forward pass reads both layers' views and writes the retinal image (3 images), an adjoint
+  pass for ``G`` stacks reads the fixed layer's view and ``G`` retinal images and writes ``G``
+  sums (``1 + 2 G``); one NTF iteration is 2 forward passes and two adjoint passes of 2 stacks
+  (numerator and denominator), 16 images per view and slice, and its start one forward pass. Rendering reads the scene (colour
+  and depth) and writes each slice; the closed form and the alignment read their inputs and
+  write their outputs once; whole frames and the time to a target add up the passes they made.
+  ``ms / floor_ms`` is the "x floor" column: 1 would be an algorithm as fast as memory allows.
 
 The scene is synthetic and deterministic (:func:`bench_scene`: seeded noise texture on a slanted
 wall with a nearer square), at the prototype's angular pitch (a ``size`` pixel window of the
 46 deg field), so that the number of depth layers and pupil views does not depend on ``size``.
 Geometry: a layered volume 1.0-1.3 dpt (four slices 0.1 dpt apart), a panel-aligned volume
 1.0-1.2 dpt, a varifocal focus at 1.5 dpt; front panel at half the back's resolution.
+
+``time_to_target`` (issue 19) is what the user waits for after a gaze jump to another depth: the
+wall-clock time from the new target (the planner's plan, then :func:`gazelayer.planner.steps`,
+exactly what the runtime's worker runs) to (a) the first pattern for it and (b) the first
+pattern whose PSNR is within 1 dB of the converged one, each plus one alignment (the
+presenter's warp). PSNR: the patterns seen by the judging eye (the accurate eye's 0.5 px cells)
+against the plan's focal stack, weighted by its slice weights (Eq. 3 as a mean squared error).
+The converged pattern is the paper's decomposition (transparent start; the closed form for the
+panel-aligned mode) run to a relative change of 1e-4 (at most 100 iterations). Layered targets
+are timed for every :class:`gazelayer.planner.LayeredStart`, cold and with the previous target's
+converged patterns as the warm start, after a small move (0.12 dpt) and after a jump (0.5 dpt),
+on the benchmark scene (whose noise wall the varifocal image already fits within 1 dB) and on
+:func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it does not).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import statistics
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -39,10 +62,10 @@ import numpy as np
 import scipy.sparse as sp
 import torch
 
-from gazelayer import align, decompose, displays, layers, optics, panel_aligned, render
-from gazelayer.focus import ViewVolume
+from gazelayer import align, decompose, displays, layers, optics, panel_aligned, planner, render
+from gazelayer.focus import Mode, ViewVolume
 from gazelayer.scene import Scene
-from gazelayer.timing import time_ms
+from gazelayer.timing import sync, time_ms
 
 __all__ = [
     "CASES",
@@ -50,8 +73,15 @@ __all__ = [
     "CaseResult",
     "BenchReport",
     "time_ms",
+    "copy_bandwidth",
     "floor_ms",
+    "pass_bytes",
+    "ntf_bytes",
+    "render_bytes",
+    "TargetRun",
+    "time_to_target",
     "bench_scene",
+    "bench_planes_scene",
     "bench_calibration",
     "sparse_sampling_matrix",
     "SparseTwoLayer",
@@ -70,6 +100,7 @@ CASES = (
     "frame_varifocal",
     "frame_panel_aligned",
     "frame_layered",
+    "time_to_target",
 )
 #: The sparse-matrix baseline runs up to this many back pixels across: its matrices take about
 #: ``12 * 4 * views * H * W`` bytes per layer (gigabytes at 720^2).
@@ -80,22 +111,67 @@ _LAYERED = (1.3, 1.0)  # near, far (dpt): half-width 0.15 dpt -> layered mode
 _PANEL_ALIGNED = (1.2, 1.0)  # half-width 0.1 dpt -> panel-aligned mode
 _VARIFOCAL_DPT = 1.5
 _STACK_SPACING_DPT = 0.1
+_BANDWIDTH_BYTES = 1 << 27  # copy buffers of 64 MiB each: larger than the caches
+#: the previous targets of ``time_to_target``: the layered volume moved by these (dpt)
+_MOVES_DPT = {"small": -0.12, "jump": 0.5}
+_CONVERGED = planner.NTFSettings(max_iterations=100, tol=1e-4)
+_WITHIN_DB = 1.0
 
 
 # ----------------------------------------------------------------------------------------------
 # timing
 
 
-def floor_ms(n_bytes: int, device, *, repeats: int = 5) -> float:
-    """The bandwidth floor of an operation that must read and write ``n_bytes`` bytes in all: the
-    median time (ms) of a ``copy_`` between two float32 buffers of ``n_bytes / 2`` bytes each on
-    ``device`` (one read and one write stream, ``n_bytes`` moved)."""
+def copy_bandwidth(device, *, repeats: int = 5, n_bytes: int = _BANDWIDTH_BYTES) -> float:
+    """The device's copy bandwidth in bytes per ms: ``2 n_bytes`` (one read and one write stream)
+    over the median time of a ``copy_`` between two float32 buffers of ``n_bytes`` each."""
+    if not (isinstance(n_bytes, int) and n_bytes >= _BYTES):
+        raise ValueError(f"n_bytes must be an int >= {_BYTES}, got {n_bytes!r}")
+    src = torch.rand(n_bytes // _BYTES, device=device)
+    dst = torch.empty_like(src)
+    ms = time_ms(lambda: dst.copy_(src), device, repeats=max(repeats, 5), warmup=2)
+    return 2 * src.numel() * _BYTES / ms
+
+
+def floor_ms(n_bytes: int, bandwidth: float) -> float:
+    """The floor of an algorithm that must touch ``n_bytes`` bytes at ``bandwidth`` bytes per ms
+    (:func:`copy_bandwidth`), in ms."""
     if not (isinstance(n_bytes, int) and n_bytes > 0):
         raise ValueError(f"n_bytes must be a positive int, got {n_bytes!r}")
-    n = max(1, n_bytes // (2 * _BYTES))
-    src = torch.rand(n, device=device)
-    dst = torch.empty_like(src)
-    return time_ms(lambda: dst.copy_(src), device, repeats=max(repeats, 5), warmup=2)
+    if not (isinstance(bandwidth, (int, float)) and math.isfinite(bandwidth) and bandwidth > 0):
+        raise ValueError(f"bandwidth must be a positive number of bytes per ms, got {bandwidth!r}")
+    return n_bytes / bandwidth
+
+
+def pass_bytes(
+    model: layers.StackModel, channels: int, forward: int = 0, adjoint_stacks: Sequence[int] = ()
+) -> int:
+    """Bytes the two-layer model must touch for ``forward`` forward passes and one adjoint pass
+    per entry of ``adjoint_stacks`` (its number ``G`` of stacks) over every pupil view and slice
+    of ``model`` (``model.n_views``): per view and slice a forward pass reads two views and writes
+    the retinal image, an adjoint pass reads the fixed layer's view and ``G`` retinal images and
+    writes ``G`` sums; every image is ``channels`` float32 planes of the retina's grid."""
+    image = channels * model.back_hw[0] * model.back_hw[1] * _BYTES
+    per_view = 3 * forward + sum(1 + 2 * g for g in adjoint_stacks)
+    return sum(model.n_views) * per_view * image
+
+
+def _fit_model(geometry: layers.LayerGeometry, front_hw, back_hw, focus_dpt) -> layers.StackModel:
+    """The forward model NTF fits (the accurate eye at :data:`gazelayer.decompose.FIT_CELL_PX`)."""
+    return layers.StackModel.create(geometry, front_hw, back_hw, focus_dpt, cell_px=decompose.FIT_CELL_PX)
+
+
+def ntf_bytes(model: layers.StackModel, channels: int, iterations: int, starts: int = 1) -> int:
+    """:func:`pass_bytes` of an NTF (:func:`gazelayer.decompose.ntf_steps`): one forward pass per
+    candidate start, then per iteration two forward passes and two adjoint passes of two stacks
+    (numerator and denominator)."""
+    return pass_bytes(model, channels, starts + 2 * iterations, (2, 2) * iterations)
+
+
+def render_bytes(scene: Scene, slices: int) -> int:
+    """Bytes a focal stack of ``slices`` must touch: the scene read (colour and depth) and each
+    slice written, per slice."""
+    return slices * (scene.color.shape[0] + 1 + 3) * scene.height * scene.width * _BYTES
 
 
 # ----------------------------------------------------------------------------------------------
@@ -115,6 +191,22 @@ def bench_scene(size: int, device=None) -> Scene:
     depth[a:b, a:b] = 2.0
     fov = optics.prototype().window(size).back.fov_rad
     return Scene(color.to(device), depth.to(device), fov, "bench")
+
+
+def bench_planes_scene(size: int, device=None) -> Scene:
+    """A genuinely layered benchmark scene (where no single plane is a good answer): the left
+    half at 1.3 dpt and the right half at 1.0 dpt (the layered volume's ends), textured with
+    seeded noise at the front panel's resolution (upsampled x2, so that the front can show it
+    sharp), at the prototype's back pitch."""
+    if not (isinstance(size, int) and size >= 8):
+        raise ValueError(f"size must be an int >= 8 pixels, got {size!r}")
+    g = torch.Generator().manual_seed(4321)
+    low = torch.rand(1, 3, size // 2, size // 2, generator=g)
+    color = torch.nn.functional.interpolate(low, size=(size, size), mode="bilinear", align_corners=False)[0]
+    depth = torch.full((size, size), _LAYERED[1])
+    depth[:, : size // 2] = _LAYERED[0]
+    fov = optics.prototype().window(size).back.fov_rad
+    return Scene(color.clamp(0, 1).to(device), depth.to(device), fov, "bench-planes")
 
 
 def bench_calibration() -> align.Calibration:
@@ -308,32 +400,172 @@ def loop_focal_stack(
 
 
 # ----------------------------------------------------------------------------------------------
+# time to a new target (issue 19)
+
+
+@dataclass(frozen=True)
+class TargetRun:
+    """One timed run of a new target through :func:`gazelayer.planner.steps`.
+
+    Attributes:
+        step_ms: per published step, the wall time from the target (before planning) to it (ms;
+            median over the repeats).
+        psnr_db: per step, the PSNR of its patterns under the judging eye against the plan's
+            focal stack, slice-weighted (dB).
+        converged_db: the converged pattern's PSNR (dB).
+        ntf_iterations: per step, the NTF iterations made.
+        floor_bytes: per step, the bytes the work up to it must touch (:func:`pass_bytes`).
+    """
+
+    step_ms: tuple[float, ...]
+    psnr_db: tuple[float, ...]
+    converged_db: float
+    ntf_iterations: tuple[int, ...]
+    floor_bytes: tuple[int, ...]
+
+    def within(self, db: float = _WITHIN_DB) -> int | None:
+        """The first step within ``db`` dB of the converged PSNR, ``None`` if none is."""
+        return next((k for k, p in enumerate(self.psnr_db) if p >= self.converged_db - db), None)
+
+
+def _psnr_db(model: layers.StackModel | None, stack, weights, front, back) -> float:
+    perceived = model.perceive(front, back).clamp(0, 1) if model is not None else back[None].clamp(0, 1)
+    mse = float(decompose.weighted_objective(stack, perceived, weights))
+    return math.inf if mse == 0 else -10 * math.log10(mse)
+
+
+def time_to_target(
+    scene: Scene,
+    plan: planner.Plan,
+    init: tuple[torch.Tensor, torch.Tensor] | None = None,
+    *,
+    repeats: int = 3,
+    device=None,
+    converged: tuple[torch.Tensor, torch.Tensor] | None = None,
+) -> TargetRun:
+    """Time ``plan`` (a new target, see the module docstring) on ``scene`` through
+    :func:`gazelayer.planner.steps` from ``init`` (the previous patterns, or ``None``): one
+    warm-up run, then ``repeats`` timed runs (the plan is made again inside each, from its
+    target); every step's patterns are judged after the timing. ``converged``: the converged
+    patterns of this target (:func:`converged_patterns`; computed when ``None``)."""
+    device = scene.color.device if device is None else torch.device(device)
+    maker = planner.Planner(plan.display, plan.config)
+
+    def one():
+        sync(device)
+        t0 = time.perf_counter()
+        out = []
+        for s in planner.steps(maker.plan(plan.target), scene, init):
+            sync(device)
+            out.append(((time.perf_counter() - t0) * 1e3, s))
+        return out
+
+    one()
+    runs = [one() for _ in range(repeats)]
+    if len({len(r) for r in runs}) != 1:
+        raise RuntimeError("the steps of one plan differ between runs")
+    step_ms = tuple(statistics.median(r[k][0] for r in runs) for k in range(len(runs[0])))
+    steps = [s for _, s in runs[0]]
+    eye = plan.display.eye
+    if plan.mode is Mode.VARIFOCAL:
+        target = render.dof_image(scene, plan.focus_dpt, eye)[None]
+        weights = torch.ones(1, dtype=torch.float64)
+        judge = None
+        converged_db = math.inf
+    else:
+        target = render.focal_stack(scene, plan.stack_dpt, eye)
+        weights = plan.weights
+        geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, eye)
+        judge = layers.StackModel.create(
+            geometry, steps[0].front.shape[-2:], steps[0].back.shape[-2:], plan.stack_dpt, device=device
+        )
+        ref = converged_patterns(scene, plan) if converged is None else converged
+        converged_db = _psnr_db(judge, target, weights, *ref)
+    psnr = tuple(_psnr_db(judge, target, weights, s.front, s.back) for s in steps)
+    return TargetRun(
+        step_ms,
+        psnr,
+        converged_db,
+        tuple(s.ntf_iterations for s in steps),
+        _step_bytes(scene, plan, steps, init),
+    )
+
+
+def converged_patterns(scene: Scene, plan: planner.Plan) -> tuple[torch.Tensor, torch.Tensor]:
+    """The converged patterns of ``plan``'s target: the paper's decomposition (transparent start,
+    or the closed form in the panel-aligned mode) run to a relative change of 1e-4 (at most 100
+    iterations)."""
+    config = dataclasses.replace(
+        plan.config,
+        ntf=_CONVERGED,
+        panel_aligned_refine=_CONVERGED.max_iterations,
+        layered_start=planner.LayeredStart.TRANSPARENT,
+        warm_start=False,
+    )
+    ref = planner.run(planner.Planner(plan.display, config).plan(plan.target), scene)
+    return ref.front, ref.back
+
+
+def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...]:
+    """Per step, the bytes the work up to it must touch: the slices rendered so far (all of them
+    before an NTF iteration), the closed form's inputs and outputs where it ran, and the NTF's
+    passes (:func:`ntf_bytes`, one start pass per candidate)."""
+    if plan.mode is Mode.VARIFOCAL:
+        return (render_bytes(scene, 1),)
+    c, n = scene.color.shape[0], len(plan.stack_dpt)
+    kind = plan.config.layered_start if plan.mode is Mode.LAYERED else None
+    closed_form = kind is not planner.LayeredStart.TRANSPARENT and kind is not planner.LayeredStart.VARIFOCAL
+    shown_first = kind is not planner.LayeredStart.TRANSPARENT
+    extra = 2 * _nbytes(steps[0].front, steps[0].back) if closed_form else 0  # 2 slices in, 2 out
+    first_slices = n
+    if shown_first:
+        first_slices = 2 if kind in (None, planner.LayeredStart.CLOSED_FORM) else 1
+    geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, plan.display.eye)
+    model = _fit_model(geometry, steps[0].front.shape[-2:], steps[0].back.shape[-2:], plan.stack_dpt)
+    warm = plan.config.warm_start and init is not None and kind is not None
+    starts = 1 + (warm and kind is not planner.LayeredStart.TRANSPARENT)
+    starts += kind is planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM  # the shown image's objective
+    out = []
+    for k, s in enumerate(steps):
+        if k == 0 and shown_first:
+            out.append(
+                render_bytes(scene, first_slices)
+                + (0 if kind is planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM else extra)
+            )
+        else:
+            out.append(render_bytes(scene, n) + extra + ntf_bytes(model, c, s.ntf_iterations, starts))
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------------------------
 # the cases
 
 
 @dataclass(frozen=True)
 class CaseResult:
     """One benchmark case. Times in ms (medians); ``baseline_ms`` is ``None`` where there is no
-    baseline (or it was skipped, see ``note``); ``max_abs_diff`` compares the outputs of the two."""
+    baseline (or it was skipped, see ``note``); ``max_abs_diff`` compares the outputs of the two;
+    ``detail`` holds a case's own figures (e.g. the PSNRs of ``time_to_target``)."""
 
     name: str
     size: int
-    ms: float
+    ms: float | None
     baseline_ms: float | None
-    floor_ms: float
+    floor_ms: float | None
     baseline: str = ""
     note: str = ""
     max_abs_diff: float | None = None
+    detail: dict = dataclasses.field(default_factory=dict)
 
     @property
     def ratio(self) -> float | None:
         """How many times faster than the baseline."""
-        return None if self.baseline_ms is None else self.baseline_ms / self.ms
+        return None if self.baseline_ms is None or self.ms is None else self.baseline_ms / self.ms
 
     @property
-    def x_floor(self) -> float:
-        """``ms`` in units of the bandwidth floor."""
-        return self.ms / self.floor_ms
+    def x_floor(self) -> float | None:
+        """``ms`` in units of the floor."""
+        return None if self.ms is None or self.floor_ms is None else self.ms / self.floor_ms
 
     def to_json(self) -> dict:
         return {
@@ -342,12 +574,15 @@ class CaseResult:
             "ms": self.ms,
             "baseline_ms": self.baseline_ms,
             "floor_ms": self.floor_ms,
+            "x_floor": self.x_floor,
+            "detail": self.detail,
         }
 
 
 @dataclass(frozen=True)
 class BenchReport:
-    """All cases of one run and where they ran."""
+    """All cases of one run and where they ran; ``bandwidth`` is the copy bandwidth (bytes per
+    ms) the floors were computed with."""
 
     device: str
     threads: int
@@ -355,33 +590,44 @@ class BenchReport:
     size: int
     front_px: int
     cases: tuple[CaseResult, ...]
+    bandwidth: float = math.nan
 
     def to_json(self) -> dict:
-        """The machine-readable form: ``{"device", "threads", "cases": [{"name", "size", "ms",
-        "baseline_ms", "floor_ms"}, ...]}``."""
-        return {"device": self.device, "threads": self.threads, "cases": [c.to_json() for c in self.cases]}
+        """The machine-readable form: ``{"device", "threads", "copy_gb_per_s", "cases": [{"name",
+        "size", "ms", "baseline_ms", "floor_ms", "x_floor", "detail"}, ...]}``."""
+        return {
+            "device": self.device,
+            "threads": self.threads,
+            "copy_gb_per_s": self.bandwidth / 1e6,
+            "cases": [c.to_json() for c in self.cases],
+        }
 
     def table(self) -> str:
         """A plain-text table of the cases."""
         head = (
             f"device {self.device}, threads {self.threads}, dtype {self.dtype}, back {self.size}x{self.size} px, "
-            f"front {self.front_px}x{self.front_px} px, torch {torch.__version__}"
+            f"front {self.front_px}x{self.front_px} px, torch {torch.__version__}, "
+            f"copy bandwidth {self.bandwidth / 1e6:.1f} GB/s"
         )
         rows = [
             ("case", "size", "ms", "baseline", "baseline ms", "ratio", "floor ms", "x floor", "max |diff|")
         ]
+
+        def num(v, fmt):
+            return "-" if v is None else format(v, fmt)
+
         for c in self.cases:
             rows.append(
                 (
                     c.name,
                     f"{c.size}^2",
-                    f"{c.ms:.2f}",
+                    num(c.ms, ".2f"),
                     c.baseline or "-",
-                    "-" if c.baseline_ms is None else f"{c.baseline_ms:.2f}",
+                    num(c.baseline_ms, ".2f"),
                     "-" if c.ratio is None else f"{c.ratio:.1f}x",
-                    f"{c.floor_ms:.3f}",
-                    f"{c.x_floor:.0f}",
-                    "-" if c.max_abs_diff is None else f"{c.max_abs_diff:.1e}",
+                    num(c.floor_ms, ".3f"),
+                    num(c.x_floor, ".0f"),
+                    num(c.max_abs_diff, ".1e"),
                 )
             )
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
@@ -413,6 +659,7 @@ class _Bench:
         self.front_hw = self.display.front_hw((size, size))
         self.stack_dpt = render.stack_depths(*_LAYERED, _STACK_SPACING_DPT)
         self._stack = None
+        self.bandwidth = copy_bandwidth(device, repeats=repeats)
 
     def geometry(self, front_dpt: float, back_dpt: float) -> layers.LayerGeometry:
         return layers.LayerGeometry(front_dpt, back_dpt, self.fov, self.eye)
@@ -421,7 +668,7 @@ class _Bench:
         return time_ms(fn, self.device, repeats=self.repeats)
 
     def floor(self, n_bytes: int) -> float:
-        return floor_ms(n_bytes, self.device, repeats=self.repeats)
+        return floor_ms(int(n_bytes), self.bandwidth)
 
     @property
     def stack(self) -> torch.Tensor:
@@ -435,6 +682,9 @@ class _Bench:
         back = 0.2 + 0.8 * torch.rand(3, self.size, self.size, generator=g)
         return front.to(self.device), back.to(self.device)
 
+    def fit_model(self, front_dpt: float, back_dpt: float, focus_dpt) -> layers.StackModel:
+        return _fit_model(self.geometry(front_dpt, back_dpt), self.front_hw, (self.size,) * 2, focus_dpt)
+
     # -- cases ---------------------------------------------------------------------------------
 
     def focal_stack(self) -> CaseResult:
@@ -443,7 +693,7 @@ class _Bench:
         ms = self.time(lambda: render.focal_stack(self.scene, depths, self.display.eye))
         base = loop_focal_stack(self.scene, depths, self.display.eye)
         base_ms = self.time(lambda: loop_focal_stack(self.scene, depths, self.display.eye))
-        floor = self.floor(_nbytes(self.scene.color, self.scene.depth_dpt, ours))
+        floor = self.floor(render_bytes(self.scene, len(depths)))
         return CaseResult(
             "focal_stack",
             self.size,
@@ -470,21 +720,16 @@ class _Bench:
         geometry = self.geometry(near, far)
         args = (geometry, focus)
         eq1 = layers.PupilSampling.EQ1
-        ours = layers.perceive(front, back, *args)
         ms = self.time(lambda: layers.perceive(front, back, *args))
         ours_eq1 = layers.perceive(front, back, *args, sampling=eq1)
         eq1_ms = self.time(lambda: layers.perceive(front, back, *args, sampling=eq1))
-        cells = layers.StackModel.create(
-            geometry,
-            self.front_hw,
-            (self.size,) * 2,
-            [focus],
-        ).n_views[0]
+        judge = layers.StackModel.create(geometry, self.front_hw, (self.size,) * 2, [focus])
+        cells = judge.n_views[0]
         note = (
             f"focus {focus:.2f} dpt between the layers, {cells} views (cells + residuals); "
             + self._eq1_note(ms, eq1_ms)
         )
-        floor = self.floor(_nbytes(front, back, ours))
+        floor = self.floor(pass_bytes(judge, front.shape[0], forward=1))
         if self.size > SPARSE_MAX_PX:
             return CaseResult("perceive", self.size, ms, None, floor, "", f"{note}; {self._sparse_note()}")
         model = SparseTwoLayer.create(self.front_hw, (self.size,) * 2, geometry, [focus])
@@ -524,14 +769,12 @@ class _Bench:
         ms = self.time(ours_fn)
         res = ours_fn(layers.PupilSampling.EQ1)
         eq1_ms = self.time(lambda: ours_fn(layers.PupilSampling.EQ1))
-        note = self._eq1_note(ms, eq1_ms)
         c = stack.shape[1]
-        floor = self.floor(
-            _nbytes(
-                stack,
-                2 * c * self.front_hw[0] * self.front_hw[1] * _BYTES,
-                2 * c * self.size * self.size * _BYTES,
-            )
+        fit = self.fit_model(near, far, self.stack_dpt)
+        floor = self.floor(ntf_bytes(fit, c, 1))
+        note = (
+            f"{self._eq1_note(ms, eq1_ms)}; floor: {sum(fit.n_views)} views (cells + residuals) over "
+            f"{n} slices, 3 forward passes, 2 adjoint passes of 2 stacks"
         )
         if self.size > SPARSE_MAX_PX:
             return CaseResult(
@@ -554,7 +797,7 @@ class _Bench:
             floor,
             "scipy.sparse Eq. 2",
             f"ntf(max_iterations=1): {n} slices, 3 perceives, 2 adjoint pairs; {note} "
-            f"({sum(len(v) for v in model.front_mats)} views in all; |diff| against Eq. 1)",
+            f"(sparse: {sum(len(v) for v in model.front_mats)} views in all; |diff| against Eq. 1)",
             diff,
         )
 
@@ -606,13 +849,20 @@ class _Bench:
 
         shown, panels = fn()
         ms = self.time(fn)
-        floor = self.floor(_nbytes(self.scene.color, self.scene.depth_dpt, *panels))
+        n_bytes = _nbytes(shown.front, shown.back, *panels)  # the alignment
+        plan = planner.Planner(self.display).plan(target)
+        if plan.mode is Mode.VARIFOCAL:
+            n_bytes += render_bytes(self.scene, 1)
+        else:
+            fit = self.fit_model(plan.front_dpt, plan.back_dpt, plan.stack_dpt)
+            n_bytes += render_bytes(self.scene, len(plan.stack_dpt))
+            n_bytes += ntf_bytes(fit, shown.back.shape[0], shown.iterations)
         return CaseResult(
             name,
             self.size,
             ms,
             None,
-            floor,
+            self.floor(n_bytes),
             note=f"Ours.show ({shown.mode.name.lower()}, {shown.iterations} NTF iterations) + align",
         )
 
@@ -627,6 +877,91 @@ class _Bench:
     def frame_layered(self) -> CaseResult:
         near, far = _LAYERED
         return self._frame("frame_layered", displays.Target((near + far) / 2, ViewVolume(near, far)))
+
+    def time_to_target(self) -> list[CaseResult]:
+        """(a) the first pattern and (b) a pattern within 1 dB of the converged one after a new
+        target, per mode; layered per start, cold and warm (see the module docstring)."""
+        calib = bench_calibration()
+        front, back = self.patterns()
+        align_ms = self.time(lambda: align.align_patterns(front, back, *_LAYERED, calib))
+        align_bytes = _nbytes(front, back, front, back)
+        f = _VARIFOCAL_DPT
+        near, far = _LAYERED
+        variants = [
+            ("varifocal", displays.Target(f, ViewVolume(f + 0.05, f - 0.05)), planner.PlannerConfig(), None),
+            (
+                "panel_aligned",
+                displays.Target(sum(_PANEL_ALIGNED) / 2, ViewVolume(*_PANEL_ALIGNED)),
+                planner.PlannerConfig(),
+                None,
+            ),
+        ]
+        layered = displays.Target((near + far) / 2, ViewVolume(near, far))
+        previous = {}
+        for label, move in _MOVES_DPT.items():
+            prev = planner.Planner(self.display).plan(
+                displays.Target((near + far) / 2 + move, ViewVolume(near + move, far + move))
+            )
+            last = planner.run(prev, self.scene)
+            previous[label] = (last.front, last.back)
+        default = planner.PlannerConfig().layered_start
+        planes = bench_planes_scene(self.size, self.device)
+        for start in planner.LayeredStart:
+            cold = planner.PlannerConfig(layered_start=start)
+            variants.append((f"layered-{start.value}", layered, cold, None))
+            if start in (planner.LayeredStart.TRANSPARENT, default):
+                warm = dataclasses.replace(cold, warm_start=True)
+                for label, init in previous.items():
+                    variants.append((f"layered-{start.value}-warm-{label}", layered, warm, init))
+        for start in planner.LayeredStart:  # the scene where a plane is no answer
+            variants.append(
+                (f"planes/layered-{start.value}", layered, planner.PlannerConfig(layered_start=start), None)
+            )
+        out, baseline, references = [], {}, {}
+        for label, target, config, init in variants:
+            scene = planes if label.startswith("planes/") else self.scene
+            plan = planner.Planner(self.display, config).plan(target)
+            key = (scene.name, plan.mode)  # every start of one target shares its converged patterns
+            if plan.mode is not Mode.VARIFOCAL and key not in references:
+                references[key] = converged_patterns(scene, plan)
+            run = time_to_target(
+                scene, plan, init, repeats=self.repeats, device=self.device, converged=references.get(key)
+            )
+            k = run.within()
+            detail = {
+                "variant": label,
+                "mode": plan.mode.value,
+                "psnr_db": list(run.psnr_db),
+                "converged_db": run.converged_db,
+                "step_ms": list(run.step_ms),
+                "ntf_iterations": list(run.ntf_iterations),
+                "align_ms": align_ms,
+            }
+            for what, idx in (("first", 0), ("1dB", k)):
+                ms = None if idx is None else run.step_ms[idx] + align_ms
+                floor = None if idx is None else self.floor(run.floor_bytes[idx] + align_bytes)
+                group = label.split("layered-")[0]  # the scene
+                if label.endswith("layered-transparent"):
+                    baseline[group, what] = ms
+                base = baseline.get((group, what)) if "layered-" in label else None
+                psnr = "never" if idx is None else f"{run.psnr_db[idx]:.1f} dB"
+                if plan.mode is Mode.VARIFOCAL:
+                    psnr = "exact (the target is this image)"
+                out.append(
+                    CaseResult(
+                        f"to_target_{what}:{label}",
+                        self.size,
+                        ms,
+                        base,
+                        floor,
+                        "paper's start" if base is not None else "",
+                        f"{psnr} (converged {run.converged_db:.1f} dB), step "
+                        f"{'-' if idx is None else idx + 1} of {len(run.psnr_db)}, "
+                        f"{'-' if idx is None else run.ntf_iterations[idx]} NTF iterations, + align",
+                        detail={**detail, "step": idx},
+                    )
+                )
+        return out
 
 
 def run_bench(
@@ -654,7 +989,14 @@ def run_bench(
     results = []
     for name in tqdm(names, desc=f"bench {size}^2", unit="case", disable=not progress, leave=False):
         with torch.no_grad():
-            results.append(getattr(bench, name)())
+            got = getattr(bench, name)()
+        results.extend(got if isinstance(got, list) else [got])
     return BenchReport(
-        str(device), torch.get_num_threads(), "float32", size, bench.front_hw[1], tuple(results)
+        str(device),
+        torch.get_num_threads(),
+        "float32",
+        size,
+        bench.front_hw[1],
+        tuple(results),
+        bench.bandwidth,
     )

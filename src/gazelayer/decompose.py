@@ -30,7 +30,7 @@ is implemented on top of it.
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -86,6 +86,10 @@ class NTFStep:
         objective: the weighted objective :func:`weighted_objective` of these patterns.
         converged: the objective's relative change over this iteration was at most ``tol``
             (the last step then).
+        start: which starting point the NTF took (:func:`ntf_steps`'s ``candidates``): 0 for
+            ``init`` (or transparent layers), ``k`` for ``candidates[k - 1]``.
+        compared: the objectives of :func:`ntf_steps`'s ``compare`` pairs (same model, same
+            stack), on every step.
     """
 
     iteration: int
@@ -93,6 +97,8 @@ class NTFStep:
     back: torch.Tensor
     objective: float
     converged: bool
+    start: int = 0
+    compared: tuple[float, ...] = ()
 
 
 def weighted_objective(target: torch.Tensor, perceived: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -117,11 +123,11 @@ def _check_weights(weights, n: int, device) -> torch.Tensor:
     return w.to(device)
 
 
-def _check_init(init, c: int, front_hw, back_hw, like: torch.Tensor):
+def _check_init(init, c: int, front_hw, back_hw, like: torch.Tensor, what: str = "init"):
     if not (isinstance(init, (tuple, list)) and len(init) == 2):
-        raise ValueError("init must be a (front, back) pair of tensors")
+        raise ValueError(f"{what} must be a (front, back) pair of tensors")
     out = []
-    for name, x, hw in (("init front", init[0], front_hw), ("init back", init[1], back_hw)):
+    for name, x, hw in ((f"{what} front", init[0], front_hw), (f"{what} back", init[1], back_hw)):
         if not isinstance(x, torch.Tensor) or tuple(x.shape) != (c, *hw):
             shape = tuple(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
             raise ValueError(f"{name} must have shape {(c, *hw)}, got {shape}")
@@ -147,18 +153,36 @@ def ntf_steps(
     sampling: PupilSampling = PupilSampling.ACCURATE,
     cell_px: float = FIT_CELL_PX,
     max_bytes: int | None = None,
+    candidates: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
+    compare: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
 ) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
-    It first yields the starting point (``iteration == 0``: ``init`` or transparent layers), then
-    one step per full (front then back) iteration, and stops after ``max_iterations`` or after the
-    step whose objective changed by at most ``tol`` (relative; that step has ``converged``). The
-    arguments are those of :func:`ntf` and are checked, and the forward model built, when this is
-    called, not at the first ``next`` -- the memory too (:func:`gazelayer.cost.ntf_cost`, against
-    ``max_bytes``). Closing the iterator early (e.g. a runtime abandoning a superseded job, Sec.
-    4) costs nothing further.
+    It first yields the starting point (``iteration == 0``: ``init`` or transparent layers, or the
+    best of ``candidates``), then one step per full (front then back) iteration, and stops after
+    ``max_iterations`` or after the step whose objective changed by at most ``tol`` (relative;
+    that step has ``converged``). The arguments are those of :func:`ntf` and are checked, and the
+    forward model built, when this is called, not at the first ``next`` -- the memory too
+    (:func:`gazelayer.cost.ntf_cost`, against ``max_bytes``). Closing the iterator early (e.g. a
+    runtime abandoning a superseded job, Sec. 4) costs nothing further.
+
+    ``candidates``: further ``(front, back)`` starting points in [0, 1] (issue 19: the previous
+    patterns beside a fresh first pattern). The NTF starts from whichever of ``init`` and the
+    candidates has the lowest objective (ties: the first); each costs one forward pass of the
+    stack (the chosen one's is reused). Since the updates never increase the objective, every
+    iterate is then at least as good as every candidate.
+
+    ``compare``: ``(front, back)`` pairs whose objective is computed once (one forward pass
+    each) and reported on every step (:attr:`NTFStep.compared`), never started from (e.g. a
+    pattern already shown, that an iterate must beat before it is worth showing).
     """
     inits = dict(zip(("init_front", "init_back"), init)) if isinstance(init, (tuple, list)) else {}
+    for what, pairs in (("candidate", candidates), ("compare", compare)):
+        if not isinstance(pairs, (tuple, list)):
+            raise ValueError(f"{what}s must be a sequence of (front, back) pairs, got {type(pairs).__name__}")
+        for k, pair in enumerate(pairs):
+            if isinstance(pair, (tuple, list)) and len(pair) == 2:
+                inits.update({f"{what} {k} front": pair[0], f"{what} {k} back": pair[1]})
     without_grad("ntf", stack=stack, **inits)
     image_tensor("stack", stack, ndim=4, unit_range=True)
     n, c, h, w = stack.shape
@@ -215,6 +239,12 @@ def ntf_steps(
         back = torch.ones((c, h, w), device=stack.device, dtype=stack.dtype)
     else:
         front, back = _check_init(init, c, front_hw, (h, w), stack)
+    starts = [(front, back)] + [
+        _check_init(cand, c, front_hw, (h, w), stack, f"candidate {k}") for k, cand in enumerate(candidates)
+    ]
+    compared_pairs = [
+        _check_init(pair, c, front_hw, (h, w), stack, f"compare {k}") for k, pair in enumerate(compare)
+    ]
 
     def step(op: LayerOperator, pattern: torch.Tensor, perceived: torch.Tensor) -> torch.Tensor:
         """The multiplicative update of ``pattern`` through ``op`` (its layer -> the stack)."""
@@ -226,15 +256,23 @@ def ntf_steps(
             ratio = (w4 * (num + eps) / (den + eps)).sum(0)
         return (pattern * ratio).clamp(0.0, 1.0)
 
-    def iterate(front: torch.Tensor, back: torch.Tensor) -> Iterator[NTFStep]:
+    def start(front: torch.Tensor, back: torch.Tensor):
+        """The operator of the front update, the perceived stack and the objective at a start."""
+        a_front = model.operator(Layer.FRONT, model.layer_views(Layer.BACK, back))
+        perceived = a_front.forward_views(a_front.views(front))
+        return a_front, perceived, float(weighted_objective(target, perceived, w_active))
+
+    def iterate() -> Iterator[NTFStep]:
         # each half-step's operator keeps the fixed layer's views; the updated pattern's views
         # serve the perceive that follows and the next operator
-        vb = model.layer_views(Layer.BACK, back)
-        a_front = model.operator(Layer.FRONT, vb)
-        vf = a_front.views(front)
-        perceived = a_front.forward_views(vf)
-        prev = float(weighted_objective(target, perceived, w_active))
-        yield NTFStep(0, front, back, prev, False)
+        best = None
+        for k, (f, b) in enumerate(starts):
+            got = start(f, b)
+            if best is None or got[2] < best[2][2]:
+                best = (k, (f, b), got)
+        chosen, (front, back), (a_front, perceived, prev) = best
+        compared = tuple(start(f, b)[2] for f, b in compared_pairs)
+        yield NTFStep(0, front, back, prev, False, chosen, compared)
         for it in range(1, max_iterations + 1):
             front = step(a_front, front, perceived)
             vf = a_front.views(front)
@@ -246,12 +284,12 @@ def ntf_steps(
             a_front = model.operator(Layer.FRONT, vb)
             cur = float(weighted_objective(target, perceived, w_active))
             converged = abs(prev - cur) <= tol * max(prev, 1e-30)
-            yield NTFStep(it, front, back, cur, converged)
+            yield NTFStep(it, front, back, cur, converged, chosen, compared)
             if converged:
                 return
             prev = cur
 
-    return iterate(front, back)
+    return iterate()
 
 
 def ntf(
@@ -269,6 +307,7 @@ def ntf(
     max_views_side: int | None = None,
     sampling: PupilSampling = PupilSampling.ACCURATE,
     cell_px: float = FIT_CELL_PX,
+    candidates: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
     callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
     max_bytes: int | None = None,
 ) -> NTFResult:
@@ -303,6 +342,8 @@ def ntf(
             fit: :data:`FIT_CELL_PX` = 1 px, twice the judging eye's. Measured (issue 13): under
             the judging eye as good as fitting with its own cells (the same or up to 0.2 dB
             better) at about half the time, 0.7-2 times Eq. 1's.
+        candidates: further starting points; the NTF starts from the one (``init`` or a
+            candidate) with the lowest objective (:func:`ntf_steps`).
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.
@@ -330,6 +371,7 @@ def ntf(
         sampling=sampling,
         cell_px=cell_px,
         max_bytes=max_bytes,
+        candidates=candidates,
     ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:

@@ -42,7 +42,7 @@ import torch
 from gazelayer import cost, layers, planner, render
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
-from gazelayer.planner import NTFSettings, PlannerConfig, Target, check_scene
+from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig, Target, check_scene
 from gazelayer.scene import Scene
 
 __all__ = [
@@ -305,8 +305,11 @@ class StaticLightField:
 
     @property
     def config(self) -> PlannerConfig:
-        """The planner settings of its decomposition (its spacing and NTF)."""
-        return PlannerConfig(spacing_dpt=self.spacing_dpt, ntf=self.ntf)
+        """The planner settings of its decomposition (its spacing and NTF, from the paper's
+        transparent start: the static display of Sec. 5.5 shows one decomposition, no new targets)."""
+        return PlannerConfig(
+            spacing_dpt=self.spacing_dpt, ntf=self.ntf, layered_start=LayeredStart.TRANSPARENT
+        )
 
     def show(self, scene: Scene, target: Target | None = None, *, callback: Callback | None = None) -> Shown:
         """The patterns for ``scene`` (``target`` is not used); ``callback(iteration, front,

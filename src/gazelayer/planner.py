@@ -25,9 +25,17 @@ The modes (Sec. 3.2-3.5):
   m = 10) is the first step, then ``panel_aligned_refine`` NTF iterations on the same two slices
   ("used as an initialization ... followed by a few iterative steps").
 * :attr:`Mode.LAYERED` (Sec. 3.3-3.4): a focal stack every ``spacing_dpt`` (0.1 dpt) across the
-  volume, weighted by U, decomposed by NTF (Eq. 4) from transparent layers -- or, with
-  ``warm_start``, from the previous patterns (the runtime's), clamped to ``[warm_floor, 1]``
-  because a multiplicative update can never lift an exact zero.
+  volume, weighted by U, decomposed by NTF (Eq. 4). What a new target shows first and where its
+  NTF starts is ``layered_start`` (:class:`LayeredStart`, issue 19, chosen by measurement): by
+  default the stack's slice nearest the focus is rendered first and shown at once as a varifocal
+  image on the back layer (front transparent); the NTF starts from the closed form of Sec. 3.5
+  on the stack's end slices, and its steps are shown once they fit the stack better than that
+  image (the paper's start, transparent layers, and the varifocal image or the closed form alone
+  are the alternatives). With ``warm_start`` the previous patterns (the runtime's) are a second
+  candidate start, clamped to ``[warm_floor, 1]`` because a multiplicative update can never lift
+  an exact zero; the NTF takes the candidate with the lower objective
+  (:func:`gazelayer.decompose.ntf_steps`), so a warm start is used when the volume moved little
+  and ignored after a jump.
 
 Slice weights (Sec. 3.4): U's candidate depths are spread onto the slices by linear
 interpolation -- each depth's weight is split between its two neighbouring slices in proportion to
@@ -45,6 +53,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import enum
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -68,6 +77,7 @@ from gazelayer.panel_aligned import panel_aligned_closed_form
 from gazelayer.scene import Scene
 
 __all__ = [
+    "LayeredStart",
     "NTFSettings",
     "PlannerConfig",
     "Reading",
@@ -102,6 +112,25 @@ def _int_at_least(name: str, value, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     return value
+
+
+class LayeredStart(enum.Enum):
+    """What a new layered target shows first, and where its NTF starts (issue 19; chosen by
+    measurement, ``gazelayer bench --cases time_to_target``: README, Performance)."""
+
+    #: the paper's: NTF from transparent layers; nothing new is shown before its first iteration.
+    TRANSPARENT = "transparent"
+    #: the stack's slice nearest the focus, rendered first and shown at once on the back layer
+    #: (front transparent, the varifocal image); NTF starts from it.
+    VARIFOCAL = "varifocal"
+    #: the stack's two end slices rendered first, the closed form of Sec. 3.5 (Eq. 6, order
+    #: ``panel_aligned_order``) shown at once; NTF starts from it (the paper's initialisation
+    #: scheme of Sec. 3.5, applied to the layered stack).
+    CLOSED_FORM = "closed_form"
+    #: the varifocal image shown at once (as :attr:`VARIFOCAL`), NTF from the closed form (as
+    #: :attr:`CLOSED_FORM`, which converges best), and an NTF step shown only once its objective
+    #: is below the varifocal image's, so that what is shown never gets worse. The default.
+    VARIFOCAL_THEN_CLOSED_FORM = "varifocal_then_closed_form"
 
 
 @dataclass(frozen=True)
@@ -144,9 +173,12 @@ class PlannerConfig:
             panel-aligned refinement).
         panel_aligned_order: order ``m`` of the closed form (Eq. 6; 10 in Sec. 5.6).
         panel_aligned_refine: NTF iterations after the closed form, on its two slices (>= 0).
-        warm_start: start the layered NTF from the patterns passed to :func:`steps` as ``init``
-            (the runtime passes the previous job's); without it, from transparent layers.
-        warm_floor: a warm start is clamped to ``[warm_floor, 1]`` (in (0, 1)).
+        layered_start: what a new layered target shows first and where its NTF starts
+            (:class:`LayeredStart`).
+        warm_start: the patterns passed to :func:`steps` as ``init`` (the runtime passes the
+            previous job's) are a second candidate start of the layered NTF, taken when their
+            objective is lower than ``layered_start``'s.
+        warm_floor: a start (warm or varifocal) is clamped to ``[warm_floor, 1]`` (in (0, 1)).
         fusion: how the vergence and gaze sets become the view volume
             (:class:`gazelayer.fusion.FusionSettings`: the strategy, default the paper's, and an
             optional maximum volume size).
@@ -164,6 +196,7 @@ class PlannerConfig:
     ntf: NTFSettings = field(default_factory=NTFSettings)
     panel_aligned_order: int = 10
     panel_aligned_refine: int = 5
+    layered_start: LayeredStart = LayeredStart.VARIFOCAL_THEN_CLOSED_FORM
     warm_start: bool = False
     warm_floor: float = 0.05
     fusion: FusionSettings = field(default_factory=FusionSettings)
@@ -180,6 +213,8 @@ class PlannerConfig:
             raise ValueError(f"ntf must be NTFSettings, got {type(self.ntf).__name__}")
         _int_at_least("panel_aligned_order", self.panel_aligned_order, 1)
         _int_at_least("panel_aligned_refine", self.panel_aligned_refine, 0)
+        if not isinstance(self.layered_start, LayeredStart):
+            raise ValueError(f"layered_start must be a planner.LayeredStart, got {self.layered_start!r}")
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"warm_start must be a bool, got {self.warm_start!r}")
         if not 0 < real_number("warm_floor", self.warm_floor) < 1:
@@ -618,9 +653,15 @@ def _ntf(
     init: tuple[torch.Tensor, torch.Tensor] | None,
     settings: NTFSettings,
     first: int,
+    candidates: tuple = (),
+    shown: bool = False,
+    beat: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> Iterator[Step]:
-    """NTF steps on ``stack`` numbered from ``first``; the starting point is published only when
-    no iteration is allowed."""
+    """NTF steps on ``stack`` from ``init`` (``None``: transparent layers) or the best of
+    ``candidates``, numbered from ``first``. The starting point is published when the NTF takes a
+    candidate, or when no iteration is allowed and ``init`` was not ``shown`` already. With
+    ``beat`` (a pair already shown), ``init`` was not shown, and a step is published only once its
+    objective is below ``beat``'s (the last step in any case: ``beat`` itself if none did)."""
     it = decompose.ntf_steps(
         stack,
         plan.stack_dpt,
@@ -633,17 +674,31 @@ def _ntf(
         update=settings.update,
         max_views_side=settings.max_views_side,
         max_bytes=plan.config.max_bytes,
+        candidates=candidates,
+        compare=() if beat is None else (beat,),
     )
     objectives: list[float] = []
+    count = first
     with contextlib.closing(it):  # a superseded job closes this generator, and so the NTF
         for s in it:
             objectives.append(s.objective)
-            if s.iteration == 0:
-                if settings.max_iterations == 0:
-                    yield Step(first, 0, s.front, s.back, True, tuple(objectives))
-                continue
             final = s.converged or s.iteration == settings.max_iterations
-            yield Step(first + s.iteration - 1, s.iteration, s.front, s.back, final, tuple(objectives))
+            if beat is not None:
+                if s.objective < s.compared[0]:
+                    beat = None  # from here on every step is better than what was shown
+                elif final:
+                    yield Step(count, s.iteration, *beat, True, tuple(objectives))
+                    return
+                else:
+                    continue
+                publish = True
+            elif s.iteration == 0:
+                publish = s.start > 0 or (not shown and final)
+            else:
+                publish = True
+            if publish:
+                yield Step(count, s.iteration, s.front, s.back, final, tuple(objectives))
+                count += 1
 
 
 def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
@@ -657,23 +712,71 @@ def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         )
         yield Step(1, 0, front, back, True)
         return
-    stack = render.focal_stack(scene, plan.stack_dpt, eye, max_bytes=cfg.max_bytes)
-    if plan.mode is Mode.PANEL_ALIGNED:
-        front, back = panel_aligned_closed_form(
-            stack[1],
-            stack[0],
-            _geometry(plan, scene),
-            plan.display.front_hw((scene.height, scene.width)),
-            order=cfg.panel_aligned_order,
-        )
-        yield Step(1, 0, front, back, cfg.panel_aligned_refine == 0)
-        if cfg.panel_aligned_refine:
-            yield from _ntf(plan, scene, stack, (front, back), cfg.refine_settings, 2)
+    if plan.mode is Mode.LAYERED:
+        yield from _layered(plan, scene, init)
         return
-    start = None
+    # panel-aligned: the two layer planes
+    stack = render.focal_stack(scene, plan.stack_dpt, eye, max_bytes=cfg.max_bytes)
+    front, back = panel_aligned_closed_form(
+        stack[1],
+        stack[0],
+        _geometry(plan, scene),
+        plan.display.front_hw((scene.height, scene.width)),
+        order=cfg.panel_aligned_order,
+    )
+    yield Step(1, 0, front, back, cfg.panel_aligned_refine == 0)
+    if cfg.panel_aligned_refine:
+        yield from _ntf(plan, scene, stack, (front, back), cfg.refine_settings, 2)
+
+
+def _layered(plan: Plan, scene: Scene, init) -> Iterator[Step]:
+    """The layered mode: the first pattern of ``plan.config.layered_start``, then NTF."""
+    cfg, eye = plan.config, plan.display.eye
+    floor = cfg.warm_floor
+    candidates = ()
     if cfg.warm_start and init is not None:
-        start = (init[0].clamp(cfg.warm_floor, 1.0), init[1].clamp(cfg.warm_floor, 1.0))
-    yield from _ntf(plan, scene, stack, start, cfg.ntf, 1)
+        candidates = ((init[0].clamp(floor, 1.0), init[1].clamp(floor, 1.0)),)
+    depths = plan.stack_dpt
+    n = len(depths)
+    if cfg.layered_start is LayeredStart.TRANSPARENT or n < 2:
+        # the paper's start; a warm start replaces it (as before issue 19)
+        stack = render.focal_stack(scene, depths, eye, max_bytes=cfg.max_bytes)
+        yield from _ntf(plan, scene, stack, candidates[0] if candidates else None, cfg.ntf, 1)
+        return
+    # the slices the first pattern needs are rendered first, the others after it is shown
+    start_kind = cfg.layered_start
+    varifocal_first = start_kind is not LayeredStart.CLOSED_FORM
+    if varifocal_first:
+        first = [int(torch.argmin((depths.double() - plan.focus_dpt).abs()))]
+    else:
+        first = [0, n - 1]
+    part = render.focal_stack(scene, depths[first], eye, max_bytes=cfg.max_bytes)
+    hw = tuple(part.shape[-2:])
+    front_hw = plan.display.front_hw(hw)
+    if varifocal_first:
+        front, back = torch.ones((part.shape[1], *front_hw), device=part.device, dtype=part.dtype), part[0]
+    else:
+        front, back = panel_aligned_closed_form(
+            part[1], part[0], _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order
+        )
+    yield Step(1, 0, front, back, cfg.ntf.max_iterations == 0)
+    if cfg.ntf.max_iterations == 0:
+        return
+    stack = torch.empty((n, *part.shape[1:]), device=part.device, dtype=part.dtype)
+    stack[first] = part
+    rest = [i for i in range(n) if i not in first]
+    if rest:
+        stack[rest] = render.focal_stack(scene, depths[rest], eye, max_bytes=cfg.max_bytes)
+    if start_kind is LayeredStart.VARIFOCAL:
+        start = (front, back.clamp(floor, 1.0))
+        yield from _ntf(plan, scene, stack, start, cfg.ntf, 2, candidates, shown=True)
+    elif start_kind is LayeredStart.CLOSED_FORM:
+        yield from _ntf(plan, scene, stack, (front, back), cfg.ntf, 2, candidates, shown=True)
+    else:
+        closed = panel_aligned_closed_form(
+            stack[-1], stack[0], _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order
+        )
+        yield from _ntf(plan, scene, stack, closed, cfg.ntf, 2, candidates, beat=(front, back))
 
 
 def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | None = None) -> Iterator[Step]:

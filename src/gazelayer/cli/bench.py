@@ -19,6 +19,7 @@ CASE_NAMES = (
     "frame_varifocal",
     "frame_panel_aligned",
     "frame_layered",
+    "time_to_target",
 )
 
 
@@ -40,11 +41,14 @@ def register(subparsers) -> None:
         description=(
             "Median ms (after a warm-up) of focal-stack rendering, the two-layer forward model "
             "(Eq. 2, perceive), one NTF iteration (Eq. 4), the panel-aligned closed form (Eq. 6), "
-            "pattern alignment (Sec. 3.6) and a whole frame per mode, each beside a naive baseline "
+            "pattern alignment (Sec. 3.6), a whole frame per mode and the time from a new target "
+            "(a gaze jump) to its first pattern and to a pattern within 1 dB of the converged one "
+            "(time_to_target, per mode and layered start), each beside a naive baseline "
             "run in the same process on the same inputs (scipy.sparse matrices for Eq. 2, m = 10 "
-            "Jacobi iterations of Eq. 5 for Eq. 6, a per-depth-layer loop for rendering) and the "
-            "floor: the time of a copy moving the bytes the operation must read and write once. "
-            "The table names the device, threads, dtype and sizes."
+            "Jacobi iterations of Eq. 5 for Eq. 6, a per-depth-layer loop for rendering, the "
+            "paper's transparent start for time_to_target) and the floor: the bytes the algorithm "
+            "must touch (per pupil view and slice for the two-layer model) at the copy bandwidth "
+            "measured in the same run. The table names the device, threads, dtype, sizes and bandwidth."
         ),
         epilog=(
             "Cases: " + ", ".join(CASE_NAMES) + ". The sparse baseline runs up to 256^2 only. "
@@ -81,7 +85,11 @@ def register(subparsers) -> None:
         metavar="A,B,...",
         help="comma-separated subset of the cases (default all)",
     )
-    options.add_json(p, '{"device", "threads", "cases": [{"name", "size", "ms", "baseline_ms", "floor_ms"}]}')
+    options.add_json(
+        p,
+        '{"device", "threads", "copy_gb_per_s", "cases": [{"name", "size", "ms", "baseline_ms", "floor_ms", '
+        '"x_floor", "detail"}]}',
+    )
     p.set_defaults(func=_run)
 
 

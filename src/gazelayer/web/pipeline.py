@@ -97,7 +97,8 @@ def has_modes(kind: DisplayKind) -> bool:
 
 def _planned_steps(arch, target: planner.Target) -> int:
     """Steps ``arch.show`` publishes at most for ``target`` (:func:`gazelayer.planner.steps`:
-    one for a plane, the closed form and its refinement, or the NTF's iterations)."""
+    one for a plane, the closed form and its refinement, or the layered start's first pattern and
+    the NTF's iterations)."""
     if isinstance(arch, displays.Ours):
         plan = arch.plan(target)
     elif isinstance(arch, displays.StaticLightField):
@@ -105,8 +106,9 @@ def _planned_steps(arch, target: planner.Target) -> int:
     else:
         return 1
     cfg = plan.config
+    first = cfg.layered_start is not planner.LayeredStart.TRANSPARENT  # a first pattern before NTF
     return {Mode.VARIFOCAL: 1, Mode.PANEL_ALIGNED: 1 + cfg.panel_aligned_refine}.get(
-        plan.mode, cfg.ntf.max_iterations
+        plan.mode, first + cfg.ntf.max_iterations
     )
 
 
