@@ -3,8 +3,8 @@ publisher, gaze jumping between scene points at different depths.
 
 A stand-in for Pupil Capture (``tests/pupil_fakes.FakePupilCapture``: Pupil Remote and the IPC
 publisher on 127.0.0.1, binocular ``gaze.3d`` datums at 200 Hz) looks at one point for
-``--fixation-s`` seconds, then at the next (nearest and farthest points of the scene's centre
-band, alternately). The runtime is the one ``gazelayer run --tracker pupil://...`` builds (the
+``--fixation-s`` seconds, then at the next (nearest and farthest points of the scene's central
+60 %, alternately). The runtime is the one ``gazelayer run --tracker pupil://...`` builds (the
 same :class:`gazelayer.runtime.Runtime`, :class:`gazelayer.tracking.pupil_core.PupilCoreSource`,
 simulated drives, the CLI's planner settings), run for each layered start in one process. For
 every fixation it reports the time from the gaze jump to the first presented frame of a job made
@@ -37,13 +37,13 @@ from pupil_fakes import FakePupilCapture  # the tests' loopback publisher
 
 
 class _Log:
-    """A sink keeping ``(time_s, job_id, iteration)`` of every presented frame, no pixels."""
+    """A sink keeping ``(time_s, job_id, iteration, mode)`` of every presented frame, no pixels."""
 
     def __init__(self) -> None:
-        self.rows: list[tuple[float, int, int]] = []
+        self.rows: list[tuple[float, int, int, str]] = []
 
     def write(self, frame) -> None:
-        self.rows.append((frame.time_s, frame.job_id, frame.iteration))
+        self.rows.append((frame.time_s, frame.job_id, frame.iteration, frame.mode.value))
 
     def close(self) -> None:
         pass
@@ -51,21 +51,28 @@ class _Log:
 
 def _targets(scene) -> list[tuple[tuple[float, float], float]]:
     """Gaze directions (rad) and vergences (dpt) at the nearest and farthest points of the
-    scene's central third (rows and columns)."""
+    scene's central 60 % (rows and columns)."""
     d = scene.depth_dpt
     h, w = d.shape
-    band = d[h // 3 : 2 * h // 3, w // 3 : 2 * w // 3]
+    band = d[h // 5 : 4 * h // 5, w // 5 : 4 * w // 5]
     xs = pixel_centres_rad(w, scene.fov_rad)
     ys = pixel_centres_rad(h, scene.fov_rad * h / w)
     out = []
     for idx in (int(band.argmax()), int(band.argmin())):
         r, c = divmod(idx, band.shape[1])
-        r, c = r + h // 3, c + w // 3
+        r, c = r + h // 5, c + w // 5
         out.append(((float(xs[c]), float(ys[r])), float(d[r, c])))
     return out
 
 
-def live(scene_name: str, size: int, fixations: int, fixation_s: float, start: LayeredStart) -> dict:
+def live(
+    scene_name: str,
+    size: int,
+    fixations: int,
+    fixation_s: float,
+    start: LayeredStart,
+    accuracy_deg: float = 1.0,
+) -> dict:
     display = prototype().window(size)
     scene = named(scene_name, size, display.fov_rad)
     targets = _targets(scene)
@@ -84,7 +91,7 @@ def live(scene_name: str, size: int, fixations: int, fixation_s: float, start: L
         make_decomposer(scene, display),
         clock,
         [log],
-        config=RuntimeConfig(planner=planner),
+        config=RuntimeConfig(accuracy_deg=accuracy_deg, planner=planner),
     )
     jumps = []
     try:
@@ -103,9 +110,9 @@ def live(scene_name: str, size: int, fixations: int, fixation_s: float, start: L
     out = []
     for k, t_jump in enumerate(jumps):
         t_end = jumps[k + 1] if k + 1 < len(jumps) else rows[-1][0] + 1e-9
-        before = max((j for t, j, _ in rows if t < t_jump), default=-1)
-        during = [(t, j, i) for t, j, i in rows if t_jump <= t < t_end]
-        new = [(t, j, i) for t, j, i in during if j > before]
+        before = max((j for t, j, _, _ in rows if t < t_jump), default=-1)
+        during = [row for row in rows if t_jump <= row[0] < t_end]
+        new = [row for row in during if row[1] > before]
         out.append(
             {
                 "fixation": k,
@@ -114,6 +121,7 @@ def live(scene_name: str, size: int, fixations: int, fixation_s: float, start: L
                 "first_new_pattern_ms": None if not new else (new[0][0] - t_jump) * 1e3,
                 "new_frames": len(new),
                 "last_iteration_shown": None if not new else new[-1][2],
+                "modes": sorted({m for t, j, i, m in during if j > before}),
             }
         )
     return {
@@ -124,6 +132,7 @@ def live(scene_name: str, size: int, fixations: int, fixation_s: float, start: L
         "frames": report["frames"],
         "latency_ms": report["latency_ms"],
         "missed_vsyncs": rt.counts.get("missed_vsyncs", 0),
+        "samples": report["samples"],
     }
 
 
@@ -139,12 +148,17 @@ def main(argv: list[str] | None = None) -> int:
         default=["transparent", "varifocal_then_closed_form"],
         help="LayeredStart values",
     )
+    ap.add_argument(
+        "--accuracy-deg", type=float, default=1.0, help="the tracker accuracy the runtime assumes"
+    )
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     results = []
     for name in args.starts:
-        r = live(args.scene, args.size, args.fixations, args.fixation_s, LayeredStart(name))
+        r = live(
+            args.scene, args.size, args.fixations, args.fixation_s, LayeredStart(name), args.accuracy_deg
+        )
         results.append(r)
         firsts = [f["first_new_pattern_ms"] for f in r["fixations"]]
         shown = sum(v is not None for v in firsts)

@@ -280,13 +280,16 @@ class TestLayeredStart:
                 decompose.weighted_objective(stack, fit.perceive(first.front, first.back), plan.weights)
             )
             better = [k for k, o in enumerate(res.objective.tolist()) if o < shown]
-            assert out[-1].final and [s.count for s in out] == list(range(1, len(out) + 1))
-            if not better:  # nothing beat the varifocal image: it stays, and is the result
-                assert len(out) == 2 and torch.equal(out[1].back, first.back)
-                continue
-            assert [s.ntf_iterations for s in out[1:]] == list(range(better[0], iterations + 1))
-            torch.testing.assert_close(out[-1].back, res.back, atol=1e-4, rtol=0)
-            assert all(o < shown for s in out[1:] for o in s.objectives[better[0] :])
+            # the varifocal image, then one step per NTF iterate (its start included), shown as the
+            # varifocal image again until one fits the stack better
+            assert out[-1].final and [s.count for s in out] == list(range(1, iterations + 3))
+            assert [s.ntf_iterations for s in out[1:]] == list(range(iterations + 1))
+            k = better[0] if better else iterations + 1
+            for s in out[1 : k + 1]:
+                assert torch.equal(s.back, first.back) and torch.equal(s.front, first.front)
+            if better:
+                torch.testing.assert_close(out[-1].back, res.back, atol=1e-4, rtol=0)
+                assert all(o < shown for o in out[-1].objectives[k:])
         assert len(better) > 0  # 12 iterations beat it
 
     def test_warm_start_taken_only_when_its_objective_is_lower(self, ramp):

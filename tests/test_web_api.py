@@ -878,10 +878,9 @@ class TestDecomposeProgress:
             s, DisplayKind.OURS, reading, effort=SMALL_EFFORT, report=lambda *a: reports.append(a)
         )
         assert dec.shown.mode is Mode.LAYERED
-        total = 1 + SMALL_EFFORT.ntf.max_iterations  # the first pattern (issue 19), then the NTF
+        total = 2 + SMALL_EFFORT.ntf.max_iterations  # the first pattern and the NTF's start (issue 19)
         assert reports[0] == ("focal stack", 0, total)
-        assert reports[1:] == [("decomposing", i, total) for i in range(1, len(reports))]
-        assert 2 <= len(reports) <= total + 1
+        assert reports[1:] == [("decomposing", i, total) for i in range(1, total + 1)]
 
 
 # ------------------------------------------------------------------------------------------------

@@ -128,8 +128,9 @@ class LayeredStart(enum.Enum):
     #: scheme of Sec. 3.5, applied to the layered stack).
     CLOSED_FORM = "closed_form"
     #: the varifocal image shown at once (as :attr:`VARIFOCAL`), NTF from the closed form (as
-    #: :attr:`CLOSED_FORM`, which converges best), and an NTF step shown only once its objective
-    #: is below the varifocal image's, so that what is shown never gets worse. The default.
+    #: :attr:`CLOSED_FORM`, which converges best); each NTF step is published, but as the
+    #: varifocal image again until its objective is below the varifocal image's, so that what is
+    #: shown never gets worse. The default.
     VARIFOCAL_THEN_CLOSED_FORM = "varifocal_then_closed_form"
 
 
@@ -660,8 +661,9 @@ def _ntf(
     """NTF steps on ``stack`` from ``init`` (``None``: transparent layers) or the best of
     ``candidates``, numbered from ``first``. The starting point is published when the NTF takes a
     candidate, or when no iteration is allowed and ``init`` was not ``shown`` already. With
-    ``beat`` (a pair already shown), ``init`` was not shown, and a step is published only once its
-    objective is below ``beat``'s (the last step in any case: ``beat`` itself if none did)."""
+    ``beat`` (a pair already shown), ``init`` was not shown: every NTF step (the start included)
+    is published, but as ``beat`` itself until one's objective is below ``beat``'s, so that what
+    is shown never gets worse and a newer target can still take over after every iteration."""
     it = decompose.ntf_steps(
         stack,
         plan.stack_dpt,
@@ -684,13 +686,12 @@ def _ntf(
             objectives.append(s.objective)
             final = s.converged or s.iteration == settings.max_iterations
             if beat is not None:
-                if s.objective < s.compared[0]:
-                    beat = None  # from here on every step is better than what was shown
-                elif final:
-                    yield Step(count, s.iteration, *beat, True, tuple(objectives))
-                    return
-                else:
+                if s.objective >= s.compared[0]:  # not better than what is shown: show it again
+                    # (a step per iteration all the same, so that a newer target can take over)
+                    yield Step(count, s.iteration, *beat, final, tuple(objectives))
+                    count += 1
                     continue
+                beat = None  # from here on every step is better than what was shown
                 publish = True
             elif s.iteration == 0:
                 publish = s.start > 0 or (not shown and final)

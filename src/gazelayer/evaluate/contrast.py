@@ -63,7 +63,7 @@ from gazelayer.evaluate.setup import add_sweep_arguments, offsets_dpt, spec_from
 from gazelayer.evaluate.sweep import run_cases
 from gazelayer.focus import ModeThresholds, ViewVolume
 from gazelayer.optics import DisplaySpec, prototype
-from gazelayer.planner import NTFSettings, PlannerConfig
+from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig
 from gazelayer.scene import Scene
 from gazelayer.timing import sync
 
@@ -291,10 +291,17 @@ def planner_config(
 ) -> PlannerConfig:
     """The planner settings of every run: the paper's m = 10, the NTF (and the panel-aligned
     refinement) capped at ``ntf_iterations`` and stopping at the relative change ``tol``, views
-    capped at ``max_views_side`` per side, the layered stack every ``spacing_dpt`` dpt."""
+    capped at ``max_views_side`` per side, the layered stack every ``spacing_dpt`` dpt, NTF from
+    the paper's transparent start (Fig. 8 compares the paper's modes step by step; the runtime's
+    faster first pattern, :class:`gazelayer.planner.LayeredStart`, is timed by ``gazelayer bench
+    --cases time_to_target``)."""
     ntf = NTFSettings(ntf_iterations, tol, max_views_side=max_views_side)
     return PlannerConfig(
-        spacing_dpt=spacing_dpt, ntf=ntf, panel_aligned_order=10, panel_aligned_refine=ntf_iterations
+        spacing_dpt=spacing_dpt,
+        ntf=ntf,
+        panel_aligned_order=10,
+        panel_aligned_refine=ntf_iterations,
+        layered_start=LayeredStart.TRANSPARENT,
     )
 
 

@@ -106,9 +106,10 @@ def _planned_steps(arch, target: planner.Target) -> int:
     else:
         return 1
     cfg = plan.config
-    first = cfg.layered_start is not planner.LayeredStart.TRANSPARENT  # a first pattern before NTF
+    # the layered start's own steps: its first pattern, and the hybrid's NTF start
+    first = {planner.LayeredStart.TRANSPARENT: 0, planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM: 2}
     return {Mode.VARIFOCAL: 1, Mode.PANEL_ALIGNED: 1 + cfg.panel_aligned_refine}.get(
-        plan.mode, first + cfg.ntf.max_iterations
+        plan.mode, first.get(cfg.layered_start, 1) + cfg.ntf.max_iterations
     )
 
 
