@@ -24,8 +24,9 @@ case serves every budget.
 Equal compute (:func:`mode_costs`, :func:`iterations_within`). The modes exist for different
 budgets: panel-aligned "to provide real-time frame rates" (Sec. 3.5, 5.6). In the same run the
 study times each mode's steps on a cost probe (a ``probe_px`` square grating; stack rendering,
-the closed form and model set-up included; warm caches, median of ``cost_repeats``), converts
-each compute budget into the iterations each mode can afford at each ``sigma`` and records both.
+the closed form and model set-up included; warm caches, the fastest of ``cost_repeats``: on a
+shared machine the other processes only ever add time), converts each compute budget into the
+iterations each mode can afford at each ``sigma`` and records both.
 The budgets are multiples of the panel-aligned closed form's own cost (its largest over the
 sampled ``sigma``: the smallest budget in which it can show anything), plus *converged*: every
 mode run until the NTF's tolerance stops it, as the runtime does. A mode that cannot show
@@ -180,7 +181,8 @@ class ContrastConfig:
             budget on its device, :func:`derived_thresholds`), or ``None``.
         probe_px: side of the square grating the modes' costs are timed on (``None``: the
             study's own ``rows x width_px`` grating).
-        cost_repeats: timed repeats per mode and ``sigma`` (median taken), after one warm-up.
+        cost_repeats: timed repeats per mode and ``sigma`` (the fastest taken: contention only
+            adds time), after one warm-up.
         monotone_tolerance: the stated noise of a curve's monotonicity in ``sigma``: a rise up
             to this much (relative contrast) counts as noise (reported with every curve).
     """
@@ -198,7 +200,7 @@ class ContrastConfig:
     budget_multiples: tuple = (1.0, 4.0, 16.0, 64.0)
     budgets_ms: tuple | None = None
     probe_px: int | None = 64
-    cost_repeats: int = 3
+    cost_repeats: int = 5
     monotone_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
@@ -375,7 +377,9 @@ def mode_costs(
     The probe is a ``probe_px`` square 8 cpd grating (or the study's grating when
     ``config.probe_px`` is ``None``) at ``config.true_dpt`` with the volume centred on it. Each
     mode's planner run is timed step by step (CUDA synchronised), once to warm up and then
-    ``config.cost_repeats`` times; the median cumulative time after each step is kept.
+    ``config.cost_repeats`` times; the fastest cumulative time after each step is kept (other
+    processes on a shared machine only add time, so the minimum is the robust estimate; it is
+    still non-decreasing over the steps).
 
     Returns:
         ``{"varifocal_ms", "panel_aligned_ms": [after the closed form, + 1, ..., +
@@ -408,8 +412,8 @@ def mode_costs(
                 stamps.append(1e3 * (time.perf_counter() - t0))
             if r:  # the first run warms the caches up
                 runs.append(stamps)
-        med = [statistics.median(col) for col in zip(*runs)]
-        out[key] = med[0] if kind is DisplayKind.OURS_VARIFOCAL else med
+        fastest = [min(col) for col in zip(*runs)]
+        out[key] = fastest[0] if kind is DisplayKind.OURS_VARIFOCAL else fastest
     return out
 
 
