@@ -188,7 +188,9 @@ def test_invalid_config():
 
 def test_quick_windows_are_large():
     assert q.QualityConfig.quick().size.n_px >= 160 and q.QualityConfig.full().size.n_px == 1440
-    assert set(q.QualityConfig.quick().rows) == set(q.Row)
+    names = {r.value for r in q.QualityConfig.quick().rows}
+    assert {"ours", "ours_tracked", "varifocal", "static_lf", "conventional"} <= names
+    assert set(q.QualityConfig.quick_small().rows) == set(q.Row)  # the clamped rows at the second size
 
 
 def test_markdown_layout_with_window_sizes():

@@ -101,6 +101,7 @@ __all__ = [
     "CASE_VERSION",
     "Row",
     "PAPER_ROWS",
+    "QUICK_ROWS",
     "QualityConfig",
     "scene_windows",
     "window_at",
@@ -238,6 +239,10 @@ _LABELS = {
 
 #: The paper's four rows.
 PAPER_ROWS = (Row.OURS, Row.VARIFOCAL, Row.STATIC_LF, Row.CONVENTIONAL)
+#: The quick size's 160-px rows: the paper's and the tracked one (the diffraction-limited rows,
+#: whose volumes are cut and so cost less to show but as much to plan, run on the 64-px windows
+#: of :meth:`QualityConfig.quick_small`, which keeps the 2-core quick report under the hour).
+QUICK_ROWS = (Row.OURS, Row.OURS_TRACKED, Row.VARIFOCAL, Row.STATIC_LF, Row.CONVENTIONAL)
 #: The architectures ours is compared with.
 OTHERS = (Row.VARIFOCAL, Row.STATIC_LF, Row.CONVENTIONAL)
 
@@ -266,7 +271,7 @@ class QualityConfig:
     scenes: tuple = ("hall", "shelf", "candle", "middlebury")
     uncertainties_dpt: tuple = (0.3, 0.6, 0.9)
     tracker_accuracy_deg: tuple = (1.0, 2.0, 3.0)
-    size: StudySize = StudySize(n_px=160, ntf_iterations=40, max_views_side=7, n_offsets=3)
+    size: StudySize = StudySize(n_px=160, ntf_iterations=30, max_views_side=7, n_offsets=3)
     gaze_px: int = 160
     thresholds: ModeThresholds = ModeThresholds()
     foci: tuple = FOCI
@@ -309,16 +314,15 @@ class QualityConfig:
 
     @staticmethod
     def quick() -> QualityConfig:
-        """160-px windows, every row."""
-        return QualityConfig()
+        """160-px windows, the rows of :data:`QUICK_ROWS`; NTF as the runtime runs it (at most 30
+        iterations, 5e-3 tolerance) with at most 7 pupil cells per side."""
+        return QualityConfig(rows=QUICK_ROWS)
 
     @staticmethod
     def quick_small() -> QualityConfig:
-        """The second window size of the quick report: 64 px, the paper's four rows (how much
-        the window matters)."""
-        return dataclasses.replace(
-            QualityConfig(), size=dataclasses.replace(QualityConfig().size, n_px=64), rows=PAPER_ROWS
-        )
+        """The second window size of the quick report: 64 px, every row (how much the window
+        matters, and the diffraction-limited rows)."""
+        return dataclasses.replace(QualityConfig(), size=dataclasses.replace(QualityConfig().size, n_px=64))
 
     @staticmethod
     def full() -> QualityConfig:

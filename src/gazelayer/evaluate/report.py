@@ -401,7 +401,9 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         f"{size.ntf_iterations} iterations, at most {size.max_views_side} pupil views per side in the decompositions "
         f"(the judging eye is never capped), {size.n_offsets} offsets in ±σ. Ours, tracked: a simulated 1 / 2 / 3 deg "
         "tracker through the frame planner (U, its weights, the 95 % volume, the mode). Diffraction-limited: the "
-        f"planner's volume cut to a panel gap of {main['max_gap_m'] * 1e3:.2f} mm (Sec. 5.1). Each cell is ours "
+        f"planner's volume cut to a panel gap of {main['max_gap_m'] * 1e3:.2f} mm (Sec. 5.1). Rows per window size: "
+        + "; ".join(f"{r['config']['size']['n_px']} px: {', '.join(r['config']['rows'])}" for r in results)
+        + ". Each cell is ours "
         "(paper). Static LF and conventional ignore the inferred focus, so their rows do not change with σ."
     )
     lines = [["scene", "focus", "looked for (dpt)", "true focus (dpt)", "gaze (deg)"]]
@@ -464,10 +466,10 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     if findings:
         doc.p("Findings: every cell where ours (the paper's given-volume row) is not the best:")
         doc.table(_md_table(["window", "scene", "focus", "σ", "metric", "ours", "better"], findings))
-    tracked = [r for r in main["rows"] if r["display"].startswith("ours_tracked")]
+    tracked = [r for r in all_rows if r["display"].startswith("ours_tracked")]
     given = {
-        (r["scene"], r["focus"], r["uncertainty_dpt"]): r["mse"]
-        for r in main["rows"]
+        (r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"]): r["mse"]
+        for r in all_rows
         if r["display"] == "ours"
     }
     if tracked:
@@ -477,6 +479,7 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         doc.table(
             _md_table(
                 [
+                    "window",
                     "row",
                     "scene",
                     "focus",
@@ -489,6 +492,7 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
                 ],
                 [
                     [
+                        f"{r['window_px']} px",
                         r["display"],
                         r["scene"],
                         r["focus"],
@@ -497,7 +501,10 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
                         f"{r['inside']:.0%}",
                         ", ".join(f"{k} {v}" for k, v in r["modes"].items()),
                         f"{r['mse']:.2f}",
-                        _f(given.get((r["scene"], r["focus"], r["uncertainty_dpt"])), "{:.2f}"),
+                        _f(
+                            given.get((r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"])),
+                            "{:.2f}",
+                        ),
                     ]
                     for r in tracked
                 ],
@@ -554,22 +561,23 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
                 else f"differs in {o['cells'] - o['best_both']} cells (listed as findings)",
             }
         )
-    for key, label in (
-        ("ours_tracked", "tracked"),
-        ("ours_clamped", "diffraction-limited"),
-        ("ours_tracked_clamped", "tracked, diffraction-limited"),
-    ):
-        o = main["ordering"].get(key)
-        if o:
-            summary.append(
-                {
-                    "item": f"Table 1: ours, {label}, best",
-                    "paper": "not in the paper",
-                    "ours": f"MSE {o['best_mse']}/{o['cells']}, SSIM {o['best_ssim']}/{o['cells']}",
-                    "setup": f"{main['config']['size']['n_px']}-px windows",
-                    "verdict": "beyond the paper",
-                }
-            )
+    for res in results:
+        for key, label in (
+            ("ours_tracked", "tracked"),
+            ("ours_clamped", "diffraction-limited"),
+            ("ours_tracked_clamped", "tracked, diffraction-limited"),
+        ):
+            o = res["ordering"].get(key)
+            if o:
+                summary.append(
+                    {
+                        "item": f"Table 1 ({res['config']['size']['n_px']}-px windows): ours, {label}, best",
+                        "paper": "not in the paper",
+                        "ours": f"MSE {o['best_mse']}/{o['cells']}, SSIM {o['best_ssim']}/{o['cells']}",
+                        "setup": f"{res['config']['size']['n_px']}-px windows",
+                        "verdict": "beyond the paper",
+                    }
+                )
     return {"tables": results}, summary
 
 
