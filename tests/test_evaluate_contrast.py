@@ -106,6 +106,19 @@ class TestBudgets:
         assert out[1] == {"varifocal_ms": 2.0, "panel_aligned_ms": [6.0, 7.0], "layered_ms": [9.0, 20.0]}
         assert b["varifocal_ms"] == 1.0  # arguments not modified
 
+    def test_monotone_iterations_is_a_running_minimum(self):
+        aff = [
+            {"varifocal": True, "panel_aligned": 8, "layered": 5},
+            {"varifocal": False, "panel_aligned": 9, "layered": None},
+            {"varifocal": True, "panel_aligned": 7, "layered": 2},
+        ]
+        assert c.monotone_iterations(aff) == [
+            {"varifocal": True, "panel_aligned": 8, "layered": 5},
+            {"varifocal": False, "panel_aligned": 8, "layered": None},
+            {"varifocal": False, "panel_aligned": 7, "layered": None},
+        ]
+        assert aff[1]["panel_aligned"] == 9  # arguments not modified
+
     def test_max_rise(self):
         assert c.max_rise([0.9, 0.8, 0.8, 0.5]) == 0.0
         assert c.max_rise([0.9, 0.5, 0.7, 0.6]) == pytest.approx(0.2)

@@ -79,6 +79,7 @@ __all__ = [
     "mode_costs",
     "monotone_costs",
     "iterations_within",
+    "monotone_iterations",
     "policy_thresholds",
     "crossings",
     "max_rise",
@@ -466,6 +467,28 @@ def iterations_within(costs: dict, budget_ms: float, cap: int) -> dict:
     }
 
 
+def monotone_iterations(affordable: list[dict]) -> list[dict]:
+    """:func:`iterations_within` per ascending ``sigma`` made non-increasing in ``sigma`` (the
+    running minimum per mode; ``None`` / ``False``, unaffordable, below any count). The costs are
+    non-decreasing (:func:`monotone_costs`), but the extrapolation beyond the measured steps
+    follows each probe's last steps, whose slope is timing noise; a wider volume never affords
+    more."""
+    out, run = [], None
+    for a in affordable:
+        if run is None:
+            run = dict(a)
+        else:
+            run = {
+                "varifocal": run["varifocal"] and a["varifocal"],
+                **{
+                    m: None if (run[m] is None or a[m] is None) else min(run[m], a[m])
+                    for m in ("panel_aligned", "layered")
+                },
+            }
+        out.append(dict(run))
+    return out
+
+
 def _at(curve: list[float], counts: list[int], k: int | None) -> float | None:
     """The contrast after ``k`` NTF iterations of a run (its last step when it stopped earlier);
     ``None`` when ``k`` is ``None`` (unaffordable)."""
@@ -761,7 +784,7 @@ def contrast_study(
         if converged:
             aff = [{"varifocal": True, "panel_aligned": math.inf, "layered": math.inf} for _ in sig]
         else:
-            aff = [iterations_within(c, budget_ms, cap) for c in costs]
+            aff = monotone_iterations([iterations_within(c, budget_ms, cap) for c in costs])
         forced = forced_curves(aff)
         entry = {"budget_ms": budget_ms, "multiple": multiple, "converged": converged}
         if converged:
