@@ -37,7 +37,7 @@ from gazelayer.evaluate.windows import crop, full_field_scene, volume_window
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.metrics import psnr
 from gazelayer.optics import prototype
-from gazelayer.planner import NTFSettings, PlannerConfig, Target
+from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig, Target
 from gazelayer.scene import MIDDLEBURY_SCALE
 from gazelayer.timing import sync, time_ms
 
@@ -139,8 +139,9 @@ def run_init_order(
             psnr(shown.perceive(float(f)).clamp(0, 1), t) for f, t in zip(eval_dpt, truth)
         )
 
-    def plan_for(**kw) -> planner.Plan:
-        return planner.Planner(display, PlannerConfig(**kw)).plan(target)
+    def plan_for(**kw) -> planner.Plan:  # NTF baselines from the paper's transparent start
+        cfg = PlannerConfig(layered_start=LayeredStart.TRANSPARENT, **kw)
+        return planner.Planner(display, cfg).plan(target)
 
     render_ms = time_ms(lambda: render.focal_stack(sc, [far, near], display.eye), dev, repeats=repeats)
     closed_rows, refined_rows = [], []

@@ -27,7 +27,7 @@ from gazelayer.cli import options
 from gazelayer.displays import display_for
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.optics import prototype
-from gazelayer.planner import NTFSettings, PlannerConfig, Target
+from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig, Target
 from gazelayer.scene import builtin
 from gazelayer.timing import sync
 
@@ -97,6 +97,7 @@ def iteration_ms(
         mode=Mode.LAYERED,
         spacing_dpt=spacing_dpt,
         ntf=NTFSettings(iterations + 1, 0.0, max_views_side=max_views_side),
+        layered_start=LayeredStart.TRANSPARENT,  # the paper's NTF, one iteration per step
     )
     plan = planner.Planner(display, cfg).plan(
         Target(center_dpt, ViewVolume.around(center_dpt, volume_dpt / 2))

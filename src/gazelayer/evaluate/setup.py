@@ -19,7 +19,7 @@ from gazelayer.cli import options
 from gazelayer.displays import DisplayKind
 from gazelayer.focus import ModeThresholds
 from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
-from gazelayer.planner import NTFSettings, PlannerConfig
+from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig
 
 __all__ = [
     "ARCHITECTURES",
@@ -76,10 +76,18 @@ class StudySize:
     def planner_config(self, thresholds: ModeThresholds = ModeThresholds()) -> PlannerConfig:
         """The frame planner's settings at this size: NTF iterations and view cap, stack spacing,
         and the panel-aligned closed form refined by as many NTF iterations as the layered NTF
-        runs (every decomposing mode gets the same budget: a fair comparison of the modes)."""
+        runs (every decomposing mode gets the same budget: a fair comparison of the modes), the
+        layered NTF from the paper's transparent start (Table 1 and Figs. 9-11 compare the paper's
+        decompositions of one target; the runtime's faster first pattern for a new target,
+        :class:`gazelayer.planner.LayeredStart`, is measured by ``gazelayer bench --cases
+        time_to_target``)."""
         ntf = NTFSettings(max_iterations=self.ntf_iterations, max_views_side=self.max_views_side)
         return PlannerConfig(
-            thresholds, spacing_dpt=self.spacing_dpt, ntf=ntf, panel_aligned_refine=self.ntf_iterations
+            thresholds,
+            spacing_dpt=self.spacing_dpt,
+            ntf=ntf,
+            panel_aligned_refine=self.ntf_iterations,
+            layered_start=LayeredStart.TRANSPARENT,
         )
 
     @staticmethod
