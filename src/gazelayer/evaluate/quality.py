@@ -314,8 +314,9 @@ class QualityConfig:
 
     @staticmethod
     def quick() -> QualityConfig:
-        """160-px windows, the rows of :data:`QUICK_ROWS`; NTF as the runtime runs it (at most 30
-        iterations, 5e-3 tolerance) with at most 7 pupil cells per side."""
+        """160-px windows, the rows of :data:`QUICK_ROWS`; the runtime's NTF settings (at most 30
+        iterations, 5e-3 tolerance) from the paper's transparent start, at most 7 pupil cells per
+        side."""
         return QualityConfig(rows=QUICK_ROWS)
 
     @staticmethod
