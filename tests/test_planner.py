@@ -95,6 +95,11 @@ class TestPlan:
         p = Planner(DISPLAY, PlannerConfig(mode=mode))
         for hw in (1e-6, 0.05, 0.1, 0.5, 2.0):
             assert p.plan(_target(2.5, hw)).mode is mode
+        # narrower than float32 resolves at 1.5 dpt: a valid plan (one slice when layered)
+        tiny = p.plan(_target(1.5, 5e-10))
+        assert tiny.mode is mode
+        if tiny.weights is not None:
+            assert float(tiny.weights.sum()) == pytest.approx(1.0)
         # a volume of zero width is one plane, whatever is forced
         assert p.plan(_target(2.5, 0.0)).mode is Mode.VARIFOCAL
 

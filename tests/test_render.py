@@ -273,6 +273,12 @@ class TestStackDepths:
     def test_single(self):
         assert stack_depths(1.5, 1.5).tolist() == [1.5]
 
+    def test_ends_float32_cannot_separate_are_one_slice(self):
+        # 1e-9 dpt apart: two float64 ends, one float32 value; never a repeated slice
+        assert stack_depths(1.5 + 1e-9, 1.5).tolist() == [1.5]
+        d = stack_depths(1.5 + 1e-6, 1.5)
+        assert len(d) == 2 and bool((torch.diff(d) > 0).all())
+
     @pytest.mark.parametrize(
         "args, name",
         [

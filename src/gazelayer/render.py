@@ -288,7 +288,8 @@ def stack_depths(near_dpt: float, far_dpt: float, spacing_dpt: float = 0.1) -> t
         spacing_dpt: the largest allowed spacing in dpt (> 0).
 
     Returns:
-        ``(N,)`` float32 tensor, ascending in dpt (far to near); one value when near == far.
+        ``(N,)`` float32 tensor, strictly ascending in dpt (far to near); one value when near and
+        far are equal in float32.
     """
     near_dpt = real_number("near_dpt", near_dpt)
     far_dpt = real_number("far_dpt", far_dpt, nonnegative=True)
@@ -296,4 +297,5 @@ def stack_depths(near_dpt: float, far_dpt: float, spacing_dpt: float = 0.1) -> t
     if near_dpt < far_dpt:
         raise ValueError(f"near_dpt ({near_dpt}) must be >= far_dpt ({far_dpt})")
     steps = math.ceil((near_dpt - far_dpt) / spacing_dpt - 1e-9)
-    return torch.linspace(far_dpt, near_dpt, steps + 1, dtype=torch.float64).to(torch.float32)
+    depths = torch.linspace(far_dpt, near_dpt, steps + 1, dtype=torch.float64).to(torch.float32)
+    return torch.unique_consecutive(depths)  # ends closer than float32 resolves are one slice
