@@ -284,6 +284,46 @@ class TestCandidates:
             )
 
 
+class TestRelaxation:
+    """Over-relaxed updates (issue 19): ratio^omega, a refused step redone with Eq. 4's."""
+
+    def test_monotone_and_not_worse_than_eq4(self, realisable):
+        kw = dict(max_iterations=15, tol=0)
+        plain = decompose.ntf(realisable, FOCUS, W, GEO, 16, **kw)
+        assert torch.equal(
+            decompose.ntf(realisable, FOCUS, W, GEO, 16, relaxation=1.0, **kw).back, plain.back
+        )
+        for omega in (1.5, 2.0, 3.0):
+            res = decompose.ntf(realisable, FOCUS, W, GEO, 16, relaxation=omega, **kw)
+            obj = res.objective
+            assert bool((obj[1:] <= obj[:-1]).all()), omega  # the safeguard keeps it monotone
+            assert float(obj[-1]) <= float(plain.objective[-1]), omega
+            assert 0 <= float(res.front.min()) and float(res.back.max()) <= 1
+
+    def test_a_refused_step_is_redone_with_eq4(self, realisable):
+        steps = list(
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=8, tol=0, relaxation=3.0)
+        )
+        assert not steps[0].relaxed and not steps[1].relaxed  # the first iteration is Eq. 4's
+        # from the same state, a refused relaxed try leaves exactly Eq. 4's step
+        for a, b in zip(steps[1:], steps[2:]):
+            if not b.relaxed:
+                one = list(
+                    decompose.ntf_steps(
+                        realisable, FOCUS, W, GEO, 16, max_iterations=1, tol=0, init=(a.front, a.back)
+                    )
+                )[1]
+                assert torch.equal(one.front, b.front) and torch.equal(one.back, b.back)
+                break
+        else:
+            pytest.fail("omega = 3 was never refused on this case")
+
+    @pytest.mark.parametrize("bad", [0.5, 3.5, math.nan, "2"])
+    def test_invalid(self, realisable, bad):
+        with pytest.raises(ValueError, match="relaxation"):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, relaxation=bad)
+
+
 class TestThreads:
     def test_result_does_not_depend_on_the_thread_count(self, realisable):
         """Beyond float rounding (issue 19): the same fit on 1 and 2 torch threads."""

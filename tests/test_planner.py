@@ -192,7 +192,7 @@ class TestSteps:
             stack[1], stack[0], layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), order=10
         )
         assert torch.equal(out[0].front, front) and torch.equal(out[0].back, back)
-        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), max_iterations=3, tol=0.0, init=(front, back))  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), max_iterations=3, tol=0.0, init=(front, back), relaxation=plan.config.ntf.relaxation)  # fmt: skip
         assert torch.equal(out[-1].front, res.front) and torch.equal(out[-1].back, res.back)
         assert out[-1].objectives == tuple(res.objective.tolist())
 
@@ -205,6 +205,37 @@ class TestSteps:
         assert s.final and s.ntf_iterations == 0
         if start is not LayeredStart.CLOSED_FORM:
             assert torch.equal(s.front, torch.ones(3, 8, 8))
+
+    def test_warm_start_clamped_to_the_floor(self, ramp):
+        cfg = PlannerConfig(
+            ntf=NTFSettings(1, tol=0.0),
+            layered_start=LayeredStart.TRANSPARENT,
+            warm_start=True,
+            warm_floor=0.25,
+        )
+        plan = Planner(DISPLAY, cfg).plan(_target(1.2, 0.3))
+        init = (torch.zeros(3, 8, 8), torch.ones(3, 16, 16))
+        (s,) = steps(plan, ramp, init)
+        stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad), (8, 8), max_iterations=1, tol=0.0, init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)), relaxation=cfg.ntf.relaxation)  # fmt: skip
+        assert torch.equal(s.front, res.front) and torch.equal(s.back, res.back)
+
+    def test_run_calls_back_every_step(self, ramp):
+        plan = Planner(DISPLAY, PlannerConfig(panel_aligned_refine=2, ntf=NTFSettings(tol=0.0))).plan(
+            _target(1.2, 0.1)
+        )
+        seen = []
+        last = run(plan, ramp, callback=lambda i, f, b: seen.append(i))
+        assert seen == [1, 2, 3] and last.final
+
+    def test_invalid(self, ramp):
+        plan = Planner(DISPLAY).plan(_target(1.2, 0.3))
+        with pytest.raises(ValueError, match="pitch"):
+            steps(plan, Scene(ramp.color, ramp.depth_dpt, 2 * ramp.fov_rad))
+        with pytest.raises(ValueError, match="init"):
+            steps(plan, ramp, (torch.ones(3, 4, 4), torch.ones(3, 16, 16)))
+        with pytest.raises(ValueError, match="plan"):
+            steps("plan", ramp)
 
 
 class TestLayeredStart:
@@ -223,6 +254,7 @@ class TestLayeredStart:
             max_iterations=iterations,
             tol=0.0,
             init=init,
+            relaxation=plan.config.ntf.relaxation,
         )
 
     def test_varifocal_start_shows_the_slice_nearest_the_focus_then_fits_from_it(self, ramp):
@@ -315,21 +347,22 @@ class TestLayeredStart:
         assert torch.equal(out[-1].back, cold[-1].back) and out[-1].objectives == cold[-1].objectives
 
     def test_every_start_converges_to_the_objective_of_the_plain_decomposition(self, ramp):
-        """Each start (and a warm start from a target 0.12 dpt away) ends within 2 % of the
-        objective of the paper's start (0.09 dB; measured: within 0.5 %), run to a relative change
-        of 1e-4."""
-        plain = PlannerConfig(ntf=NTFSettings(60, tol=1e-4), layered_start=LayeredStart.TRANSPARENT)
+        """Each start (and a warm start from a target 0.12 dpt away), with Eq. 4's updates and the
+        over-relaxed ones, ends at most 2 % above the objective of the paper's decomposition
+        (0.09 dB; measured: within 0.5 %), run to a relative change of 1e-4."""
+        paper = NTFSettings(60, tol=1e-4, relaxation=1.0)
+        plain = PlannerConfig(ntf=paper, layered_start=LayeredStart.TRANSPARENT)
         target = _target(1.2, 0.3)
         ref = run(Planner(DISPLAY, plain).plan(target), ramp).objectives[-1]
         moved = run(Planner(DISPLAY, plain).plan(_target(1.08, 0.3)), ramp)
-        for start in LayeredStart:
-            for init in (None, (moved.front, moved.back)):
-                cfg = dataclasses.replace(plain, layered_start=start, warm_start=init is not None)
-                last = list(steps(Planner(DISPLAY, cfg).plan(target), ramp, init))[-1]
-                assert last.final and last.objectives[-1] == pytest.approx(ref, rel=0.02), (
-                    start,
-                    init is None,
-                )
+        for ntf in (paper, dataclasses.replace(paper, relaxation=2.0)):
+            for start in LayeredStart:
+                for init in (None, (moved.front, moved.back)):
+                    cfg = dataclasses.replace(
+                        plain, ntf=ntf, layered_start=start, warm_start=init is not None
+                    )
+                    last = list(steps(Planner(DISPLAY, cfg).plan(target), ramp, init))[-1]
+                    assert last.final and last.objectives[-1] <= ref * 1.02, (ntf.relaxation, start, init)
 
 
 class TestConfig:

@@ -389,6 +389,7 @@ class TestMakeDecomposer:
             display.front.n_px,
             max_iterations=3,
             tol=0.0,
+            relaxation=plan.config.ntf.relaxation,
             callback=lambda i, f, b: seen.append((f, b)),
         )
         for p, (f, b) in zip(published, seen, strict=True):

@@ -41,8 +41,10 @@ exactly what the runtime's worker runs) to (a) the first pattern for it and (b) 
 pattern whose PSNR is within 1 dB of the converged one, each plus one alignment (the
 presenter's warp). PSNR: the patterns seen by the judging eye (the accurate eye's 0.5 px cells)
 against the plan's focal stack, weighted by its slice weights (Eq. 3 as a mean squared error).
-The converged pattern is the paper's decomposition (transparent start; the closed form for the
-panel-aligned mode) run to a relative change of 1e-4 (at most 100 iterations). Layered targets
+The converged pattern is the better (under the judging eye) of the paper's decomposition
+(transparent start; the closed form for the panel-aligned mode) and the same from the closed form
+with over-relaxed updates, each run to a relative change of 1e-4 (at most 100 iterations,
+:func:`converged_patterns`). Layered targets
 are timed for every :class:`gazelayer.planner.LayeredStart`, cold and with the previous target's
 converged patterns as the warm start, after a small move (0.12 dpt) and after a jump (0.5 dpt),
 on the benchmark scene (whose noise wall the varifocal image already fits within 1 dB) and on
@@ -114,7 +116,7 @@ _STACK_SPACING_DPT = 0.1
 _BANDWIDTH_BYTES = 1 << 27  # copy buffers of 64 MiB each: larger than the caches
 #: the previous targets of ``time_to_target``: the layered volume moved by these (dpt)
 _MOVES_DPT = {"small": -0.12, "jump": 0.5}
-_CONVERGED = planner.NTFSettings(max_iterations=100, tol=1e-4)
+_CONVERGED = planner.NTFSettings(max_iterations=100, tol=1e-4, relaxation=1.0)
 _WITHIN_DB = 1.0
 
 
@@ -441,13 +443,14 @@ def time_to_target(
     *,
     repeats: int = 3,
     device=None,
-    converged: tuple[torch.Tensor, torch.Tensor] | None = None,
+    converged: list[tuple[torch.Tensor, torch.Tensor]] | None = None,
 ) -> TargetRun:
     """Time ``plan`` (a new target, see the module docstring) on ``scene`` through
     :func:`gazelayer.planner.steps` from ``init`` (the previous patterns, or ``None``): one
     warm-up run, then ``repeats`` timed runs (the plan is made again inside each, from its
-    target); every step's patterns are judged after the timing. ``converged``: the converged
-    patterns of this target (:func:`converged_patterns`; computed when ``None``)."""
+    target); every step's patterns are judged after the timing. ``converged``: candidates for the
+    converged patterns of this target (:func:`converged_patterns`; computed when ``None``), the
+    best-rated is the reference."""
     device = scene.color.device if device is None else torch.device(device)
     maker = planner.Planner(plan.display, plan.config)
 
@@ -479,8 +482,8 @@ def time_to_target(
         judge = layers.StackModel.create(
             geometry, steps[0].front.shape[-2:], steps[0].back.shape[-2:], plan.stack_dpt, device=device
         )
-        ref = converged_patterns(scene, plan) if converged is None else converged
-        converged_db = _psnr_db(judge, target, weights, *ref)
+        refs = converged_patterns(scene, plan) if converged is None else converged
+        converged_db = max(_psnr_db(judge, target, weights, *ref) for ref in refs)
     psnr = tuple(_psnr_db(judge, target, weights, s.front, s.back) for s in steps)
     return TargetRun(
         step_ms,
@@ -491,19 +494,28 @@ def time_to_target(
     )
 
 
-def converged_patterns(scene: Scene, plan: planner.Plan) -> tuple[torch.Tensor, torch.Tensor]:
-    """The converged patterns of ``plan``'s target: the paper's decomposition (transparent start,
-    or the closed form in the panel-aligned mode) run to a relative change of 1e-4 (at most 100
-    iterations)."""
-    config = dataclasses.replace(
-        plan.config,
-        ntf=_CONVERGED,
-        panel_aligned_refine=_CONVERGED.max_iterations,
-        layered_start=planner.LayeredStart.TRANSPARENT,
-        warm_start=False,
-    )
-    ref = planner.run(planner.Planner(plan.display, config).plan(plan.target), scene)
-    return ref.front, ref.back
+def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """Candidates for the converged patterns of ``plan``'s target, each run to a relative change
+    of 1e-4 (at most 100 iterations): the paper's decomposition (transparent start, or the closed
+    form in the panel-aligned mode, Eq. 4 as printed in its ratio-of-sums form) and the same
+    from the closed form with over-relaxed updates (:attr:`gazelayer.planner.NTFSettings.relaxation`
+    2), which reaches a better optimum where Eq. 4's steps crawl (the two-plane scene).
+    :func:`time_to_target` takes the one the judging eye rates best."""
+    out = []
+    for start, relaxation in (
+        (planner.LayeredStart.TRANSPARENT, 1.0),
+        (planner.LayeredStart.CLOSED_FORM, 2.0),
+    ):
+        config = dataclasses.replace(
+            plan.config,
+            ntf=dataclasses.replace(_CONVERGED, relaxation=relaxation),
+            panel_aligned_refine=_CONVERGED.max_iterations,
+            layered_start=start,
+            warm_start=False,
+        )
+        ref = planner.run(planner.Planner(plan.display, config).plan(plan.target), scene)
+        out.append((ref.front, ref.back))
+    return out
 
 
 def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...]:

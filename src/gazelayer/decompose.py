@@ -90,6 +90,7 @@ class NTFStep:
             ``init`` (or transparent layers), ``k`` for ``candidates[k - 1]``.
         compared: the objectives of :func:`ntf_steps`'s ``compare`` pairs (same model, same
             stack), on every step.
+        relaxed: this iteration's over-relaxed update (``relaxation > 1``) was kept.
     """
 
     iteration: int
@@ -99,6 +100,7 @@ class NTFStep:
     converged: bool
     start: int = 0
     compared: tuple[float, ...] = ()
+    relaxed: bool = False
 
 
 def weighted_objective(target: torch.Tensor, perceived: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -155,6 +157,7 @@ def ntf_steps(
     max_bytes: int | None = None,
     candidates: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
     compare: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
+    relaxation: float = 1.0,
 ) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
@@ -175,6 +178,14 @@ def ntf_steps(
     ``compare``: ``(front, back)`` pairs whose objective is computed once (one forward pass
     each) and reported on every step (:attr:`NTFStep.compared`), never started from (e.g. a
     pattern already shown, that an iterate must beat before it is worth showing).
+
+    ``relaxation`` ``ω`` in [1, 3] (issue 19): from the second iteration on, each update raises
+    its ratio to the power ``ω``, ``p <- clamp(p * ratio^ω, 0, 1)`` (over-relaxed multiplicative
+    updates; 1 is Eq. 4; the first iteration is Eq. 4's, which overshoots least from a far start).
+    A full iteration with ``ω > 1`` is kept only if its objective is at most the previous one,
+    else it is redone with ``ω = 1``, whose objective never increases: the iterates stay monotone,
+    and an iteration costs twice when its relaxed try is refused (:attr:`NTFStep.relaxed` says
+    which).
     """
     inits = dict(zip(("init_front", "init_back"), init)) if isinstance(init, (tuple, list)) else {}
     for what, pairs in (("candidate", candidates), ("compare", compare)):
@@ -201,6 +212,9 @@ def ntf_steps(
     eps = real_number("eps", eps, positive=True)
     if not isinstance(update, Update):
         raise ValueError(f"update must be an Update, got {update!r}")
+    relaxation = real_number("relaxation", relaxation)
+    if not 1.0 <= relaxation <= 3.0:
+        raise ValueError(f"relaxation must lie in [1, 3], got {relaxation!r}")
 
     active = (wts > 0).nonzero().flatten()
     target = stack[active]
@@ -246,15 +260,16 @@ def ntf_steps(
         _check_init(pair, c, front_hw, (h, w), stack, f"compare {k}") for k, pair in enumerate(compare)
     ]
 
-    def step(op: LayerOperator, pattern: torch.Tensor, perceived: torch.Tensor) -> torch.Tensor:
-        """The multiplicative update of ``pattern`` through ``op`` (its layer -> the stack)."""
+    def step(op: LayerOperator, pattern: torch.Tensor, perceived: torch.Tensor, omega: float) -> torch.Tensor:
+        """The multiplicative update of ``pattern`` through ``op`` (its layer -> the stack), its
+        ratio raised to ``omega``."""
         if update is Update.RATIO_OF_SUMS:
             num, den = op.adjoint(torch.stack([weighted_target, w4 * perceived]))
             ratio = (num + eps) / (den + eps)
         else:
             num, den = op.adjoint_per_slice(torch.stack([target, perceived]))
             ratio = (w4 * (num + eps) / (den + eps)).sum(0)
-        return (pattern * ratio).clamp(0.0, 1.0)
+        return (pattern * (ratio if omega == 1.0 else ratio.pow(omega))).clamp(0.0, 1.0)
 
     def start(front: torch.Tensor, back: torch.Tensor):
         """The operator of the front update, the perceived stack and the objective at a start."""
@@ -274,17 +289,21 @@ def ntf_steps(
         compared = tuple(start(f, b)[2] for f, b in compared_pairs)
         yield NTFStep(0, front, back, prev, False, chosen, compared)
         for it in range(1, max_iterations + 1):
-            front = step(a_front, front, perceived)
-            vf = a_front.views(front)
-            perceived = a_front.forward_views(vf)
-            a_back = model.operator(Layer.BACK, vf)
-            back = step(a_back, back, perceived)
-            vb = a_back.views(back)
-            perceived = a_back.forward_views(vb)
+            for omega in (relaxation, 1.0) if relaxation != 1.0 and it > 1 else (1.0,):
+                f = step(a_front, front, perceived, omega)
+                vf = a_front.views(f)
+                p = a_front.forward_views(vf)
+                a_back = model.operator(Layer.BACK, vf)
+                b = step(a_back, back, p, omega)
+                vb = a_back.views(b)
+                p = a_back.forward_views(vb)
+                cur = float(weighted_objective(target, p, w_active))
+                if omega == 1.0 or cur <= prev:
+                    break
+            front, back, perceived = f, b, p
             a_front = model.operator(Layer.FRONT, vb)
-            cur = float(weighted_objective(target, perceived, w_active))
             converged = abs(prev - cur) <= tol * max(prev, 1e-30)
-            yield NTFStep(it, front, back, cur, converged, chosen, compared)
+            yield NTFStep(it, front, back, cur, converged, chosen, compared, omega != 1.0)
             if converged:
                 return
             prev = cur
@@ -308,6 +327,7 @@ def ntf(
     sampling: PupilSampling = PupilSampling.ACCURATE,
     cell_px: float = FIT_CELL_PX,
     candidates: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
+    relaxation: float = 1.0,
     callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
     max_bytes: int | None = None,
 ) -> NTFResult:
@@ -344,6 +364,8 @@ def ntf(
             better) at about half the time, 0.7-2 times Eq. 1's.
         candidates: further starting points; the NTF starts from the one (``init`` or a
             candidate) with the lowest objective (:func:`ntf_steps`).
+        relaxation: the over-relaxation exponent ``ω`` in [1, 3] of the updates, safeguarded
+            (:func:`ntf_steps`); 1 is Eq. 4.
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.
@@ -372,6 +394,7 @@ def ntf(
         cell_px=cell_px,
         max_bytes=max_bytes,
         candidates=candidates,
+        relaxation=relaxation,
     ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:

@@ -143,12 +143,17 @@ class NTFSettings:
         tol: relative change of the objective at which it stops (>= 0).
         update: the form of Eq. 4.
         max_views_side: cap on the pupil grid's side per slice (``None``: Eq. 1 exactly).
+        relaxation: the over-relaxation exponent of the updates, safeguarded so that the
+            objective never increases (:func:`gazelayer.decompose.ntf_steps`; 1 is Eq. 4). The
+            default 2 was chosen by measurement (issue 19, README, Performance): the same
+            objective in half the iterations or fewer.
     """
 
     max_iterations: int = 30
     tol: float = 5e-3
     update: decompose.Update = decompose.Update.RATIO_OF_SUMS
     max_views_side: int | None = None
+    relaxation: float = 2.0
 
     def __post_init__(self) -> None:
         _int_at_least("max_iterations", self.max_iterations, 0)
@@ -157,6 +162,8 @@ class NTFSettings:
             raise ValueError(f"update must be a decompose.Update, got {self.update!r}")
         if self.max_views_side is not None:
             _int_at_least("max_views_side", self.max_views_side, 1)
+        if not 1.0 <= real_number("relaxation", self.relaxation) <= 3.0:
+            raise ValueError(f"relaxation must lie in [1, 3], got {self.relaxation!r}")
 
 
 @dataclass(frozen=True)
@@ -678,6 +685,7 @@ def _ntf(
         max_bytes=plan.config.max_bytes,
         candidates=candidates,
         compare=() if beat is None else (beat,),
+        relaxation=settings.relaxation,
     )
     objectives: list[float] = []
     count = first
