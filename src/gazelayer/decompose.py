@@ -289,8 +289,11 @@ def ntf_steps(
         compared = tuple(start(f, b)[2] for f, b in compared_pairs)
         yield NTFStep(0, front, back, prev, False, chosen, compared)
         for it in range(1, max_iterations + 1):
-            for omega in (relaxation, 1.0) if relaxation != 1.0 and it > 1 else (1.0,):
+            tries = (relaxation, 1.0) if relaxation != 1.0 and it > 1 else (1.0,)
+            for omega in tries:
                 f = step(a_front, front, perceived, omega)
+                if omega == tries[-1]:
+                    perceived = None  # no retry from here: free the stack before the next passes
                 vf = a_front.views(f)
                 p = a_front.forward_views(vf)
                 a_back = model.operator(Layer.BACK, vf)
