@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from gazelayer import metrics
-from gazelayer.evaluate.sweep import case_key, run_cases
+from gazelayer.evaluate.sweep import case_key, code_fingerprint, run_cases
 
 
 def noisy_psnr(case):
@@ -28,6 +28,18 @@ class TestCaseKey:
         assert case_key(noisy_psnr, {"a": 1, "b": 2}) == case_key(noisy_psnr, {"b": 2, "a": 1})
         assert case_key(noisy_psnr, {"a": 1}) != case_key(noisy_psnr, {"a": 2})
         assert case_key(noisy_psnr, {"a": 1}, "1") != case_key(noisy_psnr, {"a": 1}, "2")
+        assert case_key(noisy_psnr, {"a": 1}) == case_key(noisy_psnr, {"a": 1}, "1", code_fingerprint())
+        assert case_key(noisy_psnr, {"a": 1}, code="x") != case_key(noisy_psnr, {"a": 1}, code="y")
+
+    def test_results_of_other_code_are_not_reused(self, tmp_path):
+        case = CASES[0]
+        fake = {"seed": case["seed"], "psnr": -1.0, "mse": -1.0}
+        # an entry written by other code (another fingerprint) is ignored ...
+        (tmp_path / f"{case_key(noisy_psnr, case, code='older code')}.json").write_text(json.dumps(fake))
+        assert run_cases(noisy_psnr, [case], cache_dir=tmp_path, progress=False)[0]["psnr"] > 0
+        # ... one written by this code is used as it is
+        (tmp_path / f"{case_key(noisy_psnr, case)}.json").write_text(json.dumps(fake))
+        assert run_cases(noisy_psnr, [case], cache_dir=tmp_path, progress=False)[0] == fake
 
 
 class TestRunCases:

@@ -13,9 +13,10 @@ architecture). :func:`run_cases` evaluates a module-level function on each case 
 * ``scheduler="tcp://HOST:PORT"``: the cases are submitted to that ``dask.distributed`` scheduler
   (its workers must be able to import ``gazelayer``);
 * ``cache_dir``: each finished case is written at once (atomically: a temporary file, renamed)
-  to ``cache_dir/<key>.json``, ``key`` the SHA-256 of the function's name, a version tag and the
-  case, so an interrupted sweep resumes where it stopped and a rerun with the same cases costs
-  nothing. An entry that cannot be read back (truncated, not JSON, not a result) is named in a
+  to ``cache_dir/<key>.json``, ``key`` the SHA-256 of the function's name, a version tag, the
+  case and the fingerprint of the numerics' source (:func:`code_fingerprint`), so an interrupted
+  sweep resumes where it stopped, a rerun with the same cases costs nothing, and a result computed
+  by other code (a changed default, a fixed bug) is never returned from the cache. An entry that cannot be read back (truncated, not JSON, not a result) is named in a
   ``RuntimeWarning``, removed and recomputed.
 
 Results go through JSON in every path (``inf`` allowed), so a cached, a local and a Dask run give
@@ -38,7 +39,7 @@ from tqdm.auto import tqdm
 
 from gazelayer import atomic
 
-__all__ = ["case_key", "run_cases"]
+__all__ = ["case_key", "code_fingerprint", "run_cases"]
 
 Case = dict[str, Any]
 
@@ -47,10 +48,28 @@ def _name(fn: Callable) -> str:
     return f"{fn.__module__}.{fn.__qualname__}"
 
 
-def case_key(fn: Callable, case: Case, version: str = "1") -> str:
+_NOT_NUMERICS = ("cli", "web")  # sub-packages whose code cannot change a case's result
+
+
+def code_fingerprint() -> str:
+    """SHA-256 hex of the source of every ``gazelayer`` module that can change a study's numbers
+    (all but the command line and the web viewer), read once per call (about 1 MB)."""
+    root = pathlib.Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root)
+        if rel.parts[0] in _NOT_NUMERICS:
+            continue
+        digest.update(str(rel.as_posix()).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def case_key(fn: Callable, case: Case, version: str = "1", code: str | None = None) -> str:
     """The cache key of ``case`` for ``fn``: SHA-256 hex of its canonical JSON with the function's
-    qualified name and ``version``."""
-    blob = json.dumps({"fn": _name(fn), "version": version, "case": case}, sort_keys=True)
+    qualified name, ``version`` and ``code`` (the numerics' fingerprint; :func:`code_fingerprint`
+    when ``None``)."""
+    code = code_fingerprint() if code is None else code
+    blob = json.dumps({"fn": _name(fn), "version": version, "code": code, "case": case}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -122,7 +141,8 @@ def run_cases(
     cache = pathlib.Path(cache_dir) if cache_dir is not None else None
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
-    keys = [case_key(fn, c, version) for c in cases]
+    code = code_fingerprint()
+    keys = [case_key(fn, c, version, code) for c in cases]
     results: list[Any] = [None] * len(cases)
     todo = []
     for i, k in enumerate(keys):
