@@ -91,6 +91,23 @@ class TestQualityCase:
         assert r["inside"] == [True] and r["volume_dpt"][0] - r["volume_dpt"][1] < 0.05
         assert r["metrics"][0]["psnr"] > 35
 
+    def test_tracked_row_on_a_scene_narrower_than_the_field(self):
+        """Middlebury's depth map spans 741 px of the 1440-px field: the tracked row's planner runs on
+        the field the map spans (a reading looked up on the whole display's grid was refused)."""
+        w = q.scene_windows("middlebury", prototype(), TINY.n_px)["front"]
+        tracker = {"accuracy_deg": 0.02, "seed": 3, "gaze_rad": list(w.gaze_rad), "smoothing_s": 0.05}
+        case = _case("ours_tracked", None, w.focus_dpt, None, tracker=tracker)
+        case.update(scene="middlebury", window=[w.row_px, w.col_px])
+        r = q.quality_case(case)
+        near, far = r["volume_dpt"]
+        assert near - far < 0.05
+        # the volume is a depth seen around the gazed pixel of the map (looked up on its own grid)
+        sc = q._full("middlebury", prototype())
+        row, col = sc.pixel_at(w.gaze_rad)
+        around = sc.depth_dpt[row - 3 : row + 4, col - 3 : col + 4]
+        assert float(around.min()) - 0.01 <= far <= near <= float(around.max()) + 0.01
+        assert r["metrics"][0]["psnr"] > 30
+
     def test_window_must_fit(self):
         with pytest.raises(ValueError, match="does not fit"):
             q.quality_case(_case("conventional", 1.0, 1.0, window=[1430, 0]))

@@ -468,8 +468,10 @@ def quality_case(case: dict) -> dict:
             int(tracker["seed"]),
             float(tracker["smoothing_s"]),
         )
-        whole = planner.Planner(full, config)
-        target = whole.target(whole.estimate(_full(case["scene"], full, scale).depth_dpt, reading))
+        depth = _full(case["scene"], full, scale).depth_dpt
+        # the planner on the field the depth map spans (Middlebury's is narrower than the display's)
+        whole = planner.Planner(full.window(int(depth.shape[-1])), config)
+        target = whole.target(whole.estimate(depth, reading))
     else:
         d_i = max(0.0, case["inferred_dpt"])
         target = Target(d_i, ViewVolume.around(d_i, case["half_width_dpt"]))
