@@ -16,8 +16,9 @@ architecture). :func:`run_cases` evaluates a module-level function on each case 
   to ``cache_dir/<key>.json``, ``key`` the SHA-256 of the function's name, a version tag, the
   case and the fingerprint of the numerics' source (:func:`code_fingerprint`), so an interrupted
   sweep resumes where it stopped, a rerun with the same cases costs nothing, and a result computed
-  by other code (a changed default, a fixed bug) is never returned from the cache. An entry that cannot be read back (truncated, not JSON, not a result) is named in a
-  ``RuntimeWarning``, removed and recomputed.
+  by other code (a changed default, a fixed bug) is never returned from the cache. An entry that
+  cannot be read back (truncated, not JSON, not a result) is named in a ``RuntimeWarning``,
+  removed and recomputed.
 
 Results go through JSON in every path (``inf`` allowed), so a cached, a local and a Dask run give
 identical numbers.
