@@ -13,7 +13,7 @@ import torch
 
 from gazelayer import layers
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
-from gazelayer.focus import FocusSource, Mode, scene_range_estimate
+from gazelayer.focus import FocusSource, Mode, ModeThresholds, scene_range_estimate
 from gazelayer.hardware import DriveSpec, SimFault, SimFaultKind, SimulatedDrive, VirtualClock
 from gazelayer.optics import prototype
 from gazelayer.planner import LayeredStart, NTFSettings, Planner, PlannerConfig
@@ -273,6 +273,7 @@ class TestRuntime:
             "volumes_dpt",
             "vergence_dpt",
             "focus_source",
+            "mode",
         }
         assert set(r["samples"]) == {
             "received",
@@ -288,6 +289,14 @@ class TestRuntime:
             f"{p}{q}" for p in ("", "tracker_", "total_") for q in ("median", "p99")
         }
         assert len(r["volumes_dpt"]) == len(r["vergence_dpt"]) == len(r["focus_source"]) == 240
+        assert len(r["mode"]) == 240
+        # each frame's mode is the planner's choice for that frame's volume (default thresholds)
+        for vol, mode in zip(r["volumes_dpt"], r["mode"]):
+            if vol is not None:
+                half = (vol[0] - vol[1]) / 2
+                assert mode == (
+                    "varifocal" if half < 0.08 else "panel_aligned" if half < 0.125 else "layered"
+                )
         assert "scene_range" not in r["focus_source"][6:]  # only while waiting for the first sample
         assert r["focus_source"][100] == "both" and r["focus_source"][40] == "both"
         # mid-fixation frames: far fixation on 0.5 dpt, near one on 2.5 dpt
@@ -301,6 +310,40 @@ class TestRuntime:
         # the tracker's own part is the synthetic tracker's 12 ms, and the total adds up
         assert lat["tracker_median"] == pytest.approx(12.0) and lat["tracker_p99"] == pytest.approx(12.0)
         assert lat["total_median"] == pytest.approx(lat["median"] + 12.0)
+
+    def test_mode_thresholds_of_the_planner_config(self):
+        """The runtime's modes follow ``PlannerConfig.thresholds`` (``gazelayer run
+        --varifocal-below-dpt/--panel-aligned-below-dpt``, e.g. a display's derived ones): the same
+        run with a 2 deg tracker is partly layered by the paper's thresholds, all varifocal with
+        thresholds above every half-width, and never varifocal (outside zero-width volumes) with
+        thresholds below every one."""
+
+        def modes(thresholds):
+            clock = VirtualClock()
+            front, back = homed_drives(clock, DriveSpec.from_display(DISPLAY))
+            src = SyntheticSource(alternating_path(DISPLAY.fov_rad), 2.0, seed=3)
+            config = RuntimeConfig(accuracy_deg=2.0, planner=PlannerConfig(thresholds=thresholds))
+            rt = Runtime(
+                DISPLAY, two_depth_map(), src, front, back, constant_decomposer(), clock, config=config
+            )
+            r = rt.run(240)
+            rt.close()
+            return [(m, v) for m, v in zip(r["mode"], r["volumes_dpt"]) if m is not None]
+
+        paper = modes(ModeThresholds())
+        assert {m for m, _ in paper} == {"varifocal", "layered"}
+        assert {m for m, _ in modes(ModeThresholds(3.0, 4.0))} == {"varifocal"}
+        low = modes(ModeThresholds(1e-4, 2e-4))
+        assert all(m == "layered" for m, (near, far) in low if near - far > 1e-3)
+        assert any(m == "layered" for m, _ in low) and len(low) == len(paper)
+
+    def test_run_cli_refuses_bad_thresholds(self, capsys):
+        from gazelayer.cli import main
+
+        args = ["run", "--frames", "2", "--size", "16", "--quiet"]
+        assert main([*args, "--varifocal-below-dpt", "0.2", "--panel-aligned-below-dpt", "0.1"]) == 2
+        assert "--varifocal-below-dpt/--panel-aligned-below-dpt" in capsys.readouterr().err
+        assert main([*args, "--varifocal-below-dpt", "nan"]) == 2
 
     def test_scene_range_without_samples(self):
         clock = VirtualClock()

@@ -86,18 +86,7 @@ def register(subparsers) -> None:
     )
     options.add_accuracy(p)
     p.add_argument("--ipd-mm", type=float, default=63.0, help="inter-pupillary distance in mm (default 63)")
-    p.add_argument(
-        "--varifocal-below-dpt",
-        type=float,
-        default=0.08,
-        help="half-width below which the mode is varifocal (default 0.08, Sec. 5.2)",
-    )
-    p.add_argument(
-        "--panel-aligned-below-dpt",
-        type=float,
-        default=0.125,
-        help="half-width below which the mode is panel-aligned (default 0.125, Sec. 5.2)",
-    )
+    options.add_mode_thresholds(p)
     options.add_json(p, "the interval, the sets V, W, U, the volume and the mode")
     p.set_defaults(func=_run)
 
@@ -105,7 +94,6 @@ def register(subparsers) -> None:
 def _run(args: argparse.Namespace) -> int:
     from gazelayer import scene
     from gazelayer.displays import display_for_field
-    from gazelayer.focus import ModeThresholds
     from gazelayer.optics import prototype
     from gazelayer.planner import Planner, PlannerConfig, Reading
     from gazelayer.tracking import uncertainty_dpt
@@ -140,8 +128,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     accuracy = options.accuracy_deg(args)
     v = options.vergence_dpt(args.vergence_dpt)
-    with options.bad_input("--varifocal-below-dpt/--panel-aligned-below-dpt"):
-        thresholds = ModeThresholds(args.varifocal_below_dpt, args.panel_aligned_below_dpt)
+    thresholds = options.mode_thresholds(args)
     h, w = depth.shape
     half_x, half_y = fov_deg / 2, fov_deg * h / w / 2
     gx, gy = args.gaze_deg

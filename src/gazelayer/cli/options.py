@@ -507,6 +507,35 @@ def gaze_rad(args: argparse.Namespace) -> tuple[float, float] | None:
     return math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1])
 
 
+def add_mode_thresholds(parser: argparse.ArgumentParser) -> None:
+    """``--varifocal-below-dpt`` and ``--panel-aligned-below-dpt``: the planner's mode thresholds
+    (Sec. 3.2; defaults the paper's Sec. 5.2 values), read by :func:`mode_thresholds`."""
+    parser.add_argument(
+        "--varifocal-below-dpt",
+        type=float,
+        default=0.08,
+        metavar="DPT",
+        help="view-volume half-width below which the mode is varifocal (default 0.08, Sec. 5.2; a "
+        "display's own: `gazelayer evaluate contrast`'s thresholds_dpt at its budget)",
+    )
+    parser.add_argument(
+        "--panel-aligned-below-dpt",
+        type=float,
+        default=0.125,
+        metavar="DPT",
+        help="half-width below which the mode is panel-aligned, at or above it layered (default 0.125, "
+        "Sec. 5.2)",
+    )
+
+
+def mode_thresholds(args: argparse.Namespace):
+    """The :class:`gazelayer.focus.ModeThresholds` of :func:`add_mode_thresholds`' options."""
+    from gazelayer.focus import ModeThresholds
+
+    with bad_input("--varifocal-below-dpt/--panel-aligned-below-dpt"):
+        return ModeThresholds(args.varifocal_below_dpt, args.panel_aligned_below_dpt)
+
+
 def add_accuracy(parser: argparse.ArgumentParser, default: float = 1.0) -> None:
     """``--accuracy-deg DEG``: the eye tracker's accuracy (checked > 0 by :func:`accuracy_deg`)."""
     parser.add_argument(

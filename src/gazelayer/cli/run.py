@@ -75,6 +75,7 @@ def register(subparsers) -> None:
         help="how vergence and gaze become the view volume: paper, cover_gaze, cover_both, temporal, "
         "posterior (default: the planner's, gazelayer.fusion.DEFAULT_FUSION; README, fusion strategies)",
     )
+    options.add_mode_thresholds(p)
     p.add_argument(
         "--iterations-per-frame",
         type=int,
@@ -124,6 +125,7 @@ def _check(args) -> None:
     for flag, v in (("--drop-rate", args.drop_rate), ("--garbage-rate", args.garbage_rate)):
         options.require(math.isfinite(v) and 0 <= v <= 1, f"{flag} must lie in [0, 1], got {v:g}")
     options.seed(args.seed)
+    options.mode_thresholds(args)
     t = args.tracker
     options.require(
         t == "synthetic" or t.startswith("replay:") or t.startswith("pupil://"),
@@ -326,8 +328,13 @@ def _run(args) -> int:
                     options.output_path(args.video, "--video"), fps=display.front.refresh_hz, frame_size=size
                 )
             )
+    thresholds = options.mode_thresholds(args)
     _check_cost(
-        scene, display, PlannerConfig(ntf=NTFSettings(max_iterations=args.iterations), warm_start=True)
+        scene,
+        display,
+        PlannerConfig(
+            ntf=NTFSettings(max_iterations=args.iterations), warm_start=True, thresholds=thresholds
+        ),
     )
     try:
         source = _make_source(args, scene, clock)
@@ -335,7 +342,10 @@ def _run(args) -> int:
         with options.bad_input("--fusion"):
             fusion = FusionSettings(Fusion.parse(args.fusion)) if args.fusion else FusionSettings()
         planner = PlannerConfig(
-            ntf=NTFSettings(max_iterations=args.iterations), warm_start=True, fusion=fusion
+            ntf=NTFSettings(max_iterations=args.iterations),
+            warm_start=True,
+            fusion=fusion,
+            thresholds=thresholds,
         )
         config = RuntimeConfig(
             accuracy_deg=args.accuracy_deg, iterations_per_frame=args.iterations_per_frame, planner=planner

@@ -111,6 +111,7 @@ class RuntimeConfig:
 
 
 _SOURCES = list(FocusSource)
+_MODES = list(Mode)
 
 
 def _ms(lat: dict[str, float | None], prefix: str) -> str:
@@ -229,7 +230,7 @@ class Runtime:
         self._mode: Mode | None = None
         self._source_kind: FocusSource | None = None
         self._latency = _Ring(config.latency_samples, 2)  # runtime, tracker (NaN: unknown)
-        self._history = _Ring(config.history_frames, 6)  # frame, time, near, far, vergence, source
+        self._history = _Ring(config.history_frames, 7)  # frame, time, near, far, vergence, source, mode
         self.faults: collections.deque[FaultEvent] = collections.deque(maxlen=config.max_events)
         self.notes: collections.deque[str] = collections.deque(maxlen=config.max_events)
         self.counts: collections.Counter[str] = collections.Counter()
@@ -415,6 +416,7 @@ class Runtime:
                 vol.far_dpt if vol else np.nan,
                 np.nan if self._vergence_used is None else self._vergence_used,
                 np.nan if self._source_kind is None else _SOURCES.index(self._source_kind),
+                np.nan if self._mode is None else _MODES.index(self._mode),
             ]
         )
         self.frames += 1
@@ -463,8 +465,9 @@ class Runtime:
         return self._latency.rows()[:, 1] * 1e3
 
     def history(self) -> np.ndarray:
-        """``(n, 6)`` rows ``frame, time_s, near_dpt, far_dpt, vergence_dpt, source`` (NaN =
-        unknown; ``source`` indexes ``list(FocusSource)``)."""
+        """``(n, 7)`` rows ``frame, time_s, near_dpt, far_dpt, vergence_dpt, source, mode`` (NaN =
+        unknown; ``source`` indexes ``list(FocusSource)``, ``mode`` ``list(Mode)``: the mode of the
+        plan targeted at that frame)."""
         return self._history.rows()
 
     def focus_sources(self) -> list[FocusSource | None]:
@@ -474,7 +477,7 @@ class Runtime:
     def report(self, per_frame_up_to: int = 3600) -> dict[str, Any]:
         """The run's summary with exactly the keys of ``gazelayer run --json``.
 
-        ``volumes_dpt`` / ``vergence_dpt`` / ``focus_source`` hold one entry per presented frame for
+        ``volumes_dpt`` / ``vergence_dpt`` / ``focus_source`` / ``mode`` hold one entry per presented frame for
         runs of up to ``per_frame_up_to`` frames, else one per second. ``latency_ms``: ``median`` /
         ``p99`` of the runtime's part (arrival -> presented), ``tracker_*`` of the tracker's own
         delay (timestamp -> arrival) and ``total_*`` of their sum, ``None`` without time sync."""
@@ -509,6 +512,7 @@ class Runtime:
             "volumes_dpt": [[float(r[2]), float(r[3])] if np.isfinite(r[2]) else None for r in h],
             "vergence_dpt": [float(r[4]) if np.isfinite(r[4]) else None for r in h],
             "focus_source": [_SOURCES[int(r[5])].value if np.isfinite(r[5]) else None for r in h],
+            "mode": [_MODES[int(r[6])].value if np.isfinite(r[6]) else None for r in h],
         }
 
     def status_line(self) -> str:
