@@ -246,7 +246,9 @@ class TestCLI:
         names = [c.name for c in report.cases]
         variants = {n.split(":", 1)[1] for n in names}
         want = {"varifocal", "panel_aligned"} | {f"layered-{s.value}" for s in planner.LayeredStart}
-        assert want <= variants and "layered-transparent-warm-jump" in variants
+        default = planner.PlannerConfig().layered_start.value
+        coarse = {f"{scene}layered-{s}-coarse" for scene in ("", "planes/") for s in ("transparent", default)}
+        assert want | coarse <= variants and "layered-transparent-warm-jump" in variants
         assert len(names) == 2 * len(variants)
         for c in report.cases:
             d = c.detail
@@ -260,6 +262,9 @@ class TestCLI:
                 assert all(p < d["converged_db"] - 1.0 for p in d["psnr_db"][:k])
             if c.ms is not None:
                 assert c.floor_ms > 0 and c.x_floor == c.ms / c.floor_ms
+            assert d["coarse_iterations"] == (10 if d["variant"].endswith("-coarse") else 0)
+            shown = [p for t, p in zip(d["step_ms"], d["psnr_db"]) if t + d["align_ms"] <= 1000]
+            assert d["psnr_at_1s_db"] == (shown[-1] if shown else None)
             if c.name.split(":")[1].startswith("layered"):
                 assert c.baseline == "paper's start" and c.baseline_ms > 0
         vf = [c for c in report.cases if c.name.endswith(":varifocal")]

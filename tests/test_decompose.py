@@ -332,12 +332,18 @@ class TestThreads:
         try:
             for threads in (1, 2):
                 torch.set_num_threads(threads)
-                out.append(decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=5, tol=0))
+                for coarse in (0, 3):  # the plain fit and coarse-to-fine
+                    out.append(
+                        decompose.ntf(
+                            realisable, FOCUS, W, GEO, 16, max_iterations=5, tol=0, coarse_iterations=coarse
+                        )
+                    )
         finally:
             torch.set_num_threads(before)
-        torch.testing.assert_close(out[0].front, out[1].front, atol=1e-5, rtol=0)
-        torch.testing.assert_close(out[0].back, out[1].back, atol=1e-5, rtol=0)
-        torch.testing.assert_close(out[0].objective, out[1].objective, atol=0, rtol=1e-5)
+        for one, two in zip(out[:2], out[2:]):
+            torch.testing.assert_close(one.front, two.front, atol=1e-5, rtol=0)
+            torch.testing.assert_close(one.back, two.back, atol=1e-5, rtol=0)
+            torch.testing.assert_close(one.objective, two.objective, atol=0, rtol=1e-5)
 
 
 class TestWeightedObjective:
@@ -346,3 +352,115 @@ class TestWeightedObjective:
         p = torch.stack([torch.full((1, 2, 2), 0.1), torch.full((1, 2, 2), 0.2)])
         val = decompose.weighted_objective(t, p, torch.tensor([0.25, 0.75]))
         assert math.isclose(float(val), 0.25 * 0.01 + 0.75 * 0.04, rel_tol=1e-6)
+
+
+class TestCoarseToFine:
+    """Coarse-to-fine NTF (issue 19): a fit at half the resolution, upsampled, as one more start."""
+
+    def test_downsample_is_the_area_mean(self):
+        x = torch.arange(2 * 4 * 6, dtype=torch.float32).reshape(2, 4, 6)
+        want = (x[:, 0::2, 0::2] + x[:, 1::2, 0::2] + x[:, 0::2, 1::2] + x[:, 1::2, 1::2]) / 4
+        torch.testing.assert_close(decompose.downsample(x), want)
+        stack = torch.stack([x, 2 * x])
+        torch.testing.assert_close(decompose.downsample(stack), torch.stack([want, 2 * want]))
+        assert decompose.downsample(torch.rand(3, 5, 7)).shape == (3, 3, 4)  # odd sides: ceil
+        assert decompose.downsample(torch.rand(3, 1, 1)).shape == (3, 1, 1)
+
+    def test_upsample_is_bilinear_between_the_centres(self):
+        # a linear ramp survives the 2x2 means and the bilinear upsampling inside the edge pixels
+        ramp = (0.1 + 0.02 * torch.arange(16.0))[None, None, :].expand(3, 8, 16) * 1.0
+        up = decompose.upsample(decompose.downsample(ramp), (8, 16))
+        torch.testing.assert_close(up[..., 1:-1], ramp[..., 1:-1])
+        assert decompose.upsample(torch.full((3, 2, 3), 0.4), (4, 5)).allclose(torch.tensor(0.4))
+        clamped = decompose.upsample(torch.tensor([[[0.0, 1.5]]]), (2, 4))  # clamped to [0, 1]
+        assert float(clamped.min()) == 0.0 and float(clamped.max()) == 1.0
+
+    def test_the_coarse_start_is_the_upsampled_half_resolution_ntf(self, realisable):
+        k = 4
+        got = list(
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=2, tol=0, coarse_iterations=k)
+        )
+        low = decompose.ntf(decompose.downsample(realisable), FOCUS, W, GEO, (8, 8), max_iterations=k, tol=0)
+        assert got[0].start == 1 and all(s.coarse_iterations == k for s in got)  # better than transparent
+        assert torch.equal(got[0].front, decompose.upsample(low.front, (16, 16)))
+        assert torch.equal(got[0].back, decompose.upsample(low.back, (32, 32)))
+        plain = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=0))
+        assert got[0].objective < plain[0].objective
+
+    def test_a_worse_coarse_fit_is_not_taken(self, realisable):
+        truth = (_rand(3, 16, 16), _rand(3, 32, 32, seed=1))  # the exact answer as init
+        got = list(
+            decompose.ntf_steps(
+                realisable, FOCUS, W, GEO, 16, max_iterations=1, init=truth, coarse_iterations=3
+            )
+        )
+        assert got[0].start == 0 and torch.equal(got[0].back, truth[1].to(realisable))
+        # with a candidate the coarse fit's index follows the candidates'
+        got = list(
+            decompose.ntf_steps(
+                realisable, FOCUS, W, GEO, 16, max_iterations=0, candidates=[truth], coarse_iterations=3
+            )
+        )
+        assert got[0].start == 1
+
+    @staticmethod
+    def _planes(size=32):
+        from gazelayer import bench, displays, planner, render
+        from gazelayer.focus import ViewVolume
+
+        display = optics.prototype().window(size)
+        scene = bench.bench_planes_scene(size)
+        plan = planner.Planner(display).plan(displays.Target(1.15, ViewVolume(1.3, 1.0)))
+        stack = render.focal_stack(scene, plan.stack_dpt, display.eye)
+        geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, display.eye)
+        return stack, plan.stack_dpt, plan.weights, geometry
+
+    @pytest.mark.parametrize("case", ["realisable", "unrealisable", "planes"])
+    def test_reaches_the_plain_objective(self, realisable, case):
+        """After enough iterations coarse-to-fine ends at most 2 % above the plain NTF's objective
+        (measured: 0.90-1.001 x on the realisable and the unrealisable case after 100 iterations
+        or a relative change of 1e-4, 1.004 x on the two-plane case after 300)."""
+        if case == "planes":
+            args, kw = self._planes(), dict(max_iterations=300, tol=0, relaxation=2.0)
+        else:
+            stack = realisable if case == "realisable" else _rand(3, 3, 32, 32, seed=9)
+            args, kw = (stack, FOCUS, W, GEO), dict(max_iterations=100, tol=1e-4)
+        for relaxation in (1.0, 2.0) if case != "planes" else (2.0,):
+            kw["relaxation"] = relaxation
+            plain = decompose.ntf(*args, 16, **kw)
+            fine = decompose.ntf(*args, 16, coarse_iterations=10, **kw)
+            assert float(fine.objective[-1]) <= 1.02 * float(plain.objective[-1]), (case, relaxation)
+
+    def test_full_resolution_objective_never_increases(self):
+        stack, focus, weights, geometry = self._planes(24)
+        for relaxation in (1.0, 2.0):
+            got = list(
+                decompose.ntf_steps(
+                    stack, focus, weights, geometry, 12, max_iterations=12, tol=0, relaxation=relaxation,
+                    coarse_iterations=5,
+                )
+            )  # fmt: skip
+            obj = torch.tensor([s.objective for s in got], dtype=torch.float64)
+            assert len(got) == 13 and bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
+            assert all(0 <= float(s.front.min()) and float(s.back.max()) <= 1 for s in got)
+
+    def test_odd_sizes(self):
+        g = layers.LayerGeometry(D1, D2, FOV)
+        stack = _rand(3, 3, 15, 17, seed=3)
+        got = list(decompose.ntf_steps(stack, FOCUS, W, g, 9, max_iterations=3, tol=0, coarse_iterations=3))
+        assert got[-1].front.shape == (3, 8, 9) and got[-1].back.shape == (3, 15, 17)
+        assert all(math.isfinite(s.objective) for s in got) and got[-1].objective < got[0].objective
+
+    @pytest.mark.parametrize("bad", [-1, 1.5, True, "3", None])
+    def test_invalid(self, realisable, bad):
+        with pytest.raises(ValueError, match="coarse_iterations"):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, coarse_iterations=bad)
+
+    def test_the_memory_check_counts_both_fits(self, realisable):
+        from gazelayer import cost
+        from gazelayer.errors import CostError
+
+        full = cost.ntf_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), cell_px=decompose.FIT_CELL_PX).bytes
+        decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
+        with pytest.raises(CostError):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, coarse_iterations=1)

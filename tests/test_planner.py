@@ -242,7 +242,7 @@ class TestLayeredStart:
     """What a new layered target shows first and where its NTF starts (issue 19)."""
 
     @staticmethod
-    def _fit(ramp, plan, init, iterations=3):
+    def _fit(ramp, plan, init, iterations=3, coarse_iterations=0):
         stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
         geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad, DISPLAY.eye)
         return decompose.ntf(
@@ -255,6 +255,7 @@ class TestLayeredStart:
             tol=0.0,
             init=init,
             relaxation=plan.config.ntf.relaxation,
+            coarse_iterations=coarse_iterations,
         )
 
     def test_varifocal_start_shows_the_slice_nearest_the_focus_then_fits_from_it(self, ramp):
@@ -347,15 +348,16 @@ class TestLayeredStart:
         assert torch.equal(out[-1].back, cold[-1].back) and out[-1].objectives == cold[-1].objectives
 
     def test_every_start_converges_to_the_objective_of_the_plain_decomposition(self, ramp):
-        """Each start (and a warm start from a target 0.12 dpt away), with Eq. 4's updates and the
-        over-relaxed ones, ends at most 2 % above the objective of the paper's decomposition
-        (0.09 dB; measured: within 0.5 %), run to a relative change of 1e-4."""
+        """Each start (and a warm start from a target 0.12 dpt away), with Eq. 4's updates, the
+        over-relaxed ones and coarse-to-fine, ends at most 2 % above the objective of the paper's
+        decomposition (0.09 dB; measured: within 0.5 %), run to a relative change of 1e-4."""
         paper = NTFSettings(60, tol=1e-4, relaxation=1.0)
         plain = PlannerConfig(ntf=paper, layered_start=LayeredStart.TRANSPARENT)
         target = _target(1.2, 0.3)
         ref = run(Planner(DISPLAY, plain).plan(target), ramp).objectives[-1]
         moved = run(Planner(DISPLAY, plain).plan(_target(1.08, 0.3)), ramp)
-        for ntf in (paper, dataclasses.replace(paper, relaxation=2.0)):
+        relaxed = dataclasses.replace(paper, relaxation=2.0)
+        for ntf in (paper, relaxed, dataclasses.replace(relaxed, coarse_iterations=5)):
             for start in LayeredStart:
                 for init in (None, (moved.front, moved.back)):
                     cfg = dataclasses.replace(
@@ -363,6 +365,39 @@ class TestLayeredStart:
                     )
                     last = list(steps(Planner(DISPLAY, cfg).plan(target), ramp, init))[-1]
                     assert last.final and last.objectives[-1] <= ref * 1.02, (ntf.relaxation, start, init)
+
+
+class TestCoarseToFine:
+    """:attr:`NTFSettings.coarse_iterations` (issue 19): the layered NTF of
+    :func:`gazelayer.decompose.ntf_steps` with its half-resolution start, published as usual."""
+
+    def test_layered_steps_are_the_coarse_to_fine_ntf(self, ramp):
+        for start in (LayeredStart.TRANSPARENT, LayeredStart.CLOSED_FORM):
+            cfg = PlannerConfig(ntf=NTFSettings(3, tol=0.0, coarse_iterations=4), layered_start=start)
+            plan = Planner(DISPLAY, cfg).plan(_target(1.2, 0.3))
+            out = list(steps(plan, ramp))
+            init = None if start is LayeredStart.TRANSPARENT else (out[0].front, out[0].back)
+            res = TestLayeredStart._fit(ramp, plan, init, 3, coarse_iterations=4)
+            # exact from the transparent start; the closed form's stack is rendered in two parts
+            atol = 0.0 if start is LayeredStart.TRANSPARENT else 1e-4
+            torch.testing.assert_close(out[-1].front, res.front, atol=atol, rtol=0)
+            torch.testing.assert_close(out[-1].back, res.back, atol=atol, rtol=0)
+            assert out[-1].objectives == pytest.approx(res.objective.tolist(), rel=1e-3)
+            assert all(s.coarse_iterations == 4 for s in out if s.objectives)
+            assert all(s.front.shape == (3, 8, 8) and s.back.shape == (3, 16, 16) for s in out)
+
+    def test_only_the_layered_mode_and_its_memory_counts_both_fits(self, ramp):
+        from gazelayer.planner import plan_cost
+
+        cfg = PlannerConfig(ntf=NTFSettings(coarse_iterations=4))
+        assert cfg.refine_settings.coarse_iterations == 0  # the panel-aligned refinement
+        plain, coarse = (Planner(DISPLAY, c).plan(_target(1.2, 0.3)) for c in (PlannerConfig(), cfg))
+        assert plan_cost(coarse, ramp).bytes > plan_cost(plain, ramp).bytes
+
+    def test_invalid(self):
+        for bad in (-1, 2.0, True):
+            with pytest.raises(ValueError, match="coarse_iterations"):
+                NTFSettings(coarse_iterations=bad)
 
 
 class TestConfig:

@@ -48,7 +48,10 @@ with over-relaxed updates, each run to a relative change of 1e-4 (at most 100 it
 are timed for every :class:`gazelayer.planner.LayeredStart`, cold and with the previous target's
 converged patterns as the warm start, after a small move (0.12 dpt) and after a jump (0.5 dpt),
 on the benchmark scene (whose noise wall the varifocal image already fits within 1 dB) and on
-:func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it does not).
+:func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it does not);
+coarse-to-fine (``-coarse``: :attr:`gazelayer.planner.NTFSettings.coarse_iterations` 10) from the
+paper's start and from the default one, on both scenes. ``detail`` keeps every step's time and
+PSNR, and the PSNR of the last step shown within 1 s (``psnr_at_1s_db``, alignment included).
 """
 
 from __future__ import annotations
@@ -118,6 +121,9 @@ _BANDWIDTH_BYTES = 1 << 27  # copy buffers of 64 MiB each: larger than the cache
 _MOVES_DPT = {"small": -0.12, "jump": 0.5}
 _CONVERGED = planner.NTFSettings(max_iterations=100, tol=1e-4, relaxation=1.0)
 _WITHIN_DB = 1.0
+#: coarse-to-fine in ``time_to_target``: half-resolution iterations before the full NTF (the
+#: coarse fit of both benchmark scenes has converged after 10: the same PSNR after 30)
+_COARSE = planner.NTFSettings(coarse_iterations=10)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -521,7 +527,8 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
 def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...]:
     """Per step, the bytes the work up to it must touch: the slices rendered so far (all of them
     before an NTF iteration), the closed form's inputs and outputs where it ran, and the NTF's
-    passes (:func:`ntf_bytes`, one start pass per candidate)."""
+    passes (:func:`ntf_bytes`, one start pass per candidate), the half-resolution fit's first
+    where there is one (``coarse_iterations``)."""
     if plan.mode is Mode.VARIFOCAL:
         return (render_bytes(scene, 1),)
     c, n = scene.color.shape[0], len(plan.stack_dpt)
@@ -536,6 +543,11 @@ def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...
     model = _fit_model(geometry, steps[0].front.shape[-2:], steps[0].back.shape[-2:], plan.stack_dpt)
     warm = plan.config.warm_start and init is not None and kind is not None
     starts = 1 + (warm and kind is not planner.LayeredStart.TRANSPARENT)
+    coarse_model, coarse_starts = None, starts
+    if kind is not None and plan.config.ntf.coarse_iterations:  # the half-resolution fit first
+        half = [tuple(-(-int(v) // 2) for v in x.shape[-2:]) for x in (steps[0].front, steps[0].back)]
+        coarse_model = _fit_model(geometry, *half, plan.stack_dpt)
+        starts += 1  # its upsampled patterns are one more candidate
     starts += kind is planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM  # the shown image's objective
     out = []
     for k, s in enumerate(steps):
@@ -545,7 +557,12 @@ def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...
                 + (0 if kind is planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM else extra)
             )
         else:
-            out.append(render_bytes(scene, n) + extra + ntf_bytes(model, c, s.ntf_iterations, starts))
+            coarse = (
+                0 if coarse_model is None else ntf_bytes(coarse_model, c, s.coarse_iterations, coarse_starts)
+            )
+            out.append(
+                render_bytes(scene, n) + extra + coarse + ntf_bytes(model, c, s.ntf_iterations, starts)
+            )
     return tuple(out)
 
 
@@ -925,10 +942,21 @@ class _Bench:
                 warm = dataclasses.replace(cold, warm_start=True)
                 for label, init in previous.items():
                     variants.append((f"layered-{start.value}-warm-{label}", layered, warm, init))
+        coarse = [  # coarse-to-fine from the paper's start and from the default's
+            (
+                f"layered-{start.value}-coarse",
+                layered,
+                planner.PlannerConfig(layered_start=start, ntf=_COARSE),
+                None,
+            )
+            for start in dict.fromkeys((planner.LayeredStart.TRANSPARENT, default))
+        ]
+        variants += coarse
         for start in planner.LayeredStart:  # the scene where a plane is no answer
             variants.append(
                 (f"planes/layered-{start.value}", layered, planner.PlannerConfig(layered_start=start), None)
             )
+        variants += [(f"planes/{label}", *rest) for label, *rest in coarse]
         out, baseline, references = [], {}, {}
         for label, target, config, init in variants:
             scene = planes if label.startswith("planes/") else self.scene
@@ -947,7 +975,11 @@ class _Bench:
                 "converged_db": run.converged_db,
                 "step_ms": list(run.step_ms),
                 "ntf_iterations": list(run.ntf_iterations),
+                "coarse_iterations": plan.config.ntf.coarse_iterations if plan.mode is Mode.LAYERED else 0,
                 "align_ms": align_ms,
+                "psnr_at_1s_db": next(
+                    (p for t, p in zip(run.step_ms[::-1], run.psnr_db[::-1]) if t + align_ms <= 1000.0), None
+                ),
             }
             for what, idx in (("first", 0), ("1dB", k)):
                 ms = None if idx is None else run.step_ms[idx] + align_ms

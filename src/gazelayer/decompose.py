@@ -25,10 +25,20 @@ rescaling them (the caller normalises, e.g. ``w / w.sum()``, as Sec. 3.4 prescri
 :func:`ntf_steps` runs the same iteration as an iterator of :class:`NTFStep` (one per iteration,
 the forward model built once), for callers that publish intermediate patterns (Sec. 4); :func:`ntf`
 is implemented on top of it.
+
+Coarse-to-fine (issue 19, ``coarse_iterations``): the same problem (Eq. 3) is first solved by the
+same updates (Eq. 4) for the display at half the resolution -- the stack and the starting
+patterns reduced by 2x2 area means (:func:`downsample`), the layers' field unchanged, so that
+every pixel, every circle of confusion's pixel size and the pupil cells double in angle and an
+iteration costs about a sixteenth -- and its patterns, upsampled bilinearly and clamped to
+[0, 1] (:func:`upsample`), are a further candidate start of the full-resolution NTF, taken only
+when their objective is the lowest. The full-resolution iterates are then monotone as before and
+never worse than the plain NTF's start.
 """
 
 from __future__ import annotations
 
+import contextlib
 import enum
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -43,7 +53,17 @@ from gazelayer.layers import Layer, LayerGeometry, LayerOperator, PupilSampling,
 #: :data:`gazelayer.layers.CELL_PX` (see :func:`ntf`). A single layer is exact at any size.
 FIT_CELL_PX = 1.0
 
-__all__ = ["Update", "NTFResult", "NTFStep", "ntf", "ntf_steps", "weighted_objective", "FIT_CELL_PX"]
+__all__ = [
+    "Update",
+    "NTFResult",
+    "NTFStep",
+    "ntf",
+    "ntf_steps",
+    "weighted_objective",
+    "downsample",
+    "upsample",
+    "FIT_CELL_PX",
+]
 
 
 class Update(enum.Enum):
@@ -87,10 +107,13 @@ class NTFStep:
         converged: the objective's relative change over this iteration was at most ``tol``
             (the last step then).
         start: which starting point the NTF took (:func:`ntf_steps`'s ``candidates``): 0 for
-            ``init`` (or transparent layers), ``k`` for ``candidates[k - 1]``.
+            ``init`` (or transparent layers), ``k`` for ``candidates[k - 1]``, and
+            ``len(candidates) + 1`` for the upsampled half-resolution fit (``coarse_iterations``).
         compared: the objectives of :func:`ntf_steps`'s ``compare`` pairs (same model, same
             stack), on every step.
         relaxed: this iteration's over-relaxed update (``relaxation > 1``) was kept.
+        coarse_iterations: the half-resolution iterations made before the start (0 without
+            ``coarse_iterations``; the same on every step).
     """
 
     iteration: int
@@ -101,6 +124,26 @@ class NTFStep:
     start: int = 0
     compared: tuple[float, ...] = ()
     relaxed: bool = False
+    coarse_iterations: int = 0
+
+
+def downsample(x: torch.Tensor) -> torch.Tensor:
+    """``x`` (``(..., H, W)``, a pattern ``(C, H, W)`` or a stack ``(N, C, H, W)``) at half the
+    resolution: the area means of 2x2 pixels, ``(..., ceil(H / 2), ceil(W / 2))`` (an odd side's
+    last pixel: torch's adaptive average pooling, overlapping windows). The focal stack of a
+    display at half the resolution over the same field (exactly, for even sides: the mean of the
+    four pixels of a coarse one is the light it receives)."""
+    hw = tuple(-(-int(v) // 2) for v in x.shape[-2:])
+    flat = x.reshape(-1, 1, *x.shape[-2:])
+    return torch.nn.functional.adaptive_avg_pool2d(flat, hw).reshape(*x.shape[:-2], *hw)
+
+
+def upsample(x: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
+    """A coarse pattern ``(C, h, w)`` on a grid of ``hw = (H, W)`` pixels over the same field:
+    bilinear interpolation between the pixel centres (``align_corners=False``, the edges held),
+    clamped to [0, 1]."""
+    up = torch.nn.functional.interpolate(x[None], size=tuple(hw), mode="bilinear", align_corners=False)
+    return up[0].clamp(0.0, 1.0)
 
 
 def weighted_objective(target: torch.Tensor, perceived: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -158,6 +201,7 @@ def ntf_steps(
     candidates: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
     compare: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
     relaxation: float = 1.0,
+    coarse_iterations: int = 0,
 ) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
@@ -186,6 +230,17 @@ def ntf_steps(
     else it is redone with ``ω = 1``, whose objective never increases: the iterates stay monotone,
     and an iteration costs twice when its relaxed try is refused (:attr:`NTFStep.relaxed` says
     which).
+
+    ``coarse_iterations`` (>= 0; issue 19, coarse-to-fine): before the start is chosen, up to
+    this many iterations (fewer when ``tol`` stops them) of the same NTF (same weights, update,
+    ``relaxation``, sampling and ``cell_px``) on the display at half the resolution: the stack
+    and ``init`` and the ``candidates`` reduced by 2x2 area means (:func:`downsample`; the
+    coarse NTF starts from the best of them), the front grid ``ceil(h / 2) x ceil(w / 2)``,
+    ``geometry`` (its field) unchanged. Its patterns, bilinearly upsampled and clamped
+    (:func:`upsample`), are one more candidate (``start == len(candidates) + 1``), taken only
+    when their objective is the lowest: one forward pass more, and the coarse fit's model is built
+    beside the full one's (the memory check covers both). Only the full-resolution steps are
+    yielded (:attr:`NTFStep.coarse_iterations` says how many coarse ones came first).
     """
     inits = dict(zip(("init_front", "init_back"), init)) if isinstance(init, (tuple, list)) else {}
     for what, pairs in (("candidate", candidates), ("compare", compare)):
@@ -215,26 +270,36 @@ def ntf_steps(
     relaxation = real_number("relaxation", relaxation)
     if not 1.0 <= relaxation <= 3.0:
         raise ValueError(f"relaxation must lie in [1, 3], got {relaxation!r}")
+    if isinstance(coarse_iterations, bool) or not (
+        isinstance(coarse_iterations, int) and coarse_iterations >= 0
+    ):
+        raise ValueError(f"coarse_iterations must be an int >= 0, got {coarse_iterations!r}")
 
     active = (wts > 0).nonzero().flatten()
     target = stack[active]
     w_active = wts[active]
     w4 = w_active.to(stack.dtype)[:, None, None, None]
     weighted_target = w4 * target
-    cost.check(
-        cost.ntf_cost(
+    coarse_hw = tuple(-(-v // 2) for v in (h, w))
+    coarse_front_hw = tuple(-(-v // 2) for v in front_hw)
+
+    def fit_cost(front_grid, back_grid) -> cost.Cost:
+        return cost.ntf_cost(
             geometry,
-            front_hw,
-            (h, w),
+            front_grid,
+            back_grid,
             focus[active.cpu()].tolist(),
             channels=c,
             accurate=sampling is PupilSampling.ACCURATE,
             cell_px=cell_px,
             max_views_side=max_views_side,
             device_type=stack.device.type,
-        ),
-        max_bytes,
-    )
+        )
+
+    needed = fit_cost(front_hw, (h, w))
+    if coarse_iterations:
+        needed = needed + fit_cost(coarse_front_hw, coarse_hw)
+    cost.check(needed, max_bytes)
     model = StackModel.create(
         geometry,
         front_hw,
@@ -259,6 +324,26 @@ def ntf_steps(
     compared_pairs = [
         _check_init(pair, c, front_hw, (h, w), stack, f"compare {k}") for k, pair in enumerate(compare)
     ]
+    coarse = None
+    if coarse_iterations:
+        coarse = ntf_steps(
+            downsample(stack),
+            focus,
+            wts,
+            geometry,
+            coarse_front_hw,
+            max_iterations=coarse_iterations,
+            tol=tol,
+            init=(downsample(front), downsample(back)),
+            update=update,
+            eps=eps,
+            max_views_side=max_views_side,
+            sampling=sampling,
+            cell_px=cell_px,
+            max_bytes=max_bytes,
+            candidates=[(downsample(f), downsample(b)) for f, b in starts[1:]],
+            relaxation=relaxation,
+        )
 
     def step(op: LayerOperator, pattern: torch.Tensor, perceived: torch.Tensor, omega: float) -> torch.Tensor:
         """The multiplicative update of ``pattern`` through ``op`` (its layer -> the stack), its
@@ -280,6 +365,12 @@ def ntf_steps(
     def iterate() -> Iterator[NTFStep]:
         # each half-step's operator keeps the fixed layer's views; the updated pattern's views
         # serve the perceive that follows and the next operator
+        made = 0
+        if coarse is not None:
+            with contextlib.closing(coarse):
+                for last in coarse:
+                    made = last.iteration
+            starts.append((upsample(last.front, front_hw), upsample(last.back, (h, w))))
         best = None
         for k, (f, b) in enumerate(starts):
             got = start(f, b)
@@ -287,7 +378,7 @@ def ntf_steps(
                 best = (k, (f, b), got)
         chosen, (front, back), (a_front, perceived, prev) = best
         compared = tuple(start(f, b)[2] for f, b in compared_pairs)
-        yield NTFStep(0, front, back, prev, False, chosen, compared)
+        yield NTFStep(0, front, back, prev, False, chosen, compared, coarse_iterations=made)
         for it in range(1, max_iterations + 1):
             tries = (relaxation, 1.0) if relaxation != 1.0 and it > 1 else (1.0,)
             for omega in tries:
@@ -306,7 +397,7 @@ def ntf_steps(
             front, back, perceived = f, b, p
             a_front = model.operator(Layer.FRONT, vb)
             converged = abs(prev - cur) <= tol * max(prev, 1e-30)
-            yield NTFStep(it, front, back, cur, converged, chosen, compared, omega != 1.0)
+            yield NTFStep(it, front, back, cur, converged, chosen, compared, omega != 1.0, made)
             if converged:
                 return
             prev = cur
@@ -331,6 +422,7 @@ def ntf(
     cell_px: float = FIT_CELL_PX,
     candidates: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
     relaxation: float = 1.0,
+    coarse_iterations: int = 0,
     callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
     max_bytes: int | None = None,
 ) -> NTFResult:
@@ -369,6 +461,8 @@ def ntf(
             candidate) with the lowest objective (:func:`ntf_steps`).
         relaxation: the over-relaxation exponent ``ω`` in [1, 3] of the updates, safeguarded
             (:func:`ntf_steps`); 1 is Eq. 4.
+        coarse_iterations: iterations at half the resolution whose upsampled patterns are one
+            more candidate start (coarse-to-fine, :func:`ntf_steps`); 0: none.
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.
@@ -398,6 +492,7 @@ def ntf(
         max_bytes=max_bytes,
         candidates=candidates,
         relaxation=relaxation,
+        coarse_iterations=coarse_iterations,
     ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:

@@ -147,6 +147,11 @@ class NTFSettings:
             objective never increases (:func:`gazelayer.decompose.ntf_steps`; 1 is Eq. 4). The
             default 2 was chosen by measurement (issue 19, README, Performance): the same
             objective in half the iterations or fewer.
+        coarse_iterations: coarse-to-fine (issue 19): iterations of the same NTF on the display at
+            half the resolution (stack and start reduced by 2x2 area means, the field unchanged)
+            before the full-resolution NTF, whose upsampled patterns are one more candidate start
+            taken when their objective is lower (:func:`gazelayer.decompose.ntf_steps`); 0: none.
+            Layered mode only (the panel-aligned refinement starts from its closed form).
     """
 
     max_iterations: int = 30
@@ -154,9 +159,11 @@ class NTFSettings:
     update: decompose.Update = decompose.Update.RATIO_OF_SUMS
     max_views_side: int | None = None
     relaxation: float = 2.0
+    coarse_iterations: int = 0
 
     def __post_init__(self) -> None:
         _int_at_least("max_iterations", self.max_iterations, 0)
+        _int_at_least("coarse_iterations", self.coarse_iterations, 0)
         real_number("tol", self.tol, nonnegative=True)
         if not isinstance(self.update, decompose.Update):
             raise ValueError(f"update must be a decompose.Update, got {self.update!r}")
@@ -237,7 +244,7 @@ class PlannerConfig:
     @property
     def refine_settings(self) -> NTFSettings:
         """The NTF settings of the panel-aligned refinement."""
-        return dataclasses.replace(self.ntf, max_iterations=self.panel_aligned_refine)
+        return dataclasses.replace(self.ntf, max_iterations=self.panel_aligned_refine, coarse_iterations=0)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -363,6 +370,8 @@ class Step:
         final: the plan's last step.
         objectives: the NTF objective (Eq. 3, :func:`gazelayer.decompose.weighted_objective`) at
             the NTF's start and after each of its iterations so far; empty without NTF.
+        coarse_iterations: the half-resolution NTF iterations made before the NTF's start
+            (:attr:`NTFSettings.coarse_iterations`; 0 before the NTF and without it).
     """
 
     count: int
@@ -371,6 +380,7 @@ class Step:
     back: torch.Tensor
     final: bool
     objectives: tuple[float, ...] = ()
+    coarse_iterations: int = 0
 
 
 # ----------------------------------------------------------------------------------------------
@@ -686,6 +696,7 @@ def _ntf(
         candidates=candidates,
         compare=() if beat is None else (beat,),
         relaxation=settings.relaxation,
+        coarse_iterations=settings.coarse_iterations,
     )
     objectives: list[float] = []
     count = first
@@ -696,7 +707,7 @@ def _ntf(
             if beat is not None:
                 if s.objective >= s.compared[0]:  # not better than what is shown: show it again
                     # (a step per iteration all the same, so that a newer target can take over)
-                    yield Step(count, s.iteration, *beat, final, tuple(objectives))
+                    yield Step(count, s.iteration, *beat, final, tuple(objectives), s.coarse_iterations)
                     count += 1
                     continue
                 beat = None  # from here on every step is better than what was shown
@@ -706,7 +717,7 @@ def _ntf(
             else:
                 publish = True
             if publish:
-                yield Step(count, s.iteration, s.front, s.back, final, tuple(objectives))
+                yield Step(count, s.iteration, s.front, s.back, final, tuple(objectives), s.coarse_iterations)
                 count += 1
 
 
@@ -819,7 +830,8 @@ def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | No
 def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
     """The memory :func:`steps` will take for ``plan`` on ``scene`` (:mod:`gazelayer.cost`): the
     depth-of-field image (varifocal), or the focal stack and then, with the stack held, the NTF
-    on it (layered; panel-aligned: its refinement on two slices), whichever is larger."""
+    on it (layered, with the half-resolution fit's beside it when ``coarse_iterations`` is set;
+    panel-aligned: its refinement on two slices), whichever is larger."""
     if not isinstance(plan, Plan):
         raise ValueError(f"plan must be a planner.Plan, got {type(plan).__name__}")
     eye, hw = plan.display.eye, (scene.height, scene.width)
@@ -831,16 +843,23 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
     settings = cfg.ntf if plan.mode is Mode.LAYERED else cfg.refine_settings
     if plan.mode is Mode.PANEL_ALIGNED and cfg.panel_aligned_refine == 0:
         return rendering
-    fit = cost.ntf_cost(
-        _geometry(plan, scene),
-        plan.display.front_hw(hw),
-        hw,
-        [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
-        channels=scene.color.shape[0],
-        max_views_side=settings.max_views_side,
-        cell_px=decompose.FIT_CELL_PX,
-        device_type=scene.color.device.type,
-    )
+    grids = [(plan.display.front_hw(hw), hw)]
+    if settings.coarse_iterations:  # the half-resolution fit's model is held beside the full one
+        grids.append(tuple(tuple(-(-v // 2) for v in grid) for grid in grids[0]))
+    fits = [
+        cost.ntf_cost(
+            _geometry(plan, scene),
+            front_grid,
+            back_grid,
+            [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
+            channels=scene.color.shape[0],
+            max_views_side=settings.max_views_side,
+            cell_px=decompose.FIT_CELL_PX,
+            device_type=scene.color.device.type,
+        )
+        for front_grid, back_grid in grids
+    ]
+    fit = fits[0] if len(fits) == 1 else fits[0] + fits[1]
     stack = cost.Cost("the focal stack", 4 * len(focus) * scene.color.shape[0] * hw[0] * hw[1])
     return cost.Cost.peak(rendering, stack + fit)
 
