@@ -374,3 +374,110 @@ class TestAccurateEyeMTF:
     def test_no_dead_zone(self, layer):
         contrast = [self._contrast(layer, 0.3, c) for c in (0.1, 0.2, 0.35, 0.5)]
         assert all(v < 1 - 1e-4 for v in contrast) and all(a > b for a, b in zip(contrast, contrast[1:]))
+
+
+# ----------------------------------------------------------------------------------------------
+# the accurate eye's passes against a straightforward reference (issue 19)
+
+
+def _reference_images(
+    model: layers.StackModel, front: torch.Tensor, back: torch.Tensor, only=None
+) -> torch.Tensor:
+    """Eq. 2 under the accurate eye written out as printed (docs of ``gazelayer.layers``, "the
+    accurate model"): per slice, every cell view of both layers through its own 2-D transfer, the
+    two residual views, ``r = sum_v a_v (B_v,1 U p1)(B_v,2 p2) + (E_1 U p1)(K_2 p2) + (K_1 U p1)(E_2 p2)``;
+    float64, differentiable (its gradient is the reference adjoint). ``only``: just that slice."""
+    g = model.geometry
+    grid = model._cells.grid  # the Fourier grid's size and padding (tested by test_cost)
+    (h, w), p, (fh, fw) = grid.hw, grid.pad, grid.fft_hw
+    x = (_up(front, (h, w)).double(), back.double())
+
+    def see(img, transfer):  # (C, H, W) through (Fh, Fw // 2 + 1)
+        padded = F.pad(img[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
+        return torch.fft.irfft2(torch.fft.rfft2(padded) * transfer, s=(fh, fw))[..., p : p + h, p : p + w]
+
+    out = []
+    for n, (f, side) in enumerate(zip(model.focus_dpt, model.sides)):
+        if only is not None and n != only:
+            continue
+        cocs = [layers._signed_coc(g, (h, w), (h, w), d, f) for d in (g.front_dpt, g.back_dpt)]
+        moving = [max(abs(v) for v in c) >= optics.IN_FOCUS_PX for c in cocs]
+        discs = [optics.disc_transfer_at(*grid.even, tuple(abs(v) for v in c)) for c in cocs]
+        if not all(moving):
+            out.append(math.prod(see(x[i], discs[i]) if moving[i] else x[i] for i in range(2)))
+            continue
+        cells = optics.pupil_cells(side)
+        factors = [grid.cell_factors(cells, c) for c in cocs]
+        views = [[see(x[i], ty[:, None] * tx[None, :]) for ty, tx in zip(*factors[i])] for i in range(2)]
+        kx = [see(x[i], discs[i]) for i in range(2)]
+        ex = [kx[i] - sum(a * v for a, v in zip(cells.area, views[i])) for i in range(2)]
+        cells_part = sum(a * v1 * v2 for a, v1, v2 in zip(cells.area, *views))
+        out.append(cells_part + ex[0] * kx[1] + kx[0] * ex[1])
+    return torch.stack(out)
+
+
+class TestAccuratePassesMatchReference:
+    """The accurate eye's perceive and adjoint (computed with ``V + 1`` filtered views per layer,
+    kept filters, batched chunks and constant-layer shortcuts) equal the printed formula and its
+    autograd adjoint."""
+
+    GEOMETRY = layers.LayerGeometry(1.6, 0.7, FOV)
+    FOCUS = torch.tensor([0.7, 1.0, 1.3, 1.6, 1.9])  # on the back, 2 between (cells), on the front, beyond
+
+    def _model(self, **kw):
+        return layers.StackModel.create(
+            self.GEOMETRY, (16, 16), (32, 32), self.FOCUS, dtype=torch.float64, **kw
+        )
+
+    def _patterns(self):
+        return _rand(3, 16, 16, seed=7).double(), _rand(3, 32, 32, seed=8).double()
+
+    @pytest.mark.parametrize("small_chunks", [False, True], ids=["one call", "2 filters per call"])
+    @pytest.mark.parametrize("flat", [None, "front", "back"])
+    def test_perceive_and_adjoints(self, monkeypatch, small_chunks, flat):
+        model = self._model()
+        if small_chunks:
+            monkeypatch.setattr(layers, "CPU_CHUNK_ELEMENTS", 2 * 3 * model._cells.grid.plane)
+        assert max(model.sides) >= 2 and model.n_views[0] == 1  # several cells, one-view slices
+        assert model._cells._step(3, "cpu") == (2 if small_chunks else max(model.n_views) - 1)
+        front, back = self._patterns()
+        if flat == "front":
+            front = torch.full_like(front, 0.7)
+        elif flat == "back":
+            back = torch.full_like(back, 0.4)
+        ref = _reference_images(model, front, back)
+        scale = float(ref.abs().max())
+        vf, vb = model.layer_views(layers.Layer.FRONT, front), model.layer_views(layers.Layer.BACK, back)
+        for got in (model.perceive(front, back), model.perceive_views(vf, vb)):
+            assert (got - ref).abs().max() < 1e-12 * scale
+        y = torch.randn(2, *ref.shape, generator=torch.Generator().manual_seed(9), dtype=torch.float64)
+        for layer, fixed, views in ((layers.Layer.FRONT, back, vb), (layers.Layer.BACK, front, vf)):
+            per_ref = []
+            for n in range(len(self.FOCUS)):
+                for gi in range(2):
+                    x = (front if layer is layers.Layer.FRONT else back).clone().requires_grad_(True)
+                    pair = (x, back) if layer is layers.Layer.FRONT else (front, x)
+                    (grad,) = torch.autograd.grad((_reference_images(model, *pair, n)[0] * y[gi, n]).sum(), x)
+                    per_ref.append(grad)
+            per_ref = torch.stack(per_ref).reshape(len(self.FOCUS), 2, *per_ref[0].shape).transpose(0, 1)
+            tol = 1e-11 * float(per_ref.abs().max())
+            assert (model.adjoint(layer, fixed, y) - per_ref.sum(1)).abs().max() < tol
+            assert (model.adjoint_views(layer, views, y) - per_ref.sum(1)).abs().max() < tol
+            assert (model.adjoint_views(layer, views, y, per_slice=True) - per_ref).abs().max() < tol
+
+    def test_filters_built_per_call_beyond_the_cache(self, monkeypatch):
+        front, back = self._patterns()
+        kept = self._model()
+        assert kept._cells.filters[0] is not None
+        monkeypatch.setattr(layers.cost, "TRANSFER_CACHE_BYTES", 0)
+        built = self._model()
+        assert built._cells.filters == (None, None)
+        assert torch.allclose(built.perceive(front, back), kept.perceive(front, back), rtol=0, atol=1e-13)
+        y = torch.randn(1, len(self.FOCUS), 3, 32, 32, dtype=torch.float64)
+        vb = built.layer_views(layers.Layer.BACK, back)
+        assert torch.allclose(
+            built.adjoint_views(layers.Layer.FRONT, vb, y),
+            kept.adjoint(layers.Layer.FRONT, back, y),
+            rtol=0,
+            atol=1e-12,
+        )

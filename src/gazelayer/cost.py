@@ -56,6 +56,7 @@ __all__ = [
     "SLACK",
     "CPU_CHUNK_ELEMENTS",
     "DEVICE_CHUNK_ELEMENTS",
+    "TRANSFER_CACHE_BYTES",
     "FFT_BUDGET",
     "CELL_PX",
     "CELL_COC_CAP_PX",
@@ -212,6 +213,10 @@ def check(cost: Cost, max_bytes: int | None = None) -> Cost:
 CPU_CHUNK_ELEMENTS = 1 << 22
 #: The same on accelerators, where few large calls are fastest (bounded to ~128 MiB per tensor).
 DEVICE_CHUNK_ELEMENTS = 1 << 25
+#: The accurate forward model keeps every filter of its slices (and its adjoint, the conjugate
+#: times the pair weight) as a 2-D transfer function while they take at most these bytes in all;
+#: beyond, it builds each chunk's from the separable cell factors per call (:mod:`gazelayer.layers`).
+TRANSFER_CACHE_BYTES = 1 << 28
 #: Complex elements of one batched FFT product of the renderer (:mod:`gazelayer.render`; bounds
 #: the memory of one step, ~256 MiB).
 FFT_BUDGET = 1 << 25
@@ -223,7 +228,7 @@ CELL_PX = 0.5
 #: patterns' gradients fall like ``1 / CoC`` beyond it, and with them the cells' error.
 CELL_COC_CAP_PX = 4.0
 
-_F32, _C64 = 4, 8  # bytes per float32 and complex64 value
+_F32, _F64, _C64 = 4, 8, 8  # bytes per float32, float64 and complex64 value
 
 SLACK = 1.25
 """Every estimate is the modelled buffers times this: the allocator's rounding and the small
@@ -467,7 +472,7 @@ def stack_model_cost(
     _, (fh, fw) = fourier_grid(retina, max_coc)
     k = fw // 2 + 1
     plane = fh * k  # one real transfer function (half spectrum)
-    views, plan, max_views = 0, 0, 1
+    views, plan, max_views, cached = 0, 0, 1, 0
     kept_per_set = 0
     for f, cc in zip(focus, cocs):
         moving = [max(abs(v) for v in cc[i]) >= optics.IN_FOCUS_PX for i in range(2)]
@@ -484,13 +489,17 @@ def stack_model_cost(
                 side = cell_side(own[0], own[1], cell_px)
                 side = side if max_views_side is None else min(side, max_views_side)
             v = _cells(side) + 2
-            plan += _F32 * 4 * plane + 2 * _C64 * v * (fh + k)
+            filters = v - 1  # the cells' and the disc's (gazelayer.layers: "the accurate model")
+            plan += 2 * _F64 * plane + 2 * 2 * _C64 * (v - 2) * (fh + k)  # discs, cell factors
+            cached += 2 * 2 * _C64 * filters * plane  # both layers' filters and adjoint filters
         else:
-            v = 1
-            plan += _F32 * plane * sum(moving)
+            v = filters = 1
+            plan += _F64 * plane * sum(moving)
+            cached += 2 * _C64 * plane * sum(moving)
         views += v
         max_views = max(max_views, v)
-        kept_per_set += v * _F32 * c * fh * fw if any(moving) else 0
+        kept_per_set += filters * _F32 * c * fh * fw if any(moving) else 0
+    plan += cached if cached <= TRANSFER_CACHE_BYTES else 0
     # views per chunk: CPU_CHUNK_ELEMENTS complex values of one layer's spectra, at most a slice's
     step = min(max(1, e // (c * plane)), max_views)
     # per view and layer: its transfer, the product with the layer's spectrum, the inverse

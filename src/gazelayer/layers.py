@@ -560,6 +560,25 @@ class _TranslationPlan:
 # focus it is exactly ``p_i * K_j p_j`` (one view). With both layers blurred, replacing the mean
 # over a cell of the product by the product of the cell means is second-order accurate in the
 # cell's size (about 10 dB per halving; measurements in the module docstring).
+#
+# Computed (issue 19) in the equal form with ``V + 1`` filtered views per layer instead of
+# ``V + 2``: with ``x_1 = U p1``, ``x_2 = p2``, ``d_v,i = (B_v,i - K_i) x_i``, ``k_i = K_i x_i``
+# and ``S = sum_v a_v`` (1 up to rounding),
+#
+#     r = sum_v a_v d_v,1 d_v,2 + (2 - S) k_1 k_2
+#
+# (expand the products: the residual terms are ``k_1 k_2 - k_2 sum a_v B_v,1 x_1`` and its mirror).
+# So each layer has the filters ``T_i = (B_1,i - K_i, ..., B_V,i - K_i, K_i)`` with the pair
+# weights ``c = (a_1, ..., a_V, 2 - S)``, ``r = sum_k c_k (T_k,1 x_1)(T_k,2 x_2)``, and the adjoint
+# for layer ``i`` with ``j`` fixed is ``sum_k T_k,i^H (c_k y (T_k,j x_j))``: the weights and the
+# conjugate are folded into the adjoint filters ``c_k conj(T_k,i)``, kept with the forward ones
+# (:data:`gazelayer.cost.TRANSFER_CACHE_BYTES`). A constant layer has ``d_v = 0`` and ``k = x``:
+# its views need no transform, and the other layer's cell views drop out.
+
+
+def _complex(dtype: torch.dtype) -> torch.dtype:
+    """The complex dtype of a real one (complex64 for float32)."""
+    return torch.complex128 if dtype == torch.float64 else torch.complex64
 
 
 def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float):
@@ -592,6 +611,11 @@ class _Grid:
         )
         return _Grid(tuple(hw), pad, (fh, fw), freq, (ey, ex), (oy, ox))
 
+    @property
+    def plane(self) -> int:
+        """Complex values of one half spectrum."""
+        return self.fft_hw[0] * (self.fft_hw[1] // 2 + 1)
+
     def spectrum(self, x: torch.Tensor) -> torch.Tensor:
         """``rfft2`` of ``x`` ``(..., h, w)`` replicate-padded to the FFT size."""
         (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
@@ -599,27 +623,21 @@ class _Grid:
         padded = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
         return torch.fft.rfft2(padded).reshape(*lead, fh, fw // 2 + 1)
 
-    def spectrum_adjoint(self, z: torch.Tensor) -> torch.Tensor:
-        """Adjoint of ``crop o irfft2(. T)`` up to the transfer function: ``z`` ``(..., h, w)``
-        embedded at the padding offset, ``rfft2`` (the transfer's conjugate is applied by the
-        caller, the padding folded back by :meth:`fold`)."""
-        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
-        return torch.fft.rfft2(F.pad(z, (p, fw - w - p, p, fh - h - p)))
-
     def crop(self, full: torch.Tensor) -> torch.Tensor:
         (h, w), p = self.hw, self.pad
         return full[..., p : p + h, p : p + w]
 
-    def fold(self, full: torch.Tensor) -> torch.Tensor:
-        """Adjoint of the replicate padding: ``(..., Fh, Fw)`` -> ``(..., h, w)``."""
+    def fold_into(self, dst: torch.Tensor, full: torch.Tensor) -> None:
+        """Add the adjoint of the replicate padding of ``full`` ``(..., Fh, Fw)`` onto ``dst``
+        ``(..., h, w)``: the interior, and every padded row and column onto its edge pixel."""
         (h, w), p = self.hw, self.pad
-        rows = full[..., p : p + h, :].clone()
-        rows[..., 0, :] += full[..., :p, :].sum(-2)
-        rows[..., -1, :] += full[..., p + h :, :].sum(-2)
-        out = rows[..., p : p + w].clone()
-        out[..., 0] += rows[..., :p].sum(-1)
-        out[..., -1] += rows[..., p + w :].sum(-1)
-        return out
+        dst += full[..., p : p + h, p : p + w]
+        dst[..., 0, :] += full[..., :p, p : p + w].sum(-2)
+        dst[..., -1, :] += full[..., p + h :, p : p + w].sum(-2)
+        for col, side in ((0, full[..., :p].sum(-1)), (-1, full[..., p + w :].sum(-1))):  # (..., Fh)
+            dst[..., col] += side[..., p : p + h]
+            dst[..., 0, col] += side[..., :p].sum(-1)
+            dst[..., -1, col] += side[..., p + h :].sum(-1)
 
     def cell_factors(self, cells: optics.PupilCells, coc_yx) -> tuple[torch.Tensor, torch.Tensor]:
         """The separable transfer functions of every cell on this layer, ``(V, Fh)`` along y and
@@ -643,44 +661,72 @@ class _Grid:
 @dataclass(frozen=True, eq=False)
 class _CellSlice:
     """One focus distance of the accurate model. ``moving[i]``: layer ``i`` (0 front, 1 back) is
-    out of focus. Both moving: the cells (``area``, separable ``factors`` per layer) plus the two
-    residual views (``disc`` and ``resid`` per layer, real 2-D). One moving: one view, its
-    ``disc``. None: the plain product."""
+    out of focus. Both moving: the cells (``area``, separable ``factors`` per layer, complex) and
+    each layer's true disc ``disc`` (real): the ``V + 1`` filters per layer and pair
+    weights ``weights`` of the form above. One moving: its disc, one filter of weight 1. None: the
+    plain product."""
 
     n: int
     moving: tuple[bool, bool]
     area: torch.Tensor | None = None
     factors: tuple | None = None  # ((ty, tx) front, (ty, tx) back)
     disc: tuple = (None, None)
-    resid: tuple = (None, None)
+    weights: tuple[float, ...] = ()
 
     @property
     def n_views(self) -> int:
+        """The model's views: cells plus the two residual views (1 with a layer in focus)."""
         return len(self.area) + 2 if self.area is not None else 1
 
-    def views(self, moving: tuple[bool, bool], step: int):
-        """Chunks ``(weights (V,) or None, T_front, T_back)`` of at most ``step`` of the slice's
-        views, a transfer ``(V, Fh, Fw // 2 + 1)`` or ``None`` (the layer unfiltered); weights
-        ``None`` are ones. ``moving`` may drop a layer of ``self.moving`` (constant, so unchanged
-        by every filter): then one view."""
-        if not all(moving):
-            yield None, *(self.disc[i][None] if moving[i] else None for i in range(2))
-            return
-        for a in range(0, len(self.area), step):
-            t = tuple(ty[a : a + step, :, None] * tx[a : a + step, None, :] for ty, tx in self.factors)
-            yield self.area[a : a + step], t[0], t[1]
-        yield None, torch.stack([self.resid[0], self.disc[0]]), torch.stack([self.disc[1], self.resid[1]])
+    @property
+    def n_filters(self) -> int:
+        """Filters per moving layer: ``V + 1``, 1 (one layer moving) or 0."""
+        return len(self.weights)
+
+    def transfers(self, i: int, k0: int, k1: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Filters ``k0 .. k1 - 1`` of layer ``i`` and their adjoints ``c_k conj(T_k)``, each
+        ``(k1 - k0, Fh, Fw // 2 + 1)`` (the factors' complex dtype)."""
+        disc = self.disc[i]
+        if self.area is None:
+            t = disc[None].to(_complex(disc.dtype))
+        else:
+            v = len(self.area)
+            ty, tx = self.factors[i]
+            t = torch.empty((k1 - k0, *disc.shape), dtype=ty.dtype, device=ty.device)
+            if k0 < v:
+                cells = t[: min(k1, v) - k0]
+                torch.mul(ty[k0 : min(k1, v), :, None], tx[k0 : min(k1, v), None, :], out=cells)
+                cells -= disc
+            if k1 > v:
+                t[-1] = disc
+        c = torch.tensor(self.weights[k0:k1], dtype=disc.dtype, device=t.device)
+        return t, t.conj() * c[:, None, None]
+
+
+@dataclass(frozen=True, eq=False)
+class _Kept:
+    """One layer's kept views (:meth:`_CellPlan.views`): its pattern on the retina ``(C, H, W)``,
+    whether it is constant, and per slice ``((k0, views (k, C, H, W)), ...)`` of its filters
+    (empty where the layer is in focus or constant)."""
+
+    retinal: torch.Tensor
+    flat: bool
+    pieces: tuple
 
 
 @dataclass(frozen=True, eq=False)
 class _CellPlan:
     """The accurate model of a :class:`StackModel`: the retina's Fourier grid (both layers are
-    filtered there, the front after its resampling ``U``) and one :class:`_CellSlice` per focus
-    distance."""
+    filtered there, the front after its resampling ``U``), one :class:`_CellSlice` per focus
+    distance, and per layer the index of each slice's first filter in the layer's list of filters
+    (``starts``, ``None`` where it is in focus) and, within :data:`TRANSFER_CACHE_BYTES`, the
+    filters and adjoint filters of that list stacked (``filters``; ``None``: built per call)."""
 
     grid: _Grid
     slices: tuple[_CellSlice, ...]
     front_hw: tuple[int, int]
+    starts: tuple[tuple[int | None, ...], tuple[int | None, ...]]
+    filters: tuple
 
     @staticmethod
     def create(model: StackModel, sides: tuple[int, ...], device, dtype) -> _CellPlan:
@@ -689,7 +735,7 @@ class _CellPlan:
         # circles of confusion in retinal (back) pixels: the front is filtered after U
         cocs = [[_signed_coc(g, retina, retina, d, f) for d in depths] for f in model.focus_dpt]
         grid = _Grid.create(retina, max([abs(v) for cc in cocs for c in cc for v in c] + [0.0]), device)
-        cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
+        cdtype = _complex(dtype)
         slices = []
         for n, (cc, side) in enumerate(zip(cocs, sides)):
             moving = tuple(max(abs(v) for v in cc[i]) >= _IN_FOCUS_PX for i in range(2))
@@ -700,18 +746,36 @@ class _CellPlan:
                 for i in range(2)
             )
             if not all(moving):
-                slices.append(_CellSlice(n, moving, disc=disc))
+                slices.append(_CellSlice(n, moving, disc=disc, weights=(1.0,) if any(moving) else ()))
                 continue
             cells = optics.pupil_cells(side)
             area = cells.area.to(device)
-            factors, resid = [], []
-            for i in range(2):
-                ty, tx = grid.cell_factors(cells, cc[i])
-                total = ((area[:, None] * ty).transpose(0, 1) @ tx).real  # sum_v a_v B_v
-                resid.append((disc[i].double() - total).to(dtype))
-                factors.append((ty.to(cdtype), tx.to(cdtype)))
-            slices.append(_CellSlice(n, moving, area.to(dtype), tuple(factors), disc, tuple(resid)))
-        return _CellPlan(grid, tuple(slices), tuple(model.front_hw))
+            factors = tuple(tuple(t.to(cdtype) for t in grid.cell_factors(cells, cc[i])) for i in range(2))
+            weights = tuple(cells.area.tolist()) + (2.0 - float(cells.area.sum()),)
+            slices.append(_CellSlice(n, moving, area.to(dtype), factors, disc, weights))
+        starts = []
+        for i in range(2):
+            k, row = 0, []
+            for s in slices:
+                row.append(k if s.moving[i] else None)
+                k += s.n_filters if s.moving[i] else 0
+            starts.append(tuple(row))
+        counts = [sum(s.n_filters for s in slices if s.moving[i]) for i in range(2)]
+        cached = 2 * sum(counts) * grid.plane * torch.empty((), dtype=cdtype).element_size()
+        fh, fw2 = grid.fft_hw[0], grid.fft_hw[1] // 2 + 1
+        filters = [None, None]
+        for i in range(2 if cached <= cost.TRANSFER_CACHE_BYTES else 0):
+            if counts[i]:  # filled slice by slice: only one slice's complex128 at a time
+                stacks = [torch.empty((counts[i], fh, fw2), dtype=cdtype, device=device) for _ in range(2)]
+                for s in slices:
+                    if s.moving[i]:
+                        a = starts[i][s.n]
+                        for dst, src in zip(stacks, s.transfers(i, 0, s.n_filters)):
+                            dst[a : a + s.n_filters] = src
+                filters[i] = tuple(stacks)
+        return _CellPlan(grid, tuple(slices), tuple(model.front_hw), tuple(starts), tuple(filters))
+
+    # -- helpers -------------------------------------------------------------------------------
 
     def _up(self, x: torch.Tensor) -> torch.Tensor:
         """``U``: front grid ``(C, h, w)`` -> retina (bilinear, clamped edges, ``align_corners=False``:
@@ -721,133 +785,255 @@ class _CellPlan:
         return F.interpolate(x[None], size=self.grid.hw, mode="bilinear", align_corners=False)[0]
 
     def _up_adjoint(self, y: torch.Tensor) -> torch.Tensor:
-        """``U^T``: ``(..., H, W)`` -> ``(..., h, w)``."""
+        """``U^T``: ``(..., H, W)`` -> ``(..., h, w)``; for integer ratios the bilinear weights'
+        scatter through slices (:func:`_scatter_phases`), else ``upsample_bilinear2d``'s backward."""
         if self.front_hw == self.grid.hw:
             return y
+        (h, w), (hh, ww) = self.front_hw, self.grid.hw
         lead = y.shape[:-2]
-        flat = y.reshape(1, -1, *self.grid.hw)
-        out = torch.ops.aten.upsample_bilinear2d_backward(
-            flat, list(self.grid.hw), [1, flat.shape[1], *self.front_hw], False
-        )
-        return out.reshape(*lead, *self.front_hw)
-
-    def _see(self, x: torch.Tensor, spec: torch.Tensor | None, t: torch.Tensor | None) -> torch.Tensor:
-        """A layer's views on the retina ``(V, C, H, W)``, or the layer itself ``(C, H, W)``."""
-        if t is None:
-            return x
-        return self.grid.crop(torch.fft.irfft2(spec[None] * t[:, None], s=self.grid.fft_hw))
+        flat = y.reshape(-1, hh, ww)
+        if hh % h or ww % w:
+            out = torch.ops.aten.upsample_bilinear2d_backward(
+                flat[None], [hh, ww], [1, flat.shape[0], h, w], False
+            )
+            return out.reshape(*lead, h, w)
+        rows = flat.new_zeros((flat.shape[0], h + 2, ww))
+        _scatter_phases(rows, flat, None, _axis_phases(h, hh, 0.0), h, 1, -2)
+        out = flat.new_zeros((flat.shape[0], h + 2, w + 2))
+        _scatter_phases(out, rows, None, _axis_phases(w, ww, 0.0), w, 1, -1)
+        return _replicate_pad_adjoint(out, 1).reshape(*lead, h, w)
 
     def _step(self, channels: int, device) -> int:
-        """Views per chunk: :func:`chunk_elements` complex values of one layer's spectra."""
-        per_view = channels * self.grid.fft_hw[0] * (self.grid.fft_hw[1] // 2 + 1)
-        return max(1, (CPU_CHUNK_ELEMENTS if device.type == "cpu" else DEVICE_CHUNK_ELEMENTS) // per_view)
+        """Filters per chunk: :func:`chunk_elements` complex values of one layer's spectra, at
+        most one slice's (chunks may join the filters of several slices)."""
+        most = max([s.n_filters for s in self.slices] + [1])
+        return max(1, min(most, chunk_elements(device) // (channels * self.grid.plane)))
 
-    def _chunks(self, i: int, x: torch.Tensor, moving_of):
-        """``(slice, weights, T_front, T_back, views of layer i)`` for every chunk of every slice;
-        ``moving_of(s)`` gives the layers that move in slice ``s``. ``x`` is the layer on the
-        retina; its spectrum is computed once, if any slice filters it."""
-        spec = None
-        step = self._step(x.shape[-3], x.device)
-        for s in self.slices:
-            moving = moving_of(s)
-            if moving[i] and spec is None:
-                spec = self.grid.spectrum(x)
-            for w, t0, t1 in s.views(moving, step):
-                yield s, w, t0, t1, self._see(x, spec, (t0, t1)[i])
+    @staticmethod
+    def _pack(runs, step: int):
+        """Chunks of at most ``step`` filters: lists of ``(n, k0, k1, offset)`` from the runs
+        ``(n, k0, k1)`` (filters ``k0 .. k1 - 1`` of slice ``n``), a run longer than ``step`` split
+        at ``k0 + multiples of step``."""
+        chunk, size = [], 0
+        for n, k0, k1 in runs:
+            for a in range(k0, k1, step):
+                b = min(a + step, k1)
+                if size + b - a > step:
+                    yield chunk
+                    chunk, size = [], 0
+                chunk.append((n, a, b, size))
+                size += b - a
+        if chunk:
+            yield chunk
+
+    def _transfers(self, i: int, chunk, adjoint: bool) -> torch.Tensor:
+        """Layer ``i``'s filters (or adjoint filters) of a chunk, ``(k, Fh, Fw // 2 + 1)``."""
+        stacked = self.filters[i]
+        if stacked is None:
+            parts = [self.slices[n].transfers(i, a, b)[adjoint] for n, a, b, _ in chunk]
+            return torch.cat(parts)
+        idx = [self.starts[i][n] + k for n, a, b, _ in chunk for k in range(a, b)]
+        if idx == list(range(idx[0], idx[0] + len(idx))):
+            return stacked[adjoint][idx[0] : idx[0] + len(idx)]
+        return stacked[adjoint][torch.tensor(idx, device=stacked[adjoint].device)]
+
+    def _see(self, i: int, spec: torch.Tensor, chunk) -> list[torch.Tensor]:
+        """Layer ``i``'s views ``(k, C, H, W)`` for each entry of ``chunk`` from its spectrum ``spec``
+        (one inverse transform for the chunk)."""
+        t = self._transfers(i, chunk, False)
+        full = torch.fft.irfft2(spec[None] * t[:, None], s=self.grid.fft_hw)
+        return [self.grid.crop(full[off : off + b - a]) for _, a, b, off in chunk]
 
     def retinal(self, i: int, x: torch.Tensor) -> torch.Tensor:
         """Layer ``i``'s pattern on the retina (``U`` for the front)."""
         return self._up(x) if i == 0 else x
 
-    def views(self, i: int, x: torch.Tensor) -> tuple:
-        """Every view of layer ``i`` (pattern ``x``) for every slice, kept: per chunk ``(V, C, H, W)``
-        (or the retinal pattern itself where the layer is in focus)."""
-        return tuple(v for *_, v in self._chunks(i, self.retinal(i, x), lambda s: s.moving))
+    # -- views ---------------------------------------------------------------------------------
 
-    # -- forward and adjoint -------------------------------------------------------------------
+    def views(self, i: int, x: torch.Tensor) -> _Kept:
+        """Every filtered view of layer ``i`` (pattern ``x``) for every slice, kept (none for a
+        constant pattern: its cell views vanish and its disc view is itself)."""
+        r = self.retinal(i, x)
+        flat = _flat(x)
+        pieces: list[list] = [[] for _ in self.slices]
+        runs = [(s.n, 0, s.n_filters) for s in self.slices if s.moving[i]]
+        if runs and not flat:
+            spec = self.grid.spectrum(r)
+            for chunk in self._pack(runs, self._step(r.shape[-3], r.device)):
+                for (n, a, _, _), v in zip(chunk, self._see(i, spec, chunk)):
+                    pieces[n].append((a, v))
+        return _Kept(r, flat, tuple(tuple(p) for p in pieces))
 
     @staticmethod
-    def _flat_moving(flat: tuple[bool, bool]):
-        return lambda s: tuple(m and not f for m, f in zip(s.moving, flat))
+    def _kept_range(kept: _Kept, n: int, a: int, b: int) -> torch.Tensor:
+        """Kept views ``a .. b - 1`` of slice ``n``, ``(b - a, C, H, W)``."""
+        parts = []
+        for k0, v in kept.pieces[n]:
+            lo, hi = max(a, k0), min(b, k0 + len(v))
+            if lo < hi:
+                parts.append(v[lo - k0 : hi - k0])
+        return parts[0] if len(parts) == 1 else torch.cat(parts)
 
-    def perceive(self, front: torch.Tensor, back: torch.Tensor, flat: tuple[bool, bool]) -> torch.Tensor:
-        """Retinal images ``(N, C, H, W)``, computing the views chunk by chunk. ``flat[i]``: layer
-        ``i`` is constant (per channel), so every filter leaves it unchanged and each slice needs
-        one view."""
-        moving_of = self._flat_moving(flat)
-        back_chunks = self._chunks(1, back, moving_of)
-        pairs = (
-            (s, w, v0, next(back_chunks)[-1])
-            for s, w, _, _, v0 in self._chunks(0, self._up(front), moving_of)
-        )
-        return self._perceive(pairs, back)
+    def _disc_view(self, kept: _Kept, n: int) -> torch.Tensor:
+        """``K x`` of a kept layer in slice ``n`` (the pattern itself if constant)."""
+        if kept.flat:
+            return kept.retinal
+        return kept.pieces[n][-1][1][-1]
 
-    def perceive_views(self, front_views: tuple, back_views: tuple, like: torch.Tensor) -> torch.Tensor:
-        """:meth:`perceive` from the kept views of :meth:`views` of both layers."""
-        chunks = (
-            (s, w) for s in self.slices for w, *_ in s.views(s.moving, self._step(like.shape[0], like.device))
-        )
-        return self._perceive(
-            ((s, w, v0, v1) for (s, w), v0, v1 in zip(chunks, front_views, back_views)), like
-        )
+    # -- forward -------------------------------------------------------------------------------
 
-    def _perceive(self, pairs, like: torch.Tensor) -> torch.Tensor:
-        out = like.new_zeros((len(self.slices), like.shape[0], *self.grid.hw))
-        for s, w, v0, v1 in pairs:
-            out[s.n] += self._weighted_sum(w, v0 * v1)
+    def _slice_image(self, s: _CellSlice, x, flat, disc_view, cell_views, out: torch.Tensor) -> None:
+        """Slice ``s``'s retinal image into ``out`` from the layers on the retina ``x``, their
+        constancy ``flat``, their disc views ``disc_view(i)`` and ``cell_views(k0, k1)``:
+        ``(views of layer 0, views of layer 1)`` of filters ``k0 .. k1 - 1`` (both moving)."""
+        if not any(s.moving):
+            torch.mul(x[0], x[1], out=out)
+        elif not all(s.moving):
+            i = 0 if s.moving[0] else 1
+            torch.mul(disc_view(i), x[1 - i], out=out)
+        elif flat[0] or flat[1]:  # the cell views of a constant layer vanish
+            torch.mul(disc_view(0), disc_view(1), out=out)
+            if s.weights[-1] != 1.0:
+                out *= s.weights[-1]
+        else:
+            out.zero_()
+            for k0, k1 in _pieces(s.n_filters, self._step(out.shape[0], out.device)):
+                v0, v1 = cell_views(k0, k1)
+                for k in range(k1 - k0):
+                    out.addcmul_(v0[k], v1[k], value=s.weights[k0 + k])
+
+    def perceive(self, front: torch.Tensor, back: torch.Tensor) -> torch.Tensor:
+        """Retinal images ``(N, C, H, W)``, computing each slice's views chunk by chunk."""
+        x = (self._up(front), back)
+        flat = (_flat(front), _flat(back))
+        specs = [None, None]
+
+        def spec(i):
+            if specs[i] is None:
+                specs[i] = self.grid.spectrum(x[i])
+            return specs[i]
+
+        out = back.new_empty((len(self.slices), back.shape[0], *self.grid.hw))
+        for s in self.slices:
+
+            def disc_view(i, s=s):
+                if flat[i]:
+                    return x[i]
+                return self._see(i, spec(i), [(s.n, s.n_filters - 1, s.n_filters, 0)])[0][0]
+
+            def cell_views(k0, k1, s=s):
+                c = [(s.n, k0, k1, 0)]
+                return self._see(0, spec(0), c)[0], self._see(1, spec(1), c)[0]
+
+            self._slice_image(s, x, flat, disc_view, cell_views, out[s.n])
         return out
 
-    @staticmethod
-    def _weighted_sum(w: torch.Tensor | None, v: torch.Tensor) -> torch.Tensor:
-        """``sum_v w_v v[v]`` over the first axis (plain sum for ``w`` None: residual views)."""
-        if v.ndim == 3:
-            return v
-        return v.sum(0) if w is None else torch.tensordot(w.to(v.dtype), v, dims=1)
+    def perceive_views(self, front: _Kept, back: _Kept) -> torch.Tensor:
+        """:meth:`perceive` from the kept views of :meth:`views` of both layers."""
+        kept = (front, back)
+        x = (front.retinal, back.retinal)
+        flat = (front.flat, back.flat)
+        out = back.retinal.new_empty((len(self.slices), back.retinal.shape[0], *self.grid.hw))
+        for s in self.slices:
+            self._slice_image(
+                s,
+                x,
+                flat,
+                lambda i, n=s.n: self._disc_view(kept[i], n),
+                lambda k0, k1, n=s.n: tuple(self._kept_range(kept[i], n, k0, k1) for i in range(2)),
+                out[s.n],
+            )
+        return out
 
-    def adjoint(
-        self, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, per_slice: bool, flat_fixed: bool
-    ) -> torch.Tensor:
+    # -- adjoint -------------------------------------------------------------------------------
+
+    def adjoint(self, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, per_slice: bool) -> torch.Tensor:
         """``sum_n F_n^T y_n`` ``(G, C, h, w)`` (or per slice ``(N, G, C, h, w)``) for the pattern of
-        ``layer``, the other layer ``fixed``; ``y`` is ``(G, N, C, H, W)``."""
-        i, j = (0, 1) if layer is Layer.FRONT else (1, 0)
-        moving_of = self._flat_moving((flat_fixed and j == 0, flat_fixed and j == 1))
-        chunks = (
-            (s, w, (t0, t1)[i], v) for s, w, t0, t1, v in self._chunks(j, self.retinal(j, fixed), moving_of)
-        )
-        return self._adjoint(i, chunks, y, per_slice)
+        ``layer``, the other layer ``fixed``; ``y`` is ``(G, N, C, H, W)``. The fixed layer's views
+        are computed chunk by chunk."""
+        j = 1 if layer is Layer.FRONT else 0
+        r = self.retinal(j, fixed)
+        flat = _flat(fixed)
+        spec = None if flat else self.grid.spectrum(r)
+        kept = _Kept(r, flat, ())
 
-    def adjoint_views(
-        self, layer: Layer, fixed_views: tuple, y: torch.Tensor, per_slice: bool
-    ) -> torch.Tensor:
+        def operands(chunk):
+            need = [e for e in chunk if self.slices[e[0]].moving[j] and not flat]
+            offsets = [sum(b - a for _, a, b, _ in need[:m]) for m in range(len(need))]
+            need = [(n, a, b, o) for (n, a, b, _), o in zip(need, offsets)]
+            seen = iter(self._see(j, spec, need) if need else ())
+            return [next(seen) if self.slices[n].moving[j] and not flat else r for n, *_ in chunk]
+
+        def disc(n):
+            if flat:
+                return r
+            f = self.slices[n].n_filters
+            return self._see(j, spec, [(n, f - 1, f, 0)])[0][0]
+
+        return self._adjoint(layer, kept, operands, disc, y, per_slice)
+
+    def adjoint_views(self, layer: Layer, fixed: _Kept, y: torch.Tensor, per_slice: bool) -> torch.Tensor:
         """:meth:`adjoint` with the other layer's kept views (:meth:`views`)."""
-        i = 0 if layer is Layer.FRONT else 1
-        step = self._step(y.shape[2], y.device)
-        transfers = ((s, w, (t0, t1)[i]) for s in self.slices for w, t0, t1 in s.views(s.moving, step))
-        return self._adjoint(i, ((s, w, t, v) for (s, w, t), v in zip(transfers, fixed_views)), y, per_slice)
+        j = 1 if layer is Layer.FRONT else 0
 
-    def _adjoint(self, i: int, chunks, y: torch.Tensor, per_slice: bool) -> torch.Tensor:
-        g, n_slices, c = y.shape[:3]
+        def operands(chunk):
+            return [
+                self._kept_range(fixed, n, a, b)
+                if self.slices[n].moving[j] and not fixed.flat
+                else fixed.retinal
+                for n, a, b, _ in chunk
+            ]
+
+        return self._adjoint(layer, fixed, operands, lambda n: self._disc_view(fixed, n), y, per_slice)
+
+    def _adjoint(self, layer: Layer, fixed: _Kept, operands, disc, y: torch.Tensor, per_slice: bool):
+        """The adjoint's passes: per filter ``k`` of layer ``i`` a transform of ``y_n`` times the
+        fixed layer's view ``operands`` (through ``k`` of the fixed layer, or the fixed layer itself
+        where it is in focus), times the adjoint filter, summed in the Fourier domain; where layer
+        ``i`` is in focus, ``y_n`` times the fixed layer's disc view ``disc(n)``, in space."""
+        i = 0 if layer is Layer.FRONT else 1
+        j = 1 - i
         grid = self.grid
+        (h, w), p = grid.hw, grid.pad
+        g, n_slices, c = y.shape[:3]
         rows = n_slices if per_slice else 1
+        acc = y.new_zeros((rows, g, c, h, w))
+        runs = []
+        for s in self.slices:
+            if s.moving[i]:
+                f = s.n_filters
+                cells_vanish = s.moving[j] and fixed.flat
+                runs.append((s.n, f - 1 if cells_vanish else 0, f))
+            else:
+                acc[s.n if per_slice else 0].addcmul_(
+                    y[:, s.n], (disc(s.n) if s.moving[j] else fixed.retinal)[None]
+                )
         acc_freq = None
-        acc_space = y.new_zeros((rows, g, c, *grid.hw))
-        for s, w, t, other in chunks:  # t: the pattern layer's transfers, other: the fixed views
-            k = s.n if per_slice else 0
-            if other.ndim == 3:
-                other = other[None]
-            if w is not None:
-                other = w.to(other.dtype)[:, None, None, None] * other
-            z = y[:, s.n, None] * other[None]  # (G, V, C, H, W)
-            if t is None:
-                acc_space[k] += z.sum(1)
-                continue
-            part = (grid.spectrum_adjoint(z) * t.conj()[None, :, None]).sum(1)  # (G, C, Fh, Fw2)
+        chunks = list(self._pack(runs, self._step(c, y.device)))
+        sizes = [sum(b - a for _, a, b, _ in chunk) for chunk in chunks]
+        # the zero padding, kept from chunk to chunk: only the interior is written
+        buf = y.new_zeros((max(sizes), g, c, *grid.fft_hw)) if chunks else None
+        for chunk, k in zip(chunks, sizes):
+            for (n, a, b, off), v in zip(chunk, operands(chunk)):
+                dst = buf[off : off + b - a, :, :, p : p + h, p : p + w]
+                torch.mul(y[None, :, n], v[:, None] if v.ndim == 4 else v, out=dst)
+            spec = torch.fft.rfft2(buf[:k])
+            spec *= self._transfers(i, chunk, True)[:, None, None]
             if acc_freq is None:
-                acc_freq = part.new_zeros((rows, *part.shape))
-            acc_freq[k] += part
+                acc_freq = spec.new_zeros((rows, g, c, *spec.shape[-2:]))
+            if per_slice:
+                for n, a, b, off in chunk:
+                    acc_freq[n] += spec[off : off + b - a].sum(0)
+            else:
+                acc_freq[0] += spec.sum(0)
         if acc_freq is not None:
-            acc_space = acc_space + grid.fold(torch.fft.irfft2(acc_freq, s=grid.fft_hw))
-        return self._up_adjoint(acc_space) if i == 0 else acc_space
+            grid.fold_into(acc, torch.fft.irfft2(acc_freq, s=grid.fft_hw))
+        return self._up_adjoint(acc) if i == 0 else acc
+
+
+def _pieces(k: int, step: int):
+    """``(k0, k1)`` of ``k`` filters in pieces of at most ``step``."""
+    return [(a, min(a + step, k)) for a in range(0, k, step)]
 
 
 class PupilSampling(enum.Enum):
@@ -1008,7 +1194,7 @@ class StackModel:
         (not differentiable: tensors that require grad are refused, :func:`gazelayer.checks.without_grad`)."""
         without_grad("perceive", front=front, back=back)
         if self.sampling is PupilSampling.ACCURATE:
-            return self._cells.perceive(front, back, (_flat(front), _flat(back)))
+            return self._cells.perceive(front, back)
         counts = torch.tensor(self.n_views, device=back.device, dtype=back.dtype)
         if self._plan is not None:
             return self._plan.perceive(self, front, back) / counts[:, None, None, None]
@@ -1032,7 +1218,7 @@ class StackModel:
         """
         without_grad("the adjoint", fixed=fixed, y=y)
         if self.sampling is PupilSampling.ACCURATE:
-            res = self._cells.adjoint(layer, fixed, y, per_slice, _flat(fixed))
+            res = self._cells.adjoint(layer, fixed, y, per_slice)
             return res.transpose(0, 1) if per_slice else res[0]
         g, n_slices, c, h, w = y.shape
         hw = self.front_hw if layer is Layer.FRONT else self.back_hw
@@ -1064,7 +1250,7 @@ class StackModel:
         """:meth:`perceive` of two :meth:`layer_views`."""
         if front.views is None or back.views is None:
             return self.perceive(front.pattern, back.pattern)
-        return self._cells.perceive_views(front.views, back.views, back.pattern)
+        return self._cells.perceive_views(front.views, back.views)
 
     def adjoint_views(
         self, layer: Layer, fixed: LayerViews, y: torch.Tensor, *, per_slice: bool = False
@@ -1095,8 +1281,9 @@ class LayerViews:
     Attributes:
         layer: which layer.
         pattern: the pattern ``(C, h, w)``.
-        views: per chunk of every slice's views, ``(V, C, H, W)`` on the retina (or the retinal
-            pattern where the layer is in focus); ``None`` for Eq. 1's grid.
+        views: the accurate eye's kept views of the layer on the retina (its filtered views per
+            slice, see "the accurate model": ``V + 1`` where both layers are blurred, one where
+            only this one is, none where it is in focus or constant); ``None`` for Eq. 1's grid.
     """
 
     layer: Layer
