@@ -468,10 +468,10 @@ class TestAccuratePassesMatchReference:
     def test_filters_built_per_call_beyond_the_cache(self, monkeypatch):
         front, back = self._patterns()
         kept = self._model()
-        assert kept._cells.filters[0] is not None
+        assert kept._cells.filters[0] is not None and kept._cells.adjoint_filters[1] is not None
         monkeypatch.setattr(layers.cost, "TRANSFER_CACHE_BYTES", 0)
         built = self._model()
-        assert built._cells.filters == (None, None)
+        assert built._cells.filters == built._cells.adjoint_filters == (None, None)
         assert torch.allclose(built.perceive(front, back), kept.perceive(front, back), rtol=0, atol=1e-13)
         y = torch.randn(1, len(self.FOCUS), 3, 32, 32, dtype=torch.float64)
         vb = built.layer_views(layers.Layer.BACK, back)

@@ -38,8 +38,9 @@ the default is 74-88 dB from 32 cells. The options weighed: a plain set of band-
 shifts on a supersampled pupil sums to a staircase disc, so it cannot be exactly the true disc
 through a single layer unless the renderer used that same staircase; cells whose own blur is
 part of each view converge faster and, with the two residual views, are exact for one layer at
-any cell count. The cost is one inverse FFT per view and layer (about 3-4 times Eq. 1's ``lerp``
-per view; the accurate eye needs fewer views: see ``gazelayer bench``). Fitting (NTF) uses the
+any cell count. The cost is one inverse FFT per cell and layer plus one for the disc (the two
+residual views are folded into the cells', see "the accurate model" below; the accurate eye needs
+fewer views than Eq. 1: see ``gazelayer bench``). Fitting (NTF) uses the
 same model with cells of 1 px (:data:`gazelayer.decompose.FIT_CELL_PX`): patterns fitted with
 Eq. 1 lose 0.2-2.2 dB (1.0 on average) under the accurate eye.
 
@@ -278,8 +279,10 @@ def _check_n_side(n_side, name: str = "n_side") -> None:
 
 
 def _flat(x: torch.Tensor) -> bool:
-    """Whether ``x`` ``(C, h, w)`` is constant in each channel (e.g. a transparent layer)."""
-    return bool((x == x[:, :1, :1]).all())
+    """Whether ``x`` ``(C, h, w)`` is constant in each channel (e.g. a transparent layer); the
+    first row first, which settles it for almost every patterned layer."""
+    first = x[:, :1, :1]
+    return bool((x[:, 0] == first[:, 0]).all()) and bool((x == first).all())
 
 
 def _focus_list(focus_dpt) -> list[float]:
@@ -623,6 +626,18 @@ class _Grid:
         padded = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
         return torch.fft.rfft2(padded).reshape(*lead, fh, fw // 2 + 1)
 
+    def padded(self, like: torch.Tensor, lead: tuple[int, ...]) -> torch.Tensor:
+        """An uninitialised ``(*lead, Fh, Fw)`` buffer (``like``'s dtype and device) whose zero
+        padding around the image is set: only its interior is written after (in place of padding
+        every image written into it)."""
+        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
+        buf = like.new_empty((*lead, fh, fw))
+        buf[..., :p, :] = 0
+        buf[..., p + h :, :] = 0
+        buf[..., p : p + h, :p] = 0
+        buf[..., p : p + h, p + w :] = 0
+        return buf
+
     def crop(self, full: torch.Tensor) -> torch.Tensor:
         (h, w), p = self.hw, self.pad
         return full[..., p : p + h, p : p + w]
@@ -683,8 +698,8 @@ class _CellSlice:
         """Filters per moving layer: ``V + 1``, 1 (one layer moving) or 0."""
         return len(self.weights)
 
-    def transfers(self, i: int, k0: int, k1: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Filters ``k0 .. k1 - 1`` of layer ``i`` and their adjoints ``c_k conj(T_k)``, each
+    def transfers(self, i: int, k0: int, k1: int, adjoint: bool) -> torch.Tensor:
+        """Filters ``k0 .. k1 - 1`` of layer ``i`` (or, with ``adjoint``, ``c_k conj(T_k)``),
         ``(k1 - k0, Fh, Fw // 2 + 1)`` (the factors' complex dtype)."""
         disc = self.disc[i]
         if self.area is None:
@@ -699,8 +714,10 @@ class _CellSlice:
                 cells -= disc
             if k1 > v:
                 t[-1] = disc
+        if not adjoint:
+            return t
         c = torch.tensor(self.weights[k0:k1], dtype=disc.dtype, device=t.device)
-        return t, t.conj() * c[:, None, None]
+        return t.conj() * c[:, None, None]
 
 
 @dataclass(frozen=True, eq=False)
@@ -719,14 +736,16 @@ class _CellPlan:
     """The accurate model of a :class:`StackModel`: the retina's Fourier grid (both layers are
     filtered there, the front after its resampling ``U``), one :class:`_CellSlice` per focus
     distance, and per layer the index of each slice's first filter in the layer's list of filters
-    (``starts``, ``None`` where it is in focus) and, within :data:`TRANSFER_CACHE_BYTES`, the
-    filters and adjoint filters of that list stacked (``filters``; ``None``: built per call)."""
+    (``starts``, ``None`` where it is in focus) and their number (``counts``). ``keep``: the
+    filters and adjoint filters of those lists fit :data:`TRANSFER_CACHE_BYTES`, so they are kept
+    stacked (:attr:`filters`, :attr:`adjoint_filters`), else built per call."""
 
     grid: _Grid
     slices: tuple[_CellSlice, ...]
     front_hw: tuple[int, int]
     starts: tuple[tuple[int | None, ...], tuple[int | None, ...]]
-    filters: tuple
+    counts: tuple[int, int]
+    keep: bool
 
     @staticmethod
     def create(model: StackModel, sides: tuple[int, ...], device, dtype) -> _CellPlan:
@@ -760,20 +779,42 @@ class _CellPlan:
                 row.append(k if s.moving[i] else None)
                 k += s.n_filters if s.moving[i] else 0
             starts.append(tuple(row))
-        counts = [sum(s.n_filters for s in slices if s.moving[i]) for i in range(2)]
+        counts = tuple(sum(s.n_filters for s in slices if s.moving[i]) for i in range(2))
         cached = 2 * sum(counts) * grid.plane * torch.empty((), dtype=cdtype).element_size()
-        fh, fw2 = grid.fft_hw[0], grid.fft_hw[1] // 2 + 1
-        filters = [None, None]
-        for i in range(2 if cached <= cost.TRANSFER_CACHE_BYTES else 0):
-            if counts[i]:  # filled slice by slice: only one slice's complex128 at a time
-                stacks = [torch.empty((counts[i], fh, fw2), dtype=cdtype, device=device) for _ in range(2)]
-                for s in slices:
-                    if s.moving[i]:
-                        a = starts[i][s.n]
-                        for dst, src in zip(stacks, s.transfers(i, 0, s.n_filters)):
-                            dst[a : a + s.n_filters] = src
-                filters[i] = tuple(stacks)
-        return _CellPlan(grid, tuple(slices), tuple(model.front_hw), tuple(starts), tuple(filters))
+        return _CellPlan(
+            grid,
+            tuple(slices),
+            tuple(model.front_hw),
+            tuple(starts),
+            counts,
+            cached <= cost.TRANSFER_CACHE_BYTES,
+        )
+
+    def _stacked(self, adjoint: bool) -> tuple:
+        """Per layer, all its filters (or adjoint filters) stacked, ``(K, Fh, Fw // 2 + 1)``, or
+        ``None`` (none, or over the cache's budget); filled slice by slice."""
+        out = []
+        for i in range(2):
+            stack = None
+            for s in self.slices if self.keep else ():
+                if s.moving[i]:
+                    t = s.transfers(i, 0, s.n_filters, adjoint)
+                    if stack is None:
+                        stack = t.new_empty((self.counts[i], *t.shape[1:]))
+                    stack[self.starts[i][s.n] : self.starts[i][s.n] + s.n_filters] = t
+            out.append(stack)
+        return tuple(out)
+
+    @functools.cached_property
+    def filters(self) -> tuple:
+        """:meth:`_stacked` filters, built at their first use."""
+        return self._stacked(False)
+
+    @functools.cached_property
+    def adjoint_filters(self) -> tuple:
+        """:meth:`_stacked` adjoint filters, built at their first use (a model that only perceives
+        never builds them)."""
+        return self._stacked(True)
 
     # -- helpers -------------------------------------------------------------------------------
 
@@ -828,14 +869,13 @@ class _CellPlan:
 
     def _transfers(self, i: int, chunk, adjoint: bool) -> torch.Tensor:
         """Layer ``i``'s filters (or adjoint filters) of a chunk, ``(k, Fh, Fw // 2 + 1)``."""
-        stacked = self.filters[i]
+        stacked = (self.adjoint_filters if adjoint else self.filters)[i]
         if stacked is None:
-            parts = [self.slices[n].transfers(i, a, b)[adjoint] for n, a, b, _ in chunk]
-            return torch.cat(parts)
+            return torch.cat([self.slices[n].transfers(i, a, b, adjoint) for n, a, b, _ in chunk])
         idx = [self.starts[i][n] + k for n, a, b, _ in chunk for k in range(a, b)]
         if idx == list(range(idx[0], idx[0] + len(idx))):
-            return stacked[adjoint][idx[0] : idx[0] + len(idx)]
-        return stacked[adjoint][torch.tensor(idx, device=stacked[adjoint].device)]
+            return stacked[idx[0] : idx[0] + len(idx)]
+        return stacked[torch.tensor(idx, device=stacked.device)]
 
     def _see(self, i: int, spec: torch.Tensor, chunk) -> list[torch.Tensor]:
         """Layer ``i``'s views ``(k, C, H, W)`` for each entry of ``chunk`` from its spectrum ``spec``
@@ -1011,21 +1051,18 @@ class _CellPlan:
         acc_freq = None
         chunks = list(self._pack(runs, self._step(c, y.device)))
         sizes = [sum(b - a for _, a, b, _ in chunk) for chunk in chunks]
-        # the zero padding, kept from chunk to chunk: only the interior is written
-        buf = y.new_zeros((max(sizes), g, c, *grid.fft_hw)) if chunks else None
+        buf = grid.padded(y, (max(sizes), g, c)) if chunks else None
         for chunk, k in zip(chunks, sizes):
             for (n, a, b, off), v in zip(chunk, operands(chunk)):
                 dst = buf[off : off + b - a, :, :, p : p + h, p : p + w]
                 torch.mul(y[None, :, n], v[:, None] if v.ndim == 4 else v, out=dst)
             spec = torch.fft.rfft2(buf[:k])
-            spec *= self._transfers(i, chunk, True)[:, None, None]
+            adj = self._transfers(i, chunk, True)
             if acc_freq is None:
                 acc_freq = spec.new_zeros((rows, g, c, *spec.shape[-2:]))
-            if per_slice:
-                for n, a, b, off in chunk:
-                    acc_freq[n] += spec[off : off + b - a].sum(0)
-            else:
-                acc_freq[0] += spec.sum(0)
+            for n, a, b, off in chunk:
+                for m in range(off, off + b - a):
+                    acc_freq[n if per_slice else 0].addcmul_(spec[m], adj[m])
         if acc_freq is not None:
             grid.fold_into(acc, torch.fft.irfft2(acc_freq, s=grid.fft_hw))
         return self._up_adjoint(acc) if i == 0 else acc
@@ -1155,9 +1192,9 @@ class StackModel:
 
     @property
     def n_views(self) -> tuple[int, ...]:
-        """Per focus distance, the products of the two layers' views computed: Eq. 1's pupil
-        points, or the accurate model's cells plus its two residual views (1 with a layer in
-        focus)."""
+        """Per focus distance, the views of the model: Eq. 1's pupil points, or the accurate
+        model's cells plus its two residual views (1 with a layer in focus; computed as one
+        filtered view per cell and the disc, "the accurate model")."""
         if self.sampling is PupilSampling.EQ1:
             return tuple(int(u.shape[0]) for u in self.offsets_m)
         return tuple(s.n_views for s in self._cells.slices)
