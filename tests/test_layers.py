@@ -481,3 +481,31 @@ class TestAccuratePassesMatchReference:
             rtol=0,
             atol=1e-12,
         )
+
+    def test_passes_do_not_depend_on_the_thread_count(self):
+        """Large enough for parallel kernels (issue 19): 1 and 2 torch threads agree to rounding
+        (float64: float32's sums over the folded padding differ by a few 1e-6 either way)."""
+        geometry = layers.LayerGeometry(1.3, 1.0, optics.prototype().window(96).fov_rad)
+        focus = torch.tensor([1.0, 1.1, 1.2, 1.3])
+        model = layers.StackModel.create(geometry, (48, 48), (96, 96), focus, dtype=torch.float64)
+        front, back = _rand(3, 48, 48, seed=3).double(), _rand(3, 96, 96, seed=4).double()
+        y = torch.rand(2, 4, 3, 96, 96, generator=torch.Generator().manual_seed(5), dtype=torch.float64)
+        before, out = torch.get_num_threads(), []
+        try:
+            for threads in (1, 2):
+                torch.set_num_threads(threads)
+                vf, vb = (
+                    model.layer_views(layers.Layer.FRONT, front),
+                    model.layer_views(layers.Layer.BACK, back),
+                )
+                out.append(
+                    (
+                        model.perceive_views(vf, vb),
+                        model.adjoint_views(layers.Layer.FRONT, vb, y),
+                        model.adjoint_views(layers.Layer.BACK, vf, y, per_slice=True),
+                    )
+                )
+        finally:
+            torch.set_num_threads(before)
+        for one, two in zip(*out):
+            torch.testing.assert_close(one, two, atol=1e-12 * float(one.abs().max()), rtol=0)
