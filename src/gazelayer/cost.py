@@ -431,8 +431,9 @@ def stack_model_cost(
 
     The accurate model (``accurate``, the default): its Fourier grid
     (:func:`fourier_grid` of the largest circle of confusion of either layer on the retina), the
-    transfer functions of every slice (the disc and the residual of each moving layer), the two
-    layers' spectra, one chunk of views (:data:`CPU_CHUNK_ELEMENTS` complex values, or one view's)
+    transfer functions of every slice (each moving layer's disc and cell factors, and its kept
+    filters and adjoint filters, one per cell and the disc, while they fit
+    :data:`TRANSFER_CACHE_BYTES`), the two layers' spectra, one chunk of views (:data:`CPU_CHUNK_ELEMENTS` complex values, or one view's)
     per layer and their inverse transforms, and the ``(N, C, H, W)`` result. Eq. 1's grid
     (``accurate=False``): the pupil points of :func:`gazelayer.optics.pupil_side` per slice,
     sampled in chunks. Counts: ``slices``, ``pupil_views`` (over all slices), ``blur_px`` (the
