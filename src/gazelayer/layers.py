@@ -790,15 +790,16 @@ class _CellPlan:
             cached <= cost.TRANSFER_CACHE_BYTES,
         )
 
-    def _stacked(self, adjoint: bool) -> tuple:
-        """Per layer, all its filters (or adjoint filters) stacked, ``(K, Fh, Fw // 2 + 1)``, or
-        ``None`` (none, or over the cache's budget); filled slice by slice."""
+    @functools.cached_property
+    def filters(self) -> tuple:
+        """Per layer, all its filters stacked, ``(K, Fh, Fw // 2 + 1)``, or ``None`` (none, or over
+        the cache's budget); built at their first use, slice by slice."""
         out = []
         for i in range(2):
             stack = None
             for s in self.slices if self.keep else ():
                 if s.moving[i]:
-                    t = s.transfers(i, 0, s.n_filters, adjoint)
+                    t = s.transfers(i, 0, s.n_filters, False)
                     if stack is None:
                         stack = t.new_empty((self.counts[i], *t.shape[1:]))
                     stack[self.starts[i][s.n] : self.starts[i][s.n] + s.n_filters] = t
@@ -806,15 +807,18 @@ class _CellPlan:
         return tuple(out)
 
     @functools.cached_property
-    def filters(self) -> tuple:
-        """:meth:`_stacked` filters, built at their first use."""
-        return self._stacked(False)
-
-    @functools.cached_property
     def adjoint_filters(self) -> tuple:
-        """:meth:`_stacked` adjoint filters, built at their first use (a model that only perceives
-        never builds them)."""
-        return self._stacked(True)
+        """:attr:`filters`' adjoints ``c_k conj(T_k)``, built at their first use (a model that only
+        perceives never builds them)."""
+        out = []
+        for i, stack in enumerate(self.filters):
+            if stack is None:
+                out.append(None)
+                continue
+            c = [w for s in self.slices if s.moving[i] for w in s.weights]
+            real = stack.real.dtype
+            out.append(stack.conj() * torch.tensor(c, dtype=real, device=stack.device)[:, None, None])
+        return tuple(out)
 
     # -- helpers -------------------------------------------------------------------------------
 
