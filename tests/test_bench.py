@@ -248,6 +248,7 @@ class TestCLI:
         want = {"varifocal", "panel_aligned"} | {f"layered-{s.value}" for s in planner.LayeredStart}
         default = planner.PlannerConfig().layered_start.value
         coarse = {f"{scene}layered-{s}-coarse" for scene in ("", "planes/") for s in ("transparent", default)}
+        coarse |= {f"{scene}layered-{default}-momentum" for scene in ("", "planes/")}
         assert want | coarse <= variants and "layered-transparent-warm-jump" in variants
         assert len(names) == 2 * len(variants)
         for c in report.cases:
@@ -263,6 +264,7 @@ class TestCLI:
             if c.ms is not None:
                 assert c.floor_ms > 0 and c.x_floor == c.ms / c.floor_ms
             assert d["coarse_iterations"] == (10 if d["variant"].endswith("-coarse") else 0)
+            assert d["momentum"] is d["variant"].endswith("-momentum")
             shown = [p for t, p in zip(d["step_ms"], d["psnr_db"]) if t + d["align_ms"] <= 1000]
             assert d["psnr_at_1s_db"] == (shown[-1] if shown else None)
             if c.name.split(":")[1].startswith("layered"):

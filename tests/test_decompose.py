@@ -332,15 +332,20 @@ class TestThreads:
         try:
             for threads in (1, 2):
                 torch.set_num_threads(threads)
-                for coarse in (0, 3):  # the plain fit and coarse-to-fine
+                for coarse, momentum in (
+                    (0, False),
+                    (3, False),
+                    (0, True),
+                ):  # plain, coarse-to-fine, momentum
                     out.append(
                         decompose.ntf(
-                            realisable, FOCUS, W, GEO, 16, max_iterations=5, tol=0, coarse_iterations=coarse
+                            realisable, FOCUS, W, GEO, 16, max_iterations=8, tol=0, relaxation=2.0,
+                            coarse_iterations=coarse, momentum=momentum,
                         )
-                    )
+                    )  # fmt: skip
         finally:
             torch.set_num_threads(before)
-        for one, two in zip(out[:2], out[2:]):
+        for one, two in zip(out[:3], out[3:]):
             torch.testing.assert_close(one.front, two.front, atol=1e-5, rtol=0)
             torch.testing.assert_close(one.back, two.back, atol=1e-5, rtol=0)
             torch.testing.assert_close(one.objective, two.objective, atol=0, rtol=1e-5)
@@ -464,3 +469,55 @@ class TestCoarseToFine:
         decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
         with pytest.raises(CostError):
             decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, coarse_iterations=1)
+
+
+class TestMomentum:
+    """Nesterov's extrapolation with adaptive restart (issue 19), safeguarded."""
+
+    @pytest.mark.parametrize("relaxation", [1.0, 2.0])
+    def test_monotone_and_faster_on_two_planes(self, relaxation):
+        args = TestCoarseToFine._planes()
+        kw = dict(max_iterations=30, tol=0, relaxation=relaxation)
+        plain = list(decompose.ntf_steps(*args, 16, **kw))
+        got = list(decompose.ntf_steps(*args, 16, momentum=True, **kw))
+        obj = torch.tensor([s.objective for s in got], dtype=torch.float64)
+        assert bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
+        assert not any(s.extrapolated for s in got[:3]) and any(s.extrapolated for s in got)
+        # measured: 0.57 (omega = 1) and 0.51 (omega = 2) times the plain NTF's objective
+        assert got[-1].objective < 0.8 * plain[-1].objective
+        assert all(0 <= float(s.front.min()) and float(s.back.max()) <= 1 for s in got)
+
+    @pytest.mark.parametrize("case", ["realisable", "unrealisable", "planes"])
+    def test_reaches_the_plain_objective(self, realisable, case):
+        """After enough iterations it ends at most 2 % above the plain NTF's objective."""
+        if case == "planes":
+            args, kw = TestCoarseToFine._planes(), dict(max_iterations=300, tol=0, relaxation=2.0)
+        else:
+            stack = realisable if case == "realisable" else _rand(3, 3, 32, 32, seed=9)
+            args, kw = (stack, FOCUS, W, GEO), dict(max_iterations=100, tol=1e-4, relaxation=2.0)
+        plain = decompose.ntf(*args, 16, **kw)
+        fast = decompose.ntf(*args, 16, momentum=True, **kw)
+        assert float(fast.objective[-1]) <= 1.02 * float(plain.objective[-1]), case
+
+    def test_a_refused_extrapolation_restarts_the_sequence(self):
+        args = TestCoarseToFine._planes(24)
+        got = list(decompose.ntf_steps(*args, 12, max_iterations=40, tol=0, momentum=True, relaxation=2.0))
+        flags = [s.extrapolated for s in got]
+        refused = [k for k in range(4, len(flags)) if flags[k - 1] and not flags[k]]
+        assert refused, "the extrapolation was never refused on this case"
+        # restarted (t = 1): the next iteration's extrapolation weight is 0, so it is not tried
+        assert all(not flags[k + 1] for k in refused if k + 1 < len(flags))
+
+    @pytest.mark.parametrize("bad", [1, "yes", None])
+    def test_invalid(self, realisable, bad):
+        with pytest.raises(ValueError, match="momentum"):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, momentum=bad)
+
+    def test_the_memory_check_counts_the_extrapolated_try(self, realisable):
+        from gazelayer import cost
+        from gazelayer.errors import CostError
+
+        full = cost.ntf_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), cell_px=decompose.FIT_CELL_PX).bytes
+        decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
+        with pytest.raises(CostError):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, momentum=True)

@@ -349,7 +349,7 @@ class TestLayeredStart:
 
     def test_every_start_converges_to_the_objective_of_the_plain_decomposition(self, ramp):
         """Each start (and a warm start from a target 0.12 dpt away), with Eq. 4's updates, the
-        over-relaxed ones and coarse-to-fine, ends at most 2 % above the objective of the paper's
+        over-relaxed ones, and (cold) coarse-to-fine and momentum, ends at most 2 % above the objective of the paper's
         decomposition (0.09 dB; measured: within 0.5 %), run to a relative change of 1e-4."""
         paper = NTFSettings(60, tol=1e-4, relaxation=1.0)
         plain = PlannerConfig(ntf=paper, layered_start=LayeredStart.TRANSPARENT)
@@ -357,9 +357,13 @@ class TestLayeredStart:
         ref = run(Planner(DISPLAY, plain).plan(target), ramp).objectives[-1]
         moved = run(Planner(DISPLAY, plain).plan(_target(1.08, 0.3)), ramp)
         relaxed = dataclasses.replace(paper, relaxation=2.0)
-        for ntf in (paper, relaxed, dataclasses.replace(relaxed, coarse_iterations=5)):
+        coarse, momentum = (
+            dataclasses.replace(relaxed, **kw) for kw in ({"coarse_iterations": 5}, {"momentum": True})
+        )
+        warm = (None, (moved.front, moved.back))
+        for ntf, inits in ((paper, warm), (relaxed, warm), (coarse, warm[:1]), (momentum, warm[:1])):
             for start in LayeredStart:
-                for init in (None, (moved.front, moved.back)):
+                for init in inits:
                     cfg = dataclasses.replace(
                         plain, ntf=ntf, layered_start=start, warm_start=init is not None
                     )
@@ -398,6 +402,21 @@ class TestCoarseToFine:
         for bad in (-1, 2.0, True):
             with pytest.raises(ValueError, match="coarse_iterations"):
                 NTFSettings(coarse_iterations=bad)
+        with pytest.raises(ValueError, match="momentum"):
+            NTFSettings(momentum=1)
+
+    def test_momentum_is_passed_to_the_ntf(self, ramp):
+        cfg = PlannerConfig(
+            ntf=NTFSettings(6, tol=0.0, momentum=True), layered_start=LayeredStart.TRANSPARENT
+        )
+        plan = Planner(DISPLAY, cfg).plan(_target(1.2, 0.3))
+        last = list(steps(plan, ramp))[-1]
+        stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
+        geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad, DISPLAY.eye)
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), max_iterations=6, tol=0.0, relaxation=2.0, momentum=True)  # fmt: skip
+        assert torch.equal(last.front, res.front) and torch.equal(last.back, res.back)
+        plain = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), max_iterations=6, tol=0.0, relaxation=2.0)  # fmt: skip
+        assert not torch.equal(last.back, plain.back)  # the extrapolation was used
 
 
 class TestConfig:

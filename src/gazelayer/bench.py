@@ -50,7 +50,8 @@ converged patterns as the warm start, after a small move (0.12 dpt) and after a 
 on the benchmark scene (whose noise wall the varifocal image already fits within 1 dB) and on
 :func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it does not);
 coarse-to-fine (``-coarse``: :attr:`gazelayer.planner.NTFSettings.coarse_iterations` 10) from the
-paper's start and from the default one, on both scenes. ``detail`` keeps every step's time and
+paper's start and from the default one, and momentum (``-momentum``:
+:attr:`gazelayer.planner.NTFSettings.momentum`) from the default start, on both scenes. ``detail`` keeps every step's time and
 PSNR, and the PSNR of the last step shown within 1 s (``psnr_at_1s_db``, alignment included).
 """
 
@@ -124,6 +125,8 @@ _WITHIN_DB = 1.0
 #: coarse-to-fine in ``time_to_target``: half-resolution iterations before the full NTF (the
 #: coarse fit of both benchmark scenes has converged after 10: the same PSNR after 30)
 _COARSE = planner.NTFSettings(coarse_iterations=10)
+#: momentum in ``time_to_target`` (the default start)
+_MOMENTUM = planner.NTFSettings(momentum=True)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -505,16 +508,18 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
     of 1e-4 (at most 100 iterations): the paper's decomposition (transparent start, or the closed
     form in the panel-aligned mode, Eq. 4 as printed in its ratio-of-sums form) and the same
     from the closed form with over-relaxed updates (:attr:`gazelayer.planner.NTFSettings.relaxation`
-    2), which reaches a better optimum where Eq. 4's steps crawl (the two-plane scene).
+    2), which reaches a better optimum where Eq. 4's steps crawl (the two-plane scene), and that
+    with momentum (:attr:`gazelayer.planner.NTFSettings.momentum`), better still there.
     :func:`time_to_target` takes the one the judging eye rates best."""
     out = []
-    for start, relaxation in (
-        (planner.LayeredStart.TRANSPARENT, 1.0),
-        (planner.LayeredStart.CLOSED_FORM, 2.0),
+    for start, relaxation, momentum in (
+        (planner.LayeredStart.TRANSPARENT, 1.0, False),
+        (planner.LayeredStart.CLOSED_FORM, 2.0, False),
+        (planner.LayeredStart.CLOSED_FORM, 2.0, True),
     ):
         config = dataclasses.replace(
             plan.config,
-            ntf=dataclasses.replace(_CONVERGED, relaxation=relaxation),
+            ntf=dataclasses.replace(_CONVERGED, relaxation=relaxation, momentum=momentum),
             panel_aligned_refine=_CONVERGED.max_iterations,
             layered_start=start,
             warm_start=False,
@@ -942,7 +947,7 @@ class _Bench:
                 warm = dataclasses.replace(cold, warm_start=True)
                 for label, init in previous.items():
                     variants.append((f"layered-{start.value}-warm-{label}", layered, warm, init))
-        coarse = [  # coarse-to-fine from the paper's start and from the default's
+        coarse = [  # coarse-to-fine from the paper's start and from the default's, and momentum
             (
                 f"layered-{start.value}-coarse",
                 layered,
@@ -950,7 +955,7 @@ class _Bench:
                 None,
             )
             for start in dict.fromkeys((planner.LayeredStart.TRANSPARENT, default))
-        ]
+        ] + [(f"layered-{default.value}-momentum", layered, planner.PlannerConfig(ntf=_MOMENTUM), None)]
         variants += coarse
         for start in planner.LayeredStart:  # the scene where a plane is no answer
             variants.append(
@@ -976,6 +981,7 @@ class _Bench:
                 "step_ms": list(run.step_ms),
                 "ntf_iterations": list(run.ntf_iterations),
                 "coarse_iterations": plan.config.ntf.coarse_iterations if plan.mode is Mode.LAYERED else 0,
+                "momentum": plan.config.ntf.momentum,
                 "align_ms": align_ms,
                 "psnr_at_1s_db": next(
                     (p for t, p in zip(run.step_ms[::-1], run.psnr_db[::-1]) if t + align_ms <= 1000.0), None

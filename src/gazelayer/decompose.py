@@ -29,17 +29,23 @@ is implemented on top of it.
 Coarse-to-fine (issue 19, ``coarse_iterations``): the same problem (Eq. 3) is first solved by the
 same updates (Eq. 4) for the display at half the resolution -- the stack and the starting
 patterns reduced by 2x2 area means (:func:`downsample`), the layers' field unchanged, so that
-every pixel, every circle of confusion's pixel size and the pupil cells double in angle and an
-iteration costs about a sixteenth -- and its patterns, upsampled bilinearly and clamped to
+every pixel, every circle of confusion's pixel size and the pupil cells double in angle (a
+quarter of the pixels, fewer views: measured, a quarter of the time at 256^2) -- and its patterns, upsampled bilinearly and clamped to
 [0, 1] (:func:`upsample`), are a further candidate start of the full-resolution NTF, taken only
 when their objective is the lowest. The full-resolution iterates are then monotone as before and
 never worse than the plain NTF's start.
+
+Momentum (issue 19, ``momentum``): Nesterov's extrapolation with adaptive restart (O'Donoghue and
+Candes 2015), in the log domain of the multiplicative updates: each iteration first tries the
+update from ``y = clamp(p_k (p_k / p_{k-1})^beta_k, 0, 1)`` instead of ``p_k``, kept only when its
+objective is at most the last one (else the sequence restarts and the usual update is made).
 """
 
 from __future__ import annotations
 
 import contextlib
 import enum
+import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -114,6 +120,8 @@ class NTFStep:
         relaxed: this iteration's over-relaxed update (``relaxation > 1``) was kept.
         coarse_iterations: the half-resolution iterations made before the start (0 without
             ``coarse_iterations``; the same on every step).
+        extrapolated: this iteration's update from the extrapolated point (``momentum``) was
+            kept.
     """
 
     iteration: int
@@ -125,6 +133,7 @@ class NTFStep:
     compared: tuple[float, ...] = ()
     relaxed: bool = False
     coarse_iterations: int = 0
+    extrapolated: bool = False
 
 
 def downsample(x: torch.Tensor) -> torch.Tensor:
@@ -202,6 +211,7 @@ def ntf_steps(
     compare: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
     relaxation: float = 1.0,
     coarse_iterations: int = 0,
+    momentum: bool = False,
 ) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
@@ -241,6 +251,16 @@ def ntf_steps(
     when their objective is the lowest: one forward pass more, and the coarse fit's model is built
     beside the full one's (the memory check covers both). Only the full-resolution steps are
     yielded (:attr:`NTFStep.coarse_iterations` says how many coarse ones came first).
+
+    ``momentum`` (issue 19): Nesterov's extrapolation with adaptive restart, in the log domain.
+    With ``t_1 = 1``, ``t_{k+1} = (1 + sqrt(1 + 4 t_k^2)) / 2`` and ``beta_k = (t_k - 1) /
+    t_{k+1}``, iteration ``k + 1`` (from the third on) first tries the update (with ``ω``) from
+    ``y = clamp(p_k r^beta_k, 0, 1)`` for both layers, ``r = p_k / p_{k-1}`` clamped to
+    ``[1/4, 4]`` (an exact zero stays zero), and keeps it if its objective is at most the last
+    one; otherwise ``t`` restarts at 1 and the iteration makes the usual tries from ``p_k``. The
+    iterates stay monotone; the extrapolated point costs one more operator and forward pass per
+    iteration (and one more set of views and one stack of memory, which the check counts), and a
+    refused try its whole update (:attr:`NTFStep.extrapolated` says which were kept).
     """
     inits = dict(zip(("init_front", "init_back"), init)) if isinstance(init, (tuple, list)) else {}
     for what, pairs in (("candidate", candidates), ("compare", compare)):
@@ -274,6 +294,8 @@ def ntf_steps(
         isinstance(coarse_iterations, int) and coarse_iterations >= 0
     ):
         raise ValueError(f"coarse_iterations must be an int >= 0, got {coarse_iterations!r}")
+    if not isinstance(momentum, bool):
+        raise ValueError(f"momentum must be a bool, got {momentum!r}")
 
     active = (wts > 0).nonzero().flatten()
     target = stack[active]
@@ -297,6 +319,24 @@ def ntf_steps(
         )
 
     needed = fit_cost(front_hw, (h, w))
+    if momentum:  # the extrapolated try: one more layer's views and one more stack held
+
+        def model_bytes(kept: int) -> int:
+            return cost.stack_model_cost(
+                geometry,
+                front_hw,
+                (h, w),
+                focus[active.cpu()].tolist(),
+                channels=c,
+                accurate=sampling is PupilSampling.ACCURATE,
+                cell_px=cell_px,
+                max_views_side=max_views_side,
+                device_type=stack.device.type,
+                kept_views=kept,
+            ).bytes
+
+        views = model_bytes(4) - model_bytes(3)
+        needed = needed + cost.Cost("the extrapolated try", views + 4 * len(active) * c * h * w)
     if coarse_iterations:
         needed = needed + fit_cost(coarse_front_hw, coarse_hw)
     cost.check(needed, max_bytes)
@@ -343,6 +383,7 @@ def ntf_steps(
             max_bytes=max_bytes,
             candidates=[(downsample(f), downsample(b)) for f, b in starts[1:]],
             relaxation=relaxation,
+            momentum=momentum,
         )
 
     def step(op: LayerOperator, pattern: torch.Tensor, perceived: torch.Tensor, omega: float) -> torch.Tensor:
@@ -362,6 +403,10 @@ def ntf_steps(
         perceived = a_front.forward_views(a_front.views(front))
         return a_front, perceived, float(weighted_objective(target, perceived, w_active))
 
+    def extrapolate(p: torch.Tensor, earlier: torch.Tensor, beta: float) -> torch.Tensor:
+        """Nesterov's point in the log domain: ``p (p / earlier)^beta``, the ratio clamped."""
+        return (p * (p / earlier.clamp_min(1e-12)).clamp(0.25, 4.0).pow(beta)).clamp(0.0, 1.0)
+
     def iterate() -> Iterator[NTFStep]:
         # each half-step's operator keeps the fixed layer's views; the updated pattern's views
         # serve the perceive that follows and the next operator
@@ -379,25 +424,41 @@ def ntf_steps(
         chosen, (front, back), (a_front, perceived, prev) = best
         compared = tuple(start(f, b)[2] for f, b in compared_pairs)
         yield NTFStep(0, front, back, prev, False, chosen, compared, coarse_iterations=made)
+        earlier, t = None, 1.0  # the iterate before (front, back); Nesterov's sequence
         for it in range(1, max_iterations + 1):
-            tries = (relaxation, 1.0) if relaxation != 1.0 and it > 1 else (1.0,)
-            for omega in tries:
-                f = step(a_front, front, perceived, omega)
-                if omega == tries[-1]:
-                    perceived = None  # no retry from here: free the stack before the next passes
-                vf = a_front.views(f)
-                p = a_front.forward_views(vf)
+            tries = [(relaxation, True)] if relaxation != 1.0 and it > 1 else []  # (omega, from p_k)
+            tries.append((1.0, True))
+            if momentum and earlier is not None:
+                t, beta = (1.0 + math.sqrt(1.0 + 4.0 * t * t)) / 2.0, t - 1.0
+                beta /= t
+                if beta > 0:
+                    tries.insert(0, (relaxation, False))
+            for k, (omega, plain) in enumerate(tries):
+                if plain:
+                    f0, b0, op, per = front, back, a_front, perceived
+                else:
+                    f0, b0 = extrapolate(front, earlier[0], beta), extrapolate(back, earlier[1], beta)
+                    op = model.operator(Layer.FRONT, model.layer_views(Layer.BACK, b0))
+                    per = op.forward_views(op.views(f0))
+                f = step(op, f0, per, omega)
+                if k == len(tries) - 1:
+                    perceived = per = None  # no retry from here: free the stack before the next passes
+                vf = op.views(f)
+                p = op.forward_views(vf)
                 a_back = model.operator(Layer.BACK, vf)
-                b = step(a_back, back, p, omega)
+                b = step(a_back, b0, p, omega)
                 vb = a_back.views(b)
                 p = a_back.forward_views(vb)
                 cur = float(weighted_objective(target, p, w_active))
-                if omega == 1.0 or cur <= prev:
+                if k == len(tries) - 1 or cur <= prev:
                     break
+            if plain and not tries[0][1]:
+                t = 1.0  # the extrapolated try was refused: restart the sequence
+            earlier = (front, back)
             front, back, perceived = f, b, p
             a_front = model.operator(Layer.FRONT, vb)
             converged = abs(prev - cur) <= tol * max(prev, 1e-30)
-            yield NTFStep(it, front, back, cur, converged, chosen, compared, omega != 1.0, made)
+            yield NTFStep(it, front, back, cur, converged, chosen, compared, omega != 1.0, made, not plain)
             if converged:
                 return
             prev = cur
@@ -423,6 +484,7 @@ def ntf(
     candidates: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
     relaxation: float = 1.0,
     coarse_iterations: int = 0,
+    momentum: bool = False,
     callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
     max_bytes: int | None = None,
 ) -> NTFResult:
@@ -463,6 +525,7 @@ def ntf(
             (:func:`ntf_steps`); 1 is Eq. 4.
         coarse_iterations: iterations at half the resolution whose upsampled patterns are one
             more candidate start (coarse-to-fine, :func:`ntf_steps`); 0: none.
+        momentum: Nesterov's extrapolation with adaptive restart, safeguarded (:func:`ntf_steps`).
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.
@@ -493,6 +556,7 @@ def ntf(
         candidates=candidates,
         relaxation=relaxation,
         coarse_iterations=coarse_iterations,
+        momentum=momentum,
     ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:

@@ -152,6 +152,8 @@ class NTFSettings:
             before the full-resolution NTF, whose upsampled patterns are one more candidate start
             taken when their objective is lower (:func:`gazelayer.decompose.ntf_steps`); 0: none.
             Layered mode only (the panel-aligned refinement starts from its closed form).
+        momentum: Nesterov's extrapolation with adaptive restart of the updates, safeguarded so
+            that the objective never increases (:func:`gazelayer.decompose.ntf_steps`, issue 19).
     """
 
     max_iterations: int = 30
@@ -160,6 +162,7 @@ class NTFSettings:
     max_views_side: int | None = None
     relaxation: float = 2.0
     coarse_iterations: int = 0
+    momentum: bool = False
 
     def __post_init__(self) -> None:
         _int_at_least("max_iterations", self.max_iterations, 0)
@@ -171,6 +174,8 @@ class NTFSettings:
             _int_at_least("max_views_side", self.max_views_side, 1)
         if not 1.0 <= real_number("relaxation", self.relaxation) <= 3.0:
             raise ValueError(f"relaxation must lie in [1, 3], got {self.relaxation!r}")
+        if not isinstance(self.momentum, bool):
+            raise ValueError(f"momentum must be a bool, got {self.momentum!r}")
 
 
 @dataclass(frozen=True)
@@ -697,6 +702,7 @@ def _ntf(
         compare=() if beat is None else (beat,),
         relaxation=settings.relaxation,
         coarse_iterations=settings.coarse_iterations,
+        momentum=settings.momentum,
     )
     objectives: list[float] = []
     count = first
