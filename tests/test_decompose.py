@@ -422,19 +422,24 @@ class TestCoarseToFine:
 
     @pytest.mark.parametrize("case", ["realisable", "unrealisable", "planes"])
     def test_reaches_the_plain_objective(self, realisable, case):
-        """After enough iterations coarse-to-fine ends at most 2 % above the plain NTF's objective
-        (measured: 0.90-1.001 x on the realisable and the unrealisable case after 100 iterations
-        or a relative change of 1e-4, 1.004 x on the two-plane case after 300)."""
+        """After enough iterations coarse-to-fine and momentum each end at most 2 % above the
+        plain NTF's objective (measured: 0.32-1.001 x on the realisable and the unrealisable case
+        after 100 iterations or a relative change of 1e-4, 0.98-1.004 x on the two-plane case
+        after 300)."""
         if case == "planes":
-            args, kw = self._planes(), dict(max_iterations=300, tol=0, relaxation=2.0)
+            args, kw = self._planes(), dict(max_iterations=300, tol=0)
         else:
             stack = realisable if case == "realisable" else _rand(3, 3, 32, 32, seed=9)
             args, kw = (stack, FOCUS, W, GEO), dict(max_iterations=100, tol=1e-4)
         for relaxation in (1.0, 2.0) if case != "planes" else (2.0,):
-            kw["relaxation"] = relaxation
-            plain = decompose.ntf(*args, 16, **kw)
-            fine = decompose.ntf(*args, 16, coarse_iterations=10, **kw)
-            assert float(fine.objective[-1]) <= 1.02 * float(plain.objective[-1]), (case, relaxation)
+            plain = decompose.ntf(*args, 16, relaxation=relaxation, **kw)
+            for option in ({"coarse_iterations": 10}, {"momentum": True}):
+                got = decompose.ntf(*args, 16, relaxation=relaxation, **option, **kw)
+                assert float(got.objective[-1]) <= 1.02 * float(plain.objective[-1]), (
+                    case,
+                    relaxation,
+                    option,
+                )
 
     def test_full_resolution_objective_never_increases(self):
         stack, focus, weights, geometry = self._planes(24)
@@ -461,18 +466,21 @@ class TestCoarseToFine:
         with pytest.raises(ValueError, match="coarse_iterations"):
             decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, coarse_iterations=bad)
 
-    def test_the_memory_check_counts_both_fits(self, realisable):
+    @pytest.mark.parametrize("option", [{"coarse_iterations": 1}, {"momentum": True}])
+    def test_the_memory_check_counts_what_the_options_hold(self, realisable, option):
+        """Both fits' models (coarse-to-fine); one more set of views and one stack (momentum)."""
         from gazelayer import cost
         from gazelayer.errors import CostError
 
         full = cost.ntf_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), cell_px=decompose.FIT_CELL_PX).bytes
         decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
         with pytest.raises(CostError):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, coarse_iterations=1)
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, **option)
 
 
 class TestMomentum:
-    """Nesterov's extrapolation with adaptive restart (issue 19), safeguarded."""
+    """Nesterov's extrapolation with adaptive restart (issue 19), safeguarded (that it reaches
+    the plain objective: :meth:`TestCoarseToFine.test_reaches_the_plain_objective`)."""
 
     @pytest.mark.parametrize("relaxation", [1.0, 2.0])
     def test_monotone_and_faster_on_two_planes(self, relaxation):
@@ -487,18 +495,6 @@ class TestMomentum:
         assert got[-1].objective < 0.8 * plain[-1].objective
         assert all(0 <= float(s.front.min()) and float(s.back.max()) <= 1 for s in got)
 
-    @pytest.mark.parametrize("case", ["realisable", "unrealisable", "planes"])
-    def test_reaches_the_plain_objective(self, realisable, case):
-        """After enough iterations it ends at most 2 % above the plain NTF's objective."""
-        if case == "planes":
-            args, kw = TestCoarseToFine._planes(), dict(max_iterations=300, tol=0, relaxation=2.0)
-        else:
-            stack = realisable if case == "realisable" else _rand(3, 3, 32, 32, seed=9)
-            args, kw = (stack, FOCUS, W, GEO), dict(max_iterations=100, tol=1e-4, relaxation=2.0)
-        plain = decompose.ntf(*args, 16, **kw)
-        fast = decompose.ntf(*args, 16, momentum=True, **kw)
-        assert float(fast.objective[-1]) <= 1.02 * float(plain.objective[-1]), case
-
     def test_a_refused_extrapolation_restarts_the_sequence(self):
         args = TestCoarseToFine._planes(24)
         got = list(decompose.ntf_steps(*args, 12, max_iterations=40, tol=0, momentum=True, relaxation=2.0))
@@ -512,12 +508,3 @@ class TestMomentum:
     def test_invalid(self, realisable, bad):
         with pytest.raises(ValueError, match="momentum"):
             decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, momentum=bad)
-
-    def test_the_memory_check_counts_the_extrapolated_try(self, realisable):
-        from gazelayer import cost
-        from gazelayer.errors import CostError
-
-        full = cost.ntf_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), cell_px=decompose.FIT_CELL_PX).bytes
-        decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
-        with pytest.raises(CostError):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, momentum=True)

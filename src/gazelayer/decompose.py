@@ -305,40 +305,23 @@ def ntf_steps(
     coarse_hw = tuple(-(-v // 2) for v in (h, w))
     coarse_front_hw = tuple(-(-v // 2) for v in front_hw)
 
-    def fit_cost(front_grid, back_grid) -> cost.Cost:
-        return cost.ntf_cost(
-            geometry,
-            front_grid,
-            back_grid,
-            focus[active.cpu()].tolist(),
-            channels=c,
-            accurate=sampling is PupilSampling.ACCURATE,
-            cell_px=cell_px,
-            max_views_side=max_views_side,
-            device_type=stack.device.type,
-        )
-
-    needed = fit_cost(front_hw, (h, w))
+    focus_active = focus[active.cpu()].tolist()
+    model_kw = dict(
+        channels=c,
+        accurate=sampling is PupilSampling.ACCURATE,
+        cell_px=cell_px,
+        max_views_side=max_views_side,
+        device_type=stack.device.type,
+    )
+    needed = cost.ntf_cost(geometry, front_hw, (h, w), focus_active, **model_kw)
     if momentum:  # the extrapolated try: one more layer's views and one more stack held
-
-        def model_bytes(kept: int) -> int:
-            return cost.stack_model_cost(
-                geometry,
-                front_hw,
-                (h, w),
-                focus[active.cpu()].tolist(),
-                channels=c,
-                accurate=sampling is PupilSampling.ACCURATE,
-                cell_px=cell_px,
-                max_views_side=max_views_side,
-                device_type=stack.device.type,
-                kept_views=kept,
-            ).bytes
-
-        views = model_bytes(4) - model_bytes(3)
-        needed = needed + cost.Cost("the extrapolated try", views + 4 * len(active) * c * h * w)
+        views = [
+            cost.stack_model_cost(geometry, front_hw, (h, w), focus_active, kept_views=k, **model_kw).bytes
+            for k in (3, 4)
+        ]
+        needed = needed + cost.Cost("the extrapolated try", views[1] - views[0] + 4 * len(active) * c * h * w)
     if coarse_iterations:
-        needed = needed + fit_cost(coarse_front_hw, coarse_hw)
+        needed = needed + cost.ntf_cost(geometry, coarse_front_hw, coarse_hw, focus_active, **model_kw)
     cost.check(needed, max_bytes)
     model = StackModel.create(
         geometry,
