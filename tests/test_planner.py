@@ -390,13 +390,17 @@ class TestCoarseToFine:
             assert all(s.coarse_iterations == 4 for s in out if s.objectives)
             assert all(s.front.shape == (3, 8, 8) and s.back.shape == (3, 16, 16) for s in out)
 
-    def test_only_the_layered_mode_and_its_memory_counts_both_fits(self, ramp):
+    def test_only_the_layered_mode_and_its_memory_counts_what_the_options_hold(self, ramp):
         from gazelayer.planner import plan_cost
 
         cfg = PlannerConfig(ntf=NTFSettings(coarse_iterations=4))
         assert cfg.refine_settings.coarse_iterations == 0  # the panel-aligned refinement
-        plain, coarse = (Planner(DISPLAY, c).plan(_target(1.2, 0.3)) for c in (PlannerConfig(), cfg))
+        fast = PlannerConfig(ntf=NTFSettings(momentum=True))
+        plain, coarse, momentum = (
+            Planner(DISPLAY, c).plan(_target(1.2, 0.3)) for c in (PlannerConfig(), cfg, fast)
+        )
         assert plan_cost(coarse, ramp).bytes > plan_cost(plain, ramp).bytes
+        assert plan_cost(momentum, ramp).bytes > plan_cost(plain, ramp).bytes
 
     def test_invalid(self):
         for bad in (-1, 2.0, True):

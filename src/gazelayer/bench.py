@@ -51,8 +51,9 @@ on the benchmark scene (whose noise wall the varifocal image already fits within
 :func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it does not);
 coarse-to-fine (``-coarse``: :attr:`gazelayer.planner.NTFSettings.coarse_iterations` 10) from the
 paper's start and from the default one, and momentum (``-momentum``:
-:attr:`gazelayer.planner.NTFSettings.momentum`) from the default start, on both scenes. ``detail`` keeps every step's time and
-PSNR, and the PSNR of the last step shown within 1 s (``psnr_at_1s_db``, alignment included).
+:attr:`gazelayer.planner.NTFSettings.momentum`) from the default start, on both scenes.
+``detail`` keeps every step's time and PSNR, and the PSNR of the last step shown within 1 s
+(``psnr_at_1s_db``, alignment included).
 """
 
 from __future__ import annotations
@@ -550,7 +551,7 @@ def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...
     starts = 1 + (warm and kind is not planner.LayeredStart.TRANSPARENT)
     coarse_model, coarse_starts = None, starts
     if kind is not None and plan.config.ntf.coarse_iterations:  # the half-resolution fit first
-        half = [tuple(-(-int(v) // 2) for v in x.shape[-2:]) for x in (steps[0].front, steps[0].back)]
+        half = [decompose.half_hw(x.shape[-2:]) for x in (steps[0].front, steps[0].back)]
         coarse_model = _fit_model(geometry, *half, plan.stack_dpt)
         starts += 1  # its upsampled patterns are one more candidate
     starts += kind is planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM  # the shown image's objective

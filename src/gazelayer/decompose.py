@@ -68,6 +68,8 @@ __all__ = [
     "weighted_objective",
     "downsample",
     "upsample",
+    "half_hw",
+    "fit_cost",
     "FIT_CELL_PX",
 ]
 
@@ -136,13 +138,18 @@ class NTFStep:
     extrapolated: bool = False
 
 
+def half_hw(hw: tuple[int, int]) -> tuple[int, int]:
+    """The grid of :func:`downsample`: ``(ceil(h / 2), ceil(w / 2))`` pixels."""
+    return tuple(-(-int(v) // 2) for v in hw)
+
+
 def downsample(x: torch.Tensor) -> torch.Tensor:
     """``x`` (``(..., H, W)``, a pattern ``(C, H, W)`` or a stack ``(N, C, H, W)``) at half the
     resolution: the area means of 2x2 pixels, ``(..., ceil(H / 2), ceil(W / 2))`` (an odd side's
     last pixel: torch's adaptive average pooling, overlapping windows). The focal stack of a
     display at half the resolution over the same field (exactly, for even sides: the mean of the
     four pixels of a coarse one is the light it receives)."""
-    hw = tuple(-(-int(v) // 2) for v in x.shape[-2:])
+    hw = half_hw(x.shape[-2:])
     flat = x.reshape(-1, 1, *x.shape[-2:])
     return torch.nn.functional.adaptive_avg_pool2d(flat, hw).reshape(*x.shape[:-2], *hw)
 
@@ -189,6 +196,46 @@ def _check_init(init, c: int, front_hw, back_hw, like: torch.Tensor, what: str =
             raise ValueError(f"{name} must be finite and in [0, 1] (clamp it first)")
         out.append(x.to(like))
     return out
+
+
+def fit_cost(
+    geometry: LayerGeometry,
+    front_hw: tuple[int, int],
+    back_hw: tuple[int, int],
+    focus_dpt: Sequence[float],
+    *,
+    channels: int = 3,
+    sampling: PupilSampling = PupilSampling.ACCURATE,
+    cell_px: float = FIT_CELL_PX,
+    max_views_side: int | None = None,
+    device_type: str = "cpu",
+    coarse_iterations: int = 0,
+    momentum: bool = False,
+) -> cost.Cost:
+    """The memory :func:`ntf_steps` checks before it builds anything (bytes,
+    :class:`gazelayer.cost.Cost`): :func:`gazelayer.cost.ntf_cost` of the fit on ``front_hw`` /
+    ``back_hw`` pixels at ``focus_dpt`` (dpt, the slices of non-zero weight), plus, held at the
+    same time, the half-resolution fit's (``coarse_iterations``) and the extrapolated try's one
+    more set of a layer's views and one more stack (``momentum``)."""
+    kw = dict(
+        channels=channels,
+        accurate=sampling is PupilSampling.ACCURATE,
+        cell_px=cell_px,
+        max_views_side=max_views_side,
+        device_type=device_type,
+    )
+    h, w = (int(v) for v in back_hw)
+    needed = cost.ntf_cost(geometry, front_hw, back_hw, focus_dpt, **kw)
+    if momentum:
+        views = [
+            cost.stack_model_cost(geometry, front_hw, back_hw, focus_dpt, kept_views=k, **kw).bytes
+            for k in (3, 4)
+        ]
+        stack = 4 * len(focus_dpt) * channels * h * w
+        needed = needed + cost.Cost("the extrapolated try", views[1] - views[0] + stack)
+    if coarse_iterations:
+        needed = needed + cost.ntf_cost(geometry, half_hw(front_hw), half_hw(back_hw), focus_dpt, **kw)
+    return needed
 
 
 def ntf_steps(
@@ -302,26 +349,19 @@ def ntf_steps(
     w_active = wts[active]
     w4 = w_active.to(stack.dtype)[:, None, None, None]
     weighted_target = w4 * target
-    coarse_hw = tuple(-(-v // 2) for v in (h, w))
-    coarse_front_hw = tuple(-(-v // 2) for v in front_hw)
-
-    focus_active = focus[active.cpu()].tolist()
-    model_kw = dict(
+    needed = fit_cost(
+        geometry,
+        front_hw,
+        (h, w),
+        focus[active.cpu()].tolist(),
         channels=c,
-        accurate=sampling is PupilSampling.ACCURATE,
+        sampling=sampling,
         cell_px=cell_px,
         max_views_side=max_views_side,
         device_type=stack.device.type,
+        coarse_iterations=coarse_iterations,
+        momentum=momentum,
     )
-    needed = cost.ntf_cost(geometry, front_hw, (h, w), focus_active, **model_kw)
-    if momentum:  # the extrapolated try: one more layer's views and one more stack held
-        views = [
-            cost.stack_model_cost(geometry, front_hw, (h, w), focus_active, kept_views=k, **model_kw).bytes
-            for k in (3, 4)
-        ]
-        needed = needed + cost.Cost("the extrapolated try", views[1] - views[0] + 4 * len(active) * c * h * w)
-    if coarse_iterations:
-        needed = needed + cost.ntf_cost(geometry, coarse_front_hw, coarse_hw, focus_active, **model_kw)
     cost.check(needed, max_bytes)
     model = StackModel.create(
         geometry,
@@ -354,7 +394,7 @@ def ntf_steps(
             focus,
             wts,
             geometry,
-            coarse_front_hw,
+            half_hw(front_hw),
             max_iterations=coarse_iterations,
             tol=tol,
             init=(downsample(front), downsample(back)),

@@ -836,8 +836,9 @@ def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | No
 def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
     """The memory :func:`steps` will take for ``plan`` on ``scene`` (:mod:`gazelayer.cost`): the
     depth-of-field image (varifocal), or the focal stack and then, with the stack held, the NTF
-    on it (layered, with the half-resolution fit's beside it when ``coarse_iterations`` is set;
-    panel-aligned: its refinement on two slices), whichever is larger."""
+    on it (:func:`gazelayer.decompose.fit_cost`, with the half-resolution fit and momentum's
+    extrapolated try where set; panel-aligned: its refinement on two slices), whichever is
+    larger."""
     if not isinstance(plan, Plan):
         raise ValueError(f"plan must be a planner.Plan, got {type(plan).__name__}")
     eye, hw = plan.display.eye, (scene.height, scene.width)
@@ -849,23 +850,17 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
     settings = cfg.ntf if plan.mode is Mode.LAYERED else cfg.refine_settings
     if plan.mode is Mode.PANEL_ALIGNED and cfg.panel_aligned_refine == 0:
         return rendering
-    grids = [(plan.display.front_hw(hw), hw)]
-    if settings.coarse_iterations:  # the half-resolution fit's model is held beside the full one
-        grids.append(tuple(tuple(-(-v // 2) for v in grid) for grid in grids[0]))
-    fits = [
-        cost.ntf_cost(
-            _geometry(plan, scene),
-            front_grid,
-            back_grid,
-            [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
-            channels=scene.color.shape[0],
-            max_views_side=settings.max_views_side,
-            cell_px=decompose.FIT_CELL_PX,
-            device_type=scene.color.device.type,
-        )
-        for front_grid, back_grid in grids
-    ]
-    fit = fits[0] if len(fits) == 1 else fits[0] + fits[1]
+    fit = decompose.fit_cost(
+        _geometry(plan, scene),
+        plan.display.front_hw(hw),
+        hw,
+        [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
+        channels=scene.color.shape[0],
+        max_views_side=settings.max_views_side,
+        device_type=scene.color.device.type,
+        coarse_iterations=settings.coarse_iterations,
+        momentum=settings.momentum,
+    )
     stack = cost.Cost("the focal stack", 4 * len(focus) * scene.color.shape[0] * hw[0] * hw[1])
     return cost.Cost.peak(rendering, stack + fit)
 
