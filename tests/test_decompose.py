@@ -491,7 +491,7 @@ class TestMomentum:
         obj = torch.tensor([s.objective for s in got], dtype=torch.float64)
         assert bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
         assert not any(s.extrapolated for s in got[:3]) and any(s.extrapolated for s in got)
-        # measured: 0.57 (omega = 1) and 0.51 (omega = 2) times the plain NTF's objective
+        # measured: 0.27 (omega = 1) and 0.49 (omega = 2) times the plain NTF's objective
         assert got[-1].objective < 0.8 * plain[-1].objective
         assert all(0 <= float(s.front.min()) and float(s.back.max()) <= 1 for s in got)
 
