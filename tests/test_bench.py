@@ -129,6 +129,32 @@ class TestSparseNTFIteration:
         np.testing.assert_allclose(b, res.back.numpy(), atol=1e-4)
         assert obj == pytest.approx(float(res.objective[-1]), rel=1e-3)
 
+    def test_update_continues_the_iteration(self):
+        """Two sparse iterations -- the first, then :func:`bench.sparse_ntf_update` from its
+        perceived stack (what the bench times) -- equal ``ntf(max_iterations=2)`` under Eq. 1."""
+        scene = bench.bench_scene(32)
+        depths = render.stack_depths(1.3, 1.0, 0.1)
+        stack = render.focal_stack(scene, depths)
+        w = torch.full((4,), 0.25, dtype=torch.float64)
+        geometry = layers.LayerGeometry(1.3, 1.0, scene.fov_rad)
+        res = decompose.ntf(stack, depths, w, geometry, (16, 16), max_iterations=2, tol=0.0, sampling=EQ1)
+        model = bench.SparseTwoLayer.create((16, 16), (32, 32), geometry, depths.tolist())
+        f, b, _ = bench.sparse_ntf_iteration(
+            model,
+            stack.numpy(),
+            w.numpy(),
+            np.ones((3, 16, 16), np.float32),
+            np.ones((3, 32, 32), np.float32),
+        )
+        f2, b2, perceived, obj = bench.sparse_ntf_update(
+            model, stack.numpy(), w.numpy(), f, b, model.perceive(f, b)
+        )
+        np.testing.assert_allclose(f2, res.front.numpy(), atol=1e-4)
+        np.testing.assert_allclose(b2, res.back.numpy(), atol=1e-4)
+        np.testing.assert_allclose(perceived, model.perceive(f2, b2), atol=1e-6)
+        assert obj == pytest.approx(float(res.objective[-1]), rel=1e-3)
+        assert not np.allclose(f2, f, atol=1e-3)  # the second iteration moved the front
+
 
 class TestLoopFocalStack:
     def test_equals_focal_stack(self):

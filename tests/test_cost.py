@@ -135,8 +135,10 @@ class TestSameSizesAsTheWork:
         assert largest <= c.counts["blur_px"] <= largest * 1.05
 
 
-# A call's peak memory, measured in a fresh process: the peak resident set is reset just before
-# the call (/proc/self/clear_refs), so only the call's own allocations count.
+# A call's peak memory, measured in a fresh process: the same call on a 16-px case first (so the
+# libraries' first-use costs -- code pages, FFT plans, special functions -- are not counted), then
+# the peak resident set is reset just before the call (/proc/self/clear_refs), so only the call's
+# own allocations count.
 _MEASURE = """
 import json, re, sys, torch
 torch.set_num_threads(1)
@@ -144,18 +146,22 @@ from gazelayer import cost, decompose, layers, optics, render, scene
 def kb(field):
     return int(re.search(field + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1)) * 1024
 cfg = json.loads(sys.argv[1])
-if cfg["kind"] == "stack":
-    sc = scene.builtin(cfg["scene"], cfg["n"])
-    est = cost.focal_stack_cost(sc.depth_dpt.shape, sc.depth_range_dpt, cfg["focus"], sc.pitch_rad, optics.EyeModel())
-    call = lambda: render.focal_stack(sc, cfg["focus"])
-else:
-    n, fr = cfg["n"], cfg["n"] // 2
+def case(n):
+    if cfg["kind"] == "stack":
+        sc = scene.builtin(cfg["scene"], n)
+        est = cost.focal_stack_cost(
+            sc.depth_dpt.shape, sc.depth_range_dpt, cfg["focus"], sc.pitch_rad, optics.EyeModel()
+        )
+        return est, lambda: render.focal_stack(sc, cfg["focus"])
+    fr = n // 2
     d = optics.prototype().window(n)
     focus = torch.linspace(cfg["back"], cfg["front"], cfg["slices"], dtype=torch.float64)
     stack, w = torch.rand(len(focus), 3, n, n), torch.full((len(focus),), 1 / len(focus))
     g = layers.LayerGeometry(cfg["front"], cfg["back"], d.fov_rad)
     est = cost.ntf_cost(g, (fr, fr), (n, n), focus.tolist(), cell_px=1.0)
-    call = lambda: decompose.ntf(stack, focus, w, g, fr, max_iterations=1, tol=0)
+    return est, lambda: decompose.ntf(stack, focus, w, g, fr, max_iterations=1, tol=0)
+case(16)[1]()
+est, call = case(cfg["n"])
 before = kb("VmRSS")
 open("/proc/self/clear_refs", "w").write("5")
 call()

@@ -93,6 +93,7 @@ __all__ = [
     "sparse_sampling_matrix",
     "SparseTwoLayer",
     "sparse_ntf_iteration",
+    "sparse_ntf_update",
     "loop_focal_stack",
     "run_bench",
 ]
@@ -361,6 +362,24 @@ def sparse_ntf_iteration(
     with the sparse model, the steps of :func:`gazelayer.decompose.ntf` with ``max_iterations=1``:
     perceive, update the front, perceive, update the back, perceive, objective. Returns
     ``(front, back, objective)``."""
+    front, back, _, objective = sparse_ntf_update(
+        model, target, weights, front, back, model.perceive(front, back), eps
+    )
+    return front, back, objective
+
+
+def sparse_ntf_update(
+    model: SparseTwoLayer,
+    target: np.ndarray,
+    weights: np.ndarray,
+    front: np.ndarray,
+    back: np.ndarray,
+    perceived: np.ndarray,
+    eps: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The iteration of :func:`sparse_ntf_iteration` from a known ``perceived`` stack (that of
+    ``front, back``): update the front, perceive, update the back, perceive, objective -- what an
+    iteration after the first costs. Returns ``(front, back, perceived, objective)``."""
     w4 = weights.astype(np.float32)[:, None, None, None]
 
     def step(layer, pattern, fixed, perceived):
@@ -368,13 +387,12 @@ def sparse_ntf_iteration(
         den = model.adjoint(layer, fixed, perceived)
         return np.clip(pattern * ((w4 * num).sum(0) + eps) / ((w4 * den).sum(0) + eps), 0.0, 1.0)
 
-    perceived = model.perceive(front, back)
     front = step(layers.Layer.FRONT, front, back, perceived)
     perceived = model.perceive(front, back)
     back = step(layers.Layer.BACK, back, front, perceived)
     perceived = model.perceive(front, back)
     err = ((target.astype(np.float64) - perceived) ** 2).reshape(len(weights), -1).mean(axis=1)
-    return front, back, float((weights * err).sum())
+    return front, back, perceived, float((weights * err).sum())
 
 
 # ----------------------------------------------------------------------------------------------
@@ -784,45 +802,66 @@ class _Bench:
         )
 
     def ntf_iteration(self) -> CaseResult:
+        """An NTF iteration after the first (Eq. 4, ``relaxation=1``), on a built model: the time
+        between two steps of :func:`gazelayer.decompose.ntf_steps` (median over ``repeats``
+        iterations after a warm-up one), against the sparse model's iteration from a known
+        perceived stack (:func:`sparse_ntf_update`, its matrices built beforehand, as our model
+        is); the notes add ``ntf(max_iterations=1)`` whole (checks, model, start, one iteration)."""
         stack = self.stack
         n = stack.shape[0]
         weights = torch.full((n,), 1.0 / n, dtype=torch.float64)
         near, far = _LAYERED
+        geometry = self.geometry(near, far)
 
-        def ours_fn(sampling=layers.PupilSampling.ACCURATE):
+        def call(sampling=layers.PupilSampling.ACCURATE, iterations=1):
             return decompose.ntf(
                 stack,
                 self.stack_dpt,
                 weights,
-                self.geometry(near, far),
+                geometry,
                 self.front_hw,
-                max_iterations=1,
+                max_iterations=iterations,
                 tol=0.0,
                 sampling=sampling,
             )
 
-        ms = self.time(ours_fn)
-        res = ours_fn(layers.PupilSampling.EQ1)
-        eq1_ms = self.time(lambda: ours_fn(layers.PupilSampling.EQ1))
+        steps = decompose.ntf_steps(
+            stack, self.stack_dpt, weights, geometry, self.front_hw, max_iterations=self.repeats + 2, tol=0.0
+        )
+        next(steps), next(steps)  # the start and a warm-up iteration (filters built at first use)
+        times = []
+        for _ in range(self.repeats):
+            sync(self.device)
+            t0 = time.perf_counter()
+            step = next(steps)
+            sync(self.device)
+            times.append(time.perf_counter() - t0)
+        steps.close()
+        ms = 1e3 * statistics.median(times)
+        call_ms = self.time(call)
+        res = call(layers.PupilSampling.EQ1)
+        eq1_ms = self.time(lambda: call(layers.PupilSampling.EQ1))
         c = stack.shape[1]
         fit = self.fit_model(near, far, self.stack_dpt)
-        floor = self.floor(ntf_bytes(fit, c, 1))
+        floor = self.floor(ntf_bytes(fit, c, 1, starts=0))
         note = (
-            f"{self._eq1_note(ms, eq1_ms)}; floor: {sum(fit.n_views)} views (cells + residuals) over "
-            f"{n} slices, 3 forward passes, 2 adjoint passes of 2 stacks"
+            f"an iteration after the first, median of {self.repeats} (iteration {step.iteration}); "
+            f"ntf(max_iterations=1) whole (checks, model, start, one iteration) {call_ms:.3g} ms "
+            f"({self._eq1_note(call_ms, eq1_ms)}); floor: {sum(fit.n_views)} views (cells + residuals) "
+            f"over {n} slices, 2 forward passes, 2 adjoint passes of 2 stacks"
         )
         if self.size > SPARSE_MAX_PX:
             return CaseResult(
                 "ntf_iteration", self.size, ms, None, floor, "", f"{note}; {self._sparse_note()}"
             )
-        model = SparseTwoLayer.create(
-            self.front_hw, (self.size,) * 2, self.geometry(near, far), self.stack_dpt.tolist()
-        )
+        model = SparseTwoLayer.create(self.front_hw, (self.size,) * 2, geometry, self.stack_dpt.tolist())
         target, w_np = stack.cpu().numpy(), weights.numpy()
         ones_f = np.ones((c, *self.front_hw), np.float32)
         ones_b = np.ones((c, self.size, self.size), np.float32)
         bf, bb, _ = sparse_ntf_iteration(model, target, w_np, ones_f, ones_b)
-        base_ms = self.time(lambda: sparse_ntf_iteration(model, target, w_np, ones_f, ones_b))
+        perceived = model.perceive(bf, bb)
+        base_ms = self.time(lambda: sparse_ntf_update(model, target, w_np, bf, bb, perceived))
+        base_call_ms = self.time(lambda: sparse_ntf_iteration(model, target, w_np, ones_f, ones_b))
         diff = max(_diff(res.front, bf), _diff(res.back, bb))
         return CaseResult(
             "ntf_iteration",
@@ -831,8 +870,9 @@ class _Bench:
             base_ms,
             floor,
             "scipy.sparse Eq. 2",
-            f"ntf(max_iterations=1): {n} slices, 3 perceives, 2 adjoint pairs; {note} "
-            f"(sparse: {sum(len(v) for v in model.front_mats)} views in all; |diff| against Eq. 1)",
+            f"{note}; the sparse iteration with its start perceive {base_call_ms:.3g} ms, "
+            f"{base_call_ms / call_ms:.3g}x our whole call (sparse: "
+            f"{sum(len(v) for v in model.front_mats)} views in all; |diff| of one iteration against Eq. 1)",
             diff,
         )
 
