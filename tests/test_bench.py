@@ -100,31 +100,29 @@ class TestSparseTwoLayer:
 
 
 class TestSparseNTFIteration:
-    def test_equals_one_ntf_iteration(self):
+    @staticmethod
+    def _case():
+        """A 32-px bench scene's 4-slice stack, uniform weights, layers at 1.3 / 1.0 dpt, its sparse
+        model, and the sparse model's first iteration from transparent layers."""
         scene = bench.bench_scene(32)
         depths = render.stack_depths(1.3, 1.0, 0.1)
         stack = render.focal_stack(scene, depths)
         w = torch.full((4,), 0.25, dtype=torch.float64)
-        res = decompose.ntf(
-            stack,
-            depths,
-            w,
-            layers.LayerGeometry(1.3, 1.0, scene.fov_rad),
-            (16, 16),
-            max_iterations=1,
-            tol=0.0,
-            sampling=EQ1,
-        )
-        model = bench.SparseTwoLayer.create(
-            (16, 16), (32, 32), layers.LayerGeometry(1.3, 1.0, scene.fov_rad), depths.tolist()
-        )
-        f, b, obj = bench.sparse_ntf_iteration(
-            model,
-            stack.numpy(),
-            w.numpy(),
-            np.ones((3, 16, 16), np.float32),
-            np.ones((3, 32, 32), np.float32),
-        )
+        geometry = layers.LayerGeometry(1.3, 1.0, scene.fov_rad)
+        model = bench.SparseTwoLayer.create((16, 16), (32, 32), geometry, depths.tolist())
+        ones = np.ones((3, 16, 16), np.float32), np.ones((3, 32, 32), np.float32)
+        first = bench.sparse_ntf_iteration(model, stack.numpy(), w.numpy(), *ones)
+
+        def ours(iterations):
+            return decompose.ntf(
+                stack, depths, w, geometry, (16, 16), max_iterations=iterations, tol=0.0, sampling=EQ1
+            )
+
+        return stack, w, model, first, ours
+
+    def test_equals_one_ntf_iteration(self):
+        _, _, _, (f, b, obj), ours = self._case()
+        res = ours(1)
         np.testing.assert_allclose(f, res.front.numpy(), atol=1e-4)
         np.testing.assert_allclose(b, res.back.numpy(), atol=1e-4)
         assert obj == pytest.approx(float(res.objective[-1]), rel=1e-3)
@@ -132,20 +130,8 @@ class TestSparseNTFIteration:
     def test_update_continues_the_iteration(self):
         """Two sparse iterations -- the first, then :func:`bench.sparse_ntf_update` from its
         perceived stack (what the bench times) -- equal ``ntf(max_iterations=2)`` under Eq. 1."""
-        scene = bench.bench_scene(32)
-        depths = render.stack_depths(1.3, 1.0, 0.1)
-        stack = render.focal_stack(scene, depths)
-        w = torch.full((4,), 0.25, dtype=torch.float64)
-        geometry = layers.LayerGeometry(1.3, 1.0, scene.fov_rad)
-        res = decompose.ntf(stack, depths, w, geometry, (16, 16), max_iterations=2, tol=0.0, sampling=EQ1)
-        model = bench.SparseTwoLayer.create((16, 16), (32, 32), geometry, depths.tolist())
-        f, b, _ = bench.sparse_ntf_iteration(
-            model,
-            stack.numpy(),
-            w.numpy(),
-            np.ones((3, 16, 16), np.float32),
-            np.ones((3, 32, 32), np.float32),
-        )
+        stack, w, model, (f, b, _), ours = self._case()
+        res = ours(2)
         f2, b2, perceived, obj = bench.sparse_ntf_update(
             model, stack.numpy(), w.numpy(), f, b, model.perceive(f, b)
         )
