@@ -255,7 +255,13 @@ class TestTrueDisc:
             optics.pupil_cells(0)
 
     def test_fft_helpers(self):
-        assert optics.fft_length(97) == 100 and optics.fft_length(1) == 1 and optics.fft_length(128) == 128
+        assert optics.fft_length(1) == 1 and optics.fft_length(128) == 128 and optics.fft_length(720) == 720
+        # no 3^3, no 5^2: 100 = 2^2 5^2 and 108 = 2^2 3^3 are skipped, 125 -> 128, 729 and 750 -> 768
+        assert optics.fft_length(97) == 120 and optics.fft_length(125) == 128
+        assert optics.fft_length(729) == 768 and optics.fft_length(1441) == 1536
+        for n in range(1, 400):
+            m = optics.fft_length(n)
+            assert m >= n and all(optics.fft_length(k) == m for k in range(n, m + 1))
         assert optics.blur_margin_px(0.0) == optics.FFT_MARGIN_PX
         assert optics.blur_margin_px(3.1) == 2 + optics.FFT_MARGIN_PX
 
