@@ -260,7 +260,11 @@ class TestCLI:
         want = {"varifocal", "panel_aligned"} | {f"layered-{s.value}" for s in planner.LayeredStart}
         default = planner.PlannerConfig().layered_start.value
         coarse = {f"{scene}layered-{s}-coarse" for scene in ("", "planes/") for s in ("transparent", default)}
-        coarse |= {f"{scene}layered-{default}-momentum" for scene in ("", "planes/")}
+        coarse |= {
+            f"{scene}layered-{default}-momentum{ls}"
+            for scene in ("", "planes/")
+            for ls in ("", "-line-search")
+        }
         assert want | coarse <= variants and "layered-transparent-warm-jump" in variants
         assert len(names) == 2 * len(variants)
         for c in report.cases:
@@ -276,7 +280,8 @@ class TestCLI:
             if c.ms is not None:
                 assert c.floor_ms > 0 and c.x_floor == c.ms / c.floor_ms
             assert d["coarse_iterations"] == (10 if d["variant"].endswith("-coarse") else 0)
-            assert d["momentum"] is d["variant"].endswith("-momentum")
+            assert d["momentum"] is ("-momentum" in d["variant"])
+            assert d["line_search"] is d["variant"].endswith("-line-search")
             shown = [p for t, p in zip(d["step_ms"], d["psnr_db"]) if t + d["align_ms"] <= 1000]
             assert d["psnr_at_1s_db"] == (shown[-1] if shown else None)
             if c.name.split(":")[1].startswith("layered"):

@@ -332,20 +332,21 @@ class TestThreads:
         try:
             for threads in (1, 2):
                 torch.set_num_threads(threads)
-                for coarse, momentum in (
-                    (0, False),
-                    (3, False),
-                    (0, True),
-                ):  # plain, coarse-to-fine, momentum
+                for coarse, momentum, line_search in (
+                    (0, False, False),
+                    (3, False, False),
+                    (0, True, False),
+                    (0, True, True),
+                ):  # plain, coarse-to-fine, momentum, momentum with the line search
                     out.append(
                         decompose.ntf(
                             realisable, FOCUS, W, GEO, 16, max_iterations=8, tol=0, relaxation=2.0,
-                            coarse_iterations=coarse, momentum=momentum,
+                            coarse_iterations=coarse, momentum=momentum, line_search=line_search,
                         )
                     )  # fmt: skip
         finally:
             torch.set_num_threads(before)
-        for one, two in zip(out[:3], out[3:]):
+        for one, two in zip(out[:4], out[4:]):
             torch.testing.assert_close(one.front, two.front, atol=1e-5, rtol=0)
             torch.testing.assert_close(one.back, two.back, atol=1e-5, rtol=0)
             torch.testing.assert_close(one.objective, two.objective, atol=0, rtol=1e-5)
@@ -422,10 +423,10 @@ class TestCoarseToFine:
 
     @pytest.mark.parametrize("case", ["realisable", "unrealisable", "planes"])
     def test_reaches_the_plain_objective(self, realisable, case):
-        """After enough iterations coarse-to-fine and momentum each end at most 2 % above the
-        plain NTF's objective (measured: 0.32-1.001 x on the realisable and the unrealisable case
-        after 100 iterations or a relative change of 1e-4, 0.98-1.004 x on the two-plane case
-        after 300)."""
+        """After enough iterations coarse-to-fine, momentum and the line search with momentum each
+        end at most 2 % above the plain NTF's objective (measured: 0.31-1.001 x on the realisable
+        and the unrealisable case after 100 iterations or a relative change of 1e-4, 0.97-1.004 x
+        on the two-plane case after 300)."""
         if case == "planes":
             args, kw = self._planes(), dict(max_iterations=300, tol=0)
         else:
@@ -433,7 +434,11 @@ class TestCoarseToFine:
             args, kw = (stack, FOCUS, W, GEO), dict(max_iterations=100, tol=1e-4)
         for relaxation in (1.0, 2.0) if case != "planes" else (2.0,):
             plain = decompose.ntf(*args, 16, relaxation=relaxation, **kw)
-            for option in ({"coarse_iterations": 10}, {"momentum": True}):
+            for option in (
+                {"coarse_iterations": 10},
+                {"momentum": True},
+                {"line_search": True, "momentum": True},
+            ):
                 got = decompose.ntf(*args, 16, relaxation=relaxation, **option, **kw)
                 assert float(got.objective[-1]) <= 1.02 * float(plain.objective[-1]), (
                     case,
@@ -508,3 +513,65 @@ class TestMomentum:
     def test_invalid(self, realisable, bad):
         with pytest.raises(ValueError, match="momentum"):
             decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, momentum=bad)
+
+
+class TestLineSearch:
+    """The exact line search along each half-step's multiplicative direction (issue 19), safeguarded
+    (that it reaches the plain objective: :meth:`TestCoarseToFine.test_reaches_the_plain_objective`)."""
+
+    @pytest.mark.parametrize("relaxation", [1.0, 2.0])
+    def test_monotone_and_faster_on_two_planes(self, relaxation):
+        args = TestCoarseToFine._planes()
+        kw = dict(max_iterations=30, tol=0, relaxation=relaxation, momentum=True)
+        plain = list(decompose.ntf_steps(*args, 16, **kw))
+        got = list(decompose.ntf_steps(*args, 16, line_search=True, **kw))
+        obj = torch.tensor([s.objective for s in got], dtype=torch.float64)
+        assert bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
+        assert got[0].line_steps == () and all(len(s.line_steps) == 2 for s in got[1:])
+        assert any(a != 1.0 for s in got for a in s.line_steps)
+        assert all(0 < a <= decompose.LINE_SEARCH_MAX_STEP for s in got for a in s.line_steps)
+        assert got[-1].objective < plain[-1].objective
+        assert all(0 <= float(s.front.min()) and float(s.back.max()) <= 1 for s in got)
+
+    def test_the_front_step_minimises_the_objective_along_eq4s_direction(self):
+        """From an iterate, the line search's front is ``clamp(p + a d)`` with ``d`` Eq. 4's step
+        (the plain NTF's first front), at least as good as ``a = 1`` and, where the clamp changed
+        nothing, as ``0.9 a`` and ``1.1 a`` (the quadratic's minimiser)."""
+        stack, focus, weights, geometry = TestCoarseToFine._planes(24)
+        start = list(decompose.ntf_steps(stack, focus, weights, geometry, 12, max_iterations=3, tol=0))[-1]
+        init = (start.front, start.back)
+        one = dict(max_iterations=1, init=init, momentum=True)  # no extrapolation in the first iteration
+        eq4 = list(decompose.ntf_steps(stack, focus, weights, geometry, 12, **one))[1]
+        got = list(decompose.ntf_steps(stack, focus, weights, geometry, 12, line_search=True, **one))[1]
+        a = got.line_steps[0]
+        p0, d = start.front, eq4.front - start.front
+        assert a != 1.0
+        torch.testing.assert_close(got.front, (p0 + a * d).clamp(0, 1), atol=1e-6, rtol=0)
+        model = layers.StackModel.create(
+            geometry, (12, 12), (24, 24), focus, cell_px=decompose.FIT_CELL_PX, dtype=stack.dtype
+        )
+
+        def objective(s):
+            front = (p0 + s * d).clamp(0, 1)
+            return float(decompose.weighted_objective(stack, model.perceive(front, start.back), weights))
+
+        assert objective(a) <= objective(1.0)
+        if torch.equal((p0 + a * d).clamp(0, 1), p0 + a * d):
+            assert objective(a) <= min(objective(0.9 * a), objective(1.1 * a))
+
+    @pytest.mark.parametrize("bad", [1, "yes", None])
+    def test_invalid(self, realisable, bad):
+        with pytest.raises(ValueError, match="line_search"):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, line_search=bad, momentum=True)
+        with pytest.raises(ValueError, match="line_search=True needs momentum=True"):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, line_search=True)
+
+    def test_the_memory_check_counts_what_it_holds(self, realisable):
+        """One more set of views and three stacks beside momentum's."""
+        from gazelayer.errors import CostError
+
+        kw = dict(channels=3, cell_px=decompose.FIT_CELL_PX, momentum=True)
+        mom = decompose.fit_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), **kw).bytes
+        decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True)
+        with pytest.raises(CostError):
+            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True, line_search=True)

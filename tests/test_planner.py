@@ -349,7 +349,7 @@ class TestLayeredStart:
 
     def test_every_start_converges_to_the_objective_of_the_plain_decomposition(self, ramp):
         """Each start (and a warm start from a target 0.12 dpt away), with Eq. 4's updates, the
-        over-relaxed ones, and (cold) coarse-to-fine and momentum, ends at most 2 % above the objective of the paper's
+        over-relaxed ones, and (cold) coarse-to-fine, momentum and momentum with the line search, ends at most 2 % above the objective of the paper's
         decomposition (0.09 dB; measured: within 0.5 %), run to a relative change of 1e-4."""
         paper = NTFSettings(60, tol=1e-4, relaxation=1.0)
         plain = PlannerConfig(ntf=paper, layered_start=LayeredStart.TRANSPARENT)
@@ -357,11 +357,13 @@ class TestLayeredStart:
         ref = run(Planner(DISPLAY, plain).plan(target), ramp).objectives[-1]
         moved = run(Planner(DISPLAY, plain).plan(_target(1.08, 0.3)), ramp)
         relaxed = dataclasses.replace(paper, relaxation=2.0)
-        coarse, momentum = (
-            dataclasses.replace(relaxed, **kw) for kw in ({"coarse_iterations": 5}, {"momentum": True})
+        coarse, momentum, line_search = (
+            dataclasses.replace(relaxed, **kw)
+            for kw in ({"coarse_iterations": 5}, {"momentum": True}, {"momentum": True, "line_search": True})
         )
         warm = (None, (moved.front, moved.back))
-        for ntf, inits in ((paper, warm), (relaxed, warm), (coarse, warm[:1]), (momentum, warm[:1])):
+        cold = [(ntf, warm[:1]) for ntf in (coarse, momentum, line_search)]
+        for ntf, inits in [(paper, warm), (relaxed, warm), *cold]:
             for start in LayeredStart:
                 for init in inits:
                     cfg = dataclasses.replace(
@@ -396,11 +398,13 @@ class TestCoarseToFine:
         cfg = PlannerConfig(ntf=NTFSettings(coarse_iterations=4))
         assert cfg.refine_settings.coarse_iterations == 0  # the panel-aligned refinement
         fast = PlannerConfig(ntf=NTFSettings(momentum=True))
-        plain, coarse, momentum = (
-            Planner(DISPLAY, c).plan(_target(1.2, 0.3)) for c in (PlannerConfig(), cfg, fast)
+        searched = PlannerConfig(ntf=NTFSettings(momentum=True, line_search=True))
+        plain, coarse, momentum, line_search = (
+            Planner(DISPLAY, c).plan(_target(1.2, 0.3)) for c in (PlannerConfig(), cfg, fast, searched)
         )
         assert plan_cost(coarse, ramp).bytes > plan_cost(plain, ramp).bytes
         assert plan_cost(momentum, ramp).bytes > plan_cost(plain, ramp).bytes
+        assert plan_cost(line_search, ramp).bytes > plan_cost(momentum, ramp).bytes
 
     def test_invalid(self):
         for bad in (-1, 2.0, True):
@@ -408,6 +412,10 @@ class TestCoarseToFine:
                 NTFSettings(coarse_iterations=bad)
         with pytest.raises(ValueError, match="momentum"):
             NTFSettings(momentum=1)
+        with pytest.raises(ValueError, match="line_search"):
+            NTFSettings(line_search=1, momentum=True)
+        with pytest.raises(ValueError, match="line_search=True needs momentum=True"):
+            NTFSettings(line_search=True)
 
     def test_momentum_is_passed_to_the_ntf(self, ramp):
         cfg = PlannerConfig(
@@ -421,6 +429,21 @@ class TestCoarseToFine:
         assert torch.equal(last.front, res.front) and torch.equal(last.back, res.back)
         plain = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), max_iterations=6, tol=0.0, relaxation=2.0)  # fmt: skip
         assert not torch.equal(last.back, plain.back)  # the extrapolation was used
+
+    def test_the_line_search_is_passed_to_the_ntf(self, ramp):
+        cfg = PlannerConfig(
+            ntf=NTFSettings(6, tol=0.0, momentum=True, line_search=True),
+            layered_start=LayeredStart.TRANSPARENT,
+        )
+        plan = Planner(DISPLAY, cfg).plan(_target(1.2, 0.3))
+        last = list(steps(plan, ramp))[-1]
+        stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
+        geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad, DISPLAY.eye)
+        kw = dict(max_iterations=6, tol=0.0, relaxation=2.0, momentum=True)
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), line_search=True, **kw)
+        assert torch.equal(last.front, res.front) and torch.equal(last.back, res.back)
+        plain = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), **kw)
+        assert not torch.equal(last.back, plain.back)  # the line search was used
 
 
 class TestConfig:

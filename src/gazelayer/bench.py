@@ -129,6 +129,8 @@ _WITHIN_DB = 1.0
 _COARSE = planner.NTFSettings(coarse_iterations=10)
 #: momentum in ``time_to_target`` (the default start)
 _MOMENTUM = planner.NTFSettings(momentum=True)
+#: momentum with the exact line search in ``time_to_target`` (the default start)
+_LINE_SEARCH = planner.NTFSettings(momentum=True, line_search=True)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -528,17 +530,22 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
     form in the panel-aligned mode, Eq. 4 as printed in its ratio-of-sums form) and the same
     from the closed form with over-relaxed updates (:attr:`gazelayer.planner.NTFSettings.relaxation`
     2), which reaches a better optimum where Eq. 4's steps crawl (the two-plane scene), and that
-    with momentum (:attr:`gazelayer.planner.NTFSettings.momentum`), better still there.
+    with momentum (:attr:`gazelayer.planner.NTFSettings.momentum`), better still there, and that
+    with the line search (:attr:`gazelayer.planner.NTFSettings.line_search`), the best there.
     :func:`time_to_target` takes the one the judging eye rates best."""
     out = []
-    for start, relaxation, momentum in (
-        (planner.LayeredStart.TRANSPARENT, 1.0, False),
-        (planner.LayeredStart.CLOSED_FORM, 2.0, False),
-        (planner.LayeredStart.CLOSED_FORM, 2.0, True),
+    for start, relaxation, momentum, line_search in (
+        (planner.LayeredStart.TRANSPARENT, 1.0, False, False),
+        (planner.LayeredStart.CLOSED_FORM, 2.0, False, False),
+        (planner.LayeredStart.CLOSED_FORM, 2.0, True, False),
+        (planner.LayeredStart.CLOSED_FORM, 2.0, True, True),
     ):
+        ntf = dataclasses.replace(
+            _CONVERGED, relaxation=relaxation, momentum=momentum, line_search=line_search
+        )
         config = dataclasses.replace(
             plan.config,
-            ntf=dataclasses.replace(_CONVERGED, relaxation=relaxation, momentum=momentum),
+            ntf=ntf,
             panel_aligned_refine=_CONVERGED.max_iterations,
             layered_start=start,
             warm_start=False,
@@ -996,7 +1003,15 @@ class _Bench:
                 None,
             )
             for start in dict.fromkeys((planner.LayeredStart.TRANSPARENT, default))
-        ] + [(f"layered-{default.value}-momentum", layered, planner.PlannerConfig(ntf=_MOMENTUM), None)]
+        ] + [
+            (f"layered-{default.value}-momentum", layered, planner.PlannerConfig(ntf=_MOMENTUM), None),
+            (
+                f"layered-{default.value}-momentum-line-search",
+                layered,
+                planner.PlannerConfig(ntf=_LINE_SEARCH),
+                None,
+            ),
+        ]
         variants += coarse
         for start in planner.LayeredStart:  # the scene where a plane is no answer
             variants.append(
@@ -1023,6 +1038,7 @@ class _Bench:
                 "ntf_iterations": list(run.ntf_iterations),
                 "coarse_iterations": plan.config.ntf.coarse_iterations if plan.mode is Mode.LAYERED else 0,
                 "momentum": plan.config.ntf.momentum,
+                "line_search": plan.config.ntf.line_search,
                 "align_ms": align_ms,
                 "psnr_at_1s_db": next(
                     (p for t, p in zip(run.step_ms[::-1], run.psnr_db[::-1]) if t + align_ms <= 1000.0), None

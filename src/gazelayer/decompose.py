@@ -39,6 +39,14 @@ Momentum (issue 19, ``momentum``): Nesterov's extrapolation with adaptive restar
 Candes 2015), in the log domain of the multiplicative updates: each iteration first tries the
 update from ``y = clamp(p_k (p_k / p_{k-1})^beta_k, 0, 1)`` instead of ``p_k``, kept only when its
 objective is at most the last one (else the sequence restarts and the usual update is made).
+
+Line search (issue 19, ``line_search``): with the other layer fixed the objective is a quadratic in
+the pattern, ``f(p) = sum_n w_n ||F_n p - r_hat_n||^2 / (C H W)``, and each half-step's
+multiplicative update ``p' = clamp(p * ratio, 0, 1)`` (Eq. 4) defines a direction ``d = p' - p``.
+Since ``F_n`` is linear, ``F_n (p + a d) = F_n p + a (F_n p' - F_n p)`` (no forward pass more), and
+the exact minimiser along ``d`` is ``a* = -<W (F p - r_hat), F d> / <F d, W F d>``. The half-step
+tries ``clamp(p + a d, 0, 1)`` with ``a = min(a*, LINE_SEARCH_MAX_STEP)`` and keeps it when its
+objective is at most that of ``p'`` (Eq. 4's, which never increases it). With ``momentum`` only.
 """
 
 from __future__ import annotations
@@ -59,6 +67,10 @@ from gazelayer.layers import Layer, LayerGeometry, LayerOperator, PupilSampling,
 #: :data:`gazelayer.layers.CELL_PX` (see :func:`ntf`). A single layer is exact at any size.
 FIT_CELL_PX = 1.0
 
+#: The largest step along a multiplicative update's direction that the line search takes
+#: (``line_search``; 1 is the update itself).
+LINE_SEARCH_MAX_STEP = 8.0
+
 __all__ = [
     "Update",
     "NTFResult",
@@ -71,6 +83,7 @@ __all__ = [
     "half_hw",
     "fit_cost",
     "FIT_CELL_PX",
+    "LINE_SEARCH_MAX_STEP",
 ]
 
 
@@ -124,6 +137,9 @@ class NTFStep:
             ``coarse_iterations``; the same on every step).
         extrapolated: this iteration's update from the extrapolated point (``momentum``) was
             kept.
+        line_steps: the steps ``a`` along the update's direction that the line search
+            (``line_search``) kept in this iteration's front and back half-steps (1: the update
+            itself; ``()`` without ``line_search`` and at the start).
     """
 
     iteration: int
@@ -136,6 +152,7 @@ class NTFStep:
     relaxed: bool = False
     coarse_iterations: int = 0
     extrapolated: bool = False
+    line_steps: tuple[float, ...] = ()
 
 
 def half_hw(hw: tuple[int, int]) -> tuple[int, int]:
@@ -214,12 +231,14 @@ def fit_cost(
     device_type: str = "cpu",
     coarse_iterations: int = 0,
     momentum: bool = False,
+    line_search: bool = False,
 ) -> cost.Cost:
     """The memory :func:`ntf_steps` checks before it builds anything (bytes,
     :class:`gazelayer.cost.Cost`): :func:`gazelayer.cost.ntf_cost` of the fit on ``front_hw`` /
     ``back_hw`` pixels at ``focus_dpt`` (dpt, the slices of non-zero weight), plus, held at the
     same time, the half-resolution fit's (``coarse_iterations``) and the extrapolated try's one
-    more set of a layer's views and one more stack (``momentum``)."""
+    more set of a layer's views and one more stack (``momentum``), and the line search's one more
+    set of a layer's views and three more stacks (``line_search``)."""
     kw = dict(
         channels=channels,
         accurate=sampling is PupilSampling.ACCURATE,
@@ -229,13 +248,16 @@ def fit_cost(
     )
     h, w = (int(v) for v in back_hw)
     needed = cost.ntf_cost(geometry, front_hw, back_hw, focus_dpt, **kw)
-    if momentum:
+    if momentum or line_search:
         views = [
             cost.stack_model_cost(geometry, front_hw, back_hw, focus_dpt, kept_views=k, **kw).bytes
             for k in (3, 4)
         ]
         stack = 4 * len(focus_dpt) * channels * h * w
+    if momentum:
         needed = needed + cost.Cost("the extrapolated try", views[1] - views[0] + stack)
+    if line_search:
+        needed = needed + cost.Cost("the line search", views[1] - views[0] + 3 * stack)
     if coarse_iterations:
         needed = needed + cost.ntf_cost(geometry, half_hw(front_hw), half_hw(back_hw), focus_dpt, **kw)
     return needed
@@ -262,6 +284,7 @@ def ntf_steps(
     relaxation: float = 1.0,
     coarse_iterations: int = 0,
     momentum: bool = False,
+    line_search: bool = False,
 ) -> Iterator[NTFStep]:
     """The NTF of :func:`ntf` one iteration at a time: an iterator of :class:`NTFStep`.
 
@@ -311,6 +334,21 @@ def ntf_steps(
     iterates stay monotone; the extrapolated point costs one more operator and forward pass per
     iteration (and one more set of views and one stack of memory, which the check counts), and a
     refused try its whole update (:attr:`NTFStep.extrapolated` says which were kept).
+
+    ``line_search`` (issue 19): an exact line search along each half-step's multiplicative
+    direction (Eq. 4's, with ``ω``, from whichever point the try starts). With ``e = F p - r_hat``
+    (the stack before the update) and ``F d = F p' - F p`` (the update's stack, no pass more),
+    ``a* = -sum_n w_n <e_n, F_n d> / sum_n w_n ||F_n d||^2`` minimises the quadratic along ``d``;
+    ``clamp(p + a d, 0, 1)`` with ``a = min(a*, LINE_SEARCH_MAX_STEP)`` (``a* > 0``; else ``a = 1``)
+    is kept when its objective is at most ``p'``'s. Steps ``a < 1`` are allowed: measured on the
+    two-plane scene, ``a*`` is 0.5-0.65 along the over-relaxed (``ω = 2``) direction after the first
+    iteration, and ``p + a d`` (``0 <= a <= 1``) stays in the box. It costs the views of that point,
+    and a forward pass unless the clamp changed nothing (then its stack is ``F p + a F d``), for
+    every ``a != 1``. It needs ``momentum`` (refused alone: by itself it zig-zags, as exact line
+    searches do, and ends 1.17-1.25 times the plain NTF's objective after 100-300 iterations with
+    ``ω = 2``) and composes with it and with ``relaxation``: it rescales the step their update takes
+    and never raises that update's objective, so their safeguards hold as before
+    (:attr:`NTFStep.line_steps` says what was kept).
     """
     inits = dict(zip(("init_front", "init_back"), init)) if isinstance(init, (tuple, list)) else {}
     for what, pairs in (("candidate", candidates), ("compare", compare)):
@@ -346,6 +384,13 @@ def ntf_steps(
         raise ValueError(f"coarse_iterations must be an int >= 0, got {coarse_iterations!r}")
     if not isinstance(momentum, bool):
         raise ValueError(f"momentum must be a bool, got {momentum!r}")
+    if not isinstance(line_search, bool):
+        raise ValueError(f"line_search must be a bool, got {line_search!r}")
+    if line_search and not momentum:
+        raise ValueError(
+            "line_search=True needs momentum=True (alone its exact steps zig-zag: measured 1.17-1.25 x "
+            "the plain NTF's objective after 100-300 iterations with relaxation 2)"
+        )
 
     active = (wts > 0).nonzero().flatten()
     target = stack[active]
@@ -364,6 +409,7 @@ def ntf_steps(
         device_type=stack.device.type,
         coarse_iterations=coarse_iterations,
         momentum=momentum,
+        line_search=line_search,
     )
     cost.check(needed, max_bytes)
     model = StackModel.create(
@@ -410,6 +456,7 @@ def ntf_steps(
             candidates=[(downsample(f), downsample(b)) for f, b in starts[1:]],
             relaxation=relaxation,
             momentum=momentum,
+            line_search=line_search,
         )
 
     def step(op: LayerOperator, pattern: torch.Tensor, perceived: torch.Tensor, omega: float) -> torch.Tensor:
@@ -428,6 +475,23 @@ def ntf_steps(
         a_front = model.operator(Layer.FRONT, model.layer_views(Layer.BACK, back))
         perceived = a_front.forward_views(a_front.views(front))
         return a_front, perceived, float(weighted_objective(target, perceived, w_active))
+
+    def search(op: LayerOperator, p0: torch.Tensor, per0: torch.Tensor, p1: torch.Tensor, vp1, per1):
+        """The line search along ``d = p1 - p0`` (``per0``, ``per1``: their stacks; ``vp1``:
+        ``p1``'s views): the point kept, its views, its stack, its objective and the step ``a``."""
+        fd = per1 - per0
+        den = float((w_active * (fd * fd).flatten(1).sum(1, dtype=torch.float64)).sum())
+        num = float((w_active * ((target - per0) * fd).flatten(1).sum(1, dtype=torch.float64)).sum())
+        a = min(num / den, LINE_SEARCH_MAX_STEP) if den > 0 and num > 0 else 1.0
+        obj1 = float(weighted_objective(target, per1, w_active))
+        if a == 1.0:
+            return p1, vp1, per1, obj1, 1.0
+        free = p0 + a * (p1 - p0)
+        p = free.clamp(0.0, 1.0)
+        vp = op.views(p)
+        per = fd.mul_(a).add_(per0) if torch.equal(p, free) else op.forward_views(vp)
+        obj = float(weighted_objective(target, per, w_active))
+        return (p, vp, per, obj, a) if obj <= obj1 else (p1, vp1, per1, obj1, 1.0)
 
     def extrapolate(p: torch.Tensor, earlier: torch.Tensor, beta: float) -> torch.Tensor:
         """Nesterov's point in the log domain: ``p (p / earlier)^beta``, the ratio clamped."""
@@ -467,15 +531,23 @@ def ntf_steps(
                     op = model.operator(Layer.FRONT, model.layer_views(Layer.BACK, b0))
                     per = op.forward_views(op.views(f0))
                 f = step(op, f0, per, omega)
-                if k == len(tries) - 1:
-                    perceived = per = None  # no retry from here: free the stack before the next passes
                 vf = op.views(f)
                 p = op.forward_views(vf)
+                steps = ()
+                if line_search:
+                    f, vf, p, _, a = search(op, f0, per, f, vf, p)
+                    steps = (a,)
+                if k == len(tries) - 1:
+                    perceived = per = None  # no retry from here: free the stack before the next passes
                 a_back = model.operator(Layer.BACK, vf)
                 b = step(a_back, b0, p, omega)
                 vb = a_back.views(b)
-                p = a_back.forward_views(vb)
-                cur = float(weighted_objective(target, p, w_active))
+                p1 = a_back.forward_views(vb)
+                if line_search:
+                    b, vb, p, cur, a = search(a_back, b0, p, b, vb, p1)
+                    steps += (a,)
+                else:
+                    p, cur = p1, float(weighted_objective(target, p1, w_active))
                 if k == len(tries) - 1 or cur <= prev:
                     break
             if plain and not tries[0][1]:
@@ -484,7 +556,9 @@ def ntf_steps(
             front, back, perceived = f, b, p
             a_front = model.operator(Layer.FRONT, vb)
             converged = abs(prev - cur) <= tol * max(prev, 1e-30)
-            yield NTFStep(it, front, back, cur, converged, chosen, compared, omega != 1.0, made, not plain)
+            yield NTFStep(
+                it, front, back, cur, converged, chosen, compared, omega != 1.0, made, not plain, steps
+            )
             if converged:
                 return
             prev = cur
@@ -511,6 +585,7 @@ def ntf(
     relaxation: float = 1.0,
     coarse_iterations: int = 0,
     momentum: bool = False,
+    line_search: bool = False,
     callback: Callable[[int, torch.Tensor, torch.Tensor], None] | None = None,
     max_bytes: int | None = None,
 ) -> NTFResult:
@@ -552,6 +627,8 @@ def ntf(
         coarse_iterations: iterations at half the resolution whose upsampled patterns are one
             more candidate start (coarse-to-fine, :func:`ntf_steps`); 0: none.
         momentum: Nesterov's extrapolation with adaptive restart, safeguarded (:func:`ntf_steps`).
+        line_search: an exact line search along each half-step's multiplicative direction,
+            safeguarded (:func:`ntf_steps`).
         callback: called as ``callback(iteration, front, back)`` after each iteration (1-based),
             e.g. to show intermediate patterns at vsync; the tensors are not modified later.
             :func:`ntf_steps` gives the same iterates as an iterator.
@@ -583,6 +660,7 @@ def ntf(
         relaxation=relaxation,
         coarse_iterations=coarse_iterations,
         momentum=momentum,
+        line_search=line_search,
     ):
         objective.append(s.objective)
         if callback is not None and s.iteration > 0:

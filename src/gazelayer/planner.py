@@ -154,6 +154,10 @@ class NTFSettings:
             Layered mode only (the panel-aligned refinement starts from its closed form).
         momentum: Nesterov's extrapolation with adaptive restart of the updates, safeguarded so
             that the objective never increases (:func:`gazelayer.decompose.ntf_steps`, issue 19).
+        line_search: an exact line search along each half-step's multiplicative direction
+            (Eq. 4's update, the other layer fixed: a quadratic), kept only when it lowers the
+            objective further (:func:`gazelayer.decompose.ntf_steps`, issue 19). Needs
+            ``momentum`` (alone it zig-zags).
     """
 
     max_iterations: int = 30
@@ -163,6 +167,7 @@ class NTFSettings:
     relaxation: float = 2.0
     coarse_iterations: int = 0
     momentum: bool = False
+    line_search: bool = False
 
     def __post_init__(self) -> None:
         _int_at_least("max_iterations", self.max_iterations, 0)
@@ -176,6 +181,10 @@ class NTFSettings:
             raise ValueError(f"relaxation must lie in [1, 3], got {self.relaxation!r}")
         if not isinstance(self.momentum, bool):
             raise ValueError(f"momentum must be a bool, got {self.momentum!r}")
+        if not isinstance(self.line_search, bool):
+            raise ValueError(f"line_search must be a bool, got {self.line_search!r}")
+        if self.line_search and not self.momentum:
+            raise ValueError("line_search=True needs momentum=True (decompose.ntf_steps)")
 
 
 @dataclass(frozen=True)
@@ -703,6 +712,7 @@ def _ntf(
         relaxation=settings.relaxation,
         coarse_iterations=settings.coarse_iterations,
         momentum=settings.momentum,
+        line_search=settings.line_search,
     )
     objectives: list[float] = []
     count = first
@@ -860,6 +870,7 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
         device_type=scene.color.device.type,
         coarse_iterations=settings.coarse_iterations,
         momentum=settings.momentum,
+        line_search=settings.line_search,
     )
     stack = cost.Cost("the focal stack", 4 * len(focus) * scene.color.shape[0] * hw[0] * hw[1])
     return cost.Cost.peak(rendering, stack + fit)
