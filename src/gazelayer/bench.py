@@ -43,7 +43,7 @@ presenter's warp). PSNR: the patterns seen by the judging eye (the accurate eye'
 against the plan's focal stack, weighted by its slice weights (Eq. 3 as a mean squared error).
 The converged pattern is the better (under the judging eye) of the paper's decomposition
 (transparent start; the closed form for the panel-aligned mode) and the same from the closed form
-with over-relaxed updates, each run to a relative change of 1e-4 (at most 100 iterations,
+with over-relaxed updates, with momentum and with the line search, each run to a relative change of 1e-4 (at most 100 iterations,
 :func:`converged_patterns`). Layered targets
 are timed for every :class:`gazelayer.planner.LayeredStart`, cold and with the previous target's
 converged patterns as the warm start, after a small move (0.12 dpt) and after a jump (0.5 dpt),
@@ -51,7 +51,9 @@ on the benchmark scene (whose noise wall the varifocal image already fits within
 :func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it does not);
 coarse-to-fine (``-coarse``: :attr:`gazelayer.planner.NTFSettings.coarse_iterations` 10) from the
 paper's start and from the default one, and momentum (``-momentum``:
-:attr:`gazelayer.planner.NTFSettings.momentum`) from the default start, on both scenes.
+:attr:`gazelayer.planner.NTFSettings.momentum`) and momentum with the exact line search
+(``-momentum-line-search``: :attr:`gazelayer.planner.NTFSettings.line_search`) from the default
+start, on both scenes.
 ``detail`` keeps every step's time and PSNR, and the PSNR of the last step shown within 1 s
 (``psnr_at_1s_db``, alignment included).
 """
