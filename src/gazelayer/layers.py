@@ -998,7 +998,8 @@ class _CellPlan:
         j = 1 if layer is Layer.FRONT else 0
         r = self.retinal(j, fixed)
         flat = _flat(fixed)
-        spec = None if flat else self.grid.spectrum(r)
+        filtered = not flat and any(s.moving[j] for s in self.slices)
+        spec = self.grid.spectrum(r) if filtered else None  # as views(): only if a filter reads it
         kept = _Kept(r, flat, ())
 
         def operands(chunk):
