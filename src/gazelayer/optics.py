@@ -375,16 +375,16 @@ def fft_length(n: int) -> int:
     768 px 31 ms, 720 px 24 ms)."""
     n = positive_int("n", n)
     while True:
-        m, powers = n, []
-        for p in (2, 3, 5):
-            k = 0
-            while m % p == 0:
-                m //= p
-                k += 1
-            powers.append(k)
-        if m == 1 and powers[1] <= 2 and powers[2] <= 1:
+        odd = n
+        while odd % 2 == 0:
+            odd //= 2
+        if odd in _FAST_ODD_FACTORS:
             return n
         n += 1
+
+
+#: The odd parts ``3^b 5^c`` (``b <= 2``, ``c <= 1``) of :func:`fft_length`'s lengths.
+_FAST_ODD_FACTORS = frozenset({1, 3, 5, 9, 15, 45})
 
 
 def blur_margin_px(diameter_px: float) -> int:
