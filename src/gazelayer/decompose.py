@@ -519,8 +519,8 @@ def ntf_steps(
             tries = [(relaxation, True)] if relaxation != 1.0 and it > 1 else []  # (omega, from p_k)
             tries.append((1.0, True))
             if momentum and earlier is not None:
-                t, beta = (1.0 + math.sqrt(1.0 + 4.0 * t * t)) / 2.0, t - 1.0
-                beta /= t
+                t_next = (1.0 + math.sqrt(1.0 + 4.0 * t * t)) / 2.0
+                beta, t = (t - 1.0) / t_next, t_next
                 if beta > 0:
                     tries.insert(0, (relaxation, False))
             for k, (omega, plain) in enumerate(tries):
