@@ -170,7 +170,6 @@ def main(argv: list[str] | None = None) -> int:
         )
         time.sleep(0.5)
     if args.json:
-        pathlib.Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         write_json(args.json, {"scene": args.scene, "size": args.size, "runs": results})
     return 0
 

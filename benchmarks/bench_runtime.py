@@ -23,7 +23,6 @@ the CPU and, when available, on CUDA (same process, same inputs; ``--devices`` p
 from __future__ import annotations
 
 import argparse
-import pathlib
 
 import torch
 
@@ -163,7 +162,6 @@ def main() -> None:
             print(f"  {c.name:52s} {ms}  {frames}  {c.note}")
         out["time_to_target"][dev] = report.to_json()
     if args.json:
-        pathlib.Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         write_json(args.json, out)  # strict JSON: non-finite numbers as null
         print(f"\nwrote {args.json}")
 

@@ -822,14 +822,14 @@ class _Bench:
         near, far = _LAYERED
         geometry = self.geometry(near, far)
 
-        def call(sampling=layers.PupilSampling.ACCURATE, iterations=1):
+        def call(sampling=layers.PupilSampling.ACCURATE):
             return decompose.ntf(
                 stack,
                 self.stack_dpt,
                 weights,
                 geometry,
                 self.front_hw,
-                max_iterations=iterations,
+                max_iterations=1,
                 tol=0.0,
                 sampling=sampling,
             )
@@ -837,16 +837,9 @@ class _Bench:
         steps = decompose.ntf_steps(
             stack, self.stack_dpt, weights, geometry, self.front_hw, max_iterations=self.repeats + 2, tol=0.0
         )
-        next(steps), next(steps)  # the start and a warm-up iteration (filters built at first use)
-        times = []
-        for _ in range(self.repeats):
-            sync(self.device)
-            t0 = time.perf_counter()
-            step = next(steps)
-            sync(self.device)
-            times.append(time.perf_counter() - t0)
+        next(steps)  # the start; time_ms's warm-up is the first iteration (filters built at first use)
+        ms = self.time(lambda: next(steps))
         steps.close()
-        ms = 1e3 * statistics.median(times)
         call_ms = self.time(call)
         res = call(layers.PupilSampling.EQ1)
         eq1_ms = self.time(lambda: call(layers.PupilSampling.EQ1))
@@ -854,7 +847,7 @@ class _Bench:
         fit = self.fit_model(near, far, self.stack_dpt)
         floor = self.floor(ntf_bytes(fit, c, 1, starts=0))
         note = (
-            f"an iteration after the first, median of {self.repeats} (iteration {step.iteration}); "
+            f"an iteration after the first, median of {self.repeats} (iterations 2-{self.repeats + 1}); "
             f"ntf(max_iterations=1) whole (checks, model, start, one iteration) {call_ms:.3g} ms "
             f"({self._eq1_note(call_ms, eq1_ms)}); floor: {sum(fit.n_views)} views (cells + residuals) "
             f"over {n} slices, 2 forward passes, 2 adjoint passes of 2 stacks"
