@@ -140,10 +140,11 @@ def run_cases(
         raise ValueError(f"workers must be a non-negative int, got {workers!r}")
 
     cache = pathlib.Path(cache_dir) if cache_dir is not None else None
+    keys: list[str | None] = [None] * len(cases)  # only a cache needs them (and the source's hash)
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
-    code = code_fingerprint()
-    keys = [case_key(fn, c, version, code) for c in cases]
+        code = code_fingerprint()
+        keys = [case_key(fn, c, version, code) for c in cases]
     results: list[Any] = [None] * len(cases)
     todo = []
     for i, k in enumerate(keys):
