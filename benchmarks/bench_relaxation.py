@@ -30,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
         refs = None
         for start in (planner.LayeredStart.TRANSPARENT, planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM):
             for omega in (1.0, 2.0):
-                cfg = planner.PlannerConfig(layered_start=start, ntf=planner.NTFSettings(relaxation=omega))
+                ntf = planner.NTFSettings(relaxation=omega, momentum=False, line_search=False)
+                cfg = planner.PlannerConfig(layered_start=start, ntf=ntf)
                 plan = planner.Planner(display, cfg).plan(target)
                 refs = refs or bench.converged_patterns(scene, plan)
                 r = bench.time_to_target(scene, plan, repeats=args.repeats, converged=refs)

@@ -261,9 +261,9 @@ class TestCLI:
         default = planner.PlannerConfig().layered_start.value
         coarse = {f"{scene}layered-{s}-coarse" for scene in ("", "planes/") for s in ("transparent", default)}
         coarse |= {
-            f"{scene}layered-{default}-momentum{ls}"
+            f"{scene}layered-{default}-{option}"
             for scene in ("", "planes/")
-            for ls in ("", "-line-search")
+            for option in ("no-line-search", "plain")
         }
         assert want | coarse <= variants and "layered-transparent-warm-jump" in variants
         assert len(names) == 2 * len(variants)
@@ -280,8 +280,10 @@ class TestCLI:
             if c.ms is not None:
                 assert c.floor_ms > 0 and c.x_floor == c.ms / c.floor_ms
             assert d["coarse_iterations"] == (10 if d["variant"].endswith("-coarse") else 0)
-            assert d["momentum"] is ("-momentum" in d["variant"])
-            assert d["line_search"] is d["variant"].endswith("-line-search")
+            paper = "transparent" in d["variant"]  # the paper's NTF, Eq. 4
+            plain = paper or d["variant"].endswith("-plain") or d["mode"] == "varifocal"
+            assert d["momentum"] is (not plain)
+            assert d["line_search"] is (not plain and not d["variant"].endswith("-no-line-search"))
             shown = [p for t, p in zip(d["step_ms"], d["psnr_db"]) if t + d["align_ms"] <= 1000]
             assert d["psnr_at_1s_db"] == (shown[-1] if shown else None)
             if c.name.split(":")[1].startswith("layered"):

@@ -206,7 +206,16 @@ def _measure(configs: dict) -> None:
     import subprocess
     import sys
 
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    # glibc's dynamic mmap threshold lets a freed large block serve later tensors from the heap,
+    # so that the peak measured varied by 30 % between runs (65-85 MB for the NTF case, which
+    # failed the bound now and then); a fixed threshold maps every tensor of 64 KiB or more on
+    # its own (measured: 83 MB in every run)
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "MALLOC_MMAP_THRESHOLD_": "65536",
+        "MALLOC_TRIM_THRESHOLD_": "0",
+    }
     procs = {
         name: subprocess.Popen(
             [sys.executable, "-c", _MEASURE, json.dumps(cfg)], env=env, stdout=subprocess.PIPE, text=True

@@ -575,3 +575,95 @@ class TestLineSearch:
         decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True)
         with pytest.raises(CostError):
             decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True, line_search=True)
+
+
+class TestDepthSplit:
+    """:func:`gazelayer.decompose.depth_split` (issue 19): the layered NTF's start from the RGB-D
+    scene, each point's attenuation shared between the layers by its depth."""
+
+    FLOOR = 0.05
+
+    @staticmethod
+    def _up(x, hw):
+        return torch.nn.functional.interpolate(x[None], size=hw, mode="bilinear", align_corners=False)[0]
+
+    def _planes(self):
+        """Left half on the front layer (D1), right half on the back (D2), textured at the front's
+        resolution (so that the front can show it)."""
+        low = _rand(3, 16, 16, seed=3, lo=self.FLOOR)
+        color = self._up(low, (32, 32))
+        depth = torch.full((32, 32), D2)
+        depth[:, :16] = D1
+        return low, color, depth
+
+    def test_surfaces_on_the_layers_are_split_exactly(self):
+        low, color, depth = self._planes()
+        front, back = decompose.depth_split(color, depth, D1, D2, (16, 16), floor=self.FLOOR, cg_steps=60)
+        assert front.shape == (3, 16, 16) and back.shape == (3, 32, 32)
+        # the central view of the two patterns is the scene, the front carries the front half,
+        # but near the step between the halves: the front's bilinear resampling cannot make it,
+        # and the least-squares fit rings away from it (decaying ~9x per 4 px)
+        seen = self._up(front, (32, 32)) * back
+        for cols in (slice(0, 4), slice(16, 32)):
+            torch.testing.assert_close(seen[..., cols], color[..., cols], atol=2e-4, rtol=0)
+        assert _psnr(seen, color) > 35  # measured 39.4 dB on 32 px, mostly the step's column
+        torch.testing.assert_close(front[..., 12:], torch.ones(3, 16, 4), atol=1e-3, rtol=0)
+        torch.testing.assert_close(back[..., :4], torch.ones(3, 32, 4), atol=1e-3, rtol=0)
+        torch.testing.assert_close(front[..., :3], low[..., :3], atol=1e-3, rtol=0)
+
+    def test_equal_grids_share_the_log_attenuation_by_depth(self):
+        color = _rand(3, 8, 8, seed=4)
+        depth = torch.linspace(D2 - 0.2, D1 + 0.2, 8)[None, :].expand(8, 8).contiguous()
+        front, back = decompose.depth_split(color, depth, D1, D2, (8, 8), floor=self.FLOOR)
+        share = ((depth - D2) / (D1 - D2)).clamp(0, 1)
+        torch.testing.assert_close(front, color**share)
+        torch.testing.assert_close(front * back, color)
+        assert torch.equal(front[..., 0], torch.ones(3, 8)) and torch.equal(back[..., -1], torch.ones(3, 8))
+        halfway = torch.full((8, 8), (D1 + D2) / 2)
+        front, back = decompose.depth_split(color, halfway, D1, D2, (8, 8), floor=self.FLOOR)
+        torch.testing.assert_close(front, color.sqrt())
+        torch.testing.assert_close(back, color.sqrt())
+
+    def test_cg_converges_to_the_least_squares_front(self):
+        """The front is ``argmin ||U f - t||^2`` (here unclamped: every share is the front's and
+        the colour lies well inside [0, 1]): the CG residual never grows with the steps and ends
+        at the dense least-squares solution of ``U``'s matrix."""
+        color = 0.3 + 0.4 * _rand(3, 16, 16, seed=5, lo=0.0)
+        depth = torch.full((16, 16), D1)
+        basis = torch.eye(64).reshape(64, 1, 8, 8)
+        u = torch.nn.functional.interpolate(basis, size=(16, 16), mode="bilinear", align_corners=False)
+        u = u.reshape(64, 256).T.double()  # (256 retina px, 64 front px)
+        best = torch.linalg.lstsq(u, color.reshape(3, 256).T.double()).solution.T.reshape(3, 8, 8)
+        errors = []
+        for k in (0, 1, 2, 5, 10, 40):
+            front, _ = decompose.depth_split(color, depth, D1, D2, (8, 8), floor=self.FLOOR, cg_steps=k)
+            errors.append(float(((self._up(front, (16, 16)) - color) ** 2).sum()))
+        assert all(b <= a * (1 + 1e-5) for a, b in zip(errors, errors[1:]))
+        torch.testing.assert_close(front.double(), best, atol=1e-4, rtol=0)
+
+    def test_bounds_dtype_and_zero_colour(self):
+        color = torch.zeros(3, 32, 32, dtype=torch.float64)
+        depth = torch.full((32, 32), 1.2, dtype=torch.float64)
+        front, back = decompose.depth_split(color, depth, D1, D2, (16, 16), floor=self.FLOOR)
+        assert front.dtype == back.dtype == torch.float64
+        for x in (front, back):
+            assert torch.isfinite(x).all() and x.min() >= self.FLOOR and x.max() <= 1
+
+    def test_invalid(self):
+        color, depth = torch.rand(3, 8, 8), torch.full((8, 8), 1.2)
+        ok = dict(front_dpt=D1, back_dpt=D2, front_hw=(4, 4), floor=self.FLOOR)
+        bad_depth = depth.clone()
+        bad_depth[0, 0] = float("nan")
+        cases = [
+            ((color, depth.T[:4]), {}, "depth_dpt"),
+            ((color, bad_depth), {}, "depth_dpt"),
+            ((color, -depth), {}, "depth_dpt"),
+            ((color * 2, depth), {}, "color"),
+            ((color, depth), {"back_dpt": D1}, "differ"),
+            ((color, depth), {"floor": 0.0}, "floor"),
+            ((color, depth), {"cg_steps": -1}, "cg_steps"),
+            ((color, depth), {"cg_steps": True}, "cg_steps"),
+        ]
+        for args, kw, match in cases:
+            with pytest.raises(ValueError, match=match):
+                decompose.depth_split(*args, **{**ok, **kw})

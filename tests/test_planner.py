@@ -37,6 +37,11 @@ def ramp():
     return Scene(torch.rand(3, N_PX, N_PX, generator=g), depth, DISPLAY.fov_rad, "ramp")
 
 
+def _options(ntf: NTFSettings) -> dict:
+    """The NTF options of ``ntf`` as :func:`gazelayer.decompose.ntf` takes them."""
+    return dict(relaxation=ntf.relaxation, momentum=ntf.momentum, line_search=ntf.line_search)
+
+
 def _target(focus, half_width):
     return Target(focus, ViewVolume.around(focus, half_width))
 
@@ -192,7 +197,7 @@ class TestSteps:
             stack[1], stack[0], layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), order=10
         )
         assert torch.equal(out[0].front, front) and torch.equal(out[0].back, back)
-        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), max_iterations=3, tol=0.0, init=(front, back), relaxation=plan.config.ntf.relaxation)  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), max_iterations=3, tol=0.0, init=(front, back), **_options(plan.config.refine_settings))  # fmt: skip
         assert torch.equal(out[-1].front, res.front) and torch.equal(out[-1].back, res.back)
         assert out[-1].objectives == tuple(res.objective.tolist())
 
@@ -203,7 +208,17 @@ class TestSteps:
         )
         (s,) = steps(plan, ramp)
         assert s.final and s.ntf_iterations == 0
-        if start is not LayeredStart.CLOSED_FORM:
+        if start is LayeredStart.DEPTH_SPLIT:
+            split = decompose.depth_split(
+                ramp.color,
+                ramp.depth_dpt,
+                plan.front_dpt,
+                plan.back_dpt,
+                (8, 8),
+                floor=plan.config.warm_floor,
+            )
+            assert torch.equal(s.front, split[0]) and torch.equal(s.back, split[1])
+        elif start is not LayeredStart.CLOSED_FORM:
             assert torch.equal(s.front, torch.ones(3, 8, 8))
 
     def test_warm_start_clamped_to_the_floor(self, ramp):
@@ -217,7 +232,7 @@ class TestSteps:
         init = (torch.zeros(3, 8, 8), torch.ones(3, 16, 16))
         (s,) = steps(plan, ramp, init)
         stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
-        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad), (8, 8), max_iterations=1, tol=0.0, init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)), relaxation=cfg.ntf.relaxation)  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad), (8, 8), max_iterations=1, tol=0.0, init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)), **_options(cfg.ntf))  # fmt: skip
         assert torch.equal(s.front, res.front) and torch.equal(s.back, res.back)
 
     def test_run_calls_back_every_step(self, ramp):
@@ -254,8 +269,7 @@ class TestLayeredStart:
             max_iterations=iterations,
             tol=0.0,
             init=init,
-            relaxation=plan.config.ntf.relaxation,
-            coarse_iterations=coarse_iterations,
+            **{**_options(plan.config.ntf), "coarse_iterations": coarse_iterations},
         )
 
     def test_varifocal_start_shows_the_slice_nearest_the_focus_then_fits_from_it(self, ramp):
@@ -292,10 +306,11 @@ class TestLayeredStart:
     def test_default_shows_the_varifocal_image_then_only_better_closed_form_fits(self, ramp):
         from gazelayer.panel_aligned import panel_aligned_closed_form
 
-        assert PlannerConfig().layered_start is LayeredStart.VARIFOCAL_THEN_CLOSED_FORM
         target = _target(1.23, 0.3)
         for iterations in (1, 12):
-            cfg = PlannerConfig(ntf=NTFSettings(iterations, tol=0.0))
+            cfg = PlannerConfig(
+                ntf=NTFSettings(iterations, tol=0.0), layered_start=LayeredStart.VARIFOCAL_THEN_CLOSED_FORM
+            )
             plan = Planner(DISPLAY, cfg).plan(target)
             out = list(steps(plan, ramp))
             first = list(
@@ -329,6 +344,62 @@ class TestLayeredStart:
                 torch.testing.assert_close(out[-1].back, res.back, atol=1e-4, rtol=0)
                 assert all(o < shown for o in out[-1].objectives[k:])
         assert len(better) > 0  # 12 iterations beat it
+
+    @staticmethod
+    def _split(scene, plan):
+        return decompose.depth_split(
+            scene.color, scene.depth_dpt, plan.front_dpt, plan.back_dpt, (8, 8), floor=plan.config.warm_floor
+        )
+
+    def test_depth_split_start_shows_the_split_then_fits_from_it(self, ramp):
+        cfg = PlannerConfig(ntf=NTFSettings(3, tol=0.0), layered_start=LayeredStart.DEPTH_SPLIT)
+        plan = Planner(DISPLAY, cfg).plan(_target(1.2, 0.3))
+        out = list(steps(plan, ramp))
+        assert [s.ntf_iterations for s in out] == [0, 1, 2, 3] and out[-1].final
+        split = self._split(ramp, plan)
+        assert torch.equal(out[0].front, split[0]) and torch.equal(out[0].back, split[1])
+        res = self._fit(ramp, plan, split)
+        assert torch.equal(out[-1].front, res.front) and torch.equal(out[-1].back, res.back)
+
+    def test_varifocal_then_best_fits_from_the_better_of_closed_form_and_split(self, ramp):
+        """The varifocal image first; the NTF from whichever of the closed form and the depth
+        split has the lower objective: the split on two planes on the layers, the closed form on
+        the ramp (whose depths reach beyond the volume)."""
+        from gazelayer.panel_aligned import panel_aligned_closed_form
+
+        g = torch.Generator().manual_seed(2)
+        low = torch.rand(3, N_PX // 2, N_PX // 2, generator=g)
+        color = torch.nn.functional.interpolate(low[None], size=(N_PX, N_PX), mode="bilinear")[0]
+        depth = torch.full((N_PX, N_PX), 1.0)
+        depth[:, : N_PX // 2] = 1.3
+        planes = Scene(color, depth, DISPLAY.fov_rad, "planes")
+        cfg = PlannerConfig(ntf=NTFSettings(2, tol=0.0), layered_start=LayeredStart.VARIFOCAL_THEN_BEST)
+        taken = {}
+        for scene in (planes, ramp):
+            plan = Planner(DISPLAY, cfg).plan(Target(1.15, ViewVolume(1.3, 1.0)))
+            out = list(steps(plan, scene))
+            shown = steps(Planner(DISPLAY, dataclasses.replace(cfg, layered_start=LayeredStart.VARIFOCAL)).plan(plan.target), scene)  # fmt: skip
+            first = next(shown)
+            assert torch.equal(out[0].front, first.front) and torch.equal(out[0].back, first.back)
+            stack = render.focal_stack(scene, plan.stack_dpt, DISPLAY.eye)
+            geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, DISPLAY.eye)
+            closed = panel_aligned_closed_form(stack[-1], stack[0], geometry, (8, 8), order=10)
+            split = self._split(scene, plan)
+            fit = layers.StackModel.create(
+                geometry, (8, 8), (16, 16), plan.stack_dpt, cell_px=decompose.FIT_CELL_PX
+            )
+            objective = {
+                name: float(decompose.weighted_objective(stack, fit.perceive(*pair), plan.weights))
+                for name, pair in (("closed", closed), ("split", split))
+            }
+            taken[scene.name] = min(objective, key=objective.get)
+            best = closed if taken[scene.name] == "closed" else split
+            assert out[-1].objectives[0] == pytest.approx(objective[taken[scene.name]], rel=1e-4)
+            # the NTF from it (the stack rendered in two parts: the same values to rounding); what
+            # is shown stays the varifocal image until an iterate fits better
+            res = self._fit(scene, plan, best, 2)
+            assert out[-1].objectives == pytest.approx(res.objective.tolist(), rel=1e-3)
+        assert taken == {"planes": "split", "ramp": "closed"}
 
     def test_warm_start_taken_only_when_its_objective_is_lower(self, ramp):
         cfg = PlannerConfig(
@@ -397,10 +468,11 @@ class TestCoarseToFine:
 
         cfg = PlannerConfig(ntf=NTFSettings(coarse_iterations=4))
         assert cfg.refine_settings.coarse_iterations == 0  # the panel-aligned refinement
-        fast = PlannerConfig(ntf=NTFSettings(momentum=True))
+        fast = PlannerConfig(ntf=NTFSettings(momentum=True, line_search=False))
         searched = PlannerConfig(ntf=NTFSettings(momentum=True, line_search=True))
+        bare = PlannerConfig(ntf=NTFSettings(momentum=False, line_search=False))
         plain, coarse, momentum, line_search = (
-            Planner(DISPLAY, c).plan(_target(1.2, 0.3)) for c in (PlannerConfig(), cfg, fast, searched)
+            Planner(DISPLAY, c).plan(_target(1.2, 0.3)) for c in (bare, cfg, fast, searched)
         )
         assert plan_cost(coarse, ramp).bytes > plan_cost(plain, ramp).bytes
         assert plan_cost(momentum, ramp).bytes > plan_cost(plain, ramp).bytes
@@ -415,11 +487,12 @@ class TestCoarseToFine:
         with pytest.raises(ValueError, match="line_search"):
             NTFSettings(line_search=1, momentum=True)
         with pytest.raises(ValueError, match="line_search=True needs momentum=True"):
-            NTFSettings(line_search=True)
+            NTFSettings(momentum=False)
 
     def test_momentum_is_passed_to_the_ntf(self, ramp):
         cfg = PlannerConfig(
-            ntf=NTFSettings(6, tol=0.0, momentum=True), layered_start=LayeredStart.TRANSPARENT
+            ntf=NTFSettings(6, tol=0.0, momentum=True, line_search=False),
+            layered_start=LayeredStart.TRANSPARENT,
         )
         plan = Planner(DISPLAY, cfg).plan(_target(1.2, 0.3))
         last = list(steps(plan, ramp))[-1]

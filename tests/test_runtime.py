@@ -433,6 +433,8 @@ class TestMakeDecomposer:
             max_iterations=3,
             tol=0.0,
             relaxation=plan.config.ntf.relaxation,
+            momentum=plan.config.ntf.momentum,
+            line_search=plan.config.ntf.line_search,
             callback=lambda i, f, b: seen.append((f, b)),
         )
         for p, (f, b) in zip(published, seen, strict=True):

@@ -49,11 +49,12 @@ are timed for every :class:`gazelayer.planner.LayeredStart`, cold and with the p
 converged patterns as the warm start, after a small move (0.12 dpt) and after a jump (0.5 dpt),
 on the benchmark scene (whose noise wall the varifocal image already fits within 1 dB) and on
 :func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it does not);
+the paper's start (transparent) runs the paper's NTF (:meth:`gazelayer.planner.NTFSettings.paper`,
+the baseline), every other start the default NTF. Beside them, on both scenes:
 coarse-to-fine (``-coarse``: :attr:`gazelayer.planner.NTFSettings.coarse_iterations` 10) from the
-paper's start and from the default one, and momentum (``-momentum``:
-:attr:`gazelayer.planner.NTFSettings.momentum`) and momentum with the exact line search
-(``-momentum-line-search``: :attr:`gazelayer.planner.NTFSettings.line_search`) from the default
-start, on both scenes.
+paper's start and from the default one, and from the default start momentum without the line
+search (``-no-line-search``) and the over-relaxed updates alone (``-plain``: neither momentum
+nor the line search, the default before the depth split).
 ``detail`` keeps every step's time and PSNR, and the PSNR of the last step shown within 1 s
 (``psnr_at_1s_db``, alignment included).
 """
@@ -126,13 +127,17 @@ _BANDWIDTH_BYTES = 1 << 27  # copy buffers of 64 MiB each: larger than the cache
 _MOVES_DPT = {"small": -0.12, "jump": 0.5}
 _CONVERGED = planner.NTFSettings(max_iterations=100, tol=1e-4, relaxation=1.0)
 _WITHIN_DB = 1.0
-#: coarse-to-fine in ``time_to_target``: half-resolution iterations before the full NTF (the
-#: coarse fit of both benchmark scenes has converged after 10: the same PSNR after 30)
-_COARSE = planner.NTFSettings(coarse_iterations=10)
-#: momentum in ``time_to_target`` (the default start)
-_MOMENTUM = planner.NTFSettings(momentum=True)
-#: momentum with the exact line search in ``time_to_target`` (the default start)
-_LINE_SEARCH = planner.NTFSettings(momentum=True, line_search=True)
+#: the paper's NTF (Eq. 4) in ``time_to_target``, from its transparent start (the baseline)
+_PAPER = planner.NTFSettings.paper()
+#: ``time_to_target``'s options beside the default NTF (from the default start, and
+#: coarse-to-fine from the paper's too): coarse-to-fine (half-resolution iterations before the
+#: full NTF; the coarse fit of both benchmark scenes has converged after 10: the same PSNR after
+#: 30), momentum without the line search, and neither (the over-relaxed updates alone)
+_OPTIONS = {
+    "coarse": planner.NTFSettings(coarse_iterations=10),
+    "no-line-search": planner.NTFSettings(line_search=False),
+    "plain": planner.NTFSettings(momentum=False, line_search=False),
+}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -533,7 +538,8 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
     from the closed form with over-relaxed updates (:attr:`gazelayer.planner.NTFSettings.relaxation`
     2), which reaches a better optimum where Eq. 4's steps crawl (the two-plane scene), and that
     with momentum (:attr:`gazelayer.planner.NTFSettings.momentum`), better still there, and that
-    with the line search (:attr:`gazelayer.planner.NTFSettings.line_search`), the best there.
+    with the line search (:attr:`gazelayer.planner.NTFSettings.line_search`), and the last from
+    the depth split (:func:`gazelayer.decompose.depth_split`), the best there.
     :func:`time_to_target` takes the one the judging eye rates best."""
     out = []
     for start, relaxation, momentum, line_search in (
@@ -541,6 +547,7 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
         (planner.LayeredStart.CLOSED_FORM, 2.0, False, False),
         (planner.LayeredStart.CLOSED_FORM, 2.0, True, False),
         (planner.LayeredStart.CLOSED_FORM, 2.0, True, True),
+        (planner.LayeredStart.DEPTH_SPLIT, 2.0, True, True),
     ):
         ntf = dataclasses.replace(
             _CONVERGED, relaxation=relaxation, momentum=momentum, line_search=line_search
@@ -559,42 +566,46 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
 
 def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...]:
     """Per step, the bytes the work up to it must touch: the slices rendered so far (all of them
-    before an NTF iteration), the closed form's inputs and outputs where it ran, and the NTF's
-    passes (:func:`ntf_bytes`, one start pass per candidate), the half-resolution fit's first
-    where there is one (``coarse_iterations``)."""
+    before an NTF iteration), the closed form's and the depth split's inputs and outputs where
+    they ran, and the NTF's passes (:func:`ntf_bytes`, one start pass per candidate), the
+    half-resolution fit's first where there is one (``coarse_iterations``)."""
     if plan.mode is Mode.VARIFOCAL:
         return (render_bytes(scene, 1),)
+    Start = planner.LayeredStart
     c, n = scene.color.shape[0], len(plan.stack_dpt)
     kind = plan.config.layered_start if plan.mode is Mode.LAYERED else None
-    closed_form = kind is not planner.LayeredStart.TRANSPARENT and kind is not planner.LayeredStart.VARIFOCAL
-    shown_first = kind is not planner.LayeredStart.TRANSPARENT
-    extra = 2 * _nbytes(steps[0].front, steps[0].back) if closed_form else 0  # 2 slices in, 2 out
-    first_slices = n
-    if shown_first:
-        first_slices = 2 if kind in (None, planner.LayeredStart.CLOSED_FORM) else 1
+    hybrid = kind in (Start.VARIFOCAL_THEN_CLOSED_FORM, Start.VARIFOCAL_THEN_BEST)
+    pair = _nbytes(steps[0].front, steps[0].back)
+    closed = 2 * pair if kind in (None, Start.CLOSED_FORM) or hybrid else 0  # 2 slices in, 2 out
+    split = 0
+    if kind in (Start.DEPTH_SPLIT, Start.VARIFOCAL_THEN_BEST):  # colour and depth in, a pair out
+        split = _nbytes(scene.color, scene.depth_dpt) + pair
+    shown_first = kind is not Start.TRANSPARENT
+    first_slices = {None: 2, Start.CLOSED_FORM: 2, Start.DEPTH_SPLIT: 0}.get(kind, 1)
     geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, plan.display.eye)
     model = _fit_model(geometry, steps[0].front.shape[-2:], steps[0].back.shape[-2:], plan.stack_dpt)
     warm = plan.config.warm_start and init is not None and kind is not None
-    starts = 1 + (warm and kind is not planner.LayeredStart.TRANSPARENT)
+    starts = 1 + (warm and kind is not Start.TRANSPARENT)
     coarse_model, coarse_starts = None, starts
     if kind is not None and plan.config.ntf.coarse_iterations:  # the half-resolution fit first
         half = [decompose.half_hw(x.shape[-2:]) for x in (steps[0].front, steps[0].back)]
         coarse_model = _fit_model(geometry, *half, plan.stack_dpt)
         starts += 1  # its upsampled patterns are one more candidate
-    starts += kind is planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM  # the shown image's objective
+    starts += hybrid + (kind is Start.VARIFOCAL_THEN_BEST)  # the shown image's objective, the split
     out = []
     for k, s in enumerate(steps):
         if k == 0 and shown_first:
-            out.append(
-                render_bytes(scene, first_slices)
-                + (0 if kind is planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM else extra)
-            )
+            out.append(render_bytes(scene, first_slices) + (0 if hybrid else closed + split))
         else:
             coarse = (
                 0 if coarse_model is None else ntf_bytes(coarse_model, c, s.coarse_iterations, coarse_starts)
             )
             out.append(
-                render_bytes(scene, n) + extra + coarse + ntf_bytes(model, c, s.ntf_iterations, starts)
+                render_bytes(scene, n)
+                + closed
+                + split
+                + coarse
+                + ntf_bytes(model, c, s.ntf_iterations, starts)
             )
     return tuple(out)
 
@@ -983,36 +994,33 @@ class _Bench:
             previous[label] = (last.front, last.back)
         default = planner.PlannerConfig().layered_start
         planes = bench_planes_scene(self.size, self.device)
+        paper = planner.LayeredStart.TRANSPARENT
+
+        def cold(start, ntf=None):  # the paper's start with the paper's NTF
+            ntf = ntf or (_PAPER if start is paper else planner.NTFSettings())
+            return planner.PlannerConfig(layered_start=start, ntf=ntf)
+
         for start in planner.LayeredStart:
-            cold = planner.PlannerConfig(layered_start=start)
-            variants.append((f"layered-{start.value}", layered, cold, None))
-            if start in (planner.LayeredStart.TRANSPARENT, default):
-                warm = dataclasses.replace(cold, warm_start=True)
+            variants.append((f"layered-{start.value}", layered, cold(start), None))
+            if start in (paper, default):
+                warm = dataclasses.replace(cold(start), warm_start=True)
                 for label, init in previous.items():
                     variants.append((f"layered-{start.value}-warm-{label}", layered, warm, init))
-        coarse = [  # coarse-to-fine from the paper's start and from the default's, and momentum
+        options = [  # coarse-to-fine from the paper's start too, the others from the default's
             (
-                f"layered-{start.value}-coarse",
+                f"layered-{paper.value}-coarse",
                 layered,
-                planner.PlannerConfig(layered_start=start, ntf=_COARSE),
+                cold(paper, dataclasses.replace(_PAPER, coarse_iterations=10)),
                 None,
             )
-            for start in dict.fromkeys((planner.LayeredStart.TRANSPARENT, default))
         ] + [
-            (f"layered-{default.value}-momentum", layered, planner.PlannerConfig(ntf=_MOMENTUM), None),
-            (
-                f"layered-{default.value}-momentum-line-search",
-                layered,
-                planner.PlannerConfig(ntf=_LINE_SEARCH),
-                None,
-            ),
+            (f"layered-{default.value}-{name}", layered, cold(default, ntf), None)
+            for name, ntf in _OPTIONS.items()
         ]
-        variants += coarse
+        variants += options
         for start in planner.LayeredStart:  # the scene where a plane is no answer
-            variants.append(
-                (f"planes/layered-{start.value}", layered, planner.PlannerConfig(layered_start=start), None)
-            )
-        variants += [(f"planes/{label}", *rest) for label, *rest in coarse]
+            variants.append((f"planes/layered-{start.value}", layered, cold(start), None))
+        variants += [(f"planes/{label}", *rest) for label, *rest in options]
         out, baseline, references = [], {}, {}
         for label, target, config, init in variants:
             scene = planes if label.startswith("planes/") else self.scene
@@ -1024,6 +1032,9 @@ class _Bench:
                 scene, plan, init, repeats=self.repeats, device=self.device, converged=references.get(key)
             )
             k = run.within()
+            ntf = {Mode.LAYERED: plan.config.ntf, Mode.PANEL_ALIGNED: plan.config.refine_settings}.get(
+                plan.mode
+            )
             detail = {
                 "variant": label,
                 "mode": plan.mode.value,
@@ -1031,9 +1042,9 @@ class _Bench:
                 "converged_db": run.converged_db,
                 "step_ms": list(run.step_ms),
                 "ntf_iterations": list(run.ntf_iterations),
-                "coarse_iterations": plan.config.ntf.coarse_iterations if plan.mode is Mode.LAYERED else 0,
-                "momentum": plan.config.ntf.momentum,
-                "line_search": plan.config.ntf.line_search,
+                "coarse_iterations": 0 if ntf is None else ntf.coarse_iterations,
+                "momentum": ntf is not None and ntf.momentum,
+                "line_search": ntf is not None and ntf.line_search,
                 "align_ms": align_ms,
                 "psnr_at_1s_db": next(
                     (p for t, p in zip(run.step_ms[::-1], run.psnr_db[::-1]) if t + align_ms <= 1000.0), None

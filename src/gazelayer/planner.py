@@ -28,10 +28,13 @@ The modes (Sec. 3.2-3.5):
   volume, weighted by U, decomposed by NTF (Eq. 4). What a new target shows first and where its
   NTF starts is ``layered_start`` (:class:`LayeredStart`, issue 19, chosen by measurement): by
   default the stack's slice nearest the focus is rendered first and shown at once as a varifocal
-  image on the back layer (front transparent); the NTF starts from the closed form of Sec. 3.5
-  on the stack's end slices, and its steps are shown once they fit the stack better than that
-  image (the paper's start, transparent layers, and the varifocal image or the closed form alone
-  are the alternatives). With ``warm_start`` the previous patterns (the runtime's) are a second
+  image on the back layer (front transparent); the NTF starts from whichever of the closed form
+  of Sec. 3.5 on the stack's end slices and the scene's depth split
+  (:func:`gazelayer.decompose.depth_split`) fits the stack better, and its steps are shown once
+  they fit the stack better than that image (the paper's start, transparent layers, and the
+  varifocal image, the closed form or the depth split alone are the alternatives). The NTF runs
+  with :class:`NTFSettings`' over-relaxation, momentum and line search by default
+  (:meth:`NTFSettings.paper` is the paper's Eq. 4). With ``warm_start`` the previous patterns (the runtime's) are a second
   candidate start, clamped to ``[warm_floor, 1]`` because a multiplicative update can never lift
   an exact zero; the NTF takes the candidate with the lower objective
   (:func:`gazelayer.decompose.ntf_steps`), so a warm start is used when the volume moved little
@@ -128,10 +131,17 @@ class LayeredStart(enum.Enum):
     #: scheme of Sec. 3.5, applied to the layered stack).
     CLOSED_FORM = "closed_form"
     #: the varifocal image shown at once (as :attr:`VARIFOCAL`), NTF from the closed form (as
-    #: :attr:`CLOSED_FORM`, which converges best); each NTF step is published, but as the
-    #: varifocal image again until its objective is below the varifocal image's, so that what is
-    #: shown never gets worse. The default.
+    #: :attr:`CLOSED_FORM`, which converges better than the varifocal image); each NTF step is
+    #: published, but as the varifocal image again until its objective is below the varifocal
+    #: image's, so that what is shown never gets worse. The default before the depth split.
     VARIFOCAL_THEN_CLOSED_FORM = "varifocal_then_closed_form"
+    #: the depth split of the scene (:func:`gazelayer.decompose.depth_split`: each point's colour
+    #: shared between the layers by its depth), computed without rendering and shown at once; NTF
+    #: starts from it.
+    DEPTH_SPLIT = "depth_split"
+    #: as :attr:`VARIFOCAL_THEN_CLOSED_FORM`, but the NTF starts from whichever of the closed form
+    #: and the depth split fits the stack better (one forward pass more). The default.
+    VARIFOCAL_THEN_BEST = "varifocal_then_best"
 
 
 @dataclass(frozen=True)
@@ -157,7 +167,9 @@ class NTFSettings:
         line_search: an exact line search along each half-step's multiplicative direction
             (Eq. 4's update, the other layer fixed: a quadratic), kept only when it lowers the
             objective further (:func:`gazelayer.decompose.ntf_steps`, issue 19). Needs
-            ``momentum`` (alone it zig-zags).
+            ``momentum`` (alone it zig-zags). Momentum and the line search are on by default
+            since the depth split's start (measured: README, Performance);
+            :meth:`paper` turns every issue-19 option off.
     """
 
     max_iterations: int = 30
@@ -166,8 +178,8 @@ class NTFSettings:
     max_views_side: int | None = None
     relaxation: float = 2.0
     coarse_iterations: int = 0
-    momentum: bool = False
-    line_search: bool = False
+    momentum: bool = True
+    line_search: bool = True
 
     def __post_init__(self) -> None:
         _int_at_least("max_iterations", self.max_iterations, 0)
@@ -185,6 +197,21 @@ class NTFSettings:
             raise ValueError(f"line_search must be a bool, got {self.line_search!r}")
         if self.line_search and not self.momentum:
             raise ValueError("line_search=True needs momentum=True (decompose.ntf_steps)")
+
+    @staticmethod
+    def paper(
+        max_iterations: int = 30, tol: float = 5e-3, *, max_views_side: int | None = None
+    ) -> NTFSettings:
+        """The paper's NTF: Eq. 4's updates as printed in the ratio-of-sums form, without
+        over-relaxation, momentum or line search (what the studies reproducing Sec. 5 run)."""
+        return NTFSettings(
+            max_iterations,
+            tol,
+            max_views_side=max_views_side,
+            relaxation=1.0,
+            momentum=False,
+            line_search=False,
+        )
 
 
 @dataclass(frozen=True)
@@ -207,7 +234,8 @@ class PlannerConfig:
         warm_start: the patterns passed to :func:`steps` as ``init`` (the runtime passes the
             previous job's) are a second candidate start of the layered NTF, taken when their
             objective is lower than ``layered_start``'s.
-        warm_floor: a start (warm or varifocal) is clamped to ``[warm_floor, 1]`` (in (0, 1)).
+        warm_floor: a start (warm, varifocal or the depth split) is clamped to
+            ``[warm_floor, 1]`` (in (0, 1)).
         fusion: how the vergence and gaze sets become the view volume
             (:class:`gazelayer.fusion.FusionSettings`: the strategy, default the paper's, and an
             optional maximum volume size).
@@ -225,7 +253,7 @@ class PlannerConfig:
     ntf: NTFSettings = field(default_factory=NTFSettings)
     panel_aligned_order: int = 10
     panel_aligned_refine: int = 5
-    layered_start: LayeredStart = LayeredStart.VARIFOCAL_THEN_CLOSED_FORM
+    layered_start: LayeredStart = LayeredStart.VARIFOCAL_THEN_BEST
     warm_start: bool = False
     warm_floor: float = 0.05
     fusion: FusionSettings = field(default_factory=FusionSettings)
@@ -781,37 +809,47 @@ def _layered(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         return
     # the slices the first pattern needs are rendered first, the others after it is shown
     start_kind = cfg.layered_start
-    varifocal_first = start_kind is not LayeredStart.CLOSED_FORM
-    if varifocal_first:
-        first = [int(torch.argmin((depths.double() - plan.focus_dpt).abs()))]
-    else:
-        first = [0, n - 1]
-    part = render.focal_stack(scene, depths[first], eye, max_bytes=cfg.max_bytes)
-    hw = tuple(part.shape[-2:])
+    hw = (scene.height, scene.width)
     front_hw = plan.display.front_hw(hw)
-    if varifocal_first:
-        front, back = torch.ones((part.shape[1], *front_hw), device=part.device, dtype=part.dtype), part[0]
-    else:
-        front, back = panel_aligned_closed_form(
-            part[1], part[0], _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order
+
+    def closed_form(near, far):
+        return panel_aligned_closed_form(
+            near, far, _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order
         )
+
+    def split():
+        return decompose.depth_split(
+            scene.color, scene.depth_dpt, plan.front_dpt, plan.back_dpt, front_hw, floor=floor
+        )
+
+    first = {LayeredStart.CLOSED_FORM: [0, n - 1], LayeredStart.DEPTH_SPLIT: []}.get(
+        start_kind, [int(torch.argmin((depths.double() - plan.focus_dpt).abs()))]
+    )
+    part = render.focal_stack(scene, depths[first], eye, max_bytes=cfg.max_bytes) if first else None
+    if start_kind is LayeredStart.CLOSED_FORM:
+        front, back = closed_form(part[1], part[0])
+    elif start_kind is LayeredStart.DEPTH_SPLIT:
+        front, back = split()
+    else:  # the varifocal image
+        front, back = torch.ones((part.shape[1], *front_hw), device=part.device, dtype=part.dtype), part[0]
     yield Step(1, 0, front, back, cfg.ntf.max_iterations == 0)
     if cfg.ntf.max_iterations == 0:
         return
-    stack = torch.empty((n, *part.shape[1:]), device=part.device, dtype=part.dtype)
-    stack[first] = part
+    stack = torch.empty((n, *scene.color.shape), device=scene.color.device, dtype=scene.color.dtype)
     rest = [i for i in range(n) if i not in first]
+    if first:
+        stack[first] = part
     if rest:
         stack[rest] = render.focal_stack(scene, depths[rest], eye, max_bytes=cfg.max_bytes)
     if start_kind is LayeredStart.VARIFOCAL:
         start = (front, back.clamp(floor, 1.0))
         yield from _ntf(plan, scene, stack, start, cfg.ntf, 2, candidates, shown=True)
-    elif start_kind is LayeredStart.CLOSED_FORM:
+    elif start_kind in (LayeredStart.CLOSED_FORM, LayeredStart.DEPTH_SPLIT):
         yield from _ntf(plan, scene, stack, (front, back), cfg.ntf, 2, candidates, shown=True)
     else:
-        closed = panel_aligned_closed_form(
-            stack[-1], stack[0], _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order
-        )
+        closed = closed_form(stack[-1], stack[0])
+        if start_kind is LayeredStart.VARIFOCAL_THEN_BEST:
+            candidates = (split(), *candidates)
         yield from _ntf(plan, scene, stack, closed, cfg.ntf, 2, candidates, beat=(front, back))
 
 

@@ -61,7 +61,6 @@ from gazelayer import displays, planner, render
 from gazelayer.cli import options
 from gazelayer.displays import DisplayKind, Shown, Target
 from gazelayer.evaluate.setup import (
-    PAPER_RELAXATION,
     add_sweep_arguments,
     offsets_dpt,
     spec_from_dict,
@@ -304,7 +303,7 @@ def planner_config(
     the paper's transparent start (Fig. 8 compares the paper's modes step by step; the runtime's
     faster first pattern, :class:`gazelayer.planner.LayeredStart`, is timed by ``gazelayer bench
     --cases time_to_target``)."""
-    ntf = NTFSettings(ntf_iterations, tol, max_views_side=max_views_side, relaxation=PAPER_RELAXATION)
+    ntf = NTFSettings.paper(ntf_iterations, tol, max_views_side=max_views_side)
     return PlannerConfig(
         spacing_dpt=spacing_dpt,
         ntf=ntf,

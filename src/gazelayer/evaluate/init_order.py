@@ -33,7 +33,6 @@ import torch
 from gazelayer import planner, render
 from gazelayer.cli import options
 from gazelayer.displays import Shown
-from gazelayer.evaluate.setup import PAPER_RELAXATION
 from gazelayer.evaluate.windows import crop, full_field_scene, volume_window
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.metrics import psnr
@@ -153,18 +152,18 @@ def run_init_order(
             mode=Mode.PANEL_ALIGNED,
             panel_aligned_order=m,
             panel_aligned_refine=refine_iterations,
-            ntf=NTFSettings(refine_iterations, 0.0, relaxation=PAPER_RELAXATION),
+            ntf=NTFSettings.paper(refine_iterations, 0.0),
         )
         steps, ms = _timed_steps(plan, sc, repeats, dev)
         closed_rows.append((quality(plan, steps[0]), ms[0]))
         refined_rows.append((quality(plan, steps[-1]), sum(ms)))
     # plain NTF on the same two slices: the layered mode with one stack interval across the volume
     two = dict(mode=Mode.LAYERED, spacing_dpt=near - far)
-    plan_k = plan_for(**two, ntf=NTFSettings(refine_iterations, 0.0, relaxation=PAPER_RELAXATION))
+    plan_k = plan_for(**two, ntf=NTFSettings.paper(refine_iterations, 0.0))
     if plan_k.stack_dpt.numel() != 2:
         raise RuntimeError(f"expected the two layer slices, got a stack at {plan_k.stack_dpt.tolist()} dpt")
     steps_k, ms_k = _timed_steps(plan_k, sc, repeats, dev)
-    plan_n = plan_for(**two, ntf=NTFSettings(ntf_iterations, 1e-4, relaxation=PAPER_RELAXATION))
+    plan_n = plan_for(**two, ntf=NTFSettings.paper(ntf_iterations, 1e-4))
     steps_n, ms_n = _timed_steps(plan_n, sc, repeats, dev)
 
     from gazelayer.evaluate.runtime import device_name

@@ -25,7 +25,6 @@ import torch
 from gazelayer import decompose, layers, planner
 from gazelayer.cli import options
 from gazelayer.displays import display_for
-from gazelayer.evaluate.setup import PAPER_RELAXATION
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.optics import prototype
 from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig, Target
@@ -97,7 +96,7 @@ def iteration_ms(
     cfg = PlannerConfig(
         mode=Mode.LAYERED,
         spacing_dpt=spacing_dpt,
-        ntf=NTFSettings(iterations + 1, 0.0, max_views_side=max_views_side, relaxation=PAPER_RELAXATION),
+        ntf=NTFSettings.paper(iterations + 1, 0.0, max_views_side=max_views_side),
         layered_start=LayeredStart.TRANSPARENT,  # the paper's NTF, one iteration per step
     )
     plan = planner.Planner(display, cfg).plan(

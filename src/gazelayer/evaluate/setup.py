@@ -21,15 +21,10 @@ from gazelayer.focus import ModeThresholds
 from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
 from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig
 
-#: The studies' NTF update: Eq. 4 as the paper runs it (no over-relaxation, issue 19's faster
-#: runtime default), the decomposition every study's numbers were measured with.
-PAPER_RELAXATION = 1.0
-
 __all__ = [
     "ARCHITECTURES",
     "DisplayKind",
     "StudySize",
-    "PAPER_RELAXATION",
     "make_architecture",
     "spec_to_dict",
     "spec_from_dict",
@@ -86,11 +81,7 @@ class StudySize:
         decompositions of one target; the runtime's faster first pattern for a new target,
         :class:`gazelayer.planner.LayeredStart`, is measured by ``gazelayer bench --cases
         time_to_target``)."""
-        ntf = NTFSettings(
-            max_iterations=self.ntf_iterations,
-            max_views_side=self.max_views_side,
-            relaxation=PAPER_RELAXATION,
-        )
+        ntf = NTFSettings.paper(self.ntf_iterations, max_views_side=self.max_views_side)
         return PlannerConfig(
             thresholds,
             spacing_dpt=self.spacing_dpt,
