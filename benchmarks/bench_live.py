@@ -80,7 +80,9 @@ def live(
     fake = FakePupilCapture(lambda: state["gaze"])
     clock = RealClock()
     spec = DriveSpec.from_display(display)
-    planner = PlannerConfig(ntf=NTFSettings(max_iterations=30), layered_start=start, warm_start=True)
+    # the paper's start runs the paper's NTF (Eq. 4), every other start the default NTF
+    ntf = NTFSettings.paper(30) if start is LayeredStart.TRANSPARENT else NTFSettings(max_iterations=30)
+    planner = PlannerConfig(ntf=ntf, layered_start=start, warm_start=True)
     log = _Log()
     rt = Runtime(
         display,
@@ -145,8 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--starts",
         nargs="+",
-        default=["transparent", "varifocal_then_closed_form"],
-        help="LayeredStart values",
+        default=["transparent", "varifocal_then_closed_form", PlannerConfig().layered_start.value],
+        help="LayeredStart values (the paper's start runs the paper's NTF, the others the default NTF)",
     )
     ap.add_argument(
         "--accuracy-deg", type=float, default=1.0, help="the tracker accuracy the runtime assumes"

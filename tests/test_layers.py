@@ -317,6 +317,42 @@ class TestStackModel:
         assert torch.allclose(ref.adjoint(layers.Layer.BACK, front, y), a_ref, atol=1e-5)
         assert layers.chunk_elements("cpu") == 6 * 32 * 32 * 5
 
+    def test_lerp_views_are_the_views_of_the_lerp(self):
+        """Views are linear in the pattern: :meth:`StackModel.lerp_views` of two patterns' views
+        are the views of their combination (any weight), through the perceive and the adjoint."""
+        model = self._model()
+        front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
+        y = torch.randn(1, 3, 3, 32, 32, generator=torch.Generator().manual_seed(5))
+        for layer, (p0, p1) in (
+            (layers.Layer.BACK, (back, _rand(3, 32, 32, seed=2))),
+            (layers.Layer.FRONT, (front, _rand(3, 16, 16, seed=3))),
+        ):
+            v0, v1 = model.layer_views(layer, p0), model.layer_views(layer, p1)
+            for weight in (0.3, 1.7, -0.4):
+                got = model.lerp_views(v0, v1, weight)
+                want = model.layer_views(layer, torch.lerp(p0, p1, weight))
+                torch.testing.assert_close(got.pattern, want.pattern)
+                other = model.layer_views(layers.Layer.FRONT if layer is layers.Layer.BACK else layers.Layer.BACK, front if layer is layers.Layer.BACK else back)  # fmt: skip
+                pair = (other, got) if layer is layers.Layer.BACK else (got, other)
+                ref = (other, want) if layer is layers.Layer.BACK else (want, other)
+                torch.testing.assert_close(
+                    model.perceive_views(*pair), model.perceive_views(*ref), atol=1e-6, rtol=0
+                )
+                fixed = model.adjoint_views(layers.Layer.FRONT if layer is layers.Layer.BACK else layers.Layer.BACK, got, y)  # fmt: skip
+                fixed_ref = model.adjoint_views(layers.Layer.FRONT if layer is layers.Layer.BACK else layers.Layer.BACK, want, y)  # fmt: skip
+                torch.testing.assert_close(fixed, fixed_ref, atol=1e-5, rtol=0)
+
+    def test_lerp_views_refuses_what_it_cannot_combine(self):
+        model = self._model()
+        ones, back = torch.ones(3, 32, 32), _rand(3, 32, 32, seed=1)
+        flat, views = model.layer_views(layers.Layer.BACK, ones), model.layer_views(layers.Layer.BACK, back)
+        assert model.lerp_views(flat, views, 0.5) is None  # a constant pattern keeps no views
+        front = model.layer_views(layers.Layer.FRONT, _rand(3, 16, 16))
+        assert model.lerp_views(front, views, 0.5) is None
+        eq1 = self._model(sampling=layers.PupilSampling.EQ1)
+        v = eq1.layer_views(layers.Layer.BACK, back)
+        assert eq1.lerp_views(v, v, 0.5) is None
+
     def test_max_views_side_caps_eq1(self):
         eq1 = layers.PupilSampling.EQ1
         full, capped = self._model(sampling=eq1), self._model(max_views_side=3, sampling=eq1)

@@ -565,9 +565,13 @@ def ntf_steps(
         perceived = a_front.forward_views(a_front.views(front))
         return a_front, perceived, float(weighted_objective(target, perceived, w_active))
 
-    def search(op: LayerOperator, p0: torch.Tensor, per0: torch.Tensor, p1: torch.Tensor, vp1, per1):
-        """The line search along ``d = p1 - p0`` (``per0``, ``per1``: their stacks; ``vp1``:
-        ``p1``'s views): the point kept, its views, its stack, its objective and the step ``a``."""
+    def search(
+        op: LayerOperator, p0: torch.Tensor, per0: torch.Tensor, p1: torch.Tensor, vp1, per1, vp0=None
+    ):
+        """The line search along ``d = p1 - p0`` (``per0``, ``per1``: their stacks; ``vp0``,
+        ``vp1``: their views, ``vp0`` where known): the point kept, its views, its stack, its
+        objective and the step ``a``. An unclamped point's views and stack are the linear
+        combinations of the ends' (no transform, no forward pass)."""
         fd = per1 - per0
         den = float((w_active * (fd * fd).flatten(1).sum(1, dtype=torch.float64)).sum())
         num = float((w_active * ((target - per0) * fd).flatten(1).sum(1, dtype=torch.float64)).sum())
@@ -575,10 +579,14 @@ def ntf_steps(
         obj1 = float(weighted_objective(target, per1, w_active))
         if a == 1.0:
             return p1, vp1, per1, obj1, 1.0
-        free = p0 + a * (p1 - p0)
+        free = torch.lerp(p0, p1, a)
         p = free.clamp(0.0, 1.0)
-        vp = op.views(p)
-        per = fd.mul_(a).add_(per0) if torch.equal(p, free) else op.forward_views(vp)
+        if torch.equal(p, free):
+            vp = (None if vp0 is None else model.lerp_views(vp0, vp1, a)) or op.views(p)
+            per = fd.mul_(a).add_(per0)
+        else:
+            vp = op.views(p)
+            per = op.forward_views(vp)
         obj = float(weighted_objective(target, per, w_active))
         return (p, vp, per, obj, a) if obj <= obj1 else (p1, vp1, per1, obj1, 1.0)
 
@@ -632,8 +640,8 @@ def ntf_steps(
                 b = step(a_back, b0, p, omega)
                 vb = a_back.views(b)
                 p1 = a_back.forward_views(vb)
-                if line_search:
-                    b, vb, p, cur, a = search(a_back, b0, p, b, vb, p1)
+                if line_search:  # op's fixed layer: b0's views
+                    b, vb, p, cur, a = search(a_back, b0, p, b, vb, p1, op.fixed)
                     steps += (a,)
                 else:
                     p, cur = p1, float(weighted_objective(target, p1, w_active))

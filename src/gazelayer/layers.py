@@ -1288,6 +1288,25 @@ class StackModel:
             return LayerViews(layer, pattern, None)
         return LayerViews(layer, pattern, self._cells.views(0 if layer is Layer.FRONT else 1, pattern))
 
+    def lerp_views(self, start: LayerViews, end: LayerViews, weight: float) -> LayerViews | None:
+        """The :meth:`layer_views` of ``start.pattern + weight (end.pattern - start.pattern)`` from
+        the two sets of views, with no transform: every view is linear in the pattern (the
+        same values to float rounding). ``None`` where they cannot be combined (Eq. 1's grid, a
+        constant pattern's missing views, other layers); ``weight`` is any real number."""
+        if start.layer is not end.layer or start.views is None or end.views is None:
+            return None
+        k0, k1 = start.views, end.views
+        if k0.flat or k1.flat:
+            return None
+        pieces = tuple(
+            tuple((a0, torch.lerp(v0, v1, weight)) for (a0, v0), (_, v1) in zip(p0, p1))
+            for p0, p1 in zip(k0.pieces, k1.pieces)
+        )
+        pattern = torch.lerp(start.pattern, end.pattern, weight)
+        return LayerViews(
+            start.layer, pattern, _Kept(torch.lerp(k0.retinal, k1.retinal, weight), False, pieces)
+        )
+
     def perceive_views(self, front: LayerViews, back: LayerViews) -> torch.Tensor:
         """:meth:`perceive` of two :meth:`layer_views`."""
         if front.views is None or back.views is None:
