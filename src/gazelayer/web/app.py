@@ -88,8 +88,14 @@ class ViewerConfig:
     fov_deg: float | None = None
     workers: int = 2
     max_queue: int = 4
-    effort: Effort = Effort(NTFSettings(max_iterations=8, max_views_side=5), spacing_dpt=0.1)
-    preview_effort: Effort = Effort(NTFSettings(max_iterations=3, max_views_side=3), spacing_dpt=0.25)
+    # the over-relaxed updates alone (not the runtime's momentum and line search, which cost
+    # 1.2-1.6x per iteration): the viewer's budgets were measured with them
+    effort: Effort = Effort(
+        NTFSettings(max_iterations=8, max_views_side=5, momentum=False, line_search=False), spacing_dpt=0.1
+    )
+    preview_effort: Effort = Effort(
+        NTFSettings(max_iterations=3, max_views_side=3, momentum=False, line_search=False), spacing_dpt=0.25
+    )
     max_upload_bytes: int = 16 * 2**20
     max_uploads: int = 8
     max_cached: int = 32
