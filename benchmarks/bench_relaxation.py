@@ -33,8 +33,8 @@ def main(argv: list[str] | None = None) -> int:
                 ntf = planner.NTFSettings(relaxation=omega, momentum=False, line_search=False)
                 cfg = planner.PlannerConfig(layered_start=start, ntf=ntf)
                 plan = planner.Planner(display, cfg).plan(target)
-                refs = refs or bench.converged_patterns(scene, plan)
-                r = bench.time_to_target(scene, plan, repeats=args.repeats, converged=refs)
+                refs = refs or bench.Reference.of(scene, plan)
+                r = bench.time_to_target(scene, plan, repeats=args.repeats, reference=refs)
                 shown = [k for k, t in enumerate(r.step_ms) if t <= 1000]
                 at_1s = r.psnr_db[shown[-1]] if shown else math.nan
                 k = r.within()

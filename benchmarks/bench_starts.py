@@ -1,7 +1,7 @@
 """The layered starts and NTF options at equal time on more scenes than ``gazelayer bench``'s two
 (issue 19): the PSNR shown at 0.1 / 0.25 / 0.5 / 1 / 2 s after a new layered target and the time
 to within 1 dB of the converged patterns (``gazelayer.bench.time_to_target``, one reference per
-scene from ``gazelayer.bench.converged_patterns``), for the previous default (varifocal image,
+scene, ``gazelayer.bench.Reference.of``), for the previous default (varifocal image,
 then NTF from the closed form, over-relaxed updates alone), the same with momentum and the line
 search, and the depth split's start (``VARIFOCAL_THEN_BEST``) with either NTF::
 
@@ -82,10 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.scenes.split(","):
         scene, volume = scene_and_volume(name, args.size)
         target = displays.Target((volume.near_dpt + volume.far_dpt) / 2, volume)
-        refs = bench.converged_patterns(scene, planner.Planner(display).plan(target))
+        ref = bench.Reference.of(scene, planner.Planner(display).plan(target))
         for label, config in variants.items():
             plan = planner.Planner(display, config).plan(target)
-            run = bench.time_to_target(scene, plan, repeats=args.repeats, converged=refs)
+            run = bench.time_to_target(scene, plan, repeats=args.repeats, reference=ref)
             shown = [
                 next((p for t, p in zip(run.step_ms[::-1], run.psnr_db[::-1]) if t <= limit), None)
                 for limit in TIMES_MS

@@ -89,6 +89,7 @@ __all__ = [
     "ntf_bytes",
     "render_bytes",
     "TargetRun",
+    "Reference",
     "time_to_target",
     "bench_scene",
     "bench_planes_scene",
@@ -473,6 +474,42 @@ def _psnr_db(model: layers.StackModel | None, stack, weights, front, back) -> fl
     return math.inf if mse == 0 else -10 * math.log10(mse)
 
 
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """What the steps of a target are judged against (:func:`time_to_target`), the same for every
+    start and option of one target on one scene.
+
+    Attributes:
+        stack: the plan's focal stack ``(N, C, H, W)`` (the varifocal mode: its image, ``N = 1``).
+        weights: its slice weights ``(N,)``.
+        judge: the judging eye's model (the accurate eye's default cells); ``None`` in the
+            varifocal mode, whose only step is its target.
+        converged_db: the best PSNR of the converged patterns (:func:`converged_patterns`), dB.
+    """
+
+    stack: torch.Tensor
+    weights: torch.Tensor
+    judge: layers.StackModel | None
+    converged_db: float
+
+    @staticmethod
+    def of(scene: Scene, plan: planner.Plan, device=None) -> Reference:
+        """The reference of ``plan``'s target on ``scene`` (the converged patterns computed)."""
+        device = scene.color.device if device is None else torch.device(device)
+        eye = plan.display.eye
+        if plan.mode is Mode.VARIFOCAL:
+            image = render.dof_image(scene, plan.focus_dpt, eye)[None]
+            return Reference(image, torch.ones(1, dtype=torch.float64), None, math.inf)
+        stack = render.focal_stack(scene, plan.stack_dpt, eye)
+        hw = (scene.height, scene.width)
+        geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, eye)
+        judge = layers.StackModel.create(
+            geometry, plan.display.front_hw(hw), hw, plan.stack_dpt, device=device
+        )
+        best = max(_psnr_db(judge, stack, plan.weights, *ref) for ref in converged_patterns(scene, plan))
+        return Reference(stack, plan.weights, judge, best)
+
+
 def time_to_target(
     scene: Scene,
     plan: planner.Plan,
@@ -480,14 +517,13 @@ def time_to_target(
     *,
     repeats: int = 3,
     device=None,
-    converged: list[tuple[torch.Tensor, torch.Tensor]] | None = None,
+    reference: Reference | None = None,
 ) -> TargetRun:
     """Time ``plan`` (a new target, see the module docstring) on ``scene`` through
     :func:`gazelayer.planner.steps` from ``init`` (the previous patterns, or ``None``): one
     warm-up run, then ``repeats`` timed runs (the plan is made again inside each, from its
-    target); every step's patterns are judged after the timing. ``converged``: candidates for the
-    converged patterns of this target (:func:`converged_patterns`; computed when ``None``), the
-    best-rated is the reference."""
+    target); every step's patterns are judged after the timing, against ``reference``
+    (:meth:`Reference.of` the plan when ``None``)."""
     device = scene.color.device if device is None else torch.device(device)
     maker = planner.Planner(plan.display, plan.config)
 
@@ -506,26 +542,12 @@ def time_to_target(
         raise RuntimeError("the steps of one plan differ between runs")
     step_ms = tuple(statistics.median(r[k][0] for r in runs) for k in range(len(runs[0])))
     steps = [s for _, s in runs[0]]
-    eye = plan.display.eye
-    if plan.mode is Mode.VARIFOCAL:
-        target = render.dof_image(scene, plan.focus_dpt, eye)[None]
-        weights = torch.ones(1, dtype=torch.float64)
-        judge = None
-        converged_db = math.inf
-    else:
-        target = render.focal_stack(scene, plan.stack_dpt, eye)
-        weights = plan.weights
-        geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, eye)
-        judge = layers.StackModel.create(
-            geometry, steps[0].front.shape[-2:], steps[0].back.shape[-2:], plan.stack_dpt, device=device
-        )
-        refs = converged_patterns(scene, plan) if converged is None else converged
-        converged_db = max(_psnr_db(judge, target, weights, *ref) for ref in refs)
-    psnr = tuple(_psnr_db(judge, target, weights, s.front, s.back) for s in steps)
+    ref = Reference.of(scene, plan, device) if reference is None else reference
+    psnr = tuple(_psnr_db(ref.judge, ref.stack, ref.weights, s.front, s.back) for s in steps)
     return TargetRun(
         step_ms,
         psnr,
-        converged_db,
+        ref.converged_db,
         tuple(s.ntf_iterations for s in steps),
         _step_bytes(scene, plan, steps, init),
     )
@@ -540,7 +562,7 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
     with momentum (:attr:`gazelayer.planner.NTFSettings.momentum`), better still there, and that
     with the line search (:attr:`gazelayer.planner.NTFSettings.line_search`), and the last from
     the depth split (:func:`gazelayer.decompose.depth_split`), the best there.
-    :func:`time_to_target` takes the one the judging eye rates best."""
+    :meth:`Reference.of` takes the one the judging eye rates best."""
     out = []
     for start, relaxation, momentum, line_search in (
         (planner.LayeredStart.TRANSPARENT, 1.0, False, False),
@@ -1025,11 +1047,11 @@ class _Bench:
         for label, target, config, init in variants:
             scene = planes if label.startswith("planes/") else self.scene
             plan = planner.Planner(self.display, config).plan(target)
-            key = (scene.name, plan.mode)  # every start of one target shares its converged patterns
-            if plan.mode is not Mode.VARIFOCAL and key not in references:
-                references[key] = converged_patterns(scene, plan)
+            key = (scene.name, plan.mode)  # every start of one target shares its reference
+            if key not in references:
+                references[key] = Reference.of(scene, plan, self.device)
             run = time_to_target(
-                scene, plan, init, repeats=self.repeats, device=self.device, converged=references.get(key)
+                scene, plan, init, repeats=self.repeats, device=self.device, reference=references[key]
             )
             k = run.within()
             ntf = {Mode.LAYERED: plan.config.ntf, Mode.PANEL_ALIGNED: plan.config.refine_settings}.get(
