@@ -824,10 +824,18 @@ class _CellPlan:
 
     def _up(self, x: torch.Tensor) -> torch.Tensor:
         """``U``: front grid ``(C, h, w)`` -> retina (bilinear, clamped edges, ``align_corners=False``:
-        the fast model's unshifted sampling of the front)."""
-        if tuple(x.shape[-2:]) == self.grid.hw:
+        the fast model's unshifted sampling of the front); for integer ratios the ``lerp`` of slices
+        of :func:`_lerp_phases` (the phases :meth:`_up_adjoint` scatters with), else ``interpolate``."""
+        (h, w), (hh, ww) = x.shape[-2:], self.grid.hw
+        if (h, w) == (hh, ww):
             return x
-        return F.interpolate(x[None], size=self.grid.hw, mode="bilinear", align_corners=False)[0]
+        if hh % h or ww % w:
+            return F.interpolate(x[None], size=self.grid.hw, mode="bilinear", align_corners=False)[0]
+        rows = x.new_empty((x.shape[0], h + 2, ww))
+        _lerp_phases(_replicate_pad(x, 1), _axis_phases(w, ww, 0.0), w, 1, -1, rows)
+        out = x.new_empty((x.shape[0], hh, ww))
+        _lerp_phases(rows, _axis_phases(h, hh, 0.0), h, 1, -2, out)
+        return out
 
     def _up_adjoint(self, y: torch.Tensor) -> torch.Tensor:
         """``U^T``: ``(..., H, W)`` -> ``(..., h, w)``; for integer ratios the bilinear weights'
