@@ -485,7 +485,6 @@ def ntf_steps(
     target = stack[active]
     w_active = wts[active]
     w4 = w_active.to(stack.dtype)[:, None, None, None]
-    weighted_target = w4 * target
     needed = fit_cost(
         geometry,
         front_hw,
@@ -513,6 +512,10 @@ def ntf_steps(
         dtype=stack.dtype,
         max_bytes=max_bytes,
     )
+    weighted = None  # the adjoint's input for the ratio of sums: w * target (written once), w * perceived
+    if update is Update.RATIO_OF_SUMS:
+        weighted = torch.empty((2, *target.shape), device=target.device, dtype=target.dtype)
+        torch.mul(w4, target, out=weighted[0])
 
     if init is None:
         front = torch.ones((c, *front_hw), device=stack.device, dtype=stack.dtype)
@@ -552,12 +555,13 @@ def ntf_steps(
         """The multiplicative update of ``pattern`` through ``op`` (its layer -> the stack), its
         ratio raised to ``omega``."""
         if update is Update.RATIO_OF_SUMS:
-            num, den = op.adjoint(torch.stack([weighted_target, w4 * perceived]))
-            ratio = (num + eps) / (den + eps)
+            torch.mul(w4, perceived, out=weighted[1])
+            num, den = op.adjoint(weighted)
+            ratio = num.add_(eps).div_(den.add_(eps))
         else:
             num, den = op.adjoint_per_slice(torch.stack([target, perceived]))
             ratio = (w4 * (num + eps) / (den + eps)).sum(0)
-        return (pattern * (ratio if omega == 1.0 else ratio.pow(omega))).clamp(0.0, 1.0)
+        return (pattern * (ratio if omega == 1.0 else ratio.pow_(omega))).clamp_(0.0, 1.0)
 
     def start(front: torch.Tensor, back: torch.Tensor):
         """The operator of the front update, the perceived stack and the objective at a start."""
