@@ -273,7 +273,8 @@ def weighted_objective(target: torch.Tensor, perceived: torch.Tensor, weights: t
     scalar), i.e. the weighted sum of squared errors divided by the pixels per slice ``C H W``.
     ``target`` and ``perceived`` are ``(N, C, H, W)``, ``weights`` ``(N,)``. The differences are
     taken in the inputs' dtype (one correctly rounded subtraction, relative error 6e-8 in float32)
-    and their squares summed in float64 (no float64 copies of the stacks: 4x faster at 256 px)."""
+    and their squares summed in float64 (no float64 copies of the inputs, 4x faster at 256 px; the
+    sum itself casts the squares to one float64 temporary)."""
     d = target - perceived
     err = d.mul_(d).flatten(1).sum(dim=1, dtype=torch.float64) / d[0].numel()
     return (weights.double() * err).sum()
