@@ -520,6 +520,21 @@ class TestCoarseToFine:
 
 
 class TestConfig:
+    def test_paper_settings_turn_every_issue_19_option_off(self):
+        from gazelayer.evaluate.setup import StudySize
+
+        default = NTFSettings()
+        assert default.relaxation == 2.0 and default.momentum and default.line_search
+        paper = NTFSettings.paper(12, 1e-4, max_views_side=5)
+        assert (paper.max_iterations, paper.tol, paper.max_views_side) == (12, 1e-4, 5)
+        assert paper.relaxation == 1.0 and not paper.momentum and not paper.line_search
+        assert paper.coarse_iterations == 0 and paper.update is default.update
+        # the studies reproduce the paper: its NTF from its transparent start
+        size = StudySize(n_px=16, ntf_iterations=9, max_views_side=3)
+        cfg = size.planner_config()
+        assert cfg.ntf == NTFSettings.paper(9, max_views_side=3)
+        assert cfg.layered_start is LayeredStart.TRANSPARENT
+
     def test_invalid(self):
         with pytest.raises(ValueError, match="max_iterations"):
             NTFSettings(max_iterations=-1)
