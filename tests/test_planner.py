@@ -243,6 +243,23 @@ class TestSteps:
         last = run(plan, ramp, callback=lambda i, f, b: seen.append(i))
         assert seen == [1, 2, 3] and last.final
 
+    def test_max_steps_is_what_steps_publishes(self, ramp):
+        """:func:`max_steps` for every mode and layered start, against the steps made without a
+        tolerance (so that none stops early)."""
+        from gazelayer.planner import max_steps
+
+        ntf = NTFSettings(3, tol=0.0)
+        configs = [(PlannerConfig(ntf=ntf, layered_start=start), 0.3) for start in LayeredStart]
+        configs += [(PlannerConfig(ntf=ntf, panel_aligned_refine=2), 0.1), (PlannerConfig(ntf=ntf), 0.01)]
+        modes = set()
+        for cfg, half_width in configs:
+            plan = Planner(DISPLAY, cfg).plan(_target(1.2, half_width))
+            modes.add(plan.mode)
+            assert len(list(steps(plan, ramp))) == max_steps(plan), (plan.mode, cfg.layered_start)
+        assert modes == set(Mode)
+        with pytest.raises(ValueError, match="plan"):
+            max_steps("plan")
+
     def test_invalid(self, ramp):
         plan = Planner(DISPLAY).plan(_target(1.2, 0.3))
         with pytest.raises(ValueError, match="pitch"):

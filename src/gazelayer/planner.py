@@ -81,6 +81,7 @@ from gazelayer.scene import Scene
 
 __all__ = [
     "LayeredStart",
+    "max_steps",
     "NTFSettings",
     "PlannerConfig",
     "Reading",
@@ -879,6 +880,24 @@ def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | No
             raise ValueError(f"init must be (front, back) tensors of shapes {want[0]} and {want[1]}")
     cost.check(plan_cost(plan, scene), plan.config.max_bytes)  # before any work
     return _work(plan, scene, init)
+
+
+def max_steps(plan: Plan) -> int:
+    """The most :class:`Step` that :func:`steps` publishes for ``plan`` (fewer when the NTF's
+    ``tol`` stops it; one more when a warm start is taken): one for a plane; the closed form and
+    its ``panel_aligned_refine`` iterations; in the layered mode the start's first pattern (none
+    for :attr:`LayeredStart.TRANSPARENT`), the NTF's start for the hybrids (they publish every
+    NTF step, its start included) and ``max_iterations``."""
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan must be a planner.Plan, got {type(plan).__name__}")
+    cfg = plan.config
+    if plan.mode is Mode.VARIFOCAL:
+        return 1
+    if plan.mode is Mode.PANEL_ALIGNED:
+        return 1 + cfg.panel_aligned_refine
+    hybrid = (LayeredStart.VARIFOCAL_THEN_CLOSED_FORM, LayeredStart.VARIFOCAL_THEN_BEST)
+    first = 0 if cfg.layered_start is LayeredStart.TRANSPARENT else 2 if cfg.layered_start in hybrid else 1
+    return first + cfg.ntf.max_iterations
 
 
 def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:

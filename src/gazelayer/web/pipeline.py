@@ -105,16 +105,7 @@ def _planned_steps(arch, target: planner.Target) -> int:
         plan = planner.Planner(arch.display, arch.config).fixed(arch.front_dpt, arch.back_dpt)
     else:
         return 1
-    cfg = plan.config
-    # the layered start's own steps: its first pattern, and the hybrid's NTF start
-    first = {
-        planner.LayeredStart.TRANSPARENT: 0,
-        planner.LayeredStart.VARIFOCAL_THEN_CLOSED_FORM: 2,
-        planner.LayeredStart.VARIFOCAL_THEN_BEST: 2,
-    }
-    return {Mode.VARIFOCAL: 1, Mode.PANEL_ALIGNED: 1 + cfg.panel_aligned_refine}.get(
-        plan.mode, first.get(cfg.layered_start, 1) + cfg.ntf.max_iterations
-    )
+    return planner.max_steps(plan)
 
 
 def _check_gaze(scene: Scene, req: ComputeRequest, name: str) -> tuple[float, float]:
