@@ -37,6 +37,17 @@ def ramp():
     return Scene(torch.rand(3, N_PX, N_PX, generator=g), depth, DISPLAY.fov_rad, "ramp")
 
 
+def _planes() -> Scene:
+    """Two planes on the layers of ``Target(1.15, ViewVolume(1.3, 1.0))``: the left half at 1.3 dpt,
+    the right at 1.0, textured at the front's resolution (where the depth split is exact)."""
+    g = torch.Generator().manual_seed(2)
+    low = torch.rand(3, N_PX // 2, N_PX // 2, generator=g)
+    color = torch.nn.functional.interpolate(low[None], size=(N_PX, N_PX), mode="bilinear")[0]
+    depth = torch.full((N_PX, N_PX), 1.0)
+    depth[:, : N_PX // 2] = 1.3
+    return Scene(color, depth, DISPLAY.fov_rad, "planes")
+
+
 def _options(ntf: NTFSettings) -> dict:
     """The NTF options of ``ntf`` as :func:`gazelayer.decompose.ntf` takes them."""
     return dict(relaxation=ntf.relaxation, momentum=ntf.momentum, line_search=ntf.line_search)
@@ -384,12 +395,7 @@ class TestLayeredStart:
         the ramp (whose depths reach beyond the volume)."""
         from gazelayer.panel_aligned import panel_aligned_closed_form
 
-        g = torch.Generator().manual_seed(2)
-        low = torch.rand(3, N_PX // 2, N_PX // 2, generator=g)
-        color = torch.nn.functional.interpolate(low[None], size=(N_PX, N_PX), mode="bilinear")[0]
-        depth = torch.full((N_PX, N_PX), 1.0)
-        depth[:, : N_PX // 2] = 1.3
-        planes = Scene(color, depth, DISPLAY.fov_rad, "planes")
+        planes = _planes()
         cfg = PlannerConfig(ntf=NTFSettings(2, tol=0.0), layered_start=LayeredStart.VARIFOCAL_THEN_BEST)
         taken = {}
         for scene in (planes, ramp):
@@ -417,6 +423,26 @@ class TestLayeredStart:
             res = self._fit(scene, plan, best, 2)
             assert out[-1].objectives == pytest.approx(res.objective.tolist(), rel=1e-3)
         assert taken == {"planes": "split", "ramp": "closed"}
+
+    def test_default_does_not_depend_on_the_thread_count(self, ramp):
+        """Beyond float rounding (issue 19): the default start and NTF (the depth split taken on the
+        planes, the closed form on the ramp) on 1 and 2 torch threads. Measured: the planes agree
+        exactly; on the ramp the patterns' rounding difference grows about 2x per iteration
+        (3e-6 after 3, 3e-5 after 6) while the objectives agree to 2e-7."""
+        target = Target(1.15, ViewVolume(1.3, 1.0))
+        plan = Planner(DISPLAY, PlannerConfig(ntf=NTFSettings(6, tol=0.0))).plan(target)
+        before = torch.get_num_threads()
+        out = []
+        try:
+            for threads in (1, 2):
+                torch.set_num_threads(threads)
+                out.append([list(steps(plan, scene))[-1] for scene in (_planes(), ramp)])
+        finally:
+            torch.set_num_threads(before)
+        for one, two in zip(*out):
+            torch.testing.assert_close(one.front, two.front, atol=2e-4, rtol=0)
+            torch.testing.assert_close(one.back, two.back, atol=2e-4, rtol=0)
+            assert one.objectives == pytest.approx(two.objectives, rel=2e-6)
 
     def test_warm_start_taken_only_when_its_objective_is_lower(self, ramp):
         cfg = PlannerConfig(
