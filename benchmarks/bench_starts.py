@@ -35,6 +35,10 @@ def _noise(size: int, seed: int) -> torch.Tensor:
     return up[0].clamp(0, 1)
 
 
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1f}"
+
+
 def scene_and_volume(name: str, size: int) -> tuple[Scene, ViewVolume]:
     """The scene ``name`` at the prototype's pitch and its layered view volume (dpt)."""
     fov = prototype().window(size).back.fov_rad
@@ -102,10 +106,9 @@ def main(argv: list[str] | None = None) -> int:
                 "converged_db": run.converged_db,
             }
             out[f"{name}/{label}"] = row
-            fmt = lambda x: "-" if x is None else f"{x:.1f}"
             print(
                 f"{name:7s} {label:40s} first {row['first_ms']:6.1f} ms, within 1 dB "
-                f"{fmt(row['within_1db_ms']):>7s} ms, shown {' / '.join(fmt(x) for x in shown)}, "
+                f"{_fmt(row['within_1db_ms']):>7s} ms, shown {' / '.join(_fmt(x) for x in shown)}, "
                 f"final {row['final_db']:.1f} ({row['ntf_iterations']} it, {row['last_ms']:.0f} ms), "
                 f"converged {row['converged_db']:.1f}",
                 flush=True,

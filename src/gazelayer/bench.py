@@ -596,7 +596,7 @@ def _step_bytes(scene: Scene, plan: planner.Plan, steps, init) -> tuple[int, ...
     Start = planner.LayeredStart
     c, n = scene.color.shape[0], len(plan.stack_dpt)
     kind = plan.config.layered_start if plan.mode is Mode.LAYERED else None
-    hybrid = kind in (Start.VARIFOCAL_THEN_CLOSED_FORM, Start.VARIFOCAL_THEN_BEST)
+    hybrid = kind is not None and kind.hybrid
     pair = _nbytes(steps[0].front, steps[0].back)
     closed = 2 * pair if kind in (None, Start.CLOSED_FORM) or hybrid else 0  # 2 slices in, 2 out
     split = 0

@@ -144,6 +144,12 @@ class LayeredStart(enum.Enum):
     #: and the depth split fits the stack better (one forward pass more). The default.
     VARIFOCAL_THEN_BEST = "varifocal_then_best"
 
+    @property
+    def hybrid(self) -> bool:
+        """Whether the varifocal image is shown first and the NTF starts elsewhere, every NTF step
+        (its start included) published, as that image until one fits better."""
+        return self in (LayeredStart.VARIFOCAL_THEN_CLOSED_FORM, LayeredStart.VARIFOCAL_THEN_BEST)
+
 
 @dataclass(frozen=True)
 class NTFSettings:
@@ -847,7 +853,7 @@ def _layered(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         yield from _ntf(plan, scene, stack, start, cfg.ntf, 2, candidates, shown=True)
     elif start_kind in (LayeredStart.CLOSED_FORM, LayeredStart.DEPTH_SPLIT):
         yield from _ntf(plan, scene, stack, (front, back), cfg.ntf, 2, candidates, shown=True)
-    else:
+    else:  # a hybrid
         closed = closed_form(stack[-1], stack[0])
         if start_kind is LayeredStart.VARIFOCAL_THEN_BEST:
             candidates = (split(), *candidates)
@@ -895,8 +901,8 @@ def max_steps(plan: Plan) -> int:
         return 1
     if plan.mode is Mode.PANEL_ALIGNED:
         return 1 + cfg.panel_aligned_refine
-    hybrid = (LayeredStart.VARIFOCAL_THEN_CLOSED_FORM, LayeredStart.VARIFOCAL_THEN_BEST)
-    first = 0 if cfg.layered_start is LayeredStart.TRANSPARENT else 2 if cfg.layered_start in hybrid else 1
+    start = cfg.layered_start
+    first = 0 if start is LayeredStart.TRANSPARENT else 2 if start.hybrid else 1
     return first + cfg.ntf.max_iterations
 
 
