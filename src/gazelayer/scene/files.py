@@ -240,9 +240,10 @@ def load_depth(depth_path, depth_unit: DepthUnit | None = None, *, device=None) 
         device: torch device of the tensor.
 
     Raises:
-        ValueError naming the file (unreadable, an 8-bit image, larger than
-        :data:`MAX_IMAGE_PX` a side, NaN, inf or negative diopters, zero or negative metric
-        depth); FileNotFoundError for a missing file.
+        ValueError: naming the file (unreadable, an 8-bit image, larger than
+            :data:`MAX_IMAGE_PX` a side, NaN, inf or negative diopters, zero or negative metric
+            depth).
+        FileNotFoundError: for a missing file.
     """
     return read_depth(depth_path, depth_unit, device=device).depth_dpt
 
@@ -273,9 +274,10 @@ def load_rgbd(
         device: torch device of the tensors.
 
     Raises:
-        ValueError naming the file: unreadable, mismatched sizes, larger than
-        :data:`MAX_IMAGE_PX` a side, an 8-bit depth image, NaN, negative or zero metric depth,
-        out-of-range colour. FileNotFoundError for a missing file.
+        ValueError: naming the file: unreadable, mismatched sizes, larger than
+            :data:`MAX_IMAGE_PX` a side, an 8-bit depth image, NaN, negative or zero metric depth,
+            out-of-range colour.
+        FileNotFoundError: for a missing file.
     """
     return read_rgbd(color_path, depth_path, depth_unit, fov_rad, name, device=device)[0]
 
