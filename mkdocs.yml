@@ -42,6 +42,9 @@ plugins:
           paths: [src]
           options:
             docstring_style: google
+            # Types live in the signatures, and several parameters share one entry ("front, back:"),
+            # so those two warnings are off; every other docstring warning fails the strict build
+            # (`warnings: false` here would silence them all).
             docstring_options:
               warn_missing_types: false
               warn_unknown_params: false
