@@ -32,6 +32,7 @@ from gazelayer.tracking.pupil_core import ConnectionState, PupilCoreSource, pars
 from gazelayer.tracking.replay import GAZE_POSITIONS_COLUMNS
 from gazelayer.tracking.sources import (
     GazeKind,
+    Intake,
     ReplaySource,
     SampleStatus,
     TrackerConfig,
@@ -341,7 +342,11 @@ class TestPupilSession:
     def test_shuffled_arrivals_and_malformed_datums(self, pupil_session):
         s = pupil_session
         st = s.src.stats
-        assert st.late == s.late_sent and st.reordered > 100  # within 80 ms: put back in order
+        # no delay until the first late sample; the adaptive buffer then grows (twice here) to
+        # what the shuffle needs, and puts the rest back in order. The 4 datums sent 250 ms late
+        # are beyond its 80 ms cap: late, and they do not grow it.
+        assert s.late_sent < st.late <= s.late_sent + 6 and st.reordered > 100
+        assert 1 <= st.reorder_growths <= 3 and 0.04 < s.src.intake.reorder_s <= 0.065 + 1e-9
         assert st.garbage == s.n_garbage and s.n_absurd >= 2
         verg = s.report["vergence_dpt"]
         # an absurd gaze point or a late datum never costs the vergence of a frame
@@ -361,14 +366,15 @@ class TestPupilSession:
     def test_latency_split(self, pupil_session):
         """The tracker's own delay of every binocular sample of the first second, from the synced
         clocks: 12 ms publication delay, plus the pairing (the pair's mean timestamp is 1.25 ms
-        before its later pupil), plus up to one frame until our poll. The runtime's latency
-        includes the 80 ms buffer; the totals add the tracker's part."""
+        before its later pupil), plus up to one frame until our poll. The runtime's latency is
+        the frame it waits for (no reordering delay by default); the totals add the tracker's
+        part."""
         got = [r for r in pupil_session.source.received if r.sample.timestamp_s < 1001.0]
         delays = [r.tracker_delay_s for r in got if r.kind is GazeKind.BINOCULAR_3D and r.tracker_delay_s]
         assert len(delays) > 300
         assert 0.012 + 0.00125 - 1e-9 <= min(delays) and max(delays) <= 0.012 + 0.00125 + 1 / 60 + 1e-9
         lat = pupil_session.report["latency_ms"]
-        assert lat["tracker_median"] >= 12 and lat["median"] >= 80
+        assert lat["tracker_median"] >= 12 and lat["median"] <= 1000 / 60 + 1e-6
         assert lat["total_median"] >= lat["median"] + 12 - 1e-6
 
 
@@ -379,36 +385,38 @@ class TestPupilSession:
 @pytest.mark.parametrize("size", [96, 1440])
 def test_the_same_fixation_from_3d_monocular_and_norm_pos(size):
     """A fixation at 0.5 m seen by Pupil's default eye geometry (eyes 15 mm below and 20 mm
-    behind the world camera, 60 mm apart) decodes to the same headset direction, within 0.1 deg,
-    from the binocular datum, from either eye's monocular datum and from ``norm_pos`` alone --
-    through the source ``gazelayer run`` builds, whatever ``--size``."""
+    behind the world camera, 60 mm apart) decodes to the same direction from the eyes' midpoint
+    (to 1e-9 deg) from the binocular datum, from either eye's monocular datum and from
+    ``norm_pos`` alone -- through the source ``gazelayer run`` builds, whatever ``--size``: after
+    a binocular datum (the intake's context: its eyes and fused distance), and without one when
+    the pose's translation puts the display's eye at Pupil's cyclopean eye."""
     from gazelayer.cli.run import _make_source
 
     args = SimpleNamespace(tracker="pupil://127.0.0.1:50020", tracker_config=None)
     src = _make_source(args, builtin("candle", n_px=min(size, 96)), VirtualClock())
     cfg = src.intake.config
+    src.close()
+    placed = TrackerConfig(translation_mm=tuple(-np.mean(PUPIL_EYES_MM, axis=0)))
     half = prototype().window(size).fov_rad / 2
-    worst = 0.0
+    worst = {"context": 0.0, "pose": 0.0}
     for gx, gy in ((0.0, 0.0), (0.9 * half, -0.5 * half), (-0.7 * half, 0.8 * half)):
         truth = GazeSample(1.0, 2.0, (gx, gy), 0.95)
         datums = [
             encode_gaze_datum(truth, cfg, eye_centers_mm=PUPIL_EYES_MM),
             encode_gaze_datum(truth, cfg, kind=GazeKind.EYE_RAY, eye=0, eye_centers_mm=PUPIL_EYES_MM),
             encode_gaze_datum(truth, cfg, kind=GazeKind.EYE_RAY, eye=1, eye_centers_mm=PUPIL_EYES_MM),
-            {
-                k: v
-                for k, v in encode_gaze_datum(truth, cfg).items()
-                if k in ("timestamp", "confidence", "norm_pos")
-            },
+            encode_gaze_datum(truth, cfg, kind=GazeKind.NORM_POS, eye_centers_mm=PUPIL_EYES_MM),
         ]
-        decoded = [decode_gaze_datum(d, cfg) for d in datums]
-        kinds = [d.kind for d in decoded]
-        assert kinds == [GazeKind.BINOCULAR_3D, GazeKind.EYE_RAY, GazeKind.EYE_RAY, GazeKind.NORM_POS]
-        for d in decoded:
-            err = math.degrees(math.hypot(d.sample.gaze_rad[0] - gx, d.sample.gaze_rad[1] - gy))
-            worst = max(worst, err)
-    src.close()
-    assert worst < 0.1
+        intake = Intake(cfg)
+        with_context = [intake.take(d, 0.0) for d in datums]
+        without = [decode_gaze_datum(d, placed) for d in datums]
+        for name, decoded in (("context", with_context), ("pose", without)):
+            kinds = [d.kind for d in decoded]
+            assert kinds == [GazeKind.BINOCULAR_3D, GazeKind.EYE_RAY, GazeKind.EYE_RAY, GazeKind.NORM_POS]
+            for d in decoded:
+                err = math.degrees(math.hypot(d.sample.gaze_rad[0] - gx, d.sample.gaze_rad[1] - gy))
+                worst[name] = max(worst[name], err)
+    assert worst["context"] < 1e-9 and worst["pose"] < 1e-9
 
 
 # ---------------------------------------------------------------------------------------------

@@ -305,8 +305,9 @@ class TestRuntime:
             assert far - 1e-6 <= truth <= near + 1e-6
             assert r["vergence_dpt"][frame] == pytest.approx(truth, abs=0.1)
         lat = r["latency_ms"]
-        # the runtime's part: the 80 ms reordering delay, then shown at the earliest on the next vsync
-        assert lat["median"] >= 80 + 1000 / 60 - 1e-6
+        # the runtime's part: no reordering delay by default (issue 27), shown at the earliest on
+        # the next vsync
+        assert 1000 / 60 - 1e-6 <= lat["median"] < 80
         # the tracker's own part is the synthetic tracker's 12 ms, and the total adds up
         assert lat["tracker_median"] == pytest.approx(12.0) and lat["tracker_p99"] == pytest.approx(12.0)
         assert lat["total_median"] == pytest.approx(lat["median"] + 12.0)

@@ -10,6 +10,7 @@ import pytest
 
 from gazelayer.tracking import GazeSample, uncertainty_dpt
 from gazelayer.tracking.camera import rotation_matrix
+from gazelayer.tracking.config import DisplayEye
 from gazelayer.tracking.replay import GAZE_POSITIONS_COLUMNS
 from gazelayer.tracking.sources import (
     Fixation,
@@ -81,9 +82,9 @@ class TestDecode:
         assert d.sample.gaze_rad == pytest.approx((0.3, -0.2), abs=1e-12)
         assert d.sample.timestamp_s == 12.5 and d.sample.confidence == 0.95
 
-    def test_vergence_from_the_eyes_direction_from_the_camera(self):
+    def test_vergence_and_direction_from_the_eyes(self):
         """Vergence: distance of the gaze point from the eyes' midpoint; direction: of the gaze
-        point from the world camera's origin (the frame ``norm_pos`` lives in too)."""
+        point from the display's eye (default: that midpoint; or either eye)."""
         datum = {
             "timestamp": 1.0,
             "confidence": 1.0,
@@ -94,7 +95,11 @@ class TestDecode:
         }
         d = decode_gaze_datum(datum)
         assert d.sample.vergence_dpt == pytest.approx(1000 / np.linalg.norm([40.0, 40.0, 500.0]))
-        assert d.sample.gaze_rad == pytest.approx((math.atan2(30, 480), math.atan2(40, 480)))
+        assert d.sample.gaze_rad == pytest.approx((math.atan2(40, 500), math.atan2(40, 500)), abs=1e-12)
+        for eye, (x, z) in ((DisplayEye.RIGHT, (10, 500)), (DisplayEye.LEFT, (70, 500))):
+            d = decode_gaze_datum(datum, TrackerConfig(eye=eye))
+            assert d.sample.vergence_dpt == pytest.approx(1000 / np.linalg.norm([40.0, 40.0, 500.0]))
+            assert d.sample.gaze_rad == pytest.approx((math.atan2(x, z), math.atan2(40, z)), abs=1e-12)
 
     def test_rotation_of_the_world_camera(self):
         """A camera pitched up by 5 deg relative to the display (rotation vector (+5 deg, 0, 0):
@@ -139,12 +144,20 @@ class TestDecode:
         }
         d = decode_gaze_datum(datum)
         assert d.status is SampleStatus.OK and d.kind is GazeKind.EYE_RAY and d.eye == 1
-        p = c + 700.0 * n
         assert d.sample.vergence_dpt is None
+
+        def on_ray_at(dist):  # the point of the ray ``dist`` from the display's eye (the origin)
+            b = float(n @ c)
+            return c + n * (-b + math.sqrt(b * b - c @ c + dist * dist))
+
+        p = on_ray_at(700.0)  # the datum's own (Pupil's last binocular) distance
+        assert np.linalg.norm(p) == pytest.approx(700.0)
         assert d.sample.gaze_rad == pytest.approx((math.atan2(p[0], p[2]), math.atan2(p[1], p[2])), abs=1e-12)
+        d = decode_gaze_datum(datum, TrackerConfig(eye=DisplayEye.LEFT))  # the display's own eye
+        assert d.sample.gaze_rad == pytest.approx((math.atan2(n[0], n[2]), math.atan2(n[1], n[2])), abs=1e-12)
         del datum["gaze_point_3d"]  # no distance of its own: the configured one
         d = decode_gaze_datum(datum, TrackerConfig(monocular_distance_mm=300.0))
-        p = c + 300.0 * n
+        p = on_ray_at(300.0)
         assert d.sample.gaze_rad == pytest.approx((math.atan2(p[0], p[2]), math.atan2(p[1], p[2])), abs=1e-12)
 
     def test_eye_from_base_data(self):
@@ -342,7 +355,10 @@ class TestSyntheticSource:
         st = s.stats
         assert st.lost + st.received == ticks
         assert abs(st.lost / ticks - 0.1) < 0.02 and abs(st.garbage / ticks - 0.02) < 0.01
-        assert st.reordered > 0 and st.late == 0 and st.accepted == len(out)  # 10 ms back: reordered
+        # 10 ms back: the first one is late and raises the adaptive delay to 15 ms once, (almost)
+        # all the rest are put back in order
+        assert st.reordered > 30 and st.reorder_growths == 1 and st.late <= 2 and st.accepted == len(out)
+        assert s.intake.reorder_s == pytest.approx(0.015)
         assert all(b.sample.timestamp_s >= a.sample.timestamp_s for a, b in zip(out, out[1:]))
         s2, out2 = run()
         assert [r.sample for r in out2] == [r.sample for r in out]
@@ -428,10 +444,12 @@ class TestReplay:
             (b3, None), (b3, None), (b3, None), (ray, 0), (b3, None), (b3, None), (ray, 1), (npos, 1)
         ]  # fmt: skip
         assert "confidence" in d[8].reason and "norm_pos" in d[9].reason
-        # eye 0's ray from (31.5, 0, 0) along z, at the row's own gaze distance |(10, 20, 500) - c|
-        t = math.dist((10, 20, 500), (31.5, 0, 0))
+        # eye 0's ray from (31.5, 0, 0) along z, at the fused distance of the last binocular row
+        # before it (|(120, -50, 1000)| from the eyes' midpoint, the origin), seen from there
+        fused = math.hypot(120, 50, 1000)
+        t = math.sqrt(fused**2 - 31.5**2)
         assert d[3].sample.gaze_rad == pytest.approx((math.atan2(31.5, t), 0.0), abs=1e-12)
-        t1 = math.dist((10, 20, 500), (-31.5, 0, 0))
+        t1 = math.sqrt(400.0**2 - 31.5**2)  # after the row at 400 mm
         assert d[6].sample.gaze_rad == pytest.approx((math.atan2(-31.5, t1), 0.0), abs=1e-12)
         assert d[0].sample.vergence_dpt == pytest.approx(2.0)
         assert d[1].sample.vergence_dpt == pytest.approx(4.0)
@@ -454,7 +472,7 @@ class TestReplay:
         assert (st.received, st.low_confidence, st.late, st.garbage) == (10, 1, 1, 2) and src.exhausted
 
     def test_reordering_buffer_rescues_the_late_row(self, player_csv):
-        src = ReplaySource(player_csv)  # 80 ms buffer
+        src = ReplaySource(player_csv, TrackerConfig(reorder_s=0.08))  # a fixed 80 ms buffer
         got = []
         for i in range(20):
             got += src.poll(5.0 + i * 0.01)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import enum
 import functools
-import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -220,8 +220,9 @@ class DriveMonitor:
         answer_timeout_s: longest acceptable call (s), normally one frame period.
         stall_s: time without progress that counts as a stall (s).
         stall_tol_dpt: position change (dpt) that counts as progress.
-        wall_timer: measures call durations (s); the wall clock by default (a virtual clock
-            does not move during a call).
+        wall_timer: measures call durations (s); by default the run's own clock
+            (``clock.now``), so a virtual clock -- which does not move during a call -- gives no
+            false timeouts when the computer is busy, and a real clock measures real time.
     """
 
     def __init__(
@@ -232,14 +233,14 @@ class DriveMonitor:
         answer_timeout_s: float = 1 / 60,
         stall_s: float = 0.1,
         stall_tol_dpt: float = 1e-4,
-        wall_timer=time.perf_counter,
+        wall_timer: Callable[[], float] | None = None,
     ) -> None:
         self.drive = drive
         self.clock = clock
         self.answer_timeout_s = real_number("answer_timeout_s", answer_timeout_s, positive=True)
         self.stall_s = real_number("stall_s", stall_s, positive=True)
         self.stall_tol_dpt = real_number("stall_tol_dpt", stall_tol_dpt, positive=True)
-        self._timer = wall_timer
+        self._timer = clock.now if wall_timer is None else wall_timer
         self.last_good: DriveState | None = None
         self.responding = True
         self.stalled = False

@@ -29,7 +29,14 @@ import cv2
 import msgpack
 import numpy as np
 
-__all__ = ["CameraModel", "WorldCamera", "PUPIL_WORLD_CAMERA_DEFAULTS", "rotation_matrix", "NotInImage"]
+__all__ = [
+    "CameraModel",
+    "WorldCamera",
+    "PUPIL_WORLD_CAMERA_DEFAULTS",
+    "PUPIL_DUMMY_FOCAL_PX",
+    "rotation_matrix",
+    "NotInImage",
+]
 
 
 class CameraModel(enum.Enum):
@@ -76,6 +83,9 @@ PUPIL_WORLD_CAMERA_DEFAULTS: dict[tuple[int, int], tuple[tuple, tuple, CameraMod
         CameraModel.FISHEYE,
     ),
 }
+
+PUPIL_DUMMY_FOCAL_PX = 1000.0
+"""Focal length (px) of Pupil's ``Dummy_Camera``, the HMD Streaming source's intrinsics."""
 
 _RADIAL_COEF_COUNTS = (4, 5, 8, 12, 14)
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-14)
@@ -169,6 +179,25 @@ class WorldCamera:
         set_("dist_coefs", tuple(float(v) for v in d))
 
     # -- construction -----------------------------------------------------------------------
+    @classmethod
+    def pupil_dummy(cls, resolution_px: tuple[int, int] = (1280, 720)) -> WorldCamera:
+        """Pupil's ``Dummy_Camera`` (``camera_models.py``) at ``resolution_px``: focal length
+        :data:`PUPIL_DUMMY_FOCAL_PX` on both axes, principal point at the image centre, no
+        distortion. Pupil's HMD Streaming source uses it for ``norm_pos`` while the HMD sends no
+        projection matrix of its own (before its first frame it assumes 1280x720)."""
+        try:
+            w, h = (int(v) for v in resolution_px)
+        except (TypeError, ValueError):
+            raise ValueError(f"resolution_px must be (width, height) in px, got {resolution_px!r}") from None
+        f = PUPIL_DUMMY_FOCAL_PX
+        return cls(
+            (w, h),
+            ((f, 0.0, w / 2.0), (0.0, f, h / 2.0), (0.0, 0.0, 1.0)),
+            (0.0, 0.0, 0.0, 0.0, 0.0),
+            CameraModel.RADIAL,
+            name=f"Pupil Dummy_Camera {w}x{h}",
+        )
+
     @classmethod
     def pupil_default(cls, resolution_px: tuple[int, int] = (1280, 720)) -> WorldCamera:
         """Pupil's shipped estimate for its world camera at ``resolution_px`` (640x480,

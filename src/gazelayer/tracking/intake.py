@@ -2,13 +2,22 @@
 
 A source hands each raw datum to its :class:`Intake` (:meth:`Intake.take`) with the time it
 arrived on the runtime's clock, then asks for what is ready (:meth:`Intake.release`). The intake
-decodes it (:func:`~gazelayer.tracking.decode.decode_gaze_datum`), drops low-confidence and
-garbage datums, and holds the rest in a **reordering buffer**: a sample leaves the buffer once it
-has waited :attr:`TrackerConfig.reorder_s`, together with every buffered sample that is older
-(by tracker timestamp), so samples leave in timestamp order although Pupil's monocular and
-binocular streams arrive out of it. A sample older than one already released is **late**:
-counted, never used. A timestamp more than :attr:`TrackerConfig.restart_jump_s` older than the
-newest is a tracker **restart**: the buffer is flushed and ordering starts afresh.
+decodes it (:func:`~gazelayer.tracking.decode.decode_gaze_datum`, with the eyes and fused
+distance of the last accepted binocular datum as its :class:`~gazelayer.tracking.decode.EyeContext`),
+drops low-confidence and garbage datums, and holds the rest in a **reordering buffer**: a sample
+leaves the buffer once it has waited the current delay (:attr:`Intake.reorder_s`), together
+with every buffered sample that is older (by tracker timestamp), so samples leave in timestamp
+order. A sample older than one already released is **late**: counted, never used.
+
+The delay starts at :attr:`TrackerConfig.reorder_s` (default 0: Pupil's matcher publishes the
+datums we keep in order, so a sample is released in the poll it arrives in) and is
+**adaptive**: each late sample raises it to the wait that would have kept it in order (its
+arrival minus the arrival of the oldest released sample newer than it) plus
+:data:`~gazelayer.tracking.config.REORDER_MARGIN_S`, if that is at most
+:attr:`TrackerConfig.max_reorder_s` (a sample later than that could not have been kept, and
+changes nothing); it never shrinks. A timestamp more than
+:attr:`TrackerConfig.restart_jump_s` older than the newest is a tracker **restart**: the buffer
+is flushed and ordering starts afresh.
 
 Every decision is counted in :class:`SourceStats` and the last few are kept in
 :attr:`Intake.log` (:class:`Decision`), which lets a replay be compared with the live path.
@@ -24,8 +33,8 @@ from typing import Any, Protocol, runtime_checkable
 
 from gazelayer.checks import real_number
 from gazelayer.tracking import GazeSample
-from gazelayer.tracking.config import TrackerConfig
-from gazelayer.tracking.decode import Decoded, GazeKind, SampleStatus, decode_gaze_datum
+from gazelayer.tracking.config import REORDER_MARGIN_S, TrackerConfig
+from gazelayer.tracking.decode import Decoded, EyeContext, GazeKind, SampleStatus, decode_gaze_datum
 
 __all__ = ["Received", "SourceStats", "Decision", "GazeSource", "Intake", "IntakeSource"]
 
@@ -63,6 +72,7 @@ class SourceStats:
         lost: samples the tracker never delivered (known to the synthetic tracker only).
         low_confidence, late, garbage: datums dropped for that reason.
         restarts: tracker clock restarts (large timestamp jumps back) and reconnections.
+        reorder_growths: times a late sample raised the adaptive reordering delay.
     """
 
     received: int = 0
@@ -74,6 +84,7 @@ class SourceStats:
     late: int = 0
     garbage: int = 0
     restarts: int = 0
+    reorder_growths: int = 0
 
     @property
     def dropped(self) -> int:
@@ -126,6 +137,11 @@ class Intake:
         self._released_ts = -math.inf
         self._newest_ts = -math.inf
         self._seq = 0
+        self._recent: collections.deque[tuple[float, float]] = collections.deque(maxlen=log_size)
+        self.reorder_s = config.reorder_s
+        """The reordering delay now (s): :attr:`TrackerConfig.reorder_s`, raised by late samples."""
+        self.context: EyeContext | None = None
+        """The last accepted binocular datum's eyes and fused distance (``None`` before one)."""
 
     def restart(self) -> None:
         """Forget the ordering (after a reconnection: the tracker's clock may have restarted);
@@ -136,6 +152,7 @@ class Intake:
     def _flush(self) -> None:
         self._flushed.extend(r for _, _, r in self._buffer)
         self._buffer.clear()
+        self._recent.clear()
         self._released_ts = -math.inf
         self._newest_ts = -math.inf
 
@@ -153,7 +170,7 @@ class Intake:
         """
         received = real_number("received_s", received_s)
         self.stats.received += 1
-        d = decode_gaze_datum(datum, self.config)
+        d = decode_gaze_datum(datum, self.config, self.context)
         if d.status is SampleStatus.GARBAGE:
             self.stats.garbage += 1
         elif d.status is SampleStatus.LOW_CONFIDENCE:
@@ -166,6 +183,7 @@ class Intake:
                 self.stats.restarts += 1
             if ts <= self._released_ts:
                 self.stats.late += 1
+                self._grow_delay(ts, received)
                 d = Decoded(
                     SampleStatus.LATE,
                     d.sample,
@@ -178,6 +196,8 @@ class Intake:
                 r = Received(d.sample, received, d.kind, d.eye, delay)
                 if ts < self._newest_ts:
                     self.stats.reordered += 1
+                if d.context is not None:
+                    self.context = d.context
                 self._newest_ts = max(self._newest_ts, ts)
                 bisect.insort(self._buffer, (ts, self._seq, r), key=lambda e: (e[0], e[1]))
                 self._seq += 1
@@ -186,20 +206,36 @@ class Intake:
         self.log.append(Decision(d, received))
         return d
 
+    def _grow_delay(self, ts: float, received: float) -> None:
+        """A late sample of timestamp ``ts`` arrived at ``received``: raise the delay to what
+        would have held the oldest released sample newer than it until then (unless that is
+        beyond :attr:`TrackerConfig.max_reorder_s`)."""
+        cap = self.config.max_reorder_s
+        if cap <= self.reorder_s:
+            return
+        newer = [a for t, a in self._recent if t > ts]
+        if not newer:
+            return
+        need = received - min(newer) + REORDER_MARGIN_S
+        if self.reorder_s < need <= cap:  # one later than the cap could not have been kept
+            self.reorder_s = need
+            self.stats.reorder_growths += 1
+
     def _release_upto(self, i: int) -> list[Received]:
         out = [r for _, _, r in self._buffer[: i + 1]]
         del self._buffer[: i + 1]
         self._released_ts = max(self._released_ts, out[-1].sample.timestamp_s)
+        self._recent.extend((r.sample.timestamp_s, r.received_s) for r in out)
         self._flushed.extend(out)
         return out
 
     def release(self, now_s: float) -> list[Received]:
         """The samples ready at ``now_s`` (runtime clock, s), oldest timestamp first: every sample
-        that has waited ``reorder_s``, with every older one still buffered."""
+        that has waited :attr:`reorder_s`, with every older one still buffered."""
         now = real_number("now_s", now_s)
         last = -1
         for i, (_, _, r) in enumerate(self._buffer):
-            if now - r.received_s >= self.config.reorder_s - 1e-12:
+            if now - r.received_s >= self.reorder_s - 1e-12:
                 last = i
         if last >= 0:
             self._release_upto(last)

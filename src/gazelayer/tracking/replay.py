@@ -10,23 +10,34 @@ gaze point), a 2-D datum none of the 3-D columns, and ``base_data`` lists the pu
 its eye (the eye is then read from ``base_data``); both layouts are read.
 
 Each row becomes the datum Pupil published (:func:`row_datum`) and goes through the same decoder
-and intake as live data, so the per-sample decisions are the live path's.
+and intake as live data, so the per-sample decisions are the live path's. Files are read as a
+stream (blank lines anywhere, leading ones included, are skipped), through :func:`open_replay`
+(regular files only).
 """
 
 from __future__ import annotations
 
+import collections
 import csv
 import math
 import os
-from collections.abc import Mapping
-from typing import Any
+import stat
+from collections.abc import Iterator, Mapping
+from typing import Any, BinaryIO
 
 from gazelayer.checks import real_number
 from gazelayer.tracking.config import TrackerConfig
-from gazelayer.tracking.decode import Decoded, decode_gaze_datum
+from gazelayer.tracking.decode import Decoded, SampleStatus, decode_gaze_datum
 from gazelayer.tracking.intake import Intake, IntakeSource, Received
 
-__all__ = ["row_datum", "read_gaze_positions", "ReplaySource", "GAZE_POSITIONS_COLUMNS"]
+__all__ = [
+    "row_datum",
+    "open_replay",
+    "iter_gaze_positions",
+    "read_gaze_positions",
+    "ReplaySource",
+    "GAZE_POSITIONS_COLUMNS",
+]
 
 GAZE_POSITIONS_COLUMNS = (
     "gaze_timestamp",
@@ -120,35 +131,151 @@ def row_datum(row: Mapping[str, str], *, legacy: bool = False) -> dict[str, Any]
     return d
 
 
-def _read_rows(path: str) -> tuple[list[dict[str, Any]], bool]:
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        names = reader.fieldnames or []
+_OUTLIER_ROW_LOOKAHEAD = 2
+"""Rows read ahead of the one being delivered (to tell an outlier timestamp from a restart)."""
+_MAX_WARNED_LINES = 5
+"""Unreadable lines named one by one in :attr:`ReplaySource.warnings` (the rest are counted)."""
+
+
+def open_replay(path: str | os.PathLike) -> BinaryIO:
+    """Open a replay file for reading (binary): a regular file only (not a folder, a FIFO or a
+    device, which could block or never end).
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a regular file.
+    """
+    p = os.fspath(path)
+    st = os.stat(p)
+    if stat.S_ISDIR(st.st_mode):
+        raise ValueError(f"{p} is a directory, not a gaze_positions.csv")
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{p} is not a regular file (a FIFO, device or socket)")
+    return open(p, "rb")
+
+
+class _RowStream:
+    """The rows of a ``gaze_positions.csv`` as datums, read as they are needed: the header (after
+    any leading blank lines) is read and checked at construction; blank lines are skipped.
+
+    Raises (construction):
+        FileNotFoundError, ValueError: see :func:`open_replay`; not a gaze_positions.csv.
+    """
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self._f = open_replay(path)
+        self.size_bytes = os.fstat(self._f.fileno()).st_size
+        self.bytes_read = 0
+        self._reader = csv.reader(self._lines())
+        try:
+            names = self._next_row()
+        except StopIteration:
+            names = None
+        except BaseException:
+            self.close()
+            raise
+        if names is None:
+            self.close()
+            raise ValueError(f"{path} is empty: not a Pupil Player gaze_positions.csv")
+        names = [n.strip() for n in names]
         if "gaze_timestamp" in names:
-            legacy = False
+            self.legacy = False
         elif "timestamp" in names:
-            legacy = True  # Pupil Player before v1.11
+            self.legacy = True  # Pupil Player before v1.11
         else:
+            self.close()
             raise ValueError(
                 f"{path} is not a Pupil Player gaze_positions.csv: no column gaze_timestamp (Pupil >= 1.11) "
                 f"or timestamp (older); columns: {names[:8]}"
             )
         missing = [c for c in _REQUIRED if c not in names]
         if missing:
+            self.close()
             raise ValueError(f"{path} is not a Pupil Player gaze_positions.csv: missing columns {missing}")
-        return [row_datum(r, legacy=legacy) for r in reader], legacy
+        self._names = names
+
+    def _lines(self) -> Iterator[str]:
+        for raw in self._f:
+            self.bytes_read += len(raw)
+            yield raw.decode("utf-8", "replace")
+
+    @property
+    def line(self) -> int:
+        """Lines read so far (the line number of the last row)."""
+        return self._reader.line_num
+
+    def _next_row(self) -> list[str]:
+        """The next non-blank row (``StopIteration`` at the end).
+
+        Raises:
+            ValueError: a cell over the CSV field limit, or a row the csv module cannot parse,
+                naming the file and line.
+        """
+        while True:
+            try:
+                row = next(self._reader)
+            except csv.Error as exc:
+                if "field limit" in str(exc):
+                    raise ValueError(
+                        f"{self.path}, line {self.line}: a cell is longer than the CSV field limit "
+                        f"({csv.field_size_limit()} characters); the cells of a gaze_positions.csv are "
+                        "short, so the file is corrupt or not a Pupil Player export"
+                    ) from None
+                raise ValueError(f"{self.path}, line {self.line}: not readable as CSV ({exc})") from None
+            if any(cell.strip() for cell in row):
+                return row
+
+    def next_datum(self) -> tuple[int, dict[str, Any]]:
+        """``(line, datum)`` of the next row (``StopIteration`` at the end; ``ValueError``: see
+        :meth:`_next_row`)."""
+        row = self._next_row()
+        return self.line, row_datum(dict(zip(self._names, row)), legacy=self.legacy)
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def iter_gaze_positions(path: str | os.PathLike) -> Iterator[dict[str, Any]]:
+    """The datums of a Pupil Player ``gaze_positions.csv`` (either layout), in file order, read as
+    they are consumed.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a regular file, neither layout's columns, or an unreadable line (named).
+    """
+    rows = _RowStream(os.fspath(path))
+    try:
+        while True:
+            try:
+                yield rows.next_datum()[1]
+            except StopIteration:
+                return
+    finally:
+        rows.close()
 
 
 def read_gaze_positions(path: str | os.PathLike, config: TrackerConfig = TrackerConfig()) -> list[Decoded]:
     """Decode every row of a Pupil Player ``gaze_positions.csv`` (either layout), in file order
-    (no reordering: see :class:`ReplaySource` for the live path's timing).
+    (no reordering: see :class:`ReplaySource` for the live path's timing), each with the eyes
+    and fused distance of the last accepted binocular row before it, as the live intake does.
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: neither layout's columns.
+        ValueError: not a regular file, neither layout's columns, or an unreadable line (named).
     """
-    rows, _ = _read_rows(os.fspath(path))
-    return [decode_gaze_datum(r, config) for r in rows]
+    out, context = [], None
+    for datum in iter_gaze_positions(path):
+        d = decode_gaze_datum(datum, config, context)
+        if d.status is SampleStatus.OK and d.context is not None:
+            context = d.context
+        out.append(d)
+    return out
+
+
+def _timestamp(datum: Mapping[str, Any]) -> float | None:
+    t = datum.get("timestamp")
+    return t if isinstance(t, float) and math.isfinite(t) else None
 
 
 class ReplaySource(IntakeSource):
@@ -158,6 +285,15 @@ class ReplaySource(IntakeSource):
     whose timestamp is older than an earlier row's, or unreadable, arrives with its predecessor),
     then passes the same intake as live data (decoding, reordering buffer, counts).
 
+    The file is **streamed**: construction reads the header and the first rows only, each poll
+    reads the rows that are due (:attr:`bytes_read` of :attr:`size_bytes` tells the progress).
+    A row whose timestamp lies more than :attr:`TrackerConfig.restart_jump_s` from both its
+    predecessor's and its successor's while those two agree (e.g. one ``1e308`` in a recording)
+    is **dropped** and counted (:attr:`outliers`, :attr:`warnings`); the stream goes on. A
+    restart (a jump that the following rows keep) is not an outlier. A line the csv module
+    cannot read (a cell over the field limit) is a ``ValueError`` at construction when it is
+    among the first rows, and later a dropped, counted row named in :attr:`warnings`.
+
     Args:
         path: the CSV file.
         config: decoding rules.
@@ -166,7 +302,8 @@ class ReplaySource(IntakeSource):
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: not a gaze_positions.csv, or no row with a finite timestamp.
+        ValueError: not a regular file or not a gaze_positions.csv, an unreadable line among the
+            first rows, or no finite timestamp among them.
     """
 
     def __init__(
@@ -181,43 +318,127 @@ class ReplaySource(IntakeSource):
         self.speed = real_number("speed", speed, positive=True)
         self.loop = bool(loop)
         self._intake = Intake(config)
-        self._rows, self.legacy = _read_rows(self.path)
-        ts = [r.get("timestamp") for r in self._rows]
-        finite = [t for t in ts if isinstance(t, float) and math.isfinite(t)]
-        if not finite:
-            raise ValueError(f"{self.path} has no row with a finite gaze timestamp")
-        self._ts0 = finite[0]
-        self._duration = max(finite) - self._ts0
-        self._arrive: list[float] = []
-        prev = 0.0
-        for t in ts:
-            if isinstance(t, float) and math.isfinite(t):
-                prev = max(prev, (t - self._ts0) / self.speed)
-            self._arrive.append(prev)
+        self.outliers = 0
+        self._first_outlier: tuple[int, float] | None = None
+        self._bad_lines: list[str] = []
+        self._bad_count = 0
         self._start: float | None = None
-        self._i = 0
         self._pass = 0
+        self._period: float | None = None
+        self._open(strict=True)
+        ts0 = next((t for _, d in self._ahead if (t := _timestamp(d)) is not None), None)
+        if ts0 is None:
+            self._rows.close()
+            raise ValueError(f"{self.path} has no row with a finite gaze timestamp among its first rows")
+        self._ts0 = ts0
+
+    def _open(self, strict: bool) -> None:
+        self._rows = _RowStream(self.path)
+        self.legacy = self._rows.legacy
+        self._ahead: collections.deque[tuple[int, dict[str, Any]]] = collections.deque()
+        self._eof = False
+        self._prev_ts: float | None = None
+        self._prev_arrive = 0.0
+        try:
+            self._fill()
+        except ValueError:
+            if strict:
+                self._rows.close()
+                raise
+
+    def _fill(self) -> None:
+        """Read ahead to :data:`_OUTLIER_ROW_LOOKAHEAD` rows after the current one."""
+        while not self._eof and len(self._ahead) <= _OUTLIER_ROW_LOOKAHEAD:
+            try:
+                self._ahead.append(self._rows.next_datum())
+            except StopIteration:
+                self._eof = True
+            except ValueError as exc:
+                if self._start is None:  # among the first rows: the file is refused
+                    raise
+                self._intake.stats.received += 1
+                self._intake.stats.garbage += 1
+                self._bad_count += 1
+                if len(self._bad_lines) < _MAX_WARNED_LINES:
+                    self._bad_lines.append(str(exc))
+
+    @property
+    def bytes_read(self) -> int:
+        """Bytes of the file read so far in this pass."""
+        return self._rows.bytes_read
+
+    @property
+    def size_bytes(self) -> int:
+        """The file's size in bytes."""
+        return self._rows.size_bytes
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the replay dropped and why (for the run's JSON ``warnings``)."""
+        out = []
+        if self.outliers:
+            line, ts = self._first_outlier
+            out.append(
+                f"replay {self.path}: {self.outliers} row(s) dropped with a timestamp far outside their "
+                f"neighbours' (the first at line {line}: {ts:.6g} s)"
+            )
+        out += [f"replay: {m}; row dropped" for m in self._bad_lines]
+        if self._bad_count > len(self._bad_lines):
+            out.append(f"replay {self.path}: {self._bad_count - len(self._bad_lines)} more unreadable lines")
+        return out
+
+    def _is_outlier(self, ts: float) -> bool:
+        jump = self._intake.config.restart_jump_s
+        nxt = [t for _, d in self._ahead if (t := _timestamp(d)) is not None]
+        if self._prev_ts is not None:
+            if abs(ts - self._prev_ts) <= jump:
+                return False
+            return not nxt or (abs(nxt[0] - self._prev_ts) <= jump and abs(nxt[0] - ts) > jump)
+        return len(nxt) >= 2 and abs(ts - nxt[0]) > jump and abs(nxt[0] - nxt[1]) <= jump
 
     @property
     def exhausted(self) -> bool:
         """All rows delivered and released (never, when looping)."""
-        return not self.loop and self._i >= len(self._rows) and self._intake.buffered == 0
+        return not self.loop and self._eof and not self._ahead and self._intake.buffered == 0
+
+    def _next_pass(self) -> bool:
+        """At the end of the file: start the next pass when looping (``False`` otherwise)."""
+        if not self.loop:
+            return False
+        if self._period is None:
+            self._period = self._prev_arrive + 1.0 / 200.0
+        self._rows.close()
+        self._open(strict=False)
+        self._pass += 1
+        self._intake.restart()
+        return bool(self._ahead)
 
     def poll(self, now_s: float) -> list[Received]:
         now = real_number("now_s", now_s)
         if self._start is None:
             self._start = now
-        period = self._duration / self.speed + 1.0 / 200.0
         while True:
-            if self._i >= len(self._rows):
-                if not self.loop:
-                    break
-                self._i = 0
-                self._pass += 1
-                self._intake.restart()
-            arrive = self._start + self._pass * period + self._arrive[self._i]
-            if arrive > now:
+            if not self._ahead and not self._next_pass():
                 break
-            self._intake.take(self._rows[self._i], arrive)
-            self._i += 1
+            line, datum = self._ahead[0]
+            ts = _timestamp(datum)
+            arrive = (
+                self._prev_arrive if ts is None else max(self._prev_arrive, (ts - self._ts0) / self.speed)
+            )
+            if self._start + self._pass * (self._period or 0.0) + arrive > now:
+                break
+            self._ahead.popleft()
+            self._fill()
+            if ts is not None and self._is_outlier(ts):
+                self.outliers += 1
+                self._first_outlier = self._first_outlier or (line, ts)
+                continue
+            if ts is not None:
+                self._prev_ts = ts
+            self._prev_arrive = arrive
+            self._intake.take(datum, self._start + self._pass * (self._period or 0.0) + arrive)
         return self._intake.release(now)
+
+    def close(self) -> None:
+        """Close the file."""
+        self._rows.close()
