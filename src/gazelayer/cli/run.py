@@ -369,6 +369,17 @@ def _run(args) -> int:
         raise
     watch = _SilenceWatch(args.tracker, clock, sys.stderr)
     bar = tqdm(total=args.frames, file=sys.stderr, unit="frame", disable=args.quiet, dynamic_ncols=True)
+    replay = source if hasattr(source, "bytes_read") else None  # a streamed replay: its own bar
+    file_bar = tqdm(
+        total=replay.size_bytes if replay else 0,
+        file=sys.stderr,
+        unit="B",
+        unit_scale=True,
+        desc="replay",
+        position=1,
+        disable=args.quiet or replay is None,
+        dynamic_ncols=True,
+    )
     with _stop_requests() as stop:
         for i in range(args.frames):
             if stop.signum is not None:
@@ -378,12 +389,19 @@ def _run(args) -> int:
             bar.update(1)
             if i % 10 == 0 and not args.quiet:
                 bar.set_postfix_str(rt.status_line(), refresh=False)
+                if replay is not None:
+                    file_bar.n = replay.bytes_read
+                    file_bar.refresh()
         # finalise: the video, the summary and the JSON are completed even when interrupted
+        file_bar.close()
         bar.close()
         rt.close()
         report = rt.report()
         report["interrupted"] = stop.signum is not None
-        report["warnings"] = watch.warnings
+        source_warnings = list(getattr(source, "warnings", ()))
+        for text in source_warnings:
+            print(f"gazelayer run: warning: {text}", file=sys.stderr)
+        report["warnings"] = watch.warnings + source_warnings
         stream = options.report_stream(args)
         if stop.signum is not None:
             print(
