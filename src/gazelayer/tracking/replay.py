@@ -326,11 +326,10 @@ class ReplaySource(IntakeSource):
         self._pass = 0
         self._period: float | None = None
         self._open(strict=True)
-        ts0 = next((t for _, d in self._ahead if (t := _timestamp(d)) is not None), None)
-        if ts0 is None:
+        if all(_timestamp(d) is None for _, d in self._ahead):
             self._rows.close()
             raise ValueError(f"{self.path} has no row with a finite gaze timestamp among its first rows")
-        self._ts0 = ts0
+        self._ts0: float | None = None  # the first delivered row's timestamp
 
     def _open(self, strict: bool) -> None:
         self._rows = _RowStream(self.path)
@@ -388,8 +387,9 @@ class ReplaySource(IntakeSource):
         return out
 
     def _is_outlier(self, ts: float) -> bool:
+        """Whether the current row (``self._ahead[0]``, timestamp ``ts``) is an outlier."""
         jump = self._intake.config.restart_jump_s
-        nxt = [t for _, d in self._ahead if (t := _timestamp(d)) is not None]
+        nxt = [t for _, d in list(self._ahead)[1:] if (t := _timestamp(d)) is not None]
         if self._prev_ts is not None:
             if abs(ts - self._prev_ts) <= jump:
                 return False
@@ -422,21 +422,26 @@ class ReplaySource(IntakeSource):
                 break
             line, datum = self._ahead[0]
             ts = _timestamp(datum)
-            arrive = (
-                self._prev_arrive if ts is None else max(self._prev_arrive, (ts - self._ts0) / self.speed)
-            )
-            if self._start + self._pass * (self._period or 0.0) + arrive > now:
-                break
-            self._ahead.popleft()
-            self._fill()
             if ts is not None and self._is_outlier(ts):
+                self._ahead.popleft()
+                self._fill()
                 self.outliers += 1
                 self._first_outlier = self._first_outlier or (line, ts)
                 continue
+            if ts is not None and self._ts0 is None:
+                self._ts0 = ts
+            arrive = self._prev_arrive
+            if ts is not None:
+                arrive = max(arrive, (ts - self._ts0) / self.speed)
+            at = self._start + self._pass * (self._period or 0.0) + arrive
+            if at > now:
+                break
+            self._ahead.popleft()
+            self._fill()
             if ts is not None:
                 self._prev_ts = ts
             self._prev_arrive = arrive
-            self._intake.take(datum, self._start + self._pass * (self._period or 0.0) + arrive)
+            self._intake.take(datum, at)
         return self._intake.release(now)
 
     def close(self) -> None:
