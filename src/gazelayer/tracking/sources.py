@@ -1,9 +1,11 @@
 """Gaze sources in one namespace (paper Sec. 3.1, 4): re-exports of the modules that hold them.
 
-* :mod:`gazelayer.tracking.config`: :class:`TrackerConfig` (world camera, pose, thresholds,
-  reordering delay) and :func:`load_tracker_config`;
+* :mod:`gazelayer.tracking.config`: :class:`TrackerConfig` (set-up, world camera, its rigid
+  pose, the display's eye, thresholds, reordering delay), :class:`TrackerSetup`,
+  :class:`DisplayEye` and :func:`load_tracker_config`;
 * :mod:`gazelayer.tracking.camera`: :class:`WorldCamera` (``norm_pos`` <-> direction);
-* :mod:`gazelayer.tracking.decode`: one decoder for every Pupil gaze datum;
+* :mod:`gazelayer.tracking.decode`: one decoder for every Pupil gaze datum (directions from the
+  display's eye, :class:`EyeContext`);
 * :mod:`gazelayer.tracking.intake`: the source interface, the reordering buffer and the counts;
 * :mod:`gazelayer.tracking.window`: released samples -> one gaze reading per frame;
 * :mod:`gazelayer.tracking.synthetic`: the scripted synthetic tracker;
@@ -14,8 +16,15 @@
 from __future__ import annotations
 
 from gazelayer.tracking.camera import CameraModel, WorldCamera
-from gazelayer.tracking.config import TrackerConfig, load_tracker_config
-from gazelayer.tracking.decode import Decoded, GazeKind, SampleStatus, decode_gaze_datum, encode_gaze_datum
+from gazelayer.tracking.config import DisplayEye, TrackerConfig, TrackerSetup, load_tracker_config
+from gazelayer.tracking.decode import (
+    Decoded,
+    EyeContext,
+    GazeKind,
+    SampleStatus,
+    decode_gaze_datum,
+    encode_gaze_datum,
+)
 from gazelayer.tracking.intake import Decision, GazeSource, Intake, Received, SourceStats
 from gazelayer.tracking.replay import ReplaySource, read_gaze_positions
 from gazelayer.tracking.synthetic import Fixation, ScriptedPath, SyntheticSource, scene_path, synthetic_sample
@@ -25,8 +34,11 @@ __all__ = [
     "CameraModel",
     "WorldCamera",
     "TrackerConfig",
+    "TrackerSetup",
+    "DisplayEye",
     "load_tracker_config",
     "Decoded",
+    "EyeContext",
     "GazeKind",
     "SampleStatus",
     "decode_gaze_datum",
