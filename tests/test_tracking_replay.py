@@ -17,7 +17,7 @@ from gazelayer.optics import prototype
 from gazelayer.runtime import Patterns, Runtime, RuntimeConfig
 from gazelayer.scene import builtin
 from gazelayer.tracking.replay import GAZE_POSITIONS_COLUMNS, ReplaySource, read_gaze_positions
-from gazelayer.tracking.sources import SampleStatus, TrackerConfig
+from gazelayer.tracking.sources import TrackerConfig
 
 HEADER = list(GAZE_POSITIONS_COLUMNS)
 
@@ -216,4 +216,4 @@ def test_runtime_on_the_virtual_clock_has_no_false_timeouts():
         for _ in range(20):
             rt.step()
         faults = rt.report()["drive_faults"]
-    assert faults == [] and SampleStatus.OK
+    assert faults == []

@@ -22,8 +22,9 @@ examples:
 tracker: synthetic (scripted fixations and saccades between scene points plus tracker error),
 replay:FILE (Pupil Player gaze_positions.csv), pupil://HOST:PORT (Pupil Capture's Pupil Remote).
 
---tracker-config FILE (TOML): the world camera's intrinsics (or Pupil Capture's own
-world.intrinsics), its rotation relative to the display, thresholds and the reordering delay;
+--tracker-config FILE (TOML): the set-up (Pupil Core, or Pupil's HMD calibration), the eye the
+display serves, the world camera's intrinsics (or Pupil Capture's own world.intrinsics), its
+rotation and translation relative to the display's eye, thresholds and the reordering delay;
 default: Pupil's 1280x720 world camera looking along the display's axis (see the README).
 
 drives: simulated (prototype timing, ~1 s across the range), tic:PORT (two Pololu Tics on one
@@ -53,7 +54,8 @@ def register(subparsers) -> None:
         "--tracker-config",
         metavar="FILE",
         default=None,
-        help="tracker config TOML: world camera, its pose, thresholds, reordering (default: Pupil's world camera)",
+        help="tracker config TOML: set-up, display eye, world camera, its pose, thresholds, reordering "
+        "(default: Pupil's world camera)",
     )
     p.add_argument("--drives", default="simulated", help="simulated | tic:PORT (default simulated)")
     options.add_scene_source(p, default="candle", fov=False)
