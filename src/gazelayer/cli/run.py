@@ -22,8 +22,9 @@ examples:
 tracker: synthetic (scripted fixations and saccades between scene points plus tracker error),
 replay:FILE (Pupil Player gaze_positions.csv), pupil://HOST:PORT (Pupil Capture's Pupil Remote).
 
---tracker-config FILE (TOML): the world camera's intrinsics (or Pupil Capture's own
-world.intrinsics), its rotation relative to the display, thresholds and the reordering delay;
+--tracker-config FILE (TOML): the set-up (Pupil Core, or Pupil's HMD calibration), the eye the
+display serves, the world camera's intrinsics (or Pupil Capture's own world.intrinsics), its
+rotation and translation relative to the display's eye, thresholds and the reordering delay;
 default: Pupil's 1280x720 world camera looking along the display's axis (see the README).
 
 drives: simulated (prototype timing, ~1 s across the range), tic:PORT (two Pololu Tics on one
@@ -53,7 +54,8 @@ def register(subparsers) -> None:
         "--tracker-config",
         metavar="FILE",
         default=None,
-        help="tracker config TOML: world camera, its pose, thresholds, reordering (default: Pupil's world camera)",
+        help="tracker config TOML: set-up, display eye, world camera, its pose, thresholds, reordering "
+        "(default: Pupil's world camera)",
     )
     p.add_argument("--drives", default="simulated", help="simulated | tic:PORT (default simulated)")
     options.add_scene_source(p, default="candle", fov=False)
@@ -369,6 +371,17 @@ def _run(args) -> int:
         raise
     watch = _SilenceWatch(args.tracker, clock, sys.stderr)
     bar = tqdm(total=args.frames, file=sys.stderr, unit="frame", disable=args.quiet, dynamic_ncols=True)
+    replay = source if hasattr(source, "bytes_read") else None  # a streamed replay: its own bar
+    file_bar = tqdm(
+        total=replay.size_bytes if replay else 0,
+        file=sys.stderr,
+        unit="B",
+        unit_scale=True,
+        desc="replay",
+        position=1,
+        disable=args.quiet or replay is None,
+        dynamic_ncols=True,
+    )
     with _stop_requests() as stop:
         for i in range(args.frames):
             if stop.signum is not None:
@@ -378,12 +391,19 @@ def _run(args) -> int:
             bar.update(1)
             if i % 10 == 0 and not args.quiet:
                 bar.set_postfix_str(rt.status_line(), refresh=False)
+                if replay is not None:
+                    file_bar.n = replay.bytes_read
+                    file_bar.refresh()
         # finalise: the video, the summary and the JSON are completed even when interrupted
+        file_bar.close()
         bar.close()
         rt.close()
         report = rt.report()
         report["interrupted"] = stop.signum is not None
-        report["warnings"] = watch.warnings
+        source_warnings = list(getattr(source, "warnings", ()))
+        for text in source_warnings:
+            print(f"gazelayer run: warning: {text}", file=sys.stderr)
+        report["warnings"] = watch.warnings + source_warnings
         stream = options.report_stream(args)
         if stop.signum is not None:
             print(
