@@ -118,7 +118,8 @@ class TestDepthFiles:
         path = tmp_path / "d.npy"
         np.save(path, np.full((32, 32), 2.5))
         out = run_json(capsys, "--depth", str(path), "--vergence-dpt", "2.5")
-        assert out["focus_dpt"] == 2.5 and out["input"]["fov_deg"] == 46.0
+        # a file is read at the prototype's pitch, as simulate and demo read it (46 deg / 1440 px)
+        assert out["focus_dpt"] == 2.5 and out["input"]["fov_deg"] == pytest.approx(46 / 1440 * 32)
 
     def test_png_16bit_mm(self, tmp_path, capsys):
         mm = np.full((32, 32), 400, dtype=np.uint16)

@@ -64,9 +64,9 @@ class TestTheWorstCase:
     def test_paper_misses_cover_both_does_not(self):
         depth = two_planes()
         true_focus = 1.0
-        reading = Reading(GAZE_ON_FAR_PLANE, 1.6)  # +0.6 dpt: 2.2 eps_dpt at 1 deg
-        paper = fuse(Fusion.PAPER, depth, reading, 1.0, FOV, DISPLAY)
-        both = fuse(Fusion.COVER_BOTH, depth, reading, 1.0, FOV, DISPLAY)
+        reading = Reading(GAZE_ON_FAR_PLANE, 1.6, 1.0)  # +0.6 dpt: 2.2 eps_dpt at 1 deg
+        paper = fuse(Fusion.PAPER, depth, reading, FOV, DISPLAY)
+        both = fuse(Fusion.COVER_BOTH, depth, reading, FOV, DISPLAY)
         # V = 1.6 +- 0.28 shares no depth with W = {1, 3}; V has the smaller variance and wins
         assert paper.disagree and both.disagree
         assert paper.estimate.source is FocusSource.VERGENCE_ONLY
@@ -77,19 +77,19 @@ class TestTheWorstCase:
         assert inside(both, true_focus)
         assert both.volume.far_dpt == pytest.approx(1.0) and both.volume.near_dpt == pytest.approx(3.0)
         # discarding V covers W, which holds the truth too
-        gaze_only = fuse(Fusion.COVER_GAZE, depth, reading, 1.0, FOV, DISPLAY)
+        gaze_only = fuse(Fusion.COVER_GAZE, depth, reading, FOV, DISPLAY)
         assert gaze_only.estimate.source is FocusSource.GAZE_ONLY and inside(gaze_only, true_focus)
         # ours: the untruncated vergence likelihood prefers the nearer surface, 1 dpt
-        ours = fuse(Fusion.POSTERIOR, depth, reading, 1.0, FOV, DISPLAY)
+        ours = fuse(Fusion.POSTERIOR, depth, reading, FOV, DISPLAY)
         assert inside(ours, true_focus)
 
     def test_a_vergence_on_the_wrong_plane_fools_every_set_rule(self):
         """V overlapping the wrong surface is not a disagreement: every strategy but the posterior
         follows the paper there (what the fixation study counts as the remaining misses)."""
         depth = two_planes()
-        reading = Reading(GAZE_ON_FAR_PLANE, 2.8)
+        reading = Reading(GAZE_ON_FAR_PLANE, 2.8, 1.0)
         for s in (Fusion.PAPER, Fusion.COVER_GAZE, Fusion.COVER_BOTH):
-            f = fuse(s, depth, reading, 1.0, FOV, DISPLAY)
+            f = fuse(s, depth, reading, FOV, DISPLAY)
             assert not f.disagree and f.estimate.source is FocusSource.BOTH
             assert f.volume == ViewVolume(3.0, 3.0)
 
@@ -108,7 +108,7 @@ class TestPaperIsTheFocusStage:
         depth = torch.randint(0, 6, (N, N), generator=g).float() * 0.7
         gaze = (gx * FOV, gy * FOV)
         est = estimate_focus(depth, gaze, vergence, accuracy, FOV)
-        f = fuse(Fusion.PAPER, depth, Reading(gaze, vergence), accuracy, FOV, DISPLAY)
+        f = fuse(Fusion.PAPER, depth, Reading(gaze, vergence, accuracy), FOV, DISPLAY)
         assert f.estimate.source is est.source
         assert (f.estimate.near_dpt, f.estimate.far_dpt, f.estimate.focus_dpt) == (
             est.near_dpt,
@@ -126,24 +126,24 @@ class TestPaperIsTheFocusStage:
     def test_agreeing_sets_are_fused_alike(self):
         """Where V and W overlap, the set strategies all take U = V * W."""
         depth = two_planes()
-        reading = Reading(GAZE_ON_FAR_PLANE, 1.1)
-        ref = fuse(Fusion.PAPER, depth, reading, 1.0, FOV, DISPLAY)
+        reading = Reading(GAZE_ON_FAR_PLANE, 1.1, 1.0)
+        ref = fuse(Fusion.PAPER, depth, reading, FOV, DISPLAY)
         for s in (Fusion.COVER_GAZE, Fusion.COVER_BOTH, Fusion.TEMPORAL):
-            f = fuse(s, depth, reading, 1.0, FOV, DISPLAY)
+            f = fuse(s, depth, reading, FOV, DISPLAY)
             assert f.volume == ref.volume and f.estimate.source is FocusSource.BOTH
 
 
 class TestCoverRules:
     def test_cover_gaze_is_w_when_v_would_win(self):
         depth = two_planes()
-        reading = Reading(GAZE_ON_FAR_PLANE, 1.6)
-        f = fuse(Fusion.COVER_GAZE, depth, reading, 1.0, FOV, DISPLAY)
+        reading = Reading(GAZE_ON_FAR_PLANE, 1.6, 1.0)
+        f = fuse(Fusion.COVER_GAZE, depth, reading, FOV, DISPLAY)
         w_only = estimate_focus(depth, GAZE_ON_FAR_PLANE, None, 1.0, FOV)
         assert (f.estimate.near_dpt, f.estimate.far_dpt) == (w_only.near_dpt, w_only.far_dpt)
 
     def test_union_spans_both_intervals_and_mixes_the_sets(self):
         depth = two_planes()
-        f = fuse(Fusion.COVER_BOTH, depth, Reading(GAZE_ON_FAR_PLANE, 1.6), 1.0, FOV, DISPLAY)
+        f = fuse(Fusion.COVER_BOTH, depth, Reading(GAZE_ON_FAR_PLANE, 1.6, 1.0), FOV, DISPLAY)
         e = f.estimate
         assert float(e.weights.sum()) == pytest.approx(1.0, abs=1e-6)
         # half the weight is V's (inside 1.6 +- eps), half W's (on the planes)
@@ -154,10 +154,10 @@ class TestCoverRules:
 
     def test_clamped_to_the_reach_and_the_maximum_size(self):
         depth = two_planes(far=0.5, near=7.0)  # the near plane lies beyond the 5 dpt reach
-        reading = Reading(GAZE_ON_FAR_PLANE, 2.0)
-        f = fuse(Fusion.COVER_BOTH, depth, reading, 1.0, FOV, DISPLAY)
+        reading = Reading(GAZE_ON_FAR_PLANE, 2.0, 1.0)
+        f = fuse(Fusion.COVER_BOTH, depth, reading, FOV, DISPLAY)
         assert f.estimate.near_dpt == pytest.approx(7.0) and f.volume.near_dpt == DISPLAY.near_limit_dpt
-        capped = fuse(Fusion.COVER_BOTH, depth, reading, 1.0, FOV, DISPLAY, max_extent_dpt=1.0)
+        capped = fuse(Fusion.COVER_BOTH, depth, reading, FOV, DISPLAY, max_extent_dpt=1.0)
         assert capped.volume.near_dpt - capped.volume.far_dpt == pytest.approx(1.0)
 
 
@@ -203,15 +203,15 @@ def fusion_inputs(draw):
     far = draw(st.floats(0.0, near * 0.9))
     display = dataclasses.replace(DISPLAY, near_limit_dpt=near, far_limit_dpt=far)
     cap = draw(st.one_of(st.none(), st.floats(0.0, 3.0)))
-    return depth.float(), Reading(gaze, vergence), accuracy, fov, display, cap
+    return depth.float(), Reading(gaze, vergence, accuracy), fov, display, cap
 
 
 class TestEveryStrategyIsValid:
     @settings(max_examples=60, deadline=None)
     @given(inputs=fusion_inputs(), strategy=st.sampled_from(list(Fusion)))
     def test_random_inputs(self, inputs, strategy):
-        depth, reading, accuracy, fov, display, cap = inputs
-        f = fuse(strategy, depth, reading, accuracy, fov, display, max_extent_dpt=cap)
+        depth, reading, fov, display, cap = inputs
+        f = fuse(strategy, depth, reading, fov, display, max_extent_dpt=cap)
         check_valid(f, display, cap)
         assert f.strategy is strategy
 
@@ -219,14 +219,14 @@ class TestEveryStrategyIsValid:
     def test_missing_gaze_or_vergence(self, strategy):
         depth = two_planes()
         eps = uncertainty_dpt(1.0)
-        no_vergence = fuse(strategy, depth, Reading(GAZE_ON_FAR_PLANE, None), 1.0, FOV, DISPLAY)
+        no_vergence = fuse(strategy, depth, Reading(GAZE_ON_FAR_PLANE, None, 1.0), FOV, DISPLAY)
         check_valid(no_vergence)
         assert no_vergence.estimate.source is FocusSource.GAZE_ONLY and not no_vergence.disagree
-        no_gaze = fuse(strategy, depth, Reading(None, 2.0), 1.0, FOV, DISPLAY)
+        no_gaze = fuse(strategy, depth, Reading(None, 2.0, 1.0), FOV, DISPLAY)
         check_valid(no_gaze)
         assert no_gaze.estimate.source is FocusSource.VERGENCE_ONLY
         assert no_gaze.volume.far_dpt < 2.0 < no_gaze.volume.near_dpt <= 2.0 + 2 * eps + 0.01
-        nothing = fuse(strategy, depth, Reading(None, None), 1.0, FOV, DISPLAY)
+        nothing = fuse(strategy, depth, Reading(None, None, 1.0), FOV, DISPLAY)
         check_valid(nothing)
         assert nothing.estimate.source is FocusSource.SCENE_RANGE
         assert (nothing.volume.far_dpt, nothing.volume.near_dpt) == (1.0, 3.0)
@@ -235,15 +235,15 @@ class TestEveryStrategyIsValid:
     def test_bad_input_is_named(self):
         depth = two_planes()
         with pytest.raises(ValueError, match="strategy"):
-            fuse("paper", depth, Reading(None, None), 1.0, FOV, DISPLAY)
+            fuse("paper", depth, Reading(None, None, 1.0), FOV, DISPLAY)
         with pytest.raises(ValueError, match="reading"):
-            fuse(Fusion.PAPER, depth, (0.0, 0.0), 1.0, FOV, DISPLAY)
+            fuse(Fusion.PAPER, depth, (0.0, 0.0), FOV, DISPLAY)
         with pytest.raises(ValueError, match="vergence_dpt"):
-            Reading((0.0, 0.0), -1.0)
+            Reading((0.0, 0.0), -1.0, 1.0)
         with pytest.raises(ValueError, match="gaze_rad"):
-            Reading((0.0, math.nan), 1.0)
+            Reading((0.0, math.nan), 1.0, 1.0)
         with pytest.raises(ValueError, match="depth_dpt"):
-            fuse(Fusion.COVER_BOTH, depth * math.nan, Reading(None, 1.0), 1.0, FOV, DISPLAY)
+            fuse(Fusion.COVER_BOTH, depth * math.nan, Reading(None, 1.0, 1.0), FOV, DISPLAY)
         with pytest.raises(ValueError, match="fusion must be one of"):
             Fusion.parse("papr")
         assert Fusion.parse("cover_both") is Fusion.COVER_BOTH
@@ -257,12 +257,12 @@ class TestPosterior:
 
     def test_a_vergence_between_the_planes_keeps_both(self):
         depth = two_planes()
-        f = fuse(Fusion.POSTERIOR, depth, Reading(GAZE_ON_FAR_PLANE, 2.0), 1.0, FOV, DISPLAY)
+        f = fuse(Fusion.POSTERIOR, depth, Reading(GAZE_ON_FAR_PLANE, 2.0, 1.0), FOV, DISPLAY)
         assert f.volume.far_dpt == pytest.approx(1.0) and f.volume.near_dpt == pytest.approx(3.0)
 
     def test_a_vergence_on_a_plane_picks_it(self):
         depth = two_planes()
-        f = fuse(Fusion.POSTERIOR, depth, Reading(GAZE_ON_FAR_PLANE, 3.0), 1.0, FOV, DISPLAY)
+        f = fuse(Fusion.POSTERIOR, depth, Reading(GAZE_ON_FAR_PLANE, 3.0, 1.0), FOV, DISPLAY)
         assert f.volume == ViewVolume(3.0, 3.0)
 
     def test_wider_cone_sees_a_surface_the_paper_cone_misses(self):
@@ -270,8 +270,8 @@ class TestPosterior:
         gaze = (-47 * PITCH, 0.0)
         depth = two_planes(n=192)
         fov = PITCH * 192
-        paper = fuse(Fusion.PAPER, depth, Reading(gaze, None), 1.0, fov, DISPLAY)
-        ours = fuse(Fusion.POSTERIOR, depth, Reading(gaze, None), 1.0, fov, DISPLAY)
+        paper = fuse(Fusion.PAPER, depth, Reading(gaze, None, 1.0), fov, DISPLAY)
+        ours = fuse(Fusion.POSTERIOR, depth, Reading(gaze, None, 1.0), fov, DISPLAY)
         assert paper.volume == ViewVolume(1.0, 1.0)
         assert ours.volume == ViewVolume(3.0, 1.0)
 
@@ -288,7 +288,7 @@ class TestFixationFilter:
             f.push(s)
         assert f.saccades == 1
         assert all(s.gaze_rad == b for s in f.samples) and len(f.samples) == 12
-        assert f.reading().gaze_rad == b
+        assert f.median()[0] == b
 
     def test_noise_below_the_threshold_keeps_the_window(self):
         g = torch.Generator().manual_seed(3)
@@ -298,16 +298,16 @@ class TestFixationFilter:
             f.push(s)
         assert f.saccades == 0
         assert len(f.samples) == 61  # 0.3 s at 200 Hz, both ends included
-        r = f.reading()
-        assert math.hypot(*r.gaze_rad) < math.radians(0.2)  # the median of 61 samples
+        gaze, _ = f.median()
+        assert math.hypot(*gaze) < math.radians(0.2)  # the median of 61 samples
 
     def test_newest_monocular_means_vergence_unknown(self):
         f = FixationFilter()
         f.push(GazeSample(0.0, 2.0, (0.0, 0.0), 1.0))
         f.push(GazeSample(0.005, None, (0.0, 0.0), 1.0))
-        assert f.reading().vergence_dpt is None
+        assert f.median()[1] is None
         f.push(GazeSample(0.01, 1.0, (0.0, 0.0), 1.0))
-        assert f.reading().vergence_dpt == 1.5
+        assert f.median()[1] == 1.5
 
     def test_order_and_type_checked(self):
         f = FixationFilter()
@@ -316,7 +316,7 @@ class TestFixationFilter:
             f.push(GazeSample(0.5, 1.0, (0.0, 0.0), 1.0))
         with pytest.raises(ValueError, match="sample"):
             f.push((0.0, 0.0))
-        assert FixationFilter().reading() is None
+        assert FixationFilter().median() is None
 
 
 def received(samples):
@@ -375,7 +375,7 @@ class TestPlannerSetting:
         from gazelayer.planner import Reading as PlannerReading
 
         depth = two_planes()
-        est = self._planner().estimate(depth, PlannerReading(GAZE_ON_FAR_PLANE, 1.6, 1.0))
+        est = self._planner().estimate(depth, PlannerReading(GAZE_ON_FAR_PLANE, 1.6, 1.0)).estimate
         ref = estimate_focus(depth, GAZE_ON_FAR_PLANE, 1.6, 1.0, FOV)
         assert est.source is ref.source and (est.near_dpt, est.far_dpt) == (ref.near_dpt, ref.far_dpt)
         assert torch.equal(est.weights, ref.weights)
@@ -395,10 +395,10 @@ class TestPlannerSetting:
     def test_gaze_outside_the_field_still_covers_the_scene(self):
         from gazelayer.planner import Reading as PlannerReading
 
-        est = self._planner(strategy=Fusion.POSTERIOR).estimate(
+        fused = self._planner(strategy=Fusion.POSTERIOR).estimate(
             two_planes(), PlannerReading((1.0, 0.0), 2.0, 1.0)
         )
-        assert est.source is FocusSource.SCENE_RANGE
+        assert fused.estimate.source is FocusSource.SCENE_RANGE and fused.outside_field
 
     def test_settings_checked(self):
         from gazelayer.fusion import FusionSettings
@@ -441,3 +441,54 @@ class TestRuntimeSetting:
             rt.step()
         held = rt._gaze.fixation_filter.samples
         assert len(held) > 40  # the fixation's samples, not the window's 0.1 s (20 samples)
+
+
+class TestDecideOnce:
+    """One reading type, one field check, one clamp onto the display (issue 29)."""
+
+    def test_one_reading_type(self):
+        from gazelayer import planner
+        from gazelayer.tracking import sources, window
+
+        assert planner.Reading is Reading is window.Reading
+        assert window.GazeReading is Reading and sources.GazeReading is Reading  # the former name
+        w = window.GazeWindow(smoothing_s=0.02, accuracy_deg=2.0, ipd_m=0.06)
+        for r in received([GazeSample(k / 200, 1.5, (1e-3, 0.0), 1.0) for k in range(5)]):
+            w.push(r)
+        r = w.reading(0.02)
+        assert isinstance(r, Reading) and (r.accuracy_deg, r.ipd_m) == (2.0, 0.06)
+        assert r.received_s == pytest.approx(0.02) and r.samples == 5 and r.binocular == 5
+        with pytest.raises(ValueError, match="accuracy_deg"):
+            window.GazeWindow(accuracy_deg=0.0)
+        with pytest.raises(ValueError, match="samples"):
+            Reading((0.0, 0.0), None, 1.0, samples=-1)
+
+    def test_the_gaze_is_checked_against_the_field_once_here(self):
+        from gazelayer.fusion import FIELD_SLACK_ACCURACIES
+
+        depth = two_planes()
+        half = FOV / 2
+        just = fuse(Fusion.PAPER, depth, Reading((half + math.radians(0.5), 0.0), None, 0.5), FOV, DISPLAY)
+        assert just.gaze_rad == (half, 0.0) and not just.outside_field
+        assert just.estimate.source is FocusSource.GAZE_ONLY and just.focus_dpt == 3.0
+        beyond = half + 1.01 * FIELD_SLACK_ACCURACIES * math.radians(0.5)
+        far = fuse(Fusion.PAPER, depth, Reading((beyond, 0.0), 2.0, 0.5), FOV, DISPLAY)
+        assert far.outside_field and far.gaze_rad is None
+        assert far.estimate.source is FocusSource.SCENE_RANGE  # the vergence is unused too
+        assert fuse(Fusion.PAPER, depth, None, FOV, DISPLAY).estimate.source is FocusSource.SCENE_RANGE
+
+    def test_one_clamp_onto_the_display(self):
+        from gazelayer.fusion import on_display
+        from gazelayer.planner import Target
+
+        display = dataclasses.replace(DISPLAY, near_limit_dpt=2.0, far_limit_dpt=0.5)
+        f = fuse(Fusion.PAPER, two_planes(), Reading(GAZE_ON_FAR_PLANE, None, 3.0), FOV, display)
+        assert f.estimate.near_dpt == 3.0 and f.volume == ViewVolume(2.0, 1.0)
+        assert (f.volume, f.focus_dpt) == on_display(f.estimate, display)
+        t = Target.from_estimate(f.estimate, display)
+        assert (t.volume, t.focus_dpt) == (f.volume, f.focus_dpt)
+        assert ViewVolume(2.0, 1.0).clip(3.0) == 2.0 and ViewVolume(2.0, 1.0).clip(0.2) == 1.0
+        assert ViewVolume(2.0, 1.0).clip(1.5) == 1.5
+        with pytest.raises(ValueError, match="focus_dpt"):
+            ViewVolume(2.0, 1.0).clip(math.nan)
+        assert ViewVolume(7.0, 0.0).clamp(display) == ViewVolume.reachable(display) == ViewVolume(2.0, 0.5)

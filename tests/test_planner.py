@@ -10,6 +10,7 @@ import torch
 
 from gazelayer import decompose, layers, render
 from gazelayer.focus import FocusSource, Mode, ModeThresholds, ViewVolume, scene_range_estimate
+from gazelayer.fusion import FusionSettings
 from gazelayer.optics import DisplaySpec, prototype
 from gazelayer.planner import (
     FIELD_SLACK_ACCURACIES,
@@ -154,13 +155,35 @@ class TestEstimate:
         depth[:, N_PX // 2 :] = 2.0
         half = DISPLAY.fov_rad / 2
         p = Planner(DISPLAY)
-        inside = p.estimate(depth, Reading((half + math.radians(0.5), 0.0), None, 0.5))
+        fused = p.estimate(depth, Reading((half + math.radians(0.5), 0.0), None, 0.5))
+        inside = fused.estimate
         assert inside.source is FocusSource.GAZE_ONLY and inside.focus_dpt == pytest.approx(2.0)
+        assert fused.gaze_rad == (half, 0.0) and not fused.outside_field  # moved onto the edge
         edge = half + FIELD_SLACK_ACCURACIES * math.radians(0.5)
         assert gaze_in_field((edge * 1.01, 0.0), DISPLAY.fov_rad, (N_PX, N_PX), 0.5) is None
-        far = p.estimate(depth, Reading((edge * 1.01, 0.0), 1.0, 0.5))
+        fused = p.estimate(depth, Reading((edge * 1.01, 0.0), 1.0, 0.5))
+        far = fused.estimate
         assert far.source is FocusSource.SCENE_RANGE and (far.far_dpt, far.near_dpt) == (1.0, 2.0)
-        assert p.estimate(depth, None).source is FocusSource.SCENE_RANGE
+        assert fused.outside_field and fused.gaze_rad is None  # the vergence (1 dpt) unused
+        nothing = p.estimate(depth, None)
+        assert nothing.estimate.source is FocusSource.SCENE_RANGE and not nothing.outside_field
+
+    def test_target_and_plan_take_what_estimate_decided(self):
+        """Nothing is recomputed between the steps: the target holds the estimate's volume and
+        focus objects, and the plan keeps them (they already lie on the display)."""
+        depth = torch.linspace(3.0, 6.0, N_PX)[None, :].expand(N_PX, N_PX).contiguous()
+        cfg = PlannerConfig(fusion=FusionSettings(max_extent_dpt=0.5))
+        p = Planner(dataclasses.replace(DISPLAY, near_limit_dpt=4.0), cfg)
+        fused = p.estimate(depth, Reading((0.0, 0.0), None, 1.0))  # W: the whole ramp
+        target = p.target(fused)
+        assert target.volume is fused.volume and target.focus_dpt == fused.focus_dpt
+        assert target.depths_dpt is fused.estimate.depths_dpt and target.weights is fused.estimate.weights
+        assert fused.volume.near_dpt <= 4.0 and fused.volume.near_dpt - fused.volume.far_dpt <= 0.5 + 1e-12
+        assert fused.estimate.near_dpt > 4.0  # the interval before the display reached beyond it
+        plan = p.plan(target)
+        assert plan.volume == fused.volume and plan.focus_dpt == fused.focus_dpt
+        with pytest.raises(ValueError, match="fused"):
+            p.target(fused.estimate)
 
     def test_reading_invalid(self):
         with pytest.raises(ValueError, match="gaze_rad"):

@@ -16,7 +16,7 @@ from gazelayer.align import Calibration, LayerCalibration, align_patterns
 from gazelayer.focus import FocusSource, Mode, ModeThresholds, scene_range_estimate
 from gazelayer.hardware import DriveSpec, SimFault, SimFaultKind, SimulatedDrive, VirtualClock
 from gazelayer.optics import prototype
-from gazelayer.planner import LayeredStart, NTFSettings, Planner, PlannerConfig
+from gazelayer.planner import LayeredStart, NTFSettings, Planner, PlannerConfig, Target
 from gazelayer.runtime import (
     DecompositionWorker,
     Job,
@@ -92,7 +92,7 @@ def make_job(job_id, mode=Mode.LAYERED, display=DISPLAY, depth_dpt=None, config=
     """A job covering the scene's depth range, the mode forced to ``mode``."""
     est = scene_range_estimate(two_depth_map() if depth_dpt is None else depth_dpt)
     planner = Planner(display, dataclasses.replace(config, mode=mode))
-    return Job(job_id, planner.plan(planner.target(est)), est, 0.0)
+    return Job(job_id, planner.plan(Target.from_estimate(est, display)), est, 0.0)
 
 
 class TestWorker:

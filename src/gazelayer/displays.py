@@ -255,7 +255,7 @@ class Varifocal:
         )
 
     def _plane(self, target: Target) -> float:
-        return min(max(target.focus_dpt, self.display.far_limit_dpt), self.display.near_limit_dpt)
+        return ViewVolume.reachable(self.display).clip(target.focus_dpt)
 
     def cost(self, scene: Scene, target: Target, perceive_dpt=()) -> cost.Cost:
         """The memory of :meth:`show` (its depth-of-field image) and of perceiving at ``perceive_dpt``."""

@@ -40,7 +40,7 @@ from typing import Any
 import torch
 
 from gazelayer.checks import real_number
-from gazelayer.optics import DisplaySpec
+from gazelayer.optics import IPD_M, DisplaySpec
 from gazelayer.tracking import uncertainty_dpt
 
 __all__ = [
@@ -468,7 +468,7 @@ def estimate_focus(
     vergence_dpt: float | None,
     accuracy_deg: float,
     fov_rad: float,
-    ipd_m: float = 0.063,
+    ipd_m: float = IPD_M,
     real_depth_dpt: torch.Tensor | None = None,
     *,
     quantum_dpt: float = DEPTH_QUANTUM_DPT,
@@ -598,12 +598,24 @@ class ViewVolume:
         h = real_number("half_width_dpt", half_width_dpt, nonnegative=True)
         return cls(c + h, max(0.0, c - h))
 
+    @classmethod
+    def reachable(cls, display: DisplaySpec) -> ViewVolume:
+        """The display's reachable range ``[display.far_limit_dpt, display.near_limit_dpt]`` (dpt)."""
+        if not isinstance(display, DisplaySpec):
+            raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
+        return cls(display.near_limit_dpt, display.far_limit_dpt)
+
+    def clip(self, focus_dpt: float) -> float:
+        """``focus_dpt`` (dpt) moved into this volume: the nearest point of ``[far_dpt, near_dpt]``
+        (the focus plane a varifocal display shows, Sec. 3.2)."""
+        return min(max(real_number("focus_dpt", focus_dpt), self.far_dpt), self.near_dpt)
+
     def clamp(self, display: DisplaySpec) -> ViewVolume:
         """This volume with both ends clipped to the display's reachable range
         ``[display.far_limit_dpt, display.near_limit_dpt]`` (a volume wholly outside collapses onto
-        the nearest limit)."""
-        lo, hi = display.far_limit_dpt, display.near_limit_dpt
-        return ViewVolume(min(max(self.near_dpt, lo), hi), min(max(self.far_dpt, lo), hi))
+        the nearest limit). The one clamp of a volume to a display."""
+        reach = ViewVolume.reachable(display)
+        return ViewVolume(reach.clip(self.near_dpt), reach.clip(self.far_dpt))
 
 
 class Mode(enum.Enum):

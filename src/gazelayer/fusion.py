@@ -29,14 +29,17 @@ the cure open. The strategies here are alternatives behind one interface, select
   default: the paper's own parameters). There is no disjoint case; a vergence between two
   surfaces keeps both.
 
-Every strategy ends the same way (:func:`fuse`): the interval is clamped to the display's
-reachable range and, when a maximum volume size is given (e.g. the diffraction limit of Sec. 5.1),
-cut to the window of that size holding the most of U's weight. Missing input is handled alike by
-all: no gaze and no vergence -> the whole scene's range
-(:func:`~gazelayer.focus.scene_range_estimate`); no vergence -> W (the paper's rule); no gaze ->
-V.
+Every strategy starts and ends the same way (:func:`fuse`): the gaze is checked against the field
+once (:func:`gaze_in_field`: moved onto the edge when at most :data:`FIELD_SLACK_ACCURACIES`
+accuracies outside, ignored with the vergence farther out); the interval is clamped to the
+display's reachable range and, when a maximum volume size is given (e.g. the diffraction limit of
+Sec. 5.1), cut to the window of that size holding the most of U's weight, and the focus moved into
+the result (:func:`on_display`). Missing input is handled alike by all: no gaze and no vergence ->
+the whole scene's range (:func:`~gazelayer.focus.scene_range_estimate`); no vergence -> W (the
+paper's rule); no gaze -> V.
 
-Readings come from the samples as the runtime forms them: its gaze window
+Readings (:class:`gazelayer.tracking.window.Reading`, the project's one reading type) come from
+the samples as the runtime forms them: its gaze window
 (:class:`gazelayer.tracking.window.GazeWindow`, the median over the last 0.1 s), or for
 :attr:`Fusion.TEMPORAL` the :class:`FixationFilter`; :class:`Fuser` holds that state explicitly,
 is fed sample by sample and stands in for the runtime's window.
@@ -71,7 +74,7 @@ from gazelayer.optics import DisplaySpec
 from gazelayer.tracking import GazeSample, uncertainty_dpt
 from gazelayer.tracking.decode import GazeKind
 from gazelayer.tracking.intake import Received
-from gazelayer.tracking.window import GazeReading, GazeWindow
+from gazelayer.tracking.window import GazeWindow, Reading
 
 __all__ = [
     "Fusion",
@@ -79,6 +82,9 @@ __all__ = [
     "Reading",
     "Fused",
     "fuse",
+    "on_display",
+    "gaze_in_field",
+    "FIELD_SLACK_ACCURACIES",
     "limit_extent",
     "PosteriorSettings",
     "TemporalSettings",
@@ -122,33 +128,6 @@ DEFAULT_FUSION = Fusion.PAPER
 """The strategy the planner uses unless told otherwise (chosen by the fixation study, README)."""
 
 
-@dataclass(frozen=True)
-class Reading:
-    """One tracker reading as the focus stage sees it.
-
-    Attributes:
-        gaze_rad: gaze direction ``(x, y)`` in rad (x right, y down, 0 at the field centre), or
-            ``None`` when unknown.
-        vergence_dpt: vergence distance in dpt (>= 0), or ``None`` when unknown.
-    """
-
-    gaze_rad: tuple[float, float] | None
-    vergence_dpt: float | None
-
-    def __post_init__(self) -> None:
-        if self.gaze_rad is not None:
-            g = tuple(self.gaze_rad)
-            if len(g) != 2:
-                raise ValueError(f"gaze_rad must be (x, y) in rad or None, got {self.gaze_rad!r}")
-            object.__setattr__(
-                self, "gaze_rad", (real_number("gaze_rad[0]", g[0]), real_number("gaze_rad[1]", g[1]))
-            )
-        if self.vergence_dpt is not None:
-            object.__setattr__(
-                self, "vergence_dpt", real_number("vergence_dpt", self.vergence_dpt, nonnegative=True)
-            )
-
-
 @dataclass(frozen=True, eq=False)
 class Fused:
     """What a strategy decided for one reading.
@@ -161,6 +140,11 @@ class Fused:
             maximum size, if one was given). Finite, ``near_dpt >= far_dpt``.
         focus_dpt: the inferred focus in dpt, inside ``volume`` (the varifocal plane).
         disagree: V and W were both known and shared no depth (the case Sec. 5.3 names).
+        gaze_rad: the gaze W was computed at (rad): the reading's, moved onto the field's edge
+            when just outside (:func:`gaze_in_field`); ``None`` when unknown or far outside.
+        outside_field: the reading had a gaze, but it lay farther than
+            :data:`FIELD_SLACK_ACCURACIES` accuracies outside the field, so the estimate covers
+            the scene's whole depth range (its vergence unused).
     """
 
     strategy: Fusion
@@ -168,6 +152,8 @@ class Fused:
     volume: ViewVolume
     focus_dpt: float
     disagree: bool
+    gaze_rad: tuple[float, float] | None = None
+    outside_field: bool = False
 
     def to_dict(self) -> dict:
         """Plain-Python view for JSON output."""
@@ -177,6 +163,8 @@ class Fused:
             "far_dpt": self.volume.far_dpt,
             "focus_dpt": self.focus_dpt,
             "disagree": self.disagree,
+            "gaze_rad": None if self.gaze_rad is None else list(self.gaze_rad),
+            "outside_field": self.outside_field,
             "estimate": self.estimate.to_dict(),
         }
 
@@ -317,53 +305,60 @@ def limit_extent(volume: ViewVolume, estimate: FocusEstimate, max_extent_dpt: fl
     return ViewVolume(min(best + cap, volume.near_dpt), best)  # (near - cap) + cap may round past near
 
 
-def fuse(
+FIELD_SLACK_ACCURACIES = 2.0
+"""A measured gaze up to this many tracker accuracies outside the field is taken to look at the
+field's nearest point (the noise of an eye looking near the edge); farther out it says nothing
+about the scene, and the estimate covers the scene's whole depth range."""
+
+
+def gaze_in_field(
+    gaze_rad: tuple[float, float], fov_rad: float, shape_hw: tuple[int, int], accuracy_deg: float
+) -> tuple[float, float] | None:
+    """A measured gaze (rad) moved into a field ``fov_rad`` wide (rad) over ``shape_hw`` pixels,
+    if it lies at most :data:`FIELD_SLACK_ACCURACIES` tracker accuracies (deg) outside; ``None``
+    when farther out (nothing in the field is looked at) or not a finite direction."""
+    half_x = fov_rad / 2
+    half_y = half_x * shape_hw[0] / shape_hw[1]
+    slack = FIELD_SLACK_ACCURACIES * math.radians(accuracy_deg)
+    x, y = gaze_rad
+    if not (abs(x) <= half_x + slack and abs(y) <= half_y + slack):  # NaN compares False
+        return None
+    return min(max(x, -half_x), half_x), min(max(y, -half_y), half_y)
+
+
+def on_display(
+    estimate: FocusEstimate, display: DisplaySpec, max_extent_dpt: float | None = None
+) -> tuple[ViewVolume, float]:
+    """Where ``estimate`` meets ``display``: ``(volume, focus_dpt)``, its interval clamped to the
+    display's reachable range (:meth:`~gazelayer.focus.ViewVolume.clamp`), cut to
+    ``max_extent_dpt`` (dpt) if given (:func:`limit_extent`), and its focus moved into that
+    volume (:meth:`~gazelayer.focus.ViewVolume.clip`). :func:`fuse` and
+    :meth:`gazelayer.planner.Target.from_estimate` both use it."""
+    if not isinstance(estimate, FocusEstimate):
+        raise ValueError(f"estimate must be a FocusEstimate, got {type(estimate).__name__}")
+    volume = estimate.volume.clamp(display)
+    if max_extent_dpt is not None:
+        volume = limit_extent(volume, estimate, max_extent_dpt)
+    return volume, volume.clip(estimate.focus_dpt)
+
+
+def _set_of(
     strategy: Fusion,
     depth_dpt: torch.Tensor,
-    reading: Reading,
-    accuracy_deg: float,
+    gaze: tuple[float, float] | None,
+    vergence: float | None,
+    reading: Reading | None,
     fov_rad: float,
-    display: DisplaySpec,
-    *,
-    ipd_m: float = 0.063,
-    max_extent_dpt: float | None = None,
-    real_depth_dpt: torch.Tensor | None = None,
-    quantum_dpt: float = DEPTH_QUANTUM_DPT,
-    posterior: PosteriorSettings = PosteriorSettings(),
-) -> Fused:
-    """The view volume of one reading under ``strategy`` (see the module docstring).
-
-    For :attr:`Fusion.TEMPORAL` the reading is expected from a :class:`FixationFilter`; the rule
-    applied to it is the paper's.
-
-    Args:
-        strategy: the fusion strategy.
-        depth_dpt: ``(H, W)`` depth map in dpt spanning ``fov_rad`` across (as
-            :func:`~gazelayer.focus.estimate_focus`).
-        reading: the gaze (inside the field) and the vergence, either of them possibly unknown.
-        accuracy_deg: the tracker's accuracy in degrees, in (0, 90].
-        fov_rad: angular width of the depth map in rad.
-        display: the headset; its reachable range clamps the volume.
-        ipd_m: inter-pupillary distance in m.
-        max_extent_dpt: optional largest volume ``near - far`` in dpt (e.g. the diffraction
-            limit, :func:`gazelayer.evaluate.diffraction.volume_dpt`); ``None``: no limit.
-        real_depth_dpt: optional real-world depth map (the nearer surface per pixel wins).
-        quantum_dpt: depth bin width in dpt.
-        posterior: the error models of :attr:`Fusion.POSTERIOR`.
-
-    Returns:
-        :class:`Fused`. With ``Fusion.PAPER`` and no maximum size its estimate is exactly
-        :func:`~gazelayer.focus.estimate_focus`'s and its volume that estimate's interval clamped
-        to the display.
-    """
-    if not isinstance(strategy, Fusion):
-        raise ValueError(f"strategy must be a Fusion, got {strategy!r}")
-    if not isinstance(reading, Reading):
-        raise ValueError(f"reading must be a fusion.Reading, got {type(reading).__name__}")
-    if not isinstance(display, DisplaySpec):
-        raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
-    gaze, vergence = reading.gaze_rad, reading.vergence_dpt
-    disagree = False
+    real_depth_dpt: torch.Tensor | None,
+    quantum_dpt: float,
+    posterior: PosteriorSettings,
+) -> tuple[FocusEstimate, bool]:
+    """U under ``strategy`` for the gaze (inside the field, or ``None``) and the vergence (or
+    ``None``) of one reading (its accuracy and IPD; ``None`` when neither is known), and whether
+    V and W disagreed."""
+    if gaze is None and vergence is None:
+        return scene_range_estimate(depth_dpt, real_depth_dpt, quantum_dpt=quantum_dpt), False
+    accuracy_deg, ipd_m = reading.accuracy_deg, reading.ipd_m
     if gaze is not None:
         est = estimate_focus(
             depth_dpt, gaze, vergence, accuracy_deg, fov_rad, ipd_m, real_depth_dpt, quantum_dpt=quantum_dpt
@@ -386,23 +381,83 @@ def fuse(
                 quantum_dpt,
                 posterior,
             )
-    elif vergence is not None:
-        joint_depth_dpt(depth_dpt, real_depth_dpt)  # the same validation as with a gaze
-        eps = uncertainty_dpt(real_number("accuracy_deg", accuracy_deg, positive=True), ipd_m)
-        tail = 0.025
-        if strategy is Fusion.POSTERIOR:  # +- 2 sigma of its vergence error model
-            eps *= 2 * posterior.vergence_sigma_scale
-            tail = posterior.tail
-        v = vergence_set(vergence, eps, quantum_dpt=quantum_dpt)
-        empty = v[0][:0]
-        est = set_estimate(*v, FocusSource.VERGENCE_ONLY, v, (empty, empty), tail=tail)
-    else:
-        est = scene_range_estimate(depth_dpt, real_depth_dpt, quantum_dpt=quantum_dpt)
-    volume = est.volume.clamp(display)
-    if max_extent_dpt is not None:
-        volume = limit_extent(volume, est, max_extent_dpt)
-    focus = min(max(est.focus_dpt, volume.far_dpt), volume.near_dpt)
-    return Fused(strategy, est, volume, focus, disagree)
+        return est, disagree
+    joint_depth_dpt(depth_dpt, real_depth_dpt)  # the same validation as with a gaze
+    eps = uncertainty_dpt(accuracy_deg, ipd_m)
+    tail = 0.025
+    if strategy is Fusion.POSTERIOR:  # +- 2 sigma of its vergence error model
+        eps *= 2 * posterior.vergence_sigma_scale
+        tail = posterior.tail
+    v = vergence_set(vergence, eps, quantum_dpt=quantum_dpt)
+    empty = v[0][:0]
+    return set_estimate(*v, FocusSource.VERGENCE_ONLY, v, (empty, empty), tail=tail), False
+
+
+def fuse(
+    strategy: Fusion,
+    depth_dpt: torch.Tensor,
+    reading: Reading | None,
+    fov_rad: float,
+    display: DisplaySpec,
+    *,
+    max_extent_dpt: float | None = None,
+    real_depth_dpt: torch.Tensor | None = None,
+    quantum_dpt: float = DEPTH_QUANTUM_DPT,
+    posterior: PosteriorSettings = PosteriorSettings(),
+) -> Fused:
+    """The view volume of one reading under ``strategy`` (see the module docstring).
+
+    The gaze is checked against the field once, here: it is moved onto the field's edge when it
+    lies at most :data:`FIELD_SLACK_ACCURACIES` tracker accuracies outside (:func:`gaze_in_field`);
+    farther out the reading says nothing about the scene and the estimate covers the scene's
+    whole depth range (``Fused.outside_field``). For :attr:`Fusion.TEMPORAL` the reading is
+    expected from a :class:`FixationFilter` (through :class:`Fuser`); the rule applied to it is
+    the paper's.
+
+    Args:
+        strategy: the fusion strategy.
+        depth_dpt: ``(H, W)`` depth map in dpt spanning ``fov_rad`` across (as
+            :func:`~gazelayer.focus.estimate_focus`).
+        reading: the gaze and the vergence, either of them possibly unknown, with the tracker's
+            accuracy (deg, in (0, 90]) and the IPD (m); ``None``: nothing fresh (the scene's range).
+        fov_rad: angular width of the depth map in rad.
+        display: the headset; its reachable range clamps the volume.
+        max_extent_dpt: optional largest volume ``near - far`` in dpt (e.g. the diffraction
+            limit, :func:`gazelayer.evaluate.diffraction.volume_dpt`); ``None``: no limit.
+        real_depth_dpt: optional real-world depth map (the nearer surface per pixel wins).
+        quantum_dpt: depth bin width in dpt.
+        posterior: the error models of :attr:`Fusion.POSTERIOR`.
+
+    Returns:
+        :class:`Fused`: U, and where it meets the display (:func:`on_display`). With
+        ``Fusion.PAPER`` and no maximum size its estimate is exactly
+        :func:`~gazelayer.focus.estimate_focus`'s and its volume that estimate's interval clamped
+        to the display.
+    """
+    if not isinstance(strategy, Fusion):
+        raise ValueError(f"strategy must be a Fusion, got {strategy!r}")
+    if reading is not None and not isinstance(reading, Reading):
+        raise ValueError(f"reading must be a tracking.window.Reading or None, got {type(reading).__name__}")
+    if not isinstance(display, DisplaySpec):
+        raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
+    gaze = vergence = None
+    outside = False
+    if reading is not None:
+        vergence = reading.vergence_dpt
+        if reading.gaze_rad is not None:
+            if not (isinstance(depth_dpt, torch.Tensor) and depth_dpt.ndim == 2):
+                raise ValueError(
+                    f"depth_dpt must be an (H, W) tensor in dpt, got {getattr(depth_dpt, 'shape', depth_dpt)!r}"
+                )
+            fov = real_number("fov_rad", fov_rad, positive=True)
+            gaze = gaze_in_field(reading.gaze_rad, fov, tuple(depth_dpt.shape), reading.accuracy_deg)
+            if gaze is None:  # far outside: nothing in the field is looked at
+                outside, vergence = True, None
+    est, disagree = _set_of(
+        strategy, depth_dpt, gaze, vergence, reading, fov_rad, real_depth_dpt, quantum_dpt, posterior
+    )
+    volume, focus = on_display(est, display, max_extent_dpt)
+    return Fused(strategy, est, volume, focus, disagree, gaze, outside)
 
 
 # --------------------------------------------------------------------------------------------
@@ -415,12 +470,12 @@ def _trim(q: collections.deque[GazeSample], oldest_s: float) -> None:
         q.popleft()
 
 
-def _median(recent: Sequence[GazeSample], newest: GazeSample) -> Reading:
+def _median(recent: Sequence[GazeSample], newest: GazeSample) -> tuple[tuple[float, float], float | None]:
     gx = statistics.median(s.gaze_rad[0] for s in recent)
     gy = statistics.median(s.gaze_rad[1] for s in recent)
     verg = [s.vergence_dpt for s in recent if s.vergence_dpt is not None]
     v = statistics.median(verg) if (verg and newest.vergence_dpt is not None) else None
-    return Reading((gx, gy), v)
+    return (gx, gy), v
 
 
 @dataclass(frozen=True)
@@ -476,12 +531,10 @@ class FusionSettings:
     def fuse(
         self,
         depth_dpt: torch.Tensor,
-        reading: Reading,
-        accuracy_deg: float,
+        reading: Reading | None,
         fov_rad: float,
         display: DisplaySpec,
         *,
-        ipd_m: float = 0.063,
         real_depth_dpt: torch.Tensor | None = None,
     ) -> Fused:
         """:func:`fuse` with these settings."""
@@ -489,10 +542,8 @@ class FusionSettings:
             self.strategy,
             depth_dpt,
             reading,
-            accuracy_deg,
             fov_rad,
             display,
-            ipd_m=ipd_m,
             max_extent_dpt=self.max_extent_dpt,
             real_depth_dpt=real_depth_dpt,
             posterior=self.posterior,
@@ -508,7 +559,7 @@ class FixationFilter:
 
     State (explicit, inspect :attr:`samples`): the samples since the last detected saccade, at
     most ``settings.window_s`` older than the newest. :meth:`push` feeds one sample (in time
-    order); :meth:`reading` is the per-component median gaze and median vergence of the state (the
+    order); :meth:`median` is the per-component median gaze and median vergence of the state (the
     vergence unknown when the newest sample has none).
     """
 
@@ -553,8 +604,10 @@ class FixationFilter:
                 q.extend(away)
                 self.saccades += 1
 
-    def reading(self) -> Reading | None:
-        """The fused reading of the current fixation, or ``None`` when empty."""
+    def median(self) -> tuple[tuple[float, float], float | None] | None:
+        """The current fixation's ``(gaze_rad, vergence_dpt)``: the per-component median gaze (rad)
+        and the median vergence (dpt; ``None`` when the newest sample has none), or ``None`` when
+        empty. :class:`Fuser` turns it into a :class:`Reading`."""
         if not self._samples:
             return None
         return _median(self._samples, self._samples[-1])
@@ -611,16 +664,16 @@ class Fuser:
         for r in received:
             self.push(r)
 
-    def reading(self, now_s: float) -> GazeReading | None:
+    def reading(self, now_s: float) -> Reading | None:
         """The reading the strategy fuses at ``now_s`` (runtime clock, s); ``None`` when nothing
         is fresh."""
         base = self.window.reading(now_s)
         if base is None or self.fixation_filter is None:
             return base
         held = self.fixation_filter.samples
-        fused = self.fixation_filter.reading()
+        gaze, _ = self.fixation_filter.median()
         binocular = [s.vergence_dpt for s in held if s.vergence_dpt is not None]
         vergence = statistics.median(binocular) if base.vergence_dpt is not None and binocular else None
         return dataclasses.replace(
-            base, gaze_rad=fused.gaze_rad, vergence_dpt=vergence, samples=len(held), binocular=len(binocular)
+            base, gaze_rad=gaze, vergence_dpt=vergence, samples=len(held), binocular=len(binocular)
         )

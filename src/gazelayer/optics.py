@@ -74,9 +74,15 @@ __all__ = [
     "panel_m_from_image_dpt",
     "virtual_image_fov_rad",
     "INCH_M",
+    "IPD_M",
 ]
 
 INCH_M = 0.0254
+
+IPD_M = 0.063
+"""The average adult inter-pupillary distance in m, 63 mm (Sec. 3.1: "an average IPD of 63 mm"):
+the one default of every ``ipd_m`` (the vergence's uncertainty, :func:`gazelayer.tracking.uncertainty_dpt`;
+a reading's :attr:`gazelayer.tracking.window.Reading.ipd_m`; the synthetic tracker)."""
 
 
 class Layer(enum.Enum):

@@ -72,12 +72,12 @@ from gazelayer.focus import (
     ViewVolume,
     choose_mode,
 )
-from gazelayer.fusion import FusionSettings, limit_extent
-from gazelayer.fusion import Reading as FusionReading
+from gazelayer.fusion import FIELD_SLACK_ACCURACIES, Fused, FusionSettings, gaze_in_field, on_display
 from gazelayer.layers import LayerGeometry
 from gazelayer.optics import DisplaySpec
 from gazelayer.panel_aligned import panel_aligned_closed_form
 from gazelayer.scene import Scene
+from gazelayer.tracking.window import Reading
 
 __all__ = [
     "LayeredStart",
@@ -99,11 +99,6 @@ __all__ = [
     "run",
     "FIELD_SLACK_ACCURACIES",
 ]
-
-FIELD_SLACK_ACCURACIES = 2.0
-"""A measured gaze up to this many tracker accuracies outside the field is taken to look at the
-field's nearest point (the noise of an eye looking near the edge); farther out it says nothing
-about the scene, and the estimate covers the scene's whole depth range."""
 
 Callback = Callable[[int, torch.Tensor, torch.Tensor], None]
 
@@ -300,35 +295,6 @@ class PlannerConfig:
 # what goes in
 
 
-@dataclass(frozen=True)
-class Reading:
-    """One (smoothed) eye-tracker reading (Sec. 3.1).
-
-    Attributes:
-        gaze_rad: measured gaze ``(x, y)`` in rad (x right, y down, 0 at the field centre).
-        vergence_dpt: measured vergence distance in dpt, or ``None`` when unknown.
-        accuracy_deg: the tracker's angular accuracy in degrees (> 0).
-        ipd_m: inter-pupillary distance in m (> 0).
-    """
-
-    gaze_rad: tuple[float, float]
-    vergence_dpt: float | None
-    accuracy_deg: float
-    ipd_m: float = 0.063
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.gaze_rad, (tuple, list)) and len(self.gaze_rad) == 2):
-            raise ValueError(f"gaze_rad must be (x, y) in rad, got {self.gaze_rad!r}")
-        gaze = (real_number("gaze_rad[0]", self.gaze_rad[0]), real_number("gaze_rad[1]", self.gaze_rad[1]))
-        object.__setattr__(self, "gaze_rad", gaze)
-        if self.vergence_dpt is not None:
-            object.__setattr__(
-                self, "vergence_dpt", real_number("vergence_dpt", self.vergence_dpt, nonnegative=True)
-            )
-        real_number("accuracy_deg", self.accuracy_deg, positive=True)
-        real_number("ipd_m", self.ipd_m, positive=True)
-
-
 @dataclass(frozen=True, eq=False)
 class Target:
     """What the focus estimation hands the display (Sec. 3.1-3.2).
@@ -363,13 +329,21 @@ class Target:
 
     @staticmethod
     def from_estimate(estimate: FocusEstimate, display: DisplaySpec) -> Target:
-        """The target for ``display`` from a :class:`gazelayer.focus.FocusEstimate`: its interval
-        clamped to the display's reachable range, the focus clamped into that volume, U's set."""
-        if not isinstance(estimate, FocusEstimate):
-            raise ValueError(f"estimate must be a FocusEstimate, got {type(estimate).__name__}")
-        volume = estimate.volume.clamp(display)
-        focus = min(max(estimate.focus_dpt, volume.far_dpt), volume.near_dpt)
+        """The target for ``display`` from a :class:`gazelayer.focus.FocusEstimate` alone: its
+        interval clamped to the display's reachable range, the focus moved into that volume
+        (:func:`gazelayer.fusion.on_display`), U's set. (:meth:`Planner.target` takes what
+        :meth:`Planner.estimate` decided instead.)"""
+        volume, focus = on_display(estimate, display)
         return Target(focus, volume, estimate.depths_dpt, estimate.weights)
+
+    @staticmethod
+    def from_fused(fused: Fused) -> Target:
+        """The target :func:`gazelayer.fusion.fuse` decided: its volume (clamped to the display
+        and cut to the fusion's maximum size) and focus, U's set; nothing recomputed."""
+        if not isinstance(fused, Fused):
+            raise ValueError(f"fused must be a fusion.Fused, got {type(fused).__name__}")
+        est = fused.estimate
+        return Target(fused.focus_dpt, fused.volume, est.depths_dpt, est.weights)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -532,21 +506,6 @@ def diffraction_cut(
     return ViewVolume(float(d1[best]), float(d2[best]))
 
 
-def gaze_in_field(
-    gaze_rad: tuple[float, float], fov_rad: float, shape_hw: tuple[int, int], accuracy_deg: float
-) -> tuple[float, float] | None:
-    """A measured gaze (rad) moved into a field ``fov_rad`` wide (rad) over ``shape_hw`` pixels,
-    if it lies at most :data:`FIELD_SLACK_ACCURACIES` tracker accuracies (deg) outside; ``None``
-    when farther out (nothing in the field is looked at) or not a finite direction."""
-    half_x = fov_rad / 2
-    half_y = half_x * shape_hw[0] / shape_hw[1]
-    slack = FIELD_SLACK_ACCURACIES * math.radians(accuracy_deg)
-    x, y = gaze_rad
-    if not (abs(x) <= half_x + slack and abs(y) <= half_y + slack):  # NaN compares False
-        return None
-    return min(max(x, -half_x), half_x), min(max(y, -half_y), half_y)
-
-
 def check_scene(scene: Scene, display: DisplaySpec) -> None:
     """Refuse a scene that is not sampled at the display's back pitch (its grid is the back
     layer's), naming both pitches."""
@@ -603,56 +562,49 @@ class Planner:
 
     def estimate(
         self, depth_dpt: torch.Tensor, reading: Reading | None, *, real_depth_dpt: torch.Tensor | None = None
-    ) -> FocusEstimate:
+    ) -> Fused:
         """The focus interval of Sec. 3.1 for one reading on a depth map spanning the display's
-        field (``display.fov_rad`` across its width), combined by the configured fusion strategy
-        (:func:`gazelayer.fusion.fuse`; the paper's: exactly :func:`gazelayer.focus.estimate_focus`).
+        field (``display.fov_rad`` across its width), combined by the configured fusion strategy,
+        and where it meets the display (:func:`gazelayer.fusion.fuse`; the paper's strategy gives
+        exactly :func:`gazelayer.focus.estimate_focus`): what :meth:`target` takes.
 
-        The gaze is moved into the field when it lies at most :data:`FIELD_SLACK_ACCURACIES`
-        accuracies outside (:func:`gaze_in_field`). With no reading (``None``: nothing fresh) or
-        a gaze farther outside, the estimate covers the scene's whole depth range
+        The gaze is checked against the field once, by :func:`gazelayer.fusion.fuse`: moved onto
+        its edge when it lies at most :data:`FIELD_SLACK_ACCURACIES` accuracies outside
+        (:func:`gaze_in_field`). With no reading (``None``: nothing fresh) or a gaze farther
+        outside (``Fused.outside_field``), the estimate covers the scene's whole depth range
         (:func:`gazelayer.focus.scene_range_estimate`, source ``SCENE_RANGE``).
 
         Args:
             depth_dpt: ``(H, W)`` depth map in dpt.
-            reading: the tracker reading, or ``None``.
+            reading: the tracker reading (:class:`gazelayer.tracking.window.Reading`), or ``None``.
             real_depth_dpt: optional ``(H, W)`` real-world depth in dpt (nearer surface wins).
+
+        Returns:
+            :class:`gazelayer.fusion.Fused`: ``.estimate`` (U, V, W and the interval before the
+            display), ``.volume`` (clamped to the display's range and cut to the fusion's maximum
+            size) and ``.focus_dpt`` (inside that volume).
 
         Raises:
             ValueError: naming ``depth_dpt``, when it does not span the display's field
                 (:func:`check_depth`).
         """
         check_depth(depth_dpt, self.display)
-        fov = self.display.fov_rad
-        gaze = None
-        if reading is not None:
-            if not isinstance(reading, Reading):
-                raise ValueError(f"reading must be a planner.Reading or None, got {type(reading).__name__}")
-            gaze = gaze_in_field(reading.gaze_rad, fov, tuple(depth_dpt.shape[-2:]), reading.accuracy_deg)
-        if gaze is None:  # the scene's range (fusion: neither gaze nor vergence)
-            fused_reading, accuracy, ipd = FusionReading(None, None), 1.0, 0.063
-        else:
-            fused_reading = FusionReading(gaze, reading.vergence_dpt)
-            accuracy, ipd = reading.accuracy_deg, reading.ipd_m
-        fused = self.config.fusion.fuse(
-            depth_dpt, fused_reading, accuracy, fov, self.display, ipd_m=ipd, real_depth_dpt=real_depth_dpt
+        if reading is not None and not isinstance(reading, Reading):
+            raise ValueError(f"reading must be a planner.Reading or None, got {type(reading).__name__}")
+        return self.config.fusion.fuse(
+            depth_dpt, reading, self.display.fov_rad, self.display, real_depth_dpt=real_depth_dpt
         )
-        return fused.estimate
 
-    def target(self, estimate: FocusEstimate) -> Target:
-        """:meth:`Target.from_estimate` for this display, cut to the fusion settings' maximum
-        volume size if there is one (:func:`gazelayer.fusion.limit_extent`)."""
-        target = Target.from_estimate(estimate, self.display)
-        cap = self.config.fusion.max_extent_dpt
-        if cap is None:
-            return target
-        volume = limit_extent(target.volume, estimate, cap)
-        focus = min(max(target.focus_dpt, volume.far_dpt), volume.near_dpt)
-        return Target(focus, volume, target.depths_dpt, target.weights)
+    def target(self, fused: Fused) -> Target:
+        """The :class:`Target` :meth:`estimate` decided (:meth:`Target.from_fused`): its volume and
+        focus as they are, nothing recomputed."""
+        return Target.from_fused(fused)
 
     def plan(self, target: Target) -> Plan:
-        """The plan for ``target``: clamped volume (cut to the diffraction limit when
-        ``config.max_gap_m`` is set), mode, layers, focal stack and slice weights."""
+        """The plan for ``target``: its volume clamped to the display's range (a no-op for a
+        target from :meth:`target`, which :meth:`estimate` clamped; a target made by hand, e.g. a
+        study's, may reach beyond), cut to the diffraction limit when ``config.max_gap_m`` is set;
+        the focus moved into it; the mode, layers, focal stack and slice weights."""
         if not isinstance(target, Target):
             raise ValueError(f"target must be a planner.Target, got {type(target).__name__}")
         cfg = self.config
@@ -667,7 +619,7 @@ class Planner:
                 target.weights,
             )
         near, far = volume.near_dpt, volume.far_dpt
-        focus = min(max(target.focus_dpt, far), near)
+        focus = volume.clip(target.focus_dpt)
         forced = cfg.mode is not None and (cfg.mode is Mode.VARIFOCAL or near > far)
         mode = cfg.mode if forced else choose_mode(volume, cfg.thresholds)
         if mode is Mode.VARIFOCAL:

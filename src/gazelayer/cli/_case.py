@@ -41,10 +41,11 @@ def depth_at(scene, gaze_rad: tuple[float, float], flag: str) -> float:
         return scene.depth_at(gaze_rad)
 
 
-def default_gaze_rad(scene, accuracy_deg: float, ipd_m: float = 0.063) -> tuple[float, float]:
+def default_gaze_rad(scene, accuracy_deg: float) -> tuple[float, float]:
     """The demo's default gaze (rad): the pixel nearest the field centre whose disc of radius
     ``accuracy_deg`` holds the largest depth spread that does not exceed the vergence uncertainty
-    interval ``2 eps_dpt`` (Sec. 3.1) -- where neither gaze nor vergence settles the focus."""
+    interval ``2 eps_dpt`` (Sec. 3.1, at the average IPD :data:`gazelayer.optics.IPD_M`) -- where
+    neither gaze nor vergence settles the focus."""
     import torch
     import torch.nn.functional as F
 
@@ -55,7 +56,7 @@ def default_gaze_rad(scene, accuracy_deg: float, ipd_m: float = 0.063) -> tuple[
     hi = F.max_pool2d(d, 2 * r + 1, 1, r)[0, 0]
     lo = -F.max_pool2d(-d, 2 * r + 1, 1, r)[0, 0]
     spread = hi - lo
-    spread = torch.where(spread <= 2 * uncertainty_dpt(accuracy_deg, ipd_m), spread, torch.zeros_like(spread))
+    spread = torch.where(spread <= 2 * uncertainty_dpt(accuracy_deg), spread, torch.zeros_like(spread))
     yy, xx = torch.meshgrid(
         torch.arange(scene.height, device=d.device), torch.arange(scene.width, device=d.device), indexing="ij"
     )
@@ -111,8 +112,8 @@ def run_case(
     planner = Planner(display, config)
     start = time.perf_counter()
     reading = Reading(tuple(measured_gaze_rad), measured_vergence_dpt, accuracy_deg)
-    est = planner.estimate(scene.depth_dpt, reading)
-    target = planner.target(est)
+    fused = planner.estimate(scene.depth_dpt, reading)
+    est, target = fused.estimate, planner.target(fused)
     plan = planner.plan(target)
     volume = plan.volume
     bounds = {"true_focus": true_focus_dpt, "near_bound": volume.near_dpt, "far_bound": volume.far_dpt}

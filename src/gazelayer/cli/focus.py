@@ -62,8 +62,9 @@ def register(subparsers) -> None:
     sources = options.add_scene_source(
         p,
         depth_only=True,
-        fov_help=f"angular width of the depth map in degrees (default: {EXAMPLE_FOV_DEG:.2f} for the "
-        f"examples and scenes, {PROTOTYPE_FOV_DEG:g} (the prototype's field) for files)",
+        fov_help=f"angular width of the depth map in degrees (default: its width at the prototype's "
+        f"pitch, {PROTOTYPE_FOV_DEG:g} deg / 1440 px, as simulate and demo read files; "
+        f"{EXAMPLE_FOV_DEG:.2f} for the examples and scenes)",
     )
     sources.add_argument(
         "--example", choices=sorted(EXAMPLES), default=None, help="a built-in depth map (default: wall)"
@@ -105,9 +106,7 @@ def _run(args: argparse.Namespace) -> int:
         label = f"example {name!r}"
         fov_deg = EXAMPLE_FOV_DEG if args.fov_deg is None else args.fov_deg
     else:
-        depth, label, fov = options.load_depth_source(
-            args, EXAMPLE_PX, fov_rad=math.radians(PROTOTYPE_FOV_DEG)
-        )
+        depth, label, fov = options.load_depth_source(args, EXAMPLE_PX)
         fov_deg = math.degrees(fov)
     options.require(
         math.isfinite(fov_deg) and 0 < fov_deg < 180, f"--fov-deg must lie in (0, 180), got {fov_deg:g}"
@@ -140,10 +139,10 @@ def _run(args: argparse.Namespace) -> int:
     ipd_m = args.ipd_mm / 1000
     display = display_for_field(w, math.radians(fov_deg))
     planner = Planner(display, PlannerConfig(thresholds=thresholds))
-    est = planner.estimate(
+    fused = planner.estimate(
         depth, Reading((math.radians(gx), math.radians(gy)), v, accuracy, ipd_m), real_depth_dpt=real
     )
-    plan = planner.plan(planner.target(est))
+    est, plan = fused.estimate, planner.plan(planner.target(fused))
     volume, mode = plan.volume, plan.mode
     eps = uncertainty_dpt(accuracy, ipd_m)
     limits = prototype()

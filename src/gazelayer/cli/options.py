@@ -444,7 +444,8 @@ def check_scene(depth_dpt, pitch_rad: float | None, what: str, *, unit_hint: boo
 
 def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None):
     """``(depth_dpt (H, W), label, fov_rad)`` of a depth-only scene source (``depth_only``):
-    ``--depth FILE`` (field: ``fov_rad``, default the prototype's 46 deg) or ``--scene NAME``.
+    ``--depth FILE`` (field: ``--fov-deg``, else ``fov_rad``, else the file's width at the
+    prototype's pitch, as :func:`load_scene` reads colour and depth files) or ``--scene NAME``.
     The unit the depth file was read in is stated on standard error."""
     from gazelayer import scene
 
@@ -453,7 +454,7 @@ def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | N
         with bad_input("--depth"):
             depth_file = scene.read_depth(args.depth, _depth_unit(args))
         note(depth_file.note() + ("; --depth-unit changes it" if depth_file.assumed else ""))
-        fov = fov if fov is not None else math.radians(46.0)
+        fov = fov if fov is not None else scene.prototype_fov_rad(depth_file.depth_dpt.shape[1])
         check_scene(
             depth_file.depth_dpt,
             fov / depth_file.depth_dpt.shape[1],

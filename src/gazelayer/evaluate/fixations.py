@@ -391,8 +391,8 @@ def fixation_case(case: dict) -> dict:
             fuser.extend(seen)
             r = fuser.reading(t_eval)
             reading = None if r is None else PlannerReading(r.gaze_rad, r.vergence_dpt, acc, tracker.ipd_m)
-            estimate = planner.estimate(depth, reading)
-            target = planner.target(estimate)
+            fused = planner.estimate(depth, reading)
+            target = planner.target(fused)
             plan = planner.plan(target)
             v = plan.volume
             outside = max(v.far_dpt - p.focus_dpt, p.focus_dpt - v.near_dpt, 0.0)
@@ -400,7 +400,7 @@ def fixation_case(case: dict) -> dict:
                 "near_dpt": v.near_dpt,
                 "far_dpt": v.far_dpt,
                 "mode": plan.mode.value,
-                "source": estimate.source.value,
+                "source": fused.estimate.source.value,
                 "outside_dpt": outside,
                 "miss": outside > config.miss_tol_dpt,
             }

@@ -91,7 +91,7 @@ from gazelayer.evaluate.windows import (
     pick_window,
 )
 from gazelayer.focus import DEPTH_QUANTUM_DPT, ModeThresholds, ViewVolume
-from gazelayer.optics import DisplaySpec, prototype
+from gazelayer.optics import IPD_M, DisplaySpec, prototype
 from gazelayer.tracking import uncertainty_dpt
 from gazelayer.tracking.model import TrackerModel
 
@@ -414,7 +414,7 @@ def tracked_reading(
     true_dpt: float,
     seed: int,
     smoothing_s: float = 0.1,
-    ipd_m: float = 0.063,
+    ipd_m: float = IPD_M,
 ) -> planner.Reading:
     """What the runtime's frame loop hands the planner after a fixation of ``smoothing_s`` s on a
     point at ``true_dpt`` (dpt) along ``true_gaze_rad`` (rad): the samples of a

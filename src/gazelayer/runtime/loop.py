@@ -47,13 +47,14 @@ import torch
 from gazelayer.align import Calibration, align_patterns
 from gazelayer.checks import real_number
 from gazelayer.focus import FocusEstimate, FocusSource, Mode, ViewVolume
+from gazelayer.fusion import Fused
 from gazelayer.hardware import Clock, Drive, DriveMonitor, FaultEvent, FaultKind, VirtualClock
-from gazelayer.optics import DisplaySpec
-from gazelayer.planner import Plan, Planner, PlannerConfig, Reading, check_depth, gaze_in_field
+from gazelayer.optics import IPD_M, DisplaySpec
+from gazelayer.planner import Plan, Planner, PlannerConfig, check_depth
 from gazelayer.runtime.sinks import PresentedFrame, Sink
 from gazelayer.runtime.worker import Decomposer, DecompositionWorker, Job, Patterns
 from gazelayer.tracking.intake import GazeSource
-from gazelayer.tracking.window import GazeReading, GazeWindow
+from gazelayer.tracking.window import GazeWindow, Reading
 
 __all__ = ["RuntimeConfig", "Runtime"]
 
@@ -82,7 +83,7 @@ class RuntimeConfig:
     """
 
     accuracy_deg: float = 1.0
-    ipd_m: float = 0.063
+    ipd_m: float = IPD_M
     smoothing_s: float = 0.1
     vergence_fresh_s: float = 0.1
     stale_s: float = 0.25
@@ -215,16 +216,22 @@ class Runtime:
         self.worker = DecompositionWorker(decomposer, threaded=threaded)
         # the gaze window, with the fusion strategy's temporal state (gazelayer.fusion.Fuser)
         self._gaze = config.planner.fusion.fuser(
-            GazeWindow(config.smoothing_s, config.vergence_fresh_s, config.stale_s)
+            GazeWindow(
+                config.smoothing_s,
+                config.vergence_fresh_s,
+                config.stale_s,
+                accuracy_deg=config.accuracy_deg,
+                ipd_m=config.ipd_m,
+            )
         )
-        self._scene_estimate: FocusEstimate | None = None
+        self._scene_fused: Fused | None = None
         self._job_id = 0
         self._job: Job | None = None
         self._targets = {"front": None, "back": None}
         self._positions: dict[str, float | None] = {"front": None, "back": None}
         self._last_good: tuple[torch.Tensor, torch.Tensor] | None = None
         self._last_presented_job = -1
-        self._reading_by_job: collections.OrderedDict[int, GazeReading | None] = collections.OrderedDict()
+        self._reading_by_job: collections.OrderedDict[int, Reading | None] = collections.OrderedDict()
         self._vergence_used: float | None = None
         self._volume: ViewVolume | None = None
         self._mode: Mode | None = None
@@ -269,28 +276,29 @@ class Runtime:
         except Exception as exc:
             self._note("tracker_errors", f"gaze source failed: {_brief(exc)}")
 
-    def _scene_range(self) -> FocusEstimate:
-        if self._scene_estimate is None:
-            self._scene_estimate = self.planner.estimate(self.depth_dpt, None)
-        return self._scene_estimate
+    def _scene_range(self) -> Fused:
+        if self._scene_fused is None:
+            self._scene_fused = self.planner.estimate(self.depth_dpt, None)
+        return self._scene_fused
 
-    def _estimate(self, now: float) -> tuple[FocusEstimate, float | None, GazeReading | None] | None:
-        gaze_reading = self._gaze.reading(now)
-        if gaze_reading is None and not self._gaze and now - self._t0 < self.config.stale_s:
+    def _estimate(self, now: float) -> tuple[Fused, Reading | None] | None:
+        """The planner's estimate for this frame and the reading behind it (``None`` when the
+        estimate covers the scene's range for want of a usable reading); ``None`` while starting
+        up. The gaze is checked against the field once, by the planner (``Fused.outside_field``)."""
+        reading = self._gaze.reading(now)
+        if reading is None and not self._gaze and now - self._t0 < self.config.stale_s:
             return None  # starting up: give the tracker ``stale_s`` before falling back
-        if gaze_reading is None:
-            return self._scene_range(), None, None
-        gaze, verg = gaze_reading.gaze_rad, gaze_reading.vergence_dpt
-        if (
-            gaze_in_field(gaze, self.display.fov_rad, tuple(self.depth_dpt.shape), self.config.accuracy_deg)
-            is None
-        ):
-            self._note("gaze_outside_field", f"gaze {gaze} outside the field: covering the scene range")
-            return self._scene_range(), None, None
-        reading = Reading(gaze, verg, self.config.accuracy_deg, self.config.ipd_m)
-        return self.planner.estimate(self.depth_dpt, reading), verg, gaze_reading
+        if reading is None:
+            return self._scene_range(), None
+        fused = self.planner.estimate(self.depth_dpt, reading)
+        if fused.outside_field:
+            self._note(
+                "gaze_outside_field", f"gaze {reading.gaze_rad} outside the field: covering the scene range"
+            )
+            return fused, None
+        return fused, reading
 
-    def _retarget(self, now: float, est: FocusEstimate, plan: Plan, reading: GazeReading | None) -> None:
+    def _retarget(self, now: float, est: FocusEstimate, plan: Plan, reading: Reading | None) -> None:
         job = self._job
         volume, mode = plan.volume, plan.mode
         moved = (
@@ -391,11 +399,12 @@ class Runtime:
             got = self._estimate(now)
             if got is None:
                 raise _Waiting
-            est, verg, reading = got
-            plan = self.planner.plan(self.planner.target(est))
-            self._volume, self._mode, self._vergence_used = plan.volume, plan.mode, verg
-            self._source_kind = est.source
-            self._retarget(now, est, plan, reading)
+            fused, reading = got
+            plan = self.planner.plan(self.planner.target(fused))
+            self._volume, self._mode = plan.volume, plan.mode
+            self._vergence_used = None if reading is None else reading.vergence_dpt
+            self._source_kind = fused.estimate.source
+            self._retarget(now, fused.estimate, plan, reading)
         except _Waiting:
             pass
         except Exception as exc:

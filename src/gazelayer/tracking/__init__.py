@@ -11,11 +11,12 @@ import math
 from dataclasses import dataclass
 
 from gazelayer.checks import real_number
+from gazelayer.optics import IPD_M
 
 __all__ = ["GazeSample", "uncertainty_dpt"]
 
 
-def uncertainty_dpt(accuracy_deg: float, ipd_m: float = 0.063) -> float:
+def uncertainty_dpt(accuracy_deg: float, ipd_m: float = IPD_M) -> float:
     """Focus-distance uncertainty (dpt) of vergence measured with an eye tracker of angular
     accuracy ``accuracy_deg`` (degrees) and an inter-pupillary distance ``ipd_m`` (metres).
 

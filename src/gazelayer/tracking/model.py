@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gazelayer.checks import real_number
+from gazelayer.optics import IPD_M
 from gazelayer.tracking import GazeSample
 
 __all__ = ["NoiseModel", "TrackerModel", "EyeError", "reading_from_eyes"]
@@ -131,7 +132,7 @@ class TrackerModel:
     eye_correlation: float = 0.0
     blink_rate: float = 0.0
     monocular_rate: float = 0.0
-    ipd_m: float = 0.063
+    ipd_m: float = IPD_M
     rate_hz: float = 200.0
 
     def __post_init__(self) -> None:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from gazelayer.checks import real_number
+from gazelayer.optics import IPD_M
 from gazelayer.tracking import GazeSample, uncertainty_dpt
 from gazelayer.tracking.config import TrackerConfig
 from gazelayer.tracking.decode import encode_gaze_datum
@@ -43,7 +44,7 @@ def synthetic_sample(
     true_gaze_rad: tuple[float, float],
     true_focus_dpt: float,
     accuracy_deg: float,
-    ipd_m: float = 0.063,
+    ipd_m: float = IPD_M,
     seed: int | Sequence[int] = 0,
     timestamp_s: float = 0.0,
     confidence: float = 1.0,
@@ -288,7 +289,7 @@ class SyntheticSource(IntakeSource):
         garbage_rate: float = 0.0,
         reorder_rate: float = 0.0,
         seed: int = 0,
-        ipd_m: float = 0.063,
+        ipd_m: float = IPD_M,
         confidence: float = 1.0,
         config: TrackerConfig = TrackerConfig(),
         max_backlog_s: float = 1.0,

@@ -157,13 +157,13 @@ def read_tracker(scene: Scene, req: ComputeRequest, name: str = "") -> Reading:
     vergence = max(0.0, sample.vergence_dpt + req.vergence_error_dpt)
     reading = planner.Reading(sample.gaze_rad, vergence, req.accuracy_deg)
     config = planner.PlannerConfig(fusion=FusionSettings(req.fusion))
-    est = planner.Planner(displays.display_for(scene), config).estimate(scene.depth_dpt, reading)
-    moved = planner.gaze_in_field(
-        sample.gaze_rad, scene.fov_rad, (scene.height, scene.width), req.accuracy_deg
-    )
+    fused = planner.Planner(displays.display_for(scene), config).estimate(scene.depth_dpt, reading)
+    moved = fused.gaze_rad  # the gaze checked against the field, once (gazelayer.fusion.fuse)
     measured = tuple(sample.gaze_rad) if moved is None else moved
     clamped = measured != tuple(sample.gaze_rad) or moved is None
-    return Reading(gaze_rad, fixation, measured, clamped, vergence, uncertainty_dpt(req.accuracy_deg), est)
+    return Reading(
+        gaze_rad, fixation, measured, clamped, vergence, uncertainty_dpt(req.accuracy_deg), fused.estimate
+    )
 
 
 def decomposition_key(
@@ -225,7 +225,7 @@ def decompose(
     """
     t0 = time.perf_counter()
     display = displays.display_for(scene)
-    target = planner.Planner(display, effort.config).target(reading.estimate)
+    target = planner.Target.from_estimate(reading.estimate, display)
     arch = displays.architecture(kind, display, effort.config)
     total = _planned_steps(arch, target)
     if report is not None:
@@ -247,7 +247,7 @@ def request_cost(
     of ``kinds``, its decomposition (unless ``cached``, a ``{kind: Decomposition}``, holds it) and
     perceiving it at ``focus_dpt``; and the ground truth there."""
     display = displays.display_for(scene)
-    target = planner.Planner(display, effort.config).target(reading.estimate)
+    target = planner.Target.from_estimate(reading.estimate, display)
     cached = cached or {}
     parts = [
         displays.judging_cost(
