@@ -237,3 +237,30 @@ class TestMiddleburyEverywhere:
         assert options.middlebury_scale(args) == 0.5
         args = _study("init-order").parse_args(["--scene", "middlebury"])
         assert options.scene_name(args) == "middlebury"
+
+
+class TestOneDefinition:
+    """Each shared option is defined once (issue 29 item 8)."""
+
+    def test_one_default_size(self):
+        for name in ("demo", "simulate", "render", "serve", "bench"):
+            assert _options(_subparser(name))["--size"].default == options.DEFAULT_SIZE_PX == 256, name
+
+    def test_vergence_defined_once(self):
+        texts = {
+            " ".join(l.strip() for l in _help_lines(_subparser(n), "--vergence-dpt"))
+            for n in ("focus", "simulate")
+        }
+        assert len(texts) == 1 and "measured vergence distance in dpt" in texts.pop()
+
+    def test_bench_uses_the_global_threads(self, capsys):
+        parser = build_parser()
+        assert parser.parse_args(["--threads", "3", "bench"]).torch_threads == 3
+        assert parser.parse_args(["bench"]).torch_threads is None
+        assert parser.parse_args(["bench", "--threads", "2"]).torch_threads == 2  # the old spelling
+        assert "--threads is deprecated" in capsys.readouterr().err
+        assert "--threads" not in _subparser("bench").format_help().split("Threads:")[0]
+
+    def test_full_effort_names_the_eye_used(self):
+        text = " ".join(l.strip() for l in _help_lines(_subparser("serve"), "--full-effort"))
+        assert "accurate eye" in text and "Eq. 1" not in text

@@ -125,6 +125,16 @@ class TestOptionalExtras:
         with pytest.raises(ValueError, match="optional extra"):
             metrics.cvvdp(_img(), _img())
 
+    def test_a_missing_extra_is_named(self, tmp_path):
+        import importlib.util
+
+        if importlib.util.find_spec("lpips") is None or importlib.util.find_spec("torchvision") is None:
+            with pytest.raises(ModuleNotFoundError, match=r"gazelayer\[perceptual\]"):
+                metrics.lpips(_img(), _img(), backbone_weights_path=str(tmp_path / "w.pth"))
+        if importlib.util.find_spec("pycvvdp") is None:
+            with pytest.raises(ModuleNotFoundError, match=r"gazelayer\[perceptual\]"):
+                metrics.cvvdp(_img(), _img(), display_name="standard_4k")
+
 
 def test_registry_is_consistent():
     assert set(metrics.METRICS) == set(metrics.HIGHER_IS_BETTER) == {"mse", "ssim", "psnr", "flip"}

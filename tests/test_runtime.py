@@ -102,7 +102,7 @@ class TestWorker:
         seen = []
         for _ in range(5):
             w.step(1)
-            seen.append(w.latest().iteration)
+            seen.append(w.latest().count)
         assert seen == [1, 2, 3, 3, 3] and w.finished == 1
 
     def test_newer_job_supersedes(self):
@@ -118,7 +118,7 @@ class TestWorker:
         w = DecompositionWorker(constant_decomposer(3, bad_every=1), threaded=False)
         w.submit(make_job(2))  # job 2: NaN at iteration 2, raises at iteration 3 (2 % (1 + 1) == 0)
         w.step(5)
-        assert w.latest().iteration == 1 and w.rejected == 1 and w.failed == 1 and w.errors
+        assert w.latest().count == 1 and w.rejected == 1 and w.failed == 1 and w.errors
 
     def test_threaded(self):
         w = DecompositionWorker(constant_decomposer(3), threaded=True)
@@ -127,7 +127,7 @@ class TestWorker:
             t0 = time.monotonic()
             while w.finished < 1 and time.monotonic() - t0 < 5:
                 time.sleep(0.01)
-            assert w.finished == 1 and w.latest().iteration == 3
+            assert w.finished == 1 and w.latest().count == 3
         finally:
             w.close()
         assert not w._thread.is_alive()
@@ -415,7 +415,7 @@ class TestMakeDecomposer:
 
         display, scene, job = self._setup()
         published = list(make_decomposer(scene, display)(job))
-        assert [p.iteration for p in published] == [1, 2, 3] and [p.final for p in published] == [
+        assert [p.count for p in published] == [1, 2, 3] and [p.final for p in published] == [
             False,
             False,
             True,
@@ -460,10 +460,10 @@ class TestMakeDecomposer:
         display, scene, job = self._setup(PlannerConfig(ntf=NTFSettings(30, tol=0.0)))
         w = DecompositionWorker(make_decomposer(scene, display), threaded=False)
         w.submit(job)
-        assert w.step(2) == 2 and w.latest().job_id == 1 and w.latest().iteration == 2
+        assert w.step(2) == 2 and w.latest().job_id == 1 and w.latest().count == 2
         w.submit(dataclasses.replace(job, job_id=2, created_s=0.1))
         w.step(1)
-        assert w.latest().job_id == 2 and w.latest().iteration == 1 and w.superseded == 1 and w.failed == 0
+        assert w.latest().job_id == 2 and w.latest().count == 1 and w.superseded == 1 and w.failed == 0
         w.close()
 
     def test_refuses_a_plan_for_another_display(self):
@@ -535,7 +535,9 @@ class TestRuntimeDrivesWhatOursShows:
             shown = ours.show(scene, target, callback=lambda i, f, b, seen=seen: seen.append((i, f, b)))
             assert len(ps) <= len(seen)
             for p, (i, f, b) in zip(ps, seen):
-                assert p.iteration == i and torch.equal(p.front, f) and torch.equal(p.back, b)
+                assert (
+                    p.count == i and p.iteration == i and torch.equal(p.front, f) and torch.equal(p.back, b)
+                )
             if ps[-1].final:
                 assert len(ps) == len(seen)
                 assert torch.equal(ps[-1].front, shown.front) and torch.equal(ps[-1].back, shown.back)

@@ -15,9 +15,10 @@ rounding tolerance of ``1e-4``, which is clamped) raise ``ValueError`` naming th
   (FLIP then skips its sRGB decoding). The observer's angular resolution ``ppd`` (pixels per
   degree) defaults to FLIP's 67; the studies pass the display's own value (the prototype's back
   panel: 1440 px / 46 deg = 31.3 ppd);
-* :func:`lpips`, :func:`cvvdp` -- optional extras. Neither ships with the project: LPIPS needs
-  backbone weights that torchvision would download from the network, and ColorVideoVDP the
-  ``cvvdp`` package. They raise an explicit error saying what to supply, never a silent zero.
+* :func:`lpips`, :func:`cvvdp` -- the optional extra ``perceptual``
+  (``pip install 'gazelayer[perceptual]'``: lpips, torchvision, cvvdp). LPIPS also needs
+  backbone weights that torchvision would download from the network, and ColorVideoVDP a display
+  model name. They raise an explicit error saying what to supply, never a silent zero.
 """
 
 from __future__ import annotations
@@ -189,20 +190,24 @@ def lpips(
 
     Raises:
         ValueError: when no weights are given (explicitly, never a silent zero).
-        ModuleNotFoundError: when the ``lpips`` package is not installed.
+        ModuleNotFoundError: naming the optional extra ``perceptual`` (``lpips``, ``torchvision``),
+            when it is not installed.
     """
     a, b = _pair(test, reference)
     if backbone_weights_path is None:
         raise ValueError(
             "LPIPS needs backbone weights that are not shipped (torchvision downloads them from the "
             f"network): pass backbone_weights_path= a local torchvision state_dict of the {net!r} "
-            "backbone, and `pip install lpips`"
+            "backbone, and install the optional extra: pip install 'gazelayer[perceptual]'"
         )
     try:
         import lpips as _lpips
         import torchvision
     except ModuleNotFoundError as exc:
-        raise ModuleNotFoundError("LPIPS is an optional extra: `pip install lpips`") from exc
+        raise ModuleNotFoundError(
+            f"LPIPS needs the optional extra 'perceptual' (lpips, torchvision; {exc.name} is missing): "
+            "pip install 'gazelayer[perceptual]'"
+        ) from exc
     builders = {"alex": "alexnet", "vgg": "vgg16", "squeeze": "squeezenet1_1"}
     if net not in builders:
         raise ValueError(f"net must be one of {sorted(builders)}, got {net!r}")
@@ -223,24 +228,28 @@ def lpips(
 def cvvdp(test: torch.Tensor, reference: torch.Tensor, *, display_name: str | None = None) -> float:
     """ColorVideoVDP quality in JOD (Mantiuk et al. 2024) -- an optional extra.
 
-    Needs the ``cvvdp`` package (``pip install cvvdp``) and a display model name of its
+    Needs the ``cvvdp`` package (the optional extra ``perceptual``:
+    ``pip install 'gazelayer[perceptual]'``) and a display model name of its
     catalogue (``display_name``, e.g. ``"standard_4k"``). Not exercised by the project's tests,
     which do not have the package.
 
     Raises:
         ValueError: when no display model is named (explicitly, never a silent zero).
-        ModuleNotFoundError: when ``cvvdp`` is not installed.
+        ModuleNotFoundError: naming the optional extra ``perceptual``, when ``cvvdp`` is not
+            installed.
     """
     a, b = _pair(test, reference)
     if display_name is None:
         raise ValueError(
-            "ColorVideoVDP is an optional extra: `pip install cvvdp` and pass display_name= one of "
+            "ColorVideoVDP is an optional extra (pip install 'gazelayer[perceptual]'): pass display_name= one of "
             "its display models (e.g. 'standard_4k')"
         )
     try:
         import pycvvdp
     except ModuleNotFoundError as exc:
-        raise ModuleNotFoundError("ColorVideoVDP is an optional extra: `pip install cvvdp`") from exc
+        raise ModuleNotFoundError(
+            "ColorVideoVDP needs the optional extra 'perceptual' (cvvdp): pip install 'gazelayer[perceptual]'"
+        ) from exc
     metric = pycvvdp.cvvdp(display_name=display_name)
     jod, _ = metric.predict(a, b, dim_order="CHW")
     return float(jod)

@@ -52,15 +52,15 @@ def register(subparsers) -> None:
         ),
         epilog=(
             "Cases: " + ", ".join(CASE_NAMES) + ". The sparse baseline runs up to 256^2 only. "
-            "Example: gazelayer bench --size 256 --cases perceive,ntf_iteration --json bench.json"
+            "Threads: gazelayer's global --threads (1 gives steadier figures on a loaded machine). "
+            "Example: gazelayer --threads 1 bench --size 256 --cases perceive,ntf_iteration --json bench.json"
         ),
     )
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="where to run (default cpu)")
     options.add_size(
         p,
-        256,
         what="back-panel pixels across: 256, 720 or 1440 (the reported sizes; any size >= 8 works); "
-        "the front has half as many (default 256)",
+        f"the front has half as many (default {options.DEFAULT_SIZE_PX})",
     )
     p.add_argument(
         "--repeats",
@@ -69,15 +69,10 @@ def register(subparsers) -> None:
         metavar="N",
         help="timed runs per figure, the median is reported (default 5)",
     )
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=None,
-        metavar="N",
-        help="CPU threads for torch (torch.set_num_threads; default: gazelayer's global "
-        "--threads, i.e. $OMP_NUM_THREADS or 1); 1 gives steadier figures on a "
-        "loaded machine",
-    )
+    p.add_argument(  # the global option spelled after the command: `gazelayer --threads N bench`
+        "--threads", dest="torch_threads", type=int, default=argparse.SUPPRESS, action=options._Renamed,
+        new="gazelayer --threads N bench (the global option)", help=argparse.SUPPRESS,
+    )  # fmt: skip
     p.add_argument(
         "--cases",
         type=_cases,
@@ -101,11 +96,6 @@ def _run(args) -> int:
     options.size_px(args, 8)
     options.int_in(args.repeats, "--repeats", 1, 1000)
     options.require(args.device != "cuda" or torch.cuda.is_available(), "--device cuda: no CUDA device here")
-    if args.threads is not None:
-        from gazelayer.cli import torch_threads
-
-        options.require(args.threads >= 1, f"--threads must be >= 1, got {args.threads}")
-        torch.set_num_threads(torch_threads(args.threads))
     report = run_bench(args.device, args.size, args.repeats, args.cases, progress=True)
     options.write_json(options.json_target(args), report.to_json())
     print(report.table(), file=options.report_stream(args))

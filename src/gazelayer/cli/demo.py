@@ -18,7 +18,6 @@ from gazelayer.cli import options
 __all__ = ["register"]
 
 DEFAULT_SCENE = "shelf"
-DEFAULT_SIZE_PX = 128
 
 
 def register(subparsers) -> None:
@@ -37,7 +36,7 @@ def register(subparsers) -> None:
         epilog="example: gazelayer demo --scene candle --accuracy-deg 2 --out demo-out",
     )
     options.add_scene_source(p, default=DEFAULT_SCENE)
-    options.add_size(p, DEFAULT_SIZE_PX)
+    options.add_size(p)
     options.add_accuracy(p)
     options.add_gaze(
         p,

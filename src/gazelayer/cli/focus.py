@@ -79,12 +79,7 @@ def register(subparsers) -> None:
         default=(0.0, 0.0),
         help="gaze direction in degrees, x right, y down, 0 0 at the field centre (default 0 0)",
     )
-    p.add_argument(
-        "--vergence-dpt",
-        type=float,
-        default=None,
-        help="vergence distance in dpt (default: unknown, use the gaze cone alone)",
-    )
+    options.add_vergence(p)
     options.add_accuracy(p)
     p.add_argument("--ipd-mm", type=float, default=63.0, help="inter-pupillary distance in mm (default 63)")
     options.add_mode_thresholds(p)

@@ -60,6 +60,7 @@ __all__ = [
     "add_middlebury_scale",
     "middlebury_scale",
     "add_size",
+    "DEFAULT_SIZE_PX",
     "size_px",
     "MAX_SIZE_PX",
     "add_gaze",
@@ -71,6 +72,7 @@ __all__ = [
     "MAX_ITERATIONS",
     "seed",
     "focus_dpt",
+    "add_vergence",
     "vergence_dpt",
     "add_architectures",
     "check_scheduler",
@@ -470,8 +472,17 @@ def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | N
 # sizes, gaze, tracker, architectures
 
 
-def add_size(parser: argparse.ArgumentParser, default: int, *, what: str | None = None) -> None:
-    """``--size PX`` (and the deprecated ``--n-px``)."""
+DEFAULT_SIZE_PX = 256
+"""The one default ``--size`` of ``demo``, ``simulate``, ``render``, ``serve`` and ``bench``: 256
+back-panel pixels, an 8.2 deg window of the prototype's field at its pitch (46 deg / 1440 px) --
+the size of ``focus``'s examples and of the reported benchmarks (256, 720, 1440); ``run`` drives
+a smaller window (96) by default, where every frame is decomposed."""
+
+
+def add_size(
+    parser: argparse.ArgumentParser, default: int = DEFAULT_SIZE_PX, *, what: str | None = None
+) -> None:
+    """``--size PX`` (and the deprecated ``--n-px``), default :data:`DEFAULT_SIZE_PX`."""
     parser.add_argument(
         "--size",
         type=int,
@@ -590,6 +601,17 @@ def focus_dpt(value: float | None, what: str) -> float | None:
         f"got {value:g}",
     )
     return value
+
+
+def add_vergence(parser: argparse.ArgumentParser) -> None:
+    """``--vergence-dpt DPT``: the measured vergence distance (checked by :func:`vergence_dpt`)."""
+    parser.add_argument(
+        "--vergence-dpt",
+        type=float,
+        default=None,
+        metavar="DPT",
+        help="measured vergence distance in dpt (default: unknown, the gaze set W alone)",
+    )
 
 
 def vergence_dpt(value: float | None, what: str = "--vergence-dpt") -> float | None:

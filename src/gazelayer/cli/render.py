@@ -46,7 +46,7 @@ def register(subparsers) -> None:
         "--scale", dest="middlebury_scale", type=float, action=options._Renamed, new="--middlebury-scale",
         help=argparse.SUPPRESS,
     )  # fmt: skip
-    options.add_size(p, 256)
+    options.add_size(p)
     p.add_argument(
         "--focus-dpt",
         type=_focus_list,

@@ -38,9 +38,8 @@ def register(subparsers) -> None:
     )
     options.add_size(
         p,
-        256,
         what="simulation size in pixels across of the refinement (and the largest a request may ask for; "
-        "default 256)",
+        f"default {options.DEFAULT_SIZE_PX})",
     )
     p.add_argument(
         "--preview-size",
@@ -60,8 +59,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--full-effort",
         action="store_true",
-        help="run the NTF to its defaults (30 iterations, Eq. 1's pupil views) instead "
-        "of the interactive caps (8 iterations, 5x5 views); slow on a CPU",
+        help="run the NTF with its defaults (30 iterations, the accurate eye's pupil cells uncapped, "
+        "momentum and line search) instead of the interactive caps (8 iterations, at most 5x5 pupil "
+        "cells per slice, neither); slow on a CPU",
     )
     options.add_json(p, "the viewer's address, scenes and settings once it listens")
     p.set_defaults(func=_run, fov_deg=0.0)

@@ -31,19 +31,14 @@ def register(subparsers) -> None:
         ),
     )
     options.add_scene_source(p, default="shelf")
-    options.add_size(p, 128)
+    options.add_size(p)
     options.add_accuracy(p)
     options.add_gaze(
         p,
         default=(0.0, 0.0),
         help="measured gaze in degrees from the field centre, x right, y down (default 0 0)",
     )
-    p.add_argument(
-        "--vergence-dpt",
-        type=float,
-        default=None,
-        help="measured vergence distance in dpt (default: unknown, the gaze set W alone)",
-    )
+    options.add_vergence(p)
     p.add_argument(
         "--true-focus-dpt",
         type=float,

@@ -347,7 +347,7 @@ class Runtime:
             front_img, back_img = self._last_good if self._last_good is not None else self._blank()
             mode, job_id, it = (self._mode or Mode.LAYERED), -1, 0
         else:
-            mode, job_id, it = p.mode, p.job_id, p.iteration
+            mode, job_id, it = p.mode, p.job_id, p.count
         pos_f = (
             self._positions["front"] if self._positions["front"] is not None else (p.front_dpt if p else 0.0)
         )
@@ -534,7 +534,7 @@ class Runtime:
             f"frame {self.frames} | volume "
             + (f"{vol.far_dpt:.2f}-{vol.near_dpt:.2f} dpt" if vol else "-")
             + f" | {self._mode.value if self._mode else '-'} | drives {pos} dpt"
-            + f" | job {p.job_id if p else '-'} it {p.iteration if p else 0}"
+            + f" | job {p.job_id if p else '-'} step {p.count if p else 0}"
             + (f" | latency {lat[-1]:.0f} ms" if lat.size else "")
         )
 

@@ -28,7 +28,8 @@ class PresentedFrame:
             warped for the panels' current positions.
         front_dpt, back_dpt: the panels' positions used for the warp (dpt).
         mode: the mode of the shown patterns.
-        job_id, iteration: which decomposition and iteration they come from (-1, 0: none yet).
+        job_id, iteration: which decomposition and which of its published steps they come from
+            (:attr:`gazelayer.runtime.worker.Patterns.count`; -1, 0: none yet).
         stale: the frame repeats the last good frame (the new one failed or was not finite).
     """
 

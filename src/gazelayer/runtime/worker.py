@@ -1,7 +1,7 @@
 """The decomposition worker, decoupled from presentation (paper Sec. 3.4, 4).
 
 A *decomposer* is any callable ``decomposer(job) -> Iterator[Patterns]`` that yields the
-intermediate patterns after each iteration (so the presenter can show them at the next vsync,
+intermediate patterns after each step (an NTF iteration, or the first pattern shown) (so the presenter can show them at the next vsync,
 Sec. 4). :class:`DecompositionWorker` runs it either on its own thread (real time) or a few
 iterations per frame on the caller's thread (``threaded=False``, for the virtual clock, where the
 run must be deterministic). Either way it holds at most one pending job (a newer job replaces it,
@@ -77,7 +77,10 @@ class Patterns:
 
     Attributes:
         job_id: the job they belong to.
-        iteration: 1-based iteration count within the job.
+        count: 1-based index of this publication within the job (the planner's
+            :attr:`gazelayer.planner.Step.count`: the varifocal image or closed form shown first
+            counts, so it is not the number of NTF iterations made, which is
+            ``Step.ntf_iterations``).
         front: ``(C, h, w)`` front pattern in [0, 1], reference frame.
         back: ``(C, H, W)`` back pattern in [0, 1], reference frame.
         front_dpt, back_dpt: layer positions the decomposition assumed (dpt).
@@ -86,13 +89,19 @@ class Patterns:
     """
 
     job_id: int
-    iteration: int
+    count: int
     front: torch.Tensor
     back: torch.Tensor
     front_dpt: float
     back_dpt: float
     mode: Mode
     final: bool = False
+
+    @property
+    def iteration(self) -> int:
+        """The former name of :attr:`count` (it never counted NTF iterations); kept as an alias
+        for one release."""
+        return self.count
 
 
 Decomposer = Callable[[Job], Iterator[Patterns]]
@@ -107,7 +116,7 @@ def _valid(p: Any) -> str:
         if not isinstance(t, torch.Tensor) or t.ndim != 3:
             return f"{name} pattern must be a (C, H, W) tensor"
         if not bool(torch.isfinite(t).all()):
-            return f"{name} pattern of job {p.job_id} iteration {p.iteration} is not finite"
+            return f"{name} pattern of job {p.job_id} step {p.count} is not finite"
     return ""
 
 
