@@ -128,8 +128,12 @@ class TestDepthFiles:
         assert cv2.imwrite(str(path), mm)
         dpt = load_depth(path)  # the one depth loader of every command (gazelayer.scene)
         assert float(dpt[0, 20]) == pytest.approx(2.5) and float(dpt[0, 0]) == pytest.approx(1.0)
-        out = run_json(capsys, "--depth", str(path), "--gaze-deg", "10", "0", "--accuracy-deg", "0.5")
+        out = run_json(
+            capsys, "--depth", str(path), "--fov-deg", "46", "--gaze-deg", "10", "0", "--accuracy-deg", "0.5"
+        )
         assert out["focus_dpt"] == pytest.approx(2.5)
+        # without --fov-deg the 32 px are read at the prototype's pitch: 1.02 deg, 10 deg is outside
+        assert "outside the field" in run_error(capsys, "--depth", str(path), "--gaze-deg", "10", "0")
 
     def test_zero_millimetres_is_missing_depth_not_infinity(self, tmp_path, capsys):
         mm = np.full((8, 8), 4, dtype=np.uint16)
