@@ -492,3 +492,17 @@ class TestDecideOnce:
         with pytest.raises(ValueError, match="focus_dpt"):
             ViewVolume(2.0, 1.0).clip(math.nan)
         assert ViewVolume(7.0, 0.0).clamp(display) == ViewVolume.reachable(display) == ViewVolume(2.0, 0.5)
+
+    def test_a_held_scene_range_is_used_not_recomputed(self):
+        depth = two_planes()
+        held = scene_range_estimate(depth)
+        far = Reading((FOV + math.radians(5), 0.0), 1.0, 1.0)
+        f = fuse(Fusion.PAPER, depth, far, FOV, DISPLAY, scene_range=held)
+        assert f.outside_field and f.estimate is held
+        assert fuse(Fusion.PAPER, depth, None, FOV, DISPLAY, scene_range=held).estimate is held
+        inside = fuse(
+            Fusion.PAPER, depth, Reading(GAZE_ON_FAR_PLANE, None, 1.0), FOV, DISPLAY, scene_range=held
+        )
+        assert inside.estimate.source is FocusSource.GAZE_ONLY  # only used for the scene's range
+        with pytest.raises(ValueError, match="scene_range"):
+            fuse(Fusion.PAPER, depth, None, FOV, DISPLAY, scene_range=inside.estimate)

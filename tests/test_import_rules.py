@@ -32,6 +32,7 @@ RANK = {
     "hardware": 4,
     "panel_aligned": 5,
     "decompose": 6,
+    "decide": 6.5,  # the frame planner's deciding half: reading -> target -> plan, no pixels
     "planner": 7,
     "displays": 8,
     "calibrate": 9,

@@ -355,6 +355,31 @@ class TestRuntime:
         assert r["volumes_dpt"][-1] == [2.5, 0.5] and r["vergence_dpt"][-1] is None
         assert rt._job.estimate.source is FocusSource.SCENE_RANGE
 
+    def test_gaze_far_outside_covers_the_scene_checked_once(self, monkeypatch):
+        """A gaze far outside the field: the planner checks it once per frame (``Fused.outside_field``),
+        the runtime notes it and covers the scene's range, computed once for the whole run."""
+        import gazelayer.fusion as fusion
+
+        calls = []
+        original = fusion.scene_range_estimate
+        monkeypatch.setattr(
+            fusion, "scene_range_estimate", lambda *a, **k: calls.append(1) or original(*a, **k)
+        )
+        checks = []
+        in_field = fusion.gaze_in_field
+        monkeypatch.setattr(fusion, "gaze_in_field", lambda *a: checks.append(1) or in_field(*a))
+        clock = VirtualClock()
+        front, back = homed_drives(clock, DriveSpec.from_display(DISPLAY))
+        path = ScriptedPath((Fixation((DISPLAY.fov_rad + math.radians(5), 0.0), 1.0, 10.0),))  # 2 deg slack
+        src = SyntheticSource(path, 0.05, seed=1)
+        rt = Runtime(DISPLAY, two_depth_map(), src, front, back, constant_decomposer(), clock)
+        r = rt.run(30)
+        rt.close()
+        assert r["volumes_dpt"][-1] == [2.5, 0.5] and r["vergence_dpt"][-1] is None
+        assert rt._job.estimate.source is FocusSource.SCENE_RANGE and rt._job.sample_received_s is None
+        assert rt.counts["gaze_outside_field"] > 20 and len(calls) == 1
+        assert len(checks) == rt.counts["gaze_outside_field"]  # once per frame with a reading
+
     def test_invalid(self):
         clock = VirtualClock()
         spec = DriveSpec.from_display(DISPLAY)

@@ -352,11 +352,14 @@ def _set_of(
     real_depth_dpt: torch.Tensor | None,
     quantum_dpt: float,
     posterior: PosteriorSettings,
+    scene_range: FocusEstimate | None,
 ) -> tuple[FocusEstimate, bool]:
     """U under ``strategy`` for the gaze (inside the field, or ``None``) and the vergence (or
     ``None``) of one reading (its accuracy and IPD; ``None`` when neither is known), and whether
     V and W disagreed."""
     if gaze is None and vergence is None:
+        if scene_range is not None:
+            return scene_range, False
         return scene_range_estimate(depth_dpt, real_depth_dpt, quantum_dpt=quantum_dpt), False
     accuracy_deg, ipd_m = reading.accuracy_deg, reading.ipd_m
     if gaze is not None:
@@ -404,6 +407,7 @@ def fuse(
     real_depth_dpt: torch.Tensor | None = None,
     quantum_dpt: float = DEPTH_QUANTUM_DPT,
     posterior: PosteriorSettings = PosteriorSettings(),
+    scene_range: FocusEstimate | None = None,
 ) -> Fused:
     """The view volume of one reading under ``strategy`` (see the module docstring).
 
@@ -427,6 +431,10 @@ def fuse(
         real_depth_dpt: optional real-world depth map (the nearer surface per pixel wins).
         quantum_dpt: depth bin width in dpt.
         posterior: the error models of :attr:`Fusion.POSTERIOR`.
+        scene_range: the scene's whole-range estimate
+            (:func:`~gazelayer.focus.scene_range_estimate` of ``depth_dpt`` and ``real_depth_dpt``)
+            when the caller holds it (the runtime computes it once per scene: 75 ms of CPU on a
+            1440 px map); ``None``: computed here when needed.
 
     Returns:
         :class:`Fused`: U, and where it meets the display (:func:`on_display`). With
@@ -440,6 +448,10 @@ def fuse(
         raise ValueError(f"reading must be a tracking.window.Reading or None, got {type(reading).__name__}")
     if not isinstance(display, DisplaySpec):
         raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
+    if scene_range is not None and not (
+        isinstance(scene_range, FocusEstimate) and scene_range.source is FocusSource.SCENE_RANGE
+    ):
+        raise ValueError("scene_range must be a scene_range_estimate (a FocusEstimate of source SCENE_RANGE)")
     gaze = vergence = None
     outside = False
     if reading is not None:
@@ -454,7 +466,16 @@ def fuse(
             if gaze is None:  # far outside: nothing in the field is looked at
                 outside, vergence = True, None
     est, disagree = _set_of(
-        strategy, depth_dpt, gaze, vergence, reading, fov_rad, real_depth_dpt, quantum_dpt, posterior
+        strategy,
+        depth_dpt,
+        gaze,
+        vergence,
+        reading,
+        fov_rad,
+        real_depth_dpt,
+        quantum_dpt,
+        posterior,
+        scene_range,
     )
     volume, focus = on_display(est, display, max_extent_dpt)
     return Fused(strategy, est, volume, focus, disagree, gaze, outside)
@@ -536,6 +557,7 @@ class FusionSettings:
         display: DisplaySpec,
         *,
         real_depth_dpt: torch.Tensor | None = None,
+        scene_range: FocusEstimate | None = None,
     ) -> Fused:
         """:func:`fuse` with these settings."""
         return fuse(
@@ -547,6 +569,7 @@ class FusionSettings:
             max_extent_dpt=self.max_extent_dpt,
             real_depth_dpt=real_depth_dpt,
             posterior=self.posterior,
+            scene_range=scene_range,
         )
 
     def fuser(self, window: GazeWindow | None = None) -> Fuser:

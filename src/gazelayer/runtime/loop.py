@@ -290,7 +290,8 @@ class Runtime:
             return None  # starting up: give the tracker ``stale_s`` before falling back
         if reading is None:
             return self._scene_range(), None
-        fused = self.planner.estimate(self.depth_dpt, reading)
+        # the scene's range is computed once per scene (75 ms of CPU at 1440 px), not per frame
+        fused = self.planner.estimate(self.depth_dpt, reading, scene_range=self._scene_range().estimate)
         if fused.outside_field:
             self._note(
                 "gaze_outside_field", f"gaze {reading.gaze_rad} outside the field: covering the scene range"
