@@ -313,8 +313,6 @@ def estimate(
             (:func:`check_depth`).
     """
     check_depth(depth_dpt, display)
-    if reading is not None and not isinstance(reading, Reading):
-        raise ValueError(f"reading must be a planner.Reading or None, got {type(reading).__name__}")
     if not isinstance(fusion, FusionSettings):
         raise ValueError(f"fusion must be fusion.FusionSettings, got {type(fusion).__name__}")
     return fusion.fuse(
