@@ -60,6 +60,7 @@ __all__ = [
     "add_middlebury_scale",
     "middlebury_scale",
     "add_size",
+    "DEFAULT_SIZE_PX",
     "size_px",
     "MAX_SIZE_PX",
     "add_gaze",
@@ -71,6 +72,7 @@ __all__ = [
     "MAX_ITERATIONS",
     "seed",
     "focus_dpt",
+    "add_vergence",
     "vergence_dpt",
     "add_architectures",
     "check_scheduler",
@@ -444,7 +446,8 @@ def check_scene(depth_dpt, pitch_rad: float | None, what: str, *, unit_hint: boo
 
 def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | None = None):
     """``(depth_dpt (H, W), label, fov_rad)`` of a depth-only scene source (``depth_only``):
-    ``--depth FILE`` (field: ``fov_rad``, default the prototype's 46 deg) or ``--scene NAME``.
+    ``--depth FILE`` (field: ``--fov-deg``, else ``fov_rad``, else the file's width at the
+    prototype's pitch, as :func:`load_scene` reads colour and depth files) or ``--scene NAME``.
     The unit the depth file was read in is stated on standard error."""
     from gazelayer import scene
 
@@ -453,7 +456,7 @@ def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | N
         with bad_input("--depth"):
             depth_file = scene.read_depth(args.depth, _depth_unit(args))
         note(depth_file.note() + ("; --depth-unit changes it" if depth_file.assumed else ""))
-        fov = fov if fov is not None else math.radians(46.0)
+        fov = fov if fov is not None else scene.prototype_fov_rad(depth_file.depth_dpt.shape[1])
         check_scene(
             depth_file.depth_dpt,
             fov / depth_file.depth_dpt.shape[1],
@@ -469,8 +472,17 @@ def load_depth_source(args: argparse.Namespace, n_px: int, *, fov_rad: float | N
 # sizes, gaze, tracker, architectures
 
 
-def add_size(parser: argparse.ArgumentParser, default: int, *, what: str | None = None) -> None:
-    """``--size PX`` (and the deprecated ``--n-px``)."""
+DEFAULT_SIZE_PX = 256
+"""The one default ``--size`` of ``demo``, ``simulate``, ``render``, ``serve`` and ``bench``: 256
+back-panel pixels, an 8.2 deg window of the prototype's field at its pitch (46 deg / 1440 px) --
+the size of ``focus``'s examples and of the reported benchmarks (256, 720, 1440); ``run`` drives
+a smaller window (96) by default, where every frame is decomposed."""
+
+
+def add_size(
+    parser: argparse.ArgumentParser, default: int = DEFAULT_SIZE_PX, *, what: str | None = None
+) -> None:
+    """``--size PX`` (and the deprecated ``--n-px``), default :data:`DEFAULT_SIZE_PX`."""
     parser.add_argument(
         "--size",
         type=int,
@@ -589,6 +601,17 @@ def focus_dpt(value: float | None, what: str) -> float | None:
         f"got {value:g}",
     )
     return value
+
+
+def add_vergence(parser: argparse.ArgumentParser) -> None:
+    """``--vergence-dpt DPT``: the measured vergence distance (checked by :func:`vergence_dpt`)."""
+    parser.add_argument(
+        "--vergence-dpt",
+        type=float,
+        default=None,
+        metavar="DPT",
+        help="measured vergence distance in dpt (default: unknown, the gaze set W alone)",
+    )
 
 
 def vergence_dpt(value: float | None, what: str = "--vergence-dpt") -> float | None:
