@@ -21,6 +21,7 @@ with the views of each slice and the slice count. Geometry: layers at 1.3 and
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import torch
 import torch.nn.functional as F
@@ -104,9 +105,7 @@ def bench(size: int, device, repeats: int) -> None:
                 weights,
                 layers.LayerGeometry(FRONT_DPT, BACK_DPT, fov),
                 display.front.n_px,
-                max_iterations=iterations,
-                tol=0,
-                sampling=sampling,
+                dataclasses.replace(decompose.NTFSettings.paper(iterations, 0.0), sampling=sampling),
             )
 
         per_it = median_ms(lambda: run(1), repeats, device) - median_ms(lambda: run(0), repeats, device)

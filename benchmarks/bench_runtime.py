@@ -30,7 +30,7 @@ from gazelayer import layers
 from gazelayer.align import Calibration, LayerCalibration, align_patterns
 from gazelayer.bench import run_bench
 from gazelayer.cli.options import write_json
-from gazelayer.decompose import ntf
+from gazelayer.decompose import NTFSettings, ntf
 from gazelayer.focus import Mode, choose_mode, estimate_focus
 from gazelayer.optics import prototype
 from gazelayer.planner import Planner, PlannerConfig, Target
@@ -61,8 +61,7 @@ def budget(
         weights.cpu(),
         layers.LayerGeometry(volume.near_dpt, volume.far_dpt, fov),
         f_px,
-        max_iterations=1,
-        tol=0.0,
+        NTFSettings.paper(1, 0.0),
     )
     front, back = res.front, res.back
     lc = LayerCalibration(scale_poly=((1.0, -0.03), (1.0, -0.03)), shift_poly=((0.0, 0.001), (0.0, 0.0)))
@@ -79,8 +78,7 @@ def budget(
                 weights.cpu(),
                 layers.LayerGeometry(volume.near_dpt, volume.far_dpt, fov),
                 f_px,
-                max_iterations=1,
-                tol=0.0,
+                NTFSettings.paper(1, 0.0),
                 init=(front, back),
             ),
             max(1, repeat // 3),

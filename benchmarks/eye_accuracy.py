@@ -159,7 +159,7 @@ def mismatch(sizes, half_widths, iterations: int = 30) -> None:
                 row = [f"{name} {n} px, {near:.2f}-{far:.2f} dpt ({len(depths)} slices):"]
                 for label, sampling, cell_px in variants:
                     t = time.process_time()
-                    res = decompose.ntf(stack, depths, weights, layers.LayerGeometry(near, far, fov), n // 2, max_iterations=iterations, tol=0, sampling=sampling, cell_px=cell_px)  # fmt: skip
+                    res = decompose.ntf(stack, depths, weights, layers.LayerGeometry(near, far, fov), n // 2, decompose.NTFSettings(iterations, 0.0, relaxation=1.0, momentum=False, line_search=False, sampling=sampling, cell_px=cell_px))  # fmt: skip
                     cpu = time.process_time() - t
                     seen = layers.perceive_stack(
                         res.front, res.back, layers.LayerGeometry(near, far, fov), ev

@@ -115,7 +115,14 @@ class TestSparseNTFIteration:
 
         def ours(iterations):
             return decompose.ntf(
-                stack, depths, w, geometry, (16, 16), max_iterations=iterations, tol=0.0, sampling=EQ1
+                stack,
+                depths,
+                w,
+                geometry,
+                (16, 16),
+                decompose.NTFSettings(
+                    iterations, 0.0, relaxation=1.0, momentum=False, line_search=False, sampling=EQ1
+                ),
             )
 
         return stack, w, model, first, ours

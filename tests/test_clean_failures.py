@@ -169,14 +169,14 @@ class TestLibrary:
     def test_requires_grad_refused_by_name(self):
         front = torch.rand(3, 8, 8, requires_grad=True)
         back = torch.rand(3, 16, 16)
-        with pytest.raises(ValueError, match="perceive: front requires grad.*front.detach()"):
-            layers.perceive(front, back, layers.LayerGeometry(1.3, 1.0, 0.01), 1.1)
+        # perceive is differentiable (its backward pass the exact adjoint; tests/test_gradients.py)
+        assert layers.perceive(front, back, layers.LayerGeometry(1.3, 1.0, 0.01), 1.1).requires_grad
         stack = torch.rand(2, 3, 16, 16, requires_grad=True)
         args = (torch.tensor([1.0, 1.2]), torch.tensor([0.5, 0.5]), layers.LayerGeometry(1.3, 1.0, 0.01), 8)
         with pytest.raises(ValueError, match="ntf: stack requires grad"):
-            decompose.ntf(stack, *args, max_iterations=1)
+            decompose.ntf(stack, *args, decompose.NTFSettings(1))
         with pytest.raises(ValueError, match="ntf: init_front requires grad"):
-            decompose.ntf(stack.detach(), *args, max_iterations=1, init=(front, back))
+            decompose.ntf(stack.detach(), *args, decompose.NTFSettings(1), init=(front, back))
         with torch.no_grad():  # not recording: fine
             out = layers.perceive(front, back, layers.LayerGeometry(1.3, 1.0, 0.01), 1.1)
         assert out.shape == (3, 16, 16) and not out.requires_grad

@@ -121,7 +121,7 @@ class TestSameSizesAsTheWork:
                 layers.LayerGeometry(front, back, d.fov_rad), (fr, fr), (n, n), focus, cell_px=cell_px
             )
             assert c.counts["pupil_views"] == sum(model.n_views)
-            assert c.counts["fft_px"] == max(model._cells.grid.fft_hw)
+            assert c.counts["fft_px"] == max(model.sampler.grid.fft_hw)
 
     def test_depth_layers_and_blur(self):
         from gazelayer import render, scene
@@ -159,7 +159,7 @@ def case(n):
     stack, w = torch.rand(len(focus), 3, n, n), torch.full((len(focus),), 1 / len(focus))
     g = layers.LayerGeometry(cfg["front"], cfg["back"], d.fov_rad)
     est = cost.ntf_cost(g, (fr, fr), (n, n), focus.tolist(), cell_px=1.0)
-    return est, lambda: decompose.ntf(stack, focus, w, g, fr, max_iterations=1, tol=0)
+    return est, lambda: decompose.ntf(stack, focus, w, g, fr, decompose.NTFSettings.paper(1, 0.0))
 case(16)[1]()
 est, call = case(cfg["n"])
 before = kb("VmRSS")
@@ -259,7 +259,7 @@ class TestRefusedBeforeTheWork:
             16,
         )
         with pytest.raises(CostError, match="NTF: needs about"):
-            decompose.ntf(*args)
+            decompose.ntf(*args, decompose.NTFSettings.paper(tol=1e-4))
 
     def test_the_callers_limit(self, monkeypatch):
         import torch

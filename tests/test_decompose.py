@@ -9,6 +9,7 @@ import torch
 
 from gazelayer import decompose, layers, optics
 from gazelayer.decompose import Update
+from ntf_calls import ntf, ntf_steps, settings
 
 FOV = optics.prototype().window(32).fov_rad
 D1, D2 = 1.5, 1.0
@@ -34,7 +35,7 @@ def _psnr(a, b):
 
 class TestNTF:
     def test_realisable_target_reaches_40db(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=60, tol=0)
+        res = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=60, tol=0)
         fit = layers.perceive_stack(res.front, res.back, GEO, FOCUS)
         assert _psnr(fit, realisable) > 40
         # the reported objective is Eq. 3 of the returned patterns, under the eye they were fitted by
@@ -52,7 +53,7 @@ class TestNTF:
         truth = layers.perceive_stack(*self._truth(), GEO, ev)
         psnr = {}
         for sampling in layers.PupilSampling:
-            res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=40, tol=0, sampling=sampling)
+            res = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=40, tol=0, sampling=sampling)
             psnr[sampling] = _psnr(layers.perceive_stack(res.front, res.back, GEO, ev), truth)
             assert bool((res.objective[1:] <= res.objective[:-1] * (1 + 1e-6)).all())
         assert psnr[layers.PupilSampling.ACCURATE] > psnr[layers.PupilSampling.EQ1] + 3
@@ -62,16 +63,14 @@ class TestNTF:
         return _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
 
     def test_objective_never_increases(self, realisable):
-        res = decompose.ntf(
-            realisable, FOCUS, torch.tensor([0.5, 0.2, 0.3]), GEO, 16, max_iterations=15, tol=0
-        )
+        res = ntf(realisable, FOCUS, torch.tensor([0.5, 0.2, 0.3]), GEO, 16, max_iterations=15, tol=0)
         obj = res.objective
         assert obj.shape == (16,) and res.iterations == 15
         assert bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
         assert float(obj[-1]) < 0.1 * float(obj[0])
 
     def test_patterns_in_unit_range_and_shapes(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, GEO, (16, 16), max_iterations=5)
+        res = ntf(realisable, FOCUS, W, GEO, (16, 16), max_iterations=5)
         assert res.front.shape == (3, 16, 16) and res.back.shape == (3, 32, 32)
         for p in (res.front, res.back):
             assert float(p.min()) >= 0 and float(p.max()) <= 1
@@ -79,7 +78,7 @@ class TestNTF:
     def test_unrealisable_bright_target_stays_in_range(self):
         # a target brighter than the transparent display can show pushes the update above 1
         target = torch.ones(3, 3, 32, 32)
-        res = decompose.ntf(target, FOCUS, W, GEO, 16, max_iterations=3)
+        res = ntf(target, FOCUS, W, GEO, 16, max_iterations=3)
         assert float(res.front.max()) <= 1 and float(res.back.max()) <= 1
         assert torch.allclose(res.front, torch.ones_like(res.front))
 
@@ -87,40 +86,40 @@ class TestNTF:
         target = _rand(3, 3, 32, 32, seed=4, lo=0.0)
         target[:, :, 8:20, 8:20] = 0.0
         for update in Update:
-            res = decompose.ntf(target, FOCUS, W, GEO, 16, max_iterations=4, update=update)
+            res = ntf(target, FOCUS, W, GEO, 16, max_iterations=4, update=update)
             assert torch.isfinite(res.front).all() and torch.isfinite(res.back).all()
             assert torch.isfinite(res.objective).all()
-        all_black = decompose.ntf(torch.zeros(3, 3, 32, 32), FOCUS, W, GEO, 16, max_iterations=3)
+        all_black = ntf(torch.zeros(3, 3, 32, 32), FOCUS, W, GEO, 16, max_iterations=3)
         assert torch.isfinite(all_black.front).all() and float(all_black.objective[-1]) < 1e-6
 
     def test_printed_update_also_fits(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=10, tol=0, update=Update.PRINTED)
+        res = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=10, tol=0, update=Update.PRINTED)
         assert float(res.objective[-1]) < 0.1 * float(res.objective[0])
 
     def test_printed_equals_ratio_for_a_single_slice(self, realisable):
         kw = dict(max_iterations=3, tol=0)
-        a = decompose.ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), GEO, 16, **kw)
-        b = decompose.ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), GEO, 16, update=Update.PRINTED, **kw)
+        a = ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), GEO, 16, **kw)
+        b = ntf(realisable[1:2], FOCUS[1:2], torch.ones(1), GEO, 16, update=Update.PRINTED, **kw)
         assert torch.allclose(a.front, b.front, atol=1e-6) and torch.allclose(a.back, b.back, atol=1e-6)
 
     def test_zero_weight_slices_are_ignored(self, realisable):
         kw = dict(max_iterations=3, tol=0)
-        a = decompose.ntf(realisable, FOCUS, torch.tensor([0.5, 0.0, 0.5]), GEO, 16, **kw)
-        b = decompose.ntf(realisable[[0, 2]], FOCUS[[0, 2]], torch.tensor([0.5, 0.5]), GEO, 16, **kw)
+        a = ntf(realisable, FOCUS, torch.tensor([0.5, 0.0, 0.5]), GEO, 16, **kw)
+        b = ntf(realisable[[0, 2]], FOCUS[[0, 2]], torch.tensor([0.5, 0.5]), GEO, 16, **kw)
         assert torch.allclose(a.front, b.front) and torch.allclose(a.back, b.back)
 
     def test_tolerance_stops_early(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05)
+        res = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05)
         assert res.converged and res.iterations < 200 and res.objective.shape == (res.iterations + 1,)
         o = res.objective
         assert abs(float(o[-2] - o[-1])) <= 0.05 * float(o[-2])
         assert abs(float(o[-3] - o[-2])) > 0.05 * float(o[-3])  # it stopped at the first such step
-        none = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=0)
+        none = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=0)
         assert none.iterations == 0 and torch.equal(none.front, torch.ones(3, 16, 16))
 
     def test_callback_sees_every_iteration(self, realisable):
         seen = []
-        res = decompose.ntf(
+        res = ntf(
             realisable,
             FOCUS,
             W,
@@ -136,9 +135,9 @@ class TestNTF:
     def test_init_is_used_and_not_modified(self, realisable):
         f0, b0 = torch.full((3, 16, 16), 0.7), torch.full((3, 32, 32), 0.9)
         keep = f0.clone()
-        res0 = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=0, init=(f0, b0))
+        res0 = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=0, init=(f0, b0))
         assert torch.equal(res0.front, f0) and torch.equal(f0, keep)
-        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=2, init=(f0, b0))
+        res = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=2, init=(f0, b0))
         assert torch.equal(f0, keep) and not torch.equal(res.front, f0)
 
     @pytest.mark.parametrize(
@@ -174,19 +173,17 @@ class TestNTF:
         args.update(kwargs)
         with pytest.raises(ValueError, match=match):
             geometry = layers.LayerGeometry(args.pop("front_dpt"), args.pop("back_dpt"), args.pop("fov_rad"))
-            decompose.ntf(geometry=geometry, **args)
+            ntf(geometry=geometry, **args)
         with pytest.raises(ValueError, match="geometry"):
-            decompose.ntf(torch.full((3, 3, 32, 32), 0.5), FOCUS, W, (D1, D2, FOV), 16)
+            ntf(torch.full((3, 3, 32, 32), 0.5), FOCUS, W, (D1, D2, FOV), 16)
 
 
 class TestNTFSteps:
     def test_same_iterates_as_ntf_with_callback(self, realisable):
         kw = dict(max_iterations=4, tol=0, update=Update.RATIO_OF_SUMS)
         seen = []
-        res = decompose.ntf(
-            realisable, FOCUS, W, GEO, 16, callback=lambda i, f, b: seen.append((i, f, b)), **kw
-        )
-        steps = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, **kw))
+        res = ntf(realisable, FOCUS, W, GEO, 16, callback=lambda i, f, b: seen.append((i, f, b)), **kw)
+        steps = list(ntf_steps(realisable, FOCUS, W, GEO, 16, **kw))
         assert [s.iteration for s in steps] == [0, 1, 2, 3, 4]
         assert torch.equal(steps[0].front, torch.ones(3, 16, 16)) and torch.equal(
             steps[0].back, torch.ones(3, 32, 32)
@@ -197,8 +194,8 @@ class TestNTFSteps:
         assert not any(s.converged for s in steps) and not res.converged
 
     def test_stops_where_ntf_stops(self, realisable):
-        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05)
-        steps = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05))
+        res = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05)
+        steps = list(ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=200, tol=0.05))
         assert steps[-1].iteration == res.iterations and steps[-1].converged and res.converged
         assert [s.converged for s in steps[:-1]] == [False] * res.iterations
         assert torch.equal(steps[-1].front, res.front) and torch.equal(steps[-1].back, res.back)
@@ -209,23 +206,21 @@ class TestNTFSteps:
         init = (f0, b0)
         chained = []
         for _ in range(3):
-            r = decompose.ntf(realisable, FOCUS, W, GEO, 16, max_iterations=1, tol=0, init=init)
+            r = ntf(realisable, FOCUS, W, GEO, 16, max_iterations=1, tol=0, init=init)
             init = (r.front, r.back)
             chained.append((r.front, r.back, float(r.objective[-1])))
-        steps = list(
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=3, tol=0, init=(f0, b0))
-        )[1:]
+        steps = list(ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=3, tol=0, init=(f0, b0)))[1:]
         for (f, b, o), s in zip(chained, steps, strict=True):
             assert torch.equal(f, s.front) and torch.equal(b, s.back) and o == s.objective
 
     def test_checks_arguments_when_called(self, realisable):
         with pytest.raises(ValueError, match="stack"):
-            decompose.ntf_steps(torch.ones(3, 32, 32), FOCUS, W, GEO, 16)
+            ntf_steps(torch.ones(3, 32, 32), FOCUS, W, GEO, 16)
         with pytest.raises(ValueError, match="tol"):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, tol=math.nan)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, tol=math.nan)
 
     def test_close_early(self, realisable):
-        it = decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=50, tol=0)
+        it = ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=50, tol=0)
         first = [next(it), next(it)]
         it.close()
         assert next(it, None) is None and first[1].iteration == 1
@@ -241,26 +236,26 @@ class TestCandidates:
         )
         kw = dict(max_iterations=2, tol=0)
         alone = {
-            k: list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, init=p, **kw))
+            k: list(ntf_steps(realisable, FOCUS, W, GEO, 16, init=p, **kw))
             for k, p in (("bad", bad), ("good", good))
         }
         assert alone["good"][0].objective < alone["bad"][0].objective
         for init, cands, want in ((bad, [good], 1), (good, [bad], 0), (None, [bad, good], 2)):
-            got = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, init=init, candidates=cands, **kw))
+            got = list(ntf_steps(realisable, FOCUS, W, GEO, 16, init=init, candidates=cands, **kw))
             assert all(s.start == want for s in got)
             for s, ref in zip(got, alone["good"], strict=True):  # the same iterates as from the good one
                 assert torch.equal(s.front, ref.front) and torch.equal(s.back, ref.back)
                 assert s.objective == ref.objective
-        res = decompose.ntf(realisable, FOCUS, W, GEO, 16, init=bad, candidates=[good], **kw)
+        res = ntf(realisable, FOCUS, W, GEO, 16, init=bad, candidates=[good], **kw)
         assert torch.equal(res.back, alone["good"][-1].back)
 
     def test_invalid_candidates(self, realisable):
         with pytest.raises(ValueError, match="candidate 0 back"):
-            decompose.ntf_steps(
+            ntf_steps(
                 realisable, FOCUS, W, GEO, 16, candidates=[(torch.ones(3, 16, 16), torch.ones(3, 8, 8))]
             )
         with pytest.raises(ValueError, match="candidate 1 front"):
-            decompose.ntf_steps(
+            ntf_steps(
                 realisable,
                 FOCUS,
                 W,
@@ -272,9 +267,9 @@ class TestCandidates:
                 ],
             )
         with pytest.raises(ValueError, match="candidates"):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, candidates=torch.ones(2))
+            ntf_steps(realisable, FOCUS, W, GEO, 16, candidates=torch.ones(2))
         with pytest.raises(ValueError, match="grad"):
-            decompose.ntf_steps(
+            ntf_steps(
                 realisable,
                 FOCUS,
                 W,
@@ -289,29 +284,23 @@ class TestRelaxation:
 
     def test_monotone_and_not_worse_than_eq4(self, realisable):
         kw = dict(max_iterations=15, tol=0)
-        plain = decompose.ntf(realisable, FOCUS, W, GEO, 16, **kw)
-        assert torch.equal(
-            decompose.ntf(realisable, FOCUS, W, GEO, 16, relaxation=1.0, **kw).back, plain.back
-        )
+        plain = ntf(realisable, FOCUS, W, GEO, 16, **kw)
+        assert torch.equal(ntf(realisable, FOCUS, W, GEO, 16, relaxation=1.0, **kw).back, plain.back)
         for omega in (1.5, 2.0, 3.0):
-            res = decompose.ntf(realisable, FOCUS, W, GEO, 16, relaxation=omega, **kw)
+            res = ntf(realisable, FOCUS, W, GEO, 16, relaxation=omega, **kw)
             obj = res.objective
             assert bool((obj[1:] <= obj[:-1]).all()), omega  # the safeguard keeps it monotone
             assert float(obj[-1]) <= float(plain.objective[-1]), omega
             assert 0 <= float(res.front.min()) and float(res.back.max()) <= 1
 
     def test_a_refused_step_is_redone_with_eq4(self, realisable):
-        steps = list(
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=8, tol=0, relaxation=3.0)
-        )
+        steps = list(ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=8, tol=0, relaxation=3.0))
         assert not steps[0].relaxed and not steps[1].relaxed  # the first iteration is Eq. 4's
         # from the same state, a refused relaxed try leaves exactly Eq. 4's step
         for a, b in zip(steps[1:], steps[2:]):
             if not b.relaxed:
                 one = list(
-                    decompose.ntf_steps(
-                        realisable, FOCUS, W, GEO, 16, max_iterations=1, tol=0, init=(a.front, a.back)
-                    )
+                    ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=1, tol=0, init=(a.front, a.back))
                 )[1]
                 assert torch.equal(one.front, b.front) and torch.equal(one.back, b.back)
                 break
@@ -321,7 +310,7 @@ class TestRelaxation:
     @pytest.mark.parametrize("bad", [0.5, 3.5, math.nan, "2"])
     def test_invalid(self, realisable, bad):
         with pytest.raises(ValueError, match="relaxation"):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, relaxation=bad)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, relaxation=bad)
 
 
 class TestThreads:
@@ -339,7 +328,7 @@ class TestThreads:
                     (0, True, True),
                 ):  # plain, coarse-to-fine, momentum, momentum with the line search
                     out.append(
-                        decompose.ntf(
+                        ntf(
                             realisable, FOCUS, W, GEO, 16, max_iterations=8, tol=0, relaxation=2.0,
                             coarse_iterations=coarse, momentum=momentum, line_search=line_search,
                         )
@@ -383,27 +372,23 @@ class TestCoarseToFine:
 
     def test_the_coarse_start_is_the_upsampled_half_resolution_ntf(self, realisable):
         k = 4
-        got = list(
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=2, tol=0, coarse_iterations=k)
-        )
-        low = decompose.ntf(decompose.downsample(realisable), FOCUS, W, GEO, (8, 8), max_iterations=k, tol=0)
+        got = list(ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=2, tol=0, coarse_iterations=k))
+        low = ntf(decompose.downsample(realisable), FOCUS, W, GEO, (8, 8), max_iterations=k, tol=0)
         assert got[0].start == 1 and all(s.coarse_iterations == k for s in got)  # better than transparent
         assert torch.equal(got[0].front, decompose.upsample(low.front, (16, 16)))
         assert torch.equal(got[0].back, decompose.upsample(low.back, (32, 32)))
-        plain = list(decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=0))
+        plain = list(ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=0))
         assert got[0].objective < plain[0].objective
 
     def test_a_worse_coarse_fit_is_not_taken(self, realisable):
         truth = (_rand(3, 16, 16), _rand(3, 32, 32, seed=1))  # the exact answer as init
         got = list(
-            decompose.ntf_steps(
-                realisable, FOCUS, W, GEO, 16, max_iterations=1, init=truth, coarse_iterations=3
-            )
+            ntf_steps(realisable, FOCUS, W, GEO, 16, max_iterations=1, init=truth, coarse_iterations=3)
         )
         assert got[0].start == 0 and torch.equal(got[0].back, truth[1].to(realisable))
         # with a candidate the coarse fit's index follows the candidates'
         got = list(
-            decompose.ntf_steps(
+            ntf_steps(
                 realisable, FOCUS, W, GEO, 16, max_iterations=0, candidates=[truth], coarse_iterations=3
             )
         )
@@ -433,13 +418,13 @@ class TestCoarseToFine:
             stack = realisable if case == "realisable" else _rand(3, 3, 32, 32, seed=9)
             args, kw = (stack, FOCUS, W, GEO), dict(max_iterations=100, tol=1e-4)
         for relaxation in (1.0, 2.0) if case != "planes" else (2.0,):
-            plain = decompose.ntf(*args, 16, relaxation=relaxation, **kw)
+            plain = ntf(*args, 16, relaxation=relaxation, **kw)
             for option in (
                 {"coarse_iterations": 10},
                 {"momentum": True},
                 {"line_search": True, "momentum": True},
             ):
-                got = decompose.ntf(*args, 16, relaxation=relaxation, **option, **kw)
+                got = ntf(*args, 16, relaxation=relaxation, **option, **kw)
                 assert float(got.objective[-1]) <= 1.02 * float(plain.objective[-1]), (
                     case,
                     relaxation,
@@ -450,7 +435,7 @@ class TestCoarseToFine:
         stack, focus, weights, geometry = self._planes(24)
         for relaxation in (1.0, 2.0):
             got = list(
-                decompose.ntf_steps(
+                ntf_steps(
                     stack, focus, weights, geometry, 12, max_iterations=12, tol=0, relaxation=relaxation,
                     coarse_iterations=5,
                 )
@@ -462,14 +447,14 @@ class TestCoarseToFine:
     def test_odd_sizes(self):
         g = layers.LayerGeometry(D1, D2, FOV)
         stack = _rand(3, 3, 15, 17, seed=3)
-        got = list(decompose.ntf_steps(stack, FOCUS, W, g, 9, max_iterations=3, tol=0, coarse_iterations=3))
+        got = list(ntf_steps(stack, FOCUS, W, g, 9, max_iterations=3, tol=0, coarse_iterations=3))
         assert got[-1].front.shape == (3, 8, 9) and got[-1].back.shape == (3, 15, 17)
         assert all(math.isfinite(s.objective) for s in got) and got[-1].objective < got[0].objective
 
     @pytest.mark.parametrize("bad", [-1, 1.5, True, "3", None])
     def test_invalid(self, realisable, bad):
         with pytest.raises(ValueError, match="coarse_iterations"):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, coarse_iterations=bad)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, coarse_iterations=bad)
 
     @pytest.mark.parametrize("option", [{"coarse_iterations": 1}, {"momentum": True}])
     def test_the_memory_check_counts_what_the_options_hold(self, realisable, option):
@@ -478,9 +463,9 @@ class TestCoarseToFine:
         from gazelayer.errors import CostError
 
         full = cost.ntf_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), cell_px=decompose.FIT_CELL_PX).bytes
-        decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
+        ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
         with pytest.raises(CostError):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, **option)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, **option)
 
 
 class TestMomentum:
@@ -491,8 +476,8 @@ class TestMomentum:
     def test_monotone_and_faster_on_two_planes(self, relaxation):
         args = TestCoarseToFine._planes()
         kw = dict(max_iterations=30, tol=0, relaxation=relaxation)
-        plain = list(decompose.ntf_steps(*args, 16, **kw))
-        got = list(decompose.ntf_steps(*args, 16, momentum=True, **kw))
+        plain = list(ntf_steps(*args, 16, **kw))
+        got = list(ntf_steps(*args, 16, momentum=True, **kw))
         obj = torch.tensor([s.objective for s in got], dtype=torch.float64)
         assert bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
         assert not any(s.extrapolated for s in got[:3]) and any(s.extrapolated for s in got)
@@ -502,7 +487,7 @@ class TestMomentum:
 
     def test_a_refused_extrapolation_restarts_the_sequence(self):
         args = TestCoarseToFine._planes(24)
-        got = list(decompose.ntf_steps(*args, 12, max_iterations=40, tol=0, momentum=True, relaxation=2.0))
+        got = list(ntf_steps(*args, 12, max_iterations=40, tol=0, momentum=True, relaxation=2.0))
         flags = [s.extrapolated for s in got]
         refused = [k for k in range(4, len(flags)) if flags[k - 1] and not flags[k]]
         assert refused, "the extrapolation was never refused on this case"
@@ -512,7 +497,7 @@ class TestMomentum:
     @pytest.mark.parametrize("bad", [1, "yes", None])
     def test_invalid(self, realisable, bad):
         with pytest.raises(ValueError, match="momentum"):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, momentum=bad)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, momentum=bad)
 
 
 class TestLineSearch:
@@ -523,8 +508,8 @@ class TestLineSearch:
     def test_monotone_and_faster_on_two_planes(self, relaxation):
         args = TestCoarseToFine._planes()
         kw = dict(max_iterations=30, tol=0, relaxation=relaxation, momentum=True)
-        plain = list(decompose.ntf_steps(*args, 16, **kw))
-        got = list(decompose.ntf_steps(*args, 16, line_search=True, **kw))
+        plain = list(ntf_steps(*args, 16, **kw))
+        got = list(ntf_steps(*args, 16, line_search=True, **kw))
         obj = torch.tensor([s.objective for s in got], dtype=torch.float64)
         assert bool((obj[1:] <= obj[:-1] * (1 + 1e-6)).all())
         assert got[0].line_steps == () and all(len(s.line_steps) == 2 for s in got[1:])
@@ -538,11 +523,11 @@ class TestLineSearch:
         (the plain NTF's first front), at least as good as ``a = 1`` and, where the clamp changed
         nothing, as ``0.9 a`` and ``1.1 a`` (the quadratic's minimiser)."""
         stack, focus, weights, geometry = TestCoarseToFine._planes(24)
-        start = list(decompose.ntf_steps(stack, focus, weights, geometry, 12, max_iterations=3, tol=0))[-1]
+        start = list(ntf_steps(stack, focus, weights, geometry, 12, max_iterations=3, tol=0))[-1]
         init = (start.front, start.back)
         one = dict(max_iterations=1, init=init, momentum=True)  # no extrapolation in the first iteration
-        eq4 = list(decompose.ntf_steps(stack, focus, weights, geometry, 12, **one))[1]
-        got = list(decompose.ntf_steps(stack, focus, weights, geometry, 12, line_search=True, **one))[1]
+        eq4 = list(ntf_steps(stack, focus, weights, geometry, 12, **one))[1]
+        got = list(ntf_steps(stack, focus, weights, geometry, 12, line_search=True, **one))[1]
         a = got.line_steps[0]
         p0, d = start.front, eq4.front - start.front
         assert a != 1.0
@@ -562,19 +547,20 @@ class TestLineSearch:
     @pytest.mark.parametrize("bad", [1, "yes", None])
     def test_invalid(self, realisable, bad):
         with pytest.raises(ValueError, match="line_search"):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, line_search=bad, momentum=True)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, line_search=bad, momentum=True)
         with pytest.raises(ValueError, match="line_search=True needs momentum=True"):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, line_search=True)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, line_search=True)
 
     def test_the_memory_check_counts_what_it_holds(self, realisable):
         """One more set of views and three stacks beside momentum's."""
         from gazelayer.errors import CostError
 
-        kw = dict(channels=3, cell_px=decompose.FIT_CELL_PX, momentum=True)
-        mom = decompose.fit_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), **kw).bytes
-        decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True)
+        mom = decompose.fit_cost(
+            GEO, (16, 16), (32, 32), FOCUS.tolist(), settings(momentum=True), channels=3
+        ).bytes
+        ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True)
         with pytest.raises(CostError):
-            decompose.ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True, line_search=True)
+            ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=mom, momentum=True, line_search=True)
 
 
 class TestDepthSplit:

@@ -309,10 +309,10 @@ class TestStackModel:
     def test_chunking_gives_the_same_result(self, monkeypatch):
         front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
         y = torch.randn(1, 3, 3, 32, 32, generator=torch.Generator().manual_seed(4))
-        monkeypatch.setattr(layers, "CPU_CHUNK_ELEMENTS", 1 << 30)  # one call per slice
+        monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 1 << 30)  # one call per slice
         ref = self._model()
         r_ref, a_ref = ref.perceive(front, back), ref.adjoint(layers.Layer.BACK, front, y)
-        monkeypatch.setattr(layers, "CPU_CHUNK_ELEMENTS", 6 * 32 * 32 * 5)  # 5 views per call
+        monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 6 * 32 * 32 * 5)  # 5 views per call
         assert torch.allclose(ref.perceive(front, back), r_ref, atol=1e-6)
         assert torch.allclose(ref.adjoint(layers.Layer.BACK, front, y), a_ref, atol=1e-5)
         assert layers.chunk_elements("cpu") == 6 * 32 * 32 * 5
@@ -424,7 +424,7 @@ def _reference_images(
     two residual views, ``r = sum_v a_v (B_v,1 U p1)(B_v,2 p2) + (E_1 U p1)(K_2 p2) + (K_1 U p1)(E_2 p2)``;
     float64, differentiable (its gradient is the reference adjoint). ``only``: just that slice."""
     g = model.geometry
-    grid = model._cells.grid  # the Fourier grid's size and padding (tested by test_cost)
+    grid = model.sampler.grid  # the Fourier grid's size and padding (tested by test_cost)
     (h, w), p, (fh, fw) = grid.hw, grid.pad, grid.fft_hw
     x = (_up(front, (h, w)).double(), back.double())
 
@@ -436,7 +436,7 @@ def _reference_images(
     for n, (f, side) in enumerate(zip(model.focus_dpt, model.sides)):
         if only is not None and n != only:
             continue
-        cocs = [layers._signed_coc(g, (h, w), (h, w), d, f) for d in (g.front_dpt, g.back_dpt)]
+        cocs = [layers.accurate._signed_coc(g, (h, w), (h, w), d, f) for d in (g.front_dpt, g.back_dpt)]
         moving = [max(abs(v) for v in c) >= optics.IN_FOCUS_PX for c in cocs]
         discs = [optics.disc_transfer_at(*grid.even, tuple(abs(v) for v in c)) for c in cocs]
         if not all(moving):
@@ -473,9 +473,9 @@ class TestAccuratePassesMatchReference:
     def test_perceive_and_adjoints(self, monkeypatch, small_chunks, flat):
         model = self._model()
         if small_chunks:
-            monkeypatch.setattr(layers, "CPU_CHUNK_ELEMENTS", 2 * 3 * model._cells.grid.plane)
+            monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 2 * 3 * model.sampler.grid.plane)
         assert max(model.sides) >= 2 and model.n_views[0] == 1  # several cells, one-view slices
-        assert model._cells._step(3, "cpu") == (2 if small_chunks else max(model.n_views) - 1)
+        assert model.sampler._step(3, "cpu") == (2 if small_chunks else max(model.n_views) - 1)
         front, back = self._patterns()
         if flat == "front":
             front = torch.full_like(front, 0.7)
@@ -504,10 +504,10 @@ class TestAccuratePassesMatchReference:
     def test_filters_built_per_call_beyond_the_cache(self, monkeypatch):
         front, back = self._patterns()
         kept = self._model()
-        assert kept._cells.filters[0] is not None and kept._cells.adjoint_filters[1] is not None
+        assert kept.sampler.filters[0] is not None and kept.sampler.adjoint_filters[1] is not None
         monkeypatch.setattr(layers.cost, "TRANSFER_CACHE_BYTES", 0)
         built = self._model()
-        assert built._cells.filters == built._cells.adjoint_filters == (None, None)
+        assert built.sampler.filters == built.sampler.adjoint_filters == (None, None)
         assert torch.allclose(built.perceive(front, back), kept.perceive(front, back), rtol=0, atol=1e-13)
         y = torch.randn(1, len(self.FOCUS), 3, 32, 32, dtype=torch.float64)
         vb = built.layer_views(layers.Layer.BACK, back)

@@ -48,9 +48,17 @@ def _planes() -> Scene:
     return Scene(color, depth, DISPLAY.fov_rad, "planes")
 
 
-def _options(ntf: NTFSettings) -> dict:
-    """The NTF options of ``ntf`` as :func:`gazelayer.decompose.ntf` takes them."""
-    return dict(relaxation=ntf.relaxation, momentum=ntf.momentum, line_search=ntf.line_search)
+def _options(ntf: NTFSettings, max_iterations: int, tol: float, **changes) -> NTFSettings:
+    """The NTF options of ``ntf`` (over-relaxation, momentum, line search; otherwise the settings
+    :func:`gazelayer.decompose.ntf` ran by default before they were one object) with
+    ``max_iterations`` and ``tol``."""
+    return dataclasses.replace(
+        NTFSettings.paper(max_iterations, tol),
+        relaxation=ntf.relaxation,
+        momentum=ntf.momentum,
+        line_search=ntf.line_search,
+        **changes,
+    )
 
 
 def _target(focus, half_width):
@@ -208,7 +216,7 @@ class TestSteps:
             stack[1], stack[0], layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), order=10
         )
         assert torch.equal(out[0].front, front) and torch.equal(out[0].back, back)
-        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), max_iterations=3, tol=0.0, init=(front, back), **_options(plan.config.refine_settings))  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(1.3, 1.1, ramp.fov_rad), (8, 8), _options(plan.config.refine_settings, 3, 0.0), init=(front, back))  # fmt: skip
         assert torch.equal(out[-1].front, res.front) and torch.equal(out[-1].back, res.back)
         assert out[-1].objectives == tuple(res.objective.tolist())
 
@@ -243,7 +251,7 @@ class TestSteps:
         init = (torch.zeros(3, 8, 8), torch.ones(3, 16, 16))
         (s,) = steps(plan, ramp, init)
         stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
-        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad), (8, 8), max_iterations=1, tol=0.0, init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)), **_options(cfg.ntf))  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad), (8, 8), _options(cfg.ntf, 1, 0.0), init=(torch.full((3, 8, 8), 0.25), torch.ones(3, 16, 16)))  # fmt: skip
         assert torch.equal(s.front, res.front) and torch.equal(s.back, res.back)
 
     def test_run_calls_back_every_step(self, ramp):
@@ -294,10 +302,8 @@ class TestLayeredStart:
             plan.weights,
             geometry,
             (8, 8),
-            max_iterations=iterations,
-            tol=0.0,
+            _options(plan.config.ntf, iterations, 0.0, coarse_iterations=coarse_iterations),
             init=init,
-            **{**_options(plan.config.ntf), "coarse_iterations": coarse_iterations},
         )
 
     def test_varifocal_start_shows_the_slice_nearest_the_focus_then_fits_from_it(self, ramp):
@@ -541,9 +547,9 @@ class TestCoarseToFine:
         last = list(steps(plan, ramp))[-1]
         stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
         geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad, DISPLAY.eye)
-        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), max_iterations=6, tol=0.0, relaxation=2.0, momentum=True)  # fmt: skip
+        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), NTFSettings(6, 0.0, relaxation=2.0, momentum=True, line_search=False))  # fmt: skip
         assert torch.equal(last.front, res.front) and torch.equal(last.back, res.back)
-        plain = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), max_iterations=6, tol=0.0, relaxation=2.0)  # fmt: skip
+        plain = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), NTFSettings(6, 0.0, relaxation=2.0, momentum=False, line_search=False))  # fmt: skip
         assert not torch.equal(last.back, plain.back)  # the extrapolation was used
 
     def test_the_line_search_is_passed_to_the_ntf(self, ramp):
@@ -555,10 +561,19 @@ class TestCoarseToFine:
         last = list(steps(plan, ramp))[-1]
         stack = render.focal_stack(ramp, plan.stack_dpt, DISPLAY.eye)
         geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, ramp.fov_rad, DISPLAY.eye)
-        kw = dict(max_iterations=6, tol=0.0, relaxation=2.0, momentum=True)
-        res = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), line_search=True, **kw)
+        kw = dict(relaxation=2.0, momentum=True)
+        res = decompose.ntf(
+            stack, plan.stack_dpt, plan.weights, geometry, (8, 8), NTFSettings(6, 0.0, line_search=True, **kw)
+        )
         assert torch.equal(last.front, res.front) and torch.equal(last.back, res.back)
-        plain = decompose.ntf(stack, plan.stack_dpt, plan.weights, geometry, (8, 8), **kw)
+        plain = decompose.ntf(
+            stack,
+            plan.stack_dpt,
+            plan.weights,
+            geometry,
+            (8, 8),
+            NTFSettings(6, 0.0, line_search=False, **kw),
+        )
         assert not torch.equal(last.back, plain.back)  # the line search was used
 
 

@@ -430,11 +430,13 @@ class TestMakeDecomposer:
             plan.weights,
             layers.LayerGeometry(job.front_dpt, job.back_dpt, display.fov_rad, display.eye),
             display.front.n_px,
-            max_iterations=3,
-            tol=0.0,
-            relaxation=plan.config.ntf.relaxation,
-            momentum=plan.config.ntf.momentum,
-            line_search=plan.config.ntf.line_search,
+            NTFSettings(
+                3,
+                0.0,
+                relaxation=plan.config.ntf.relaxation,
+                momentum=plan.config.ntf.momentum,
+                line_search=plan.config.ntf.line_search,
+            ),
             callback=lambda i, f, b: seen.append((f, b)),
         )
         for p, (f, b) in zip(published, seen, strict=True):

@@ -862,13 +862,18 @@ class _Bench:
                 weights,
                 geometry,
                 self.front_hw,
-                max_iterations=1,
-                tol=0.0,
-                sampling=sampling,
+                decompose.NTFSettings(
+                    1, 0.0, relaxation=1.0, momentum=False, line_search=False, sampling=sampling
+                ),
             )
 
         steps = decompose.ntf_steps(
-            stack, self.stack_dpt, weights, geometry, self.front_hw, max_iterations=self.repeats + 2, tol=0.0
+            stack,
+            self.stack_dpt,
+            weights,
+            geometry,
+            self.front_hw,
+            decompose.NTFSettings.paper(self.repeats + 2, 0.0),
         )
         next(steps)  # the start; time_ms's warm-up is the first iteration (filters built at first use)
         ms = self.time(lambda: next(steps))

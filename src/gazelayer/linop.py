@@ -9,7 +9,13 @@ dimension, ``(B, *in_shape) -> (B, *out_shape)`` and back; the base checks the s
 ``ValueError`` naming the expected and the given shape) and handles any batch layout.
 
 ``A @ B`` is the :class:`Composition` ``A o B`` (its adjoint ``B^T A^T``), ``A.T`` the
-:class:`Adjoint`, ``A.normal(x) = A^T A x``. Operators that precompute something (kernels, transfer
+:class:`Adjoint`, ``A.normal(x) = A^T A x``. ``forward`` and ``adjoint`` are differentiable: an
+input that requires grad goes through a ``torch.autograd.Function`` whose backward pass is the
+other map (the exact adjoint, not autograd's trace of the kernels).
+
+:class:`ViewsOperator` adds what iterative solvers reuse: an input's transform ("views") kept
+once and used for the forward pass and, where the operator has one, for a related operator
+(:meth:`gazelayer.layers.LayerOperator.other`). Operators that precompute something (kernels, transfer
 functions, another layer's views) keep it on the instance, never in a process-wide cache.
 
 The operators: the layer-to-retina maps of Eq. 2 (:class:`gazelayer.layers.LayerOperator`, what
@@ -25,7 +31,7 @@ from dataclasses import dataclass
 
 import torch
 
-__all__ = ["LinearOperator", "Composition", "Adjoint"]
+__all__ = ["LinearOperator", "ViewsOperator", "Composition", "Adjoint"]
 
 
 class LinearOperator:
@@ -45,11 +51,17 @@ class LinearOperator:
         raise NotImplementedError
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``A x``: ``(..., *in_shape)`` -> ``(..., *out_shape)`` (leading dimensions are a batch)."""
+        """``A x``: ``(..., *in_shape)`` -> ``(..., *out_shape)`` (leading dimensions are a batch;
+        differentiable in ``x``, its backward pass :meth:`adjoint`)."""
+        if torch.is_grad_enabled() and isinstance(x, torch.Tensor) and x.requires_grad:
+            return _Apply.apply(self, x, False)
         return _batched(self._forward, x, tuple(self.in_shape), tuple(self.out_shape), "x")
 
     def adjoint(self, y: torch.Tensor) -> torch.Tensor:
-        """``A^T y``: ``(..., *out_shape)`` -> ``(..., *in_shape)``."""
+        """``A^T y``: ``(..., *out_shape)`` -> ``(..., *in_shape)`` (differentiable in ``y``, its
+        backward pass :meth:`forward`)."""
+        if torch.is_grad_enabled() and isinstance(y, torch.Tensor) and y.requires_grad:
+            return _Apply.apply(self, y, True)
         return _batched(self._adjoint, y, tuple(self.out_shape), tuple(self.in_shape), "y")
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
@@ -66,6 +78,41 @@ class LinearOperator:
     def normal(self, x: torch.Tensor) -> torch.Tensor:
         """``A^T A x``."""
         return self.adjoint(self.forward(x))
+
+
+class ViewsOperator(LinearOperator):
+    """A :class:`LinearOperator` whose input's transform can be kept and reused by iterative
+    solvers. The defaults keep the input itself; operators with something to keep (another
+    layer's filtered views, a spectrum) override all three."""
+
+    def views(self, x: torch.Tensor):
+        """What this operator keeps of one input ``x`` (``in_shape``)."""
+        return x
+
+    def forward_views(self, views) -> torch.Tensor:
+        """``A x`` from :meth:`views` of ``x``."""
+        return self.forward(views)
+
+    def lerp_views(self, start, end, weight: float):
+        """The :meth:`views` of ``x0 + weight (x1 - x0)`` from those of ``x0`` and ``x1``."""
+        return torch.lerp(start, end, weight)
+
+
+class _Apply(torch.autograd.Function):
+    """``A x`` (or ``A^T y``) whose backward pass is the adjoint (or the forward) map: exact,
+    whatever kernels (``out=``, in-place sums) the operator runs."""
+
+    @staticmethod
+    def forward(ctx, op: LinearOperator, t: torch.Tensor, transposed: bool) -> torch.Tensor:
+        ctx.op, ctx.transposed = op, transposed
+        with torch.no_grad():
+            return op.adjoint(t.detach()) if transposed else op.forward(t.detach())
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad: torch.Tensor):
+        op = ctx.op
+        return None, (op.forward(grad) if ctx.transposed else op.adjoint(grad)), None
 
 
 def _batched(

@@ -65,6 +65,7 @@ import torch
 
 from gazelayer import cost, decompose, render
 from gazelayer.checks import real_number
+from gazelayer.decompose import NTFSettings
 from gazelayer.focus import (
     FocusEstimate,
     Mode,
@@ -149,76 +150,6 @@ class LayeredStart(enum.Enum):
         """Whether the varifocal image is shown first and the NTF starts elsewhere, every NTF step
         (its start included) published, as that image until one fits better."""
         return self in (LayeredStart.VARIFOCAL_THEN_CLOSED_FORM, LayeredStart.VARIFOCAL_THEN_BEST)
-
-
-@dataclass(frozen=True)
-class NTFSettings:
-    """How the NTF of Eq. 4 is run (:func:`gazelayer.decompose.ntf_steps`).
-
-    Attributes:
-        max_iterations: cap on full (front + back) iterations (>= 0).
-        tol: relative change of the objective at which it stops (>= 0).
-        update: the form of Eq. 4.
-        max_views_side: cap on the pupil grid's side per slice (``None``: Eq. 1 exactly).
-        relaxation: the over-relaxation exponent of the updates, safeguarded so that the
-            objective never increases (:func:`gazelayer.decompose.ntf_steps`; 1 is Eq. 4). The
-            default 2 was chosen by measurement (issue 19, README, Performance): the same
-            objective in half the iterations or fewer.
-        coarse_iterations: coarse-to-fine (issue 19): iterations of the same NTF on the display at
-            half the resolution (stack and start reduced by 2x2 area means, the field unchanged)
-            before the full-resolution NTF, whose upsampled patterns are one more candidate start
-            taken when their objective is lower (:func:`gazelayer.decompose.ntf_steps`); 0: none.
-            Layered mode only (the panel-aligned refinement starts from its closed form).
-        momentum: Nesterov's extrapolation with adaptive restart of the updates, safeguarded so
-            that the objective never increases (:func:`gazelayer.decompose.ntf_steps`, issue 19).
-        line_search: an exact line search along each half-step's multiplicative direction
-            (Eq. 4's update, the other layer fixed: a quadratic), kept only when it lowers the
-            objective further (:func:`gazelayer.decompose.ntf_steps`, issue 19). Needs
-            ``momentum`` (alone it zig-zags). Momentum and the line search are on by default
-            since the depth split's start (measured: README, Performance);
-            :meth:`paper` turns every issue-19 option off.
-    """
-
-    max_iterations: int = 30
-    tol: float = 5e-3
-    update: decompose.Update = decompose.Update.RATIO_OF_SUMS
-    max_views_side: int | None = None
-    relaxation: float = 2.0
-    coarse_iterations: int = 0
-    momentum: bool = True
-    line_search: bool = True
-
-    def __post_init__(self) -> None:
-        _int_at_least("max_iterations", self.max_iterations, 0)
-        _int_at_least("coarse_iterations", self.coarse_iterations, 0)
-        real_number("tol", self.tol, nonnegative=True)
-        if not isinstance(self.update, decompose.Update):
-            raise ValueError(f"update must be a decompose.Update, got {self.update!r}")
-        if self.max_views_side is not None:
-            _int_at_least("max_views_side", self.max_views_side, 1)
-        if not 1.0 <= real_number("relaxation", self.relaxation) <= 3.0:
-            raise ValueError(f"relaxation must lie in [1, 3], got {self.relaxation!r}")
-        if not isinstance(self.momentum, bool):
-            raise ValueError(f"momentum must be a bool, got {self.momentum!r}")
-        if not isinstance(self.line_search, bool):
-            raise ValueError(f"line_search must be a bool, got {self.line_search!r}")
-        if self.line_search and not self.momentum:
-            raise ValueError("line_search=True needs momentum=True (decompose.ntf_steps)")
-
-    @staticmethod
-    def paper(
-        max_iterations: int = 30, tol: float = 5e-3, *, max_views_side: int | None = None
-    ) -> NTFSettings:
-        """The paper's NTF: Eq. 4's updates as printed in the ratio-of-sums form, without
-        over-relaxation, momentum or line search (what the studies reproducing Sec. 5 run)."""
-        return NTFSettings(
-            max_iterations,
-            tol,
-            max_views_side=max_views_side,
-            relaxation=1.0,
-            momentum=False,
-            line_search=False,
-        )
 
 
 @dataclass(frozen=True)
@@ -736,18 +667,11 @@ def _ntf(
         plan.weights,
         _geometry(plan, scene),
         plan.display.front_hw(tuple(stack.shape[-2:])),
-        max_iterations=settings.max_iterations,
-        tol=settings.tol,
+        settings,
         init=init,
-        update=settings.update,
-        max_views_side=settings.max_views_side,
-        max_bytes=plan.config.max_bytes,
         candidates=candidates,
         compare=() if beat is None else (beat,),
-        relaxation=settings.relaxation,
-        coarse_iterations=settings.coarse_iterations,
-        momentum=settings.momentum,
-        line_search=settings.line_search,
+        max_bytes=plan.config.max_bytes,
     )
     objectives: list[float] = []
     count = first
@@ -928,12 +852,9 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
         plan.display.front_hw(hw),
         hw,
         [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
+        settings,
         channels=scene.color.shape[0],
-        max_views_side=settings.max_views_side,
         device_type=scene.color.device.type,
-        coarse_iterations=settings.coarse_iterations,
-        momentum=settings.momentum,
-        line_search=settings.line_search,
     )
     stack = cost.Cost("the focal stack", 4 * len(focus) * scene.color.shape[0] * hw[0] * hw[1])
     return cost.Cost.peak(rendering, stack + fit)

@@ -1,0 +1,667 @@
+"""The accurate eye: pupil cells with exact transfer functions (issue 13;
+:attr:`gazelayer.layers.PupilSampling.ACCURATE`, the default and the eye that judges results).
+
+The pupil disc is split into cells (:func:`gazelayer.optics.pupil_cells`,
+:func:`gazelayer.cost.cell_side` per side); through each cell each layer is seen shifted and
+box-blurred by the cell, both as exact transfer functions in the Fourier domain of the
+replicate-padded layer, and the two residuals that make each layer's cells add up to the true disc
+(:func:`gazelayer.optics.disc_transfer`) enter as two more views (below). Through one constant
+layer it is exactly the true disc blur of the other (:func:`gazelayer.render.disc_blur`); with the
+eye focused on a layer it is exactly ``p_i * disc_blur(p_j)``; with both layers patterned and
+blurred it is second-order accurate in the cells' size.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import torch
+import torch.nn.functional as F
+
+from gazelayer import cost, optics
+from gazelayer.cost import cell_side, fourier_grid, signed_coc_px
+from gazelayer.layers.geometry import Layer, LayerGeometry, LayerViews, _flat, chunk_elements
+from gazelayer.layers.shifts import (
+    _axis_phases,
+    _lerp_phases,
+    _replicate_pad,
+    _replicate_pad_adjoint,
+    _scatter_phases,
+)
+
+if TYPE_CHECKING:
+    from gazelayer.layers.model import StackModel
+
+__all__ = ["AccurateSampler"]
+
+#: A layer whose shifts stay below this (pixels) for every view of a slice counts as in focus there.
+_IN_FOCUS_PX = optics.IN_FOCUS_PX
+
+# ----------------------------------------------------------------------------------------------
+# the accurate model: pupil cells with exact transfer functions (issue 13)
+#
+# The pupil disc is split into the cells of an ``n x n`` grid (:func:`gazelayer.optics.pupil_cells`,
+# ``n`` from :func:`cell_side`). Both layers are filtered on the retina's grid, the front after its
+# resampling ``U`` (bilinear, the same as Eq. 1's unshifted sampling of the front). Through cell ``v``
+# (area share ``a_v``) each layer is seen averaged over the cell's rays, ``B_v,i``: a shift by the
+# cell's centroid times the layer's signed circle of confusion (in retinal pixels) and a box blur of
+# the width of the rectangle with the cell's second moments, both as transfer functions in the
+# Fourier domain of the replicate-padded retina (the shift as an exact integer part times a warped
+# fractional phase, :func:`gazelayer.optics.transfer_frequencies`). The residual of each layer's
+# cell views, ``E_i = K_i - sum_v a_v B_v,i`` (``K_i`` the true disc of
+# :func:`gazelayer.optics.disc_transfer`; ``E_i`` kills constants), enters as two more views:
+#
+#     r = sum_v a_v (B_v,1 U p1)(B_v,2 p2) + (E_1 U p1)(K_2 p2) + (K_1 U p1)(E_2 p2)
+#
+# With either layer constant this is exactly the true disc blur of the other; with one layer in
+# focus it is exactly ``p_i * K_j p_j`` (one view). With both layers blurred, replacing the mean
+# over a cell of the product by the product of the cell means is second-order accurate in the
+# cell's size (about 10 dB per halving; measurements in the module docstring).
+#
+# Computed (issue 19) in the equal form with ``V + 1`` filtered views per layer instead of
+# ``V + 2``: with ``x_1 = U p1``, ``x_2 = p2``, ``d_v,i = (B_v,i - K_i) x_i``, ``k_i = K_i x_i``
+# and ``S = sum_v a_v`` (1 up to rounding),
+#
+#     r = sum_v a_v d_v,1 d_v,2 + (2 - S) k_1 k_2
+#
+# (expand the products: the residual terms are ``k_1 k_2 - k_2 sum a_v B_v,1 x_1`` and its mirror).
+# So each layer has the filters ``T_i = (B_1,i - K_i, ..., B_V,i - K_i, K_i)`` with the pair
+# weights ``c = (a_1, ..., a_V, 2 - S)``, ``r = sum_k c_k (T_k,1 x_1)(T_k,2 x_2)``, and the adjoint
+# for layer ``i`` with ``j`` fixed is ``sum_k T_k,i^H (c_k y (T_k,j x_j))``: the weights and the
+# conjugate are folded into the adjoint filters ``c_k conj(T_k,i)``, kept with the forward ones
+# (:data:`gazelayer.cost.TRANSFER_CACHE_BYTES`). A constant layer has ``d_v = 0`` and ``k = x``:
+# its views need no transform, and the other layer's cell views drop out.
+
+
+def _complex(dtype: torch.dtype) -> torch.dtype:
+    """The complex dtype of a real one (complex64 for float32)."""
+    return torch.complex128 if dtype == torch.float64 else torch.complex64
+
+
+def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float):
+    """Signed circle of confusion ``(y, x)`` in pixels of the layer: ``pupil (D - D_f) / pitch``
+    (:func:`gazelayer.cost.signed_coc_px`, which the cost model sizes the work with)."""
+    return signed_coc_px(geometry.pupil_m, geometry.fov_rad, layer_hw, retina_hw, depth_dpt, focus_dpt)
+
+
+@dataclass(frozen=True, eq=False)
+class _Grid:
+    """One layer's Fourier domain: its ``(h, w)``, replicate padding ``pad`` (top/left; the rest of
+    the FFT size at the bottom/right) and FFT size ``fft_hw``, with the DFT and warped frequencies
+    (float64) along y (full) and x (``rfft`` half)."""
+
+    hw: tuple[int, int]
+    pad: int
+    fft_hw: tuple[int, int]
+    freq: tuple[torch.Tensor, torch.Tensor]  # DFT frequencies (y, x)
+    even: tuple[torch.Tensor, torch.Tensor]
+    odd: tuple[torch.Tensor, torch.Tensor]
+
+    @staticmethod
+    def create(hw, max_coc_px: float, device) -> _Grid:
+        pad, (fh, fw) = fourier_grid(hw, max_coc_px)  # as the cost model sizes it
+        ey, oy = optics.transfer_frequencies(fh, device=device)
+        ex, ox = optics.transfer_frequencies(fw, half=True, device=device)
+        freq = (
+            torch.fft.fftfreq(fh, dtype=torch.float64, device=device),
+            torch.fft.rfftfreq(fw, dtype=torch.float64, device=device),
+        )
+        return _Grid(tuple(hw), pad, (fh, fw), freq, (ey, ex), (oy, ox))
+
+    @property
+    def plane(self) -> int:
+        """Complex values of one half spectrum."""
+        return self.fft_hw[0] * (self.fft_hw[1] // 2 + 1)
+
+    def spectrum(self, x: torch.Tensor) -> torch.Tensor:
+        """``rfft2`` of ``x`` ``(..., h, w)`` replicate-padded to the FFT size."""
+        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
+        lead = x.shape[:-2]
+        padded = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
+        return torch.fft.rfft2(padded).reshape(*lead, fh, fw // 2 + 1)
+
+    def padded(self, like: torch.Tensor, lead: tuple[int, ...]) -> torch.Tensor:
+        """An uninitialised ``(*lead, Fh, Fw)`` buffer (``like``'s dtype and device) whose zero
+        padding around the image is set: only its interior is written after (in place of padding
+        every image written into it)."""
+        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
+        buf = like.new_empty((*lead, fh, fw))
+        buf[..., :p, :] = 0
+        buf[..., p + h :, :] = 0
+        buf[..., p : p + h, :p] = 0
+        buf[..., p : p + h, p + w :] = 0
+        return buf
+
+    def crop(self, full: torch.Tensor) -> torch.Tensor:
+        (h, w), p = self.hw, self.pad
+        return full[..., p : p + h, p : p + w]
+
+    def fold_into(self, dst: torch.Tensor, full: torch.Tensor) -> None:
+        """Add the adjoint of the replicate padding of ``full`` ``(..., Fh, Fw)`` onto ``dst``
+        ``(..., h, w)``: the interior, and every padded row and column onto its edge pixel."""
+        (h, w), p = self.hw, self.pad
+        dst += full[..., p : p + h, p : p + w]
+        dst[..., 0, :] += full[..., :p, p : p + w].sum(-2)
+        dst[..., -1, :] += full[..., p + h :, p : p + w].sum(-2)
+        for col, side in ((0, full[..., :p].sum(-1)), (-1, full[..., p + w :].sum(-1))):  # (..., Fh)
+            dst[..., col] += side[..., p : p + h]
+            dst[..., 0, col] += side[..., :p].sum(-1)
+            dst[..., -1, col] += side[..., p + h :].sum(-1)
+
+    def cell_factors(self, cells: optics.PupilCells, coc_yx) -> tuple[torch.Tensor, torch.Tensor]:
+        """The separable transfer functions of every cell on this layer, ``(V, Fh)`` along y and
+        ``(V, Fw // 2 + 1)`` along x (complex128): for a circle of confusion ``coc_yx`` (signed
+        pixels), shift by ``centre * coc`` (integer part exact, fraction by the odd warped phase)
+        and box blur of ``width * |coc|`` (at the even warped frequency)."""
+        out = []
+        for axis, (centre, width) in enumerate(
+            ((cells.centre_y, cells.width_y), (cells.centre_x, cells.width_x))
+        ):
+            c = coc_yx[axis]
+            dev = self.freq[axis].device
+            shift = (centre * c).to(dev)[:, None]
+            whole = torch.round(shift)
+            phase = 2 * math.pi * (self.freq[axis][None] * whole + self.odd[axis][None] * (shift - whole))
+            box = torch.sinc(self.even[axis][None] * (width.to(dev)[:, None] * abs(c)))
+            out.append(torch.polar(torch.ones_like(phase), phase) * box)
+        return out[0], out[1]
+
+
+@dataclass(frozen=True, eq=False)
+class _CellSlice:
+    """One focus distance of the accurate model. ``moving[i]``: layer ``i`` (0 front, 1 back) is
+    out of focus. Both moving: the cells (``area``, separable ``factors`` per layer, complex) and
+    each layer's true disc ``disc`` (real): the ``V + 1`` filters per layer and pair
+    weights ``weights`` of the form above. One moving: its disc, one filter of weight 1. None: the
+    plain product."""
+
+    n: int
+    moving: tuple[bool, bool]
+    area: torch.Tensor | None = None
+    factors: tuple | None = None  # ((ty, tx) front, (ty, tx) back)
+    disc: tuple = (None, None)
+    weights: tuple[float, ...] = ()
+
+    @property
+    def n_views(self) -> int:
+        """The model's views: cells plus the two residual views (1 with a layer in focus)."""
+        return len(self.area) + 2 if self.area is not None else 1
+
+    @property
+    def n_filters(self) -> int:
+        """Filters per moving layer: ``V + 1``, 1 (one layer moving) or 0."""
+        return len(self.weights)
+
+    def transfers(self, i: int, k0: int, k1: int, adjoint: bool) -> torch.Tensor:
+        """Filters ``k0 .. k1 - 1`` of layer ``i`` (or, with ``adjoint``, ``c_k conj(T_k)``),
+        ``(k1 - k0, Fh, Fw // 2 + 1)`` (the factors' complex dtype)."""
+        disc = self.disc[i]
+        if self.area is None:
+            t = disc[None].to(_complex(disc.dtype))
+        else:
+            v = len(self.area)
+            ty, tx = self.factors[i]
+            t = torch.empty((k1 - k0, *disc.shape), dtype=ty.dtype, device=ty.device)
+            if k0 < v:
+                cells = t[: min(k1, v) - k0]
+                torch.mul(ty[k0 : min(k1, v), :, None], tx[k0 : min(k1, v), None, :], out=cells)
+                cells -= disc
+            if k1 > v:
+                t[-1] = disc
+        if not adjoint:
+            return t
+        c = torch.tensor(self.weights[k0:k1], dtype=disc.dtype, device=t.device)
+        return t.conj() * c[:, None, None]
+
+
+@dataclass(frozen=True, eq=False)
+class _Kept:
+    """One layer's kept views (:meth:`AccurateSampler._kept`): its pattern on the retina ``(C, H, W)``,
+    whether it is constant, and per slice ``((k0, views (k, C, H, W)), ...)`` of its filters
+    (empty where the layer is in focus or constant)."""
+
+    retinal: torch.Tensor
+    flat: bool
+    pieces: tuple
+
+
+@dataclass(frozen=True, eq=False)
+class AccurateSampler:
+    """The accurate model of a :class:`StackModel`: the retina's Fourier grid (both layers are
+    filtered there, the front after its resampling ``U``), one :class:`_CellSlice` per focus
+    distance, and per layer the index of each slice's first filter in the layer's list of filters
+    (``starts``, ``None`` where it is in focus) and their number (``counts``). ``keep``: the
+    filters and adjoint filters of those lists fit :data:`TRANSFER_CACHE_BYTES`, so they are kept
+    stacked (:attr:`filters`, :attr:`adjoint_filters`), else built per call."""
+
+    grid: _Grid
+    slices: tuple[_CellSlice, ...]
+    front_hw: tuple[int, int]
+    starts: tuple[tuple[int | None, ...], tuple[int | None, ...]]
+    counts: tuple[int, int]
+    keep: bool
+
+    @staticmethod
+    def for_model(model: StackModel) -> AccurateSampler:
+        """The transfer functions of ``model``'s slices, computed once (on its device and dtype)."""
+        u = model.offsets_m[0]
+        device, dtype, sides = u.device, u.dtype, model.sides
+        g, retina = model.geometry, model.back_hw
+        depths = (g.front_dpt, g.back_dpt)
+        # circles of confusion in retinal (back) pixels: the front is filtered after U
+        cocs = [[_signed_coc(g, retina, retina, d, f) for d in depths] for f in model.focus_dpt]
+        grid = _Grid.create(retina, max([abs(v) for cc in cocs for c in cc for v in c] + [0.0]), device)
+        cdtype = _complex(dtype)
+        slices = []
+        for n, (cc, side) in enumerate(zip(cocs, sides)):
+            moving = tuple(max(abs(v) for v in cc[i]) >= _IN_FOCUS_PX for i in range(2))
+            disc = tuple(
+                optics.disc_transfer_at(*grid.even, (abs(cc[i][0]), abs(cc[i][1]))).to(dtype)
+                if moving[i]
+                else None
+                for i in range(2)
+            )
+            if not all(moving):
+                slices.append(_CellSlice(n, moving, disc=disc, weights=(1.0,) if any(moving) else ()))
+                continue
+            cells = optics.pupil_cells(side)
+            area = cells.area.to(device)
+            factors = tuple(tuple(t.to(cdtype) for t in grid.cell_factors(cells, cc[i])) for i in range(2))
+            weights = tuple(cells.area.tolist()) + (2.0 - float(cells.area.sum()),)
+            slices.append(_CellSlice(n, moving, area.to(dtype), factors, disc, weights))
+        starts = []
+        for i in range(2):
+            k, row = 0, []
+            for s in slices:
+                row.append(k if s.moving[i] else None)
+                k += s.n_filters if s.moving[i] else 0
+            starts.append(tuple(row))
+        counts = tuple(sum(s.n_filters for s in slices if s.moving[i]) for i in range(2))
+        cached = 2 * sum(counts) * grid.plane * torch.empty((), dtype=cdtype).element_size()
+        return AccurateSampler(
+            grid,
+            tuple(slices),
+            tuple(model.front_hw),
+            tuple(starts),
+            counts,
+            cached <= cost.TRANSFER_CACHE_BYTES,
+        )
+
+    @functools.cached_property
+    def filters(self) -> tuple:
+        """Per layer, all its filters stacked, ``(K, Fh, Fw // 2 + 1)``, or ``None`` (none, or over
+        the cache's budget); built at their first use, slice by slice."""
+        out = []
+        for i in range(2):
+            stack = None
+            for s in self.slices if self.keep else ():
+                if s.moving[i]:
+                    t = s.transfers(i, 0, s.n_filters, False)
+                    if stack is None:
+                        stack = t.new_empty((self.counts[i], *t.shape[1:]))
+                    stack[self.starts[i][s.n] : self.starts[i][s.n] + s.n_filters] = t
+            out.append(stack)
+        return tuple(out)
+
+    @functools.cached_property
+    def adjoint_filters(self) -> tuple:
+        """:attr:`filters`' adjoints ``c_k conj(T_k)``, built at their first use (a model that only
+        perceives never builds them)."""
+        out = []
+        for i, stack in enumerate(self.filters):
+            if stack is None:
+                out.append(None)
+                continue
+            c = [w for s in self.slices if s.moving[i] for w in s.weights]
+            real = stack.real.dtype
+            out.append(stack.conj() * torch.tensor(c, dtype=real, device=stack.device)[:, None, None])
+        return tuple(out)
+
+    # -- helpers -------------------------------------------------------------------------------
+
+    def _up(self, x: torch.Tensor) -> torch.Tensor:
+        """``U``: front grid ``(C, h, w)`` -> retina (bilinear, clamped edges, ``align_corners=False``:
+        the fast model's unshifted sampling of the front); for integer ratios the ``lerp`` of slices
+        of :func:`_lerp_phases` (the phases :meth:`_up_adjoint` scatters with), else ``interpolate``."""
+        (h, w), (hh, ww) = x.shape[-2:], self.grid.hw
+        if (h, w) == (hh, ww):
+            return x
+        if hh % h or ww % w:
+            return F.interpolate(x[None], size=self.grid.hw, mode="bilinear", align_corners=False)[0]
+        rows = x.new_empty((x.shape[0], h + 2, ww))
+        _lerp_phases(_replicate_pad(x, 1), _axis_phases(w, ww, 0.0), w, 1, -1, rows)
+        out = x.new_empty((x.shape[0], hh, ww))
+        _lerp_phases(rows, _axis_phases(h, hh, 0.0), h, 1, -2, out)
+        return out
+
+    def _up_adjoint(self, y: torch.Tensor) -> torch.Tensor:
+        """``U^T``: ``(..., H, W)`` -> ``(..., h, w)``; for integer ratios the bilinear weights'
+        scatter through slices (:func:`_scatter_phases`), else ``upsample_bilinear2d``'s backward."""
+        if self.front_hw == self.grid.hw:
+            return y
+        (h, w), (hh, ww) = self.front_hw, self.grid.hw
+        lead = y.shape[:-2]
+        flat = y.reshape(-1, hh, ww)
+        if hh % h or ww % w:
+            out = torch.ops.aten.upsample_bilinear2d_backward(
+                flat[None], [hh, ww], [1, flat.shape[0], h, w], False
+            )
+            return out.reshape(*lead, h, w)
+        rows = flat.new_zeros((flat.shape[0], h + 2, ww))
+        _scatter_phases(rows, flat, None, _axis_phases(h, hh, 0.0), h, 1, -2)
+        out = flat.new_zeros((flat.shape[0], h + 2, w + 2))
+        _scatter_phases(out, rows, None, _axis_phases(w, ww, 0.0), w, 1, -1)
+        return _replicate_pad_adjoint(out, 1).reshape(*lead, h, w)
+
+    def _step(self, channels: int, device) -> int:
+        """Filters per chunk: :func:`chunk_elements` complex values of one layer's spectra, at
+        most one slice's (chunks may join the filters of several slices)."""
+        most = max([s.n_filters for s in self.slices] + [1])
+        return max(1, min(most, chunk_elements(device) // (channels * self.grid.plane)))
+
+    @staticmethod
+    def _pack(runs, step: int):
+        """Chunks of at most ``step`` filters: lists of ``(n, k0, k1, offset)`` from the runs
+        ``(n, k0, k1)`` (filters ``k0 .. k1 - 1`` of slice ``n``), a run longer than ``step`` split
+        at ``k0 + multiples of step``."""
+        chunk, size = [], 0
+        for n, k0, k1 in runs:
+            for a in range(k0, k1, step):
+                b = min(a + step, k1)
+                if size + b - a > step:
+                    yield chunk
+                    chunk, size = [], 0
+                chunk.append((n, a, b, size))
+                size += b - a
+        if chunk:
+            yield chunk
+
+    def _transfers(self, i: int, chunk, adjoint: bool) -> torch.Tensor:
+        """Layer ``i``'s filters (or adjoint filters) of a chunk, ``(k, Fh, Fw // 2 + 1)``."""
+        stacked = (self.adjoint_filters if adjoint else self.filters)[i]
+        if stacked is None:
+            return torch.cat([self.slices[n].transfers(i, a, b, adjoint) for n, a, b, _ in chunk])
+        idx = [self.starts[i][n] + k for n, a, b, _ in chunk for k in range(a, b)]
+        if idx == list(range(idx[0], idx[0] + len(idx))):
+            return stacked[idx[0] : idx[0] + len(idx)]
+        return stacked[torch.tensor(idx, device=stacked.device)]
+
+    def _see(self, i: int, spec: torch.Tensor, chunk) -> list[torch.Tensor]:
+        """Layer ``i``'s views ``(k, C, H, W)`` for each entry of ``chunk`` from its spectrum ``spec``
+        (one inverse transform for the chunk)."""
+        t = self._transfers(i, chunk, False)
+        full = torch.fft.irfft2(spec[None] * t[:, None], s=self.grid.fft_hw)
+        return [self.grid.crop(full[off : off + b - a]) for _, a, b, off in chunk]
+
+    def retinal(self, i: int, x: torch.Tensor) -> torch.Tensor:
+        """Layer ``i``'s pattern on the retina (``U`` for the front)."""
+        return self._up(x) if i == 0 else x
+
+    # -- views ---------------------------------------------------------------------------------
+
+    def _kept(self, i: int, x: torch.Tensor) -> _Kept:
+        """Every filtered view of layer ``i`` (pattern ``x``) for every slice, kept (none for a
+        constant pattern: its cell views vanish and its disc view is itself)."""
+        r = self.retinal(i, x)
+        flat = _flat(x)
+        pieces: list[list] = [[] for _ in self.slices]
+        runs = [(s.n, 0, s.n_filters) for s in self.slices if s.moving[i]]
+        if runs and not flat:
+            spec = self.grid.spectrum(r)
+            for chunk in self._pack(runs, self._step(r.shape[-3], r.device)):
+                for (n, a, _, _), v in zip(chunk, self._see(i, spec, chunk)):
+                    pieces[n].append((a, v))
+        return _Kept(r, flat, tuple(tuple(p) for p in pieces))
+
+    @staticmethod
+    def _kept_range(kept: _Kept, n: int, a: int, b: int) -> torch.Tensor:
+        """Kept views ``a .. b - 1`` of slice ``n``, ``(b - a, C, H, W)``."""
+        parts = []
+        for k0, v in kept.pieces[n]:
+            lo, hi = max(a, k0), min(b, k0 + len(v))
+            if lo < hi:
+                parts.append(v[lo - k0 : hi - k0])
+        return parts[0] if len(parts) == 1 else torch.cat(parts)
+
+    def _disc_view(self, kept: _Kept, n: int) -> torch.Tensor:
+        """``K x`` of a kept layer in slice ``n`` (the pattern itself if constant)."""
+        if kept.flat:
+            return kept.retinal
+        return kept.pieces[n][-1][1][-1]
+
+    # -- forward -------------------------------------------------------------------------------
+
+    def _slice_image(self, s: _CellSlice, x, flat, disc_view, cell_views, out: torch.Tensor) -> None:
+        """Slice ``s``'s retinal image into ``out`` from the layers on the retina ``x``, their
+        constancy ``flat``, their disc views ``disc_view(i)`` and ``cell_views(k0, k1)``:
+        ``(views of layer 0, views of layer 1)`` of filters ``k0 .. k1 - 1`` (both moving)."""
+        if not any(s.moving):
+            torch.mul(x[0], x[1], out=out)
+        elif not all(s.moving):
+            i = 0 if s.moving[0] else 1
+            torch.mul(disc_view(i), x[1 - i], out=out)
+        elif flat[0] or flat[1]:  # the cell views of a constant layer vanish
+            torch.mul(disc_view(0), disc_view(1), out=out)
+            if s.weights[-1] != 1.0:
+                out *= s.weights[-1]
+        else:
+            out.zero_()
+            for k0, k1 in _pieces(s.n_filters, self._step(out.shape[0], out.device)):
+                v0, v1 = cell_views(k0, k1)
+                for k in range(k1 - k0):
+                    out.addcmul_(v0[k], v1[k], value=s.weights[k0 + k])
+
+    def perceive(self, front: torch.Tensor, back: torch.Tensor) -> torch.Tensor:
+        """Retinal images ``(N, C, H, W)``, computing each slice's views chunk by chunk."""
+        x = (self._up(front), back)
+        flat = (_flat(front), _flat(back))
+        specs = [None, None]
+
+        def spec(i):
+            if specs[i] is None:
+                specs[i] = self.grid.spectrum(x[i])
+            return specs[i]
+
+        out = back.new_empty((len(self.slices), back.shape[0], *self.grid.hw))
+        for s in self.slices:
+
+            def disc_view(i, s=s):
+                if flat[i]:
+                    return x[i]
+                return self._see(i, spec(i), [(s.n, s.n_filters - 1, s.n_filters, 0)])[0][0]
+
+            def cell_views(k0, k1, s=s):
+                c = [(s.n, k0, k1, 0)]
+                return self._see(0, spec(0), c)[0], self._see(1, spec(1), c)[0]
+
+            self._slice_image(s, x, flat, disc_view, cell_views, out[s.n])
+        return out
+
+    def _perceive_kept(self, front: _Kept, back: _Kept) -> torch.Tensor:
+        """:meth:`perceive` from the kept views of :meth:`_kept` of both layers."""
+        kept = (front, back)
+        x = (front.retinal, back.retinal)
+        flat = (front.flat, back.flat)
+        out = back.retinal.new_empty((len(self.slices), back.retinal.shape[0], *self.grid.hw))
+        for s in self.slices:
+            self._slice_image(
+                s,
+                x,
+                flat,
+                lambda i, n=s.n: self._disc_view(kept[i], n),
+                lambda k0, k1, n=s.n: tuple(self._kept_range(kept[i], n, k0, k1) for i in range(2)),
+                out[s.n],
+            )
+        return out
+
+    # -- adjoint -------------------------------------------------------------------------------
+
+    def _adjoint_fresh(
+        self, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, per_slice: bool
+    ) -> torch.Tensor:
+        """``sum_n F_n^T y_n`` ``(1, G, C, h, w)`` (or per slice ``(N, G, C, h, w)``) for the pattern of
+        ``layer``, the other layer ``fixed``; ``y`` is ``(G, N, C, H, W)``. The fixed layer's views
+        are computed chunk by chunk."""
+        j = 1 if layer is Layer.FRONT else 0
+        r = self.retinal(j, fixed)
+        flat = _flat(fixed)
+        filtered = not flat and any(s.moving[j] for s in self.slices)
+        spec = self.grid.spectrum(r) if filtered else None  # as views(): only if a filter reads it
+        kept = _Kept(r, flat, ())
+
+        def operands(chunk):
+            need = [e for e in chunk if self.slices[e[0]].moving[j] and not flat]
+            offsets = [sum(b - a for _, a, b, _ in need[:m]) for m in range(len(need))]
+            need = [(n, a, b, o) for (n, a, b, _), o in zip(need, offsets)]
+            seen = iter(self._see(j, spec, need) if need else ())
+            return [next(seen) if self.slices[n].moving[j] and not flat else r for n, *_ in chunk]
+
+        def disc(n):
+            if flat:
+                return r
+            f = self.slices[n].n_filters
+            return self._see(j, spec, [(n, f - 1, f, 0)])[0][0]
+
+        return self._adjoint(layer, kept, operands, disc, y, per_slice)
+
+    def _adjoint_kept(self, layer: Layer, fixed: _Kept, y: torch.Tensor, per_slice: bool) -> torch.Tensor:
+        """:meth:`_adjoint_fresh` with the other layer's kept views (:meth:`_kept`)."""
+        j = 1 if layer is Layer.FRONT else 0
+
+        def operands(chunk):
+            return [
+                self._kept_range(fixed, n, a, b)
+                if self.slices[n].moving[j] and not fixed.flat
+                else fixed.retinal
+                for n, a, b, _ in chunk
+            ]
+
+        return self._adjoint(layer, fixed, operands, lambda n: self._disc_view(fixed, n), y, per_slice)
+
+    def _adjoint(self, layer: Layer, fixed: _Kept, operands, disc, y: torch.Tensor, per_slice: bool):
+        """The adjoint's passes: per filter ``k`` of layer ``i`` a transform of ``y_n`` times the
+        fixed layer's view ``operands`` (through ``k`` of the fixed layer, or the fixed layer itself
+        where it is in focus), times the adjoint filter, summed in the Fourier domain; where layer
+        ``i`` is in focus, ``y_n`` times the fixed layer's disc view ``disc(n)``, in space."""
+        i = 0 if layer is Layer.FRONT else 1
+        j = 1 - i
+        grid = self.grid
+        (h, w), p = grid.hw, grid.pad
+        g, n_slices, c = y.shape[:3]
+        rows = n_slices if per_slice else 1
+        acc = y.new_zeros((rows, g, c, h, w))
+        runs = []
+        for s in self.slices:
+            if s.moving[i]:
+                f = s.n_filters
+                cells_vanish = s.moving[j] and fixed.flat
+                runs.append((s.n, f - 1 if cells_vanish else 0, f))
+            else:
+                acc[s.n if per_slice else 0].addcmul_(
+                    y[:, s.n], (disc(s.n) if s.moving[j] else fixed.retinal)[None]
+                )
+        acc_freq = None
+        chunks = list(self._pack(runs, self._step(c, y.device)))
+        sizes = [sum(b - a for _, a, b, _ in chunk) for chunk in chunks]
+        buf = grid.padded(y, (max(sizes), g, c)) if chunks else None
+        for chunk, k in zip(chunks, sizes):
+            for (n, a, b, off), v in zip(chunk, operands(chunk)):
+                dst = buf[off : off + b - a, :, :, p : p + h, p : p + w]
+                torch.mul(y[None, :, n], v[:, None] if v.ndim == 4 else v, out=dst)
+            spec = torch.fft.rfft2(buf[:k])
+            adj = self._transfers(i, chunk, True)
+            if acc_freq is None:
+                acc_freq = spec.new_zeros((rows, g, c, *spec.shape[-2:]))
+            for n, a, b, off in chunk:
+                for m in range(off, off + b - a):
+                    acc_freq[n if per_slice else 0].addcmul_(spec[m], adj[m])
+        if acc_freq is not None:
+            grid.fold_into(acc, torch.fft.irfft2(acc_freq, s=grid.fft_hw))
+        return self._up_adjoint(acc) if i == 0 else acc
+
+    # -- the PupilSampler protocol --------------------------------------------------------------
+
+    @staticmethod
+    def layout(
+        geometry: LayerGeometry,
+        front_hw: tuple[int, int],
+        back_hw: tuple[int, int],
+        focus_dpt: tuple[float, ...],
+        n_side: int | None,
+        max_views_side: int | None,
+        cell_px: float | None,
+        device,
+        dtype,
+    ) -> tuple[tuple[torch.Tensor, ...], tuple[int, ...]]:
+        """The cells' centroids ``(M_n, 2)`` (m) of each slice and the cells per side:
+        ``n_side``, or :func:`gazelayer.cost.cell_side` of both layers' circles of confusion
+        (cells of ``cell_px``, default the judging eye's) capped by ``max_views_side``."""
+        sides = []
+        for f in focus_dpt:
+            if n_side is not None:
+                sides.append(n_side)
+                continue
+            c = [
+                max(abs(v) for v in _signed_coc(geometry, hw, back_hw, d, f))
+                for hw, d in ((front_hw, geometry.front_dpt), (back_hw, geometry.back_dpt))
+            ]
+            side = cell_side(*c, cell_px)
+            sides.append(side if max_views_side is None else min(side, max_views_side))
+        offsets = []
+        for side in sides:
+            cells = optics.pupil_cells(side)
+            u = torch.stack([cells.centre_x, cells.centre_y], dim=-1) * geometry.pupil_m
+            offsets.append(u.to(device=device, dtype=dtype))
+        return tuple(offsets), tuple(sides)
+
+    @property
+    def n_views(self) -> tuple[int, ...]:
+        """Per focus distance, the cells plus the two residual views (1 with a layer in focus;
+        computed as one filtered view per cell and the disc, see above)."""
+        return tuple(s.n_views for s in self.slices)
+
+    def adjoint(self, layer: Layer, fixed: torch.Tensor, y: torch.Tensor, per_slice: bool) -> torch.Tensor:
+        """``sum_n F_n^T y_n`` ``(G, C, h, w)`` (or ``(G, N, C, h, w)``), the fixed layer's views
+        computed chunk by chunk."""
+        res = self._adjoint_fresh(layer, fixed, y, per_slice)
+        return res.transpose(0, 1) if per_slice else res[0]
+
+    def views(self, layer: Layer, pattern: torch.Tensor) -> LayerViews:
+        """``pattern``'s views through every pupil cell of every slice (one set of inverse FFTs
+        per pattern instead of one per call; memory: about the views' count times the retina)."""
+        return LayerViews(layer, pattern, self._kept(0 if layer is Layer.FRONT else 1, pattern))
+
+    def lerp_views(self, start: LayerViews, end: LayerViews, weight: float) -> LayerViews | None:
+        """Every view is linear in the pattern: the views of the lerp are the lerp of the views
+        (the same values to float rounding). ``None`` for other layers or a constant pattern's
+        missing views."""
+        if start.layer is not end.layer or start.views is None or end.views is None:
+            return None
+        k0, k1 = start.views, end.views
+        if k0.flat or k1.flat:
+            return None
+        pieces = tuple(
+            tuple((a0, torch.lerp(v0, v1, weight)) for (a0, v0), (_, v1) in zip(p0, p1))
+            for p0, p1 in zip(k0.pieces, k1.pieces)
+        )
+        pattern = torch.lerp(start.pattern, end.pattern, weight)
+        return LayerViews(
+            start.layer, pattern, _Kept(torch.lerp(k0.retinal, k1.retinal, weight), False, pieces)
+        )
+
+    def perceive_views(self, front: LayerViews, back: LayerViews) -> torch.Tensor:
+        return self._perceive_kept(front.views, back.views)
+
+    def adjoint_views(
+        self, layer: Layer, fixed: LayerViews, y: torch.Tensor, per_slice: bool
+    ) -> torch.Tensor:
+        res = self._adjoint_kept(layer, fixed.views, y, per_slice)
+        return res.transpose(0, 1) if per_slice else res[0]
+
+
+def _pieces(k: int, step: int):
+    """``(k0, k1)`` of ``k`` filters in pieces of at most ``step``."""
+    return [(a, min(a + step, k)) for a in range(0, k, step)]
