@@ -47,7 +47,7 @@ from gazelayer.optics import (
 )
 from gazelayer.scene import Scene
 
-__all__ = ["disc_blur", "dof_image", "focal_stack", "stack_depths"]
+__all__ = ["disc_blur", "dof_image", "focal_stack", "stack_depths"]  # and disc_blur_adjoint (its backward)
 
 
 def _blur_valid(
@@ -103,6 +103,8 @@ def disc_blur(image: torch.Tensor, diameter_px: float, *, max_bytes: int | None 
 
     Args:
         image: ``(C, H, W)`` or ``(N, C, H, W)`` floating-point tensor (any values, finite).
+            Differentiable: where it requires grad, the backward pass is the exact adjoint
+            :func:`disc_blur_adjoint`.
         diameter_px: the disc's diameter in pixels (>= 0; below
             :data:`gazelayer.optics.IN_FOCUS_PX` the identity, any larger value blurs).
         max_bytes: the memory limit, checked before anything is allocated
@@ -118,11 +120,72 @@ def disc_blur(image: torch.Tensor, diameter_px: float, *, max_bytes: int | None 
     if d < IN_FOCUS_PX:
         return image.clone()
     cost.check(cost.disc_blur_cost(image.shape, d), max_bytes)
+    if torch.is_grad_enabled() and image.requires_grad:
+        return _DiscBlur.apply(image, d)
+    return _disc_blur(image, d)
+
+
+def _disc_blur(image: torch.Tensor, d: float) -> torch.Tensor:
     r = blur_margin_px(d)
     shape = image.shape
     flat = image.reshape(-1, *shape[-2:])
     padded = F.pad(flat[None], (r, r, r, r), mode="replicate")[0]
     return _blur_valid(padded, [d], r)[0].reshape(shape)
+
+
+def _replicate_fold(z: torch.Tensor, top: int, bottom: int, left: int, right: int) -> torch.Tensor:
+    """Adjoint of replicate padding by ``(left, right, top, bottom)``: every padded row and column
+    of ``z`` ``(..., h + top + bottom, w + left + right)`` added onto its edge pixel."""
+    hp, wp = z.shape[-2:]
+    rows = z[..., top : hp - bottom, :].clone()
+    rows[..., 0, :] += z[..., :top, :].sum(-2)
+    rows[..., -1, :] += z[..., hp - bottom :, :].sum(-2)
+    out = rows[..., left : wp - right].clone()
+    out[..., 0] += rows[..., :left].sum(-1)
+    out[..., -1] += rows[..., wp - right :].sum(-1)
+    return out
+
+
+def disc_blur_adjoint(y: torch.Tensor, diameter_px: float) -> torch.Tensor:
+    """The exact adjoint of :func:`disc_blur` (``<disc_blur(x), y> = <x, disc_blur_adjoint(y)>``):
+    ``y`` ``(C, H, W)`` or ``(N, C, H, W)`` zero-embedded in the FFT grid, filtered by the same
+    (real, even) transfer function, and the replicate padding folded back onto the edge pixels.
+
+    Args:
+        y: floating-point tensor of :func:`disc_blur`'s output shape.
+        diameter_px: the disc's diameter in pixels (>= 0).
+    """
+    image_tensor("y", y, ndim=(3, 4))
+    d = real_number("diameter_px", diameter_px, nonnegative=True)
+    if d < IN_FOCUS_PX:
+        return y.clone()
+    r = blur_margin_px(d)
+    shape = y.shape
+    h, w = shape[-2:]
+    fh, fw = fft_length(h + 2 * r), fft_length(w + 2 * r)
+    flat = y.reshape(-1, h, w)
+    embedded = F.pad(flat, (r, fw - w - r, r, fh - h - r))
+    tf = disc_transfer_at(
+        transfer_frequencies(fh, device=y.device)[0],
+        transfer_frequencies(fw, half=True, device=y.device)[0],
+        torch.tensor([d]),
+    ).to(y.dtype)[0]
+    full = torch.fft.irfft2(torch.fft.rfft2(embedded) * tf, s=(fh, fw))
+    return _replicate_fold(full, r, fh - h - r, r, fw - w - r).reshape(shape)
+
+
+class _DiscBlur(torch.autograd.Function):
+    """:func:`disc_blur` whose backward pass is :func:`disc_blur_adjoint`."""
+
+    @staticmethod
+    def forward(ctx, image: torch.Tensor, d: float) -> torch.Tensor:
+        ctx.d = d
+        return _disc_blur(image.detach(), d)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad: torch.Tensor):
+        return disc_blur_adjoint(grad.contiguous(), ctx.d), None
 
 
 def _focus_list(focus_dpt) -> list[float]:

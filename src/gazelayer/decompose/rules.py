@@ -37,9 +37,11 @@ def weighted_objective(target: torch.Tensor, perceived: torch.Tensor, weights: t
     ``target`` and ``perceived`` are ``(N, C, H, W)``, ``weights`` ``(N,)``. The differences are
     taken in the inputs' dtype (one correctly rounded subtraction, relative error 6e-8 in float32)
     and their squares summed in float64 (no float64 copies of the inputs, 4x faster at 256 px; the
-    sum itself casts the squares to one float64 temporary)."""
+    sum itself casts the squares to one float64 temporary). Differentiable in ``perceived`` (and
+    ``target``): where either requires grad the square is not taken in place."""
     d = target - perceived
-    err = d.mul_(d).flatten(1).sum(dim=1, dtype=torch.float64) / d[0].numel()
+    sq = d * d if torch.is_grad_enabled() and d.requires_grad else d.mul_(d)
+    err = sq.flatten(1).sum(dim=1, dtype=torch.float64) / d[0].numel()
     return (weights.double() * err).sum()
 
 
