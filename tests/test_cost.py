@@ -117,9 +117,9 @@ class TestSameSizesAsTheWork:
                 torch.tensor(focus),
                 cell_px=cell_px,
             )
-            c = cost.stack_model_cost(
+            c = layers.StackModel.plan(
                 layers.LayerGeometry(front, back, d.fov_rad), (fr, fr), (n, n), focus, cell_px=cell_px
-            )
+            ).cost()
             assert c.counts["pupil_views"] == sum(model.n_views)
             assert c.counts["fft_px"] == max(model.sampler.grid.fft_hw)
 
@@ -158,7 +158,7 @@ def case(n):
     focus = torch.linspace(cfg["back"], cfg["front"], cfg["slices"], dtype=torch.float64)
     stack, w = torch.rand(len(focus), 3, n, n), torch.full((len(focus),), 1 / len(focus))
     g = layers.LayerGeometry(cfg["front"], cfg["back"], d.fov_rad)
-    est = cost.ntf_cost(g, (fr, fr), (n, n), focus.tolist(), cell_px=1.0)
+    est = decompose.fit_cost(g, (fr, fr), (n, n), focus.tolist(), decompose.NTFSettings.paper())
     return est, lambda: decompose.ntf(stack, focus, w, g, fr, decompose.NTFSettings.paper(1, 0.0))
 case(16)[1]()
 est, call = case(cfg["n"])

@@ -459,10 +459,9 @@ class TestCoarseToFine:
     @pytest.mark.parametrize("option", [{"coarse_iterations": 1}, {"momentum": True}])
     def test_the_memory_check_counts_what_the_options_hold(self, realisable, option):
         """Both fits' models (coarse-to-fine); one more set of views and one stack (momentum)."""
-        from gazelayer import cost
         from gazelayer.errors import CostError
 
-        full = cost.ntf_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), cell_px=decompose.FIT_CELL_PX).bytes
+        full = decompose.fit_cost(GEO, (16, 16), (32, 32), FOCUS.tolist(), settings()).bytes
         ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full)
         with pytest.raises(CostError):
             ntf_steps(realisable, FOCUS, W, GEO, 16, max_bytes=full, **option)

@@ -8,11 +8,13 @@ machine gives up. This module computes, from the inputs alone (sizes, diopter ra
 slices), what a call will allocate:
 
 * :func:`focal_stack_cost` -- :func:`gazelayer.render.focal_stack` / ``dof_image``;
-* :func:`stack_model_cost` -- :mod:`gazelayer.layers`' forward model (``perceive``, the stack
-  model behind NTF) and :func:`ntf_cost` for :func:`gazelayer.decompose.ntf`;
+* the objects that allocate report their own: :meth:`gazelayer.layers.StackModel.cost` (the
+  forward model, from its eye's footprint and its own layout), and
+  :func:`gazelayer.decompose.fit_cost` composes the NTF's from its models';
 
 each a :class:`Cost` (peak bytes, and the counts that drive them: depth layers, pupil views,
-blur and FFT sizes). The sizes come from the functions the renderer and the forward model use
+blur and FFT sizes); :class:`Cost` composes them (``+`` for what is held at once,
+:meth:`Cost.peak` for what comes one after another). The sizes come from the functions the renderer and the forward model use
 to size their own work (:mod:`gazelayer.optics`' margins and FFT lengths, the depth bins and view
 counts below), so the estimate cannot drift from the work; ``tests/test_cost.py`` holds each
 estimate against the memory the call really takes.
@@ -30,7 +32,6 @@ than :data:`MAX_SCENE_DPT` can be seen at all, and no pixel is finer than :data:
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import re
@@ -70,8 +71,6 @@ __all__ = [
     "SCENE_BYTES_PER_PX",
     "focal_stack_cost",
     "disc_blur_cost",
-    "stack_model_cost",
-    "ntf_cost",
 ]
 
 DEFAULT_MAX_BYTES = 8 * 2**30
@@ -228,16 +227,12 @@ CELL_PX = 0.5
 #: patterns' gradients fall like ``1 / CoC`` beyond it, and with them the cells' error.
 CELL_COC_CAP_PX = 4.0
 
-_F32, _F64, _C64 = 4, 8, 8  # bytes per float32, float64 and complex64 value
+_F32, _C64 = 4, 8  # bytes per float32 and complex64 value
 
 SLACK = 1.25
 """Every estimate is the modelled buffers times this: the allocator's rounding and the small
 temporaries not modelled (measured peaks came to 0.77-1.1 of the modelled buffers,
 ``tests/test_cost.py``)."""
-
-
-def _chunk_elements(device_type: str) -> int:
-    return CPU_CHUNK_ELEMENTS if device_type == "cpu" else DEVICE_CHUNK_ELEMENTS
 
 
 def cell_side(front_coc_px: float, back_coc_px: float, cell_px: float | None = None) -> int:
@@ -282,11 +277,6 @@ def depth_layer_count(far_dpt: float, near_dpt: float, bin_dpt: float) -> int:
     """The most depth layers the renderer cuts a depth map spanning ``far_dpt..near_dpt`` into
     (bins of ``bin_dpt``; empty bins are skipped, so this is an upper bound)."""
     return int(math.floor(near_dpt / bin_dpt) - math.floor(far_dpt / bin_dpt)) + 1
-
-
-@functools.lru_cache(maxsize=64)
-def _cells(side: int) -> int:
-    return len(optics.pupil_cells(side))
 
 
 def _depth_hint(far_dpt: float, near_dpt: float) -> str:
@@ -400,167 +390,3 @@ def disc_blur_cost(shape, diameter_px: float) -> Cost:
         {"blur_px": float(diameter_px), "fft_px": max(fh, fw), "image_px": f"{w}x{h}"},
         "A smaller blur or image costs less.",
     )
-
-
-def stack_model_cost(
-    geometry,
-    front_hw,
-    back_hw,
-    focus_dpt: Sequence[float],
-    *,
-    channels: int = 3,
-    accurate: bool = True,
-    cell_px: float | None = None,
-    n_side: int | None = None,
-    max_views_side: int | None = None,
-    device_type: str = "cpu",
-    kept_views: int = 0,
-    stacks: int = 1,
-    flat_front: bool = False,
-    what: str = "forward model",
-) -> Cost:
-    """What :mod:`gazelayer.layers`' forward model (Eq. 2, :class:`~gazelayer.layers.StackModel`)
-    allocates for ``N`` focus distances ``focus_dpt`` (dpt) through layers of ``front_hw`` and
-    ``back_hw`` pixels placed by ``geometry`` (a :class:`gazelayer.layers.LayerGeometry`: the
-    layers' distances in dpt, their field in rad, the eye; the arguments of
-    :meth:`~gazelayer.layers.StackModel.create`, in its order): one ``perceive`` and
-    one adjoint of ``stacks`` stacks at once, with ``kept_views`` sets of one layer's views held
-    (:meth:`~gazelayer.layers.StackModel.layer_views`: NTF holds three). ``flat_front``: the front
-    pattern is constant (a one-plane display's transparent front), so no slice needs more than one
-    view.
-
-    The accurate model (``accurate``, the default): its Fourier grid
-    (:func:`fourier_grid` of the largest circle of confusion of either layer on the retina), the
-    transfer functions of every slice (each moving layer's disc and cell factors, and its kept
-    filters and adjoint filters, one per cell and the disc, while they fit
-    :data:`TRANSFER_CACHE_BYTES`), the two layers' spectra, one chunk of views (:data:`CPU_CHUNK_ELEMENTS` complex values, or one view's)
-    per layer and their inverse transforms, and the ``(N, C, H, W)`` result. Eq. 1's grid
-    (``accurate=False``): the pupil points of :func:`gazelayer.optics.pupil_side` per slice,
-    sampled in chunks. Counts: ``slices``, ``pupil_views`` (over all slices), ``blur_px`` (the
-    largest circle of confusion, retinal px), ``fft_px``.
-    """
-    fh_, fw_ = (int(v) for v in front_hw)
-    bh, bw = (int(v) for v in back_hw)
-    focus = [float(f) for f in focus_dpt]
-    n, c = len(focus), int(channels)
-    retina = (bh, bw)
-    depths = (float(geometry.front_dpt), float(geometry.back_dpt))
-    fov_rad, pupil_m = float(geometry.fov_rad), _eye(geometry.eye).pupil_m
-    cocs = [[signed_coc_px(pupil_m, fov_rad, retina, retina, d, f) for d in depths] for f in focus]
-    max_coc = max(abs(v) for cc in cocs for cyx in cc for v in cyx)
-    image = _F32 * c * bh * bw
-    out = _F32 * stacks * n * c * bh * bw
-    e = _chunk_elements(device_type)
-    if not accurate:
-        views = 0
-        for f in focus:
-            own = [
-                max(abs(v) for v in signed_coc_px(pupil_m, fov_rad, hw, retina, d, f))
-                for hw, d in (((fh_, fw_), depths[0]), (retina, depths[1]))
-            ]
-            side = n_side or optics.pupil_side(max(own))
-            if n_side is None and max_views_side is not None:
-                side = min(side, max_views_side)
-            views += int(optics.pupil_offsets_m(side).shape[0])
-        pad = math.ceil(max_coc) + 2
-        padded = _F32 * c * ((fh_ + 2 * pad) * (fw_ + 2 * pad) + (bh + 2 * pad) * (bw + 2 * pad))
-        peak = 2 * padded + 6 * _F32 * max(e, c * bh * bw) + 4 * out + 4 * image
-        return Cost(
-            what,
-            int(SLACK * peak),
-            {"slices": n, "pupil_views": views, "blur_px": max_coc, "image_px": f"{bw}x{bh}"},
-        )
-    _, (fh, fw) = fourier_grid(retina, max_coc)
-    k = fw // 2 + 1
-    plane = fh * k  # one real transfer function (half spectrum)
-    views, plan, max_views, cached = 0, 0, 1, 0
-    kept_per_set = 0
-    for f, cc in zip(focus, cocs):
-        moving = [max(abs(v) for v in cc[i]) >= optics.IN_FOCUS_PX for i in range(2)]
-        if flat_front:
-            moving[0] = False
-        if all(moving):
-            if n_side is not None:
-                side = n_side
-            else:
-                own = [
-                    max(abs(v) for v in signed_coc_px(pupil_m, fov_rad, hw, retina, d, f))
-                    for hw, d in (((fh_, fw_), depths[0]), (retina, depths[1]))
-                ]
-                side = cell_side(own[0], own[1], cell_px)
-                side = side if max_views_side is None else min(side, max_views_side)
-            v = _cells(side) + 2
-            filters = v - 1  # the cells' and the disc's (gazelayer.layers: "the accurate model")
-            plan += 2 * _F64 * plane + 2 * 2 * _C64 * (v - 2) * (fh + k)  # discs, cell factors
-            cached += 2 * 2 * _C64 * filters * plane  # both layers' filters and adjoint filters
-        else:
-            v = filters = 1
-            plan += _F64 * plane * sum(moving)
-            cached += 2 * _C64 * plane * sum(moving)
-        views += v
-        max_views = max(max_views, v)
-        kept_per_set += filters * _F32 * c * fh * fw if any(moving) else 0
-    plan += cached if cached <= TRANSFER_CACHE_BYTES else 0
-    # views per chunk: CPU_CHUNK_ELEMENTS complex values of one layer's spectra, at most a slice's
-    step = min(max(1, e // (c * plane)), max_views)
-    # per view and layer: its transfer, the product with the layer's spectrum, the inverse
-    # transform's copy of it and its result; the generators of both layers hold two chunks each
-    chunk_view = step * (_C64 * plane + c * (2 * _C64 * plane + _F32 * fh * fw))
-    forward_chunk = 2 * (2 * chunk_view) + 3 * _F32 * step * c * bh * bw
-    adjoint_chunk = stacks * step * c * (2 * _F32 * bh * bw + _F32 * fh * fw + 3 * _C64 * plane) + chunk_view
-    spectra = 2 * c * (_F32 * fh * fw + _C64 * plane)
-    accumulators = stacks * c * (2 * _C64 * plane + _F32 * fh * fw)
-    creation = 4 * 8 * plane
-    peak = (
-        plan
-        + max(creation, spectra + max(forward_chunk, adjoint_chunk) + accumulators)
-        + kept_views * kept_per_set
-        + 2 * out
-        + 4 * image
-    )
-    return Cost(
-        what,
-        int(SLACK * peak),
-        {
-            "slices": n,
-            "pupil_views": views,
-            "blur_px": max_coc,
-            "fft_px": max(fh, fw),
-            "image_px": f"{bw}x{bh}",
-        },
-        "Focus distances nearer the layers (or the layers nearer each other), fewer slices or a smaller image cost less.",
-    )
-
-
-def ntf_cost(
-    geometry,
-    front_hw,
-    back_hw,
-    focus_dpt: Sequence[float],
-    *,
-    channels: int = 3,
-    accurate: bool = True,
-    cell_px: float | None = None,
-    max_views_side: int | None = None,
-    device_type: str = "cpu",
-) -> Cost:
-    """What :func:`gazelayer.decompose.ntf` allocates (Eq. 3-4): its forward model
-    (:func:`stack_model_cost`) with three sets of one layer's kept views (the previous and the new
-    pattern of the layer just updated, and the other layer's), two stacks mapped back at once
-    (numerator and denominator), and the target, weighted target and perceived stacks."""
-    c = stack_model_cost(
-        geometry,
-        front_hw,
-        back_hw,
-        focus_dpt,
-        channels=channels,
-        accurate=accurate,
-        cell_px=cell_px,
-        max_views_side=max_views_side,
-        device_type=device_type,
-        kept_views=3 if accurate else 0,
-        stacks=2,
-        what="NTF",
-    )
-    stacks = 4 * _F32 * len(focus_dpt) * channels * int(back_hw[0]) * int(back_hw[1])
-    return Cost(c.what, c.bytes + int(SLACK * stacks), c.counts, c.hint)

@@ -189,13 +189,12 @@ def judging_cost(
     ``one_plane``: the front is transparent (a one-plane display)."""
     hw = (scene.height, scene.width)
     costs = [
-        cost.stack_model_cost(
+        layers.StackModel.plan(
             layers.LayerGeometry(front_dpt, back_dpt, scene.fov_rad, display.eye),
             display.front_hw(hw),
             hw,
             [f],
-            flat_front=one_plane,
-        )
+        ).cost(flat_front=one_plane)
         for f in focus_dpt
     ]
     return cost.Cost.peak(cost.Cost("perceive", 0), *costs)

@@ -17,7 +17,7 @@ from gazelayer.checks import image_tensor, without_grad
 from gazelayer.decompose.rules import Fit, extrapolate, line_search, nesterov_step, update
 from gazelayer.decompose.settings import NTFSettings
 from gazelayer.decompose.starts import downsample, half_hw, upsample
-from gazelayer.layers import Layer, LayerGeometry, LayerOperator, StackModel
+from gazelayer.layers import Layer, LayerGeometry, LayerOperator, PupilSampling, StackModel
 
 __all__ = ["NTFResult", "NTFStep", "ntf", "ntf_steps", "fit_cost"]
 
@@ -114,6 +114,30 @@ def _check_init(init, c: int, front_hw, back_hw, like: torch.Tensor, what: str =
     return out
 
 
+def _fit_model(geometry, front_hw, back_hw, focus_dpt, settings: NTFSettings) -> StackModel:
+    """The model the fit builds (its layout only: nothing large allocated, no check)."""
+    return StackModel.plan(
+        geometry,
+        front_hw,
+        back_hw,
+        focus_dpt,
+        max_views_side=settings.max_views_side,
+        sampling=settings.sampling,
+        cell_px=settings.cell_px,
+    )
+
+
+def _plain_fit_cost(model: StackModel, channels: int, device_type: str) -> cost.Cost:
+    """The model with three sets of one layer's kept views (the previous and the new pattern of the
+    layer just updated, and the other layer's), two stacks mapped back at once (numerator and
+    denominator), and the target, weighted target and perceived stacks."""
+    accurate = model.sampling is PupilSampling.ACCURATE
+    c = model.cost(channels, stacks=2, kept_views=3 if accurate else 0, device_type=device_type, what="NTF")
+    h, w = model.back_hw
+    stacks = 4 * 4 * len(model.focus_dpt) * channels * h * w  # float32
+    return cost.Cost(c.what, c.bytes + int(cost.SLACK * stacks), c.counts, c.hint)
+
+
 def fit_cost(
     geometry: LayerGeometry,
     front_hw: tuple[int, int],
@@ -125,34 +149,28 @@ def fit_cost(
     device_type: str = "cpu",
 ) -> cost.Cost:
     """The memory :func:`ntf_steps` checks before it builds anything (bytes,
-    :class:`gazelayer.cost.Cost`): :func:`gazelayer.cost.ntf_cost` of the fit on ``front_hw`` /
-    ``back_hw`` pixels at ``focus_dpt`` (dpt, the slices of non-zero weight), plus, held at the
-    same time, the half-resolution fit's (``settings.coarse_iterations``) and the extrapolated
-    try's one more set of a layer's views and one more stack (``settings.momentum``), and the line
-    search's one more set of a layer's views and three more stacks (``settings.line_search``)."""
+    :class:`gazelayer.cost.Cost`), composed from what its models report
+    (:meth:`gazelayer.layers.StackModel.cost`) for the fit on ``front_hw`` / ``back_hw`` pixels at
+    ``focus_dpt`` (dpt, the slices of non-zero weight): the model with three sets of kept views
+    and two stacks mapped back at once, and the target, weighted target and perceived stacks;
+    plus, held at the same time, the half-resolution fit's (``settings.coarse_iterations``) and
+    the extrapolated try's one more set of a layer's views and one more stack
+    (``settings.momentum``), and the line search's one more set of a layer's views and three more
+    stacks (``settings.line_search``)."""
     if not isinstance(settings, NTFSettings):
         raise ValueError(f"settings must be an NTFSettings, got {type(settings).__name__}")
-    kw = dict(
-        channels=channels,
-        accurate=settings.sampling.value == "accurate",
-        cell_px=settings.cell_px,
-        max_views_side=settings.max_views_side,
-        device_type=device_type,
-    )
-    h, w = (int(v) for v in back_hw)
-    needed = cost.ntf_cost(geometry, front_hw, back_hw, focus_dpt, **kw)
+    model = _fit_model(geometry, front_hw, back_hw, focus_dpt, settings)
+    needed = _plain_fit_cost(model, channels, device_type)
     if settings.momentum or settings.line_search:
-        views = [
-            cost.stack_model_cost(geometry, front_hw, back_hw, focus_dpt, kept_views=k, **kw).bytes
-            for k in (3, 4)
-        ]
-        stack = 4 * len(focus_dpt) * channels * h * w
+        views = [model.cost(channels, kept_views=k, device_type=device_type).bytes for k in (3, 4)]
+        stack = 4 * len(model.focus_dpt) * channels * model.back_hw[0] * model.back_hw[1]
     if settings.momentum:
         needed = needed + cost.Cost("the extrapolated try", views[1] - views[0] + stack)
     if settings.line_search:
         needed = needed + cost.Cost("the line search", views[1] - views[0] + 3 * stack)
     if settings.coarse_iterations:
-        needed = needed + cost.ntf_cost(geometry, half_hw(front_hw), half_hw(back_hw), focus_dpt, **kw)
+        coarse = _fit_model(geometry, half_hw(front_hw), half_hw(back_hw), focus_dpt, settings)
+        needed = needed + _plain_fit_cost(coarse, channels, device_type)
     return needed
 
 
@@ -204,7 +222,7 @@ def _setup(
         geometry, front_hw, (h, w), slices.tolist(), settings, channels=c, device_type=stack.device.type
     )
     cost.check(needed, max_bytes)
-    model = StackModel.create(
+    model = StackModel.plan(  # its memory is part of what was just checked
         geometry,
         front_hw,
         (h, w),
@@ -214,7 +232,6 @@ def _setup(
         cell_px=settings.cell_px,
         device=stack.device,
         dtype=stack.dtype,
-        max_bytes=max_bytes,
     )
     fit = Fit.create(stack[active], wts[active], settings)
     if init is None:

@@ -23,7 +23,16 @@ import torch.nn.functional as F
 
 from gazelayer import cost, optics
 from gazelayer.cost import cell_side, fourier_grid, signed_coc_px
-from gazelayer.layers.geometry import Layer, LayerGeometry, LayerViews, _flat, chunk_elements
+from gazelayer.layers.geometry import (
+    _C64,
+    _F32,
+    _F64,
+    Layer,
+    LayerGeometry,
+    LayerViews,
+    _flat,
+    chunk_elements,
+)
 from gazelayer.layers.shifts import (
     _axis_phases,
     _lerp_phases,
@@ -228,6 +237,25 @@ class _Kept:
     pieces: tuple
 
 
+def _retinal_cocs(model: StackModel) -> list[list[tuple[float, float]]]:
+    """Per slice, the signed circles of confusion ``(y, x)`` of (front, back) in retinal (back)
+    pixels: the front is filtered after its resampling ``U``."""
+    g, retina = model.geometry, model.back_hw
+    return [
+        [_signed_coc(g, retina, retina, d, f) for d in (g.front_dpt, g.back_dpt)] for f in model.focus_dpt
+    ]
+
+
+def _largest(cocs) -> float:
+    """The largest circle of confusion (px) of :func:`_retinal_cocs` (0 for none)."""
+    return max([abs(v) for cc in cocs for c in cc for v in c] + [0.0])
+
+
+def _moving(cc) -> tuple[bool, bool]:
+    """Which layers of one slice are out of focus (a shift of at least :data:`_IN_FOCUS_PX`)."""
+    return tuple(max(abs(v) for v in cc[i]) >= _IN_FOCUS_PX for i in range(2))
+
+
 @dataclass(frozen=True, eq=False)
 class AccurateSampler:
     """The accurate model of a :class:`StackModel`: the retina's Fourier grid (both layers are
@@ -249,15 +277,13 @@ class AccurateSampler:
         """The transfer functions of ``model``'s slices, computed once (on its device and dtype)."""
         u = model.offsets_m[0]
         device, dtype, sides = u.device, u.dtype, model.sides
-        g, retina = model.geometry, model.back_hw
-        depths = (g.front_dpt, g.back_dpt)
-        # circles of confusion in retinal (back) pixels: the front is filtered after U
-        cocs = [[_signed_coc(g, retina, retina, d, f) for d in depths] for f in model.focus_dpt]
-        grid = _Grid.create(retina, max([abs(v) for cc in cocs for c in cc for v in c] + [0.0]), device)
+        retina = model.back_hw
+        cocs = _retinal_cocs(model)
+        grid = _Grid.create(retina, _largest(cocs), device)
         cdtype = _complex(dtype)
         slices = []
         for n, (cc, side) in enumerate(zip(cocs, sides)):
-            moving = tuple(max(abs(v) for v in cc[i]) >= _IN_FOCUS_PX for i in range(2))
+            moving = _moving(cc)
             disc = tuple(
                 optics.disc_transfer_at(*grid.even, (abs(cc[i][0]), abs(cc[i][1]))).to(dtype)
                 if moving[i]
@@ -616,6 +642,76 @@ class AccurateSampler:
             u = torch.stack([cells.centre_x, cells.centre_y], dim=-1) * geometry.pupil_m
             offsets.append(u.to(device=device, dtype=dtype))
         return tuple(offsets), tuple(sides)
+
+    @staticmethod
+    def footprint(
+        model: StackModel, channels: int, stacks: int, kept_views: int, flat_front: bool, device_type: str
+    ) -> tuple[int, dict]:
+        """Peak bytes (before :data:`gazelayer.cost.SLACK`) and counts of one perceive and one
+        adjoint of ``stacks`` stacks of ``channels`` channels on ``device_type``, ``kept_views``
+        sets of one layer's views held, from ``model``'s own layout (its slices' cells and the
+        Fourier grid :meth:`for_model` builds; ``flat_front``: a constant front, so no slice needs
+        more than one view). Float32 buffers, as the work allocates them.
+
+        What it holds: the transfer functions of every slice (each moving layer's disc and cell
+        factors, and its kept filters and adjoint filters while they fit
+        :data:`gazelayer.cost.TRANSFER_CACHE_BYTES`), the two layers' spectra, one chunk of views
+        (:data:`gazelayer.cost.CPU_CHUNK_ELEMENTS` complex values, or one view's) per layer and
+        their inverse transforms, and the ``(N, C, H, W)`` result."""
+        bh, bw = model.back_hw
+        n, c = len(model.focus_dpt), int(channels)
+        cocs = _retinal_cocs(model)
+        max_coc = _largest(cocs)
+        image = _F32 * c * bh * bw
+        out = _F32 * stacks * n * c * bh * bw
+        e = chunk_elements(device_type)
+        _, (fh, fw) = fourier_grid(model.back_hw, max_coc)
+        k = fw // 2 + 1
+        plane = fh * k  # one real transfer function (half spectrum)
+        views, plan, max_views, cached, kept_per_set = 0, 0, 1, 0, 0
+        for cc, u in zip(cocs, model.offsets_m):
+            moving = list(_moving(cc))
+            if flat_front:
+                moving[0] = False
+            if all(moving):
+                v = int(u.shape[0]) + 2
+                filters = v - 1  # the cells' and the disc's
+                plan += 2 * _F64 * plane + 2 * 2 * _C64 * (v - 2) * (fh + k)  # discs, cell factors
+                cached += 2 * 2 * _C64 * filters * plane  # both layers' filters and adjoint filters
+            else:
+                v = filters = 1
+                plan += _F64 * plane * sum(moving)
+                cached += 2 * _C64 * plane * sum(moving)
+            views += v
+            max_views = max(max_views, v)
+            kept_per_set += filters * _F32 * c * fh * fw if any(moving) else 0
+        plan += cached if cached <= cost.TRANSFER_CACHE_BYTES else 0
+        step = min(max(1, e // (c * plane)), max_views)
+        # per view and layer: its transfer, the product with the layer's spectrum, the inverse
+        # transform's copy of it and its result; the generators of both layers hold two chunks each
+        chunk_view = step * (_C64 * plane + c * (2 * _C64 * plane + _F32 * fh * fw))
+        forward_chunk = 2 * (2 * chunk_view) + 3 * _F32 * step * c * bh * bw
+        adjoint_chunk = (
+            stacks * step * c * (2 * _F32 * bh * bw + _F32 * fh * fw + 3 * _C64 * plane) + chunk_view
+        )
+        spectra = 2 * c * (_F32 * fh * fw + _C64 * plane)
+        accumulators = stacks * c * (2 * _C64 * plane + _F32 * fh * fw)
+        creation = 4 * 8 * plane
+        peak = (
+            plan
+            + max(creation, spectra + max(forward_chunk, adjoint_chunk) + accumulators)
+            + kept_views * kept_per_set
+            + 2 * out
+            + 4 * image
+        )
+        counts = {
+            "slices": n,
+            "pupil_views": views,
+            "blur_px": max_coc,
+            "fft_px": max(fh, fw),
+            "image_px": f"{bw}x{bh}",
+        }
+        return peak, counts
 
     @property
     def n_views(self) -> tuple[int, ...]:

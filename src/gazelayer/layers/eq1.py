@@ -26,7 +26,8 @@ import torch
 import torch.nn.functional as F
 
 from gazelayer import optics
-from gazelayer.layers.geometry import Layer, LayerGeometry, LayerViews, chunk_elements, view_side
+from gazelayer.cost import signed_coc_px
+from gazelayer.layers.geometry import _F32, Layer, LayerGeometry, LayerViews, chunk_elements, view_side
 from gazelayer.layers.shifts import (
     _axis_phases,
     _lerp_phases,
@@ -317,6 +318,31 @@ class Eq1Sampler:
             _views(front_hw, back_hw, geometry, f, n_side, device, dtype, max_views_side) for f in focus_dpt
         )
         return offsets, tuple(round(math.sqrt(4 * u.shape[0] / math.pi)) for u in offsets)
+
+    @staticmethod
+    def footprint(
+        model: StackModel, channels: int, stacks: int, kept_views: int, flat_front: bool, device_type: str
+    ) -> tuple[int, dict]:
+        """Peak bytes (before :data:`gazelayer.cost.SLACK`) and counts of one perceive and one
+        adjoint of ``stacks`` stacks from ``model``'s own pupil points: both layers padded by the
+        largest shift, a chunk of sampled views (:func:`gazelayer.layers.chunk_elements` values),
+        the results (``kept_views`` and ``flat_front`` change nothing: Eq. 1 keeps no views)."""
+        (fh, fw), (bh, bw) = model.front_hw, model.back_hw
+        n, c = len(model.focus_dpt), int(channels)
+        g = model.geometry
+        max_coc = max(
+            abs(v)
+            for f in model.focus_dpt
+            for d in (g.front_dpt, g.back_dpt)
+            for v in signed_coc_px(g.pupil_m, g.fov_rad, model.back_hw, model.back_hw, d, f)
+        )
+        image = _F32 * c * bh * bw
+        out = _F32 * stacks * n * c * bh * bw
+        pad = math.ceil(max_coc) + 2
+        padded = _F32 * c * ((fh + 2 * pad) * (fw + 2 * pad) + (bh + 2 * pad) * (bw + 2 * pad))
+        peak = 2 * padded + 6 * _F32 * max(chunk_elements(device_type), c * bh * bw) + 4 * out + 4 * image
+        views = sum(int(u.shape[0]) for u in model.offsets_m)
+        return peak, {"slices": n, "pupil_views": views, "blur_px": max_coc, "image_px": f"{bw}x{bh}"}
 
     @property
     def n_views(self) -> tuple[int, ...]:

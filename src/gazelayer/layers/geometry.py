@@ -29,6 +29,9 @@ __all__ = [
 ]
 
 
+_F32, _F64, _C64 = 4, 8, 8  # bytes per float32, float64 and complex64 value (the samplers' footprints)
+
+
 def chunk_elements(device) -> int:
     """Sampled values per ``grid_sample`` call on ``device`` (:data:`CPU_CHUNK_ELEMENTS` or
     :data:`DEVICE_CHUNK_ELEMENTS`)."""

@@ -40,6 +40,11 @@ _SAMPLERS: dict[PupilSampling, type] = {
     PupilSampling.EQ1: Eq1Sampler,
     PupilSampling.ACCURATE: AccurateSampler,
 }
+_HINTS = {
+    PupilSampling.EQ1: "",
+    PupilSampling.ACCURATE: "Focus distances nearer the layers (or the layers nearer each other), fewer slices "
+    "or a smaller image cost less.",
+}
 _BUILD: dict[PupilSampling, Callable[[StackModel], PupilSampler]] = {
     PupilSampling.EQ1: Eq1Sampler,
     PupilSampling.ACCURATE: AccurateSampler.for_model,
@@ -77,6 +82,47 @@ class StackModel:
     sides: tuple[int, ...] = ()
 
     @staticmethod
+    def plan(
+        geometry: LayerGeometry,
+        front_hw: tuple[int, int],
+        back_hw: tuple[int, int],
+        focus_dpt,
+        n_side: int | None = None,
+        *,
+        max_views_side: int | None = None,
+        sampling: PupilSampling = PupilSampling.ACCURATE,
+        cell_px: float | None = None,
+        device=None,
+        dtype=torch.float32,
+    ) -> StackModel:
+        """The model for focus distances ``focus_dpt`` (``(N,)``, dpt), its layout only: the pupil
+        points or cells of each slice. Nothing large is allocated (the eye's transfer functions
+        are built at their first use, :attr:`sampler`) and the memory is not checked: for a caller
+        that checks :meth:`cost` itself, or a larger cost that holds this one (NTF's
+        :func:`gazelayer.decompose.fit_cost`). :meth:`create` is this and the check.
+
+        ``n_side`` fixes the pupil points (EQ1) or cells (ACCURATE) per side for every slice;
+        by default Eq. 1 (:func:`view_side`) or :func:`cell_side` choose per slice.
+        ``max_views_side`` caps that choice (an approximation for very large blurs: EQ1's views
+        then shift the blurriest layer by more than half a pixel, ACCURATE's cells grow; a single
+        layer stays exact with ACCURATE); it does not apply to ``n_side``. ``cell_px``: the
+        cells' size for :func:`cell_side` (default :data:`CELL_PX`, the judging eye's).
+        """
+        geometry = _geometry(geometry)
+        _check_n_side(n_side)
+        _check_n_side(max_views_side, "max_views_side")
+        if cell_px is not None:
+            real_number("cell_px", cell_px, positive=True)
+        if not isinstance(sampling, PupilSampling):
+            raise ValueError(f"sampling must be a PupilSampling, got {sampling!r}")
+        focus = tuple(_focus_list(focus_dpt))
+        front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
+        offsets, sides = _SAMPLERS[sampling].layout(
+            geometry, front_hw, back_hw, focus, n_side, max_views_side, cell_px, device, dtype
+        )
+        return StackModel(geometry, front_hw, back_hw, focus, offsets, sampling, sides)
+
+    @staticmethod
     def create(
         geometry: LayerGeometry,
         front_hw: tuple[int, int],
@@ -89,49 +135,51 @@ class StackModel:
         cell_px: float | None = None,
         device=None,
         dtype=torch.float32,
-        max_bytes: int | None = None,
     ) -> StackModel:
-        """The model for focus distances ``focus_dpt`` (``(N,)``, dpt).
-
-        ``n_side`` fixes the pupil points (EQ1) or cells (ACCURATE) per side for every slice;
-        by default Eq. 1 (:func:`view_side`) or :func:`cell_side` choose per slice.
-        ``max_views_side`` caps that choice (an approximation for very large blurs: EQ1's views
-        then shift the blurriest layer by more than half a pixel, ACCURATE's cells grow; a single
-        layer stays exact with ACCURATE); it does not apply to ``n_side``. ``cell_px``: the
-        cells' size for :func:`cell_side` (default :data:`CELL_PX`, the judging eye's).
-
-        Before anything is allocated, the memory of one forward and one adjoint pass of three
-        colour channels (:func:`gazelayer.cost.stack_model_cost`) is checked against ``max_bytes``
-        (default :func:`gazelayer.cost.default_max_bytes`): :class:`gazelayer.errors.CostError`
-        when it would not fit (layers far apart, huge blurs, very many slices).
-        """
-        geometry = _geometry(geometry)
-        _check_n_side(n_side)
-        _check_n_side(max_views_side, "max_views_side")
-        if cell_px is not None:
-            real_number("cell_px", cell_px, positive=True)
-        if not isinstance(sampling, PupilSampling):
-            raise ValueError(f"sampling must be a PupilSampling, got {sampling!r}")
-        focus = tuple(_focus_list(focus_dpt))
-        front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
-        cost.check(
-            cost.stack_model_cost(
-                geometry,
-                front_hw,
-                back_hw,
-                focus,
-                accurate=sampling is PupilSampling.ACCURATE,
-                cell_px=cell_px,
-                n_side=n_side,
-                max_views_side=max_views_side,
-                device_type=torch.device(device if device is not None else "cpu").type,
-            ),
-            max_bytes,
+        """:meth:`plan` (the same arguments), with the memory of one forward and one adjoint pass
+        of three colour channels (:meth:`cost`) checked against the default limit
+        (:func:`gazelayer.cost.default_max_bytes`) before anything large is allocated:
+        :class:`gazelayer.errors.CostError` when it would not fit (layers far apart, huge blurs,
+        very many slices). Another limit: ``cost.check(model.cost(), max_bytes)`` on
+        :meth:`plan`'s model, as :func:`perceive_stack` does."""
+        model = StackModel.plan(
+            geometry,
+            front_hw,
+            back_hw,
+            focus_dpt,
+            n_side,
+            max_views_side=max_views_side,
+            sampling=sampling,
+            cell_px=cell_px,
+            device=device,
+            dtype=dtype,
         )
-        offsets, sides = _SAMPLERS[sampling].layout(
-            geometry, front_hw, back_hw, focus, n_side, max_views_side, cell_px, device, dtype
+        cost.check(model.cost())
+        return model
+
+    def cost(
+        self,
+        channels: int = 3,
+        *,
+        stacks: int = 1,
+        kept_views: int = 0,
+        flat_front: bool = False,
+        device_type: str | None = None,
+        what: str = "forward model",
+    ) -> cost.Cost:
+        """What this model allocates (:class:`gazelayer.cost.Cost`, bytes with
+        :data:`gazelayer.cost.SLACK`), from its own layout through its eye's footprint: one
+        :meth:`perceive` and one :meth:`adjoint` of ``stacks`` stacks of ``channels`` channels, with
+        ``kept_views`` sets of one layer's :meth:`layer_views` held (NTF holds three);
+        ``flat_front``: the front pattern is constant (a one-plane display's transparent front), so
+        no slice needs more than one view; ``device_type``: where it runs (default: the model's
+        device). Counts: ``slices``, ``pupil_views`` (over all slices), ``blur_px`` (the largest
+        circle of confusion, retinal px), ``fft_px`` (the accurate eye's FFT size)."""
+        device = device_type if device_type is not None else self.offsets_m[0].device.type
+        peak, counts = _SAMPLERS[self.sampling].footprint(
+            self, channels, stacks, kept_views, flat_front, device
         )
-        return StackModel(geometry, front_hw, back_hw, focus, offsets, sampling, sides)
+        return cost.Cost(what, int(cost.SLACK * peak), counts, _HINTS[self.sampling])
 
     @functools.cached_property
     def sampler(self) -> PupilSampler:
@@ -229,11 +277,12 @@ def perceive(
         n_side: pupil cells (ACCURATE) or grid points (EQ1) per side; default
             :func:`cell_side` or :func:`view_side` (Eq. 1).
         sampling: :class:`PupilSampling`: the accurate eye (default) or Eq. 1's fast grid.
-        max_bytes: the memory limit (:meth:`StackModel.create`; default
+        max_bytes: the memory limit (:meth:`StackModel.cost`, checked first; default
             :func:`gazelayer.cost.default_max_bytes`).
 
     Returns:
-        The perceived image ``(C, H, W)``. With the accurate eye a transparent layer (all ones)
+        The perceived image ``(C, H, W)``, differentiable in ``front`` and ``back`` (its backward
+        pass the exact adjoint, :mod:`gazelayer.layers.autograd`). With the accurate eye a transparent layer (all ones)
         gives the other layer blurred by the true disc of diameter ``pupil_m * |D - focus_dpt|``
         (:func:`gazelayer.render.disc_blur`; the front on the retina's grid after its
         resampling), and at ``focus_dpt == front_dpt`` the image is
@@ -264,10 +313,11 @@ def perceive_stack(
     """:func:`perceive` for every focus distance of ``focus_dpt`` ``(N,)`` (dpt): ``(N, C, H, W)``.
 
     Each focus distance uses its own number of cells or views unless ``n_side`` fixes it; the
-    memory is checked against ``max_bytes`` first (:meth:`StackModel.create`).
+    memory (:meth:`StackModel.cost`) is checked against ``max_bytes`` first, the one check of
+    this entry point.
     """
     _check_pair(front, back)
-    model = StackModel.create(
+    model = StackModel.plan(
         _geometry(geometry),
         front.shape[1:],
         back.shape[1:],
@@ -276,8 +326,8 @@ def perceive_stack(
         sampling=sampling,
         device=back.device,
         dtype=back.dtype,
-        max_bytes=max_bytes,
     )
+    cost.check(model.cost(), max_bytes)
     return model.perceive(front, back)
 
 
