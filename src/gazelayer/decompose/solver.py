@@ -17,7 +17,7 @@ from gazelayer.checks import image_tensor, without_grad
 from gazelayer.decompose.rules import Fit, extrapolate, line_search, nesterov_step, update
 from gazelayer.decompose.settings import NTFSettings
 from gazelayer.decompose.starts import downsample, half_hw, upsample
-from gazelayer.layers import Layer, LayerGeometry, LayerOperator, PupilSampling, StackModel
+from gazelayer.layers import Layer, LayerGeometry, LayerOperator, StackModel
 
 __all__ = ["NTFResult", "NTFStep", "ntf", "ntf_steps", "fit_cost"]
 
@@ -131,8 +131,7 @@ def _plain_fit_cost(model: StackModel, channels: int, device_type: str) -> cost.
     """The model with three sets of one layer's kept views (the previous and the new pattern of the
     layer just updated, and the other layer's), two stacks mapped back at once (numerator and
     denominator), and the target, weighted target and perceived stacks."""
-    accurate = model.sampling is PupilSampling.ACCURATE
-    c = model.cost(channels, stacks=2, kept_views=3 if accurate else 0, device_type=device_type, what="NTF")
+    c = model.cost(channels, stacks=2, kept_views=3, device_type=device_type, what="NTF")  # Eq. 1 keeps none
     h, w = model.back_hw
     stacks = 4 * 4 * len(model.focus_dpt) * channels * h * w  # float32
     return cost.Cost(c.what, c.bytes + int(cost.SLACK * stacks), c.counts, c.hint)
