@@ -75,8 +75,8 @@ Back to intensities: targets are clamped to ``[floor, 1]`` before the log (``flo
 log-patterns exponentiated and clamped to ``[0, 1]``. The paper follows this with a few NTF
 iterations ("initialisation scheme"); :mod:`gazelayer.decompose` ranks above this module, so do it
 there: ``front, back = panel_aligned_closed_form(r_front, r_back, geometry, front_px)`` then
-``gazelayer.decompose.ntf(stack, focus_dpt, weights, geometry, front_px, init=(front, back),
-max_iterations=k)``.
+``gazelayer.decompose.ntf(stack, focus_dpt, weights, geometry, front_px, NTFSettings(k),
+init=(front, back))``.
 
 The package follows the seams: :mod:`~gazelayer.panel_aligned.operators` (the linear operators
 ``C``, ``U``, ``D`` and the system, :class:`gazelayer.linop.LinearOperator` objects keeping their
