@@ -17,8 +17,8 @@ Two ways to take the mean over the pupil (:class:`PupilSampling`):
   each layer is seen shifted and box-blurred by the cell, both as exact transfer functions in the
   Fourier domain of the replicate-padded layer, and the two residuals that make each layer's cells
   add up to the true disc (:func:`gazelayer.optics.disc_transfer`) enter as two more views (see
-  "the accurate model" below). Through one constant (e.g. transparent) layer it is *exactly* the
-  true disc blur of the other, :func:`gazelayer.render.disc_blur` (the front blurred on the
+  "the accurate model" in :mod:`.accurate`). Through one constant (e.g. transparent) layer it is
+  *exactly* the true disc blur of the other, :func:`gazelayer.render.disc_blur` (the front blurred on the
   retina's grid after its resampling: what the eye sees of the front panel), at every circle of
   confusion down to zero; with the eye focused on a layer it is exactly ``p_i * disc_blur(p_j)``.
   With both layers patterned and blurred it is second-order accurate in the cells' size.
@@ -39,8 +39,8 @@ shifts on a supersampled pupil sums to a staircase disc, so it cannot be exactly
 through a single layer unless the renderer used that same staircase; cells whose own blur is
 part of each view converge faster and, with the two residual views, are exact for one layer at
 any cell count. The cost is one inverse FFT per cell and layer plus one for the disc (the two
-residual views are folded into the cells', see "the accurate model" below; the accurate eye needs
-fewer views than Eq. 1: see ``gazelayer bench``). Fitting (NTF) uses the
+residual views are folded into the cells', see "the accurate model" in :mod:`.accurate`; the
+accurate eye needs fewer views than Eq. 1: see ``gazelayer bench``). Fitting (NTF) uses the
 same model with cells of 1 px (:data:`gazelayer.decompose.FIT_CELL_PX`): patterns fitted with
 Eq. 1 lose 0.2-2.2 dB (1.0 on average) under the accurate eye.
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -271,6 +271,12 @@ class AccurateSampler:
     starts: tuple[tuple[int | None, ...], tuple[int | None, ...]]
     counts: tuple[int, int]
     keep: bool
+
+    #: What costs less, for a :class:`gazelayer.errors.CostError`'s message.
+    HINT: ClassVar[str] = (
+        "Focus distances nearer the layers (or the layers nearer each other), fewer slices or a smaller "
+        "image cost less."
+    )
 
     @staticmethod
     def for_model(model: StackModel) -> AccurateSampler:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -298,6 +298,14 @@ class Eq1Sampler:
     sampled values)."""
 
     model: StackModel
+
+    #: What costs less, for a :class:`gazelayer.errors.CostError`'s message.
+    HINT: ClassVar[str] = ""
+
+    @staticmethod
+    def for_model(model: StackModel) -> Eq1Sampler:
+        """The eye of ``model`` (its translation tables are built at their first use)."""
+        return Eq1Sampler(model)
 
     @staticmethod
     def layout(

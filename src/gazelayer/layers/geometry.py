@@ -155,7 +155,7 @@ def _focus_list(focus_dpt) -> list[float]:
 class PupilSampling(enum.Enum):
     """How the forward model integrates over the pupil (issue 13)."""
 
-    #: Pupil cells with exact transfer functions (see "the accurate model" above): the true disc
+    #: Pupil cells with exact transfer functions (see "the accurate model" in :mod:`gazelayer.layers.accurate`): the true disc
     #: through one layer at every defocus, the judging eye. The default.
     ACCURATE = "accurate"
     #: Eq. 1's grid of pupil points, each a bilinear shift (the paper's sampling): fast, but no blur

@@ -9,7 +9,6 @@ tensors that require grad: its backward pass is the exact adjoint (:mod:`.autogr
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -34,20 +33,12 @@ from gazelayer.layers.operators import LayerOperator
 
 __all__ = ["StackModel", "perceive", "perceive_stack", "front_operator", "back_operator"]
 
-#: The eye behind each pupil sampling: its ``layout`` (pupil points and sides per slice) and its
-#: constructor from a model.
+#: The eye behind each pupil sampling (:class:`PupilSampler`): its ``layout`` (pupil points and
+#: sides per slice), its ``footprint`` (bytes from a model's layout), its ``HINT`` (what costs
+#: less) and ``for_model`` (the eye of a model).
 _SAMPLERS: dict[PupilSampling, type] = {
     PupilSampling.EQ1: Eq1Sampler,
     PupilSampling.ACCURATE: AccurateSampler,
-}
-_HINTS = {
-    PupilSampling.EQ1: "",
-    PupilSampling.ACCURATE: "Focus distances nearer the layers (or the layers nearer each other), fewer slices "
-    "or a smaller image cost less.",
-}
-_BUILD: dict[PupilSampling, Callable[[StackModel], PupilSampler]] = {
-    PupilSampling.EQ1: Eq1Sampler,
-    PupilSampling.ACCURATE: AccurateSampler.for_model,
 }
 
 
@@ -179,14 +170,14 @@ class StackModel:
         peak, counts = _SAMPLERS[self.sampling].footprint(
             self, channels, stacks, kept_views, flat_front, device
         )
-        return cost.Cost(what, int(cost.SLACK * peak), counts, _HINTS[self.sampling])
+        return cost.Cost(what, int(cost.SLACK * peak), counts, _SAMPLERS[self.sampling].HINT)
 
     @functools.cached_property
     def sampler(self) -> PupilSampler:
         """The eye that takes the mean over the pupil (:class:`gazelayer.layers.eq1.Eq1Sampler`
         or :class:`gazelayer.layers.accurate.AccurateSampler`), built at its first use; whatever
         it precomputes (transfer functions, translation tables) is kept on it."""
-        return _BUILD[self.sampling](self)
+        return _SAMPLERS[self.sampling].for_model(self)
 
     @property
     def n_views(self) -> tuple[int, ...]:
