@@ -20,7 +20,7 @@ import torch
 
 from gazelayer.errors import InputError
 
-__all__ = ["InputError", "real_number", "positive_int", "image_tensor", "without_grad"]
+__all__ = ["InputError", "real_number", "positive_int", "int_at_least", "image_tensor", "without_grad"]
 
 _LAYOUTS = {2: "(H, W)", 3: "(C, H, W)", 4: "(N, C, H, W)"}
 
@@ -63,6 +63,17 @@ def positive_int(name: str, value: Any) -> int:
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise ValueError(f"{name} must be a positive int, got {value!r}")
+    return int(value)
+
+
+def int_at_least(name: str, value: Any, low: int) -> int:
+    """``value`` as an ``int >= low`` (Python or NumPy integers; ``bool`` refused).
+
+    Raises:
+        ValueError: naming ``name``, when ``value`` is not an integer of at least ``low``.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     return int(value)
 
 
