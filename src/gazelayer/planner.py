@@ -102,7 +102,6 @@ Callback = Callable[[int, torch.Tensor, torch.Tensor], None]
 # configuration
 
 
-
 class LayeredStart(enum.Enum):
     """What a new layered target shows first, and where its NTF starts (issue 19; chosen by
     measurement, ``gazelayer bench --cases time_to_target``: README, Performance)."""

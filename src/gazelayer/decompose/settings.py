@@ -35,7 +35,6 @@ class Update(enum.Enum):
     PRINTED = "printed"
 
 
-
 def _flag(name: str, value) -> bool:
     if not isinstance(value, bool):
         raise ValueError(f"{name} must be a bool, got {value!r}")
