@@ -17,6 +17,7 @@ RANK = {
     "linop": 0,
     "timing": 0,
     "checks": 0,
+    "inputs": 0,  # the one opener of input files (issue 30): imports errors only
     "errors": -1,
     "atomic": -1,
     "optics": 1,

@@ -51,6 +51,7 @@ import torch.nn.functional as F
 
 from gazelayer import atomic
 from gazelayer.checks import image_tensor, real_number
+from gazelayer.inputs import InputKind, finite_tree, read_text
 from gazelayer.linop import LinearOperator
 from gazelayer.optics import Layer
 
@@ -310,11 +311,12 @@ class Calibration:
         """Read a calibration written by :meth:`to_json`. A truncated or malformed file, or one of
         another schema version, raises ``ValueError`` naming the file."""
         path = pathlib.Path(path)
-        text = path.read_text()  # FileNotFoundError propagates
+        text = read_text(path, InputKind.CALIBRATION)  # a regular file, size-capped; FileNotFoundError
         try:
             d = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ValueError(f"calibration file {path} is not valid JSON (truncated?): {exc}") from None
+        finite_tree(d, f"calibration file {path}")  # NaN, Infinity by key
         return cls.from_dict(d, f"calibration file {path}")
 
 

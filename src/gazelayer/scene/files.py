@@ -1,5 +1,7 @@
 """The user's own RGB-D files: colour and depth images, read with OpenCV and NumPy, with errors
-that name the file (paper Sec. 3.3 input)."""
+that name the file (paper Sec. 3.3 input). Every file is opened through :mod:`gazelayer.inputs`
+(regular files only, a size cap) and its size is read from its header and checked -- against
+:data:`MAX_IMAGE_PX`, and colour against depth -- before anything is decoded."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from gazelayer.inputs import InputKind, image_size, npy_shape, regular_file
 from gazelayer.scene.core import Scene, prototype_fov_rad, srgb_to_linear
 
 __all__ = [
@@ -84,40 +87,52 @@ class DepthFile:
         return f"depth file {str(self.path)!r}: {self.how()}, {far:.3g}-{near:.3g} dpt"
 
 
+_KIND = {"colour": InputKind.COLOUR, "depth": InputKind.DEPTH}
+
+
+def _opencv_has_exr() -> bool:
+    import cv2
+
+    return "OpenEXR: NO" not in " ".join(cv2.getBuildInformation().split())
+
+
+def _header_size(path: pathlib.Path, role: str) -> tuple[int, int]:
+    """``(height, width)`` of the image or ``.npy`` array at ``path`` from its header, checked against
+    :data:`MAX_IMAGE_PX` before anything is decoded (:mod:`gazelayer.inputs`: a regular file, under
+    the size cap, of a format whose header gives its size; a 40000^2 TIFF is a few KB on disk)."""
+    if path.suffix.lower() == ".npy":
+        shape, _ = npy_shape(path, _KIND[role])
+        if len(shape) != 2:
+            raise ValueError(
+                f"{role} file {str(path)!r} must hold a 2-D numeric array, got shape {shape}; {ACCEPTED_DEPTH}"
+            )
+        hw = shape
+    else:
+        regular_file(path, _KIND[role])
+        if path.suffix.lower() == ".exr" and not _opencv_has_exr():
+            raise ValueError(
+                f"{role} file {str(path)!r}: this OpenCV build has no OpenEXR support; "
+                "convert the file to 16-bit PNG/TIFF or .npy"
+            )
+        hw = image_size(path, _KIND[role])
+    _check_size(hw, path, role)
+    return int(hw[0]), int(hw[1])
+
+
 def _imread(path: pathlib.Path, role: str) -> np.ndarray:
     os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")  # must precede OpenCV's first EXR read
     import cv2
 
-    if not path.exists():
-        raise FileNotFoundError(f"{role} file {str(path)!r} does not exist")
-    if not path.is_file():
-        raise ValueError(f"{role} file {str(path)!r} is not a file")
-    hw = _header_size(path)
-    if hw is not None:
-        _check_size(hw, path, role)  # before decoding: a 30000^2 PNG is a few KB on disk
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if (
-        img is None
-        and path.suffix.lower() == ".exr"
-        and "OpenEXR: NO" in " ".join(cv2.getBuildInformation().split())
-    ):
-        raise ValueError(
-            f"{role} file {str(path)!r}: this OpenCV build has no OpenEXR support; "
-            "convert the file to 16-bit PNG/TIFF or .npy"
-        )
+    _header_size(path, role)
+    try:
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        reason = str(exc).strip().splitlines()[-1]
+        raise ValueError(f"{role} file {str(path)!r} could not be decoded: {reason}") from None
     if img is None:
         raise ValueError(f"{role} file {str(path)!r} could not be read as an image")
     _check_size(img.shape[:2], path, role)
     return img
-
-
-def _header_size(path: pathlib.Path) -> tuple[int, int] | None:
-    """``(height, width)`` from a PNG's header (its first 24 bytes), else ``None`` (unknown)."""
-    with open(path, "rb") as f:
-        head = f.read(24)
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
-        return int.from_bytes(head[20:24], "big"), int.from_bytes(head[16:20], "big")
-    return None
 
 
 def _check_size(hw, path: pathlib.Path, role: str) -> None:
@@ -157,18 +172,13 @@ def _load_color(path: pathlib.Path) -> np.ndarray:
 def _load_depth(path: pathlib.Path, unit: DepthUnit | None) -> tuple[np.ndarray, str, DepthUnit]:
     """``(depth in dpt, the file's kind, the unit its values were read in)``."""
     if path.suffix.lower() == ".npy":
-        if not path.exists():
-            raise FileNotFoundError(f"depth file {str(path)!r} does not exist")
-        if not path.is_file():
-            raise ValueError(f"depth file {str(path)!r} is not a file")
+        _header_size(path, "depth")  # a regular file, its header read, its size checked
         try:
             raw = np.load(path, allow_pickle=False, mmap_mode="r")
         except (OSError, ValueError, EOFError) as exc:  # EOFError: an empty or truncated file
             raise ValueError(
                 f"depth file {str(path)!r} could not be read: {exc or type(exc).__name__}"
             ) from None
-        if raw.ndim == 2:
-            _check_size(raw.shape, path, "depth")
         raw = np.asarray(raw)
         kind, default = ".npy array", DepthUnit.DIOPTERS
     else:
@@ -290,7 +300,13 @@ def read_rgbd(
     device=None,
 ) -> tuple[Scene, DepthFile]:
     """:func:`load_rgbd`, with how the depth file was read: ``(scene, DepthFile)``."""
-    cpath = pathlib.Path(color_path)
+    cpath, dpath = pathlib.Path(color_path), pathlib.Path(depth_path)
+    chw, dhw = _header_size(cpath, "colour"), _header_size(dpath, "depth")
+    if chw != dhw:  # from the headers, before either is decoded
+        raise ValueError(
+            f"depth file {str(dpath)!r} is {dhw[1]}x{dhw[0]} px but colour "
+            f"file {str(cpath)!r} is {chw[1]}x{chw[0]} px"
+        )
     color = _load_color(cpath)
     depth = read_depth(depth_path, depth_unit)
     dpath, z = depth.path, depth.depth_dpt

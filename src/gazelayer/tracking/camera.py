@@ -29,6 +29,8 @@ import cv2
 import msgpack
 import numpy as np
 
+from gazelayer.inputs import InputKind, finite_tree, read_bytes
+
 __all__ = ["CameraModel", "WorldCamera", "PUPIL_WORLD_CAMERA_DEFAULTS", "rotation_matrix", "NotInImage"]
 
 
@@ -202,8 +204,7 @@ class WorldCamera:
                 re-save it with a current Pupil Capture), or no entry for the resolution.
         """
         p = os.fspath(path)
-        with open(os.path.expanduser(p), "rb") as f:
-            raw = f.read()
+        raw = read_bytes(p, InputKind.INTRINSICS)  # a regular file, size-capped
         try:
             data = msgpack.unpackb(raw, raw=False, strict_map_key=False)
         except Exception as exc:
@@ -214,6 +215,7 @@ class WorldCamera:
             ) from None
         if not isinstance(data, dict):
             raise ValueError(f"{p} is not a Pupil intrinsics file: top level is {type(data).__name__}")
+        finite_tree(data, p)  # inf and nan by key
         entries = {k: v for k, v in data.items() if isinstance(k, str) and k.startswith("(")}
         if resolution_px is None:
             if len(entries) != 1:

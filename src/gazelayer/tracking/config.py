@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from gazelayer.checks import real_number
+from gazelayer.inputs import InputKind, finite_tree, read_text
 from gazelayer.tracking.camera import CameraModel, WorldCamera, rotation_matrix
 
 __all__ = ["TrackerConfig", "load_tracker_config"]
@@ -147,11 +148,11 @@ def load_tracker_config(path: str | os.PathLike) -> TrackerConfig:
         ValueError: not TOML, an unknown section or key, or a bad value (the message names it).
     """
     p = os.fspath(path)
-    with open(p, "rb") as f:
-        try:
-            data = tomllib.load(f)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{p} is not valid TOML: {exc}") from None
+    try:
+        data = tomllib.loads(read_text(p, InputKind.TRACKER_CONFIG))  # a regular file, size-capped
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{p} is not valid TOML: {exc}") from None
+    finite_tree(data, p)  # inf and nan by key
     for name, sec in data.items():
         if name not in _SECTIONS or not isinstance(sec, dict):
             raise ValueError(f"{p}: unknown section [{name}] (known: {', '.join(sorted(_SECTIONS))})")
