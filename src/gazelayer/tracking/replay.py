@@ -16,12 +16,14 @@ and intake as live data, so the per-sample decisions are the live path's.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 from collections.abc import Mapping
 from typing import Any
 
 from gazelayer.checks import real_number
+from gazelayer.inputs import InputKind, open_input
 from gazelayer.tracking.config import TrackerConfig
 from gazelayer.tracking.decode import Decoded, decode_gaze_datum
 from gazelayer.tracking.intake import Intake, IntakeSource, Received
@@ -121,7 +123,7 @@ def row_datum(row: Mapping[str, str], *, legacy: bool = False) -> dict[str, Any]
 
 
 def _read_rows(path: str) -> tuple[list[dict[str, Any]], bool]:
-    with open(path, newline="") as f:
+    with open_input(path, InputKind.REPLAY) as raw, io.TextIOWrapper(raw, newline="") as f:
         reader = csv.DictReader(f)
         names = reader.fieldnames or []
         if "gaze_timestamp" in names:
