@@ -23,6 +23,7 @@ RANK = {
     "optics": 1,
     "cost": 1.5,  # right after optics: what a call will allocate, from the sizes the numerics use
     "tracking": 2,
+    "time_cost": 2.5,  # what a call will take in seconds: measures scene building, used by render on
     "scene": 2,
     "focus": 3,
     "fusion": 3.5,  # right after focus: strategies over its sets

@@ -6,7 +6,9 @@ goes through :func:`replacing`: the writer writes a temporary file in the same f
 format by the file name -- OpenCV, matplotlib -- still do), which is then renamed onto ``NAME``
 (:func:`os.replace`, atomic on POSIX file systems). A run that fails or is killed half-way leaves
 the previous file (or none) under ``NAME``, never a truncated one; an exception inside the block
-removes the temporary file (a ``SIGKILL`` leaves it, under its temporary name).
+removes the temporary file (a ``SIGKILL`` leaves it, under its temporary name). A write that
+finds the disk full (``ENOSPC``) raises an ``OSError`` naming the final path, with nothing left
+under either name.
 
 A target that exists and is not a regular file (``/dev/null``, a named pipe) cannot be replaced
 without destroying it: :func:`replacing` writes straight into it instead (atomicity means
@@ -19,6 +21,7 @@ No imports from the package: every stage may use it.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import pathlib
 import stat
@@ -33,6 +36,7 @@ __all__ = [
     "is_special",
     "temp_name_pattern",
     "probe_folder",
+    "NO_ROOM",
 ]
 
 
@@ -83,17 +87,37 @@ def replacing(path: str | os.PathLike, *, allow_empty: bool = False) -> Iterator
     ``path`` itself."""
     path = pathlib.Path(path)
     if is_special(path):
-        yield path
+        with _naming(path):
+            yield path
         return
-    tmp_path = temp_path(path)
+    with _naming(path):
+        tmp_path = temp_path(path)
     try:
-        yield tmp_path
-        if not tmp_path.is_file() or (not allow_empty and tmp_path.stat().st_size == 0):
-            raise FileNotFoundError(f"nothing was written for {str(path)!r}")
-        os.replace(tmp_path, path)
+        with _naming(path):
+            yield tmp_path
+            if not tmp_path.is_file() or (not allow_empty and tmp_path.stat().st_size == 0):
+                raise FileNotFoundError(f"nothing was written for {str(path)!r}")
+            os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+
+
+#: the errors of a write that found no room: a full disk, a full quota, a file over the size limit
+NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+@contextlib.contextmanager
+def _naming(path: pathlib.Path) -> Iterator[None]:
+    """A write that found no room (:data:`NO_ROOM`: ``ENOSPC`` from a full disk) raises an
+    ``OSError`` naming ``path`` -- the file the user asked for, not the temporary one, nor none (a
+    ``write`` names no file) -- with the same ``errno``."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno not in NO_ROOM or exc.filename == str(path):
+            raise
+        raise OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path)) from exc
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:

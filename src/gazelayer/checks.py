@@ -20,9 +20,23 @@ import torch
 
 from gazelayer.errors import InputError
 
-__all__ = ["InputError", "real_number", "positive_int", "image_tensor", "without_grad"]
+__all__ = [
+    "InputError",
+    "SUPPORTED_DTYPES",
+    "real_number",
+    "positive_int",
+    "tensor_kind",
+    "image_tensor",
+    "without_grad",
+]
 
 _LAYOUTS = {2: "(H, W)", 3: "(C, H, W)", 4: "(N, C, H, W)"}
+
+SUPPORTED_DTYPES = (torch.float32, torch.float64)
+"""The floating-point types the numerics run in. float16 and bfloat16 are refused by name: the
+Fourier-domain blurs (``torch.fft`` has no half-precision kernels on the CPU), the transfer
+functions and the multiplicative updates (ratios near ``eps = 1e-6``, below float16's resolution
+of 1e-3 near 1) need float32's range and precision."""
 
 
 def real_number(name: str, value: Any, *, positive: bool = False, nonnegative: bool = False) -> float:
@@ -66,6 +80,39 @@ def positive_int(name: str, value: Any) -> int:
     return int(value)
 
 
+def tensor_kind(name: str, x: torch.Tensor) -> torch.Tensor:
+    """Check a tensor's dtype and device: one of :data:`SUPPORTED_DTYPES`, on a device that holds
+    data (a ``meta`` tensor has a shape and no values: refused by name, before any kernel meets it).
+
+    Args:
+        name: the argument's name, for the message.
+        x: the tensor.
+
+    Returns:
+        ``x`` itself.
+
+    Raises:
+        ValueError: naming ``name`` and the dtype or the device.
+    """
+    if not isinstance(x, torch.Tensor):
+        raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
+    if x.device.type == "meta":
+        raise ValueError(
+            f"{name} is a meta tensor (a shape without values); the numerics need real data on the CPU "
+            "or an accelerator"
+        )
+    if x.dtype in (torch.float16, torch.bfloat16):
+        raise ValueError(
+            f"{name} is {str(x.dtype).removeprefix('torch.')}, which is not supported (the FFT blurs and the "
+            f"multiplicative updates need float32's range and precision); pass {name}.float()"
+        )
+    if not x.is_floating_point():
+        raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
+    if x.dtype not in SUPPORTED_DTYPES:
+        raise ValueError(f"{name} must be float32 or float64, got {x.dtype}")
+    return x
+
+
 def image_tensor(
     name: str, x: Any, *, ndim: int | Sequence[int] = 3, unit_range: bool = False, range_tol: float = 0.0
 ) -> torch.Tensor:
@@ -83,7 +130,8 @@ def image_tensor(
 
     Raises:
         ValueError: naming ``name``, for a non-tensor, a wrong number of dimensions, an empty or
-            integer tensor, NaN/inf, or values outside ``[0, 1]``.
+            integer tensor, float16/bfloat16 or a meta tensor (:func:`tensor_kind`), NaN/inf, or
+            values outside ``[0, 1]``.
     """
     dims = (ndim,) if isinstance(ndim, int) else tuple(ndim)
     layout = " or ".join(_LAYOUTS.get(d, f"{d}-D") for d in dims)
@@ -91,8 +139,7 @@ def image_tensor(
         raise ValueError(f"{name} must be a torch.Tensor of shape {layout}, got {type(x).__name__}")
     if x.ndim not in dims or x.numel() == 0:
         raise ValueError(f"{name} must have shape {layout} with no empty dimension, got {tuple(x.shape)}")
-    if not x.is_floating_point():
-        raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
+    tensor_kind(name, x)
     lo, hi = (float(v) for v in torch.aminmax(x.detach()))  # one pass; NaN and inf show in the extremes
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError(f"{name} contains NaN or inf")

@@ -72,6 +72,13 @@ __all__ = [
     "disc_blur_cost",
     "stack_model_cost",
     "ntf_cost",
+    "EXACT_CELLS_SIDE",
+    "patterns_cost",
+    "plus_patterns",
+    "FOCUS_BYTES_PER_PX",
+    "cone_box_px",
+    "focus_cost",
+    "stack_depths_cost",
 ]
 
 DEFAULT_MAX_BYTES = 8 * 2**30
@@ -284,9 +291,18 @@ def depth_layer_count(far_dpt: float, near_dpt: float, bin_dpt: float) -> int:
     return int(math.floor(near_dpt / bin_dpt) - math.floor(far_dpt / bin_dpt)) + 1
 
 
+#: Pupil grids up to this side are counted cell by cell (:func:`gazelayer.optics.pupil_cells`);
+#: larger ones by a bound, without building them (``pupil_cells(10000)`` alone takes hours).
+EXACT_CELLS_SIDE = 128
+
+
 @functools.lru_cache(maxsize=64)
 def _cells(side: int) -> int:
-    return len(optics.pupil_cells(side))
+    """The pupil cells of an ``side x side`` grid: exactly up to :data:`EXACT_CELLS_SIDE`, beyond it
+    the grid cells that meet the disc at most (those within half a diagonal of its circle)."""
+    if side <= EXACT_CELLS_SIDE:
+        return len(optics.pupil_cells(side))
+    return min(side * side, math.ceil(math.pi * (side / 2 + math.sqrt(0.5)) ** 2))
 
 
 def _depth_hint(far_dpt: float, near_dpt: float) -> str:
@@ -564,3 +580,65 @@ def ntf_cost(
     )
     stacks = 4 * _F32 * len(focus_dpt) * channels * int(back_hw[0]) * int(back_hw[1])
     return Cost(c.what, c.bytes + int(SLACK * stacks), c.counts, c.hint)
+
+
+def patterns_cost(front_hw, back_hw, channels: int = 3, copies: int = 8) -> Cost:
+    """The layers' own patterns while a decomposition runs: ``copies`` float32 sets of the front
+    ``(channels, *front_hw)`` and back ``(channels, *back_hw)`` patterns (the iterates, the
+    previous ones, the momentum's extrapolations, the ratios). A front grid given as
+    ``front_px = 100000`` asks for 120 GB per copy: refused here, before anything is allocated."""
+    fh, fw = (int(v) for v in front_hw)
+    bh, bw = (int(v) for v in back_hw)
+    n = int(copies) * int(channels) * (fh * fw + bh * bw)
+    return Cost(
+        "the patterns",
+        int(SLACK * _F32 * n),
+        {"front_px": f"{fw}x{fh}", "back_px": f"{bw}x{bh}"},
+        "A front panel of at most the back's resolution (front_px) costs less.",
+    )
+
+
+FOCUS_BYTES_PER_PX = 72
+"""Memory per pixel of the gaze cone's box in the focus estimate (its distances, mask, weights,
+depth bins and their sort, float64 and int64): measured 50 B/px at 2000^2 px and 45 deg."""
+
+
+def cone_box_px(shape_hw, cone_rad: float, pitch_rad: float) -> int:
+    """Pixels of the box around a gaze cone of half-angle ``cone_rad`` (rad) on a ``(H, W)`` map of
+    ``pitch_rad`` (rad) pixels, clipped to the map (what :func:`gazelayer.focus.gaze_set` reads)."""
+    h, w = (int(v) for v in shape_hw)
+    side = 2 * math.ceil(float(cone_rad) / float(pitch_rad)) + 1
+    return min(h, side) * min(w, side)
+
+
+def focus_cost(shape_hw, box_px: int) -> Cost:
+    """What :func:`gazelayer.focus.estimate_focus` allocates on a ``(H, W)`` depth map whose gaze
+    cone's box holds ``box_px`` pixels (:func:`cone_box_px`): :data:`FOCUS_BYTES_PER_PX` per box
+    pixel and the joint depth map."""
+    h, w = (int(v) for v in shape_hw)
+    return Cost(
+        "focus estimate",
+        int(SLACK * (FOCUS_BYTES_PER_PX * int(box_px) + 2 * _F32 * h * w)),
+        {"cone_px": int(box_px), "image_px": f"{w}x{h}"},
+        "A smaller depth map or a smaller accuracy (cone) costs less.",
+    )
+
+
+def plus_patterns(needed: Cost, front_hw, back_hw, channels: int = 3) -> Cost:
+    """``needed`` (a decomposition's :class:`Cost`) with its patterns (:func:`patterns_cost`) held
+    beside it, under ``needed``'s name; the hint is the patterns' when they are the larger part."""
+    p = patterns_cost(front_hw, back_hw, channels)
+    hint = p.hint if p.bytes > needed.bytes else needed.hint
+    return Cost(needed.what, needed.bytes + p.bytes, {**needed.counts, **p.counts}, hint)
+
+
+def stack_depths_cost(near_dpt: float, far_dpt: float, spacing_dpt: float) -> Cost:
+    """What :func:`gazelayer.render.stack_depths` allocates: ``ceil((near - far) / spacing) + 1``
+    focus distances, float64 then float32 (a spacing of 1e-12 dpt over 1.5 dpt asks for 12 TB)."""
+    steps = math.ceil((float(near_dpt) - float(far_dpt)) / float(spacing_dpt) - 1e-9) + 1
+    return Cost(
+        "focus distances",
+        int(SLACK * 3 * _F64 * min(steps, 2**60)),
+        {"slices": steps, "spacing_dpt": float(spacing_dpt)},
+        "A larger spacing_dpt (the paper's is 0.1 dpt) gives fewer slices.",
+    )

@@ -59,7 +59,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer import cost, optics
+from gazelayer import cost, optics, time_cost
 from gazelayer.checks import image_tensor, real_number, without_grad
 from gazelayer.layers import Layer, LayerGeometry, LayerOperator, PupilSampling, StackModel
 
@@ -500,7 +500,8 @@ def ntf_steps(
         momentum=momentum,
         line_search=line_search,
     )
-    cost.check(needed, max_bytes)
+    cost.check(cost.plus_patterns(needed, front_hw, (h, w), c), max_bytes)  # front_px=100000: CostError
+    time_cost.check_seconds(time_cost.ntf_seconds(needed, max_iterations, c))
     model = StackModel.create(
         geometry,
         front_hw,

@@ -7,7 +7,7 @@ line and exit status 2. A plain ``ValueError`` from inside the numerics is a bug
 
 from __future__ import annotations
 
-__all__ = ["InputError", "CostError", "Terminated"]
+__all__ = ["InputError", "CostError", "Terminated", "OutOfTime"]
 
 
 class InputError(ValueError):
@@ -27,3 +27,9 @@ class Terminated(KeyboardInterrupt):
     line's signal handler, so that it unwinds like Ctrl-C (``KeyboardInterrupt``) -- temporary
     files are removed, ``gazelayer run`` finalises its video and JSON -- instead of dying where it
     stands."""
+
+
+class OutOfTime(KeyboardInterrupt):
+    """The command ran past its time limit (``--max-seconds``): raised in the main thread when the
+    limit is reached, so that it unwinds like Ctrl-C (temporary files are removed, nothing
+    half-written is left); the command line answers it with one line and exit status 2."""

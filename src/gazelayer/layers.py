@@ -70,7 +70,7 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
-from gazelayer import cost, optics
+from gazelayer import cost, optics, time_cost
 from gazelayer.checks import image_tensor, real_number, without_grad
 from gazelayer.cost import (
     CELL_COC_CAP_PX,
@@ -1165,7 +1165,7 @@ class StackModel:
             raise ValueError(f"sampling must be a PupilSampling, got {sampling!r}")
         focus = tuple(_focus_list(focus_dpt))
         front_hw, back_hw = tuple(int(v) for v in front_hw), tuple(int(v) for v in back_hw)
-        cost.check(
+        checked = cost.check(
             cost.stack_model_cost(
                 geometry,
                 front_hw,
@@ -1179,6 +1179,7 @@ class StackModel:
             ),
             max_bytes,
         )
+        time_cost.check_seconds(time_cost.forward_seconds(checked))  # n_side=10000: refused by its time
         if sampling is PupilSampling.EQ1:
             offsets = tuple(
                 _views(front_hw, back_hw, geometry, f, n_side, device, dtype, max_views_side) for f in focus

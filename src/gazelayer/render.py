@@ -34,7 +34,7 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 
-from gazelayer import cost
+from gazelayer import cost, time_cost
 from gazelayer.checks import image_tensor, real_number
 from gazelayer.cost import FFT_BUDGET, depth_bin_dpt
 from gazelayer.optics import (
@@ -218,7 +218,10 @@ def focal_stack(
             (:func:`gazelayer.cost.focal_stack_cost`; default
             :func:`gazelayer.cost.default_max_bytes`): a :class:`gazelayer.errors.CostError`
             names what drives the cost (a depth map read in the wrong unit spans thousands of
-            dpt: tens of thousands of depth layers and blurs wider than the image).
+            dpt: tens of thousands of depth layers and blurs wider than the image). Its time is
+            checked too (:func:`gazelayer.time_cost.focal_stack_seconds` against
+            :func:`gazelayer.time_cost.default_max_seconds`: 10 000 focus distances are refused
+            unless ``$GAZELAYER_MAX_SECONDS`` allows them).
 
     Returns:
         ``(N, 3, H, W)`` float32 on the scene's device, linear intensity in [0, 1].
@@ -235,6 +238,8 @@ def focal_stack(
         ),
         max_bytes,
     )
+    hw, depths = (scene.height, scene.width), scene.depth_range_dpt
+    time_cost.check_seconds(time_cost.focal_stack_seconds(hw, depths, focus, scene.pitch_rad, eye, layer_px))
     from tqdm.auto import tqdm
 
     pitch = scene.pitch_rad
@@ -296,6 +301,7 @@ def stack_depths(near_dpt: float, far_dpt: float, spacing_dpt: float = 0.1) -> t
     spacing_dpt = real_number("spacing_dpt", spacing_dpt, positive=True)
     if near_dpt < far_dpt:
         raise ValueError(f"near_dpt ({near_dpt}) must be >= far_dpt ({far_dpt})")
+    cost.check(cost.stack_depths_cost(near_dpt, far_dpt, spacing_dpt))
     steps = math.ceil((near_dpt - far_dpt) / spacing_dpt - 1e-9)
     depths = torch.linspace(far_dpt, near_dpt, steps + 1, dtype=torch.float64).to(torch.float32)
     return torch.unique_consecutive(depths)  # ends closer than float32 resolves are one slice

@@ -9,13 +9,17 @@ Exit status: 0 on success; 2 for bad input -- an argparse error or a
 :class:`gazelayer.checks.InputError`, reported as one line; 1 for anything else, which is a bug
 and is reported with its traceback; 130 after Ctrl-C (``SIGINT``) and 143 after ``SIGTERM``,
 which unwinds the same way (:class:`gazelayer.errors.Terminated`: temporary files are removed,
-``gazelayer run`` finalises its outputs). The shared outputs (``--json``, ``--plot``, ``--out``)
+``gazelayer run`` finalises its outputs). A full disk (``ENOSPC``) is exit status 2 with the path
+that could not be written (:mod:`gazelayer.atomic` leaves nothing half-written). Every command
+has a time limit (``--max-seconds``, :mod:`._limits`): an estimate above it is refused before the
+work, and a run past it is stopped the same way as Ctrl-C, with exit status 2. The shared outputs (``--json``, ``--plot``, ``--out``)
 are checked before the command starts.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import pkgutil
@@ -24,8 +28,8 @@ import sys
 import threading
 import traceback
 
-from gazelayer.cli import options
-from gazelayer.errors import InputError, Terminated
+from gazelayer.cli import _limits, options
+from gazelayer.errors import InputError, OutOfTime, Terminated
 
 __all__ = ["main", "build_parser"]
 
@@ -91,6 +95,21 @@ def torch_threads(requested: int | None) -> int | None:
     return threads
 
 
+#: a full disk or quota, a file too large (:data:`gazelayer.atomic.NO_ROOM`): where a write fails
+#: for want of room, the user's disk is at fault, not gazelayer (exit status 2)
+_FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+
+
+def _bug(args) -> int:
+    print(
+        f"gazelayer {args.command}: internal error (a bug in gazelayer, not in your input; "
+        "please report it with this traceback):",
+        file=sys.stderr,
+    )
+    traceback.print_exc()
+    return 1
+
+
 def _terminate(signum, frame) -> None:
     raise Terminated(f"signal {signum}")
 
@@ -122,14 +141,34 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.set_num_threads(threads)
+    try:
+        max_seconds = _limits.resolve(args, options.max_seconds_arg)
+    except argparse.ArgumentTypeError as exc:
+        parser.error(f"${_limits.MAX_SECONDS_ENV}: {exc}")
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)  # unwind like Ctrl-C
     try:
-        options.check_outputs(args)
-        return int(args.func(args) or 0)
+        with _limits.deadline(max_seconds):
+            options.check_outputs(args)
+            return int(args.func(args) or 0)
     except InputError as exc:
         print(f"gazelayer {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.errno not in _FULL:
+            return _bug(args)
+        print(
+            f"gazelayer {args.command}: error: {options.os_error(exc)}; nothing half-written was left",
+            file=sys.stderr,
+        )
+        return 2
+    except OutOfTime as exc:
+        print(
+            f"gazelayer {args.command}: error: {exc} (--max-seconds, ${_limits.MAX_SECONDS_ENV}); "
+            "stopped, and nothing half-written was left",
+            file=sys.stderr,
+        )
         return 2
     except Terminated:
         print(f"gazelayer {args.command}: terminated", file=sys.stderr)
@@ -138,13 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gazelayer {args.command}: interrupted", file=sys.stderr)
         return 130
     except Exception:
-        print(
-            f"gazelayer {args.command}: internal error (a bug in gazelayer, not in your input; "
-            "please report it with this traceback):",
-            file=sys.stderr,
-        )
-        traceback.print_exc()
-        return 1
+        return _bug(args)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

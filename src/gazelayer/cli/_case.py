@@ -6,6 +6,7 @@ Not a command (the leading underscore keeps it out of the command discovery).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import pathlib
@@ -15,7 +16,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Case", "run_case", "write_outputs", "print_report", "default_gaze_rad", "depth_at"]
+__all__ = [
+    "Case",
+    "run_case",
+    "write_outputs",
+    "print_report",
+    "default_gaze_rad",
+    "depth_at",
+    "plan_seconds",
+    "case_seconds",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,6 +75,70 @@ def default_gaze_rad(scene, accuracy_deg: float, ipd_m: float = 0.063) -> tuple[
     return scene.pixel_rad(y, x)
 
 
+def plan_seconds(plan, scene):
+    """What :func:`gazelayer.planner.steps` takes for ``plan`` on ``scene``
+    (:mod:`gazelayer.time_cost`): the depth-of-field image (varifocal), or the focal stack and the
+    NTF's iterations on it (all of ``max_iterations``: an upper bound; panel-aligned: its
+    refinement on two slices)."""
+    from gazelayer import decompose, time_cost
+    from gazelayer.focus import Mode
+    from gazelayer.layers import LayerGeometry
+
+    eye, hw = plan.display.eye, (scene.height, scene.width)
+    focus = [plan.focus_dpt] if plan.mode is Mode.VARIFOCAL else plan.stack_dpt.tolist()
+    args = (hw, scene.depth_range_dpt, focus, scene.pitch_rad, eye)
+    rendering = time_cost.focal_stack_seconds(*args, depth_dpt=scene.depth_dpt)
+    if plan.mode is Mode.VARIFOCAL:
+        return rendering
+    cfg = plan.config
+    settings = cfg.ntf if plan.mode is Mode.LAYERED else cfg.refine_settings
+    iterations = settings.max_iterations if plan.mode is Mode.LAYERED else cfg.panel_aligned_refine
+    fit = decompose.fit_cost(
+        LayerGeometry.of(plan.display, plan.front_dpt, plan.back_dpt),
+        plan.display.front_hw(hw),
+        hw,
+        [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
+        channels=scene.color.shape[0],
+        max_views_side=settings.max_views_side,
+        device_type=scene.color.device.type,
+    )
+    return rendering + time_cost.ntf_seconds(fit, iterations, scene.color.shape[0])
+
+
+def case_seconds(scene, plan, archs: dict, perceive_dpt):
+    """What :func:`run_case` takes after its plan (:mod:`gazelayer.time_cost`): the ground truths at
+    ``perceive_dpt``, every architecture's patterns (ours: ``plan``; the static light field: its
+    fixed plan; one-plane displays: a depth-of-field image) and each one perceived at
+    ``perceive_dpt``."""
+    from gazelayer import cost, displays, planner, time_cost
+    from gazelayer.focus import Mode
+    from gazelayer.layers import LayerGeometry
+
+    hw, eye = (scene.height, scene.width), plan.display.eye
+    parts = [
+        time_cost.focal_stack_seconds(
+            hw, scene.depth_range_dpt, [f], scene.pitch_rad, eye, depth_dpt=scene.depth_dpt
+        )
+        for f in perceive_dpt
+    ]
+    for kind, arch in archs.items():
+        if kind is displays.DisplayKind.OURS or kind.value.startswith("ours_"):
+            parts.append(plan_seconds(plan, scene))
+        elif isinstance(arch, displays.StaticLightField):
+            fixed = planner.Planner(plan.display, arch.config).fixed(arch.front_dpt, arch.back_dpt)
+            parts.append(plan_seconds(fixed, scene))
+        else:
+            parts.append(plan_seconds(dataclasses.replace(plan, mode=Mode.VARIFOCAL), scene))
+        geometry = LayerGeometry.of(plan.display, plan.front_dpt, plan.back_dpt)
+        model = cost.stack_model_cost(geometry, plan.display.front_hw(hw), hw, list(perceive_dpt))
+        parts.append(time_cost.forward_seconds(model, scene.color.shape[0]))
+    return time_cost.Seconds.total(
+        "the case",
+        parts,
+        "A smaller --size, fewer --max-iterations or fewer architectures are faster.",
+    )
+
+
 def run_case(
     scene,
     *,
@@ -97,7 +171,7 @@ def run_case(
     """
     from tqdm.auto import tqdm
 
-    from gazelayer import cost, displays, focus, metrics, render
+    from gazelayer import cost, displays, focus, metrics, render, time_cost
     from gazelayer.planner import NTFSettings, Planner, PlannerConfig, Reading
 
     if not (math.isfinite(true_focus_dpt) and true_focus_dpt >= 0):
@@ -125,6 +199,7 @@ def run_case(
     ]
     shows = [arch.cost(scene, target, list(bounds.values())) for arch in archs.values()]
     cost.check(cost.Cost.peak(*truths, *shows))
+    time_cost.check_seconds(case_seconds(scene, plan, archs, list(bounds.values())))
     truth = {k: render.dof_image(scene, f, display.eye) for k, f in bounds.items()}
     images = {f"ground_truth_{k}": v for k, v in truth.items()}
     arch_summary = {}

@@ -37,6 +37,7 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "bench",
+        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="benchmark the numerical core against naive baselines and the bandwidth floor",
         description=(
             "Median ms (after a warm-up) of focal-stack rendering, the two-layer forward model "

@@ -13,6 +13,7 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "calibrate",
+        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="calibrate the pattern alignment (Sec. 3.7) on a simulated headset and camera",
         description=(
             "Run the automatic calibration of paper Sec. 3.7 - pose and distortion of the front "

@@ -25,6 +25,7 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "demo",
+        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="the confidence-driven layered display end to end on a built-in scene",
         description=(
             "Simulate the gaze-contingent two-layer display on a scene: a synthetic eye tracker of "

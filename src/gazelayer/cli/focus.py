@@ -44,6 +44,7 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "focus",
+        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="focus interval, view volume and display mode from one eye-tracker reading",
         description=(
             "Estimate the interval of likely focus distances (paper Sec. 3.1) from a depth map, a "
@@ -92,7 +93,7 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gazelayer import scene
+    from gazelayer import cost, scene, time_cost
     from gazelayer.displays import display_for_field
     from gazelayer.optics import prototype
     from gazelayer.planner import Planner, PlannerConfig, Reading
@@ -140,6 +141,9 @@ def _run(args: argparse.Namespace) -> int:
     ipd_m = args.ipd_mm / 1000
     display = display_for_field(w, math.radians(fov_deg))
     planner = Planner(display, PlannerConfig(thresholds=thresholds))
+    box = cost.cone_box_px((h, w), math.radians(accuracy), math.radians(fov_deg) / w)
+    cost.check(cost.focus_cost((h, w), box))  # an 8000^2 map at 45 deg: 3.2 GB of cone
+    time_cost.check_seconds(time_cost.focus_seconds((h, w), box))
     est = planner.estimate(
         depth, Reading((math.radians(gx), math.radians(gy)), v, accuracy, ipd_m), real_depth_dpt=real
     )

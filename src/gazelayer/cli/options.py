@@ -46,6 +46,8 @@ __all__ = [
     "InputError",
     "Formatter",
     "add_command",
+    "INTERACTIVE_MAX_SECONDS",
+    "max_seconds_arg",
     "SCENE_NAMES",
     "BUILTIN_SCENES",
     "ARCHITECTURE_NAMES",
@@ -239,11 +241,53 @@ def _group(parser: argparse.ArgumentParser, title: str):
     return parser.add_argument_group(title)
 
 
-def add_command(subparsers, name: str, *, help: str, description: str, epilog: str | None = None):
-    """A command's parser, with the shared :class:`Formatter`."""
-    return subparsers.add_parser(
+INTERACTIVE_MAX_SECONDS = 300.0
+"""The default ``--max-seconds`` of the interactive commands (``demo``, ``simulate``, ``render``,
+``focus``, ``calibrate``, ``bench``): five minutes. The studies, ``report``, ``run`` and ``serve``
+have no default limit."""
+
+
+def max_seconds_arg(text: str) -> float:
+    """``--max-seconds``: a positive, finite number of seconds, or ``none`` (``inf``: no limit)."""
+    if text.strip().lower() in ("none", "inf", "unlimited"):
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds or 'none', got {text!r}")
+    return value
+
+
+def add_command(
+    subparsers,
+    name: str,
+    *,
+    help: str,
+    description: str,
+    epilog: str | None = None,
+    max_seconds: float | None = None,
+):
+    """A command's parser, with the shared :class:`Formatter` and ``--max-seconds`` (default
+    ``max_seconds``, e.g. :data:`INTERACTIVE_MAX_SECONDS`; ``None``: no limit unless
+    ``$GAZELAYER_MAX_SECONDS`` sets one). ``gazelayer`` refuses a command whose estimated time
+    exceeds it before the work, and stops one that runs past it (exit status 2)."""
+    p = subparsers.add_parser(
         name, help=help, description=description, epilog=epilog, formatter_class=Formatter
     )
+    default = "none" if max_seconds is None else f"{max_seconds:g}"
+    p.add_argument(
+        "--max-seconds",
+        type=max_seconds_arg,
+        default=None,
+        metavar="S",
+        help=f"the most wall time the command may take (default: $GAZELAYER_MAX_SECONDS, else {default}); "
+        "a larger estimate is refused before the work, with the counts that drive it, and a run past "
+        "it is stopped without leaving half-written files; 'none': no limit",
+    )
+    p.set_defaults(max_seconds_default=max_seconds)
+    return p
 
 
 # ----------------------------------------------------------------------------------------------

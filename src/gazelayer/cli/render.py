@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from gazelayer.cli import options
 
@@ -29,6 +30,7 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "render",
+        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="render depth-of-field images (a focal stack) of a scene to PNG files",
         description=(
             "Render what a thin-lens eye (pupil 4 mm by default) sees when focused at each given "
@@ -64,8 +66,9 @@ def _run(args) -> int:
     import cv2
     import numpy as np
     from matplotlib.figure import Figure
+    from tqdm.auto import tqdm
 
-    from gazelayer import atomic, render, scene
+    from gazelayer import atomic, render, scene, time_cost
     from gazelayer.cost import PUPIL_M
     from gazelayer.optics import EyeModel
 
@@ -82,9 +85,19 @@ def _run(args) -> int:
     sc = options.load_scene(args, args.size)
     eye = EyeModel(pupil_m=args.pupil_mm * 1e-3)
 
+    hw, n = (sc.height, sc.width), len(args.focus_dpt)
+    stack = time_cost.focal_stack_seconds(
+        hw, sc.depth_range_dpt, args.focus_dpt, sc.pitch_rad, eye, depth_dpt=sc.depth_dpt
+    )
+    parts = [stack, time_cost.images_seconds(n, hw), time_cost.sheet_seconds(n + 1, hw)]
+    time_cost.check_seconds(
+        time_cost.Seconds.total("render", parts, "Fewer focus distances or a smaller --size are faster.")
+    )
     slices = render.focal_stack(sc, args.focus_dpt, eye, progress=True)
     files = []
-    for f, img in zip(args.focus_dpt, slices):
+    for f, img in tqdm(
+        list(zip(args.focus_dpt, slices)), desc="writing slices", unit="file", file=sys.stderr, leave=False
+    ):
         path = out / f"{sc.name}_focus_{f:.2f}dpt.png"
         srgb = (scene.linear_to_srgb(img).permute(1, 2, 0).cpu().numpy() * 255 + 0.5).astype(np.uint8)
         with atomic.replacing(path) as tmp:  # a killed render leaves no half-written PNG

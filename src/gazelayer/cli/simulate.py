@@ -15,6 +15,7 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "simulate",
+        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="simulate the display architectures for one tracker reading on any RGB-D scene",
         description=(
             "Estimate the focus interval from a measured gaze and vergence (Sec. 3.1), set the view "

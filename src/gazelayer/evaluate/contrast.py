@@ -57,7 +57,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer import displays, planner, render
+from gazelayer import atomic, displays, planner, render
 from gazelayer.cli import options
 from gazelayer.displays import DisplayKind, Shown, Target
 from gazelayer.evaluate.setup import (
@@ -982,7 +982,8 @@ def plot_fig8(result: dict, path) -> None:
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=6)
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
 
 
 def _fmt(v) -> str:

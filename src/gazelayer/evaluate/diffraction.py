@@ -52,6 +52,7 @@ from dataclasses import dataclass
 
 import torch
 
+from gazelayer import atomic
 from gazelayer.cli import options
 from gazelayer.optics import INCH_M, DisplaySpec, image_dpt_from_panel_m, panel_m_from_image_dpt, prototype
 
@@ -299,7 +300,8 @@ def plot_fig7(
         ax.set_ylabel("back pixel density (ppi)")
         ax.set_title(title)
         fig.colorbar(im, ax=ax, label="view volume (dpt)")
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
 
 
 def _run(args: argparse.Namespace) -> int:

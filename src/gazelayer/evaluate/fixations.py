@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from gazelayer import metrics, render
+from gazelayer import atomic, metrics, render
 from gazelayer.cli import options
 from gazelayer.displays import Target
 from gazelayer.evaluate.setup import DisplayKind, StudySize, make_architecture
@@ -581,7 +581,8 @@ def plot_fixations(result: dict, path) -> None:
         axes[1, j].set_ylabel("PSNR at the true focus (dB)\n— median, -- 5th percentile")
         axes[1, j].set_xlabel("tracker accuracy (deg)")
     axes[0, 0].legend(fontsize=7)
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
 
 
 # --------------------------------------------------------------------------------------------

@@ -30,7 +30,7 @@ import time
 
 import torch
 
-from gazelayer import planner, render
+from gazelayer import atomic, planner, render
 from gazelayer.cli import options
 from gazelayer.displays import Shown
 from gazelayer.evaluate.windows import crop, full_field_scene, volume_window
@@ -231,7 +231,8 @@ def plot_fig13(result: dict, path) -> None:
         f"{result['back_dpt']:.2f}-{result['front_dpt']:.2f} dpt ({result['device']})",
         fontsize=9,
     )
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
 
 
 def _run(args: argparse.Namespace) -> int:

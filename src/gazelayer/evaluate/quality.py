@@ -67,7 +67,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from gazelayer import displays, metrics, planner, render
+from gazelayer import atomic, displays, metrics, planner, render
 from gazelayer import scene as scene_mod
 from gazelayer.cli import options
 from gazelayer.displays import Target
@@ -817,7 +817,8 @@ def picture_sheet(
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.5, label="SSIM")
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
     return {
         "scene": scene_name,
         "true_dpt": d_t,
@@ -906,7 +907,8 @@ def plot_fig10(result: dict, path) -> None:
         ax.set_ylabel(label)
     axes[0].legend(fontsize=7)
     fig.suptitle(f"scene {result['scene']}, true focus {result['true_dpt']:.2f} dpt", fontsize=9)
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
 
 
 def claim_summary(o: dict) -> str:

@@ -818,6 +818,8 @@ def build_report(
             results[name], rows = fn(sections, out, cfg, run)
             summary.extend(rows)
         except Exception as exc:  # a failed study is reported, the others still run
+            if isinstance(exc, OSError) and exc.errno in atomic.NO_ROOM:
+                raise  # a full disk is no failed study: exit 2 naming the path (gazelayer.cli)
             failed[name] = f"{type(exc).__name__}: {exc}"
             sections.p(f"FAILED: {failed[name]}")
             summary.append(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from gazelayer import atomic
 from gazelayer.cli import options
 from gazelayer.evaluate.quality import CASE_VERSION, QualityConfig, case_base, quality_case, window_at
 from gazelayer.evaluate.setup import StudySize
@@ -125,7 +126,8 @@ def plot_fig11(result: dict, path) -> None:
     ax.set_ylabel("PSNR (dB)")
     ax.set_title(f"scene {result['scene']}, true focus {result['true_dpt']:.2f} dpt", fontsize=9)
     ax.legend(fontsize=7)
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
 
 
 def _run(args: argparse.Namespace) -> int:

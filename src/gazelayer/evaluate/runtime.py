@@ -22,7 +22,7 @@ import time
 
 import torch
 
-from gazelayer import decompose, layers, planner
+from gazelayer import atomic, decompose, layers, planner
 from gazelayer.cli import options
 from gazelayer.displays import display_for
 from gazelayer.focus import Mode, ViewVolume
@@ -188,7 +188,8 @@ def plot_fig14(result: dict, path) -> None:
     ax_v.set_ylabel("views computed, all slices")
     ax_v.set_yscale("log")
     ax_v.set_title("views per iteration (numbers: slices)", fontsize=9)
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
+        fig.savefig(tmp, dpi=110)
 
 
 def _run(args: argparse.Namespace) -> int:

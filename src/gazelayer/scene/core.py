@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from gazelayer.checks import tensor_kind
 from gazelayer.optics import prototype
 
 __all__ = ["Scene", "srgb_to_linear", "linear_to_srgb", "prototype_fov_rad"]
@@ -57,6 +58,9 @@ class Scene:
 
     def __post_init__(self) -> None:
         c, d = self.color, self.depth_dpt
+        for name, x in (("color", c), ("depth_dpt", d)):
+            if isinstance(x, torch.Tensor):
+                tensor_kind(name, x)  # float16/bfloat16 and meta tensors refused by name
         if not isinstance(c, torch.Tensor) or c.dtype != torch.float32 or c.ndim != 3 or c.shape[0] != 3:
             raise ValueError(
                 f"color must be a float32 tensor of shape (3, H, W), got "
