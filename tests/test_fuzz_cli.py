@@ -24,6 +24,7 @@ import argparse
 import json
 import os
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -279,11 +280,15 @@ def _inputs(d: pathlib.Path) -> None:
     (d / "afile").write_text("a file, not a folder")
 
 
-def run_cases(selected: list[tuple[str, list[str]]], tmp: pathlib.Path) -> list[dict]:
-    """Run ``selected`` in the fork server; one outcome per case, in order."""
+def run_cases(
+    selected: list[tuple[str, list[str]]], tmp: pathlib.Path, env_extra: dict | None = None
+) -> list[dict]:
+    """Run ``selected`` in the fork server; one outcome per case, in order (``env_extra``: more
+    environment for the children)."""
     inputs = tmp / "inputs"
     inputs.mkdir()
     _inputs(inputs)
+    _bounds_inputs(inputs, selected)
     lines = []
     for i, (_cid, argv) in enumerate(selected):
         cwd = tmp / f"case{i:04d}"
@@ -292,6 +297,7 @@ def run_cases(selected: list[tuple[str, list[str]]], tmp: pathlib.Path) -> list[
         lines.append(json.dumps({"id": i, "argv": argv, "cwd": str(cwd)}))
     server = pathlib.Path(__file__).with_name("fuzz_server.py")
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg", "GAZELAYER_MAX_MEMORY": COST_LIMIT}
+    env.update(env_extra or {})
     proc = subprocess.run(
         [sys.executable, str(server), "--memory-bytes", str(MEMORY_LIMIT), "--time-s", str(TIME_LIMIT_S)],
         input="\n".join(lines) + "\n",
@@ -395,3 +401,226 @@ def test_fuzz_representative(tmp_path):
 @pytest.mark.slow
 def test_fuzz_every_case(tmp_path):
     _check(cases(), tmp_path)
+
+
+# ----------------------------------------------------------------------------------------------
+# issue 30: bounded in time as well as memory; every input file; special files; full disks
+
+BOUNDS_MAX_SECONDS = "60"
+"""``$GAZELAYER_MAX_SECONDS`` of the children of the bounds table: every command's limit."""
+BOUNDS_BUDGET_S = 120
+"""The wall time of a case of the bounds table (s): twice its time limit. A case over it fails
+the test (a command that neither refused its estimate nor stopped at its deadline)."""
+
+_RUN = ["run", "--size", "16", "--frames", "3", "--iterations", "2", "--quiet"]
+BOUNDS = {
+    # options each in range that take minutes together (refused by the estimate, or stopped)
+    "runaway demo 512 px 10000 iterations": (
+        ["demo", "--size", "512", "--max-iterations", "10000", "--out", "o"],
+        r"would take about .*iterations 10000|ran past the limit of 60 s",
+    ),
+    "runaway bench 1000 repeats": (
+        ["bench", "--size", "8", "--repeats", "1000"],
+        r"would take about .*repeats 1000|ran past the limit of 60 s",
+    ),
+    "runaway calibrate 100 positions": (
+        ["calibrate", "--simulate", "--positions", "100", "--degree", "8", "--calibration", "c.json"],
+        r"would take about .*captures 200|ran past the limit of 60 s",
+    ),
+    "runaway render 200 slices at 256 px": (
+        [
+            "render",
+            "--scene",
+            "hall",
+            "--size",
+            "256",
+            "--out",
+            "o",
+            "--focus-dpt",
+            ",".join(f"{0.1 + 0.02 * i:.2f}" for i in range(200)),
+        ],
+        None,
+    ),
+    "runaway evaluate fixations 100000": (
+        ["evaluate", "fixations", "--tiny", "--no-quality", "--scenes", "hall", "--fixations", "100000"],
+        r"would take about|ran past the limit",
+    ),
+    "runaway focus 8000 px at 45 deg": (
+        ["focus", "--depth", "{d}/d8000.png", "--accuracy-deg", "45"],
+        r"focus estimate: needs about|would take about",
+    ),
+    # special files where a file is expected (never blocking, never read without end)
+    "fifo as colour": (
+        ["render", "--color", "{d}/fifo.png", "--depth", "{d}/d.npy", "--focus-dpt", "1", "--out", "o"],
+        r"named pipe \(FIFO\)",
+    ),
+    "fifo as depth": (["focus", "--depth", "{d}/fifo.npy"], r"named pipe \(FIFO\)"),
+    "fifo as calibration": ([*_RUN, "--calibration", "{d}/fifo.json"], r"named pipe \(FIFO\)"),
+    "fifo as tracker config": ([*_RUN, "--tracker-config", "{d}/fifo.toml"], r"named pipe \(FIFO\)"),
+    "fifo as intrinsics": (
+        [*_RUN, "--tracker-config", "{d}/fifo-intrinsics.toml"],
+        r"intrinsics file .* named pipe \(FIFO\)",
+    ),
+    "fifo as replay": ([*_RUN, "--tracker", "replay:{d}/fifo.csv"], r"replay file .* named pipe \(FIFO\)"),
+    "dev zero as tracker config": ([*_RUN, "--tracker-config", "/dev/zero"], r"character device"),
+    "dev zero as calibration": ([*_RUN, "--calibration", "/dev/zero"], r"character device"),
+    "dev zero as replay": ([*_RUN, "--tracker", "replay:/dev/zero"], r"character device"),
+    "dev zero as depth": (["focus", "--depth", "/dev/zero"], r"character device"),
+    "folder as calibration": ([*_RUN, "--calibration", "{d}"], r"is a directory"),
+    # image headers of every format, before decoding
+    "tiff header 40000 px": (["focus", "--depth", "{d}/huge.tif"], r"40000x40000 px; at most 8192"),
+    "jpeg header 60000 px": (
+        ["render", "--color", "{d}/huge.jpg", "--depth", "{d}/d.npy", "--focus-dpt", "1", "--out", "o"],
+        r"60000x60000 px; at most 8192",
+    ),
+    "png header 30000 px": (
+        ["render", "--color", "{d}/huge.png", "--depth", "{d}/d.npy", "--focus-dpt", "1", "--out", "o"],
+        r"30000x30000 px; at most 8192",
+    ),
+    "colour 8000 px against depth 32 px": (
+        ["render", "--color", "{d}/c8000.png", "--depth", "{d}/d.npy", "--focus-dpt", "1", "--out", "o"],
+        r"32x32 px but colour file .* 8000x8000 px",
+    ),
+    # non-finite numbers in configuration files, by key
+    "inf resolution in tracker config": (
+        [*_RUN, "--tracker-config", "{d}/inf.toml"],
+        r"world_camera\.resolution\[0\] is inf",
+    ),
+    "nan in tracker config": ([*_RUN, "--tracker-config", "{d}/nan.toml"], r"decode\.min_confidence is nan"),
+    "inf in calibration": (
+        [*_RUN, "--calibration", "{d}/inf-calibration.json"],
+        r"front\.reference_dpt is inf",
+    ),
+    # a full disk: /dev/full answers every write with ENOSPC
+    "full disk json": (
+        [
+            "render",
+            "--scene",
+            "candle",
+            "--size",
+            "16",
+            "--focus-dpt",
+            "1",
+            "--out",
+            "o",
+            "--json",
+            "/dev/full",
+        ],
+        r"/dev/full.*No space left on device",
+    ),
+}
+"""The bounds table: case -> (argv, expected): a pattern its one error line must match (a refusal,
+exit 2: from the estimate, the opener or the deadline), or ``None`` (exit 0 or a refusal)."""
+BOUNDS_SLOW = {
+    "runaway render 200 slices at 256 px",
+    "runaway evaluate fixations 100000",
+    "runaway focus 8000 px at 45 deg",
+    "colour 8000 px against depth 32 px",
+}
+"""Cases of the bounds table that take more than a few seconds (large files, or a run that
+ends at its deadline): the slow run only."""
+
+
+def _huge_tiff(path: pathlib.Path, side: int) -> None:
+    """A TIFF whose header claims ``side`` x ``side`` 8-bit pixels (and holds a few bytes)."""
+    import struct
+
+    tags = [
+        (256, 4, side),
+        (257, 4, side),
+        (258, 3, 8),
+        (259, 3, 1),
+        (262, 3, 1),
+        (273, 4, 8),
+        (278, 4, side),
+        (279, 4, 16),
+    ]
+    ifd = (
+        struct.pack("<H", len(tags))
+        + b"".join(struct.pack("<HHII", t, k, 1, v) for t, k, v in tags)
+        + b"\0" * 4
+    )
+    path.write_bytes(b"II*\0" + struct.pack("<I", 24) + bytes(16) + ifd)
+
+
+def _huge_jpeg(path: pathlib.Path, side: int) -> None:
+    """A JPEG whose frame header (SOF0) claims ``side`` x ``side`` pixels."""
+    ok, buf = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
+    data = bytearray(buf.tobytes())
+    i = data.index(b"\xff\xc0")
+    data[i + 5 : i + 9] = side.to_bytes(2, "big") * 2
+    path.write_bytes(bytes(data))
+
+
+def _bounds_inputs(d: pathlib.Path, selected) -> None:
+    """The files the bounds table reads (the large ones only when a selected case names them)."""
+    import zlib
+
+    used = " ".join(" ".join(argv) for _, argv in selected)
+    for name in ("fifo.png", "fifo.npy", "fifo.json", "fifo.toml", "fifo.csv", "fifo.intrinsics"):
+        os.mkfifo(d / name)
+    (d / "fifo-intrinsics.toml").write_text(f'[world_camera]\nintrinsics_file = "{d}/fifo.intrinsics"\n')
+    (d / "inf.toml").write_text("[world_camera]\nresolution = [inf, 720]\n")
+    (d / "nan.toml").write_text("[decode]\nmin_confidence = nan\n")
+    (d / "inf-calibration.json").write_text('{"schema_version": 1, "front": {"reference_dpt": Infinity}}')
+    _huge_tiff(d / "huge.tif", 40000)
+    _huge_jpeg(d / "huge.jpg", 60000)
+    ok, buf = cv2.imencode(".png", np.zeros((8, 8), np.uint16))
+    data = bytearray(buf.tobytes())
+    data[16:24] = (30000).to_bytes(4, "big") * 2
+    data[29:33] = zlib.crc32(bytes(data[12:29])).to_bytes(4, "big")
+    (d / "huge.png").write_bytes(bytes(data))
+    if "c8000.png" in used:
+        cv2.imwrite(str(d / "c8000.png"), np.zeros((8000, 8000, 3), np.uint8))
+    if "d8000.png" in used:
+        cv2.imwrite(str(d / "d8000.png"), np.full((8000, 8000), 1000, np.uint16))
+
+
+def _half_written(cwd: pathlib.Path) -> list[str]:
+    """Temporary files (``gazelayer.atomic``'s ``.NAME.XXXX.tmp.SUFFIX``) a case left behind."""
+    return [str(p) for p in cwd.rglob(".*.tmp*")]
+
+
+def bounds_trouble(r: dict, expected: str) -> str | None:
+    """What is wrong with an outcome of the bounds table, or ``None``: :func:`trouble`, the per-case
+    budget, an unexpected success (silent), a file left half-written (data lost)."""
+    t = trouble(r)
+    if t is not None:
+        return t
+    if r["wall_s"] > BOUNDS_BUDGET_S:
+        return f"{r['wall_s']:.0f} s, over the case's budget of {BOUNDS_BUDGET_S} s"
+    if expected is not None and (r["rc"] != 2 or not re.search(expected, r["stderr"])):
+        return f"exit {r['rc']}: expected a refusal (exit 2) matching {expected!r}"
+    if r.get("half_written"):
+        return f"left half-written files {r['half_written']}"
+    return None
+
+
+def run_bounds(names, tmp: pathlib.Path) -> list[dict]:
+    """Run the bounds cases ``names`` under :data:`BOUNDS_MAX_SECONDS`; outcomes with their
+    trouble (``None`` when clean)."""
+    selected = [(n, BOUNDS[n][0]) for n in names]
+    env = {"GAZELAYER_MAX_SECONDS": BOUNDS_MAX_SECONDS, "GAZELAYER_CACHE_DIR": str(tmp / "cache")}
+    outcomes = run_cases(selected, tmp, env)
+    for i, r in enumerate(outcomes):
+        r["half_written"] = _half_written(tmp / f"case{i:04d}")
+        r["trouble"] = bounds_trouble(r, BOUNDS[r["case"]][1])
+    return outcomes
+
+
+def _check_bounds(names, tmp_path):
+    outcomes = run_bounds(names, tmp_path)
+    bad = [r for r in outcomes if r["trouble"]]
+    report = "\n\n".join(
+        f"{r['case']}: {r['trouble']}\n  {' '.join(r['argv'])}\n{r['stderr'][-1500:]}" for r in bad
+    )
+    assert not bad, f"{len(bad)} of {len(outcomes)} cases failed:\n\n{report}"
+
+
+def test_fuzz_bounds(tmp_path):
+    _check_bounds([n for n in BOUNDS if n not in BOUNDS_SLOW], tmp_path)
+
+
+@pytest.mark.slow
+def test_fuzz_bounds_every_case(tmp_path):
+    _check_bounds(list(BOUNDS), tmp_path)

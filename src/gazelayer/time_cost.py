@@ -67,6 +67,7 @@ __all__ = [
     "machine_key",
     "measure",
     "throughput",
+    "op_seconds",
     "fft_seconds",
     "pointwise_seconds",
     "scene_seconds",
@@ -330,7 +331,7 @@ def _cached(key: str, device_type: str) -> Throughput:
         entries = json.loads(path.read_text())
         entry = entries.get(key)
         if isinstance(entry, dict) and time.time() - float(entry.get("measured_at", 0)) < MAX_AGE_S:
-            t = Throughput(**entry)
+            t = Throughput(**entry)  # a foreign entry raises TypeError: measured again
             if all(math.isfinite(v) and v > 0 for v in (t.fft_s, t.pointwise_s, t.scene_s_per_px)):
                 return t
     except (OSError, ValueError, TypeError):
@@ -344,6 +345,38 @@ def _cached(key: str, device_type: str) -> Throughput:
     except OSError:
         pass  # a read-only home: measured again by the next process, never wrong
     return t
+
+
+def op_seconds(name: str, run, device_type: str = "cpu") -> float:
+    """Seconds of one run of a composite operation ``name`` (e.g. ``"calibrate: simulated capture"``),
+    measured once per machine by calling ``run()`` (once, after nothing else: its first run is the
+    measurement) and kept in the same cache as the throughputs, under :func:`machine_key` and
+    ``name`` (invalidated the same way). For operations whose cost is a fixed size (a simulated
+    camera's frame), not a count."""
+    key = f"{machine_key(device_type)}:{name}"
+    path = cache_path()
+    try:
+        entries = json.loads(path.read_text())
+        entry = entries.get(key) if isinstance(entries, dict) else None
+        if isinstance(entry, dict) and time.time() - float(entry.get("measured_at", 0)) < MAX_AGE_S:
+            value = float(entry["seconds"])
+            if math.isfinite(value) and value > 0:
+                return value
+    except (OSError, ValueError, TypeError, KeyError):
+        entries = {}
+    t0, c0 = time.perf_counter(), time.process_time()
+    run()
+    # the smaller of wall and CPU time: what it takes unloaded (on a busy machine the wall time is
+    # inflated by others' work; with several threads the CPU time is the sum of theirs)
+    value = max(min(time.perf_counter() - t0, time.process_time() - c0), 1e-6)
+    entries = entries if isinstance(entries, dict) else {}
+    entries[key] = {"seconds": value, "measured_at": time.time()}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic.write_text(path, json.dumps(entries, indent=1) + "\n")
+    except OSError:
+        pass
+    return value
 
 
 def throughput(device_type: str = "cpu") -> Throughput:

@@ -3,7 +3,7 @@
 Not a command (the leading underscore keeps it out of the command discovery). The limit of a
 command is ``--max-seconds`` if given, else ``$GAZELAYER_MAX_SECONDS`` if set, else the command's
 own default (:data:`gazelayer.cli.options.INTERACTIVE_MAX_SECONDS` for the interactive commands,
-none for the studies, ``report``, ``run`` and ``serve``). While the command runs the limit is in
+none for ``bench``, the studies, ``report``, ``run`` and ``serve``). While the command runs the limit is in
 ``$GAZELAYER_MAX_SECONDS`` (``none`` for no limit), so that the estimates inside the numerics
 (:func:`gazelayer.time_cost.check_seconds`) and the processes a command starts use it too.
 

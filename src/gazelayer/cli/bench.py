@@ -7,7 +7,7 @@ import argparse
 
 from gazelayer.cli import options
 
-__all__ = ["register", "CASE_NAMES"]
+__all__ = ["register", "CASE_NAMES", "CASE_SECONDS_32PX", "bench_seconds"]
 
 # gazelayer.bench.CASES, repeated here so that --help does not import torch
 CASE_NAMES = (
@@ -21,6 +21,42 @@ CASE_NAMES = (
     "frame_layered",
     "time_to_target",
 )
+
+
+#: CPU seconds of each case at 32 px on the development machine (``fft_s`` 6.1e-10 s): its fixed
+#: part (inputs, set-up, the baseline's) and each timed run (warm-up included), from ``run_bench``
+#: at 1 and 3 repeats (benchmarks/bench_time_estimates.py). Scaled to a size by the FFT work of
+#: the padded grid (never below the 32-px figures: small sizes are overhead) and to this machine
+#: by its measured FFT throughput.
+CASE_SECONDS_32PX = {
+    "focal_stack": (0.35, 0.19),
+    "perceive": (0.62, 0.01),
+    "ntf_iteration": (0.50, 0.12),
+    "panel_aligned": (0.53, 0.015),
+    "align": (0.38, 0.01),
+    "frame_varifocal": (0.36, 0.015),
+    "frame_panel_aligned": (0.36, 0.065),
+    "frame_layered": (0.37, 0.18),
+    "time_to_target": (15.5, 0.3),
+}
+_DEV_FFT_S = 6.1e-10
+
+
+def bench_seconds(size: int, repeats: int, cases):
+    """What ``run_bench`` takes (:mod:`gazelayer.time_cost`): per case its fixed part and
+    ``repeats + 1`` timed runs (:data:`CASE_SECONDS_32PX`, scaled to ``size`` and this machine)."""
+    from gazelayer import time_cost
+
+    t = time_cost.throughput()
+    grow = max(1.0, time_cost.fft_seconds((2 * size, 2 * size), 1, t) / time_cost.fft_seconds((64, 64), 1, t))
+    machine = t.fft_s / _DEV_FFT_S
+    total = sum(CASE_SECONDS_32PX[c][0] + (repeats + 1) * CASE_SECONDS_32PX[c][1] for c in cases)
+    return time_cost.Seconds(
+        "bench",
+        total * grow * machine,
+        {"repeats": repeats, "cases": len(cases), "size_px": size},
+        "Fewer --repeats, fewer --cases or a smaller --size are faster.",
+    )
 
 
 def _cases(text: str) -> tuple[str, ...]:
@@ -37,7 +73,6 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "bench",
-        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="benchmark the numerical core against naive baselines and the bandwidth floor",
         description=(
             "Median ms (after a warm-up) of focal-stack rendering, the two-layer forward model "
@@ -97,6 +132,7 @@ def register(subparsers) -> None:
 def _run(args) -> int:
     import torch
 
+    from gazelayer import time_cost
     from gazelayer.bench import run_bench
 
     options.size_px(args, 8)
@@ -107,6 +143,7 @@ def _run(args) -> int:
 
         options.require(args.threads >= 1, f"--threads must be >= 1, got {args.threads}")
         torch.set_num_threads(torch_threads(args.threads))
+    time_cost.check_seconds(bench_seconds(args.size, args.repeats, args.cases))
     report = run_bench(args.device, args.size, args.repeats, args.cases, progress=True)
     options.write_json(options.json_target(args), report.to_json())
     print(report.table(), file=options.report_stream(args))

@@ -87,11 +87,28 @@ def _run(args: argparse.Namespace) -> int:
     options.seed(args.seed)
     calib_path = options.output_path(args.calibration, "--calibration")
 
-    from gazelayer.calibrate import calibrate
+    from gazelayer import time_cost
+    from gazelayer.calibrate import Board, calibrate, detect_corners
     from gazelayer.calibrate.check import holdout_corner_errors, layer_alignment_errors, recovered_summary
     from gazelayer.calibrate.sim import Rig
+    from gazelayer.optics import Layer
 
     rig = Rig.realistic(args.seed)
+    board = Board()
+
+    def one_capture() -> None:  # what calibrate does per position and layer: render, find the corners
+        detect_corners(rig(Layer.FRONT, rig.front.range_dpt[0], board.image(rig.front.n_px)), board, "pilot")
+
+    capture = time_cost.op_seconds("calibrate: simulated capture and detection", one_capture)
+    captures = 2 * args.positions  # one per position and layer (the hold-out check renders none)
+    time_cost.check_seconds(
+        time_cost.Seconds(
+            "calibrate",
+            captures * capture,
+            {"captures": captures, "seconds_per_capture": capture},
+            "Fewer --positions are faster.",
+        )
+    )
     result = calibrate(
         rig,
         rig.camera.K,

@@ -243,8 +243,9 @@ def _group(parser: argparse.ArgumentParser, title: str):
 
 INTERACTIVE_MAX_SECONDS = 300.0
 """The default ``--max-seconds`` of the interactive commands (``demo``, ``simulate``, ``render``,
-``focus``, ``calibrate``, ``bench``): five minutes. The studies, ``report``, ``run`` and ``serve``
-have no default limit."""
+``focus``, ``calibrate``): five minutes. The benchmarks and studies (``bench``, ``evaluate``,
+``report``), ``run`` and ``serve`` have no default limit (they are long by design); their
+estimates are checked when a limit is set."""
 
 
 def max_seconds_arg(text: str) -> float:
