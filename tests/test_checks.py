@@ -142,3 +142,43 @@ class TestImageTensor:
         )
         with pytest.raises(ValueError, match="r must hold"):
             image_tensor("r", torch.tensor([[[0.0, 1 + 2e-4]]]), unit_range=True, range_tol=1e-4)
+
+
+class TestDtypeAndDevice:
+    """Issue 30: float16 and bfloat16 refused by name, meta tensors refused by name, at every public
+    entry point that takes an image (through ``image_tensor``) or a scene."""
+
+    @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+    def test_half_precision_is_refused_by_name(self, dtype):
+        from gazelayer.checks import tensor_kind
+
+        name = str(dtype).removeprefix("torch.")
+        with pytest.raises(ValueError, match=f"back is {name}, which is not supported.*pass back.float"):
+            tensor_kind("back", torch.ones(2, dtype=dtype))
+        with pytest.raises(ValueError, match=f"image is {name}"):
+            image_tensor("image", torch.ones(3, 4, 4, dtype=dtype))
+
+    def test_meta_tensors_are_refused_by_name(self):
+        with pytest.raises(ValueError, match="front is a meta tensor"):
+            image_tensor("front", torch.ones(3, 4, 4, device="meta"))
+
+    def test_the_public_entry_points(self):
+        from gazelayer import layers, render
+        from gazelayer.scene import Scene
+
+        g = layers.LayerGeometry(2.0, 0.5, 0.05)
+        for dtype in (torch.float16, torch.bfloat16):
+            with pytest.raises(ValueError, match="front is"):
+                layers.perceive(torch.ones(3, 8, 8, dtype=dtype), torch.ones(3, 16, 16, dtype=dtype), g, 1.0)
+            with pytest.raises(ValueError, match="image is"):
+                render.disc_blur(torch.ones(3, 8, 8, dtype=dtype), 2.0)
+            with pytest.raises(ValueError, match="color is"):
+                Scene(torch.ones(3, 8, 8, dtype=dtype), torch.ones(8, 8), 0.05)
+        with pytest.raises(ValueError, match="front is a meta tensor"):
+            layers.perceive(torch.ones(3, 8, 8, device="meta"), torch.ones(3, 16, 16, device="meta"), g, 1.0)
+        with pytest.raises(ValueError, match="color is a meta tensor"):
+            Scene(torch.ones(3, 8, 8, device="meta"), torch.ones(8, 8, device="meta"), 0.05)
+        assert (
+            layers.perceive(torch.ones(3, 8, 8).double(), torch.rand(3, 16, 16).double(), g, 1.0).dtype
+            == torch.float64
+        )

@@ -198,3 +198,157 @@ def test_depth_units_stated(tmp_path, capsys):
     assert "16-bit image read as millimetres (the default for 16-bit images), 2-2 dpt" in err
     assert main(["focus", "--depth", str(tmp_path / "d.png"), "--depth-unit", "m"]) == 0
     assert "read as metres (as given), 0.002-0.002 dpt" in capsys.readouterr().err
+
+
+def _unshare_ok() -> bool:
+    import shutil
+    import subprocess
+
+    if shutil.which("unshare") is None:
+        return False
+    r = subprocess.run(
+        ["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=16k tmpfs /mnt 2>/dev/null || exit 3"],
+        capture_output=True,
+        check=False,
+    )
+    return r.returncode == 0
+
+
+class TestFullDisk:
+    """Issue 30: ENOSPC anywhere is exit status 2 naming the path, with nothing half-written left."""
+
+    @pytest.mark.skipif(not _unshare_ok(), reason="needs unshare -rm and a tmpfs mount (user namespaces)")
+    @pytest.mark.parametrize(
+        "command",
+        [
+            ["render", "--scene", "candle", "--size", "64", "--focus-dpt", "0.5,1,2,3"],
+            ["report", "--tiny", "--studies", "diffraction"],
+        ],
+        ids=["render", "report"],
+    )
+    def test_a_real_full_disk(self, tmp_path, command):
+        import subprocess
+        import sys
+
+        mnt = tmp_path / "disk"
+        mnt.mkdir()
+        src = os.path.join(os.path.dirname(__file__), os.pardir, "src")
+        script = (
+            f"mount -t tmpfs -o size=24k tmpfs {mnt} && cd {tmp_path} && "
+            f"PYTHONPATH={src} {sys.executable} -m gazelayer {' '.join(command)} --out {mnt}/out; "
+            f"echo rc=$?; find {mnt} -name '.*tmp*'"
+        )
+        r = subprocess.run(
+            ["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, check=False
+        )
+        lines = r.stderr.strip().splitlines()
+        assert "rc=2" in r.stdout, r.stderr[-2000:]
+        assert "Traceback" not in r.stderr
+        assert (
+            lines[-1].startswith(f"gazelayer {command[0]}: error: '{mnt}/out/")
+            and "no space left on device" in lines[-1]
+        )
+        assert r.stdout.strip() == "rc=2"  # no temporary file left on the full disk
+
+    def test_an_injected_enospc_names_the_file_and_leaves_nothing(self, tmp_path, capsys, monkeypatch):
+        import errno
+
+        from gazelayer.cli import _case
+
+        def full(path, image, *, srgb):
+            with atomic.replacing(path) as tmp:
+                tmp.write_bytes(b"half a png")
+                raise OSError(errno.ENOSPC, "No space left on device")  # as write() raises it: no file
+
+        monkeypatch.setattr(_case, "_png", full)
+        out = tmp_path / "out"
+        assert main(["demo", "--size", "16", "--max-iterations", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert err.startswith(f"gazelayer demo: error: '{out}/") and err.endswith(
+            "no space left on device; nothing half-written was left"
+        )
+        assert os.listdir(out) == []
+
+    def test_dev_full(self, tmp_path, capsys):
+        assert (
+            main(
+                [
+                    "render",
+                    "--scene",
+                    "candle",
+                    "--size",
+                    "16",
+                    "--focus-dpt",
+                    "1",
+                    "--out",
+                    str(tmp_path),
+                    "--json",
+                    "/dev/full",
+                ]
+            )
+            == 2
+        )
+        assert "'/dev/full': No space left on device" in capsys.readouterr().err
+
+
+class TestTimeLimit:
+    """Issue 30: every command takes --max-seconds; an estimate above it is refused before the work,
+    and a run past it is stopped like Ctrl-C (exit 2, nothing half-written)."""
+
+    def test_refused_before_the_work(self, tmp_path, capsys):
+        out = tmp_path / "out"
+        argv = [
+            "demo",
+            "--size",
+            "128",
+            "--max-iterations",
+            "10000",
+            "--out",
+            str(out),
+            "--max-seconds",
+            "30",
+        ]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert (
+            "the case: would take about" in err
+            and "iterations 10000" in err
+            and "more than the limit of 30 s" in err
+        )
+        assert not out.exists() or os.listdir(out) == []
+
+    def test_stopped_past_it(self, tmp_path, capsys, monkeypatch):
+        from gazelayer import time_cost
+
+        monkeypatch.setattr(
+            time_cost, "check_seconds", lambda est, *a, **k: est
+        )  # the estimate let it through
+        out = tmp_path / "out"
+        t0 = __import__("time").perf_counter()
+        assert main(["demo", "--size", "64", "--out", str(out), "--max-seconds", "0.5"]) == 2
+        assert __import__("time").perf_counter() - t0 < 60
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert "error: ran past the limit of 0.5 s" in err and "nothing half-written was left" in err
+        assert not any(name.startswith(".") for name in (os.listdir(out) if out.exists() else []))
+
+    def test_every_command_takes_it_and_the_environment_sets_it(self, monkeypatch):
+        from gazelayer.cli import _limits, build_parser
+
+        parser = build_parser()
+        commands = parser._subparsers._group_actions[0].choices
+        for name, p in commands.items():
+            assert any("--max-seconds" in a.option_strings for a in p._actions), name
+        args = parser.parse_args(["render", "--scene", "hall", "--focus-dpt", "1", "--out", "o"])
+        monkeypatch.delenv(_limits.MAX_SECONDS_ENV, raising=False)
+        assert _limits.resolve(args, options.max_seconds_arg) == options.INTERACTIVE_MAX_SECONDS
+        assert _limits.resolve(parser.parse_args(["report", "--out", "o"]), options.max_seconds_arg) is None
+        monkeypatch.setenv(_limits.MAX_SECONDS_ENV, "42")
+        assert _limits.resolve(args, options.max_seconds_arg) == 42.0
+        args = parser.parse_args(
+            ["render", "--scene", "hall", "--focus-dpt", "1", "--out", "o", "--max-seconds", "none"]
+        )
+        assert _limits.resolve(args, options.max_seconds_arg) is None
+        with pytest.raises(SystemExit):
+            parser.parse_args(
+                ["render", "--scene", "hall", "--focus-dpt", "1", "--out", "o", "--max-seconds", "-3"]
+            )
