@@ -259,6 +259,7 @@ def cache_path() -> pathlib.Path:
     return pathlib.Path(base) / "throughput.json"
 
 
+@functools.lru_cache(maxsize=1)
 def _cpu_model() -> str:
     try:
         with open("/proc/cpuinfo") as f:
@@ -284,13 +285,15 @@ def machine_key(device_type: str = "cpu") -> str:
     return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
 
 
-def _best(fn, repeats: int = 5) -> float:
-    fn()  # warm-up
+def _best(fn, repeats: int = 7) -> float:
+    """The best of ``repeats`` runs of ``fn`` after a warm-up, each the smaller of its wall and CPU
+    time (a busy machine inflates the wall time; threads add up in the CPU time)."""
+    fn()
     best = math.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.perf_counter() - t0, time.process_time() - c0)
     return best
 
 

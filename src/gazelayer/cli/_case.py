@@ -108,8 +108,9 @@ def plan_seconds(plan, scene):
 def case_seconds(scene, plan, archs: dict, perceive_dpt):
     """What :func:`run_case` takes after its plan (:mod:`gazelayer.time_cost`): the ground truths at
     ``perceive_dpt``, every architecture's patterns (ours: ``plan``; the static light field: its
-    fixed plan; one-plane displays: a depth-of-field image) and each one perceived at
-    ``perceive_dpt``."""
+    fixed plan; one-plane displays: a depth-of-field image), each one perceived at
+    ``perceive_dpt`` and judged, and :func:`write_outputs`' PNGs and sheet (counted whether or
+    not they are written)."""
     from gazelayer import cost, displays, planner, time_cost
     from gazelayer.focus import Mode
     from gazelayer.layers import LayerGeometry
@@ -132,6 +133,10 @@ def case_seconds(scene, plan, archs: dict, perceive_dpt):
         geometry = LayerGeometry.of(plan.display, plan.front_dpt, plan.back_dpt)
         model = cost.stack_model_cost(geometry, plan.display.front_hw(hw), hw, list(perceive_dpt))
         parts.append(time_cost.forward_seconds(model, scene.color.shape[0]))
+    # the judging (metrics per image) and, when written, the PNGs and the labelled sheet
+    images = len(perceive_dpt) * (1 + 3 * len(archs)) + 2 * len(archs)
+    parts.append(time_cost.images_seconds(images, hw))
+    parts.append(time_cost.sheet_seconds(3 * (len(archs) + 2), hw))
     return time_cost.Seconds.total(
         "the case",
         parts,

@@ -23,11 +23,10 @@ CASE_NAMES = (
 )
 
 
-#: CPU seconds of each case at 32 px on the development machine (``fft_s`` 6.1e-10 s): its fixed
-#: part (inputs, set-up, the baseline's) and each timed run (warm-up included), from ``run_bench``
-#: at 1 and 3 repeats (benchmarks/bench_time_estimates.py). Scaled to a size by the FFT work of
-#: the padded grid (never below the 32-px figures: small sizes are overhead) and to this machine
-#: by its measured FFT throughput.
+#: CPU seconds of each case at 32 px on the development machine: its fixed part (inputs, set-up,
+#: the baseline's) and each timed run (warm-up included), from ``run_bench`` at 1 and 3 repeats.
+#: Scaled to a size by the FFT work of the padded grid (never below the 32-px figures: small
+#: sizes are overhead). Not scaled to the machine: these are the development machine's figures.
 CASE_SECONDS_32PX = {
     "focal_stack": (0.35, 0.19),
     "perceive": (0.62, 0.01),
@@ -39,21 +38,21 @@ CASE_SECONDS_32PX = {
     "frame_layered": (0.37, 0.18),
     "time_to_target": (15.5, 0.3),
 }
-_DEV_FFT_S = 6.1e-10
 
 
 def bench_seconds(size: int, repeats: int, cases):
     """What ``run_bench`` takes (:mod:`gazelayer.time_cost`): per case its fixed part and
-    ``repeats + 1`` timed runs (:data:`CASE_SECONDS_32PX`, scaled to ``size`` and this machine)."""
+    ``repeats + 1`` timed runs (:data:`CASE_SECONDS_32PX`, scaled to ``size``)."""
     from gazelayer import time_cost
 
-    t = time_cost.throughput()
-    grow = max(1.0, time_cost.fft_seconds((2 * size, 2 * size), 1, t) / time_cost.fft_seconds((64, 64), 1, t))
-    machine = t.fft_s / _DEV_FFT_S
+    unit = time_cost.Throughput(1.0, 1.0, 1.0)  # a ratio of FFT work: the throughput cancels
+    grow = max(
+        1.0, time_cost.fft_seconds((2 * size, 2 * size), 1, unit) / time_cost.fft_seconds((64, 64), 1, unit)
+    )
     total = sum(CASE_SECONDS_32PX[c][0] + (repeats + 1) * CASE_SECONDS_32PX[c][1] for c in cases)
     return time_cost.Seconds(
         "bench",
-        total * grow * machine,
+        total * grow,
         {"repeats": repeats, "cases": len(cases), "size_px": size},
         "Fewer --repeats, fewer --cases or a smaller --size are faster.",
     )
