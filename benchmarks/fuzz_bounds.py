@@ -1,7 +1,7 @@
 """A fresh fuzz of issue 30's classes (tests/test_fuzz_cli.py's bounds table, every case): each in a
 forked, memory-limited child under ``$GAZELAYER_MAX_SECONDS=60`` and a per-case budget of 120 s.
 Prints each case's outcome and the counts: crashes, runaways, silent (an unexpected success), data
-lost (a half-written file left), clean.
+lost (a half-written file left), other refusal (exit 2, but not the expected error), clean.
 
     PYTHONPATH=src python benchmarks/fuzz_bounds.py [--fast]
 """
@@ -26,7 +26,7 @@ def _kind(r: dict) -> str:
     if "signal 14" in t or "budget" in t or t.endswith(" s") or "peak memory" in t:
         return "runaway"
     if "expected a refusal" in t:
-        return "silent"
+        return "silent" if r["rc"] == 0 else "other refusal"
     if "half-written" in t:
         return "data lost"
     return "crash"
@@ -48,7 +48,7 @@ def main() -> int:
         print(
             f"{k:9} rc={r['rc']} {r['wall_s']:6.1f} s {r['maxrss_kb'] / 1024:6.0f} MB  {r['case']}\n          {last}"
         )
-    order = ("crash", "runaway", "silent", "data lost", "clean")
+    order = ("crash", "runaway", "silent", "data lost", "other refusal", "clean")
     print(
         f"{len(outcomes)} cases in {time.perf_counter() - t0:.0f} s: "
         + ", ".join(f"{counts.get(k, 0)} {k}" for k in order)

@@ -165,6 +165,7 @@ STRINGS = {
     "--host": ("256.1.1.1", ""),
     "--calibration": ("{d}", "{d}/afile/c.json", "/sys/c.json", "{d}/garbage.npy", "{d}/missing.json", ""),
     "--device": ("cuda", "tpu", ""),
+    "--max-seconds": ("1e-9", "0", "-1", "nan", "inf", "abc", "", "none", "1e400"),
 }
 SKIP = {"-h"}
 
@@ -447,7 +448,7 @@ BOUNDS = {
     ),
     "runaway focus 8000 px at 45 deg": (
         ["focus", "--depth", "{d}/d8000.png", "--accuracy-deg", "45"],
-        r"focus estimate: needs about|would take about",
+        r"focus estimate: needs about|would take about|ran past the limit of 60 s",
     ),
     # special files where a file is expected (never blocking, never read without end)
     "fifo as colour": (

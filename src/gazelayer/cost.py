@@ -583,13 +583,14 @@ def ntf_cost(
 
 
 def patterns_cost(front_hw, back_hw, channels: int = 3, copies: int = 8) -> Cost:
-    """The layers' own patterns while a decomposition runs: ``copies`` float32 sets of the front
-    ``(channels, *front_hw)`` and back ``(channels, *back_hw)`` patterns (the iterates, the
-    previous ones, the momentum's extrapolations, the ratios). A front grid given as
-    ``front_px = 100000`` asks for 120 GB per copy: refused here, before anything is allocated."""
+    """The front pattern's memory beyond what the forward model's cost already counts: the model
+    holds its images on the back grid (:func:`stack_model_cost`), so a front grid up to the back's
+    size costs nothing more; a larger one costs ``copies`` float32 sets of its excess pixels (the
+    iterates, the previous ones, the momentum's extrapolations, the ratios). A front grid given as
+    ``front_px = 100000`` asks for 120 GB per copy: refused, before anything is allocated."""
     fh, fw = (int(v) for v in front_hw)
     bh, bw = (int(v) for v in back_hw)
-    n = int(copies) * int(channels) * (fh * fw + bh * bw)
+    n = int(copies) * int(channels) * max(0, fh * fw - bh * bw)
     return Cost(
         "the patterns",
         int(SLACK * _F32 * n),
@@ -628,6 +629,8 @@ def plus_patterns(needed: Cost, front_hw, back_hw, channels: int = 3) -> Cost:
     """``needed`` (a decomposition's :class:`Cost`) with its patterns (:func:`patterns_cost`) held
     beside it, under ``needed``'s name; the hint is the patterns' when they are the larger part."""
     p = patterns_cost(front_hw, back_hw, channels)
+    if p.bytes == 0:
+        return needed
     hint = p.hint if p.bytes > needed.bytes else needed.hint
     return Cost(needed.what, needed.bytes + p.bytes, {**needed.counts, **p.counts}, hint)
 

@@ -238,8 +238,6 @@ def focal_stack(
         ),
         max_bytes,
     )
-    hw, depths = (scene.height, scene.width), scene.depth_range_dpt
-    time_cost.check_seconds(time_cost.focal_stack_seconds(hw, depths, focus, scene.pitch_rad, eye, layer_px))
     from tqdm.auto import tqdm
 
     pitch = scene.pitch_rad
@@ -250,6 +248,12 @@ def focal_stack(
     trans = torch.ones(n, 1, h, w, device=dev)
     focus_t = torch.tensor(focus, dtype=torch.float64)
     bins, layers = _layers(scene.depth_dpt, depth_bin_dpt(pitch, eye.pupil_m, layer_px))
+    boxes = [(d, y1 - y0, x1 - x0) for d, _, (y0, y1, x0, x1) in layers]  # the time of these layers
+    time_cost.check_seconds(
+        time_cost.focal_stack_seconds(
+            (h, w), scene.depth_range_dpt, focus, pitch, eye, layer_px, layers=boxes
+        )
+    )
     frequencies: dict = {}  # warped frequencies per FFT length, for this stack only
     for depth, b, (y0, y1, x0, x1) in tqdm(
         layers, desc=f"focal stack {scene.name}", unit="layer", disable=not progress, leave=False

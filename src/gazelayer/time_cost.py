@@ -442,6 +442,7 @@ def focal_stack_seconds(
     layer_px: float = 0.5,
     *,
     depth_dpt: torch.Tensor | None = None,
+    layers: Sequence[tuple[float, int, int]] | None = None,
     t: Throughput | None = None,
 ) -> Seconds:
     """What :func:`gazelayer.render.focal_stack` takes for ``N = len(focus_dpt)`` focus distances
@@ -449,14 +450,17 @@ def focal_stack_seconds(
     its four planes, ``4 N`` inverse FFTs of the padded window (:func:`gazelayer.optics.fft_length`
     of the layer's largest blur margin), and the compositing's element-wise passes. With
     ``depth_dpt`` (the map itself) the layers are the occupied bins, at their own depths; without,
-    every bin of the range (an upper bound)."""
+    every bin of the range (an upper bound); with ``layers`` (``(depth_dpt, box_h, box_w)`` of each
+    layer, as the renderer cut them) those."""
     t = t or throughput()
     h, w = (int(v) for v in shape_hw)
     focus = [float(f) for f in focus_dpt]
     n = len(focus)
     bin_dpt = cost.depth_bin_dpt(pitch_rad, eye.pupil_m, layer_px)
     scale = 1.0
-    if depth_dpt is not None:
+    if layers is not None:
+        layers = [(float(d), int(bh), int(bw)) for d, bh, bw in layers]
+    elif depth_dpt is not None:
         layers = _occupied_layers(depth_dpt, bin_dpt)
     else:
         far, near = (float(v) for v in depth_range_dpt)

@@ -12,14 +12,13 @@ which unwinds the same way (:class:`gazelayer.errors.Terminated`: temporary file
 ``gazelayer run`` finalises its outputs). A full disk (``ENOSPC``) is exit status 2 with the path
 that could not be written (:mod:`gazelayer.atomic` leaves nothing half-written). Every command
 has a time limit (``--max-seconds``, :mod:`._limits`): an estimate above it is refused before the
-work, and a run past it is stopped the same way as Ctrl-C, with exit status 2. The shared outputs (``--json``, ``--plot``, ``--out``)
-are checked before the command starts.
+work, and a run past it is stopped the same way as Ctrl-C, with exit status 2. The shared
+outputs (``--json``, ``--plot``, ``--out``) are checked before the command starts.
 """
 
 from __future__ import annotations
 
 import argparse
-import errno
 import importlib
 import os
 import pkgutil
@@ -28,6 +27,7 @@ import sys
 import threading
 import traceback
 
+from gazelayer.atomic import NO_ROOM
 from gazelayer.cli import _limits, options
 from gazelayer.errors import InputError, OutOfTime, Terminated
 
@@ -95,11 +95,6 @@ def torch_threads(requested: int | None) -> int | None:
     return threads
 
 
-#: a full disk or quota, a file too large (:data:`gazelayer.atomic.NO_ROOM`): where a write fails
-#: for want of room, the user's disk is at fault, not gazelayer (exit status 2)
-_FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
-
-
 def _bug(args) -> int:
     print(
         f"gazelayer {args.command}: internal error (a bug in gazelayer, not in your input; "
@@ -156,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gazelayer {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        if exc.errno not in _FULL:
+        if exc.errno not in NO_ROOM:  # a full disk is the user's, not gazelayer's: exit 2
             return _bug(args)
         print(
             f"gazelayer {args.command}: error: {options.os_error(exc)}; nothing half-written was left",

@@ -75,6 +75,11 @@ def default_gaze_rad(scene, accuracy_deg: float, ipd_m: float = 0.063) -> tuple[
     return scene.pixel_rad(y, x)
 
 
+JUDGING_S = 0.02
+"""Seconds of judging one perceived image (PSNR, SSIM, MSE, and the case's bookkeeping per
+image): measured 0.1 s for the six of a 64-px ``simulate`` on the development machine."""
+
+
 def plan_seconds(plan, scene):
     """What :func:`gazelayer.planner.steps` takes for ``plan`` on ``scene``
     (:mod:`gazelayer.time_cost`): the depth-of-field image (varifocal), or the focal stack and the
@@ -105,12 +110,11 @@ def plan_seconds(plan, scene):
     return rendering + time_cost.ntf_seconds(fit, iterations, scene.color.shape[0])
 
 
-def case_seconds(scene, plan, archs: dict, perceive_dpt):
+def case_seconds(scene, plan, archs: dict, perceive_dpt, written: bool = True):
     """What :func:`run_case` takes after its plan (:mod:`gazelayer.time_cost`): the ground truths at
     ``perceive_dpt``, every architecture's patterns (ours: ``plan``; the static light field: its
     fixed plan; one-plane displays: a depth-of-field image), each one perceived at
-    ``perceive_dpt`` and judged, and :func:`write_outputs`' PNGs and sheet (counted whether or
-    not they are written)."""
+    ``perceive_dpt``, and with ``written`` :func:`write_outputs`' PNGs and sheet."""
     from gazelayer import cost, displays, planner, time_cost
     from gazelayer.focus import Mode
     from gazelayer.layers import LayerGeometry
@@ -133,10 +137,12 @@ def case_seconds(scene, plan, archs: dict, perceive_dpt):
         geometry = LayerGeometry.of(plan.display, plan.front_dpt, plan.back_dpt)
         model = cost.stack_model_cost(geometry, plan.display.front_hw(hw), hw, list(perceive_dpt))
         parts.append(time_cost.forward_seconds(model, scene.color.shape[0]))
-    # the judging (metrics per image) and, when written, the PNGs and the labelled sheet
-    images = len(perceive_dpt) * (1 + 3 * len(archs)) + 2 * len(archs)
-    parts.append(time_cost.images_seconds(images, hw))
-    parts.append(time_cost.sheet_seconds(3 * (len(archs) + 2), hw))
+    judged = len(archs) * len(perceive_dpt)  # PSNR, SSIM and MSE of each perceived image
+    parts.append(time_cost.Seconds("the judging", JUDGING_S * judged, {"judged_images": judged}))
+    if written:  # write_outputs: every image as PNG and the labelled sheet
+        images = len(perceive_dpt) * (1 + len(archs)) + 2 * len(archs)
+        parts.append(time_cost.images_seconds(images, hw))
+        parts.append(time_cost.sheet_seconds(3 * (len(archs) + 2), hw))
     return time_cost.Seconds.total(
         "the case",
         parts,
@@ -155,6 +161,7 @@ def run_case(
     architectures: Sequence = (),
     max_iterations: int = 30,
     progress: bool = True,
+    written: bool = True,
 ) -> Case:
     """Estimate, decompose and perceive one case.
 
@@ -169,6 +176,8 @@ def run_case(
             computed, first.
         max_iterations: NTF iteration cap.
         progress: tqdm bar (stderr) over the published steps.
+        written: whether :func:`write_outputs` will write the case (its time is checked with the
+            rest, before the work).
 
     Returns:
         :class:`Case`: the JSON-ready summary, the images ``{name: (C, H, W)}`` (linear
@@ -204,7 +213,7 @@ def run_case(
     ]
     shows = [arch.cost(scene, target, list(bounds.values())) for arch in archs.values()]
     cost.check(cost.Cost.peak(*truths, *shows))
-    time_cost.check_seconds(case_seconds(scene, plan, archs, list(bounds.values())))
+    time_cost.check_seconds(case_seconds(scene, plan, archs, list(bounds.values()), written))
     truth = {k: render.dof_image(scene, f, display.eye) for k, f in bounds.items()}
     images = {f"ground_truth_{k}": v for k, v in truth.items()}
     arch_summary = {}

@@ -85,6 +85,7 @@ def _handler(args: argparse.Namespace) -> int:
         true_focus_dpt=true_focus,
         architectures=tuple(args.compare),
         max_iterations=args.max_iterations,
+        written=out is not None,
     )
     result = case.summary if out is None else _case.write_outputs(out, case)
     options.write_json(options.json_target(args), result)
