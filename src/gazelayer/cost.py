@@ -10,6 +10,9 @@ slices), what a call will allocate:
 * :func:`focal_stack_cost` -- :func:`gazelayer.render.focal_stack` / ``dof_image``;
 * :func:`stack_model_cost` -- :mod:`gazelayer.layers`' forward model (``perceive``, the stack
   model behind NTF) and :func:`ntf_cost` for :func:`gazelayer.decompose.ntf`;
+* :func:`focus_cost` -- the gaze cone of :func:`gazelayer.focus.estimate_focus`;
+  :func:`stack_depths_cost` -- :func:`gazelayer.render.stack_depths`' focus distances;
+  :func:`plus_patterns` -- a decomposition's front pattern beyond the back grid (``front_px``);
 
 each a :class:`Cost` (peak bytes, and the counts that drive them: depth layers, pupil views,
 blur and FFT sizes). The sizes come from the functions the renderer and the forward model use
@@ -22,6 +25,8 @@ estimate against the memory the call really takes.
 :func:`default_max_bytes`: ``$GAZELAYER_MAX_MEMORY`` (what ``gazelayer --max-memory`` sets, so
 that it reaches the worker processes of a sweep too) or :data:`DEFAULT_MAX_BYTES`, sized for the
 24 GB machine this project runs on, shared by several users.
+
+The time a call takes is :mod:`gazelayer.time_cost`'s, from the same counts (issue 30).
 
 Caps that follow the physics, for the boundaries (the command line, the web viewer): the eye
 accommodates over :data:`ACCOMMODATION_DPT`, its pupil spans :data:`PUPIL_M`, nothing nearer

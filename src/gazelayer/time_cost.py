@@ -35,6 +35,7 @@ so that it reaches worker processes), else :data:`DEFAULT_MAX_SECONDS`.
 
 from __future__ import annotations
 
+import bisect
 import functools
 import hashlib
 import json
@@ -470,13 +471,17 @@ def focal_stack_seconds(
         scale = count / sampled
     seconds = 0.0
     sizes: dict[int, int] = {}
+    ordered = sorted(focus)
+    sharp_dpt = optics.IN_FOCUS_PX * pitch_rad / eye.pupil_m  # nearer the focus: no FFT for it
     for d, bh, bw in layers:
-        blur = eye.pupil_m * max(abs(d - f) for f in focus) / pitch_rad
+        blur = eye.pupil_m * max(abs(d - ordered[0]), abs(d - ordered[-1])) / pitch_rad
         r = optics.blur_margin_px(blur)
         wh, ww = min(h, bh + 2 * r) + 2 * r, min(w, bw + 2 * r) + 2 * r  # the window, padded
         fh, fw = optics.fft_length(wh), optics.fft_length(ww)
         sizes[fh] = sizes.get(fh, 0) + 1
-        moving = sum(1 for f in focus if eye.pupil_m * abs(d - f) / pitch_rad >= optics.IN_FOCUS_PX)
+        moving = n - (
+            bisect.bisect_right(ordered, d + sharp_dpt) - bisect.bisect_left(ordered, d - sharp_dpt)
+        )
         seconds += fft_seconds((fh, fw), 4 + 4 * moving, t) * (moving > 0)
         seconds += pointwise_seconds(20 * 4 * (n + 1) * wh * ww, t)
     seconds = FACTORS["focal_stack"] * seconds * scale + pointwise_seconds(10 * 4 * n * h * w, t)
