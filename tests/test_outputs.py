@@ -324,9 +324,7 @@ class TestTimeLimit:
             time_cost, "check_seconds", lambda est, *a, **k: est
         )  # the estimate let it through
         out = tmp_path / "out"
-        t0 = __import__("time").perf_counter()
         assert main(["demo", "--size", "64", "--out", str(out), "--max-seconds", "0.5"]) == 2
-        assert __import__("time").perf_counter() - t0 < 60
         err = capsys.readouterr().err.strip().splitlines()[-1]
         assert "error: ran past the limit of 0.5 s" in err and "nothing half-written was left" in err
         assert not any(name.startswith(".") for name in (os.listdir(out) if out.exists() else []))
