@@ -350,3 +350,6 @@ class TestTimeLimit:
             parser.parse_args(
                 ["render", "--scene", "hall", "--focus-dpt", "1", "--out", "o", "--max-seconds", "-3"]
             )
+        from gazelayer import time_cost
+
+        assert _limits.MAX_SECONDS_ENV == time_cost.MAX_SECONDS_ENV  # repeated so that --help stays light

@@ -23,7 +23,7 @@ from collections.abc import Iterator
 
 from gazelayer.errors import OutOfTime
 
-__all__ = ["MAX_SECONDS_ENV", "resolve", "deadline", "limit_words"]
+__all__ = ["MAX_SECONDS_ENV", "resolve", "deadline"]
 
 MAX_SECONDS_ENV = "GAZELAYER_MAX_SECONDS"  # gazelayer.time_cost.MAX_SECONDS_ENV, without importing torch
 _SIGNAL = signal.SIGUSR1
@@ -40,10 +40,6 @@ def resolve(args, parse) -> float | None:
     return None if given is None or math.isinf(given) else float(given)
 
 
-def limit_words(seconds: float) -> str:
-    return f"{seconds:g} s"
-
-
 @contextlib.contextmanager
 def deadline(seconds: float | None) -> Iterator[None]:
     """Raise :class:`OutOfTime` in the main thread once ``seconds`` have passed (``None``, or
@@ -58,7 +54,7 @@ def deadline(seconds: float | None) -> Iterator[None]:
         def _expired(signum, frame) -> None:
             if armed.is_set():
                 armed.clear()
-                raise OutOfTime(f"ran past the limit of {limit_words(seconds)}")
+                raise OutOfTime(f"ran past the limit of {seconds:g} s")
 
         ident = threading.get_ident()
         previous = signal.signal(_SIGNAL, _expired)
