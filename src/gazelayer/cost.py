@@ -11,6 +11,10 @@ slices), what a call will allocate:
 * the objects that allocate report their own: :meth:`gazelayer.layers.StackModel.cost` (the
   forward model, from its eye's footprint and its own layout), and
   :func:`gazelayer.decompose.fit_cost` composes the NTF's from its models';
+* :func:`focus_cost` -- the gaze cone of :func:`gazelayer.focus.estimate_focus`;
+  :func:`stack_depths_cost` -- :func:`gazelayer.render.stack_depths`' focus distances;
+  :func:`plus_patterns` -- a decomposition's front pattern beyond the back grid (``front_px``);
+  :func:`check_pupil_side` -- a pupil grid too fine to lay out;
 
 each a :class:`Cost` (peak bytes, and the counts that drive them: depth layers, pupil views,
 blur and FFT sizes); :class:`Cost` composes them (``+`` for what is held at once,
@@ -24,6 +28,8 @@ estimate against the memory the call really takes.
 :func:`default_max_bytes`: ``$GAZELAYER_MAX_MEMORY`` (what ``gazelayer --max-memory`` sets, so
 that it reaches the worker processes of a sweep too) or :data:`DEFAULT_MAX_BYTES`, sized for the
 24 GB machine this project runs on, shared by several users.
+
+The time a call takes is :mod:`gazelayer.time_cost`'s, from the same counts (issue 30).
 
 Caps that follow the physics, for the boundaries (the command line, the web viewer): the eye
 accommodates over :data:`ACCOMMODATION_DPT`, its pupil spans :data:`PUPIL_M`, nothing nearer
@@ -71,6 +77,15 @@ __all__ = [
     "SCENE_BYTES_PER_PX",
     "focal_stack_cost",
     "disc_blur_cost",
+    "MAX_PUPIL_SIDE",
+    "pupil_grid_views",
+    "check_pupil_side",
+    "patterns_cost",
+    "plus_patterns",
+    "FOCUS_BYTES_PER_PX",
+    "cone_box_px",
+    "focus_cost",
+    "stack_depths_cost",
 ]
 
 DEFAULT_MAX_BYTES = 8 * 2**30
@@ -227,7 +242,7 @@ CELL_PX = 0.5
 #: patterns' gradients fall like ``1 / CoC`` beyond it, and with them the cells' error.
 CELL_COC_CAP_PX = 4.0
 
-_F32, _C64 = 4, 8  # bytes per float32 and complex64 value
+_F32, _F64, _C64 = 4, 8, 8  # bytes per float32, float64 and complex64 value
 
 SLACK = 1.25
 """Every estimate is the modelled buffers times this: the allocator's rounding and the small
@@ -277,6 +292,35 @@ def depth_layer_count(far_dpt: float, near_dpt: float, bin_dpt: float) -> int:
     """The most depth layers the renderer cuts a depth map spanning ``far_dpt..near_dpt`` into
     (bins of ``bin_dpt``; empty bins are skipped, so this is an upper bound)."""
     return int(math.floor(near_dpt / bin_dpt) - math.floor(far_dpt / bin_dpt)) + 1
+
+
+#: The finest pupil grid the forward model lays out, cells (or Eq. 1 points) per side: a cell of
+#: 31 um on a 4 mm pupil. The cell sides the models choose themselves stay far below it
+#: (:func:`cell_side` caps the circles of confusion at :data:`CELL_COC_CAP_PX`); only an
+#: explicit ``n_side`` or a tiny ``cell_px`` reaches it, and laying out a finer grid alone takes
+#: minutes to hours (``pupil_cells(10000)``).
+MAX_PUPIL_SIDE = 128
+
+
+def pupil_grid_views(side: int) -> int:
+    """An upper bound on the pupil cells of an ``side x side`` grid that meet the pupil disc (those
+    within half a diagonal of its circle), counted without building the grid."""
+    return min(side * side, math.ceil(math.pi * (side / 2 + math.sqrt(0.5)) ** 2))
+
+
+def check_pupil_side(side: int, what: str = "forward model") -> None:
+    """Refuse a pupil grid finer than :data:`MAX_PUPIL_SIDE` per side, before it is laid out.
+
+    Raises:
+        CostError: naming the side and the pupil views it asks for (a bound,
+            :func:`pupil_grid_views`).
+    """
+    if side > MAX_PUPIL_SIDE:
+        raise CostError(
+            f"{what}: a pupil grid of {side} per side (pupil views {pupil_grid_views(side)}, a bound) is finer "
+            f"than the {MAX_PUPIL_SIDE} per side the forward model lays out. A smaller n_side, or the "
+            "default cells (n_side=None), is enough: the accurate eye is exact for one in-focus layer."
+        )
 
 
 def _depth_hint(far_dpt: float, near_dpt: float) -> str:
@@ -389,4 +433,69 @@ def disc_blur_cost(shape, diameter_px: float) -> Cost:
         int(SLACK * (blur_bytes + _F32 * channels * h * w)),
         {"blur_px": float(diameter_px), "fft_px": max(fh, fw), "image_px": f"{w}x{h}"},
         "A smaller blur or image costs less.",
+    )
+
+
+def patterns_cost(front_hw, back_hw, channels: int = 3, copies: int = 8) -> Cost:
+    """The front pattern's memory beyond what the forward model's cost already counts: the model
+    holds its images on the back grid (:meth:`gazelayer.layers.StackModel.cost`), so a front grid up to the back's
+    size costs nothing more; a larger one costs ``copies`` float32 sets of its excess pixels (the
+    iterates, the previous ones, the momentum's extrapolations, the ratios). A front grid given as
+    ``front_px = 100000`` asks for 120 GB per copy: refused, before anything is allocated."""
+    fh, fw = (int(v) for v in front_hw)
+    bh, bw = (int(v) for v in back_hw)
+    n = int(copies) * int(channels) * max(0, fh * fw - bh * bw)
+    return Cost(
+        "the patterns",
+        int(SLACK * _F32 * n),
+        {"front_px": f"{fw}x{fh}", "back_px": f"{bw}x{bh}"},
+        "A front panel of at most the back's resolution (front_px) costs less.",
+    )
+
+
+FOCUS_BYTES_PER_PX = 72
+"""Memory per pixel of the gaze cone's box in the focus estimate (its distances, mask, weights,
+depth bins and their sort, float64 and int64): measured 50 B/px at 2000^2 px and 45 deg."""
+
+
+def cone_box_px(shape_hw, cone_rad: float, pitch_rad: float) -> int:
+    """Pixels of the box around a gaze cone of half-angle ``cone_rad`` (rad) on a ``(H, W)`` map of
+    ``pitch_rad`` (rad) pixels, clipped to the map (what :func:`gazelayer.focus.gaze_set` reads)."""
+    h, w = (int(v) for v in shape_hw)
+    side = 2 * math.ceil(float(cone_rad) / float(pitch_rad)) + 1
+    return min(h, side) * min(w, side)
+
+
+def focus_cost(shape_hw, box_px: int) -> Cost:
+    """What :func:`gazelayer.focus.estimate_focus` allocates on a ``(H, W)`` depth map whose gaze
+    cone's box holds ``box_px`` pixels (:func:`cone_box_px`): :data:`FOCUS_BYTES_PER_PX` per box
+    pixel and the joint depth map."""
+    h, w = (int(v) for v in shape_hw)
+    return Cost(
+        "focus estimate",
+        int(SLACK * (FOCUS_BYTES_PER_PX * int(box_px) + 2 * _F32 * h * w)),
+        {"cone_px": int(box_px), "image_px": f"{w}x{h}"},
+        "A smaller depth map or a smaller accuracy (cone) costs less.",
+    )
+
+
+def plus_patterns(needed: Cost, front_hw, back_hw, channels: int = 3) -> Cost:
+    """``needed`` (a decomposition's :class:`Cost`) with its patterns (:func:`patterns_cost`) held
+    beside it, under ``needed``'s name; the hint is the patterns' when they are the larger part."""
+    p = patterns_cost(front_hw, back_hw, channels)
+    if p.bytes == 0:
+        return needed
+    hint = p.hint if p.bytes > needed.bytes else needed.hint
+    return Cost(needed.what, needed.bytes + p.bytes, {**needed.counts, **p.counts}, hint)
+
+
+def stack_depths_cost(near_dpt: float, far_dpt: float, spacing_dpt: float) -> Cost:
+    """What :func:`gazelayer.render.stack_depths` allocates: ``ceil((near - far) / spacing) + 1``
+    focus distances, float64 then float32 (a spacing of 1e-12 dpt over 1.5 dpt asks for 12 TB)."""
+    steps = math.ceil((float(near_dpt) - float(far_dpt)) / float(spacing_dpt) - 1e-9) + 1
+    return Cost(
+        "focus distances",
+        int(SLACK * 3 * _F64 * min(steps, 2**60)),
+        {"slices": steps, "spacing_dpt": float(spacing_dpt)},
+        "A larger spacing_dpt (the paper's is 0.1 dpt) gives fewer slices.",
     )

@@ -34,7 +34,7 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 
-from gazelayer import cost
+from gazelayer import cost, time_cost
 from gazelayer.checks import image_tensor, real_number
 from gazelayer.cost import FFT_BUDGET, depth_bin_dpt
 from gazelayer.optics import (
@@ -281,7 +281,10 @@ def focal_stack(
             (:func:`gazelayer.cost.focal_stack_cost`; default
             :func:`gazelayer.cost.default_max_bytes`): a :class:`gazelayer.errors.CostError`
             names what drives the cost (a depth map read in the wrong unit spans thousands of
-            dpt: tens of thousands of depth layers and blurs wider than the image).
+            dpt: tens of thousands of depth layers and blurs wider than the image). Its time is
+            checked too (:func:`gazelayer.time_cost.focal_stack_seconds` against
+            :func:`gazelayer.time_cost.default_max_seconds`: 10 000 focus distances are refused
+            unless ``$GAZELAYER_MAX_SECONDS`` allows them).
 
     Returns:
         ``(N, 3, H, W)`` float32 on the scene's device, linear intensity in [0, 1].
@@ -308,6 +311,12 @@ def focal_stack(
     trans = torch.ones(n, 1, h, w, device=dev)
     focus_t = torch.tensor(focus, dtype=torch.float64)
     bins, layers = _layers(scene.depth_dpt, depth_bin_dpt(pitch, eye.pupil_m, layer_px))
+    boxes = [(d, y1 - y0, x1 - x0) for d, _, (y0, y1, x0, x1) in layers]  # the time of these layers
+    time_cost.check_seconds(
+        time_cost.focal_stack_seconds(
+            (h, w), scene.depth_range_dpt, focus, pitch, eye, layer_px, layers=boxes
+        )
+    )
     frequencies: dict = {}  # warped frequencies per FFT length, for this stack only
     for depth, b, (y0, y1, x0, x1) in tqdm(
         layers, desc=f"focal stack {scene.name}", unit="layer", disable=not progress, leave=False
@@ -359,6 +368,7 @@ def stack_depths(near_dpt: float, far_dpt: float, spacing_dpt: float = 0.1) -> t
     spacing_dpt = real_number("spacing_dpt", spacing_dpt, positive=True)
     if near_dpt < far_dpt:
         raise ValueError(f"near_dpt ({near_dpt}) must be >= far_dpt ({far_dpt})")
+    cost.check(cost.stack_depths_cost(near_dpt, far_dpt, spacing_dpt))
     steps = math.ceil((near_dpt - far_dpt) / spacing_dpt - 1e-9)
     depths = torch.linspace(far_dpt, near_dpt, steps + 1, dtype=torch.float64).to(torch.float32)
     return torch.unique_consecutive(depths)  # ends closer than float32 resolves are one slice

@@ -15,6 +15,7 @@ def register(subparsers) -> None:
     p = options.add_command(
         subparsers,
         "simulate",
+        max_seconds=options.INTERACTIVE_MAX_SECONDS,
         help="simulate the display architectures for one tracker reading on any RGB-D scene",
         description=(
             "Estimate the focus interval from a measured gaze and vergence (Sec. 3.1), set the view "
@@ -79,6 +80,7 @@ def _handler(args: argparse.Namespace) -> int:
         true_focus_dpt=true_focus,
         architectures=tuple(args.compare),
         max_iterations=args.max_iterations,
+        written=out is not None,
     )
     result = case.summary if out is None else _case.write_outputs(out, case)
     options.write_json(options.json_target(args), result)

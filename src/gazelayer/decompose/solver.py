@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer import cost, optics
+from gazelayer import cost, optics, time_cost
 from gazelayer.checks import image_tensor, without_grad
 from gazelayer.decompose.rules import Fit, extrapolate, line_search, nesterov_step, update
 from gazelayer.decompose.settings import NTFSettings
@@ -220,7 +220,8 @@ def _setup(
     needed = fit_cost(
         geometry, front_hw, (h, w), slices.tolist(), settings, channels=c, device_type=stack.device.type
     )
-    cost.check(needed, max_bytes)
+    cost.check(cost.plus_patterns(needed, front_hw, (h, w), c), max_bytes)  # front_px=100000: CostError
+    time_cost.check_seconds(time_cost.ntf_seconds(needed, settings.max_iterations, c))
     model = StackModel.plan(  # its memory is part of what was just checked
         geometry,
         front_hw,

@@ -644,6 +644,7 @@ class AccurateSampler:
             sides.append(side if max_views_side is None else min(side, max_views_side))
         offsets = []
         for side in sides:
+            cost.check_pupil_side(side)  # before the grid is laid out (n_side=10000 takes hours)
             cells = optics.pupil_cells(side)
             u = torch.stack([cells.centre_x, cells.centre_y], dim=-1) * geometry.pupil_m
             offsets.append(u.to(device=device, dtype=dtype))

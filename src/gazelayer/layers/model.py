@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer import cost
+from gazelayer import cost, time_cost
 from gazelayer.checks import image_tensor, real_number, without_grad
 from gazelayer.layers.accurate import AccurateSampler
 from gazelayer.layers.autograd import perceive_function
@@ -145,7 +145,8 @@ class StackModel:
             device=device,
             dtype=dtype,
         )
-        cost.check(model.cost())
+        checked = cost.check(model.cost())
+        time_cost.check_seconds(time_cost.forward_seconds(checked))  # refused by its time
         return model
 
     def cost(
@@ -318,7 +319,8 @@ def perceive_stack(
         device=back.device,
         dtype=back.dtype,
     )
-    cost.check(model.cost(), max_bytes)
+    checked = cost.check(model.cost(), max_bytes)
+    time_cost.check_seconds(time_cost.forward_seconds(checked))  # n_side=10000 is refused earlier
     return model.perceive(front, back)
 
 

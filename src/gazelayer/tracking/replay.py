@@ -21,11 +21,11 @@ import collections
 import csv
 import math
 import os
-import stat
 from collections.abc import Iterator, Mapping
 from typing import Any, BinaryIO
 
 from gazelayer.checks import real_number
+from gazelayer.inputs import InputKind, open_file
 from gazelayer.tracking.config import TrackerConfig
 from gazelayer.tracking.decode import Decoded, SampleStatus, decode_gaze_datum
 from gazelayer.tracking.intake import Intake, IntakeSource, Received
@@ -138,20 +138,15 @@ _MAX_WARNED_LINES = 5
 
 
 def open_replay(path: str | os.PathLike) -> BinaryIO:
-    """Open a replay file for reading (binary): a regular file only (not a folder, a FIFO or a
-    device, which could block or never end).
+    """Open a replay file for reading (binary) through the one opener of input files
+    (:func:`gazelayer.inputs.open_file`): a regular file only (not a folder, a FIFO or a device,
+    which could block or never end), of at most :attr:`gazelayer.inputs.InputKind.REPLAY`'s cap.
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: not a regular file.
+        ValueError: not a regular file, or over the cap (:class:`gazelayer.errors.InputError`).
     """
-    p = os.fspath(path)
-    st = os.stat(p)
-    if stat.S_ISDIR(st.st_mode):
-        raise ValueError(f"{p} is a directory, not a gaze_positions.csv")
-    if not stat.S_ISREG(st.st_mode):
-        raise ValueError(f"{p} is not a regular file (a FIFO, device or socket)")
-    return open(p, "rb")
+    return open_file(path, InputKind.REPLAY)
 
 
 class _RowStream:
