@@ -16,6 +16,7 @@ PKG = pathlib.Path(gazelayer.__file__).parent
 RANK = {
     "linop": 0,
     "timing": 0,
+    "opcache": 0,
     "checks": 0,
     "errors": -1,
     "atomic": -1,

@@ -284,3 +284,68 @@ class TestPublicFunctions:
         cf, cb = rf.clone(), rb.clone()
         panel_aligned_closed_form(rf, rb, LayerGeometry(D1, D2, _fov(16)), 8)
         assert torch.equal(rf, cf) and torch.equal(rb, cb)
+
+
+class TestOperatorCache:
+    """Systems built once (issue 28): a cached system gives bit-identical patterns."""
+
+    def _targets(self, n=32, seed=11):
+        g = torch.Generator().manual_seed(seed)
+        return 0.05 + 0.9 * torch.rand(3, n, n, generator=g), 0.05 + 0.9 * torch.rand(3, n, n, generator=g)
+
+    def test_cached_system_is_reused_and_bit_identical(self):
+        from gazelayer.opcache import OperatorCache
+
+        r_front, r_back = self._targets()
+        geo = LayerGeometry(D1, D2, _fov(32))
+        fresh = panel_aligned_closed_form(r_front, r_back, geo, 16)
+        cache = OperatorCache()
+        first = panel_aligned_closed_form(r_front, r_back, geo, 16, operators=cache)
+        second = panel_aligned_closed_form(r_front, r_back, geo, 16, operators=cache)
+        for a, b, c in zip(fresh, first, second):
+            assert torch.equal(a, b) and torch.equal(a, c)
+        assert cache.stats.misses == 1 and cache.stats.hits == 1 and len(cache) == 1
+        system = panel_aligned_system((3, 32, 32), geo, 16, operators=cache)
+        assert system is panel_aligned_system(
+            (3, 32, 32), LayerGeometry(D1, D2, _fov(32)), 16, operators=cache
+        )
+        assert "spectra_dct" in {k[0] for k in system._memo if isinstance(k, tuple)}  # spectra kept on it
+        # another geometry (another disc) or grid is another system
+        other = panel_aligned_system((3, 32, 32), LayerGeometry(D1, 0.5, _fov(32)), 16, operators=cache)
+        assert other is not system and len(cache) == 2
+        assert panel_aligned_system((1, 32, 32), geo, 16, operators=cache) is not system
+
+    def test_bad_cache(self):
+        r_front, r_back = self._targets()
+        with pytest.raises(ValueError, match="operators"):
+            panel_aligned_closed_form(r_front, r_back, LayerGeometry(D1, D2, _fov(32)), 16, operators={})
+
+    def test_planner_with_cache_is_bit_identical(self):
+        """``planner.run`` of a panel-aligned plan, and of a layered one from the closed form,
+        gives the same patterns bit for bit with a cache (cold and warm) as without."""
+        from gazelayer import optics, planner
+        from gazelayer.focus import Mode, ViewVolume
+        from gazelayer.opcache import OperatorCache
+        from gazelayer.scene import named
+
+        display = optics.prototype().window(24)
+        scene = named("shelf", 24)
+        cache = OperatorCache()
+        for mode, start, volume in (
+            (Mode.PANEL_ALIGNED, planner.LayeredStart.VARIFOCAL_THEN_BEST, ViewVolume(1.2, 1.0)),
+            (Mode.LAYERED, planner.LayeredStart.CLOSED_FORM, ViewVolume(1.4, 1.0)),
+        ):
+            config = planner.PlannerConfig(layered_start=start, ntf=planner.NTFSettings(max_iterations=3))
+            plan = planner.Planner(display, config).plan(planner.Target(1.1, volume))
+            assert plan.mode is mode
+            ref = list(planner.steps(plan, scene))
+            for _ in range(2):  # cold, then warm
+                got = list(planner.steps(plan, scene, operators=cache))
+                assert len(got) == len(ref)
+                for a, b in zip(ref, got):
+                    assert torch.equal(a.front, b.front) and torch.equal(a.back, b.back)
+            last = planner.run(plan, scene, operators=cache)
+            assert torch.equal(last.front, ref[-1].front) and torch.equal(last.back, ref[-1].back)
+        assert cache.stats.hits >= 4 and len(cache) == 2
+        with pytest.raises(ValueError, match="operators"):
+            planner.steps(plan, scene, operators="cache")

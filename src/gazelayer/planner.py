@@ -75,6 +75,7 @@ from gazelayer.focus import (
 from gazelayer.fusion import FusionSettings, limit_extent
 from gazelayer.fusion import Reading as FusionReading
 from gazelayer.layers import LayerGeometry
+from gazelayer.opcache import OperatorCache
 from gazelayer.optics import DisplaySpec
 from gazelayer.panel_aligned import panel_aligned_closed_form
 from gazelayer.scene import Scene
@@ -772,7 +773,7 @@ def _ntf(
                 count += 1
 
 
-def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
+def _work(plan: Plan, scene: Scene, init, operators: OperatorCache | None) -> Iterator[Step]:
     cfg, eye = plan.config, plan.display.eye
     if plan.mode is Mode.VARIFOCAL:
         back = render.dof_image(scene, plan.focus_dpt, eye, max_bytes=cfg.max_bytes)
@@ -784,7 +785,7 @@ def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         yield Step(1, 0, front, back, True)
         return
     if plan.mode is Mode.LAYERED:
-        yield from _layered(plan, scene, init)
+        yield from _layered(plan, scene, init, operators)
         return
     # panel-aligned: the two layer planes
     stack = render.focal_stack(scene, plan.stack_dpt, eye, max_bytes=cfg.max_bytes)
@@ -794,13 +795,14 @@ def _work(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         _geometry(plan, scene),
         plan.display.front_hw((scene.height, scene.width)),
         order=cfg.panel_aligned_order,
+        operators=operators,
     )
     yield Step(1, 0, front, back, cfg.panel_aligned_refine == 0)
     if cfg.panel_aligned_refine:
         yield from _ntf(plan, scene, stack, (front, back), cfg.refine_settings, 2)
 
 
-def _layered(plan: Plan, scene: Scene, init) -> Iterator[Step]:
+def _layered(plan: Plan, scene: Scene, init, operators: OperatorCache | None) -> Iterator[Step]:
     """The layered mode: the first pattern of ``plan.config.layered_start``, then NTF."""
     cfg, eye = plan.config, plan.display.eye
     floor = cfg.warm_floor
@@ -821,7 +823,7 @@ def _layered(plan: Plan, scene: Scene, init) -> Iterator[Step]:
 
     def closed_form(near, far):
         return panel_aligned_closed_form(
-            near, far, _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order
+            near, far, _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order, operators=operators
         )
 
     def split():
@@ -860,7 +862,13 @@ def _layered(plan: Plan, scene: Scene, init) -> Iterator[Step]:
         yield from _ntf(plan, scene, stack, closed, cfg.ntf, 2, candidates, beat=(front, back))
 
 
-def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | None = None) -> Iterator[Step]:
+def steps(
+    plan: Plan,
+    scene: Scene,
+    init: tuple[torch.Tensor, torch.Tensor] | None = None,
+    *,
+    operators: OperatorCache | None = None,
+) -> Iterator[Step]:
     """Run ``plan`` on ``scene``: an iterator of every intermediate :class:`Step` (Sec. 4).
 
     The scene must be sampled at the display's back pitch (its grid is the back layer's); the
@@ -873,6 +881,11 @@ def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | No
         init: the previous ``(front, back)`` patterns, used by the layered mode when
             ``plan.config.warm_start`` is set (and ignored otherwise); shapes must match the
             patterns this plan makes.
+        operators: a :class:`gazelayer.opcache.OperatorCache` the caller keeps across plans (the
+            runtime's decomposer owns one): the panel-aligned systems and their spectra of the
+            closed form (the panel-aligned mode's first step and the layered closed-form start)
+            are taken from it for a geometry planned before, bit-identical to building them;
+            ``None`` builds them afresh.
     """
     if not isinstance(plan, Plan):
         raise ValueError(f"plan must be a planner.Plan, got {type(plan).__name__}")
@@ -884,8 +897,10 @@ def steps(plan: Plan, scene: Scene, init: tuple[torch.Tensor, torch.Tensor] | No
             not isinstance(x, torch.Tensor) or tuple(x.shape) != s for x, s in zip(init, want)
         ):
             raise ValueError(f"init must be (front, back) tensors of shapes {want[0]} and {want[1]}")
+    if operators is not None and not isinstance(operators, OperatorCache):
+        raise ValueError(f"operators must be an OperatorCache or None, got {type(operators).__name__}")
     cost.check(plan_cost(plan, scene), plan.config.max_bytes)  # before any work
-    return _work(plan, scene, init)
+    return _work(plan, scene, init, operators)
 
 
 def max_steps(plan: Plan) -> int:
@@ -939,11 +954,13 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
     return cost.Cost.peak(rendering, stack + fit)
 
 
-def run(plan: Plan, scene: Scene, *, callback: Callback | None = None) -> Step:
-    """:func:`steps` to the end; ``callback(count, front, back)`` sees every step. Returns the
-    final step."""
+def run(
+    plan: Plan, scene: Scene, *, callback: Callback | None = None, operators: OperatorCache | None = None
+) -> Step:
+    """:func:`steps` to the end (``operators`` as there); ``callback(count, front, back)`` sees
+    every step. Returns the final step."""
     last = None
-    for last in steps(plan, scene):
+    for last in steps(plan, scene, operators=operators):
         if callback is not None:
             callback(last.count, last.front, last.back)
     return last

@@ -19,6 +19,7 @@ from gazelayer import optics
 from gazelayer.checks import real_number
 from gazelayer.layers import LayerGeometry
 from gazelayer.linop import Composition, LinearOperator
+from gazelayer.opcache import OperatorCache
 
 __all__ = [
     "Boundary",
@@ -314,11 +315,17 @@ def panel_aligned_system(
     geometry: LayerGeometry,
     front_px,
     boundary: Boundary = Boundary.SYMMETRIC,
+    *,
+    operators: OperatorCache | None = None,
 ) -> PanelAlignedSystem:
     """The log-domain system of Eq. 5 for the layers of ``geometry`` (front nearer:
     ``front_dpt >= back_dpt``; its field across the width of the back grid, its eye's pupil), the
     back grid ``back_shape = (C, H, W)`` and a front grid of ``front_px`` pixels across (int, or
-    ``(h, w)``; :func:`gazelayer.optics.front_hw`, at most the back grid)."""
+    ``(h, w)``; :func:`gazelayer.optics.front_hw`, at most the back grid).
+
+    With ``operators`` (a :class:`gazelayer.opcache.OperatorCache`) an equal system built before
+    (the same grids, disc diameter and boundary) is returned from it, with the transfer functions
+    and spectra already computed on it; a new one is kept there."""
     if not isinstance(geometry, LayerGeometry):
         raise ValueError(f"geometry must be a LayerGeometry, got {type(geometry).__name__}")
     if geometry.front_dpt < geometry.back_dpt:
@@ -331,5 +338,11 @@ def panel_aligned_system(
     h, w = optics.front_hw((hh, ww), front_px)
     if h > hh or w > ww:
         raise ValueError(f"front_px {(h, w)} must be at most the back grid {(hh, ww)}")
+    if operators is not None and not isinstance(operators, OperatorCache):
+        raise ValueError(f"operators must be an OperatorCache or None, got {type(operators).__name__}")
     diameter = optics.coc_px(geometry.front_dpt, geometry.back_dpt, geometry.fov_rad / ww, geometry.pupil_m)
-    return PanelAlignedSystem((c, h, w), (c, hh, ww), float(diameter), boundary)
+    system = PanelAlignedSystem((c, h, w), (c, hh, ww), float(diameter), boundary)
+    if operators is None:
+        return system
+    # the system is its own key: its equality and hash are its grids, diameter and boundary
+    return operators.get(("panel_aligned_system", system), lambda: system)

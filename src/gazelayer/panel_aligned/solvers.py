@@ -12,6 +12,7 @@ import torch
 
 from gazelayer.checks import image_tensor
 from gazelayer.layers import LayerGeometry
+from gazelayer.opcache import OperatorCache
 from gazelayer.panel_aligned.dct import area_mean_dct, dct2, idct2, replicate_dct
 from gazelayer.panel_aligned.operators import Boundary, PanelAlignedSystem, mirror, panel_aligned_system
 
@@ -245,9 +246,9 @@ def system_closed_form(
     return _intensities(*log_closed_form(system, lf, lb, order))
 
 
-def _system(r_back, geometry, front_px, boundary) -> PanelAlignedSystem:
+def _system(r_back, geometry, front_px, boundary, operators=None) -> PanelAlignedSystem:
     image_tensor("r_back", r_back, unit_range=True, range_tol=1e-4)
-    return panel_aligned_system(tuple(r_back.shape), geometry, front_px, boundary)
+    return panel_aligned_system(tuple(r_back.shape), geometry, front_px, boundary, operators=operators)
 
 
 def panel_aligned_iterate(
@@ -293,6 +294,7 @@ def panel_aligned_closed_form(
     order: int = 10,
     boundary: Boundary = Boundary.SYMMETRIC,
     floor: float = LOG_FLOOR,
+    operators: OperatorCache | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Panel-aligned decomposition in closed form: Eq. 6 with Eq. 7's weights, in the Fourier
     domain, so that every ``order`` costs the same eight FFTs (Sec. 3.5).
@@ -301,10 +303,12 @@ def panel_aligned_closed_form(
     iteration with the same boundary (see :func:`log_closed_form`). The paper's m = 10 is the
     default. To refine with NTF, pass the result as ``init=(front, back)`` to
     :func:`gazelayer.decompose.ntf`. For many calls on one geometry, build the system once and
-    call :func:`system_closed_form` (the spectra are then computed once).
+    call :func:`system_closed_form` (the spectra are then computed once), or pass ``operators``
+    (a :class:`gazelayer.opcache.OperatorCache`): the system of an equal geometry is then taken
+    from it, its spectra computed at most once (the result is bit-identical either way).
 
     Returns:
         ``(front (C, h, w), back (C, H, W))``: transmittances in [0, 1].
     """
-    system = _system(r_back, geometry, front_px, boundary)
+    system = _system(r_back, geometry, front_px, boundary, operators)
     return system_closed_form(system, r_front, r_back, order=order, floor=floor)

@@ -6,7 +6,9 @@ each :class:`~gazelayer.runtime.worker.Job` it runs the job's :class:`gazelayer.
 :func:`gazelayer.planner.steps` and publishes every step as :class:`Patterns` -- the same steps
 :class:`gazelayer.displays.Ours` runs to the end, so the runtime shows exactly the display the
 studies evaluate. The job's previous patterns are the warm start of a layered plan when the
-planner's configuration asks for one (``PlannerConfig.warm_start``).
+planner's configuration asks for one (``PlannerConfig.warm_start``). The decomposer owns an
+:class:`gazelayer.opcache.OperatorCache` for its life, so a geometry planned again reuses its
+panel-aligned system and spectra.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import math
 from collections.abc import Iterator
 
 from gazelayer import planner
+from gazelayer.opcache import OperatorCache
 from gazelayer.optics import DisplaySpec
 from gazelayer.runtime.worker import Decomposer, Job, Patterns
 from gazelayer.scene import Scene
@@ -37,10 +40,12 @@ def make_decomposer(scene: Scene, display: DisplaySpec) -> Decomposer:
     if not math.isclose(scene.fov_rad, display.fov_rad, rel_tol=1e-6):
         raise ValueError(f"scene.fov_rad {scene.fov_rad} differs from the display's {display.fov_rad}")
 
+    operators = OperatorCache()  # this decomposer's built operators, kept across its jobs
+
     def decompose(job: Job) -> Iterator[Patterns]:
         if job.plan.display != display:
             raise ValueError("the job's plan is for another display than this decomposer's")
-        steps = planner.steps(job.plan, scene, job.init)
+        steps = planner.steps(job.plan, scene, job.init, operators=operators)
         with contextlib.closing(steps):  # a superseded job closes this generator, and so the work
             for s in steps:
                 yield Patterns(
