@@ -59,7 +59,7 @@ def scene_and_volume(name: str, size: int) -> tuple[Scene, ViewVolume]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", type=int, default=256, help="back-panel pixels across")
-    ap.add_argument("--repeats", type=int, default=1, help="timed runs per variant (median)")
+    ap.add_argument("--repeats", type=int, default=1, help="timed runs per variant (the minimum is kept)")
     ap.add_argument("--scenes", default=",".join(SCENES), help=f"comma-separated, of {','.join(SCENES)}")
     ap.add_argument("--json", help="write every variant's figures to this file")
     args = ap.parse_args(argv)

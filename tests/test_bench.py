@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from gazelayer import bench, decompose, layers, optics, planner, render
+from gazelayer import bench, decompose, layers, optics, planner, render, timing
 from gazelayer.cli import main as cli_main
 
 FOV_32 = optics.prototype().window(32).back.fov_rad
@@ -170,6 +170,50 @@ class TestTiming:
             bench.copy_bandwidth("cpu", n_bytes=2)
 
 
+class TestInterleaved:
+    def test_order_and_fields(self):
+        calls = []
+        a, b = (lambda: calls.append("a")), (lambda: calls.append("b"))
+        ta, tb = timing.interleaved([a, b], "cpu", repeats=3, warmup=1)
+        assert calls == ["a", "b"] + ["a", "b"] * 3  # warm-ups, then A, B, A, B, ...
+        for t in (ta, tb):
+            assert len(t.wall_ms) == len(t.cpu_ms) == len(t.minor_faults) == 3
+            assert t.ms == min(t.wall_ms) and t.cpu == min(t.cpu_ms) and t.spread >= 0
+            assert set(t.to_json()) == {
+                "ms",
+                "median_ms",
+                "cpu_ms",
+                "spread",
+                "minor_faults_per_call",
+                "runs",
+            }
+
+    def test_counts_page_faults_and_cpu(self):
+        """Touching 64 MiB of fresh memory (above glibc's largest mmap threshold, so mapped anew)
+        faults in every page: 16 k of 4 KiB, or 32 where transparent huge pages (2 MiB) back it;
+        busy work takes CPU time."""
+
+        def touch():
+            np.ones(1 << 24, dtype=np.float32)
+
+        def busy():
+            x = 0
+            for i in range(200_000):
+                x += i
+
+        fresh, work = timing.interleaved([touch, busy], "cpu", repeats=2)
+        assert fresh.faults_per_call >= 16
+        assert max(work.cpu_ms) > 0
+
+    def test_invalid(self):
+        with pytest.raises(ValueError, match="repeats"):
+            timing.interleaved([lambda: None], "cpu", repeats=0)
+        with pytest.raises(ValueError, match="fns"):
+            timing.interleaved([], "cpu")
+        with pytest.raises(ValueError, match="runs"):
+            timing.Timing((), (), (), (), ())
+
+
 class TestFloorBytes:
     """The floor counts the bytes of every pass over every pupil view and slice (issue 19)."""
 
@@ -192,23 +236,69 @@ class TestFloorBytes:
 
 class TestRunBench:
     def test_report_and_json_schema(self):
-        report = bench.run_bench("cpu", 16, repeats=1, cases=["perceive", "panel_aligned", "align"])
+        cases = ["perceive", "perceive_eq1", "panel_aligned", "align"]
+        report = bench.run_bench("cpu", 16, repeats=2, cases=cases)
         data = report.to_json()
-        assert set(data) == {"device", "threads", "copy_gb_per_s", "cases"}
+        assert set(data) == {"device", "threads", "repeats", "loadavg", "copy_gb_per_s", "cases"}
         assert data["device"] == "cpu" and data["threads"] == torch.get_num_threads()
-        assert data["copy_gb_per_s"] > 0
-        assert [c["name"] for c in data["cases"]] == ["perceive", "panel_aligned", "align"]
+        assert data["copy_gb_per_s"] > 0 and data["repeats"] == 2 and len(data["loadavg"]) == 3
+        assert [c["name"] for c in data["cases"]] == cases
         for c in data["cases"]:
-            assert set(c) == {"name", "size", "ms", "baseline_ms", "floor_ms", "x_floor", "detail"}
-            assert c["size"] == 16 and c["ms"] > 0 and c["floor_ms"] > 0
+            assert set(c) == bench.CASE_KEYS
+            assert c["size"] == 16 and c["ms"] > 0 and c["floor_ms"] > 0 and c["cpu_ms"] >= 0
             assert c["x_floor"] == pytest.approx(c["ms"] / c["floor_ms"])
-        assert data["cases"][2]["baseline_ms"] is None
-        assert data["cases"][0]["baseline_ms"] > 0
+            runs = c["timing"]["ms"]["runs"]
+            assert len(runs["wall_ms"]) == 2 and c["ms"] == min(runs["wall_ms"])  # the minimum
+            assert c["minor_faults_per_call"] >= 0 and c["timing"]["ms"]["spread"] >= 0
+        perceive, eq1, closed, aligned = data["cases"]
+        assert aligned["baseline_ms"] is None and aligned["timing"]["baseline_ms"] is None
+        for c in (perceive, eq1, closed):
+            assert c["baseline_ms"] == min(c["timing"]["baseline_ms"]["runs"]["wall_ms"])
+            assert c["ratio"] == pytest.approx(c["baseline_ms"] / c["ms"])
+        # the rows that compare eyes say so; the sparse baseline runs Eq. 1's grid like its row
+        assert perceive["eyes"] == "accurate vs Eq. 1" and perceive["detail"]["views"] > 1
+        assert eq1["eyes"] == closed["eyes"] == bench.SAME_EYE
         # same outputs as the baselines
-        assert report.cases[0].max_abs_diff < 1e-4 and report.cases[1].max_abs_diff < 1e-4
+        assert report.cases[1].max_abs_diff < 1e-4 and report.cases[2].max_abs_diff < 1e-4
         table = report.table()
-        for word in ("device cpu", "threads", "float32", "16x16", "x floor", "baseline ms"):
+        for word in ("device cpu", "threads", "float32", "16x16", "x floor", "baseline ms", "cpu ms", "eyes"):
             assert word in table
+
+    def test_panel_aligned_planned(self):
+        """Warm and cold rows of the closed form as the planner pays it, beside ten Jacobi steps
+        (the same patterns with and without the cache, else the case raises)."""
+        report = bench.run_bench("cpu", 16, repeats=1, cases=["panel_aligned_planned"])
+        warm, cold = report.cases
+        assert (warm.name, cold.name) == ("panel_aligned_planned:warm", "panel_aligned_planned:cold")
+        assert warm.detail["warm"] and not cold.detail["warm"]
+        assert warm.baseline_ms == cold.baseline_ms > 0 and warm.max_abs_diff < 0.05
+        d = warm.detail
+        assert d["cache"]["hits"] >= 2 and d["cache"]["misses"] == 1  # built once, then reused
+        assert d["cached_over_prebuilt"] == pytest.approx(
+            d["closed_form_cached_ms"] / d["closed_form_prebuilt_ms"]
+        )
+
+    def test_time_to_quality(self, monkeypatch):
+        """Three scenes at each size, the first step within 1 dB of the converged or at 40 dB."""
+        from gazelayer.bench import targets
+
+        monkeypatch.setattr(targets, "QUALITY_SIZES", (12,))
+        report = bench.run_bench("cpu", 16, repeats=1, cases=["time_to_quality"])
+        assert [(c.name, c.size) for c in report.cases] == [
+            (f"time_to_quality:{s}", n) for n in (12, 16) for s in ("wall", "planes", "shelf")
+        ]
+        for c in report.cases:
+            d = c.detail
+            assert d["criterion_db"] == min(d["converged_db"] - 1.0, 40.0) and d["threads"] == 1
+            k = d["step"]
+            if k is None:
+                assert c.ms is None and all(p < d["criterion_db"] for p in d["psnr_db"])
+                continue
+            assert d["psnr_db"][k] >= d["criterion_db"] and all(
+                p < d["criterion_db"] for p in d["psnr_db"][:k]
+            )
+            assert c.ms == d["step_ms"][k] and c.cpu_ms == d["step_cpu_ms"][k] >= 0
+        json.dumps(report.to_json())
 
     def test_invalid(self):
         with pytest.raises(ValueError, match="cases"):
@@ -241,7 +331,7 @@ class TestCLI:
         assert rc == 0
         data = json.loads(out.read_text())
         assert [c["name"] for c in data["cases"]] == ["perceive", "frame_varifocal"]
-        assert set(data["cases"][1]) == {"name", "size", "ms", "baseline_ms", "floor_ms", "x_floor", "detail"}
+        assert set(data["cases"][1]) == bench.CASE_KEYS
         assert "frame_varifocal" in capsys.readouterr().out
 
     def test_bad_arguments(self, capsys):

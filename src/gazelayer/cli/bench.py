@@ -1,5 +1,5 @@
-"""``gazelayer bench``: median ms of the numerical core beside naive baselines and the
-memory-bandwidth floor (issue 10; :mod:`gazelayer.bench`)."""
+"""``gazelayer bench``: ms of the numerical core beside naive baselines and the memory-bandwidth
+floor, interleaved (issues 10, 28; :mod:`gazelayer.bench`)."""
 
 from __future__ import annotations
 
@@ -13,13 +13,16 @@ __all__ = ["register", "CASE_NAMES"]
 CASE_NAMES = (
     "focal_stack",
     "perceive",
+    "perceive_eq1",
     "ntf_iteration",
     "panel_aligned",
+    "panel_aligned_planned",
     "align",
     "frame_varifocal",
     "frame_panel_aligned",
     "frame_layered",
     "time_to_target",
+    "time_to_quality",
 )
 
 
@@ -39,16 +42,21 @@ def register(subparsers) -> None:
         "bench",
         help="benchmark the numerical core against naive baselines and the bandwidth floor",
         description=(
-            "Median ms (after a warm-up) of focal-stack rendering, the two-layer forward model "
-            "(Eq. 2, perceive), one NTF iteration (Eq. 4), the panel-aligned closed form (Eq. 6), "
-            "pattern alignment (Sec. 3.6), a whole frame per mode and the time from a new target "
+            "Minimum ms of interleaved repeats (A, B, A, B, after a warm-up), with CPU time, the "
+            "repeats' spread and page faults per call, of focal-stack rendering, the two-layer "
+            "forward model (Eq. 2, perceive: the accurate eye against Eq. 1's grid; perceive_eq1: "
+            "Eq. 1's grid), one NTF iteration (Eq. 4), the panel-aligned closed form (Eq. 6) on a "
+            "prebuilt system and as the planner pays it (panel_aligned_planned, warm and cold), "
+            "pattern alignment (Sec. 3.6), a whole frame per mode, the time from a new target "
             "(a gaze jump) to its first pattern and to a pattern within 1 dB of the converged one "
-            "(time_to_target, per mode and layered start), each beside a naive baseline "
-            "run in the same process on the same inputs (scipy.sparse matrices for Eq. 2, m = 10 "
-            "Jacobi iterations of Eq. 5 for Eq. 6, a per-depth-layer loop for rendering, the "
-            "paper's transparent start for time_to_target) and the floor: the bytes the algorithm "
-            "must touch (per pupil view and slice for the two-layer model) at the copy bandwidth "
-            "measured in the same run. The table names the device, threads, dtype, sizes and bandwidth."
+            "(time_to_target, per mode and layered start) and to a good pattern (time_to_quality: "
+            "within 1 dB or at 40 dB, three scenes, 96 px and --size, one thread), each beside a "
+            "naive baseline run in the same process on the same inputs (scipy.sparse matrices for "
+            "Eq. 2, m = 10 Jacobi iterations of Eq. 5 for Eq. 6, a per-depth-layer loop for "
+            "rendering, the paper's transparent start for time_to_target; a row whose two sides "
+            "run different eyes says so) and the floor: the bytes the algorithm must touch (per "
+            "pupil view and slice for the two-layer model) at the copy bandwidth measured in the "
+            "same run. The table names the device, threads, dtype, sizes, bandwidth and load."
         ),
         epilog=(
             "Cases: " + ", ".join(CASE_NAMES) + ". The sparse baseline runs up to 256^2 only. "
@@ -67,7 +75,7 @@ def register(subparsers) -> None:
         type=int,
         default=5,
         metavar="N",
-        help="timed runs per figure, the median is reported (default 5)",
+        help="interleaved timed runs per figure, the minimum is reported (default 5; ratios want 5 or more)",
     )
     p.add_argument(
         "--threads",
@@ -87,8 +95,9 @@ def register(subparsers) -> None:
     )
     options.add_json(
         p,
-        '{"device", "threads", "copy_gb_per_s", "cases": [{"name", "size", "ms", "baseline_ms", "floor_ms", '
-        '"x_floor", "detail"}]}',
+        '{"device", "threads", "repeats", "loadavg", "copy_gb_per_s", "cases": [{"name", "size", "ms", '
+        '"cpu_ms", "baseline_ms", "baseline_cpu_ms", "ratio", "cpu_ratio", "eyes", "floor_ms", "x_floor", '
+        '"minor_faults_per_call", "timing", "detail"}]}',
     )
     p.set_defaults(func=_run)
 
