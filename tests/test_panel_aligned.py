@@ -349,3 +349,26 @@ class TestOperatorCache:
         assert cache.stats.hits >= 4 and len(cache) == 2
         with pytest.raises(ValueError, match="operators"):
             planner.steps(plan, scene, operators="cache")
+
+
+@pytest.mark.parametrize(
+    "front, back, diameter",
+    [
+        ((8, 8), (16, 16), 3.3),
+        ((6, 10), (18, 20), 5.7),
+        ((9, 7), (18, 21), 1.0),
+        ((5, 5), (5, 5), 2.0),
+        ((7, 9), (14, 18), 0.0),
+    ],
+)
+def test_ab_transfer_in_closed_form_equals_impulse_response(front, back, diameter):
+    """For an integer ratio the transfer function of ``AB = D C^2 U`` is summed over the aliases
+    of each front frequency (no operator applied); it equals ``AB``'s response to the pixel at
+    the origin, and the disc's half matches ``optics.disc_transfer``."""
+    from gazelayer.panel_aligned.operators import PanelAlignedSystem
+
+    system = PanelAlignedSystem((1, *front), (1, *back), diameter, Boundary.CIRCULAR)
+    c_hat, t_hat = system.transfer64()
+    c_ref, t_ref = system._transfer64_impulse()
+    assert torch.equal(c_hat, c_ref) and t_hat.shape == t_ref.shape == (front[0], front[1] // 2 + 1)
+    torch.testing.assert_close(t_hat, t_ref, atol=1e-13, rtol=0)

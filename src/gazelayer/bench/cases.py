@@ -337,8 +337,12 @@ class Bench:
             "closed_form_prebuilt_ms": t_pre.ms,
             "closed_form_cached_ms": t_cached.ms,
             "closed_form_built_ms": t_fresh.ms,
+            "closed_form_prebuilt_cpu_ms": t_pre.cpu,
+            "closed_form_cached_cpu_ms": t_cached.cpu,
+            "closed_form_built_cpu_ms": t_fresh.cpu,
             "cached_over_prebuilt": t_cached.ms / t_pre.ms,
             "built_over_prebuilt": t_fresh.ms / t_pre.ms,
+            "cached_over_prebuilt_cpu": t_cached.cpu / max(t_pre.cpu, 1e-9),
             "cache": dataclasses.asdict(cache.stats),
             "closed_form_timing": {
                 "prebuilt": t_pre.to_json(),
@@ -363,8 +367,9 @@ class Bench:
                             if label == "warm"
                             else "(built in the call)"
                         )
-                        + f"; the closed form alone: prebuilt {t_pre.ms:.2f} ms, through the cache "
-                        f"{t_cached.ms:.2f} ms ({t_cached.ms / t_pre.ms:.2f}x), built {t_fresh.ms:.2f} ms "
+                        + f"; the closed form alone (wall / CPU ms): prebuilt {t_pre.ms:.2f} / "
+                        f"{t_pre.cpu:.2f}, through the cache {t_cached.ms:.2f} / {t_cached.cpu:.2f} "
+                        f"({t_cached.ms / t_pre.ms:.2f}x), built {t_fresh.ms:.2f} / {t_fresh.cpu:.2f} "
                         f"({t_fresh.ms / t_pre.ms:.2f}x)"
                     ),
                     max_abs_diff=diff,

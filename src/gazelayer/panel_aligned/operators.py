@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import math
 from dataclasses import dataclass, field
 
 import torch
@@ -239,6 +240,32 @@ class AreaDownsample(LinearOperator):
         return self._up._forward(x) * self._scale
 
 
+def _replication_gain(n_lo: int, n_hi: int) -> torch.Tensor:
+    """``|G(K)|^2 / s^2`` on the ``n_hi``-point DFT axis, ``G`` the transfer of replicating each
+    of ``n_lo`` pixels ``s = n_hi / n_lo`` times (``G(K) = sum_r exp(-2 pi i K r / n_hi)``): the
+    Fejer kernel ``(sin(pi K / n_lo) / (s sin(pi K / n_hi)))^2``, 1 at ``K = 0``, float64."""
+    s = n_hi // n_lo
+    k = torch.arange(n_hi, dtype=torch.float64)
+    den = s * torch.sin(math.pi * k / n_hi)
+    gain = (torch.sin(math.pi * k / n_lo) / torch.where(k == 0, 1.0, den)) ** 2
+    gain[0] = 1.0
+    return gain
+
+
+def _ab_transfer(c_full: torch.Tensor, front_hw: tuple[int, int]) -> torch.Tensor:
+    """The transfer function of ``AB = D C^2 U`` on the circular front grid (``rfft2`` layout,
+    real, in ``[0, 1]``) from the disc's ``c_full`` ``(H, W)`` (``fft2`` layout) for an integer
+    resolution ratio ``(s_y, s_x) = (H / h, W / w)``: ``U`` replicates, so front frequency ``k``
+    reaches the back frequencies ``k + j (h, w)`` with the gain ``G`` of
+    :func:`_replication_gain`, and ``D = U^T / (s_y s_x)`` folds them back:
+    ``t(k) = sum_j |G(k + j h)|^2 c(k + j h)^2 / (s_y s_x)^2`` (separable ``G``)."""
+    (hh, ww), (h, w) = c_full.shape, front_hw
+    sy, sx = hh // h, ww // w
+    weighted = c_full**2 * _replication_gain(h, hh)[:, None] * _replication_gain(w, ww)[None, :]
+    t = weighted.reshape(sy, h, sx, w).sum(dim=(0, 2))
+    return t[:, : w // 2 + 1].clamp(0.0, 1.0).contiguous()
+
+
 @dataclass(frozen=True)
 class PanelAlignedSystem:
     """The log-domain system of Eq. 5 on given grids (see the module docstring).
@@ -271,6 +298,17 @@ class PanelAlignedSystem:
         return self.memo("transfer64", self._transfer64)
 
     def _transfer64(self) -> tuple[torch.Tensor, torch.Tensor]:
+        (_, h, w), (_, hh, ww) = self.front_shape, self.back_shape
+        if hh % h or ww % w:
+            return self._transfer64_impulse()
+        c_hat = optics.disc_transfer((hh, ww), self.diameter_px, dtype=torch.float64)
+        # the disc is even along x: the other half of the fft2 layout mirrors the rfft2 one
+        c_full = torch.cat([c_hat, c_hat[:, 1 : ww - ww // 2].flip(1)], dim=1)
+        return c_hat, _ab_transfer(c_full, (h, w))
+
+    def _transfer64_impulse(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`transfer64` from ``AB``'s response to the pixel at the origin, applied in
+        space (any resolution ratio; for an integer one it equals :func:`_ab_transfer`)."""
         (_, h, w), (_, hh, ww) = self.front_shape, self.back_shape
         c_hat = optics.disc_transfer((hh, ww), self.diameter_px, dtype=torch.float64)
         circ = PanelAlignedSystem((1, h, w), (1, hh, ww), self.diameter_px, Boundary.CIRCULAR)
