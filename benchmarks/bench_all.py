@@ -4,8 +4,9 @@
     python benchmarks/bench_all.py --sizes 256 720 1440 --cases panel_aligned,frame_varifocal
     python benchmarks/bench_all.py --device cuda --sizes 1440 --json out/bench.json
 
-Each size prints the table of ``gazelayer bench`` (median ms, baseline ms and ratio, floor ms and
-"x floor", device, threads, dtype, sizes); ``--json F`` writes ``F`` for a single size, else
+Each size prints the table of ``gazelayer bench`` (minimum ms of interleaved repeats with CPU ms,
+spread and page faults, baseline ms and ratio, the eyes compared, floor ms and "x floor", device,
+threads, dtype, sizes, load); ``--json F`` writes ``F`` for a single size, else
 ``F`` with ``-<size>`` before its suffix for each size.
 """
 
