@@ -66,9 +66,9 @@ previous target's converged patterns as the warm start, after a small move (0.12
 jump (0.5 dpt), on the benchmark scene (whose noise wall the varifocal image already fits within
 1 dB) and on :func:`bench_planes_scene` (``planes/``: two planes at the volume's ends, where it
 does not); the paper's start (transparent) runs the paper's NTF
-(:meth:`gazelayer.planner.NTFSettings.paper`, the baseline), every other start the default NTF.
+(:meth:`gazelayer.decompose.NTFSettings.paper`, the baseline), every other start the default NTF.
 Beside them, on both scenes: coarse-to-fine (``-coarse``:
-:attr:`gazelayer.planner.NTFSettings.coarse_iterations` 10) from the paper's start and from the
+:attr:`gazelayer.decompose.NTFSettings.coarse_iterations` 10) from the paper's start and from the
 default one, and from the default start momentum without the line search (``-no-line-search``)
 and the over-relaxed updates alone (``-plain``: neither momentum nor the line search). The runs
 of one scene are interleaved; each step's time is the minimum over the repeats. ``detail`` keeps

@@ -185,9 +185,9 @@ class Bench:
             weights,
             self.geometry(*LAYERED_DPT),
             self.front_hw,
-            max_iterations=iterations,
-            tol=0.0,
-            sampling=sampling,
+            decompose.NTFSettings(
+                iterations, 0.0, relaxation=1.0, momentum=False, line_search=False, sampling=sampling
+            ),
         )
 
     def ntf_iteration(self) -> CaseResult:
@@ -244,9 +244,7 @@ class Bench:
             weights,
             self.geometry(near, far),
             self.front_hw,
-            max_iterations=1,
-            tol=0.0,
-            sampling=_EQ1,
+            decompose.NTFSettings(1, 0.0, relaxation=1.0, momentum=False, line_search=False, sampling=_EQ1),
         )
         return CaseResult.timed(
             "ntf_iteration",

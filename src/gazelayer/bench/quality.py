@@ -36,7 +36,7 @@ WITHIN_DB = 1.0
 #: ... or one at this PSNR or above (time to quality: issue 19 showed that "within 1 dB" alone is
 #: ill-posed where the display shows a scene exactly)
 ENOUGH_DB = 40.0
-_CONVERGED = planner.NTFSettings(max_iterations=100, tol=1e-4, relaxation=1.0)
+_CONVERGED = decompose.NTFSettings(max_iterations=100, tol=1e-4, relaxation=1.0)
 
 
 @dataclass(frozen=True)
@@ -200,10 +200,10 @@ def converged_patterns(scene: Scene, plan: planner.Plan) -> list[tuple[torch.Ten
     """Candidates for the converged patterns of ``plan``'s target, each run to a relative change
     of 1e-4 (at most 100 iterations): the paper's decomposition (transparent start, or the closed
     form in the panel-aligned mode, Eq. 4 as printed in its ratio-of-sums form) and the same
-    from the closed form with over-relaxed updates (:attr:`gazelayer.planner.NTFSettings.relaxation`
+    from the closed form with over-relaxed updates (:attr:`gazelayer.decompose.NTFSettings.relaxation`
     2), which reaches a better optimum where Eq. 4's steps crawl (the two-plane scene), and that
-    with momentum (:attr:`gazelayer.planner.NTFSettings.momentum`), better still there, and that
-    with the line search (:attr:`gazelayer.planner.NTFSettings.line_search`), and the last from
+    with momentum (:attr:`gazelayer.decompose.NTFSettings.momentum`), better still there, and that
+    with the line search (:attr:`gazelayer.decompose.NTFSettings.line_search`), and the last from
     the depth split (:func:`gazelayer.decompose.depth_split`), the best there.
     :meth:`Reference.of` takes the one the judging eye rates best."""
     out = []

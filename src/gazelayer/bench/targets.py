@@ -10,7 +10,7 @@ import dataclasses
 
 import torch
 
-from gazelayer import align, displays, optics, planner, scene
+from gazelayer import align, decompose, displays, optics, planner, scene
 from gazelayer.bench.inputs import (
     LAYERED_DPT,
     PANEL_ALIGNED_DPT,
@@ -29,15 +29,15 @@ __all__ = ["time_to_target_case", "time_to_quality_case", "QUALITY_SIZES", "QUAL
 #: the previous targets of ``time_to_target``: the layered volume moved by these (dpt)
 _MOVES_DPT = {"small": -0.12, "jump": 0.5}
 #: the paper's NTF (Eq. 4) in ``time_to_target``, from its transparent start (the baseline)
-_PAPER = planner.NTFSettings.paper()
+_PAPER = decompose.NTFSettings.paper()
 #: ``time_to_target``'s options beside the default NTF (from the default start, and
 #: coarse-to-fine from the paper's too): coarse-to-fine (half-resolution iterations before the
 #: full NTF; the coarse fit of both benchmark scenes has converged after 10: the same PSNR after
 #: 30), momentum without the line search, and neither (the over-relaxed updates alone)
 _OPTIONS = {
-    "coarse": planner.NTFSettings(coarse_iterations=10),
-    "no-line-search": planner.NTFSettings(line_search=False),
-    "plain": planner.NTFSettings(momentum=False, line_search=False),
+    "coarse": decompose.NTFSettings(coarse_iterations=10),
+    "no-line-search": decompose.NTFSettings(line_search=False),
+    "plain": decompose.NTFSettings(momentum=False, line_search=False),
 }
 #: ``time_to_quality`` runs at these sizes and at the benchmark's own
 QUALITY_SIZES = (96,)
@@ -77,7 +77,7 @@ def _variants(bench) -> list[tuple]:
     paper = planner.LayeredStart.TRANSPARENT
 
     def cold(start, ntf=None):  # the paper's start with the paper's NTF
-        ntf = ntf or (_PAPER if start is paper else planner.NTFSettings())
+        ntf = ntf or (_PAPER if start is paper else decompose.NTFSettings())
         return planner.PlannerConfig(layered_start=start, ntf=ntf)
 
     for start in planner.LayeredStart:
@@ -104,7 +104,7 @@ def _variants(bench) -> list[tuple]:
     return variants
 
 
-def _ntf_of(plan: planner.Plan) -> planner.NTFSettings | None:
+def _ntf_of(plan: planner.Plan) -> decompose.NTFSettings | None:
     return {Mode.LAYERED: plan.config.ntf, Mode.PANEL_ALIGNED: plan.config.refine_settings}.get(plan.mode)
 
 
