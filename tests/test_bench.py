@@ -12,6 +12,7 @@ import torch
 
 from gazelayer import bench, decompose, layers, optics, planner, render, timing
 from gazelayer.cli import main as cli_main
+from gazelayer.focus import ViewVolume
 
 FOV_32 = optics.prototype().window(32).back.fov_rad
 
@@ -287,9 +288,11 @@ class TestRunBench:
 
     def test_time_to_quality(self, monkeypatch):
         """Three scenes at each size, the first step within 1 dB of the converged or at 40 dB."""
-        from gazelayer.bench import targets
+        from gazelayer.bench import quality, targets
 
         monkeypatch.setattr(targets, "QUALITY_SIZES", (12,))
+        monkeypatch.setattr(targets, "PEER_MAX_ITERATIONS", 8)  # a short peer and reference
+        monkeypatch.setattr(quality, "_CONVERGED", decompose.NTFSettings(max_iterations=10, tol=1e-4))
         report = bench.run_bench("cpu", 16, repeats=1, cases=["time_to_quality"])
         assert [(c.name, c.size) for c in report.cases] == [
             (f"time_to_quality:{s}", n) for n in (12, 16) for s in ("wall", "planes", "shelf")
@@ -305,7 +308,42 @@ class TestRunBench:
                 p < d["criterion_db"] for p in d["psnr_db"][:k]
             )
             assert c.ms == d["step_ms"][k] and c.cpu_ms == d["step_cpu_ms"][k] >= 0
+            # the peer: judged alike, from the same depth split (its first step), same eye
+            peer = d["peer"]
+            assert c.baseline == "autograd + Adam" and c.eyes == bench.SAME_EYE
+            assert len(peer["psnr_db"]) == len(peer["step_ms"]) >= 1
+            kp = peer["step"]
+            if kp is not None:
+                assert c.baseline_ms == peer["step_ms"][kp] and peer["psnr_db"][kp] >= d["criterion_db"]
         json.dumps(report.to_json())
+
+    def test_adam_peer(self):
+        """The peer starts from the depth split, takes the asked Adam steps through the
+        differentiable model, keeps the patterns in [0, 1] and lowers Eq. 3's objective."""
+        from gazelayer.bench.measure import fit_model
+        from gazelayer.bench.peer import adam_steps
+
+        display = optics.prototype().window(16)
+        scene = bench.bench_planes_scene(16)
+        plan = planner.Planner(display).plan(planner.Target(1.15, ViewVolume(1.3, 1.0)))
+        steps = list(adam_steps(plan, scene, iterations=25))
+        assert [s.ntf_iterations for s in steps] == list(range(26)) and steps[-1].final
+        split = decompose.depth_split(
+            scene.color, scene.depth_dpt, plan.front_dpt, plan.back_dpt, (8, 8), floor=plan.config.warm_floor
+        )
+        assert torch.equal(steps[0].front, split[0]) and torch.equal(steps[0].back, split[1])
+        stack = render.focal_stack(scene, plan.stack_dpt, display.eye)
+        geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad)
+        model = fit_model(geometry, (8, 8), (16, 16), plan.stack_dpt)
+
+        def objective(s):
+            return float(decompose.weighted_objective(stack, model.perceive(s.front, s.back), plan.weights))
+
+        assert objective(steps[-1]) < 0.9 * objective(steps[0])
+        assert all(0 <= float(s.front.min()) and float(s.back.max()) <= 1 for s in steps)
+        assert not any(s.front.requires_grad or s.back.requires_grad for s in steps)
+        with pytest.raises(ValueError, match="iterations"):
+            next(adam_steps(plan, scene, iterations=-1))
 
     def test_invalid(self):
         with pytest.raises(ValueError, match="cases"):

@@ -79,8 +79,10 @@ every step's time, CPU time, spread and PSNR, and the PSNR of the last step show
 pattern: the first step within 1 dB of the converged PSNR or at 40 dB or above, whichever comes
 first (:data:`~gazelayer.bench.quality.ENOUGH_DB`: "within 1 dB" alone is ill-posed where the
 display shows a scene exactly), on the wall and the two planes (the layered volume) and the
-built-in shelf (the planner's own target for a gaze at the field's centre, 2 deg accuracy), at
-96 px and the benchmark's size, on one thread; no alignment is added.
+built-in shelf (0.8-1.3 dpt: most of its frame), at 96 px and the benchmark's size, on one
+thread, beside the peer a researcher would write instead: plain PyTorch, autograd and Adam on the
+same eye from the same depth split (:func:`gazelayer.bench.peer.adam_steps`), timed interleaved
+with it; ``detail`` has both at "within 1 dB" alone too. No alignment is added.
 
 The package follows the seams: :mod:`~gazelayer.bench.measure` (bandwidth, floors, differences),
 :mod:`~gazelayer.bench.inputs` (scenes, geometry, calibration), :mod:`~gazelayer.bench.baselines`,

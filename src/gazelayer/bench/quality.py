@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -115,13 +115,17 @@ class Reference:
         return Reference(stack, plan.weights, judge, best)
 
 
-def _timed_steps(maker: planner.Planner, plan: planner.Plan, scene: Scene, init, device, operators):
+#: what makes the steps of one run: ``(plan, scene, init) -> steps``
+StepsFn = Callable[[planner.Plan, Scene, "tuple[torch.Tensor, torch.Tensor] | None"], Iterator[planner.Step]]
+
+
+def _timed_steps(maker: planner.Planner, plan: planner.Plan, scene: Scene, init, device, steps_fn: StepsFn):
     """One run of ``plan``'s target (the plan made again from it) with every step's wall and CPU
     time from the target."""
     sync(device)
     c0, t0 = time.process_time(), time.perf_counter()
     out = []
-    for s in planner.steps(maker.plan(plan.target), scene, init, operators=operators):
+    for s in steps_fn(maker.plan(plan.target), scene, init):
         sync(device)
         out.append(((time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3, s))
     return out
@@ -135,6 +139,7 @@ def time_targets(
     device=None,
     references: Sequence[Reference | None] | None = None,
     operators: OperatorCache | None = None,
+    steps_fns: Sequence[StepsFn | None] | None = None,
 ) -> list[TargetRun]:
     """Time every ``(plan, init)`` of ``runs`` on ``scene`` (a new target each, see
     :func:`time_to_target`) interleaved: one warm-up run of each, then ``repeats`` rounds of one
@@ -142,22 +147,29 @@ def time_targets(
     repeats. Each run is judged after the timing against its reference (``references[k]``, or
     :meth:`Reference.of` its plan where ``None``). ``operators`` is passed to
     :func:`gazelayer.planner.steps` (``None``: every run builds its operators, as a new target
-    does)."""
+    does). ``steps_fns[k]`` makes run ``k``'s steps instead of the planner (e.g. the autograd peer,
+    :func:`gazelayer.bench.peer.adam_steps`); such a run's ``floor_bytes`` is empty."""
     if not (isinstance(repeats, int) and repeats >= 1):
         raise ValueError(f"repeats must be an int >= 1, got {repeats!r}")
     device = scene.color.device if device is None else torch.device(device)
     references = [None] * len(runs) if references is None else list(references)
-    if len(references) != len(runs):
-        raise ValueError(f"references must have one entry per run ({len(runs)}), got {len(references)}")
+    custom = [None] * len(runs) if steps_fns is None else list(steps_fns)
+    if len(references) != len(runs) or len(custom) != len(runs):
+        raise ValueError(f"references and steps_fns must have one entry per run ({len(runs)})")
+
+    def planned(plan, scene, init):
+        return planner.steps(plan, scene, init, operators=operators)
+
+    fns = [planned if f is None else f for f in custom]
     makers = [planner.Planner(plan.display, plan.config) for plan, _ in runs]
-    for maker, (plan, init) in zip(makers, runs):
-        _timed_steps(maker, plan, scene, init, device, operators)  # the warm-up
+    for maker, (plan, init), fn in zip(makers, runs, fns):
+        _timed_steps(maker, plan, scene, init, device, fn)  # the warm-up
     timed: list[list] = [[] for _ in runs]
     for _ in range(repeats):
-        for k, (maker, (plan, init)) in enumerate(zip(makers, runs)):
-            timed[k].append(_timed_steps(maker, plan, scene, init, device, operators))
+        for k, (maker, (plan, init), fn) in enumerate(zip(makers, runs, fns)):
+            timed[k].append(_timed_steps(maker, plan, scene, init, device, fn))
     out = []
-    for (plan, init), reps, ref in zip(runs, timed, references):
+    for (plan, init), reps, ref, fn in zip(runs, timed, references, custom):
         if len({len(r) for r in reps}) != 1:
             raise RuntimeError("the steps of one plan differ between runs")
         n = len(reps[0])
@@ -171,7 +183,7 @@ def time_targets(
                 psnr,
                 ref.converged_db,
                 tuple(s.ntf_iterations for s in steps),
-                step_bytes(scene, plan, steps, init),
+                step_bytes(scene, plan, steps, init) if fn is None else (),
                 tuple(min(r[k][1] for r in reps) for k in range(n)),
                 tuple((max(w) - min(w)) / min(w) if min(w) > 0 else math.inf for w in wall),
             )

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 
 import torch
 
@@ -20,7 +21,8 @@ from gazelayer.bench.inputs import (
     bench_scene,
 )
 from gazelayer.bench.measure import nbytes
-from gazelayer.bench.quality import ENOUGH_DB, WITHIN_DB, Reference, TargetRun, time_targets
+from gazelayer.bench.peer import ADAM_LR, adam_steps
+from gazelayer.bench.quality import ENOUGH_DB, WITHIN_DB, Reference, TargetRun, psnr_db, time_targets
 from gazelayer.bench.report import CaseResult
 from gazelayer.focus import Mode, ViewVolume
 
@@ -43,8 +45,12 @@ _OPTIONS = {
 QUALITY_SIZES = (96,)
 #: ``time_to_quality``'s scenes: the benchmark's wall, its two planes and the built-in shelf
 QUALITY_SCENES = ("wall", "planes", "shelf")
-#: the shelf's target: the planner's own for a gaze at the field's centre, at this accuracy (deg)
-_SHELF_ACCURACY_DEG = 2.0
+#: the shelf's layered volume (near, far dpt): most of its frame at 96 px (5-95 % of its depths:
+#: 0.79-1.21 dpt), about the planner's own volume for a gaze at its centre at 2 deg accuracy
+#: (1.24-0.79 dpt at 96 px, 1.42-0.78 at 256), the same at every size
+SHELF_DPT = (1.3, 0.8)
+#: the most Adam iterations the peer of ``time_to_quality`` is given
+PEER_MAX_ITERATIONS = 150
 
 
 def _layered_target() -> displays.Target:
@@ -213,14 +219,79 @@ def _quality_scene(name: str, size: int, device):
     return scene.named(name, size, device=device)
 
 
-def _quality_plan(name: str, display: optics.DisplaySpec, s) -> planner.Plan:
-    """The default planner's plan: the layered volume of the benchmark for its own scenes; for
-    the shelf the planner's own target for a gaze at the centre."""
+def _quality_plan(name: str, display: optics.DisplaySpec) -> planner.Plan:
+    """The default planner's plan: the layered volume of the benchmark for its own scenes,
+    :data:`SHELF_DPT` for the shelf."""
     maker = planner.Planner(display)
     if name in ("wall", "planes"):
         return maker.plan(_layered_target())
-    estimate = maker.estimate(s.depth_dpt, planner.Reading((0.0, 0.0), None, _SHELF_ACCURACY_DEG))
-    return maker.plan(maker.target(estimate))
+    near, far = SHELF_DPT
+    return maker.plan(displays.Target((near + far) / 2, ViewVolume(near, far)))
+
+
+def _peer_iterations(plan: planner.Plan, s, ref: Reference) -> int:
+    """The Adam iterations the peer needs (an untimed run of :data:`PEER_MAX_ITERATIONS`) to be
+    good and within 1 dB of the converged PSNR (the later of the two; the cap if never)."""
+    bar = ref.converged_db - WITHIN_DB
+    for st in adam_steps(plan, s, iterations=PEER_MAX_ITERATIONS):
+        if psnr_db(ref.judge, ref.stack, ref.weights, st.front, st.back) >= bar:
+            return st.ntf_iterations
+    return PEER_MAX_ITERATIONS
+
+
+def _at(run: TargetRun, k: int | None) -> tuple[float | None, float | None]:
+    return (None, None) if k is None else (run.step_ms[k], run.step_cpu_ms[k])
+
+
+def _where(run: TargetRun, k: int | None) -> str:
+    if k is None:
+        return "never"
+    return f"{run.step_ms[k]:.0f} ms / CPU {run.step_cpu_ms[k]:.0f} ms ({run.ntf_iterations[k]} it.)"
+
+
+def _quality_row(name: str, size: int, plan: planner.Plan, run: TargetRun, peer: TargetRun) -> CaseResult:
+    good, good_peer = run.within(WITHIN_DB, ENOUGH_DB), peer.within(WITHIN_DB, ENOUGH_DB)
+    near, peer_near = run.within(WITHIN_DB), peer.within(WITHIN_DB)
+    detail = _run_detail(name, plan, run, 0.0)
+    detail.update(
+        step=good,
+        volume_dpt=[plan.volume.near_dpt, plan.volume.far_dpt],
+        slices=len(plan.stack_dpt),
+        threads=torch.get_num_threads(),
+        criterion_db=min(run.converged_db - WITHIN_DB, ENOUGH_DB),
+        within_db_step=near,
+        within_db_ms=_at(run, near)[0],
+        within_db_cpu_ms=_at(run, near)[1],
+        peer={
+            "lr": ADAM_LR,
+            "psnr_db": list(peer.psnr_db),
+            "step_ms": list(peer.step_ms),
+            "step_cpu_ms": list(peer.step_cpu_ms),
+            "step": good_peer,
+            "within_db_step": peer_near,
+            "within_db_ms": _at(peer, peer_near)[0],
+            "within_db_cpu_ms": _at(peer, peer_near)[1],
+        },
+    )
+    psnr = "never" if good is None else f"{run.psnr_db[good]:.1f} dB"
+    return CaseResult(
+        f"time_to_quality:{name}",
+        size,
+        _at(run, good)[0],
+        _at(peer, good_peer)[0],
+        None,
+        baseline="autograd + Adam",
+        note=(
+            f"{plan.mode.value} {plan.volume.near_dpt:.2f}-{plan.volume.far_dpt:.2f} dpt, "
+            f"{len(plan.stack_dpt)} slices: {psnr} (converged {run.converged_db:.1f} dB), step "
+            f"{'-' if good is None else good + 1} of {len(run.psnr_db)}, Adam {_where(peer, good_peer)}; "
+            f"within 1 dB alone: ours {_where(run, near)}, Adam {_where(peer, peer_near)}; "
+            f"{torch.get_num_threads()} thread(s)"
+        ),
+        detail=detail,
+        cpu_ms=_at(run, good)[1],
+        baseline_cpu_ms=_at(peer, good_peer)[1],
+    )
 
 
 def time_to_quality_case(bench) -> list[CaseResult]:
@@ -228,7 +299,9 @@ def time_to_quality_case(bench) -> list[CaseResult]:
     :data:`~gazelayer.bench.quality.WITHIN_DB` of the converged PSNR or at
     :data:`~gazelayer.bench.quality.ENOUGH_DB` or above, whichever comes first, on the wall,
     the two planes and the shelf, at :data:`QUALITY_SIZES` and the benchmark's size, on one
-    thread (the case sets it and restores it). No alignment is added."""
+    thread (the case sets it and restores it), interleaved with the autograd + Adam peer on the
+    same eye from the same depth split (:func:`gazelayer.bench.peer.adam_steps`, run for the
+    iterations it needs to be good and within 1 dB). No alignment is added."""
     out = []
     sizes = sorted({*QUALITY_SIZES, bench.size})
     with _threads(1) if bench.device.type == "cpu" else contextlib.nullcontext():
@@ -236,37 +309,18 @@ def time_to_quality_case(bench) -> list[CaseResult]:
             display = optics.prototype().window(size)
             for name in QUALITY_SCENES:
                 s = _quality_scene(name, size, bench.device)
-                plan = _quality_plan(name, display, s)
+                plan = _quality_plan(name, display)
+                if plan.mode is not Mode.LAYERED:
+                    raise RuntimeError(f"time_to_quality's {name} planned {plan.mode}, not layered")
                 ref = Reference.of(s, plan, bench.device)
-                (run,) = time_targets(
-                    s, [(plan, None)], repeats=bench.repeats, device=bench.device, references=[ref]
+                peer = functools.partial(adam_steps, iterations=_peer_iterations(plan, s, ref))
+                run, peer_run = time_targets(
+                    s,
+                    [(plan, None), (plan, None)],
+                    repeats=bench.repeats,
+                    device=bench.device,
+                    references=[ref, ref],
+                    steps_fns=[None, peer],
                 )
-                k = run.within(WITHIN_DB, ENOUGH_DB)
-                detail = _run_detail(name, plan, run, 0.0)
-                detail.update(
-                    step=k,
-                    volume_dpt=[plan.volume.near_dpt, plan.volume.far_dpt],
-                    slices=None if plan.stack_dpt is None else len(plan.stack_dpt),
-                    threads=torch.get_num_threads(),
-                    criterion_db=min(run.converged_db - WITHIN_DB, ENOUGH_DB),
-                )
-                psnr = "never" if k is None else f"{run.psnr_db[k]:.1f} dB"
-                out.append(
-                    CaseResult(
-                        f"time_to_quality:{name}",
-                        size,
-                        None if k is None else run.step_ms[k],
-                        None,
-                        None,
-                        note=(
-                            f"{plan.mode.value} {plan.volume.near_dpt:.2f}-{plan.volume.far_dpt:.2f} dpt: "
-                            f"{psnr} (converged {run.converged_db:.1f} dB), step "
-                            f"{'-' if k is None else k + 1} of {len(run.psnr_db)}, "
-                            f"{'-' if k is None else run.ntf_iterations[k]} NTF iterations, "
-                            f"{torch.get_num_threads()} thread(s)"
-                        ),
-                        detail=detail,
-                        cpu_ms=None if k is None else run.step_cpu_ms[k],
-                    )
-                )
+                out.append(_quality_row(name, size, plan, run, peer_run))
     return out
