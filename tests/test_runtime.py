@@ -16,7 +16,7 @@ from gazelayer.align import Calibration, LayerCalibration, align_patterns
 from gazelayer.focus import FocusSource, Mode, ModeThresholds, scene_range_estimate
 from gazelayer.hardware import DriveSpec, SimFault, SimFaultKind, SimulatedDrive, VirtualClock
 from gazelayer.optics import prototype
-from gazelayer.planner import LayeredStart, NTFSettings, Planner, PlannerConfig
+from gazelayer.planner import LayeredStart, NTFSettings, Planner, PlannerConfig, Target
 from gazelayer.runtime import (
     DecompositionWorker,
     Job,
@@ -92,7 +92,7 @@ def make_job(job_id, mode=Mode.LAYERED, display=DISPLAY, depth_dpt=None, config=
     """A job covering the scene's depth range, the mode forced to ``mode``."""
     est = scene_range_estimate(two_depth_map() if depth_dpt is None else depth_dpt)
     planner = Planner(display, dataclasses.replace(config, mode=mode))
-    return Job(job_id, planner.plan(planner.target(est)), est, 0.0)
+    return Job(job_id, planner.plan(Target.from_estimate(est, display)), est, 0.0)
 
 
 class TestWorker:
@@ -102,7 +102,7 @@ class TestWorker:
         seen = []
         for _ in range(5):
             w.step(1)
-            seen.append(w.latest().iteration)
+            seen.append(w.latest().count)
         assert seen == [1, 2, 3, 3, 3] and w.finished == 1
 
     def test_newer_job_supersedes(self):
@@ -118,7 +118,7 @@ class TestWorker:
         w = DecompositionWorker(constant_decomposer(3, bad_every=1), threaded=False)
         w.submit(make_job(2))  # job 2: NaN at iteration 2, raises at iteration 3 (2 % (1 + 1) == 0)
         w.step(5)
-        assert w.latest().iteration == 1 and w.rejected == 1 and w.failed == 1 and w.errors
+        assert w.latest().count == 1 and w.rejected == 1 and w.failed == 1 and w.errors
 
     def test_threaded(self):
         w = DecompositionWorker(constant_decomposer(3), threaded=True)
@@ -127,7 +127,7 @@ class TestWorker:
             t0 = time.monotonic()
             while w.finished < 1 and time.monotonic() - t0 < 5:
                 time.sleep(0.01)
-            assert w.finished == 1 and w.latest().iteration == 3
+            assert w.finished == 1 and w.latest().count == 3
         finally:
             w.close()
         assert not w._thread.is_alive()
@@ -305,8 +305,9 @@ class TestRuntime:
             assert far - 1e-6 <= truth <= near + 1e-6
             assert r["vergence_dpt"][frame] == pytest.approx(truth, abs=0.1)
         lat = r["latency_ms"]
-        # the runtime's part: the 80 ms reordering delay, then shown at the earliest on the next vsync
-        assert lat["median"] >= 80 + 1000 / 60 - 1e-6
+        # the runtime's part: no reordering delay by default (issue 27), shown at the earliest on
+        # the next vsync
+        assert 1000 / 60 - 1e-6 <= lat["median"] < 80
         # the tracker's own part is the synthetic tracker's 12 ms, and the total adds up
         assert lat["tracker_median"] == pytest.approx(12.0) and lat["tracker_p99"] == pytest.approx(12.0)
         assert lat["total_median"] == pytest.approx(lat["median"] + 12.0)
@@ -354,6 +355,31 @@ class TestRuntime:
         r = rt.run(30)
         assert r["volumes_dpt"][-1] == [2.5, 0.5] and r["vergence_dpt"][-1] is None
         assert rt._job.estimate.source is FocusSource.SCENE_RANGE
+
+    def test_gaze_far_outside_covers_the_scene_checked_once(self, monkeypatch):
+        """A gaze far outside the field: the planner checks it once per frame (``Fused.outside_field``),
+        the runtime notes it and covers the scene's range, computed once for the whole run."""
+        import gazelayer.fusion as fusion
+
+        calls = []
+        original = fusion.scene_range_estimate
+        monkeypatch.setattr(
+            fusion, "scene_range_estimate", lambda *a, **k: calls.append(1) or original(*a, **k)
+        )
+        checks = []
+        in_field = fusion.gaze_in_field
+        monkeypatch.setattr(fusion, "gaze_in_field", lambda *a: checks.append(1) or in_field(*a))
+        clock = VirtualClock()
+        front, back = homed_drives(clock, DriveSpec.from_display(DISPLAY))
+        path = ScriptedPath((Fixation((DISPLAY.fov_rad + math.radians(5), 0.0), 1.0, 10.0),))  # 2 deg slack
+        src = SyntheticSource(path, 0.05, seed=1)
+        rt = Runtime(DISPLAY, two_depth_map(), src, front, back, constant_decomposer(), clock)
+        r = rt.run(30)
+        rt.close()
+        assert r["volumes_dpt"][-1] == [2.5, 0.5] and r["vergence_dpt"][-1] is None
+        assert rt._job.estimate.source is FocusSource.SCENE_RANGE and rt._job.sample_received_s is None
+        assert rt.counts["gaze_outside_field"] > 20 and len(calls) == 1
+        assert len(checks) == rt.counts["gaze_outside_field"]  # once per frame with a reading
 
     def test_invalid(self):
         clock = VirtualClock()
@@ -415,7 +441,7 @@ class TestMakeDecomposer:
 
         display, scene, job = self._setup()
         published = list(make_decomposer(scene, display)(job))
-        assert [p.iteration for p in published] == [1, 2, 3] and [p.final for p in published] == [
+        assert [p.count for p in published] == [1, 2, 3] and [p.final for p in published] == [
             False,
             False,
             True,
@@ -462,10 +488,10 @@ class TestMakeDecomposer:
         display, scene, job = self._setup(PlannerConfig(ntf=NTFSettings(30, tol=0.0)))
         w = DecompositionWorker(make_decomposer(scene, display), threaded=False)
         w.submit(job)
-        assert w.step(2) == 2 and w.latest().job_id == 1 and w.latest().iteration == 2
+        assert w.step(2) == 2 and w.latest().job_id == 1 and w.latest().count == 2
         w.submit(dataclasses.replace(job, job_id=2, created_s=0.1))
         w.step(1)
-        assert w.latest().job_id == 2 and w.latest().iteration == 1 and w.superseded == 1 and w.failed == 0
+        assert w.latest().job_id == 2 and w.latest().count == 1 and w.superseded == 1 and w.failed == 0
         w.close()
 
     def test_refuses_a_plan_for_another_display(self):
@@ -537,7 +563,9 @@ class TestRuntimeDrivesWhatOursShows:
             shown = ours.show(scene, target, callback=lambda i, f, b, seen=seen: seen.append((i, f, b)))
             assert len(ps) <= len(seen)
             for p, (i, f, b) in zip(ps, seen):
-                assert p.iteration == i and torch.equal(p.front, f) and torch.equal(p.back, b)
+                assert (
+                    p.count == i and p.iteration == i and torch.equal(p.front, f) and torch.equal(p.back, b)
+                )
             if ps[-1].final:
                 assert len(ps) == len(seen)
                 assert torch.equal(ps[-1].front, shown.front) and torch.equal(ps[-1].back, shown.back)
