@@ -50,7 +50,8 @@ class TargetRun:
             focal stack, slice-weighted (dB).
         converged_db: the converged pattern's PSNR (dB).
         ntf_iterations: per step, the NTF iterations made.
-        floor_bytes: per step, the bytes the work up to it must touch (:func:`pass_bytes`).
+        floor_bytes: per step, the bytes the work up to it must touch (:func:`pass_bytes`);
+            empty for a run not made by the planner (the peer).
         step_cpu_ms: per step, the process's CPU time from the target to it (ms; minimum over
             the repeats).
         step_spread: per step, ``(max - min) / min`` of its wall times over the repeats.
@@ -164,26 +165,33 @@ def time_targets(
     makers = [planner.Planner(plan.display, plan.config) for plan, _ in runs]
     for maker, (plan, init), fn in zip(makers, runs, fns):
         _timed_steps(maker, plan, scene, init, device, fn)  # the warm-up
-    timed: list[list] = [[] for _ in runs]
-    for _ in range(repeats):
-        for k, (maker, (plan, init), fn) in enumerate(zip(makers, runs, fns)):
-            timed[k].append(_timed_steps(maker, plan, scene, init, device, fn))
+    references = [Reference.of(scene, p, device) if r is None else r for r, (p, _) in zip(references, runs)]
+    timed: list[list] = [[] for _ in runs]  # per run and repeat: (wall, cpu) per step
+    judged: list[tuple] = [() for _ in runs]  # per run: PSNRs, iterations and bytes of its steps
+    for r in range(repeats):
+        for k, (maker, (plan, init), own, ref) in enumerate(zip(makers, runs, custom, references)):
+            got = _timed_steps(maker, plan, scene, init, device, fns[k])
+            timed[k].append([(w, c) for w, c, _ in got])
+            if r == 0:  # judged now (untimed), so that only one run's patterns are held at a time
+                steps = [st for _, _, st in got]
+                judged[k] = (
+                    tuple(psnr_db(ref.judge, ref.stack, ref.weights, st.front, st.back) for st in steps),
+                    tuple(st.ntf_iterations for st in steps),
+                    step_bytes(scene, plan, steps, init) if own is None else (),
+                )
     out = []
-    for (plan, init), reps, ref, fn in zip(runs, timed, references, custom):
+    for reps, (psnr, iterations, n_bytes), ref in zip(timed, judged, references):
         if len({len(r) for r in reps}) != 1:
             raise RuntimeError("the steps of one plan differ between runs")
         n = len(reps[0])
         wall = [[r[k][0] for r in reps] for k in range(n)]
-        steps = [s for _, _, s in reps[0]]
-        ref = Reference.of(scene, plan, device) if ref is None else ref
-        psnr = tuple(psnr_db(ref.judge, ref.stack, ref.weights, s.front, s.back) for s in steps)
         out.append(
             TargetRun(
                 tuple(min(w) for w in wall),
                 psnr,
                 ref.converged_db,
-                tuple(s.ntf_iterations for s in steps),
-                step_bytes(scene, plan, steps, init) if fn is None else (),
+                iterations,
+                n_bytes,
                 tuple(min(r[k][1] for r in reps) for k in range(n)),
                 tuple((max(w) - min(w)) / min(w) if min(w) > 0 else math.inf for w in wall),
             )
