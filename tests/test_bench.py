@@ -432,3 +432,10 @@ class TestCLI:
         from gazelayer.cli.bench import CASE_NAMES
 
         assert CASE_NAMES == bench.CASES
+
+    def test_every_case_has_a_time_estimate(self):
+        from gazelayer.cli.bench import CASE_NAMES, CASE_SECONDS_32PX, bench_seconds
+
+        assert set(CASE_SECONDS_32PX) == set(CASE_NAMES)
+        every = bench_seconds(32, 1, CASE_NAMES)
+        assert every.seconds == pytest.approx(sum(f + 2 * r for f, r in CASE_SECONDS_32PX.values()))

@@ -33,13 +33,16 @@ CASE_NAMES = (
 CASE_SECONDS_32PX = {
     "focal_stack": (0.35, 0.19),
     "perceive": (0.62, 0.01),
+    "perceive_eq1": (0.30, 0.05),
     "ntf_iteration": (0.50, 0.12),
     "panel_aligned": (0.53, 0.015),
+    "panel_aligned_planned": (0.65, 0.03),
     "align": (0.38, 0.01),
     "frame_varifocal": (0.36, 0.015),
     "frame_panel_aligned": (0.36, 0.065),
     "frame_layered": (0.37, 0.18),
     "time_to_target": (15.5, 0.3),
+    "time_to_quality": (47.7, 2.1),  # its 96-px scenes and converged references are most of it
 }
 
 
