@@ -46,11 +46,13 @@ __all__ = [
     "decomposition_key",
     "decompose",
     "perceive",
+    "judge",
     "perceived_image",
     "request_cost",
     "notices",
     "depth_histogram",
     "pack",
+    "pack_view",
     "describe_reading",
     "ssim_map_urls",
 ]
@@ -278,6 +280,8 @@ class Perception:
         truth: the ground truth (depth-of-field image at ``focus_dpt``) ``(3, H, W)``.
         quality: ``psnr_db``, ``ssim``, ``flip``.
         seconds: wall time in s.
+        stage_seconds: wall time of each stage in s: ``perceive`` (Eq. 2), ``ground_truth``
+            (a cached one takes next to nothing), ``metrics`` (PSNR and SSIM), ``flip``.
     """
 
     focus_dpt: float
@@ -285,6 +289,7 @@ class Perception:
     truth: torch.Tensor
     quality: dict[str, float]
     seconds: float
+    stage_seconds: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def perceived_image(shown: displays.Shown, focus_dpt: float) -> torch.Tensor:
@@ -299,6 +304,32 @@ def perceived_image(shown: displays.Shown, focus_dpt: float) -> torch.Tensor:
     return shown.perceive(focus_dpt)
 
 
+def judge(
+    scene: Scene,
+    dec: Decomposition,
+    image: torch.Tensor,
+    focus_dpt: float,
+    ground_truth: Callable[[float], torch.Tensor] | None = None,
+    perceive_seconds: float = 0.0,
+) -> Perception:
+    """``image``, perceived through ``dec`` at ``focus_dpt`` dpt (:func:`perceived_image`),
+    against the depth-of-field image (``ground_truth(focus_dpt)``, default
+    :func:`gazelayer.render.dof_image` of ``scene``): PSNR, SSIM and FLIP, each stage timed
+    (``perceive_seconds``: the time :func:`perceived_image` took)."""
+    t0 = time.perf_counter()
+    truth = (
+        dof_image(scene, focus_dpt, eye=dec.display.eye) if ground_truth is None else ground_truth(focus_dpt)
+    )
+    t1 = time.perf_counter()
+    ppd = scene.width / math.degrees(scene.fov_rad)
+    quality = {"psnr_db": metrics.psnr(image, truth), "ssim": metrics.ssim(image, truth)}
+    t2 = time.perf_counter()
+    quality["flip"] = metrics.flip(image, truth, ppd=ppd)
+    t3 = time.perf_counter()
+    stages = {"perceive": perceive_seconds, "ground_truth": t1 - t0, "metrics": t2 - t1, "flip": t3 - t2}
+    return Perception(focus_dpt, image, truth, quality, perceive_seconds + t3 - t0, stages)
+
+
 def perceive(
     scene: Scene,
     dec: Decomposition,
@@ -306,20 +337,10 @@ def perceive(
     ground_truth: Callable[[float], torch.Tensor] | None = None,
 ) -> Perception:
     """The perceived image of ``dec`` for an eye accommodated at ``focus_dpt`` dpt (Eq. 2) and
-    its PSNR/SSIM/FLIP against the depth-of-field image (``ground_truth(focus_dpt)``, default
-    :func:`gazelayer.render.dof_image` of ``scene``)."""
+    its PSNR/SSIM/FLIP against the depth-of-field image (:func:`judge`)."""
     t0 = time.perf_counter()
     image = perceived_image(dec.shown, focus_dpt).clamp(0, 1)
-    truth = (
-        dof_image(scene, focus_dpt, eye=dec.display.eye) if ground_truth is None else ground_truth(focus_dpt)
-    )
-    ppd = scene.width / math.degrees(scene.fov_rad)
-    quality = {
-        "psnr_db": metrics.psnr(image, truth),
-        "ssim": metrics.ssim(image, truth),
-        "flip": metrics.flip(image, truth, ppd=ppd),
-    }
-    return Perception(focus_dpt, image, truth, quality, time.perf_counter() - t0)
+    return judge(scene, dec, image, focus_dpt, ground_truth, time.perf_counter() - t0)
 
 
 def _fmt(x: float) -> str:
@@ -405,18 +426,28 @@ _DISPLAY_WORDS = {
 }
 
 
-def pack(scene: Scene, dec: Decomposition, seen: Perception) -> dict:
-    """The JSON the page draws for one display: its layers, mode and view volume (``None`` but
-    for ours: the others have neither), the notices, the quality and the images as PNG data URLs."""
+_MODE_LINES = {
+    DisplayKind.VARIFOCAL: "one plane, moved to the inferred focus",
+    DisplayKind.STATIC_LF: "two layers at fixed depths, the same for every gaze",
+    DisplayKind.CONVENTIONAL: "one fixed plane",
+}
+"""What a display without modes (not ours) does, for the page's mode line."""
+
+
+def pack_view(scene: Scene, dec: Decomposition, focus_dpt: float, perceived_url: str) -> dict:
+    """The JSON the page draws for one display, all but the quality (which may follow): its
+    layers, mode (``None`` but for ours; ``mode_line`` says what the others do) and view volume
+    (``None`` but for ours), the notices and the images as PNG data URLs."""
     shown, kind = dec.shown, dec.kind
     vol = dec.target.volume
-    notes = notices(scene, dec, seen.focus_dpt)
-    out = {
+    notes = notices(scene, dec, focus_dpt)
+    return {
         "architecture": kind.value,
         "display": _DISPLAY_WORDS[kind],
         "uses_tracker": uses_tracker(kind),
         "reachable_dpt": [dec.display.far_limit_dpt, dec.display.near_limit_dpt],
         "mode": shown.mode.value if has_modes(kind) else None,
+        "mode_line": None if has_modes(kind) else _MODE_LINES[kind],
         "volume": (
             {
                 "near_dpt": vol.near_dpt,
@@ -436,9 +467,14 @@ def pack(scene: Scene, dec: Decomposition, seen: Perception) -> dict:
         "iterations": shown.iterations,
         "decompose_seconds": dec.seconds,
         "notices": notes,
-        "metrics": seen.quality,
-        "images": {"perceived": png_data_url(seen.image), **dec.pattern_urls},
+        "images": {"perceived": perceived_url, **dec.pattern_urls},
     }
+
+
+def pack(scene: Scene, dec: Decomposition, seen: Perception) -> dict:
+    """:func:`pack_view` with the quality: the JSON the page draws for one display."""
+    out = pack_view(scene, dec, seen.focus_dpt, png_data_url(seen.image))
+    out["metrics"] = seen.quality
     return out
 
 

@@ -115,3 +115,8 @@ class ComputeRequest(BaseModel):
         pattern=r"^[A-Za-z0-9_-]+$",
         description="client's id; the newest request of a client wins",
     )
+    stream: bool = Field(
+        False,
+        description="answer in two NDJSON parts, the perceived image first and its quality after it "
+        "(false: one JSON object)",
+    )
