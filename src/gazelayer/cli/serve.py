@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import pathlib
 
 from gazelayer.cli import options
 
@@ -63,6 +64,18 @@ def register(subparsers) -> None:
         help="run the NTF to its defaults (30 iterations, Eq. 1's pupil views) instead "
         "of the interactive caps (8 iterations, 5x5 views); slow on a CPU",
     )
+    p.add_argument(
+        "--upload-dir",
+        metavar="DIR",
+        help="folder the uploaded RGB-D pairs are kept in, offered again after a restart (default "
+        "$XDG_CACHE_HOME/gazelayer/uploads or ~/.cache/gazelayer/uploads; at most 8 pairs and 256 MiB, "
+        "the oldest deleted first)",
+    )
+    p.add_argument(
+        "--temporary-uploads",
+        action="store_true",
+        help="keep uploads only while the server runs (a temporary folder) instead of in --upload-dir",
+    )
     options.add_json(p, "the viewer's address, scenes and settings once it listens")
     p.set_defaults(func=_run, fov_deg=0.0)
 
@@ -80,6 +93,10 @@ def _run(args: argparse.Namespace) -> int:
         f"--fov-deg must lie in [0, 90] (0: the prototype's pitch), got {args.fov_deg:g}",
     )
     options.middlebury_scale(args)  # the store renders the Middlebury scene by name
+    options.require(
+        not (args.temporary_uploads and args.upload_dir),
+        "--temporary-uploads and --upload-dir exclude each other",
+    )
     own = None
     if args.color is not None or args.depth is not None:  # your files keep the prototype's pitch
         own = options.load_scene(argparse.Namespace(**{**vars(args), "fov_deg": None}), args.size, min_px=16)
@@ -90,6 +107,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from gazelayer import cost
     from gazelayer.web import SceneStore, ViewerConfig, create_app
+    from gazelayer.web.config import default_upload_dir
     from gazelayer.web.pipeline import Effort
 
     extra = {"effort": Effort()} if args.full_effort else {}
@@ -100,17 +118,39 @@ def _run(args: argparse.Namespace) -> int:
         preview_px=min(args.preview_size, args.size),
         fov_deg=args.fov_deg or None,
         workers=args.workers,
+        upload_dir=None if args.temporary_uploads else pathlib.Path(args.upload_dir or default_upload_dir()),
         **extra,
     )
+    if config.upload_dir is not None:
+        options.require(
+            not config.upload_dir.exists() or config.upload_dir.is_dir(),
+            f"--upload-dir {str(config.upload_dir)!r} is not a folder",
+        )
     store = SceneStore(
-        config.full_px, config.fov_rad, max_uploads=config.max_uploads, middlebury_scale=args.middlebury_scale
+        config.full_px,
+        config.fov_rad,
+        max_uploads=config.max_uploads,
+        middlebury_scale=args.middlebury_scale,
+        upload_dir=config.upload_dir,
+        max_stored_bytes=config.max_stored_upload_bytes,
     )
+    for skipped in store.skipped:
+        print(
+            f"an upload kept in {config.upload_dir} was not offered again: {skipped}",
+            file=options.report_stream(args),
+        )
     default = args.scene if own is None else store.add(own, own.name)
     app = create_app(config, store=store, default_scene=default)
     url = f"http://{args.host}:{args.port}/"
     options.write_json(
         options.json_target(args),
-        {"url": url, "scenes": store.names(), "default_scene": default, "size_px": config.full_px},
+        {
+            "url": url,
+            "scenes": store.names(),
+            "default_scene": default,
+            "size_px": config.full_px,
+            "upload_dir": None if config.upload_dir is None else str(config.upload_dir),
+        },
     )
     print(f"gazelayer viewer on {url} (Ctrl-C stops it)", file=options.report_stream(args), flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")

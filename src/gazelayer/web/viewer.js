@@ -3,9 +3,13 @@
 // Requests: when the gaze, the tracker or the display changes, a reduced-size preview first, then
 // the full-size refinement (with progress for long decompositions). When only the eye focus
 // changes and the server holds the full-size patterns, straight to full size: the server
-// re-perceives them (the answer says "decomposed": false). One request at a time; a long one that
-// no longer matches what the user wants is aborted (the server cancels it). Identical settings are
-// never sent twice. The page state lives in the URL, so reload and shared links restore it.
+// re-perceives them (the answer says "decomposed": false). The newest value wins: it is sent at
+// once; a request for other patterns is aborted (the server cancels it), one for the same
+// patterns at another eye focus may finish its image (the server drops its quality), a late
+// answer is never shown over a newer one. Answers come in two parts (NDJSON): the perceived image,
+// then its ground truth and quality. Identical settings are never sent twice. A heartbeat notices
+// a stopped server while the page is idle. The page state lives in the URL, so reload and shared
+// links restore it.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
@@ -13,34 +17,15 @@ const clientId = "c" + Math.random().toString(36).slice(2, 12);
 const st = {
   config: null, scenes: [], scene: null, view: "colour",
   gazeDeg: [0, 0], cursorDeg: null, focusFollowsGaze: true, seed: 0,
-  issued: 0, shown: 0, inflight: null, last: null,
+  issued: 0, shown: 0, inflight: [], last: null,
   shownFull: null, shownPreview: null, fullKeys: [], failed: null,
-  unreachable: false, retryTimer: null, progressTimer: null,
+  unreachable: false, retryTimer: null, progressTimer: null, sceneGone: null,
+  inputAt: new Map(),  // settings (JSON) -> when the user first asked for them (performance.now())
 };
+// input -> image of every full-size image shown (read by benchmarks/bench_web_scrub.py)
+window.gazelayerTimings = [];
 
-const HELP = {
-  V: "V (vergence): the depths consistent with the measured vergence, the scene's depths within the " +
-     "tracker's focus uncertainty of it, weighted by a Gaussian of that uncertainty (Sec. 3.1).",
-  W: "W (gaze cone): the scene depths seen inside a cone around the measured gaze whose half-angle is " +
-     "the tracker accuracy, each pixel weighted by its angular distance from the gaze point (Sec. 3.1).",
-  U: "U (combined): V times W per depth, normalised (or the tighter of the two when they do not overlap). " +
-     "Its central 95 % is the focus interval, its median the inferred focus (Sec. 3.1–3.2).",
-  volume: "95 % view volume: the focus interval (U's central 95 %) clamped to the display's reachable range. " +
-          "The two layers are placed at its ends; its half-width chooses the mode (Sec. 3.2).",
-  hist: "Scene depths: how many pixels of the scene lie at each depth (square-root scale, so small " +
-        "surfaces stay visible beside a large backdrop).",
-  layers: "Layers: where the display puts its two image planes (one plane when the front layer is transparent).",
-  focus: "Eye focus: where the eye accommodates (the eye-focus slider); the perceived image and the ground truth are for it.",
-  reach: "Out of reach: depths the display's layers cannot be moved to (the prototype reaches 0–5 dpt).",
-};
-const MODE_HELP = {
-  varifocal: "Varifocal mode: the view volume is thin (half-width under 0.08 dpt), so one layer sits at the " +
-             "inferred focus showing the depth-of-field image and the other layer is transparent.",
-  panel_aligned: "Panel-aligned mode: half-width 0.08–0.125 dpt. Both layers at the volume's ends, patterns " +
-                 "from the closed-form decomposition (Sec. 3.5) refined by a few NTF iterations.",
-  layered: "Layered mode: half-width 0.125 dpt or more. Both layers at the volume's ends; the NTF fits a " +
-           "focal stack over the volume, its slices weighted by U (Sec. 3.4).",
-};
+
 const SOURCE_WORDS = {
   both: "from vergence and gaze (V·W)", vergence_only: "from the vergence alone (V; W disjoint)",
   gaze_only: "from the gaze cone alone (W)", scene_range: "the whole scene range (no usable reading)",
@@ -59,19 +44,40 @@ function setStatus(state, text, progress) {
 
 function showError(msg) { $("error").textContent = msg || ""; }
 
-class HttpError extends Error { constructor(status, msg) { super(`${status}: ${msg}`); this.status = status; } }
+class HttpError extends Error {
+  constructor(status, msg, body) { super(`${status}: ${msg}`); this.status = status; this.body = body || {}; }
+}
+
+async function failure(r) {
+  let body = null;
+  try { body = await r.json(); } catch (e) { body = null; }
+  const d = body && body.detail;
+  const msg = Array.isArray(d) ? d.map((e) => `${(e.loc || []).slice(1).join(".")}: ${e.msg}`).join("\n")
+                               : (d || r.statusText);
+  return new HttpError(r.status, msg, body);
+}
 
 async function getJSON(url, opts) {
   const r = await fetch(url, opts);  // a network failure rejects with a TypeError
-  let body = null;
-  try { body = await r.json(); } catch (e) { body = null; }
-  if (!r.ok) {
-    const d = body && body.detail;
-    const msg = Array.isArray(d) ? d.map((e) => `${(e.loc || []).slice(1).join(".")}: ${e.msg}`).join("\n")
-                                 : (d || r.statusText);
-    throw new HttpError(r.status, msg);
+  if (!r.ok) throw await failure(r);
+  return await r.json();
+}
+
+// the JSON objects of an NDJSON answer (or of a plain JSON one), each handed to ``onPart`` as it arrives
+async function readParts(res, onPart) {
+  const reader = res.body.getReader(), dec = new TextDecoder();
+  let buf = "";
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) break;
+    buf += dec.decode(value, { stream: true });
+    let nl;
+    while ((nl = buf.indexOf("\n")) >= 0) {
+      const line = buf.slice(0, nl); buf = buf.slice(nl + 1);
+      if (line.trim()) onPart(JSON.parse(line));
+    }
   }
-  return body;
+  if (buf.trim()) onPart(JSON.parse(buf));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -115,19 +121,29 @@ function wanted() {
 function patternKey(w) { const { true_focus_dpt, ...rest } = w; return JSON.stringify(rest); }
 
 // the user changed something
-function touch() { writeURL(); updateCursor(); pump(); }
+function touch() {
+  const str = JSON.stringify(wanted());
+  if (!st.inputAt.has(str)) {
+    st.inputAt.set(str, performance.now());
+    if (st.inputAt.size > 256) st.inputAt.delete(st.inputAt.keys().next().value);
+  }
+  writeURL(); updateCursor(); pump();
+}
 
+// send the newest settings at once; abort what cannot help show them
 function pump() {
-  if (!st.scene || !st.config || st.unreachable) return;
+  if (!st.scene || !st.config || st.unreachable || st.sceneGone) return;
   const w = wanted(), str = JSON.stringify(w), key = patternKey(w);
   const done = st.shownFull === str || st.failed === str;
-  const inf = st.inflight;
-  if (inf) {
-    const useful = inf.str === str || (inf.full && inf.key === key) || !inf.full;  // previews are short
-    if (!useful || done) inf.controller.abort();
-    return;
+  const live = st.inflight.filter((r) => !r.aborted);
+  // the oldest full-size request for the same patterns keeps running: its image is a step of the drag
+  const keep = done ? null : live.find((r) => r.full && r.key === key && r.str !== str);
+  for (const r of live) {
+    if (r.str === str && !done) continue;
+    if (r !== keep) { r.aborted = true; r.controller.abort(); }
   }
-  if (done) { if (st.last && !st.failed) readyStatus(); return; }
+  if (done) { if (st.last && !st.failed && !st.inflight.some((r) => !r.aborted)) readyStatus(); return; }
+  if (live.some((r) => r.str === str)) return;  // asked already
   const full = st.fullKeys.includes(key) || st.shownPreview === str || st.config.preview_px >= st.config.full_px;
   send(w, str, key, full);
 }
@@ -139,45 +155,104 @@ function readyStatus() {
 
 async function send(w, str, key, full) {
   const id = ++st.issued;
-  const controller = new AbortController();
-  st.inflight = { id, str, key, full, controller };
+  const req = { id, str, key, full, controller: new AbortController(), aborted: false, started: performance.now() };
+  st.inflight.push(req);
   const size = full ? null : st.config.preview_px;
   setStatus("busy", full ? `computing at ${st.config.full_px} px…` : `preview at ${size} px…`);
-  if (full) st.progressTimer = setTimeout(() => pollProgress(id), 350);
+  clearTimeout(st.progressTimer);
+  st.progressTimer = setTimeout(() => pollProgress(id), 350);
   try {
-    const res = await getJSON("/api/compute", {
+    const res = await fetch("/api/compute", {
       method: "POST", headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({ ...w, size_px: size, request_id: id, client_id: clientId }), signal: controller.signal,
+      body: JSON.stringify({ ...w, size_px: size, request_id: id, client_id: clientId, stream: true }),
+      signal: req.controller.signal,
     });
-    if (!res.stale && id > st.shown) {
-      st.shown = id; st.failed = null; apply(res);
-      if (full) { st.shownFull = str; st.fullKeys = [key, ...st.fullKeys.filter((k) => k !== key)].slice(0, 24); }
-      else st.shownPreview = str;
-    }
+    if (!res.ok) throw await failure(res);
+    await readParts(res, (part) => onPart(req, part));
     showError("");
   } catch (e) {
     if (e.name === "AbortError") { /* superseded by the user */ }
+    else if (e instanceof HttpError && e.status === 404 && e.body.scene_gone === st.scene) sceneGone(st.scene);
     else if (e instanceof HttpError) { st.failed = str; showError(e.message); setStatus("error", `not computed (${e.status})`); }
-    else { enterUnreachable(); }
+    else if (!req.aborted) enterUnreachable();
   } finally {
-    clearTimeout(st.progressTimer); st.inflight = null;
+    st.inflight = st.inflight.filter((r) => r !== req);
+    if (!st.inflight.length) clearTimeout(st.progressTimer);
     $("status").dataset.requestId = String(st.shown);
+    if (!st.inflight.some((r) => !r.aborted) && st.last && !st.last.preview && !st.failed && !st.unreachable &&
+        !st.sceneGone && id === st.shown) readyStatus();
   }
   pump();
 }
 
+// one part of an answer: the image (shown unless a newer one is), its quality, or why none follows
+function onPart(req, p) {
+  if (p.part === "image" || p.part === "full") {
+    if (p.stale || p.request_id <= st.shown) return;  // a late answer: never over a newer one
+    st.shown = p.request_id; st.failed = null;
+    applyView(p);
+    if (req.full) {
+      st.shownFull = req.str; st.fullKeys = [req.key, ...st.fullKeys.filter((k) => k !== req.key)].slice(0, 24);
+      logTiming(req, p);
+    } else st.shownPreview = req.str;
+    if (p.part === "full") applyQuality(p);
+  } else if (p.part === "metrics" && p.request_id === st.shown && st.last) {
+    const images = { ...st.last.images, ...p.images };
+    st.last = { ...st.last, ...p, images, part: "full" };
+    applyQuality(st.last);
+  } else if (p.part === "end" && p.request_id === st.shown) {
+    if (p.error) showError(p.error);
+    $("metrics").textContent = "quality not computed: a newer eye focus overtook it";
+  }
+}
+
+function logTiming(req, p) {
+  const input = st.inputAt.get(req.str), t = performance.now();
+  const entry = { request_id: p.request_id, architecture: p.architecture, true_focus_dpt: p.true_focus_dpt,
+                  input_ms: input === undefined ? req.started : input, sent_ms: req.started, image_ms: t,
+                  server_image_s: p.image_seconds === undefined ? null : p.image_seconds };
+  window.gazelayerTimings.push(entry);
+  if (window.gazelayerTimings.length > 2000) window.gazelayerTimings.shift();
+  const img = $("perceived");
+  img.decode().then(() => { entry.painted_ms = performance.now(); }, () => {});
+}
+
+// what the server is doing for the newest request (a long decomposition: the static light field)
 async function pollProgress(id) {
-  if (!st.inflight || st.inflight.id !== id) return;
+  const mine = () => st.inflight.find((r) => r.id === id && !r.aborted);
+  if (!mine()) return;
   try {
     const p = await getJSON(`/api/progress?client_id=${clientId}`);
-    if (st.inflight && st.inflight.id === id && p.running && p.request_id === id) {
-      const words = p.stage === "decomposing" ? `decomposing · iteration ${p.done}/${p.total}`
-                  : p.stage === "focal stack" ? `rendering the focal stack (then ${p.total} iterations)…`
-                  : `${p.stage}…`;
-      setStatus("busy", words, p);
+    const req = mine();
+    if (req && p.running && p.request_id === id) {
+      const secs = ` · ${fmt((performance.now() - req.started) / 1000, 0)} s`;
+      const size = req.full ? "" : " (preview)";
+      const words = p.stage === "decomposing" ? `decomposing${size} · iteration ${p.done}/${p.total}`
+                  : p.stage === "focal stack" ? `rendering the focal stack${size} (then ${p.total} iterations)`
+                  : `${p.stage}${size}`;
+      setStatus("busy", words + secs, p);
     }
   } catch (e) { /* the compute request reports failures */ }
-  if (st.inflight && st.inflight.id === id) st.progressTimer = setTimeout(() => pollProgress(id), 400);
+  if (mine()) st.progressTimer = setTimeout(() => pollProgress(id), 400);
+}
+
+// ---------------------------------------------------------------------------------------------
+// the server's health: a heartbeat while idle, a banner when it is gone, a scene that went
+
+const HEARTBEAT_MS = 1500, HEARTBEAT_TIMEOUT_MS = 3000;  // a dead server is noticed within 4.5 s
+
+function startHeartbeat() {
+  let beating = false;
+  setInterval(async () => {
+    if (beating || st.unreachable) return;  // the retry loop runs while unreachable
+    beating = true;
+    const c = new AbortController(), timer = setTimeout(() => c.abort(), HEARTBEAT_TIMEOUT_MS);
+    try {
+      const r = await fetch("/api/health", { signal: c.signal, cache: "no-store" });
+      if (!r.ok) throw new Error(String(r.status));
+    } catch (e) { if (!st.unreachable) enterUnreachable(); }
+    finally { clearTimeout(timer); beating = false; }
+  }, HEARTBEAT_MS);
 }
 
 function enterUnreachable() {
@@ -195,8 +270,31 @@ async function retry() {
   try {
     await getJSON("/api/config");
     st.unreachable = false; $("banner").hidden = true; markStale(false);
-    pump();
+    await refreshScenes();
+    if (st.scene && !currentScene()) sceneGone(st.scene); else pump();
   } catch (e) { st.retryTimer = setTimeout(retry, 2000); }
+}
+
+// the scene shown is no longer on the server (a restart without its upload folder, or dropped to
+// make room): say so, mark what is shown stale, offer to upload again
+function sceneGone(name) {
+  st.sceneGone = name;
+  for (const r of st.inflight) { r.aborted = true; r.controller.abort(); }
+  markStale(true);
+  setStatus("error", "scene gone");
+  const b = $("banner"); b.hidden = false; b.textContent = "";
+  b.append(`The scene “${name}” is no longer on the server (it was restarted without keeping uploads, ` +
+           "or dropped it to make room for newer ones). What you see is stale. ");
+  const again = document.createElement("button");
+  again.type = "button"; again.id = "upload-again"; again.textContent = "Upload it again";
+  again.addEventListener("click", () => { $("upload-box").open = true; $("upload-form").querySelector("input[name=color]").focus(); });
+  b.append(again, " or choose another scene.");
+  refreshScenes().catch(() => {});
+}
+
+function clearSceneGone() {
+  if (!st.sceneGone) return;
+  st.sceneGone = null; $("banner").hidden = true; markStale(false);
 }
 
 function markStale(on) {
@@ -235,17 +333,19 @@ function fillNotices(ul, list) {
   for (const n of list) { const li = document.createElement("li"); li.dataset.kind = n.kind; li.textContent = n.text; ul.appendChild(li); }
 }
 
-function apply(r) {
+// the image part of an answer: the perceived image, the patterns and the readouts (not the quality)
+function applyView(r) {
   st.last = r;
-  markStale(false);
-  for (const [id, key] of [["perceived", "perceived"], ["ground-truth", "ground_truth"], ["front-pattern", "front"], ["back-pattern", "back"]]) {
-    $(id).src = r.images[key];
+  clearSceneGone(); markStale(false);
+  for (const [id, key] of [["perceived", "perceived"], ["front-pattern", "front"], ["back-pattern", "back"]]) {
+    if ($(id).src !== r.images[key]) $(id).src = r.images[key];
   }
   $("perceived").alt = `perceived by an eye focused at ${fmt(r.true_focus_dpt)} dpt through the ${r.architecture} display`;
-  $("ground-truth").alt = `ground truth at ${fmt(r.true_focus_dpt)} dpt`;
   $("perceived-caption").textContent = `perceived at ${fmt(r.true_focus_dpt)} dpt eye focus · ${r.size_px}×${r.height_px} px` +
                                        (r.preview ? " (preview)" : "");
-  $("metrics").textContent = metricsText(r.metrics);
+  $("metrics").textContent = "PSNR · SSIM · FLIP: computing…";
+  $("metrics").dataset.pending = "true";
+  $("truth-wrap").classList.add("pending");
   $("front-caption").textContent = r.layers.front_transparent ? "front layer: transparent"
     : `front layer at ${fmt(r.layers.front_dpt)} dpt (the lower-resolution panel)`;
   $("back-caption").textContent = `back layer at ${fmt(r.layers.back_dpt)} dpt`;
@@ -253,9 +353,12 @@ function apply(r) {
   const mode = $("mode");
   if (r.mode) {
     mode.textContent = r.mode.replace("_", "-") + (r.architecture.startsWith("ours_") ? " (forced)" : "");
-    mode.className = "help"; mode.dataset.help = "mode:" + r.mode;
+    mode.className = "help"; mode.dataset.help = "mode-" + r.mode;
+    mode.setAttribute("aria-describedby", "help-mode-" + r.mode);
+  } else {
+    mode.textContent = `${r.mode_line} (no modes)`; mode.className = "none"; mode.dataset.help = "";
+    mode.removeAttribute("aria-describedby");
   }
-  else { mode.textContent = "no modes (fixed design)"; mode.className = "none"; mode.dataset.help = ""; }
   mode.dataset.mode = r.mode || "";
   $("display-words").textContent = r.display.charAt(0).toUpperCase() + r.display.slice(1) + ".";
   fillNotices($("notices"), r.notices);
@@ -274,18 +377,33 @@ function apply(r) {
                            SOURCE_WORDS[r.focus.source];
   $("reading").textContent = `gaze (${fmt(r.measured_gaze_deg[0])}°, ${fmt(r.measured_gaze_deg[1])}°), ` +
     `vergence ${fmt(r.measured_vergence_dpt)} dpt (±${fmt(r.uncertainty_dpt)})`;
-  const what = r.cached ? "repeat (cached)" : r.decomposed ? `decomposed ${r.decomposed_for.join(" + ")}` : "re-perceived (no decomposition)";
-  $("timing").textContent = `${fmt(r.seconds * 1000, 0)} ms · ${what}` + (r.iterations ? ` · ${r.iterations} NTF it.` : "");
-  $("timing").dataset.decomposed = String(r.decomposed);
+  timingText(r);
 
   if (st.focusFollowsGaze) { $("true-focus").value = r.true_focus_dpt; $("true-focus-out").textContent = fmt(r.true_focus_dpt); }
   placeMarker($("gaze-true"), r.gaze_deg);
   placeMarker($("gaze-measured"), r.uses_tracker ? r.measured_gaze_deg : null);
   updateCursor();
-  applyComparison(r);
   drawStrip(r);
   describeScene();
-  if (!st.inflight || st.inflight.full) readyStatus();
+}
+
+function timingText(r) {
+  const what = r.cached ? "repeat (cached)" : r.decomposed ? `decomposed ${r.decomposed_for.join(" + ")}` : "re-perceived (no decomposition)";
+  const secs = r.seconds === undefined ? `image in ${fmt(r.image_seconds * 1000, 0)} ms` : `${fmt(r.seconds * 1000, 0)} ms`;
+  $("timing").textContent = `${secs} · ${what}` + (r.iterations ? ` · ${r.iterations} NTF it.` : "");
+  $("timing").dataset.decomposed = String(r.decomposed);
+}
+
+// the quality part: the ground truth, PSNR/SSIM/FLIP, the comparison
+function applyQuality(r) {
+  $("ground-truth").src = r.images.ground_truth;
+  $("ground-truth").alt = `ground truth at ${fmt(r.true_focus_dpt)} dpt`;
+  $("truth-caption").textContent = `ground truth at ${fmt(r.true_focus_dpt)} dpt eye focus: the real scene's depth of field`;
+  $("truth-wrap").classList.remove("pending");
+  $("metrics").textContent = metricsText(r.metrics);
+  $("metrics").dataset.pending = "false";
+  timingText(r);
+  applyComparison(r);
 }
 
 function applyComparison(r) {
@@ -493,17 +611,16 @@ function showTip(text, x, y) {
   tip.style.top = Math.max(4, Math.min(window.innerHeight - h - 4, y + 14)) + "px";
 }
 function hideTip() { $("tip").hidden = true; }
+// the explanation of a help term: its entry in the page's glossary (which aria-describedby names)
 function helpFor(el) {
-  const k = el.dataset.help || "";
-  return k.startsWith("mode:") ? MODE_HELP[k.slice(5)] : HELP[k];
+  const entry = el.dataset.help ? document.getElementById("help-" + el.dataset.help) : null;
+  return entry ? entry.textContent.replace(/\s+/g, " ").trim() : "";
 }
 function setupHelp() {
   for (const el of document.querySelectorAll(".help")) {
     const show = (x, y) => { const t = helpFor(el); if (t) showTip(t, x, y); };
     el.addEventListener("mouseenter", (e) => show(e.clientX, e.clientY));
     el.addEventListener("mouseleave", hideTip);
-    el.addEventListener("focus", () => { const b = el.getBoundingClientRect(); show(b.left, b.bottom); });
-    el.addEventListener("blur", hideTip);
   }
   const cv = $("depth-strip");
   cv.addEventListener("mousemove", stripHover); cv.addEventListener("mouseleave", hideTip);
@@ -536,21 +653,39 @@ function loadSceneImage() {
   describeScene();
 }
 
-// fetch the scenes and show ``name`` (if known; else the current or the default one) with ``gaze``
-async function loadScenes(name, gaze) {
+// the scene menu from the server's list; a scene shown but gone stays as a disabled entry saying so
+async function refreshScenes() {
   st.scenes = await getJSON("/api/scenes");
   const sel = $("scene-select"); sel.innerHTML = "";
   for (const s of st.scenes) {
     const o = document.createElement("option"); o.value = s.name;
     o.textContent = `${s.name} (${s.source})`; sel.appendChild(o);
   }
+  if (st.scene && !currentScene()) {
+    const o = document.createElement("option"); o.value = st.scene; o.disabled = true;
+    o.textContent = `${st.scene} (gone from the server)`; sel.appendChild(o);
+  }
+  if (st.scene) sel.value = st.scene;
+}
+
+// fetch the scenes and show ``name`` (if known; else the current or the default one) with ``gaze``
+async function loadScenes(name, gaze) {
+  const asked = name;
+  st.scenes = await getJSON("/api/scenes");
   const known = (n) => n && st.scenes.some((s) => s.name === n);
   const chosen = known(name) ? name : known(st.scene) ? st.scene : st.config.default_scene || st.scenes[0].name;
   st.scene = chosen;
+  await refreshScenes();
   selectScene(chosen, chosen === name && gaze ? roundGaze(gaze) : null);
+  if (asked && !known(asked)) {
+    const b = $("banner"); b.hidden = false;
+    b.textContent = `The scene “${asked}” of this link is not on the server (an upload it no longer keeps?); showing ${chosen}.`;
+  }
 }
 
 function selectScene(name, gaze) {
+  if (!st.scenes.some((s) => s.name === name)) return;  // the entry of a scene that is gone
+  clearSceneGone();
   st.scene = name; $("scene-select").value = name;
   const sc = currentScene();
   st.gazeDeg = gaze || [0, 0]; st.cursorDeg = null;
@@ -606,7 +741,11 @@ async function onUpload(ev) {
   const msg = $("upload-message"); msg.className = ""; msg.textContent = "uploading…";
   try {
     const res = await getJSON("/api/scenes/upload", { method: "POST", body: new FormData($("upload-form")) });
-    msg.className = "ok"; msg.textContent = `added ${res.name} (${res.width_px}×${res.height_px} px, ${fmt(res.fov_deg, 1)}° across)`;
+    msg.className = "ok";
+    msg.textContent = `added ${res.name} (${res.width_px}×${res.height_px} px, ${fmt(res.fov_deg, 1)}° across, ` +
+                      `depths ${fmt(res.far_dpt)}–${fmt(res.near_dpt)} dpt; depth map: ${res.depth_read_as})` +
+                      (res.kept ? "; kept across restarts" : "; kept until the server stops");
+    msg.dataset.depthUnit = res.depth_unit;
     await loadScenes(res.name);
   } catch (e) { msg.textContent = e instanceof HttpError ? e.message.replace(/^\d+: /, "") : "the server is unreachable"; }
 }
@@ -657,6 +796,8 @@ async function main() {
     $("scene-box").addEventListener("keydown", onSceneKey);
     $("upload-form").addEventListener("submit", onUpload);
     setupHelp();
+    $("upload-limit").textContent = `each file at most ${fmt(st.config.max_upload_mib, 0)} MiB`;
+    startHeartbeat();
     $("ssim-legend").querySelector(".bar").style.background = `linear-gradient(to right, ${st.config.ssim_colormap.join(", ")})`;
     window.addEventListener("resize", () => { if (st.last) drawStrip(st.last); });
     await loadScenes(u.scene, u.gx !== null && u.gy !== null ? [u.gx, u.gy] : null);
