@@ -14,6 +14,7 @@ Chromium binary. The eye-focus scrub prints its time per step (a benchmark figur
 from __future__ import annotations
 
 import io
+import json
 import os
 import pathlib
 import shutil
@@ -60,23 +61,31 @@ def _chromium() -> str | None:
 class Server:
     """The viewer served by uvicorn on a free loopback port, in a thread of this process."""
 
-    def __init__(self, default_config: bool = False) -> None:
+    def __init__(
+        self, default_config: bool = False, *, upload_dir: pathlib.Path | None = None, port: int = 0
+    ) -> None:
         import uvicorn
 
         from gazelayer.web import SceneStore, ViewerConfig, create_app
         from test_web_api import SMALL_EFFORT, ramp_scene
 
         if default_config:
-            config = ViewerConfig()
+            config = ViewerConfig(upload_dir=upload_dir)
         else:
             config = ViewerConfig(
-                full_px=FULL_PX, preview_px=64, effort=SMALL_EFFORT, preview_effort=SMALL_EFFORT
+                full_px=FULL_PX,
+                preview_px=64,
+                effort=SMALL_EFFORT,
+                preview_effort=SMALL_EFFORT,
+                upload_dir=upload_dir,
             )
-        store = SceneStore(config.full_px, config.fov_rad)
+        store = SceneStore(config.full_px, config.fov_rad, upload_dir=config.upload_dir)
         store.add(ramp_scene(config.full_px, config.full_px * PROTO_PITCH_DEG), "ramp")
         app = create_app(config, store=store, default_scene="ramp")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a restart on the same port
+        self.sock.bind(("127.0.0.1", port))
+        self.port = self.sock.getsockname()[1]
         self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}/"
         self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
@@ -182,6 +191,26 @@ def _drag_slider(pg, selector: str, fraction: float, steps: int = 8, pause_s: fl
     pg.mouse.up()
 
 
+def _answers(r) -> list[dict]:
+    """The parts of a compute answer (NDJSON, or one JSON object), each its own dict."""
+    return [json.loads(line) for line in r.text().splitlines() if line.strip()]
+
+
+def _full_answers(parts: list[dict]) -> list[dict]:
+    """Whole answers from parts: an image part merged with the metrics part of its request."""
+    out: dict[int, dict] = {}
+    for p in parts:
+        if p.get("stale") and p.get("part") is None:
+            continue
+        rid = p["request_id"]
+        if p.get("part") in ("image", "full"):
+            out[rid] = dict(p)
+        elif p.get("part") == "metrics" and rid in out:
+            out[rid] |= {k: v for k, v in p.items() if k != "images"}
+            out[rid]["images"] = out[rid]["images"] | p["images"]
+    return list(out.values())
+
+
 def _in_viewport(pg, selector: str) -> bool:
     box = pg.locator(selector).bounding_box()
     vp = pg.viewport_size
@@ -265,27 +294,21 @@ def test_eye_focus_slider_re_perceives_without_decomposing(server, open_page):
     last = _wait_refined(pg, 0)
     before = _readout(pg)
     assert before["mode"] == "layered"
-    answers = []
-    pg.on(
-        "response",
-        lambda r: (
-            answers.append((time.perf_counter(), r.json()))
-            if r.url.endswith("/api/compute") and r.status == 200
-            else None
-        ),
-    )
+    responses = []
+    pg.on("requestfinished", lambda q: responses.append(q) if q.url.endswith("/api/compute") else None)
     t0 = time.perf_counter()
     _drag_slider(pg, "#true-focus", 0.6, steps=12, pause_s=0.05)
     last = _wait_refined(pg, last)
     wall = time.perf_counter() - t0
-    shown = [a for _, a in answers if not a["stale"]]
+    parts = [p for q in responses if (r := q.response()) and r.status == 200 for p in _answers(r)]
+    shown = [a for a in _full_answers(parts) if not a["stale"]]
     assert shown, "no answer during the drag"
     assert all(a["decomposed"] is False for a in shown)  # the same patterns, perceived again
     assert all(a["size_px"] == FULL_PX for a in shown)  # no preview needed
     assert _readout(pg)["perceived"] != before["perceived"]
     assert not pg.is_checked("#focus-follows-gaze")
     assert pg.get_attribute("#timing", "data-decomposed") == "false"
-    server_ms = [1e3 * a["seconds"] for a in shown if not a["cached"]]
+    server_ms = [1e3 * a["seconds"] for a in shown if not a["cached"] and "seconds" in a]
     print(
         f"\neye-focus scrub at {FULL_PX} px (layered, test effort): {len(shown)} steps shown in {wall:.2f} s; "
         f"server {statistics.median(server_ms):.0f} ms per step (median)"
@@ -312,7 +335,11 @@ def test_per_display_readouts_and_comparison(server, open_page):
     assert pg.locator("#volume").is_hidden() and pg.locator("#reading").is_hidden()
     assert pg.locator("#tracker-note").is_visible()
     assert pg.get_attribute("#mode", "data-mode") == "" and "no modes" in pg.inner_text("#mode")
+    assert "one fixed plane" in pg.inner_text("#mode")
     assert "0.50 dpt" in pg.inner_text("#layers")
+    pg.select_option("#architecture", "varifocal")
+    last = _wait_refined(pg, last)
+    assert "moved to the inferred focus" in pg.inner_text("#mode")  # what it does, not "fixed design"
     pg.select_option("#architecture", "ours")
     pg.select_option("#compare", "varifocal")
     _wait_refined(pg, last)
@@ -486,3 +513,140 @@ def test_screenshot(server, open_page, screenshot_path):
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     w, h = Image.open(io.BytesIO(data)).size
     assert w == 1400 and h >= 900
+
+
+def test_the_latest_value_wins_after_a_scripted_drag(server, open_page):
+    """A quick drag of the eye-focus slider: no answer is shown over a newer one, and after the
+    release at most one image (the step then running) comes before the released value's."""
+    pg = open_page(server.url + "?scene=ramp&gx=0.5&gy=0&acc=3")
+    last = _wait_refined(pg, 0)
+    pg.evaluate("() => { window.gazelayerTimings.length = 0; }")
+    _drag_slider(pg, "#true-focus", 0.75, steps=24, pause_s=0.01)
+    released = pg.evaluate("() => performance.now()")
+    target = float(pg.input_value("#true-focus"))
+    _wait_refined(pg, last)
+    pg.wait_for_function(
+        "(f) => { const t = window.gazelayerTimings; return t.length && t[t.length - 1].true_focus_dpt === f"
+        " && document.getElementById('metrics').dataset.pending === 'false'; }",
+        arg=target,
+    )
+    timings = pg.evaluate("() => window.gazelayerTimings")
+    ids = [t["request_id"] for t in timings]
+    assert ids == sorted(set(ids))  # each image newer than the one before it
+    after = [t for t in timings if t["image_ms"] > released]
+    assert 1 <= len(after) <= 2, after
+    assert after[-1]["true_focus_dpt"] == target
+    assert f"perceived at {target:.2f} dpt" in pg.inner_text("#perceived-caption")
+    assert "PSNR" in pg.inner_text("#metrics")
+    assert f"ground truth at {target:.2f} dpt" in pg.inner_text("#truth-caption")
+
+
+def _upload_in_page(pg, color: bytes, depth: bytes, unit: str = "", dname: str = "d.npy") -> str:
+    pg.evaluate("() => { document.getElementById('upload-box').open = true; }")
+    pg.set_input_files(
+        'input[name="color"]', files=[{"name": "kept.png", "mimeType": "image/png", "buffer": color}]
+    )
+    pg.set_input_files(
+        'input[name="depth"]',
+        files=[{"name": dname, "mimeType": "application/octet-stream", "buffer": depth}],
+    )
+    pg.select_option('select[name="depth_unit"]', unit)
+    pg.evaluate("() => { document.getElementById('upload-message').textContent = ''; }")
+    pg.click("#upload-form button[type=submit]")
+    pg.wait_for_function(
+        "() => { const t = document.getElementById('upload-message').textContent; return t && t !== 'uploading…'; }"
+    )
+    return pg.inner_text("#upload-message")
+
+
+def test_uploads_survive_a_restart_and_a_gone_scene_says_so(open_page, tmp_path):
+    """An upload with its depth in metres is read in metres; the server stops (the idle page
+    notices within the heartbeat), comes back on its upload folder (the scene is still there),
+    then comes back without it (the page says the scene is gone, marks what it shows stale,
+    offers to upload again and no longer lists it as a choice)."""
+    kept = tmp_path / "uploads"
+    first = Server(upload_dir=kept)
+    port = first.port
+    try:
+        pg = open_page(first.url)
+        last = _wait_refined(pg, 0)
+        color, depth = _upload_files(96, 64)  # depths 0.8 and 2.2: metres here
+        message = _upload_in_page(pg, color, depth, unit="m")
+        assert message.startswith("added") and "read as metres (as given)" in message, message
+        assert "kept across restarts" in message
+        _wait_refined(pg, last)
+        name = pg.input_value("#scene-select")
+        assert "Depths 0.45–1.25 dpt" in pg.inner_text("#scene-info")  # 1/2.2 and 1/0.8
+    finally:
+        first.stop()
+    t0 = time.monotonic()
+    pg.wait_for_function(
+        "() => document.getElementById('status').dataset.state === 'unreachable'", timeout=15_000
+    )
+    print(f"\nheartbeat: an idle page noticed the stopped server after {time.monotonic() - t0:.1f} s")
+    assert pg.locator("#result-panel .imgwrap.stale").count() == 2
+
+    second = Server(upload_dir=kept, port=port)
+    try:
+        pg.wait_for_function("() => document.getElementById('banner').hidden", timeout=30_000)
+        assert name in pg.eval_on_selector_all(
+            "#scene-select option:not([disabled])", "os => os.map(o => o.value)"
+        )
+        assert pg.locator("#result-panel .imgwrap.stale").count() == 0
+    finally:
+        second.stop()
+
+    third = Server(port=port)  # no upload folder: the upload is gone
+    try:
+        pg.wait_for_function(
+            "() => document.getElementById('banner').textContent.includes('no longer on the server')",
+            timeout=40_000,
+        )
+        assert name in pg.inner_text("#banner") and "stale" in pg.inner_text("#banner")
+        assert pg.locator("#result-panel .imgwrap.stale").count() == 2
+        gone = pg.eval_on_selector_all(
+            "#scene-select option", "os => os.map(o => [o.value, o.disabled, o.textContent])"
+        )
+        assert [g for g in gone if g[0] == name] == [[name, True, f"{name} (gone from the server)"]]
+        pg.click("#upload-again")
+        assert pg.evaluate("() => document.getElementById('upload-box').open")
+        # choosing another scene clears the banner
+        pg.select_option("#scene-select", "ramp")
+        _wait_refined(pg, 0)
+        assert pg.locator("#banner").is_hidden() and pg.locator("#result-panel .imgwrap.stale").count() == 0
+    finally:
+        third.stop()
+
+
+def test_bodies_over_their_limit_are_413_in_mib(server, open_page):
+    pg = open_page(server.url)
+    _wait_refined(pg, 0)
+    status, detail = pg.evaluate(
+        "async () => { const r = await fetch('/api/compute', {method: 'POST', headers: {'Content-Type':"
+        " 'application/json'}, body: 'x'.repeat(70000)}); return [r.status, (await r.json()).detail]; }"
+    )
+    assert status == 413 and "MiB" in detail and "bytes" not in detail
+    assert pg.text_content("#upload-limit") == "each file at most 16 MiB"
+    _, depth = _upload_files(16, 16)
+    message = _upload_in_page(pg, b"\0" * (16 * 2**20 + 1), depth)
+    assert "larger than the limit of 16 MiB" in message, message
+
+
+def test_at_800x900_the_slider_and_the_image_are_above_the_fold_and_help_is_described(server, open_page):
+    pg = open_page(server.url + "?scene=shelf&acc=1.6", 800, 900)
+    _wait_refined(pg, 0)
+    for selector in ("#scene-image", "#perceived", "#true-focus", "#metrics"):
+        assert _in_viewport(pg, selector), selector
+    assert pg.evaluate("() => document.documentElement.scrollWidth") <= 800
+    terms = pg.eval_on_selector_all(
+        ".help",
+        "es => es.map(e => { const ref = e.getAttribute('aria-describedby');"
+        " const d = ref && document.getElementById(ref); return [e.tabIndex, ref, d ? d.textContent.trim() : ''] })",
+    )
+    assert len(terms) >= 10
+    for tab_index, ref, text in terms:
+        assert tab_index < 0 and ref and len(text) > 20, (tab_index, ref, text)
+    # keyboard users reach the explanations through the glossary's summary, not through each term
+    pg.focus("#glossary summary")
+    pg.keyboard.press("Enter")
+    assert pg.locator("#help-V").is_visible()
