@@ -650,3 +650,27 @@ def test_at_800x900_the_slider_and_the_image_are_above_the_fold_and_help_is_desc
     pg.focus("#glossary summary")
     pg.keyboard.press("Enter")
     assert pg.locator("#help-V").is_visible()
+
+
+def test_a_long_decomposition_shows_its_progress(server, open_page, monkeypatch):
+    """The static light field's decomposition takes minutes at full effort: the page says which
+    step it is at, with a progress bar and the time so far (a slowed decomposition here)."""
+    from gazelayer.web import pipeline
+
+    real = pipeline.decompose
+
+    def slowed(scene_, kind, reading, *, effort, report):
+        if kind.value == "static_lf":
+            for i in range(6):
+                report("decomposing", i, 6)
+                time.sleep(0.4)
+        return real(scene_, kind, reading, effort=effort, report=report)
+
+    monkeypatch.setattr(pipeline, "decompose", slowed)
+    pg = open_page(server.url + "?scene=ramp&arch=static_lf&gx=0.31&gy=0.17")
+    pg.wait_for_function(
+        "() => /decomposing.* · iteration [1-5]\\/6 · \\d+ s/.test(document.getElementById('status-text').textContent)"
+    )
+    assert pg.locator("#progress").is_visible()
+    _wait_refined(pg, 0)
+    assert pg.locator("#progress").is_hidden()

@@ -247,7 +247,9 @@ class Computer:
         def truth(f: float):
             return store.ground_truth(req.scene, size_px, f, eye)
 
-        seen = [pipeline.judge(scene, decs[0], image, focus, truth, t2 - t1)]
+        seen = [
+            pipeline.judge(scene, decs[0], image, focus, truth, t2 - t1, lambda: _drop_if_overtaken(ticket))
+        ]
         t4 = time.perf_counter()
         view["images"]["ground_truth"] = png_data_url(seen[0].truth)
         encode_s = (t3 - t2) + (time.perf_counter() - t4)

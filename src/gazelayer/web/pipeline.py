@@ -311,19 +311,24 @@ def judge(
     focus_dpt: float,
     ground_truth: Callable[[float], torch.Tensor] | None = None,
     perceive_seconds: float = 0.0,
+    check: Callable[[], None] | None = None,
 ) -> Perception:
     """``image``, perceived through ``dec`` at ``focus_dpt`` dpt (:func:`perceived_image`),
     against the depth-of-field image (``ground_truth(focus_dpt)``, default
     :func:`gazelayer.render.dof_image` of ``scene``): PSNR, SSIM and FLIP, each stage timed
-    (``perceive_seconds``: the time :func:`perceived_image` took)."""
+    (``perceive_seconds``: the time :func:`perceived_image` took). ``check`` is called between
+    the stages; it may raise to stop the work (a newer request overtook this one)."""
+    check = check or (lambda: None)
     t0 = time.perf_counter()
     truth = (
         dof_image(scene, focus_dpt, eye=dec.display.eye) if ground_truth is None else ground_truth(focus_dpt)
     )
     t1 = time.perf_counter()
+    check()
     ppd = scene.width / math.degrees(scene.fov_rad)
     quality = {"psnr_db": metrics.psnr(image, truth), "ssim": metrics.ssim(image, truth)}
     t2 = time.perf_counter()
+    check()
     quality["flip"] = metrics.flip(image, truth, ppd=ppd)
     t3 = time.perf_counter()
     stages = {"perceive": perceive_seconds, "ground_truth": t1 - t0, "metrics": t2 - t1, "flip": t3 - t2}

@@ -193,10 +193,13 @@ function onPart(req, p) {
     applyView(p);
     if (req.full) {
       st.shownFull = req.str; st.fullKeys = [req.key, ...st.fullKeys.filter((k) => k !== req.key)].slice(0, 24);
-      logTiming(req, p);
+      const entry = logTiming(req, p);
+      if (p.part === "full") { entry.metrics_ms = entry.image_ms; entry.stage_seconds = p.stage_seconds; }
     } else st.shownPreview = req.str;
     if (p.part === "full") applyQuality(p);
   } else if (p.part === "metrics" && p.request_id === st.shown && st.last) {
+    const entry = window.gazelayerTimings.findLast((t) => t.request_id === p.request_id);
+    if (entry) { entry.metrics_ms = performance.now(); entry.stage_seconds = p.stage_seconds; }
     const images = { ...st.last.images, ...p.images };
     st.last = { ...st.last, ...p, images, part: "full" };
     applyQuality(st.last);
@@ -215,6 +218,7 @@ function logTiming(req, p) {
   if (window.gazelayerTimings.length > 2000) window.gazelayerTimings.shift();
   const img = $("perceived");
   img.decode().then(() => { entry.painted_ms = performance.now(); }, () => {});
+  return entry;
 }
 
 // what the server is doing for the newest request (a long decomposition: the static light field)
