@@ -62,7 +62,12 @@ class Server:
     """The viewer served by uvicorn on a free loopback port, in a thread of this process."""
 
     def __init__(
-        self, default_config: bool = False, *, upload_dir: pathlib.Path | None = None, port: int = 0
+        self,
+        default_config: bool = False,
+        *,
+        upload_dir: pathlib.Path | None = None,
+        port: int = 0,
+        max_upload_bytes: int = 16 * 2**20,
     ) -> None:
         import uvicorn
 
@@ -78,6 +83,7 @@ class Server:
                 effort=SMALL_EFFORT,
                 preview_effort=SMALL_EFFORT,
                 upload_dir=upload_dir,
+                max_upload_bytes=max_upload_bytes,
             )
         store = SceneStore(config.full_px, config.fov_rad, upload_dir=config.upload_dir)
         store.add(ramp_scene(config.full_px, config.full_px * PROTO_PITCH_DEG), "ramp")
@@ -618,18 +624,22 @@ def test_uploads_survive_a_restart_and_a_gone_scene_says_so(open_page, tmp_path)
         third.stop()
 
 
-def test_bodies_over_their_limit_are_413_in_mib(server, open_page):
-    pg = open_page(server.url)
-    _wait_refined(pg, 0)
-    status, detail = pg.evaluate(
-        "async () => { const r = await fetch('/api/compute', {method: 'POST', headers: {'Content-Type':"
-        " 'application/json'}, body: 'x'.repeat(70000)}); return [r.status, (await r.json()).detail]; }"
-    )
-    assert status == 413 and "MiB" in detail and "bytes" not in detail
-    assert pg.text_content("#upload-limit") == "each file at most 16 MiB"
-    _, depth = _upload_files(16, 16)
-    message = _upload_in_page(pg, b"\0" * (16 * 2**20 + 1), depth)
-    assert "larger than the limit of 16 MiB" in message, message
+def test_bodies_over_their_limit_are_413_in_mib(open_page):
+    own = Server(max_upload_bytes=2**19)  # a small file limit: 0.5 MiB
+    try:
+        pg = open_page(own.url)
+        _wait_refined(pg, 0)
+        status, detail = pg.evaluate(
+            "async () => { const r = await fetch('/api/compute', {method: 'POST', headers: {'Content-Type':"
+            " 'application/json'}, body: 'x'.repeat(70000)}); return [r.status, (await r.json()).detail]; }"
+        )
+        assert status == 413 and "0.0625 MiB" in detail and "bytes" not in detail
+        assert pg.text_content("#upload-limit") == "each file at most 0.5 MiB"
+        _, depth = _upload_files(16, 16)
+        message = _upload_in_page(pg, b"\0" * (2**19 + 1), depth)
+        assert "larger than the limit of 0.5 MiB" in message, message
+    finally:
+        own.stop()
 
 
 def test_at_800x900_the_slider_and_the_image_are_above_the_fold_and_help_is_described(server, open_page):

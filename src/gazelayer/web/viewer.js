@@ -800,7 +800,7 @@ async function main() {
     $("scene-box").addEventListener("keydown", onSceneKey);
     $("upload-form").addEventListener("submit", onUpload);
     setupHelp();
-    $("upload-limit").textContent = `each file at most ${fmt(st.config.max_upload_mib, 0)} MiB`;
+    $("upload-limit").textContent = `each file at most ${Number(st.config.max_upload_mib.toPrecision(3))} MiB`;
     startHeartbeat();
     $("ssim-legend").querySelector(".bar").style.background = `linear-gradient(to right, ${st.config.ssim_colormap.join(", ")})`;
     window.addEventListener("resize", () => { if (st.last) drawStrip(st.last); });
