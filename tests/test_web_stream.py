@@ -154,6 +154,15 @@ class TestBodyLimits:
         assert _compute(client, size_px=PREVIEW_PX).status_code == 200
 
 
+def test_the_depth_strip_script_is_served_before_the_viewer(client):
+    page = client.get("/").text
+    assert page.index('src="/strip.js"') < page.index('src="/viewer.js"')
+    r = client.get("/strip.js")
+    assert (
+        r.status_code == 200 and "javascript" in r.headers["content-type"] and "function drawStrip" in r.text
+    )
+
+
 def test_health(client):
     assert client.get("/api/health").json() == {"ok": True}
 

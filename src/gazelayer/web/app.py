@@ -2,7 +2,8 @@
 
 Endpoints:
 
-* ``GET /`` the page; ``GET /viewer.js``, ``GET /viewer.css`` its script and style;
+* ``GET /`` the page; ``GET /viewer.js``, ``GET /strip.js`` (the depth strip), ``GET /viewer.css``
+  its scripts and style;
 * ``GET /api/config``: input ranges, defaults, the displays, the preview and full sizes, the
   upload limits (in bytes, and in MiB for the page);
 * ``GET /api/health``: ``{"ok": true}``, cheap: the page's heartbeat;
@@ -60,7 +61,12 @@ from gazelayer.web.schemas import LIMITS, ComputeRequest
 
 __all__ = ["ViewerConfig", "create_app", "BodyLimit", "UPLOAD_FIELDS"]
 
-_STATIC = {"viewer.js": "text/javascript", "viewer.css": "text/css", "index.html": "text/html"}
+_STATIC = {
+    "viewer.js": "text/javascript",
+    "strip.js": "text/javascript",
+    "viewer.css": "text/css",
+    "index.html": "text/html",
+}
 
 OFFERED = COMPARED + tuple(k for k in DisplayKind if k not in COMPARED)
 """The displays the page offers: the paper's four, then ours forced into each mode."""
@@ -250,6 +256,10 @@ def _page_routes(app: FastAPI, config: ViewerConfig, store: SceneStore, default_
     @app.get("/viewer.js")
     def script() -> Response:
         return Response(_static("viewer.js"), media_type=_STATIC["viewer.js"])
+
+    @app.get("/strip.js")
+    def strip_script() -> Response:
+        return Response(_static("strip.js"), media_type=_STATIC["strip.js"])
 
     @app.get("/viewer.css")
     def style() -> Response:
