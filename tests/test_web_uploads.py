@@ -190,3 +190,35 @@ class TestUploadsLast:
         meta = json.loads((folder / "meta.json").read_text())
         assert meta["name"] == "m" and meta["fov_rad"] == 0.03 and meta["depth_unit"] is None
         assert sorted(os.listdir(folder)) == ["color.png", "depth.npy", "meta.json"]
+
+
+class TestServeOptions:
+    def test_help_names_the_upload_folder(self, capsys):
+        from gazelayer.cli import main as cli_main
+
+        with pytest.raises(SystemExit):
+            cli_main(["serve", "--help"])
+        out = " ".join(capsys.readouterr().out.split())
+        assert "--upload-dir" in out and "--temporary-uploads" in out and "256 MiB" in out
+
+    @pytest.mark.parametrize(
+        "argv, message",
+        [
+            (["--temporary-uploads", "--upload-dir", "x"], "exclude each other"),
+            (["--upload-dir", "FILE"], "is not a folder"),
+        ],
+    )
+    def test_invalid(self, capsys, tmp_path, argv, message):
+        from gazelayer.cli import main as cli_main
+
+        afile = tmp_path / "a-file"
+        afile.write_text("")
+        argv = [str(afile) if a == "FILE" else a for a in argv]
+        assert cli_main(["serve", *argv]) == 2
+        assert message in capsys.readouterr().err
+
+    def test_the_default_folder_follows_xdg_cache_home(self, monkeypatch, tmp_path):
+        from gazelayer.web.config import default_upload_dir
+
+        monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+        assert default_upload_dir() == tmp_path / "gazelayer" / "uploads"
