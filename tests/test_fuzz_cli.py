@@ -136,6 +136,7 @@ ROLES = {
     "--out": "output-folder",
     "--record": "output-folder",
     "--cache": "output-folder",
+    "--upload-dir": "output-folder",
 }
 STRINGS = {
     "--scene": ("atlantis", "", "../../etc/passwd"),

@@ -206,6 +206,7 @@ class TestServeOptions:
         [
             (["--temporary-uploads", "--upload-dir", "x"], "exclude each other"),
             (["--upload-dir", "FILE"], "is not a folder"),
+            (["--upload-dir", ""], "must name a folder"),
         ],
     )
     def test_invalid(self, capsys, tmp_path, argv, message):

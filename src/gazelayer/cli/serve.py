@@ -93,6 +93,7 @@ def _run(args: argparse.Namespace) -> int:
         f"--fov-deg must lie in [0, 90] (0: the prototype's pitch), got {args.fov_deg:g}",
     )
     options.middlebury_scale(args)  # the store renders the Middlebury scene by name
+    options.require(args.upload_dir != "", "--upload-dir must name a folder, got ''")
     options.require(
         not (args.temporary_uploads and args.upload_dir),
         "--temporary-uploads and --upload-dir exclude each other",
