@@ -163,8 +163,11 @@ def test_the_depth_strip_script_is_served_before_the_viewer(client):
     )
 
 
-def test_health(client):
-    assert client.get("/api/health").json() == {"ok": True}
+def test_health_names_the_servers_instance(client):
+    first = client.get("/api/health").json()
+    assert first["ok"] is True and client.get("/api/health").json() == first
+    with TestClient(_app()) as other:  # another start: another instance
+        assert other.get("/api/health").json()["instance"] != first["instance"]
 
 
 def test_config_gives_the_upload_limit_in_mib_and_the_depth_units(client):

@@ -6,7 +6,8 @@ Endpoints:
   its scripts and style;
 * ``GET /api/config``: input ranges, defaults, the displays, the preview and full sizes, the
   upload limits (in bytes, and in MiB for the page);
-* ``GET /api/health``: ``{"ok": true}``, cheap: the page's heartbeat;
+* ``GET /api/health``: ``{"ok": true, "instance": ID}``, cheap: the page's heartbeat (``instance``
+  is new at every start, so a restart between two beats is noticed too);
 * ``GET /api/scenes``: the scenes (built-in, from the command line, uploaded);
 * ``GET /api/scenes/{name}/image.png``: a scene's all-in-focus image (sRGB PNG); 404 if unknown;
 * ``GET /api/scenes/{name}/depth.png``: its depth map through a colour map (far dark, near bright);
@@ -42,6 +43,7 @@ import asyncio
 import contextlib
 import json
 import math
+import uuid
 from importlib import resources
 
 from fastapi import FastAPI, File, Form, HTTPException, Request, UploadFile
@@ -265,9 +267,11 @@ def _page_routes(app: FastAPI, config: ViewerConfig, store: SceneStore, default_
     def style() -> Response:
         return Response(_static("viewer.css"), media_type=_STATIC["viewer.css"])
 
+    instance = uuid.uuid4().hex  # a new one for every start: the page notices a restart
+
     @app.get("/api/health")
     def health() -> dict:
-        return {"ok": True}
+        return {"ok": True, "instance": instance}
 
     @app.get("/api/config")
     def get_config() -> dict:

@@ -19,7 +19,7 @@ const st = {
   gazeDeg: [0, 0], cursorDeg: null, focusFollowsGaze: true, seed: 0,
   issued: 0, shown: 0, inflight: [], last: null,
   shownFull: null, shownPreview: null, fullKeys: [], failed: null,
-  unreachable: false, retryTimer: null, progressTimer: null, sceneGone: null,
+  unreachable: false, retryTimer: null, progressTimer: null, sceneGone: null, instance: null,
   inputAt: new Map(),  // settings (JSON) -> when the user first asked for them (performance.now())
 };
 // input -> image of every full-size image shown (read by benchmarks/bench_web_scrub.py)
@@ -254,9 +254,18 @@ function startHeartbeat() {
     try {
       const r = await fetch("/api/health", { signal: c.signal, cache: "no-store" });
       if (!r.ok) throw new Error(String(r.status));
+      const { instance } = await r.json();
+      if (st.instance && instance !== st.instance) await restarted();  // between two beats
+      st.instance = instance;
     } catch (e) { if (!st.unreachable) enterUnreachable(); }
     finally { clearTimeout(timer); beating = false; }
   }, HEARTBEAT_MS);
+}
+
+// the server was restarted: its scenes may differ (an upload it did not keep)
+async function restarted() {
+  await refreshScenes();
+  if (st.scene && !currentScene()) sceneGone(st.scene); else pump();
 }
 
 function enterUnreachable() {
@@ -274,8 +283,7 @@ async function retry() {
   try {
     await getJSON("/api/config");
     st.unreachable = false; $("banner").hidden = true; markStale(false);
-    await refreshScenes();
-    if (st.scene && !currentScene()) sceneGone(st.scene); else pump();
+    await restarted();
   } catch (e) { st.retryTimer = setTimeout(retry, 2000); }
 }
 
