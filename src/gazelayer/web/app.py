@@ -109,10 +109,16 @@ def _validation_details(errors) -> list[dict]:
     return out
 
 
+_DRAIN_BYTES = 64 * 2**20
+"""How much of a refused body is read (and dropped) before the 413 goes out: a client still
+sending when the answer comes and the connection closes sees a network error instead of it."""
+
+
 class BodyLimit:
     """ASGI middleware: every request body has a size limit; a larger one is answered 413 (JSON
-    ``detail`` in MiB) before the app parses any of it. The body is read up to the limit
-    (``Content-Length`` beyond it is refused unread) and handed on whole.
+    ``detail`` in MiB) before the app parses any of it. The body is read up to the limit and
+    handed on whole; a larger one (by ``Content-Length`` or by what arrives) is read on and
+    dropped, up to :data:`_DRAIN_BYTES`, and then refused.
 
     Args:
         app: the ASGI app.
@@ -129,9 +135,7 @@ class BodyLimit:
             return
         limit = self.limits.get(scope["path"], self.default_bytes)
         declared = dict(scope.get("headers") or ()).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > limit:
-            await self._refuse(send, limit)
-            return
+        over = declared is not None and declared.isdigit() and int(declared) > limit
         chunks, total, more = [], 0, True
         while more:
             message = await receive()
@@ -139,11 +143,13 @@ class BodyLimit:
                 return
             chunk = message.get("body", b"")
             total += len(chunk)
-            if total > limit:
+            more = message.get("more_body", False)
+            over = over or total > limit
+            if over and (not more or total > _DRAIN_BYTES):
                 await self._refuse(send, limit)
                 return
-            chunks.append(chunk)
-            more = message.get("more_body", False)
+            if not over:
+                chunks.append(chunk)
         body, replayed = b"".join(chunks), False
 
         async def replay():
