@@ -49,6 +49,7 @@ from gazelayer.errors import CostError
 
 __all__ = [
     "Cost",
+    "counts_in_words",
     "CostError",
     "DEFAULT_MAX_BYTES",
     "MAX_MEMORY_ENV",
@@ -113,6 +114,16 @@ MIN_PITCH_RAD = math.radians(0.1 / 60)
 universe)."""
 
 
+def counts_in_words(counts: dict) -> str:
+    """Counts by name in words, for messages: ``{"depth_layers": 95, "fft_px": 360.0}`` gives
+    ``depth layers 95, fft px 360``."""
+    parts = []
+    for key, value in counts.items():
+        v = f"{value:.4g}" if isinstance(value, float) else f"{value}"
+        parts.append(f"{key.replace('_', ' ')} {v}")
+    return ", ".join(parts)
+
+
 @dataclass(frozen=True)
 class Cost:
     """What one call will allocate.
@@ -131,12 +142,8 @@ class Cost:
     hint: str = ""
 
     def words(self) -> str:
-        """The counts in words, e.g. ``28572 depth layers, blur up to 14286 px``."""
-        parts = []
-        for key, value in self.counts.items():
-            v = f"{value:.4g}" if isinstance(value, float) else f"{value}"
-            parts.append(f"{key.replace('_', ' ')} {v}")
-        return ", ".join(parts)
+        """The counts in words, e.g. ``depth layers 28572, blur px 1.429e+04``."""
+        return counts_in_words(self.counts)
 
     def __add__(self, other: Cost) -> Cost:
         """Two computations held at once (the bytes add; the counts of both are kept)."""

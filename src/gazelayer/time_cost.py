@@ -133,12 +133,8 @@ class Seconds:
     hint: str = ""
 
     def words(self) -> str:
-        """The counts in words, e.g. ``200 slices, 95 depth layers, fft px 360``."""
-        parts = []
-        for key, value in self.counts.items():
-            v = f"{value:.4g}" if isinstance(value, float) else f"{value}"
-            parts.append(f"{key.replace('_', ' ')} {v}")
-        return ", ".join(parts)
+        """The counts in words, e.g. ``slices 200, depth layers 95, fft px 360``."""
+        return cost.counts_in_words(self.counts)
 
     def __add__(self, other: Seconds) -> Seconds:
         """Two computations one after the other: the times add; the counts of both are kept."""
