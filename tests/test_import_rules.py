@@ -32,6 +32,7 @@ RANK = {
     "hardware": 4,
     "panel_aligned": 5,
     "decompose": 6,
+    "certify": 6.5,  # right after decompose: the convergence certificate of its fits (issue 26)
     "planner": 7,
     "displays": 8,
     "calibrate": 9,

@@ -121,6 +121,12 @@ class NTFResult:
     iterations: int
     converged: bool
 
+    def certificate(self, problem, *, reference=None):
+        """The convergence certificate of these patterns on ``problem`` (a
+        :class:`gazelayer.certify.FitProblem`: the stack, weights and model fitted), with the gap
+        to a reference optimum when ``reference`` is given: :func:`gazelayer.certify.certify`."""
+        return problem.certify(self.front, self.back, reference=reference)
+
 
 @dataclass(frozen=True, eq=False)
 class NTFStep:

@@ -1,0 +1,134 @@
+"""Which reference solver of the convergence certificate (gazelayer.certify) is fastest to a tight
+tolerance: the accelerated NTF or scipy's L-BFGS-B through the exact adjoints.
+
+    python benchmarks/bench_certify.py                 # the cases below, 1 thread
+    python benchmarks/bench_certify.py --repeats 5     # interleaved repeats (min taken)
+
+Each solver starts from transparent layers on the same problem; its objective is recorded against
+wall time after every iteration. ``best`` is the lowest objective any solver reached; the table
+gives each solver's wall and CPU seconds until its objective is within 1 % and 0.1 % of ``best``
+(``-``: never), its final objective over ``best`` and its iterations. Repeats are interleaved
+(A, B, A, B, ...) and the minimum time is taken (contention only adds time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+import torch
+
+from gazelayer import bench, certify, decompose, displays, layers, optics, planner, render
+from gazelayer.evaluate.contrast import grating_scene
+from gazelayer.focus import Mode, ViewVolume
+
+
+def planes(size: int) -> certify.FitProblem:
+    display = optics.prototype().window(size)
+    scene = bench.bench_planes_scene(size)
+    plan = planner.Planner(display).plan(displays.Target(1.15, ViewVolume(1.3, 1.0)))
+    return _problem(display, scene, plan)
+
+
+def grating(sigma_dpt: float, cpd: float = 8.0, width: int = 64) -> certify.FitProblem:
+    display = optics.prototype().window(width)
+    scene = grating_scene(cpd, 1.5, width, display.back.pitch_rad)
+    cfg = planner.PlannerConfig(mode=Mode.LAYERED)
+    plan = planner.Planner(display, cfg).plan(
+        displays.Target(1.5, ViewVolume(1.5 + sigma_dpt, 1.5 - sigma_dpt))
+    )
+    return _problem(display, scene, plan)
+
+
+def _problem(display, scene, plan) -> certify.FitProblem:
+    stack = render.focal_stack(scene, plan.stack_dpt, display.eye)
+    geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, display.eye)
+    return certify.FitProblem(
+        stack, plan.stack_dpt, plan.weights, geometry, display.front_hw(tuple(stack.shape[-2:]))
+    )
+
+
+def trace_ntf(problem: certify.FitProblem, iterations: int, tol: float):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = []
+    for s in decompose.ntf_steps(
+        problem.stack, problem.focus_dpt, problem.weights, problem.geometry, problem.front_hw,
+        max_iterations=iterations, tol=tol, relaxation=2.0, momentum=True, line_search=True,
+    ):  # fmt: skip
+        out.append((time.perf_counter() - t0, time.process_time() - c0, s.objective))
+    return out
+
+
+def trace_lbfgsb(problem: certify.FitProblem, iterations: int, tol: float, dtype=torch.float32):
+    from scipy.optimize import minimize
+
+    if dtype != problem.stack.dtype:
+        problem = certify.FitProblem(
+            problem.stack.to(dtype), problem.focus_dpt, problem.weights, problem.geometry, problem.front_hw
+        )
+    shapes = problem.pattern_shapes()
+    n0 = math.prod(shapes[0])
+    t0, c0 = time.perf_counter(), time.process_time()
+    out, last = [], {}
+
+    def fun(x):
+        t = torch.from_numpy(x).to(dtype)
+        f, gf, gb = certify.objective_and_gradient(
+            problem, t[:n0].reshape(shapes[0]), t[n0:].reshape(shapes[1])
+        )
+        last["f"] = f
+        return f, torch.cat([gf.flatten(), gb.flatten()]).double().numpy()
+
+    def callback(_x):
+        out.append((time.perf_counter() - t0, time.process_time() - c0, last["f"]))
+
+    x0 = np.ones(n0 + math.prod(shapes[1]))
+    minimize(
+        fun, x0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * x0.size, callback=callback,
+        options={"maxiter": iterations, "ftol": tol, "gtol": 0.0, "maxcor": 20},
+    )  # fmt: skip
+    return out
+
+
+def _time_to(trace, level):
+    for wall, cpu, f in trace:
+        if f <= level:
+            return wall, cpu
+    return None
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--iterations", type=int, default=3000)
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    cases = {"planes 32 px": planes(32), "planes 48 px": planes(48), "grating 8 cpd s0.2": grating(0.2)}
+    solvers = {
+        "ntf (accelerated)": lambda pr: trace_ntf(pr, args.iterations, 1e-9),
+        "l-bfgs-b float32": lambda pr: trace_lbfgsb(pr, args.iterations, 1e-12),
+        "l-bfgs-b float64": lambda pr: trace_lbfgsb(pr, args.iterations, 1e-12, torch.float64),
+    }
+    print("case | solver | best | final/best | iters | to 1 % wall/cpu s | to 0.1 % wall/cpu s")
+    for name, pr in cases.items():
+        traces = {k: [] for k in solvers}
+        for _ in range(args.repeats):
+            for k, run in solvers.items():
+                traces[k].append(run(pr))
+        best = min(t[-1][2] for ts in traces.values() for t in ts)
+        for k, ts in traces.items():
+            cells = []
+            for level in (1.01 * best, 1.001 * best):
+                got = [x for x in (_time_to(t, level) for t in ts) if x is not None]
+                cells.append(f"{min(g[0] for g in got):.2f}/{min(g[1] for g in got):.2f}" if got else "-")
+            t = ts[0]
+            print(
+                f"{name} | {k} | {best:.5g} | {t[-1][2] / best:.4f} | {len(t) - 1} | {cells[0]} | {cells[1]}"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
