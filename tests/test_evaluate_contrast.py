@@ -28,6 +28,7 @@ TINY = c.ContrastConfig(
     budget_multiples=(1.0, 3.0, 9.0),
     probe_px=None,
     cost_repeats=1,
+    converged_iterations=12,  # the bookkeeping only; TestCertified runs the certified settings
 )
 
 
@@ -222,9 +223,19 @@ def study():
 class TestStudy:
     def test_budgets(self, study):
         b = study["budgets"]
-        assert len(b) == 4 and [x["converged"] for x in b] == [False, False, False, True]
-        assert [x["multiple"] for x in b[:3]] == [1.0, 3.0, 9.0]
+        assert len(b) == 8 and [x["converged"] for x in b] == [False] * 7 + [True]
+        assert [x["solver"] for x in b] == ["paper"] * 3 + ["ntf"] * 3 + ["paper", "ntf"]
+        assert [x["to_tolerance"] for x in b] == [False] * 6 + [True, True]
+        assert [x["multiple"] for x in b[:3]] == [1.0, 3.0, 9.0] == [x["multiple"] for x in b[3:6]]
         assert b[0]["budget_ms"] == pytest.approx(study["closed_form_ms"])
+        # the runs to the end carry their certificates' summary; the fixed budgets claim none
+        for x in b[6:]:
+            cv = x["convergence"]
+            assert cv["solver"] == x["solver"] and cv["cases"] >= cv["checked"] >= min(5, cv["cases"])
+            assert cv["checked"] >= 0.1 * cv["cases"] and cv["max_gap"] >= cv["median_gap"] >= -1e-6
+            assert (x["verdict"] is None) == cv["converged"]
+        assert all("convergence" not in x for x in b[:6])
+        assert study["convergence"] == b[-1]["convergence"]
         # at 1x the closed form itself is affordable at every sigma, with no refinement left over
         assert all(k is not None for k in b[0]["iterations"]["panel_aligned"])
         for x in b:
@@ -232,8 +243,9 @@ class TestStudy:
             for name in ("varifocal", "panel_aligned"):  # a threshold is given or its absence explained
                 assert x["thresholds_dpt"][name] is not None or x["threshold_notes"]
 
-    def test_iterations_grow_with_the_budget_and_fall_with_sigma(self, study):
-        fixed = study["budgets"][:3]
+    @pytest.mark.parametrize("first", [0, 3])
+    def test_iterations_grow_with_the_budget_and_fall_with_sigma(self, study, first):
+        fixed = study["budgets"][first : first + 3]
         for mode in ("panel_aligned", "layered"):
             for lo, hi in zip(fixed, fixed[1:]):
                 for a, b in zip(lo["iterations"][mode], hi["iterations"][mode]):
@@ -333,7 +345,10 @@ def test_cli_json(tmp_path, monkeypatch):
     out = tmp_path / "c.json"
     assert main(["evaluate", "contrast", "--tiny", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert len(data["budgets"]) >= 4 and {"budget_ms", "thresholds_dpt", "curves"} <= set(data["budgets"][0])
+    assert len(data["budgets"]) >= 4 and {"budget_ms", "thresholds_dpt", "curves", "solver"} <= set(
+        data["budgets"][0]
+    )
+    assert {"cases", "checked", "max_gap", "median_gap", "reference"} <= set(data["convergence"])
     assert set(data["thresholds_dpt"]) == {"varifocal", "panel_aligned"}
 
 
@@ -345,3 +360,36 @@ def test_steps_of_the_planner_are_what_the_case_measures():
     )
     first = next(planner.steps(plan, c.grating_scene(8.0, 1.5, 32, PITCH, rows=2)))
     assert first.ntf_iterations == 0 and plan.stack_dpt.numel() == 2
+
+
+def test_score_does_not_reward_overshoot():
+    assert c.score(1.0) == 1.0 and c.score(0.9) == pytest.approx(0.9)
+    assert c.score(1.05) == pytest.approx(0.95) == c.score(0.95)
+
+
+def test_the_overshoot_rule_is_what_the_curves_use(study):
+    last = study["budgets"][-1]
+    assert last["overshoot"]["rule"] == "1 - |1 - c|"
+    assert all(v is None or v <= 1.0 for x in last["curves"] for v in x["relative_contrast"])
+    assert set(last["overshoot"]["raw_thresholds_dpt"]) == {"varifocal", "panel_aligned"}
+
+
+class TestCertified:
+    """On small cases the studies' converged budget passes its own certificate (issue 26)."""
+
+    CONFIG = dataclasses.replace(
+        TINY, sigmas_dpt=(0.1, 0.25), cpd=(6.0,), n_offsets=3, solvers=("ntf",), budget_multiples=(1.0,),
+        converged_iterations=c.convergence.CONVERGED_ITERATIONS,
+    )  # fmt: skip
+
+    def test_the_converged_budget_is_within_one_percent(self):
+        res = c.contrast_study(None, self.CONFIG, kinds=[], workers=1, progress=False)
+        cv = res["convergence"]
+        # 2 sigmas x 3 offsets x 2 two-layer modes x 1 frequency fits, at least 5 checked
+        assert cv["cases"] == 12 and cv["checked"] >= 5 and cv["solver"] == "ntf"
+        assert cv["max_gap"] <= 0.01 and cv["converged"] and res["verdict"] is None
+
+    def test_an_early_stop_is_reported_as_not_converged(self):
+        early = dataclasses.replace(self.CONFIG, converged_iterations=2)
+        res = c.contrast_study(None, early, kinds=[], workers=1, progress=False)
+        assert res["convergence"]["max_gap"] > 0.01 and "NOT CONVERGED" in res["verdict"]

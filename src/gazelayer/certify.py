@@ -22,17 +22,25 @@ gradient is ``grad_p f = (2 / (C H W)) sum_n w_n F_n^T (r_n - r_hat_n)``: one ad
   (in ``f``'s units, a mean squared error of intensities in [0, 1]). Each value's gradient
   carries the ``1 / (C H W)`` of the mean, so the sum does not grow with the pixel count;
   ``relative_kkt = kkt_residual / objective`` is the same as a fraction of the objective;
-* on request, the *gap* to a reference optimum, ``objective / reference - 1``: the same problem
-  solved to a tight tolerance (:class:`ReferenceSettings`) from the pair itself (and, with
-  ``from_transparent``, also from transparent layers; the lower end is the reference, and never
-  above the pair's own objective). The problem is not convex: the gap measures the distance to
-  the best optimum the reference found, not to a global one.
+* on request, the *gap* to a reference optimum, ``objective / reference - 1``, with the reference
+  floored at :data:`GAP_FLOOR_MSE` = 1e-5 (a PSNR of 50 dB; an 8-bit display's quantisation alone
+  is 1.3e-6, 59 dB): below the floor the gap is the excess ``objective - reference`` over 1e-5,
+  so that a stack the layers show almost exactly (a grating on a layer) does not divide one
+  invisible error by another; above it, exactly the ratio minus one. The reference is the same
+  problem solved to a tight tolerance (:class:`ReferenceSettings`) from the pair itself (and,
+  with ``from_transparent``, also from transparent layers; the lowest objective found, never
+  above the pair's own). The problem is not convex: the gap measures the distance to the best
+  optimum the reference found, not to a global one.
 
-**The reference solver** is :attr:`Solver.NTF` -- the accelerated NTF of
-:func:`gazelayer.decompose.ntf` (over-relaxation 2, momentum, exact line search: the planner's
-defaults) run to a relative change of ``tol``. :attr:`Solver.LBFGSB`, scipy's L-BFGS-B on the
-exact gradient above, is the independent method; ``benchmarks/bench_certify.py`` times both to
-the same objective (the NTF is faster; figures in ``drafts/issue26.md``).
+**The reference solver** (:class:`ReferenceSettings`' defaults, measured by ``benchmarks/bench_certify.py``; figures
+in ``drafts/issue26.md``): from far away the accelerated NTF of :func:`gazelayer.decompose.ntf`
+(over-relaxation 2, momentum, exact line search: the planner's defaults) reaches 1 % and 0.1 % of
+the optimum 2-7 times sooner than scipy's L-BFGS-B on the exact gradient; near the optimum the NTF
+slows to a crawl (linear convergence) while L-BFGS-B in float64 converges fast. So the reference
+is :attr:`Solver.NTF` to a relative change of ``tol``, then (``polish``) L-BFGS-B in float64 to
+a relative reduction of ``polish_tol`` per iteration. L-BFGS-B in float32 stops after a step or
+two near the optimum (its line search meets the objective's rounding), so it always runs in
+float64 here.
 """
 
 from __future__ import annotations
@@ -61,10 +69,14 @@ __all__ = [
     "reference_optimum",
     "certify",
     "GAP_LIMIT",
+    "GAP_FLOOR_MSE",
 ]
 
 #: The largest gap to the reference at which a fit counts as converged (issue 26: 1 %).
 GAP_LIMIT = 0.01
+
+#: The floor of the reference in the gap's denominator (a mean squared error; PSNR 50 dB).
+GAP_FLOOR_MSE = 1e-5
 
 
 class Solver(enum.Enum):
@@ -170,12 +182,16 @@ class ReferenceSettings:
             L-BFGS-B's ``ftol`` (its relative reduction per iteration).
         max_iterations: the cap on iterations (NTF: full front + back iterations).
         from_transparent: also solve from transparent layers, and take the lower optimum.
+        polish: after ``solver``, L-BFGS-B in float64 from its result (to ``polish_tol``).
+        polish_tol: L-BFGS-B's ``ftol`` of the polish.
     """
 
     solver: Solver = Solver.NTF
-    tol: float = 1e-7
-    max_iterations: int = 2000
+    tol: float = 1e-5
+    max_iterations: int = 1000
     from_transparent: bool = False
+    polish: bool = True
+    polish_tol: float = 1e-13
 
     def __post_init__(self) -> None:
         if self.solver not in (Solver.NTF, Solver.LBFGSB):
@@ -187,6 +203,9 @@ class ReferenceSettings:
             raise ValueError(f"max_iterations must be an int >= 1, got {self.max_iterations!r}")
         if not isinstance(self.from_transparent, bool):
             raise ValueError(f"from_transparent must be a bool, got {self.from_transparent!r}")
+        if not isinstance(self.polish, bool):
+            raise ValueError(f"polish must be a bool, got {self.polish!r}")
+        real_number("polish_tol", self.polish_tol, nonnegative=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -219,7 +238,7 @@ class Certificate:
         kkt_residual: ``||g_P||_1``, comparable across sizes.
         relative_kkt: ``kkt_residual / objective`` (``inf`` at objective 0 with a residual).
         reference: the reference optimum's objective, or ``None`` (not requested).
-        gap: ``objective / reference - 1``, or ``None``.
+        gap: ``(objective - reference) / max(reference, GAP_FLOOR_MSE)``, or ``None``.
         reference_solver: the reference's solver name, or ``None``.
         reference_iterations: its iterations (0 without a reference).
         reference_seconds: its wall time (0 without one).
@@ -307,31 +326,51 @@ def _ntf_reference(problem: FitProblem, start, settings: ReferenceSettings):
     return float(res.objective[-1]), res.front, res.back, res.iterations
 
 
-def _lbfgsb_reference(problem: FitProblem, start, settings: ReferenceSettings):
+def _float64(problem: FitProblem) -> FitProblem:
+    if problem.stack.dtype == torch.float64:
+        return problem
+    return FitProblem(
+        problem.stack.double(),
+        problem.focus_dpt,
+        problem.weights,
+        problem.geometry,
+        problem.front_hw,
+        problem.sampling,
+        problem.cell_px,
+        problem.max_views_side,
+    )
+
+
+def _lbfgsb_reference(problem: FitProblem, start, max_iterations: int, tol: float):
+    """L-BFGS-B in float64 from ``start``; the result's objective in the problem's own dtype."""
     from scipy.optimize import minimize
 
     shapes = problem.pattern_shapes()
     sizes = [math.prod(s) for s in shapes]
-    like = problem.stack
+    wide = _float64(problem)
 
-    def split(x: np.ndarray):
+    def split(x: np.ndarray, like: torch.Tensor):
         t = torch.from_numpy(x).to(device=like.device, dtype=like.dtype)
         return t[: sizes[0]].reshape(shapes[0]), t[sizes[0] :].reshape(shapes[1])
 
-    def fun(x: np.ndarray):
-        f, gf, gb = objective_and_gradient(problem, *split(x))
-        return f, torch.cat([gf.flatten(), gb.flatten()]).double().cpu().numpy()
-
     x0 = torch.cat([start[0].flatten(), start[1].flatten()]).double().cpu().numpy()
+    # scipy's ftol compares reductions with max(|f|, 1): scaled by the start's objective, the
+    # tolerance is relative for the small objectives of Eq. 3 (mean squared errors)
+    scale = 1.0 / max(objective_and_gradient(wide, *split(x0, wide.stack))[0], 1e-30)
+
+    def fun(x: np.ndarray):
+        f, gf, gb = objective_and_gradient(wide, *split(x, wide.stack))
+        return scale * f, scale * torch.cat([gf.flatten(), gb.flatten()]).cpu().numpy()
+
     got = minimize(
         fun,
         x0,
         jac=True,
         method="L-BFGS-B",
         bounds=[(0.0, 1.0)] * x0.size,
-        options={"maxiter": settings.max_iterations, "ftol": settings.tol, "gtol": 0.0, "maxcor": 20},
+        options={"maxiter": max_iterations, "ftol": tol, "gtol": 0.0, "maxcor": 20},
     )
-    front, back = (p.clamp(0.0, 1.0) for p in split(got.x))
+    front, back = (p.clamp(0.0, 1.0) for p in split(got.x, problem.stack))
     f, _, _ = objective_and_gradient(problem, front, back)
     return f, front, back, int(got.nit)
 
@@ -342,8 +381,8 @@ def reference_optimum(
     settings: ReferenceSettings = ReferenceSettings(),
 ) -> Reference:
     """The problem solved to ``settings.tol`` from ``start`` (and from transparent layers with
-    ``settings.from_transparent``): the lowest objective found (never above ``start``'s: both
-    solvers are monotone from their start).
+    ``settings.from_transparent``), then polished (``settings.polish``): the lowest objective
+    found (never above ``start``'s: the solvers are monotone from their start).
 
     A multiplicative update cannot lift an exact zero, so the NTF starts from ``start`` clamped
     to ``[1e-4, 1]`` (the pair itself stays a candidate: the lower of the two is taken).
@@ -365,8 +404,12 @@ def reference_optimum(
         if settings.solver is Solver.NTF:
             got = _ntf_reference(problem, tuple(p.clamp(1e-4, 1.0) for p in s), settings)
         else:
-            got = _lbfgsb_reference(problem, s, settings)
+            got = _lbfgsb_reference(problem, s, settings.max_iterations, settings.tol)
         iterations += got[3]
+        if settings.polish:
+            polished = _lbfgsb_reference(problem, got[1:3], settings.max_iterations, settings.polish_tol)
+            iterations += polished[3]
+            got = polished if polished[0] < got[0] else got
         if best is None or got[0] < best[0]:
             best = got
     own = objective_and_gradient(problem, *start)[0]
@@ -405,7 +448,7 @@ def certify(
     elif not isinstance(reference, Reference):
         raise ValueError(f"reference must be None, a ReferenceSettings or a Reference, got {reference!r}")
     ref = reference.objective
-    gap = f / ref - 1.0 if ref > 0 else (0.0 if f == 0 else math.inf)
+    gap = (f - ref) / max(ref, GAP_FLOOR_MSE)
     return Certificate(
         f, l2, l1, rel, ref, gap, reference.solver.value, reference.iterations, reference.seconds
     )

@@ -58,8 +58,10 @@ from dataclasses import dataclass
 import torch
 
 from gazelayer import displays, planner, render
+from gazelayer.certify import Solver
 from gazelayer.cli import options
 from gazelayer.displays import DisplayKind, Shown, Target
+from gazelayer.evaluate import convergence
 from gazelayer.evaluate.budgets import at as _at
 from gazelayer.evaluate.budgets import cumulative_cost as _cost
 from gazelayer.evaluate.budgets import iterations_within, monotone_costs, monotone_iterations
@@ -95,6 +97,8 @@ __all__ = [
     "max_rise",
     "contrast_study",
     "budget_thresholds",
+    "budget_label",
+    "score",
     "derived_thresholds",
     "plot_fig8",
     "register_cli",
@@ -196,6 +200,12 @@ class ContrastConfig:
             adds time), after one warm-up.
         monotone_tolerance: the stated noise of a curve's monotonicity in ``sigma``: a rise up
             to this much (relative contrast) counts as noise (reported with every curve).
+        solvers: the named solvers (:class:`gazelayer.certify.Solver` values ``"paper"``,
+            ``"ntf"``) whose equal-time budgets get their own curves; the converged budget is
+            always the accelerated ``"ntf"``'s, certified (:mod:`gazelayer.evaluate.convergence`).
+        converged_iterations: the cap on the ``"ntf"`` runs' iterations (they serve its budgets
+            and the converged one).
+        converged_tol: the ``"ntf"`` runs' relative tolerance.
     """
 
     sigmas_dpt: tuple = (0.02, 0.05, 0.08, 0.11, 0.15, 0.2, 0.3, 0.4)
@@ -213,6 +223,9 @@ class ContrastConfig:
     probe_px: int | None = 64
     cost_repeats: int = 5
     monotone_tolerance: float = 0.01
+    solvers: tuple = ("paper", "ntf")
+    converged_iterations: int = convergence.CONVERGED_ITERATIONS
+    converged_tol: float = convergence.CONVERGED_TOL
 
     def __post_init__(self) -> None:
         sig = tuple(float(x) for x in self.sigmas_dpt)
@@ -246,23 +259,34 @@ class ContrastConfig:
             raise ValueError(f"monotone_tolerance must be >= 0, got {self.monotone_tolerance!r}")
         # validates tol, max_views_side
         NTFSettings(self.ntf_iterations, self.tol, max_views_side=self.max_views_side)
+        NTFSettings(self.converged_iterations, self.converged_tol)
+        solvers = tuple(self.solvers)
+        if not solvers or any(x not in [v.value for v in convergence.SOLVERS] for x in solvers):
+            raise ValueError(
+                f"solvers must name some of {[v.value for v in convergence.SOLVERS]}, got {self.solvers!r}"
+            )
+        object.__setattr__(self, "solvers", tuple(dict.fromkeys(solvers)))
         object.__setattr__(self, "sigmas_dpt", sig)
         object.__setattr__(self, "cpd", tuple(float(f) for f in self.cpd))
         object.__setattr__(self, "true_dpt", float(self.true_dpt))
         object.__setattr__(self, "budget_multiples", mult)
 
-    def run_settings(self) -> dict:
-        """The settings a run depends on (part of every case; :func:`planner_config`)."""
+    def run_settings(self, solver: str = "paper") -> dict:
+        """The settings a run of ``solver`` depends on (part of every case; :func:`planner_config`):
+        ``"paper"`` at ``ntf_iterations`` and ``tol``, ``"ntf"`` at ``converged_iterations`` and
+        ``converged_tol``."""
+        paper = solver == Solver.PAPER.value
         return {
-            "ntf_iterations": self.ntf_iterations,
-            "tol": self.tol,
+            "ntf_iterations": self.ntf_iterations if paper else self.converged_iterations,
+            "tol": self.tol if paper else self.converged_tol,
             "max_views_side": self.max_views_side,
             "spacing_dpt": self.spacing_dpt,
+            "solver": Solver(solver).value,
         }
 
-    def planner_config(self) -> PlannerConfig:
-        """The planner settings of every run (:func:`planner_config` of :meth:`run_settings`)."""
-        return planner_config(**self.run_settings())
+    def planner_config(self, solver: str = "paper") -> PlannerConfig:
+        """The planner settings of ``solver``'s runs (:func:`planner_config` of :meth:`run_settings`)."""
+        return planner_config(**self.run_settings(solver))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -300,15 +324,16 @@ class ContrastConfig:
 
 
 def planner_config(
-    ntf_iterations: int, tol: float, max_views_side: int | None, spacing_dpt: float
+    ntf_iterations: int, tol: float, max_views_side: int | None, spacing_dpt: float, solver: str = "paper"
 ) -> PlannerConfig:
-    """The planner settings of every run: the paper's m = 10, the NTF (and the panel-aligned
-    refinement) capped at ``ntf_iterations`` and stopping at the relative change ``tol``, views
-    capped at ``max_views_side`` per side, the layered stack every ``spacing_dpt`` dpt, NTF from
-    the paper's transparent start (Fig. 8 compares the paper's modes step by step; the runtime's
-    faster first pattern, :class:`gazelayer.planner.LayeredStart`, is timed by ``gazelayer bench
-    --cases time_to_target``)."""
-    ntf = NTFSettings.paper(ntf_iterations, tol, max_views_side=max_views_side)
+    """The planner settings of every run: the paper's m = 10, the NTF of the named ``solver``
+    (:func:`gazelayer.evaluate.convergence.ntf_settings`; also the panel-aligned refinement's)
+    capped at ``ntf_iterations`` and stopping at the relative change ``tol``, views capped at
+    ``max_views_side`` per side, the layered stack every ``spacing_dpt`` dpt, NTF from the paper's
+    transparent start (Fig. 8 compares the modes step by step; the runtime's faster first pattern,
+    :class:`gazelayer.planner.LayeredStart`, is timed by ``gazelayer bench --cases
+    time_to_target``)."""
+    ntf = convergence.ntf_settings(Solver(solver), ntf_iterations, tol, max_views_side)
     return PlannerConfig(
         spacing_dpt=spacing_dpt,
         ntf=ntf,
@@ -326,18 +351,37 @@ def _relative(shown: Shown, true_dpt: float, gt_contrast: float) -> float:
     return michelson(shown.perceive(true_dpt)) / gt_contrast
 
 
+def score(relative: float) -> float:
+    """The relative contrast as the threshold rule counts it: ``1 - |1 - c|``. Contrast above the
+    ground truth's (``c > 1``, 1.02-1.07 seen at some offsets) is an error like contrast below it,
+    not a gain; folding it (rather than clamping at 1) penalises an overshoot as much as the same
+    shortfall."""
+    return 1.0 - abs(1.0 - relative)
+
+
+def _fixed_plan(arch):
+    """The plan behind a display that shows without a target's decision (the static light
+    field's fixed layers), or ``None`` (single planes)."""
+    if isinstance(arch, displays.StaticLightField):
+        return planner.Planner(arch.display, arch.config).fixed(arch.front_dpt, arch.back_dpt)
+    return None
+
+
 def contrast_case(case: dict) -> dict:
     """One display, uncertainty and offset: relative contrast per frequency after every step of
     the planner's run (a sweep case).
 
     ``case``: ``{"kind", "sigma_dpt", "offset_dpt", "true_dpt", "cpd", "width_px", "rows",
-    "spec", "run"}`` (``spec`` from :func:`spec_to_dict`, ``run`` from
-    :meth:`ContrastConfig.run_settings`).
+    "spec", "run", "check"}`` (``spec`` from :func:`spec_to_dict`, ``run`` from
+    :meth:`ContrastConfig.run_settings`; ``check``: also the gap of each fit to the reference
+    optimum). A run stops early once its objective is below
+    :data:`gazelayer.evaluate.convergence.EXACT_MSE` (the stack shown exactly).
 
     Returns:
-        ``{"per_cpd": [[contrast after each step] per cpd], "iterations": [[NTF iterations of
-        each step] per cpd], "mode"}``; a display without steps (varifocal, conventional, static
-        light field) has one entry per cpd, its final image.
+        ``{"per_cpd": [[relative contrast (raw, :func:`score` not applied) after each step] per
+        cpd], "iterations": [[NTF iterations of each step] per cpd], "mode", "certificates":
+        [the final fit's certificate per cpd, ``None`` without a fit]}``; a display without steps
+        (varifocal, conventional, static light field) has one entry per cpd, its final image.
     """
     kind = DisplayKind(case["kind"])
     spec = spec_from_dict(case["spec"]).window(case["width_px"])
@@ -345,7 +389,8 @@ def contrast_case(case: dict) -> dict:
     d_t = case["true_dpt"]
     d_i = max(0.0, d_t + case["offset_dpt"])
     target = Target(d_i, ViewVolume.around(d_i, case["sigma_dpt"]))
-    per, its, mode = [], [], None
+    check = bool(case.get("check", False))
+    per, its, certs, mode = [], [], [], None
     for f in case["cpd"]:
         scene = grating_scene(f, d_t, case["width_px"], spec.back.pitch_rad, rows=case["rows"])
         gt = michelson(render.dof_image(scene, d_t, spec.eye))
@@ -354,14 +399,20 @@ def contrast_case(case: dict) -> dict:
             per.append([_relative(shown, d_t, gt)])
             its.append([shown.iterations])
             mode = shown.mode.value
+            plan = _fixed_plan(arch)
+            certs.append(
+                None
+                if plan is None
+                else convergence.fit_certificate(plan, scene, shown.front, shown.back, check=check)
+            )
             continue
         plan = arch.plan(target)
         mode = plan.mode.value
-        curve, counts = [], []
-        for step in planner.steps(plan, scene):
+        curve, counts, last = [], [], None
+        for last in planner.steps(plan, scene):
             shown = Shown(
-                step.front,
-                step.back,
+                last.front,
+                last.back,
                 plan.front_dpt,
                 plan.back_dpt,
                 plan.mode,
@@ -369,10 +420,13 @@ def contrast_case(case: dict) -> dict:
                 spec.eye.pupil_m,
             )
             curve.append(_relative(shown, d_t, gt))
-            counts.append(step.ntf_iterations)
+            counts.append(last.ntf_iterations)
+            if last.objectives and last.objectives[-1] <= convergence.EXACT_MSE:
+                break
         per.append(curve)
         its.append(counts)
-    return {"per_cpd": per, "iterations": its, "mode": mode}
+        certs.append(convergence.fit_certificate(plan, scene, last.front, last.back, check=check))
+    return {"per_cpd": per, "iterations": its, "mode": mode, "certificates": certs}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -380,10 +434,14 @@ def contrast_case(case: dict) -> dict:
 
 
 def mode_costs(
-    display: DisplaySpec, config: ContrastConfig, sigma_dpt: float, probe_iterations: int = 4
+    display: DisplaySpec,
+    config: ContrastConfig,
+    sigma_dpt: float,
+    probe_iterations: int = 4,
+    solver: str = "paper",
 ) -> dict:
-    """Wall-clock cost of each mode at ``sigma_dpt`` on the cost probe, in ms (the stack
-    rendering, the closed form and the model set-up included; warm caches).
+    """Wall-clock cost of each mode at ``sigma_dpt`` on the cost probe with the named ``solver``'s
+    NTF, in ms (the stack rendering, the closed form and the model set-up included; warm caches).
 
     The probe is a ``probe_px`` square 8 cpd grating (or the study's grating when
     ``config.probe_px`` is ``None``) at ``config.true_dpt`` with the volume centred on it. Each
@@ -404,9 +462,10 @@ def mode_costs(
     nyquist_cpd = 0.5 / math.degrees(spec.back.pitch_rad)
     scene = grating_scene(min(8.0, nyquist_cpd / 2), config.true_dpt, width, spec.back.pitch_rad, rows=rows)
     device = scene.color.device
+    base = config.planner_config(solver)
     cfg = dataclasses.replace(
-        config.planner_config(),
-        ntf=dataclasses.replace(config.planner_config().ntf, max_iterations=probe_iterations, tol=0.0),
+        base,
+        ntf=dataclasses.replace(base.ntf, max_iterations=probe_iterations, tol=0.0),
         panel_aligned_refine=probe_iterations,
     )
     target = Target(config.true_dpt, ViewVolume.around(config.true_dpt, sigma_dpt))
@@ -433,28 +492,213 @@ def mode_costs(
 
 
 def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
+    """Every run of the study: the forced modes once per named solver, the other displays once
+    (with the certified solver's settings, ``"ntf"``); every case's ``check`` says whether its fits
+    are checked against the reference (:func:`gazelayer.evaluate.convergence.checked`, evenly
+    over the list)."""
     base = {
         "true_dpt": config.true_dpt,
         "cpd": list(config.cpd),
         "width_px": config.width_px,
         "rows": config.rows,
         "spec": spec_to_dict(display),
-        "run": config.run_settings(),
     }
+    solvers = list(dict.fromkeys([*config.solvers, Solver.NTF.value]))
     cases = []
     for kind in kinds:
-        if not kind.uses_target:  # the target is ignored
-            cases.append(dict(base, kind=kind.value, sigma_dpt=config.sigmas_dpt[0], offset_dpt=0.0))
-            continue
-        for s in config.sigmas_dpt:
-            for e in offsets_dpt(s, config.n_offsets, 1.5):
-                cases.append(dict(base, kind=kind.value, sigma_dpt=s, offset_dpt=e))
+        for solver in solvers if kind in FORCED else [Solver.NTF.value]:
+            run = dict(base, kind=kind.value, run=config.run_settings(solver))
+            if not kind.uses_target:  # the target is ignored
+                cases.append(dict(run, sigma_dpt=config.sigmas_dpt[0], offset_dpt=0.0))
+                continue
+            for s in config.sigmas_dpt:
+                for e in offsets_dpt(s, config.n_offsets, 1.5):
+                    cases.append(dict(run, sigma_dpt=s, offset_dpt=e))
+    # the checked sample: per solver, over its cases that fit (not the single-plane displays)
+    for solver in solvers:
+        fits = [c for c in cases if c["run"]["solver"] == solver and _fits(DisplayKind(c["kind"]))]
+        picked = convergence.checked(len(fits))
+        for i, c in enumerate(fits):
+            c["check"] = i in picked
     return cases
+
+
+def _fits(kind: DisplayKind) -> bool:
+    """Whether ``kind``'s runs solve Eq. 3 (two-layer modes and the static light field)."""
+    return kind in (DisplayKind.OURS_PANEL_ALIGNED, DisplayKind.OURS_LAYERED, DisplayKind.STATIC_LF)
 
 
 def _mean(xs):
     xs = list(xs)
     return None if any(x is None for x in xs) else sum(xs) / len(xs)
+
+
+@dataclass(frozen=True)
+class _Runs:
+    """The study's run results and how to read curves off them."""
+
+    config: ContrastConfig
+    by_case: dict  # (kind, solver, sigma, offset) -> contrast_case's result
+
+    @property
+    def sig(self) -> list[float]:
+        return list(self.config.sigmas_dpt)
+
+    def offsets(self, s: float) -> list[float]:
+        return offsets_dpt(s, self.config.n_offsets, 1.5)
+
+    def results(self, kind: DisplayKind, solver: str, s: float, offset_idx=None) -> list[dict]:
+        if not kind.uses_target:
+            return [self.by_case[(kind.value, Solver.NTF.value, self.sig[0], 0.0)]]
+        solver = solver if kind in FORCED else Solver.NTF.value
+        offs = self.offsets(s)
+        chosen = offs if offset_idx is None else [offs[o] for o in offset_idx]
+        return [self.by_case[(kind.value, solver, s, e)] for e in chosen]
+
+    def curve(self, kind, solver, ks, cpds=None, offset_idx=None, sigma_idx=None, raw=False) -> dict:
+        """Per-cpd and mean contrast (:func:`score`, or the ``raw`` ratio) over sigma; ``ks`` the
+        NTF iterations per sigma (``None``: the run's last step); optionally only the frequencies
+        ``cpds``, the offsets of index ``offset_idx`` and the sigmas of index ``sigma_idx``."""
+        cfg = self.config
+        cpds = cfg.cpd if cpds is None else cpds
+        idx = range(len(self.sig)) if sigma_idx is None else sigma_idx
+        measure = (lambda x: x) if raw else score
+        per = {}
+        for f in cpds:
+            j = cfg.cpd.index(f)
+            vals = []
+            for i in idx:
+                k = math.inf if ks is None else ks[i]
+                rs = self.results(kind, solver, self.sig[i], offset_idx)
+                got = [None if k is None else _at(r["per_cpd"][j], r["iterations"][j], k) for r in rs]
+                vals.append(_mean(None if g is None else measure(g) for g in got))
+            per[f"{f:g}"] = vals
+        mean = [_mean(per[f"{f:g}"][i] for f in cpds) for i in range(len(idx))]
+        return {
+            "display": kind.value,
+            "solver": solver if kind in FORCED else Solver.NTF.value,
+            "sigma_dpt": [self.sig[i] for i in idx],
+            "relative_contrast": mean,
+            "per_cpd": per,
+            "max_rise": max_rise(mean),
+        }
+
+    def forced(self, solver: str, aff, **subset) -> dict:
+        ks = {
+            DisplayKind.OURS_VARIFOCAL: [0 if a["varifocal"] else None for a in aff],
+            DisplayKind.OURS_PANEL_ALIGNED: [a["panel_aligned"] for a in aff],
+            DisplayKind.OURS_LAYERED: [a["layered"] for a in aff],
+        }
+        return {k: self.curve(k, solver, v, **subset) for k, v in ks.items()}
+
+    def used_iterations(self, solver: str) -> dict:
+        """The mean NTF iterations per sigma the runs of ``solver`` took to their end."""
+        return {
+            name: [
+                statistics.fmean(max(it) for r in self.results(kind, solver, s) for it in r["iterations"])
+                for s in self.sig
+            ]
+            for kind, name in (
+                (DisplayKind.OURS_PANEL_ALIGNED, "panel_aligned"),
+                (DisplayKind.OURS_LAYERED, "layered"),
+            )
+        }
+
+    def certificates(self, solver: str, kinds) -> list:
+        """Every fit's certificate of ``solver``'s runs (the forced modes) and of the other
+        displays' (``kinds`` beyond the forced modes: the certified solver's)."""
+        out = []
+        for kind in kinds:
+            if not _fits(kind) or (kind not in FORCED and solver != Solver.NTF.value):
+                continue
+            for s in self.sig if kind.uses_target else self.sig[:1]:
+                for r in self.results(kind, solver, s):
+                    out.extend(r["certificates"])
+        return out
+
+
+def _variants(config: ContrastConfig) -> list[tuple[str, dict]]:
+    """The sensitivity variants: one setting changed at a time."""
+    sig = config.sigmas_dpt
+    variants = [(f"without {f:g} cpd", {"cpds": tuple(g for g in config.cpd if g != f)}) for f in config.cpd]
+    if len(config.cpd) < 2:
+        variants = []
+    if config.n_offsets >= 3:
+        n = len(range(0, config.n_offsets, 2))
+        variants.append(
+            (f"every other offset ({n} of {config.n_offsets})", {"offset_idx": range(0, config.n_offsets, 2)})
+        )
+    if len(sig) >= 4:
+        variants.append(
+            (
+                f"every other sigma ({len(range(0, len(sig), 2))} of {len(sig)})",
+                {"sigma_idx": range(0, len(sig), 2)},
+            )
+        )
+    return variants
+
+
+def _entry(runs: _Runs, solver: str, aff, kinds, head: dict) -> dict:
+    """One budget's entry: thresholds, the policy's curve, the references, the forced modes'
+    curves and the sensitivity of its thresholds."""
+    sig = runs.sig
+    forced = runs.forced(solver, aff)
+    entry = dict(head, solver=solver)
+    entry.update(budget_thresholds(sig, {k.value: c["relative_contrast"] for k, c in forced.items()}))
+    mode_of = _policy(sig, *entry["policy_dpt"])
+    ours = [forced[FORCED[mode_of(x)]] for x in sig]
+    ours_curve = {
+        "display": DisplayKind.OURS.value,
+        "solver": solver,
+        "sigma_dpt": sig,
+        "relative_contrast": [o["relative_contrast"][i] for i, o in enumerate(ours)],
+        "per_cpd": {f: [o["per_cpd"][f][i] for i, o in enumerate(ours)] for f in ours[0]["per_cpd"]},
+    }
+    ours_curve["max_rise"] = max_rise(ours_curve["relative_contrast"])
+    refs = [runs.curve(k, solver, None) for k in kinds if k not in FORCED]
+    entry["curves"] = [ours_curve, *refs, *forced.values()]
+    entry["sensitivity"] = []
+    for name, subset in _variants(runs.config):
+        sub = runs.forced(solver, aff, **subset)
+        th = budget_thresholds(
+            sub[FORCED[0]]["sigma_dpt"], {k.value: c["relative_contrast"] for k, c in sub.items()}
+        )
+        entry["sensitivity"].append(
+            {
+                "variant": name,
+                "thresholds_dpt": th["thresholds_dpt"],
+                "threshold_notes": th["threshold_notes"],
+            }
+        )
+    return entry
+
+
+def _to_the_end(runs: _Runs, solver: str, costs, kinds, converged: bool) -> dict:
+    """The budget of ``solver``'s runs to their end (its tolerance or cap): the certified
+    ``converged`` budget for ``"ntf"``; for ``"paper"`` its runs to its own tolerance (reported
+    with their certificate, never called converged). Carries ``"convergence"`` and, with its raw
+    curves, what the overshoot rule changes (``"overshoot"``)."""
+    sig = runs.sig
+    aff = [{"varifocal": True, "panel_aligned": math.inf, "layered": math.inf} for _ in sig]
+    used = runs.used_iterations(solver)
+    budget_ms = max(
+        max(_cost(c["panel_aligned_ms"], math.ceil(pa), 0), _cost(c["layered_ms"], max(1, math.ceil(la)), 1))
+        for c, pa, la in zip(costs, used["panel_aligned"], used["layered"])
+    )
+    head = {"budget_ms": budget_ms, "multiple": None, "converged": converged, "to_tolerance": True}
+    entry = _entry(runs, solver, aff, kinds, head)
+    entry["iterations"] = used
+    block = convergence.summary(runs.certificates(solver, kinds), Solver(solver))
+    entry["convergence"] = block
+    entry["verdict"] = convergence.verdict(block)
+    raw = {k.value: runs.curve(k, solver, None, raw=True)["relative_contrast"] for k in FORCED}
+    every = [runs.curve(k, solver, None, raw=True)["relative_contrast"] for k in kinds]
+    entry["overshoot"] = {
+        "rule": "1 - |1 - c|",
+        "max_raw_contrast": max(v for c in every for v in c if v is not None),
+        "raw_thresholds_dpt": budget_thresholds(sig, raw)["thresholds_dpt"],
+    }
+    return entry
 
 
 def contrast_study(
@@ -467,8 +711,8 @@ def contrast_study(
     workers: int | None = None,
     progress: bool = True,
 ) -> dict:
-    """Fig. 8 at equal compute: relative contrast versus uncertainty for every display and
-    budget, and the thresholds of every budget.
+    """Fig. 8 at equal compute: relative contrast versus uncertainty for every display, named
+    solver and budget, and the thresholds of every budget.
 
     Args:
         display: the headset (default: the prototype).
@@ -478,18 +722,20 @@ def contrast_study(
         scheduler, cache_dir, workers: see :func:`gazelayer.evaluate.sweep.run_cases`.
 
     Returns:
-        A JSON-ready dict: ``"budgets"``, a list of ``{"budget_ms", "multiple" (of the closed
-        form's cost; ``None`` for explicit or converged budgets), "converged", "iterations":
-        {"panel_aligned", "layered"} (per sigma; ``None``: unaffordable; converged: the mean
+        A JSON-ready dict: ``"budgets"``, a list of ``{"solver", "budget_ms", "multiple" (of the
+        closed form's cost; ``None`` for explicit budgets and runs to the end), "converged" (the
+        certified budget: ``"ntf"`` to its tolerance), "to_tolerance", "iterations":
+        {"panel_aligned", "layered"} (per sigma; ``None``: unaffordable; to the end: the mean
         iterations the runs took), "thresholds_dpt": {"varifocal", "panel_aligned"},
-        "threshold_notes", "policy_dpt", "crossings", "curves": [{"display", "sigma_dpt",
-        "relative_contrast", "per_cpd": {cpd: [...]}, "max_rise"}], "sensitivity": [{"variant",
-        "thresholds_dpt", "threshold_notes"}] (one setting changed at a time: a frequency
-        dropped, every other offset, every other sigma)}``; ``"thresholds_dpt"`` and
-        ``"curves"`` of the default (converged) budget; ``"costs"`` per sigma (:func:`mode_costs`),
-        ``"closed_form_ms"``, ``"device"``, ``"paper_thresholds_dpt"``, ``"monotone"`` (the stated
-        tolerance and every curve rising by more) and ``"config"``. The costs behind the
-        iteration counts are :func:`monotone_costs` of the measured ones (``"measured_costs"``).
+        "threshold_notes", "policy_dpt", "crossings", "curves": [{"display", "solver",
+        "sigma_dpt", "relative_contrast" (:func:`score`), "per_cpd": {cpd: [...]}, "max_rise"}],
+        "sensitivity": [{"variant", "thresholds_dpt", "threshold_notes"}]}`` -- the fixed budgets
+        of each solver in ``config.solvers``, then ``"paper"`` to its tolerance (when named) and
+        the converged budget last, both with ``"convergence"``, ``"verdict"`` and
+        ``"overshoot"``; ``"thresholds_dpt"``, ``"curves"`` and ``"convergence"`` of the
+        converged budget; ``"costs"`` per sigma (:func:`mode_costs`, per solver in
+        ``"costs_by_solver"``), ``"closed_form_ms"``, ``"device"``, ``"paper_thresholds_dpt"``,
+        ``"monotone"`` (the stated tolerance and every curve rising by more) and ``"config"``.
     """
     from gazelayer.evaluate.runtime import device_name
 
@@ -497,9 +743,10 @@ def contrast_study(
     config = config or ContrastConfig.quick()
     kinds = list(FORCED) + [k for k in (kinds if kinds is not None else REFERENCE) if k not in FORCED]
     sig = list(config.sigmas_dpt)
-    raw = [mode_costs(display, config, s) for s in sig]
-    costs = monotone_costs(raw)
-    closed_ms = max(c["panel_aligned_ms"][0] for c in costs)
+    solvers = list(dict.fromkeys([*config.solvers, Solver.NTF.value]))
+    raw = {v: [mode_costs(display, config, s, solver=v) for s in sig] for v in solvers}
+    costs = {v: monotone_costs(raw[v]) for v in solvers}
+    closed_ms = max(c["panel_aligned_ms"][0] for v in solvers for c in costs[v])
     cases = _cases(config, display, kinds)
     results = run_cases(
         contrast_case,
@@ -507,147 +754,40 @@ def contrast_study(
         cache_dir=cache_dir,
         scheduler=scheduler,
         workers=workers,
-        version="contrast-3",
+        version="contrast-4",
         desc="contrast",
         progress=progress,
     )
-    by_case = {(c["kind"], c["sigma_dpt"], c["offset_dpt"]): r for c, r in zip(cases, results)}
-    offs = {s: offsets_dpt(s, config.n_offsets, 1.5) for s in sig}
-
-    def curve(kind: DisplayKind, ks, cpds=None, offset_idx=None, sigma_idx=None) -> dict:
-        """Per-cpd and mean contrast over sigma; ``ks`` the NTF iterations per sigma (``None``:
-        the run's last step); optionally only the frequencies ``cpds``, the offsets of index
-        ``offset_idx`` and the sigmas of index ``sigma_idx``."""
-        cpds = config.cpd if cpds is None else cpds
-        idx = range(len(sig)) if sigma_idx is None else sigma_idx
-        per = {}
-        for f in cpds:
-            j = config.cpd.index(f)
-            vals = []
-            for i in idx:
-                s = sig[i]
-                chosen = offs[s] if offset_idx is None else [offs[s][o] for o in offset_idx]
-                rs = (
-                    [by_case[(kind.value, s, e)] for e in chosen]
-                    if kind.uses_target
-                    else [by_case[(kind.value, sig[0], 0.0)]]
-                )
-                k = math.inf if ks is None else ks[i]
-                vals.append(
-                    _mean(_at(r["per_cpd"][j], r["iterations"][j], k) if k is not None else None for r in rs)
-                )
-            per[f"{f:g}"] = vals
-        mean = [_mean(per[f"{f:g}"][i] for f in cpds) for i in range(len(idx))]
-        return {
-            "display": kind.value,
-            "sigma_dpt": [sig[i] for i in idx],
-            "relative_contrast": mean,
-            "per_cpd": per,
-            "max_rise": max_rise(mean),
-        }
-
-    def forced_curves(aff, **subset) -> dict:
-        return {
-            DisplayKind.OURS_VARIFOCAL: curve(
-                DisplayKind.OURS_VARIFOCAL, [0 if a["varifocal"] else None for a in aff], **subset
-            ),
-            DisplayKind.OURS_PANEL_ALIGNED: curve(
-                DisplayKind.OURS_PANEL_ALIGNED, [a["panel_aligned"] for a in aff], **subset
-            ),
-            DisplayKind.OURS_LAYERED: curve(DisplayKind.OURS_LAYERED, [a["layered"] for a in aff], **subset),
-        }
-
-    variants = [(f"without {f:g} cpd", {"cpds": tuple(g for g in config.cpd if g != f)}) for f in config.cpd]
-    if len(config.cpd) < 2:
-        variants = []
-    if config.n_offsets >= 3:
-        variants.append(
-            (
-                f"every other offset ({len(range(0, config.n_offsets, 2))} of {config.n_offsets})",
-                {"offset_idx": range(0, config.n_offsets, 2)},
-            )
-        )
-    if len(sig) >= 4:
-        variants.append(
-            (
-                f"every other sigma ({len(range(0, len(sig), 2))} of {len(sig)})",
-                {"sigma_idx": range(0, len(sig), 2)},
-            )
-        )
-
-    budgets = []
-    explicit = config.budgets_ms is not None
+    by_case = {
+        (c["kind"], c["run"]["solver"], c["sigma_dpt"], c["offset_dpt"]): r for c, r in zip(cases, results)
+    }
+    runs = _Runs(config, by_case)
     ladder = (
         [(b, None) for b in config.budgets_ms]
-        if explicit
+        if config.budgets_ms is not None
         else [(m * closed_ms, m) for m in config.budget_multiples]
     )
-    cap = config.ntf_iterations
-    for budget_ms, multiple in [*ladder, (None, None)]:
-        converged = budget_ms is None
-        if converged:
-            aff = [{"varifocal": True, "panel_aligned": math.inf, "layered": math.inf} for _ in sig]
-        else:
-            aff = monotone_iterations([iterations_within(c, budget_ms, cap) for c in costs])
-        forced = forced_curves(aff)
-        entry = {"budget_ms": budget_ms, "multiple": multiple, "converged": converged}
-        if converged:
-            used = {}
-            for kind, name in (
-                (DisplayKind.OURS_PANEL_ALIGNED, "panel_aligned"),
-                (DisplayKind.OURS_LAYERED, "layered"),
-            ):
-                used[name] = [
-                    statistics.fmean(
-                        max(it) for e in offs[s] for it in by_case[(kind.value, s, e)]["iterations"]
-                    )
-                    for s in sig
-                ]
-            entry["iterations"] = used
-            entry["budget_ms"] = max(
-                max(
-                    _cost(c["panel_aligned_ms"], math.ceil(pa), 0),
-                    _cost(c["layered_ms"], max(1, math.ceil(la)), 1),
-                )
-                for c, pa, la in zip(costs, used["panel_aligned"], used["layered"])
-            )
-        else:
+    budgets = []
+    for solver in config.solvers:
+        cap = config.run_settings(solver)["ntf_iterations"]
+        for budget_ms, multiple in ladder:
+            aff = monotone_iterations([iterations_within(c, budget_ms, cap) for c in costs[solver]])
+            head = {"budget_ms": budget_ms, "multiple": multiple, "converged": False, "to_tolerance": False}
+            entry = _entry(runs, solver, aff, kinds, head)
             entry["iterations"] = {
                 "panel_aligned": [a["panel_aligned"] for a in aff],
                 "layered": [a["layered"] for a in aff],
             }
-        entry.update(budget_thresholds(sig, {k.value: c["relative_contrast"] for k, c in forced.items()}))
-        mode_of = _policy(sig, *entry["policy_dpt"])
-        ours = [forced[FORCED[mode_of(x)]] for x in sig]
-        ours_curve = {
-            "display": DisplayKind.OURS.value,
-            "sigma_dpt": sig,
-            "relative_contrast": [o["relative_contrast"][i] for i, o in enumerate(ours)],
-            "per_cpd": {f: [o["per_cpd"][f][i] for i, o in enumerate(ours)] for f in ours[0]["per_cpd"]},
-        }
-        ours_curve["max_rise"] = max_rise(ours_curve["relative_contrast"])
-        refs = [curve(k, None) for k in kinds if k not in FORCED]
-        entry["curves"] = [ours_curve, *refs, *forced.values()]
-        entry["sensitivity"] = []
-        for name, subset in variants:
-            sub = forced_curves(aff, **subset)
-            th = budget_thresholds(
-                sub[FORCED[0]]["sigma_dpt"], {k.value: c["relative_contrast"] for k, c in sub.items()}
-            )
-            entry["sensitivity"].append(
-                {
-                    "variant": name,
-                    "thresholds_dpt": th["thresholds_dpt"],
-                    "threshold_notes": th["threshold_notes"],
-                }
-            )
-        budgets.append(entry)
-
+            budgets.append(entry)
+    if Solver.PAPER.value in config.solvers:
+        budgets.append(_to_the_end(runs, Solver.PAPER.value, costs[Solver.PAPER.value], kinds, False))
+    budgets.append(_to_the_end(runs, Solver.NTF.value, costs[Solver.NTF.value], kinds, True))
     default = budgets[-1]
     tol = config.monotone_tolerance
     rising = [
         {
             "budget_ms": b["budget_ms"],
+            "solver": b["solver"],
             "converged": b["converged"],
             "display": c["display"],
             "max_rise": c["max_rise"],
@@ -656,16 +796,20 @@ def contrast_study(
         for c in b["curves"]
         if c["max_rise"] > tol
     ]
+    first = solvers[0]
     return {
         "paper_thresholds_dpt": dict(PAPER_THRESHOLDS_DPT),
         "thresholds_dpt": default["thresholds_dpt"],
         "threshold_notes": default["threshold_notes"],
         "default_budget": "converged",
         "curves": default["curves"],
+        "convergence": default["convergence"],
+        "verdict": default["verdict"],
         "budgets": budgets,
         "closed_form_ms": closed_ms,
-        "costs": [dict(c, sigma_dpt=s) for c, s in zip(costs, sig)],
-        "measured_costs": [dict(c, sigma_dpt=s) for c, s in zip(raw, sig)],
+        "costs": [dict(c, sigma_dpt=s) for c, s in zip(costs[first], sig)],
+        "costs_by_solver": {v: [dict(c, sigma_dpt=s) for c, s in zip(costs[v], sig)] for v in solvers},
+        "measured_costs": [dict(c, sigma_dpt=s) for c, s in zip(raw[first], sig)],
         "device": device_name(torch.device("cpu")),
         "monotone": {"tolerance": tol, "rising_curves": rising},
         "config": config.to_dict(),
@@ -677,7 +821,10 @@ def _derived(
     display: DisplaySpec, config: ContrastConfig, cache_dir: str | None
 ) -> tuple[ModeThresholds, list]:
     res = contrast_study(display, config, kinds=[], cache_dir=cache_dir, workers=1, progress=False)
-    b = res["budgets"][0] if config.budgets_ms is not None else res["budgets"][-1]
+    ntf = [b for b in res["budgets"] if b.get("solver", Solver.NTF.value) == Solver.NTF.value]
+    b = ntf[0] if config.budgets_ms is not None else ntf[-1]
+    if b.get("verdict"):
+        raise ValueError(f"cannot derive mode thresholds for this display: {b['verdict']}")
     th = b["thresholds_dpt"]
     if th["varifocal"] is None or th["panel_aligned"] is None:
         raise ValueError(
@@ -712,7 +859,7 @@ def derived_thresholds(
     display = display or prototype()
     if not isinstance(display, DisplaySpec):
         raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
-    config = config or ContrastConfig.quick()
+    config = dataclasses.replace(config or ContrastConfig.quick(), solvers=(Solver.NTF.value,))
     if budget_ms is not None:
         if not (isinstance(budget_ms, (int, float)) and math.isfinite(budget_ms) and budget_ms > 0):
             raise ValueError(f"budget_ms must be a positive number of ms or None, got {budget_ms!r}")
@@ -734,11 +881,16 @@ _STYLE = {
 }
 
 
-def _budget_label(b: dict) -> str:
+def budget_label(b: dict) -> str:
+    """A budget's name in text: its solver and its ms (or "converged", certified, or "to its
+    tolerance")."""
+    solver = b.get("solver", Solver.PAPER.value)
     if b["converged"]:
-        return f"converged (~{b['budget_ms']:.0f} ms)"
+        return f"{solver}, converged (~{b['budget_ms']:.0f} ms)"
+    if b.get("to_tolerance"):
+        return f"{solver}, to its tolerance (~{b['budget_ms']:.0f} ms)"
     mult = f" = {b['multiple']:g}x closed form" if b.get("multiple") else ""
-    return f"{b['budget_ms']:.1f} ms{mult}"
+    return f"{solver}, {b['budget_ms']:.1f} ms{mult}"
 
 
 def plot_fig8(result: dict, path) -> None:
@@ -774,7 +926,7 @@ def plot_fig8(result: dict, path) -> None:
             if th[name] is not None:
                 ax.axvline(th[name], color="k", ls="-.", lw=0.8)
         txt = ", ".join("–" if th[k] is None else f"{th[k]:.3f}" for k in ("varifocal", "panel_aligned"))
-        ax.set_title(f"{_budget_label(b)}\nthresholds {txt} dpt", fontsize=8)
+        ax.set_title(f"{budget_label(b)}\nthresholds {txt} dpt", fontsize=8)
         ax.set_xlabel("uncertainty sigma (dpt); volume 2 sigma", fontsize=8)
         ax.set_ylabel("relative contrast", fontsize=8)
         ax.set_ylim(0, 1.05)
@@ -804,7 +956,7 @@ def _run(args: argparse.Namespace) -> int:
     for b in res["budgets"]:
         th = b["thresholds_dpt"]
         print(
-            f"budget {_budget_label(b)}: varifocal below {_fmt(th['varifocal'])} dpt (paper 0.08), "
+            f"budget {budget_label(b)}: varifocal below {_fmt(th['varifocal'])} dpt (paper 0.08), "
             f"panel-aligned below {_fmt(th['panel_aligned'])} dpt (paper 0.125)"
             + (f" -- {'; '.join(b['threshold_notes'])}" if b["threshold_notes"] else ""),
             file=out,
@@ -813,6 +965,12 @@ def _run(args: argparse.Namespace) -> int:
         print(
             f"   iterations per sigma: panel-aligned {it['panel_aligned']}, layered {it['layered']}", file=out
         )
+        if "convergence" in b:
+            cv = b["convergence"]
+            gap = "–" if cv["max_gap"] is None else f"{100 * cv['max_gap']:.3g} %"
+            print(f"   certificate: {cv['checked']} of {cv['cases']} fits checked, max gap {gap}", file=out)
+            if b["verdict"]:
+                print(f"   {b['verdict']}", file=out)
         for c in b["curves"]:
             print(f"{c['display']:>20}: " + " ".join(_fmt(v) for v in c["relative_contrast"]), file=out)
     options.write_json(options.json_target(args), res)

@@ -264,7 +264,7 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         fmt_it = lambda xs: " ".join("–" if x is None else f"{x:.0f}" for x in xs)  # noqa: E731
         rows.append(
             [
-                contrast._budget_label(b),
+                contrast.budget_label(b),
                 fmt_it(it["panel_aligned"]),
                 fmt_it(it["layered"]),
                 _f(b["thresholds_dpt"]["varifocal"], unit=" dpt"),
@@ -288,7 +288,7 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         )
     )
     for b in (res["budgets"][0], res["budgets"][-1]):
-        doc.p(f"Relative contrast at budget {contrast._budget_label(b)} (mean of the frequencies):")
+        doc.p(f"Relative contrast at budget {contrast.budget_label(b)} (mean of the frequencies):")
         doc.table(
             _md_table(
                 ["display", *[f"σ={s:g}" for s in sig], "largest rise"],
@@ -333,7 +333,7 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             ["budget", "as run", *variants],
             [
                 [
-                    contrast._budget_label(b),
+                    contrast.budget_label(b),
                     f"{_f(b['thresholds_dpt']['varifocal'])} / {_f(b['thresholds_dpt']['panel_aligned'])}",
                     *[
                         f"{_f(v['thresholds_dpt']['varifocal'])} / {_f(v['thresholds_dpt']['panel_aligned'])}"
@@ -369,7 +369,7 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             "item": "Fig. 8: varifocal best below",
             "paper": "0.08 dpt",
             "ours": ", ".join(
-                f"{contrast._budget_label(b)}: {_f(b['thresholds_dpt']['varifocal'])}" for b in res["budgets"]
+                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['varifocal'])}" for b in res["budgets"]
             ),
             "setup": "2-14 cpd (Nyquist), equal compute per budget, cost probe on this CPU",
             "verdict": verdict("varifocal", 0.08),
@@ -378,7 +378,7 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             "item": "Fig. 8: panel-aligned best below",
             "paper": "0.125 dpt",
             "ours": ", ".join(
-                f"{contrast._budget_label(b)}: {_f(b['thresholds_dpt']['panel_aligned'])}"
+                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['panel_aligned'])}"
                 for b in res["budgets"]
             ),
             "setup": "as above",
