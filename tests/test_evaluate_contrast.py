@@ -393,3 +393,71 @@ class TestCertified:
         early = dataclasses.replace(self.CONFIG, converged_iterations=2)
         res = c.contrast_study(None, early, kinds=[], workers=1, progress=False)
         assert res["convergence"]["max_gap"] > 0.01 and "NOT CONVERGED" in res["verdict"]
+
+
+class TestThresholdOption:
+    """``--thresholds paper|derived`` (demo, simulate, run, focus)."""
+
+    @staticmethod
+    def _args(*argv):
+        import argparse
+
+        from gazelayer.cli import options
+
+        p = argparse.ArgumentParser()
+        options.add_mode_thresholds(p)
+        return options, p.parse_args(list(argv))
+
+    def test_paper_and_derived(self):
+        options, args = self._args()
+        assert options.mode_thresholds(args) == ModeThresholds(0.08, 0.125)
+        options, args = self._args("--thresholds", "derived")
+        assert options.mode_thresholds(args, derive=lambda: ModeThresholds(0.05, 0.2)) == ModeThresholds(
+            0.05, 0.2
+        )
+
+    def test_refusals(self):
+        from gazelayer.errors import InputError
+
+        options, args = self._args("--thresholds", "derived", "--varifocal-below-dpt", "0.1")
+        with pytest.raises(InputError, match="explicit"):
+            options.mode_thresholds(args, derive=lambda: ModeThresholds())
+        options, args = self._args("--thresholds", "derived")
+        with pytest.raises(InputError, match="not available"):
+            options.mode_thresholds(args)
+
+    def test_no_band_is_bad_input_naming_why(self, monkeypatch):
+        from gazelayer.cli import _case
+        from gazelayer.errors import InputError
+
+        def none(display, **kw):
+            raise ValueError("cannot derive mode thresholds for this display: no panel-aligned range")
+
+        monkeypatch.setattr(c, "derived_thresholds", none)
+        with pytest.raises(InputError, match="no panel-aligned range"):
+            _case.derived_thresholds()
+
+    def test_demo_uses_the_derived_thresholds(self, monkeypatch, tmp_path):
+        from gazelayer.cli import _case, main
+
+        seen = {}
+        real = _case.run_case
+
+        def spy(*a, **kw):
+            seen["thresholds"] = kw["thresholds"]
+            return real(*a, **kw)
+
+        monkeypatch.setattr(c, "derived_thresholds", lambda display, **kw: ModeThresholds(0.01, 0.02))
+        monkeypatch.setattr(_case, "run_case", spy)
+        argv = [
+            "demo",
+            "--size",
+            "32",
+            "--max-iterations",
+            "1",
+            "--thresholds",
+            "derived",
+            "--out",
+            str(tmp_path),
+        ]
+        assert main(argv) == 0 and seen["thresholds"] == ModeThresholds(0.01, 0.02)

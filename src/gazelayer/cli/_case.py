@@ -6,8 +6,10 @@ Not a command (the leading underscore keeps it out of the command discovery).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import os
 import pathlib
 import sys
 import time
@@ -65,6 +67,22 @@ def default_gaze_rad(scene, accuracy_deg: float, ipd_m: float = 0.063) -> tuple[
     return scene.pixel_rad(y, x)
 
 
+def derived_thresholds():
+    """``--thresholds derived``: the prototype's mode thresholds from its certified contrast study
+    at convergence (:func:`gazelayer.evaluate.contrast.derived_thresholds`, quick size; cases
+    cached in ``$XDG_CACHE_HOME/gazelayer/contrast``, default ``~/.cache``); a display whose
+    curves give no band is bad input naming why."""
+    from gazelayer.cli import options
+    from gazelayer.evaluate import contrast
+    from gazelayer.optics import prototype
+
+    home = os.environ.get("XDG_CACHE_HOME") or pathlib.Path.home() / ".cache"
+    cache = pathlib.Path(home) / "gazelayer" / "contrast"
+    options.note(f"deriving the mode thresholds from the contrast study (cached in {cache})")
+    with options.bad_input("--thresholds derived"):
+        return contrast.derived_thresholds(prototype(), cache_dir=cache)
+
+
 def run_case(
     scene,
     *,
@@ -76,6 +94,7 @@ def run_case(
     architectures: Sequence = (),
     max_iterations: int = 30,
     progress: bool = True,
+    thresholds=None,
 ) -> Case:
     """Estimate, decompose and perceive one case.
 
@@ -90,6 +109,7 @@ def run_case(
             computed, first.
         max_iterations: NTF iteration cap.
         progress: tqdm bar (stderr) over the published steps.
+        thresholds: the planner's :class:`gazelayer.focus.ModeThresholds` (default the paper's).
 
     Returns:
         :class:`Case`: the JSON-ready summary, the images ``{name: (C, H, W)}`` (linear
@@ -108,6 +128,8 @@ def run_case(
     ]
     display = displays.display_for(scene)
     config = PlannerConfig(ntf=NTFSettings(max_iterations=max_iterations))
+    if thresholds is not None:
+        config = dataclasses.replace(config, thresholds=thresholds)
     planner = Planner(display, config)
     start = time.perf_counter()
     reading = Reading(tuple(measured_gaze_rad), measured_vergence_dpt, accuracy_deg)

@@ -54,6 +54,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the tracker noise (default 0)")
     p.add_argument("--max-iterations", type=int, default=20, help="NTF iteration cap (default 20)")
+    options.add_mode_thresholds(p, explicit=False)
     options.add_out(p, default="demo-out", what="the PNGs, summary.png and summary.json")
     options.add_json(p, "the summary (summary.json's contents)")
     p.set_defaults(func=_handler)
@@ -75,6 +76,7 @@ def _handler(args: argparse.Namespace) -> int:
         gaze = _case.default_gaze_rad(scene, accuracy)
     true_focus = _case.depth_at(scene, gaze, "--gaze-deg") if args.focus_dpt is None else args.focus_dpt
     sample = synthetic_sample(gaze, true_focus, accuracy, seed=args.seed)
+    thresholds = options.mode_thresholds(args, derive=_case.derived_thresholds)
     case = _case.run_case(
         scene,
         measured_gaze_rad=sample.gaze_rad,
@@ -84,6 +86,7 @@ def _handler(args: argparse.Namespace) -> int:
         true_gaze_rad=gaze,
         architectures=("conventional",),
         max_iterations=args.max_iterations,
+        thresholds=thresholds,
     )
     result = _case.write_outputs(out, case)
     options.write_json(options.json_target(args), result)

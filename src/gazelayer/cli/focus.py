@@ -128,7 +128,9 @@ def _run(args: argparse.Namespace) -> int:
     )
     accuracy = options.accuracy_deg(args)
     v = options.vergence_dpt(args.vergence_dpt)
-    thresholds = options.mode_thresholds(args)
+    from gazelayer.cli import _case
+
+    thresholds = options.mode_thresholds(args, derive=_case.derived_thresholds)
     h, w = depth.shape
     half_x, half_y = fov_deg / 2, fov_deg * h / w / 2
     gx, gy = args.gaze_deg

@@ -507,9 +507,25 @@ def gaze_rad(args: argparse.Namespace) -> tuple[float, float] | None:
     return math.radians(args.gaze_deg[0]), math.radians(args.gaze_deg[1])
 
 
-def add_mode_thresholds(parser: argparse.ArgumentParser) -> None:
-    """``--varifocal-below-dpt`` and ``--panel-aligned-below-dpt``: the planner's mode thresholds
-    (Sec. 3.2; defaults the paper's Sec. 5.2 values), read by :func:`mode_thresholds`."""
+#: ``--thresholds``: the paper's mode thresholds (0.08 / 0.125 dpt) or the display's own, derived
+#: from its certified contrast study (:func:`gazelayer.evaluate.contrast.derived_thresholds`).
+THRESHOLD_SOURCES = ("paper", "derived")
+
+
+def add_mode_thresholds(parser: argparse.ArgumentParser, *, explicit: bool = True) -> None:
+    """``--thresholds paper|derived`` and (``explicit``) ``--varifocal-below-dpt`` and
+    ``--panel-aligned-below-dpt``: the planner's mode thresholds (Sec. 3.2; defaults the paper's
+    Sec. 5.2 values), read by :func:`mode_thresholds`."""
+    parser.add_argument(
+        "--thresholds",
+        choices=THRESHOLD_SOURCES,
+        default="paper",
+        help="mode thresholds: the paper's 0.08 / 0.125 dpt (default), or derived from this display's "
+        "own certified contrast study at convergence (`gazelayer evaluate contrast`; the first use "
+        "runs the quick study, cached in ~/.cache/gazelayer/contrast)",
+    )
+    if not explicit:
+        return
     parser.add_argument(
         "--varifocal-below-dpt",
         type=float,
@@ -528,12 +544,24 @@ def add_mode_thresholds(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def mode_thresholds(args: argparse.Namespace):
-    """The :class:`gazelayer.focus.ModeThresholds` of :func:`add_mode_thresholds`' options."""
+def mode_thresholds(args: argparse.Namespace, derive=None):
+    """The :class:`gazelayer.focus.ModeThresholds` of :func:`add_mode_thresholds`' options; with
+    ``--thresholds derived``, ``derive()`` (a command passes the display's derivation; refused
+    with both ``derived`` and explicit values, and where the command cannot derive)."""
     from gazelayer.focus import ModeThresholds
 
+    if getattr(args, "thresholds", "paper") == "derived":
+        explicit = getattr(args, "varifocal_below_dpt", 0.08), getattr(args, "panel_aligned_below_dpt", 0.125)
+        require(
+            explicit == (0.08, 0.125),
+            "--thresholds derived cannot be combined with explicit threshold values",
+        )
+        require(derive is not None, "--thresholds derived is not available for this command")
+        return derive()
     with bad_input("--varifocal-below-dpt/--panel-aligned-below-dpt"):
-        return ModeThresholds(args.varifocal_below_dpt, args.panel_aligned_below_dpt)
+        return ModeThresholds(
+            getattr(args, "varifocal_below_dpt", 0.08), getattr(args, "panel_aligned_below_dpt", 0.125)
+        )
 
 
 def add_accuracy(parser: argparse.ArgumentParser, default: float = 1.0) -> None:

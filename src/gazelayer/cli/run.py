@@ -125,7 +125,7 @@ def _check(args) -> None:
     for flag, v in (("--drop-rate", args.drop_rate), ("--garbage-rate", args.garbage_rate)):
         options.require(math.isfinite(v) and 0 <= v <= 1, f"{flag} must lie in [0, 1], got {v:g}")
     options.seed(args.seed)
-    options.mode_thresholds(args)
+    options.mode_thresholds(args, derive=_derive)
     t = args.tracker
     options.require(
         t == "synthetic" or t.startswith("replay:") or t.startswith("pupil://"),
@@ -328,7 +328,7 @@ def _run(args) -> int:
                     options.output_path(args.video, "--video"), fps=display.front.refresh_hz, frame_size=size
                 )
             )
-    thresholds = options.mode_thresholds(args)
+    thresholds = options.mode_thresholds(args, derive=_derive)
     _check_cost(
         scene,
         display,
@@ -426,3 +426,10 @@ def _stop_requests():
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _derive():
+    """``--thresholds derived`` (:func:`gazelayer.cli._case.derived_thresholds`)."""
+    from gazelayer.cli import _case
+
+    return _case.derived_thresholds()

@@ -57,6 +57,7 @@ def register(subparsers) -> None:
         "and 0.8 dpt (slow: large blurs)",
     )
     p.add_argument("--max-iterations", type=int, default=20, help="NTF iteration cap (default 20)")
+    options.add_mode_thresholds(p, explicit=False)
     options.add_out(p, what="the PNGs, summary.png and summary.json")
     options.add_json(p, "the summary")
     p.set_defaults(func=_handler)
@@ -76,6 +77,7 @@ def _handler(args: argparse.Namespace) -> int:
     gaze = options.gaze_rad(args)
     truth = _case.depth_at(scene, gaze, "--gaze-deg")
     true_focus = truth if args.true_focus_dpt is None else args.true_focus_dpt
+    thresholds = options.mode_thresholds(args, derive=_case.derived_thresholds)
     case = _case.run_case(
         scene,
         measured_gaze_rad=gaze,
@@ -84,6 +86,7 @@ def _handler(args: argparse.Namespace) -> int:
         true_focus_dpt=true_focus,
         architectures=tuple(args.compare),
         max_iterations=args.max_iterations,
+        thresholds=thresholds,
     )
     result = case.summary if out is None else _case.write_outputs(out, case)
     options.write_json(options.json_target(args), result)
