@@ -219,3 +219,18 @@ class TestCertificate:
         with pytest.raises(ValueError, match="reference"):
             certify.certify(problem, *(torch.ones(s, dtype=torch.float64) for s in problem.pattern_shapes()),
                             reference=1.0)  # fmt: skip
+
+
+def test_the_gap_floors_the_reference():
+    """Below GAP_FLOOR_MSE the gap is the excess over the floor (an exactly shown stack does not
+    divide rounding by rounding); above it, objective / reference - 1."""
+    problem = _tiny()
+    pair = tuple(torch.ones(s, dtype=torch.float64) for s in problem.pattern_shapes())
+    f = certify.objective_and_gradient(problem, *pair)[0]
+    for ref in (0.5 * f, 1e-9):
+        given = certify.Reference(ref, *pair, 1, 0.0, Solver.NTF)
+        cert = certify.certify(problem, *pair, reference=given)
+        assert cert.gap == pytest.approx((f - ref) / max(ref, certify.GAP_FLOOR_MSE))
+    assert certify.certify(
+        problem, *pair, reference=certify.Reference(0.5 * f, *pair, 1, 0.0, Solver.NTF)
+    ).gap == (pytest.approx(1.0))

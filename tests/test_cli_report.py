@@ -40,6 +40,10 @@ def test_report_of_three_studies(tmp_path):
     for name in ("Fig. 7a", "Fig. 7b", "Fig. 8", "Fig. 14"):
         assert name in _items(summary), name
     assert len(summary["results"]["contrast"]["budgets"]) >= 4 and summary["results"]["runtime"]["device"]
+    assert {"cases", "checked", "max_gap", "median_gap", "reference"} <= set(
+        summary["results"]["contrast"]["convergence"]
+    )
+    assert "fits checked against the reference optimum" in md
     assert json.loads(js.read_text())["results"].keys() == summary["results"].keys()
 
 

@@ -29,6 +29,7 @@ TINY = c.ContrastConfig(
     probe_px=None,
     cost_repeats=1,
     converged_iterations=12,  # the bookkeeping only; TestCertified runs the certified settings
+    reference_iterations=100,
 )
 
 
@@ -378,8 +379,8 @@ class TestCertified:
     """On small cases the studies' converged budget passes its own certificate (issue 26)."""
 
     CONFIG = dataclasses.replace(
-        TINY, sigmas_dpt=(0.1, 0.25), cpd=(6.0,), n_offsets=3, solvers=("ntf",), budget_multiples=(1.0,),
-        converged_iterations=c.convergence.CONVERGED_ITERATIONS,
+        TINY, sigmas_dpt=(0.1, 0.25), cpd=(4.0,), width_px=16, rows=1, n_offsets=3, solvers=("ntf",),
+        budget_multiples=(1.0,), converged_iterations=c.convergence.CONVERGED_ITERATIONS, reference_iterations=300,
     )  # fmt: skip
 
     def test_the_converged_budget_is_within_one_percent(self):

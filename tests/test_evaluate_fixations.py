@@ -184,3 +184,18 @@ def test_proxy_validation_pairs_the_same_fixations():
     for by_acc in v["medians"].values():
         (proxy, full) = by_acc[2.0]
         assert [proxy, full] in v["pairs"]
+
+
+def test_markdown_table_has_a_legend():
+    from gazelayer.evaluate import fixations
+
+    res = {
+        "results": [
+            {"strategy": s, "scene": "hall", "accuracy_deg": 1.0, "fixations": 4, "miss_rate": 0.25,
+             "psnr_median_db": p, "psnr_p5_db": p and p - 3}
+            for s, p in (("paper", 30.0), ("wide", None))
+        ]
+    }  # fmt: skip
+    md = fixations.markdown_table(res)
+    assert "| hall | 1° | 4 | 25% · 30.0 / 27.0 | 25% |" in md
+    assert md.endswith(fixations.LEGEND) and "miss rate" in fixations.LEGEND

@@ -250,6 +250,15 @@ def sweep(tmp_path_factory):
 
 
 class TestTable1:
+    def test_convergence_block(self, sweep):
+        """The fits are certified: at least 5 (and 10 %) checked against the reference optimum, and
+        the verdict says when one is more than 1 % above it."""
+        cv = sweep["convergence"]
+        assert cv["solver"] == "ntf" and cv["cases"] >= cv["checked"] >= min(5, cv["cases"]) > 0
+        assert cv["checked"] >= 0.1 * cv["cases"]
+        assert cv["max_gap"] >= cv["median_gap"] >= -1e-6
+        assert (sweep["verdict"] is None) == (cv["max_gap"] <= 0.01)
+
     def test_every_cell_has_every_row(self, sweep):
         cells = {}
         for r in sweep["rows"]:

@@ -206,6 +206,8 @@ class ContrastConfig:
         converged_iterations: the cap on the ``"ntf"`` runs' iterations (they serve its budgets
             and the converged one).
         converged_tol: the ``"ntf"`` runs' relative tolerance.
+        reference_iterations: the cap on each stage of the reference solve of a checked fit
+            (:class:`gazelayer.certify.ReferenceSettings.max_iterations`; smaller only to test).
     """
 
     sigmas_dpt: tuple = (0.02, 0.05, 0.08, 0.11, 0.15, 0.2, 0.3, 0.4)
@@ -226,6 +228,7 @@ class ContrastConfig:
     solvers: tuple = ("paper", "ntf")
     converged_iterations: int = convergence.CONVERGED_ITERATIONS
     converged_tol: float = convergence.CONVERGED_TOL
+    reference_iterations: int = convergence.REFERENCE.max_iterations
 
     def __post_init__(self) -> None:
         sig = tuple(float(x) for x in self.sigmas_dpt)
@@ -237,7 +240,13 @@ class ContrastConfig:
             raise ValueError(f"cpd must be positive frequencies, got {self.cpd!r}")
         if not (math.isfinite(self.true_dpt) and self.true_dpt >= 0):
             raise ValueError(f"true_dpt must be >= 0 dpt, got {self.true_dpt!r}")
-        for name, low in (("n_offsets", 1), ("width_px", 8), ("rows", 1), ("ntf_iterations", 1)):
+        for name, low in (
+            ("n_offsets", 1),
+            ("width_px", 8),
+            ("rows", 1),
+            ("ntf_iterations", 1),
+            ("reference_iterations", 1),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int) and v >= low):
                 raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
@@ -359,14 +368,6 @@ def score(relative: float) -> float:
     return 1.0 - abs(1.0 - relative)
 
 
-def _fixed_plan(arch):
-    """The plan behind a display that shows without a target's decision (the static light
-    field's fixed layers), or ``None`` (single planes)."""
-    if isinstance(arch, displays.StaticLightField):
-        return planner.Planner(arch.display, arch.config).fixed(arch.front_dpt, arch.back_dpt)
-    return None
-
-
 def contrast_case(case: dict) -> dict:
     """One display, uncertainty and offset: relative contrast per frequency after every step of
     the planner's run (a sweep case).
@@ -390,6 +391,10 @@ def contrast_case(case: dict) -> dict:
     d_i = max(0.0, d_t + case["offset_dpt"])
     target = Target(d_i, ViewVolume.around(d_i, case["sigma_dpt"]))
     check = bool(case.get("check", False))
+    reference = dataclasses.replace(
+        convergence.REFERENCE,
+        max_iterations=int(case.get("reference_iterations", convergence.REFERENCE.max_iterations)),
+    )
     per, its, certs, mode = [], [], [], None
     for f in case["cpd"]:
         scene = grating_scene(f, d_t, case["width_px"], spec.back.pitch_rad, rows=case["rows"])
@@ -399,11 +404,13 @@ def contrast_case(case: dict) -> dict:
             per.append([_relative(shown, d_t, gt)])
             its.append([shown.iterations])
             mode = shown.mode.value
-            plan = _fixed_plan(arch)
+            plan = convergence.fixed_plan(arch)
             certs.append(
                 None
                 if plan is None
-                else convergence.fit_certificate(plan, scene, shown.front, shown.back, check=check)
+                else convergence.fit_certificate(
+                    plan, scene, shown.front, shown.back, check=check, reference=reference
+                )
             )
             continue
         plan = arch.plan(target)
@@ -425,7 +432,9 @@ def contrast_case(case: dict) -> dict:
                 break
         per.append(curve)
         its.append(counts)
-        certs.append(convergence.fit_certificate(plan, scene, last.front, last.back, check=check))
+        certs.append(
+            convergence.fit_certificate(plan, scene, last.front, last.back, check=check, reference=reference)
+        )
     return {"per_cpd": per, "iterations": its, "mode": mode, "certificates": certs}
 
 
@@ -502,6 +511,7 @@ def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
         "width_px": config.width_px,
         "rows": config.rows,
         "spec": spec_to_dict(display),
+        "reference_iterations": config.reference_iterations,
     }
     solvers = list(dict.fromkeys([*config.solvers, Solver.NTF.value]))
     cases = []

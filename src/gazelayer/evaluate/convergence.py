@@ -26,11 +26,11 @@ import statistics
 
 import torch
 
-from gazelayer import certify, render
+from gazelayer import certify, displays, render
 from gazelayer.certify import FitProblem, ReferenceSettings, Solver
 from gazelayer.focus import Mode
 from gazelayer.layers import LayerGeometry
-from gazelayer.planner import NTFSettings, Plan
+from gazelayer.planner import NTFSettings, Plan, Planner
 from gazelayer.scene import Scene
 
 __all__ = [
@@ -42,6 +42,7 @@ __all__ = [
     "MIN_CHECKED",
     "SOLVERS",
     "ntf_settings",
+    "fixed_plan",
     "fit_problem",
     "fit_certificate",
     "checked",
@@ -76,6 +77,14 @@ def ntf_settings(solver: Solver, max_iterations: int, tol: float, max_views_side
     raise ValueError(f"solver must be Solver.PAPER or Solver.NTF, got {solver!r}")
 
 
+def fixed_plan(arch) -> Plan | None:
+    """The plan behind a display that shows without a target's decision (the static light
+    field's fixed layers), or ``None`` (single planes)."""
+    if isinstance(arch, displays.StaticLightField):
+        return Planner(arch.display, arch.config).fixed(arch.front_dpt, arch.back_dpt)
+    return None
+
+
 def fit_problem(plan: Plan, scene: Scene) -> FitProblem | None:
     """The Eq. 3 problem the planner's NTF solves for ``plan`` on ``scene`` (the focal stack at the
     plan's slices, its weights, the layers and the view cap of the mode's NTF settings); ``None``
@@ -100,14 +109,21 @@ def fit_problem(plan: Plan, scene: Scene) -> FitProblem | None:
 
 
 def fit_certificate(
-    plan: Plan, scene: Scene, front: torch.Tensor, back: torch.Tensor, *, check: bool
+    plan: Plan,
+    scene: Scene,
+    front: torch.Tensor,
+    back: torch.Tensor,
+    *,
+    check: bool,
+    reference: ReferenceSettings = REFERENCE,
 ) -> dict | None:
     """The certificate of the patterns a plan's run ended with (``Certificate.to_dict``), with the
-    gap to :data:`REFERENCE` when ``check``; ``None`` for a varifocal plan."""
+    gap to ``reference`` (default :data:`REFERENCE`) when ``check``; ``None`` for a varifocal
+    plan."""
     problem = fit_problem(plan, scene)
     if problem is None:
         return None
-    return problem.certify(front, back, reference=REFERENCE if check else None).to_dict()
+    return problem.certify(front, back, reference=reference if check else None).to_dict()
 
 
 def checked(n: int, fraction: float = CHECK_FRACTION, minimum: int = MIN_CHECKED) -> set[int]:

@@ -534,7 +534,7 @@ def targets(result: dict, builtin=("hall", "shelf", "candle"), accuracies=(1.0, 
 
 def markdown_table(result: dict) -> str:
     """The results as a Markdown table: miss rate and PSNR median / 5th percentile per strategy
-    (columns) for each scene and accuracy (rows)."""
+    (columns) for each scene and accuracy (rows), followed by its legend (:data:`LEGEND`)."""
     strategies = list(dict.fromkeys(r["strategy"] for r in result["results"]))
     head = "| scene | accuracy | fixations | " + " | ".join(strategies) + " |"
     lines = [head, "|" + "---|" * (3 + len(strategies))]
@@ -550,7 +550,16 @@ def markdown_table(result: dict) -> str:
             return f"{r['miss_rate']:.0%} · {r['psnr_median_db']:.1f} / {r['psnr_p5_db']:.1f}"
 
         lines.append(f"| {scene} | {acc:g}° | {n} | " + " | ".join(cell(row[s]) for s in strategies) + " |")
+    lines += ["", LEGEND]
     return "\n".join(lines)
+
+
+#: What a cell of :func:`markdown_table` holds.
+LEGEND = (
+    "Each cell: miss rate (the share of fixations whose true focus lies outside the view volume by more "
+    "than the tolerance) · PSNR in dB of the fovea at the true focus, median / 5th percentile over the "
+    "fixations; a miss rate alone: the strategy was not rendered."
+)
 
 
 def plot_fixations(result: dict, path) -> None:

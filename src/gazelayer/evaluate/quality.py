@@ -69,9 +69,10 @@ import torch
 
 from gazelayer import displays, metrics, planner, render
 from gazelayer import scene as scene_mod
+from gazelayer.certify import Solver
 from gazelayer.cli import options
 from gazelayer.displays import Target
-from gazelayer.evaluate import diffraction
+from gazelayer.evaluate import convergence, diffraction
 from gazelayer.evaluate.setup import (
     DisplayKind,
     StudySize,
@@ -441,10 +442,14 @@ def quality_case(case: dict) -> dict:
     tracked row (then the target comes from :func:`tracked_reading` through the planner on the
     whole field, and ``inferred_dpt`` / ``half_width_dpt`` are not used) or ``None``.
 
+    With ``case["check"]`` the fit is also checked against the reference optimum
+    (:mod:`gazelayer.evaluate.convergence`).
+
     Returns:
         ``{"metrics": [{"mse", "ssim", "psnr", "flip"} per true focus], "mode", "iterations",
         "volume_dpt": [near, far] (ours), "inside": [true focus inside the volume (within half a
-        bin of U's depth grid), per true focus]}``.
+        bin of U's depth grid), per true focus], "certificate" (the fit's, ``None`` without
+        one)}``.
     """
     size = StudySize.from_dict(case["size"])
     full = spec_from_dict(case["spec"])
@@ -476,6 +481,10 @@ def quality_case(case: dict) -> dict:
         d_i = max(0.0, case["inferred_dpt"])
         target = Target(d_i, ViewVolume.around(d_i, case["half_width_dpt"]))
     shown = arch.show(sc, target)
+    plan = arch.plan(target) if isinstance(arch, displays.Ours) else convergence.fixed_plan(arch)
+    cert = None
+    if plan is not None:
+        cert = convergence.fit_certificate(plan, sc, shown.front, shown.back, check=bool(case.get("check")))
     ppd = 1.0 / math.degrees(pitch)
     out = [
         _measure(
@@ -490,6 +499,7 @@ def quality_case(case: dict) -> dict:
         "iterations": shown.iterations,
         "volume_dpt": [hi, lo],
         "inside": [lo - _HALF_BIN <= d_t <= hi + _HALF_BIN for d_t in case["true_dpt"]],
+        "certificate": cert,
     }
 
 
@@ -497,7 +507,7 @@ def quality_case(case: dict) -> dict:
 _HALF_BIN = DEPTH_QUANTUM_DPT / 2 + 1e-9
 
 #: Cache tag of :func:`quality_case` results in sweeps (bump when they change).
-CASE_VERSION = "quality-3"
+CASE_VERSION = "quality-4"
 
 
 def case_base(config: QualityConfig, display: DisplaySpec) -> dict:
@@ -575,16 +585,20 @@ def table1(
                             case["inferred_dpt"] = case["half_width_dpt"] = None
                         cases.append(case)
                         meta.append((name, row, s, f))
-    results = run_cases(
-        quality_case,
-        cases,
-        cache_dir=cache_dir,
-        scheduler=scheduler,
-        workers=workers,
-        version=CASE_VERSION,
-        desc=f"table 1 ({size.n_px} px)",
-        progress=progress,
+    sweep = dict(
+        cache_dir=cache_dir, scheduler=scheduler, workers=workers, version=CASE_VERSION, progress=progress
     )
+    results = run_cases(quality_case, cases, desc=f"table 1 ({size.n_px} px)", **sweep)
+    # the checked sample, among the cases that turned out to fit (a mode may be varifocal): rerun
+    # with the reference (the rest are cached, or were just computed)
+    fits = [i for i, r in enumerate(results) if r["certificate"] is not None]
+    picked = [fits[k] for k in sorted(convergence.checked(len(fits)))]
+    again = run_cases(
+        quality_case, [dict(cases[i], check=True) for i in picked], desc="table 1: certificates", **sweep
+    )
+    for i, r in zip(picked, again):
+        results[i] = r
+    block = convergence.summary([r["certificate"] for r in results], Solver(size.solver))
     rows = []
     for name in config.scenes:
         for s, acc in zip(config.uncertainties_dpt, config.tracker_accuracy_deg):
@@ -626,6 +640,8 @@ def table1(
                     rows.append(out)
     return {
         "rows": rows,
+        "convergence": block,
+        "verdict": convergence.verdict(block),
         "ordering": {r.value: ordering(rows, r.value) for r in config.rows if r.kind is DisplayKind.OURS},
         "windows": {name: {f: gazes[name][f].to_dict() for f in config.foci} for name in config.scenes},
         "max_gap_m": gap,

@@ -45,6 +45,7 @@ SIZES = {
             budget_multiples=(1.0, 4.0, 16.0),
             probe_px=None,
             cost_repeats=1,
+            converged_iterations=30,  # a smoke size: its certificate may well say "not converged"
         ),
         "quality": [
             quality.QualityConfig(
@@ -241,6 +242,23 @@ def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     return {"prototype": s, "sensitivity": sens}, summary
 
 
+def convergence_text(block: dict, what: str) -> str:
+    """A sentence on a study's ``"convergence"`` block (:mod:`gazelayer.evaluate.convergence`)."""
+    if block["checked"] == 0:
+        return f"{what}: no fit was checked against the reference optimum; not certified."
+    ref = block["reference"]
+    return (
+        f"{what} ({block['solver']}): {block['checked']} of {block['cases']} fits checked against the "
+        f"reference optimum ({ref['solver']}, tol {ref['tol']:g}); gap max {100 * block['max_gap']:.3g} %, "
+        f"median {100 * block['median_gap']:.3g} % (limit {100 * block['gap_limit']:g} %): "
+        + (
+            "converged."
+            if block["converged"]
+            else "NOT converged, the numbers below are not converged values."
+        )
+    )
+
+
 def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     config = cfg["contrast"]
     res = contrast.contrast_study(None, config, **run)
@@ -256,7 +274,20 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         f"rendering included; made non-decreasing in σ): the closed form costs {res['closed_form_ms']:.1f} ms. Each "
         "budget is converted into the iterations each mode can afford at each σ (– : cannot show anything). "
         "Thresholds: the pair that maximises the area under the contrast of the policy varifocal -> panel-aligned "
-        "-> layered (robust to noisy crossings; every crossing listed)."
+        "-> layered (robust to noisy crossings; every crossing listed). Relative contrast is scored "
+        "1 - |1 - c| (an overshoot above the ground truth's contrast counts as an error, not a gain). Two named "
+        "solvers, each with its own equal-time budgets: `paper` (Eq. 4 from the transparent start) and `ntf` "
+        "(the accelerated NTF); the converged budget is `ntf` run to its tolerance and certified."
+    )
+    for b in res["budgets"]:
+        if "convergence" in b:
+            doc.p(convergence_text(b["convergence"], contrast.budget_label(b)))
+    over = res["budgets"][-1]["overshoot"]
+    doc.p(
+        f"Overshoot: the largest raw relative contrast is {over['max_raw_contrast']:.3f}; with the raw ratio the "
+        f"converged thresholds would be {_f(over['raw_thresholds_dpt']['varifocal'])} / "
+        f"{_f(over['raw_thresholds_dpt']['panel_aligned'])} dpt, scored {_f(res['thresholds_dpt']['varifocal'])} / "
+        f"{_f(res['thresholds_dpt']['panel_aligned'])} dpt."
     )
     rows = []
     for b in res["budgets"]:
@@ -287,7 +318,7 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             rows,
         )
     )
-    for b in (res["budgets"][0], res["budgets"][-1]):
+    for b in (res["budgets"][0], *[b for b in res["budgets"] if b.get("to_tolerance")]):
         doc.p(f"Relative contrast at budget {contrast.budget_label(b)} (mean of the frequencies):")
         doc.table(
             _md_table(
@@ -319,7 +350,8 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             if not mono["rising_curves"]
             else "curves rising by more: "
             + "; ".join(
-                f"{r['display']} at {'converged' if r['converged'] else format(r['budget_ms'], '.0f') + ' ms'}: "
+                f"{r['display']} ({r.get('solver', 'paper')}) at "
+                f"{'converged' if r['converged'] else format(r['budget_ms'], '.0f') + ' ms'}: "
                 f"+{r['max_rise']:.3f}"
                 for r in mono["rising_curves"]
             )
@@ -359,6 +391,8 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         ]
         kept = sum(near(v) for v, _ in combos)
         head = "reproduced" if near(t) else "differs"
+        if last.get("verdict"):
+            head = f"{head} ({last['verdict']})"
         return (
             f"{head} at convergence (rule: within the σ sampling, {spacing:.2f} dpt); the same holds in {kept} of "
             f"{len(combos)} budget x variant combinations"
@@ -368,7 +402,8 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         {
             "item": "Fig. 8: varifocal best below",
             "paper": "0.08 dpt",
-            "ours": ", ".join(
+            "ours": f"derived (certified): {_f(last['thresholds_dpt']['varifocal'])}; "
+            + ", ".join(
                 f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['varifocal'])}" for b in res["budgets"]
             ),
             "setup": "2-14 cpd (Nyquist), equal compute per budget, cost probe on this CPU",
@@ -377,7 +412,8 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         {
             "item": "Fig. 8: panel-aligned best below",
             "paper": "0.125 dpt",
-            "ours": ", ".join(
+            "ours": f"derived (certified): {_f(last['thresholds_dpt']['panel_aligned'])}; "
+            + ", ".join(
                 f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['panel_aligned'])}"
                 for b in res["budgets"]
             ),
@@ -390,6 +426,8 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
 
 def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     results = [quality.table1(None, c, **run) for c in cfg["quality"]]
+    for r in results:
+        doc.p(convergence_text(r["convergence"], f"Table 1 at {r['config']['size']['n_px']} px"))
     main = results[0]
     size = cfg["quality"][0].size
     sizes = [r["config"]["size"]["n_px"] for r in results]

@@ -15,11 +15,13 @@ import math
 from dataclasses import dataclass
 
 from gazelayer import displays
+from gazelayer.certify import Solver
 from gazelayer.cli import options
 from gazelayer.displays import DisplayKind
+from gazelayer.evaluate import convergence
 from gazelayer.focus import ModeThresholds
 from gazelayer.optics import DisplaySpec, EyeModel, PanelSpec, prototype
-from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig
+from gazelayer.planner import LayeredStart, PlannerConfig
 
 __all__ = [
     "ARCHITECTURES",
@@ -48,6 +50,10 @@ class StudySize:
             exactly; the perceived images are always evaluated with Eq. 1's full sampling).
         n_offsets: focus-offset samples per uncertainty.
         spacing_dpt: focal-stack spacing of the layered decompositions in dpt (0.1, Sec. 5.7).
+        solver: the named solver of the decompositions (:class:`gazelayer.certify.Solver` value):
+            ``"ntf"``, the accelerated NTF to the certified tolerance
+            (:data:`gazelayer.evaluate.convergence.CONVERGED_TOL`, at most ``ntf_iterations``;
+            the studies check its fits), or ``"paper"``, Eq. 4 to the relative change 5e-3.
     """
 
     n_px: int = 48
@@ -55,6 +61,7 @@ class StudySize:
     max_views_side: int | None = 7
     n_offsets: int = 3
     spacing_dpt: float = 0.1
+    solver: str = "ntf"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_px, int) and self.n_px >= 11):
@@ -69,6 +76,10 @@ class StudySize:
             raise ValueError(f"n_offsets must be an int >= 1, got {self.n_offsets!r}")
         if not (math.isfinite(self.spacing_dpt) and self.spacing_dpt > 0):
             raise ValueError(f"spacing_dpt must be > 0, got {self.spacing_dpt!r}")
+        if self.solver not in [v.value for v in convergence.SOLVERS]:
+            raise ValueError(
+                f"solver must be one of {[v.value for v in convergence.SOLVERS]}, got {self.solver!r}"
+            )
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -77,11 +88,13 @@ class StudySize:
         """The frame planner's settings at this size: NTF iterations and view cap, stack spacing,
         and the panel-aligned closed form refined by as many NTF iterations as the layered NTF
         runs (every decomposing mode gets the same budget: a fair comparison of the modes), the
-        layered NTF from the paper's transparent start (Table 1 and Figs. 9-11 compare the paper's
+        NTF of :attr:`solver` from the paper's transparent start (Table 1 and Figs. 9-11 compare
         decompositions of one target; the runtime's faster first pattern for a new target,
         :class:`gazelayer.planner.LayeredStart`, is measured by ``gazelayer bench --cases
         time_to_target``)."""
-        ntf = NTFSettings.paper(self.ntf_iterations, max_views_side=self.max_views_side)
+        solver = Solver(self.solver)
+        tol = convergence.CONVERGED_TOL if solver is Solver.NTF else 5e-3
+        ntf = convergence.ntf_settings(solver, self.ntf_iterations, tol, self.max_views_side)
         return PlannerConfig(
             thresholds,
             spacing_dpt=self.spacing_dpt,
