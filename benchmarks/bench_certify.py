@@ -3,6 +3,7 @@ tolerance: the accelerated NTF or scipy's L-BFGS-B through the exact adjoints.
 
     python benchmarks/bench_certify.py                 # the cases below, 1 thread
     python benchmarks/bench_certify.py --repeats 5     # interleaved repeats (min taken)
+    python benchmarks/bench_certify.py --gaps          # the gap of the studies' solver settings
 
 Each solver starts from transparent layers on the same problem; its objective is recorded against
 wall time after every iteration. ``best`` is the lowest objective any solver reached; the table
@@ -99,12 +100,49 @@ def _time_to(trace, level):
     return None
 
 
+def gaps() -> None:
+    """The gap to the reference of each solver setting on the 8 cpd grating at 64 x 8 px (true
+    focus 1.5 dpt; the reference: the accelerated NTF to 1e-7, no polish, as first measured)."""
+    from gazelayer.evaluate import contrast
+    from gazelayer.evaluate.convergence import fit_problem
+    from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig
+
+    spec = optics.prototype().window(64)
+    ref = certify.ReferenceSettings(tol=1e-7, max_iterations=2000, polish=False)
+    settings = {
+        "paper, 40 it, tol 5e-3": NTFSettings.paper(40, 5e-3, max_views_side=15),
+        "ntf, tol 5e-3": NTFSettings(400, 5e-3, max_views_side=15),
+        "ntf, tol 1e-6, <= 400 it": NTFSettings(400, 1e-6, max_views_side=15),
+    }
+    scene = contrast.grating_scene(8.0, 1.5, 64, spec.back.pitch_rad)
+    print("settings | mode | sigma | offset | iterations | gap")
+    for name, ntf in settings.items():
+        for mode in (Mode.PANEL_ALIGNED, Mode.LAYERED):
+            for sigma, off in ((0.1, 0.0), (0.2, -0.2), (0.3, 0.3)):
+                cfg = PlannerConfig(
+                    mode=mode, ntf=ntf, panel_aligned_refine=ntf.max_iterations,
+                    layered_start=LayeredStart.TRANSPARENT,
+                )  # fmt: skip
+                plan = planner.Planner(spec, cfg).plan(
+                    displays.Target(1.5 + off, ViewVolume.around(1.5 + off, sigma))
+                )
+                last = planner.run(plan, scene)
+                cert = fit_problem(plan, scene).certify(last.front, last.back, reference=ref)
+                print(
+                    f"{name} | {mode.value} | {sigma} | {off} | {last.ntf_iterations} | {100 * cert.gap:.3g} %"
+                )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--iterations", type=int, default=3000)
+    p.add_argument("--gaps", action="store_true", help="the gap table of the studies' solver settings")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    if args.gaps:
+        gaps()
+        return 0
     cases = {"planes 32 px": planes(32), "planes 48 px": planes(48), "grating 8 cpd s0.2": grating(0.2)}
     solvers = {
         "ntf (accelerated)": lambda pr: trace_ntf(pr, args.iterations, 1e-9),

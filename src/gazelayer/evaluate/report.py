@@ -259,6 +259,20 @@ def convergence_text(block: dict, what: str) -> str:
     )
 
 
+def _contrast_certificates(doc: _Doc, res: dict) -> None:
+    """Fig. 8's convergence sentences (one per run to the end) and the overshoot rule's effect."""
+    for b in res["budgets"]:
+        if "convergence" in b:
+            doc.p(convergence_text(b["convergence"], contrast.budget_label(b)))
+    over = res["budgets"][-1]["overshoot"]
+    doc.p(
+        f"Overshoot: the largest raw relative contrast is {over['max_raw_contrast']:.3f}; with the raw ratio the "
+        f"converged thresholds would be {_f(over['raw_thresholds_dpt']['varifocal'])} / "
+        f"{_f(over['raw_thresholds_dpt']['panel_aligned'])} dpt, scored {_f(res['thresholds_dpt']['varifocal'])} / "
+        f"{_f(res['thresholds_dpt']['panel_aligned'])} dpt."
+    )
+
+
 def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     config = cfg["contrast"]
     res = contrast.contrast_study(None, config, **run)
@@ -279,16 +293,7 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         "solvers, each with its own equal-time budgets: `paper` (Eq. 4 from the transparent start) and `ntf` "
         "(the accelerated NTF); the converged budget is `ntf` run to its tolerance and certified."
     )
-    for b in res["budgets"]:
-        if "convergence" in b:
-            doc.p(convergence_text(b["convergence"], contrast.budget_label(b)))
-    over = res["budgets"][-1]["overshoot"]
-    doc.p(
-        f"Overshoot: the largest raw relative contrast is {over['max_raw_contrast']:.3f}; with the raw ratio the "
-        f"converged thresholds would be {_f(over['raw_thresholds_dpt']['varifocal'])} / "
-        f"{_f(over['raw_thresholds_dpt']['panel_aligned'])} dpt, scored {_f(res['thresholds_dpt']['varifocal'])} / "
-        f"{_f(res['thresholds_dpt']['panel_aligned'])} dpt."
-    )
+    _contrast_certificates(doc, res)
     rows = []
     for b in res["budgets"]:
         it = b["iterations"]
