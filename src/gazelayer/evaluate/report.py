@@ -273,6 +273,56 @@ def _contrast_certificates(doc: _Doc, res: dict) -> None:
     )
 
 
+def _fig8_summary(res: dict) -> list[dict]:
+    """Fig. 8's rows of the report's summary: the derived (certified) thresholds beside the
+    paper's and every budget's, with the verdicts."""
+    sig = res["config"]["sigmas_dpt"]
+    last = res["budgets"][-1]
+    spacing = max(b - a for a, b in zip(sig, sig[1:]) if a <= 0.125 <= b or a <= 0.08 <= b)
+
+    def verdict(name: str, paper: float) -> str:
+        def near(v):
+            return v is not None and abs(v - paper) <= spacing
+
+        t = last["thresholds_dpt"][name]
+        combos = [(b["thresholds_dpt"][name], b) for b in res["budgets"]] + [
+            (v["thresholds_dpt"][name], b) for b in res["budgets"] for v in b["sensitivity"]
+        ]
+        kept = sum(near(v) for v, _ in combos)
+        head = "reproduced" if near(t) else "differs"
+        if last.get("verdict"):
+            head = f"{head} ({last['verdict']})"
+        return (
+            f"{head} at convergence (rule: within the σ sampling, {spacing:.2f} dpt); the same holds in {kept} of "
+            f"{len(combos)} budget x variant combinations"
+        )
+
+    summary = [
+        {
+            "item": "Fig. 8: varifocal best below",
+            "paper": "0.08 dpt",
+            "ours": f"derived (certified): {_f(last['thresholds_dpt']['varifocal'])}; "
+            + ", ".join(
+                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['varifocal'])}" for b in res["budgets"]
+            ),
+            "setup": "2-14 cpd (Nyquist), equal compute per budget, cost probe on this CPU",
+            "verdict": verdict("varifocal", 0.08),
+        },
+        {
+            "item": "Fig. 8: panel-aligned best below",
+            "paper": "0.125 dpt",
+            "ours": f"derived (certified): {_f(last['thresholds_dpt']['panel_aligned'])}; "
+            + ", ".join(
+                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['panel_aligned'])}"
+                for b in res["budgets"]
+            ),
+            "setup": "as above",
+            "verdict": verdict("panel_aligned", 0.125),
+        },
+    ]
+    return summary
+
+
 def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     config = cfg["contrast"]
     res = contrast.contrast_study(None, config, **run)
@@ -384,49 +434,92 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     doc.img(
         "fig8.png", "Fig. 8: average relative contrast versus focus uncertainty, one panel per compute budget"
     )
-    spacing = max(b - a for a, b in zip(sig, sig[1:]) if a <= 0.125 <= b or a <= 0.08 <= b)
+    return res, _fig8_summary(res)
 
-    def verdict(name: str, paper: float) -> str:
-        def near(v):
-            return v is not None and abs(v - paper) <= spacing
 
-        t = last["thresholds_dpt"][name]
-        combos = [(b["thresholds_dpt"][name], b) for b in res["budgets"]] + [
-            (v["thresholds_dpt"][name], b) for b in res["budgets"] for v in b["sensitivity"]
-        ]
-        kept = sum(near(v) for v, _ in combos)
-        head = "reproduced" if near(t) else "differs"
-        if last.get("verdict"):
-            head = f"{head} ({last['verdict']})"
-        return (
-            f"{head} at convergence (rule: within the σ sampling, {spacing:.2f} dpt); the same holds in {kept} of "
-            f"{len(combos)} budget x variant combinations"
+def _quality_tracked(doc: _Doc, all_rows: list[dict]) -> None:
+    """Table 1's tracked rows: how the planner used the tracker, beside the given-volume row."""
+    tracked = [r for r in all_rows if r["display"].startswith("ours_tracked")]
+    given = {
+        (r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"]): r["mse"]
+        for r in all_rows
+        if r["display"] == "ours"
+    }
+    if tracked:
+        doc.p(
+            "The tracked rows: how the planner used the tracker (mean volume near - far, share of draws with the true focus inside, modes):"
+        )
+        doc.table(
+            _md_table(
+                [
+                    "window",
+                    "row",
+                    "scene",
+                    "focus",
+                    "σ (accuracy)",
+                    "volume (dpt)",
+                    "inside",
+                    "modes",
+                    "MSE",
+                    "ours MSE",
+                ],
+                [
+                    [
+                        f"{r['window_px']} px",
+                        r["display"],
+                        r["scene"],
+                        r["focus"],
+                        f"{r['uncertainty_dpt']:g} ({r['accuracy_deg']:g} deg)",
+                        f"{r['volume_dpt']:.2f}",
+                        f"{r['inside']:.0%}",
+                        ", ".join(f"{k} {v}" for k, v in r["modes"].items()),
+                        f"{r['mse']:.2f}",
+                        _f(
+                            given.get((r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"])),
+                            "{:.2f}",
+                        ),
+                    ]
+                    for r in tracked
+                ],
+            )
         )
 
-    summary = [
-        {
-            "item": "Fig. 8: varifocal best below",
-            "paper": "0.08 dpt",
-            "ours": f"derived (certified): {_f(last['thresholds_dpt']['varifocal'])}; "
-            + ", ".join(
-                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['varifocal'])}" for b in res["budgets"]
-            ),
-            "setup": "2-14 cpd (Nyquist), equal compute per budget, cost probe on this CPU",
-            "verdict": verdict("varifocal", 0.08),
-        },
-        {
-            "item": "Fig. 8: panel-aligned best below",
-            "paper": "0.125 dpt",
-            "ours": f"derived (certified): {_f(last['thresholds_dpt']['panel_aligned'])}; "
-            + ", ".join(
-                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['panel_aligned'])}"
-                for b in res["budgets"]
-            ),
-            "setup": "as above",
-            "verdict": verdict("panel_aligned", 0.125),
-        },
-    ]
-    return res, summary
+
+def _quality_variants(doc: _Doc, results: list[dict]) -> None:
+    """Table 1's claim with one setting changed at a time (the offsets), per window size."""
+    # one setting changed: the offsets (the ends only), per window size
+    variants = []
+    for res in results:
+        n = res["config"]["size"]["n_px"]
+        m = res["config"]["size"]["n_offsets"]
+        if m >= 3:
+            keep = [0, m - 1]
+            sub = [
+                dict(
+                    r,
+                    mse=sum(r["per_offset"]["mse"][i] for i in keep) / 2,
+                    ssim=sum(r["per_offset"]["ssim"][i] for i in keep) / 2,
+                )
+                if len(r["per_offset"]["mse"]) == m
+                else r
+                for r in res["rows"]
+            ]
+            o = quality.ordering(sub)
+            variants.append(
+                [
+                    f"{n} px",
+                    f"offsets ±σ only (2 of {m})",
+                    f"{o['best_mse']} / {o['cells']}",
+                    f"{o['best_ssim']} / {o['cells']}",
+                ]
+            )
+        o = res["ordering"]["ours"] if "ours" in res["ordering"] else None
+        if o:
+            variants.append(
+                [f"{n} px", "as run", f"{o['best_mse']} / {o['cells']}", f"{o['best_ssim']} / {o['cells']}"]
+            )
+    doc.p("One setting changed at a time (ours, cells where it is best):")
+    doc.table(_md_table(["window", "variant", "lowest MSE", "highest SSIM"], variants))
 
 
 def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
@@ -509,83 +602,8 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     if findings:
         doc.p("Findings: every cell where ours (the paper's given-volume row) is not the best:")
         doc.table(_md_table(["window", "scene", "focus", "σ", "metric", "ours", "better"], findings))
-    tracked = [r for r in all_rows if r["display"].startswith("ours_tracked")]
-    given = {
-        (r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"]): r["mse"]
-        for r in all_rows
-        if r["display"] == "ours"
-    }
-    if tracked:
-        doc.p(
-            "The tracked rows: how the planner used the tracker (mean volume near - far, share of draws with the true focus inside, modes):"
-        )
-        doc.table(
-            _md_table(
-                [
-                    "window",
-                    "row",
-                    "scene",
-                    "focus",
-                    "σ (accuracy)",
-                    "volume (dpt)",
-                    "inside",
-                    "modes",
-                    "MSE",
-                    "ours MSE",
-                ],
-                [
-                    [
-                        f"{r['window_px']} px",
-                        r["display"],
-                        r["scene"],
-                        r["focus"],
-                        f"{r['uncertainty_dpt']:g} ({r['accuracy_deg']:g} deg)",
-                        f"{r['volume_dpt']:.2f}",
-                        f"{r['inside']:.0%}",
-                        ", ".join(f"{k} {v}" for k, v in r["modes"].items()),
-                        f"{r['mse']:.2f}",
-                        _f(
-                            given.get((r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"])),
-                            "{:.2f}",
-                        ),
-                    ]
-                    for r in tracked
-                ],
-            )
-        )
-    # one setting changed: the offsets (the ends only), per window size
-    variants = []
-    for res in results:
-        n = res["config"]["size"]["n_px"]
-        m = res["config"]["size"]["n_offsets"]
-        if m >= 3:
-            keep = [0, m - 1]
-            sub = [
-                dict(
-                    r,
-                    mse=sum(r["per_offset"]["mse"][i] for i in keep) / 2,
-                    ssim=sum(r["per_offset"]["ssim"][i] for i in keep) / 2,
-                )
-                if len(r["per_offset"]["mse"]) == m
-                else r
-                for r in res["rows"]
-            ]
-            o = quality.ordering(sub)
-            variants.append(
-                [
-                    f"{n} px",
-                    f"offsets ±σ only (2 of {m})",
-                    f"{o['best_mse']} / {o['cells']}",
-                    f"{o['best_ssim']} / {o['cells']}",
-                ]
-            )
-        o = res["ordering"]["ours"] if "ours" in res["ordering"] else None
-        if o:
-            variants.append(
-                [f"{n} px", "as run", f"{o['best_mse']} / {o['cells']}", f"{o['best_ssim']} / {o['cells']}"]
-            )
-    doc.p("One setting changed at a time (ours, cells where it is best):")
-    doc.table(_md_table(["window", "variant", "lowest MSE", "highest SSIM"], variants))
+    _quality_tracked(doc, all_rows)
+    _quality_variants(doc, results)
     summary = []
     for res in results:
         n = res["config"]["size"]["n_px"]
