@@ -245,6 +245,7 @@ def sweep(tmp_path_factory):
         foci=("front", "back"),
         size=TINY,
         gaze_px=24,
+        reference_iterations=100,
     )
     return q.table1(None, config, workers=1, cache_dir=tmp_path_factory.mktemp("cache"), progress=False)
 
@@ -308,6 +309,7 @@ def test_cli_json(tmp_path, monkeypatch):
         foci=("front",),
         size=TINY,
         gaze_px=24,
+        reference_iterations=100,
     )
     monkeypatch.setattr(q.QualityConfig, "tiny", staticmethod(lambda: tiny))
     out = tmp_path / "q.json"

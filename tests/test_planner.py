@@ -572,11 +572,15 @@ class TestConfig:
         assert (paper.max_iterations, paper.tol, paper.max_views_side) == (12, 1e-4, 5)
         assert paper.relaxation == 1.0 and not paper.momentum and not paper.line_search
         assert paper.coarse_iterations == 0 and paper.update is default.update
-        # the studies reproduce the paper: its NTF from its transparent start
-        size = StudySize(n_px=16, ntf_iterations=9, max_views_side=3)
+        # the studies' named solvers from the paper's transparent start: "paper" is its NTF,
+        # the default "ntf" the accelerated one to the certified tolerance (issue 26)
+        size = StudySize(n_px=16, ntf_iterations=9, max_views_side=3, solver="paper")
         cfg = size.planner_config()
         assert cfg.ntf == NTFSettings.paper(9, max_views_side=3)
         assert cfg.layered_start is LayeredStart.TRANSPARENT
+        fast = StudySize(n_px=16, ntf_iterations=9, max_views_side=3).planner_config()
+        assert fast.ntf == NTFSettings(9, 1e-7, max_views_side=3)
+        assert fast.layered_start is LayeredStart.TRANSPARENT
 
     def test_invalid(self):
         with pytest.raises(ValueError, match="max_iterations"):

@@ -36,7 +36,7 @@ import math
 import os
 import pathlib
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from gazelayer import atomic
@@ -544,7 +544,7 @@ def add_mode_thresholds(parser: argparse.ArgumentParser, *, explicit: bool = Tru
     )
 
 
-def mode_thresholds(args: argparse.Namespace, derive=None):
+def mode_thresholds(args: argparse.Namespace, derive: Callable[[], Any] | None = None):
     """The :class:`gazelayer.focus.ModeThresholds` of :func:`add_mode_thresholds`' options; with
     ``--thresholds derived``, ``derive()`` (a command passes the display's derivation; refused
     with both ``derived`` and explicit values, and where the command cannot derive)."""

@@ -267,6 +267,8 @@ class QualityConfig:
             runtime's ``RuntimeConfig.smoothing_s``).
         seed: seed of the tracker draws.
         middlebury_scale: scale of the Middlebury miniature (every dpt x 1/scale; 0.25: 0.8-1.9 dpt).
+        reference_iterations: the cap on each stage of the reference solve of a checked fit
+            (:class:`gazelayer.certify.ReferenceSettings.max_iterations`; smaller only to test).
     """
 
     scenes: tuple = ("hall", "shelf", "candle", "middlebury")
@@ -280,8 +282,13 @@ class QualityConfig:
     smoothing_s: float = 0.1
     seed: int = 0
     middlebury_scale: float = MIDDLEBURY_SCALE
+    reference_iterations: int = convergence.REFERENCE.max_iterations
 
     def __post_init__(self) -> None:
+        if isinstance(self.reference_iterations, bool) or not (
+            isinstance(self.reference_iterations, int) and self.reference_iterations >= 1
+        ):
+            raise ValueError(f"reference_iterations must be an int >= 1, got {self.reference_iterations!r}")
         known = set(scene_mod.names())
         bad = [s for s in self.scenes if s not in known]
         if bad or not self.scenes:
@@ -340,6 +347,7 @@ class QualityConfig:
             foci=("front", "back"),
             size=StudySize(n_px=24, ntf_iterations=6, max_views_side=5, n_offsets=3),
             gaze_px=24,
+            reference_iterations=100,
         )
 
 
@@ -484,7 +492,13 @@ def quality_case(case: dict) -> dict:
     plan = arch.plan(target) if isinstance(arch, displays.Ours) else convergence.fixed_plan(arch)
     cert = None
     if plan is not None:
-        cert = convergence.fit_certificate(plan, sc, shown.front, shown.back, check=bool(case.get("check")))
+        reference = dataclasses.replace(
+            convergence.REFERENCE,
+            max_iterations=int(case.get("reference_iterations", convergence.REFERENCE.max_iterations)),
+        )
+        cert = convergence.fit_certificate(
+            plan, sc, shown.front, shown.back, check=bool(case.get("check")), reference=reference
+        )
     ppd = 1.0 / math.degrees(pitch)
     out = [
         _measure(
@@ -519,6 +533,7 @@ def case_base(config: QualityConfig, display: DisplaySpec) -> dict:
         "max_gap_m": None,
         "tracker": None,
         "middlebury_scale": config.middlebury_scale,
+        "reference_iterations": config.reference_iterations,
     }
 
 
