@@ -91,11 +91,14 @@ nav:
       - Time to target: performance/time-to-target.md
       - The accurate eye's passes: performance/accurate-eye.md
       - The stages: performance/stages.md
+      - Operators built once, time to quality: performance/paid.md
   - API reference:
       - api/index.md
       - Foundations: api/base.md
+      - inputs: api/inputs.md
       - optics: api/optics.md
       - cost: api/cost.md
+      - time_cost: api/time_cost.md
       - tracking: api/tracking.md
       - scene: api/scene.md
       - focus: api/focus.md
@@ -107,6 +110,7 @@ nav:
       - hardware: api/hardware.md
       - panel_aligned: api/panel_aligned.md
       - decompose: api/decompose.md
+      - decide: api/decide.md
       - planner: api/planner.md
       - displays: api/displays.md
       - calibrate: api/calibrate.md

@@ -122,3 +122,40 @@ def _hook():
 )
 def test_the_api_pages_drop_the_docstrings_rst_roles(html, shown):
     assert _hook().on_page_content(html) == shown
+
+
+def _rules_rank() -> dict[str, float]:
+    """``tests/test_import_rules.py``'s table: the stage rank of each top-level module."""
+    spec = importlib.util.spec_from_file_location("rules", ROOT / "tests" / "test_import_rules.py")
+    rules = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rules)
+    return rules.RANK
+
+
+def _design_module_map() -> dict[str, float]:
+    """The rank of every module the design's module map names (its second column's code spans)."""
+    design = (DOCS / "design.md").read_text(encoding="utf-8")
+    table = design.split("## Module map", 1)[1].split("\n## ", 1)[0]
+    ranks = {}
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 3 or not re.fullmatch(r"[−-]?\d+(\.\d+)?", cells[0]):
+            continue
+        for name in re.findall(r"`([a-z_.]+)`", cells[1]):
+            ranks[name] = float(cells[0].replace("−", "-"))
+    return ranks
+
+
+def test_the_design_module_map_is_the_import_rules_rank_table():
+    assert _design_module_map() == {name: float(rank) for name, rank in _rules_rank().items()}
+
+
+def test_every_ranked_module_has_an_api_page():
+    documented = {
+        m.group(1).split(".")[0]
+        for page in (DOCS / "api").glob("*.md")
+        for m in re.finditer(r"^::: gazelayer\.([a-z_.]+)", page.read_text(encoding="utf-8"), re.M)
+    }
+    # the command line is documented by its --help and the manual, not by an API page
+    missing = {name for name in _rules_rank() if "." not in name and name != "cli"} - documented
+    assert missing == set()

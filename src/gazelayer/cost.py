@@ -1,4 +1,4 @@
-"""The cost of a computation, known before it is made (issue 18), and the limits on it.
+"""The cost of a computation, known before it is made, and the limits on it.
 
 Blur sizes, pupil views and depth layers follow from diopter differences (DESIGN, "The optics":
 a point at ``D`` seen by an eye focused at ``D_f`` blurs into a disc of ``pupil |D - D_f| /
@@ -29,7 +29,7 @@ estimate against the memory the call really takes.
 that it reaches the worker processes of a sweep too) or :data:`DEFAULT_MAX_BYTES`, sized for the
 24 GB machine this project runs on, shared by several users.
 
-The time a call takes is :mod:`gazelayer.time_cost`'s, from the same counts (issue 30).
+The time a call takes is :mod:`gazelayer.time_cost`'s, from the same counts.
 
 Caps that follow the physics, for the boundaries (the command line, the web viewer): the eye
 accommodates over :data:`ACCOMMODATION_DPT`, its pupil spans :data:`PUPIL_M`, nothing nearer

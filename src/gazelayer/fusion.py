@@ -125,7 +125,7 @@ class Fusion(enum.Enum):
 
 
 DEFAULT_FUSION = Fusion.PAPER
-"""The strategy the planner uses unless told otherwise (chosen by the fixation study, README)."""
+"""The strategy the planner uses unless told otherwise (chosen by the fixation study, docs/evaluation/fixations.md)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,7 +185,7 @@ class PosteriorSettings:
             (:func:`gazelayer.tracking.uncertainty_dpt`; 1: the paper's Gaussian of parameter
             ``eps_dpt``). Two eyes' independent errors of the accuracy each would make it ``sqrt 2``;
             the fixation study measured 1 as robust to how correlated the eyes' errors are
-            (README).
+            (docs/evaluation/fixations.md).
         cone_coverage: the probability in (0, 1) that the true gaze lies in the cone (0.95: a
             radius of 2.45 standard deviations).
         tail: the posterior weight left outside the interval on each side, in (0, 0.45] (0.025:

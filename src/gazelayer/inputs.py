@@ -1,4 +1,4 @@
-"""The one opener of every input file (issue 30): regular files only, a size cap, image sizes from
+"""The one opener of every input file: regular files only, a size cap, image sizes from
 the headers before anything is decoded, and no non-finite number in a configuration file.
 
 Every file the program reads on the user's behalf (colour and depth images, calibrations, tracker

@@ -11,7 +11,7 @@ A ray through pupil point ``u`` (m) that reaches retinal angle ``x`` (rad) of an
 ``D_f`` crosses the plane at depth ``D`` at angle ``x + u (D - D_f)``; a point at ``D`` therefore
 blurs into a uniform disc of angular diameter ``pupil_m * |D - D_f|`` (:func:`coc_rad`).
 
-The true disc (issue 13). Its transfer function is ``2 J1(x) / x`` with ``x = pi rho c`` (``rho``
+The true disc, the one defocus PSF every judged image uses. Its transfer function is ``2 J1(x) / x`` with ``x = pi rho c`` (``rho``
 in cycles per pixel, ``c`` the diameter in pixels; :func:`disc_mtf`). The renderer and the
 accurate forward model apply it in the Fourier domain of a replicate-padded image
 (:func:`disc_transfer`, :func:`fft_length`, :func:`blur_margin_px`), exactly for every frequency
@@ -327,7 +327,7 @@ def disc_kernel(
     bilinearly onto the integer grid: convolving an image with this kernel equals averaging its
     bilinearly shifted copies over the pupil views (up to edge clamping). It is *not* the true
     disc: below half a pixel it is the identity (one pupil sample) and above it the bilinear
-    splats add a tent blur (issue 13); the ground truth uses :func:`disc_transfer`. ``n_side``
+    splats add a tent blur (docs/manual/optics.md); the ground truth uses :func:`disc_transfer`. ``n_side``
     defaults to :func:`pupil_side` of the diameter; diameter 0 gives the 1x1 identity kernel.
     """
     real_number("diameter_px", diameter_px, nonnegative=True)

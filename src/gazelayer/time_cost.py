@@ -1,4 +1,4 @@
-"""The time a computation will take, known before it is made (issue 30), and the limit on it.
+"""The time a computation will take, known before it is made, and the limit on it.
 
 :mod:`gazelayer.cost` bounds memory; this module bounds time the same way. An estimate is the
 work's counts (FFTs of a given size, elements touched, pixels ray cast, captures simulated) times

@@ -1,4 +1,4 @@
-"""Checks of a recovered calibration against a simulated rig's ground truth (issue 7's tests).
+"""Checks of a recovered calibration against a simulated rig's ground truth (what the calibration tests assert).
 
 * :func:`holdout_corner_errors`: at positions not used for fitting, how far (camera pixels) the
   fitted model (Eq. 10) puts every checkerboard corner from where the truth puts it.

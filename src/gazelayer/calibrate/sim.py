@@ -176,7 +176,7 @@ class Rig:
 
     @classmethod
     def realistic(cls, seed: int = 0, n_front_px: int = 720, n_back_px: int = 1440) -> Rig:
-        """Random imperfections within issue 7's bounds, drawn from ``seed``: in-plane rotations
+        """Random imperfections within a hand-assembled headset's bounds, drawn from ``seed``: in-plane rotations
         up to 2 deg, tilts up to 0.2 deg, offsets up to 0.5 mm, rail drift up to 1 %, green
         ``k1`` in [-0.2, 0.2] with a small ``k2`` and tangential terms, a lateral chromatic shift
         of 1 camera pixel (red outwards, blue inwards) at the field's horizontal edge, and a camera
@@ -208,7 +208,7 @@ class Rig:
 
     @classmethod
     def worst_case(cls, seed: int = 0, k1: float = 0.2, n_front_px: int = 720, n_back_px: int = 1440) -> Rig:
-        """:meth:`realistic` with issue 7's bounds at their extremes: in-plane rotations of +2 and
+        """:meth:`realistic` with its bounds at their extremes: in-plane rotations of +2 and
         -2 deg (front, back), tilts and offsets at their bounds, 2 % magnification change across
         the back layer's range (the larger one), green ``k1 = k1`` and a 1-pixel lateral
         chromatic shift at the field's horizontal edge."""

@@ -1,4 +1,4 @@
-"""A command's time limit (issue 30): which limit holds, and the deadline that stops a command at it.
+"""A command's time limit: which limit holds, and the deadline that stops a command at it.
 
 Not a command (the leading underscore keeps it out of the command discovery). The limit of a
 command is ``--max-seconds`` if given, else ``$GAZELAYER_MAX_SECONDS`` if set, else the command's

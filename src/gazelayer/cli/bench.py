@@ -1,5 +1,5 @@
 """``gazelayer bench``: ms of the numerical core beside naive baselines and the memory-bandwidth
-floor, interleaved (issues 10, 28; :mod:`gazelayer.bench`)."""
+floor, interleaved (:mod:`gazelayer.bench`; docs/performance/index.md)."""
 
 from __future__ import annotations
 

@@ -21,7 +21,7 @@ def register(subparsers) -> None:
             "polynomial model of T_i(delta), and A_2 - on a simulated headset with a camera at "
             "the eye, then print the recovered parameters beside the simulation's truth and the "
             "errors at 10 hold-out positions per layer. A real camera needs a small adapter and "
-            "the Python API (gazelayer.calibrate.calibrate); see the README."
+            "the Python API (gazelayer.calibrate.calibrate); see docs/manual/alignment.md."
         ),
     )
     p.add_argument(
@@ -80,7 +80,7 @@ def _run(args: argparse.Namespace) -> int:
     options.require(
         args.simulate,
         "only --simulate is available from the command line; calibrate a real headset "
-        "with gazelayer.calibrate.calibrate and a camera adapter (see the README)",
+        "with gazelayer.calibrate.calibrate and a camera adapter (see docs/manual/alignment.md)",
     )
     options.int_in(args.positions, "--positions", 2, 100)
     options.int_in(args.degree, "--degree", 0, min(8, args.positions - 1))

@@ -25,7 +25,7 @@ replay:FILE (Pupil Player gaze_positions.csv), pupil://HOST:PORT (Pupil Capture'
 --tracker-config FILE (TOML): the set-up (Pupil Core, or Pupil's HMD calibration), the eye the
 display serves, the world camera's intrinsics (or Pupil Capture's own world.intrinsics), its
 rotation and translation relative to the display's eye, thresholds and the reordering delay;
-default: Pupil's 1280x720 world camera looking along the display's axis (see the README).
+default: Pupil's 1280x720 world camera looking along the display's axis (see docs/manual/runtime.md).
 
 drives: simulated (prototype timing, ~1 s across the range), tic:PORT (two Pololu Tics on one
 serial port, device numbers --tic-devices, default 14 front and 15 back).
@@ -75,7 +75,7 @@ def register(subparsers) -> None:
         metavar="NAME",
         default=None,
         help="how vergence and gaze become the view volume: paper, cover_gaze, cover_both, temporal, "
-        "posterior (default: the planner's, gazelayer.fusion.DEFAULT_FUSION; README, fusion strategies)",
+        "posterior (default: the planner's, gazelayer.fusion.DEFAULT_FUSION; docs/manual/fusion.md)",
     )
     options.add_mode_thresholds(p)
     p.add_argument(

@@ -19,7 +19,7 @@ back grid): ``x_back`` lives on the back grid ``(H, W)``, ``x_front`` on the fro
 ``(h, w)``. ``C`` is the true disc of diameter ``pupil_m |D1 - D2| / pitch_back`` pixels on the back
 grid, its transfer function :func:`gazelayer.optics.disc_transfer` applied by FFT (:class:`DiscBlur`)
 -- the same disc as the renderer's ground truth and the accurate forward model's, so the three
-agree (issue 13). ``U`` carries the
+agree. ``U`` carries the
 front grid onto the back grid by **area overlap** (each back pixel takes the front pixels it
 overlaps, weighted by the overlap: for an integer ratio ``H = s h`` that is pixel replication, the
 footprint of an LCD pixel), and ``D = (h w / H W) U^T`` is the area average back onto the front
