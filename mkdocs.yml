@@ -110,6 +110,7 @@ nav:
       - hardware: api/hardware.md
       - panel_aligned: api/panel_aligned.md
       - decompose: api/decompose.md
+      - certify: api/certify.md
       - decide: api/decide.md
       - planner: api/planner.md
       - displays: api/displays.md
