@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
 import torch
@@ -40,6 +40,7 @@ from gazelayer.layers.shifts import (
     _replicate_pad_adjoint,
     _scatter_phases,
 )
+from gazelayer.layers.workspace import Workspace
 
 if TYPE_CHECKING:
     from gazelayer.layers.model import StackModel
@@ -132,17 +133,19 @@ class _Grid:
         padded = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
         return torch.fft.rfft2(padded).reshape(*lead, fh, fw // 2 + 1)
 
-    def padded(self, like: torch.Tensor, lead: tuple[int, ...]) -> torch.Tensor:
-        """An uninitialised ``(*lead, Fh, Fw)`` buffer (``like``'s dtype and device) whose zero
-        padding around the image is set: only its interior is written after (in place of padding
-        every image written into it)."""
+    def spectrum_into(self, x: torch.Tensor, ws: Workspace, name: tuple) -> torch.Tensor:
+        """:meth:`spectrum` of ``x`` ``(C, h, w)`` computed in ``ws``'s buffers ``name`` (the same
+        values: the replicate padding written by copies, the transform with ``out=``); the result
+        is a workspace buffer, valid until the next call with ``name``."""
         (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
-        buf = like.new_empty((*lead, fh, fw))
-        buf[..., :p, :] = 0
-        buf[..., p + h :, :] = 0
-        buf[..., p : p + h, :p] = 0
-        buf[..., p : p + h, p + w :] = 0
-        return buf
+        buf, _ = ws.get((*name, "padded"), (*x.shape[:-2], fh, fw), x)
+        buf[..., p : p + h, p : p + w] = x
+        buf[..., :p, p : p + w] = x[..., :1, :]
+        buf[..., p + h :, p : p + w] = x[..., -1:, :]
+        buf[..., :, :p] = buf[..., :, p : p + 1]
+        buf[..., :, p + w :] = buf[..., :, p + w - 1 : p + w]
+        out, _ = ws.get((*name, "spectrum"), (*x.shape[:-2], fh, fw // 2 + 1), x, _complex(x.dtype))
+        return torch.fft.rfft2(buf, out=out)
 
     def crop(self, full: torch.Tensor) -> torch.Tensor:
         (h, w), p = self.hw, self.pad
@@ -271,6 +274,8 @@ class AccurateSampler:
     starts: tuple[tuple[int | None, ...], tuple[int | None, ...]]
     counts: tuple[int, int]
     keep: bool
+    #: the scratch buffers of :meth:`perceive` and :meth:`adjoint`, reused across calls (issue 28)
+    workspace: Workspace = field(default_factory=Workspace, repr=False)
 
     #: What costs less, for a :class:`gazelayer.errors.CostError`'s message.
     HINT: ClassVar[str] = (
@@ -421,11 +426,22 @@ class AccurateSampler:
             return stacked[idx[0] : idx[0] + len(idx)]
         return stacked[torch.tensor(idx, device=stacked.device)]
 
-    def _see(self, i: int, spec: torch.Tensor, chunk) -> list[torch.Tensor]:
+    def _see(self, i: int, spec: torch.Tensor, chunk, scratch: bool = False) -> list[torch.Tensor]:
         """Layer ``i``'s views ``(k, C, H, W)`` for each entry of ``chunk`` from its spectrum ``spec``
-        (one inverse transform for the chunk)."""
+        (one inverse transform for the chunk). ``scratch``: computed in :attr:`workspace` (the same
+        values), so the views are valid only until the next ``_see`` of layer ``i`` with it."""
         t = self._transfers(i, chunk, False)
-        full = torch.fft.irfft2(spec[None] * t[:, None], s=self.grid.fft_hw)
+        if not scratch:
+            full = torch.fft.irfft2(spec[None] * t[:, None], s=self.grid.fft_hw)
+        else:
+            k, ws = t.shape[0], self.workspace
+            rows = max(k, self._step(spec.shape[-3], spec.device))
+            prod, _ = ws.get(("see", i, "product"), (rows, *spec.shape), spec)
+            torch.mul(spec[None], t[:, None], out=prod[:k])
+            full, _ = ws.get(
+                ("see", i, "views"), (rows, spec.shape[-3], *self.grid.fft_hw), spec, t.real.dtype
+            )
+            full = torch.fft.irfft2(prod[:k], s=self.grid.fft_hw, out=full[:k])
         return [self.grid.crop(full[off : off + b - a]) for _, a, b, off in chunk]
 
     def retinal(self, i: int, x: torch.Tensor) -> torch.Tensor:
@@ -494,7 +510,7 @@ class AccurateSampler:
 
         def spec(i):
             if specs[i] is None:
-                specs[i] = self.grid.spectrum(x[i])
+                specs[i] = self.grid.spectrum_into(x[i], self.workspace, ("perceive", i))
             return specs[i]
 
         out = back.new_empty((len(self.slices), back.shape[0], *self.grid.hw))
@@ -503,11 +519,11 @@ class AccurateSampler:
             def disc_view(i, s=s):
                 if flat[i]:
                     return x[i]
-                return self._see(i, spec(i), [(s.n, s.n_filters - 1, s.n_filters, 0)])[0][0]
+                return self._see(i, spec(i), [(s.n, s.n_filters - 1, s.n_filters, 0)], True)[0][0]
 
             def cell_views(k0, k1, s=s):
                 c = [(s.n, k0, k1, 0)]
-                return self._see(0, spec(0), c)[0], self._see(1, spec(1), c)[0]
+                return self._see(0, spec(0), c, True)[0], self._see(1, spec(1), c, True)[0]
 
             self._slice_image(s, x, flat, disc_view, cell_views, out[s.n])
         return out
@@ -541,21 +557,22 @@ class AccurateSampler:
         r = self.retinal(j, fixed)
         flat = _flat(fixed)
         filtered = not flat and any(s.moving[j] for s in self.slices)
-        spec = self.grid.spectrum(r) if filtered else None  # as views(): only if a filter reads it
+        # as views(): only if a filter reads it
+        spec = self.grid.spectrum_into(r, self.workspace, ("adjoint", j)) if filtered else None
         kept = _Kept(r, flat, ())
 
         def operands(chunk):
             need = [e for e in chunk if self.slices[e[0]].moving[j] and not flat]
             offsets = [sum(b - a for _, a, b, _ in need[:m]) for m in range(len(need))]
             need = [(n, a, b, o) for (n, a, b, _), o in zip(need, offsets)]
-            seen = iter(self._see(j, spec, need) if need else ())
+            seen = iter(self._see(j, spec, need, True) if need else ())
             return [next(seen) if self.slices[n].moving[j] and not flat else r for n, *_ in chunk]
 
         def disc(n):
             if flat:
                 return r
             f = self.slices[n].n_filters
-            return self._see(j, spec, [(n, f - 1, f, 0)])[0][0]
+            return self._see(j, spec, [(n, f - 1, f, 0)], True)[0][0]
 
         return self._adjoint(layer, kept, operands, disc, y, per_slice)
 
@@ -598,20 +615,27 @@ class AccurateSampler:
         acc_freq = None
         chunks = list(self._pack(runs, self._step(c, y.device)))
         sizes = [sum(b - a for _, a, b, _ in chunk) for chunk in chunks]
-        buf = grid.padded(y, (max(sizes), g, c)) if chunks else None
+        ws, half = self.workspace, (grid.fft_hw[0], grid.fft_hw[1] // 2 + 1)
+        if chunks:
+            buf, fresh = ws.get(("adjoint", i, "products"), (max(sizes), g, c, *grid.fft_hw), y)
+            if fresh:  # its zero padding is set once: only the interior is ever written
+                buf.zero_()
+            spectra, _ = ws.get(("adjoint", i, "spectra"), (max(sizes), g, c, *half), y, _complex(y.dtype))
         for chunk, k in zip(chunks, sizes):
             for (n, a, b, off), v in zip(chunk, operands(chunk)):
                 dst = buf[off : off + b - a, :, :, p : p + h, p : p + w]
                 torch.mul(y[None, :, n], v[:, None] if v.ndim == 4 else v, out=dst)
-            spec = torch.fft.rfft2(buf[:k])
+            spec = torch.fft.rfft2(buf[:k], out=spectra[:k])
             adj = self._transfers(i, chunk, True)
             if acc_freq is None:
-                acc_freq = spec.new_zeros((rows, g, c, *spec.shape[-2:]))
+                acc_freq, _ = ws.get(("adjoint", i, "sum"), (rows, g, c, *half), spec)
+                acc_freq.zero_()
             for n, a, b, off in chunk:
                 for m in range(off, off + b - a):
                     acc_freq[n if per_slice else 0].addcmul_(spec[m], adj[m])
         if acc_freq is not None:
-            grid.fold_into(acc, torch.fft.irfft2(acc_freq, s=grid.fft_hw))
+            inverse, _ = ws.get(("adjoint", i, "inverse"), (rows, g, c, *grid.fft_hw), y)
+            grid.fold_into(acc, torch.fft.irfft2(acc_freq, s=grid.fft_hw, out=inverse))
         return self._up_adjoint(acc) if i == 0 else acc
 
     # -- the PupilSampler protocol --------------------------------------------------------------
