@@ -8,8 +8,8 @@ settings and stack spacing; the web's defaults are 8 iterations, 0.1 dpt, at mos
 no momentum or line search) for each variant, one thread, and judges every result with the
 accurate eye at ``--judge`` focus distances against the scene's focal stack (PSNR, SSIM).
 
-    PYTHONPATH=src python benchmarks/static_light_field.py --size 256 \
-        --variants 0.1:5 0.3:5 0.3:3 --json slf.json
+    PYTHONPATH=src python benchmarks/static_light_field.py --size 256 --scene hall \
+        --variants 0.1:5 0.3:3 0.3:3:4 --json slf.json
 
 A variant is ``spacing_dpt:max_views_side[:coarse_iterations]``. Each runs once (a run takes
 minutes): the figures are wall and CPU time of ``show`` and the judged quality.
@@ -28,6 +28,7 @@ from gazelayer import displays, layers, metrics, render
 from gazelayer.bench import bench_scene
 from gazelayer.decompose import NTFSettings
 from gazelayer.planner import LayeredStart, PlannerConfig
+from gazelayer.scene import builtin
 
 JUDGE_DPT = (0.8, 1.0, 1.2, 1.4, 1.6, 2.0, 3.0, 4.0, 5.0)
 
@@ -85,11 +86,12 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--iterations", type=int, default=8)
     ap.add_argument("--variants", nargs="+", default=["0.1:5", "0.3:5", "0.3:3"])
+    ap.add_argument("--scene", default="bench", help="'bench' (the bench wall) or a built-in scene's name")
     ap.add_argument("--json", default=None)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    scene = bench_scene(args.size)
+    scene = bench_scene(args.size) if args.scene == "bench" else builtin(args.scene, args.size)
     rows, first = [], None
     for v in args.variants:
         parts = v.split(":")
@@ -109,7 +111,11 @@ def main() -> None:
         )
         if args.json:
             with open(args.json, "w") as f:
-                json.dump({"size": args.size, "judge_dpt": JUDGE_DPT, "rows": rows}, f, indent=1)
+                json.dump(
+                    {"size": args.size, "scene": args.scene, "judge_dpt": JUDGE_DPT, "rows": rows},
+                    f,
+                    indent=1,
+                )
 
 
 if __name__ == "__main__":

@@ -431,6 +431,29 @@ class TestCoarseToFine:
                     option,
                 )
 
+    @pytest.mark.parametrize(
+        "iterations, momentum", [(8, False), (30, True)]
+    )  # the web viewer's refinement; the planner's NTF as Table 1 runs it
+    def test_wide_volume_ends_within_1_percent_of_plain_on_the_same_budget(self, iterations, momentum):
+        """The static light field's wide volume (layers at 5 and 0.8 dpt, a slice every 0.3 dpt,
+        the paper's transparent start): with the same full-resolution iterations, 4 half-resolution
+        iterations first end at most 1 % above the plain NTF's objective (measured at 32 and 64 px:
+        0.96 x after 8 iterations without momentum, 1.0002 x after 30 with it). Not so on every
+        case: on the two planes without momentum it ends 15-23 % above (drafts/issue28-part2.md)."""
+        from gazelayer import bench, render
+
+        display = optics.prototype().window(32)
+        scene = bench.bench_scene(32)
+        dpt = render.stack_depths(5.0, 0.8, 0.3)
+        stack = render.focal_stack(scene, dpt.tolist(), display.eye)
+        geometry = layers.LayerGeometry(5.0, 0.8, scene.fov_rad, display.eye)
+        w = torch.full((len(dpt),), 1 / len(dpt), dtype=torch.float64)
+        kw = dict(max_iterations=iterations, tol=0, momentum=momentum, line_search=momentum, max_views_side=3)
+        plain = ntf(stack, dpt, w, geometry, 16, **kw)
+        got = ntf(stack, dpt, w, geometry, 16, coarse_iterations=4, **kw)
+        assert float(got.objective[-1]) <= 1.01 * float(plain.objective[-1])
+        assert not torch.equal(got.back, plain.back)  # the coarse fit was taken as the start
+
     def test_full_resolution_objective_never_increases(self):
         stack, focus, weights, geometry = self._planes(24)
         for relaxation in (1.0, 2.0):

@@ -120,13 +120,24 @@ class Bench:
         """The accurate eye's ``perceive`` (the default) against Eq. 1's grid, interleaved in the
         same run: what the accurate eye costs (the rows compare two eyes)."""
         front, back, geometry, focus = self._perceive_inputs()
-        t, te = self.time(
-            lambda: layers.perceive(front, back, geometry, focus),
-            lambda: layers.perceive(front, back, geometry, focus, sampling=_EQ1),
-        )
         judge = layers.StackModel.create(geometry, self.front_hw, (self.size,) * 2, [focus])
         eq1 = layers.StackModel.create(geometry, self.front_hw, (self.size,) * 2, [focus], sampling=_EQ1)
+        t, te, tm, tme = self.time(
+            lambda: layers.perceive(front, back, geometry, focus),
+            lambda: layers.perceive(front, back, geometry, focus, sampling=_EQ1),
+            lambda: judge.perceive(front, back),  # a built model: its workspace reused
+            lambda: eq1.perceive(front, back),
+        )
         views, eq1_views = judge.n_views[0], eq1.n_views[0]
+        built = {
+            "built_ms": tm.ms,
+            "built_cpu_ms": tm.cpu,
+            "built_eq1_ms": tme.ms,
+            "built_eq1_cpu_ms": tme.cpu,
+            "built_cpu_ratio": tm.cpu / max(tme.cpu, 1e-9),
+            "built_faults_per_call": tm.faults_per_call,
+            "built_timing": tm.to_json(),
+        }
         return CaseResult.timed(
             "perceive",
             self.size,
@@ -139,9 +150,11 @@ class Bench:
                 f"focus {focus:.2f} dpt between the layers; the accurate eye ({views} views: cells + "
                 f"residuals) against Eq. 1's grid ({eq1_views} views, fast and biased) in the same run: "
                 f"the accurate eye costs {t.ms / te.ms:.2f}x (CPU {t.cpu / max(te.cpu, 1e-9):.2f}x), "
-                f"{t.faults_per_call:.0f} vs {te.faults_per_call:.0f} minor page faults per call"
+                f"{t.faults_per_call:.0f} vs {te.faults_per_call:.0f} minor page faults per call; "
+                f"on built models (detail: built_*) {tm.cpu / max(tme.cpu, 1e-9):.2f}x CPU, "
+                f"{tm.faults_per_call:.0f} faults per call"
             ),
-            detail={"views": views, "baseline_views": eq1_views},
+            detail={"views": views, "baseline_views": eq1_views, **built},
         )
 
     def perceive_eq1(self) -> CaseResult:
