@@ -11,7 +11,7 @@ accurate eye at ``--judge`` focus distances against the scene's focal stack (PSN
     PYTHONPATH=src python benchmarks/static_light_field.py --size 256 --scene hall \
         --variants 0.1:5 0.3:3 0.3:3:4 --json slf.json
 
-A variant is ``spacing_dpt:max_views_side[:coarse_iterations]``. Each runs once (a run takes
+A variant is ``spacing_dpt:max_views_side[:coarse_iterations]`` (``none``: no cap on the cells). Each runs once (a run takes
 minutes): the figures are wall and CPU time of ``show`` and the judged quality.
 """
 
@@ -34,23 +34,24 @@ JUDGE_DPT = (0.8, 1.0, 1.2, 1.4, 1.6, 2.0, 3.0, 4.0, 5.0)
 
 
 def web_settings(
-    spacing_dpt: float, max_views_side: int, coarse: int = 0, iterations: int = 8
+    spacing_dpt: float, max_views_side, coarse: int = 0, iterations: int = 8, planner_ntf: bool = False
 ) -> PlannerConfig:
     """The web viewer's refinement (``web.app.AppConfig.effort``) with ``spacing_dpt`` and
-    ``max_views_side`` replaced."""
+    ``max_views_side`` (``None``: no cap) replaced; ``planner_ntf``: the planner's NTF (momentum
+    and line search, what the studies' Table 1 runs) in place of the web's over-relaxed updates."""
     ntf = NTFSettings(
         max_iterations=iterations,
         max_views_side=max_views_side,
-        momentum=False,
-        line_search=False,
+        momentum=planner_ntf,
+        line_search=planner_ntf,
         coarse_iterations=coarse,
     )
     return PlannerConfig(spacing_dpt=spacing_dpt, ntf=ntf)
 
 
-def run(scene, spacing_dpt: float, max_views_side: int, coarse: int, iterations: int) -> dict:
+def run(scene, spacing_dpt: float, max_views_side, coarse: int, iterations: int, planner_ntf: bool) -> dict:
     display = displays.display_for(scene)
-    cfg = web_settings(spacing_dpt, max_views_side, coarse, iterations)
+    cfg = web_settings(spacing_dpt, max_views_side, coarse, iterations, planner_ntf)
     arch = displays.architecture(displays.DisplayKind.STATIC_LF, display, cfg)
     assert (
         isinstance(arch, displays.StaticLightField) and arch.config.layered_start is LayeredStart.TRANSPARENT
@@ -69,6 +70,7 @@ def run(scene, spacing_dpt: float, max_views_side: int, coarse: int, iterations:
         "max_views_side": max_views_side,
         "coarse_iterations": coarse,
         "iterations": iterations,
+        "planner_ntf": planner_ntf,
         "slices": slices,
         "wall_s": wall,
         "cpu_s": cpu,
@@ -89,15 +91,16 @@ def main() -> None:
     ap.add_argument("--scene", default="bench", help="'bench' (the bench wall) or a built-in scene's name")
     ap.add_argument("--json", default=None)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--planner-ntf", action="store_true", help="momentum and line search (Table 1's NTF)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     scene = bench_scene(args.size) if args.scene == "bench" else builtin(args.scene, args.size)
     rows, first = [], None
     for v in args.variants:
         parts = v.split(":")
-        spacing, views = float(parts[0]), int(parts[1])
+        spacing, views = float(parts[0]), None if parts[1] == "none" else int(parts[1])
         coarse = int(parts[2]) if len(parts) > 2 else 0
-        r = run(scene, spacing, views, coarse, args.iterations)
+        r = run(scene, spacing, views, coarse, args.iterations, args.planner_ntf)
         front, back = r.pop("patterns")
         if first is None:
             first = (front, back)
