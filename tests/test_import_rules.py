@@ -36,6 +36,7 @@ RANK = {
     "panel_aligned": 5,
     "decompose": 6,
     "decide": 6.5,  # the frame planner's deciding half: reading -> target -> plan, no pixels
+    "certify": 6.5,  # right after decompose: the convergence certificate of its fits (issue 26)
     "planner": 7,
     "displays": 8,
     "calibrate": 9,

@@ -57,9 +57,15 @@ from dataclasses import dataclass
 
 import torch
 
-from gazelayer import atomic, displays, planner, render
+from gazelayer import displays, planner, render
+from gazelayer.certify import Solver
 from gazelayer.cli import options
 from gazelayer.displays import DisplayKind, Shown, Target
+from gazelayer.evaluate import convergence
+from gazelayer.evaluate.budgets import at as _at
+from gazelayer.evaluate.budgets import cumulative_cost as _cost
+from gazelayer.evaluate.budgets import iterations_within, monotone_costs, monotone_iterations
+from gazelayer.evaluate.contrast_plot import budget_label, plot_fig8
 from gazelayer.evaluate.setup import (
     add_sweep_arguments,
     offsets_dpt,
@@ -67,6 +73,8 @@ from gazelayer.evaluate.setup import (
     spec_to_dict,
 )
 from gazelayer.evaluate.sweep import run_cases
+from gazelayer.evaluate.thresholds import budget_thresholds, crossings, max_rise, policy_thresholds
+from gazelayer.evaluate.thresholds import policy as _policy
 from gazelayer.focus import ModeThresholds, ViewVolume
 from gazelayer.optics import DisplaySpec, prototype
 from gazelayer.planner import LayeredStart, NTFSettings, PlannerConfig
@@ -90,6 +98,8 @@ __all__ = [
     "max_rise",
     "contrast_study",
     "budget_thresholds",
+    "budget_label",
+    "score",
     "derived_thresholds",
     "plot_fig8",
     "register_cli",
@@ -191,6 +201,14 @@ class ContrastConfig:
             adds time), after one warm-up.
         monotone_tolerance: the stated noise of a curve's monotonicity in ``sigma``: a rise up
             to this much (relative contrast) counts as noise (reported with every curve).
+        solvers: the named solvers (:class:`gazelayer.certify.Solver` values ``"paper"``,
+            ``"ntf"``) whose equal-time budgets get their own curves; the converged budget is
+            always the accelerated ``"ntf"``'s, certified (:mod:`gazelayer.evaluate.convergence`).
+        converged_iterations: the cap on the ``"ntf"`` runs' iterations (they serve its budgets
+            and the converged one).
+        converged_tol: the ``"ntf"`` runs' relative tolerance.
+        reference_iterations: the cap on each stage of the reference solve of a checked fit
+            (:class:`gazelayer.certify.ReferenceSettings.max_iterations`; smaller only to test).
     """
 
     sigmas_dpt: tuple = (0.02, 0.05, 0.08, 0.11, 0.15, 0.2, 0.3, 0.4)
@@ -208,6 +226,10 @@ class ContrastConfig:
     probe_px: int | None = 64
     cost_repeats: int = 5
     monotone_tolerance: float = 0.01
+    solvers: tuple = ("paper", "ntf")
+    converged_iterations: int = convergence.CONVERGED_ITERATIONS
+    converged_tol: float = convergence.CONVERGED_TOL
+    reference_iterations: int = convergence.REFERENCE.max_iterations
 
     def __post_init__(self) -> None:
         sig = tuple(float(x) for x in self.sigmas_dpt)
@@ -219,7 +241,13 @@ class ContrastConfig:
             raise ValueError(f"cpd must be positive frequencies, got {self.cpd!r}")
         if not (math.isfinite(self.true_dpt) and self.true_dpt >= 0):
             raise ValueError(f"true_dpt must be >= 0 dpt, got {self.true_dpt!r}")
-        for name, low in (("n_offsets", 1), ("width_px", 8), ("rows", 1), ("ntf_iterations", 1)):
+        for name, low in (
+            ("n_offsets", 1),
+            ("width_px", 8),
+            ("rows", 1),
+            ("ntf_iterations", 1),
+            ("reference_iterations", 1),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int) and v >= low):
                 raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
@@ -241,23 +269,34 @@ class ContrastConfig:
             raise ValueError(f"monotone_tolerance must be >= 0, got {self.monotone_tolerance!r}")
         # validates tol, max_views_side
         NTFSettings(self.ntf_iterations, self.tol, max_views_side=self.max_views_side)
+        NTFSettings(self.converged_iterations, self.converged_tol)
+        solvers = tuple(self.solvers)
+        if not solvers or any(x not in [v.value for v in convergence.SOLVERS] for x in solvers):
+            raise ValueError(
+                f"solvers must name some of {[v.value for v in convergence.SOLVERS]}, got {self.solvers!r}"
+            )
+        object.__setattr__(self, "solvers", tuple(dict.fromkeys(solvers)))
         object.__setattr__(self, "sigmas_dpt", sig)
         object.__setattr__(self, "cpd", tuple(float(f) for f in self.cpd))
         object.__setattr__(self, "true_dpt", float(self.true_dpt))
         object.__setattr__(self, "budget_multiples", mult)
 
-    def run_settings(self) -> dict:
-        """The settings a run depends on (part of every case; :func:`planner_config`)."""
+    def run_settings(self, solver: str = "paper") -> dict:
+        """The settings a run of ``solver`` depends on (part of every case; :func:`planner_config`):
+        ``"paper"`` at ``ntf_iterations`` and ``tol``, ``"ntf"`` at ``converged_iterations`` and
+        ``converged_tol``."""
+        paper = solver == Solver.PAPER.value
         return {
-            "ntf_iterations": self.ntf_iterations,
-            "tol": self.tol,
+            "ntf_iterations": self.ntf_iterations if paper else self.converged_iterations,
+            "tol": self.tol if paper else self.converged_tol,
             "max_views_side": self.max_views_side,
             "spacing_dpt": self.spacing_dpt,
+            "solver": Solver(solver).value,
         }
 
-    def planner_config(self) -> PlannerConfig:
-        """The planner settings of every run (:func:`planner_config` of :meth:`run_settings`)."""
-        return planner_config(**self.run_settings())
+    def planner_config(self, solver: str = "paper") -> PlannerConfig:
+        """The planner settings of ``solver``'s runs (:func:`planner_config` of :meth:`run_settings`)."""
+        return planner_config(**self.run_settings(solver))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -295,15 +334,16 @@ class ContrastConfig:
 
 
 def planner_config(
-    ntf_iterations: int, tol: float, max_views_side: int | None, spacing_dpt: float
+    ntf_iterations: int, tol: float, max_views_side: int | None, spacing_dpt: float, solver: str = "paper"
 ) -> PlannerConfig:
-    """The planner settings of every run: the paper's m = 10, the NTF (and the panel-aligned
-    refinement) capped at ``ntf_iterations`` and stopping at the relative change ``tol``, views
-    capped at ``max_views_side`` per side, the layered stack every ``spacing_dpt`` dpt, NTF from
-    the paper's transparent start (Fig. 8 compares the paper's modes step by step; the runtime's
-    faster first pattern, :class:`gazelayer.planner.LayeredStart`, is timed by ``gazelayer bench
-    --cases time_to_target``)."""
-    ntf = NTFSettings.paper(ntf_iterations, tol, max_views_side=max_views_side)
+    """The planner settings of every run: the paper's m = 10, the NTF of the named ``solver``
+    (:func:`gazelayer.evaluate.convergence.ntf_settings`; also the panel-aligned refinement's)
+    capped at ``ntf_iterations`` and stopping at the relative change ``tol``, views capped at
+    ``max_views_side`` per side, the layered stack every ``spacing_dpt`` dpt, NTF from the paper's
+    transparent start (Fig. 8 compares the modes step by step; the runtime's faster first pattern,
+    :class:`gazelayer.planner.LayeredStart`, is timed by ``gazelayer bench --cases
+    time_to_target``)."""
+    ntf = convergence.ntf_settings(Solver(solver), ntf_iterations, tol, max_views_side)
     return PlannerConfig(
         spacing_dpt=spacing_dpt,
         ntf=ntf,
@@ -321,18 +361,29 @@ def _relative(shown: Shown, true_dpt: float, gt_contrast: float) -> float:
     return michelson(shown.perceive(true_dpt)) / gt_contrast
 
 
+def score(relative: float) -> float:
+    """The relative contrast as the threshold rule counts it: ``1 - |1 - c|``. Contrast above the
+    ground truth's (``c > 1``, 1.02-1.07 seen at some offsets) is an error like contrast below it,
+    not a gain; folding it (rather than clamping at 1) penalises an overshoot as much as the same
+    shortfall."""
+    return 1.0 - abs(1.0 - relative)
+
+
 def contrast_case(case: dict) -> dict:
     """One display, uncertainty and offset: relative contrast per frequency after every step of
     the planner's run (a sweep case).
 
     ``case``: ``{"kind", "sigma_dpt", "offset_dpt", "true_dpt", "cpd", "width_px", "rows",
-    "spec", "run"}`` (``spec`` from :func:`spec_to_dict`, ``run`` from
-    :meth:`ContrastConfig.run_settings`).
+    "spec", "run", "check"}`` (``spec`` from :func:`spec_to_dict`, ``run`` from
+    :meth:`ContrastConfig.run_settings`; ``check``: also the gap of each fit to the reference
+    optimum). A run stops early once its objective is below
+    :data:`gazelayer.evaluate.convergence.EXACT_MSE` (the stack shown exactly).
 
     Returns:
-        ``{"per_cpd": [[contrast after each step] per cpd], "iterations": [[NTF iterations of
-        each step] per cpd], "mode"}``; a display without steps (varifocal, conventional, static
-        light field) has one entry per cpd, its final image.
+        ``{"per_cpd": [[relative contrast (raw, :func:`score` not applied) after each step] per
+        cpd], "iterations": [[NTF iterations of each step] per cpd], "mode", "certificates":
+        [the final fit's certificate per cpd, ``None`` without a fit]}``; a display without steps
+        (varifocal, conventional, static light field) has one entry per cpd, its final image.
     """
     kind = DisplayKind(case["kind"])
     spec = spec_from_dict(case["spec"]).window(case["width_px"])
@@ -340,7 +391,12 @@ def contrast_case(case: dict) -> dict:
     d_t = case["true_dpt"]
     d_i = max(0.0, d_t + case["offset_dpt"])
     target = Target(d_i, ViewVolume.around(d_i, case["sigma_dpt"]))
-    per, its, mode = [], [], None
+    check = bool(case.get("check", False))
+    reference = dataclasses.replace(
+        convergence.REFERENCE,
+        max_iterations=int(case.get("reference_iterations", convergence.REFERENCE.max_iterations)),
+    )
+    per, its, certs, mode = [], [], [], None
     for f in case["cpd"]:
         scene = grating_scene(f, d_t, case["width_px"], spec.back.pitch_rad, rows=case["rows"])
         gt = michelson(render.dof_image(scene, d_t, spec.eye))
@@ -349,14 +405,22 @@ def contrast_case(case: dict) -> dict:
             per.append([_relative(shown, d_t, gt)])
             its.append([shown.iterations])
             mode = shown.mode.value
+            plan = convergence.fixed_plan(arch)
+            certs.append(
+                None
+                if plan is None
+                else convergence.fit_certificate(
+                    plan, scene, shown.front, shown.back, check=check, reference=reference
+                )
+            )
             continue
         plan = arch.plan(target)
         mode = plan.mode.value
-        curve, counts = [], []
-        for step in planner.steps(plan, scene):
+        curve, counts, last = [], [], None
+        for last in planner.steps(plan, scene):
             shown = Shown(
-                step.front,
-                step.back,
+                last.front,
+                last.back,
                 plan.front_dpt,
                 plan.back_dpt,
                 plan.mode,
@@ -364,10 +428,15 @@ def contrast_case(case: dict) -> dict:
                 spec.eye.pupil_m,
             )
             curve.append(_relative(shown, d_t, gt))
-            counts.append(step.ntf_iterations)
+            counts.append(last.ntf_iterations)
+            if last.objectives and last.objectives[-1] <= convergence.EXACT_MSE:
+                break
         per.append(curve)
         its.append(counts)
-    return {"per_cpd": per, "iterations": its, "mode": mode}
+        certs.append(
+            convergence.fit_certificate(plan, scene, last.front, last.back, check=check, reference=reference)
+        )
+    return {"per_cpd": per, "iterations": its, "mode": mode, "certificates": certs}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -375,10 +444,14 @@ def contrast_case(case: dict) -> dict:
 
 
 def mode_costs(
-    display: DisplaySpec, config: ContrastConfig, sigma_dpt: float, probe_iterations: int = 4
+    display: DisplaySpec,
+    config: ContrastConfig,
+    sigma_dpt: float,
+    probe_iterations: int = 4,
+    solver: str = "paper",
 ) -> dict:
-    """Wall-clock cost of each mode at ``sigma_dpt`` on the cost probe, in ms (the stack
-    rendering, the closed form and the model set-up included; warm caches).
+    """Wall-clock cost of each mode at ``sigma_dpt`` on the cost probe with the named ``solver``'s
+    NTF, in ms (the stack rendering, the closed form and the model set-up included; warm caches).
 
     The probe is a ``probe_px`` square 8 cpd grating (or the study's grating when
     ``config.probe_px`` is ``None``) at ``config.true_dpt`` with the volume centred on it. Each
@@ -399,9 +472,10 @@ def mode_costs(
     nyquist_cpd = 0.5 / math.degrees(spec.back.pitch_rad)
     scene = grating_scene(min(8.0, nyquist_cpd / 2), config.true_dpt, width, spec.back.pitch_rad, rows=rows)
     device = scene.color.device
+    base = config.planner_config(solver)
     cfg = dataclasses.replace(
-        config.planner_config(),
-        ntf=dataclasses.replace(config.planner_config().ntf, max_iterations=probe_iterations, tol=0.0),
+        base,
+        ntf=dataclasses.replace(base.ntf, max_iterations=probe_iterations, tol=0.0),
         panel_aligned_refine=probe_iterations,
     )
     target = Target(config.true_dpt, ViewVolume.around(config.true_dpt, sigma_dpt))
@@ -423,239 +497,219 @@ def mode_costs(
     return out
 
 
-def monotone_costs(costs: list[dict]) -> list[dict]:
-    """:func:`mode_costs` per ascending ``sigma`` made non-decreasing in ``sigma`` (the running
-    maximum of every entry): a wider volume never needs fewer slices or pupil views, so a cost
-    that falls with ``sigma`` is timing noise (a loaded machine), which would otherwise give a
-    wider volume more iterations."""
-    out, run = [], None
-    for c in costs:
-        if run is None:
-            run = {k: (list(v) if isinstance(v, list) else v) for k, v in c.items()}
-        else:
-            run = {
-                k: ([max(a, b) for a, b in zip(run[k], v)] if isinstance(v, list) else max(run[k], v))
-                for k, v in c.items()
-            }
-        out.append({k: (list(v) if isinstance(v, list) else v) for k, v in run.items()})
-    return out
-
-
-def _cost(cum: list[float], k: int, first: int) -> float:
-    """Cumulative cost (ms) of ``k`` iterations from ``cum`` (entry ``i`` = ``first + i``
-    iterations), extrapolated linearly beyond by the last measured iteration's cost."""
-    i = k - first
-    if i < len(cum):
-        return cum[i]
-    per = (cum[-1] - cum[-3]) / 2  # steady state: the model set-up lies in the first steps
-    return cum[-1] + (i - len(cum) + 1) * per
-
-
-def iterations_within(costs: dict, budget_ms: float, cap: int) -> dict:
-    """The iterations each mode can afford within ``budget_ms`` (ms), from :func:`mode_costs`:
-    ``{"varifocal": bool, "panel_aligned": k or None, "layered": k' or None}`` -- ``k`` NTF
-    iterations after the closed form (>= 0), ``k'`` layered NTF iterations (>= 1), at most ``cap``;
-    ``None`` (``False``) where the mode cannot show anything within the budget."""
-
-    def most(cum: list[float], first: int) -> int | None:
-        if _cost(cum, first, first) > budget_ms:
-            return None
-        k = first
-        while k < cap and _cost(cum, k + 1, first) <= budget_ms:
-            k += 1
-        return k
-
-    return {
-        "varifocal": costs["varifocal_ms"] <= budget_ms,
-        "panel_aligned": most(costs["panel_aligned_ms"], 0),
-        "layered": most(costs["layered_ms"], 1),
-    }
-
-
-def monotone_iterations(affordable: list[dict]) -> list[dict]:
-    """:func:`iterations_within` per ascending ``sigma`` made non-increasing in ``sigma`` (the
-    running minimum per mode; ``None`` / ``False``, unaffordable, below any count). The costs are
-    non-decreasing (:func:`monotone_costs`), but the extrapolation beyond the measured steps
-    follows each probe's last steps, whose slope is timing noise; a wider volume never affords
-    more."""
-    out, run = [], None
-    for a in affordable:
-        if run is None:
-            run = dict(a)
-        else:
-            run = {
-                "varifocal": run["varifocal"] and a["varifocal"],
-                **{
-                    m: None if (run[m] is None or a[m] is None) else min(run[m], a[m])
-                    for m in ("panel_aligned", "layered")
-                },
-            }
-        out.append(dict(run))
-    return out
-
-
-def _at(curve: list[float], counts: list[int], k: int | None) -> float | None:
-    """The contrast after ``k`` NTF iterations of a run (its last step when it stopped earlier);
-    ``None`` when ``k`` is ``None`` (unaffordable)."""
-    if k is None:
-        return None
-    best = None
-    for c, n in zip(curve, counts):
-        if n <= k:
-            best = c
-    return best
-
-
-# ----------------------------------------------------------------------------------------------
-# thresholds
-
-
-def _interp(s: list[float], c: list[float | None], grid: torch.Tensor) -> torch.Tensor:
-    """``c`` (``None``: unaffordable) interpolated linearly on ``grid``; -1 (below any contrast)
-    wherever a neighbouring sample is unaffordable."""
-    out = torch.empty_like(grid)
-    st = torch.tensor(s, dtype=torch.float64)
-    i = torch.searchsorted(st, grid, right=True).clamp(1, len(s) - 1)
-    for j, x in enumerate(grid.tolist()):
-        a, b = int(i[j]) - 1, int(i[j])
-        if c[a] is None or c[b] is None:
-            out[j] = -1.0
-            continue
-        t = (x - s[a]) / (s[b] - s[a])
-        out[j] = (1 - t) * c[a] + t * c[b]
-    return out
-
-
-def policy_thresholds(
-    sigmas_dpt, varifocal, panel_aligned, layered, n_grid: int = 801
-) -> tuple[float, float, list[str]]:
-    """The robust thresholds: the pair ``t1 <= t2`` (dpt) maximising the area under the policy's
-    contrast (varifocal below ``t1``, panel-aligned in ``[t1, t2)``, layered above) over the
-    sampled range of ``sigmas_dpt``, the curves interpolated linearly (``None`` entries: the mode
-    is unaffordable there and never chosen). Ties go to the cheaper mode (larger ``t1``, then
-    larger ``t2``).
-
-    Returns:
-        ``(t1, t2, notes)``; ``notes`` says where a threshold lies at an end of the sampled range
-        (no switch inside it) or where the panel-aligned range is empty (``t1 == t2``).
-    """
-    s = [float(x) for x in sigmas_dpt]
-    curves = [list(varifocal), list(panel_aligned), list(layered)]
-    if len(s) < 2 or any(len(c) != len(s) for c in curves):
-        raise ValueError("sigmas_dpt and the three curves must have the same length >= 2")
-    if s != sorted(s) or s[0] <= 0:
-        raise ValueError(f"sigmas_dpt must be positive and ascending, got {s}")
-    grid = torch.linspace(s[0], s[-1], n_grid, dtype=torch.float64)
-    v, p, l = (_interp(s, c, grid) for c in curves)
-    dx = (grid[1] - grid[0]).item()
-
-    def cum(y: torch.Tensor) -> torch.Tensor:  # trapezoid integral from s[0] to each grid point
-        return torch.cat([torch.zeros(1, dtype=y.dtype), torch.cumsum((y[1:] + y[:-1]) * dx / 2, 0)])
-
-    cv, cp, cl = cum(v), cum(p), cum(l)
-    # area(i, j) = cv[i] + cp[j] - cp[i] + cl[-1] - cl[j] for i <= j
-    a = (cv - cp)[:, None] + (cp - cl)[None, :] + cl[-1]
-    a = torch.where(torch.ones_like(a, dtype=torch.bool).triu(), a, torch.full_like(a, -math.inf))
-    # ties (equal area within rounding) go to the cheaper mode: the largest t1, then the largest t2
-    ties = (a >= a.max() - 1e-12 * max(1.0, abs(float(a.max())))).nonzero()
-    i, j = (int(x) for x in ties[torch.argmax(ties[:, 0] * n_grid + ties[:, 1])])
-    t1, t2 = float(grid[i]), float(grid[j])
-    notes = []
-    if i == 0:
-        notes.append(f"varifocal is nowhere the best mode in the sampled range (threshold <= {s[0]:g} dpt)")
-    if i == n_grid - 1:
-        notes.append(f"varifocal is the best mode over the whole sampled range (threshold >= {s[-1]:g} dpt)")
-    if i == j and i < n_grid - 1:
-        notes.append("no panel-aligned range: where varifocal stops being best, layered beats panel-aligned")
-    elif j == n_grid - 1 and i < n_grid - 1:
-        notes.append(f"panel-aligned still beats layered at the largest sigma (threshold >= {s[-1]:g} dpt)")
-    return t1, t2, notes
-
-
-def crossings(sigmas_dpt, a, b) -> list[float]:
-    """Every ``sigma`` (dpt) where ``a - b`` changes sign between two samples (linearly
-    interpolated); pairs with an unaffordable (``None``) side are skipped."""
-    out = []
-    for i in range(1, len(sigmas_dpt)):
-        if None in (a[i - 1], a[i], b[i - 1], b[i]):
-            continue
-        d0, d1 = a[i - 1] - b[i - 1], a[i] - b[i]
-        if (d0 >= 0 > d1) or (d0 < 0 <= d1):
-            t = d0 / (d0 - d1)
-            out.append(sigmas_dpt[i - 1] + t * (sigmas_dpt[i] - sigmas_dpt[i - 1]))
-    return out
-
-
-def max_rise(values) -> float:
-    """The largest increase of a curve over any later sample (0 for a non-increasing curve;
-    ``None`` entries skipped)."""
-    v = [x for x in values if x is not None]
-    best, low = 0.0, math.inf
-    for x in v:
-        best = max(best, x - low)
-        low = min(low, x)
-    return best
-
-
-def _policy(sigmas_dpt, t1: float, t2: float):
-    """The mode index (0 varifocal, 1 panel-aligned, 2 layered) the policy ``(t1, t2)`` of
-    :func:`policy_thresholds` picks at a sampled ``sigma``; a threshold at the largest sample
-    keeps its mode there."""
-    end = sigmas_dpt[-1]
-    return lambda x: 0 if (x < t1 or t1 >= end) else 1 if (x < t2 or t2 >= end) else 2
-
-
-def budget_thresholds(sigmas_dpt, curves: dict) -> dict:
-    """Thresholds of one budget from its forced-mode curves ``{"ours_varifocal": [...],
-    "ours_panel_aligned": [...], "ours_layered": [...]}``: ``{"thresholds_dpt": {"varifocal",
-    "panel_aligned"} (``None`` where not a threshold), "threshold_notes", "policy_dpt": [t1, t2],
-    "crossings": {"varifocal_vs_best_other", "panel_aligned_vs_layered"}}``."""
-    s = list(sigmas_dpt)
-    v, p, l = (curves[k.value] for k in FORCED)
-    t1, t2, notes = policy_thresholds(s, v, p, l)
-    best_other = [
-        None if (a is None and b is None) else max(x for x in (a, b) if x is not None) for a, b in zip(p, l)
-    ]
-    inside = lambda t: s[0] < t < s[-1]  # noqa: E731
-    th = {"varifocal": t1 if inside(t1) else None, "panel_aligned": t2 if (inside(t2) and t2 > t1) else None}
-    return {
-        "thresholds_dpt": th,
-        "threshold_notes": notes,
-        "policy_dpt": [t1, t2],
-        "crossings": {
-            "varifocal_vs_best_other": crossings(s, v, best_other),
-            "panel_aligned_vs_layered": crossings(s, p, l),
-        },
-    }
-
-
 # ----------------------------------------------------------------------------------------------
 # the study
 
 
 def _cases(config: ContrastConfig, display: DisplaySpec, kinds) -> list[dict]:
+    """Every run of the study: the forced modes once per named solver, the other displays once
+    (with the certified solver's settings, ``"ntf"``); every case's ``check`` says whether its fits
+    are checked against the reference (:func:`gazelayer.evaluate.convergence.checked`, evenly
+    over the list)."""
     base = {
         "true_dpt": config.true_dpt,
         "cpd": list(config.cpd),
         "width_px": config.width_px,
         "rows": config.rows,
         "spec": spec_to_dict(display),
-        "run": config.run_settings(),
+        "reference_iterations": config.reference_iterations,
     }
+    solvers = list(dict.fromkeys([*config.solvers, Solver.NTF.value]))
     cases = []
     for kind in kinds:
-        if not kind.uses_target:  # the target is ignored
-            cases.append(dict(base, kind=kind.value, sigma_dpt=config.sigmas_dpt[0], offset_dpt=0.0))
-            continue
-        for s in config.sigmas_dpt:
-            for e in offsets_dpt(s, config.n_offsets, 1.5):
-                cases.append(dict(base, kind=kind.value, sigma_dpt=s, offset_dpt=e))
+        for solver in solvers if kind in FORCED else [Solver.NTF.value]:
+            run = dict(base, kind=kind.value, run=config.run_settings(solver))
+            if not kind.uses_target:  # the target is ignored
+                cases.append(dict(run, sigma_dpt=config.sigmas_dpt[0], offset_dpt=0.0))
+                continue
+            for s in config.sigmas_dpt:
+                for e in offsets_dpt(s, config.n_offsets, 1.5):
+                    cases.append(dict(run, sigma_dpt=s, offset_dpt=e))
+    # the checked sample: per solver, over its cases that fit (not the single-plane displays)
+    for solver in solvers:
+        fits = [c for c in cases if c["run"]["solver"] == solver and _fits(DisplayKind(c["kind"]))]
+        picked = convergence.checked(len(fits))
+        for i, c in enumerate(fits):
+            c["check"] = i in picked
     return cases
+
+
+def _fits(kind: DisplayKind) -> bool:
+    """Whether ``kind``'s runs solve Eq. 3 (two-layer modes and the static light field)."""
+    return kind in (DisplayKind.OURS_PANEL_ALIGNED, DisplayKind.OURS_LAYERED, DisplayKind.STATIC_LF)
 
 
 def _mean(xs):
     xs = list(xs)
     return None if any(x is None for x in xs) else sum(xs) / len(xs)
+
+
+@dataclass(frozen=True)
+class _Runs:
+    """The study's run results and how to read curves off them."""
+
+    config: ContrastConfig
+    by_case: dict  # (kind, solver, sigma, offset) -> contrast_case's result
+
+    @property
+    def sig(self) -> list[float]:
+        return list(self.config.sigmas_dpt)
+
+    def offsets(self, s: float) -> list[float]:
+        return offsets_dpt(s, self.config.n_offsets, 1.5)
+
+    def results(self, kind: DisplayKind, solver: str, s: float, offset_idx=None) -> list[dict]:
+        if not kind.uses_target:
+            return [self.by_case[(kind.value, Solver.NTF.value, self.sig[0], 0.0)]]
+        solver = solver if kind in FORCED else Solver.NTF.value
+        offs = self.offsets(s)
+        chosen = offs if offset_idx is None else [offs[o] for o in offset_idx]
+        return [self.by_case[(kind.value, solver, s, e)] for e in chosen]
+
+    def curve(self, kind, solver, ks, cpds=None, offset_idx=None, sigma_idx=None, raw=False) -> dict:
+        """Per-cpd and mean contrast (:func:`score`, or the ``raw`` ratio) over sigma; ``ks`` the
+        NTF iterations per sigma (``None``: the run's last step); optionally only the frequencies
+        ``cpds``, the offsets of index ``offset_idx`` and the sigmas of index ``sigma_idx``."""
+        cfg = self.config
+        cpds = cfg.cpd if cpds is None else cpds
+        idx = range(len(self.sig)) if sigma_idx is None else sigma_idx
+        measure = (lambda x: x) if raw else score
+        per = {}
+        for f in cpds:
+            j = cfg.cpd.index(f)
+            vals = []
+            for i in idx:
+                k = math.inf if ks is None else ks[i]
+                rs = self.results(kind, solver, self.sig[i], offset_idx)
+                got = [None if k is None else _at(r["per_cpd"][j], r["iterations"][j], k) for r in rs]
+                vals.append(_mean(None if g is None else measure(g) for g in got))
+            per[f"{f:g}"] = vals
+        mean = [_mean(per[f"{f:g}"][i] for f in cpds) for i in range(len(idx))]
+        return {
+            "display": kind.value,
+            "solver": solver if kind in FORCED else Solver.NTF.value,
+            "sigma_dpt": [self.sig[i] for i in idx],
+            "relative_contrast": mean,
+            "per_cpd": per,
+            "max_rise": max_rise(mean),
+        }
+
+    def forced(self, solver: str, aff, **subset) -> dict:
+        ks = {
+            DisplayKind.OURS_VARIFOCAL: [0 if a["varifocal"] else None for a in aff],
+            DisplayKind.OURS_PANEL_ALIGNED: [a["panel_aligned"] for a in aff],
+            DisplayKind.OURS_LAYERED: [a["layered"] for a in aff],
+        }
+        return {k: self.curve(k, solver, v, **subset) for k, v in ks.items()}
+
+    def used_iterations(self, solver: str) -> dict:
+        """The mean NTF iterations per sigma the runs of ``solver`` took to their end."""
+        return {
+            name: [
+                statistics.fmean(max(it) for r in self.results(kind, solver, s) for it in r["iterations"])
+                for s in self.sig
+            ]
+            for kind, name in (
+                (DisplayKind.OURS_PANEL_ALIGNED, "panel_aligned"),
+                (DisplayKind.OURS_LAYERED, "layered"),
+            )
+        }
+
+    def certificates(self, solver: str, kinds) -> list:
+        """Every fit's certificate of ``solver``'s runs (the forced modes) and of the other
+        displays' (``kinds`` beyond the forced modes: the certified solver's)."""
+        out = []
+        for kind in kinds:
+            if not _fits(kind) or (kind not in FORCED and solver != Solver.NTF.value):
+                continue
+            for s in self.sig if kind.uses_target else self.sig[:1]:
+                for r in self.results(kind, solver, s):
+                    out.extend(r["certificates"])
+        return out
+
+
+def _variants(config: ContrastConfig) -> list[tuple[str, dict]]:
+    """The sensitivity variants: one setting changed at a time."""
+    sig = config.sigmas_dpt
+    variants = [(f"without {f:g} cpd", {"cpds": tuple(g for g in config.cpd if g != f)}) for f in config.cpd]
+    if len(config.cpd) < 2:
+        variants = []
+    if config.n_offsets >= 3:
+        n = len(range(0, config.n_offsets, 2))
+        variants.append(
+            (f"every other offset ({n} of {config.n_offsets})", {"offset_idx": range(0, config.n_offsets, 2)})
+        )
+    if len(sig) >= 4:
+        variants.append(
+            (
+                f"every other sigma ({len(range(0, len(sig), 2))} of {len(sig)})",
+                {"sigma_idx": range(0, len(sig), 2)},
+            )
+        )
+    return variants
+
+
+def _entry(runs: _Runs, solver: str, aff, kinds, head: dict) -> dict:
+    """One budget's entry: thresholds, the policy's curve, the references, the forced modes'
+    curves and the sensitivity of its thresholds."""
+    sig = runs.sig
+    forced = runs.forced(solver, aff)
+    entry = dict(head, solver=solver)
+    entry.update(budget_thresholds(sig, {k.value: c["relative_contrast"] for k, c in forced.items()}))
+    mode_of = _policy(sig, *entry["policy_dpt"])
+    ours = [forced[FORCED[mode_of(x)]] for x in sig]
+    ours_curve = {
+        "display": DisplayKind.OURS.value,
+        "solver": solver,
+        "sigma_dpt": sig,
+        "relative_contrast": [o["relative_contrast"][i] for i, o in enumerate(ours)],
+        "per_cpd": {f: [o["per_cpd"][f][i] for i, o in enumerate(ours)] for f in ours[0]["per_cpd"]},
+    }
+    ours_curve["max_rise"] = max_rise(ours_curve["relative_contrast"])
+    refs = [runs.curve(k, solver, None) for k in kinds if k not in FORCED]
+    entry["curves"] = [ours_curve, *refs, *forced.values()]
+    entry["sensitivity"] = []
+    for name, subset in _variants(runs.config):
+        sub = runs.forced(solver, aff, **subset)
+        th = budget_thresholds(
+            sub[FORCED[0]]["sigma_dpt"], {k.value: c["relative_contrast"] for k, c in sub.items()}
+        )
+        entry["sensitivity"].append(
+            {
+                "variant": name,
+                "thresholds_dpt": th["thresholds_dpt"],
+                "threshold_notes": th["threshold_notes"],
+            }
+        )
+    return entry
+
+
+def _to_the_end(runs: _Runs, solver: str, costs, kinds, converged: bool) -> dict:
+    """The budget of ``solver``'s runs to their end (its tolerance or cap): the certified
+    ``converged`` budget for ``"ntf"``; for ``"paper"`` its runs to its own tolerance (reported
+    with their certificate, never called converged). Carries ``"convergence"`` and, with its raw
+    curves, what the overshoot rule changes (``"overshoot"``)."""
+    sig = runs.sig
+    aff = [{"varifocal": True, "panel_aligned": math.inf, "layered": math.inf} for _ in sig]
+    used = runs.used_iterations(solver)
+    budget_ms = max(
+        max(_cost(c["panel_aligned_ms"], math.ceil(pa), 0), _cost(c["layered_ms"], max(1, math.ceil(la)), 1))
+        for c, pa, la in zip(costs, used["panel_aligned"], used["layered"])
+    )
+    head = {"budget_ms": budget_ms, "multiple": None, "converged": converged, "to_tolerance": True}
+    entry = _entry(runs, solver, aff, kinds, head)
+    entry["iterations"] = used
+    block = convergence.summary(runs.certificates(solver, kinds), Solver(solver))
+    entry["convergence"] = block
+    entry["verdict"] = convergence.verdict(block)
+    raw = {k.value: runs.curve(k, solver, None, raw=True)["relative_contrast"] for k in FORCED}
+    every = [runs.curve(k, solver, None, raw=True)["relative_contrast"] for k in kinds]
+    entry["overshoot"] = {
+        "rule": "1 - |1 - c|",
+        "max_raw_contrast": max(v for c in every for v in c if v is not None),
+        "raw_thresholds_dpt": budget_thresholds(sig, raw)["thresholds_dpt"],
+    }
+    return entry
 
 
 def contrast_study(
@@ -668,8 +722,8 @@ def contrast_study(
     workers: int | None = None,
     progress: bool = True,
 ) -> dict:
-    """Fig. 8 at equal compute: relative contrast versus uncertainty for every display and
-    budget, and the thresholds of every budget.
+    """Fig. 8 at equal compute: relative contrast versus uncertainty for every display, named
+    solver and budget, and the thresholds of every budget.
 
     Args:
         display: the headset (default: the prototype).
@@ -679,18 +733,20 @@ def contrast_study(
         scheduler, cache_dir, workers: see :func:`gazelayer.evaluate.sweep.run_cases`.
 
     Returns:
-        A JSON-ready dict: ``"budgets"``, a list of ``{"budget_ms", "multiple" (of the closed
-        form's cost; ``None`` for explicit or converged budgets), "converged", "iterations":
-        {"panel_aligned", "layered"} (per sigma; ``None``: unaffordable; converged: the mean
+        A JSON-ready dict: ``"budgets"``, a list of ``{"solver", "budget_ms", "multiple" (of the
+        closed form's cost; ``None`` for explicit budgets and runs to the end), "converged" (the
+        certified budget: ``"ntf"`` to its tolerance), "to_tolerance", "iterations":
+        {"panel_aligned", "layered"} (per sigma; ``None``: unaffordable; to the end: the mean
         iterations the runs took), "thresholds_dpt": {"varifocal", "panel_aligned"},
-        "threshold_notes", "policy_dpt", "crossings", "curves": [{"display", "sigma_dpt",
-        "relative_contrast", "per_cpd": {cpd: [...]}, "max_rise"}], "sensitivity": [{"variant",
-        "thresholds_dpt", "threshold_notes"}] (one setting changed at a time: a frequency
-        dropped, every other offset, every other sigma)}``; ``"thresholds_dpt"`` and
-        ``"curves"`` of the default (converged) budget; ``"costs"`` per sigma (:func:`mode_costs`),
-        ``"closed_form_ms"``, ``"device"``, ``"paper_thresholds_dpt"``, ``"monotone"`` (the stated
-        tolerance and every curve rising by more) and ``"config"``. The costs behind the
-        iteration counts are :func:`monotone_costs` of the measured ones (``"measured_costs"``).
+        "threshold_notes", "policy_dpt", "crossings", "curves": [{"display", "solver",
+        "sigma_dpt", "relative_contrast" (:func:`score`), "per_cpd": {cpd: [...]}, "max_rise"}],
+        "sensitivity": [{"variant", "thresholds_dpt", "threshold_notes"}]}`` -- the fixed budgets
+        of each solver in ``config.solvers``, then ``"paper"`` to its tolerance (when named) and
+        the converged budget last, both with ``"convergence"``, ``"verdict"`` and
+        ``"overshoot"``; ``"thresholds_dpt"``, ``"curves"`` and ``"convergence"`` of the
+        converged budget; ``"costs"`` per sigma (:func:`mode_costs`, per solver in
+        ``"costs_by_solver"``), ``"closed_form_ms"``, ``"device"``, ``"paper_thresholds_dpt"``,
+        ``"monotone"`` (the stated tolerance and every curve rising by more) and ``"config"``.
     """
     from gazelayer.evaluate.runtime import device_name
 
@@ -698,9 +754,10 @@ def contrast_study(
     config = config or ContrastConfig.quick()
     kinds = list(FORCED) + [k for k in (kinds if kinds is not None else REFERENCE) if k not in FORCED]
     sig = list(config.sigmas_dpt)
-    raw = [mode_costs(display, config, s) for s in sig]
-    costs = monotone_costs(raw)
-    closed_ms = max(c["panel_aligned_ms"][0] for c in costs)
+    solvers = list(dict.fromkeys([*config.solvers, Solver.NTF.value]))
+    raw = {v: [mode_costs(display, config, s, solver=v) for s in sig] for v in solvers}
+    costs = {v: monotone_costs(raw[v]) for v in solvers}
+    closed_ms = max(c["panel_aligned_ms"][0] for v in solvers for c in costs[v])
     cases = _cases(config, display, kinds)
     results = run_cases(
         contrast_case,
@@ -708,147 +765,40 @@ def contrast_study(
         cache_dir=cache_dir,
         scheduler=scheduler,
         workers=workers,
-        version="contrast-3",
+        version="contrast-4",
         desc="contrast",
         progress=progress,
     )
-    by_case = {(c["kind"], c["sigma_dpt"], c["offset_dpt"]): r for c, r in zip(cases, results)}
-    offs = {s: offsets_dpt(s, config.n_offsets, 1.5) for s in sig}
-
-    def curve(kind: DisplayKind, ks, cpds=None, offset_idx=None, sigma_idx=None) -> dict:
-        """Per-cpd and mean contrast over sigma; ``ks`` the NTF iterations per sigma (``None``:
-        the run's last step); optionally only the frequencies ``cpds``, the offsets of index
-        ``offset_idx`` and the sigmas of index ``sigma_idx``."""
-        cpds = config.cpd if cpds is None else cpds
-        idx = range(len(sig)) if sigma_idx is None else sigma_idx
-        per = {}
-        for f in cpds:
-            j = config.cpd.index(f)
-            vals = []
-            for i in idx:
-                s = sig[i]
-                chosen = offs[s] if offset_idx is None else [offs[s][o] for o in offset_idx]
-                rs = (
-                    [by_case[(kind.value, s, e)] for e in chosen]
-                    if kind.uses_target
-                    else [by_case[(kind.value, sig[0], 0.0)]]
-                )
-                k = math.inf if ks is None else ks[i]
-                vals.append(
-                    _mean(_at(r["per_cpd"][j], r["iterations"][j], k) if k is not None else None for r in rs)
-                )
-            per[f"{f:g}"] = vals
-        mean = [_mean(per[f"{f:g}"][i] for f in cpds) for i in range(len(idx))]
-        return {
-            "display": kind.value,
-            "sigma_dpt": [sig[i] for i in idx],
-            "relative_contrast": mean,
-            "per_cpd": per,
-            "max_rise": max_rise(mean),
-        }
-
-    def forced_curves(aff, **subset) -> dict:
-        return {
-            DisplayKind.OURS_VARIFOCAL: curve(
-                DisplayKind.OURS_VARIFOCAL, [0 if a["varifocal"] else None for a in aff], **subset
-            ),
-            DisplayKind.OURS_PANEL_ALIGNED: curve(
-                DisplayKind.OURS_PANEL_ALIGNED, [a["panel_aligned"] for a in aff], **subset
-            ),
-            DisplayKind.OURS_LAYERED: curve(DisplayKind.OURS_LAYERED, [a["layered"] for a in aff], **subset),
-        }
-
-    variants = [(f"without {f:g} cpd", {"cpds": tuple(g for g in config.cpd if g != f)}) for f in config.cpd]
-    if len(config.cpd) < 2:
-        variants = []
-    if config.n_offsets >= 3:
-        variants.append(
-            (
-                f"every other offset ({len(range(0, config.n_offsets, 2))} of {config.n_offsets})",
-                {"offset_idx": range(0, config.n_offsets, 2)},
-            )
-        )
-    if len(sig) >= 4:
-        variants.append(
-            (
-                f"every other sigma ({len(range(0, len(sig), 2))} of {len(sig)})",
-                {"sigma_idx": range(0, len(sig), 2)},
-            )
-        )
-
-    budgets = []
-    explicit = config.budgets_ms is not None
+    by_case = {
+        (c["kind"], c["run"]["solver"], c["sigma_dpt"], c["offset_dpt"]): r for c, r in zip(cases, results)
+    }
+    runs = _Runs(config, by_case)
     ladder = (
         [(b, None) for b in config.budgets_ms]
-        if explicit
+        if config.budgets_ms is not None
         else [(m * closed_ms, m) for m in config.budget_multiples]
     )
-    cap = config.ntf_iterations
-    for budget_ms, multiple in [*ladder, (None, None)]:
-        converged = budget_ms is None
-        if converged:
-            aff = [{"varifocal": True, "panel_aligned": math.inf, "layered": math.inf} for _ in sig]
-        else:
-            aff = monotone_iterations([iterations_within(c, budget_ms, cap) for c in costs])
-        forced = forced_curves(aff)
-        entry = {"budget_ms": budget_ms, "multiple": multiple, "converged": converged}
-        if converged:
-            used = {}
-            for kind, name in (
-                (DisplayKind.OURS_PANEL_ALIGNED, "panel_aligned"),
-                (DisplayKind.OURS_LAYERED, "layered"),
-            ):
-                used[name] = [
-                    statistics.fmean(
-                        max(it) for e in offs[s] for it in by_case[(kind.value, s, e)]["iterations"]
-                    )
-                    for s in sig
-                ]
-            entry["iterations"] = used
-            entry["budget_ms"] = max(
-                max(
-                    _cost(c["panel_aligned_ms"], math.ceil(pa), 0),
-                    _cost(c["layered_ms"], max(1, math.ceil(la)), 1),
-                )
-                for c, pa, la in zip(costs, used["panel_aligned"], used["layered"])
-            )
-        else:
+    budgets = []
+    for solver in config.solvers:
+        cap = config.run_settings(solver)["ntf_iterations"]
+        for budget_ms, multiple in ladder:
+            aff = monotone_iterations([iterations_within(c, budget_ms, cap) for c in costs[solver]])
+            head = {"budget_ms": budget_ms, "multiple": multiple, "converged": False, "to_tolerance": False}
+            entry = _entry(runs, solver, aff, kinds, head)
             entry["iterations"] = {
                 "panel_aligned": [a["panel_aligned"] for a in aff],
                 "layered": [a["layered"] for a in aff],
             }
-        entry.update(budget_thresholds(sig, {k.value: c["relative_contrast"] for k, c in forced.items()}))
-        mode_of = _policy(sig, *entry["policy_dpt"])
-        ours = [forced[FORCED[mode_of(x)]] for x in sig]
-        ours_curve = {
-            "display": DisplayKind.OURS.value,
-            "sigma_dpt": sig,
-            "relative_contrast": [o["relative_contrast"][i] for i, o in enumerate(ours)],
-            "per_cpd": {f: [o["per_cpd"][f][i] for i, o in enumerate(ours)] for f in ours[0]["per_cpd"]},
-        }
-        ours_curve["max_rise"] = max_rise(ours_curve["relative_contrast"])
-        refs = [curve(k, None) for k in kinds if k not in FORCED]
-        entry["curves"] = [ours_curve, *refs, *forced.values()]
-        entry["sensitivity"] = []
-        for name, subset in variants:
-            sub = forced_curves(aff, **subset)
-            th = budget_thresholds(
-                sub[FORCED[0]]["sigma_dpt"], {k.value: c["relative_contrast"] for k, c in sub.items()}
-            )
-            entry["sensitivity"].append(
-                {
-                    "variant": name,
-                    "thresholds_dpt": th["thresholds_dpt"],
-                    "threshold_notes": th["threshold_notes"],
-                }
-            )
-        budgets.append(entry)
-
+            budgets.append(entry)
+    if Solver.PAPER.value in config.solvers:
+        budgets.append(_to_the_end(runs, Solver.PAPER.value, costs[Solver.PAPER.value], kinds, False))
+    budgets.append(_to_the_end(runs, Solver.NTF.value, costs[Solver.NTF.value], kinds, True))
     default = budgets[-1]
     tol = config.monotone_tolerance
     rising = [
         {
             "budget_ms": b["budget_ms"],
+            "solver": b["solver"],
             "converged": b["converged"],
             "display": c["display"],
             "max_rise": c["max_rise"],
@@ -857,16 +807,20 @@ def contrast_study(
         for c in b["curves"]
         if c["max_rise"] > tol
     ]
+    first = solvers[0]
     return {
         "paper_thresholds_dpt": dict(PAPER_THRESHOLDS_DPT),
         "thresholds_dpt": default["thresholds_dpt"],
         "threshold_notes": default["threshold_notes"],
         "default_budget": "converged",
         "curves": default["curves"],
+        "convergence": default["convergence"],
+        "verdict": default["verdict"],
         "budgets": budgets,
         "closed_form_ms": closed_ms,
-        "costs": [dict(c, sigma_dpt=s) for c, s in zip(costs, sig)],
-        "measured_costs": [dict(c, sigma_dpt=s) for c, s in zip(raw, sig)],
+        "costs": [dict(c, sigma_dpt=s) for c, s in zip(costs[first], sig)],
+        "costs_by_solver": {v: [dict(c, sigma_dpt=s) for c, s in zip(costs[v], sig)] for v in solvers},
+        "measured_costs": [dict(c, sigma_dpt=s) for c, s in zip(raw[first], sig)],
         "device": device_name(torch.device("cpu")),
         "monotone": {"tolerance": tol, "rising_curves": rising},
         "config": config.to_dict(),
@@ -878,7 +832,10 @@ def _derived(
     display: DisplaySpec, config: ContrastConfig, cache_dir: str | None
 ) -> tuple[ModeThresholds, list]:
     res = contrast_study(display, config, kinds=[], cache_dir=cache_dir, workers=1, progress=False)
-    b = res["budgets"][0] if config.budgets_ms is not None else res["budgets"][-1]
+    ntf = [b for b in res["budgets"] if b.get("solver", Solver.NTF.value) == Solver.NTF.value]
+    b = ntf[0] if config.budgets_ms is not None else ntf[-1]
+    if b.get("verdict"):
+        raise ValueError(f"cannot derive mode thresholds for this display: {b['verdict']}")
     th = b["thresholds_dpt"]
     if th["varifocal"] is None or th["panel_aligned"] is None:
         raise ValueError(
@@ -913,7 +870,7 @@ def derived_thresholds(
     display = display or prototype()
     if not isinstance(display, DisplaySpec):
         raise ValueError(f"display must be a DisplaySpec, got {type(display).__name__}")
-    config = config or ContrastConfig.quick()
+    config = dataclasses.replace(config or ContrastConfig.quick(), solvers=(Solver.NTF.value,))
     if budget_ms is not None:
         if not (isinstance(budget_ms, (int, float)) and math.isfinite(budget_ms) and budget_ms > 0):
             raise ValueError(f"budget_ms must be a positive number of ms or None, got {budget_ms!r}")
@@ -923,67 +880,6 @@ def derived_thresholds(
 
 # ----------------------------------------------------------------------------------------------
 # figure and command line
-
-_STYLE = {
-    "ours": ("k", "-", "ours"),
-    "varifocal": ("tab:blue", "-", "varifocal"),
-    "static_lf": ("tab:green", "-", "LF stereoscope (static)"),
-    "conventional": ("tab:red", "-", "conventional"),
-    "ours_varifocal": ("tab:blue", ":", "ours: varifocal mode"),
-    "ours_panel_aligned": ("tab:purple", "--", "ours: panel-aligned mode"),
-    "ours_layered": ("tab:orange", "--", "ours: layered mode"),
-}
-
-
-def _budget_label(b: dict) -> str:
-    if b["converged"]:
-        return f"converged (~{b['budget_ms']:.0f} ms)"
-    mult = f" = {b['multiple']:g}x closed form" if b.get("multiple") else ""
-    return f"{b['budget_ms']:.1f} ms{mult}"
-
-
-def plot_fig8(result: dict, path) -> None:
-    """Fig. 8 as a PNG: one panel per budget, average relative contrast versus uncertainty,
-    thresholds marked (the paper's dotted grey)."""
-    from matplotlib.figure import Figure
-
-    budgets = result["budgets"]
-    n = len(budgets)
-    cols = min(3, n)
-    rows = math.ceil(n / cols)
-    fig = Figure(figsize=(4.2 * cols, 3.4 * rows), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False)
-    for ax, b in zip(axes.flat, budgets):
-        for c in b["curves"]:
-            color, ls, label = _STYLE[c["display"]]
-            xs = [x for x, y in zip(c["sigma_dpt"], c["relative_contrast"]) if y is not None]
-            ys = [y for y in c["relative_contrast"] if y is not None]
-            ax.plot(
-                xs,
-                ys,
-                ls,
-                color=color,
-                marker="o",
-                ms=2.5,
-                label=label,
-                lw=2.2 if c["display"] == "ours" else 1.2,
-            )
-        for val in result["paper_thresholds_dpt"].values():
-            ax.axvline(val, color="grey", ls=":", lw=0.8)
-        th = b["thresholds_dpt"]
-        for name in ("varifocal", "panel_aligned"):
-            if th[name] is not None:
-                ax.axvline(th[name], color="k", ls="-.", lw=0.8)
-        txt = ", ".join("–" if th[k] is None else f"{th[k]:.3f}" for k in ("varifocal", "panel_aligned"))
-        ax.set_title(f"{_budget_label(b)}\nthresholds {txt} dpt", fontsize=8)
-        ax.set_xlabel("uncertainty sigma (dpt); volume 2 sigma", fontsize=8)
-        ax.set_ylabel("relative contrast", fontsize=8)
-        ax.set_ylim(0, 1.05)
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
-    axes.flat[0].legend(fontsize=6)
-    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
-        fig.savefig(tmp, dpi=110)
 
 
 def _fmt(v) -> str:
@@ -1006,7 +902,7 @@ def _run(args: argparse.Namespace) -> int:
     for b in res["budgets"]:
         th = b["thresholds_dpt"]
         print(
-            f"budget {_budget_label(b)}: varifocal below {_fmt(th['varifocal'])} dpt (paper 0.08), "
+            f"budget {budget_label(b)}: varifocal below {_fmt(th['varifocal'])} dpt (paper 0.08), "
             f"panel-aligned below {_fmt(th['panel_aligned'])} dpt (paper 0.125)"
             + (f" -- {'; '.join(b['threshold_notes'])}" if b["threshold_notes"] else ""),
             file=out,
@@ -1015,6 +911,12 @@ def _run(args: argparse.Namespace) -> int:
         print(
             f"   iterations per sigma: panel-aligned {it['panel_aligned']}, layered {it['layered']}", file=out
         )
+        if "convergence" in b:
+            cv = b["convergence"]
+            gap = "–" if cv["max_gap"] is None else f"{100 * cv['max_gap']:.3g} %"
+            print(f"   certificate: {cv['checked']} of {cv['cases']} fits checked, max gap {gap}", file=out)
+            if b["verdict"]:
+                print(f"   {b['verdict']}", file=out)
         for c in b["curves"]:
             print(f"{c['display']:>20}: " + " ".join(_fmt(v) for v in c["relative_contrast"]), file=out)
     options.write_json(options.json_target(args), res)

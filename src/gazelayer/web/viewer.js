@@ -3,9 +3,13 @@
 // Requests: when the gaze, the tracker or the display changes, a reduced-size preview first, then
 // the full-size refinement (with progress for long decompositions). When only the eye focus
 // changes and the server holds the full-size patterns, straight to full size: the server
-// re-perceives them (the answer says "decomposed": false). One request at a time; a long one that
-// no longer matches what the user wants is aborted (the server cancels it). Identical settings are
-// never sent twice. The page state lives in the URL, so reload and shared links restore it.
+// re-perceives them (the answer says "decomposed": false). The newest value wins: it is sent at
+// once; a request for other patterns is aborted (the server cancels it), one for the same
+// patterns at another eye focus may finish its image (the server drops its quality), a late
+// answer is never shown over a newer one. Answers come in two parts (NDJSON): the perceived image,
+// then its ground truth and quality. Identical settings are never sent twice. A heartbeat notices
+// a stopped server while the page is idle. The page state lives in the URL, so reload and shared
+// links restore it.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
@@ -13,34 +17,15 @@ const clientId = "c" + Math.random().toString(36).slice(2, 12);
 const st = {
   config: null, scenes: [], scene: null, view: "colour",
   gazeDeg: [0, 0], cursorDeg: null, focusFollowsGaze: true, seed: 0,
-  issued: 0, shown: 0, inflight: null, last: null,
+  issued: 0, shown: 0, inflight: [], last: null,
   shownFull: null, shownPreview: null, fullKeys: [], failed: null,
-  unreachable: false, retryTimer: null, progressTimer: null,
+  unreachable: false, retryTimer: null, progressTimer: null, sceneGone: null, instance: null,
+  inputAt: new Map(),  // settings (JSON) -> when the user first asked for them (performance.now())
 };
+// input -> image of every full-size image shown (read by benchmarks/bench_web_scrub.py)
+window.gazelayerTimings = [];
 
-const HELP = {
-  V: "V (vergence): the depths consistent with the measured vergence, the scene's depths within the " +
-     "tracker's focus uncertainty of it, weighted by a Gaussian of that uncertainty (Sec. 3.1).",
-  W: "W (gaze cone): the scene depths seen inside a cone around the measured gaze whose half-angle is " +
-     "the tracker accuracy, each pixel weighted by its angular distance from the gaze point (Sec. 3.1).",
-  U: "U (combined): V times W per depth, normalised (or the tighter of the two when they do not overlap). " +
-     "Its central 95 % is the focus interval, its median the inferred focus (Sec. 3.1–3.2).",
-  volume: "95 % view volume: the focus interval (U's central 95 %) clamped to the display's reachable range. " +
-          "The two layers are placed at its ends; its half-width chooses the mode (Sec. 3.2).",
-  hist: "Scene depths: how many pixels of the scene lie at each depth (square-root scale, so small " +
-        "surfaces stay visible beside a large backdrop).",
-  layers: "Layers: where the display puts its two image planes (one plane when the front layer is transparent).",
-  focus: "Eye focus: where the eye accommodates (the eye-focus slider); the perceived image and the ground truth are for it.",
-  reach: "Out of reach: depths the display's layers cannot be moved to (the prototype reaches 0–5 dpt).",
-};
-const MODE_HELP = {
-  varifocal: "Varifocal mode: the view volume is thin (half-width under 0.08 dpt), so one layer sits at the " +
-             "inferred focus showing the depth-of-field image and the other layer is transparent.",
-  panel_aligned: "Panel-aligned mode: half-width 0.08–0.125 dpt. Both layers at the volume's ends, patterns " +
-                 "from the closed-form decomposition (Sec. 3.5) refined by a few NTF iterations.",
-  layered: "Layered mode: half-width 0.125 dpt or more. Both layers at the volume's ends; the NTF fits a " +
-           "focal stack over the volume, its slices weighted by U (Sec. 3.4).",
-};
+
 const SOURCE_WORDS = {
   both: "from vergence and gaze (V·W)", vergence_only: "from the vergence alone (V; W disjoint)",
   gaze_only: "from the gaze cone alone (W)", scene_range: "the whole scene range (no usable reading)",
@@ -59,19 +44,40 @@ function setStatus(state, text, progress) {
 
 function showError(msg) { $("error").textContent = msg || ""; }
 
-class HttpError extends Error { constructor(status, msg) { super(`${status}: ${msg}`); this.status = status; } }
+class HttpError extends Error {
+  constructor(status, msg, body) { super(`${status}: ${msg}`); this.status = status; this.body = body || {}; }
+}
+
+async function failure(r) {
+  let body = null;
+  try { body = await r.json(); } catch (e) { body = null; }
+  const d = body && body.detail;
+  const msg = Array.isArray(d) ? d.map((e) => `${(e.loc || []).slice(1).join(".")}: ${e.msg}`).join("\n")
+                               : (d || r.statusText);
+  return new HttpError(r.status, msg, body);
+}
 
 async function getJSON(url, opts) {
   const r = await fetch(url, opts);  // a network failure rejects with a TypeError
-  let body = null;
-  try { body = await r.json(); } catch (e) { body = null; }
-  if (!r.ok) {
-    const d = body && body.detail;
-    const msg = Array.isArray(d) ? d.map((e) => `${(e.loc || []).slice(1).join(".")}: ${e.msg}`).join("\n")
-                                 : (d || r.statusText);
-    throw new HttpError(r.status, msg);
+  if (!r.ok) throw await failure(r);
+  return await r.json();
+}
+
+// the JSON objects of an NDJSON answer (or of a plain JSON one), each handed to ``onPart`` as it arrives
+async function readParts(res, onPart) {
+  const reader = res.body.getReader(), dec = new TextDecoder();
+  let buf = "";
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) break;
+    buf += dec.decode(value, { stream: true });
+    let nl;
+    while ((nl = buf.indexOf("\n")) >= 0) {
+      const line = buf.slice(0, nl); buf = buf.slice(nl + 1);
+      if (line.trim()) onPart(JSON.parse(line));
+    }
   }
-  return body;
+  if (buf.trim()) onPart(JSON.parse(buf));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -115,19 +121,29 @@ function wanted() {
 function patternKey(w) { const { true_focus_dpt, ...rest } = w; return JSON.stringify(rest); }
 
 // the user changed something
-function touch() { writeURL(); updateCursor(); pump(); }
+function touch() {
+  const str = JSON.stringify(wanted());
+  if (!st.inputAt.has(str)) {
+    st.inputAt.set(str, performance.now());
+    if (st.inputAt.size > 256) st.inputAt.delete(st.inputAt.keys().next().value);
+  }
+  writeURL(); updateCursor(); pump();
+}
 
+// send the newest settings at once; abort what cannot help show them
 function pump() {
-  if (!st.scene || !st.config || st.unreachable) return;
+  if (!st.scene || !st.config || st.unreachable || st.sceneGone) return;
   const w = wanted(), str = JSON.stringify(w), key = patternKey(w);
   const done = st.shownFull === str || st.failed === str;
-  const inf = st.inflight;
-  if (inf) {
-    const useful = inf.str === str || (inf.full && inf.key === key) || !inf.full;  // previews are short
-    if (!useful || done) inf.controller.abort();
-    return;
+  const live = st.inflight.filter((r) => !r.aborted);
+  // the oldest full-size request for the same patterns keeps running: its image is a step of the drag
+  const keep = done ? null : live.find((r) => r.full && r.key === key && r.str !== str);
+  for (const r of live) {
+    if (r.str === str && !done) continue;
+    if (r !== keep) { r.aborted = true; r.controller.abort(); }
   }
-  if (done) { if (st.last && !st.failed) readyStatus(); return; }
+  if (done) { if (st.last && !st.failed && !st.inflight.some((r) => !r.aborted)) readyStatus(); return; }
+  if (live.some((r) => r.str === str)) return;  // asked already
   const full = st.fullKeys.includes(key) || st.shownPreview === str || st.config.preview_px >= st.config.full_px;
   send(w, str, key, full);
 }
@@ -139,45 +155,117 @@ function readyStatus() {
 
 async function send(w, str, key, full) {
   const id = ++st.issued;
-  const controller = new AbortController();
-  st.inflight = { id, str, key, full, controller };
+  const req = { id, str, key, full, controller: new AbortController(), aborted: false, started: performance.now() };
+  st.inflight.push(req);
   const size = full ? null : st.config.preview_px;
   setStatus("busy", full ? `computing at ${st.config.full_px} px…` : `preview at ${size} px…`);
-  if (full) st.progressTimer = setTimeout(() => pollProgress(id), 350);
+  clearTimeout(st.progressTimer);
+  st.progressTimer = setTimeout(() => pollProgress(id), 350);
   try {
-    const res = await getJSON("/api/compute", {
+    const res = await fetch("/api/compute", {
       method: "POST", headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({ ...w, size_px: size, request_id: id, client_id: clientId }), signal: controller.signal,
+      body: JSON.stringify({ ...w, size_px: size, request_id: id, client_id: clientId, stream: true }),
+      signal: req.controller.signal,
     });
-    if (!res.stale && id > st.shown) {
-      st.shown = id; st.failed = null; apply(res);
-      if (full) { st.shownFull = str; st.fullKeys = [key, ...st.fullKeys.filter((k) => k !== key)].slice(0, 24); }
-      else st.shownPreview = str;
-    }
+    if (!res.ok) throw await failure(res);
+    await readParts(res, (part) => onPart(req, part));
     showError("");
   } catch (e) {
     if (e.name === "AbortError") { /* superseded by the user */ }
+    else if (e instanceof HttpError && e.status === 404 && e.body.scene_gone === st.scene) sceneGone(st.scene);
     else if (e instanceof HttpError) { st.failed = str; showError(e.message); setStatus("error", `not computed (${e.status})`); }
-    else { enterUnreachable(); }
+    else if (!req.aborted) enterUnreachable();
   } finally {
-    clearTimeout(st.progressTimer); st.inflight = null;
+    st.inflight = st.inflight.filter((r) => r !== req);
+    if (!st.inflight.length) clearTimeout(st.progressTimer);
     $("status").dataset.requestId = String(st.shown);
+    if (!st.inflight.some((r) => !r.aborted) && st.last && !st.last.preview && !st.failed && !st.unreachable &&
+        !st.sceneGone && id === st.shown) readyStatus();
   }
   pump();
 }
 
+// one part of an answer: the image (shown unless a newer one is), its quality, or why none follows
+function onPart(req, p) {
+  if (p.part === "image" || p.part === "full") {
+    if (p.stale || p.request_id <= st.shown) return;  // a late answer: never over a newer one
+    st.shown = p.request_id; st.failed = null;
+    applyView(p);
+    if (req.full) {
+      st.shownFull = req.str; st.fullKeys = [req.key, ...st.fullKeys.filter((k) => k !== req.key)].slice(0, 24);
+      const entry = logTiming(req, p);
+      if (p.part === "full") { entry.metrics_ms = entry.image_ms; entry.stage_seconds = p.stage_seconds; }
+    } else st.shownPreview = req.str;
+    if (p.part === "full") applyQuality(p);
+  } else if (p.part === "metrics" && p.request_id === st.shown && st.last) {
+    const entry = window.gazelayerTimings.findLast((t) => t.request_id === p.request_id);
+    if (entry) { entry.metrics_ms = performance.now(); entry.stage_seconds = p.stage_seconds; }
+    const images = { ...st.last.images, ...p.images };
+    st.last = { ...st.last, ...p, images, part: "full" };
+    applyQuality(st.last);
+  } else if (p.part === "end" && p.request_id === st.shown) {
+    if (p.error) showError(p.error);
+    $("metrics").textContent = "quality not computed: a newer eye focus overtook it";
+  }
+}
+
+function logTiming(req, p) {
+  const input = st.inputAt.get(req.str), t = performance.now();
+  const entry = { request_id: p.request_id, architecture: p.architecture, true_focus_dpt: p.true_focus_dpt,
+                  input_ms: input === undefined ? req.started : input, sent_ms: req.started, image_ms: t,
+                  server_image_s: p.image_seconds === undefined ? null : p.image_seconds };
+  window.gazelayerTimings.push(entry);
+  if (window.gazelayerTimings.length > 2000) window.gazelayerTimings.shift();
+  const img = $("perceived");
+  img.decode().then(() => { entry.painted_ms = performance.now(); }, () => {});
+  return entry;
+}
+
+// what the server is doing for the newest request (a long decomposition: the static light field)
 async function pollProgress(id) {
-  if (!st.inflight || st.inflight.id !== id) return;
+  const mine = () => st.inflight.find((r) => r.id === id && !r.aborted);
+  if (!mine()) return;
   try {
     const p = await getJSON(`/api/progress?client_id=${clientId}`);
-    if (st.inflight && st.inflight.id === id && p.running && p.request_id === id) {
-      const words = p.stage === "decomposing" ? `decomposing · iteration ${p.done}/${p.total}`
-                  : p.stage === "focal stack" ? `rendering the focal stack (then ${p.total} iterations)…`
-                  : `${p.stage}…`;
-      setStatus("busy", words, p);
+    const req = mine();
+    if (req && p.running && p.request_id === id) {
+      const secs = ` · ${fmt((performance.now() - req.started) / 1000, 0)} s`;
+      const size = req.full ? "" : " (preview)";
+      const words = p.stage === "decomposing" ? `decomposing${size} · iteration ${p.done}/${p.total}`
+                  : p.stage === "focal stack" ? `rendering the focal stack${size} (then ${p.total} iterations)`
+                  : `${p.stage}${size}`;
+      setStatus("busy", words + secs, p);
     }
   } catch (e) { /* the compute request reports failures */ }
-  if (st.inflight && st.inflight.id === id) st.progressTimer = setTimeout(() => pollProgress(id), 400);
+  if (mine()) st.progressTimer = setTimeout(() => pollProgress(id), 400);
+}
+
+// ---------------------------------------------------------------------------------------------
+// the server's health: a heartbeat while idle, a banner when it is gone, a scene that went
+
+const HEARTBEAT_MS = 1500, HEARTBEAT_TIMEOUT_MS = 3000;  // a dead server is noticed within 4.5 s
+
+function startHeartbeat() {
+  let beating = false;
+  setInterval(async () => {
+    if (beating || st.unreachable) return;  // the retry loop runs while unreachable
+    beating = true;
+    const c = new AbortController(), timer = setTimeout(() => c.abort(), HEARTBEAT_TIMEOUT_MS);
+    try {
+      const r = await fetch("/api/health", { signal: c.signal, cache: "no-store" });
+      if (!r.ok) throw new Error(String(r.status));
+      const { instance } = await r.json();
+      if (st.instance && instance !== st.instance) await restarted();  // between two beats
+      st.instance = instance;
+    } catch (e) { if (!st.unreachable) enterUnreachable(); }
+    finally { clearTimeout(timer); beating = false; }
+  }, HEARTBEAT_MS);
+}
+
+// the server was restarted: its scenes may differ (an upload it did not keep)
+async function restarted() {
+  await refreshScenes();
+  if (st.scene && !currentScene()) sceneGone(st.scene); else pump();
 }
 
 function enterUnreachable() {
@@ -195,8 +283,30 @@ async function retry() {
   try {
     await getJSON("/api/config");
     st.unreachable = false; $("banner").hidden = true; markStale(false);
-    pump();
+    await restarted();
   } catch (e) { st.retryTimer = setTimeout(retry, 2000); }
+}
+
+// the scene shown is no longer on the server (a restart without its upload folder, or dropped to
+// make room): say so, mark what is shown stale, offer to upload again
+function sceneGone(name) {
+  st.sceneGone = name;
+  for (const r of st.inflight) { r.aborted = true; r.controller.abort(); }
+  markStale(true);
+  setStatus("error", "scene gone");
+  const b = $("banner"); b.hidden = false; b.textContent = "";
+  b.append(`The scene “${name}” is no longer on the server (it was restarted without keeping uploads, ` +
+           "or dropped it to make room for newer ones). What you see is stale. ");
+  const again = document.createElement("button");
+  again.type = "button"; again.id = "upload-again"; again.textContent = "Upload it again";
+  again.addEventListener("click", () => { $("upload-box").open = true; $("upload-form").querySelector("input[name=color]").focus(); });
+  b.append(again, " or choose another scene.");
+  refreshScenes().catch(() => {});
+}
+
+function clearSceneGone() {
+  if (!st.sceneGone) return;
+  st.sceneGone = null; $("banner").hidden = true; markStale(false);
 }
 
 function markStale(on) {
@@ -235,17 +345,19 @@ function fillNotices(ul, list) {
   for (const n of list) { const li = document.createElement("li"); li.dataset.kind = n.kind; li.textContent = n.text; ul.appendChild(li); }
 }
 
-function apply(r) {
+// the image part of an answer: the perceived image, the patterns and the readouts (not the quality)
+function applyView(r) {
   st.last = r;
-  markStale(false);
-  for (const [id, key] of [["perceived", "perceived"], ["ground-truth", "ground_truth"], ["front-pattern", "front"], ["back-pattern", "back"]]) {
-    $(id).src = r.images[key];
+  clearSceneGone(); markStale(false);
+  for (const [id, key] of [["perceived", "perceived"], ["front-pattern", "front"], ["back-pattern", "back"]]) {
+    if ($(id).src !== r.images[key]) $(id).src = r.images[key];
   }
   $("perceived").alt = `perceived by an eye focused at ${fmt(r.true_focus_dpt)} dpt through the ${r.architecture} display`;
-  $("ground-truth").alt = `ground truth at ${fmt(r.true_focus_dpt)} dpt`;
   $("perceived-caption").textContent = `perceived at ${fmt(r.true_focus_dpt)} dpt eye focus · ${r.size_px}×${r.height_px} px` +
                                        (r.preview ? " (preview)" : "");
-  $("metrics").textContent = metricsText(r.metrics);
+  $("metrics").textContent = "PSNR · SSIM · FLIP: computing…";
+  $("metrics").dataset.pending = "true";
+  $("truth-wrap").classList.add("pending");
   $("front-caption").textContent = r.layers.front_transparent ? "front layer: transparent"
     : `front layer at ${fmt(r.layers.front_dpt)} dpt (the lower-resolution panel)`;
   $("back-caption").textContent = `back layer at ${fmt(r.layers.back_dpt)} dpt`;
@@ -253,9 +365,12 @@ function apply(r) {
   const mode = $("mode");
   if (r.mode) {
     mode.textContent = r.mode.replace("_", "-") + (r.architecture.startsWith("ours_") ? " (forced)" : "");
-    mode.className = "help"; mode.dataset.help = "mode:" + r.mode;
+    mode.className = "help"; mode.dataset.help = "mode-" + r.mode;
+    mode.setAttribute("aria-describedby", "help-mode-" + r.mode);
+  } else {
+    mode.textContent = `${r.mode_line} (no modes)`; mode.className = "none"; mode.dataset.help = "";
+    mode.removeAttribute("aria-describedby");
   }
-  else { mode.textContent = "no modes (fixed design)"; mode.className = "none"; mode.dataset.help = ""; }
   mode.dataset.mode = r.mode || "";
   $("display-words").textContent = r.display.charAt(0).toUpperCase() + r.display.slice(1) + ".";
   fillNotices($("notices"), r.notices);
@@ -274,18 +389,33 @@ function apply(r) {
                            SOURCE_WORDS[r.focus.source];
   $("reading").textContent = `gaze (${fmt(r.measured_gaze_deg[0])}°, ${fmt(r.measured_gaze_deg[1])}°), ` +
     `vergence ${fmt(r.measured_vergence_dpt)} dpt (±${fmt(r.uncertainty_dpt)})`;
-  const what = r.cached ? "repeat (cached)" : r.decomposed ? `decomposed ${r.decomposed_for.join(" + ")}` : "re-perceived (no decomposition)";
-  $("timing").textContent = `${fmt(r.seconds * 1000, 0)} ms · ${what}` + (r.iterations ? ` · ${r.iterations} NTF it.` : "");
-  $("timing").dataset.decomposed = String(r.decomposed);
+  timingText(r);
 
   if (st.focusFollowsGaze) { $("true-focus").value = r.true_focus_dpt; $("true-focus-out").textContent = fmt(r.true_focus_dpt); }
   placeMarker($("gaze-true"), r.gaze_deg);
   placeMarker($("gaze-measured"), r.uses_tracker ? r.measured_gaze_deg : null);
   updateCursor();
-  applyComparison(r);
   drawStrip(r);
   describeScene();
-  if (!st.inflight || st.inflight.full) readyStatus();
+}
+
+function timingText(r) {
+  const what = r.cached ? "repeat (cached)" : r.decomposed ? `decomposed ${r.decomposed_for.join(" + ")}` : "re-perceived (no decomposition)";
+  const secs = r.seconds === undefined ? `image in ${fmt(r.image_seconds * 1000, 0)} ms` : `${fmt(r.seconds * 1000, 0)} ms`;
+  $("timing").textContent = `${secs} · ${what}` + (r.iterations ? ` · ${r.iterations} NTF it.` : "");
+  $("timing").dataset.decomposed = String(r.decomposed);
+}
+
+// the quality part: the ground truth, PSNR/SSIM/FLIP, the comparison
+function applyQuality(r) {
+  $("ground-truth").src = r.images.ground_truth;
+  $("ground-truth").alt = `ground truth at ${fmt(r.true_focus_dpt)} dpt`;
+  $("truth-caption").textContent = `ground truth at ${fmt(r.true_focus_dpt)} dpt eye focus: the real scene's depth of field`;
+  $("truth-wrap").classList.remove("pending");
+  $("metrics").textContent = metricsText(r.metrics);
+  $("metrics").dataset.pending = "false";
+  timingText(r);
+  applyComparison(r);
 }
 
 function applyComparison(r) {
@@ -304,186 +434,6 @@ function applyComparison(r) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// the depth strip: context bar (whole range), label lane, zoomed plot
-
-function niceStep(span, target) {
-  const raw = span / target, p = Math.pow(10, Math.floor(Math.log10(raw)));
-  for (const m of [1, 2, 2.5, 5, 10]) if (m * p >= raw) return m * p;
-  return 10 * p;
-}
-
-function zoomRange(r) {
-  const pts = [r.true_focus_dpt, r.layers.front_dpt, r.layers.back_dpt];
-  if (r.uses_tracker) pts.push(r.focus.far_dpt, r.focus.near_dpt, r.fixation_dpt, r.measured_vergence_dpt);
-  if (r.volume) pts.push(r.volume.far_dpt, r.volume.near_dpt);
-  let lo = Math.min(...pts), hi = Math.max(...pts);
-  const pad = Math.max(0.12, 0.25 * (hi - lo));
-  lo = Math.max(0, lo - pad); hi = hi + pad;
-  if (hi - lo < 0.4) { const c = (hi + lo) / 2; lo = Math.max(0, c - 0.2); hi = lo + 0.4; }
-  return [lo, hi];
-}
-
-function binSet(set, lo, hi, n) {
-  const out = new Array(n).fill(0);
-  if (!set) return null;
-  const bw = (hi - lo) / n;
-  for (let i = 0; i < set.depths_dpt.length; i++) {
-    const k = Math.floor((set.depths_dpt[i] - lo) / bw);
-    if (k >= 0 && k < n) out[k] += set.weights[i];
-  }
-  return out;
-}
-
-function histogramBins(h, lo, hi, n) {
-  const out = new Array(n).fill(0), bw = (hi - lo) / n;
-  for (let i = 0; i < h.counts.length; i++) {
-    if (!h.counts[i]) continue;
-    const k = Math.floor((i * h.bin_dpt - lo) / bw);
-    if (k >= 0 && k < n) out[k] += h.counts[i];
-  }
-  return out;
-}
-
-// greedy label placement: each label in the first row where it does not overlap a neighbour
-function placeLabels(g, labels, rows) {
-  const taken = Array.from({ length: rows }, () => []);
-  labels.sort((a, b) => a.x - b.x);
-  for (const l of labels) {
-    const w = g.measureText(l.text).width + 8;
-    l.x0 = l.x - w / 2; l.x1 = l.x + w / 2;
-    l.row = taken.findIndex((row) => row.every((o) => l.x1 <= o.x0 || l.x0 >= o.x1));
-    if (l.row < 0) l.row = rows - 1;
-    taken[l.row].push(l);
-  }
-  return labels;
-}
-
-function drawStrip(r) {
-  const cv = $("depth-strip"), dpr = window.devicePixelRatio || 1;
-  const W = Math.max(200, cv.clientWidth), H = Math.max(150, cv.clientHeight);
-  cv.width = Math.round(W * dpr); cv.height = Math.round(H * dpr);
-  const g = cv.getContext("2d"); g.setTransform(dpr, 0, 0, dpr, 0, 0); g.clearRect(0, 0, W, H);
-  g.font = "12px system-ui, sans-serif"; g.textBaseline = "alphabetic";
-  const L = 10, R = 12, ctxTop = 4, ctxH = 14, laneTop = 26, rows = 2, laneH = 14;
-  const T = laneTop + rows * laneH + 4, B = 30;
-  const [zlo, zhi] = zoomRange(r);
-  const X = (d) => L + (W - L - R) * (d - zlo) / (zhi - zlo);
-  const reachHi = r.reachable_dpt[1], reachLo = r.reachable_dpt[0];
-  const sceneHi = Math.max(r.histogram.counts.length * r.histogram.bin_dpt + 0.1, reachHi + 0.1, zhi);
-
-  // context bar: the whole range 0..sceneHi with the zoom framed
-  const CX = (d) => L + (W - L - R) * d / sceneHi;
-  const nctx = Math.max(20, Math.floor((W - L - R) / 4));
-  const ch = histogramBins(r.histogram, 0, sceneHi, nctx).map(Math.sqrt), cm = Math.max(...ch, 1e-12);
-  g.fillStyle = "#f0f0f0"; g.fillRect(L, ctxTop, W - L - R, ctxH);
-  g.fillStyle = "#b5b5b5";
-  for (let i = 0; i < nctx; i++) { const hh = ctxH * ch[i] / cm; g.fillRect(CX(i * sceneHi / nctx), ctxTop + ctxH - hh, Math.max(1, (W - L - R) / nctx - 0.5), hh); }
-  if (reachHi < sceneHi) hatch(g, CX(reachHi), ctxTop, CX(sceneHi) - CX(reachHi), ctxH);
-  g.strokeStyle = "#111"; g.lineWidth = 1.5; g.strokeRect(CX(zlo), ctxTop - 1, Math.max(2, CX(zhi) - CX(zlo)), ctxH + 2);
-  g.fillStyle = "#555"; g.font = "10px system-ui, sans-serif"; g.textAlign = "left";  // inside the bar: no collisions
-  g.fillText("0", L + 2, ctxTop + ctxH - 3); g.textAlign = "right"; g.fillText(`${fmt(sceneHi, 1)} dpt`, W - R - 2, ctxTop + ctxH - 3);
-  g.font = "12px system-ui, sans-serif";
-
-  // zoomed plot
-  // bins: whole multiples of the sets' 0.01 dpt quantum, so each quantum falls in one bin
-  const q = r.histogram.bin_dpt, maxBins = Math.max(20, Math.min(160, Math.floor((W - L - R) / 3)));
-  const k = Math.max(1, Math.ceil((zhi - zlo) / q / maxBins)), bw = k * q;
-  const b0 = (Math.floor(zlo / q) - 0.5) * q, n = Math.ceil((zhi - b0) / bw), Y0 = H - B, PH = Y0 - T;
-  if (reachHi < zhi) hatch(g, X(Math.max(reachHi, zlo)), T, X(zhi) - X(Math.max(reachHi, zlo)), PH);
-  if (reachLo > zlo) hatch(g, X(zlo), T, X(reachLo) - X(zlo), PH);
-  if (r.volume) {
-    const x0 = X(r.volume.far_dpt), x1 = X(r.volume.near_dpt), wv = Math.max(3, x1 - x0);
-    g.fillStyle = "rgba(230, 85, 13, 0.16)"; g.fillRect((x0 + x1 - wv) / 2, T, wv, PH);
-    g.strokeStyle = "rgba(230, 85, 13, 0.7)"; g.lineWidth = 1; g.strokeRect((x0 + x1 - wv) / 2, T, wv, PH);
-  }
-  const b1 = b0 + n * bw;
-  g.save(); g.beginPath(); g.rect(L, 0, W - L - R, H); g.clip();  // bins may start left of the axis
-  const hist = histogramBins(r.histogram, b0, b1, n).map(Math.sqrt), hm = Math.max(...hist, 1e-12);
-  g.fillStyle = "#d0d0d0";
-  for (let i = 0; i < n; i++) { const hh = PH * 0.9 * hist[i] / hm; g.fillRect(X(b0 + i * bw) + 0.5, Y0 - hh, Math.max(1, X(b0 + bw) - X(b0) - 1), hh); }
-  const sets = r.uses_tracker ? { V: binSet(r.sets.V, b0, b1, n), W: binSet(r.sets.W, b0, b1, n), U: binSet(r.sets.U, b0, b1, n) } : {};
-  const yOf = (v, m) => Y0 - PH * 0.9 * v / m;
-  const stepPath = (vals) => {
-    const m = Math.max(...vals, 1e-12); g.beginPath();
-    for (let i = 0; i < n; i++) { const y = yOf(vals[i], m); if (i === 0) g.moveTo(X(b0), y); else g.lineTo(X(b0 + i * bw), y); g.lineTo(X(b0 + (i + 1) * bw), y); }
-  };
-  if (sets.U) {  // U: filled, under the lines
-    stepPath(sets.U); g.lineTo(X(b1), Y0); g.lineTo(X(b0), Y0); g.closePath();
-    g.fillStyle = "rgba(230, 85, 13, 0.30)"; g.fill();
-    stepPath(sets.U); g.strokeStyle = "#e6550d"; g.lineWidth = 1.5; g.setLineDash([]); g.stroke();
-  }
-  if (sets.V) { stepPath(sets.V); g.strokeStyle = "#2c7fb8"; g.lineWidth = 2; g.setLineDash([6, 3]); g.stroke(); g.setLineDash([]); }
-  if (sets.W) {  // W: a line with dots at its bins, drawn last so that U cannot hide it
-    stepPath(sets.W); g.strokeStyle = "#238b45"; g.lineWidth = 1.5; g.stroke();
-    const m = Math.max(...sets.W, 1e-12); g.fillStyle = "#238b45";
-    for (let i = 0; i < n; i++) if (sets.W[i] > 0) { g.beginPath(); g.arc(X(b0 + (i + 0.5) * bw), yOf(sets.W[i], m), 2, 0, 2 * Math.PI); g.fill(); }
-  }
-  g.restore();
-
-  // vertical markers with labels in a lane above the plot
-  const marks = [];
-  const vmark = (d, color, text, dash) => { if (d === null || d === undefined || d < zlo || d > zhi) return; marks.push({ x: X(d), color, text, dash }); };
-  if (r.layers.front_transparent) vmark(r.layers.back_dpt, "#6a3d9a", "plane");
-  else { vmark(r.layers.back_dpt, "#6a3d9a", "back"); vmark(r.layers.front_dpt, "#6a3d9a", "front"); }
-  vmark(r.true_focus_dpt, "#c0392b", "eye focus", [4, 3]);
-  if (r.uses_tracker) vmark(r.measured_vergence_dpt, "#2c7fb8", "vergence", [1, 3]);
-  placeLabels(g, marks, rows);
-  for (const m of marks) {
-    g.strokeStyle = m.color; g.lineWidth = 2; g.setLineDash(m.dash || []);
-    g.beginPath(); g.moveTo(m.x, laneTop + m.row * laneH + 3); g.lineTo(m.x, Y0); g.stroke(); g.setLineDash([]);
-    g.fillStyle = "#fff"; g.fillRect(m.x0 + 1, laneTop + m.row * laneH - 9, m.x1 - m.x0 - 2, 12);
-    g.fillStyle = m.color; g.textAlign = "center"; g.fillText(m.text, m.x, laneTop + m.row * laneH + 1);
-  }
-
-  // axis
-  g.strokeStyle = "#555"; g.lineWidth = 1; g.beginPath(); g.moveTo(L, Y0); g.lineTo(W - R, Y0); g.stroke();
-  g.fillStyle = "#444"; g.textAlign = "center";
-  const step = niceStep(zhi - zlo, Math.max(3, Math.floor((W - L - R) / 70)));
-  const digits = step < 0.1 ? 2 : 1;
-  let lastRight = -1e9;
-  for (let d = Math.ceil(zlo / step - 1e-9) * step; d <= zhi + 1e-9; d += step) {
-    const x = X(d), text = d.toFixed(digits), w = g.measureText(text).width;
-    g.beginPath(); g.moveTo(x, Y0); g.lineTo(x, Y0 + 4); g.stroke();
-    if (x - w / 2 > lastRight + 6 && x + w / 2 < W - R - 95) { g.fillText(text, x, Y0 + 16); lastRight = x + w / 2; }
-  }
-  g.textAlign = "right"; g.fillText("dpt, far → near", W - R, Y0 + 16);
-  st.strip = { zlo, zhi, b0, L, R, W, n, bw, sets };
-  describeStrip(r, zlo, zhi);
-}
-
-function hatch(g, x, y, w, h) {
-  if (w <= 0) return;
-  g.save(); g.beginPath(); g.rect(x, y, w, h); g.clip();
-  g.fillStyle = "rgba(200,200,200,0.35)"; g.fillRect(x, y, w, h);
-  g.strokeStyle = "rgba(120,120,120,0.5)"; g.lineWidth = 1;
-  for (let k = -h; k < w; k += 6) { g.beginPath(); g.moveTo(x + k, y + h); g.lineTo(x + k + h, y); g.stroke(); }
-  g.restore();
-}
-
-function describeStrip(r, zlo, zhi) {
-  const sc = currentScene();
-  let t = `Depth strip zoomed to ${fmt(zlo)}–${fmt(zhi)} dpt` + (sc ? ` of the scene's ${fmt(sc.far_dpt)}–${fmt(sc.near_dpt)} dpt` : "") + ". ";
-  if (r.uses_tracker) t += `U's 95 % interval ${fmt(r.focus.far_dpt)}–${fmt(r.focus.near_dpt)} dpt, inferred focus ${fmt(r.focus.focus_dpt)} dpt. `;
-  if (r.volume) t += `View volume ${fmt(r.volume.far_dpt)}–${fmt(r.volume.near_dpt)} dpt. `;
-  t += `Display: ${layersText(r)}. Eye focus ${fmt(r.true_focus_dpt)} dpt. The display reaches ${fmt(r.reachable_dpt[0])}–${fmt(r.reachable_dpt[1])} dpt.`;
-  $("depth-strip").setAttribute("aria-label", t); $("strip-text").textContent = t;
-}
-
-function stripHover(ev) {
-  const s = st.strip, r = st.last; if (!s || !r) return;
-  const box = $("depth-strip").getBoundingClientRect(), x = ev.clientX - box.left;
-  const d = s.zlo + (x - s.L) / (s.W - s.L - s.R) * (s.zhi - s.zlo);
-  if (d < s.zlo || d > s.zhi) { hideTip(); return; }
-  const k = Math.min(s.n - 1, Math.max(0, Math.floor((d - s.b0) / s.bw)));
-  const rel = (vals) => (vals ? fmt(vals[k] / Math.max(...vals, 1e-12), 2) : "–");
-  let t = `${fmt(d)} dpt (${metresText(d)})`;
-  if (r.uses_tracker) t += ` · V ${rel(s.sets.V)} · W ${rel(s.sets.W)} · U ${rel(s.sets.U)} of each curve's maximum`;
-  if (d > r.reachable_dpt[1]) t += ` · beyond the display's reach (${fmt(r.reachable_dpt[1])} dpt)`;
-  if (r.volume && d >= r.volume.far_dpt && d <= r.volume.near_dpt) t += " · inside the view volume";
-  showTip(t, ev.clientX, ev.clientY);
-}
-
-// ---------------------------------------------------------------------------------------------
 // tooltips (hover and keyboard focus)
 
 function showTip(text, x, y) {
@@ -493,17 +443,16 @@ function showTip(text, x, y) {
   tip.style.top = Math.max(4, Math.min(window.innerHeight - h - 4, y + 14)) + "px";
 }
 function hideTip() { $("tip").hidden = true; }
+// the explanation of a help term: its entry in the page's glossary (which aria-describedby names)
 function helpFor(el) {
-  const k = el.dataset.help || "";
-  return k.startsWith("mode:") ? MODE_HELP[k.slice(5)] : HELP[k];
+  const entry = el.dataset.help ? document.getElementById("help-" + el.dataset.help) : null;
+  return entry ? entry.textContent.replace(/\s+/g, " ").trim() : "";
 }
 function setupHelp() {
   for (const el of document.querySelectorAll(".help")) {
     const show = (x, y) => { const t = helpFor(el); if (t) showTip(t, x, y); };
     el.addEventListener("mouseenter", (e) => show(e.clientX, e.clientY));
     el.addEventListener("mouseleave", hideTip);
-    el.addEventListener("focus", () => { const b = el.getBoundingClientRect(); show(b.left, b.bottom); });
-    el.addEventListener("blur", hideTip);
   }
   const cv = $("depth-strip");
   cv.addEventListener("mousemove", stripHover); cv.addEventListener("mouseleave", hideTip);
@@ -536,21 +485,39 @@ function loadSceneImage() {
   describeScene();
 }
 
-// fetch the scenes and show ``name`` (if known; else the current or the default one) with ``gaze``
-async function loadScenes(name, gaze) {
+// the scene menu from the server's list; a scene shown but gone stays as a disabled entry saying so
+async function refreshScenes() {
   st.scenes = await getJSON("/api/scenes");
   const sel = $("scene-select"); sel.innerHTML = "";
   for (const s of st.scenes) {
     const o = document.createElement("option"); o.value = s.name;
     o.textContent = `${s.name} (${s.source})`; sel.appendChild(o);
   }
+  if (st.scene && !currentScene()) {
+    const o = document.createElement("option"); o.value = st.scene; o.disabled = true;
+    o.textContent = `${st.scene} (gone from the server)`; sel.appendChild(o);
+  }
+  if (st.scene) sel.value = st.scene;
+}
+
+// fetch the scenes and show ``name`` (if known; else the current or the default one) with ``gaze``
+async function loadScenes(name, gaze) {
+  const asked = name;
+  st.scenes = await getJSON("/api/scenes");
   const known = (n) => n && st.scenes.some((s) => s.name === n);
   const chosen = known(name) ? name : known(st.scene) ? st.scene : st.config.default_scene || st.scenes[0].name;
   st.scene = chosen;
+  await refreshScenes();
   selectScene(chosen, chosen === name && gaze ? roundGaze(gaze) : null);
+  if (asked && !known(asked)) {
+    const b = $("banner"); b.hidden = false;
+    b.textContent = `The scene “${asked}” of this link is not on the server (an upload it no longer keeps?); showing ${chosen}.`;
+  }
 }
 
 function selectScene(name, gaze) {
+  if (!st.scenes.some((s) => s.name === name)) return;  // the entry of a scene that is gone
+  clearSceneGone();
   st.scene = name; $("scene-select").value = name;
   const sc = currentScene();
   st.gazeDeg = gaze || [0, 0]; st.cursorDeg = null;
@@ -606,7 +573,11 @@ async function onUpload(ev) {
   const msg = $("upload-message"); msg.className = ""; msg.textContent = "uploading…";
   try {
     const res = await getJSON("/api/scenes/upload", { method: "POST", body: new FormData($("upload-form")) });
-    msg.className = "ok"; msg.textContent = `added ${res.name} (${res.width_px}×${res.height_px} px, ${fmt(res.fov_deg, 1)}° across)`;
+    msg.className = "ok";
+    msg.textContent = `added ${res.name} (${res.width_px}×${res.height_px} px, ${fmt(res.fov_deg, 1)}° across, ` +
+                      `depths ${fmt(res.far_dpt)}–${fmt(res.near_dpt)} dpt; depth map: ${res.depth_read_as})` +
+                      (res.kept ? "; kept across restarts" : "; kept until the server stops");
+    msg.dataset.depthUnit = res.depth_unit;
     await loadScenes(res.name);
   } catch (e) { msg.textContent = e instanceof HttpError ? e.message.replace(/^\d+: /, "") : "the server is unreachable"; }
 }
@@ -657,6 +628,8 @@ async function main() {
     $("scene-box").addEventListener("keydown", onSceneKey);
     $("upload-form").addEventListener("submit", onUpload);
     setupHelp();
+    $("upload-limit").textContent = `each file at most ${Number(st.config.max_upload_mib.toPrecision(3))} MiB`;
+    startHeartbeat();
     $("ssim-legend").querySelector(".bar").style.background = `linear-gradient(to right, ${st.config.ssim_colormap.join(", ")})`;
     window.addEventListener("resize", () => { if (st.last) drawStrip(st.last); });
     await loadScenes(u.scene, u.gx !== null && u.gy !== null ? [u.gx, u.gy] : null);
