@@ -17,6 +17,7 @@ RANK = {
     "linop": 0,
     "timing": 0,
     "opcache": 0,
+    "heap": 0,  # glibc's heap kept for the numerics' temporaries (mallopt): imports nothing of ours
     "checks": 0,
     "inputs": 0,  # the one opener of input files (issue 30): imports errors only
     "errors": -1,

@@ -1065,3 +1065,46 @@ class TestFusion:
         # the posterior's 95 % cone (2.45 accuracies) sees more of the ramp than the paper's
         assert ranges["posterior"] > ranges["paper"]
         assert _compute(client, fusion="papr").status_code == 422
+
+
+class TestStaticLightFieldEffort:
+    """The static light field works at its own (bounded) effort; every other display at the
+    viewer's."""
+
+    def test_for_kind(self):
+        from gazelayer.web.pipeline import Effort
+
+        wide = Effort(spacing_dpt=0.3)
+        effort = Effort(spacing_dpt=0.1, static_lf=wide)
+        assert effort.for_kind(displays.DisplayKind.STATIC_LF) is wide
+        for kind in displays.DisplayKind:
+            if kind is not displays.DisplayKind.STATIC_LF:
+                assert effort.for_kind(kind) is effort
+        assert Effort().for_kind(displays.DisplayKind.STATIC_LF) == Effort()
+        with pytest.raises(ValueError, match="static_lf must be an Effort"):
+            Effort(static_lf=0.3)
+
+    def test_the_viewer_decomposes_the_static_light_field_at_its_effort(self, monkeypatch):
+        from gazelayer.web import pipeline
+        from gazelayer.web.config import ViewerConfig
+
+        effort = ViewerConfig().effort
+        assert effort.static_lf is not None and effort.static_lf.spacing_dpt > effort.spacing_dpt
+        built = []
+        real = displays.architecture
+        monkeypatch.setattr(
+            pipeline.displays,
+            "architecture",
+            lambda kind, d, cfg: built.append((kind, cfg)) or real(kind, d, cfg),
+        )
+        sc = scene.builtin("hall", 32)
+        reading = pipeline.read_tracker(sc, pipeline.ComputeRequest(scene="hall"), "hall")
+        for kind in (DisplayKind.STATIC_LF, DisplayKind.OURS):
+            pipeline.decompose(sc, kind, reading, effort=effort)
+            pipeline.request_cost(sc, [kind], reading, 1.0, effort=effort)
+        assert [(k, c.spacing_dpt) for k, c in built] == [
+            (DisplayKind.STATIC_LF, 0.3),
+            (DisplayKind.STATIC_LF, 0.3),
+            (DisplayKind.OURS, 0.1),
+            (DisplayKind.OURS, 0.1),
+        ]

@@ -131,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
             cost.default_max_bytes()
         except ValueError as exc:
             parser.error(str(exc))
+    from gazelayer.heap import keep_temporaries_in_heap
+
+    keep_temporaries_in_heap()  # the FFTs' temporaries from the heap: no page faults per call
     threads = torch_threads(args.torch_threads)
     if threads is not None:
         import torch

@@ -71,8 +71,18 @@ class ViewerConfig:
     max_queue: int = 4
     # the over-relaxed updates alone (not the runtime's momentum and line search, which cost
     # 1.2-1.6x per iteration): the viewer's budgets were measured with them
+    # The static light field's 0.8-5 dpt volume at 0.1 dpt is 43 slices: its stack is bounded by
+    # what the eye tells apart (0.1 dpt moves the 4 mm pupil's blur by 0.72 px at this pitch, so
+    # 0.3 dpt and 3 x 3 cells). Measured at 256 px (benchmarks/static_light_field.py, one thread):
+    # 8.3-11 s of CPU instead of 32-44 s, PSNR within 0.5 dB of the 0.1 dpt / 5-cell result on
+    # four scenes (-0.02 to +0.46 dB).
     effort: Effort = Effort(
-        NTFSettings(max_iterations=8, max_views_side=5, momentum=False, line_search=False), spacing_dpt=0.1
+        NTFSettings(max_iterations=8, max_views_side=5, momentum=False, line_search=False),
+        spacing_dpt=0.1,
+        static_lf=Effort(
+            NTFSettings(max_iterations=8, max_views_side=3, momentum=False, line_search=False),
+            spacing_dpt=0.3,
+        ),
     )
     preview_effort: Effort = Effort(
         NTFSettings(max_iterations=3, max_views_side=3, momentum=False, line_search=False), spacing_dpt=0.25

@@ -68,16 +68,27 @@ class Effort:
     Attributes:
         ntf: the NTF's iteration cap and pupil-grid cap (:class:`gazelayer.planner.NTFSettings`).
         spacing_dpt: focal-stack spacing in dpt (the paper's 0.1 dpt, Sec. 5.7).
+        static_lf: another effort for the static light field (its fixed layers span 0.8-5 dpt,
+            a volume no tracked display decomposes), or ``None``: this one
+            (:meth:`for_kind`).
     """
 
     ntf: planner.NTFSettings = planner.NTFSettings()
     spacing_dpt: float = 0.1
+    static_lf: Effort | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.ntf, planner.NTFSettings):
             raise ValueError(f"ntf must be a planner.NTFSettings, got {type(self.ntf).__name__}")
         if not (isinstance(self.spacing_dpt, (int, float)) and 0 < self.spacing_dpt <= 1):
             raise ValueError(f"spacing_dpt must lie in (0, 1] dpt, got {self.spacing_dpt!r}")
+        if self.static_lf is not None and not isinstance(self.static_lf, Effort):
+            raise ValueError(f"static_lf must be an Effort or None, got {type(self.static_lf).__name__}")
+
+    def for_kind(self, kind: DisplayKind) -> Effort:
+        """The effort display ``kind`` works at: :attr:`static_lf` for the static light field when
+        set, else this one."""
+        return self.static_lf if kind is DisplayKind.STATIC_LF and self.static_lf is not None else self
 
     @property
     def config(self) -> planner.PlannerConfig:
@@ -228,7 +239,7 @@ def decompose(
     t0 = time.perf_counter()
     display = displays.display_for(scene)
     target = planner.Target.from_estimate(reading.estimate, display)
-    arch = displays.architecture(kind, display, effort.config)
+    arch = displays.architecture(kind, display, effort.for_kind(kind).config)
     total = _planned_steps(arch, target)
     if report is not None:
         report("rendering" if total == 1 else "focal stack", 0, total)
@@ -261,7 +272,7 @@ def request_cost(
             one_plane=cached[k].shown.mode is Mode.VARIFOCAL,
         )
         if k in cached
-        else displays.architecture(k, display, effort.config).cost(scene, target, [focus_dpt])
+        else displays.architecture(k, display, effort.for_kind(k).config).cost(scene, target, [focus_dpt])
         for k in kinds
     ]
     truth = cost.focal_stack_cost(
