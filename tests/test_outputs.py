@@ -329,6 +329,23 @@ class TestTimeLimit:
         assert "error: ran past the limit of 0.5 s" in err and "nothing half-written was left" in err
         assert not any(name.startswith(".") for name in (os.listdir(out) if out.exists() else []))
 
+    def test_a_stop_dropped_in_a_finaliser_is_sent_again(self):
+        import time
+
+        from gazelayer.cli import _limits
+        from gazelayer.errors import OutOfTime
+
+        class SlowToFinalise:
+            def __del__(self):  # the first stop lands here, where Python drops exceptions
+                time.sleep(0.6)
+
+        t0 = time.perf_counter()
+        with pytest.raises(OutOfTime, match="ran past the limit of 0.2 s"), _limits.deadline(0.2):
+            SlowToFinalise()  # finalised at once: sleeps through the limit
+            while time.perf_counter() - t0 < 10:
+                time.sleep(0.01)
+        assert time.perf_counter() - t0 < 0.2 + 0.6 + _limits.RESEND_S + 2  # the resend stopped it
+
     def test_every_command_takes_it_and_the_environment_sets_it(self, monkeypatch):
         from gazelayer.cli import _limits, build_parser
 

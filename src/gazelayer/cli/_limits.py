@@ -10,6 +10,10 @@ none for ``bench``, the studies, ``report``, ``run`` and ``serve``). While the c
 The deadline: a timer thread sends ``SIGUSR1`` to the main thread when the limit is reached; its
 handler raises :class:`gazelayer.errors.OutOfTime` there (a ``KeyboardInterrupt``: the command
 unwinds as after Ctrl-C, its temporary files are removed), even inside a blocking system call.
+An exception raised while Python runs a finaliser or a weakref callback is printed and dropped
+("Exception ignored in ..."), so while the command still runs the signal is sent again every
+:data:`RESEND_S` seconds: a dropped stop is followed by another, and cleanup code that is quicker
+than that is never interrupted twice.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ __all__ = ["MAX_SECONDS_ENV", "resolve", "deadline"]
 
 MAX_SECONDS_ENV = "GAZELAYER_MAX_SECONDS"  # gazelayer.time_cost.MAX_SECONDS_ENV, without importing torch
 _SIGNAL = signal.SIGUSR1
+RESEND_S = 1.0
+"""Seconds between two stops of a command still running past its limit (module docstring)."""
 
 
 def resolve(args, parse) -> float | None:
@@ -47,27 +53,33 @@ def deadline(seconds: float | None) -> Iterator[None]:
     previous_env = os.environ.get(MAX_SECONDS_ENV)
     os.environ[MAX_SECONDS_ENV] = "none" if seconds is None else repr(float(seconds))
     main = threading.current_thread() is threading.main_thread()
-    armed = threading.Event()
+    armed, done = threading.Event(), threading.Event()
     timer = previous = None
     if seconds is not None and main:
 
         def _expired(signum, frame) -> None:
-            if armed.is_set():
+            if armed.is_set() and not done.is_set():  # a signal sent as the command ended: none
                 armed.clear()
                 raise OutOfTime(f"ran past the limit of {seconds:g} s")
 
         ident = threading.get_ident()
+
+        def _watch() -> None:
+            wait = float(seconds)
+            while not done.wait(wait):  # past the limit and still running: stop it (again)
+                armed.set()
+                signal.pthread_kill(ident, _SIGNAL)
+                wait = RESEND_S
+
         previous = signal.signal(_SIGNAL, _expired)
-        timer = threading.Timer(seconds, lambda: armed.is_set() and signal.pthread_kill(ident, _SIGNAL))
-        timer.daemon = True
-        armed.set()
+        timer = threading.Thread(target=_watch, name="gazelayer-deadline", daemon=True)
         timer.start()
     try:
         yield
     finally:
+        done.set()
         armed.clear()
         if timer is not None:
-            timer.cancel()
             timer.join()
             signal.signal(_SIGNAL, previous)
         if previous_env is None:
