@@ -4,6 +4,7 @@ tolerance: the accelerated NTF or scipy's L-BFGS-B through the exact adjoints.
     python benchmarks/bench_certify.py                 # the cases below, 1 thread
     python benchmarks/bench_certify.py --repeats 5     # interleaved repeats (min taken)
     python benchmarks/bench_certify.py --gaps          # the gap of the studies' solver settings
+    python benchmarks/bench_certify.py --table1 160    # the gap along Table 1's fits per budget
 
 Each solver starts from transparent layers on the same problem; its objective is recorded against
 wall time after every iteration. ``best`` is the lowest objective any solver reached; the table
@@ -133,13 +134,76 @@ def gaps() -> None:
                 )
 
 
+#: The Table 1 cells of ``--table1``: (scene, row, sigma or None, focus). The audit's two (the
+#: candle's centre at 0.6, Middlebury's back at 0.9; ours and the static LF) and a sample of others.
+TABLE1_CELLS = (
+    ("candle", "ours", 0.6, "center"),
+    ("candle", "static_lf", None, "center"),
+    ("middlebury", "ours", 0.9, "back"),
+    ("middlebury", "static_lf", None, "back"),
+    ("hall", "ours", 0.3, "front"),
+    ("shelf", "ours_tracked", 0.6, "back"),
+    ("hall", "static_lf", None, "center"),
+)
+#: The budgets (iteration caps) ``--table1`` reports the gap at.
+BUDGETS = (30, 60, 100, 150, 200, 300, 400, 600)
+
+
+def table1_budget(n_px: int, cells, cap: int, offsets: int | None) -> None:
+    """The gap to the reference along one NTF run per Table 1 case (at most ``cap`` iterations,
+    the certified tolerance): the run to a smaller cap is a prefix of it, so one trace gives the
+    gap and the time of every budget. Prints one line per case."""
+    import dataclasses
+
+    from gazelayer.evaluate import convergence, quality
+
+    base = quality.QualityConfig()
+    cfg = dataclasses.replace(base, size=dataclasses.replace(base.size, n_px=n_px, ntf_iterations=cap))
+    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    head = " | ".join(f"gap@{b}" for b in BUDGETS)
+    print(f"cell | offset | mode | iters | wall/cpu s | it to 1 % | wall/cpu s to 1 % | {head} | ref s")
+    for cell in cells:
+        key = (cell[0], quality.Row(cell[1]), cell[2], cell[3])
+        picked = [c for c, m in zip(cases, meta) if m == key][: offsets or None]
+        for j, case in enumerate(picked):
+            plan, scene = quality.case_plan(case)
+            if plan is None or plan.mode is Mode.VARIFOCAL:
+                print(f"{cell} | {j} | varifocal: no fit")
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            at = {}
+            for step in planner.steps(plan, scene):
+                at[step.ntf_iterations] = (time.perf_counter() - t0, time.process_time() - c0)
+                last = step
+            problem = convergence.fit_problem(plan, scene)
+            ref = certify.reference_optimum(problem, (last.front, last.back), convergence.REFERENCE)
+            floor = max(ref.objective, certify.GAP_FLOOR_MSE)
+            gap = [(f - ref.objective) / floor for f in last.objectives]
+            k1 = next((k for k, g in enumerate(gap) if g <= certify.GAP_LIMIT), None)
+            t1 = at.get(k1)
+            cells = [f"{100 * gap[min(b, len(gap) - 1)]:.2f}%" for b in BUDGETS]
+            t_all = at[last.ntf_iterations]
+            print(
+                f"{cell} | {j} | {plan.mode.value} | {last.ntf_iterations} | {t_all[0]:.1f}/{t_all[1]:.1f} | "
+                f"{k1 if k1 is not None else '-'} | {f'{t1[0]:.1f}/{t1[1]:.1f}' if t1 else '-'} | "
+                f"{' | '.join(cells)} | {ref.seconds:.1f}",
+                flush=True,
+            )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--iterations", type=int, default=3000)
     p.add_argument("--gaps", action="store_true", help="the gap table of the studies' solver settings")
+    p.add_argument("--table1", type=int, metavar="N_PX", help="the gap along Table 1 fits at N_PX windows")
+    p.add_argument("--cap", type=int, default=600, help="--table1: the traced run's iteration cap")
+    p.add_argument("--offsets", type=int, default=None, help="--table1: at most this many offsets per cell")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    if args.table1:
+        table1_budget(args.table1, TABLE1_CELLS, args.cap, args.offsets)
+        return 0
     if args.gaps:
         gaps()
         return 0

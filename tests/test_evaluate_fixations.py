@@ -143,7 +143,12 @@ def test_cli_writes_json_table_and_plot(tmp_path):
     args += ["--json", str(out), "--markdown", str(tmp_path / "t.md"), "--plot", str(tmp_path / "p.png")]
     assert main(args) == 0
     res = json.loads(out.read_text())
-    assert set(res) == {"default", "results"} and res["default"] == "paper"
+    assert (
+        set(res) == {"default", "results", "solver", "convergence", "verdict"} and res["default"] == "paper"
+    )
+    cv = res["convergence"]  # every fit certified, the checked sample's gap to the reference
+    assert cv["solver"] == "ntf" and cv["cases"] >= cv["checked"] >= 1
+    assert (res["verdict"] is None) == cv["converged"]
     assert len(res["results"]) == 2
     assert (tmp_path / "t.md").read_text().startswith("| scene | accuracy | fixations | paper | posterior |")
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"

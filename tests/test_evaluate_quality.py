@@ -343,3 +343,34 @@ class TestStudySize:
         assert offsets_dpt(0.3, 3) == pytest.approx([-0.3, 0.0, 0.3])
         assert offsets_dpt(0.2, 5, 1.5) == pytest.approx([-0.3, -0.15, 0.0, 0.15, 0.3])
         assert offsets_dpt(0.3, 1) == [0.0]
+
+
+@pytest.fixture(scope="module")
+def curves():
+    """Fig. 10 on a 16-px window at the converged budget (the accelerated NTF to the certified
+    tolerance), one volume, the true focus on its back layer (offset +h), at its centre and on the
+    front layer (offset -h)."""
+    from gazelayer.evaluate import convergence
+
+    size = StudySize(n_px=16, ntf_iterations=convergence.CONVERGED_ITERATIONS, max_views_side=3, n_offsets=3)
+    return q.offset_curves(None, "candle", 1.0, (0.15,), (-0.15, 0.0, 0.15), size, progress=False)
+
+
+class TestFig10:
+    def test_converged_budget_passes_its_certificate(self, curves):
+        """Must hold (issue 26): on a small case, the study's converged budget is within 1 % of the
+        reference optimum on every checked fit, and the verdict says so."""
+        cv = curves["convergence"]
+        assert curves["solver"] == "ntf" and cv["cases"] == 3 and cv["checked"] == 3
+        assert cv["max_gap"] <= 0.01 and cv["converged"] and curves["verdict"] is None
+
+    def test_single_slice_ceiling(self, curves):
+        """The ceiling is the most the plan's layers show the eye: with the true focus on the back
+        layer the back pattern alone shows that slice (front transparent), so the ceiling is near
+        exact; and nowhere is ours, fitted to the whole volume, clearly above it."""
+        (c,) = curves["curves"]
+        top = c["ceiling"]["psnr"]
+        assert all(t is not None for t in top) and len(top) == 3
+        assert top[2] >= 40.0  # offset +h: true focus = the back layer
+        assert all(t >= p - 0.1 for t, p in zip(top, c["psnr"]))
+        json.dumps(curves)

@@ -28,6 +28,7 @@ import torch
 
 from gazelayer import certify, displays, render
 from gazelayer.certify import FitProblem, ReferenceSettings, Solver
+from gazelayer.evaluate.sweep import run_cases
 from gazelayer.focus import Mode
 from gazelayer.layers import LayerGeometry
 from gazelayer.planner import NTFSettings, Plan, Planner
@@ -48,6 +49,8 @@ __all__ = [
     "checked",
     "summary",
     "verdict",
+    "certify_sweep",
+    "sentence",
 ]
 
 #: The converged budget's relative change of the objective per iteration (accelerated NTF).
@@ -115,7 +118,7 @@ def fit_certificate(
     back: torch.Tensor,
     *,
     check: bool,
-    reference: ReferenceSettings = REFERENCE,
+    reference: ReferenceSettings | None = None,
 ) -> dict | None:
     """The certificate of the patterns a plan's run ended with (``Certificate.to_dict``), with the
     gap to ``reference`` (default :data:`REFERENCE`) when ``check``; ``None`` for a varifocal
@@ -123,6 +126,7 @@ def fit_certificate(
     problem = fit_problem(plan, scene)
     if problem is None:
         return None
+    reference = REFERENCE if reference is None else reference
     return problem.certify(front, back, reference=reference if check else None).to_dict()
 
 
@@ -176,4 +180,47 @@ def verdict(block: dict) -> str | None:
         f"NOT CONVERGED: {block['solver']}'s fits are up to {100 * block['max_gap']:.1f} % above the "
         f"reference optimum (median {100 * block['median_gap']:.2f} %, {block['checked']} of "
         f"{block['cases']} fits checked; limit {100 * block['gap_limit']:g} %)"
+    )
+
+
+def _certificates(result: dict) -> list:
+    """A sweep result's certificates: its ``"certificates"`` (a case of several fits) or its one
+    ``"certificate"``."""
+    return list(result["certificates"]) if "certificates" in result else [result.get("certificate")]
+
+
+def certify_sweep(fn, cases: list[dict], results: list[dict], solver: Solver, *, desc: str, **sweep) -> dict:
+    """Check a study's sweep: rerun the :func:`checked` sample of the cases whose result carries a
+    certificate (``result["certificate"]`` not ``None``, or a ``result["certificates"]`` list of a
+    case of several fits: the cases that turned out to fit) with
+    ``check=True`` (their gap to the reference), replace those results in ``results`` (the
+    caller's list: the checked runs are the same fits, with the gap), and return the study's
+    ``{"convergence": summary(...), "verdict": verdict(...)}``.
+
+    ``fn`` is the sweep's case function (it honours ``case["check"]``), ``sweep`` the keywords of
+    :func:`gazelayer.evaluate.sweep.run_cases` (cache, scheduler, workers, version, progress).
+    """
+    if len(cases) != len(results):
+        raise ValueError(f"cases and results must have the same length, got {len(cases)} and {len(results)}")
+    fits = [i for i, r in enumerate(results) if any(c is not None for c in _certificates(r))]
+    picked = [fits[k] for k in sorted(checked(len(fits)))]
+    again = run_cases(fn, [dict(cases[i], check=True) for i in picked], desc=desc, **sweep)
+    for i, r in zip(picked, again):
+        results[i] = r
+    block = summary([c for r in results for c in _certificates(r)], solver)
+    return {"convergence": block, "verdict": verdict(block)}
+
+
+def sentence(block: dict, what: str) -> str:
+    """A sentence on a study's ``"convergence"`` block (:func:`summary`) for the report and the
+    CLI: which solver, how many fits checked against which reference, the gaps and whether
+    ``what``'s numbers are converged."""
+    if block["checked"] == 0:
+        return f"{what}: no fit was checked against the reference optimum; not certified."
+    ref = block["reference"]
+    return (
+        f"{what} ({block['solver']}): {block['checked']} of {block['cases']} fits checked against the "
+        f"reference optimum ({ref['solver']}, tol {ref['tol']:g}); gap max {100 * block['max_gap']:.3g} %, "
+        f"median {100 * block['median_gap']:.3g} % (limit {100 * block['gap_limit']:g} %): "
+        + ("converged." if block["converged"] else "NOT converged, these are not converged values.")
     )

@@ -48,12 +48,14 @@ import numpy as np
 import torch
 
 from gazelayer import atomic, metrics, render
+from gazelayer.certify import Solver
 from gazelayer.cli import options
 from gazelayer.displays import Target
+from gazelayer.evaluate import convergence
 from gazelayer.evaluate.setup import DisplayKind, StudySize, make_architecture
 from gazelayer.evaluate.sweep import run_cases
 from gazelayer.evaluate.windows import MIDDLEBURY_SCALE, crop, full_field_scene
-from gazelayer.focus import ModeThresholds
+from gazelayer.focus import Mode, ModeThresholds
 from gazelayer.fusion import DEFAULT_FUSION, Fusion, FusionSettings, PosteriorSettings
 from gazelayer.optics import DisplaySpec, prototype
 from gazelayer.planner import Planner
@@ -80,7 +82,7 @@ __all__ = [
     "register_cli",
 ]
 
-CASE_VERSION = "1"
+CASE_VERSION = "2"
 PSNR_CAP_DB = 99.0
 """PSNR above this (dB) is reported as this: a frame identical to the ground truth."""
 
@@ -315,10 +317,18 @@ def _points(config: FixationConfig, scene_name: str) -> list[FixationPoint]:
 
 
 def _quality(
-    scene, point: FixationPoint, target: Target, config: FixationConfig, cache: dict, gt_cache: dict
+    scene,
+    point: FixationPoint,
+    target: Target,
+    config: FixationConfig,
+    cache: dict,
+    gt_cache: dict,
+    certificates: list,
+    check: bool,
 ) -> dict:
     """PSNR/SSIM at the true focus over the fovea, for one strategy's target (shared by identical
-    targets)."""
+    targets). A new fit's certificate is appended to ``certificates`` (with the gap to the
+    reference when ``check`` and it is the chunk's first fit)."""
     key = (
         target.volume.near_dpt,
         target.volume.far_dpt,
@@ -336,6 +346,10 @@ def _quality(
     display = prototype().window(n)
     arch = make_architecture(DisplayKind.OURS, display, config.size, config.thresholds)
     shown = arch.show(window, target)
+    plan = arch.plan(target)
+    if plan.mode is not Mode.VARIFOCAL:
+        first = check and not any(c.get("gap") is not None for c in certificates)
+        certificates.append(convergence.fit_certificate(plan, window, shown.front, shown.back, check=first))
     if "gt" not in gt_cache:
         gt_cache["gt"] = render.dof_image(window, point.focus_dpt, display.eye)
     gt = gt_cache["gt"]
@@ -351,8 +365,10 @@ def _quality(
 
 def fixation_case(case: dict) -> dict:
     """One chunk of fixations (a sweep case): ``{"config", "scene", "accuracy_deg", "first",
-    "count"}`` -> ``{"records": [...]}``, one record per fixation with, per strategy, the volume,
-    the mode, the estimate's source, the miss and the quality."""
+    "count"}`` (and ``"check"``: the chunk's first fit gets its gap to the reference optimum,
+    :mod:`gazelayer.evaluate.convergence`) -> ``{"records": [...], "certificates": [...]}``, one
+    record per fixation with, per strategy, the volume, the mode, the estimate's source, the miss
+    and the quality, and the certificate of every fit the chunk ran (with ``config.quality``)."""
     config = FixationConfig.from_dict(case["config"])
     scene_name, acc = case["scene"], float(case["accuracy_deg"])
     scene = full_field_scene(scene_name, prototype().back.n_px, _pitch(prototype()), config.middlebury_scale)
@@ -361,7 +377,7 @@ def fixation_case(case: dict) -> dict:
     shape = tuple(depth.shape)
     points = _points(config, scene_name)
     tracker = config.tracker(acc)
-    records = []
+    records, certificates = [], []
     for i in range(case["first"], min(case["first"] + case["count"], len(points))):
         p = points[i]
         rng = np.random.default_rng([config.seed, *scene_name.encode(), i, round(acc * 1000)])
@@ -405,10 +421,12 @@ def fixation_case(case: dict) -> dict:
                 "miss": outside > config.miss_tol_dpt,
             }
             if config.quality:
-                rec.update(_quality(scene, p, target, config, cache, gt_cache))
+                rec.update(
+                    _quality(scene, p, target, config, cache, gt_cache, certificates, bool(case.get("check")))
+                )
             per[strategy.value] = rec
         records.append({"index": i, "category": p.category, "focus_dpt": p.focus_dpt, "strategies": per})
-    return {"records": records}
+    return {"records": records, "certificates": certificates}
 
 
 # --------------------------------------------------------------------------------------------
@@ -454,21 +472,20 @@ def fixation_study(
     cache_dir: str | None = None,
     progress: bool = True,
 ) -> dict:
-    """Run the study: ``{"default", "results", "records", "config", "seconds"}`` (``records``:
-    per scene name and accuracy, the per-fixation records of :func:`fixation_case`); ``config``
+    """Run the study: ``{"default", "results", "records", "config", "solver", "convergence",
+    "verdict", "seconds"}`` (``records``: per scene name and accuracy, the per-fixation records of
+    :func:`fixation_case`; ``convergence``: every fit's certificate, the first fit of
+    :func:`gazelayer.evaluate.convergence.checked` chunks against the reference); ``config``
     defaults to :meth:`FixationConfig.quick`."""
     config = FixationConfig.quick() if config is None else config
     start = time.perf_counter()
     cases = _cases(config)
-    out = run_cases(
-        fixation_case,
-        cases,
-        cache_dir=cache_dir,
-        scheduler=scheduler,
-        workers=workers,
-        version=CASE_VERSION,
-        desc="fixations",
-        progress=progress,
+    sweep = dict(
+        cache_dir=cache_dir, scheduler=scheduler, workers=workers, version=CASE_VERSION, progress=progress
+    )
+    out = run_cases(fixation_case, cases, desc="fixations", **sweep)
+    certified = convergence.certify_sweep(
+        fixation_case, cases, out, Solver(config.size.solver), desc="fixations: certificates", **sweep
     )
     grouped: dict[tuple[str, float], list[dict]] = {}
     for case, res in zip(cases, out):
@@ -482,6 +499,8 @@ def fixation_study(
         "results": results,
         "records": records,
         "config": config.to_dict(),
+        "solver": config.size.solver,
+        **certified,
         "seconds": time.perf_counter() - start,
     }
 
@@ -753,8 +772,10 @@ def _run(args: argparse.Namespace) -> int:
             f"{t['paper_miss_rate']:.0%} (halved: {t['miss_halved']}); {quality}",
             file=out,
         )
+    print(f"\n{convergence.sentence(res['convergence'], 'the fixation study')}", file=out)
     print(f"\n{res['seconds']:.0f} s", file=out)
-    options.write_json(options.json_target(args), {"default": res["default"], "results": res["results"]})
+    keep = ("default", "results", "solver", "convergence", "verdict")
+    options.write_json(options.json_target(args), {k: res[k] for k in keep})
     options.write_json(args.records, {**res, "targets": targets(res)}, "--records")
     if args.markdown:
         options.write_text(options.output_path(args.markdown, "--markdown"), markdown_table(res) + "\n")

@@ -30,9 +30,11 @@ import time
 
 import torch
 
-from gazelayer import atomic, planner, render
+from gazelayer import atomic, certify, planner, render
+from gazelayer.certify import Solver
 from gazelayer.cli import options
 from gazelayer.displays import Shown
+from gazelayer.evaluate import convergence
 from gazelayer.evaluate.windows import crop, full_field_scene, volume_window
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.metrics import psnr
@@ -63,6 +65,21 @@ def _timed_steps(plan: planner.Plan, scene, repeats: int, device) -> tuple[list,
     return steps, [statistics.median(col) for col in zip(*runs)]
 
 
+def _certificates(scene, fits) -> list[dict]:
+    """The certificates (``Certificate.to_dict``) of ``fits`` (``(plan, last step)`` pairs), each
+    with its gap to the reference optimum (:data:`gazelayer.evaluate.convergence.REFERENCE`) of its
+    problem: one reference per distinct problem (slices, weights, view cap), solved from the
+    first fit of that problem (put the converged fit first)."""
+    problems = [convergence.fit_problem(plan, scene) for plan, _ in fits]
+    refs, out = {}, []
+    for p, (_, step) in zip(problems, fits):
+        key = (tuple(p.focus_dpt.tolist()), tuple(p.weights.tolist()), p.max_views_side)
+        if key not in refs:
+            refs[key] = certify.reference_optimum(p, (step.front, step.back), convergence.REFERENCE)
+        out.append(p.certify(step.front, step.back, reference=refs[key]).to_dict())
+    return out
+
+
 def run_init_order(
     scene_name: str = "shelf",
     n_px: int = 128,
@@ -70,7 +87,7 @@ def run_init_order(
     half_width_dpt: float = 0.1,
     orders=tuple(range(1, 17)),
     refine_iterations: int = 5,
-    ntf_iterations: int = 50,
+    ntf_iterations: int = convergence.CONVERGED_ITERATIONS,
     n_eval: int = 5,
     repeats: int = 3,
     device: torch.device | str = "cpu",
@@ -86,8 +103,8 @@ def run_init_order(
         half_width_dpt: its half-width in dpt (layers at ``center +- half_width``; > 0).
         orders: decomposition orders ``m`` (positive ints).
         refine_iterations: ``k``, NTF iterations after the closed form (>= 1).
-        ntf_iterations: cap on plain NTF's iterations for the converged baseline (>= 1; it stops
-            at a relative change of 1e-4).
+        ntf_iterations: cap on the converged baseline's iterations (>= 1): the accelerated NTF
+            (the named solver ``ntf``) to :data:`gazelayer.evaluate.convergence.CONVERGED_TOL`.
         n_eval: focus distances (>= 2) spread evenly over the volume for the PSNR.
         repeats: timed repeats (>= 1); the median is reported.
         device: torch device.
@@ -96,9 +113,13 @@ def run_init_order(
 
     Returns:
         A JSON-ready dict: the setup (the window and the depth range of its content),
-        ``orders``, ``closed_form`` / ``refined`` (``psnr_db`` and ``ms`` per order), ``ntf_k`` and
-        ``ntf`` (plain NTF: ``psnr_db``, ``ms``, ``iterations``), ``render_ms`` and the paper's
-        figure at m = 10.
+        ``orders``, ``closed_form`` / ``refined`` (``psnr_db``, ``ms`` and the refined fit's
+        ``gap`` to the reference optimum per order), ``ntf_k`` (Eq. 4, the ``paper`` solver, for
+        ``k`` iterations) and ``ntf`` (the converged baseline, solver ``ntf``), each with
+        ``solver``, ``psnr_db``, ``ms``, ``iterations``, ``gap``; ``convergence`` and ``verdict``
+        (:mod:`gazelayer.evaluate.convergence`; the study has one fit it calls converged, the
+        ``ntf`` baseline, checked against the reference, and every budgeted fit's gap to that
+        same reference beside its row), ``render_ms`` and the paper's figure at m = 10.
     """
     orders = list(orders)
     if not orders or any(isinstance(m, bool) or not isinstance(m, int) or m < 1 for m in orders):
@@ -147,6 +168,7 @@ def run_init_order(
     closed_rows, refined_rows = [], []
     from tqdm.auto import tqdm
 
+    fits = []  # (plan, last step) of every fit, for their gaps
     for m in tqdm(orders, desc="init-order", unit="order", disable=not progress):
         plan = plan_for(
             mode=Mode.PANEL_ALIGNED,
@@ -157,15 +179,20 @@ def run_init_order(
         steps, ms = _timed_steps(plan, sc, repeats, dev)
         closed_rows.append((quality(plan, steps[0]), ms[0]))
         refined_rows.append((quality(plan, steps[-1]), sum(ms)))
+        fits.append((plan, steps[-1]))
     # plain NTF on the same two slices: the layered mode with one stack interval across the volume
     two = dict(mode=Mode.LAYERED, spacing_dpt=near - far)
     plan_k = plan_for(**two, ntf=NTFSettings.paper(refine_iterations, 0.0))
     if plan_k.stack_dpt.numel() != 2:
         raise RuntimeError(f"expected the two layer slices, got a stack at {plan_k.stack_dpt.tolist()} dpt")
     steps_k, ms_k = _timed_steps(plan_k, sc, repeats, dev)
-    plan_n = plan_for(**two, ntf=NTFSettings.paper(ntf_iterations, 1e-4))
+    converged = convergence.ntf_settings(Solver.NTF, ntf_iterations, convergence.CONVERGED_TOL, None)
+    plan_n = plan_for(**two, ntf=converged)
     steps_n, ms_n = _timed_steps(plan_n, sc, repeats, dev)
+    certs = _certificates(sc, [(plan_n, steps_n[-1]), (plan_k, steps_k[-1]), *fits])
+    gaps = [c["gap"] for c in certs]
 
+    block = convergence.summary([dict(certs[0])], Solver.NTF)  # the one fit called converged
     from gazelayer.evaluate.runtime import device_name
 
     return {
@@ -192,17 +219,24 @@ def run_init_order(
             "ntf_iterations": refine_iterations,
             "psnr_db": [q for q, _ in refined_rows],
             "ms": [t for _, t in refined_rows],
+            "gap": gaps[2:],
         },
         "ntf_k": {
+            "solver": Solver.PAPER.value,
             "iterations": steps_k[-1].ntf_iterations,
             "psnr_db": quality(plan_k, steps_k[-1]),
             "ms": sum(ms_k),
+            "gap": gaps[1],
         },
         "ntf": {
+            "solver": Solver.NTF.value,
             "iterations": steps_n[-1].ntf_iterations,
             "psnr_db": quality(plan_n, steps_n[-1]),
             "ms": sum(ms_n),
+            "gap": gaps[0],
         },
+        "convergence": block,
+        "verdict": convergence.verdict(block),
         "paper": {"order": 10, "psnr_db": PAPER_PSNR_DB_AT_10},
     }
 

@@ -67,11 +67,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from gazelayer import atomic, displays, metrics, planner, render
+from gazelayer import atomic, decompose, displays, metrics, planner, render
 from gazelayer import scene as scene_mod
 from gazelayer.certify import Solver
+from gazelayer.checks import real_number
 from gazelayer.cli import options
-from gazelayer.displays import Target
+from gazelayer.displays import Shown, Target
 from gazelayer.evaluate import convergence, diffraction
 from gazelayer.evaluate.setup import (
     DisplayKind,
@@ -91,8 +92,10 @@ from gazelayer.evaluate.windows import (
     full_field_scene,
     pick_window,
 )
-from gazelayer.focus import DEPTH_QUANTUM_DPT, ModeThresholds, ViewVolume
+from gazelayer.focus import DEPTH_QUANTUM_DPT, Mode, ModeThresholds, ViewVolume
+from gazelayer.layers import LayerGeometry
 from gazelayer.optics import IPD_M, DisplaySpec, prototype
+from gazelayer.scene import Scene
 from gazelayer.tracking import uncertainty_dpt
 from gazelayer.tracking.model import TrackerModel
 
@@ -438,32 +441,12 @@ def tracked_reading(
     return planner.Reading((gx, gy), statistics.median(verg) if verg else None, accuracy_deg, ipd_m)
 
 
-def quality_case(case: dict) -> dict:
-    """One row's display showing one scene window for one target, seen at the true focus (a sweep
-    case).
-
-    ``case``: ``{"scene", "window": [row_px, col_px], "n_px", "row", "spec", "size",
-    "thresholds": [v, p], "true_dpt": [...], "inferred_dpt", "half_width_dpt", "max_gap_m",
-    "tracker"}`` (dpt); ``spec`` is the whole display, ``window`` the top-left pixel of the
-    ``n_px`` window of its field that the scene is cut to; ``max_gap_m`` the planner's diffraction
-    limit or ``None``; ``tracker`` ``{"accuracy_deg", "seed", "gaze_rad", "smoothing_s"}`` for a
-    tracked row (then the target comes from :func:`tracked_reading` through the planner on the
-    whole field, and ``inferred_dpt`` / ``half_width_dpt`` are not used) or ``None``.
-
-    With ``case["check"]`` the fit is also checked against the reference optimum
-    (:mod:`gazelayer.evaluate.convergence`).
-
-    Returns:
-        ``{"metrics": [{"mse", "ssim", "psnr", "flip"} per true focus], "mode", "iterations",
-        "volume_dpt": [near, far] (ours), "inside": [true focus inside the volume (within half a
-        bin of U's depth grid), per true focus], "certificate" (the fit's, ``None`` without
-        one)}``.
-    """
+def _prepare(case: dict):
+    """The display, window, scene, architecture and target of a :func:`quality_case` case."""
     size = StudySize.from_dict(case["size"])
     full = spec_from_dict(case["spec"])
     n_px = int(case.get("n_px", size.n_px))
     spec = full.window(n_px)
-    pitch = spec.back.pitch_rad
     window = (int(case["window"][0]), int(case["window"][1]))
     scale = float(case.get("middlebury_scale", MIDDLEBURY_SCALE))
     sc = _window_scene(case["scene"], full, window, n_px, scale)
@@ -488,6 +471,70 @@ def quality_case(case: dict) -> dict:
     else:
         d_i = max(0.0, case["inferred_dpt"])
         target = Target(d_i, ViewVolume.around(d_i, case["half_width_dpt"]))
+    return full, window, n_px, scale, sc, arch, target
+
+
+def case_plan(case: dict) -> tuple[planner.Plan | None, Scene]:
+    """The plan a :func:`quality_case` case's display runs (``None``: no fit, a single plane) and
+    the window's scene it runs on (for tracing its fit, e.g. ``benchmarks/bench_certify.py``)."""
+    _, _, _, _, sc, arch, target = _prepare(case)
+    plan = arch.plan(target) if isinstance(arch, displays.Ours) else convergence.fixed_plan(arch)
+    return plan, sc
+
+
+def single_slice_ceiling(plan: planner.Plan, scene: Scene, true_dpt: float) -> tuple[Shown, int] | None:
+    """The physical ceiling of a plan's layers for an eye focused at ``true_dpt`` (dpt): the two
+    layers fitted to the single slice the eye sees (Eq. 3 with one slice at ``true_dpt``, weight 1),
+    by the studies' converged budget (the accelerated NTF to
+    :data:`gazelayer.evaluate.convergence.CONVERGED_TOL`, at most
+    :data:`~gazelayer.evaluate.convergence.CONVERGED_ITERATIONS`, the plan's view cap). No
+    decomposition onto these layers shows that eye more: every other slice a volume holds only
+    costs it. Returns the patterns (as :class:`gazelayer.displays.Shown`) and the iterations, or
+    ``None`` for a varifocal plan (one plane: nothing to fit)."""
+    if plan.mode is Mode.VARIFOCAL:
+        return None
+    d_t = real_number("true_dpt", true_dpt, nonnegative=True)
+    eye = plan.display.eye
+    focus = torch.tensor([d_t], dtype=torch.float64)
+    stack = render.focal_stack(scene, focus, eye, max_bytes=plan.config.max_bytes)
+    geometry = LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, eye)
+    front_hw = tuple(int(v) for v in plan.display.front_hw((scene.height, scene.width)))
+    settings = convergence.ntf_settings(
+        Solver.NTF,
+        convergence.CONVERGED_ITERATIONS,
+        convergence.CONVERGED_TOL,
+        plan.config.ntf.max_views_side,
+    )
+    res = decompose.ntf(stack, focus, torch.ones(1, dtype=torch.float64), geometry, front_hw, settings)
+    shown = Shown(res.front, res.back, plan.front_dpt, plan.back_dpt, plan.mode, scene.fov_rad, eye.pupil_m)
+    return shown, int(res.iterations)
+
+
+def quality_case(case: dict) -> dict:
+    """One row's display showing one scene window for one target, seen at the true focus (a sweep
+    case).
+
+    ``case``: ``{"scene", "window": [row_px, col_px], "n_px", "row", "spec", "size",
+    "thresholds": [v, p], "true_dpt": [...], "inferred_dpt", "half_width_dpt", "max_gap_m",
+    "tracker"}`` (dpt); ``spec`` is the whole display, ``window`` the top-left pixel of the
+    ``n_px`` window of its field that the scene is cut to; ``max_gap_m`` the planner's diffraction
+    limit or ``None``; ``tracker`` ``{"accuracy_deg", "seed", "gaze_rad", "smoothing_s"}`` for a
+    tracked row (then the target comes from :func:`tracked_reading` through the planner on the
+    whole field, and ``inferred_dpt`` / ``half_width_dpt`` are not used) or ``None``.
+
+    With ``case["check"]`` the fit is also checked against the reference optimum
+    (:mod:`gazelayer.evaluate.convergence`).
+
+    Returns:
+        ``{"metrics": [{"mse", "ssim", "psnr", "flip"} per true focus], "mode", "iterations",
+        "volume_dpt": [near, far] (ours), "inside": [true focus inside the volume (within half a
+        bin of U's depth grid), per true focus], "certificate" (the fit's, ``None`` without
+        one), "ceiling" (with ``case["ceiling"]``: the metrics at the first true focus of
+        :func:`single_slice_ceiling` and its ``"iterations"``; ``None`` otherwise or without a
+        fit)}``.
+    """
+    full, window, n_px, scale, sc, arch, target = _prepare(case)
+    pitch = full.window(n_px).back.pitch_rad
     shown = arch.show(sc, target)
     plan = arch.plan(target) if isinstance(arch, displays.Ours) else convergence.fixed_plan(arch)
     cert = None
@@ -506,6 +553,13 @@ def quality_case(case: dict) -> dict:
         )
         for d_t in case["true_dpt"]
     ]
+    ceiling = None
+    if case.get("ceiling") and plan is not None:
+        got = single_slice_ceiling(plan, sc, float(case["true_dpt"][0]))
+        if got is not None:
+            d_t = float(case["true_dpt"][0])
+            gt = _ground_truth(case["scene"], full, window, n_px, d_t, scale)
+            ceiling = dict(_measure(got[0].perceive(d_t), gt, ppd), iterations=got[1])
     lo, hi = min(shown.front_dpt, shown.back_dpt), max(shown.front_dpt, shown.back_dpt)
     return {
         "metrics": out,
@@ -514,6 +568,7 @@ def quality_case(case: dict) -> dict:
         "volume_dpt": [hi, lo],
         "inside": [lo - _HALF_BIN <= d_t <= hi + _HALF_BIN for d_t in case["true_dpt"]],
         "certificate": cert,
+        "ceiling": ceiling,
     }
 
 
@@ -521,7 +576,7 @@ def quality_case(case: dict) -> dict:
 _HALF_BIN = DEPTH_QUANTUM_DPT / 2 + 1e-9
 
 #: Cache tag of :func:`quality_case` results in sweeps (bump when they change).
-CASE_VERSION = "quality-4"
+CASE_VERSION = "quality-5"
 
 
 def case_base(config: QualityConfig, display: DisplaySpec) -> dict:
@@ -541,31 +596,9 @@ def _seed(config: QualityConfig, *key) -> int:
     return zlib.crc32(json.dumps([config.seed, *key]).encode())
 
 
-def table1(
-    display: DisplaySpec | None = None,
-    config: QualityConfig | None = None,
-    *,
-    scheduler: str | None = None,
-    cache_dir=None,
-    workers: int | None = None,
-    progress: bool = True,
-) -> dict:
-    """Table 1: metrics per scene x focus x uncertainty x row, averaged over the offsets (or the
-    tracker draws).
-
-    Returns:
-        ``{"rows": [{"scene", "focus", "focus_dpt", "target_dpt", "gaze_deg", "window_px" (the
-        evaluated window's side), "window_origin_px", "uncertainty_dpt", "display" (a
-        :class:`Row` value), "mse", "ssim", "psnr", "flip", "modes", "volume_dpt" (mean near -
-        far), "inside" (fraction of offsets / draws with the true focus inside the volume),
-        "accuracy_deg" (tracked rows), "per_offset": {"mse", "ssim"} (per offset or draw),
-        "paper_mse", "paper_ssim"}], "ordering": {ours row:
-        ordering(rows, ours row)},
-        "windows", "max_gap_m", "config"}`` (``focus_dpt``: the true focus, the depth of the
-        gazed surface; ``target_dpt``: the percentile it was looked for at).
-    """
-    display = display or prototype()
-    config = config or QualityConfig.quick()
+def table1_cases(display: DisplaySpec, config: QualityConfig) -> tuple[list[dict], list[tuple], dict]:
+    """Table 1's sweep cases (:func:`quality_case`), each one's ``(scene, row, sigma or None,
+    focus)`` key, and the gaze windows ``{scene: {focus: FocusWindow}}``."""
     size = config.size
     base = case_base(config, display)
     gap = diffraction.max_gap_m(display.front.ppi, display.back.ppi)
@@ -600,20 +633,48 @@ def table1(
                             case["inferred_dpt"] = case["half_width_dpt"] = None
                         cases.append(case)
                         meta.append((name, row, s, f))
+    return cases, meta, gazes
+
+
+def table1(
+    display: DisplaySpec | None = None,
+    config: QualityConfig | None = None,
+    *,
+    scheduler: str | None = None,
+    cache_dir=None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> dict:
+    """Table 1: metrics per scene x focus x uncertainty x row, averaged over the offsets (or the
+    tracker draws).
+
+    Returns:
+        ``{"rows": [{"scene", "focus", "focus_dpt", "target_dpt", "gaze_deg", "window_px" (the
+        evaluated window's side), "window_origin_px", "uncertainty_dpt", "display" (a
+        :class:`Row` value), "mse", "ssim", "psnr", "flip", "modes", "volume_dpt" (mean near -
+        far), "inside" (fraction of offsets / draws with the true focus inside the volume),
+        "accuracy_deg" (tracked rows), "per_offset": {"mse", "ssim"} (per offset or draw),
+        "paper_mse", "paper_ssim"}], "ordering": {ours row:
+        ordering(rows, ours row)},
+        "windows", "max_gap_m", "config"}`` (``focus_dpt``: the true focus, the depth of the
+        gazed surface; ``target_dpt``: the percentile it was looked for at).
+    """
+    display = display or prototype()
+    config = config or QualityConfig.quick()
+    size = config.size
+    base = case_base(config, display)
+    gap = diffraction.max_gap_m(display.front.ppi, display.back.ppi)
+    scale = config.middlebury_scale
+    cases, meta, gazes = table1_cases(display, config)
     sweep = dict(
         cache_dir=cache_dir, scheduler=scheduler, workers=workers, version=CASE_VERSION, progress=progress
     )
     results = run_cases(quality_case, cases, desc=f"table 1 ({size.n_px} px)", **sweep)
     # the checked sample, among the cases that turned out to fit (a mode may be varifocal): rerun
     # with the reference (the rest are cached, or were just computed)
-    fits = [i for i, r in enumerate(results) if r["certificate"] is not None]
-    picked = [fits[k] for k in sorted(convergence.checked(len(fits)))]
-    again = run_cases(
-        quality_case, [dict(cases[i], check=True) for i in picked], desc="table 1: certificates", **sweep
+    certified = convergence.certify_sweep(
+        quality_case, cases, results, Solver(size.solver), desc="table 1: certificates", **sweep
     )
-    for i, r in zip(picked, again):
-        results[i] = r
-    block = convergence.summary([r["certificate"] for r in results], Solver(size.solver))
     rows = []
     for name in config.scenes:
         for s, acc in zip(config.uncertainties_dpt, config.tracker_accuracy_deg):
@@ -655,8 +716,7 @@ def table1(
                     rows.append(out)
     return {
         "rows": rows,
-        "convergence": block,
-        "verdict": convergence.verdict(block),
+        **certified,
         "ordering": {r.value: ordering(rows, r.value) for r in config.rows if r.kind is DisplayKind.OURS},
         "windows": {name: {f: gazes[name][f].to_dict() for f in config.foci} for name in config.scenes},
         "max_gap_m": gap,
@@ -791,7 +851,9 @@ def picture_sheet(
     focus is that surface's depth.
 
     Returns:
-        ``{"scene", "true_dpt", "window", "offsets_dpt", "ssim": {display: [per offset]}}``.
+        ``{"scene", "true_dpt", "window", "offsets_dpt", "ssim": {display: [per offset]}, "solver",
+        "convergence", "verdict"}`` (every fit certified, :func:`gazelayer.evaluate.convergence.checked`
+        of them against the reference).
     """
     from matplotlib.figure import Figure
 
@@ -814,7 +876,7 @@ def picture_sheet(
         ("ours worst", DisplayKind.OURS, 0.5),
     ]
     images, maps, scores = {}, {}, {c[0]: [] for c in columns}
-    static_cache = {}
+    static_cache, fits = {}, []
     for e in offsets:
         d_i = d_t + e
         for label, kind, frac in columns:
@@ -822,10 +884,13 @@ def picture_sheet(
             if kind in (DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL) and kind in static_cache:
                 shown = static_cache[kind]
             else:
-                shown = make_architecture(kind, win, size, thresholds).show(
-                    sc, Target(d_i, ViewVolume.around(d_i, half))
-                )
+                arch = make_architecture(kind, win, size, thresholds)
+                target = Target(d_i, ViewVolume.around(d_i, half))
+                shown = arch.show(sc, target)
                 static_cache[kind] = shown
+                plan = arch.plan(target) if isinstance(arch, displays.Ours) else convergence.fixed_plan(arch)
+                if plan is not None and plan.mode is not Mode.VARIFOCAL:
+                    fits.append((plan, shown))
             p = shown.perceive(d_t).clamp(0, 1)
             images[(label, e)] = p
             maps[(label, e)] = metrics.ssim_map(p, gt)
@@ -850,12 +915,23 @@ def picture_sheet(
     fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.5, label="SSIM")
     with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
         fig.savefig(tmp, dpi=110)
+    picked = convergence.checked(len(fits))
+    block = convergence.summary(
+        [
+            convergence.fit_certificate(plan, sc, shown.front, shown.back, check=i in picked)
+            for i, (plan, shown) in enumerate(fits)
+        ],
+        Solver(size.solver),
+    )
     return {
         "scene": scene_name,
         "true_dpt": d_t,
         "window": w.to_dict(),
         "offsets_dpt": list(offsets),
         "ssim": scores,
+        "solver": size.solver,
+        "convergence": block,
+        "verdict": convergence.verdict(block),
     }
 
 
@@ -879,7 +955,11 @@ def offset_curves(
 
     Returns:
         ``{"scene", "true_dpt", "window", "curves": [{"half_width_dpt", "offset_dpt": [...],
-        "psnr": [...], "ssim": [...], "flip": [...], "mse": [...]}]}``.
+        "psnr": [...], "ssim": [...], "flip": [...], "mse": [...], "modes": [...], "ceiling":
+        {"psnr", "ssim", "flip", "mse"}}], "solver", "convergence", "verdict"}``. ``ceiling``
+        holds, per offset, the same metrics of :func:`single_slice_ceiling` on the plan's layers
+        (``None`` where the plan is varifocal): the most these two layers can show the eye,
+        whatever the solver; the gap between a value and its ceiling is the volume's other slices.
     """
     display = display or prototype()
     size = size or QualityConfig.quick().size
@@ -897,42 +977,60 @@ def offset_curves(
             true_dpt=[d_t],
             inferred_dpt=d_t + e,
             half_width_dpt=h,
+            ceiling=True,
         )
         for h in half_widths_dpt
         for e in offsets
     ]
-    res = run_cases(
-        quality_case,
-        cases,
-        cache_dir=cache_dir,
-        scheduler=scheduler,
-        workers=workers,
-        version=CASE_VERSION,
-        desc="fig 10",
-        progress=progress,
+    sweep = dict(
+        cache_dir=cache_dir, scheduler=scheduler, workers=workers, version=CASE_VERSION, progress=progress
+    )
+    res = run_cases(quality_case, cases, desc="fig 10", **sweep)
+    certified = convergence.certify_sweep(
+        quality_case, cases, res, Solver(size.solver), desc="fig 10: certificates", **sweep
     )
     curves = []
     for i, h in enumerate(half_widths_dpt):
-        chunk = [r["metrics"][0] for r in res[i * len(offsets) : (i + 1) * len(offsets)]]
+        chunk = res[i * len(offsets) : (i + 1) * len(offsets)]
+        ms = [r["metrics"][0] for r in chunk]
         curves.append(
             {
                 "half_width_dpt": h,
                 "offset_dpt": list(offsets),
-                **{k: [m[k] for m in chunk] for k in ("psnr", "ssim", "flip", "mse")},
+                **{k: [m[k] for m in ms] for k in ("psnr", "ssim", "flip", "mse")},
+                "modes": [r["mode"] for r in chunk],
+                "ceiling": {
+                    k: [None if r["ceiling"] is None else r["ceiling"][k] for r in chunk]
+                    for k in ("psnr", "ssim", "flip", "mse")
+                },
             }
         )
-    return {"scene": scene_name, "true_dpt": d_t, "window": w.to_dict(), "curves": curves}
+    return {
+        "scene": scene_name,
+        "true_dpt": d_t,
+        "window": w.to_dict(),
+        "curves": curves,
+        "solver": size.solver,
+        **certified,
+    }
 
 
 def plot_fig10(result: dict, path) -> None:
-    """Fig. 10 as a PNG: PSNR, SSIM and FLIP versus offset, one line per volume size."""
+    """Fig. 10 as a PNG: PSNR, SSIM and FLIP versus offset, one line per volume size, and dashed in
+    its colour the single-slice ceiling (:func:`single_slice_ceiling`)."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 3.3), layout="constrained")
     axes = fig.subplots(1, 3)
     for ax, key, label in zip(axes, ("psnr", "ssim", "flip"), ("PSNR (dB) ↑", "SSIM ↑", "FLIP ↓")):
         for c in result["curves"]:
-            ax.plot(c["offset_dpt"], c[key], "o-", ms=3, label=f"volume {2 * c['half_width_dpt']:.1f} dpt")
+            line = ax.plot(
+                c["offset_dpt"], c[key], "o-", ms=3, label=f"volume {2 * c['half_width_dpt']:.1f} dpt"
+            )
+            top = c.get("ceiling", {}).get(key)
+            if top is not None:  # the single-slice fit: where the display, not the solver, sets the limit
+                ys = [math.nan if v is None else v for v in top]
+                ax.plot(c["offset_dpt"], ys, "--", lw=0.8, color=line[0].get_color())
             ax.axvspan(-c["half_width_dpt"], c["half_width_dpt"], alpha=0.05, color="k")
         ax.set_xlabel("focus offset (dpt)")
         ax.set_ylabel(label)

@@ -22,7 +22,7 @@ import time
 import traceback
 
 from gazelayer import atomic
-from gazelayer.evaluate import contrast, diffraction, quality, resolution
+from gazelayer.evaluate import contrast, convergence, diffraction, quality, resolution
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.optics import prototype
 
@@ -83,7 +83,6 @@ SIZES = {
         "init_order": {
             "n_px": 128,
             "orders": (1, 2, 4, 6, 8, 10, 12, 16),
-            "ntf_iterations": 50,
             "repeats": 3,
         },
     },
@@ -243,20 +242,13 @@ def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
 
 
 def convergence_text(block: dict, what: str) -> str:
-    """A sentence on a study's ``"convergence"`` block (:mod:`gazelayer.evaluate.convergence`)."""
-    if block["checked"] == 0:
-        return f"{what}: no fit was checked against the reference optimum; not certified."
-    ref = block["reference"]
-    return (
-        f"{what} ({block['solver']}): {block['checked']} of {block['cases']} fits checked against the "
-        f"reference optimum ({ref['solver']}, tol {ref['tol']:g}); gap max {100 * block['max_gap']:.3g} %, "
-        f"median {100 * block['median_gap']:.3g} % (limit {100 * block['gap_limit']:g} %): "
-        + (
-            "converged."
-            if block["converged"]
-            else "NOT converged, the numbers below are not converged values."
-        )
-    )
+    """A sentence on a study's ``"convergence"`` block (:func:`gazelayer.evaluate.convergence.sentence`)."""
+    return convergence.sentence(block, what)
+
+
+def _not_converged(res: dict, verdict: str) -> str:
+    """A summary row's verdict, prefixed by the study's "NOT CONVERGED" verdict when it has one."""
+    return f"{res['verdict']}; {verdict}" if res.get("verdict") else verdict
 
 
 def _contrast_certificates(doc: _Doc, res: dict) -> None:
@@ -649,6 +641,7 @@ def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         f"Fig. 9: perceived images and SSIM maps, scene (c), true focus {res['true_dpt']:.2f} dpt, "
         f"{cfg['sheet'].n_px}-px window",
     )
+    doc.p(convergence_text(res["convergence"], "Fig. 9's fits"))
     best, worst = res["ssim"]["ours best"], res["ssim"]["ours worst"]
     others = [
         max(res["ssim"][k][i] for k in ("conventional", "varifocal", "static_lf")) for i in range(len(best))
@@ -659,17 +652,20 @@ def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             "item": "Fig. 9: ours best beats the others at every offset",
             "paper": "yes (qualitative)",
             "ours": "SSIM " + ", ".join(f"{b:.3f} vs {o:.3f}" for b, o in zip(best, others)),
-            "setup": f"{cfg['sheet'].n_px}-px window of scene (c)",
-            "verdict": "reproduced" if ok_best else "differs",
+            "setup": f"{cfg['sheet'].n_px}-px window of scene (c), solver {res['solver']}",
+            "verdict": _not_converged(res, "reproduced" if ok_best else "differs"),
         },
         {
             "item": "Fig. 9: ours worst better only at the smallest offset",
             "paper": "yes (qualitative)",
             "ours": "SSIM " + ", ".join(f"{w:.3f} vs {o:.3f}" for w, o in zip(worst, others)),
             "setup": "as above",
-            "verdict": "reproduced"
-            if (worst[0] > others[0] and not all(w > o for w, o in zip(worst, others)))
-            else "differs",
+            "verdict": _not_converged(
+                res,
+                "reproduced"
+                if (worst[0] > others[0] and not all(w > o for w, o in zip(worst, others)))
+                else "differs",
+            ),
         },
     ]
 
@@ -682,8 +678,15 @@ def _fig10(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     doc.img(
         "fig10.png",
         f"Fig. 10: PSNR / SSIM / FLIP versus focus offset for several volume sizes, scene (c), "
-        f"{res['true_dpt']:.2f} dpt, {cfg['curves'].n_px}-px window",
+        f"{res['true_dpt']:.2f} dpt, {cfg['curves'].n_px}-px window; dashed: the single-slice ceiling",
     )
+    doc.p(convergence_text(res["convergence"], "Fig. 10's fits"))
+    doc.p(
+        f"PSNR (dB) of ours (solver {res['solver']}) beside its physical ceiling, the same two layers fitted "
+        "to the one slice the eye sees (solver ntf, converged budget): where the two agree, the display and "
+        "not the solver sets the limit; the rest of the gap is what the volume's other slices cost."
+    )
+    doc.table(_fig10_table(res))
     inside = [
         p
         for c in res["curves"]
@@ -703,17 +706,38 @@ def _fig10(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             "item": "Fig. 10: PSNR ≥ 30 dB with the focus inside the volume",
             "paper": "never below 30 dB",
             "ours": f"lowest {_f(low, '{:.1f}')} dB",
-            "setup": f"{cfg['curves'].n_px}-px window, surface at {res['true_dpt']:.2f} dpt",
-            "verdict": "reproduced" if low is not None and low >= 30 else "differs",
+            "setup": f"{cfg['curves'].n_px}-px window, surface at {res['true_dpt']:.2f} dpt, solver {res['solver']}",
+            "verdict": _not_converged(res, "reproduced" if low is not None and low >= 30 else "differs"),
         },
         {
             "item": "Fig. 10: quality rises towards the volume's bounds",
             "paper": "yes",
             "ours": f"bound > centre in {sum(rising)} of {len(rising)} volumes",
             "setup": "as above",
-            "verdict": "reproduced" if rising and all(rising) else "differs",
+            "verdict": _not_converged(res, "reproduced" if rising and all(rising) else "differs"),
         },
     ]
+
+
+def _fig10_table(res: dict) -> str:
+    """Fig. 10's PSNR beside its single-slice ceiling: one row per volume, one column per offset."""
+    offsets = res["curves"][0]["offset_dpt"] if res["curves"] else []
+    rows = []
+    for c in res["curves"]:
+        top = c.get("ceiling", {}).get("psnr") or [None] * len(c["psnr"])
+        rows.append(
+            [f"{2 * c['half_width_dpt']:.1f} dpt"]
+            + [f"{v:.1f} / {'–' if t is None else f'{t:.1f}'}" for v, t in zip(c["psnr"], top)]
+        )
+    return _md_table(["volume", *(f"ε {e:+.1f}: ours / ceiling" for e in offsets)], rows)
+
+
+def _gap(g: float | None) -> str:
+    return "–" if g is None else f"{100 * g:.3g} %"
+
+
+def _at10(res: dict, key: str, field: str):
+    return res[key][field][res["orders"].index(10)] if 10 in res["orders"] else None
 
 
 def _fig11(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
@@ -722,14 +746,15 @@ def _fig11(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     )
     resolution.plot_fig11(res, out / "fig11.png")
     doc.img("fig11.png", f"Fig. 11: PSNR versus front-layer resolution, {cfg['curves'].n_px}-px window")
+    doc.p(convergence_text(res["convergence"], "Fig. 11's fits"))
     mono = [all(b >= a for a, b in zip(c["psnr"], c["psnr"][1:])) for c in res["curves"]]
     return res, [
         {
             "item": "Fig. 11: PSNR rises with the front resolution",
             "paper": "yes",
             "ours": f"monotone in {sum(mono)} of {len(mono)} curves",
-            "setup": f"{cfg['curves'].n_px}-px window of scene (c)",
-            "verdict": "reproduced" if all(mono) else "differs",
+            "setup": f"{cfg['curves'].n_px}-px window of scene (c), solver {res['solver']}",
+            "verdict": _not_converged(res, "reproduced" if all(mono) else "differs"),
         }
     ]
 
@@ -745,9 +770,13 @@ def _fig13(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         f"Scene (b), a {res['n_px']}-px window whose content lies at {c['min']:.3f}-{c['max']:.3f} dpt "
         f"({c['inside']:.0%} inside the 0.1-0.3 dpt volume), layers at 0.1 and 0.3 dpt, PSNR averaged over "
         f"{len(res['eval_focus_dpt'])} focus distances across the volume. At m = 10: {_f(at10, '{:.2f}')} dB; "
-        f"plain NTF to convergence ({res['ntf']['iterations']} it.): {res['ntf']['psnr_db']:.2f} dB. Paper (its own "
-        f"scene (b), 1440 px): {res['paper']['psnr_db']:.2f} dB at m = 10."
+        f"NTF to convergence (solver {res['ntf']['solver']}, {res['ntf']['iterations']} it.): "
+        f"{res['ntf']['psnr_db']:.2f} dB; Eq. 4 for k = {res['ntf_k']['iterations']} (solver {res['ntf_k']['solver']}): "
+        f"{res['ntf_k']['psnr_db']:.2f} dB, {_gap(res['ntf_k']['gap'])} above the optimum; the closed form refined by k "
+        f"at m = 10: {_gap(_at10(res, 'refined', 'gap'))} above it. Paper (its own scene (b), 1440 px): "
+        f"{res['paper']['psnr_db']:.2f} dB at m = 10."
     )
+    doc.p(convergence_text(res["convergence"], "Fig. 13's converged baseline"))
     doc.img("fig13.png", "Fig. 13: PSNR and runtime versus decomposition order")
     close = at10 is not None and abs(at10 - res["paper"]["psnr_db"]) <= 1.0
     same = at10 is not None and abs(at10 - res["ntf"]["psnr_db"]) <= 1.0
@@ -763,8 +792,8 @@ def _fig13(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             "item": "Fig. 13: closed form about as good as iterative NTF",
             "paper": "roughly the same",
             "ours": f"{_f(at10, '{:.2f}')} vs {res['ntf']['psnr_db']:.2f} dB",
-            "setup": "as above",
-            "verdict": ("reproduced" if same else "differs") + " (rule: within 1 dB)",
+            "setup": f"as above; NTF: solver {res['ntf']['solver']}",
+            "verdict": _not_converged(res, ("reproduced" if same else "differs") + " (rule: within 1 dB)"),
         },
     ]
 

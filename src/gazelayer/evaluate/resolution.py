@@ -15,7 +15,9 @@ import argparse
 import dataclasses
 
 from gazelayer import atomic
+from gazelayer.certify import Solver
 from gazelayer.cli import options
+from gazelayer.evaluate import convergence
 from gazelayer.evaluate.quality import CASE_VERSION, QualityConfig, case_base, quality_case, window_at
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.evaluate.sweep import run_cases
@@ -54,7 +56,8 @@ def resolution_study(
     volume half-width (dpt) and offset (dpt).
 
     Returns:
-        ``{"scene", "true_dpt", "ratios", "curves": [{"half_width_dpt", "offset_dpt", "psnr": [...]}]}``.
+        ``{"scene", "true_dpt", "ratios", "curves": [{"half_width_dpt", "offset_dpt", "psnr": [...]}],
+        "solver", "convergence", "verdict"}`` (:func:`gazelayer.evaluate.convergence.certify_sweep`).
     """
     display = display or prototype()
     size = size or QualityConfig.quick().size
@@ -79,15 +82,12 @@ def resolution_study(
                     )
                 )
                 keys.append((ratio, h, e))
-    res = run_cases(
-        quality_case,
-        cases,
-        cache_dir=cache_dir,
-        scheduler=scheduler,
-        workers=workers,
-        version=CASE_VERSION,
-        desc="fig 11",
-        progress=progress,
+    sweep = dict(
+        cache_dir=cache_dir, scheduler=scheduler, workers=workers, version=CASE_VERSION, progress=progress
+    )
+    res = run_cases(quality_case, cases, desc="fig 11", **sweep)
+    certified = convergence.certify_sweep(
+        quality_case, cases, res, Solver(size.solver), desc="fig 11: certificates", **sweep
     )
     got = {k: r["metrics"][0]["psnr"] for k, r in zip(keys, res)}
     curves = [
@@ -103,6 +103,8 @@ def resolution_study(
         "front_px": [max(1, round(size.n_px * r)) for r in ratios],
         "back_px": size.n_px,
         "curves": curves,
+        "solver": size.solver,
+        **certified,
     }
 
 
