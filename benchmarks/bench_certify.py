@@ -149,10 +149,11 @@ TABLE1_CELLS = (
 BUDGETS = (30, 60, 100, 150, 200, 300, 400, 600)
 
 
-def table1_budget(n_px: int, cells, cap: int, offsets: int | None) -> None:
+def table1_budget(n_px: int, cells, cap: int, offsets: int | None, reference: bool = True) -> None:
     """The gap to the reference along one NTF run per Table 1 case (at most ``cap`` iterations,
     the certified tolerance): the run to a smaller cap is a prefix of it, so one trace gives the
-    gap and the time of every budget. Prints one line per case."""
+    gap and the time of every budget. Prints one line per case. Without ``reference`` the gap is
+    to the trace's own last objective (a lower bound on the true gap; ``ref s`` is then 0)."""
     import dataclasses
 
     from gazelayer.evaluate import convergence, quality
@@ -176,9 +177,13 @@ def table1_budget(n_px: int, cells, cap: int, offsets: int | None) -> None:
                 at[step.ntf_iterations] = (time.perf_counter() - t0, time.process_time() - c0)
                 last = step
             problem = convergence.fit_problem(plan, scene)
-            ref = certify.reference_optimum(problem, (last.front, last.back), convergence.REFERENCE)
-            floor = max(ref.objective, certify.GAP_FLOOR_MSE)
-            gap = [(f - ref.objective) / floor for f in last.objectives]
+            if reference:
+                ref = certify.reference_optimum(problem, (last.front, last.back), convergence.REFERENCE)
+                best, ref_s = ref.objective, ref.seconds
+            else:
+                best, ref_s = min(last.objectives), 0.0
+            floor = max(best, certify.GAP_FLOOR_MSE)
+            gap = [(f - best) / floor for f in last.objectives]
             k1 = next((k for k, g in enumerate(gap) if g <= certify.GAP_LIMIT), None)
             t1 = at.get(k1)
             cells = [f"{100 * gap[min(b, len(gap) - 1)]:.2f}%" for b in BUDGETS]
@@ -186,7 +191,7 @@ def table1_budget(n_px: int, cells, cap: int, offsets: int | None) -> None:
             print(
                 f"{cell} | {j} | {plan.mode.value} | {last.ntf_iterations} | {t_all[0]:.1f}/{t_all[1]:.1f} | "
                 f"{k1 if k1 is not None else '-'} | {f'{t1[0]:.1f}/{t1[1]:.1f}' if t1 else '-'} | "
-                f"{' | '.join(cells)} | {ref.seconds:.1f}",
+                f"{' | '.join(cells)} | {ref_s:.1f}",
                 flush=True,
             )
 
@@ -199,10 +204,11 @@ def main(argv=None) -> int:
     p.add_argument("--table1", type=int, metavar="N_PX", help="the gap along Table 1 fits at N_PX windows")
     p.add_argument("--cap", type=int, default=600, help="--table1: the traced run's iteration cap")
     p.add_argument("--offsets", type=int, default=None, help="--table1: at most this many offsets per cell")
+    p.add_argument("--no-reference", action="store_true", help="--table1: gap to the trace's own end")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
     if args.table1:
-        table1_budget(args.table1, TABLE1_CELLS, args.cap, args.offsets)
+        table1_budget(args.table1, TABLE1_CELLS, args.cap, args.offsets, not args.no_reference)
         return 0
     if args.gaps:
         gaps()

@@ -608,10 +608,14 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
                 "item": f"Table 1 ({n}-px windows): ours best in every cell",
                 "paper": "all 27 cells (36 with Middlebury)",
                 "ours": f"MSE {o['best_mse']}/{o['cells']}, SSIM {o['best_ssim']}/{o['cells']}",
-                "setup": f"{n}-px windows around the gaze (paper: whole 1440-px images), capped decompositions",
-                "verdict": "reproduced"
-                if full
-                else f"differs in {o['cells'] - o['best_both']} cells (listed as findings)",
+                "setup": f"{n}-px windows around the gaze (paper: whole 1440-px images), solver "
+                f"{res['config']['size']['solver']}",
+                "verdict": _not_converged(
+                    res,
+                    "reproduced"
+                    if full
+                    else f"differs in {o['cells'] - o['best_both']} cells (listed as findings)",
+                ),
             }
         )
     for res in results:
