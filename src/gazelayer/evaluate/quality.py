@@ -654,8 +654,8 @@ def table1(
         :class:`Row` value), "mse", "ssim", "psnr", "flip", "modes", "volume_dpt" (mean near -
         far), "inside" (fraction of offsets / draws with the true focus inside the volume),
         "accuracy_deg" (tracked rows), "per_offset": {"mse", "ssim"} (per offset or draw),
-        "paper_mse", "paper_ssim"}], "ordering": {ours row:
-        ordering(rows, ours row)},
+        "paper_mse", "paper_ssim"}], "convergence", "verdict" (:func:`gazelayer.evaluate.
+        convergence.certify_sweep`), "ordering": {ours row: ordering(rows, ours row)},
         "windows", "max_gap_m", "config"}`` (``focus_dpt``: the true focus, the depth of the
         gazed surface; ``target_dpt``: the percentile it was looked for at).
     """
