@@ -5,6 +5,7 @@ tolerance: the accelerated NTF or scipy's L-BFGS-B through the exact adjoints.
     python benchmarks/bench_certify.py --repeats 5     # interleaved repeats (min taken)
     python benchmarks/bench_certify.py --gaps          # the gap of the studies' solver settings
     python benchmarks/bench_certify.py --table1 160    # the gap along Table 1's fits per budget
+    python benchmarks/bench_certify.py --ceilings 64   # a wide volume's offsets beside their ceiling
 
 Each solver starts from transparent layers on the same problem; its objective is recorded against
 wall time after every iteration. ``best`` is the lowest objective any solver reached; the table
@@ -196,6 +197,42 @@ def table1_budget(n_px: int, cells, cap: int, offsets: int | None, reference: bo
             )
 
 
+def ceilings(n_px: int, cell=("candle", "ours", 0.6, "center")) -> None:
+    """One Table 1 cell per offset at ``n_px``, the study's quick budget: ours beside the
+    single-slice ceiling on the same layers (:func:`gazelayer.evaluate.quality.single_slice_ceiling`):
+    is a wide volume weak at its centre by the display's physics or by the stack's weighting?"""
+    import dataclasses
+
+    from gazelayer.evaluate import quality
+
+    base = quality.QualityConfig()
+    cfg = dataclasses.replace(
+        base,
+        scenes=(cell[0],),
+        foci=(cell[3],),
+        uncertainties_dpt=(cell[2],),
+        tracker_accuracy_deg=(2.0,),
+        rows=(quality.Row(cell[1]),),
+        size=dataclasses.replace(base.size, n_px=n_px),
+    )
+    cases, _, _ = quality.table1_cases(optics.prototype(), cfg)
+    print(
+        "true dpt | inferred dpt | volume dpt | mode | it | ours MSE (PSNR) | ceiling MSE (PSNR, it) | wall/cpu s"
+    )
+    for c in cases:
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = quality.quality_case(dict(c, ceiling=True))
+        m, top = r["metrics"][0], r["ceiling"]
+        vol = "-".join(f"{v:.2f}" for v in r["volume_dpt"])
+        ceil = "-" if top is None else f"{top['mse']:.2f} ({top['psnr']:.1f} dB, {top['iterations']})"
+        print(
+            f"{c['true_dpt'][0]:.3f} | {c['inferred_dpt']:.3f} | {vol} | {r['mode']} | {r['iterations']} | "
+            f"{m['mse']:.2f} ({m['psnr']:.1f} dB) | {ceil} | "
+            f"{time.perf_counter() - t0:.0f}/{time.process_time() - c0:.0f}",
+            flush=True,
+        )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=1)
@@ -205,8 +242,14 @@ def main(argv=None) -> int:
     p.add_argument("--cap", type=int, default=600, help="--table1: the traced run's iteration cap")
     p.add_argument("--offsets", type=int, default=None, help="--table1: at most this many offsets per cell")
     p.add_argument("--no-reference", action="store_true", help="--table1: gap to the trace's own end")
+    p.add_argument(
+        "--ceilings", type=int, metavar="N_PX", help="the candle's centre at 0.6 beside its ceiling"
+    )
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    if args.ceilings:
+        ceilings(args.ceilings)
+        return 0
     if args.table1:
         table1_budget(args.table1, TABLE1_CELLS, args.cap, args.offsets, not args.no_reference)
         return 0
