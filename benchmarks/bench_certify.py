@@ -242,6 +242,7 @@ def main(argv=None) -> int:
     p.add_argument("--cap", type=int, default=600, help="--table1: the traced run's iteration cap")
     p.add_argument("--offsets", type=int, default=None, help="--table1: at most this many offsets per cell")
     p.add_argument("--no-reference", action="store_true", help="--table1: gap to the trace's own end")
+    p.add_argument("--cells", default=None, help="--table1: which of TABLE1_CELLS, e.g. 1,3 (default: all)")
     p.add_argument(
         "--ceilings", type=int, metavar="N_PX", help="the candle's centre at 0.6 beside its ceiling"
     )
@@ -251,7 +252,8 @@ def main(argv=None) -> int:
         ceilings(args.ceilings)
         return 0
     if args.table1:
-        table1_budget(args.table1, TABLE1_CELLS, args.cap, args.offsets, not args.no_reference)
+        cells = TABLE1_CELLS if args.cells is None else [TABLE1_CELLS[int(i)] for i in args.cells.split(",")]
+        table1_budget(args.table1, cells, args.cap, args.offsets, not args.no_reference)
         return 0
     if args.gaps:
         gaps()
