@@ -4,6 +4,8 @@ tolerance: the accelerated NTF or scipy's L-BFGS-B through the exact adjoints.
     python benchmarks/bench_certify.py                 # the cases below, 1 thread
     python benchmarks/bench_certify.py --repeats 5     # interleaved repeats (min taken)
     python benchmarks/bench_certify.py --gaps          # the gap of the studies' solver settings
+    python benchmarks/bench_certify.py --table1 160    # the gap along Table 1's fits per budget
+    python benchmarks/bench_certify.py --ceilings 64   # a wide volume's offsets beside their ceiling
 
 Each solver starts from transparent layers on the same problem; its objective is recorded against
 wall time after every iteration. ``best`` is the lowest objective any solver reached; the table
@@ -133,13 +135,126 @@ def gaps() -> None:
                 )
 
 
+#: The Table 1 cells of ``--table1``: (scene, row, sigma or None, focus). The audit's two (the
+#: candle's centre at 0.6, Middlebury's back at 0.9; ours and the static LF) and a sample of others.
+TABLE1_CELLS = (
+    ("candle", "ours", 0.6, "center"),
+    ("candle", "static_lf", None, "center"),
+    ("middlebury", "ours", 0.9, "back"),
+    ("middlebury", "static_lf", None, "back"),
+    ("hall", "ours", 0.3, "front"),
+    ("shelf", "ours_tracked", 0.6, "back"),
+    ("hall", "static_lf", None, "center"),
+)
+#: The budgets (iteration caps) ``--table1`` reports the gap at.
+BUDGETS = (30, 60, 100, 150, 200, 300, 400, 600)
+
+
+def table1_budget(n_px: int, cells, cap: int, offsets: int | None, reference: bool = True) -> None:
+    """The gap to the reference along one NTF run per Table 1 case (at most ``cap`` iterations,
+    the certified tolerance): the run to a smaller cap is a prefix of it, so one trace gives the
+    gap and the time of every budget. Prints one line per case. Without ``reference`` the gap is
+    to the trace's own last objective (a lower bound on the true gap; ``ref s`` is then 0)."""
+    import dataclasses
+
+    from gazelayer.evaluate import convergence, quality
+
+    base = quality.QualityConfig()
+    cfg = dataclasses.replace(base, size=dataclasses.replace(base.size, n_px=n_px, ntf_iterations=cap))
+    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    head = " | ".join(f"gap@{b}" for b in BUDGETS)
+    print(f"cell | offset | mode | iters | wall/cpu s | it to 1 % | wall/cpu s to 1 % | {head} | ref s")
+    for cell in cells:
+        key = (cell[0], quality.Row(cell[1]), cell[2], cell[3])
+        picked = [c for c, m in zip(cases, meta) if m == key][: offsets or None]
+        for j, case in enumerate(picked):
+            plan, scene = quality.case_plan(case)
+            if plan is None or plan.mode is Mode.VARIFOCAL:
+                print(f"{cell} | {j} | varifocal: no fit")
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            at = {}
+            for step in planner.steps(plan, scene):
+                at[step.ntf_iterations] = (time.perf_counter() - t0, time.process_time() - c0)
+                last = step
+            problem = convergence.fit_problem(plan, scene)
+            if reference:
+                ref = certify.reference_optimum(problem, (last.front, last.back), convergence.REFERENCE)
+                best, ref_s = ref.objective, ref.seconds
+            else:
+                best, ref_s = min(last.objectives), 0.0
+            floor = max(best, certify.GAP_FLOOR_MSE)
+            gap = [(f - best) / floor for f in last.objectives]
+            k1 = next((k for k, g in enumerate(gap) if g <= certify.GAP_LIMIT), None)
+            t1 = at.get(k1)
+            cells = [f"{100 * gap[min(b, len(gap) - 1)]:.2f}%" for b in BUDGETS]
+            t_all = at[last.ntf_iterations]
+            print(
+                f"{cell} | {j} | {plan.mode.value} | {last.ntf_iterations} | {t_all[0]:.1f}/{t_all[1]:.1f} | "
+                f"{k1 if k1 is not None else '-'} | {f'{t1[0]:.1f}/{t1[1]:.1f}' if t1 else '-'} | "
+                f"{' | '.join(cells)} | {ref_s:.1f}",
+                flush=True,
+            )
+
+
+def ceilings(n_px: int, cell=("candle", "ours", 0.6, "center")) -> None:
+    """One Table 1 cell per offset at ``n_px``, the study's quick budget: ours beside the
+    single-slice ceiling on the same layers (:func:`gazelayer.evaluate.quality.single_slice_ceiling`):
+    is a wide volume weak at its centre by the display's physics or by the stack's weighting?"""
+    import dataclasses
+
+    from gazelayer.evaluate import quality
+
+    base = quality.QualityConfig()
+    cfg = dataclasses.replace(
+        base,
+        scenes=(cell[0],),
+        foci=(cell[3],),
+        uncertainties_dpt=(cell[2],),
+        tracker_accuracy_deg=(2.0,),
+        rows=(quality.Row(cell[1]),),
+        size=dataclasses.replace(base.size, n_px=n_px),
+    )
+    cases, _, _ = quality.table1_cases(optics.prototype(), cfg)
+    print(
+        "true dpt | inferred dpt | volume dpt | mode | it | ours MSE (PSNR) | ceiling MSE (PSNR, it) | wall/cpu s"
+    )
+    for c in cases:
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = quality.quality_case(dict(c, ceiling=True))
+        m, top = r["metrics"][0], r["ceiling"]
+        vol = "-".join(f"{v:.2f}" for v in r["volume_dpt"])
+        ceil = "-" if top is None else f"{top['mse']:.2f} ({top['psnr']:.1f} dB, {top['iterations']})"
+        print(
+            f"{c['true_dpt'][0]:.3f} | {c['inferred_dpt']:.3f} | {vol} | {r['mode']} | {r['iterations']} | "
+            f"{m['mse']:.2f} ({m['psnr']:.1f} dB) | {ceil} | "
+            f"{time.perf_counter() - t0:.0f}/{time.process_time() - c0:.0f}",
+            flush=True,
+        )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--iterations", type=int, default=3000)
     p.add_argument("--gaps", action="store_true", help="the gap table of the studies' solver settings")
+    p.add_argument("--table1", type=int, metavar="N_PX", help="the gap along Table 1 fits at N_PX windows")
+    p.add_argument("--cap", type=int, default=600, help="--table1: the traced run's iteration cap")
+    p.add_argument("--offsets", type=int, default=None, help="--table1: at most this many offsets per cell")
+    p.add_argument("--no-reference", action="store_true", help="--table1: gap to the trace's own end")
+    p.add_argument("--cells", default=None, help="--table1: which of TABLE1_CELLS, e.g. 1,3 (default: all)")
+    p.add_argument(
+        "--ceilings", type=int, metavar="N_PX", help="the candle's centre at 0.6 beside its ceiling"
+    )
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    if args.ceilings:
+        ceilings(args.ceilings)
+        return 0
+    if args.table1:
+        cells = TABLE1_CELLS if args.cells is None else [TABLE1_CELLS[int(i)] for i in args.cells.split(",")]
+        table1_budget(args.table1, cells, args.cap, args.offsets, not args.no_reference)
+        return 0
     if args.gaps:
         gaps()
         return 0
