@@ -59,8 +59,12 @@ CONVERGED_TOL = 1e-7
 CONVERGED_ITERATIONS = 600
 #: A run whose objective is below this mean squared error (PSNR 90 dB) stops: shown exactly.
 EXACT_MSE = 1e-9
-#: The reference of the gap (:func:`gazelayer.certify.reference_optimum`).
-REFERENCE = ReferenceSettings()
+#: The reference of the gap (:func:`gazelayer.certify.reference_optimum`), warm-started from the
+#: fit it checks, each stage (the accelerated NTF, then L-BFGS-B in float64) capped at 200
+#: iterations: uncapped (1000 a stage), one Table 1 fit's reference at 64 px took 587 s wall (load
+#: 5-10). A capped reference lies above the optimum, so the gap it gives is a lower bound; the
+#: block's ``reference`` records the iterations it took.
+REFERENCE = ReferenceSettings(max_iterations=200)
 #: The least fraction of a study's fits checked against the reference.
 CHECK_FRACTION = 0.1
 #: The least number of fits checked (all of them when there are fewer).
