@@ -92,6 +92,7 @@ nav:
       - The accurate eye's passes: performance/accurate-eye.md
       - The stages: performance/stages.md
       - Operators built once, time to quality: performance/paid.md
+      - The static light field's wide volume: performance/static-light-field.md
   - API reference:
       - api/index.md
       - Foundations: api/base.md
