@@ -60,8 +60,9 @@ class ViewerConfig:
             checked before any work; a larger request gets a 422 saying what drives its cost):
             4 GiB, stricter than the command line's 8 GiB, since ``workers`` requests run at once
             for clients the server does not know. (The static light field at 256 px, the
-            heaviest request of the default viewer, takes 2.3 GB: its 43-slice NTF keeps every
-            pupil cell's view of both layers.)
+            heaviest request of the default viewer, is estimated at 1.21 GiB with its bounded
+            effort, 15 slices and 3 x 3 cells; at 0.1 dpt and 5 x 5 cells, 43 slices, 2.84 GiB:
+            the NTF keeps every pupil cell's view of both layers.)
     """
 
     full_px: int = 256
