@@ -320,9 +320,22 @@ class TestTimeLimit:
     def test_stopped_past_it(self, tmp_path, capsys, monkeypatch):
         from gazelayer import time_cost
 
+        import time
+
+        import matplotlib.image
+
         monkeypatch.setattr(
             time_cost, "check_seconds", lambda est, *a, **k: est
         )  # the estimate let it through
+        imsave = matplotlib.image.imsave
+
+        def slow_imsave(*args, **kwargs):  # the run is still writing when the limit comes, however fast the machine
+            imsave(*args, **kwargs)
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < 10:
+                time.sleep(0.01)
+
+        monkeypatch.setattr(matplotlib.image, "imsave", slow_imsave)
         out = tmp_path / "out"
         assert main(["demo", "--size", "64", "--out", str(out), "--max-seconds", "0.5"]) == 2
         err = capsys.readouterr().err.strip().splitlines()[-1]
