@@ -61,6 +61,31 @@ class TestStream:
 
 
 class TestNewestWins:
+    def test_a_cancelled_step_left_unread_logs_nothing(self, caplog):
+        """A scrub step whose reader left ends with ``None``, not with a :class:`Cancelled` that
+        asyncio reports as "Task exception was never retrieved" (the bare coroutine does)."""
+        import asyncio
+        import gc
+
+        from gazelayer.web.jobs import Cancelled, none_if_cancelled
+
+        async def cancelled():
+            raise Cancelled
+
+        async def leave_unread(wrap) -> None:
+            task = asyncio.ensure_future(wrap(cancelled()))
+            await asyncio.sleep(0.01)
+            assert task.done()
+            del task
+            gc.collect()
+
+        for wrap, logged in ((lambda c: c, True), (none_if_cancelled, False)):
+            caplog.clear()
+            with caplog.at_level("ERROR", logger="asyncio"):
+                asyncio.run(leave_unread(wrap))
+                gc.collect()
+            assert ("never retrieved" in caplog.text) is logged
+
     def test_an_overtaken_scrub_step_drops_its_quality(self, monkeypatch):
         """Two eye-focus steps of one client on the same patterns: the first, overtaken while its
         image is computed, sends its image and then ends stale (no ground truth, no metrics);

@@ -33,7 +33,7 @@ from gazelayer.displays import DisplayKind
 from gazelayer.web import pipeline
 from gazelayer.web.config import ViewerConfig
 from gazelayer.web.encode import png_data_url
-from gazelayer.web.jobs import Busy, Cancelled, Claims, LRUCache, Scheduler, Ticket
+from gazelayer.web.jobs import Busy, Cancelled, Claims, LRUCache, Scheduler, Ticket, none_if_cancelled
 from gazelayer.web.scenes import SceneStore
 from gazelayer.web.schemas import ComputeRequest
 
@@ -128,7 +128,7 @@ class Computer:
                         break
                     await self.claims.wait(key, disconnected)
             task = asyncio.ensure_future(
-                self.scheduler.run(req.client_id, req.request_id, keys, job, disconnected)
+                none_if_cancelled(self.scheduler.run(req.client_id, req.request_id, keys, job, disconnected))
             )
             await asyncio.wait({first, task}, return_when=asyncio.FIRST_COMPLETED)
         except Cancelled:
@@ -163,8 +163,6 @@ class Computer:
             out = task.result()
         except Busy as exc:
             raise HTTPException(429, str(exc)) from None
-        except Cancelled:
-            return None
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None
         except KeyError:  # the scene was dropped (uploads make room) while the request waited
@@ -178,8 +176,6 @@ class Computer:
             yield _line(image_part)
             try:
                 out = await asyncio.shield(task)
-            except Cancelled:
-                out = None
             except Exception as exc:  # the status line is sent: say it in the stream
                 yield _line({"part": "end", "stale": False, "error": str(exc) or type(exc).__name__})
                 return

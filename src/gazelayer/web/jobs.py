@@ -23,11 +23,11 @@ import asyncio
 import dataclasses
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Awaitable, Callable, Hashable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Generic, TypeVar
 
-__all__ = ["Cancelled", "Busy", "Ticket", "Scheduler", "Claims", "LRUCache"]
+__all__ = ["Cancelled", "Busy", "Ticket", "Scheduler", "Claims", "LRUCache", "none_if_cancelled"]
 
 K = TypeVar("K", bound=Hashable)
 V = TypeVar("V")
@@ -35,6 +35,16 @@ V = TypeVar("V")
 
 class Cancelled(Exception):
     """The computation is no longer wanted (superseded by other work, or its client has gone)."""
+
+
+async def none_if_cancelled(work: Awaitable[V]) -> V | None:
+    """``await work``, ``None`` when it raised :class:`Cancelled`: a task whose reader left
+    (the browser aborted the request) then ends without an exception that nobody retrieves
+    (asyncio would log "Task exception was never retrieved" for every cancelled scrub step)."""
+    try:
+        return await work
+    except Cancelled:
+        return None
 
 
 class Busy(Exception):

@@ -20,7 +20,7 @@ const st = {
   issued: 0, shown: 0, inflight: [], last: null,
   shownFull: null, shownPreview: null, fullKeys: [], failed: null,
   unreachable: false, retryTimer: null, progressTimer: null, sceneGone: null, instance: null,
-  inputAt: new Map(),  // settings (JSON) -> when the user first asked for them (performance.now())
+  inputAt: new Map(), lastWanted: null,  // settings (JSON) -> when the user last turned to them (performance.now())
 };
 // input -> image of every full-size image shown (read by benchmarks/bench_web_scrub.py)
 window.gazelayerTimings = [];
@@ -123,7 +123,9 @@ function patternKey(w) { const { true_focus_dpt, ...rest } = w; return JSON.stri
 // the user changed something
 function touch() {
   const str = JSON.stringify(wanted());
-  if (!st.inputAt.has(str)) {
+  if (str !== st.lastWanted) {  // asked for (again) now: a value revisited is timed from this input
+    st.lastWanted = str;
+    st.inputAt.delete(str);
     st.inputAt.set(str, performance.now());
     if (st.inputAt.size > 256) st.inputAt.delete(st.inputAt.keys().next().value);
   }
