@@ -318,18 +318,20 @@ class TestTimeLimit:
         assert not out.exists() or os.listdir(out) == []
 
     def test_stopped_past_it(self, tmp_path, capsys, monkeypatch):
-        from gazelayer import time_cost
-
         import time
 
         import matplotlib.image
+
+        from gazelayer import time_cost
 
         monkeypatch.setattr(
             time_cost, "check_seconds", lambda est, *a, **k: est
         )  # the estimate let it through
         imsave = matplotlib.image.imsave
 
-        def slow_imsave(*args, **kwargs):  # the run is still writing when the limit comes, however fast the machine
+        def slow_imsave(
+            *args, **kwargs
+        ):  # the run is still writing when the limit comes, however fast the machine
             imsave(*args, **kwargs)
             t0 = time.perf_counter()
             while time.perf_counter() - t0 < 10:
