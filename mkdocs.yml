@@ -85,6 +85,7 @@ nav:
   - Design: design.md
   - Evaluation:
       - evaluation/index.md
+      - Certified evaluation: evaluation/certification.md
       - The fixation study: evaluation/fixations.md
   - Performance:
       - performance/index.md

@@ -439,7 +439,7 @@ class TestCoarseToFine:
         the paper's transparent start): with the same full-resolution iterations, 4 half-resolution
         iterations first end at most 1 % above the plain NTF's objective (measured at 32 and 64 px:
         0.96 x after 8 iterations without momentum, 1.0002 x after 30 with it). Not so on every
-        case: on the two planes without momentum it ends 15-23 % above (drafts/issue28-part2.md)."""
+        case: on the two planes without momentum it ends 15-23 % above (the static light field page of the docs)."""
         from gazelayer import bench, render
 
         display = optics.prototype().window(32)
