@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from gazelayer.evaluate import pictures
 from gazelayer.evaluate import quality as q
 from gazelayer.evaluate.setup import StudySize, spec_from_dict, spec_to_dict
 from gazelayer.evaluate.windows import FocusWindow
@@ -353,7 +354,7 @@ def curves():
     from gazelayer.evaluate import convergence
 
     size = StudySize(n_px=16, ntf_iterations=convergence.CONVERGED_ITERATIONS, max_views_side=3, n_offsets=3)
-    return q.offset_curves(None, "candle", 1.0, (0.15,), (-0.15, 0.0, 0.15), size, progress=False)
+    return pictures.offset_curves(None, "candle", 1.0, (0.15,), (-0.15, 0.0, 0.15), size, progress=False)
 
 
 class TestFig10:

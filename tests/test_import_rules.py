@@ -1,6 +1,7 @@
 """The import rule (prysm style): modules follow the data along the paper's Fig. 2, and a module
 imports only modules of earlier stages. Numerics never import the runtime, the CLI or the web
-viewer; nothing but the CLI and the web viewer imports the CLI."""
+viewer; nothing but the CLI imports the CLI: the studies are functions of their configs, and
+their command lines live in ``gazelayer.cli.studies``."""
 
 from __future__ import annotations
 
@@ -45,14 +46,11 @@ RANK = {
     "evaluate": 10,
     "bench": 11,
     "web": 12,
-    "cli": 13,
-    # the command line's shared vocabulary: no numerics (scene files only), so that every
-    # module's command-line registration -- the studies' included -- can use it
-    "cli.options": 9,
+    "cli": 13,  # with its shared vocabulary (cli.options) and the studies' command lines (cli.studies)
 }
 
 #: modules ranked on their own inside a sub-package
-_OWN_RANK = {"cli.options"}
+_OWN_RANK: set[str] = set()
 
 
 def _top(path: pathlib.Path) -> str:
@@ -105,13 +103,28 @@ def test_imports_follow_the_pipeline():
             continue
         me = _top(path)
         for other in _imports(path):
-            if other == me or other == "__version__" or (me == "cli" and other == "cli.options"):
+            if other == me or other == "__version__":
                 continue
             if other not in RANK:
                 bad.append(f"{path.relative_to(PKG)} imports unknown module {other}")
             elif RANK[other] >= RANK[me]:
                 bad.append(f"{path.relative_to(PKG)} (rank {RANK[me]}) imports {other} (rank {RANK[other]})")
     assert not bad, "\n".join(bad)
+
+
+def test_the_studies_know_no_parser():
+    """Issue 29 part 5: ``gazelayer.evaluate`` imports nothing from ``gazelayer.cli`` and defines no
+    command line; every study's command line is a module of ``gazelayer.cli.studies``."""
+    studies = PKG / "evaluate"
+    bad = [
+        p.name for p in studies.rglob("*.py") if "cli" in _imports(p) or "def register_cli" in p.read_text()
+    ]
+    assert not bad, f"evaluate modules with a command line: {bad}"
+    import gazelayer.cli.studies as pkg
+
+    lines = {p.stem for p in pathlib.Path(pkg.__file__).parent.glob("[!_]*.py")}
+    assert lines == {"contrast", "diffraction", "fixations", "init_order", "quality", "resolution", "runtime"}
+    assert all(hasattr(__import__(f"gazelayer.evaluate.{n}", fromlist=["_"]), "__all__") for n in lines)
 
 
 def test_library_builds_figures_without_pyplot():

@@ -1,9 +1,10 @@
 """``gazelayer evaluate STUDY ...``: the paper's studies (Sec. 5).
 
-The studies are discovered: every module of :mod:`gazelayer.evaluate` with a
-``register_cli(subparsers)`` adds its own sub-command. The study modules import torch, so they
-are imported only when a study is run (or its ``--help`` asked for); ``gazelayer --help`` and
-``gazelayer evaluate --help`` stay fast and list the studies by module name.
+The studies' command lines are discovered: every module of :mod:`gazelayer.cli.studies` with a
+``register_cli(subparsers)`` adds its own sub-command (the studies themselves, in
+:mod:`gazelayer.evaluate`, know no parser). They import torch, so they are imported only when a
+study is run (or its ``--help`` asked for); ``gazelayer --help`` and ``gazelayer evaluate --help``
+stay fast and list the studies by name.
 """
 
 from __future__ import annotations
@@ -27,23 +28,20 @@ _HELP = {
 
 
 def _study_modules() -> list[str]:
-    import gazelayer.evaluate as pkg
+    import gazelayer.cli.studies as pkg
 
     return sorted(m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_"))
 
 
 def build_study_parser(prog: str = "gazelayer evaluate") -> argparse.ArgumentParser:
-    """The parser of all studies, built by importing every :mod:`gazelayer.evaluate` module that
-    has ``register_cli``."""
+    """The parser of all studies, built by importing every :mod:`gazelayer.cli.studies` module
+    (each has ``register_cli``)."""
     parser = argparse.ArgumentParser(
         prog=prog, description="Run one of the paper's studies (Sec. 5).", formatter_class=options.Formatter
     )
     sub = parser.add_subparsers(dest="study", metavar="STUDY", required=True)
     for name in _study_modules():
-        module = importlib.import_module(f"gazelayer.evaluate.{name}")
-        register = getattr(module, "register_cli", None)
-        if register is not None:
-            register(sub)
+        importlib.import_module(f"gazelayer.cli.studies.{name}").register_cli(sub)
     return parser
 
 
@@ -54,7 +52,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     inner = parser.parse_args([args.study, *args.study_args])
     options.check_outputs(inner)  # --json, --plot: before the study runs
-    # the options every sweep shares (gazelayer.evaluate.setup.add_sweep_arguments)
+    # the options every sweep shares (gazelayer.cli.studies._sweep.add_sweep_arguments)
     if hasattr(inner, "workers"):
         inner.workers = options.capped_workers(inner.workers)
     options.check_scheduler(getattr(inner, "scheduler", None))

@@ -6,9 +6,9 @@ import argparse
 import json
 
 from gazelayer.cli import options
+from gazelayer.evaluate.names import REPORT_STUDIES
 
-STUDIES = ("diffraction", "contrast", "quality", "fig9", "fig10", "resolution", "init_order", "runtime")
-"""gazelayer.evaluate.report's study names (repeated so that --help does not import torch)."""
+STUDIES = tuple(REPORT_STUDIES)
 
 
 def _run(args: argparse.Namespace) -> int:

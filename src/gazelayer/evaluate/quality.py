@@ -1,4 +1,5 @@
-"""Image quality of the compared displays (paper Sec. 5.3, Table 1, Figs. 9 and 10).
+"""Image quality of the compared displays (paper Sec. 5.3, Table 1; Figs. 9 and 10, on the same
+windows and cases, are in :mod:`gazelayer.evaluate.pictures`).
 
 Method (Table 1). For every scene -- the built-in (a) ``hall``, (b) ``shelf``, (c) ``candle`` and,
 beyond the paper, the real Middlebury *Motorcycle* scene (as a miniature at scale 0.25, so that it
@@ -45,16 +46,15 @@ Differences from the paper, by construction: the static light-field and conventi
 ignore the inferred focus, and we hold the *true* focus fixed, so their rows do not change with
 ``sigma`` (the paper's do, slightly: it seems to have held the inferred focus fixed instead).
 
-Fig. 9 (:func:`picture_sheet`): perceived images and per-pixel SSIM maps of every display for
+Fig. 9 (:func:`gazelayer.evaluate.pictures.picture_sheet`): perceived images and per-pixel SSIM maps of every display for
 three offsets, *ours best* (half-width = the offset: the true focus lies on a layer) and *ours
 worst* (half-width = half the offset: the true focus lies outside the volume). Fig. 10
-(:func:`offset_curves`): PSNR / SSIM / FLIP versus offset for several volume sizes (scene (c),
+(:func:`gazelayer.evaluate.pictures.offset_curves`): PSNR / SSIM / FLIP versus offset for several volume sizes (scene (c),
 true focus 1 dpt: the window of a surface at 1 dpt).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import enum
 import functools
@@ -67,18 +67,16 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from gazelayer import atomic, decompose, displays, metrics, planner, render
+from gazelayer import decompose, displays, metrics, planner, render
 from gazelayer import scene as scene_mod
 from gazelayer.certify import Solver
 from gazelayer.checks import real_number
-from gazelayer.cli import options
 from gazelayer.displays import Shown, Target
 from gazelayer.evaluate import convergence, diffraction
+from gazelayer.evaluate.paper_table1 import FOCI, PAPER_TABLE1
 from gazelayer.evaluate.setup import (
     DisplayKind,
     StudySize,
-    add_sweep_arguments,
-    make_architecture,
     offsets_dpt,
     spec_from_dict,
     spec_to_dict,
@@ -116,88 +114,10 @@ __all__ = [
     "ordering",
     "claim_summary",
     "markdown_table",
-    "picture_sheet",
-    "offset_curves",
-    "plot_fig10",
-    "register_cli",
 ]
 
 #: Paper's scene letters for our scenes.
 SCENE_LABELS = {"hall": "(a) hall", "shelf": "(b) shelf", "candle": "(c) candle", "middlebury": "Middlebury"}
-FOCI = ("front", "center", "back")
-
-_P = {  # Table 1 transcribed: sigma -> scene -> display -> (MSE front/center/back, SSIM front/center/back)
-    0.3: {
-        "hall": {
-            "ours": ((17.50, 6.56, 264.67), (0.989, 0.997, 0.985)),
-            "varifocal": ((23.83, 14.59, 288.69), (0.989, 0.995, 0.942)),
-            "static_lf": ((64.27, 25.99, 506.33), (0.949, 0.964, 0.897)),
-            "conventional": ((323.66, 113.03, 489.36), (0.870, 0.947, 0.903)),
-        },
-        "shelf": {
-            "ours": ((11.40, 49.91, 116.58), (0.988, 0.981, 0.992)),
-            "varifocal": ((11.49, 62.39, 269.00), (0.988, 0.978, 0.985)),
-            "static_lf": ((89.42, 359.53, 396.32), (0.921, 0.886, 0.888)),
-            "conventional": ((78.57, 94.36, 193.30), (0.928, 0.964, 0.985)),
-        },
-        "candle": {
-            "ours": ((20.25, 118.18, 32.32), (0.981, 0.964, 0.980)),
-            "varifocal": ((22.80, 140.84, 171.52), (0.978, 0.957, 0.882)),
-            "static_lf": ((127.81, 982.28, 362.75), (0.891, 0.759, 0.792)),
-            "conventional": ((177.01, 235.49, 262.94), (0.867, 0.932, 0.816)),
-        },
-    },
-    0.6: {
-        "hall": {
-            "ours": ((23.94, 12.35, 267.04), (0.986, 0.994, 0.962)),
-            "varifocal": ((37.25, 17.55, 500.89), (0.981, 0.992, 0.897)),
-            "static_lf": ((76.47, 35.63, 581.41), (0.942, 0.960, 0.882)),
-            "conventional": ((325.47, 115.17, 597.42), (0.871, 0.947, 0.879)),
-        },
-        "shelf": {
-            "ours": ((11.65, 48.57, 56.72), (0.988, 0.980, 0.985)),
-            "varifocal": ((19.35, 92.48, 114.82), (0.980, 0.965, 0.980)),
-            "static_lf": ((90.49, 426.37, 478.87), (0.920, 0.868, 0.910)),
-            "conventional": ((80.26, 112.38, 112.10), (0.927, 0.957, 0.983)),
-        },
-        "candle": {
-            "ours": ((20.94, 113.78, 91.60), (0.979, 0.963, 0.938)),
-            "varifocal": ((33.43, 220.79, 271.49), (0.968, 0.934, 0.805)),
-            "static_lf": ((132.23, 1193.05, 349.55), (0.888, 0.722, 0.792)),
-            "conventional": ((177.63, 279.53, 316.82), (0.867, 0.919, 0.773)),
-        },
-    },
-    0.9: {
-        "hall": {
-            "ours": ((32.03, 16.14, 383.53), (0.982, 0.992, 0.962)),
-            "varifocal": ((51.34, 25.66, 687.87), (0.974, 0.988, 0.897)),
-            "static_lf": ((85.64, 43.71, 657.11), (0.937, 0.957, 0.897)),
-            # printed "/14.58": an OCR slip for 714.58
-            "conventional": ((327.50, 118.21, 714.58), (0.871, 0.946, 0.879)),
-        },
-        "shelf": {
-            "ours": ((14.10, 55.08, 87.23), (0.985, 0.977, 0.977)),
-            "varifocal": ((26.04, 121.69, 179.03), (0.974, 0.953, 0.963)),
-            "static_lf": ((92.84, 458.69, 402.08), (0.919, 0.856, 0.918)),
-            "conventional": ((82.43, 130.62, 143.91), (0.927, 0.949, 0.975)),
-        },
-        "candle": {
-            "ours": ((24.87, 130.29, 158.27), (0.975, 0.957, 0.891)),
-            "varifocal": ((40.81, 292.49, 349.69), (0.961, 0.912, 0.747)),
-            "static_lf": ((130.73, 1291.82, 381.59), (0.889, 0.702, 0.780)),
-            "conventional": ((178.39, 323.95, 366.50), (0.867, 0.904, 0.734)),
-        },
-    },
-}
-
-#: The paper's Table 1: ``PAPER_TABLE1[(sigma, scene, focus, display)] = {"mse": ..., "ssim": ...}``.
-PAPER_TABLE1 = {
-    (s, sc, FOCI[i], d): {"mse": v[0][i], "ssim": v[1][i]}
-    for s, scenes in _P.items()
-    for sc, ds in scenes.items()
-    for d, v in ds.items()
-    for i in range(3)
-}
 
 
 class Row(enum.Enum):
@@ -387,18 +307,20 @@ def _full(name: str, display: DisplaySpec, middlebury_scale: float = MIDDLEBURY_
     return full_field_scene(name, display.back.n_px, display.back.pitch_rad, middlebury_scale)
 
 
-def _window_scene(
+def window_scene(
     name: str,
     display: DisplaySpec,
     window: tuple[int, int],
     n_px: int,
     middlebury_scale: float = MIDDLEBURY_SCALE,
 ):
+    """The ``n_px`` window at ``window`` (row, column in px) of scene ``name``'s whole field on
+    ``display``'s back grid (the Middlebury scene at ``middlebury_scale``)."""
     return crop(_full(name, display, middlebury_scale), window[0], window[1], n_px)
 
 
 @functools.lru_cache(maxsize=64)
-def _ground_truth(
+def window_ground_truth(
     name: str,
     display: DisplaySpec,
     window: tuple[int, int],
@@ -406,7 +328,9 @@ def _ground_truth(
     focus_dpt: float,
     middlebury_scale: float = MIDDLEBURY_SCALE,
 ) -> torch.Tensor:
-    sc = _window_scene(name, display, window, n_px, middlebury_scale)
+    """The depth-of-field image (:func:`gazelayer.render.dof_image`, clamped to [0, 1]) of
+    :func:`window_scene` with the eye focused at ``focus_dpt`` dpt; the last 64 kept."""
+    sc = window_scene(name, display, window, n_px, middlebury_scale)
     return render.dof_image(sc, focus_dpt, display.eye).clamp(0, 1)
 
 
@@ -449,7 +373,7 @@ def _prepare(case: dict):
     spec = full.window(n_px)
     window = (int(case["window"][0]), int(case["window"][1]))
     scale = float(case.get("middlebury_scale", MIDDLEBURY_SCALE))
-    sc = _window_scene(case["scene"], full, window, n_px, scale)
+    sc = window_scene(case["scene"], full, window, n_px, scale)
     row = Row(case["row"])
     config = size.planner_config(ModeThresholds(*case["thresholds"]))
     if case.get("max_gap_m") is not None:
@@ -549,7 +473,9 @@ def quality_case(case: dict) -> dict:
     ppd = 1.0 / math.degrees(pitch)
     out = [
         _measure(
-            shown.perceive(d_t), _ground_truth(case["scene"], full, window, n_px, float(d_t), scale), ppd
+            shown.perceive(d_t),
+            window_ground_truth(case["scene"], full, window, n_px, float(d_t), scale),
+            ppd,
         )
         for d_t in case["true_dpt"]
     ]
@@ -558,7 +484,7 @@ def quality_case(case: dict) -> dict:
         got = single_slice_ceiling(plan, sc, float(case["true_dpt"][0]))
         if got is not None:
             d_t = float(case["true_dpt"][0])
-            gt = _ground_truth(case["scene"], full, window, n_px, d_t, scale)
+            gt = window_ground_truth(case["scene"], full, window, n_px, d_t, scale)
             ceiling = dict(_measure(got[0].perceive(d_t), gt, ppd), iterations=got[1])
     lo, hi = min(shown.front_dpt, shown.back_dpt), max(shown.front_dpt, shown.back_dpt)
     return {
@@ -831,215 +757,6 @@ def markdown_table(rows: list[dict], metrics_pair=("mse", "ssim"), with_paper: b
     return "\n".join(lines)
 
 
-# ----------------------------------------------------------------------------------------------
-# Fig. 9 and Fig. 10
-
-
-def picture_sheet(
-    path,
-    scene_name: str = "candle",
-    true_dpt: float | None = None,
-    offsets=(0.1, 0.3, 0.6),
-    display: DisplaySpec | None = None,
-    size: StudySize | None = None,
-    thresholds: ModeThresholds = ModeThresholds(),
-) -> dict:
-    """Fig. 9 as a PNG: ground truth and, for each offset (dpt), the perceived image of every
-    display and its per-pixel SSIM map; *ours best* has the half-width equal to the offset, *ours
-    worst* half of it (the true focus outside the volume). The eye looks at the scene's Table 1
-    front window, or at a surface at ``true_dpt`` (dpt) when given (:func:`window_at`); the true
-    focus is that surface's depth.
-
-    Returns:
-        ``{"scene", "true_dpt", "window", "offsets_dpt", "ssim": {display: [per offset]}, "solver",
-        "convergence", "verdict"}`` (every fit certified, :func:`gazelayer.evaluate.convergence.checked`
-        of them against the reference).
-    """
-    from matplotlib.figure import Figure
-
-    display = display or prototype()
-    size = size or QualityConfig.quick().size
-    win = display.window(size.n_px)
-    w = (
-        scene_windows(scene_name, display, size.n_px)["front"]
-        if true_dpt is None
-        else window_at(scene_name, display, size.n_px, float(true_dpt))
-    )
-    sc = _window_scene(scene_name, display, (w.row_px, w.col_px), size.n_px)
-    d_t = w.focus_dpt
-    gt = _ground_truth(scene_name, display, (w.row_px, w.col_px), size.n_px, d_t)
-    columns = [
-        ("conventional", DisplayKind.CONVENTIONAL, None),
-        ("varifocal", DisplayKind.VARIFOCAL, None),
-        ("static_lf", DisplayKind.STATIC_LF, None),
-        ("ours best", DisplayKind.OURS, 1.0),
-        ("ours worst", DisplayKind.OURS, 0.5),
-    ]
-    images, maps, scores = {}, {}, {c[0]: [] for c in columns}
-    static_cache, fits = {}, []
-    for e in offsets:
-        d_i = d_t + e
-        for label, kind, frac in columns:
-            half = abs(e) * frac if frac is not None else 0.0
-            if kind in (DisplayKind.STATIC_LF, DisplayKind.CONVENTIONAL) and kind in static_cache:
-                shown = static_cache[kind]
-            else:
-                arch = make_architecture(kind, win, size, thresholds)
-                target = Target(d_i, ViewVolume.around(d_i, half))
-                shown = arch.show(sc, target)
-                static_cache[kind] = shown
-                plan = arch.plan(target) if isinstance(arch, displays.Ours) else convergence.fixed_plan(arch)
-                if plan is not None and plan.mode is not Mode.VARIFOCAL:
-                    fits.append((plan, shown))
-            p = shown.perceive(d_t).clamp(0, 1)
-            images[(label, e)] = p
-            maps[(label, e)] = metrics.ssim_map(p, gt)
-            scores[label].append(metrics.ssim(p, gt))
-    n_rows, n_cols = 2 * len(offsets), len(columns) + 1
-    fig = Figure(figsize=(1.8 * n_cols, 1.9 * n_rows), layout="constrained")
-    axes = fig.subplots(n_rows, n_cols)
-    for i, e in enumerate(offsets):
-        for j, (label, _, _) in enumerate(columns):
-            ax = axes[2 * i, j]
-            ax.imshow(scene_mod.linear_to_srgb(images[(label, e)]).permute(1, 2, 0).cpu().numpy())
-            ax.set_title(f"{label}\nε={e:g} dpt", fontsize=7)
-            ax2 = axes[2 * i + 1, j]
-            im = ax2.imshow(maps[(label, e)].cpu().numpy(), vmin=0, vmax=1, cmap="viridis")
-            ax2.set_title(f"SSIM {scores[label][i]:.3f}", fontsize=7)
-        axes[2 * i, -1].imshow(scene_mod.linear_to_srgb(gt).permute(1, 2, 0).cpu().numpy())
-        axes[2 * i, -1].set_title(f"ground truth\nfocus {d_t:.2f} dpt", fontsize=7)
-        axes[2 * i + 1, -1].axis("off")
-    for ax in axes.flat:
-        ax.set_xticks([])
-        ax.set_yticks([])
-    fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.5, label="SSIM")
-    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
-        fig.savefig(tmp, dpi=110)
-    picked = convergence.checked(len(fits))
-    block = convergence.summary(
-        [
-            convergence.fit_certificate(plan, sc, shown.front, shown.back, check=i in picked)
-            for i, (plan, shown) in enumerate(fits)
-        ],
-        Solver(size.solver),
-    )
-    return {
-        "scene": scene_name,
-        "true_dpt": d_t,
-        "window": w.to_dict(),
-        "offsets_dpt": list(offsets),
-        "ssim": scores,
-        "solver": size.solver,
-        "convergence": block,
-        "verdict": convergence.verdict(block),
-    }
-
-
-def offset_curves(
-    display: DisplaySpec | None = None,
-    scene_name: str = "candle",
-    true_dpt: float = 1.0,
-    half_widths_dpt=(0.1, 0.3, 0.5),
-    offsets=(-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6),
-    size: StudySize | None = None,
-    thresholds: ModeThresholds = ModeThresholds(),
-    *,
-    scheduler: str | None = None,
-    cache_dir=None,
-    workers: int | None = None,
-    progress: bool = True,
-) -> dict:
-    """Fig. 10: PSNR / SSIM / FLIP of *ours* versus the offset of the volume's centre from the true
-    focus, for several volume half-widths (dpt), scene (c) at 1 dpt: the eye looks at a surface
-    at ``true_dpt`` (:func:`window_at`), whose depth is the true focus.
-
-    Returns:
-        ``{"scene", "true_dpt", "window", "curves": [{"half_width_dpt", "offset_dpt": [...],
-        "psnr": [...], "ssim": [...], "flip": [...], "mse": [...], "modes": [...], "ceiling":
-        {"psnr", "ssim", "flip", "mse"}}], "solver", "convergence", "verdict"}``. ``ceiling``
-        holds, per offset, the same metrics of :func:`single_slice_ceiling` on the plan's layers
-        (``None`` where the plan is varifocal): the most these two layers can show the eye,
-        whatever the solver; the gap between a value and its ceiling is the volume's other slices.
-    """
-    display = display or prototype()
-    size = size or QualityConfig.quick().size
-    config = QualityConfig(scenes=(scene_name,), size=size, thresholds=thresholds)
-    base = case_base(config, display)
-    w = window_at(scene_name, display, size.n_px, float(true_dpt))
-    d_t = w.focus_dpt
-    cases = [
-        dict(
-            base,
-            scene=scene_name,
-            window=[w.row_px, w.col_px],
-            row=Row.OURS.value,
-            n_px=size.n_px,
-            true_dpt=[d_t],
-            inferred_dpt=d_t + e,
-            half_width_dpt=h,
-            ceiling=True,
-        )
-        for h in half_widths_dpt
-        for e in offsets
-    ]
-    sweep = dict(
-        cache_dir=cache_dir, scheduler=scheduler, workers=workers, version=CASE_VERSION, progress=progress
-    )
-    res = run_cases(quality_case, cases, desc="fig 10", **sweep)
-    certified = convergence.certify_sweep(
-        quality_case, cases, res, Solver(size.solver), desc="fig 10: certificates", **sweep
-    )
-    curves = []
-    for i, h in enumerate(half_widths_dpt):
-        chunk = res[i * len(offsets) : (i + 1) * len(offsets)]
-        ms = [r["metrics"][0] for r in chunk]
-        curves.append(
-            {
-                "half_width_dpt": h,
-                "offset_dpt": list(offsets),
-                **{k: [m[k] for m in ms] for k in ("psnr", "ssim", "flip", "mse")},
-                "modes": [r["mode"] for r in chunk],
-                "ceiling": {
-                    k: [None if r["ceiling"] is None else r["ceiling"][k] for r in chunk]
-                    for k in ("psnr", "ssim", "flip", "mse")
-                },
-            }
-        )
-    return {
-        "scene": scene_name,
-        "true_dpt": d_t,
-        "window": w.to_dict(),
-        "curves": curves,
-        "solver": size.solver,
-        **certified,
-    }
-
-
-def plot_fig10(result: dict, path) -> None:
-    """Fig. 10 as a PNG: PSNR, SSIM and FLIP versus offset, one line per volume size, and dashed in
-    its colour the single-slice ceiling (:func:`single_slice_ceiling`)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(11, 3.3), layout="constrained")
-    axes = fig.subplots(1, 3)
-    for ax, key, label in zip(axes, ("psnr", "ssim", "flip"), ("PSNR (dB) ↑", "SSIM ↑", "FLIP ↓")):
-        for c in result["curves"]:
-            line = ax.plot(
-                c["offset_dpt"], c[key], "o-", ms=3, label=f"volume {2 * c['half_width_dpt']:.1f} dpt"
-            )
-            top = c.get("ceiling", {}).get(key)
-            if top is not None:  # the single-slice fit: where the display, not the solver, sets the limit
-                ys = [math.nan if v is None else v for v in top]
-                ax.plot(c["offset_dpt"], ys, "--", lw=0.8, color=line[0].get_color())
-            ax.axvspan(-c["half_width_dpt"], c["half_width_dpt"], alpha=0.05, color="k")
-        ax.set_xlabel("focus offset (dpt)")
-        ax.set_ylabel(label)
-    axes[0].legend(fontsize=7)
-    fig.suptitle(f"scene {result['scene']}, true focus {result['true_dpt']:.2f} dpt", fontsize=9)
-    with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
-        fig.savefig(tmp, dpi=110)
-
-
 def claim_summary(o: dict) -> str:
     """One line of :func:`ordering`'s result: how often the row is best, per competitor."""
     vs = ", ".join(
@@ -1049,53 +766,3 @@ def claim_summary(o: dict) -> str:
         f"{o['ours']}: lowest MSE in {o['best_mse']}/{o['cells']} cells, highest SSIM in {o['best_ssim']}/"
         f"{o['cells']}, both in {o['best_both']}/{o['cells']} (at least as good as {vs})"
     )
-
-
-def _run(args: argparse.Namespace) -> int:
-    from gazelayer.evaluate.contrast import ContrastConfig, derived_thresholds
-
-    out = options.report_stream(args)
-    config = {"quick": QualityConfig.quick, "full": QualityConfig.full, "tiny": QualityConfig.tiny}[
-        args.size
-    ]()
-    config = dataclasses.replace(config, middlebury_scale=options.middlebury_scale(args))
-    if args.window_px is not None:
-        options.require(args.window_px >= 11, f"--window-px must be >= 11, got {args.window_px}")
-        config = dataclasses.replace(config, size=dataclasses.replace(config.size, n_px=args.window_px))
-    if args.derived_thresholds:
-        th = derived_thresholds(prototype(), config=ContrastConfig.quick(), cache_dir=args.cache)
-        config = dataclasses.replace(config, thresholds=th)
-    res = table1(None, config, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
-    print(markdown_table(res["rows"]), file=out)
-    print(file=out)
-    print(markdown_table(res["rows"], ("psnr", "flip"), with_paper=False), file=out)
-    print(file=out)
-    for o in res["ordering"].values():
-        print(claim_summary(o), file=out)
-    options.write_json(options.json_target(args), res)
-    if args.plot:
-        picture_sheet(options.output_path(args.plot, "--plot"), size=config.size)
-    return 0
-
-
-def register_cli(subparsers) -> None:
-    """Add ``quality`` to ``gazelayer evaluate``."""
-    p = options.add_command(
-        subparsers,
-        "quality",
-        help="image quality per architecture (Table 1, Figs. 9, 10)",
-        description="MSE (0-255), SSIM, PSNR and FLIP of every display (ours given a volume, ours with a "
-        "simulated tracker through the frame planner, both with and without the diffraction limit, "
-        "varifocal, static light field, conventional) on the built-in and Middlebury scenes, three focus "
-        "distances and three uncertainties (Table 1), beside the paper's numbers, with every cell "
-        "checked against its claim; --plot writes the Fig. 9 picture sheet.",
-    )
-    add_sweep_arguments(p)
-    p.add_argument(
-        "--derived-thresholds",
-        action="store_true",
-        help="use the mode thresholds derived by the contrast study (converged budget) instead of the paper's",
-    )
-    p.add_argument("--window-px", type=int, default=None, help="evaluated window side in px (quick: 160)")
-    options.add_middlebury_scale(p)
-    p.set_defaults(func=_run)

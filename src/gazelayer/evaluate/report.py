@@ -22,7 +22,8 @@ import time
 import traceback
 
 from gazelayer import atomic
-from gazelayer.evaluate import contrast, convergence, diffraction, quality, resolution
+from gazelayer.evaluate import contrast, convergence, diffraction, pictures, quality, resolution
+from gazelayer.evaluate.names import REPORT_STUDIES
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.optics import prototype
 
@@ -639,7 +640,7 @@ def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
 
 
 def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
-    res = quality.picture_sheet(out / "fig9.png", "candle", offsets=cfg["sheet_offsets"], size=cfg["sheet"])
+    res = pictures.picture_sheet(out / "fig9.png", "candle", offsets=cfg["sheet_offsets"], size=cfg["sheet"])
     doc.img(
         "fig9.png",
         f"Fig. 9: perceived images and SSIM maps, scene (c), true focus {res['true_dpt']:.2f} dpt, "
@@ -675,10 +676,10 @@ def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
 
 
 def _fig10(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
-    res = quality.offset_curves(
+    res = pictures.offset_curves(
         None, "candle", 1.0, cfg["fig10_half_widths"], cfg["fig10_offsets"], cfg["curves"], **run
     )
-    quality.plot_fig10(res, out / "fig10.png")
+    pictures.plot_fig10(res, out / "fig10.png")
     doc.img(
         "fig10.png",
         f"Fig. 10: PSNR / SSIM / FLIP versus focus offset for several volume sizes, scene (c), "
@@ -849,17 +850,19 @@ def _fig14(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     ]
 
 
+#: the function of every study of :data:`gazelayer.evaluate.names.REPORT_STUDIES`, by name.
+_FUNCTIONS = {
+    "diffraction": _diffraction,
+    "contrast": _contrast,
+    "quality": _quality,
+    "fig9": _fig9,
+    "fig10": _fig10,
+    "resolution": _fig11,
+    "init_order": _fig13,
+    "runtime": _fig14,
+}
 #: ``(name, title, function)`` of every study, in the report's order.
-_STUDIES = [
-    ("diffraction", "Diffraction-limited view volume (Sec. 5.1, Fig. 7)", _diffraction),
-    ("contrast", "Contrast and mode thresholds at equal compute (Sec. 5.2, Fig. 8)", _contrast),
-    ("quality", "Image quality (Sec. 5.3, Table 1)", _quality),
-    ("fig9", "Picture sheet (Fig. 9)", _fig9),
-    ("fig10", "Quality versus focus offset (Fig. 10)", _fig10),
-    ("resolution", "Front-layer resolution (Sec. 5.4, Fig. 11)", _fig11),
-    ("init_order", "Initialisation order (Sec. 5.6, Fig. 13)", _fig13),
-    ("runtime", "Runtime (Sec. 5.7, Fig. 14)", _fig14),
-]
+_STUDIES = [(name, title, _FUNCTIONS[name]) for name, title in REPORT_STUDIES.items()]
 
 
 def build_report(

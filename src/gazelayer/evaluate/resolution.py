@@ -11,12 +11,10 @@ ground truth is reported per front resolution (the same cases as :mod:`.quality`
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 
 from gazelayer import atomic
 from gazelayer.certify import Solver
-from gazelayer.cli import options
 from gazelayer.evaluate import convergence
 from gazelayer.evaluate.quality import CASE_VERSION, QualityConfig, case_base, quality_case, window_at
 from gazelayer.evaluate.setup import StudySize
@@ -24,7 +22,7 @@ from gazelayer.evaluate.sweep import run_cases
 from gazelayer.focus import ModeThresholds
 from gazelayer.optics import DisplaySpec, PanelSpec, prototype
 
-__all__ = ["with_front_ratio", "resolution_study", "plot_fig11", "register_cli"]
+__all__ = ["with_front_ratio", "resolution_study", "plot_fig11"]
 
 
 def with_front_ratio(display: DisplaySpec, ratio: float) -> DisplaySpec:
@@ -130,40 +128,3 @@ def plot_fig11(result: dict, path) -> None:
     ax.legend(fontsize=7)
     with atomic.replacing(path) as tmp:  # a full disk leaves no half-written figure
         fig.savefig(tmp, dpi=110)
-
-
-def _run(args: argparse.Namespace) -> int:
-    out = options.report_stream(args)
-    size = {
-        "quick": QualityConfig.quick().size,
-        "full": QualityConfig.full().size,
-        "tiny": StudySize(n_px=24, ntf_iterations=5, max_views_side=5),
-    }[args.size]
-    res = resolution_study(size=size, scheduler=args.scheduler, cache_dir=args.cache, workers=args.workers)
-    print("front/back ratio: " + " ".join(f"{r:g}" for r in res["ratios"]), file=out)
-    for c in res["curves"]:
-        print(
-            f"volume {2 * c['half_width_dpt']:.2f} dpt, offset {c['offset_dpt']:+.2f} dpt: "
-            + " ".join(f"{v:.2f}" for v in c["psnr"])
-            + " dB",
-            file=out,
-        )
-    options.write_json(options.json_target(args), res)
-    if args.plot:
-        plot_fig11(res, options.output_path(args.plot, "--plot"))
-    return 0
-
-
-def register_cli(subparsers) -> None:
-    """Add ``resolution`` to ``gazelayer evaluate``."""
-    from gazelayer.evaluate.setup import add_sweep_arguments
-
-    p = options.add_command(
-        subparsers,
-        "resolution",
-        help="PSNR versus front-layer resolution (Fig. 11)",
-        description="PSNR of the confidence-driven display versus the front panel's resolution for two "
-        "volume sizes and several focus offsets (Sec. 5.4, Fig. 11).",
-    )
-    add_sweep_arguments(p)
-    p.set_defaults(func=_run)

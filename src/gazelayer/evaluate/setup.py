@@ -9,14 +9,12 @@ planner with ``PlannerConfig.mode`` set.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 from dataclasses import dataclass
 
 from gazelayer import displays
 from gazelayer.certify import Solver
-from gazelayer.cli import options
 from gazelayer.displays import DisplayKind
 from gazelayer.evaluate import convergence
 from gazelayer.focus import ModeThresholds
@@ -31,7 +29,6 @@ __all__ = [
     "spec_to_dict",
     "spec_from_dict",
     "offsets_dpt",
-    "add_sweep_arguments",
 ]
 
 
@@ -148,29 +145,3 @@ def spec_from_dict(d: dict | None) -> DisplaySpec:
     return DisplaySpec(
         PanelSpec(**d.pop("front")), PanelSpec(**d.pop("back")), eye=EyeModel(**d.pop("eye")), **d
     )
-
-
-def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
-    """The options every sweep study shares: size, scheduler, cache, workers, json, plot."""
-    p.add_argument(
-        "--quick",
-        dest="size",
-        action="store_const",
-        const="quick",
-        default="quick",
-        help="quick size (default)",
-    )
-    p.add_argument(
-        "--full", dest="size", action="store_const", const="full", help="the full size (hours on a CPU)"
-    )
-    p.add_argument("--tiny", dest="size", action="store_const", const="tiny", help="a tiny smoke size")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the cases on this Dask scheduler")
-    p.add_argument("--cache", metavar="DIR", help="per-case result cache (an interrupted sweep resumes)")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="local worker processes (default 1: in this process; with N > 1 set OMP_NUM_THREADS=cores/N)",
-    )
-    options.add_json(p)
-    options.add_plot(p, "the figure")
