@@ -6,6 +6,7 @@ import argparse
 import json
 
 from gazelayer.cli import options
+from gazelayer.cli.studies._sweep import add_size_and_workers
 from gazelayer.evaluate.names import REPORT_STUDIES
 
 STUDIES = tuple(REPORT_STUDIES)
@@ -50,30 +51,12 @@ def register(subparsers) -> None:
     options.add_out(
         p, required=True, what="report.md, report.html, results.json, the figures and the case cache"
     )
-    p.add_argument(
-        "--quick",
-        dest="size",
-        action="store_const",
-        const="quick",
-        default="quick",
-        help="quick size: minutes on a 2-core CPU (default)",
-    )
-    p.add_argument(
-        "--full",
-        dest="size",
-        action="store_const",
-        const="full",
-        help="full size: hours on a CPU (use a GPU or --scheduler)",
-    )
-    p.add_argument(
-        "--tiny", dest="size", action="store_const", const="tiny", help="smoke-test size (about a minute)"
-    )
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the sweeps on this Dask scheduler")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="local worker processes (default 1: in this process; with N > 1 set OMP_NUM_THREADS=cores/N)",
+    add_size_and_workers(
+        p,
+        quick="quick size: minutes on a 2-core CPU (default)",
+        full="full size: hours on a CPU (use a GPU or --scheduler)",
+        tiny="smoke-test size (about a minute)",
+        scheduler="run the sweeps on this Dask scheduler",
     )
     p.add_argument(
         "--studies",
