@@ -53,7 +53,7 @@ def register(subparsers) -> None:
     )
     add_size_and_workers(
         p,
-        quick="quick size: minutes on a 2-core CPU (default)",
+        quick="quick size (default): about 2-3 h on a 2-core CPU, most of it the certificates' references",
         full="full size: hours on a CPU (use a GPU or --scheduler)",
         tiny="smoke-test size (about a minute)",
         scheduler="run the sweeps on this Dask scheduler",
