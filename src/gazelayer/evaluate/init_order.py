@@ -78,6 +78,32 @@ def _certificates(scene, fits) -> list[dict]:
     return out
 
 
+def _content_range(depth_dpt: torch.Tensor, far_dpt: float, near_dpt: float) -> dict:
+    """The depth range of the window's content (dpt) and the share of it inside the volume."""
+    inside = (depth_dpt >= far_dpt - 1e-6) & (depth_dpt <= near_dpt + 1e-6)
+    return {
+        "min": float(depth_dpt.min()),
+        "max": float(depth_dpt.max()),
+        "inside": float(inside.float().mean()),
+    }
+
+
+def _check_arguments(orders: list, center_dpt: float, half_width_dpt: float, **counts) -> None:
+    """:func:`run_init_order`'s arguments: ``orders`` positive ints, each ``counts`` entry
+    ``name=(value, least)`` an int of at least ``least``, a volume of positive half-width whose far
+    end is at 0 dpt or beyond; ``ValueError`` naming the first that is not."""
+    if not orders or any(isinstance(m, bool) or not isinstance(m, int) or m < 1 for m in orders):
+        raise ValueError(f"orders must be positive ints, got {orders!r}")
+    for name, (v, low) in counts.items():
+        if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
+    if not (half_width_dpt > 0 and center_dpt - half_width_dpt >= 0):
+        raise ValueError(
+            f"need half_width_dpt > 0 and center_dpt - half_width_dpt >= 0, got "
+            f"center_dpt={center_dpt!r}, half_width_dpt={half_width_dpt!r}"
+        )
+
+
 def run_init_order(
     scene_name: str = "shelf",
     n_px: int = 128,
@@ -120,22 +146,16 @@ def run_init_order(
         same reference beside its row), ``render_ms`` and the paper's figure at m = 10.
     """
     orders = list(orders)
-    if not orders or any(isinstance(m, bool) or not isinstance(m, int) or m < 1 for m in orders):
-        raise ValueError(f"orders must be positive ints, got {orders!r}")
-    for name, v, low in (
-        ("n_px", n_px, 8),
-        ("refine_iterations", refine_iterations, 1),
-        ("ntf_iterations", ntf_iterations, 1),
-        ("n_eval", n_eval, 2),
-        ("repeats", repeats, 1),
-    ):
-        if isinstance(v, bool) or not isinstance(v, int) or v < low:
-            raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
-    if not (half_width_dpt > 0 and center_dpt - half_width_dpt >= 0):
-        raise ValueError(
-            f"need half_width_dpt > 0 and center_dpt - half_width_dpt >= 0, got "
-            f"center_dpt={center_dpt!r}, half_width_dpt={half_width_dpt!r}"
-        )
+    _check_arguments(
+        orders,
+        center_dpt,
+        half_width_dpt,
+        n_px=(n_px, 8),
+        refine_iterations=(refine_iterations, 1),
+        ntf_iterations=(ntf_iterations, 1),
+        n_eval=(n_eval, 2),
+        repeats=(repeats, 1),
+    )
     dev = torch.device(device)
     whole = prototype()
     near, far = center_dpt + half_width_dpt, center_dpt - half_width_dpt
@@ -202,11 +222,7 @@ def run_init_order(
         "front_dpt": near,
         "back_dpt": far,
         "window": win.to_dict(),
-        "content_dpt": {
-            "min": float(content.min()),
-            "max": float(content.max()),
-            "inside": float(((content >= far - 1e-6) & (content <= near + 1e-6)).float().mean()),
-        },
+        "content_dpt": _content_range(content, far, near),
         "eval_focus_dpt": eval_dpt.tolist(),
         "device": device_name(dev),
         "repeats": repeats,

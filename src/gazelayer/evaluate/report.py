@@ -14,7 +14,6 @@ Cases are cached per case under ``DIR/cache``, so an interrupted report resumes.
 
 from __future__ import annotations
 
-import html
 import json
 import os
 import pathlib
@@ -22,8 +21,10 @@ import time
 import traceback
 
 from gazelayer import atomic
-from gazelayer.evaluate import contrast, convergence, diffraction, pictures, quality, resolution
+from gazelayer.evaluate import contrast, diffraction, quality, resolution
 from gazelayer.evaluate.names import REPORT_STUDIES
+from gazelayer.evaluate.report_doc import Doc, convergence_text, md_table, not_converged, value_text
+from gazelayer.evaluate.report_quality import fig9_section, fig10_section, quality_section
 from gazelayer.evaluate.setup import StudySize
 from gazelayer.optics import prototype
 
@@ -108,83 +109,12 @@ SIZES = {
 }
 
 
-class _Doc:
-    """Blocks rendered to Markdown and to HTML."""
-
-    def __init__(self) -> None:
-        self.blocks: list[tuple] = []
-
-    def h(self, level: int, text: str) -> None:
-        self.blocks.append(("h", level, text))
-
-    def p(self, text: str) -> None:
-        self.blocks.append(("p", text))
-
-    def table(self, md: str) -> None:
-        self.blocks.append(("table", md))
-
-    def img(self, name: str, caption: str) -> None:
-        self.blocks.append(("img", name, caption))
-
-    def markdown(self) -> str:
-        out = []
-        for b in self.blocks:
-            if b[0] == "h":
-                out.append("#" * b[1] + " " + b[2])
-            elif b[0] == "p":
-                out.append(b[1])
-            elif b[0] == "table":
-                out.append(b[1])
-            else:
-                out.append(f"![{b[2]}]({b[1]})\n\n*{b[2]}*")
-        return "\n\n".join(out) + "\n"
-
-    def html(self, title: str) -> str:
-        out = [
-            f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
-            "<style>body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
-            "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
-            "img{max-width:100%}figcaption{font-style:italic;font-size:13px}</style></head><body>",
-        ]
-        for b in self.blocks:
-            if b[0] == "h":
-                out.append(f"<h{b[1]}>{html.escape(b[2])}</h{b[1]}>")
-            elif b[0] == "p":
-                out.append(f"<p>{html.escape(b[1])}</p>")
-            elif b[0] == "table":
-                rows = [r for r in b[1].strip().splitlines() if not set(r) <= set("|-: ")]
-                cells = [[html.escape(c.strip()) for c in r.strip().strip("|").split("|")] for r in rows]
-                body = "".join(
-                    "<tr>"
-                    + "".join(f"<{'th' if i == 0 else 'td'}>{c}</{'th' if i == 0 else 'td'}>" for c in row)
-                    + "</tr>"
-                    for i, row in enumerate(cells)
-                )
-                out.append(f"<table>{body}</table>")
-            else:
-                out.append(
-                    f"<figure><img src='{html.escape(b[1])}'><figcaption>{html.escape(b[2])}</figcaption></figure>"
-                )
-        out.append("</body></html>")
-        return "\n".join(out)
-
-
-def _md_table(head: list[str], rows: list[list]) -> str:
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def _f(v, fmt: str = "{:.3f}", unit: str = "") -> str:
-    return "–" if v is None else fmt.format(v) + unit
-
-
 # ----------------------------------------------------------------------------------------------
 # the studies: each writes its section and returns (result, [summary rows])
 # a summary row: {"item", "paper", "ours", "setup", "verdict"}
 
 
-def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
+def _diffraction(doc: Doc, out: pathlib.Path, cfg: dict, run: dict):
     s = diffraction.prototype_summary()
     sens = diffraction.sensitivity()
     diffraction.plot_fig7(out / "fig7.png")
@@ -203,7 +133,7 @@ def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         "(a prediction). One constant changed at a time:"
     )
     doc.table(
-        _md_table(
+        md_table(
             ["parameter", "value", "largest gap (mm)", "front at 4 dpt (dpt)", "layers far (dpt)"],
             [
                 [
@@ -242,17 +172,7 @@ def _diffraction(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     return {"prototype": s, "sensitivity": sens}, summary
 
 
-def convergence_text(block: dict, what: str) -> str:
-    """A sentence on a study's ``"convergence"`` block (:func:`gazelayer.evaluate.convergence.sentence`)."""
-    return convergence.sentence(block, what)
-
-
-def _not_converged(res: dict, verdict: str) -> str:
-    """A summary row's verdict, prefixed by the study's "NOT CONVERGED" verdict when it has one."""
-    return f"{res['verdict']}; {verdict}" if res.get("verdict") else verdict
-
-
-def _contrast_certificates(doc: _Doc, res: dict) -> None:
+def _contrast_certificates(doc: Doc, res: dict) -> None:
     """Fig. 8's convergence sentences (one per run to the end) and the overshoot rule's effect."""
     for b in res["budgets"]:
         if "convergence" in b:
@@ -260,9 +180,9 @@ def _contrast_certificates(doc: _Doc, res: dict) -> None:
     over = res["budgets"][-1]["overshoot"]
     doc.p(
         f"Overshoot: the largest raw relative contrast is {over['max_raw_contrast']:.3f}; with the raw ratio the "
-        f"converged thresholds would be {_f(over['raw_thresholds_dpt']['varifocal'])} / "
-        f"{_f(over['raw_thresholds_dpt']['panel_aligned'])} dpt, scored {_f(res['thresholds_dpt']['varifocal'])} / "
-        f"{_f(res['thresholds_dpt']['panel_aligned'])} dpt."
+        f"converged thresholds would be {value_text(over['raw_thresholds_dpt']['varifocal'])} / "
+        f"{value_text(over['raw_thresholds_dpt']['panel_aligned'])} dpt, scored {value_text(res['thresholds_dpt']['varifocal'])} / "
+        f"{value_text(res['thresholds_dpt']['panel_aligned'])} dpt."
     )
 
 
@@ -294,9 +214,10 @@ def _fig8_summary(res: dict) -> list[dict]:
         {
             "item": "Fig. 8: varifocal best below",
             "paper": "0.08 dpt",
-            "ours": f"derived (certified): {_f(last['thresholds_dpt']['varifocal'])}; "
+            "ours": f"derived (certified): {value_text(last['thresholds_dpt']['varifocal'])}; "
             + ", ".join(
-                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['varifocal'])}" for b in res["budgets"]
+                f"{contrast.budget_label(b)}: {value_text(b['thresholds_dpt']['varifocal'])}"
+                for b in res["budgets"]
             ),
             "setup": "2-14 cpd (Nyquist), equal compute per budget, cost probe on this CPU",
             "verdict": verdict("varifocal", 0.08),
@@ -304,9 +225,9 @@ def _fig8_summary(res: dict) -> list[dict]:
         {
             "item": "Fig. 8: panel-aligned best below",
             "paper": "0.125 dpt",
-            "ours": f"derived (certified): {_f(last['thresholds_dpt']['panel_aligned'])}; "
+            "ours": f"derived (certified): {value_text(last['thresholds_dpt']['panel_aligned'])}; "
             + ", ".join(
-                f"{contrast.budget_label(b)}: {_f(b['thresholds_dpt']['panel_aligned'])}"
+                f"{contrast.budget_label(b)}: {value_text(b['thresholds_dpt']['panel_aligned'])}"
                 for b in res["budgets"]
             ),
             "setup": "as above",
@@ -316,7 +237,7 @@ def _fig8_summary(res: dict) -> list[dict]:
     return summary
 
 
-def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
+def _contrast(doc: Doc, out: pathlib.Path, cfg: dict, run: dict):
     config = cfg["contrast"]
     res = contrast.contrast_study(None, config, **run)
     contrast.plot_fig8(res, out / "fig8.png")
@@ -346,14 +267,14 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
                 contrast.budget_label(b),
                 fmt_it(it["panel_aligned"]),
                 fmt_it(it["layered"]),
-                _f(b["thresholds_dpt"]["varifocal"], unit=" dpt"),
-                _f(b["thresholds_dpt"]["panel_aligned"], unit=" dpt"),
+                value_text(b["thresholds_dpt"]["varifocal"], unit=" dpt"),
+                value_text(b["thresholds_dpt"]["panel_aligned"], unit=" dpt"),
                 "; ".join(b["threshold_notes"]) or "–",
                 ", ".join(f"{x:.3f}" for x in b["crossings"]["panel_aligned_vs_layered"]) or "none",
             ]
         )
     doc.table(
-        _md_table(
+        md_table(
             [
                 "budget",
                 f"PA iterations per σ ({', '.join(f'{s:g}' for s in sig)})",
@@ -369,10 +290,10 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     for b in (res["budgets"][0], *[b for b in res["budgets"] if b.get("to_tolerance")]):
         doc.p(f"Relative contrast at budget {contrast.budget_label(b)} (mean of the frequencies):")
         doc.table(
-            _md_table(
+            md_table(
                 ["display", *[f"σ={s:g}" for s in sig], "largest rise"],
                 [
-                    [c["display"], *[_f(v) for v in c["relative_contrast"]], f"{c['max_rise']:.3f}"]
+                    [c["display"], *[value_text(v) for v in c["relative_contrast"]], f"{c['max_rise']:.3f}"]
                     for c in b["curves"]
                 ],
             )
@@ -380,10 +301,10 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     last = res["budgets"][-1]
     doc.p("Per frequency, converged budget (forced modes):")
     doc.table(
-        _md_table(
+        md_table(
             ["display", "cpd", *[f"σ={s:g}" for s in sig]],
             [
-                [c["display"], f, *[_f(v) for v in vals]]
+                [c["display"], f, *[value_text(v) for v in vals]]
                 for c in last["curves"]
                 if c["display"].startswith("ours_")
                 for f, vals in c["per_cpd"].items()
@@ -409,14 +330,14 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     doc.p("One setting changed at a time (thresholds in dpt, varifocal / panel-aligned; – : none in range):")
     variants = [v["variant"] for v in res["budgets"][0]["sensitivity"]]
     doc.table(
-        _md_table(
+        md_table(
             ["budget", "as run", *variants],
             [
                 [
                     contrast.budget_label(b),
-                    f"{_f(b['thresholds_dpt']['varifocal'])} / {_f(b['thresholds_dpt']['panel_aligned'])}",
+                    f"{value_text(b['thresholds_dpt']['varifocal'])} / {value_text(b['thresholds_dpt']['panel_aligned'])}",
                     *[
-                        f"{_f(v['thresholds_dpt']['varifocal'])} / {_f(v['thresholds_dpt']['panel_aligned'])}"
+                        f"{value_text(v['thresholds_dpt']['varifocal'])} / {value_text(v['thresholds_dpt']['panel_aligned'])}"
                         for v in b["sensitivity"]
                     ],
                 ]
@@ -430,313 +351,6 @@ def _contrast(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     return res, _fig8_summary(res)
 
 
-def _quality_tracked(doc: _Doc, all_rows: list[dict]) -> None:
-    """Table 1's tracked rows: how the planner used the tracker, beside the given-volume row."""
-    tracked = [r for r in all_rows if r["display"].startswith("ours_tracked")]
-    given = {
-        (r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"]): r["mse"]
-        for r in all_rows
-        if r["display"] == "ours"
-    }
-    if tracked:
-        doc.p(
-            "The tracked rows: how the planner used the tracker (mean volume near - far, share of draws with the true focus inside, modes):"
-        )
-        doc.table(
-            _md_table(
-                [
-                    "window",
-                    "row",
-                    "scene",
-                    "focus",
-                    "σ (accuracy)",
-                    "volume (dpt)",
-                    "inside",
-                    "modes",
-                    "MSE",
-                    "ours MSE",
-                ],
-                [
-                    [
-                        f"{r['window_px']} px",
-                        r["display"],
-                        r["scene"],
-                        r["focus"],
-                        f"{r['uncertainty_dpt']:g} ({r['accuracy_deg']:g} deg)",
-                        f"{r['volume_dpt']:.2f}",
-                        f"{r['inside']:.0%}",
-                        ", ".join(f"{k} {v}" for k, v in r["modes"].items()),
-                        f"{r['mse']:.2f}",
-                        _f(
-                            given.get((r["window_px"], r["scene"], r["focus"], r["uncertainty_dpt"])),
-                            "{:.2f}",
-                        ),
-                    ]
-                    for r in tracked
-                ],
-            )
-        )
-
-
-def _quality_variants(doc: _Doc, results: list[dict]) -> None:
-    """Table 1's claim with one setting changed at a time (the offsets), per window size."""
-    # one setting changed: the offsets (the ends only), per window size
-    variants = []
-    for res in results:
-        n = res["config"]["size"]["n_px"]
-        m = res["config"]["size"]["n_offsets"]
-        if m >= 3:
-            keep = [0, m - 1]
-            sub = [
-                dict(
-                    r,
-                    mse=sum(r["per_offset"]["mse"][i] for i in keep) / 2,
-                    ssim=sum(r["per_offset"]["ssim"][i] for i in keep) / 2,
-                )
-                if len(r["per_offset"]["mse"]) == m
-                else r
-                for r in res["rows"]
-            ]
-            o = quality.ordering(sub)
-            variants.append(
-                [
-                    f"{n} px",
-                    f"offsets ±σ only (2 of {m})",
-                    f"{o['best_mse']} / {o['cells']}",
-                    f"{o['best_ssim']} / {o['cells']}",
-                ]
-            )
-        o = res["ordering"]["ours"] if "ours" in res["ordering"] else None
-        if o:
-            variants.append(
-                [f"{n} px", "as run", f"{o['best_mse']} / {o['cells']}", f"{o['best_ssim']} / {o['cells']}"]
-            )
-    doc.p("One setting changed at a time (ours, cells where it is best):")
-    doc.table(_md_table(["window", "variant", "lowest MSE", "highest SSIM"], variants))
-
-
-def _quality(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
-    results = [quality.table1(None, c, **run) for c in cfg["quality"]]
-    for r in results:
-        doc.p(convergence_text(r["convergence"], f"Table 1 at {r['config']['size']['n_px']} px"))
-    main = results[0]
-    size = cfg["quality"][0].size
-    sizes = [r["config"]["size"]["n_px"] for r in results]
-    doc.p(
-        f"Windows of {' and '.join(f'{n} px' for n in sizes)} of the full 1440-px field at the prototype's pitch "
-        "(the paper: whole images). One gaze per focus: the front / centre / back true foci come from the whole "
-        "scene's depth (95th and 5th percentiles in dpt and their midpoint); the gaze goes to a textured surface at "
-        "that depth (a 160-px search window), and the evaluated window is centred on it. NTF at most "
-        f"{size.ntf_iterations} iterations, at most {size.max_views_side} pupil views per side in the decompositions "
-        f"(the judging eye is never capped), {size.n_offsets} offsets in ±σ. Ours, tracked: a simulated 1 / 2 / 3 deg "
-        "tracker through the frame planner (U, its weights, the 95 % volume, the mode). Diffraction-limited: the "
-        f"planner's volume cut to a panel gap of {main['max_gap_m'] * 1e3:.2f} mm (Sec. 5.1). Rows per window size: "
-        + "; ".join(f"{r['config']['size']['n_px']} px: {', '.join(r['config']['rows'])}" for r in results)
-        + ". Each cell is ours "
-        "(paper). Static LF and conventional ignore the inferred focus, so their rows do not change with σ."
-    )
-    lines = [["scene", "focus", "looked for (dpt)", "true focus (dpt)", "gaze (deg)"]]
-    body = []
-    for name, wins in main["windows"].items():
-        for f, w in wins.items():
-            body.append(
-                [
-                    quality.SCENE_LABELS.get(name, name),
-                    f,
-                    f"{w['target_dpt']:.2f}",
-                    f"{w['focus_dpt']:.2f}",
-                    f"({w['gaze_deg'][0]:+.1f}, {w['gaze_deg'][1]:+.1f})",
-                ]
-            )
-    doc.table(_md_table(lines[0], body))
-    all_rows = [r for res in results for r in res["rows"]]
-    doc.table(quality.markdown_table(all_rows))
-    doc.table(quality.markdown_table(main["rows"], ("psnr", "flip"), with_paper=False))
-    claims = []
-    for res in results:
-        n = res["config"]["size"]["n_px"]
-        for o in res["ordering"].values():
-            claims.append(
-                [f"{n} px", o["ours"], f"{o['best_mse']} / {o['cells']}", f"{o['best_ssim']} / {o['cells']}"]
-            )
-            for v in o["versus"].values():
-                claims[-1].append(f"MSE {v['mse']}, SSIM {v['ssim']}")
-    doc.p("The paper's claim, ours best in every cell (lowest MSE, highest SSIM), cell by cell:")
-    doc.table(
-        _md_table(
-            [
-                "window",
-                "row",
-                "lowest MSE",
-                "highest SSIM",
-                "≥ varifocal (cells)",
-                "≥ static LF",
-                "≥ conventional",
-            ],
-            claims,
-        )
-    )
-    findings = []
-    for res in results:
-        n = res["config"]["size"]["n_px"]
-        focus = {(r["scene"], r["focus"]): r["focus_dpt"] for r in res["rows"]}
-        for e in res["ordering"].get("ours", {"exceptions": []})["exceptions"]:
-            findings.append(
-                [
-                    f"{n} px",
-                    quality.SCENE_LABELS.get(e["scene"], e["scene"]),
-                    f"{e['focus']} ({focus[(e['scene'], e['focus'])]:.2f} dpt)",
-                    f"{e['uncertainty_dpt']:g}",
-                    e["metric"],
-                    f"{e['ours']:.3f}",
-                    f"{e['versus']} {e['other']:.3f}",
-                ]
-            )
-    if findings:
-        doc.p("Findings: every cell where ours (the paper's given-volume row) is not the best:")
-        doc.table(_md_table(["window", "scene", "focus", "σ", "metric", "ours", "better"], findings))
-    _quality_tracked(doc, all_rows)
-    _quality_variants(doc, results)
-    summary = []
-    for res in results:
-        n = res["config"]["size"]["n_px"]
-        o = res["ordering"].get("ours")
-        if not o:
-            continue
-        full = o["best_both"] == o["cells"]
-        summary.append(
-            {
-                "item": f"Table 1 ({n}-px windows): ours best in every cell",
-                "paper": "all 27 cells (36 with Middlebury)",
-                "ours": f"MSE {o['best_mse']}/{o['cells']}, SSIM {o['best_ssim']}/{o['cells']}",
-                "setup": f"{n}-px windows around the gaze (paper: whole 1440-px images), solver "
-                f"{res['config']['size']['solver']}",
-                "verdict": _not_converged(
-                    res,
-                    "reproduced"
-                    if full
-                    else f"differs in {o['cells'] - o['best_both']} cells (listed as findings)",
-                ),
-            }
-        )
-    for res in results:
-        for key, label in (
-            ("ours_tracked", "tracked"),
-            ("ours_clamped", "diffraction-limited"),
-            ("ours_tracked_clamped", "tracked, diffraction-limited"),
-        ):
-            o = res["ordering"].get(key)
-            if o:
-                summary.append(
-                    {
-                        "item": f"Table 1 ({res['config']['size']['n_px']}-px windows): ours, {label}, best",
-                        "paper": "not in the paper",
-                        "ours": f"MSE {o['best_mse']}/{o['cells']}, SSIM {o['best_ssim']}/{o['cells']}",
-                        "setup": f"{res['config']['size']['n_px']}-px windows",
-                        "verdict": "beyond the paper",
-                    }
-                )
-    return {"tables": results}, summary
-
-
-def _fig9(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
-    res = pictures.picture_sheet(out / "fig9.png", "candle", offsets=cfg["sheet_offsets"], size=cfg["sheet"])
-    doc.img(
-        "fig9.png",
-        f"Fig. 9: perceived images and SSIM maps, scene (c), true focus {res['true_dpt']:.2f} dpt, "
-        f"{cfg['sheet'].n_px}-px window",
-    )
-    doc.p(convergence_text(res["convergence"], "Fig. 9's fits"))
-    best, worst = res["ssim"]["ours best"], res["ssim"]["ours worst"]
-    others = [
-        max(res["ssim"][k][i] for k in ("conventional", "varifocal", "static_lf")) for i in range(len(best))
-    ]
-    ok_best = all(b > o for b, o in zip(best, others))
-    return res, [
-        {
-            "item": "Fig. 9: ours best beats the others at every offset",
-            "paper": "yes (qualitative)",
-            "ours": "SSIM " + ", ".join(f"{b:.3f} vs {o:.3f}" for b, o in zip(best, others)),
-            "setup": f"{cfg['sheet'].n_px}-px window of scene (c), solver {res['solver']}",
-            "verdict": _not_converged(res, "reproduced" if ok_best else "differs"),
-        },
-        {
-            "item": "Fig. 9: ours worst better only at the smallest offset",
-            "paper": "yes (qualitative)",
-            "ours": "SSIM " + ", ".join(f"{w:.3f} vs {o:.3f}" for w, o in zip(worst, others)),
-            "setup": "as above",
-            "verdict": _not_converged(
-                res,
-                "reproduced"
-                if (worst[0] > others[0] and not all(w > o for w, o in zip(worst, others)))
-                else "differs",
-            ),
-        },
-    ]
-
-
-def _fig10(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
-    res = pictures.offset_curves(
-        None, "candle", 1.0, cfg["fig10_half_widths"], cfg["fig10_offsets"], cfg["curves"], **run
-    )
-    pictures.plot_fig10(res, out / "fig10.png")
-    doc.img(
-        "fig10.png",
-        f"Fig. 10: PSNR / SSIM / FLIP versus focus offset for several volume sizes, scene (c), "
-        f"{res['true_dpt']:.2f} dpt, {cfg['curves'].n_px}-px window; dashed: the single-slice ceiling",
-    )
-    doc.p(convergence_text(res["convergence"], "Fig. 10's fits"))
-    doc.p(
-        f"PSNR (dB) of ours (solver {res['solver']}) beside its physical ceiling, the same two layers fitted "
-        "to the one slice the eye sees (solver ntf, converged budget): where the two agree, the display and "
-        "not the solver sets the limit; the rest of the gap is what the volume's other slices cost."
-    )
-    doc.table(_fig10_table(res))
-    inside = [
-        p
-        for c in res["curves"]
-        for e, p in zip(c["offset_dpt"], c["psnr"])
-        if abs(e) <= c["half_width_dpt"] + 1e-9
-    ]
-    low = min(inside) if inside else None
-    rising = []  # the PSNR at the offsets nearest the volume's bounds (inside) against the centre
-    for c in res["curves"]:
-        at = dict(zip(c["offset_dpt"], c["psnr"]))
-        inner = [e for e in at if 0 < abs(e) <= c["half_width_dpt"] + 1e-9]
-        if 0.0 in at and inner:
-            edge = max(abs(e) for e in inner)
-            rising.append(min(at[e] for e in inner if abs(abs(e) - edge) < 1e-9) > at[0.0])
-    return res, [
-        {
-            "item": "Fig. 10: PSNR ≥ 30 dB with the focus inside the volume",
-            "paper": "never below 30 dB",
-            "ours": f"lowest {_f(low, '{:.1f}')} dB",
-            "setup": f"{cfg['curves'].n_px}-px window, surface at {res['true_dpt']:.2f} dpt, solver {res['solver']}",
-            "verdict": _not_converged(res, "reproduced" if low is not None and low >= 30 else "differs"),
-        },
-        {
-            "item": "Fig. 10: quality rises towards the volume's bounds",
-            "paper": "yes",
-            "ours": f"bound > centre in {sum(rising)} of {len(rising)} volumes",
-            "setup": "as above",
-            "verdict": _not_converged(res, "reproduced" if rising and all(rising) else "differs"),
-        },
-    ]
-
-
-def _fig10_table(res: dict) -> str:
-    """Fig. 10's PSNR beside its single-slice ceiling: one row per volume, one column per offset."""
-    offsets = res["curves"][0]["offset_dpt"] if res["curves"] else []
-    rows = []
-    for c in res["curves"]:
-        top = c.get("ceiling", {}).get("psnr") or [None] * len(c["psnr"])
-        rows.append(
-            [f"{2 * c['half_width_dpt']:.1f} dpt"]
-            + [f"{v:.1f} / {'–' if t is None else f'{t:.1f}'}" for v, t in zip(c["psnr"], top)]
-        )
-    return _md_table(["volume", *(f"ε {e:+.1f}: ours / ceiling" for e in offsets)], rows)
-
-
 def _gap(g: float | None) -> str:
     return "–" if g is None else f"{100 * g:.3g} %"
 
@@ -745,7 +359,7 @@ def _at10(res: dict, key: str, field: str):
     return res[key][field][res["orders"].index(10)] if 10 in res["orders"] else None
 
 
-def _fig11(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
+def _fig11(doc: Doc, out: pathlib.Path, cfg: dict, run: dict):
     res = resolution.resolution_study(
         None, cfg["fig11_ratios"], cfg["fig11_half_widths"], cfg["fig11_offsets"], size=cfg["curves"], **run
     )
@@ -759,12 +373,12 @@ def _fig11(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
             "paper": "yes",
             "ours": f"monotone in {sum(mono)} of {len(mono)} curves",
             "setup": f"{cfg['curves'].n_px}-px window of scene (c), solver {res['solver']}",
-            "verdict": _not_converged(res, "reproduced" if all(mono) else "differs"),
+            "verdict": not_converged(res, "reproduced" if all(mono) else "differs"),
         }
     ]
 
 
-def _fig13(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
+def _fig13(doc: Doc, out: pathlib.Path, cfg: dict, run: dict):
     from gazelayer.evaluate import init_order
 
     res = init_order.run_init_order(**cfg["init_order"])
@@ -774,7 +388,7 @@ def _fig13(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
     doc.p(
         f"Scene (b), a {res['n_px']}-px window whose content lies at {c['min']:.3f}-{c['max']:.3f} dpt "
         f"({c['inside']:.0%} inside the 0.1-0.3 dpt volume), layers at 0.1 and 0.3 dpt, PSNR averaged over "
-        f"{len(res['eval_focus_dpt'])} focus distances across the volume. At m = 10: {_f(at10, '{:.2f}')} dB; "
+        f"{len(res['eval_focus_dpt'])} focus distances across the volume. At m = 10: {value_text(at10, '{:.2f}')} dB; "
         f"NTF to convergence (solver {res['ntf']['solver']}, {res['ntf']['iterations']} it.): "
         f"{res['ntf']['psnr_db']:.2f} dB; Eq. 4 for k = {res['ntf_k']['iterations']} (solver {res['ntf_k']['solver']}): "
         f"{res['ntf_k']['psnr_db']:.2f} dB, {_gap(res['ntf_k']['gap'])} above the optimum; the closed form refined by k "
@@ -789,28 +403,28 @@ def _fig13(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
         {
             "item": "Fig. 13: PSNR at m = 10",
             "paper": "38.65 dB",
-            "ours": f"{_f(at10, '{:.2f}')} dB",
+            "ours": f"{value_text(at10, '{:.2f}')} dB",
             "setup": f"our rendering of scene (b), {res['n_px']}-px window inside the volume",
             "verdict": ("reproduced" if close else "differs") + " (rule: within 1 dB)",
         },
         {
             "item": "Fig. 13: closed form about as good as iterative NTF",
             "paper": "roughly the same",
-            "ours": f"{_f(at10, '{:.2f}')} vs {res['ntf']['psnr_db']:.2f} dB",
+            "ours": f"{value_text(at10, '{:.2f}')} vs {res['ntf']['psnr_db']:.2f} dB",
             "setup": f"as above; NTF: solver {res['ntf']['solver']}",
-            "verdict": _not_converged(res, ("reproduced" if same else "differs") + " (rule: within 1 dB)"),
+            "verdict": not_converged(res, ("reproduced" if same else "differs") + " (rule: within 1 dB)"),
         },
     ]
 
 
-def _fig14(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
+def _fig14(doc: Doc, out: pathlib.Path, cfg: dict, run: dict):
     from gazelayer.evaluate import runtime
 
     res = runtime.runtime_study(progress=False, **cfg["runtime"])
     runtime.plot_fig14(res, out / "fig14.png")
     doc.p(f"Device: {res['device']}. The paper's numbers are for an NVIDIA RTX 6000 Ada at 1440 px.")
     doc.table(
-        _md_table(
+        md_table(
             [
                 "back px",
                 "volume (dpt)",
@@ -854,9 +468,9 @@ def _fig14(doc: _Doc, out: pathlib.Path, cfg: dict, run: dict):
 _FUNCTIONS = {
     "diffraction": _diffraction,
     "contrast": _contrast,
-    "quality": _quality,
-    "fig9": _fig9,
-    "fig10": _fig10,
+    "quality": quality_section,
+    "fig9": fig9_section,
+    "fig10": fig10_section,
     "resolution": _fig11,
     "init_order": _fig13,
     "runtime": _fig14,
@@ -904,7 +518,7 @@ def build_report(
     run = {"scheduler": scheduler, "workers": workers, "cache_dir": out / "cache", "progress": progress}
     load_start = os.getloadavg()
     t_wall, t_cpu = time.perf_counter(), time.process_time()
-    sections = _Doc()
+    sections = Doc()
     results, failed, seconds, summary = {}, {}, {}, []
     for name, title, fn in _STUDIES:
         if name not in chosen:
@@ -926,7 +540,7 @@ def build_report(
         seconds[name] = time.perf_counter() - t0
     wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
     load_end = os.getloadavg()
-    doc = _Doc()
+    doc = Doc()
     doc.h(1, f"gazelayer evaluation report ({size})")
     doc.p(
         f"Every number below comes from this package's own simulation of the prototype ({prototype().back.n_px} px "
@@ -935,7 +549,7 @@ def build_report(
         "reproduces it and by which rule."
     )
     doc.table(
-        _md_table(
+        md_table(
             ["figure / table", "paper", "ours", "set-up difference", "verdict"],
             [[s["item"], s["paper"], s["ours"], s["setup"], s["verdict"]] for s in summary],
         )
