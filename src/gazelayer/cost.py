@@ -49,6 +49,7 @@ from gazelayer.errors import CostError
 
 __all__ = [
     "Cost",
+    "env_limit",
     "counts_in_words",
     "CostError",
     "DEFAULT_MAX_BYTES",
@@ -195,13 +196,23 @@ def default_max_bytes() -> int:
     Raises:
         ValueError: the variable is set to something that is not a size.
     """
-    text = os.environ.get(MAX_MEMORY_ENV)
+    return env_limit(MAX_MEMORY_ENV, parse_bytes, DEFAULT_MAX_BYTES)
+
+
+def env_limit(variable: str, parse, default):
+    """The limit in ``$variable`` read by ``parse``, or ``default`` when it is unset or blank
+    (:func:`default_max_bytes`, :func:`gazelayer.time_cost.default_max_seconds`).
+
+    Raises:
+        ValueError: ``parse`` refused the variable's value (the message names the variable).
+    """
+    text = os.environ.get(variable)
     if text is None or not text.strip():
-        return DEFAULT_MAX_BYTES
+        return default
     try:
-        return parse_bytes(text)
+        return parse(text)
     except ValueError as exc:
-        raise ValueError(f"${MAX_MEMORY_ENV}: {exc}") from None
+        raise ValueError(f"${variable}: {exc}") from None
 
 
 def check(cost: Cost, max_bytes: int | None = None) -> Cost:

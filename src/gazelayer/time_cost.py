@@ -185,13 +185,7 @@ def default_max_seconds() -> float | None:
     Raises:
         ValueError: the variable is set to something that is not a time.
     """
-    text = os.environ.get(MAX_SECONDS_ENV)
-    if text is None or not text.strip():
-        return DEFAULT_MAX_SECONDS
-    try:
-        return parse_seconds(text)
-    except ValueError as exc:
-        raise ValueError(f"${MAX_SECONDS_ENV}: {exc}") from None
+    return cost.env_limit(MAX_SECONDS_ENV, parse_seconds, DEFAULT_MAX_SECONDS)
 
 
 def _format_seconds(s: float) -> str:
