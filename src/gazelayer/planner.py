@@ -92,6 +92,7 @@ __all__ = [
     "check_depth",
     "steps",
     "plan_cost",
+    "fit_cost",
     "run",
     "FIELD_SLACK_ACCURACIES",
 ]
@@ -522,21 +523,31 @@ def plan_cost(plan: Plan, scene: Scene) -> cost.Cost:
     rendering = cost.focal_stack_cost(hw, scene.depth_range_dpt, focus, scene.pitch_rad, eye)
     if plan.mode is Mode.VARIFOCAL:
         return rendering
-    cfg = plan.config
-    settings = cfg.ntf if plan.mode is Mode.LAYERED else cfg.refine_settings
-    if plan.mode is Mode.PANEL_ALIGNED and cfg.panel_aligned_refine == 0:
+    fit = fit_cost(plan, scene)
+    if fit is None:
         return rendering
-    fit = decompose.fit_cost(
+    stack = cost.Cost("the focal stack", 4 * len(focus) * scene.color.shape[0] * hw[0] * hw[1])
+    return cost.Cost.peak(rendering, stack + fit)
+
+
+def fit_cost(plan: Plan, scene: Scene) -> cost.Cost | None:
+    """The NTF's memory in :func:`steps` for ``plan`` on ``scene``
+    (:func:`gazelayer.decompose.fit_cost` on the slices of positive weight, with the layers as
+    :func:`steps` sees them); ``None`` where no NTF runs (varifocal, panel-aligned without
+    refinement). :func:`plan_cost` and the command line's time estimate both rest on it."""
+    cfg = plan.config
+    if plan.mode is Mode.VARIFOCAL or (plan.mode is Mode.PANEL_ALIGNED and cfg.panel_aligned_refine == 0):
+        return None
+    hw = (scene.height, scene.width)
+    return decompose.fit_cost(
         _geometry(plan, scene),
         plan.display.front_hw(hw),
         hw,
-        [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
-        settings,
+        [f for f, w in zip(plan.stack_dpt.tolist(), plan.weights.tolist()) if w > 0],
+        cfg.ntf if plan.mode is Mode.LAYERED else cfg.refine_settings,
         channels=scene.color.shape[0],
         device_type=scene.color.device.type,
     )
-    stack = cost.Cost("the focal stack", 4 * len(focus) * scene.color.shape[0] * hw[0] * hw[1])
-    return cost.Cost.peak(rendering, stack + fit)
 
 
 def run(

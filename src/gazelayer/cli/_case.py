@@ -87,9 +87,8 @@ def plan_seconds(plan, scene):
     (:mod:`gazelayer.time_cost`): the depth-of-field image (varifocal), or the focal stack and the
     NTF's iterations on it (all of ``max_iterations``: an upper bound; panel-aligned: its
     refinement on two slices)."""
-    from gazelayer import decompose, time_cost
+    from gazelayer import planner, time_cost
     from gazelayer.focus import Mode
-    from gazelayer.layers import LayerGeometry
 
     eye, hw = plan.display.eye, (scene.height, scene.width)
     focus = [plan.focus_dpt] if plan.mode is Mode.VARIFOCAL else plan.stack_dpt.tolist()
@@ -97,18 +96,11 @@ def plan_seconds(plan, scene):
     rendering = time_cost.focal_stack_seconds(*args, depth_dpt=scene.depth_dpt)
     if plan.mode is Mode.VARIFOCAL:
         return rendering
+    fit = planner.fit_cost(plan, scene)
+    if fit is None:  # no NTF (panel-aligned without refinement: 0 iterations)
+        return rendering
     cfg = plan.config
-    settings = cfg.ntf if plan.mode is Mode.LAYERED else cfg.refine_settings
-    iterations = settings.max_iterations if plan.mode is Mode.LAYERED else cfg.panel_aligned_refine
-    fit = decompose.fit_cost(
-        LayerGeometry.of(plan.display, plan.front_dpt, plan.back_dpt),
-        plan.display.front_hw(hw),
-        hw,
-        [f for f, w in zip(focus, plan.weights.tolist()) if w > 0],
-        settings,
-        channels=scene.color.shape[0],
-        device_type=scene.color.device.type,
-    )
+    iterations = cfg.ntf.max_iterations if plan.mode is Mode.LAYERED else cfg.panel_aligned_refine
     return rendering + time_cost.ntf_seconds(fit, iterations, scene.color.shape[0])
 
 
