@@ -7,6 +7,9 @@
 * ``cells``: two patterned, blurred layers (uniform noise and smooth patterns, float64): PSNR of
   the accurate eye with ``n`` cells per side, of its default, and of Eq. 1's grid, against 48 cells
   per side.
+* ``relative``: the frame that moves with one layer against the present frame, out of the web
+  viewer's view volume: each frame's default against its own limit, the limits' agreement, and
+  the time of one perceive at 256 px.
 * ``mismatch``: patterns fitted by NTF with Eq. 1's grid, with the accurate eye at its fitting cell
   size (``decompose.FIT_CELL_PX``) and at the judging eye's (``layers.CELL_PX``), judged by the
   accurate eye: PSNR averaged over 7 focus distances across the volume against the ground truth,
@@ -14,6 +17,7 @@
 
     OMP_NUM_THREADS=1 python benchmarks/eye_accuracy.py mtf
     OMP_NUM_THREADS=1 python benchmarks/eye_accuracy.py cells
+    OMP_NUM_THREADS=1 python benchmarks/eye_accuracy.py relative
     OMP_NUM_THREADS=1 python benchmarks/eye_accuracy.py mismatch --sizes 64 128
 """
 
@@ -137,6 +141,101 @@ def cells(n: int = 64) -> None:
             print(" | ".join(row))
 
 
+def _band_limited(shape, generator, band_cpp: float = 0.28) -> torch.Tensor:
+    """Noise with every frequency below ``band_cpp`` (cycles/px along each axis), mean 0.5."""
+    x = torch.rand(*shape, generator=generator, dtype=torch.float64)
+    fy = torch.fft.fftfreq(shape[-2], dtype=torch.float64)[:, None].abs()
+    fx = torch.fft.fftfreq(shape[-1], dtype=torch.float64)[None].abs()
+    y = torch.fft.ifft2(torch.fft.fft2(x) * ((fy < band_cpp) & (fx < band_cpp))).real
+    return 0.5 + 0.1 * y / y.std()
+
+
+def _present(model: layers.StackModel, front, back, n_side=None) -> torch.Tensor:
+    """``model``'s slice 0 with every slice in the present frame (its rule's cells, or ``n_side``)."""
+    if n_side is None:
+        cc = [
+            layers.accurate._signed_coc(model.geometry, model.back_hw, model.back_hw, d, model.focus_dpt[0])
+            for d in (model.geometry.front_dpt, model.geometry.back_dpt)
+        ]
+        present, _ = layers.relative.relative_measures(
+            cc, layers.accurate._scales(model.front_hw, model.back_hw)
+        )
+        n_side = layers.cell_side(*present)
+    m = layers.StackModel.create(
+        model.geometry,
+        model.front_hw,
+        model.back_hw,
+        model.focus_dpt,
+        n_side=n_side,
+        dtype=model.offsets_m[0].dtype,
+    )
+    return layers.accurate.AccurateSampler.for_model(m, relative_frame=False).perceive(front, back)[0], n_side
+
+
+def relative(n: int = 128, timing_px: int = 256, focus=(0.0, 0.9, 2.5, 3.5, 4.8)) -> None:
+    """The frame that moves with one layer (``gazelayer.layers.relative``) against the present
+    frame, out of the view volume of the web viewer's layers (1.57 / 1.40 dpt): PSNR of each
+    frame's default against its own limit (24 cells per side relative, 40 present), the two limits'
+    agreement, and ms per perceive at ``timing_px`` (one thread, min of 5, float32)."""
+    import time
+
+    fov = n * PITCH
+    geo = layers.LayerGeometry(1.57, 1.40, fov)
+    g = torch.Generator().manual_seed(0)
+    patterns = {
+        "band-limited noise": (_band_limited((3, n // 2, n // 2), g), _band_limited((3, n, n), g)),
+        "smooth": (
+            _smooth(torch.rand(3, n // 2, n // 2, generator=g, dtype=torch.float64), 1.0),
+            _smooth(torch.rand(3, n, n, generator=g, dtype=torch.float64), 2.0),
+        ),
+        "uniform noise": (
+            torch.rand(3, n // 2, n // 2, generator=g, dtype=torch.float64),
+            torch.rand(3, n, n, generator=g, dtype=torch.float64),
+        ),
+    }
+    big = layers.LayerGeometry(1.57, 1.40, timing_px * PITCH)
+    fb = (torch.rand(3, timing_px // 2, timing_px // 2), torch.rand(3, timing_px, timing_px))
+
+    def best_ms(f) -> float:
+        f()
+        times = []
+        for _ in range(5):
+            t = time.perf_counter()
+            f()
+            times.append(time.perf_counter() - t)
+        return 1e3 * min(times)
+
+    for f in focus:
+        model = layers.StackModel.create(geo, (n // 2, n // 2), (n, n), [f], dtype=torch.float64)
+        rel = model.sampler.slices[0].relative
+        frame = (
+            f"relative (reference {'front' if rel.ref == 0 else 'back'})" if rel is not None else "present"
+        )
+        fine = layers.StackModel.create(geo, (n // 2, n // 2), (n, n), [f], n_side=24, dtype=torch.float64)
+        timed = layers.StackModel.create(big, (timing_px // 2,) * 2, (timing_px,) * 2, [f])
+        cc = [layers.accurate._signed_coc(big, timed.back_hw, timed.back_hw, d, f) for d in (1.57, 1.40)]
+        side = layers.cell_side(
+            *layers.relative.relative_measures(cc, layers.accurate._scales(timed.front_hw, timed.back_hw))[0]
+        )
+        present_model = layers.StackModel.create(big, timed.front_hw, timed.back_hw, [f], n_side=side)
+        present_sampler = layers.accurate.AccurateSampler.for_model(present_model, relative_frame=False)
+        ms = best_ms(lambda: timed.perceive(*fb)), best_ms(lambda: present_sampler.perceive(*fb))
+        print(
+            f"focus {f} dpt: {frame}, {model.sides[0]} cells per side; at {timing_px} px "
+            f"{timed.sides[0]} vs {side} per side, {ms[0]:.1f} vs {ms[1]:.1f} ms (x{ms[1] / ms[0]:.2f})"
+        )
+        for name, (front, back) in patterns.items():
+            ours = model.perceive(front, back)[0]
+            limit_rel = fine.perceive(front, back)[0] if rel is not None else None
+            present, p_side = _present(model, front, back)
+            limit_present, _ = _present(model, front, back, 40)
+            row = f"  {name}: present n={p_side} {_psnr(present, limit_present):.1f} dB"
+            if limit_rel is not None:
+                row += f" | relative n={model.sides[0]} {_psnr(ours, limit_rel):.1f} dB"
+                row += f" | limits agree to {_psnr(limit_rel, limit_present):.1f} dB"
+            print(row, flush=True)
+
+
 def mismatch(sizes, half_widths, iterations: int = 30) -> None:
     variants = (
         ("Eq. 1", PupilSampling.EQ1, decompose.FIT_CELL_PX),
@@ -176,6 +275,7 @@ def main() -> None:
     m.add_argument("--rho", type=float, nargs="+", default=[0.31, 0.19])
     m.add_argument("--coc", type=float, nargs="+", default=[0.0, 0.1, 0.4, 0.5, 0.55, 0.9, 1.2, 2.0, 3.0])
     sub.add_parser("cells")
+    sub.add_parser("relative")
     mm = sub.add_parser("mismatch")
     mm.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
     mm.add_argument("--half-widths", type=float, nargs="+", default=[0.15, 0.3])
@@ -185,6 +285,8 @@ def main() -> None:
         mtf(args.rho, args.coc)
     elif args.what == "cells":
         cells()
+    elif args.what == "relative":
+        relative()
     else:
         mismatch(args.sizes, args.half_widths)
 

@@ -70,6 +70,20 @@ def _front_many_cells():
     )  # 6 cells per side
 
 
+def _front_relative_frame():
+    # focus far beyond both layers: the slices in the frame that moves with the back (relative.py)
+    back = torch.rand(2, 24, 24)
+    return layers.front_operator(
+        back, (2, 12, 12), layers.LayerGeometry(1.6, 1.3, _FOV), torch.tensor([0.2, 1.45, 4.0])
+    )
+
+
+def _back_relative_frame_front_reference():
+    # equal grids, focus nearer than the front: the front is the reference layer
+    front = torch.rand(1, 16, 16)
+    return layers.back_operator(front, (1, 16, 16), layers.LayerGeometry(1.6, 1.3, _FOV), torch.tensor([3.5]))
+
+
 CASES = {
     "front_stack": _front_stack,
     "back_stack": _back_stack,
@@ -78,5 +92,7 @@ CASES = {
     "front_stack_eq1": _front_stack_eq1,
     "back_stack_eq1_nonsquare": _back_stack_eq1_nonsquare,
     "back_transparent_front": _back_transparent_front,
+    "front_relative_frame": _front_relative_frame,
+    "back_relative_frame_front_reference": _back_relative_frame_front_reference,
     "front_many_cells": _front_many_cells,
 }

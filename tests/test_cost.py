@@ -155,7 +155,9 @@ def case(n):
         return est, lambda: render.focal_stack(sc, cfg["focus"])
     fr = n // 2
     d = optics.prototype().window(n)
-    focus = torch.linspace(cfg["back"], cfg["front"], cfg["slices"], dtype=torch.float64)
+    focus = torch.tensor(cfg["focus"], dtype=torch.float64) if "focus" in cfg else torch.linspace(
+        cfg["back"], cfg["front"], cfg["slices"], dtype=torch.float64
+    )
     stack, w = torch.rand(len(focus), 3, n, n), torch.full((len(focus),), 1 / len(focus))
     g = layers.LayerGeometry(cfg["front"], cfg["back"], d.fov_rad)
     est = decompose.fit_cost(g, (fr, fr), (n, n), focus.tolist(), decompose.NTFSettings.paper())
@@ -171,6 +173,14 @@ print(json.dumps({"estimate": est.bytes, "peak": kb("VmHWM") - before}))
 MEASURED = {
     "focal stack, 4 slices": {"kind": "stack", "scene": "hall", "n": 128, "focus": [0.5, 1.0, 2.0, 3.0]},
     "NTF, layers 0.8 and 5 dpt": {"kind": "ntf", "n": 64, "front": 5.0, "back": 0.8, "slices": 12},
+    # focus far beyond layers 0.3 dpt apart: slices in the frame that moves with one layer
+    "NTF, relative frame": {
+        "kind": "ntf",
+        "n": 96,
+        "front": 1.6,
+        "back": 1.3,
+        "focus": [0.1, 0.6, 1.45, 2.6, 4.5],
+    },
 }
 MEASURED_SLOW = {
     "focal stack, 21 slices": {

@@ -545,3 +545,170 @@ class TestAccuratePassesMatchReference:
             torch.set_num_threads(before)
         for one, two in zip(*out):
             torch.testing.assert_close(one, two, atol=1e-12 * float(one.abs().max()), rtol=0)
+
+
+# ----------------------------------------------------------------------------------------------
+# the accurate eye in the frame that moves with one layer (layers/relative.py)
+
+
+def _relative_reference(model: layers.StackModel, front, back, n: int) -> torch.Tensor:
+    """Slice ``n`` of a model in the relative frame written out as printed (docstring of
+    ``gazelayer.layers.relative``): ``sum_v a_v A_v[(P_v x_O) x_R] + E_R[(K_d x_O) x_R] + (E' x_O)(K_R x_R)``,
+    every cell's filter built from its own shift and box, one view at a time; float64,
+    differentiable."""
+    g, grid = model.geometry, model.sampler.grid
+    (h, w), p, (fh, fw) = grid.hw, grid.pad, grid.fft_hw
+    x = (_up(front, (h, w)).double(), back.double())
+    ref = model.sampler.slices[n].relative.ref
+    f = model.focus_dpt[n]
+    cc = [layers.accurate._signed_coc(g, (h, w), (h, w), d, f) for d in (g.front_dpt, g.back_dpt)]
+    c_r, c_o = cc[ref], cc[1 - ref]
+    d = (c_o[0] - c_r[0], c_o[1] - c_r[1])
+
+    def pad(img):
+        return F.pad(img[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
+
+    def conv(full, transfer):  # a real convolution on the padded grid
+        return torch.fft.irfft2(torch.fft.rfft2(full) * transfer, s=(fh, fw))
+
+    def crop(full):
+        return full[..., p : p + h, p : p + w]
+
+    def disc(c):
+        return optics.disc_transfer_at(*grid.even, (abs(c[0]), abs(c[1])))
+
+    cells = optics.pupil_cells(model.sides[n])
+    box = lambda c: [ty[:, None] * tx[None, :] for ty, tx in zip(*grid.cell_factors(cells, c))]  # noqa: E731
+    a_views, p_views = box(c_r), box(d)
+    x_o, x_r = pad(x[1 - ref]), pad(x[ref])
+    k_r, k_o, k_d = disc(c_r), disc(c_o), disc(d)
+    e_r = k_r - sum(a * t for a, t in zip(cells.area, a_views))
+    e_prime = k_o - sum(a * ta * tp for a, ta, tp in zip(cells.area, a_views, p_views)) - e_r * k_d
+    out = sum(a * conv(conv(x_o, tp) * x_r, ta) for a, ta, tp in zip(cells.area, a_views, p_views))
+    out = out + conv(conv(x_o, k_d) * x_r, e_r)
+    return crop(out) + crop(conv(x_o, e_prime)) * crop(conv(x_r, k_r))
+
+
+class TestRelativeFrame:
+    """Far from both layers the accurate eye works in the frame that moves with one of them, with
+    fewer cells (``gazelayer.layers.relative``)."""
+
+    GEOMETRY = layers.LayerGeometry(1.6, 1.3, FOV)  # 0.3 dpt apart: 4.2 retinal px of difference
+    FOCUS = torch.tensor([0.2, 1.45, 2.6, 4.0])  # beyond the back, between, nearer than the front
+
+    def _model(self, front_hw=(16, 16), **kw):
+        return layers.StackModel.create(
+            self.GEOMETRY, front_hw, (32, 32), self.FOCUS, dtype=torch.float64, **kw
+        )
+
+    def test_frame_and_cells_per_slice(self):
+        model = self._model()
+        refs = [s.relative.ref if s.relative is not None else None for s in model.sampler.slices]
+        assert refs[1] is None and all(
+            r is not None for r in refs[::2]
+        )  # between the layers: the present frame
+        g, scales = self.GEOMETRY, layers.accurate._scales((16, 16), (32, 32))
+        for n, f in enumerate(self.FOCUS.tolist()):
+            cc = [layers.accurate._signed_coc(g, (32, 32), (32, 32), d, f) for d in (g.front_dpt, g.back_dpt)]
+            present, rel = layers.relative.relative_measures(cc, scales)
+            own = [optics.coc_px(1.6, f, PITCH_FRONT), optics.coc_px(1.3, f, PITCH_BACK)]
+            assert present == pytest.approx(own, rel=1e-9)  # each circle in its own layer's pixels
+            want = layers.cell_side(*(present if rel is None else rel[1]))
+            assert model.sides[n] == want
+            if rel is not None:  # the relative frame needs fewer cells than the present frame would
+                assert want <= layers.cell_side(*present) and want < 8
+
+    @pytest.mark.parametrize("front_hw", [(16, 16), (32, 32)], ids=["front half res", "equal grids"])
+    @pytest.mark.parametrize("small_chunks", [False, True], ids=["one call", "1 filter per call"])
+    def test_perceive_and_adjoints_match_the_printed_formula(self, monkeypatch, front_hw, small_chunks):
+        model = self._model(front_hw)
+        if small_chunks:
+            monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 1)
+        refs = {s.relative.ref for s in model.sampler.slices if s.relative is not None}
+        assert refs == ({1} if front_hw == (16, 16) else {0, 1})  # both references are exercised
+        front, back = _rand(2, *front_hw, seed=3).double(), _rand(2, 32, 32, seed=4).double()
+        rel = [n for n, s in enumerate(model.sampler.slices) if s.relative is not None]
+        got = model.perceive(front, back)
+        vf, vb = model.layer_views(layers.Layer.FRONT, front), model.layer_views(layers.Layer.BACK, back)
+        kept = model.perceive_views(vf, vb)
+        for n in rel:
+            want = _relative_reference(model, front, back, n)
+            assert (got[n] - want).abs().max() < 1e-12 and (kept[n] - want).abs().max() < 1e-12
+        y = torch.randn(
+            2, len(self.FOCUS), 2, 32, 32, generator=torch.Generator().manual_seed(5), dtype=torch.float64
+        )
+        for layer, fixed, views in ((layers.Layer.FRONT, back, vb), (layers.Layer.BACK, front, vf)):
+            per_slice = model.adjoint_views(layer, views, y, per_slice=True)
+            assert torch.allclose(model.adjoint(layer, fixed, y), per_slice.sum(1), rtol=0, atol=1e-12)
+            for n in rel:
+                for gi in range(2):
+                    x = (front if layer is layers.Layer.FRONT else back).clone().requires_grad_(True)
+                    pair = (x, back) if layer is layers.Layer.FRONT else (front, x)
+                    (grad,) = torch.autograd.grad((_relative_reference(model, *pair, n) * y[gi, n]).sum(), x)
+                    assert (per_slice[gi, n] - grad).abs().max() < 1e-11 * float(grad.abs().max())
+
+    @pytest.mark.parametrize("constant", ["front", "back"])
+    def test_exact_through_a_constant_layer(self, constant):
+        # the residuals make it the true disc blur of the other layer, as in the present frame
+        model = self._model()
+        front, back = _rand(3, 16, 16, seed=6), _rand(3, 32, 32, seed=7)
+        for n, f in enumerate(self.FOCUS.tolist()):
+            if model.sampler.slices[n].relative is None:
+                continue
+            if constant == "front":
+                got = model.perceive(torch.full_like(front, 0.7), back)[n]
+                want = 0.7 * render.disc_blur(back, optics.coc_px(1.3, f, PITCH_BACK))
+            else:
+                got = model.perceive(front, torch.full_like(back, 0.4))[n]
+                want = 0.4 * render.disc_blur(_up(front), optics.coc_px(1.6, f, PITCH_BACK))
+            assert torch.allclose(got, want, atol=1e-5)
+            nearly = _nearly_ones(3, 16, 16) if constant == "front" else _nearly_ones(3, 32, 32)
+            args = (0.7 * nearly, back) if constant == "front" else (front, 0.4 * nearly)
+            assert torch.allclose(model.perceive(*args)[n], want, atol=1e-5)
+
+    def test_converges_to_the_present_frames_limit(self):
+        # smooth patterns (the band where both frames' transfer functions are exact): more cells
+        # in either frame approach the same image; the relative frame's default is nearer that
+        # limit than the present frame's default would be
+        n = 64
+        fov = optics.prototype().window(n).fov_rad
+        geometry = layers.LayerGeometry(1.57, 1.40, fov)  # the web viewer's layers
+        y, x = torch.meshgrid(torch.linspace(0, 1, n), torch.linspace(0, 1, n), indexing="ij")
+        front = 0.5 + 0.3 * torch.sin(2 * math.pi * 3 * x[::2, ::2]) * torch.cos(
+            2 * math.pi * 2 * y[::2, ::2]
+        )
+        back = 0.5 + 0.3 * torch.cos(2 * math.pi * 4 * x + 1.0) * torch.sin(2 * math.pi * 3 * y)
+        front, back = front[None].double(), back[None].double()
+
+        def model(focus, **kw):
+            return layers.StackModel.create(
+                geometry, (n // 2, n // 2), (n, n), [focus], dtype=torch.float64, **kw
+            )
+
+        def psnr(a, b):
+            return -10 * math.log10(float(((a - b) ** 2).mean()))
+
+        for focus in (0.2, 3.5):
+            default = model(focus)
+            assert default.sampler.slices[0].relative is not None
+            limit_present = self._present(geometry, (n // 2, n // 2), (n, n), focus, front, back, 32)
+            relative_fine = model(focus, n_side=16).perceive(front, back)[0]
+            assert psnr(relative_fine, limit_present) > 80
+            present_default = self._present(geometry, (n // 2, n // 2), (n, n), focus, front, back, None)
+            assert (
+                psnr(default.perceive(front, back)[0], limit_present)
+                > psnr(present_default, limit_present) - 3
+            )
+
+    @staticmethod
+    def _present(geometry, front_hw, back_hw, focus, front, back, n_side):
+        """The same slice in the present frame, with ``n_side`` cells or its own rule's."""
+        if n_side is None:
+            cc = [
+                layers.accurate._signed_coc(geometry, back_hw, back_hw, d, focus)
+                for d in (geometry.front_dpt, geometry.back_dpt)
+            ]
+            present, _ = layers.relative.relative_measures(cc, layers.accurate._scales(front_hw, back_hw))
+            n_side = layers.cell_side(*present)
+        m = layers.StackModel.create(geometry, front_hw, back_hw, [focus], n_side=n_side, dtype=torch.float64)
+        return layers.accurate.AccurateSampler.for_model(m, relative_frame=False).perceive(front, back)[0]

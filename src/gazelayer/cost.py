@@ -70,6 +70,7 @@ __all__ = [
     "CELL_PX",
     "CELL_COC_CAP_PX",
     "cell_side",
+    "cell_measure",
     "signed_coc_px",
     "fourier_grid",
     "depth_bin_dpt",
@@ -268,17 +269,28 @@ temporaries not modelled (measured peaks came to 0.77-1.1 of the modelled buffer
 ``tests/test_cost.py``)."""
 
 
-def cell_side(front_coc_px: float, back_coc_px: float, cell_px: float | None = None) -> int:
-    """Pupil cells per side of the accurate model for circles of confusion of ``front_coc_px`` and
-    ``back_coc_px`` pixels (each in its own layer's pixels): ``ceil(sqrt(c1 c2) / cell_px)`` with
-    each ``c`` capped at :data:`CELL_COC_CAP_PX`, at least 1 (one cell when either layer is in
-    focus: then the model is exact). ``cell_px`` defaults to :data:`CELL_PX`."""
+def cell_measure(front_coc_px: float, back_coc_px: float) -> float:
+    """The geometric mean (px) of two circles of confusion, each capped at :data:`CELL_COC_CAP_PX`:
+    what :func:`cell_side` divides by the cells' size (and what the accurate eye compares to choose
+    its frame, :func:`gazelayer.layers.relative.reference_layer`)."""
     from gazelayer.checks import real_number
 
     c1 = min(real_number("front_coc_px", front_coc_px, nonnegative=True), CELL_COC_CAP_PX)
     c2 = min(real_number("back_coc_px", back_coc_px, nonnegative=True), CELL_COC_CAP_PX)
+    return math.sqrt(c1 * c2)
+
+
+def cell_side(front_coc_px: float, back_coc_px: float, cell_px: float | None = None) -> int:
+    """Pupil cells per side of the accurate model for circles of confusion of ``front_coc_px`` and
+    ``back_coc_px`` pixels (each in its own layer's pixels): ``ceil(sqrt(c1 c2) / cell_px)`` with
+    each ``c`` capped at :data:`CELL_COC_CAP_PX` (:func:`cell_measure`), at least 1 (one cell when
+    either layer is in focus: then the model is exact). ``cell_px`` defaults to :data:`CELL_PX`.
+    In the frame that moves with one layer (:mod:`gazelayer.layers.relative`) the two arguments
+    are the layers' difference and the reference layer's circle."""
+    from gazelayer.checks import real_number
+
     size = CELL_PX if cell_px is None else real_number("cell_px", cell_px, positive=True)
-    return max(1, math.ceil(math.sqrt(c1 * c2) / size - 1e-9))
+    return max(1, math.ceil(cell_measure(front_coc_px, back_coc_px) / size - 1e-9))
 
 
 def signed_coc_px(

@@ -21,7 +21,9 @@ Two ways to take the mean over the pupil (:class:`PupilSampling`):
   *exactly* the true disc blur of the other, :func:`gazelayer.render.disc_blur` (the front blurred on the
   retina's grid after its resampling: what the eye sees of the front panel), at every circle of
   confusion down to zero; with the eye focused on a layer it is exactly ``p_i * disc_blur(p_j)``.
-  With both layers patterned and blurred it is second-order accurate in the cells' size.
+  With both layers patterned and blurred it is second-order accurate in the cells' size. Far
+  from both layers a slice is computed in the frame that moves with one layer (:mod:`.relative`),
+  where the cells need only resolve the difference of the two layers' circles of confusion.
 * ``EQ1``: the paper's Eq. 1, the pupil sampled on the grid :func:`gazelayer.optics.pupil_offsets_m`
   of :func:`gazelayer.optics.pupil_side` points per side from the largest circle of confusion,
   each view a bilinear shift. Fast, but biased exactly where the paper's decisions live: below
@@ -52,7 +54,8 @@ for the perceive and adjoint that follow (one set of FFTs per pattern and NTF ha
 
 The package: :mod:`.geometry` (:class:`LayerGeometry`, :class:`PupilSampling`, the
 :class:`PupilSampler` protocol both eyes implement, :class:`LayerViews`), :mod:`.eq1` (Eq. 1's
-eye), :mod:`.accurate` (the accurate eye), :mod:`.shifts` (translations shared by both),
+eye), :mod:`.accurate` (the accurate eye), :mod:`.relative` (its frame that moves with one layer),
+:mod:`.fourier` (its Fourier grid), :mod:`.shifts` (translations shared by both),
 :mod:`.model` (:class:`StackModel`, :func:`perceive`, the operators' factories),
 :mod:`.operators` (:class:`LayerOperator`) and :mod:`.autograd` (the differentiable model: the
 backward pass of :func:`perceive` and :meth:`StackModel.perceive` is the exact adjoint).

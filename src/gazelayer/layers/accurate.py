@@ -14,7 +14,6 @@ blurred it is second-order accurate in the cells' size.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
@@ -23,6 +22,9 @@ import torch.nn.functional as F
 
 from gazelayer import cost, optics
 from gazelayer.cost import cell_side, fourier_grid, signed_coc_px
+from gazelayer.layers import relative
+from gazelayer.layers.fourier import FourierGrid as _Grid
+from gazelayer.layers.fourier import complex_dtype as _complex
 from gazelayer.layers.geometry import (
     _C64,
     _F32,
@@ -86,11 +88,6 @@ _IN_FOCUS_PX = optics.IN_FOCUS_PX
 # its views need no transform, and the other layer's cell views drop out.
 
 
-def _complex(dtype: torch.dtype) -> torch.dtype:
-    """The complex dtype of a real one (complex64 for float32)."""
-    return torch.complex128 if dtype == torch.float64 else torch.complex64
-
-
 def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float):
     """Signed circle of confusion ``(y, x)`` in pixels of the layer: ``pupil (D - D_f) / pitch``
     (:func:`gazelayer.cost.signed_coc_px`, which the cost model sizes the work with)."""
@@ -98,94 +95,10 @@ def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, 
 
 
 @dataclass(frozen=True, eq=False)
-class _Grid:
-    """One layer's Fourier domain: its ``(h, w)``, replicate padding ``pad`` (top/left; the rest of
-    the FFT size at the bottom/right) and FFT size ``fft_hw``, with the DFT and warped frequencies
-    (float64) along y (full) and x (``rfft`` half)."""
-
-    hw: tuple[int, int]
-    pad: int
-    fft_hw: tuple[int, int]
-    freq: tuple[torch.Tensor, torch.Tensor]  # DFT frequencies (y, x)
-    even: tuple[torch.Tensor, torch.Tensor]
-    odd: tuple[torch.Tensor, torch.Tensor]
-
-    @staticmethod
-    def create(hw, max_coc_px: float, device) -> _Grid:
-        pad, (fh, fw) = fourier_grid(hw, max_coc_px)  # as the cost model sizes it
-        ey, oy = optics.transfer_frequencies(fh, device=device)
-        ex, ox = optics.transfer_frequencies(fw, half=True, device=device)
-        freq = (
-            torch.fft.fftfreq(fh, dtype=torch.float64, device=device),
-            torch.fft.rfftfreq(fw, dtype=torch.float64, device=device),
-        )
-        return _Grid(tuple(hw), pad, (fh, fw), freq, (ey, ex), (oy, ox))
-
-    @property
-    def plane(self) -> int:
-        """Complex values of one half spectrum."""
-        return self.fft_hw[0] * (self.fft_hw[1] // 2 + 1)
-
-    def spectrum(self, x: torch.Tensor) -> torch.Tensor:
-        """``rfft2`` of ``x`` ``(..., h, w)`` replicate-padded to the FFT size."""
-        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
-        lead = x.shape[:-2]
-        padded = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
-        return torch.fft.rfft2(padded).reshape(*lead, fh, fw // 2 + 1)
-
-    def spectrum_into(self, x: torch.Tensor, ws: Workspace, name: tuple) -> torch.Tensor:
-        """:meth:`spectrum` of ``x`` ``(C, h, w)`` computed in ``ws``'s buffers ``name`` (the same
-        values: the replicate padding written by copies, the transform with ``out=``); the result
-        is a workspace buffer, valid until the next call with ``name``."""
-        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
-        buf, _ = ws.get((*name, "padded"), (*x.shape[:-2], fh, fw), x)
-        buf[..., p : p + h, p : p + w] = x
-        buf[..., :p, p : p + w] = x[..., :1, :]
-        buf[..., p + h :, p : p + w] = x[..., -1:, :]
-        buf[..., :, :p] = buf[..., :, p : p + 1]
-        buf[..., :, p + w :] = buf[..., :, p + w - 1 : p + w]
-        out, _ = ws.get((*name, "spectrum"), (*x.shape[:-2], fh, fw // 2 + 1), x, _complex(x.dtype))
-        return torch.fft.rfft2(buf, out=out)
-
-    def crop(self, full: torch.Tensor) -> torch.Tensor:
-        (h, w), p = self.hw, self.pad
-        return full[..., p : p + h, p : p + w]
-
-    def fold_into(self, dst: torch.Tensor, full: torch.Tensor) -> None:
-        """Add the adjoint of the replicate padding of ``full`` ``(..., Fh, Fw)`` onto ``dst``
-        ``(..., h, w)``: the interior, and every padded row and column onto its edge pixel."""
-        (h, w), p = self.hw, self.pad
-        dst += full[..., p : p + h, p : p + w]
-        dst[..., 0, :] += full[..., :p, p : p + w].sum(-2)
-        dst[..., -1, :] += full[..., p + h :, p : p + w].sum(-2)
-        for col, side in ((0, full[..., :p].sum(-1)), (-1, full[..., p + w :].sum(-1))):  # (..., Fh)
-            dst[..., col] += side[..., p : p + h]
-            dst[..., 0, col] += side[..., :p].sum(-1)
-            dst[..., -1, col] += side[..., p + h :].sum(-1)
-
-    def cell_factors(self, cells: optics.PupilCells, coc_yx) -> tuple[torch.Tensor, torch.Tensor]:
-        """The separable transfer functions of every cell on this layer, ``(V, Fh)`` along y and
-        ``(V, Fw // 2 + 1)`` along x (complex128): for a circle of confusion ``coc_yx`` (signed
-        pixels), shift by ``centre * coc`` (integer part exact, fraction by the odd warped phase)
-        and box blur of ``width * |coc|`` (at the even warped frequency)."""
-        out = []
-        for axis, (centre, width) in enumerate(
-            ((cells.centre_y, cells.width_y), (cells.centre_x, cells.width_x))
-        ):
-            c = coc_yx[axis]
-            dev = self.freq[axis].device
-            shift = (centre * c).to(dev)[:, None]
-            whole = torch.round(shift)
-            phase = 2 * math.pi * (self.freq[axis][None] * whole + self.odd[axis][None] * (shift - whole))
-            box = torch.sinc(self.even[axis][None] * (width.to(dev)[:, None] * abs(c)))
-            out.append(torch.polar(torch.ones_like(phase), phase) * box)
-        return out[0], out[1]
-
-
-@dataclass(frozen=True, eq=False)
 class _CellSlice:
     """One focus distance of the accurate model. ``moving[i]``: layer ``i`` (0 front, 1 back) is
-    out of focus. Both moving: the cells (``area``, separable ``factors`` per layer, complex) and
+    out of focus. In the relative frame (``relative``): the cells' ``area`` and that frame's
+    filters, no filters of either layer's own. Both moving: the cells (``area``, separable ``factors`` per layer, complex) and
     each layer's true disc ``disc`` (real): the ``V + 1`` filters per layer and pair
     weights ``weights`` of the form above. One moving: its disc, one filter of weight 1. None: the
     plain product."""
@@ -196,6 +109,13 @@ class _CellSlice:
     factors: tuple | None = None  # ((ty, tx) front, (ty, tx) back)
     disc: tuple = (None, None)
     weights: tuple[float, ...] = ()
+    #: the slice in the frame that moves with one layer (:mod:`.relative`), or ``None``
+    relative: relative.RelativeSlice | None = None
+
+    def filtered(self, i: int) -> bool:
+        """Whether layer ``i`` has filtered views of its own in this slice (out of focus, and the
+        slice in the present frame)."""
+        return self.moving[i] and self.relative is None
 
     @property
     def n_views(self) -> int:
@@ -249,6 +169,17 @@ def _retinal_cocs(model: StackModel) -> list[list[tuple[float, float]]]:
     ]
 
 
+def _scales(front_hw, back_hw) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Each layer's own pixels per retinal (back) pixel, ``((y, x) front, (y, x) back)``."""
+    return (front_hw[0] / back_hw[0], front_hw[1] / back_hw[1]), (1.0, 1.0)
+
+
+def _reference(cc, scales) -> int | None:
+    """The reference layer of a slice in the relative frame, or ``None`` (the present frame; and
+    always where a layer is in focus: one exact view)."""
+    return relative.reference_layer(cc, scales) if all(_moving(cc)) else None
+
+
 def _largest(cocs) -> float:
     """The largest circle of confusion (px) of :func:`_retinal_cocs` (0 for none)."""
     return max([abs(v) for cc in cocs for c in cc for v in c] + [0.0])
@@ -284,14 +215,17 @@ class AccurateSampler:
     )
 
     @staticmethod
-    def for_model(model: StackModel) -> AccurateSampler:
-        """The transfer functions of ``model``'s slices, computed once (on its device and dtype)."""
+    def for_model(model: StackModel, relative_frame: bool = True) -> AccurateSampler:
+        """The transfer functions of ``model``'s slices, computed once (on its device and dtype).
+        ``relative_frame=False`` keeps every slice in the present frame (for comparisons: the
+        model's cells per side are then used as they are)."""
         u = model.offsets_m[0]
         device, dtype, sides = u.device, u.dtype, model.sides
         retina = model.back_hw
         cocs = _retinal_cocs(model)
         grid = _Grid.create(retina, _largest(cocs), device)
         cdtype = _complex(dtype)
+        scales = _scales(model.front_hw, retina)
         slices = []
         for n, (cc, side) in enumerate(zip(cocs, sides)):
             moving = _moving(cc)
@@ -306,6 +240,11 @@ class AccurateSampler:
                 continue
             cells = optics.pupil_cells(side)
             area = cells.area.to(device)
+            ref = _reference(cc, scales) if relative_frame else None
+            if ref is not None:
+                rel = relative.RelativeSlice.create(grid, cells, cc, ref, dtype)
+                slices.append(_CellSlice(n, moving, area.to(dtype), disc=disc, relative=rel))
+                continue
             factors = tuple(tuple(t.to(cdtype) for t in grid.cell_factors(cells, cc[i])) for i in range(2))
             weights = tuple(cells.area.tolist()) + (2.0 - float(cells.area.sum()),)
             slices.append(_CellSlice(n, moving, area.to(dtype), factors, disc, weights))
@@ -313,10 +252,10 @@ class AccurateSampler:
         for i in range(2):
             k, row = 0, []
             for s in slices:
-                row.append(k if s.moving[i] else None)
-                k += s.n_filters if s.moving[i] else 0
+                row.append(k if s.filtered(i) else None)
+                k += s.n_filters if s.filtered(i) else 0
             starts.append(tuple(row))
-        counts = tuple(sum(s.n_filters for s in slices if s.moving[i]) for i in range(2))
+        counts = tuple(sum(s.n_filters for s in slices if s.filtered(i)) for i in range(2))
         cached = 2 * sum(counts) * grid.plane * torch.empty((), dtype=cdtype).element_size()
         return AccurateSampler(
             grid,
@@ -335,7 +274,7 @@ class AccurateSampler:
         for i in range(2):
             stack = None
             for s in self.slices if self.keep else ():
-                if s.moving[i]:
+                if s.filtered(i):
                     t = s.transfers(i, 0, s.n_filters, False)
                     if stack is None:
                         stack = t.new_empty((self.counts[i], *t.shape[1:]))
@@ -352,7 +291,7 @@ class AccurateSampler:
             if stack is None:
                 out.append(None)
                 continue
-            c = [w for s in self.slices if s.moving[i] for w in s.weights]
+            c = [w for s in self.slices if s.filtered(i) for w in s.weights]
             real = stack.real.dtype
             out.append(stack.conj() * torch.tensor(c, dtype=real, device=stack.device)[:, None, None])
         return tuple(out)
@@ -393,10 +332,15 @@ class AccurateSampler:
         _scatter_phases(out, rows, None, _axis_phases(w, ww, 0.0), w, 1, -1)
         return _replicate_pad_adjoint(out, 1).reshape(*lead, h, w)
 
+    @property
+    def _relative(self) -> list[_CellSlice]:
+        """The slices in the relative frame."""
+        return [s for s in self.slices if s.relative is not None]
+
     def _step(self, channels: int, device) -> int:
         """Filters per chunk: :func:`chunk_elements` complex values of one layer's spectra, at
         most one slice's (chunks may join the filters of several slices)."""
-        most = max([s.n_filters for s in self.slices] + [1])
+        most = max([s.n_filters for s in self.slices] + [s.relative.n_filters for s in self._relative] + [1])
         return max(1, min(most, chunk_elements(device) // (channels * self.grid.plane)))
 
     @staticmethod
@@ -456,7 +400,7 @@ class AccurateSampler:
         r = self.retinal(i, x)
         flat = _flat(x)
         pieces: list[list] = [[] for _ in self.slices]
-        runs = [(s.n, 0, s.n_filters) for s in self.slices if s.moving[i]]
+        runs = [(s.n, 0, s.n_filters) for s in self.slices if s.filtered(i)]
         if runs and not flat:
             spec = self.grid.spectrum(r)
             for chunk in self._pack(runs, self._step(r.shape[-3], r.device)):
@@ -485,8 +429,11 @@ class AccurateSampler:
     def _slice_image(self, s: _CellSlice, x, flat, disc_view, cell_views, out: torch.Tensor) -> None:
         """Slice ``s``'s retinal image into ``out`` from the layers on the retina ``x``, their
         constancy ``flat``, their disc views ``disc_view(i)`` and ``cell_views(k0, k1)``:
-        ``(views of layer 0, views of layer 1)`` of filters ``k0 .. k1 - 1`` (both moving)."""
-        if not any(s.moving):
+        ``(views of layer 0, views of layer 1)`` of filters ``k0 .. k1 - 1`` (both moving). A slice
+        in the relative frame is computed from ``x`` alone (:func:`.relative.image`)."""
+        if s.relative is not None:
+            out.copy_(relative.image(s.relative, self.grid, x, self._step(out.shape[0], out.device)))
+        elif not any(s.moving):
             torch.mul(x[0], x[1], out=out)
         elif not all(s.moving):
             i = 0 if s.moving[0] else 1
@@ -556,7 +503,7 @@ class AccurateSampler:
         j = 1 if layer is Layer.FRONT else 0
         r = self.retinal(j, fixed)
         flat = _flat(fixed)
-        filtered = not flat and any(s.moving[j] for s in self.slices)
+        filtered = not flat and any(s.filtered(j) for s in self.slices)
         # as views(): only if a filter reads it
         spec = self.grid.spectrum_into(r, self.workspace, ("adjoint", j)) if filtered else None
         kept = _Kept(r, flat, ())
@@ -603,8 +550,13 @@ class AccurateSampler:
         rows = n_slices if per_slice else 1
         acc = y.new_zeros((rows, g, c, h, w))
         runs = []
+        step = self._step(c, y.device)
         for s in self.slices:
-            if s.moving[i]:
+            if s.relative is not None:
+                acc[s.n if per_slice else 0] += relative.adjoint(
+                    s.relative, grid, i, fixed.retinal, y[:, s.n], step
+                )
+            elif s.moving[i]:
                 f = s.n_filters
                 cells_vanish = s.moving[j] and fixed.flat
                 runs.append((s.n, f - 1 if cells_vanish else 0, f))
@@ -613,7 +565,7 @@ class AccurateSampler:
                     y[:, s.n], (disc(s.n) if s.moving[j] else fixed.retinal)[None]
                 )
         acc_freq = None
-        chunks = list(self._pack(runs, self._step(c, y.device)))
+        chunks = list(self._pack(runs, step))
         sizes = [sum(b - a for _, a, b, _ in chunk) for chunk in chunks]
         ws, half = self.workspace, (grid.fft_hw[0], grid.fft_hw[1] // 2 + 1)
         if chunks:
@@ -653,18 +605,21 @@ class AccurateSampler:
         dtype,
     ) -> tuple[tuple[torch.Tensor, ...], tuple[int, ...]]:
         """The cells' centroids ``(M_n, 2)`` (m) of each slice and the cells per side:
-        ``n_side``, or :func:`gazelayer.cost.cell_side` of both layers' circles of confusion
-        (cells of ``cell_px``, default the judging eye's) capped by ``max_views_side``."""
+        ``n_side``, or :func:`gazelayer.cost.cell_side` of both layers' circles of confusion in
+        their own pixels (or, where the frame that moves with one layer needs fewer,
+        :func:`.relative.relative_measures`' pair; cells of ``cell_px``, default the judging
+        eye's) capped by ``max_views_side``."""
         sides = []
+        scales = _scales(front_hw, back_hw)
         for f in focus_dpt:
             if n_side is not None:
                 sides.append(n_side)
                 continue
-            c = [
-                max(abs(v) for v in _signed_coc(geometry, hw, back_hw, d, f))
-                for hw, d in ((front_hw, geometry.front_dpt), (back_hw, geometry.back_dpt))
+            cc = [
+                _signed_coc(geometry, back_hw, back_hw, d, f) for d in (geometry.front_dpt, geometry.back_dpt)
             ]
-            side = cell_side(*c, cell_px)
+            present, rel = relative.relative_measures(cc, scales)
+            side = cell_side(*(present if rel is None or not all(_moving(cc)) else rel[1]), cell_px)
             sides.append(side if max_views_side is None else min(side, max_views_side))
         offsets = []
         for side in sides:
@@ -685,7 +640,8 @@ class AccurateSampler:
         more than one view). Float32 buffers, as the work allocates them.
 
         What it holds: the transfer functions of every slice (each moving layer's disc and cell
-        factors, and its kept filters and adjoint filters while they fit
+        factors, a slice in the relative frame its filters and their complex128 temporaries while
+        built, and its kept filters and adjoint filters while they fit
         :data:`gazelayer.cost.TRANSFER_CACHE_BYTES`), the two layers' spectra, one chunk of views
         (:data:`gazelayer.cost.CPU_CHUNK_ELEMENTS` complex values, or one view's) per layer and
         their inverse transforms, and the ``(N, C, H, W)`` result."""
@@ -699,11 +655,18 @@ class AccurateSampler:
         _, (fh, fw) = fourier_grid(model.back_hw, max_coc)
         k = fw // 2 + 1
         plane = fh * k  # one real transfer function (half spectrum)
-        views, plan, max_views, cached, kept_per_set = 0, 0, 1, 0, 0
+        views, plan, max_views, cached, kept_per_set, rel_filters = 0, 0, 1, 0, 0, 0
+        scales = _scales(model.front_hw, model.back_hw)
         for cc, u in zip(cocs, model.offsets_m):
             moving = list(_moving(cc))
             if flat_front:
                 moving[0] = False
+            if _reference(cc, scales) is not None:  # the relative frame: its filters, kept (no views)
+                v = int(u.shape[0]) + 2
+                plan += (2 * (v - 1) + 2) * _C64 * plane
+                views += v
+                rel_filters = max(rel_filters, v - 1)
+                continue
             if all(moving):
                 v = int(u.shape[0]) + 2
                 filters = v - 1  # the cells' and the disc's
@@ -727,7 +690,12 @@ class AccurateSampler:
         )
         spectra = 2 * c * (_F32 * fh * fw + _C64 * plane)
         accumulators = stacks * c * (2 * _C64 * plane + _F32 * fh * fw)
-        creation = 4 * 8 * plane
+        # building a relative slice: its cells' 2-D transfers in complex128, four sets at once
+        creation = max(4 * 8 * plane, 4 * max(rel_filters - 1, 0) * 2 * _C64 * plane)
+        # a relative slice's chunk: filtered spectra, their transforms and products (per stack)
+        rel_step = min(max(1, e // (c * plane)), max(rel_filters, 1))
+        rel_chunk = rel_step * stacks * c * (3 * _C64 * plane + 2 * _F32 * fh * fw) if rel_filters else 0
+        adjoint_chunk = max(adjoint_chunk, rel_chunk)
         peak = (
             plan
             + max(creation, spectra + max(forward_chunk, adjoint_chunk) + accumulators)

@@ -1,0 +1,189 @@
+"""The accurate eye in the frame that moves with one layer (issue 31 / 28: Eq. 2 far from both layers).
+
+The accurate eye (:mod:`.accurate`) splits the pupil into cells so that, across one cell, the two
+layers' shifts change by about :data:`gazelayer.cost.CELL_PX` (the geometric mean of the two
+circles of confusion times the cell's width). Far from both layers the two circles of confusion are
+large but almost equal (their difference is fixed by the layers' separation: 0.17 dpt of a 4 mm
+pupil is 1.2 px at the prototype's pitch), and only that difference makes the mean of the product
+differ from the product of the means. Write the ray through pupil point ``u`` of Eq. 2 with the
+shifts ``u c_R`` of a reference layer ``R`` and ``u c_O = u c_R + u d`` of the other layer ``O``
+(``d = c_O - c_R``, signed retinal pixels):
+
+    r = mean_u  S_{u c_R} [ (S_{u d} x_O) x_R ]
+
+Per cell ``v`` (area share ``a_v``) the inner product varies across the cell only with ``u d``, so
+it is taken at the cell's mean view ``P_v = B_v(d)`` (the cell's shift and box for ``d``, the
+transfer functions of :meth:`gazelayer.layers.fourier.FourierGrid.cell_factors`) and then seen through
+the cell's mean view of the reference layer ``A_v = B_v(c_R)``. Two residuals keep it exact for a
+constant layer, as in the present frame: with ``K_c`` the true disc of circle ``c``,
+``E_R = K_R - sum_v a_v A_v`` and ``E' = K_O - sum_v a_v A_v P_v - E_R K_d``,
+
+    r = sum_v a_v A_v[(P_v x_O) x_R] + E_R[(K_d x_O) x_R] + (E' x_O)(K_R x_R)
+
+(with ``x_O`` constant: ``c K_R x_R``; with ``x_R`` constant: ``c K_O x_O``, since both residuals
+kill constants; with one cell it is ``(K_O x_O) x_R`` when ``c_R = 0``). The outer filters
+``O_k = (a_1 A_1, ..., a_V A_V, E_R)`` and inner filters ``P_k = (P_1, ..., P_V, K_d)`` are kept
+per slice; the adjoints are the conjugate filters (every transfer function here is a real
+convolution, real at Nyquist) and the folded replicate padding.
+
+:func:`reference_layer` chooses the frame per slice: the relative frame where the geometric mean of
+``|d|`` (in the other layer's pixels) and ``|c_R|`` (in the reference layer's), each capped at
+:data:`gazelayer.cost.CELL_COC_CAP_PX`, is below that of the two circles of confusion (the present
+frame's rule, :func:`gazelayer.cost.cell_side`), and the reference is the layer that makes it
+smallest (on a tie, the sharper one); the cells per side are :func:`~gazelayer.cost.cell_side` of those two. Between the
+layers ``|d| = |c_1| + |c_2|`` and the present frame is kept.
+
+Measured (``benchmarks/eye_accuracy.py relative``; 128 px, float64, PSNR against each frame's own
+limit of 40 / 24 cells per side; layers 1.57 / 1.40 dpt, the web viewer's, focus 0-5 dpt outside
+the volume; band-limited noise / smooth patterns): the relative frame's default 5 cells per side
+72-79 / 82-99 dB against the present frame's 8 per side 64-77 / 58-88 dB; the two frames' limits
+agree to 74-84 / 86-100 dB (white noise beyond 0.3 cycles/px, where the transfer functions are
+regularised and the two frames regularise differently, to 40-57 dB).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from gazelayer import cost, optics
+
+__all__ = ["RelativeSlice", "reference_layer", "relative_measures"]
+
+
+def relative_measures(cc, scale) -> tuple[tuple[float, float], tuple[int, tuple[float, float]] | None]:
+    """For one slice's signed circles of confusion ``cc = ((y, x) front, (y, x) back)`` in retinal
+    pixels and each layer's own pixels per retinal pixel ``scale = ((y, x) front, (y, x) back)``:
+    the present frame's pair (both circles in their own pixels) and, if it needs fewer cells, the
+    relative frame's ``(reference layer, (|d| in the other's pixels, |c_R| in its own))``, else
+    ``None`` (:func:`gazelayer.cost.cell_side` of the chosen pair sizes the cells)."""
+    own = [max(abs(cc[i][a]) * scale[i][a] for a in range(2)) for i in range(2)]
+    present = (own[0], own[1])
+    best, best_measure = None, cost.cell_measure(*present)
+    for ref in sorted((0, 1), key=lambda i: own[i]):  # a tie goes to the sharper layer
+        other = 1 - ref
+        d = max(abs(cc[other][a] - cc[ref][a]) * scale[other][a] for a in range(2))
+        m = cost.cell_measure(d, own[ref])
+        if m < best_measure:
+            best, best_measure = (ref, (d, own[ref])), m
+    return present, best
+
+
+def reference_layer(cc, scale) -> int | None:
+    """The reference layer (0 front, 1 back) of the relative frame for a slice, or ``None`` for the
+    present frame (:func:`relative_measures`)."""
+    best = relative_measures(cc, scale)[1]
+    return None if best is None else best[0]
+
+
+def _outer(factors) -> torch.Tensor:
+    """Separable ``((V, Fh), (V, Fw2))`` factors as 2-D transfer functions ``(V, Fh, Fw2)``."""
+    ty, tx = factors
+    return ty[:, :, None] * tx[:, None, :]
+
+
+@dataclass(frozen=True, eq=False)
+class RelativeSlice:
+    """One slice of the accurate eye in the frame of layer ``ref`` (module docstring): the outer
+    filters ``outer`` ``(V + 1, Fh, Fw2)`` (weights folded in), the inner filters on the other
+    layer ``inner`` ``(V + 1, Fh, Fw2)``, the residual ``resid`` ``E'`` on the other layer and the
+    reference layer's disc ``disc_ref`` ``K_R``, all complex on the grid's half spectrum."""
+
+    ref: int
+    outer: torch.Tensor
+    inner: torch.Tensor
+    resid: torch.Tensor
+    disc_ref: torch.Tensor
+
+    @staticmethod
+    def create(grid, cells: optics.PupilCells, cc, ref: int, dtype: torch.dtype) -> RelativeSlice:
+        """The filters of a slice with retinal circles of confusion ``cc`` on ``grid`` (an
+        :class:`~gazelayer.layers.fourier.FourierGrid`) with the pupil ``cells``, in ``dtype``'s complex type."""
+        other = 1 - ref
+        c_ref = cc[ref]
+        d = (cc[other][0] - c_ref[0], cc[other][1] - c_ref[1])
+        disc = lambda c: optics.disc_transfer_at(*grid.even, (abs(c[0]), abs(c[1])))  # noqa: E731
+        k_ref, k_other, k_d = disc(c_ref), disc(cc[other]), disc(d)
+        area = cells.area.to(device=k_ref.device, dtype=torch.float64)[:, None, None]
+        a_ref = _outer(grid.cell_factors(cells, c_ref))  # complex128
+        p = _outer(grid.cell_factors(cells, d))
+        e_ref = k_ref - (area * a_ref).sum(0)
+        resid = k_other - (area * a_ref * p).sum(0) - e_ref * k_d
+        cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
+        outer = torch.cat([area * a_ref, e_ref[None]]).to(cdtype)
+        inner = torch.cat([p, k_d[None].to(p.dtype)]).to(cdtype)
+        return RelativeSlice(ref, outer, inner, resid.to(cdtype), k_ref.to(cdtype))
+
+    @property
+    def n_filters(self) -> int:
+        """Outer/inner filter pairs: the cells and the reference residual, ``V + 1``."""
+        return int(self.outer.shape[0])
+
+    def transfer_bytes(self) -> int:
+        """Bytes of the kept filters."""
+        t = self.outer
+        return (2 * t.shape[0] + 2) * t[0].numel() * t.element_size()
+
+
+def _pieces(k: int, step: int):
+    return [(a, min(a + step, k)) for a in range(0, k, step)]
+
+
+def _embed(grid, y: torch.Tensor) -> torch.Tensor:
+    """``crop``'s adjoint: ``y`` ``(..., H, W)`` in the interior of zeros ``(..., Fh, Fw)``."""
+    (h, w), p, (fh, fw) = grid.hw, grid.pad, grid.fft_hw
+    return torch.nn.functional.pad(y, (p, fw - w - p, p, fh - h - p))
+
+
+def _padded(grid, x: torch.Tensor) -> torch.Tensor:
+    """``x`` ``(C, H, W)`` replicate-padded to the FFT size (what :meth:`.FourierGrid.spectrum` transforms)."""
+    (h, w), p, (fh, fw) = grid.hw, grid.pad, grid.fft_hw
+    return torch.nn.functional.pad(x[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
+
+
+def image(s: RelativeSlice, grid, x: tuple, step: int) -> torch.Tensor:
+    """The slice's retinal image ``(C, H, W)`` from the layers on the retina ``x = (x_front,
+    x_back)`` (module docstring), ``step`` filter pairs per batched transform."""
+    fft_hw = grid.fft_hw
+    x_o, x_r = x[1 - s.ref], x[s.ref]
+    spec_o, spec_r = grid.spectrum(x_o), grid.spectrum(x_r)
+    pad_r = _padded(grid, x_r)
+    acc = torch.zeros_like(spec_o)
+    for k0, k1 in _pieces(s.n_filters, step):
+        inner = torch.fft.irfft2(spec_o[None] * s.inner[k0:k1, None], s=fft_hw)
+        inner *= pad_r[None]
+        acc += (torch.fft.rfft2(inner) * s.outer[k0:k1, None]).sum(0)
+    out = grid.crop(torch.fft.irfft2(acc, s=fft_hw))
+    e_o = grid.crop(torch.fft.irfft2(spec_o * s.resid, s=fft_hw))
+    k_r = grid.crop(torch.fft.irfft2(spec_r * s.disc_ref, s=fft_hw))
+    return out.addcmul_(e_o, k_r)
+
+
+def adjoint(s: RelativeSlice, grid, layer: int, fixed: torch.Tensor, y: torch.Tensor, step: int):
+    """The adjoint of the slice's image in layer ``layer``'s pattern on the retina (0 front, 1
+    back) with the other layer ``fixed`` ``(C, H, W)`` on the retina, applied to ``y`` ``(G, C, H,
+    W)``: ``(G, C, H, W)`` on the retina (the caller folds ``U`` for the front)."""
+    fft_hw = grid.fft_hw
+    y_spec = torch.fft.rfft2(_embed(grid, y))  # (G, C, Fh, Fw2)
+    fixed_spec = grid.spectrum(fixed)
+    out = torch.zeros_like(y)
+    if layer != s.ref:  # the other layer's adjoint, the reference fixed
+        pad_r = _padded(grid, fixed)
+        k_r = grid.crop(torch.fft.irfft2(fixed_spec * s.disc_ref, s=fft_hw))
+        acc = torch.fft.rfft2(_embed(grid, y * k_r[None])) * s.resid.conj()
+        for k0, k1 in _pieces(s.n_filters, step):
+            u = torch.fft.irfft2(y_spec[None] * s.outer[k0:k1, None, None].conj(), s=fft_hw)
+            u *= pad_r[None, None]
+            acc += (torch.fft.rfft2(u) * s.inner[k0:k1, None, None].conj()).sum(0)
+        grid.fold_into(out, torch.fft.irfft2(acc, s=fft_hw))
+        return out
+    # the reference layer's adjoint, the other layer fixed
+    e_o = grid.crop(torch.fft.irfft2(fixed_spec * s.resid, s=fft_hw))
+    full = torch.fft.irfft2(torch.fft.rfft2(_embed(grid, y * e_o[None])) * s.disc_ref.conj(), s=fft_hw)
+    for k0, k1 in _pieces(s.n_filters, step):
+        views = torch.fft.irfft2(fixed_spec[None] * s.inner[k0:k1, None], s=fft_hw)  # (k, C, Fh, Fw)
+        u = torch.fft.irfft2(y_spec[None] * s.outer[k0:k1, None, None].conj(), s=fft_hw)
+        full += (u * views[:, None]).sum(0)
+    grid.fold_into(out, full)
+    return out
