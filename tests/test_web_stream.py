@@ -119,7 +119,10 @@ class TestNewestWins:
                 target=lambda: second.append(_compute(c, true_focus_dpt=2.0, request_id=2, **common))
             )
             t2.start()
-            time.sleep(0.3)  # the second waits in the client's queue
+            deadline = time.monotonic() + 30
+            clients = c.app.state.scheduler._clients
+            while not ("drag" in clients and clients["drag"].newest[0] == 2) and time.monotonic() < deadline:
+                time.sleep(0.01)  # until the second waits in the client's queue
             gate.set()
             t.join(30)
             t2.join(30)
@@ -128,6 +131,49 @@ class TestNewestWins:
         new = _parts(second[0])
         assert [p["part"] for p in new] == ["image", "metrics"] and new[0]["true_focus_dpt"] == 2.0
         assert new[0]["decomposed"] is False and len(decomposed) == 1
+
+    def test_a_step_overtaken_while_its_quality_settles_skips_it(self, monkeypatch):
+        """After its image, a step's quality waits ``metrics_settle_s`` for a newer value: the
+        newer value (a drag's next move) ends it stale with no quality computed, and the newer
+        step's quality follows its own settle."""
+        from gazelayer.web import compute
+
+        real_settle, settling = compute._settle, threading.Event()
+        judged: list[float] = []
+        real_judge = pipeline.judge
+
+        def settle(ticket, seconds):
+            assert seconds == 2.0
+            settling.set()
+            real_settle(ticket, seconds if ticket.request_id == 1 else 0.0)
+
+        def judge(scene, dec, image, focus_dpt, *a, **k):
+            judged.append(focus_dpt)
+            return real_judge(scene, dec, image, focus_dpt, *a, **k)
+
+        monkeypatch.setattr(compute, "_settle", settle)
+        monkeypatch.setattr(pipeline, "judge", judge)
+        common = {"client_id": "settle", "gaze_x_deg": 0.1, "accuracy_deg": 3.0, "stream": True}
+        with TestClient(_app(metrics_settle_s=2.0)) as c:
+            first: list = []
+            t = threading.Thread(
+                target=lambda: first.append(_compute(c, true_focus_dpt=1.0, request_id=1, **common))
+            )
+            t.start()
+            assert settling.wait(60)  # the first step's image is out; its quality waits
+            second = _compute(c, true_focus_dpt=2.0, request_id=2, **common)
+            t.join(30)
+        old = _parts(first[0])
+        assert [p["part"] for p in old] == ["image", "end"] and old[1]["stale"] is True
+        assert [p["part"] for p in _parts(second)] == ["image", "metrics"]
+        assert judged == [2.0]  # no quality for the overtaken step
+
+    def test_the_settle_is_checked(self):
+        from gazelayer.web.config import ViewerConfig
+
+        for bad in (-0.1, 3.0, float("nan"), True, "0.1"):
+            with pytest.raises(ValueError, match="metrics_settle_s"):
+                ViewerConfig(metrics_settle_s=bad)
 
 
 class TestModeLine:

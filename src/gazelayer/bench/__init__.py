@@ -21,6 +21,10 @@ sides run (or are judged by) the same eye model, else it names the two.
     formulation of tensor-display codes, one ``scipy.sparse`` matrix per pupil view and layer of
     the same grid (:class:`SparseTwoLayer`, matrices built outside the timed region; same eye,
     ``max_abs_diff`` between the two);
+  - ``perceive_far``: the accurate eye focused 2 dpt nearer than the front, where it works in the
+    frame that moves with one layer (:mod:`gazelayer.layers.relative`), against the same eye kept
+    in the present frame with its own cells (``eyes``: two frames of the accurate eye;
+    ``max_abs_diff`` between them), Eq. 1's grid in ``detail``;
   - ``ntf_iteration`` (Eq. 4): an iteration with the accurate eye NTF fits with against the
     sparse iteration (Eq. 1's grid: ``eyes`` says so); our Eq. 1 iteration is timed in the same
     rounds and ``detail["same_eye_ratio"]`` is the sparse one over it;
@@ -159,6 +163,7 @@ CASES = (
     "focal_stack",
     "perceive",
     "perceive_eq1",
+    "perceive_far",
     "ntf_iteration",
     "panel_aligned",
     "panel_aligned_planned",

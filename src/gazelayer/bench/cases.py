@@ -157,6 +157,53 @@ class Bench:
             detail={"views": views, "baseline_views": eq1_views, **built},
         )
 
+    def perceive_far(self) -> CaseResult:
+        """The accurate eye's ``perceive`` focused 2 dpt nearer than the front layer, where its
+        slices work in the frame that moves with one layer (:mod:`gazelayer.layers.relative`),
+        against the same eye kept in the present frame (its own cells per side), built models,
+        interleaved; Eq. 1's grid beside them (detail)."""
+        front, back = self.patterns()
+        near, far = LAYERED_DPT
+        focus = near + 2.0
+        geometry = self.geometry(near, far)
+        hw = (self.size,) * 2
+        ours = layers.StackModel.create(geometry, self.front_hw, hw, [focus])
+        cc = [layers.accurate._signed_coc(geometry, hw, hw, d, focus) for d in (near, far)]
+        present_pair, _ = layers.relative.relative_measures(cc, layers.accurate._scales(self.front_hw, hw))
+        side = layers.cell_side(*present_pair)
+        present = layers.accurate.AccurateSampler.for_model(
+            layers.StackModel.create(geometry, self.front_hw, hw, [focus], n_side=side), relative_frame=False
+        )
+        eq1 = layers.StackModel.create(geometry, self.front_hw, hw, [focus], sampling=_EQ1)
+        t, tp, te = self.time(
+            lambda: ours.perceive(front, back),
+            lambda: present.perceive(front, back),
+            lambda: eq1.perceive(front, back),
+        )
+        frame = "relative" if ours.sampler.slices[0].relative is not None else "present"
+        return CaseResult.timed(
+            "perceive_far",
+            self.size,
+            t,
+            tp,
+            self.floor(pass_bytes(ours, front.shape[0], forward=1)),
+            baseline="present frame",
+            eyes="accurate, two frames",
+            note=(
+                f"focus {focus:.2f} dpt, 2 dpt nearer than the front: the {frame} frame with "
+                f"{ours.sides[0]} cells per side against the present frame's {side}; Eq. 1's grid "
+                f"({eq1.n_views[0]} views) {te.ms:.2f} ms, the accurate eye {t.ms / te.ms:.2f}x it"
+            ),
+            max_abs_diff=max_diff(ours.perceive(front, back), present.perceive(front, back)),
+            detail={
+                "eq1_ms": te.ms,
+                "eq1_cpu_ms": te.cpu,
+                "eq1_views": eq1.n_views[0],
+                "cells_side": ours.sides[0],
+                "present_side": side,
+            },
+        )
+
     def perceive_eq1(self) -> CaseResult:
         """``perceive`` with Eq. 1's grid on the inputs of :meth:`perceive`, against the sparse
         matrices of the same grid (the same eye)."""

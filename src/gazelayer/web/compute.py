@@ -236,7 +236,7 @@ class Computer:
         }
         if publish is not None:
             publish(_finite(view | {"part": "image"}))
-        _drop_if_overtaken(ticket)
+        _settle(ticket, self.config.metrics_settle_s)
         ticket.report("judging")
         eye = decs[0].display.eye
 
@@ -282,6 +282,16 @@ class Computer:
                 fresh.append(kind.value)
             decs.append(dec)
         return decs, fresh
+
+
+def _settle(ticket: Ticket, seconds: float) -> None:
+    """Wait ``seconds`` for a newer request of the client, stopping this one (:class:`Cancelled`)
+    as soon as one comes (:attr:`ViewerConfig.metrics_settle_s`)."""
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        _drop_if_overtaken(ticket)
+        time.sleep(min(0.005, left))
+    _drop_if_overtaken(ticket)
 
 
 def _drop_if_overtaken(ticket: Ticket) -> None:

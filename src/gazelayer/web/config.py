@@ -56,6 +56,10 @@ class ViewerConfig:
             NTF at 8 iterations and 5x5 pupil views (Eq. 1 asks for more on wide volumes), to
             stay interactive on a CPU; ``Effort()`` is the full computation.
         preview_effort: the same for the previews.
+        metrics_settle_s: after a step's image is sent, its quality (ground truth, PSNR, SSIM,
+            FLIP: 80-200 ms at 256 px) waits this long, in seconds, for a newer value of the same
+            client; one that comes (a drag's next move) skips it, so the quality never holds up
+            the next image (0.05 s; 0 starts it at once).
         max_request_bytes: the memory one request may take (:func:`gazelayer.web.pipeline.request_cost`,
             checked before any work; a larger request gets a 422 saying what drives its cost):
             4 GiB, stricter than the command line's 8 GiB, since ``workers`` requests run at once
@@ -94,6 +98,7 @@ class ViewerConfig:
     max_stored_upload_bytes: int = DEFAULT_MAX_STORED_BYTES
     max_cached: int = 32
     max_request_bytes: int = 4 * 2**30
+    metrics_settle_s: float = 0.05
 
     def __post_init__(self) -> None:
         lo, hi = LIMITS.size_px
@@ -119,6 +124,9 @@ class ViewerConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int) and v > 0):
                 raise ValueError(f"{name} must be a positive int, got {v!r}")
+        settle = self.metrics_settle_s
+        if isinstance(settle, bool) or not (isinstance(settle, (int, float)) and 0 <= settle <= 2):
+            raise ValueError(f"metrics_settle_s must be a number of seconds in [0, 2], got {settle!r}")
         if self.upload_dir is not None and not isinstance(self.upload_dir, pathlib.Path):
             raise ValueError(f"upload_dir must be a pathlib.Path or None, got {self.upload_dir!r}")
         for name in ("effort", "preview_effort"):
