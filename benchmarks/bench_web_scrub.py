@@ -1,7 +1,7 @@
 """The eye-focus scrub of the web viewer in Chromium (issue 31): input -> image, per display.
 
 The viewer runs at its default configuration (256 px at the prototype's pitch, the default
-effort) in this process (uvicorn on a loopback port); headless Chromium (Playwright,
+effort, the torch threads and heap settings of ``gazelayer serve``) in this process (uvicorn on a loopback port); headless Chromium (Playwright,
 ``/usr/bin/chromium`` or ``GAZELAYER_CHROMIUM``) opens it at 1400 x 900 on the shelf with a
 1.6 deg tracker. For each display it
 
@@ -18,6 +18,7 @@ Usage::
     python benchmarks/bench_web_scrub.py                      # every display of the page's first four
     python benchmarks/bench_web_scrub.py --displays ours_layered varifocal --json out/scrub.json
     python benchmarks/bench_web_scrub.py --static-lf           # also the static light field (minutes)
+    python benchmarks/bench_web_scrub.py --threads 2           # torch on both cores (slower here: Chromium shares them)
 
 The figures depend on the machine's load: the script prints ``/proc/loadavg`` before and after,
 and the process's CPU time beside the wall time.
@@ -166,8 +167,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--interval-ms", type=float, default=33.0, help="time between the drag's moves")
     p.add_argument("--timeout-s", type=float, default=900.0, help="longest wait for one image")
     p.add_argument("--json", type=pathlib.Path, help="write the figures here")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads of the server (default: what `gazelayer serve` uses, $OMP_NUM_THREADS or 1)",
+    )
     args = p.parse_args(argv)
     from playwright.sync_api import sync_playwright
+
+    from gazelayer.cli import torch_threads
+    from gazelayer.heap import keep_temporaries_in_heap
+
+    keep_temporaries_in_heap()  # as the gazelayer command does at start
+    torch.set_num_threads(torch_threads(args.threads))
 
     displays = list(args.displays) + (["static_lf"] if args.static_lf else [])
     binary = os.environ.get("GAZELAYER_CHROMIUM", "/usr/bin/chromium")
