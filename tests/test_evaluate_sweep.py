@@ -103,3 +103,35 @@ def test_dask_matches_local(tmp_path):
         )
     assert remote == local
     assert len(list((tmp_path / "c").glob("*.json"))) == len(CASES)
+
+
+def sleepy_case(case: dict) -> dict:
+    """A case that runs long (module level: the pool's processes import it)."""
+    import time
+
+    time.sleep(case["seconds"])
+    return {"slept": case["seconds"]}
+
+
+def test_a_stop_does_not_wait_for_the_workers_running_cases(tmp_path):
+    """A stop in the main process (here --max-seconds' deadline) terminates the pool's workers:
+    the sweep ends in seconds and leaves no worker running its 60 s case (they once ran on after
+    the command had said it stopped), and caches nothing of them."""
+    import time
+
+    from gazelayer.cli import _limits
+    from gazelayer.errors import OutOfTime
+
+    t0 = time.perf_counter()
+    with pytest.raises(OutOfTime), _limits.deadline(3.0):
+        run_cases(
+            sleepy_case, [{"seconds": 60}, {"seconds": 60}], workers=2, cache_dir=tmp_path, progress=False
+        )
+    assert time.perf_counter() - t0 < 30
+    import multiprocessing
+
+    deadline = time.monotonic() + 10
+    while multiprocessing.active_children() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not multiprocessing.active_children()  # the workers were stopped, not left running
+    assert not [p for p in tmp_path.rglob("*") if p.is_file()]

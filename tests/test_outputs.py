@@ -385,3 +385,18 @@ class TestTimeLimit:
         from gazelayer import time_cost
 
         assert _limits.MAX_SECONDS_ENV == time_cost.MAX_SECONDS_ENV  # repeated so that --help stays light
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_studys_own_time_limit_holds(capsys, workers):
+    """``gazelayer evaluate STUDY --max-seconds S`` (the option the study's own help lists) stops
+    the study like the command's limit does (it once ran on unbounded), and with worker processes
+    the stop does not wait for their running cases (it once waited minutes)."""
+    import time
+
+    t0 = time.perf_counter()
+    code = main(["evaluate", "fixations", "--max-seconds", "0.5", "--tiny", "--workers", workers])
+    elapsed = time.perf_counter() - t0
+    err = capsys.readouterr().err
+    assert code == 2 and ("ran past the limit of 0.5 s" in err or "more than the limit of 0.5 s" in err), err
+    assert elapsed < 60

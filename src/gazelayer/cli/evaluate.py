@@ -10,11 +10,13 @@ stay fast and list the studies by name.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import math
 import pkgutil
 
 from gazelayer import atomic
-from gazelayer.cli import options
+from gazelayer.cli import _limits, options
 
 _HELP = {
     "diffraction": "diffraction-limited view volume (Fig. 7)",
@@ -60,13 +62,19 @@ def _run(args: argparse.Namespace) -> int:
         options.check_device(inner.device)
     if getattr(inner, "cache", None) is not None:
         inner.cache = str(options.out_dir(inner.cache, "--cache"))
-    plot = getattr(inner, "plot", None)
-    if plot is None or atomic.is_special(plot):
-        return int(inner.func(inner) or 0)
-    # the study draws its figure into a temporary file, renamed onto --plot once complete
-    with atomic.replacing(options.output_path(plot, "--plot")) as tmp:
-        inner.plot = str(tmp)
-        return int(inner.func(inner) or 0)
+    # the study's own --max-seconds (`gazelayer evaluate STUDY --max-seconds S`): the smaller of it
+    # and the command's limit holds, armed like the command's (gazelayer.cli._limits)
+    outer = _limits.resolve(argparse.Namespace(), options.max_seconds_arg)
+    inner_limit = getattr(inner, "max_seconds", None)
+    limit = outer if inner_limit is None or math.isinf(inner_limit) else min(inner_limit, outer or math.inf)
+    with _limits.deadline(limit) if limit != outer else contextlib.nullcontext():
+        plot = getattr(inner, "plot", None)
+        if plot is None or atomic.is_special(plot):
+            return int(inner.func(inner) or 0)
+        # the study draws its figure into a temporary file, renamed onto --plot once complete
+        with atomic.replacing(options.output_path(plot, "--plot")) as tmp:
+            inner.plot = str(tmp)
+            return int(inner.func(inner) or 0)
 
 
 def register(subparsers) -> None:

@@ -187,13 +187,23 @@ def run_cases(
                     try:
                         for fut in cf.as_completed(futures):
                             done(futures[fut], fut.result())
-                    except BaseException:
+                    except BaseException:  # a stop (Ctrl-C, --max-seconds) or a case that failed
                         for fut in futures:
                             fut.cancel()
+                        _stop_workers(pool)  # a running case would otherwise hold the exit for its duration
                         raise
     finally:
         bar.close()
     return results
+
+
+def _stop_workers(pool: cf.ProcessPoolExecutor) -> None:
+    """Terminate ``pool``'s worker processes (their cases' results are not wanted any more: the
+    sweep is stopping); the pool's exit then joins them at once. The cache holds only finished
+    cases, each written atomically, so nothing half-written is left."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
 
 
 def _run_dask(fn, cases, todo, scheduler, done) -> None:
