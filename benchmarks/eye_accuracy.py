@@ -153,14 +153,9 @@ def _band_limited(shape, generator, band_cpp: float = 0.28) -> torch.Tensor:
 def _present(model: layers.StackModel, front, back, n_side=None) -> torch.Tensor:
     """``model``'s slice 0 with every slice in the present frame (its rule's cells, or ``n_side``)."""
     if n_side is None:
-        cc = [
-            layers.accurate._signed_coc(model.geometry, model.back_hw, model.back_hw, d, model.focus_dpt[0])
-            for d in (model.geometry.front_dpt, model.geometry.back_dpt)
-        ]
-        present, _ = layers.relative.relative_measures(
-            cc, layers.accurate._scales(model.front_hw, model.back_hw)
+        n_side = layers.accurate.present_frame_side(
+            model.geometry, model.front_hw, model.back_hw, model.focus_dpt[0]
         )
-        n_side = layers.cell_side(*present)
     m = layers.StackModel.create(
         model.geometry,
         model.front_hw,
@@ -213,10 +208,7 @@ def relative(n: int = 128, timing_px: int = 256, focus=(0.0, 0.9, 2.5, 3.5, 4.8)
         )
         fine = layers.StackModel.create(geo, (n // 2, n // 2), (n, n), [f], n_side=24, dtype=torch.float64)
         timed = layers.StackModel.create(big, (timing_px // 2,) * 2, (timing_px,) * 2, [f])
-        cc = [layers.accurate._signed_coc(big, timed.back_hw, timed.back_hw, d, f) for d in (1.57, 1.40)]
-        side = layers.cell_side(
-            *layers.relative.relative_measures(cc, layers.accurate._scales(timed.front_hw, timed.back_hw))[0]
-        )
+        side = layers.accurate.present_frame_side(big, timed.front_hw, timed.back_hw, f)
         present_model = layers.StackModel.create(big, timed.front_hw, timed.back_hw, [f], n_side=side)
         present_sampler = layers.accurate.AccurateSampler.for_model(present_model, relative_frame=False)
         ms = best_ms(lambda: timed.perceive(*fb)), best_ms(lambda: present_sampler.perceive(*fb))

@@ -704,11 +704,6 @@ class TestRelativeFrame:
     def _present(geometry, front_hw, back_hw, focus, front, back, n_side):
         """The same slice in the present frame, with ``n_side`` cells or its own rule's."""
         if n_side is None:
-            cc = [
-                layers.accurate._signed_coc(geometry, back_hw, back_hw, d, focus)
-                for d in (geometry.front_dpt, geometry.back_dpt)
-            ]
-            present, _ = layers.relative.relative_measures(cc, layers.accurate._scales(front_hw, back_hw))
-            n_side = layers.cell_side(*present)
+            n_side = layers.accurate.present_frame_side(geometry, front_hw, back_hw, focus)
         m = layers.StackModel.create(geometry, front_hw, back_hw, [focus], n_side=n_side, dtype=torch.float64)
         return layers.accurate.AccurateSampler.for_model(m, relative_frame=False).perceive(front, back)[0]

@@ -168,9 +168,7 @@ class Bench:
         geometry = self.geometry(near, far)
         hw = (self.size,) * 2
         ours = layers.StackModel.create(geometry, self.front_hw, hw, [focus])
-        cc = [layers.accurate._signed_coc(geometry, hw, hw, d, focus) for d in (near, far)]
-        present_pair, _ = layers.relative.relative_measures(cc, layers.accurate._scales(self.front_hw, hw))
-        side = layers.cell_side(*present_pair)
+        side = layers.accurate.present_frame_side(geometry, self.front_hw, hw, focus)
         present = layers.accurate.AccurateSampler.for_model(
             layers.StackModel.create(geometry, self.front_hw, hw, [focus], n_side=side), relative_frame=False
         )

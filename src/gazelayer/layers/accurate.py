@@ -47,7 +47,7 @@ from gazelayer.layers.workspace import Workspace
 if TYPE_CHECKING:
     from gazelayer.layers.model import StackModel
 
-__all__ = ["AccurateSampler"]
+__all__ = ["AccurateSampler", "present_frame_side"]
 
 #: A layer whose shifts stay below this (pixels) for every view of a slice counts as in focus there.
 _IN_FOCUS_PX = optics.IN_FOCUS_PX
@@ -178,6 +178,18 @@ def _reference(cc, scales) -> int | None:
     """The reference layer of a slice in the relative frame, or ``None`` (the present frame; and
     always where a layer is in focus: one exact view)."""
     return relative.reference_layer(cc, scales) if all(_moving(cc)) else None
+
+
+def present_frame_side(geometry: LayerGeometry, front_hw, back_hw, focus_dpt: float, cell_px=None) -> int:
+    """The cells per side the present frame's rule gives one focus distance (what the accurate
+    eye used there before the relative frame, :mod:`.relative`; for comparisons with
+    ``AccurateSampler.for_model(model, relative_frame=False)``)."""
+    back_hw = tuple(back_hw)
+    cc = [
+        _signed_coc(geometry, back_hw, back_hw, d, focus_dpt) for d in (geometry.front_dpt, geometry.back_dpt)
+    ]
+    present, _ = relative.relative_measures(cc, _scales(tuple(front_hw), back_hw))
+    return cell_side(*present, cell_px)
 
 
 def _largest(cocs) -> float:
