@@ -25,6 +25,7 @@ from gazelayer.cost import cell_side, fourier_grid, signed_coc_px
 from gazelayer.layers import relative
 from gazelayer.layers.fourier import FourierGrid as _Grid
 from gazelayer.layers.fourier import complex_dtype as _complex
+from gazelayer.layers.fourier import pieces
 from gazelayer.layers.geometry import (
     _C64,
     _F32,
@@ -456,7 +457,7 @@ class AccurateSampler:
                 out *= s.weights[-1]
         else:
             out.zero_()
-            for k0, k1 in _pieces(s.n_filters, self._step(out.shape[0], out.device)):
+            for k0, k1 in pieces(s.n_filters, self._step(out.shape[0], out.device)):
                 v0, v1 = cell_views(k0, k1)
                 for k in range(k1 - k0):
                     out.addcmul_(v0[k], v1[k], value=s.weights[k0 + k])
@@ -767,8 +768,3 @@ class AccurateSampler:
     ) -> torch.Tensor:
         res = self._adjoint_kept(layer, fixed.views, y, per_slice)
         return res.transpose(0, 1) if per_slice else res[0]
-
-
-def _pieces(k: int, step: int):
-    """``(k0, k1)`` of ``k`` filters in pieces of at most ``step``."""
-    return [(a, min(a + step, k)) for a in range(0, k, step)]

@@ -14,7 +14,7 @@ from gazelayer import optics
 from gazelayer.cost import fourier_grid
 from gazelayer.layers.workspace import Workspace
 
-__all__ = ["FourierGrid", "complex_dtype"]
+__all__ = ["FourierGrid", "complex_dtype", "pieces"]
 
 
 def complex_dtype(dtype: torch.dtype) -> torch.dtype:
@@ -51,12 +51,20 @@ class FourierGrid:
         """Complex values of one half spectrum."""
         return self.fft_hw[0] * (self.fft_hw[1] // 2 + 1)
 
+    def padded(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` ``(..., h, w)`` replicate-padded to the FFT size ``(..., Fh, Fw)``."""
+        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
+        flat = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
+        return flat.reshape(*x.shape[:-2], fh, fw)
+
+    def embed(self, y: torch.Tensor) -> torch.Tensor:
+        """:meth:`crop`'s adjoint: ``y`` ``(..., h, w)`` in the interior of zeros ``(..., Fh, Fw)``."""
+        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
+        return F.pad(y, (p, fw - w - p, p, fh - h - p))
+
     def spectrum(self, x: torch.Tensor) -> torch.Tensor:
         """``rfft2`` of ``x`` ``(..., h, w)`` replicate-padded to the FFT size."""
-        (h, w), p, (fh, fw) = self.hw, self.pad, self.fft_hw
-        lead = x.shape[:-2]
-        padded = F.pad(x.reshape(-1, h, w)[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
-        return torch.fft.rfft2(padded).reshape(*lead, fh, fw // 2 + 1)
+        return torch.fft.rfft2(self.padded(x))
 
     def spectrum_into(self, x: torch.Tensor, ws: Workspace, name: tuple) -> torch.Tensor:
         """:meth:`spectrum` of ``x`` ``(C, h, w)`` computed in ``ws``'s buffers ``name`` (the same
@@ -105,3 +113,8 @@ class FourierGrid:
             box = torch.sinc(self.even[axis][None] * (width.to(dev)[:, None] * abs(c)))
             out.append(torch.polar(torch.ones_like(phase), phase) * box)
         return out[0], out[1]
+
+
+def pieces(k: int, step: int) -> list[tuple[int, int]]:
+    """``(k0, k1)`` of ``k`` filters in pieces of at most ``step``."""
+    return [(a, min(a + step, k)) for a in range(0, k, step)]

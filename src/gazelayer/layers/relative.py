@@ -33,12 +33,14 @@ frame's rule, :func:`gazelayer.cost.cell_side`), and the reference is the layer 
 smallest (on a tie, the sharper one); the cells per side are :func:`~gazelayer.cost.cell_side` of those two. Between the
 layers ``|d| = |c_1| + |c_2|`` and the present frame is kept.
 
-Measured (``benchmarks/eye_accuracy.py relative``; 128 px, float64, PSNR against each frame's own
-limit of 40 / 24 cells per side; layers 1.57 / 1.40 dpt, the web viewer's, focus 0-5 dpt outside
-the volume; band-limited noise / smooth patterns): the relative frame's default 5 cells per side
-72-79 / 82-99 dB against the present frame's 8 per side 64-77 / 58-88 dB; the two frames' limits
-agree to 74-84 / 86-100 dB (white noise beyond 0.3 cycles/px, where the transfer functions are
-regularised and the two frames regularise differently, to 40-57 dB).
+Measured (``benchmarks/eye_accuracy.py relative``; 128 px, front at half resolution, float64;
+layers 1.57 / 1.40 dpt, the web viewer's, focus 0-4.8 dpt outside the volume; PSNR of each frame's
+default against its own limit of 24 (relative) / 40 (present) cells per side): the relative frame
+with 3-4 cells per side 82.6-86.2 dB on band-limited noise, 82.3-87.2 on smooth patterns and
+60.7-69.2 on white noise, against the present frame's 6-8 per side 70.9-82.9 / 68.3-84.6 /
+53.9-55.8 dB; the two limits agree to 87-102 dB within 0.3 cycles/px (on white noise, whose energy
+lies beyond the band where the transfer functions are exact and the two frames regularise
+differently, to 53-63 dB). At 256 px one perceive there is 5.1-10.4x faster.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from dataclasses import dataclass
 import torch
 
 from gazelayer import cost, optics
+from gazelayer.layers.fourier import pieces
 
 __all__ = ["RelativeSlice", "reference_layer", "relative_measures"]
 
@@ -120,27 +123,6 @@ class RelativeSlice:
         """Outer/inner filter pairs: the cells and the reference residual, ``V + 1``."""
         return int(self.outer.shape[0])
 
-    def transfer_bytes(self) -> int:
-        """Bytes of the kept filters."""
-        t = self.outer
-        return (2 * t.shape[0] + 2) * t[0].numel() * t.element_size()
-
-
-def _pieces(k: int, step: int):
-    return [(a, min(a + step, k)) for a in range(0, k, step)]
-
-
-def _embed(grid, y: torch.Tensor) -> torch.Tensor:
-    """``crop``'s adjoint: ``y`` ``(..., H, W)`` in the interior of zeros ``(..., Fh, Fw)``."""
-    (h, w), p, (fh, fw) = grid.hw, grid.pad, grid.fft_hw
-    return torch.nn.functional.pad(y, (p, fw - w - p, p, fh - h - p))
-
-
-def _padded(grid, x: torch.Tensor) -> torch.Tensor:
-    """``x`` ``(C, H, W)`` replicate-padded to the FFT size (what :meth:`.FourierGrid.spectrum` transforms)."""
-    (h, w), p, (fh, fw) = grid.hw, grid.pad, grid.fft_hw
-    return torch.nn.functional.pad(x[None], (p, fw - w - p, p, fh - h - p), mode="replicate")[0]
-
 
 def image(s: RelativeSlice, grid, x: tuple, step: int) -> torch.Tensor:
     """The slice's retinal image ``(C, H, W)`` from the layers on the retina ``x = (x_front,
@@ -148,9 +130,9 @@ def image(s: RelativeSlice, grid, x: tuple, step: int) -> torch.Tensor:
     fft_hw = grid.fft_hw
     x_o, x_r = x[1 - s.ref], x[s.ref]
     spec_o, spec_r = grid.spectrum(x_o), grid.spectrum(x_r)
-    pad_r = _padded(grid, x_r)
+    pad_r = grid.padded(x_r)
     acc = torch.zeros_like(spec_o)
-    for k0, k1 in _pieces(s.n_filters, step):
+    for k0, k1 in pieces(s.n_filters, step):
         inner = torch.fft.irfft2(spec_o[None] * s.inner[k0:k1, None], s=fft_hw)
         inner *= pad_r[None]
         acc += (torch.fft.rfft2(inner) * s.outer[k0:k1, None]).sum(0)
@@ -165,14 +147,14 @@ def adjoint(s: RelativeSlice, grid, layer: int, fixed: torch.Tensor, y: torch.Te
     back) with the other layer ``fixed`` ``(C, H, W)`` on the retina, applied to ``y`` ``(G, C, H,
     W)``: ``(G, C, H, W)`` on the retina (the caller folds ``U`` for the front)."""
     fft_hw = grid.fft_hw
-    y_spec = torch.fft.rfft2(_embed(grid, y))  # (G, C, Fh, Fw2)
+    y_spec = torch.fft.rfft2(grid.embed(y))  # (G, C, Fh, Fw2)
     fixed_spec = grid.spectrum(fixed)
     out = torch.zeros_like(y)
     if layer != s.ref:  # the other layer's adjoint, the reference fixed
-        pad_r = _padded(grid, fixed)
+        pad_r = grid.padded(fixed)
         k_r = grid.crop(torch.fft.irfft2(fixed_spec * s.disc_ref, s=fft_hw))
-        acc = torch.fft.rfft2(_embed(grid, y * k_r[None])) * s.resid.conj()
-        for k0, k1 in _pieces(s.n_filters, step):
+        acc = torch.fft.rfft2(grid.embed(y * k_r[None])) * s.resid.conj()
+        for k0, k1 in pieces(s.n_filters, step):
             u = torch.fft.irfft2(y_spec[None] * s.outer[k0:k1, None, None].conj(), s=fft_hw)
             u *= pad_r[None, None]
             acc += (torch.fft.rfft2(u) * s.inner[k0:k1, None, None].conj()).sum(0)
@@ -180,8 +162,8 @@ def adjoint(s: RelativeSlice, grid, layer: int, fixed: torch.Tensor, y: torch.Te
         return out
     # the reference layer's adjoint, the other layer fixed
     e_o = grid.crop(torch.fft.irfft2(fixed_spec * s.resid, s=fft_hw))
-    full = torch.fft.irfft2(torch.fft.rfft2(_embed(grid, y * e_o[None])) * s.disc_ref.conj(), s=fft_hw)
-    for k0, k1 in _pieces(s.n_filters, step):
+    full = torch.fft.irfft2(torch.fft.rfft2(grid.embed(y * e_o[None])) * s.disc_ref.conj(), s=fft_hw)
+    for k0, k1 in pieces(s.n_filters, step):
         views = torch.fft.irfft2(fixed_spec[None] * s.inner[k0:k1, None], s=fft_hw)  # (k, C, Fh, Fw)
         u = torch.fft.irfft2(y_spec[None] * s.outer[k0:k1, None, None].conj(), s=fft_hw)
         full += (u * views[:, None]).sum(0)
