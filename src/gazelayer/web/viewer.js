@@ -266,7 +266,7 @@ function startHeartbeat() {
 
 // the server was restarted: its scenes may differ (an upload it did not keep)
 async function restarted() {
-  await refreshScenes();
+  await refreshScenes(bounded());
   if (st.scene && !currentScene()) sceneGone(st.scene); else pump();
 }
 
@@ -283,11 +283,15 @@ function enterUnreachable() {
 
 async function retry() {
   try {
-    await getJSON("/api/config");
+    await getJSON("/api/config", bounded());
     st.unreachable = false; $("banner").hidden = true; markStale(false);
     await restarted();
   } catch (e) { st.retryTimer = setTimeout(retry, 2000); }
 }
+
+// the fetch options of a recovery request: bounded like a heartbeat, so that a request a dying
+// server accepted but never answers cannot stall the retry loop or the heartbeat
+function bounded() { return { signal: AbortSignal.timeout(HEARTBEAT_TIMEOUT_MS), cache: "no-store" }; }
 
 // the scene shown is no longer on the server (a restart without its upload folder, or dropped to
 // make room): say so, mark what is shown stale, offer to upload again
@@ -488,8 +492,8 @@ function loadSceneImage() {
 }
 
 // the scene menu from the server's list; a scene shown but gone stays as a disabled entry saying so
-async function refreshScenes() {
-  st.scenes = await getJSON("/api/scenes");
+async function refreshScenes(opts) {
+  st.scenes = await getJSON("/api/scenes", opts);
   const sel = $("scene-select"); sel.innerHTML = "";
   for (const s of st.scenes) {
     const o = document.createElement("option"); o.value = s.name;
