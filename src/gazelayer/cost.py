@@ -272,7 +272,7 @@ temporaries not modelled (measured peaks came to 0.77-1.1 of the modelled buffer
 def cell_measure(front_coc_px: float, back_coc_px: float) -> float:
     """The geometric mean (px) of two circles of confusion, each capped at :data:`CELL_COC_CAP_PX`:
     what :func:`cell_side` divides by the cells' size (and what the accurate eye compares to choose
-    its frame, :func:`gazelayer.layers.relative.reference_layer`)."""
+    its frame, :func:`gazelayer.layers.relative.relative_measures`)."""
     from gazelayer.checks import real_number
 
     c1 = min(real_number("front_coc_px", front_coc_px, nonnegative=True), CELL_COC_CAP_PX)

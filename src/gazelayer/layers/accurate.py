@@ -175,10 +175,17 @@ def _scales(front_hw, back_hw) -> tuple[tuple[float, float], tuple[float, float]
     return (front_hw[0] / back_hw[0], front_hw[1] / back_hw[1]), (1.0, 1.0)
 
 
+def _frame(cc, scales) -> tuple[int | None, tuple[float, float]]:
+    """A slice's frame and the pair of circles its cells are sized by
+    (:func:`gazelayer.cost.cell_side`): the reference layer of the relative frame and its pair, or
+    ``None`` and the present frame's (always where a layer is in focus: one exact view)."""
+    present, rel = relative.relative_measures(cc, scales)
+    return (None, present) if rel is None or not all(_moving(cc)) else rel
+
+
 def _reference(cc, scales) -> int | None:
-    """The reference layer of a slice in the relative frame, or ``None`` (the present frame; and
-    always where a layer is in focus: one exact view)."""
-    return relative.reference_layer(cc, scales) if all(_moving(cc)) else None
+    """The reference layer of a slice in the relative frame, or ``None`` (:func:`_frame`)."""
+    return _frame(cc, scales)[0]
 
 
 def present_frame_side(geometry: LayerGeometry, front_hw, back_hw, focus_dpt: float, cell_px=None) -> int:
@@ -439,13 +446,15 @@ class AccurateSampler:
 
     # -- forward -------------------------------------------------------------------------------
 
-    def _slice_image(self, s: _CellSlice, x, flat, disc_view, cell_views, out: torch.Tensor) -> None:
+    def _slice_image(self, s: _CellSlice, x, flat, disc_view, cell_views, spectra, out: torch.Tensor) -> None:
         """Slice ``s``'s retinal image into ``out`` from the layers on the retina ``x``, their
         constancy ``flat``, their disc views ``disc_view(i)`` and ``cell_views(k0, k1)``:
         ``(views of layer 0, views of layer 1)`` of filters ``k0 .. k1 - 1`` (both moving). A slice
-        in the relative frame is computed from ``x`` alone (:func:`.relative.image`)."""
+        in the relative frame is computed from ``x`` and their spectra ``spectra(i)`` alone
+        (:func:`.relative.image`)."""
         if s.relative is not None:
-            out.copy_(relative.image(s.relative, self.grid, x, self._step(out.shape[0], out.device)))
+            specs = (spectra(0), spectra(1))
+            out.copy_(relative.image(s.relative, self.grid, x, specs, self._step(out.shape[0], out.device)))
         elif not any(s.moving):
             torch.mul(x[0], x[1], out=out)
         elif not all(s.moving):
@@ -485,7 +494,7 @@ class AccurateSampler:
                 c = [(s.n, k0, k1, 0)]
                 return self._see(0, spec(0), c, True)[0], self._see(1, spec(1), c, True)[0]
 
-            self._slice_image(s, x, flat, disc_view, cell_views, out[s.n])
+            self._slice_image(s, x, flat, disc_view, cell_views, spec, out[s.n])
         return out
 
     def _perceive_kept(self, front: _Kept, back: _Kept) -> torch.Tensor:
@@ -494,6 +503,13 @@ class AccurateSampler:
         x = (front.retinal, back.retinal)
         flat = (front.flat, back.flat)
         out = back.retinal.new_empty((len(self.slices), back.retinal.shape[0], *self.grid.hw))
+        specs: dict = {}  # the layers' spectra, for the slices in the relative frame: once per call
+
+        def spectrum(i):
+            if i not in specs:
+                specs[i] = self.grid.spectrum(x[i])
+            return specs[i]
+
         for s in self.slices:
             self._slice_image(
                 s,
@@ -501,6 +517,7 @@ class AccurateSampler:
                 flat,
                 lambda i, n=s.n: self._disc_view(kept[i], n),
                 lambda k0, k1, n=s.n: tuple(self._kept_range(kept[i], n, k0, k1) for i in range(2)),
+                spectrum,
                 out[s.n],
             )
         return out
@@ -564,10 +581,11 @@ class AccurateSampler:
         acc = y.new_zeros((rows, g, c, h, w))
         runs = []
         step = self._step(c, y.device)
+        fixed_spec = grid.spectrum(fixed.retinal) if self._relative else None  # once per call
         for s in self.slices:
             if s.relative is not None:
                 acc[s.n if per_slice else 0] += relative.adjoint(
-                    s.relative, grid, i, fixed.retinal, y[:, s.n], step
+                    s.relative, grid, i, fixed.retinal, fixed_spec, y[:, s.n], step
                 )
             elif s.moving[i]:
                 f = s.n_filters
@@ -620,7 +638,7 @@ class AccurateSampler:
         """The cells' centroids ``(M_n, 2)`` (m) of each slice and the cells per side:
         ``n_side``, or :func:`gazelayer.cost.cell_side` of both layers' circles of confusion in
         their own pixels (or, where the frame that moves with one layer needs fewer,
-        :func:`.relative.relative_measures`' pair; cells of ``cell_px``, default the judging
+        :func:`_frame`'s pair; cells of ``cell_px``, default the judging
         eye's) capped by ``max_views_side``."""
         sides = []
         scales = _scales(front_hw, back_hw)
@@ -631,8 +649,7 @@ class AccurateSampler:
             cc = [
                 _signed_coc(geometry, back_hw, back_hw, d, f) for d in (geometry.front_dpt, geometry.back_dpt)
             ]
-            present, rel = relative.relative_measures(cc, scales)
-            side = cell_side(*(present if rel is None or not all(_moving(cc)) else rel[1]), cell_px)
+            side = cell_side(*_frame(cc, scales)[1], cell_px)
             sides.append(side if max_views_side is None else min(side, max_views_side))
         offsets = []
         for side in sides:

@@ -26,7 +26,7 @@ kill constants; with one cell it is ``(K_O x_O) x_R`` when ``c_R = 0``). The out
 per slice; the adjoints are the conjugate filters (every transfer function here is a real
 convolution, real at Nyquist) and the folded replicate padding.
 
-:func:`reference_layer` chooses the frame per slice: the relative frame where the geometric mean of
+:func:`relative_measures` chooses the frame per slice: the relative frame where the geometric mean of
 ``|d|`` (in the other layer's pixels) and ``|c_R|`` (in the reference layer's), each capped at
 :data:`gazelayer.cost.CELL_COC_CAP_PX`, is below that of the two circles of confusion (the present
 frame's rule, :func:`gazelayer.cost.cell_side`), and the reference is the layer that makes it
@@ -52,7 +52,7 @@ import torch
 from gazelayer import cost, optics
 from gazelayer.layers.fourier import pieces
 
-__all__ = ["RelativeSlice", "reference_layer", "relative_measures"]
+__all__ = ["RelativeSlice", "relative_measures"]
 
 
 def relative_measures(cc, scale) -> tuple[tuple[float, float], tuple[int, tuple[float, float]] | None]:
@@ -71,13 +71,6 @@ def relative_measures(cc, scale) -> tuple[tuple[float, float], tuple[int, tuple[
         if m < best_measure:
             best, best_measure = (ref, (d, own[ref])), m
     return present, best
-
-
-def reference_layer(cc, scale) -> int | None:
-    """The reference layer (0 front, 1 back) of the relative frame for a slice, or ``None`` for the
-    present frame (:func:`relative_measures`)."""
-    best = relative_measures(cc, scale)[1]
-    return None if best is None else best[0]
 
 
 def _outer(factors) -> torch.Tensor:
@@ -124,13 +117,13 @@ class RelativeSlice:
         return int(self.outer.shape[0])
 
 
-def image(s: RelativeSlice, grid, x: tuple, step: int) -> torch.Tensor:
+def image(s: RelativeSlice, grid, x: tuple, spectra: tuple, step: int) -> torch.Tensor:
     """The slice's retinal image ``(C, H, W)`` from the layers on the retina ``x = (x_front,
-    x_back)`` (module docstring), ``step`` filter pairs per batched transform."""
+    x_back)`` and their spectra on ``grid`` (:meth:`FourierGrid.spectrum`, computed once per call
+    for every slice), ``step`` filter pairs per batched transform (module docstring)."""
     fft_hw = grid.fft_hw
-    x_o, x_r = x[1 - s.ref], x[s.ref]
-    spec_o, spec_r = grid.spectrum(x_o), grid.spectrum(x_r)
-    pad_r = grid.padded(x_r)
+    spec_o, spec_r = spectra[1 - s.ref], spectra[s.ref]
+    pad_r = grid.padded(x[s.ref])
     acc = torch.zeros_like(spec_o)
     for k0, k1 in pieces(s.n_filters, step):
         inner = torch.fft.irfft2(spec_o[None] * s.inner[k0:k1, None], s=fft_hw)
@@ -142,13 +135,21 @@ def image(s: RelativeSlice, grid, x: tuple, step: int) -> torch.Tensor:
     return out.addcmul_(e_o, k_r)
 
 
-def adjoint(s: RelativeSlice, grid, layer: int, fixed: torch.Tensor, y: torch.Tensor, step: int):
+def adjoint(
+    s: RelativeSlice,
+    grid,
+    layer: int,
+    fixed: torch.Tensor,
+    fixed_spec: torch.Tensor,
+    y: torch.Tensor,
+    step: int,
+):
     """The adjoint of the slice's image in layer ``layer``'s pattern on the retina (0 front, 1
-    back) with the other layer ``fixed`` ``(C, H, W)`` on the retina, applied to ``y`` ``(G, C, H,
-    W)``: ``(G, C, H, W)`` on the retina (the caller folds ``U`` for the front)."""
+    back) with the other layer ``fixed`` ``(C, H, W)`` on the retina (and its spectrum on
+    ``grid``), applied to ``y`` ``(G, C, H, W)``: ``(G, C, H, W)`` on the retina (the caller folds
+    ``U`` for the front)."""
     fft_hw = grid.fft_hw
     y_spec = torch.fft.rfft2(grid.embed(y))  # (G, C, Fh, Fw2)
-    fixed_spec = grid.spectrum(fixed)
     out = torch.zeros_like(y)
     if layer != s.ref:  # the other layer's adjoint, the reference fixed
         pad_r = grid.padded(fixed)
