@@ -180,7 +180,9 @@ def main(argv: list[str] | None = None) -> int:
     from gazelayer.heap import keep_temporaries_in_heap
 
     keep_temporaries_in_heap()  # as the gazelayer command does at start
-    torch.set_num_threads(torch_threads(args.threads))
+    threads = torch_threads(args.threads)
+    if threads is not None:  # None: an $OMP_NUM_THREADS torch reads itself, as `gazelayer` leaves it
+        torch.set_num_threads(threads)
 
     displays = list(args.displays) + (["static_lf"] if args.static_lf else [])
     binary = os.environ.get("GAZELAYER_CHROMIUM", "/usr/bin/chromium")
