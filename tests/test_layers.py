@@ -309,13 +309,15 @@ class TestStackModel:
     def test_chunking_gives_the_same_result(self, monkeypatch):
         front, back = _rand(3, 16, 16), _rand(3, 32, 32, seed=1)
         y = torch.randn(1, 3, 3, 32, 32, generator=torch.Generator().manual_seed(4))
-        monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 1 << 30)  # one call per slice
+        for name in ("CPU_CHUNK_ELEMENTS", "CPU_FFT_CHUNK_ELEMENTS"):  # Eq. 1's and the accurate eye's
+            monkeypatch.setattr(layers.cost, name, 1 << 30)  # one call per slice
         ref = self._model()
         r_ref, a_ref = ref.perceive(front, back), ref.adjoint(layers.Layer.BACK, front, y)
-        monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 6 * 32 * 32 * 5)  # 5 views per call
+        for name in ("CPU_CHUNK_ELEMENTS", "CPU_FFT_CHUNK_ELEMENTS"):
+            monkeypatch.setattr(layers.cost, name, 6 * 32 * 32 * 5)  # 5 views per call
         assert torch.allclose(ref.perceive(front, back), r_ref, atol=1e-6)
         assert torch.allclose(ref.adjoint(layers.Layer.BACK, front, y), a_ref, atol=1e-5)
-        assert layers.chunk_elements("cpu") == 6 * 32 * 32 * 5
+        assert layers.chunk_elements("cpu") == layers.fft_chunk_elements("cpu") == 6 * 32 * 32 * 5
 
     def test_lerp_views_are_the_views_of_the_lerp(self):
         """Views are linear in the pattern: :meth:`StackModel.lerp_views` of two patterns' views
@@ -472,8 +474,8 @@ class TestAccuratePassesMatchReference:
     @pytest.mark.parametrize("flat", [None, "front", "back"])
     def test_perceive_and_adjoints(self, monkeypatch, small_chunks, flat):
         model = self._model()
-        if small_chunks:
-            monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 2 * 3 * model.sampler.grid.plane)
+        chunk = 2 * 3 * model.sampler.grid.plane if small_chunks else 1 << 30
+        monkeypatch.setattr(layers.cost, "CPU_FFT_CHUNK_ELEMENTS", chunk)
         assert max(model.sides) >= 2 and model.n_views[0] == 1  # several cells, one-view slices
         assert model.sampler._step(3, "cpu") == (2 if small_chunks else max(model.n_views) - 1)
         front, back = self._patterns()
@@ -623,7 +625,7 @@ class TestRelativeFrame:
     def test_perceive_and_adjoints_match_the_printed_formula(self, monkeypatch, front_hw, small_chunks):
         model = self._model(front_hw)
         if small_chunks:
-            monkeypatch.setattr(layers.cost, "CPU_CHUNK_ELEMENTS", 1)
+            monkeypatch.setattr(layers.cost, "CPU_FFT_CHUNK_ELEMENTS", 1)
         refs = {s.relative.ref for s in model.sampler.slices if s.relative is not None}
         assert refs == ({1} if front_hw == (16, 16) else {0, 1})  # both references are exercised
         front, back = _rand(2, *front_hw, seed=3).double(), _rand(2, 32, 32, seed=4).double()

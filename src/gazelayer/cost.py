@@ -64,6 +64,7 @@ __all__ = [
     "check",
     "SLACK",
     "CPU_CHUNK_ELEMENTS",
+    "CPU_FFT_CHUNK_ELEMENTS",
     "DEVICE_CHUNK_ELEMENTS",
     "TRANSFER_CACHE_BYTES",
     "FFT_BUDGET",
@@ -241,11 +242,17 @@ def check(cost: Cost, max_bytes: int | None = None) -> Cost:
 
 #: Sampled values (views x channels x pixels) per ``grid_sample`` call on the CPU (16 MiB per
 #: tensor: a few views at 256 px; larger calls gain nothing single-threaded, and far fewer
-#: thread synchronisations than tiny ones on a busy machine); the accurate forward model's
-#: complex values per chunk of views (:mod:`gazelayer.layers`).
+#: thread synchronisations than tiny ones on a busy machine).
 CPU_CHUNK_ELEMENTS = 1 << 22
-#: The same on accelerators, where few large calls are fastest (bounded to ~128 MiB per tensor).
+#: The same on accelerators, where few large calls are fastest (bounded to ~128 MiB per tensor);
+#: there also the accurate forward model's complex values per chunk of views.
 DEVICE_CHUNK_ELEMENTS = 1 << 25
+#: The accurate forward model's complex values per chunk of views on the CPU (:mod:`gazelayer.layers`):
+#: 1 MiB of complex64, one core's L2 cache here, so one filter of three channels at 256 px. A
+#: batched inverse transform larger than the cache took about twice as long per plane (one
+#: thread, 288 x 288: 15 planes in one call 13.9 ms, in pieces of 3 planes 6.4 ms), and Eq. 2
+#: took 1.3-1.8x as long with chunks of 1 << 22 values (docs/performance/accurate-eye.md).
+CPU_FFT_CHUNK_ELEMENTS = 1 << 17
 #: The accurate forward model keeps every filter of its slices (and its adjoint, the conjugate
 #: times the pair weight) as a 2-D transfer function while they take at most these bytes in all;
 #: beyond, it builds each chunk's from the separable cell factors per call (:mod:`gazelayer.layers`).

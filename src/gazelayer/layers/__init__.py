@@ -62,7 +62,14 @@ backward pass of :func:`perceive` and :meth:`StackModel.perceive` is the exact a
 """
 
 from gazelayer import cost
-from gazelayer.cost import CELL_COC_CAP_PX, CELL_PX, CPU_CHUNK_ELEMENTS, DEVICE_CHUNK_ELEMENTS, cell_side
+from gazelayer.cost import (
+    CELL_COC_CAP_PX,
+    CELL_PX,
+    CPU_CHUNK_ELEMENTS,
+    CPU_FFT_CHUNK_ELEMENTS,
+    DEVICE_CHUNK_ELEMENTS,
+    cell_side,
+)
 from gazelayer.layers.geometry import (
     Layer,
     LayerGeometry,
@@ -70,6 +77,7 @@ from gazelayer.layers.geometry import (
     PupilSampler,
     PupilSampling,
     chunk_elements,
+    fft_chunk_elements,
     max_coc_px,
     view_side,
 )
@@ -94,7 +102,9 @@ __all__ = [
     "front_operator",
     "back_operator",
     "chunk_elements",
+    "fft_chunk_elements",
     "CPU_CHUNK_ELEMENTS",
+    "CPU_FFT_CHUNK_ELEMENTS",
     "DEVICE_CHUNK_ELEMENTS",
     "cost",
 ]

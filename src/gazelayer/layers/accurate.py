@@ -34,7 +34,7 @@ from gazelayer.layers.geometry import (
     LayerGeometry,
     LayerViews,
     _flat,
-    chunk_elements,
+    fft_chunk_elements,
 )
 from gazelayer.layers.shifts import (
     _axis_phases,
@@ -358,10 +358,10 @@ class AccurateSampler:
         return [s for s in self.slices if s.relative is not None]
 
     def _step(self, channels: int, device) -> int:
-        """Filters per chunk: :func:`chunk_elements` complex values of one layer's spectra, at
-        most one slice's (chunks may join the filters of several slices)."""
+        """Filters per chunk: :func:`fft_chunk_elements` complex values of one layer's spectra (at
+        least one filter), at most one slice's (chunks may join the filters of several slices)."""
         most = max([s.n_filters for s in self.slices] + [s.relative.n_filters for s in self._relative] + [1])
-        return max(1, min(most, chunk_elements(device) // (channels * self.grid.plane)))
+        return max(1, min(most, fft_chunk_elements(device) // (channels * self.grid.plane)))
 
     @staticmethod
     def _pack(runs, step: int):
@@ -673,7 +673,7 @@ class AccurateSampler:
         factors, a slice in the relative frame its filters and their complex128 temporaries while
         built, and its kept filters and adjoint filters while they fit
         :data:`gazelayer.cost.TRANSFER_CACHE_BYTES`), the two layers' spectra, one chunk of views
-        (:data:`gazelayer.cost.CPU_CHUNK_ELEMENTS` complex values, or one view's) per layer and
+        (:data:`gazelayer.cost.CPU_FFT_CHUNK_ELEMENTS` complex values, or one view's) per layer and
         their inverse transforms, and the ``(N, C, H, W)`` result."""
         bh, bw = model.back_hw
         n, c = len(model.focus_dpt), int(channels)
@@ -681,7 +681,7 @@ class AccurateSampler:
         max_coc = _largest(cocs)
         image = _F32 * c * bh * bw
         out = _F32 * stacks * n * c * bh * bw
-        e = chunk_elements(device_type)
+        e = fft_chunk_elements(device_type)
         _, (fh, fw) = fourier_grid(model.back_hw, max_coc)
         k = fw // 2 + 1
         plane = fh * k  # one real transfer function (half spectrum)

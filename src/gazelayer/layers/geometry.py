@@ -26,6 +26,7 @@ __all__ = [
     "max_coc_px",
     "view_side",
     "chunk_elements",
+    "fft_chunk_elements",
 ]
 
 
@@ -36,6 +37,12 @@ def chunk_elements(device) -> int:
     """Sampled values per ``grid_sample`` call on ``device`` (:data:`CPU_CHUNK_ELEMENTS` or
     :data:`DEVICE_CHUNK_ELEMENTS`)."""
     return cost.CPU_CHUNK_ELEMENTS if torch.device(device).type == "cpu" else cost.DEVICE_CHUNK_ELEMENTS
+
+
+def fft_chunk_elements(device) -> int:
+    """The accurate model's complex values per chunk of filtered views on ``device``
+    (:data:`gazelayer.cost.CPU_FFT_CHUNK_ELEMENTS` or :data:`gazelayer.cost.DEVICE_CHUNK_ELEMENTS`)."""
+    return cost.CPU_FFT_CHUNK_ELEMENTS if torch.device(device).type == "cpu" else cost.DEVICE_CHUNK_ELEMENTS
 
 
 @dataclass(frozen=True)
