@@ -249,12 +249,11 @@ class AccurateSampler:
         slices = []
         for n, (cc, side) in enumerate(zip(cocs, sides)):
             moving = _moving(cc)
-            disc = tuple(
-                optics.disc_transfer_at(*grid.even, (abs(cc[i][0]), abs(cc[i][1]))).to(dtype)
-                if moving[i]
-                else None
+            disc64 = tuple(
+                optics.disc_transfer_at(*grid.even, (abs(cc[i][0]), abs(cc[i][1]))) if moving[i] else None
                 for i in range(2)
             )
+            disc = tuple(None if k is None else k.to(dtype) for k in disc64)
             if not all(moving):
                 slices.append(_CellSlice(n, moving, disc=disc, weights=(1.0,) if any(moving) else ()))
                 continue
@@ -262,7 +261,7 @@ class AccurateSampler:
             area = cells.area.to(device)
             ref = _reference(cc, scales) if relative_frame else None
             if ref is not None:
-                rel = relative.RelativeSlice.create(grid, cells, cc, ref, dtype)
+                rel = relative.RelativeSlice.create(grid, cells, cc, ref, dtype, disc64)
                 slices.append(_CellSlice(n, moving, area.to(dtype), disc=disc, relative=rel))
                 continue
             factors = tuple(tuple(t.to(cdtype) for t in grid.cell_factors(cells, cc[i])) for i in range(2))

@@ -73,10 +73,23 @@ def relative_measures(cc, scale) -> tuple[tuple[float, float], tuple[int, tuple[
     return present, best
 
 
-def _outer(factors) -> torch.Tensor:
-    """Separable ``((V, Fh), (V, Fw2))`` factors as 2-D transfer functions ``(V, Fh, Fw2)``."""
-    ty, tx = factors
-    return ty[:, :, None] * tx[:, None, :]
+def _separable(factors, weights, out: torch.Tensor) -> torch.Tensor:
+    """``out[v] = weights[v] ty_v (x) tx_v``: the 2-D transfer functions of separable factors
+    ``((V, Fh), (V, Fw2))`` (``weights`` ``(V,)`` or ``None``) into ``out`` ``(V, Fh, Fw2)``, the
+    products taken in ``out``'s dtype."""
+    ty, tx = (t.to(out.dtype) for t in factors)
+    if weights is not None:
+        ty = ty * weights.to(out.dtype)[:, None]
+    return torch.mul(ty[:, :, None], tx[:, None, :], out=out)
+
+
+def _weighted_sum(weights, factors_a, factors_b=None) -> torch.Tensor:
+    """``sum_v weights[v] (ay_v by_v) (x) (ax_v bx_v)`` of separable factors (complex128), as one
+    matrix product ``(Fh, V) @ (V, Fw2)`` instead of a sum over ``V`` 2-D functions."""
+    ty, tx = factors_a
+    if factors_b is not None:
+        ty, tx = ty * factors_b[0], tx * factors_b[1]
+    return (ty * weights.to(ty.dtype)[:, None]).T @ tx
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,22 +106,33 @@ class RelativeSlice:
     disc_ref: torch.Tensor
 
     @staticmethod
-    def create(grid, cells: optics.PupilCells, cc, ref: int, dtype: torch.dtype) -> RelativeSlice:
+    def create(grid, cells: optics.PupilCells, cc, ref: int, dtype: torch.dtype, discs=None) -> RelativeSlice:
         """The filters of a slice with retinal circles of confusion ``cc`` on ``grid`` (an
-        :class:`~gazelayer.layers.fourier.FourierGrid`) with the pupil ``cells``, in ``dtype``'s complex type."""
+        :class:`~gazelayer.layers.fourier.FourierGrid`) with the pupil ``cells``, in ``dtype``'s
+        complex type. ``discs``: both layers' true discs on ``grid`` (float64, front and back),
+        where the caller has them already.
+
+        The cells' filters are separable (a shift and a box per axis), so their weighted sums in
+        the residuals are matrix products of the factors, and each 2-D filter is the outer product
+        of its factors, taken in the slice's own complex type."""
         other = 1 - ref
         c_ref = cc[ref]
         d = (cc[other][0] - c_ref[0], cc[other][1] - c_ref[1])
         disc = lambda c: optics.disc_transfer_at(*grid.even, (abs(c[0]), abs(c[1])))  # noqa: E731
-        k_ref, k_other, k_d = disc(c_ref), disc(cc[other]), disc(d)
-        area = cells.area.to(device=k_ref.device, dtype=torch.float64)[:, None, None]
-        a_ref = _outer(grid.cell_factors(cells, c_ref))  # complex128
-        p = _outer(grid.cell_factors(cells, d))
-        e_ref = k_ref - (area * a_ref).sum(0)
-        resid = k_other - (area * a_ref * p).sum(0) - e_ref * k_d
+        k_ref, k_other = (disc(c_ref), disc(cc[other])) if discs is None else (discs[ref], discs[other])
+        k_d = disc(d)
+        area = cells.area.to(device=k_ref.device, dtype=torch.float64)
+        f_ref, f_d = grid.cell_factors(cells, c_ref), grid.cell_factors(cells, d)  # complex128
+        e_ref = k_ref - _weighted_sum(area, f_ref)
+        resid = k_other - _weighted_sum(area, f_ref, f_d) - e_ref * k_d
         cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
-        outer = torch.cat([area * a_ref, e_ref[None]]).to(cdtype)
-        inner = torch.cat([p, k_d[None].to(p.dtype)]).to(cdtype)
+        v, plane = len(area), k_ref.shape
+        outer = torch.empty((v + 1, *plane), dtype=cdtype, device=k_ref.device)
+        inner = torch.empty_like(outer)
+        _separable(f_ref, area, outer[:v])
+        outer[v] = e_ref
+        _separable(f_d, None, inner[:v])
+        inner[v] = k_d
         return RelativeSlice(ref, outer, inner, resid.to(cdtype), k_ref.to(cdtype))
 
     @property
