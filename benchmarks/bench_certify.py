@@ -6,6 +6,7 @@ tolerance: the accelerated NTF or scipy's L-BFGS-B through the exact adjoints.
     python benchmarks/bench_certify.py --gaps          # the gap of the studies' solver settings
     python benchmarks/bench_certify.py --table1 160    # the gap along Table 1's fits per budget
     python benchmarks/bench_certify.py --ceilings 64   # a wide volume's offsets beside their ceiling
+    python benchmarks/bench_certify.py --planner-choice 64   # would another planner choice win that cell?
 
 Each solver starts from transparent layers on the same problem; its objective is recorded against
 wall time after every iteration. ``best`` is the lowest objective any solver reached; the table
@@ -233,6 +234,100 @@ def ceilings(n_px: int, cell=("candle", "ours", 0.6, "center")) -> None:
         )
 
 
+#: ``--planner-choice``'s variants of a layered plan: where its layers go and how its slices weigh.
+CHOICES = (
+    "planner: layers at the volume's ends, uniform weights",
+    "back layer at the estimate",
+    "front layer at the estimate",
+    "half the weight on the estimate's slices",
+)
+
+
+def _choice(plan, name: str):
+    """``plan`` changed as ``name`` of :data:`CHOICES` says (``None`` where it changes nothing)."""
+    import dataclasses
+
+    from gazelayer import decide
+
+    est = plan.focus_dpt
+    if name == CHOICES[0]:
+        return plan
+    if name == CHOICES[1]:
+        return dataclasses.replace(plan, back_dpt=est) if est > plan.back_dpt else None
+    if name == CHOICES[2]:
+        return dataclasses.replace(plan, front_dpt=est) if est < plan.front_dpt else None
+    one = torch.ones(1, dtype=torch.float64)
+    at_est = decide.slice_weights(plan.stack_dpt, torch.tensor([est], dtype=torch.float64), one)
+    return dataclasses.replace(plan, weights=0.5 * plan.weights + 0.5 * at_est.to(plan.weights))
+
+
+def planner_choice(n_px: int, cell=("candle", 0.6, "center"), reference: bool = True) -> None:
+    """Issue 26's question for a wide volume weak at its centre: would another planner choice win
+    the cell? Table 1's cell (scene, sigma, focus) at ``n_px``, every offset of the estimate, each
+    variant of :data:`CHOICES` fitted by the studies' converged budget (the accelerated NTF to
+    :data:`gazelayer.evaluate.convergence.CONVERGED_TOL`, at most ``CONVERGED_ITERATIONS``) and
+    certified (its gap to the reference, ``reference``), scored by the MSE (0-255) at the true
+    focus; the static light field of the same window, converged the same way, beside them."""
+    import dataclasses
+
+    from gazelayer import metrics
+    from gazelayer.evaluate import convergence, quality
+
+    base = quality.QualityConfig()
+    cfg = dataclasses.replace(
+        base,
+        scenes=(cell[0],),
+        foci=(cell[2],),
+        uncertainties_dpt=(cell[1],),
+        tracker_accuracy_deg=(2.0,),
+        rows=(quality.Row.OURS, quality.Row.STATIC_LF),
+        size=dataclasses.replace(base.size, n_px=n_px),
+    )
+    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    full = optics.prototype()
+    print("row | true dpt | estimate dpt | layers dpt | iters | MSE (PSNR) | relative KKT | gap | wall/cpu s")
+    scores: dict[str, list[float]] = {}
+    for case, key in zip(cases, meta):
+        plan, scene = quality.case_plan(case)
+        if plan is None or plan.mode is Mode.VARIFOCAL:
+            print(f"{key[1].value} | varifocal: no fit")
+            continue
+        ntf = dataclasses.replace(
+            plan.config.ntf, max_iterations=convergence.CONVERGED_ITERATIONS, tol=convergence.CONVERGED_TOL
+        )
+        plan = dataclasses.replace(plan, config=dataclasses.replace(plan.config, ntf=ntf))
+        d_t = float(case["true_dpt"][0])
+        scale = float(case["middlebury_scale"])
+        gt = quality.window_ground_truth(case["scene"], full, tuple(case["window"]), case["n_px"], d_t, scale)
+        names = CHOICES if key[1] is quality.Row.OURS else ("static light field",)
+        for name in names:
+            p = _choice(plan, name) if key[1] is quality.Row.OURS else plan
+            if p is None:
+                print(f"{name} | {d_t:.2f} | {plan.focus_dpt:.2f} | the planner's already")
+                scores.setdefault(name, []).append(scores[CHOICES[0]][-1])
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            last = planner.run(p, scene)
+            shown = displays.Shown(
+                last.front, last.back, p.front_dpt, p.back_dpt, p.mode, scene.fov_rad, p.display.eye.pupil_m
+            )
+            mse = metrics.mse255(shown.perceive(d_t).clamp(0, 1), gt)
+            problem = convergence.fit_problem(p, scene)
+            ref = convergence.REFERENCE if reference else None
+            cert = problem.certify(last.front, last.back, reference=ref)
+            gap = "-" if cert.gap is None else f"{100 * cert.gap:.2f} %"
+            scores.setdefault(name, []).append(mse)
+            print(
+                f"{name} | {d_t:.2f} | {plan.focus_dpt:.2f} | {p.front_dpt:.2f}/{p.back_dpt:.2f} | "
+                f"{last.ntf_iterations} | {mse:.2f} ({metrics.psnr(shown.perceive(d_t).clamp(0, 1), gt):.1f} dB) | "
+                f"{cert.relative_kkt:.2e} | {gap} | {time.perf_counter() - t0:.0f}/{time.process_time() - c0:.0f}",
+                flush=True,
+            )
+    print("mean MSE over the offsets:")
+    for name, v in scores.items():
+        print(f"  {name}: {sum(v) / len(v):.2f} ({', '.join(f'{x:.1f}' for x in v)})")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=1)
@@ -246,8 +341,17 @@ def main(argv=None) -> int:
     p.add_argument(
         "--ceilings", type=int, metavar="N_PX", help="the candle's centre at 0.6 beside its ceiling"
     )
+    p.add_argument(
+        "--planner-choice",
+        type=int,
+        metavar="N_PX",
+        help="the candle's centre at 0.6: other layers or weights",
+    )
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    if args.planner_choice:
+        planner_choice(args.planner_choice, reference=not args.no_reference)
+        return 0
     if args.ceilings:
         ceilings(args.ceilings)
         return 0

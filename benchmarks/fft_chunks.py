@@ -5,7 +5,8 @@ grid sampler's 1 << 22 until the fifth stop; a batched inverse transform larger 
 cache costs about twice as much per plane. This script times, on built models (one per chunk size,
 each with its own workspace), one ``perceive`` and one adjoint (the front layer's) at 256 px for
 each chunk size, interleaved (A, B, A, B, min of ``--repeats``), with Eq. 1's grid on the same
-inputs beside them, at three focus distances: between the layers (the bench's ``perceive``), just
+inputs beside them, and a model built for the focus with its first perceive (what each step of
+the web viewer's scrub pays), at three focus distances: between the layers (the bench's ``perceive``), just
 outside the web viewer's volume and 1.5 dpt outside it (relative frame). It also checks that every
 chunk size gives the same image (max |diff|).
 
@@ -69,14 +70,18 @@ def main() -> None:
             images[chunk] = _chunked(chunk, lambda m=m: m.perceive(front, back))()
             fns.append(_chunked(chunk, lambda m=m: m.perceive(front, back)))
             fns.append(_chunked(chunk, lambda m=m: m.adjoint(layers.Layer.FRONT, back, y)))
-        times = interleaved(fns, "cpu", repeats=args.repeats)
-        te, rest = times[0], times[1:]
+        fresh = lambda: layers.StackModel.create(geometry, b.front_hw, hw, [focus]).perceive(front, back)
+        times = interleaved([*fns, fresh], "cpu", repeats=args.repeats)
+        te, rest, tf = times[0], times[1:-1], times[-1]
         frame = "relative" if m.sampler.slices[0].relative is not None else "present"
         print(
             f"\n{name}: layers {near} / {far} dpt, focus {focus} dpt ({frame} frame, {m.sides[0]} "
             f"cells per side); Eq. 1 grid ({eq1.n_views[0]} views) {te.ms:.2f} ({te.cpu:.2f}) ms"
         )
         base_p, base_a = rest[0], rest[1]
+        print(
+            f"  a model built for this focus and its first perceive (default chunk): {tf.ms:.2f} ({tf.cpu:.2f}) ms"
+        )
         for k, chunk in enumerate(CHUNKS):
             tp, ta = rest[2 * k], rest[2 * k + 1]
             diff = float((images[chunk] - images[CHUNKS[0]]).abs().max())
@@ -99,6 +104,7 @@ def main() -> None:
                     "eq1_ms": te.ms,
                     "eq1_cpu_ms": te.cpu,
                     "max_abs_diff": diff,
+                    "built_and_first_cpu_ms": tf.cpu,
                 }
             )
     if args.json:

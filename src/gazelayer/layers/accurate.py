@@ -669,8 +669,8 @@ class AccurateSampler:
         more than one view). Float32 buffers, as the work allocates them.
 
         What it holds: the transfer functions of every slice (each moving layer's disc and cell
-        factors, a slice in the relative frame its filters and their complex128 temporaries while
-        built, and its kept filters and adjoint filters while they fit
+        factors, a slice in the relative frame its filters and the complex128 planes of their
+        build, and its kept filters and adjoint filters while they fit
         :data:`gazelayer.cost.TRANSFER_CACHE_BYTES`), the two layers' spectra, one chunk of views
         (:data:`gazelayer.cost.CPU_FFT_CHUNK_ELEMENTS` complex values, or one view's) per layer and
         their inverse transforms, and the ``(N, C, H, W)`` result."""
@@ -719,8 +719,8 @@ class AccurateSampler:
         )
         spectra = 2 * c * (_F32 * fh * fw + _C64 * plane)
         accumulators = stacks * c * (2 * _C64 * plane + _F32 * fh * fw)
-        # building a relative slice: its cells' 2-D transfers in complex128, four sets at once
-        creation = max(4 * 8 * plane, 4 * max(rel_filters - 1, 0) * 2 * _C64 * plane)
+        # building a relative slice: six complex128 planes (its discs, residuals and the cells' sums)
+        creation = 6 * 2 * _C64 * plane
         # a relative slice's chunk: filtered spectra, their transforms and products (per stack)
         rel_step = min(max(1, e // (c * plane)), max(rel_filters, 1))
         rel_chunk = rel_step * stacks * c * (3 * _C64 * plane + 2 * _F32 * fh * fw) if rel_filters else 0

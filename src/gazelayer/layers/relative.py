@@ -106,11 +106,11 @@ class RelativeSlice:
     disc_ref: torch.Tensor
 
     @staticmethod
-    def create(grid, cells: optics.PupilCells, cc, ref: int, dtype: torch.dtype, discs=None) -> RelativeSlice:
+    def create(grid, cells: optics.PupilCells, cc, ref: int, dtype: torch.dtype, discs) -> RelativeSlice:
         """The filters of a slice with retinal circles of confusion ``cc`` on ``grid`` (an
         :class:`~gazelayer.layers.fourier.FourierGrid`) with the pupil ``cells``, in ``dtype``'s
-        complex type. ``discs``: both layers' true discs on ``grid`` (float64, front and back),
-        where the caller has them already.
+        complex type; ``discs``: both layers' true discs on ``grid`` (float64, front and back,
+        :func:`gazelayer.optics.disc_transfer_at`).
 
         The cells' filters are separable (a shift and a box per axis), so their weighted sums in
         the residuals are matrix products of the factors, and each 2-D filter is the outer product
@@ -118,9 +118,8 @@ class RelativeSlice:
         other = 1 - ref
         c_ref = cc[ref]
         d = (cc[other][0] - c_ref[0], cc[other][1] - c_ref[1])
-        disc = lambda c: optics.disc_transfer_at(*grid.even, (abs(c[0]), abs(c[1])))  # noqa: E731
-        k_ref, k_other = (disc(c_ref), disc(cc[other])) if discs is None else (discs[ref], discs[other])
-        k_d = disc(d)
+        k_ref, k_other = discs[ref], discs[other]
+        k_d = optics.disc_transfer_at(*grid.even, (abs(d[0]), abs(d[1])))
         area = cells.area.to(device=k_ref.device, dtype=torch.float64)
         f_ref, f_d = grid.cell_factors(cells, c_ref), grid.cell_factors(cells, d)  # complex128
         e_ref = k_ref - _weighted_sum(area, f_ref)
