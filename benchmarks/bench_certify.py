@@ -198,10 +198,9 @@ def table1_budget(n_px: int, cells, cap: int, offsets: int | None, reference: bo
             )
 
 
-def ceilings(n_px: int, cell=("candle", "ours", 0.6, "center")) -> None:
-    """One Table 1 cell per offset at ``n_px``, the study's quick budget: ours beside the
-    single-slice ceiling on the same layers (:func:`gazelayer.evaluate.quality.single_slice_ceiling`):
-    is a wide volume weak at its centre by the display's physics or by the stack's weighting?"""
+def _cell_cases(n_px: int, scene: str, focus: str, sigma_dpt: float, rows) -> tuple[list, list]:
+    """Table 1's sweep cases and their keys for one cell (``scene``, ``focus``, ``sigma_dpt``) and
+    ``rows`` at ``n_px`` windows (the 2 deg tracker of the quick study's sigma 0.6)."""
     import dataclasses
 
     from gazelayer.evaluate import quality
@@ -209,14 +208,25 @@ def ceilings(n_px: int, cell=("candle", "ours", 0.6, "center")) -> None:
     base = quality.QualityConfig()
     cfg = dataclasses.replace(
         base,
-        scenes=(cell[0],),
-        foci=(cell[3],),
-        uncertainties_dpt=(cell[2],),
+        scenes=(scene,),
+        foci=(focus,),
+        uncertainties_dpt=(sigma_dpt,),
         tracker_accuracy_deg=(2.0,),
-        rows=(quality.Row(cell[1]),),
+        rows=tuple(rows),
         size=dataclasses.replace(base.size, n_px=n_px),
     )
-    cases, _, _ = quality.table1_cases(optics.prototype(), cfg)
+    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    return cases, meta
+
+
+def ceilings(n_px: int, cell=("candle", "ours", 0.6, "center")) -> None:
+    """One Table 1 cell per offset at ``n_px``, the study's quick budget: ours beside the
+    single-slice ceiling on the same layers (:func:`gazelayer.evaluate.quality.single_slice_ceiling`):
+    is a wide volume weak at its centre by the display's physics or by the stack's weighting?"""
+
+    from gazelayer.evaluate import quality
+
+    cases, _ = _cell_cases(n_px, cell[0], cell[3], cell[2], (quality.Row(cell[1]),))
     print(
         "true dpt | inferred dpt | volume dpt | mode | it | ours MSE (PSNR) | ceiling MSE (PSNR, it) | wall/cpu s"
     )
@@ -273,17 +283,7 @@ def planner_choice(n_px: int, cell=("candle", 0.6, "center"), reference: bool = 
     from gazelayer import metrics
     from gazelayer.evaluate import convergence, quality
 
-    base = quality.QualityConfig()
-    cfg = dataclasses.replace(
-        base,
-        scenes=(cell[0],),
-        foci=(cell[2],),
-        uncertainties_dpt=(cell[1],),
-        tracker_accuracy_deg=(2.0,),
-        rows=(quality.Row.OURS, quality.Row.STATIC_LF),
-        size=dataclasses.replace(base.size, n_px=n_px),
-    )
-    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    cases, meta = _cell_cases(n_px, cell[0], cell[2], cell[1], (quality.Row.OURS, quality.Row.STATIC_LF))
     full = optics.prototype()
     print("row | true dpt | estimate dpt | layers dpt | iters | MSE (PSNR) | relative KKT | gap | wall/cpu s")
     scores: dict[str, list[float]] = {}
