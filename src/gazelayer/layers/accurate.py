@@ -99,7 +99,7 @@ def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, 
 class _CellSlice:
     """One focus distance of the accurate model. ``moving[i]``: layer ``i`` (0 front, 1 back) is
     out of focus. In the relative frame (``relative``): the cells' ``area`` and that frame's
-    filters, no filters of either layer's own. Both moving: the cells (``area``, separable ``factors`` per layer, complex) and
+    filters (which hold the discs it needs), no filters or discs of either layer's own. Both moving: the cells (``area``, separable ``factors`` per layer, complex) and
     each layer's true disc ``disc`` (real): the ``V + 1`` filters per layer and pair
     weights ``weights`` of the form above. One moving: its disc, one filter of weight 1. None: the
     plain product."""
@@ -262,7 +262,7 @@ class AccurateSampler:
             ref = _reference(cc, scales) if relative_frame else None
             if ref is not None:
                 rel = relative.RelativeSlice.create(grid, cells, cc, ref, dtype, disc64)
-                slices.append(_CellSlice(n, moving, area.to(dtype), disc=disc, relative=rel))
+                slices.append(_CellSlice(n, moving, area.to(dtype), relative=rel))  # its discs are in rel
                 continue
             factors = tuple(tuple(t.to(cdtype) for t in grid.cell_factors(cells, cc[i])) for i in range(2))
             weights = tuple(cells.area.tolist()) + (2.0 - float(cells.area.sum()),)
