@@ -311,7 +311,8 @@ def planner_choice(n_px: int, cell=("candle", 0.6, "center"), reference: bool = 
             shown = displays.Shown(
                 last.front, last.back, p.front_dpt, p.back_dpt, p.mode, scene.fov_rad, p.display.eye.pupil_m
             )
-            mse = metrics.mse255(shown.perceive(d_t).clamp(0, 1), gt)
+            seen = shown.perceive(d_t).clamp(0, 1)
+            mse = metrics.mse255(seen, gt)
             problem = convergence.fit_problem(p, scene)
             ref = convergence.REFERENCE if reference else None
             cert = problem.certify(last.front, last.back, reference=ref)
@@ -319,7 +320,7 @@ def planner_choice(n_px: int, cell=("candle", 0.6, "center"), reference: bool = 
             scores.setdefault(name, []).append(mse)
             print(
                 f"{name} | {d_t:.2f} | {plan.focus_dpt:.2f} | {p.front_dpt:.2f}/{p.back_dpt:.2f} | "
-                f"{last.ntf_iterations} | {mse:.2f} ({metrics.psnr(shown.perceive(d_t).clamp(0, 1), gt):.1f} dB) | "
+                f"{last.ntf_iterations} | {mse:.2f} ({metrics.psnr(seen, gt):.1f} dB) | "
                 f"{cert.relative_kkt:.2e} | {gap} | {time.perf_counter() - t0:.0f}/{time.process_time() - c0:.0f}",
                 flush=True,
             )
