@@ -7,6 +7,7 @@ tolerance: the accelerated NTF or scipy's L-BFGS-B through the exact adjoints.
     python benchmarks/bench_certify.py --table1 160    # the gap along Table 1's fits per budget
     python benchmarks/bench_certify.py --ceilings 64   # a wide volume's offsets beside their ceiling
     python benchmarks/bench_certify.py --planner-choice 64   # would another planner choice win that cell?
+    python benchmarks/bench_certify.py --reference-choice 64 # a cheaper reference for the checks?
 
 Each solver starts from transparent layers on the same problem; its objective is recorded against
 wall time after every iteration. ``best`` is the lowest objective any solver reached; the table
@@ -329,6 +330,55 @@ def planner_choice(n_px: int, cell=("candle", 0.6, "center"), reference: bool = 
         print(f"  {name}: {sum(v) / len(v):.2f} ({', '.join(f'{x:.1f}' for x in v)})")
 
 
+def reference_choice(n_px: int, iterations: int = 400) -> None:
+    """Which reference the studies' checks can afford: on Table 1's checked sample at ``n_px``
+    (the fits :func:`gazelayer.evaluate.convergence.checked` picks, fitted as the study fits them),
+    the studies' reference (:data:`gazelayer.evaluate.convergence.REFERENCE`: the accelerated NTF
+    from the fit, then L-BFGS-B in float64) beside L-BFGS-B in float64 alone from the fit (at most
+    ``iterations``, the same tolerance as the polish). Prints each fit's objective, both
+    references' objectives, gaps and wall/CPU seconds, and how far the cheaper one lies above the
+    studies' (a positive excess: it stopped short of the optimum the other found)."""
+    import dataclasses
+
+    from gazelayer.evaluate import convergence, quality
+
+    base = quality.QualityConfig()
+    cfg = dataclasses.replace(base, size=dataclasses.replace(base.size, n_px=n_px))
+    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    plans = [quality.case_plan(c) for c in cases]
+    fits = [i for i, (plan, _) in enumerate(plans) if plan is not None and plan.mode is not Mode.VARIFOCAL]
+    picked = [fits[k] for k in sorted(convergence.checked(len(fits)))]
+    alone = certify.ReferenceSettings(
+        solver=certify.Solver.LBFGSB,
+        tol=convergence.REFERENCE.polish_tol,
+        max_iterations=iterations,
+        polish=False,
+    )
+    print(f"{len(cases)} cases, {len(fits)} fits, {len(picked)} checked")
+    print(
+        "case | fit objective | studies' ref (gap, it, wall/cpu s) | L-BFGS-B alone (gap, it, wall/cpu s) | excess"
+    )
+    for i in picked:
+        plan, scene = plans[i]
+        last = planner.run(plan, scene)
+        problem = convergence.fit_problem(plan, scene)
+        f = certify.objective_and_gradient(problem, last.front, last.back)[0]
+        row = []
+        for settings in (convergence.REFERENCE, alone):
+            c0 = time.process_time()
+            ref = certify.reference_optimum(problem, (last.front, last.back), settings)
+            gap = (f - ref.objective) / max(ref.objective, certify.GAP_FLOOR_MSE)
+            row.append((ref, gap, time.process_time() - c0))
+        (a, ga, ca), (b, gb, cb) = row
+        excess = (b.objective - a.objective) / max(a.objective, certify.GAP_FLOOR_MSE)
+        key = "/".join(str(getattr(v, "value", v)) for v in meta[i])
+        print(
+            f"{key} | {f:.4e} | {a.objective:.4e} ({100 * ga:.2f} %, {a.iterations}, {a.seconds:.0f}/{ca:.0f}) | "
+            f"{b.objective:.4e} ({100 * gb:.2f} %, {b.iterations}, {b.seconds:.0f}/{cb:.0f}) | {100 * excess:+.3f} %",
+            flush=True,
+        )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=1)
@@ -348,8 +398,17 @@ def main(argv=None) -> int:
         metavar="N_PX",
         help="the candle's centre at 0.6: other layers or weights",
     )
+    p.add_argument(
+        "--reference-choice",
+        type=int,
+        metavar="N_PX",
+        help="Table 1's checked fits: the studies' reference beside L-BFGS-B alone",
+    )
     args = p.parse_args(argv)
     torch.set_num_threads(1)
+    if args.reference_choice:
+        reference_choice(args.reference_choice)
+        return 0
     if args.planner_choice:
         planner_choice(args.planner_choice, reference=not args.no_reference)
         return 0

@@ -5,6 +5,8 @@ effort, the torch threads and heap settings of ``gazelayer serve``) in this proc
 ``/usr/bin/chromium`` or ``GAZELAYER_CHROMIUM``) opens it at 1400 x 900 on the shelf with a
 1.6 deg tracker. For each display it
 
+0. opens the page on it and waits for the first full-size image (its decomposition included:
+   the preview, then the full size), the time printed as ``first``;
 1. takes ``--steps`` single steps of the eye-focus slider (one input event, 0.2 dpt each), waiting for
    each step's image and quality: the browser's input -> image and the server's time of each
    stage (perceive, ground truth, metrics = PSNR and SSIM, FLIP, encode = the PNGs), medians;
@@ -17,7 +19,7 @@ Usage::
 
     python benchmarks/bench_web_scrub.py                      # every display of the page's first four
     python benchmarks/bench_web_scrub.py --displays ours_layered varifocal --json out/scrub.json
-    python benchmarks/bench_web_scrub.py --static-lf           # also the static light field (minutes)
+    python benchmarks/bench_web_scrub.py --static-lf           # also the static light field (its first image takes seconds)
     python benchmarks/bench_web_scrub.py --threads 2           # torch on both cores (slower here: Chromium shares them)
 
 The figures depend on the machine's load: the script prints ``/proc/loadavg`` before and after,
@@ -160,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--static-lf",
         action="store_true",
-        help="also the static light field (its first decomposition takes minutes)",
+        help="also the static light field (its first image takes seconds: its decomposition)",
     )
     p.add_argument("--steps", type=int, default=5, help="single slider steps per display")
     p.add_argument("--drag-events", type=int, default=30, help="mouse moves of the drag")
@@ -195,20 +197,22 @@ def main(argv: list[str] | None = None) -> int:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=binary, args=CHROMIUM_ARGS)
             pg = browser.new_page(viewport={"width": 1400, "height": 900})
-            head = f"{'display':20s} {'step':>6s} " + " ".join(f"{s:>12s}" for s in STAGES)
+            head = f"{'display':20s} {'first':>6s} {'step':>6s} " + " ".join(f"{s:>12s}" for s in STAGES)
             head += f" {'drag med':>9s} {'p95':>6s} {'max':>6s} {'imgs':>5s} {'release':>8s}"
             print(head)
             for arch in displays:
+                opened = time.perf_counter()
                 pg.goto(viewer.url + QUERY.format(arch=arch))
                 pg.wait_for_function(
                     "() => document.getElementById('status').dataset.state === 'refined'", timeout=timeout_ms
                 )
                 pg.wait_for_function("() => window.gazelayerTimings.length > 0", timeout=timeout_ms)
+                first_s = time.perf_counter() - opened
                 steps = _steps(pg, args.steps, timeout_ms)
                 drag = _drag(pg, args.drag_events, args.interval_ms / 1e3, timeout_ms)
-                out["displays"][arch] = {"steps": steps, "drag": drag}
+                out["displays"][arch] = {"first_image_s": first_s, "steps": steps, "drag": drag}
                 print(
-                    f"{arch:20s} {steps['input_to_image_ms']:6.0f} "
+                    f"{arch:20s} {first_s:6.1f} {steps['input_to_image_ms']:6.0f} "
                     + " ".join(f"{steps['stages_ms'][s]:12.1f}" for s in STAGES)
                     + f" {drag['median_ms']:9.0f} {drag['p95_ms']:6.0f} {drag['max_ms']:6.0f}"
                     f" {drag['images']:5d} {drag['release_to_final_ms']:8.0f}",
@@ -223,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_s": time.process_time() - cpu0,
     }
     print(
+        "first: page opened -> its first full-size image, decomposition included (s); "
         "step: input -> image of a single slider step (ms, median); stages: the server's (ms, median); "
         "drag: input -> image of the images shown (ms), images shown, release -> final image (ms)"
     )
