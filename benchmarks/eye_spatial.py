@@ -4,14 +4,16 @@ The accurate eye (:mod:`gazelayer.layers.accurate`) applies each slice's ``V + 1
 (the cells' separable shift-and-box factors minus the disc, and the disc) as transfer functions:
 one inverse transform per filter and channel. Here the *same* filters are applied as spatial
 kernels instead: each transfer function's kernel (its inverse transform) truncated to offsets
-``-R .. R``, the cells' as two 1-D passes (they are separable), the disc as one 2-D pass, on the
-replicate-padded layers (``torch.nn.functional.conv2d``), then the products of the form
+``-R .. R`` (``--normalise``: rescaled to keep its value at zero frequency), the cells' as two 1-D
+passes (they are separable), the disc as one 2-D pass (``--disc-rank K``: K separable ones), on
+the replicate-padded layers, once by ``torch.nn.functional.conv2d`` and once by explicit taps
+(``taps``), then the products of the form
 ``r = sum_v a_v d_v,1 d_v,2 + (2 - S) k_1 k_2``. So the only difference from the accurate eye is
 the truncation; the script prints how far each ``R`` is from it (the interior, 16 px from the
 edges: the two pad differently) and what it costs, beside the accurate eye and Eq. 1 on built
 models, CPU time, minimum of 9, one thread::
 
-    OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py                 # the bench's perceive case
+    OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py --normalise     # the bench's perceive case
     OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py --layers 1.65 0.45 --focus 1.05
 
 A slice the accurate eye computes in the relative frame, or with a layer in focus, is refused
@@ -33,8 +35,6 @@ from gazelayer.heap import keep_temporaries_in_heap
 from gazelayer.layers import accurate
 
 MARGIN_PX = 16
-NORMALISE = False
-DISC_RANK = 0
 
 
 def _centred(k: torch.Tensor, r: int) -> torch.Tensor:
@@ -42,16 +42,17 @@ def _centred(k: torch.Tensor, r: int) -> torch.Tensor:
     return torch.cat([k[..., -r:], k[..., : r + 1]], -1)
 
 
-def kernels(s, fft_hw, i: int, r: int):
+def kernels(s, fft_hw, i: int, r: int, normalise: bool = False):
     """Layer ``i``'s truncated kernels of slice ``s``, flipped for ``conv2d``'s correlation:
-    ``(ky (V, L), kx (V, L), disc (L, L))``, ``L = 2 r + 1``."""
+    ``(ky (V, L), kx (V, L), disc (L, L))``, ``L = 2 r + 1``; with ``normalise`` each keeps its
+    transfer function's value at zero frequency."""
     fh, fw = fft_hw
     ty, tx = s.factors[i]
     ky = _centred(torch.fft.ifft(ty, dim=-1).real, r)
     kx = _centred(torch.fft.irfft(tx, n=fw, dim=-1), r)
     kd = torch.fft.irfft2(s.disc[i].to(torch.complex128), s=(fh, fw))
     kd = _centred(_centred(kd, r).T, r).T
-    if NORMALISE:  # each truncated kernel keeps its transfer function's value at DC
+    if normalise:
         ky = ky * (ty[:, :1].real / ky.sum(-1, keepdim=True))
         kx = kx * (tx[:, :1].real / kx.sum(-1, keepdim=True))
         kd = kd / kd.sum()
@@ -66,9 +67,10 @@ def _views(x: torch.Tensor, ker, r: int):
     return cells, F.conv2d(xp, kd[None, None])
 
 
-def _taps(x: torch.Tensor, ker, r: int):
+def _taps(x: torch.Tensor, ker, r: int, disc_rank: int = 0):
     """:func:`_views` by explicit taps (one ``add_`` per kernel value), the cells' 1-D passes
-    shared where cells share a factor (a 2 x 2 grid has two distinct factors per axis)."""
+    shared where cells share a factor (a 2 x 2 grid has two distinct factors per axis); with
+    ``disc_rank`` the disc as that many separable kernels (its leading singular pairs)."""
     ky, kx, kd = ker
     c, h, w = x.shape
     n = 2 * r + 1
@@ -84,10 +86,10 @@ def _taps(x: torch.Tensor, ker, r: int):
         for j in range(n):
             cells[v].add_(src[:, j : j + h, :], alpha=k[j])
     disc = x.new_zeros((c, h, w))
-    if DISC_RANK:  # the disc as a sum of DISC_RANK separable kernels (its leading singular pairs)
+    if disc_rank:
         u, sv, vt = torch.linalg.svd(kd.double())
         tmp = x.new_empty((c, h + 2 * r, w))
-        for q in range(DISC_RANK):
+        for q in range(disc_rank):
             kxq, kyq = (vt[q] * sv[q]).tolist(), u[:, q].tolist()
             tmp.zero_()
             for j in range(n):
@@ -111,13 +113,13 @@ def spatial_perceive(sampler, s, kers, front, back, r: int) -> torch.Tensor:
     return ((b1 - k1) * (b2 - k2) * w[:v, None, None]).sum(1) + w[v] * (k1[:, 0] * k2[:, 0])
 
 
-def tap_perceive(sampler, s, kers, front, back, r: int) -> torch.Tensor:
+def tap_perceive(sampler, s, kers, front, back, r: int, disc_rank: int = 0) -> torch.Tensor:
     """:func:`spatial_perceive` with the views by explicit taps (:func:`_taps`) and the products
     accumulated in place."""
     weights = list(s.weights)
     v = len(s.area)
-    b1, k1 = _taps(sampler._up(front), kers[0], r)
-    b2, k2 = _taps(back, kers[1], r)
+    b1, k1 = _taps(sampler._up(front), kers[0], r, disc_rank)
+    b2, k2 = _taps(back, kers[1], r, disc_rank)
     b1 -= k1[0]
     b2 -= k2[0]
     out = torch.mul(k1[0], k2[0]).mul_(weights[v])
@@ -152,8 +154,6 @@ def main(argv=None) -> int:
         "--disc-rank", type=int, default=0, help="taps: the disc as this many separable kernels (0: 2-D)"
     )
     args = p.parse_args(argv)
-    global NORMALISE, DISC_RANK
-    NORMALISE, DISC_RANK = args.normalise, args.disc_rank
     torch.set_num_threads(1)
     keep_temporaries_in_heap()
     n = args.size
@@ -183,10 +183,14 @@ def main(argv=None) -> int:
     print(f"Eq. 1 against the accurate eye: {far:.1f} dB")
     print("R | views by | CPU ms | x Eq. 1 | max |diff| | PSNR of the difference (dB)")
     for r in args.radii:
-        kers = (kernels(s, sampler.grid.fft_hw, 0, r), kernels(s, sampler.grid.fft_hw, 1, r))
-        for name, fn in (("conv2d", spatial_perceive), ("taps", tap_perceive)):
-            diff = (fn(sampler, s, kers, front, back, r) - ref)[:, m:-m, m:-m]
-            t = _cpu_ms(lambda fn=fn: fn(sampler, s, kers, front, back, r))
+        kers = tuple(kernels(s, sampler.grid.fft_hw, i, r, args.normalise) for i in range(2))
+        runs = {
+            "conv2d": lambda: spatial_perceive(sampler, s, kers, front, back, r),
+            "taps": lambda: tap_perceive(sampler, s, kers, front, back, r, args.disc_rank),
+        }
+        for name, fn in runs.items():
+            diff = (fn() - ref)[:, m:-m, m:-m]
+            t = _cpu_ms(fn)
             print(
                 f"{r} | {name} | {t:.1f} | {t / t_eq1:.1f} | {float(diff.abs().max()):.2e} | {_psnr_of(diff):.1f}",
                 flush=True,
