@@ -29,7 +29,7 @@ import time
 
 import torch
 
-from gazelayer import decompose, layers, optics, render
+from gazelayer import decompose, layers, optics, planner, render
 from gazelayer.bench import ENOUGH_DB, WITHIN_DB, Reference
 from gazelayer.bench.quality import psnr_db
 from gazelayer.bench.targets import QUALITY_SCENES, _quality_plan, _quality_scene
@@ -77,14 +77,7 @@ def main(argv=None) -> int:
             front_hw = plan.display.front_hw(hw)
             stack = render.focal_stack(scene, plan.stack_dpt, eye)
             geometry = layers.LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, eye)
-            start = decompose.depth_split(
-                scene.color,
-                scene.depth_dpt,
-                plan.front_dpt,
-                plan.back_dpt,
-                front_hw,
-                floor=plan.config.warm_floor,
-            )
+            start = planner.depth_split_start(plan, scene)
             problem = (stack, plan.stack_dpt, plan.weights, geometry, front_hw, plan.config.ntf, start)
             ref = Reference.of(scene, plan)
             bar = min(ref.converged_db - WITHIN_DB, ENOUGH_DB)

@@ -91,6 +91,7 @@ __all__ = [
     "check_scene",
     "check_depth",
     "steps",
+    "depth_split_start",
     "plan_cost",
     "fit_cost",
     "run",
@@ -310,6 +311,16 @@ def _geometry(plan: Plan, scene: Scene) -> LayerGeometry:
     return LayerGeometry(plan.front_dpt, plan.back_dpt, scene.fov_rad, plan.display.eye)
 
 
+def depth_split_start(plan: Plan, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:
+    """The depth split of ``scene`` onto ``plan``'s layers (:func:`gazelayer.decompose.depth_split`
+    on the display's front grid, clamped to ``[plan.config.warm_floor, 1]``): the layered NTF's
+    start candidate, and the start of the benchmarks' peers."""
+    front_hw = plan.display.front_hw((scene.height, scene.width))
+    return decompose.depth_split(
+        scene.color, scene.depth_dpt, plan.front_dpt, plan.back_dpt, front_hw, floor=plan.config.warm_floor
+    )
+
+
 def _ntf(
     plan: Plan,
     scene: Scene,
@@ -416,9 +427,7 @@ def _layered(plan: Plan, scene: Scene, init, operators: OperatorCache | None) ->
         )
 
     def split():
-        return decompose.depth_split(
-            scene.color, scene.depth_dpt, plan.front_dpt, plan.back_dpt, front_hw, floor=floor
-        )
+        return depth_split_start(plan, scene)
 
     first = {LayeredStart.CLOSED_FORM: [0, n - 1], LayeredStart.DEPTH_SPLIT: []}.get(
         start_kind, [int(torch.argmin((depths.double() - plan.focus_dpt).abs()))]

@@ -48,14 +48,7 @@ def adam_steps(
         geometry, front_hw, hw, plan.stack_dpt, cell_px=decompose.FIT_CELL_PX, device=stack.device
     )
     if init is None:
-        front, back = decompose.depth_split(
-            scene.color,
-            scene.depth_dpt,
-            plan.front_dpt,
-            plan.back_dpt,
-            front_hw,
-            floor=plan.config.warm_floor,
-        )
+        front, back = planner.depth_split_start(plan, scene)
     else:
         front, back = init
     yield planner.Step(1, 0, front, back, iterations == 0)
