@@ -11,7 +11,8 @@ the replicate-padded layers, once by ``torch.nn.functional.conv2d`` and once by 
 ``r = sum_v a_v d_v,1 d_v,2 + (2 - S) k_1 k_2``. So the only difference from the accurate eye is
 the truncation; the script prints how far each ``R`` is from it (the interior, 16 px from the
 edges: the two pad differently) and what it costs, beside the accurate eye and Eq. 1 on built
-models, CPU time, minimum of 9, one thread::
+models: per R all four interleaved (:func:`gazelayer.timing.interleaved`, A, B, A, B), the
+minimum CPU time of ``--repeats``, one thread::
 
     OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py --normalise     # the bench's perceive case
     OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py --layers 1.65 0.45 --focus 1.05
@@ -24,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 
 import torch
 import torch.nn.functional as F
@@ -33,6 +33,7 @@ from gazelayer import layers, optics
 from gazelayer import scene as scenes
 from gazelayer.heap import keep_temporaries_in_heap
 from gazelayer.layers import accurate
+from gazelayer.timing import interleaved
 
 MARGIN_PX = 16
 
@@ -64,7 +65,7 @@ def _views(x: torch.Tensor, ker, r: int):
     xp = F.pad(x[:, None], (r, r, r, r), mode="replicate")
     rows = F.conv2d(xp, kx[:, None, None, :])
     cells = F.conv2d(rows, ky[:, None, :, None], groups=ky.shape[0])
-    return cells, F.conv2d(xp, kd[None, None])
+    return cells, F.conv2d(xp, kd[None, None])[:, 0]
 
 
 def _taps(x: torch.Tensor, ker, r: int, disc_rank: int = 0):
@@ -100,7 +101,7 @@ def _taps(x: torch.Tensor, ker, r: int, disc_rank: int = 0):
         for a, row in enumerate(kd.tolist()):
             for b, k in enumerate(row):
                 disc.add_(xp[:, a : a + h, b : b + w], alpha=k)
-    return cells, disc[:, None].transpose(0, 1)
+    return cells, disc
 
 
 def spatial_perceive(sampler, s, kers, front, back, r: int) -> torch.Tensor:
@@ -110,7 +111,7 @@ def spatial_perceive(sampler, s, kers, front, back, r: int) -> torch.Tensor:
     v = len(s.area)
     b1, k1 = _views(sampler._up(front), kers[0], r)
     b2, k2 = _views(back, kers[1], r)
-    return ((b1 - k1) * (b2 - k2) * w[:v, None, None]).sum(1) + w[v] * (k1[:, 0] * k2[:, 0])
+    return ((b1 - k1[:, None]) * (b2 - k2[:, None]) * w[:v, None, None]).sum(1) + w[v] * (k1 * k2)
 
 
 def tap_perceive(sampler, s, kers, front, back, r: int, disc_rank: int = 0) -> torch.Tensor:
@@ -120,21 +121,12 @@ def tap_perceive(sampler, s, kers, front, back, r: int, disc_rank: int = 0) -> t
     v = len(s.area)
     b1, k1 = _taps(sampler._up(front), kers[0], r, disc_rank)
     b2, k2 = _taps(back, kers[1], r, disc_rank)
-    b1 -= k1[0]
-    b2 -= k2[0]
-    out = torch.mul(k1[0], k2[0]).mul_(weights[v])
+    b1 -= k1
+    b2 -= k2
+    out = torch.mul(k1, k2).mul_(weights[v])
     for j in range(v):
         out.addcmul_(b1[j], b2[j], value=weights[j])
     return out
-
-
-def _cpu_ms(fn, repeats: int = 9) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        t = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t)
-    return 1e3 * best
 
 
 def _psnr_of(diff: torch.Tensor) -> float:
@@ -149,6 +141,9 @@ def main(argv=None) -> int:
     p.add_argument("--focus", type=float, default=1.15)
     p.add_argument("--radii", type=int, nargs="+", default=[2, 3, 4, 6, 8])
     p.add_argument("--scene", default="shelf")
+    p.add_argument(
+        "--repeats", type=int, default=9, help="interleaved rounds (the minimum CPU time is taken)"
+    )
     p.add_argument("--normalise", action="store_true", help="truncated kernels keep their sum (DC)")
     p.add_argument(
         "--disc-rank", type=int, default=0, help="taps: the disc as this many separable kernels (0: 2-D)"
@@ -172,27 +167,28 @@ def main(argv=None) -> int:
         raise SystemExit("this slice is not in the present frame with both layers blurred; see the docstring")
     ref = sampler.perceive(front, back)[0]
     m = MARGIN_PX
-    t_acc = _cpu_ms(lambda: sampler.perceive(front, back))
-    t_eq1 = _cpu_ms(lambda: eq1.perceive(front, back))
     print(
         f"{args.scene} {n} px, layers {args.layers[0]}/{args.layers[1]} dpt, focus {args.focus} dpt: "
         f"{len(s.area)} cells, Fourier grid {tuple(sampler.grid.fft_hw)}"
     )
-    print(f"accurate eye (transforms): {t_acc:.1f} ms CPU; Eq. 1: {t_eq1:.1f} ms ({t_acc / t_eq1:.1f}x)")
     far = _psnr_of((eq1.perceive(front, back)[0] - ref)[:, m:-m, m:-m])
     print(f"Eq. 1 against the accurate eye: {far:.1f} dB")
-    print("R | views by | CPU ms | x Eq. 1 | max |diff| | PSNR of the difference (dB)")
+    print(
+        "R | accurate eye (transforms) | Eq. 1 | views by | CPU ms | x Eq. 1 | max |diff| | PSNR of the difference (dB)"
+    )
     for r in args.radii:
         kers = tuple(kernels(s, sampler.grid.fft_hw, i, r, args.normalise) for i in range(2))
         runs = {
             "conv2d": lambda: spatial_perceive(sampler, s, kers, front, back, r),
             "taps": lambda: tap_perceive(sampler, s, kers, front, back, r, args.disc_rank),
         }
-        for name, fn in runs.items():
+        fns = [lambda: sampler.perceive(front, back), lambda: eq1.perceive(front, back), *runs.values()]
+        t_acc, t_eq1, *times = interleaved(fns, "cpu", repeats=args.repeats)
+        for (name, fn), t in zip(runs.items(), times):
             diff = (fn() - ref)[:, m:-m, m:-m]
-            t = _cpu_ms(fn)
             print(
-                f"{r} | {name} | {t:.1f} | {t / t_eq1:.1f} | {float(diff.abs().max()):.2e} | {_psnr_of(diff):.1f}",
+                f"{r} | {t_acc.cpu:.1f} | {t_eq1.cpu:.1f} | {name} | {t.cpu:.1f} | {t.cpu / t_eq1.cpu:.1f} | "
+                f"{float(diff.abs().max()):.2e} | {_psnr_of(diff):.1f}",
                 flush=True,
             )
     return 0
