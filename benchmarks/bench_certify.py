@@ -157,13 +157,10 @@ def table1_budget(n_px: int, cells, cap: int, offsets: int | None, reference: bo
     the certified tolerance): the run to a smaller cap is a prefix of it, so one trace gives the
     gap and the time of every budget. Prints one line per case. Without ``reference`` the gap is
     to the trace's own last objective (a lower bound on the true gap; ``ref s`` is then 0)."""
-    import dataclasses
 
     from gazelayer.evaluate import convergence, quality
 
-    base = quality.QualityConfig()
-    cfg = dataclasses.replace(base, size=dataclasses.replace(base.size, n_px=n_px, ntf_iterations=cap))
-    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    cases, meta = _table1_cases(n_px, {"ntf_iterations": cap})
     head = " | ".join(f"gap@{b}" for b in BUDGETS)
     print(f"cell | offset | mode | iters | wall/cpu s | it to 1 % | wall/cpu s to 1 % | {head} | ref s")
     for cell in cells:
@@ -199,25 +196,31 @@ def table1_budget(n_px: int, cells, cap: int, offsets: int | None, reference: bo
             )
 
 
-def _cell_cases(n_px: int, scene: str, focus: str, sigma_dpt: float, rows) -> tuple[list, list]:
-    """Table 1's sweep cases and their keys for one cell (``scene``, ``focus``, ``sigma_dpt``) and
-    ``rows`` at ``n_px`` windows (the 2 deg tracker of the quick study's sigma 0.6)."""
+def _table1_cases(n_px: int, size: dict | None = None, **config) -> tuple[list, list]:
+    """Table 1's sweep cases and their keys at ``n_px`` windows: the study's default configuration
+    with ``config`` fields and ``size`` fields of its :class:`~gazelayer.evaluate.setup.StudySize`
+    replaced."""
     import dataclasses
 
     from gazelayer.evaluate import quality
 
     base = quality.QualityConfig()
-    cfg = dataclasses.replace(
-        base,
+    cfg = dataclasses.replace(base, size=dataclasses.replace(base.size, n_px=n_px, **(size or {})), **config)
+    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    return cases, meta
+
+
+def _cell_cases(n_px: int, scene: str, focus: str, sigma_dpt: float, rows) -> tuple[list, list]:
+    """Table 1's sweep cases and their keys for one cell (``scene``, ``focus``, ``sigma_dpt``) and
+    ``rows`` at ``n_px`` windows (the 2 deg tracker of the quick study's sigma 0.6)."""
+    return _table1_cases(
+        n_px,
         scenes=(scene,),
         foci=(focus,),
         uncertainties_dpt=(sigma_dpt,),
         tracker_accuracy_deg=(2.0,),
         rows=tuple(rows),
-        size=dataclasses.replace(base.size, n_px=n_px),
     )
-    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
-    return cases, meta
 
 
 def ceilings(n_px: int, cell=("candle", "ours", 0.6, "center")) -> None:
@@ -338,13 +341,9 @@ def reference_choice(n_px: int, iterations: int = 400) -> None:
     ``iterations``, the same tolerance as the polish). Prints each fit's objective, both
     references' objectives, gaps and wall/CPU seconds, and how far the cheaper one lies above the
     studies' (a positive excess: it stopped short of the optimum the other found)."""
-    import dataclasses
-
     from gazelayer.evaluate import convergence, quality
 
-    base = quality.QualityConfig()
-    cfg = dataclasses.replace(base, size=dataclasses.replace(base.size, n_px=n_px))
-    cases, meta, _ = quality.table1_cases(optics.prototype(), cfg)
+    cases, meta = _table1_cases(n_px)
     plans = [quality.case_plan(c) for c in cases]
     fits = [i for i, (plan, _) in enumerate(plans) if plan is not None and plan.mode is not Mode.VARIFOCAL]
     picked = [fits[k] for k in sorted(convergence.checked(len(fits)))]

@@ -16,13 +16,13 @@ chunk size gives the same image (max |diff|).
 from __future__ import annotations
 
 import argparse
-import json
 
 import torch
 
 from gazelayer import cost, heap, layers
 from gazelayer.bench.cases import Bench
 from gazelayer.bench.inputs import LAYERED_DPT
+from gazelayer.cli.options import write_json
 from gazelayer.timing import interleaved
 
 CHUNKS = (1 << 22, 1 << 18, 1 << 17, 1 << 16)
@@ -107,9 +107,7 @@ def main() -> None:
                     "built_and_first_cpu_ms": tf.cpu,
                 }
             )
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"size": args.size, "repeats": args.repeats, "rows": rows}, f, indent=1)
+    write_json(args.json, {"size": args.size, "repeats": args.repeats, "rows": rows})
 
 
 if __name__ == "__main__":
