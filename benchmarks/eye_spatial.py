@@ -16,6 +16,11 @@ minimum CPU time of ``--repeats``, one thread::
 
     OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py --normalise     # the bench's perceive case
     OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py --layers 1.65 0.45 --focus 1.05
+    OMP_NUM_THREADS=1 python benchmarks/eye_spatial.py --normalise --pattern noise
+
+How far the cut is from the accurate eye depends on the layers' content: the cells' kernels (a
+fractional shift and a box, exact in the Fourier domain) decay slowly, so smooth layers hide
+what noise shows (``--pattern noise``).
 
 A slice the accurate eye computes in the relative frame, or with a layer in focus, is refused
 (this prototype covers the present frame with both layers blurred).
@@ -142,6 +147,13 @@ def main(argv=None) -> int:
     p.add_argument("--radii", type=int, nargs="+", default=[2, 3, 4, 6, 8])
     p.add_argument("--scene", default="shelf")
     p.add_argument(
+        "--pattern",
+        choices=("scene", "noise"),
+        default="scene",
+        help="the layers: the scene's colours (front mirrored, at its resolution) or seeded "
+        "uniform noise in [0.2, 1] (the bench's patterns; what a decomposition's patterns are closer to)",
+    )
+    p.add_argument(
         "--repeats", type=int, default=9, help="interleaved rounds (the minimum CPU time is taken)"
     )
     p.add_argument("--normalise", action="store_true", help="truncated kernels keep their sum (DC)")
@@ -156,8 +168,13 @@ def main(argv=None) -> int:
     sc = scenes.named(args.scene, n)
     geometry = layers.LayerGeometry(*args.layers, sc.fov_rad, display.eye)
     front_hw = tuple(display.front_hw((n, n)))
-    back = sc.color.clone()
-    front = F.interpolate(sc.color.flip(-1)[None], size=front_hw, mode="area")[0].clamp(0.05, 1.0)
+    if args.pattern == "noise":
+        g = torch.Generator().manual_seed(7)
+        front = 0.2 + 0.8 * torch.rand(3, *front_hw, generator=g)
+        back = 0.2 + 0.8 * torch.rand(3, n, n, generator=g)
+    else:
+        back = sc.color.clone()
+        front = F.interpolate(sc.color.flip(-1)[None], size=front_hw, mode="area")[0].clamp(0.05, 1.0)
     focus = torch.tensor([args.focus], dtype=torch.float64)
     model = layers.StackModel.create(geometry, front_hw, (n, n), focus)
     eq1 = layers.StackModel.create(geometry, front_hw, (n, n), focus, sampling=layers.PupilSampling.EQ1)
@@ -168,7 +185,7 @@ def main(argv=None) -> int:
     ref = sampler.perceive(front, back)[0]
     m = MARGIN_PX
     print(
-        f"{args.scene} {n} px, layers {args.layers[0]}/{args.layers[1]} dpt, focus {args.focus} dpt: "
+        f"{args.scene if args.pattern == 'scene' else 'noise'} {n} px, layers {args.layers[0]}/{args.layers[1]} dpt, focus {args.focus} dpt: "
         f"{len(s.area)} cells, Fourier grid {tuple(sampler.grid.fft_hw)}"
     )
     far = _psnr_of((eq1.perceive(front, back)[0] - ref)[:, m:-m, m:-m])

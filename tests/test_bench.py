@@ -242,6 +242,49 @@ class TestFloorBytes:
         assert bench.render_bytes(scene, 2) == 2 * (3 + 1 + 3) * 16 * 16 * 4
 
 
+class TestRecordTransforms:
+    """The recorder sees every transform a call makes, restores :mod:`torch.fft`, and its replay
+    makes the same calls."""
+
+    def test_accurate_perceive_transforms(self):
+        geo = layers.LayerGeometry(1.3, 1.0, FOV_32)
+        model = layers.StackModel.create(geo, (16, 16), (32, 32), [1.15])  # both layers blurred
+        front, back = _patterns((16, 16), (32, 32))
+        s = model.sampler.slices[0]
+        assert all(s.moving) and s.relative is None
+        model.perceive(front, back)
+        log = bench.record_transforms(lambda: model.perceive(front, back))
+        # per layer and colour one forward transform and one inverse per filter (cells and disc)
+        assert log.planes == 2 * 3 * (1 + s.n_filters)
+        assert {c.name for c in log.calls} == {"rfft2", "irfft2"}
+        assert torch.fft.rfft2 is bench.transforms._ORIGINAL["rfft2"]  # restored
+        log.replay()()  # same calls on zeros, no error
+
+    def test_restored_after_an_error(self):
+        def boom():
+            torch.fft.rfft(torch.zeros(4))
+            raise RuntimeError("inside")
+
+        with pytest.raises(RuntimeError, match="inside"):
+            bench.record_transforms(boom)
+        assert all(getattr(torch.fft, n) is bench.transforms._ORIGINAL[n] for n in bench.transforms.RECORDED)
+
+    def test_planes_and_replay(self):
+        def work():
+            torch.fft.rfft2(torch.rand(2, 5, 8, 6))
+            torch.fft.irfft(torch.rand(3, 7, dtype=torch.complex64), 12, -1)
+            torch.fft.fft(torch.rand(4, 6, dtype=torch.complex128), dim=0)
+
+        log = bench.record_transforms(work)
+        assert [c.planes for c in log.calls] == [10, 3, 6] and log.planes == 19
+        assert dict(log.calls[1].kwargs) == {"n": 12, "dim": -1}
+        log.replay()()
+
+    def test_rejects_non_callable(self):
+        with pytest.raises(ValueError, match="callable"):
+            bench.record_transforms(3)
+
+
 class TestRunBench:
     def test_report_and_json_schema(self):
         cases = ["perceive", "perceive_eq1", "panel_aligned", "align"]
@@ -265,6 +308,7 @@ class TestRunBench:
             assert c["ratio"] == pytest.approx(c["baseline_ms"] / c["ms"])
         # the rows that compare eyes say so; the sparse baseline runs Eq. 1's grid like its row
         assert perceive["eyes"] == "accurate vs Eq. 1" and perceive["detail"]["views"] > 1
+        assert perceive["detail"]["transform_planes"] > 0 and perceive["detail"]["transforms_cpu_ms"] > 0
         assert eq1["eyes"] == closed["eyes"] == bench.SAME_EYE
         # same outputs as the baselines
         assert report.cases[1].max_abs_diff < 1e-4 and report.cases[2].max_abs_diff < 1e-4

@@ -16,7 +16,9 @@ sides run (or are judged by) the same eye model, else it names the two.
 
   - ``perceive`` (Eq. 2): the accurate eye (the default, issue 13) against the project's Eq. 1
     grid (:attr:`gazelayer.layers.PupilSampling.EQ1`) in the same run: what accuracy costs
-    (``eyes``: ``accurate vs Eq. 1``);
+    (``eyes``: ``accurate vs Eq. 1``); ``detail`` has both on built models and the built
+    perceive's Fourier transforms alone, replayed (:func:`record_transforms`): the floor of an
+    eye with these filters in the Fourier domain;
   - ``perceive_eq1``: the Eq. 1 grid on the same inputs against the explicit sparse-matrix
     formulation of tensor-display codes, one ``scipy.sparse`` matrix per pupil view and layer of
     the same grid (:class:`SparseTwoLayer`, matrices built outside the timed region; same eye,
@@ -125,6 +127,7 @@ from gazelayer.bench.quality import (
 )
 from gazelayer.bench.report import CASE_KEYS, SAME_EYE, BenchReport, CaseResult
 from gazelayer.bench.targets import time_to_quality_case, time_to_target_case
+from gazelayer.bench.transforms import TransformLog, record_transforms
 from gazelayer.timing import time_ms
 
 __all__ = [
@@ -155,6 +158,8 @@ __all__ = [
     "sparse_ntf_iteration",
     "sparse_ntf_update",
     "loop_focal_stack",
+    "record_transforms",
+    "TransformLog",
     "run_bench",
 ]
 

@@ -37,6 +37,7 @@ from gazelayer.bench.measure import (
     render_bytes,
 )
 from gazelayer.bench.report import CaseResult
+from gazelayer.bench.transforms import record_transforms
 from gazelayer.focus import Mode, ViewVolume
 from gazelayer.opcache import OperatorCache
 from gazelayer.timing import Timing, interleaved
@@ -122,11 +123,14 @@ class Bench:
         front, back, geometry, focus = self._perceive_inputs()
         judge = layers.StackModel.create(geometry, self.front_hw, (self.size,) * 2, [focus])
         eq1 = layers.StackModel.create(geometry, self.front_hw, (self.size,) * 2, [focus], sampling=_EQ1)
-        t, te, tm, tme = self.time(
+        judge.perceive(front, back)  # its filters built before the transforms are recorded
+        transforms = record_transforms(lambda: judge.perceive(front, back))
+        t, te, tm, tme, tt = self.time(
             lambda: layers.perceive(front, back, geometry, focus),
             lambda: layers.perceive(front, back, geometry, focus, sampling=_EQ1),
             lambda: judge.perceive(front, back),  # a built model: its workspace reused
             lambda: eq1.perceive(front, back),
+            transforms.replay(),  # the built perceive's transforms alone: the Fourier eye's floor
         )
         views, eq1_views = judge.n_views[0], eq1.n_views[0]
         built = {
@@ -137,6 +141,10 @@ class Bench:
             "built_cpu_ratio": tm.cpu / max(tme.cpu, 1e-9),
             "built_faults_per_call": tm.faults_per_call,
             "built_timing": tm.to_json(),
+            "transform_planes": transforms.planes,
+            "transforms_cpu_ms": tt.cpu,
+            "transforms_cpu_ratio": tt.cpu / max(tme.cpu, 1e-9),
+            "transforms_timing": tt.to_json(),
         }
         return CaseResult.timed(
             "perceive",
@@ -152,7 +160,9 @@ class Bench:
                 f"the accurate eye costs {t.ms / te.ms:.2f}x (CPU {t.cpu / max(te.cpu, 1e-9):.2f}x), "
                 f"{t.faults_per_call:.0f} vs {te.faults_per_call:.0f} minor page faults per call; "
                 f"on built models (detail: built_*) {tm.cpu / max(tme.cpu, 1e-9):.2f}x CPU, "
-                f"{tm.faults_per_call:.0f} faults per call"
+                f"{tm.faults_per_call:.0f} faults per call; its {transforms.planes} single-plane "
+                f"transforms alone (replayed, detail: transforms_*) {tt.cpu:.2f} ms CPU, "
+                f"{tt.cpu / max(tme.cpu, 1e-9):.2f}x Eq. 1's whole perceive"
             ),
             detail={"views": views, "baseline_views": eq1_views, **built},
         )
