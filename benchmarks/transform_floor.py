@@ -12,6 +12,8 @@ A, B, C, the minimum CPU time of ``--repeats``), one thread, on the bench's seed
     OMP_NUM_THREADS=1 python benchmarks/transform_floor.py --layers 5.0 0.8 --focus 1.4 2 3 4.5
 
 (the second: the web viewer's two-layer displays; the third: its static light field).
+``--scipy`` also replays the same transforms through :mod:`scipy.fft` (pocketfft, one worker)
+instead of PyTorch's (MKL on this build): whether another FFT library lowers the floor.
 ``--json PATH`` writes the rows.
 """
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 
+import scipy.fft
 import torch
 
 from gazelayer import layers
@@ -28,7 +31,26 @@ from gazelayer.heap import keep_temporaries_in_heap
 from gazelayer.timing import interleaved
 
 
-def row(bench: Bench, front_dpt: float, back_dpt: float, focus: float, repeats: int) -> dict:
+def scipy_replay(log) -> callable:
+    """``log``'s transforms (2-D real ones only) through :mod:`scipy.fft` on zero arrays, one
+    worker, outputs allocated by scipy (it has no ``out``)."""
+    fns = {"rfft2": scipy.fft.rfft2, "irfft2": scipy.fft.irfft2}
+    steps = []
+    for c in log.calls:
+        if c.name not in fns:
+            raise SystemExit(f"--scipy replays rfft2 and irfft2 only, not {c.name}")
+        steps.append((fns[c.name], torch.zeros(c.shape, dtype=c.dtype).numpy(), dict(c.kwargs)))
+
+    def run() -> None:
+        for fn, x, kw in steps:
+            fn(x, workers=1, **kw)
+
+    return run
+
+
+def row(
+    bench: Bench, front_dpt: float, back_dpt: float, focus: float, repeats: int, with_scipy: bool
+) -> dict:
     front, back = bench.patterns()
     geometry = bench.geometry(front_dpt, back_dpt)
     hw = (bench.size,) * 2
@@ -36,11 +58,8 @@ def row(bench: Bench, front_dpt: float, back_dpt: float, focus: float, repeats: 
     eq1 = layers.StackModel.create(geometry, bench.front_hw, hw, [focus], sampling=layers.PupilSampling.EQ1)
     ours.perceive(front, back)  # its filters built before the recording
     log = record_transforms(lambda: ours.perceive(front, back))
-    t, tt, te = interleaved(
-        [lambda: ours.perceive(front, back), log.replay(), lambda: eq1.perceive(front, back)],
-        "cpu",
-        repeats=repeats,
-    )
+    fns = [lambda: ours.perceive(front, back), log.replay(), lambda: eq1.perceive(front, back)]
+    t, tt, te, *ts = interleaved(fns + ([scipy_replay(log)] if with_scipy else []), "cpu", repeats=repeats)
     s = ours.sampler.slices[0]
     frame = "relative" if s.relative is not None else "present"
     return {
@@ -55,6 +74,7 @@ def row(bench: Bench, front_dpt: float, back_dpt: float, focus: float, repeats: 
         "perceive_over_eq1": t.cpu / te.cpu,
         "transforms_over_eq1": tt.cpu / te.cpu,
         "transforms_share": tt.cpu / t.cpu,
+        "scipy_transforms_cpu_ms": ts[0].cpu if ts else None,
     }
 
 
@@ -64,6 +84,7 @@ def main(argv=None) -> int:
     p.add_argument("--layers", type=float, nargs=2, default=(1.3, 1.0), metavar=("FRONT", "BACK"), help="dpt")
     p.add_argument("--focus", type=float, nargs="+", default=[1.15], help="eye focus, dpt")
     p.add_argument("--repeats", type=int, default=9, help="interleaved rounds (the minimum is taken)")
+    p.add_argument("--scipy", action="store_true", help="also replay the transforms through scipy.fft")
     p.add_argument("--json", default=None, help="write the rows here")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -73,16 +94,18 @@ def main(argv=None) -> int:
         f"{args.size} px, layers {args.layers[0]} / {args.layers[1]} dpt, one thread, CPU ms (min of {args.repeats})"
     )
     print(
-        "focus | frame | cells | FFT grid | planes | perceive | its transforms | Eq. 1 | perceive / Eq. 1 | transforms / Eq. 1"
+        "focus | frame | cells | FFT grid | planes | perceive | its transforms | Eq. 1 | perceive / Eq. 1 | "
+        "transforms / Eq. 1" + (" | transforms by scipy.fft" if args.scipy else "")
     )
     rows = []
     for focus in args.focus:
-        r = row(bench, *args.layers, focus, args.repeats)
+        r = row(bench, *args.layers, focus, args.repeats, args.scipy)
         rows.append(r)
         print(
             f"{focus:.2f} | {r['frame']} | {r['cells_side']}x{r['cells_side']} | {r['fft_hw'][0]} | {r['planes']} | "
             f"{r['perceive_cpu_ms']:.1f} | {r['transforms_cpu_ms']:.1f} | {r['eq1_cpu_ms']:.1f} | "
-            f"{r['perceive_over_eq1']:.2f} | {r['transforms_over_eq1']:.2f}",
+            f"{r['perceive_over_eq1']:.2f} | {r['transforms_over_eq1']:.2f}"
+            + (f" | {r['scipy_transforms_cpu_ms']:.1f}" if args.scipy else ""),
             flush=True,
         )
     if args.json:
