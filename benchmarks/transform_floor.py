@@ -32,14 +32,15 @@ from gazelayer.timing import interleaved
 
 
 def scipy_replay(log) -> callable:
-    """``log``'s transforms (2-D real ones only) through :mod:`scipy.fft` on zero arrays, one
-    worker, outputs allocated by scipy (it has no ``out``)."""
-    fns = {"rfft2": scipy.fft.rfft2, "irfft2": scipy.fft.irfft2}
+    """``log``'s transforms through :mod:`scipy.fft` on zero arrays, one worker, outputs allocated
+    by scipy (it has no ``out``); ``dim`` becomes scipy's ``axis`` / ``axes``."""
     steps = []
     for c in log.calls:
-        if c.name not in fns:
-            raise SystemExit(f"--scipy replays rfft2 and irfft2 only, not {c.name}")
-        steps.append((fns[c.name], torch.zeros(c.shape, dtype=c.dtype).numpy(), dict(c.kwargs)))
+        kw = dict(c.kwargs)
+        if "dim" in kw:
+            kw["axes" if c.two_dimensional else "axis"] = kw.pop("dim")
+        fn = getattr(scipy.fft, c.name)
+        steps.append((fn, torch.zeros(c.shape, dtype=c.dtype).numpy(), kw))
 
     def run() -> None:
         for fn, x, kw in steps:
@@ -68,6 +69,7 @@ def row(
         "cells_side": ours.sides[0],
         "fft_hw": list(ours.sampler.grid.fft_hw),
         "planes": log.planes,
+        "lines": log.lines,
         "perceive_cpu_ms": t.cpu,
         "transforms_cpu_ms": tt.cpu,
         "eq1_cpu_ms": te.cpu,
@@ -94,7 +96,7 @@ def main(argv=None) -> int:
         f"{args.size} px, layers {args.layers[0]} / {args.layers[1]} dpt, one thread, CPU ms (min of {args.repeats})"
     )
     print(
-        "focus | frame | cells | FFT grid | planes | perceive | its transforms | Eq. 1 | perceive / Eq. 1 | "
+        "focus | frame | cells | FFT grid | 2-D planes | 1-D lines | perceive | its transforms | Eq. 1 | perceive / Eq. 1 | "
         "transforms / Eq. 1" + (" | transforms by scipy.fft" if args.scipy else "")
     )
     rows = []
@@ -102,7 +104,7 @@ def main(argv=None) -> int:
         r = row(bench, *args.layers, focus, args.repeats, args.scipy)
         rows.append(r)
         print(
-            f"{focus:.2f} | {r['frame']} | {r['cells_side']}x{r['cells_side']} | {r['fft_hw'][0]} | {r['planes']} | "
+            f"{focus:.2f} | {r['frame']} | {r['cells_side']}x{r['cells_side']} | {r['fft_hw'][0]} | {r['planes']} | {r['lines']} | "
             f"{r['perceive_cpu_ms']:.1f} | {r['transforms_cpu_ms']:.1f} | {r['eq1_cpu_ms']:.1f} | "
             f"{r['perceive_over_eq1']:.2f} | {r['transforms_over_eq1']:.2f}"
             + (f" | {r['scipy_transforms_cpu_ms']:.1f}" if args.scipy else ""),

@@ -251,12 +251,16 @@ class TestRecordTransforms:
         model = layers.StackModel.create(geo, (16, 16), (32, 32), [1.15])  # both layers blurred
         front, back = _patterns((16, 16), (32, 32))
         s = model.sampler.slices[0]
-        assert all(s.moving) and s.relative is None
+        assert all(s.moving) and s.relative is None and s.rows
         model.perceive(front, back)
         log = bench.record_transforms(lambda: model.perceive(front, back))
-        # per layer and colour one forward transform and one inverse per filter (cells and disc)
-        assert log.planes == 2 * 3 * (1 + s.n_filters)
-        assert {c.name for c in log.calls} == {"rfft2", "irfft2"}
+        # per layer and colour one forward 2-D transform and the disc's inverse; per row of cells
+        # one column pass (a line per column of the half spectrum), per cell one row pass (a line
+        # per row the crop keeps)
+        fh, fw = model.sampler.grid.fft_hw
+        assert log.planes == 2 * 3 * 2
+        assert log.lines == 2 * 3 * (len(s.rows) * (fw // 2 + 1) + len(s.area) * 32)
+        assert {c.name for c in log.calls} == {"rfft2", "irfft2", "ifft", "irfft"}
         assert torch.fft.rfft2 is bench.transforms._ORIGINAL["rfft2"]  # restored
         log.replay()()  # same calls on zeros, no error
 
@@ -276,7 +280,7 @@ class TestRecordTransforms:
             torch.fft.fft(torch.rand(4, 6, dtype=torch.complex128), dim=0)
 
         log = bench.record_transforms(work)
-        assert [c.planes for c in log.calls] == [10, 3, 6] and log.planes == 19
+        assert [c.count for c in log.calls] == [10, 3, 6] and (log.planes, log.lines) == (10, 9)
         assert dict(log.calls[1].kwargs) == {"n": 12, "dim": -1}
         log.replay()()
 
@@ -309,6 +313,7 @@ class TestRunBench:
         # the rows that compare eyes say so; the sparse baseline runs Eq. 1's grid like its row
         assert perceive["eyes"] == "accurate vs Eq. 1" and perceive["detail"]["views"] > 1
         assert perceive["detail"]["transform_planes"] > 0 and perceive["detail"]["transforms_cpu_ms"] > 0
+        assert perceive["detail"]["transform_lines"] >= 0
         assert eq1["eyes"] == closed["eyes"] == bench.SAME_EYE
         # same outputs as the baselines
         assert report.cases[1].max_abs_diff < 1e-4 and report.cases[2].max_abs_diff < 1e-4

@@ -549,6 +549,52 @@ class TestAccuratePassesMatchReference:
             torch.testing.assert_close(one, two, atol=1e-12 * float(one.abs().max()), rtol=0)
 
 
+class TestCellRows:
+    """The cells' views taken row by row (one column pass per group of cells that share their
+    factor along y): the groups are right, and the passes give what the 2-D filters give."""
+
+    @pytest.mark.parametrize("side", [1, 2, 3, 5, 8])
+    def test_rows_partition_the_cells_and_share_ty(self, side):
+        cells = optics.pupil_cells(side)
+        rows = layers.accurate._rows(cells)
+        assert sorted(v for row in rows for v in row) == list(range(len(cells)))
+        grid = layers.fourier.FourierGrid.create((32, 32), 6.0, "cpu")
+        for coc in ((3.7, -2.2), (-0.4, 5.9)):
+            ty, tx = grid.cell_factors(cells, coc)
+            for row in rows:
+                assert (ty[list(row)] - ty[row[0]]).abs().max() < 1e-12  # mirror cells, to rounding
+        if side >= 3:  # mirror images share a row: fewer passes than cells
+            assert len(rows) < len(cells)
+
+    @staticmethod
+    def _without_rows(model: layers.StackModel) -> layers.StackModel:
+        """The same model with every slice on the 2-D filters' path."""
+        import dataclasses
+
+        sampler = model.sampler
+        slices = tuple(dataclasses.replace(s, rows=()) for s in sampler.slices)
+        object.__setattr__(sampler, "slices", slices)
+        return model
+
+    @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-12), (torch.float32, 2e-6)])
+    def test_equal_to_the_two_dimensional_filters(self, dtype, tol):
+        geometry = layers.LayerGeometry(1.9, 0.7, FOV)
+        focus = torch.tensor([0.7, 1.1, 1.4, 2.3])  # on the back, two between (3 x 3 and more), beyond
+        make = lambda: layers.StackModel.create(geometry, (16, 16), (32, 32), focus, dtype=dtype)  # noqa: E731
+        rows, plain = make(), self._without_rows(make())
+        assert any(len(s.rows) > 1 and len(s.rows) < len(s.area) for s in rows.sampler.slices if s.rows)
+        front, back = _rand(3, 16, 16, seed=11).to(dtype), _rand(3, 32, 32, seed=12).to(dtype)
+        ref = plain.perceive(front, back)
+        scale = float(ref.abs().max())
+        assert (rows.perceive(front, back) - ref).abs().max() < tol * scale
+        views = [m.layer_views(layers.Layer.BACK, back) for m in (rows, plain)]
+        fv = [m.layer_views(layers.Layer.FRONT, front) for m in (rows, plain)]
+        assert (rows.perceive_views(fv[0], views[0]) - ref).abs().max() < tol * scale
+        y = _rand(1, len(focus), 3, 32, 32, seed=13).to(dtype)
+        a, b = (m.adjoint_views(layers.Layer.FRONT, v, y) for m, v in zip((rows, plain), views))
+        assert (a - b).abs().max() < tol * float(b.abs().max())
+
+
 # ----------------------------------------------------------------------------------------------
 # the accurate eye in the frame that moves with one layer (layers/relative.py)
 

@@ -142,6 +142,7 @@ class Bench:
             "built_faults_per_call": tm.faults_per_call,
             "built_timing": tm.to_json(),
             "transform_planes": transforms.planes,
+            "transform_lines": transforms.lines,
             "transforms_cpu_ms": tt.cpu,
             "transforms_cpu_ratio": tt.cpu / max(tme.cpu, 1e-9),
             "transforms_timing": tt.to_json(),
@@ -160,8 +161,8 @@ class Bench:
                 f"the accurate eye costs {t.ms / te.ms:.2f}x (CPU {t.cpu / max(te.cpu, 1e-9):.2f}x), "
                 f"{t.faults_per_call:.0f} vs {te.faults_per_call:.0f} minor page faults per call; "
                 f"on built models (detail: built_*) {tm.cpu / max(tme.cpu, 1e-9):.2f}x CPU, "
-                f"{tm.faults_per_call:.0f} faults per call; its {transforms.planes} single-plane "
-                f"transforms alone (replayed, detail: transforms_*) {tt.cpu:.2f} ms CPU, "
+                f"{tm.faults_per_call:.0f} faults per call; its transforms alone ({transforms.planes} "
+                f"2-D planes, {transforms.lines} 1-D lines; replayed, detail: transforms_*) {tt.cpu:.2f} ms CPU, "
                 f"{tt.cpu / max(tme.cpu, 1e-9):.2f}x Eq. 1's whole perceive"
             ),
             detail={"views": views, "baseline_views": eq1_views, **built},

@@ -40,14 +40,19 @@ class TransformCall:
     kwargs: tuple[tuple[str, object], ...]
 
     @property
-    def planes(self) -> int:
+    def two_dimensional(self) -> bool:
+        """A 2-D transform (``fft2``, ``rfft2``, ...), else a 1-D one."""
+        return self.name.endswith("2")
+
+    @property
+    def count(self) -> int:
         """The number of independent transforms in the call: the input's elements outside the
         transformed dimensions (the last two for the 2-D functions, the last one otherwise,
-        unless ``dim`` names others)."""
+        unless ``dim`` names others): planes of a 2-D call, lines of a 1-D one."""
         kw = dict(self.kwargs)
         dims = kw.get("dim")
         if dims is None:
-            dims = (-2, -1) if self.name.endswith("2") else (-1,)
+            dims = (-2, -1) if self.two_dimensional else (-1,)
         elif isinstance(dims, int):
             dims = (dims,)
         ndim = len(self.shape)
@@ -67,8 +72,13 @@ class TransformLog:
 
     @property
     def planes(self) -> int:
-        """Independent transforms over all calls (:attr:`TransformCall.planes`)."""
-        return sum(c.planes for c in self.calls)
+        """The 2-D calls' planes (:attr:`TransformCall.count`)."""
+        return sum(c.count for c in self.calls if c.two_dimensional)
+
+    @property
+    def lines(self) -> int:
+        """The 1-D calls' lines (:attr:`TransformCall.count`)."""
+        return sum(c.count for c in self.calls if not c.two_dimensional)
 
     def replay(self) -> Callable[[], None]:
         """A function that makes the same calls on zero inputs into outputs allocated here, once,

@@ -112,6 +112,9 @@ class _CellSlice:
     weights: tuple[float, ...] = ()
     #: the slice in the frame that moves with one layer (:mod:`.relative`), or ``None``
     relative: relative.RelativeSlice | None = None
+    #: both layers moving in the present frame: the cells in groups that share their factor along
+    #: y (:func:`_rows`), whose views take one column pass per group (:meth:`AccurateSampler._row_views`)
+    rows: tuple[tuple[int, ...], ...] = ()
 
     def filtered(self, i: int) -> bool:
         """Whether layer ``i`` has filtered views of its own in this slice (out of focus, and the
@@ -210,6 +213,28 @@ def _moving(cc) -> tuple[bool, bool]:
     return tuple(max(abs(v) for v in cc[i]) >= _IN_FOCUS_PX for i in range(2))
 
 
+#: Cells whose y-centroid and y-width agree to this (units of the pupil diameter) share one column
+#: pass: mirror images of each other, equal but for the quadrature's rounding (a few 1e-16).
+_ROW_TOLERANCE = 1e-12
+
+
+def _rows(cells: optics.PupilCells) -> tuple[tuple[int, ...], ...]:
+    """The cells grouped by their extent along y (centroid and width equal to
+    :data:`_ROW_TOLERANCE`), so that through either layer they share the factor ``ty`` of
+    :meth:`~gazelayer.layers.fourier.FourierGrid.cell_factors` (to rounding; the group's first
+    cell's is used); in order of their first cell."""
+    key = torch.stack([cells.centre_y, cells.width_y], dim=1)
+    groups: list[list[int]] = []
+    for v in range(len(cells)):
+        for g in groups:
+            if bool(((key[v] - key[g[0]]).abs() <= _ROW_TOLERANCE).all()):
+                g.append(v)
+                break
+        else:
+            groups.append([v])
+    return tuple(tuple(g) for g in groups)
+
+
 @dataclass(frozen=True, eq=False)
 class AccurateSampler:
     """The accurate model of a :class:`StackModel`: the retina's Fourier grid (both layers are
@@ -266,7 +291,7 @@ class AccurateSampler:
                 continue
             factors = tuple(tuple(t.to(cdtype) for t in grid.cell_factors(cells, cc[i])) for i in range(2))
             weights = tuple(cells.area.tolist()) + (2.0 - float(cells.area.sum()),)
-            slices.append(_CellSlice(n, moving, area.to(dtype), factors, disc, weights))
+            slices.append(_CellSlice(n, moving, area.to(dtype), factors, disc, weights, rows=_rows(cells)))
         starts = []
         for i in range(2):
             k, row = 0, []
@@ -407,6 +432,37 @@ class AccurateSampler:
             full = torch.fft.irfft2(prod[:k], s=self.grid.fft_hw, out=full[:k])
         return [self.grid.crop(full[off : off + b - a]) for _, a, b, off in chunk]
 
+    def _row_views(
+        self, i: int, spec: torch.Tensor, s: _CellSlice, row, disc_view: torch.Tensor, targets=None
+    ) -> torch.Tensor | None:
+        """Layer ``i``'s cell views ``d_v = (B_v - K) x = B_v x - K x`` of the cells ``row`` of
+        slice ``s`` (one of :attr:`_CellSlice.rows`) from its spectrum ``spec`` ``(C, Fh, Fw2)``
+        and its disc view ``disc_view`` ``K x`` ``(C, H, W)``. ``B_v = ty_v (x) tx_v`` is separable
+        and the row's cells share ``ty``: one column pass ``ifft_y(ty spec)`` for the row, then one
+        row pass ``irfft_x(tx_v .)`` per cell (a 2-D inverse transform is the two passes, and its
+        strided column pass is the dearer one). Into ``targets`` (one ``(C, H, W)`` tensor per
+        cell; returns ``None``) or into a :attr:`workspace` buffer ``(len(row), C, H, W)``, valid
+        until the next call for layer ``i`` (returned)."""
+        ty, tx = s.factors[i]
+        ws, grid = self.workspace, self.grid
+        (h, w), p, fw = grid.hw, grid.pad, grid.fft_hw[1]
+        c = spec.shape[0]
+        column, _ = ws.get(("rows", i, "column"), spec.shape, spec)
+        product, _ = ws.get(("rows", i, "product"), (c, h, spec.shape[-1]), spec)
+        full, _ = ws.get(("rows", i, "view"), (c, h, fw), spec, disc_view.dtype)
+        if targets is None:
+            out, _ = ws.get(("rows", i, "out"), (len(row), *disc_view.shape), disc_view)
+            targets = list(out)
+        else:
+            out = None
+        torch.fft.ifft(spec * ty[row[0]][:, None], dim=-2, out=column)
+        inner = column[:, p : p + h]  # the row pass only where the crop keeps rows
+        for v, dst in zip(row, targets):
+            torch.mul(inner, tx[v], out=product)
+            torch.fft.irfft(product, n=fw, dim=-1, out=full)
+            torch.sub(full[..., p : p + w], disc_view, out=dst)
+        return out
+
     def retinal(self, i: int, x: torch.Tensor) -> torch.Tensor:
         """Layer ``i``'s pattern on the retina (``U`` for the front)."""
         return self._up(x) if i == 0 else x
@@ -419,12 +475,20 @@ class AccurateSampler:
         r = self.retinal(i, x)
         flat = _flat(x)
         pieces: list[list] = [[] for _ in self.slices]
-        runs = [(s.n, 0, s.n_filters) for s in self.slices if s.filtered(i)]
-        if runs and not flat:
+        runs = [(s.n, 0, s.n_filters) for s in self.slices if s.filtered(i) and not s.rows]
+        grouped = [s for s in self.slices if s.filtered(i) and s.rows]
+        if (runs or grouped) and not flat:
             spec = self.grid.spectrum(r)
             for chunk in self._pack(runs, self._step(r.shape[-3], r.device)):
                 for (n, a, _, _), v in zip(chunk, self._see(i, spec, chunk)):
                     pieces[n].append((a, v))
+            for s in grouped:  # the cells row by row (:meth:`_row_views`), the disc view last
+                v = len(s.area)
+                views = r.new_empty((s.n_filters, *r.shape))
+                views[v] = self._see(i, spec, [(s.n, v, v + 1, 0)], True)[0][0]
+                for row in s.rows:
+                    self._row_views(i, spec, s, row, views[v], [views[c] for c in row])
+                pieces[s.n].append((0, views))
         return _Kept(r, flat, tuple(tuple(p) for p in pieces))
 
     @staticmethod
@@ -483,6 +547,9 @@ class AccurateSampler:
 
         out = back.new_empty((len(self.slices), back.shape[0], *self.grid.hw))
         for s in self.slices:
+            if s.rows and not (flat[0] or flat[1]):
+                self._rows_image(s, spec, out[s.n])
+                continue
 
             def disc_view(i, s=s):
                 if flat[i]:
@@ -495,6 +562,21 @@ class AccurateSampler:
 
             self._slice_image(s, x, flat, disc_view, cell_views, spec, out[s.n])
         return out
+
+    def _rows_image(self, s: _CellSlice, spec, out: torch.Tensor) -> None:
+        """:meth:`_slice_image` of a slice with both layers blurred and patterned in the present
+        frame, its cell views taken row by row (:meth:`_row_views`) from the layers' spectra
+        ``spec(i)``: ``r = sum_v a_v d_v,1 d_v,2 + (2 - S) k_1 k_2``."""
+        v = len(s.area)
+        k = [self._see(i, spec(i), [(s.n, v, v + 1, 0)], True)[0][0] for i in range(2)]
+        torch.mul(k[0], k[1], out=out)
+        if s.weights[v] != 1.0:
+            out *= s.weights[v]
+        for row in s.rows:
+            d0 = self._row_views(0, spec(0), s, row, k[0])
+            d1 = self._row_views(1, spec(1), s, row, k[1])
+            for j, c in enumerate(row):
+                out.addcmul_(d0[j], d1[j], value=s.weights[c])
 
     def _perceive_kept(self, front: _Kept, back: _Kept) -> torch.Tensor:
         """:meth:`perceive` from the kept views of :meth:`_kept` of both layers."""
@@ -701,13 +783,14 @@ class AccurateSampler:
                 filters = v - 1  # the cells' and the disc's
                 plan += 2 * _F64 * plane + 2 * 2 * _C64 * (v - 2) * (fh + k)  # discs, cell factors
                 cached += 2 * 2 * _C64 * filters * plane  # both layers' filters and adjoint filters
+                kept_per_set += filters * _F32 * c * bh * bw  # kept row by row, cropped
             else:
                 v = filters = 1
                 plan += _F64 * plane * sum(moving)
                 cached += 2 * _C64 * plane * sum(moving)
+                kept_per_set += _F32 * c * fh * fw if any(moving) else 0  # a crop of its transform
             views += v
             max_views = max(max_views, v)
-            kept_per_set += filters * _F32 * c * fh * fw if any(moving) else 0
         plan += cached if cached <= cost.TRANSFER_CACHE_BYTES else 0
         step = min(max(1, e // (c * plane)), max_views)
         # per view and layer: its transfer, the product with the layer's spectrum, the inverse
