@@ -556,7 +556,7 @@ class TestCellRows:
     @pytest.mark.parametrize("side", [1, 2, 3, 5, 8])
     def test_rows_partition_the_cells_and_share_ty(self, side):
         cells = optics.pupil_cells(side)
-        rows = layers.accurate._rows(cells)
+        rows = layers.fourier.cell_rows(cells)
         assert sorted(v for row in rows for v in row) == list(range(len(cells)))
         grid = layers.fourier.FourierGrid.create((32, 32), 6.0, "cpu")
         for coc in ((3.7, -2.2), (-0.4, 5.9)):
@@ -572,17 +572,31 @@ class TestCellRows:
         import dataclasses
 
         sampler = model.sampler
-        slices = tuple(dataclasses.replace(s, rows=()) for s in sampler.slices)
+        slices = tuple(
+            dataclasses.replace(
+                s, rows=(), relative=None if s.relative is None else dataclasses.replace(s.relative, rows=())
+            )
+            for s in sampler.slices
+        )
         object.__setattr__(sampler, "slices", slices)
         return model
 
     @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-12), (torch.float32, 2e-6)])
-    def test_equal_to_the_two_dimensional_filters(self, dtype, tol):
-        geometry = layers.LayerGeometry(1.9, 0.7, FOV)
-        focus = torch.tensor([0.7, 1.1, 1.4, 2.3])  # on the back, two between (3 x 3 and more), beyond
+    @pytest.mark.parametrize(
+        "layers_dpt, focus, frame",
+        [((1.9, 0.7), (0.7, 1.1, 1.4), "present"), ((1.6, 1.3), (0.2, 2.6, 4.0), "relative")],
+        ids=["present frame", "relative frame"],
+    )
+    def test_equal_to_the_two_dimensional_filters(self, dtype, tol, layers_dpt, focus, frame):
+        geometry = layers.LayerGeometry(*layers_dpt, FOV)
+        focus = torch.tensor(focus)  # present: on the back (one view) and two between the layers
         make = lambda: layers.StackModel.create(geometry, (16, 16), (32, 32), focus, dtype=dtype)  # noqa: E731
         rows, plain = make(), self._without_rows(make())
-        assert any(len(s.rows) > 1 and len(s.rows) < len(s.area) for s in rows.sampler.slices if s.rows)
+        with_cells = [s for s in rows.sampler.slices if s.area is not None]
+        assert with_cells
+        for s in with_cells:  # every slice with cells takes them row by row, rows shared
+            assert (s.relative is None) == (frame == "present")
+            assert 1 < len(s.rows if s.relative is None else s.relative.rows) < len(s.area)
         front, back = _rand(3, 16, 16, seed=11).to(dtype), _rand(3, 32, 32, seed=12).to(dtype)
         ref = plain.perceive(front, back)
         scale = float(ref.abs().max())

@@ -24,8 +24,8 @@ from gazelayer import cost, optics
 from gazelayer.cost import cell_side, fourier_grid, signed_coc_px
 from gazelayer.layers import relative
 from gazelayer.layers.fourier import FourierGrid as _Grid
+from gazelayer.layers.fourier import cell_rows, pieces
 from gazelayer.layers.fourier import complex_dtype as _complex
-from gazelayer.layers.fourier import pieces
 from gazelayer.layers.geometry import (
     _C64,
     _F32,
@@ -87,6 +87,12 @@ _IN_FOCUS_PX = optics.IN_FOCUS_PX
 # conjugate are folded into the adjoint filters ``c_k conj(T_k,i)``, kept with the forward ones
 # (:data:`gazelayer.cost.TRANSFER_CACHE_BYTES`). A constant layer has ``d_v = 0`` and ``k = x``:
 # its views need no transform, and the other layer's cell views drop out.
+#
+# The cells' filters are separable, ``B_v = ty_v (x) tx_v``, and the cells of a row of the grid
+# (mirror images, :func:`gazelayer.layers.fourier.cell_rows`) share ``ty``; so ``B_v x`` is one
+# column pass per row and one row pass per cell (:meth:`AccurateSampler._row_views`), and
+# ``d_v = B_v x - K x`` with the disc view taken once: the same values as the 2-D filters to
+# rounding, with fewer of the strided column passes that dominate a 2-D inverse transform.
 
 
 def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float):
@@ -113,7 +119,7 @@ class _CellSlice:
     #: the slice in the frame that moves with one layer (:mod:`.relative`), or ``None``
     relative: relative.RelativeSlice | None = None
     #: both layers moving in the present frame: the cells in groups that share their factor along
-    #: y (:func:`_rows`), whose views take one column pass per group (:meth:`AccurateSampler._row_views`)
+    #: y (:func:`.fourier.cell_rows`), whose views take one column pass per group (:meth:`AccurateSampler._row_views`)
     rows: tuple[tuple[int, ...], ...] = ()
 
     def filtered(self, i: int) -> bool:
@@ -213,28 +219,6 @@ def _moving(cc) -> tuple[bool, bool]:
     return tuple(max(abs(v) for v in cc[i]) >= _IN_FOCUS_PX for i in range(2))
 
 
-#: Cells whose y-centroid and y-width agree to this (units of the pupil diameter) share one column
-#: pass: mirror images of each other, equal but for the quadrature's rounding (a few 1e-16).
-_ROW_TOLERANCE = 1e-12
-
-
-def _rows(cells: optics.PupilCells) -> tuple[tuple[int, ...], ...]:
-    """The cells grouped by their extent along y (centroid and width equal to
-    :data:`_ROW_TOLERANCE`), so that through either layer they share the factor ``ty`` of
-    :meth:`~gazelayer.layers.fourier.FourierGrid.cell_factors` (to rounding; the group's first
-    cell's is used); in order of their first cell."""
-    key = torch.stack([cells.centre_y, cells.width_y], dim=1)
-    groups: list[list[int]] = []
-    for v in range(len(cells)):
-        for g in groups:
-            if bool(((key[v] - key[g[0]]).abs() <= _ROW_TOLERANCE).all()):
-                g.append(v)
-                break
-        else:
-            groups.append([v])
-    return tuple(tuple(g) for g in groups)
-
-
 @dataclass(frozen=True, eq=False)
 class AccurateSampler:
     """The accurate model of a :class:`StackModel`: the retina's Fourier grid (both layers are
@@ -291,7 +275,9 @@ class AccurateSampler:
                 continue
             factors = tuple(tuple(t.to(cdtype) for t in grid.cell_factors(cells, cc[i])) for i in range(2))
             weights = tuple(cells.area.tolist()) + (2.0 - float(cells.area.sum()),)
-            slices.append(_CellSlice(n, moving, area.to(dtype), factors, disc, weights, rows=_rows(cells)))
+            slices.append(
+                _CellSlice(n, moving, area.to(dtype), factors, disc, weights, rows=cell_rows(cells))
+            )
         starts = []
         for i in range(2):
             k, row = 0, []

@@ -14,7 +14,12 @@ from gazelayer import optics
 from gazelayer.cost import fourier_grid
 from gazelayer.layers.workspace import Workspace
 
-__all__ = ["FourierGrid", "complex_dtype", "pieces"]
+__all__ = ["FourierGrid", "complex_dtype", "pieces", "cell_rows"]
+
+#: Cells whose y-centroid and y-width agree to this (units of the pupil diameter) share one column
+#: pass (:func:`cell_rows`): mirror images of each other, equal but for the quadrature's rounding
+#: (a few 1e-16).
+ROW_TOLERANCE = 1e-12
 
 
 def complex_dtype(dtype: torch.dtype) -> torch.dtype:
@@ -113,6 +118,24 @@ class FourierGrid:
             box = torch.sinc(self.even[axis][None] * (width.to(dev)[:, None] * abs(c)))
             out.append(torch.polar(torch.ones_like(phase), phase) * box)
         return out[0], out[1]
+
+
+def cell_rows(cells: optics.PupilCells) -> tuple[tuple[int, ...], ...]:
+    """The cells grouped by their extent along y (centroid and width equal to
+    :data:`ROW_TOLERANCE`), so that through any circle of confusion they share the factor ``ty``
+    of :meth:`FourierGrid.cell_factors` (to rounding; the group's first cell's is used); in order
+    of their first cell. A separable filter ``ty (x) tx`` is a column pass and a row pass, so the
+    cells of one group share their column pass."""
+    key = torch.stack([cells.centre_y, cells.width_y], dim=1)
+    groups: list[list[int]] = []
+    for v in range(len(cells)):
+        for g in groups:
+            if bool(((key[v] - key[g[0]]).abs() <= ROW_TOLERANCE).all()):
+                g.append(v)
+                break
+        else:
+            groups.append([v])
+    return tuple(tuple(g) for g in groups)
 
 
 def pieces(k: int, step: int) -> list[tuple[int, int]]:

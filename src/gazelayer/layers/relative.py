@@ -24,7 +24,10 @@ constant layer, as in the present frame: with ``K_c`` the true disc of circle ``
 kill constants; with one cell it is ``(K_O x_O) x_R`` when ``c_R = 0``). The outer filters
 ``O_k = (a_1 A_1, ..., a_V A_V, E_R)`` and inner filters ``P_k = (P_1, ..., P_V, K_d)`` are kept
 per slice; the adjoints are the conjugate filters (every transfer function here is a real
-convolution, real at Nyquist) and the folded replicate padding.
+convolution, real at Nyquist) and the folded replicate padding. The cells' filters are separable
+(``P_v`` and ``A_v`` a shift and a box per axis), so :func:`image` applies them as column and row
+passes, the column passes shared by the cells of a row (:func:`~gazelayer.layers.fourier.cell_rows`;
+the same values as the 2-D filters to rounding).
 
 :func:`relative_measures` chooses the frame per slice: the relative frame where the geometric mean of
 ``|d|`` (in the other layer's pixels) and ``|c_R|`` (in the reference layer's), each capped at
@@ -50,7 +53,7 @@ from dataclasses import dataclass
 import torch
 
 from gazelayer import cost, optics
-from gazelayer.layers.fourier import pieces
+from gazelayer.layers.fourier import cell_rows, pieces
 
 __all__ = ["RelativeSlice", "relative_measures"]
 
@@ -104,6 +107,12 @@ class RelativeSlice:
     inner: torch.Tensor
     resid: torch.Tensor
     disc_ref: torch.Tensor
+    #: the cells' separable factors ``(ty, tx)`` of the outer (weights folded into ``ty``) and the
+    #: inner filters, in the filters' complex type, and the cells grouped by their factor along y
+    #: (:func:`~gazelayer.layers.fourier.cell_rows`): :func:`image` takes the cells row by row
+    outer_factors: tuple = ()
+    inner_factors: tuple = ()
+    rows: tuple[tuple[int, ...], ...] = ()
 
     @staticmethod
     def create(grid, cells: optics.PupilCells, cc, ref: int, dtype: torch.dtype, discs) -> RelativeSlice:
@@ -132,7 +141,18 @@ class RelativeSlice:
         outer[v] = e_ref
         _separable(f_d, None, inner[:v])
         inner[v] = k_d
-        return RelativeSlice(ref, outer, inner, resid.to(cdtype), k_ref.to(cdtype))
+        outer_factors = ((f_ref[0] * area[:, None]).to(cdtype), f_ref[1].to(cdtype))
+        inner_factors = (f_d[0].to(cdtype), f_d[1].to(cdtype))
+        return RelativeSlice(
+            ref,
+            outer,
+            inner,
+            resid.to(cdtype),
+            k_ref.to(cdtype),
+            outer_factors,
+            inner_factors,
+            cell_rows(cells),
+        )
 
     @property
     def n_filters(self) -> int:
@@ -148,7 +168,13 @@ def image(s: RelativeSlice, grid, x: tuple, spectra: tuple, step: int) -> torch.
     spec_o, spec_r = spectra[1 - s.ref], spectra[s.ref]
     pad_r = grid.padded(x[s.ref])
     acc = torch.zeros_like(spec_o)
-    for k0, k1 in pieces(s.n_filters, step):
+    if s.rows:
+        _cells_by_rows(s, fft_hw[1], spec_o, pad_r, acc)
+        first = s.n_filters - 1  # the disc's pair is left
+    else:
+        first = 0
+    for k0, k1 in pieces(s.n_filters - first, step):
+        k0, k1 = k0 + first, k1 + first
         inner = torch.fft.irfft2(spec_o[None] * s.inner[k0:k1, None], s=fft_hw)
         inner *= pad_r[None]
         acc += (torch.fft.rfft2(inner) * s.outer[k0:k1, None]).sum(0)
@@ -156,6 +182,31 @@ def image(s: RelativeSlice, grid, x: tuple, spectra: tuple, step: int) -> torch.
     e_o = grid.crop(torch.fft.irfft2(spec_o * s.resid, s=fft_hw))
     k_r = grid.crop(torch.fft.irfft2(spec_r * s.disc_ref, s=fft_hw))
     return out.addcmul_(e_o, k_r)
+
+
+def _cells_by_rows(s: RelativeSlice, fw: int, spec_o, pad_r, acc) -> None:
+    """Add the cells' part of :func:`image`, ``sum_v O_v F[(P_v x_O) x_R]``, to ``acc`` with
+    separable passes: per row of cells (shared ``ty``) one column pass of ``spec_o`` and one of
+    the row's accumulated spectra, per cell one row pass each way. ``P_v = ty_v (x) tx_v`` and
+    ``O_v = a_v ty'_v (x) tx'_v``, so ``sum_v O_v F z_v = sum_rows ty'_row F_y(sum_v tx'_v F_x z_v)``
+    (``F_x`` the real row transform, ``F_y`` the column one); the same values as the 2-D filters
+    to rounding."""
+    (ty_o, tx_o), (ty_i, tx_i) = s.outer_factors, s.inner_factors
+    column = torch.empty_like(spec_o)
+    product = torch.empty_like(spec_o)
+    row_sum = torch.empty_like(spec_o)
+    view = torch.empty(pad_r.shape, dtype=pad_r.dtype, device=pad_r.device)
+    for row in s.rows:
+        torch.fft.ifft(spec_o * ty_i[row[0]][:, None], dim=-2, out=column)
+        row_sum.zero_()
+        for v in row:
+            torch.mul(column, tx_i[v], out=product)
+            torch.fft.irfft(product, n=fw, dim=-1, out=view)
+            view *= pad_r
+            torch.fft.rfft(view, dim=-1, out=product)
+            row_sum.addcmul_(product, tx_o[v])
+        torch.fft.fft(row_sum, dim=-2, out=column)
+        acc.addcmul_(column, ty_o[row[0]][:, None])
 
 
 def adjoint(
