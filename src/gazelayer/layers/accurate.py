@@ -418,36 +418,56 @@ class AccurateSampler:
             full = torch.fft.irfft2(prod[:k], s=self.grid.fft_hw, out=full[:k])
         return [self.grid.crop(full[off : off + b - a]) for _, a, b, off in chunk]
 
+    def _disc_column(self, i: int, spec: torch.Tensor, s: _CellSlice) -> tuple[torch.Tensor, torch.Tensor]:
+        """Layer ``i``'s disc view ``k = K x`` ``(C, H, W)`` in slice ``s`` from its spectrum
+        ``spec`` ``(C, Fh, Fw2)``, and minus its column pass ``-ifft_y(K spec)`` on the rows the
+        crop keeps ``(C, H, Fw2)`` (what :meth:`_row_views` subtracts before its row passes).
+        Straight from the slice's real disc, not the stacked filters: a slice whose cells are taken
+        row by row needs no other 2-D filter, so a model that only perceives never builds them.
+        :attr:`workspace` buffers, valid until the next call for layer ``i``."""
+        ws, grid = self.workspace, self.grid
+        (h, w), p, fw = grid.hw, grid.pad, grid.fft_hw[1]
+        c = spec.shape[0]
+        column, _ = ws.get(("rows", i, "disc column"), spec.shape, spec)
+        minus, _ = ws.get(("rows", i, "disc minus"), (c, h, spec.shape[-1]), spec)
+        full, _ = ws.get(("rows", i, "disc view"), (c, h, fw), spec, s.disc[i].dtype)
+        torch.fft.ifft(spec * s.disc[i], dim=-2, out=column)
+        torch.neg(column[:, p : p + h], out=minus)
+        torch.fft.irfft(column[:, p : p + h], n=fw, dim=-1, out=full)
+        return full[..., p : p + w], minus
+
     def _row_views(
-        self, i: int, spec: torch.Tensor, s: _CellSlice, row, disc_view: torch.Tensor, targets=None
+        self, i: int, spec: torch.Tensor, s: _CellSlice, row, minus_disc: torch.Tensor, targets=None
     ) -> torch.Tensor | None:
-        """Layer ``i``'s cell views ``d_v = (B_v - K) x = B_v x - K x`` of the cells ``row`` of
+        """Layer ``i``'s cell views ``d_v = (B_v - K) x`` ``(C, H, W)`` of the cells ``row`` of
         slice ``s`` (one of :attr:`_CellSlice.rows`) from its spectrum ``spec`` ``(C, Fh, Fw2)``
-        and its disc view ``disc_view`` ``K x`` ``(C, H, W)``. ``B_v = ty_v (x) tx_v`` is separable
-        and the row's cells share ``ty``: one column pass ``ifft_y(ty spec)`` for the row, then one
-        row pass ``irfft_x(tx_v .)`` per cell (a 2-D inverse transform is the two passes, and its
-        strided column pass is the dearer one). Into ``targets`` (one ``(C, H, W)`` tensor per
-        cell; returns ``None``) or into a :attr:`workspace` buffer ``(len(row), C, H, W)``, valid
-        until the next call for layer ``i`` (returned)."""
+        and minus the disc's column pass ``minus_disc`` (:meth:`_disc_column`). ``B_v = ty_v (x)
+        tx_v`` is separable and the row's cells share ``ty``: one column pass ``ifft_y(ty spec)``
+        for the row, then per cell ``irfft_x(tx_v . - ifft_y(K spec))``, on the rows the crop keeps
+        (a 2-D inverse transform is the two passes, and its strided column pass is the dearer
+        one). Into ``targets`` (one ``(C, H, W)`` tensor per cell; returns ``None``) or as views
+        of a :attr:`workspace` buffer, valid until the next call for layer ``i`` (returned, one
+        ``(C, H, W)`` view per cell)."""
         ty, tx = s.factors[i]
         ws, grid = self.workspace, self.grid
         (h, w), p, fw = grid.hw, grid.pad, grid.fft_hw[1]
         c = spec.shape[0]
         column, _ = ws.get(("rows", i, "column"), spec.shape, spec)
         product, _ = ws.get(("rows", i, "product"), (c, h, spec.shape[-1]), spec)
-        full, _ = ws.get(("rows", i, "view"), (c, h, fw), spec, disc_view.dtype)
-        if targets is None:
-            out, _ = ws.get(("rows", i, "out"), (len(row), *disc_view.shape), disc_view)
-            targets = list(out)
-        else:
-            out = None
+        slots = 1 if targets is not None else max(len(r) for r in s.rows)  # one buffer per size
+        full, _ = ws.get(("rows", i, "views", slots), (slots, c, h, fw), spec, minus_disc.real.dtype)
         torch.fft.ifft(spec * ty[row[0]][:, None], dim=-2, out=column)
         inner = column[:, p : p + h]  # the row pass only where the crop keeps rows
-        for v, dst in zip(row, targets):
-            torch.mul(inner, tx[v], out=product)
-            torch.fft.irfft(product, n=fw, dim=-1, out=full)
-            torch.sub(full[..., p : p + w], disc_view, out=dst)
-        return out
+        views = []
+        for j, v in enumerate(row):
+            torch.addcmul(minus_disc, inner, tx[v], out=product)
+            slot = full[0 if targets is not None else j]
+            torch.fft.irfft(product, n=fw, dim=-1, out=slot)
+            if targets is not None:
+                targets[j].copy_(slot[..., p : p + w])
+            else:
+                views.append(slot[..., p : p + w])
+        return None if targets is not None else views
 
     def retinal(self, i: int, x: torch.Tensor) -> torch.Tensor:
         """Layer ``i``'s pattern on the retina (``U`` for the front)."""
@@ -471,9 +491,10 @@ class AccurateSampler:
             for s in grouped:  # the cells row by row (:meth:`_row_views`), the disc view last
                 v = len(s.area)
                 views = r.new_empty((s.n_filters, *r.shape))
-                views[v] = self._see(i, spec, [(s.n, v, v + 1, 0)], True)[0][0]
+                k, minus = self._disc_column(i, spec, s)
+                views[v] = k
                 for row in s.rows:
-                    self._row_views(i, spec, s, row, views[v], [views[c] for c in row])
+                    self._row_views(i, spec, s, row, minus, [views[c] for c in row])
                 pieces[s.n].append((0, views))
         return _Kept(r, flat, tuple(tuple(p) for p in pieces))
 
@@ -554,13 +575,13 @@ class AccurateSampler:
         frame, its cell views taken row by row (:meth:`_row_views`) from the layers' spectra
         ``spec(i)``: ``r = sum_v a_v d_v,1 d_v,2 + (2 - S) k_1 k_2``."""
         v = len(s.area)
-        k = [self._see(i, spec(i), [(s.n, v, v + 1, 0)], True)[0][0] for i in range(2)]
-        torch.mul(k[0], k[1], out=out)
+        (k0, minus0), (k1, minus1) = (self._disc_column(i, spec(i), s) for i in range(2))
+        torch.mul(k0, k1, out=out)
         if s.weights[v] != 1.0:
             out *= s.weights[v]
         for row in s.rows:
-            d0 = self._row_views(0, spec(0), s, row, k[0])
-            d1 = self._row_views(1, spec(1), s, row, k[1])
+            d0 = self._row_views(0, spec(0), s, row, minus0)
+            d1 = self._row_views(1, spec(1), s, row, minus1)
             for j, c in enumerate(row):
                 out.addcmul_(d0[j], d1[j], value=s.weights[c])
 

@@ -126,11 +126,12 @@ def cell_rows(cells: optics.PupilCells) -> tuple[tuple[int, ...], ...]:
     of :meth:`FourierGrid.cell_factors` (to rounding; the group's first cell's is used); in order
     of their first cell. A separable filter ``ty (x) tx`` is a column pass and a row pass, so the
     cells of one group share their column pass."""
-    key = torch.stack([cells.centre_y, cells.width_y], dim=1)
+    keys = list(zip(cells.centre_y.tolist(), cells.width_y.tolist()))
     groups: list[list[int]] = []
-    for v in range(len(cells)):
+    for v, (cy, wy) in enumerate(keys):
         for g in groups:
-            if bool(((key[v] - key[g[0]]).abs() <= ROW_TOLERANCE).all()):
+            gy, gw = keys[g[0]]
+            if abs(cy - gy) <= ROW_TOLERANCE and abs(wy - gw) <= ROW_TOLERANCE:
                 g.append(v)
                 break
         else:
