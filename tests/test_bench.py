@@ -254,13 +254,13 @@ class TestRecordTransforms:
         assert all(s.moving) and s.relative is None and s.rows
         model.perceive(front, back)
         log = bench.record_transforms(lambda: model.perceive(front, back))
-        # per layer and colour one forward 2-D transform and the disc's inverse; per row of cells
-        # one column pass (a line per column of the half spectrum), per cell one row pass (a line
-        # per row the crop keeps)
+        # per layer and colour one forward 2-D transform; per row of cells and for the disc one
+        # column pass (a line per column of the half spectrum), per cell and for the disc one row
+        # pass (a line per row the crop keeps)
         fh, fw = model.sampler.grid.fft_hw
-        assert log.planes == 2 * 3 * 2
-        assert log.lines == 2 * 3 * (len(s.rows) * (fw // 2 + 1) + len(s.area) * 32)
-        assert {c.name for c in log.calls} == {"rfft2", "irfft2", "ifft", "irfft"}
+        assert log.planes == 2 * 3
+        assert log.lines == 2 * 3 * ((len(s.rows) + 1) * (fw // 2 + 1) + (len(s.area) + 1) * 32)
+        assert {c.name for c in log.calls} == {"rfft2", "ifft", "irfft"}
         assert torch.fft.rfft2 is bench.transforms._ORIGINAL["rfft2"]  # restored
         log.replay()()  # same calls on zeros, no error
 

@@ -914,8 +914,15 @@ def fuzz_client():
 def _check_answer(r, compute: bool = True) -> None:
     assert r.status_code < 500, (r.status_code, r.text[:500])
     assert r.status_code in (200, 400, 404, 413, 422, 429), r.status_code
-    body = r.json()  # always JSON, never NaN (a strict parser)
-    json.dumps(body, allow_nan=False)
+    if r.headers.get("content-type", "").startswith("application/x-ndjson"):  # "stream": true
+        parts = [json.loads(line) for line in r.text.splitlines()]
+        assert parts and all(p["part"] in ("image", "metrics", "full", "end") for p in parts)
+        for part in parts:
+            json.dumps(part, allow_nan=False)  # every line JSON without NaN
+        body = parts[0] | {"stale": parts[0].get("stale", False)}
+    else:
+        body = r.json()
+        json.dumps(body, allow_nan=False)  # always JSON, never NaN
     if r.status_code == 200 and compute:
         assert body["stale"] is True or body["images"]["perceived"].startswith("data:image/png")
 
