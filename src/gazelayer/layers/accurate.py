@@ -91,8 +91,9 @@ _IN_FOCUS_PX = optics.IN_FOCUS_PX
 # The cells' filters are separable, ``B_v = ty_v (x) tx_v``, and the cells of a row of the grid
 # (mirror images, :func:`gazelayer.layers.fourier.cell_rows`) share ``ty``; so ``B_v x`` is one
 # column pass per row and one row pass per cell (:meth:`AccurateSampler._row_views`), and
-# ``d_v = B_v x - K x`` with the disc view taken once: the same values as the 2-D filters to
-# rounding, with fewer of the strided column passes that dominate a 2-D inverse transform.
+# ``d_v = B_v x - K x`` with the disc's column pass taken once and subtracted before each row
+# pass: the same values as the 2-D filters to rounding, with fewer of the strided column passes
+# that dominate a 2-D inverse transform.
 
 
 def _signed_coc(geometry: LayerGeometry, layer_hw, retina_hw, depth_dpt: float, focus_dpt: float):
@@ -438,7 +439,7 @@ class AccurateSampler:
 
     def _row_views(
         self, i: int, spec: torch.Tensor, s: _CellSlice, row, minus_disc: torch.Tensor, targets=None
-    ) -> torch.Tensor | None:
+    ) -> list[torch.Tensor] | None:
         """Layer ``i``'s cell views ``d_v = (B_v - K) x`` ``(C, H, W)`` of the cells ``row`` of
         slice ``s`` (one of :attr:`_CellSlice.rows`) from its spectrum ``spec`` ``(C, Fh, Fw2)``
         and minus the disc's column pass ``minus_disc`` (:meth:`_disc_column`). ``B_v = ty_v (x)
