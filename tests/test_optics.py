@@ -235,6 +235,19 @@ class TestTrueDisc:
         with pytest.raises(ValueError, match="diameter_px"):
             optics.disc_transfer((8, 8), -1.0)
 
+    def test_computed_once_and_handed_out_as_copies(self):
+        """The cells and the warped frequencies are computed once per size; a caller that writes
+        into what it got changes nothing for the next one."""
+        cells = optics.pupil_cells(4)
+        want = cells.area.clone()
+        cells.area[0] = 5.0
+        assert torch.equal(optics.pupil_cells(4).area, want)
+        even, odd = optics.transfer_frequencies(12, half=True)
+        ref = even.clone()
+        even.zero_()
+        assert torch.equal(optics.transfer_frequencies(12, half=True)[0], ref)
+        assert optics.transfer_frequencies(12)[0].shape == (12,)  # full and half kept apart
+
     @pytest.mark.parametrize("n", [1, 2, 3, 5, 8])
     def test_pupil_cells_partition_the_disc(self, n):
         cells = optics.pupil_cells(n)

@@ -36,6 +36,7 @@ The accurate forward model (:mod:`gazelayer.layers`) splits the pupil into the c
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import numbers
 from dataclasses import dataclass, field
@@ -422,6 +423,14 @@ def transfer_frequencies(n: int, *, half: bool = False, device=None) -> tuple[to
     rounding.
     """
     n = positive_int("n", n)
+    even, odd = _transfer_frequencies(n, bool(half))
+    return even.to(device=device, copy=True), odd.to(device=device, copy=True)
+
+
+@functools.lru_cache(maxsize=64)
+def _transfer_frequencies(n: int, half: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`transfer_frequencies` on the CPU, computed once per size (every accurate eye of a
+    scrub or a sweep builds the same grids; callers get copies)."""
     f = (torch.fft.rfftfreq if half else torch.fft.fftfreq)(n, dtype=torch.float64)
     a, b = EXACT_BAND_CPP, _NYQUIST_CPP
     af = f.abs()
@@ -432,7 +441,7 @@ def transfer_frequencies(n: int, *, half: bool = False, device=None) -> tuple[to
     integral = ((1 - _smooth_step((t - a) / (b - a))) * weights[None]).sum(1) * (hi - a) / 2
     even = torch.where(af <= a, af, a + integral)
     odd = torch.where(af <= a, f, f * (1 - _smooth_step((af - a) / (b - a))))
-    return even.to(device), odd.to(device)
+    return even, odd
 
 
 def _leggauss(n: int):
@@ -542,6 +551,12 @@ def pupil_cells(n_side: int) -> PupilCells:
     crosses a row edge, where every integrand is smooth: exact to rounding. The set is symmetric
     under ``u -> -u`` (and under swapping x and y where nothing is merged)."""
     n = positive_int("n_side", n_side)
+    return PupilCells(*(torch.tensor(v) for v in _pupil_cell_arrays(n)))  # copies of the cached
+
+
+@functools.lru_cache(maxsize=64)
+def _pupil_cell_arrays(n: int) -> tuple[np.ndarray, ...]:
+    """:func:`pupil_cells`' arrays ``(area, cx, cy, wx, wy)``, computed once per grid (read-only)."""
     r = 0.5
     edges = np.linspace(-r, r, n + 1)
     nodes, weights = _leggauss(24)
@@ -590,7 +605,10 @@ def pupil_cells(n_side: int) -> PupilCells:
     wx = np.sqrt(np.maximum(12 * (m2x / m0 - cx**2), 0.0))
     wy = np.sqrt(np.maximum(12 * (m2y / m0 - cy**2), 0.0))
     area = m0 / m0.sum()
-    return PupilCells(*(torch.from_numpy(np.ascontiguousarray(v)) for v in (area, cx, cy, wx, wy)))
+    out = tuple(np.ascontiguousarray(v) for v in (area, cx, cy, wx, wy))
+    for v in out:
+        v.setflags(write=False)
+    return out
 
 
 def image_dpt_from_panel_m(panel_m, magnifier_f_m: float = 0.07):
