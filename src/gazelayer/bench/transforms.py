@@ -2,14 +2,13 @@
 eye computed in the Fourier domain.
 
 The accurate eye (:mod:`gazelayer.layers.accurate`) filters both layers with exact transfer
-functions, so every ``perceive`` makes one forward transform per layer and colour and one inverse
-per filter, layer and colour. :func:`record_transforms` runs a function once with
+functions, so every ``perceive`` makes a forward transform per layer and colour, then the cells'
+and the disc's inverse transforms (column and row passes). :func:`record_transforms` runs a function once with
 :mod:`torch.fft`'s two-dimensional and one-dimensional real and complex transforms wrapped, and
 returns the calls it made (:class:`TransformLog`); :meth:`TransformLog.replay` makes the same
 calls (the same shapes, dtypes, sizes and dimensions) on zero inputs into outputs allocated once.
-Timed beside the function, the replay is what its transforms alone cost: no implementation of the
-same filters in the Fourier domain, however its other work is arranged, is faster than that on the
-same machine. The recording patches :mod:`torch.fft`'s functions for the one call and restores
+Timed beside the function, the replay is what its transforms alone cost: however the function's
+other work is arranged, it is not faster than that on the same machine. The recording patches :mod:`torch.fft`'s functions for the one call and restores
 them after it, also when the call raises; nothing else may run transforms meanwhile (the bench is
 one thread).
 """

@@ -40,9 +40,10 @@ the default is 74-88 dB from 32 cells. The options weighed: a plain set of band-
 shifts on a supersampled pupil sums to a staircase disc, so it cannot be exactly the true disc
 through a single layer unless the renderer used that same staircase; cells whose own blur is
 part of each view converge faster and, with the two residual views, are exact for one layer at
-any cell count. The cost is one inverse FFT per cell and layer plus one for the disc (the two
+any cell count. The cost is, per layer, one inverse FFT per cell plus one for the disc (the two
 residual views are folded into the cells', see "the accurate model" in :mod:`.accurate`; the
-accurate eye needs fewer views than Eq. 1: see ``gazelayer bench``). Fitting (NTF) uses the
+cells' filters are separable, so the cells of a row of the grid share the column half of their
+inverse transforms; the accurate eye needs fewer views than Eq. 1: see ``gazelayer bench``). Fitting (NTF) uses the
 same model with cells of 1 px (:data:`gazelayer.decompose.FIT_CELL_PX`): patterns fitted with
 Eq. 1 lose 0.2-2.2 dB (1.0 on average) under the accurate eye.
 
