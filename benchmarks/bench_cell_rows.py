@@ -20,12 +20,11 @@ static light field's layers (5.0 / 0.8 dpt), and the web viewer's (1.57 / 1.40 d
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import torch
 
 from gazelayer import layers
-from gazelayer.bench import Bench
+from gazelayer.bench import Bench, two_dimensional_filters
 from gazelayer.cli.options import write_json
 from gazelayer.heap import keep_temporaries_in_heap
 from gazelayer.timing import interleaved
@@ -40,19 +39,6 @@ CASES = (
     ((1.57, 1.40), 4.8),
     ((1.3, 1.0), 3.3),
 )
-
-
-def without_rows(model: layers.StackModel) -> layers.StackModel:
-    """``model`` with every slice on the 2-D filters' path (its rows removed, in place)."""
-    sampler = model.sampler
-    slices = tuple(
-        dataclasses.replace(
-            s, rows=(), relative=None if s.relative is None else dataclasses.replace(s.relative, rows=())
-        )
-        for s in sampler.slices
-    )
-    object.__setattr__(sampler, "slices", slices)
-    return model
 
 
 def main(argv=None) -> int:
@@ -74,7 +60,7 @@ def main(argv=None) -> int:
     for (f_dpt, b_dpt), focus in CASES:
         geometry = bench.geometry(f_dpt, b_dpt)
         rows = layers.StackModel.create(geometry, bench.front_hw, hw, [focus])
-        plain = without_rows(layers.StackModel.create(geometry, bench.front_hw, hw, [focus]))
+        plain = two_dimensional_filters(rows)
         eq1 = layers.StackModel.create(
             geometry, bench.front_hw, hw, [focus], sampling=layers.PupilSampling.EQ1
         )

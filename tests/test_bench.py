@@ -289,6 +289,18 @@ class TestRecordTransforms:
             bench.record_transforms(3)
 
 
+class TestTwoDimensionalFilters:
+    def test_a_copy_without_rows_and_only_for_the_accurate_eye(self):
+        geo = layers.LayerGeometry(1.9, 0.7, FOV_32)
+        model = layers.StackModel.create(geo, (16, 16), (32, 32), [1.1])
+        plain = bench.two_dimensional_filters(model)
+        assert model.sampler.slices[0].rows and not plain.sampler.slices[0].rows  # the argument kept
+        assert plain.sampler.workspace is not model.sampler.workspace
+        eq1 = layers.StackModel.create(geo, (16, 16), (32, 32), [1.1], sampling=EQ1)
+        with pytest.raises(ValueError, match="accurate eye"):
+            bench.two_dimensional_filters(eq1)
+
+
 class TestRunBench:
     def test_report_and_json_schema(self):
         cases = ["perceive", "perceive_eq1", "panel_aligned", "align"]

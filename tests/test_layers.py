@@ -8,7 +8,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from gazelayer import layers, optics, render
+from gazelayer import bench, layers, optics, render
 from mtf_helpers import MTF_COC_PX, MTF_RHO_CPP, fundamental, grating
 
 FOV = optics.prototype().window(32).fov_rad  # 32 back pixels at the prototype's pitch
@@ -566,21 +566,6 @@ class TestCellRows:
         if side >= 3:  # mirror images share a row: fewer passes than cells
             assert len(rows) < len(cells)
 
-    @staticmethod
-    def _without_rows(model: layers.StackModel) -> layers.StackModel:
-        """The same model with every slice on the 2-D filters' path."""
-        import dataclasses
-
-        sampler = model.sampler
-        slices = tuple(
-            dataclasses.replace(
-                s, rows=(), relative=None if s.relative is None else dataclasses.replace(s.relative, rows=())
-            )
-            for s in sampler.slices
-        )
-        object.__setattr__(sampler, "slices", slices)
-        return model
-
     @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-12), (torch.float32, 2e-6)])
     @pytest.mark.parametrize(
         "layers_dpt, focus, frame",
@@ -590,8 +575,9 @@ class TestCellRows:
     def test_equal_to_the_two_dimensional_filters(self, dtype, tol, layers_dpt, focus, frame):
         geometry = layers.LayerGeometry(*layers_dpt, FOV)
         focus = torch.tensor(focus)  # present: on the back (one view) and two between the layers
-        make = lambda: layers.StackModel.create(geometry, (16, 16), (32, 32), focus, dtype=dtype)  # noqa: E731
-        rows, plain = make(), self._without_rows(make())
+        rows = layers.StackModel.create(geometry, (16, 16), (32, 32), focus, dtype=dtype)
+        plain = bench.two_dimensional_filters(rows)  # a copy on the 2-D filters' path
+        assert all(not s.rows and (s.relative is None or not s.relative.rows) for s in plain.sampler.slices)
         with_cells = [s for s in rows.sampler.slices if s.area is not None]
         assert with_cells
         for s in with_cells:  # every slice with cells takes them row by row, rows shared

@@ -112,6 +112,7 @@ from gazelayer.bench.baselines import (
     sparse_ntf_iteration,
     sparse_ntf_update,
     sparse_sampling_matrix,
+    two_dimensional_filters,
 )
 from gazelayer.bench.cases import Bench
 from gazelayer.bench.inputs import bench_calibration, bench_planes_scene, bench_scene
@@ -158,6 +159,7 @@ __all__ = [
     "sparse_ntf_iteration",
     "sparse_ntf_update",
     "loop_focal_stack",
+    "two_dimensional_filters",
     "record_transforms",
     "TransformLog",
     "run_bench",

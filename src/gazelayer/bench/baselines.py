@@ -1,10 +1,11 @@
 """Straightforward formulations the benchmark judges the core against, run in the same process on
 the same inputs: Eq. 2 as explicit ``scipy.sparse`` matrices (Eq. 1's pupil grid, the way
-tensor-display codes build it) with its NTF iteration, and the focal stack as a per-depth-layer
-loop of full-frame blurs."""
+tensor-display codes build it) with its NTF iteration, the focal stack as a per-depth-layer
+loop of full-frame blurs, and the accurate eye with a 2-D inverse transform per cell."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -22,6 +23,7 @@ __all__ = [
     "sparse_ntf_iteration",
     "sparse_ntf_update",
     "loop_focal_stack",
+    "two_dimensional_filters",
 ]
 
 #: The sparse-matrix baseline runs up to this many back pixels across: its matrices take about
@@ -207,3 +209,24 @@ def loop_focal_stack(
             trans = trans * (1 - alpha)
         out.append((acc / (1 - trans).clamp_min(1e-12)).clamp(0, 1))
     return torch.stack(out)
+
+
+def two_dimensional_filters(model: layers.StackModel) -> layers.StackModel:
+    """A copy of ``model`` (the accurate eye) whose slices take a 2-D inverse transform per cell,
+    as the eye did before it took the cells row by row (one column pass per row of the pupil
+    grid, :func:`gazelayer.layers.fourier.cell_rows`): the baseline of that change, the same
+    values to rounding. ``model`` itself is not changed."""
+    if model.sampling is not layers.PupilSampling.ACCURATE:
+        raise ValueError(f"two_dimensional_filters needs the accurate eye, got {model.sampling}")
+    sampler = model.sampler
+    slices = tuple(
+        dataclasses.replace(
+            s, rows=(), relative=None if s.relative is None else dataclasses.replace(s.relative, rows=())
+        )
+        for s in sampler.slices
+    )
+    copy = dataclasses.replace(model)
+    copy.__dict__["sampler"] = dataclasses.replace(
+        sampler, slices=slices, workspace=layers.workspace.Workspace()
+    )
+    return copy
