@@ -426,9 +426,6 @@ def _layered(plan: Plan, scene: Scene, init, operators: OperatorCache | None) ->
             near, far, _geometry(plan, scene), front_hw, order=cfg.panel_aligned_order, operators=operators
         )
 
-    def split():
-        return depth_split_start(plan, scene)
-
     first = {LayeredStart.CLOSED_FORM: [0, n - 1], LayeredStart.DEPTH_SPLIT: []}.get(
         start_kind, [int(torch.argmin((depths.double() - plan.focus_dpt).abs()))]
     )
@@ -436,7 +433,7 @@ def _layered(plan: Plan, scene: Scene, init, operators: OperatorCache | None) ->
     if start_kind is LayeredStart.CLOSED_FORM:
         front, back = closed_form(part[1], part[0])
     elif start_kind is LayeredStart.DEPTH_SPLIT:
-        front, back = split()
+        front, back = depth_split_start(plan, scene)
     else:  # the varifocal image
         front, back = torch.ones((part.shape[1], *front_hw), device=part.device, dtype=part.dtype), part[0]
     yield Step(1, 0, front, back, cfg.ntf.max_iterations == 0)
@@ -456,7 +453,7 @@ def _layered(plan: Plan, scene: Scene, init, operators: OperatorCache | None) ->
     else:  # a hybrid
         closed = closed_form(stack[-1], stack[0])
         if start_kind is LayeredStart.VARIFOCAL_THEN_BEST:
-            candidates = (split(), *candidates)
+            candidates = (depth_split_start(plan, scene), *candidates)
         yield from _ntf(plan, scene, stack, closed, cfg.ntf, 2, candidates, beat=(front, back))
 
 
