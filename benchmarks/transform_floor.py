@@ -57,7 +57,7 @@ def row(
     hw = (bench.size,) * 2
     ours = layers.StackModel.create(geometry, bench.front_hw, hw, [focus])
     eq1 = layers.StackModel.create(geometry, bench.front_hw, hw, [focus], sampling=layers.PupilSampling.EQ1)
-    ours.perceive(front, back)  # its filters built before the recording
+    ours.perceive(front, back)  # the sampler built first: only a perceive's own transforms are recorded
     log = record_transforms(lambda: ours.perceive(front, back))
     fns = [lambda: ours.perceive(front, back), log.replay(), lambda: eq1.perceive(front, back)]
     t, tt, te, *ts = interleaved(fns + ([scipy_replay(log)] if with_scipy else []), "cpu", repeats=repeats)

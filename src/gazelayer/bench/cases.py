@@ -123,7 +123,7 @@ class Bench:
         front, back, geometry, focus = self._perceive_inputs()
         judge = layers.StackModel.create(geometry, self.front_hw, (self.size,) * 2, [focus])
         eq1 = layers.StackModel.create(geometry, self.front_hw, (self.size,) * 2, [focus], sampling=_EQ1)
-        judge.perceive(front, back)  # its filters built before the transforms are recorded
+        judge.perceive(front, back)  # the sampler built first: only a perceive's own transforms are recorded
         transforms = record_transforms(lambda: judge.perceive(front, back))
         t, te, tm, tme, tt = self.time(
             lambda: layers.perceive(front, back, geometry, focus),
